@@ -1,0 +1,1 @@
+"""Metrics, Lyapunov and bound checks, and plots."""

@@ -1,0 +1,61 @@
+"""Figures of merit of a closed-loop run (Table II and the `--json` output of the CLI).
+
+``int_e2`` and ``int_tau2`` are integrated by the simulator itself (an ``Integrator`` on
+``[|e|^2, |tau|^2]`` inside the diagram, under the same error control as the closed
+loop), in m^2 s and N^2 m^2 s. Peak values are taken over the logged samples (one per
+integrator step), so a peak between steps can be missed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safl.systems.closed_loop import SimulationResult
+
+TRANSIENT_S = 10.0
+
+
+def boundary_layer_time(t: np.ndarray, estimates: np.ndarray, lower: np.ndarray | None,
+                        upper: np.ndarray | None, layer: np.ndarray | None) -> float:
+    """Time [s] during which at least one estimate is in its projection boundary layer
+    (left-point rule over the logged steps)."""
+    if lower is None or estimates.shape[1] == 0 or len(t) < 2:
+        return 0.0
+    inner = (estimates >= lower + layer) & (estimates <= upper - layer)
+    any_in_layer = ~np.all(inner, axis=1)
+    return float(np.sum(np.diff(t) * any_in_layer[:-1]))
+
+
+def outer_set_violation(estimates: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None) -> float:
+    """Largest distance [estimate units] by which any logged estimate left its outer set."""
+    if lower is None or estimates.shape[1] == 0:
+        return 0.0
+    return float(max(0.0, np.max(lower - estimates), np.max(estimates - upper)))
+
+
+def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> dict:
+    """The metrics dictionary printed by ``safl simulate --json``."""
+    e_norm = np.linalg.norm(res.e, axis=1)
+    after = res.t >= transient_s
+    out = {
+        "scenario": res.scenario.name,
+        "controller": res.scenario.controller,
+        "law": res.scenario.law,
+        "seed": res.scenario.seed,
+        "int_e2": res.int_e2,
+        "int_tau2": res.int_tau2,
+        "e_final_norm": float(np.linalg.norm(res.e_final)),
+        "max_e_norm_after_10s": float(e_norm[after].max()) if np.any(after) else None,
+        "max_tau_abs": float(np.abs(res.tau).max()),
+        "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
+        "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,
+                                                     res.estimate_upper, res.estimate_layer),
+        "outer_set_violation": outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
+        "min_sigma_J": float(res.sigma_min.min()),
+        "sim_time_s": res.sim_time_s,
+        "wall_time_s": res.wall_time_s,
+        "realtime_factor": res.sim_time_s / res.wall_time_s if res.wall_time_s > 0 else None,
+        "derivative_evaluations": res.derivative_evaluations,
+        "num_samples": int(len(res.t)),
+    }
+    return out

@@ -1,0 +1,1 @@
+"""Robot models (URDF), committed YAML scenarios and their typed loaders."""

@@ -1,0 +1,93 @@
+"""Loaders for the paper's planar arm (Fig. 1) as a Drake ``MultibodyPlant``.
+
+Two model files, both in the world x-z plane (task coordinates ``(x, z)`` = the paper's
+horizontal ``x`` and vertical ``y``; gravity is Drake's default ``-z``):
+
+- ``planar_3dof.urdf``: the 3-DOF arm, all joints free (redundant for a 2-D task).
+- ``planar_2dof_locked.urdf``: joint 1 welded at 0 rad, as in the Section VI experiment;
+  the driven joints are ``joint2`` and ``joint3`` (the paper's ``q_1``, ``q_2``), and the
+  end effector at ``q = [0, pi/2]`` is at ``(0.65, 0.25)`` m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, Joint, ModelInstanceIndex
+
+#: Reference parameters of the model files (also the hand-written test oracles' inputs).
+LINK_LENGTHS = (0.35, 0.30, 0.25)  # [m]
+LINK_MASSES = (1.0, 0.8, 0.5)  # [kg]
+VISCOUS_FRICTION = (0.2, 0.2, 0.1)  # [N m s / rad]
+ROTOR_INERTIA = 1e-6  # [kg m^2]
+GEAR_RATIO = 100.0
+REFLECTED_INERTIA = ROTOR_INERTIA * GEAR_RATIO**2  # 0.01 kg m^2
+GRAVITY = 9.81  # [m / s^2]
+TASK_AXES = (0, 2)  # world x and z
+
+VARIANTS = {"2dof": "planar_2dof_locked.urdf", "3dof": "planar_3dof.urdf"}
+
+
+@dataclass
+class ArmModel:
+    """What a loader returns.
+
+    Attributes:
+        model_instance: the arm's model instance in the plant.
+        joints: the driven revolute joints, in torque order.
+        end_effector_frame: frame ``E`` at the tip of the last link.
+        p_EP: the task point in ``E`` (its origin) [m].
+        task_axes: world axes of the task coordinates.
+        link_lengths: lengths of the links moved by ``joints`` [m] (the true Phi_J).
+        base_position: task-space position of the first driven joint [m].
+    """
+
+    model_instance: ModelInstanceIndex
+    joints: list[Joint]
+    end_effector_frame: Frame
+    p_EP: np.ndarray
+    task_axes: tuple[int, int]
+    link_lengths: tuple[float, ...]
+    base_position: np.ndarray
+
+
+def model_path(variant: str) -> Path:
+    """File path of a model variant (``"2dof"`` or ``"3dof"``)."""
+    if variant not in VARIANTS:
+        raise ValueError(f"robot variant: expected one of {sorted(VARIANTS)}, got {variant!r}")
+    return Path(str(resources.files("safl.models").joinpath(VARIANTS[variant])))
+
+
+def add_planar_arm(plant: MultibodyPlant, variant: str = "2dof", gravity: float = GRAVITY) -> ArmModel:
+    """Adds the arm to an un-finalized ``plant`` (gravity ``-gravity`` along world z)."""
+    path = model_path(variant)
+    if plant.is_finalized():
+        raise ValueError("plant: must not be finalized yet (call before plant.Finalize())")
+    (instance,) = Parser(plant).AddModels(str(path))
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -float(gravity)])
+    names = ["joint2", "joint3"] if variant == "2dof" else ["joint1", "joint2", "joint3"]
+    joints = [plant.GetJointByName(nm, instance) for nm in names]
+    lengths = LINK_LENGTHS[1:] if variant == "2dof" else LINK_LENGTHS
+    base = np.array([LINK_LENGTHS[0], 0.0]) if variant == "2dof" else np.zeros(2)
+    return ArmModel(
+        model_instance=instance,
+        joints=joints,
+        end_effector_frame=plant.GetFrameByName("end_effector", instance),
+        p_EP=np.zeros(3),
+        task_axes=TASK_AXES,
+        link_lengths=tuple(lengths),
+        base_position=base,
+    )
+
+
+def make_planar_arm_plant(variant: str = "2dof", time_step: float = 0.0) -> tuple[MultibodyPlant, ArmModel]:
+    """A finalized stand-alone plant holding only the arm (for analysis and tests)."""
+    plant = MultibodyPlant(time_step)
+    arm = add_planar_arm(plant, variant)
+    plant.Finalize()
+    return plant, arm

@@ -1,0 +1,100 @@
+"""Command line: ``safl simulate``, ``safl show-config``.
+
+Examples are reusable functions (:func:`run_simulate`) plus this thin argument layer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, validate_scenario
+
+
+def _scenario_from_args(args):
+    scenario = load_scenario(args.scenario, overrides=getattr(args, "config", None))
+    if getattr(args, "controller", None):
+        scenario.controller = args.controller
+    if getattr(args, "duration", None) is not None:
+        scenario.duration_s = args.duration
+    if getattr(args, "seed", None) is not None:
+        scenario.seed = args.seed
+    validate_scenario(scenario)
+    return scenario
+
+
+def run_simulate(args) -> int:
+    from safl.analysis.metrics import compute_metrics
+    from safl.analysis.report import write_run_outputs
+    from safl.systems.closed_loop import simulate
+    from safl.systems.factory import CONTROLLERS
+
+    scenario = _scenario_from_args(args)
+    if scenario.controller not in CONTROLLERS:
+        raise ValueError(f"controller: expected one of {sorted(CONTROLLERS)}, got {scenario.controller!r}")
+
+    def progress(t):
+        if not args.json:
+            print(f"\r  simulated {t:7.2f} / {scenario.duration_s:g} s", end="", file=sys.stderr, flush=True)
+
+    res = simulate(scenario, progress=progress)
+    if not args.json:
+        print(file=sys.stderr)
+    metrics = compute_metrics(res)
+    out = Path(args.out)
+    paths = write_run_outputs(res, out)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    if args.json:
+        print(json.dumps(metrics))
+    else:
+        for k, v in metrics.items():
+            print(f"{k:>24}: {v}")
+        print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
+def run_show_config(args) -> int:
+    print(dump_scenario(load_scenario(args.scenario)), end="")
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    from safl.systems.factory import CONTROLLERS
+
+    parser = argparse.ArgumentParser(prog="safl", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    names = available_scenarios()
+
+    p = sub.add_parser("simulate", help="simulate one scenario, write the log, figures and metrics")
+    p.add_argument("--scenario", default="known-jacobian", choices=names)
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), help="override the scenario's controller")
+    p.add_argument("--config", help="YAML file whose keys override the scenario's")
+    p.add_argument("--duration", type=float, help="simulated time [s]")
+    p.add_argument("--seed", type=int, help="seed of the initial estimates")
+    p.add_argument("--out", default="safl-out", help="output folder")
+    p.add_argument("--json", action="store_true", help="print one JSON object of metrics")
+    p.set_defaults(func=run_simulate)
+
+    p = sub.add_parser("show-config", help="print the full scenario YAML")
+    p.add_argument("--scenario", default="known-jacobian", choices=names)
+    p.set_defaults(func=run_show_config)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, TypeError) as err:
+        print(f"safl: error: {err}", file=sys.stderr)
+        return 2
+    except RuntimeError as err:
+        print(f"safl: simulation failed: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

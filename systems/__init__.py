@@ -1,0 +1,1 @@
+"""Drake LeafSystems of safl and the fuzzy-network math they wrap."""

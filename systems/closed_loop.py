@@ -1,0 +1,236 @@
+"""Closed-loop diagrams: plant + controller + trajectory + loggers, and simulating them.
+
+:func:`connect_task_space_controller` wires a controller into any user diagram;
+:func:`build_closed_loop` does the whole diagram from a :class:`~safl.models.scenario.Scenario`;
+:func:`simulate` runs it and returns the logged time series (metrics are in
+:mod:`safl.analysis.metrics`).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import Joint
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import Integrator, LogVectorOutput, MatrixGain
+
+from safl.models.robot import ArmModel, add_planar_arm
+from safl.models.scenario import Scenario, validate_scenario
+from safl.systems.controller import TaskSpaceController
+from safl.systems.factory import make_task_space_controller
+from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+
+
+class SimulationDivergedError(RuntimeError):
+    """A closed-loop run left the region where its results mean anything."""
+
+
+def actuation_selector(plant: MultibodyPlant, joints: Sequence[Joint]) -> np.ndarray:
+    """Matrix ``B`` (num_actuated_dofs x n) with ``u_plant = B tau``: torque ``k`` of the
+    controller drives the actuator of ``joints[k]``; other actuators get 0."""
+    B = np.zeros((plant.num_actuated_dofs(), len(joints)))
+    found = set()
+    for idx in plant.GetJointActuatorIndices():
+        act = plant.get_joint_actuator(idx)
+        for k, j in enumerate(joints):
+            if act.joint().index() == j.index():
+                B[act.input_start(), k] = 1.0
+                found.add(k)
+    missing = [joints[k].name() for k in range(len(joints)) if k not in found]
+    if missing:
+        raise ValueError(f"joints: no actuator drives {missing}")
+    return B
+
+
+def connect_task_space_controller(builder: DiagramBuilder, plant: MultibodyPlant, controller: TaskSpaceController,
+                                  trajectory_port, joints: Sequence[Joint]):
+    """Connects plant state -> controller -> plant actuation, and ``trajectory_port`` ->
+    ``desired_trajectory``. Returns the actuation selector system."""
+    B = builder.AddNamedSystem("actuation_selector", MatrixGain(actuation_selector(plant, joints)))
+    builder.Connect(plant.get_state_output_port(), controller.get_input_port_estimated_state())
+    builder.Connect(trajectory_port, controller.get_input_port_desired_trajectory())
+    builder.Connect(controller.get_output_port_actuation(), B.get_input_port())
+    builder.Connect(B.get_output_port(), plant.get_actuation_input_port())
+    return B
+
+
+def make_trajectory(scenario: Scenario):
+    tr = scenario.trajectory
+    if tr.kind == "paper":
+        return PaperTrajectory(tr.x0)
+    return CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase)
+
+
+@dataclass
+class ClosedLoop:
+    """Handles into a built closed-loop diagram."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    arm: ArmModel
+    controller: TaskSpaceController
+    trajectory: object
+    quadrature: Integrator
+    loggers: dict = field(default_factory=dict)
+
+
+def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
+    """Builds plant + controller + trajectory + loggers for ``scenario``.
+
+    ``controller_factory(plant, arm, scenario)`` may replace the default
+    :func:`~safl.systems.factory.make_task_space_controller` call (it must return a system
+    with the same ports).
+    """
+    validate_scenario(scenario)
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
+    arm = add_planar_arm(plant, scenario.robot.variant)
+    plant.Finalize()
+    if controller_factory is None:
+        controller = make_task_space_controller(
+            plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes,
+            law=scenario.law, controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
+            extras={"scenario": scenario, "arm": arm})
+    else:
+        controller = controller_factory(plant, arm, scenario)
+    builder.AddSystem(controller)
+    trajectory = builder.AddNamedSystem("trajectory", make_trajectory(scenario))
+    connect_task_space_controller(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
+                                  arm.joints)
+    quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
+    builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
+    loggers = {
+        "plant_state": LogVectorOutput(plant.get_state_output_port(), builder),
+        "tau": LogVectorOutput(controller.get_output_port_actuation(), builder),
+        "e": LogVectorOutput(controller.get_output_port_task_error(), builder),
+        "r": LogVectorOutput(controller.get_output_port_r(), builder),
+        "x": LogVectorOutput(controller.get_output_port_task_position(), builder),
+        "desired": LogVectorOutput(trajectory.get_output_port_desired_trajectory(), builder),
+        "sigma_min": LogVectorOutput(controller.get_output_port_sigma_min(), builder),
+    }
+    if controller.num_estimates:
+        loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+    diagram = builder.Build()
+    diagram.set_name(scenario.name)
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers)
+
+
+@dataclass
+class SimulationResult:
+    """Logged time series of one run (per integrator step) and run statistics.
+
+    Arrays are ``(num_samples, size)``; ``t`` is ``(num_samples,)`` [s].
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    e: np.ndarray
+    r: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    sigma_min: np.ndarray
+    estimates: np.ndarray
+    int_e2: float
+    int_tau2: float
+    e_final: np.ndarray
+    sim_time_s: float
+    wall_time_s: float
+    derivative_evaluations: int
+    estimate_lower: np.ndarray | None
+    estimate_upper: np.ndarray | None
+    estimate_layer: np.ndarray | None
+    closed_loop: ClosedLoop | None = None
+
+
+def _monitor(loop: ClosedLoop, scenario: Scenario):
+    ctrl = loop.controller
+    limit = scenario.max_task_error_m
+
+    def monitor(root_context):
+        cc = ctrl.GetMyContextFromRoot(root_context)
+        x = root_context.get_continuous_state_vector().CopyToVector()
+        t = root_context.get_time()
+        if not np.all(np.isfinite(x)):
+            return EventStatus.Failed(ctrl, f"state became non-finite at t = {t:.6g} s")
+        e = ctrl.get_output_port_task_error().Eval(cc)
+        ne = float(np.linalg.norm(e))
+        if not ne <= limit:
+            return EventStatus.Failed(
+                ctrl, f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s")
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
+             progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Builds and simulates ``scenario`` for ``duration_s``.
+
+    Raises:
+        SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
+            singular Jacobian; the message names the time and the signal.
+    """
+    loop = build_closed_loop(scenario, controller_factory=controller_factory)
+    plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    q0 = np.asarray(scenario.robot.q0, float)
+    v0 = np.asarray(scenario.robot.v0, float)
+    for k, j in enumerate(loop.arm.joints):
+        j.set_angle(pc, q0[k])
+        j.set_angular_rate(pc, v0[k])
+    simulator.set_monitor(_monitor(loop, scenario))
+    simulator.Initialize()
+    t0 = _time.perf_counter()
+    try:
+        if progress is None:
+            simulator.AdvanceTo(scenario.duration_s)
+        else:
+            steps = 20
+            for k in range(1, steps + 1):
+                simulator.AdvanceTo(scenario.duration_s * k / steps)
+                progress(scenario.duration_s * k / steps)
+    except RuntimeError as err:
+        raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "
+                                      f"{err}") from err
+    wall = _time.perf_counter() - t0
+    integ = simulator.get_integrator()
+    quad = loop.quadrature.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+    cc = ctrl.GetMyContextFromRoot(context)
+
+    def log(name):
+        return loop.loggers[name].FindLog(context)
+
+    state_log = log("plant_state")
+    t = state_log.sample_times()
+    X = state_log.data().T
+    nq = plant.num_positions()
+    qi = [j.position_start() for j in loop.arm.joints]
+    vi = [nq + j.velocity_start() for j in loop.arm.joints]
+    m = ctrl.num_task
+    desired = log("desired").data().T
+    bounds = ctrl.estimate_bounds()
+    return SimulationResult(
+        scenario=scenario, t=t, q=X[:, qi], v=X[:, vi],
+        tau=log("tau").data().T, e=log("e").data().T, r=log("r").data().T, x=log("x").data().T,
+        x_d=desired[:, :m], sigma_min=log("sigma_min").data().T[:, 0],
+        estimates=log("estimates").data().T if "estimates" in loop.loggers else np.zeros((len(t), 0)),
+        int_e2=float(quad[0]), int_tau2=float(quad[1]),
+        e_final=ctrl.get_output_port_task_error().Eval(cc).copy(),
+        sim_time_s=float(context.get_time()), wall_time_s=wall,
+        derivative_evaluations=int(integ.get_num_derivative_evaluations()),
+        estimate_lower=None if bounds is None else bounds.lower,
+        estimate_upper=None if bounds is None else bounds.upper,
+        estimate_layer=None if bounds is None else bounds.layer,
+        closed_loop=loop if keep_diagram else None,
+    )

@@ -1,0 +1,178 @@
+"""The task-space AFL controller as a Drake ``LeafSystem``.
+
+``TaskSpaceController`` composes a task-space law (``laws.py``: how e, r and the Jacobian
+of ``J^T e`` are formed, with optional kinematic estimates) and a compensator
+(``compensators.py``: the adaptive term). Its continuous state is
+``[compensator state (w_hat, p_hat, Delta_hat); law state (Phi_hat_J)]``, integrated by
+the simulator's integrator. The torque is (15) / (42) / (58):
+
+.. math::  \\tau = J_e^T e + K_r r + u_{\\mathrm{comp}}.
+
+Ports (all vector-valued):
+
+- input ``estimated_state``: the plant's full state ``[q; v]`` (``num_multibody_states``).
+- input ``desired_trajectory``: ``[x_d; xdot_d; xddot_d]``, shape ``(3 m,)``.
+- output ``actuation``: joint torques of the driven joints, in the order given [N m].
+- output ``task_error``: ``e = x_d - x`` [m]; ``r``: auxiliary error [rad/s];
+  ``task_position``: measured ``x`` [m]; ``estimates``: the continuous state;
+  ``squared_norms``: ``[|e|^2, |tau|^2]`` (fed to an integrator for the figures of merit);
+  ``sigma_min``: smallest singular value of the inverted Jacobian.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from safl.systems.compensators import Compensator
+from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.laws import TaskLaw
+from safl.systems.projection import BoxBounds
+
+
+@dataclass
+class ControlSolution:
+    """Everything computed once per evaluation (the cache entry's value)."""
+
+    tau: np.ndarray
+    e: np.ndarray
+    r: np.ndarray
+    x: np.ndarray
+    state_dot: np.ndarray
+    sigma_min: float
+
+
+class TaskSpaceController(LeafSystem):
+    """Task-space controller ``tau = J_e^T e + K_r r + u_comp`` (see module docstring).
+
+    Args:
+        kinematics: where x, xdot, J and the joint states are read from the plant state.
+        law: the task-space law (e.g. :class:`~safl.systems.laws.KnownJacobianLaw`).
+        compensator: the adaptive term (e.g. :class:`~safl.systems.compensators.SelfAdjustingFuzzy`).
+        K_r: diagonal of ``K_r``, shape ``(n,)`` [N m s / rad].
+        seed: seed of the initial estimates drawn by the compensator (default state).
+    """
+
+    def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator,
+                 K_r, seed: int = 0):
+        LeafSystem.__init__(self)
+        self.kinematics = kinematics
+        self.law = law
+        self.compensator = compensator
+        n = kinematics.num_joints
+        m = kinematics.num_task
+        K_r = np.asarray(K_r, dtype=float)
+        if K_r.shape != (n,) or np.any(K_r <= 0):
+            raise ValueError(f"K_r: need {n} positive entries, got {K_r}")
+        self.K_r = K_r
+        self.num_joints = n
+        self.num_task = m
+        self._nc = compensator.num_states
+        self._nl = law.num_states
+        self.num_estimates = self._nc + self._nl
+        rng = np.random.default_rng(seed)
+        self._x0 = np.concatenate([compensator.initial_state(rng), law.initial_state()])
+
+        self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
+        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+        if self.num_estimates > 0:
+            self.DeclareContinuousState(BasicVector(self._x0))
+        self._cache = self.DeclareCacheEntry(
+            "control_solution",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution),
+            {self.all_sources_ticket()})
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation", n, lambda c, o: o.SetFromVector(self._solution(c).tau))
+        self._error_port = self.DeclareVectorOutputPort(
+            "task_error", m, lambda c, o: o.SetFromVector(self._solution(c).e))
+        self._r_port = self.DeclareVectorOutputPort(
+            "r", n, lambda c, o: o.SetFromVector(self._solution(c).r))
+        self._x_port = self.DeclareVectorOutputPort(
+            "task_position", m, lambda c, o: o.SetFromVector(self._solution(c).x))
+        self._estimates_port = self.DeclareVectorOutputPort(
+            "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()})
+        self._norms_port = self.DeclareVectorOutputPort(
+            "squared_norms", 2, lambda c, o: o.SetFromVector(
+                [self._solution(c).e @ self._solution(c).e, self._solution(c).tau @ self._solution(c).tau]))
+        self._sigma_port = self.DeclareVectorOutputPort(
+            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
+
+    # ------------------------------------------------------------------ accessors
+    def get_input_port_estimated_state(self):
+        return self._state_port
+
+    def get_input_port_desired_trajectory(self):
+        return self._desired_port
+
+    def get_output_port_actuation(self):
+        return self._actuation_port
+
+    def get_output_port_task_error(self):
+        return self._error_port
+
+    def get_output_port_r(self):
+        return self._r_port
+
+    def get_output_port_task_position(self):
+        return self._x_port
+
+    def get_output_port_estimates(self):
+        return self._estimates_port
+
+    def get_output_port_squared_norms(self):
+        return self._norms_port
+
+    def get_output_port_sigma_min(self):
+        return self._sigma_port
+
+    def initial_estimates(self) -> np.ndarray:
+        """The default continuous state (drawn from ``seed`` at construction)."""
+        return self._x0.copy()
+
+    def estimate_bounds(self) -> BoxBounds | None:
+        """The projection's outer set and layers for the whole estimate vector, if any."""
+        parts = [b for b in (self.compensator.bounds(), self.law.bounds()) if b is not None]
+        if not parts:
+            return None
+        return BoxBounds(np.concatenate([b.lower for b in parts]), np.concatenate([b.upper for b in parts]),
+                         np.concatenate([b.layer for b in parts]))
+
+    # ------------------------------------------------------------------ calc
+    def _solution(self, context) -> ControlSolution:
+        return self._cache.Eval(context)
+
+    def _calc_estimates(self, context, output):
+        if self.num_estimates:
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+    def _calc_solution(self, context, abstract_value):
+        t = context.get_time()
+        plant_state = self._state_port.Eval(context)
+        desired = self._desired_port.Eval(context)
+        m = self.num_task
+        x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
+        if self.num_estimates:
+            theta = context.get_continuous_state_vector().CopyToVector()
+        else:
+            theta = self._x0
+        meas = self.kinematics.measure(plant_state)
+        law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc:], t)
+        chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
+        u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
+        tau = law.J_e.T @ law.e + self.K_r * law.r + u  # (15), (42), (58)
+        state_dot = np.concatenate([comp_dot, law.theta_dot])
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(state_dot))):
+            raise RuntimeError(
+                f"controller diverged at t = {t:.6g} s: non-finite "
+                f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate derivative'} "
+                f"(q = {meas.q}, |e| = {np.linalg.norm(law.e):.3g} m)")
+        abstract_value.set_value(ControlSolution(tau=tau, e=law.e, r=law.r, x=meas.x, state_dot=state_dot,
+                                                 sigma_min=law.sigma_min))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if not self.num_estimates:  # drake-notes: still called without continuous state
+            return
+        derivatives.get_mutable_vector().SetFromVector(self._solution(context).state_dot)

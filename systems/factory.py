@@ -1,0 +1,72 @@
+"""Builds the task-space controllers by name, around any ``MultibodyPlant``.
+
+``law`` selects how e, r and the Jacobian are formed (``known``: Sections III-IV);
+``controller`` selects the compensator (``afl``: self-adjusting fuzzy, (15)-(18);
+``pd``: PD-only baseline ``J^T e + K_r r``). Every controller has the same ports.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, Joint
+
+from safl.systems.compensators import NoCompensator, SelfAdjustingFuzzy
+from safl.systems.config import AflConfig, validate_afl_config, validate_gains
+from safl.systems.controller import TaskSpaceController
+from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.laws import KnownJacobianLaw
+
+#: law name -> builder(config, kinematics, scenario_extras) returning a TaskLaw
+LAWS: dict[str, Callable] = {
+    "known": lambda config, kin, extras: KnownJacobianLaw(config, kin.num_joints, kin.num_task),
+}
+
+
+def _afl(config, kin, extras):
+    validate_afl_config(config, kin.num_joints, kin.num_task)
+    return SelfAdjustingFuzzy(config, kin.num_joints, kin.num_task)
+
+
+def _pd(config, kin, extras):
+    validate_gains(config, kin.num_joints, kin.num_task)
+    return NoCompensator(kin.num_joints)
+
+
+#: controller name -> builder(config, kinematics, extras) returning a Compensator
+CONTROLLERS: dict[str, Callable] = {
+    "afl": _afl,
+    "pd": _pd,
+}
+
+
+def make_task_space_controller(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame, *,
+                               p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
+                               law: str = "known", controller: str = "afl", config: AflConfig | None = None,
+                               seed: int = 0, extras: dict | None = None) -> TaskSpaceController:
+    """A :class:`TaskSpaceController` for ``plant`` driving ``joints``, tracking point ``P``
+    (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes``.
+
+    Raises:
+        ValueError: unknown ``law``/``controller`` (the message lists the valid names),
+            a joint or frame not in ``plant``, wrong gain shapes or ranges, a non-square
+            Jacobian for the known-Jacobian law.
+    """
+    if law not in LAWS:
+        raise ValueError(f"law: expected one of {sorted(LAWS)}, got {law!r}")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller: expected one of {sorted(CONTROLLERS)}, got {controller!r}")
+    config = AflConfig() if config is None else config
+    if not isinstance(config, AflConfig):
+        raise TypeError(f"config: expected AflConfig, got {type(config).__name__}")
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+    kin = EndEffectorKinematics(plant, joints, frame_E, p_EP, task_axes)
+    extras = extras or {}
+    task_law = LAWS[law](config, kin, extras)
+    compensator = CONTROLLERS[controller](config, kin, extras)
+    system = TaskSpaceController(kin, task_law, compensator, config.K_r, seed=int(seed))
+    system.set_name(f"{controller}_{law}_controller")
+    return system

@@ -1,0 +1,205 @@
+"""Self-adjusting fuzzy network of Appendix B, eqs. (67)-(70), in the grouped form of (13).
+
+Plain, vectorized numpy; no Drake. The controller LeafSystems wrap it.
+
+Membership function
+-------------------
+The 1-D MF of (67) on ``u_j = -1, u_{j+1} = 0, u_{j+2} = 1`` is built from the cubic left
+and right pieces with ``L(-1) = 0, L(0) = 1, L'(-1) = L'(0) = 0`` and the mirror
+conditions on ``R``; both are the same even polynomial
+
+.. math::  \\varphi(u) = 1 - 3u^2 + 2|u|^3 \\quad (|u| \\le 1), \\qquad 0 \\text{ otherwise,}
+
+which is C^1 on the real line (zero slope at -1, 0, 1). The MF of an input ``x_l`` with
+centre parameter ``p`` and width parameter ``Delta`` is ``mu = phi(p - Delta * x_l)`` (68):
+it is centred at ``x = p / Delta`` with half-width ``1 / Delta`` (``Delta`` is an inverse
+width; see ``../shared/paper-notes.md`` item 5).
+
+Network structure (paper-notes item 4)
+--------------------------------------
+``chi = [x, xdot, x_d, xdot_d, xddot_d]`` has ``S = 5`` signals of ``m`` task coordinates.
+Each signal ``s`` has its own product-grid sub-network over its ``m`` inputs with
+``Lambda_i`` MFs on input ``i``. Hence ``a = S * prod(Lambda)`` rules and
+``b = S * sum(Lambda)`` centres and widths, eq. (13).
+
+Index layout
+------------
+- ``p``, ``Delta`` (shape ``(b,)``): index ``s * sum(Lambda) + sum(Lambda[:i]) + j`` for
+  signal ``s``, input ``i``, MF ``j`` (MF fastest, then input, then signal).
+- ``phi`` (shape ``(a,)``) and the rows of ``w`` (shape ``(a, n_out)``): index
+  ``s * prod(Lambda) + ravel_multi_index((j_1, ..., j_m), Lambda)`` (C order: ``j_m``
+  fastest). Column ``k`` of ``w`` is output ``k`` (joint ``k``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+NUM_SIGNALS = 5
+SIGNAL_NAMES = ("x", "xdot", "x_d", "xdot_d", "xddot_d")
+
+
+def membership(u: np.ndarray) -> np.ndarray:
+    """The 1-D polynomial MF of (67) with support [-1, 1]; vectorized over ``u``."""
+    u = np.asarray(u, dtype=float)
+    au = np.abs(u)
+    return np.where(au < 1.0, 1.0 - 3.0 * u * u + 2.0 * au * au * au, 0.0)
+
+
+def membership_derivative(u: np.ndarray) -> np.ndarray:
+    """d(phi)/du = 6 u (|u| - 1) on [-1, 1], 0 outside (continuous, zero at -1, 0, 1)."""
+    u = np.asarray(u, dtype=float)
+    au = np.abs(u)
+    return np.where(au < 1.0, 6.0 * u * (au - 1.0), 0.0)
+
+
+@dataclass(frozen=True)
+class AflTerms:
+    """What the update laws (16)-(18) need at one evaluation.
+
+    Attributes:
+        phi: ``phi_hat``, shape ``(a,)``.
+        dphi_theta: ``(dphi/dDelta) Delta_hat + (dphi/dp) p_hat``, shape ``(a,)``.
+        dphi_delta_T_v: ``(dphi/dDelta)^T v``, shape ``(b,)``, with ``v = w_hat r``.
+        dphi_p_T_v: ``(dphi/dp)^T v``, shape ``(b,)``.
+    """
+
+    phi: np.ndarray
+    dphi_theta: np.ndarray
+    dphi_delta_T_v: np.ndarray
+    dphi_p_T_v: np.ndarray
+
+
+class FuzzyNetwork:
+    """The grouped self-adjusting fuzzy network ``w^T phi(p, Delta, chi)`` of (13), (70).
+
+    Args:
+        rules_per_input: ``Lambda_i`` for each of the ``m`` task coordinates (each >= 2).
+        input_scaling: optional per-signal factors (length 5) applied to ``chi`` before the
+            MFs, ``chi_s <- scale_s * chi_s``; ``None`` (the paper's choice) is SI units.
+    """
+
+    def __init__(self, rules_per_input: Sequence[int], input_scaling: Sequence[float] | None = None):
+        rules = [int(k) for k in rules_per_input]
+        if len(rules) < 1:
+            raise ValueError("rules_per_input: need at least one task coordinate")
+        for k, orig in zip(rules, rules_per_input):
+            if k != orig or k < 2:
+                raise ValueError(f"rules_per_input: each Lambda_i must be an integer >= 2, got {list(rules_per_input)}")
+        self.rules_per_input = tuple(rules)
+        self.m = len(rules)
+        self.rules_per_group = int(np.prod(rules))
+        self.params_per_group = int(np.sum(rules))
+        self.a = NUM_SIGNALS * self.rules_per_group  # (13)
+        self.b = NUM_SIGNALS * self.params_per_group  # (13)
+        if input_scaling is None:
+            scale = np.ones(NUM_SIGNALS)
+        else:
+            scale = np.asarray(input_scaling, dtype=float)
+            if scale.shape != (NUM_SIGNALS,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+                raise ValueError(f"input_scaling: need {NUM_SIGNALS} positive finite factors, got {input_scaling!r}")
+        self.input_scaling = scale
+        self._offsets = np.concatenate([[0], np.cumsum(rules)]).astype(int)
+        # einsum subscripts for the contraction over all inputs but one.
+        letters = "abcdefghijklmnopqr"[: self.m]
+        self._group_subscripts = "z" + letters
+        self._contract = []
+        for i in range(self.m):
+            others = [f"z{letters[l]}" for l in range(self.m) if l != i]
+            self._contract.append(f"{self._group_subscripts}," + ",".join(others) + f"->z{letters[i]}" if others
+                                  else f"{self._group_subscripts}->z{letters[i]}")
+
+    # ------------------------------------------------------------------ helpers
+    def scaled_inputs(self, chi: np.ndarray) -> np.ndarray:
+        """``chi`` (shape ``(5 m,)``) as a scaled ``(5, m)`` array."""
+        chi = np.asarray(chi, dtype=float)
+        if chi.shape != (NUM_SIGNALS * self.m,):
+            raise ValueError(f"chi: expected shape ({NUM_SIGNALS * self.m},), got {chi.shape}")
+        return chi.reshape(NUM_SIGNALS, self.m) * self.input_scaling[:, None]
+
+    def _arguments(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray):
+        """Per input ``i``: ``u_i = p - Delta * chi`` of shape (5, Lambda_i), and chi_i (5,)."""
+        X = self.scaled_inputs(chi)
+        P = np.asarray(p, dtype=float).reshape(NUM_SIGNALS, self.params_per_group)
+        D = np.asarray(delta, dtype=float).reshape(NUM_SIGNALS, self.params_per_group)
+        U = P - D * np.repeat(X, self.rules_per_input, axis=1)  # (68)
+        return X, [U[:, self._offsets[i]:self._offsets[i + 1]] for i in range(self.m)]
+
+    def _outer(self, factors: list[np.ndarray]) -> np.ndarray:
+        """Group-wise outer product of per-input (5, Lambda_i) arrays -> (5, Lambda_1, ...)."""
+        out = factors[0]
+        for f in factors[1:]:
+            out = out[..., None] * f.reshape((NUM_SIGNALS,) + (1,) * (out.ndim - 1) + (f.shape[1],))
+        return out
+
+    # ------------------------------------------------------------------ public API
+    def phi(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray) -> np.ndarray:
+        """Membership value vector ``phi(p, Delta, chi)``, shape ``(a,)``, eqs. (69)-(70)."""
+        _, U = self._arguments(p, delta, chi)
+        return self._outer([membership(u) for u in U]).reshape(self.a)
+
+    def output(self, w: np.ndarray, p: np.ndarray, delta: np.ndarray, chi: np.ndarray) -> np.ndarray:
+        """Network output ``w^T phi``, shape ``(n_out,)`` (70)."""
+        return np.asarray(w).T @ self.phi(p, delta, chi)
+
+    def jacobians(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dense ``(dphi/dp, dphi/dDelta)``, each shape ``(a, b)``.
+
+        Exact derivatives of the piecewise polynomial. Dense matrices are for analysis
+        and tests; the controller uses :meth:`afl_terms`, which never forms them.
+        """
+        X, U = self._arguments(p, delta, chi)
+        mu = [membership(u) for u in U]
+        dmu = [membership_derivative(u) for u in U]
+        Dp = np.zeros((NUM_SIGNALS, self.rules_per_group, NUM_SIGNALS, self.params_per_group))
+        DD = np.zeros_like(Dp)
+        groups = np.arange(NUM_SIGNALS)
+        for i in range(self.m):  # loop over task coordinates (m <= 3), never over rules
+            Li = self.rules_per_input[i]
+            for j in range(Li):
+                onehot = np.zeros((NUM_SIGNALS, Li))
+                onehot[:, j] = dmu[i][:, j]
+                factors = [mu[l] if l != i else onehot for l in range(self.m)]
+                col = self._outer(factors).reshape(NUM_SIGNALS, self.rules_per_group)
+                Dp[groups, :, groups, self._offsets[i] + j] = col
+                DD[groups, :, groups, self._offsets[i] + j] = -X[:, i][:, None] * col
+        return Dp.reshape(self.a, self.b), DD.reshape(self.a, self.b)
+
+    def afl_terms(self, w: np.ndarray, p: np.ndarray, delta: np.ndarray, chi: np.ndarray,
+                  r: np.ndarray) -> AflTerms:
+        """Everything (15)-(18) need, without forming the ``a x b`` Jacobians.
+
+        Uses ``(dphi/dp) p + (dphi/dDelta) Delta = sum_i (u_i phi'(u_i)) prod_{l != i} mu_l``
+        (since ``d mu / dp = phi'(u)`` and ``d mu / dDelta = -chi phi'(u)``), and contracts
+        ``v = w r`` against the products of the other inputs' MFs.
+        """
+        X, U = self._arguments(p, delta, chi)
+        mu = [membership(u) for u in U]
+        dmu = [membership_derivative(u) for u in U]
+        phi_t = self._outer(mu)
+        dtheta = np.zeros_like(phi_t)
+        for i in range(self.m):
+            dtheta += self._outer([mu[l] if l != i else U[i] * dmu[i] for l in range(self.m)])
+        v = (np.asarray(w) @ np.asarray(r)).reshape(phi_t.shape)
+        gp = []
+        gd = []
+        for i in range(self.m):
+            others = [mu[l] for l in range(self.m) if l != i]
+            G = np.einsum(self._contract[i], v, *others)  # (5, Lambda_i)
+            gp.append(dmu[i] * G)
+            gd.append(-X[:, i][:, None] * dmu[i] * G)
+        return AflTerms(
+            phi=phi_t.reshape(self.a),
+            dphi_theta=dtheta.reshape(self.a),
+            dphi_delta_T_v=np.concatenate(gd, axis=1).reshape(self.b),
+            dphi_p_T_v=np.concatenate(gp, axis=1).reshape(self.b),
+        )
+
+    def centres_and_half_widths(self, p: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """MF centres ``p / Delta`` and half-widths ``1 / Delta`` in (scaled) input units."""
+        p = np.asarray(p, dtype=float)
+        delta = np.asarray(delta, dtype=float)
+        return p / delta, 1.0 / np.abs(delta)

@@ -1,0 +1,117 @@
+"""End-effector task-space kinematics taken from a ``MultibodyPlant``.
+
+The controllers may know the kinematics (Sections III-IV): x, xdot and J come from the
+plant at the measured state, never the dynamics (M, C, G, F).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from pydrake.multibody.tree import Frame, JacobianWrtVariable, Joint
+from pydrake.multibody.plant import MultibodyPlant
+
+
+class SingularConfigurationError(RuntimeError):
+    """The (estimated) task Jacobian came too close to singular during a simulation."""
+
+
+@dataclass
+class TaskMeasurement:
+    """Measured quantities at one state.
+
+    Attributes:
+        q: driven joint positions, shape ``(n,)`` [rad].
+        v: driven joint velocities, shape ``(n,)`` [rad/s].
+        x: task position ``x_WP`` restricted to ``task_axes``, shape ``(m,)`` [m].
+        xdot: task velocity, shape ``(m,)`` [m/s].
+        J: task Jacobian ``d x / d q`` for the driven joints, shape ``(m, n)`` [m/rad].
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    x: np.ndarray
+    xdot: np.ndarray
+    J: np.ndarray
+
+
+class EndEffectorKinematics:
+    """Task coordinates of point ``P`` fixed in frame ``E``, as rows ``task_axes`` of ``p_WP``.
+
+    Args:
+        plant: a finalized ``MultibodyPlant`` (continuous or discrete).
+        joints: the driven single-DOF joints, in the order of the torque output.
+        frame_E: the end-effector frame (must belong to ``plant``).
+        p_EP: position of the task point in ``E``, shape ``(3,)`` [m].
+        task_axes: which world coordinates are the task coordinates (e.g. ``(0, 2)`` for
+            an arm moving in the world x-z plane).
+    """
+
+    def __init__(self, plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
+                 p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2)):
+        if not isinstance(plant, MultibodyPlant):
+            raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
+        if not plant.is_finalized():
+            raise ValueError("plant: must be finalized before building a controller")
+        joints = list(joints)
+        if not joints:
+            raise ValueError("joints: need at least one driven joint")
+        for j in joints:
+            if not isinstance(j, Joint):
+                raise TypeError(f"joints: expected Joint objects, got {type(j).__name__}")
+            try:
+                same = plant.get_joint(j.index()) is j or plant.get_joint(j.index()).name() == j.name()
+            except Exception:  # noqa: BLE001 (index from another plant)
+                same = False
+            if not same:
+                raise ValueError(f"joints: joint '{j.name()}' is not in this plant")
+            if j.num_velocities() != 1 or j.num_positions() != 1:
+                raise ValueError(f"joints: joint '{j.name()}' must have one DOF, has {j.num_velocities()}")
+        if not isinstance(frame_E, Frame):
+            raise TypeError(f"frame_E: expected a Frame, got {type(frame_E).__name__}")
+        try:
+            ok = plant.get_frame(frame_E.index()).name() == frame_E.name()
+        except Exception:  # noqa: BLE001
+            ok = False
+        if not ok:
+            raise ValueError(f"frame_E: frame '{frame_E.name()}' is not in this plant")
+        axes = [int(a) for a in task_axes]
+        if len(axes) < 1 or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
+            raise ValueError(f"task_axes: distinct world axes among 0, 1, 2, got {list(task_axes)}")
+        p_EP = np.asarray(p_EP, dtype=float).reshape(-1)
+        if p_EP.shape != (3,):
+            raise ValueError(f"p_EP: expected 3 coordinates, got {p_EP.shape}")
+        self.plant = plant
+        self.joints = joints
+        self.frame_E = frame_E
+        self.p_EP = p_EP.reshape(3, 1)
+        self.task_axes = np.array(axes)
+        self.q_index = np.array([j.position_start() for j in joints])
+        self.v_index = np.array([j.velocity_start() for j in joints])
+        self.num_joints = len(joints)
+        self.num_task = len(axes)
+        self.num_plant_states = plant.num_multibody_states()
+        self._context = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+
+    def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
+        """``TaskMeasurement`` at the plant state ``[q_all; v_all]``."""
+        plant = self.plant
+        ctx = self._context
+        plant.SetPositionsAndVelocities(ctx, plant_state)
+        nq = plant.num_positions()
+        q_all = plant_state[:nq]
+        v_all = plant_state[nq:]
+        p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
+        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
+                                                    self._world, self._world)
+        J_task = Jv[self.task_axes]
+        return TaskMeasurement(
+            q=q_all[self.q_index].copy(),
+            v=v_all[self.v_index].copy(),
+            x=p_WP[self.task_axes],
+            xdot=J_task @ v_all,
+            J=J_task[:, self.v_index],
+        )
