@@ -61,21 +61,13 @@ class EndEffectorKinematics:
         for j in joints:
             if not isinstance(j, Joint):
                 raise TypeError(f"joints: expected Joint objects, got {type(j).__name__}")
-            try:
-                same = plant.get_joint(j.index()) is j or plant.get_joint(j.index()).name() == j.name()
-            except Exception:  # noqa: BLE001 (index from another plant)
-                same = False
-            if not same:
+            if j.GetParentPlant() is not plant:
                 raise ValueError(f"joints: joint '{j.name()}' is not in this plant")
             if j.num_velocities() != 1 or j.num_positions() != 1:
                 raise ValueError(f"joints: joint '{j.name()}' must have one DOF, has {j.num_velocities()}")
         if not isinstance(frame_E, Frame):
             raise TypeError(f"frame_E: expected a Frame, got {type(frame_E).__name__}")
-        try:
-            ok = plant.get_frame(frame_E.index()).name() == frame_E.name()
-        except Exception:  # noqa: BLE001
-            ok = False
-        if not ok:
+        if frame_E.GetParentPlant() is not plant:
             raise ValueError(f"frame_E: frame '{frame_E.name()}' is not in this plant")
         axes = [int(a) for a in task_axes]
         if len(axes) < 1 or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
