@@ -17,6 +17,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from safl.systems.config import AflConfig
+from safl.systems.subtasks import SubtaskConfig, validate_subtask_config
 
 LAWS = ("known", "uncertain", "redundant")
 TRAJECTORIES = ("paper", "circle")
@@ -64,6 +65,7 @@ class Scenario:
         simulator: Drake ``SimulatorConfig`` (integration scheme, accuracy, max step).
         max_task_error_m: divergence guard: the run stops with an error when ``|e|``
             exceeds it or any signal becomes non-finite.
+        subtask: ``k_s``, ``c_s``, objective of the redundant law's subtask (60)-(61).
     """
 
     name: str = "known-jacobian"
@@ -76,6 +78,7 @@ class Scenario:
     gains: AflConfig = dc.field(default_factory=AflConfig)
     simulator: SimulatorConfig = dc.field(default_factory=default_simulator_config)
     max_task_error_m: float = 0.5
+    subtask: SubtaskConfig = dc.field(default_factory=SubtaskConfig)  # App. A (60)-(61); law redundant
 
 
 def scenario_path(name: str) -> Path:
@@ -137,5 +140,6 @@ def validate_scenario(s: Scenario) -> None:
         raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORIES)}, got {s.trajectory.kind!r}")
     if not s.max_task_error_m > 0:
         raise ValueError(f"max_task_error_m: must be > 0, got {s.max_task_error_m}")
+    validate_subtask_config(s.subtask)
     if not s.simulator.accuracy > 0 and s.simulator.use_error_control:
         raise ValueError(f"simulator.accuracy: must be > 0 with error control, got {s.simulator.accuracy}")

@@ -18,10 +18,12 @@ from safl.systems.config import AflConfig, validate_afl_config, validate_gains
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import KnownJacobianLaw
+from safl.systems.redundant import make_redundant_law
 
 #: law name -> builder(config, kinematics, scenario_extras) returning a TaskLaw
 LAWS: dict[str, Callable] = {
     "known": lambda config, kin, extras: KnownJacobianLaw(config, kin.num_joints, kin.num_task),
+    "redundant": make_redundant_law,  # Appendix A, (54)-(62)
 }
 
 
