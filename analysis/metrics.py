@@ -58,4 +58,7 @@ def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> 
         "derivative_evaluations": res.derivative_evaluations,
         "num_samples": int(len(res.t)),
     }
+    if res.scenario.law == "redundant":  # Appendix A subtask signals, from the logged q
+        from safl.analysis.redundant_outputs import redundant_metrics
+        out.update(redundant_metrics(res, transient_s))
     return out

@@ -48,4 +48,7 @@ def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "") ->
         "torque": plots.plot_torque(res.t, res.tau, f"Control input torque, {tag}", out_dir / f"{prefix}torque.png"),
         "membership": plots.plot_membership(out_dir / f"{prefix}membership_function.png"),
     }
+    if s.law == "redundant":  # y_s(t), psi(q(t)) of Appendix A
+        from safl.analysis.redundant_outputs import write_redundant_outputs
+        paths.update(write_redundant_outputs(res, out_dir, prefix))
     return paths
