@@ -18,6 +18,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from safl.systems.config import AflConfig
 from safl.systems.subtasks import SubtaskConfig, validate_subtask_config
+from safl.systems.uncertain import KinematicAdaptationConfig
 
 LAWS = ("known", "uncertain", "redundant")
 TRAJECTORIES = ("paper", "circle")
@@ -66,6 +67,8 @@ class Scenario:
         max_task_error_m: divergence guard: the run stops with an error when ``|e|``
             exceeds it or any signal becomes non-finite.
         subtask: ``k_s``, ``c_s``, objective of the redundant law's subtask (60)-(61).
+        kinematic_adaptation: ``Gamma_J``, ``l_hat(0)``, box and ``sigma_min(J_hat)`` margin of
+            the uncertain-Jacobian law (43) (see :mod:`safl.systems.uncertain`).
     """
 
     name: str = "known-jacobian"
@@ -79,6 +82,8 @@ class Scenario:
     simulator: SimulatorConfig = dc.field(default_factory=default_simulator_config)
     max_task_error_m: float = 0.5
     subtask: SubtaskConfig = dc.field(default_factory=SubtaskConfig)  # App. A (60)-(61); law redundant
+    kinematic_adaptation: KinematicAdaptationConfig = dc.field(  # Sec. V (43); law uncertain
+        default_factory=KinematicAdaptationConfig)
 
 
 def scenario_path(name: str) -> Path:

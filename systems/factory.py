@@ -19,11 +19,13 @@ from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import KnownJacobianLaw
 from safl.systems.redundant import make_redundant_law
+from safl.systems.uncertain import make_uncertain_law
 
 #: law name -> builder(config, kinematics, scenario_extras) returning a TaskLaw
 LAWS: dict[str, Callable] = {
     "known": lambda config, kin, extras: KnownJacobianLaw(config, kin.num_joints, kin.num_task),
     "redundant": make_redundant_law,  # Appendix A, (54)-(62)
+    "uncertain": make_uncertain_law,  # Section V, (37), (42), (43)
 }
 
 
