@@ -12,7 +12,9 @@ from typing import Callable, Sequence
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
+from pydrake.systems.framework import LeafSystem
 
+from safl.systems.comparison import build_afl_fixed, build_afl_fixed_fair, build_computed_torque, build_nn
 from safl.systems.compensators import NoCompensator, SelfAdjustingFuzzy
 from safl.systems.config import AflConfig, validate_afl_config, validate_gains
 from safl.systems.controller import TaskSpaceController
@@ -39,10 +41,16 @@ def _pd(config, kin, extras):
     return NoCompensator(kin.num_joints)
 
 
-#: controller name -> builder(config, kinematics, extras) returning a Compensator
+#: controller name -> builder(config, kinematics, extras) returning a Compensator (or, for a
+#: model-based reference such as ``computed-torque``, a whole controller LeafSystem with the
+#: ports of TaskSpaceController; see systems/comparison.py)
 CONTROLLERS: dict[str, Callable] = {
     "afl": _afl,
     "pd": _pd,
+    "afl-fixed": build_afl_fixed,  # Section VI: fixed MFs, p_c = Delta_c = 1
+    "afl-fixed-fair": build_afl_fixed_fair,  # beyond the paper: fixed MFs from the reference ranges
+    "nn": build_nn,  # Section VI: one-layer tanh NN, Gamma_nn = 20
+    "computed-torque": build_computed_torque,  # ideal reference: knows M, C, G, F
 }
 
 
@@ -71,6 +79,9 @@ def make_task_space_controller(plant: MultibodyPlant, joints: Sequence[Joint], f
     extras = extras or {}
     task_law = LAWS[law](config, kin, extras)
     compensator = CONTROLLERS[controller](config, kin, extras)
+    if isinstance(compensator, LeafSystem):  # a complete controller system (computed-torque)
+        compensator.set_name(f"{controller}_controller")
+        return compensator
     system = TaskSpaceController(kin, task_law, compensator, config.K_r, seed=int(seed))
     system.set_name(f"{controller}_{law}_controller")
     return system

@@ -1,0 +1,383 @@
+"""Comparison controllers of Section VI (Table II) and the model-based reference.
+
+All of them have the ports of :class:`~safl.systems.controller.TaskSpaceController`, so a
+scenario swaps them with its ``controller`` field (registered in
+:data:`safl.systems.factory.CONTROLLERS`):
+
+``afl-fixed`` -- the paper's fixed-MF fuzzy compensator ``w_hat^T phi(p_c, Delta_c, chi)``
+    with every entry of ``p_c`` and ``Delta_c`` equal to 1 (Section VI). Only ``w_hat`` is
+    adapted, by (16) without the p/Delta terms (constant MFs have no estimation error):
+    ``w_hat_dot = Gamma_w (phi r^T - k_w |r| w_hat)``, projected as in the core. With
+    ``p = Delta = 1`` every MF of an input is the same function ``phi(1 - x)``, centred at
+    ``x = 1`` with half-width 1, so for the small velocity signals ``mu = phi(1 - x) ~ 0``:
+    the baseline is weak by construction (the paper's setting, reproduced as given).
+
+``afl-fixed-fair`` -- beyond the paper: the same fixed-MF compensator with MFs placed
+    from the reference trajectory. Rule (:func:`fair_mf_parameters`): for each signal ``s``
+    of ``chi = [x, xdot, x_d, xdot_d, xddot_d]`` and task coordinate ``i``, take the range
+    ``[lo, hi]`` that signal covers on the reference trajectory (the desired trajectory
+    sampled over one period, 2001 samples; on it ``x = x_d`` and ``xdot = xdot_d``); put
+    the ``Lambda_i`` centres uniformly at ``lo + j (hi - lo) / (Lambda_i - 1)`` and give
+    every MF the half-width of the spacing, ``h = (hi - lo) / (Lambda_i - 1)``. Then
+    neighbouring cubic MFs sum to one on ``[lo, hi]`` (``phi(u) + phi(1 - u) = 1``), and
+    ``Delta = 1 / h``, ``p = centre / h`` (centre ``p / Delta``, half-width ``1 / Delta``,
+    paper-notes item 5). A degenerate range (``hi - lo < 1e-9``) is widened to
+    ``[lo - 1e-3, hi + 1e-3]``. Ranges are in the network's (scaled) input units.
+
+``nn`` -- the adaptive one-layer neural network ``w_nn^T psi(chi)`` of Section VI
+    (Lewis, Jagannathan & Yesildirek, eq. (4.2.9)): ``psi(chi) = [tanh(chi); 1]`` (tanh
+    elementwise on the 5 m entries of ``chi``, plus a constant bias entry, so that the
+    first-layer thresholds of Lewis et al. are part of the weights), and
+    ``w_nn_dot = Gamma_nn psi(chi) r^T`` with ``Gamma_nn = 20``, no projection and no
+    leakage (as the paper states it). Weights live in the controller's continuous state;
+    their initial values follow the same rule as the fuzzy ``w_hat(0)`` (uniform in
+    ``w0_range``, or 0 with ``w0_zero``), so ``--seeds`` varies them alike. The torque
+    structure is the core's ``J_e^T e + K r + w_nn^T psi`` (``J_hat`` with the
+    uncertain-Jacobian law); the paper's ``K_a``/``K_b`` are set through ``K_r``.
+
+``computed-torque`` -- the ideal model-based reference (:class:`ComputedTorqueController`):
+    it knows the true M, C, G, F and the true kinematics (through the plant and Drake's
+    inverse dynamics), which no adaptive controller here is allowed to know, so no
+    adaptive controller is expected to beat it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from safl.systems.compensators import SelfAdjustingFuzzy
+from safl.systems.config import AflConfig, validate_afl_config, validate_gains
+from safl.systems.fuzzy import NUM_SIGNALS
+from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.laws import check_singularity
+from safl.systems.projection import BoxBounds
+from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+
+#: adaptation gain of the NN weights, Section VI ("Gamma_nn = 20").
+GAMMA_NN = 20.0
+#: number of samples of the reference trajectory used by the fair MF rule.
+REFERENCE_SAMPLES = 2001
+#: half-range added on either side of a degenerate (constant) signal range.
+DEGENERATE_HALF_RANGE = 1e-3
+
+
+# ============================================================== fixed-MF fuzzy compensators
+def paper_fixed_mf(config: AflConfig, num_joints: int, num_task: int) -> SelfAdjustingFuzzy:
+    """The paper's fixed-MF compensator: every entry of ``p_c`` and ``Delta_c`` is 1."""
+    return SelfAdjustingFuzzy(config, num_joints, num_task, adapt_mfs=False, fixed_p=1.0, fixed_delta=1.0)
+
+
+def trajectory_period(trajectory) -> float:
+    """One period [s] of a committed desired trajectory (the fair rule's horizon).
+
+    ``PaperTrajectory`` (50): ``lcm(2 pi / 0.1, 2 pi / 0.2) = 20 pi`` s;
+    ``CircleTrajectory``: ``2 pi / |rate|`` (a constant point for ``rate = 0``: 1 s).
+    """
+    if isinstance(trajectory, PaperTrajectory):
+        return 20.0 * np.pi
+    if isinstance(trajectory, CircleTrajectory):
+        return 2.0 * np.pi / abs(trajectory.rate) if trajectory.rate != 0 else 1.0
+    raise TypeError(f"trajectory: no known period for {type(trajectory).__name__}; pass the chi ranges explicitly")
+
+
+def reference_chi_ranges(trajectory, horizon_s: float | None = None,
+                         num_samples: int = REFERENCE_SAMPLES) -> np.ndarray:
+    """Range of each signal of ``chi`` on the reference trajectory, shape ``(5, m, 2)``.
+
+    The reference is the desired trajectory itself: ``x = x_d``, ``xdot = xdot_d`` (perfect
+    tracking), sampled uniformly on ``[0, horizon_s]`` (default: one period). Units: m,
+    m/s, m, m/s, m/s^2 for the signals ``x, xdot, x_d, xdot_d, xddot_d``.
+    """
+    T = trajectory_period(trajectory) if horizon_s is None else float(horizon_s)
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(f"horizon_s: must be > 0, got {horizon_s}")
+    if int(num_samples) < 2:
+        raise ValueError(f"num_samples: need at least 2, got {num_samples}")
+    samples = [trajectory.evaluate(t) for t in np.linspace(0.0, T, int(num_samples))]
+    xd = np.array([s[0] for s in samples])
+    vd = np.array([s[1] for s in samples])
+    ad = np.array([s[2] for s in samples])
+    signals = [xd, vd, xd, vd, ad]  # chi = [x, xdot, x_d, xdot_d, xddot_d] with x = x_d
+    return np.stack([np.stack([s.min(axis=0), s.max(axis=0)], axis=-1) for s in signals])
+
+
+def fair_mf_parameters(ranges: np.ndarray, rules_per_input, input_scaling=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(p_c, Delta_c)`` of the fair rule (module docstring) from ``ranges`` ``(5, m, 2)``.
+
+    Returns arrays of shape ``(b,)`` in the layout of :class:`~safl.systems.fuzzy.FuzzyNetwork`
+    (MF fastest, then input, then signal). ``input_scaling`` (5 factors or None) converts
+    the ranges to the network's scaled input units.
+    """
+    rules = [int(k) for k in rules_per_input]
+    m = len(rules)
+    ranges = np.asarray(ranges, dtype=float)
+    if ranges.shape != (NUM_SIGNALS, m, 2):
+        raise ValueError(f"ranges: expected shape ({NUM_SIGNALS}, {m}, 2), got {ranges.shape}")
+    if not np.all(np.isfinite(ranges)) or np.any(ranges[..., 1] < ranges[..., 0]):
+        raise ValueError("ranges: need finite [low, high] pairs with low <= high")
+    scale = np.ones(NUM_SIGNALS) if input_scaling is None or len(input_scaling) == 0 else \
+        np.asarray(input_scaling, dtype=float)
+    p, d = [], []
+    for s in range(NUM_SIGNALS):
+        for i in range(m):
+            lo, hi = sorted(scale[s] * ranges[s, i])
+            if hi - lo < 1e-9:
+                lo, hi = lo - DEGENERATE_HALF_RANGE, hi + DEGENERATE_HALF_RANGE
+            h = (hi - lo) / (rules[i] - 1)  # half-width = centre spacing
+            centres = lo + h * np.arange(rules[i])
+            d.extend([1.0 / h] * rules[i])  # Delta = 1 / half-width
+            p.extend(centres / h)  # centre = p / Delta
+    return np.array(p), np.array(d)
+
+
+def fair_fixed_mf(config: AflConfig, num_joints: int, num_task: int, ranges: np.ndarray) -> SelfAdjustingFuzzy:
+    """Fixed-MF compensator with the fair MFs of :func:`fair_mf_parameters`."""
+    p, d = fair_mf_parameters(ranges, config.rules_per_input, config.input_scaling or None)
+    return SelfAdjustingFuzzy(config, num_joints, num_task, adapt_mfs=False, fixed_p=p, fixed_delta=d)
+
+
+# ============================================================== neural network compensator
+class NeuralNetworkCompensator:
+    """One-layer NN ``u = w_nn^T psi(chi)``, ``w_nn_dot = Gamma_nn psi(chi) r^T`` (Section VI).
+
+    ``psi(chi) = [tanh(s * chi); 1]`` (``N = 5 m + 1`` entries with the bias, ``5 m``
+    without); ``s`` is the optional per-signal ``input_scaling`` of the config (SI units by
+    default). State layout: ``vec(w_nn)`` row-major, ``w_nn[k, j]`` at ``k * n + j``
+    (shape ``(N, n)``), so ``num_states = N n``.
+
+    Args:
+        config: ``w0_range``/``w0_zero`` (initial weights) and ``input_scaling``.
+        num_joints: ``n`` (outputs).
+        num_task: ``m`` (``chi`` has ``5 m`` entries).
+        gamma_nn: ``Gamma_nn`` (scalar times identity), >= 0; 0 freezes the weights.
+        bias: append the constant entry 1 to ``psi``.
+    """
+
+    def __init__(self, config: AflConfig, num_joints: int, num_task: int, *, gamma_nn: float = GAMMA_NN,
+                 bias: bool = True):
+        gamma_nn = float(gamma_nn)
+        if not (np.isfinite(gamma_nn) and gamma_nn >= 0):
+            raise ValueError(f"Gamma_nn: must be finite and >= 0, got {gamma_nn}")
+        self.config = config
+        self.n = int(num_joints)
+        self.m = int(num_task)
+        self.gamma_nn = gamma_nn
+        self.bias = bool(bias)
+        self.num_features = NUM_SIGNALS * self.m + (1 if self.bias else 0)
+        self.num_states = self.num_features * self.n
+        scale = np.asarray(config.input_scaling, dtype=float) if config.input_scaling else np.ones(NUM_SIGNALS)
+        self._scale = np.repeat(scale, self.m)
+
+    def features(self, chi: np.ndarray) -> np.ndarray:
+        """``psi(chi)``, shape ``(N,)``."""
+        chi = np.asarray(chi, dtype=float)
+        if chi.shape != (NUM_SIGNALS * self.m,):
+            raise ValueError(f"chi: expected shape ({NUM_SIGNALS * self.m},), got {chi.shape}")
+        psi = np.tanh(self._scale * chi)
+        return np.append(psi, 1.0) if self.bias else psi
+
+    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        c = self.config
+        if c.w0_zero:
+            return np.zeros(self.num_states)
+        return rng.uniform(c.w0_range[0], c.w0_range[1], self.num_states)
+
+    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(w_nn^T psi, vec(Gamma_nn psi r^T))``."""
+        W = np.asarray(theta).reshape(self.num_features, self.n)
+        psi = self.features(chi)
+        u = W.T @ psi
+        W_dot = self.gamma_nn * np.outer(psi, r)  # Lewis et al. (4.2.9), Section VI
+        return u, W_dot.reshape(-1)
+
+    def in_boundary_layer(self, theta) -> bool:
+        return False
+
+    def bounds(self) -> BoxBounds | None:
+        return None
+
+
+# ============================================================== computed-torque reference
+@dataclass
+class _CtSolution:
+    tau: np.ndarray
+    e: np.ndarray
+    r: np.ndarray
+    x: np.ndarray
+    sigma_min: float
+
+
+class ComputedTorqueController(LeafSystem):
+    """Task-space computed torque with the true model: the ideal reference (not adaptive).
+
+    .. math::
+
+        \\ddot x_{ref} = \\ddot x_d + K_v \\dot e + K_p e, \\quad
+        \\ddot q_{ref} = J^{-1}(\\ddot x_{ref} - \\dot J \\dot q), \\quad
+        \\tau = M \\ddot q_{ref} + C \\dot q + G + F \\dot q
+
+    The last line is Drake's ``CalcInverseDynamics`` on a plant context of its own, with
+    the plant's force elements (gravity, joint damping) from
+    ``CalcForceElementsContribution``; ``J`` and ``J_dot q_dot`` are the plant's true
+    kinematics. The closed loop is ``e_ddot + K_v e_dot + K_p e = 0``; the gains are
+    ``K_p = alpha^2``, ``K_v = 2 alpha`` (both poles at ``-alpha``, the rate of the AFL's
+    outer loop ``e_dot = -alpha e + J r``), not tuned. The ``r`` output is (9) for
+    comparison with the other controllers. It has no estimates (``estimates`` is size 0).
+
+    Ports and accessors are those of :class:`~safl.systems.controller.TaskSpaceController`.
+
+    Args:
+        kinematics: where x, xdot, J are read; its plant provides the inverse dynamics. The
+            driven joints must be all of the plant's velocities and ``m == n``.
+        alpha: diagonal of ``alpha``, shape ``(m,)`` [1/s].
+        min_sigma_J: singularity guard on ``sigma_min(J)`` (as the known-Jacobian law).
+    """
+
+    def __init__(self, kinematics: EndEffectorKinematics, alpha, min_sigma_J: float = 1e-2):
+        LeafSystem.__init__(self)
+        plant = kinematics.plant
+        n, m = kinematics.num_joints, kinematics.num_task
+        if n != m:
+            raise ValueError(f"computed-torque: the task Jacobian must be square, got {m} task coordinates "
+                             f"and {n} driven joints")
+        if n != plant.num_velocities():
+            raise ValueError(f"computed-torque: the driven joints ({n}) must be all of the plant's "
+                             f"{plant.num_velocities()} velocities")
+        alpha = np.asarray(alpha, dtype=float)
+        if alpha.shape != (m,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
+            raise ValueError(f"alpha: need {m} positive entries, got {alpha}")
+        self.kinematics = kinematics
+        self.plant = plant
+        self.num_joints, self.num_task = n, m
+        self.num_estimates = 0
+        self.K_p = alpha * alpha
+        self.K_v = 2.0 * alpha
+        self.alpha = alpha
+        self.min_sigma = float(min_sigma_J)
+        self._ctx = plant.CreateDefaultContext()
+        self._forces = MultibodyForces(plant)
+        self._world = plant.world_frame()
+
+        self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
+        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+        self._cache = self.DeclareCacheEntry(
+            "control_solution", ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc),
+            {self.all_sources_ticket()})
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation", n, lambda c, o: o.SetFromVector(self._sol(c).tau))
+        self._error_port = self.DeclareVectorOutputPort("task_error", m, lambda c, o: o.SetFromVector(self._sol(c).e))
+        self._r_port = self.DeclareVectorOutputPort("r", n, lambda c, o: o.SetFromVector(self._sol(c).r))
+        self._x_port = self.DeclareVectorOutputPort("task_position", m, lambda c, o: o.SetFromVector(self._sol(c).x))
+        self._estimates_port = self.DeclareVectorOutputPort("estimates", 0, lambda c, o: None)
+        self._norms_port = self.DeclareVectorOutputPort(
+            "squared_norms", 2, lambda c, o: o.SetFromVector([self._sol(c).e @ self._sol(c).e,
+                                                              self._sol(c).tau @ self._sol(c).tau]))
+        self._sigma_port = self.DeclareVectorOutputPort(
+            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._sol(c).sigma_min))
+
+    # accessors (same as TaskSpaceController)
+    def get_input_port_estimated_state(self):
+        return self._state_port
+
+    def get_input_port_desired_trajectory(self):
+        return self._desired_port
+
+    def get_output_port_actuation(self):
+        return self._actuation_port
+
+    def get_output_port_task_error(self):
+        return self._error_port
+
+    def get_output_port_r(self):
+        return self._r_port
+
+    def get_output_port_task_position(self):
+        return self._x_port
+
+    def get_output_port_estimates(self):
+        return self._estimates_port
+
+    def get_output_port_squared_norms(self):
+        return self._norms_port
+
+    def get_output_port_sigma_min(self):
+        return self._sigma_port
+
+    def initial_estimates(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def estimate_bounds(self) -> BoxBounds | None:
+        return None
+
+    def _sol(self, context) -> _CtSolution:
+        return self._cache.Eval(context)
+
+    def torque(self, plant_state: np.ndarray, x_d, xdot_d, xddot_d, time: float = 0.0) -> _CtSolution:
+        """The control law at one plant state (also used by the tests)."""
+        kin, plant, ctx = self.kinematics, self.plant, self._ctx
+        meas = kin.measure(plant_state)
+        s = check_singularity(meas.J, self.min_sigma, time, meas.q)
+        plant.SetPositionsAndVelocities(ctx, plant_state)
+        Jdot_v = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, kin.frame_E, kin.p_EP,
+                                                         self._world, self._world)[kin.task_axes, 0]
+        e = np.asarray(x_d) - meas.x
+        edot = np.asarray(xdot_d) - meas.xdot
+        xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
+        vdot = np.zeros(plant.num_velocities())
+        vdot[kin.v_index] = np.linalg.solve(meas.J, xdd_ref - Jdot_v)
+        plant.CalcForceElementsContribution(ctx, self._forces)
+        tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
+        tau = tau_all[kin.v_index]
+        r = np.linalg.solve(meas.J, np.asarray(xdot_d) + self.alpha * e) - meas.v  # (9), reported only
+        return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
+
+    def _calc(self, context, abstract_value):
+        m = self.num_task
+        desired = self._desired_port.Eval(context)
+        sol = self.torque(self._state_port.Eval(context), desired[:m], desired[m:2 * m], desired[2 * m:],
+                          context.get_time())
+        abstract_value.set_value(sol)
+
+
+# ============================================================== registry builders
+def _fair_ranges(config: AflConfig, kin, extras: dict) -> np.ndarray:
+    if "chi_ranges" in extras:
+        return np.asarray(extras["chi_ranges"], dtype=float)
+    scenario = extras.get("scenario")
+    if scenario is None:
+        raise ValueError("afl-fixed-fair: needs the reference trajectory: build it from a scenario "
+                         "(extras['scenario']) or pass extras['chi_ranges'] of shape (5, m, 2)")
+    from safl.systems.closed_loop import make_trajectory  # lazy: closed_loop imports the factory
+
+    return reference_chi_ranges(make_trajectory(scenario))
+
+
+def build_afl_fixed(config: AflConfig, kin, extras: dict):
+    """``CONTROLLERS["afl-fixed"]``: the paper's ``p_c = Delta_c = 1``."""
+    validate_afl_config(config, kin.num_joints, kin.num_task)
+    return paper_fixed_mf(config, kin.num_joints, kin.num_task)
+
+
+def build_afl_fixed_fair(config: AflConfig, kin, extras: dict):
+    """``CONTROLLERS["afl-fixed-fair"]``: MFs from the reference trajectory's ranges."""
+    validate_afl_config(config, kin.num_joints, kin.num_task)
+    return fair_fixed_mf(config, kin.num_joints, kin.num_task, _fair_ranges(config, kin, extras or {}))
+
+
+def build_nn(config: AflConfig, kin, extras: dict):
+    """``CONTROLLERS["nn"]``: ``Gamma_nn`` from ``extras['Gamma_nn']`` (default 20)."""
+    validate_afl_config(config, kin.num_joints, kin.num_task)
+    return NeuralNetworkCompensator(config, kin.num_joints, kin.num_task,
+                                    gamma_nn=(extras or {}).get("Gamma_nn", GAMMA_NN))
+
+
+def build_computed_torque(config: AflConfig, kin, extras: dict) -> ComputedTorqueController:
+    """``CONTROLLERS["computed-torque"]``: returns a whole controller system (not a compensator)."""
+    validate_gains(config, kin.num_joints, kin.num_task)
+    return ComputedTorqueController(kin, config.alpha, config.min_sigma_J)
+
