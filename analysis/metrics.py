@@ -61,7 +61,7 @@ def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> 
     if res.scenario.law == "redundant":  # Appendix A subtask signals, from the logged q
         from safl.analysis.redundant_outputs import redundant_metrics
         out.update(redundant_metrics(res, transient_s))
-    if res.scenario.law == "uncertain":  # Section V: final Phi_hat_J, min sigma_min(J_hat)
+    if res.scenario.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
         from safl.analysis.uncertain_report import uncertain_metrics
         out.update(uncertain_metrics(res))
     return out

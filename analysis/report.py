@@ -51,7 +51,7 @@ def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "") ->
     if s.law == "redundant":  # y_s(t), psi(q(t)) of Appendix A
         from safl.analysis.redundant_outputs import write_redundant_outputs
         paths.update(write_redundant_outputs(res, out_dir, prefix))
-    if s.law == "uncertain":  # Fig. 6: link-length estimates against the true lengths
+    if s.law == "uncertain" and res.estimates.shape[1]:  # Fig. 6 (computed-torque has no estimates)
         from safl.analysis.uncertain_report import write_uncertain_outputs
         paths.update(write_uncertain_outputs(res, out_dir, prefix))
     return paths

@@ -198,8 +198,11 @@ class NeuralNetworkCompensator:
     def in_boundary_layer(self, theta) -> bool:
         return False
 
-    def bounds(self) -> BoxBounds | None:
-        return None
+    def bounds(self) -> BoxBounds:
+        """No projection (the paper's law): an infinite box with zero layer, so that the
+        controller's concatenated estimate bounds keep one entry per state."""
+        inf = np.full(self.num_states, np.inf)
+        return BoxBounds(-inf, inf.copy(), np.zeros(self.num_states))
 
 
 # ============================================================== computed-torque reference
