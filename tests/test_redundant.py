@@ -266,19 +266,22 @@ def test_y_s_bounded_short_run(short_runs):
     assert not ev["a_priori_violated"]
 
 
+def psi_improved(res_a, res_b, margin=0.01) -> bool:
+    """``psi`` of run ``a`` ends ``margin`` above run ``b``'s and never dips below ``b``'s minimum."""
+    _, psi_a = subtask_series(res_a.scenario, res_a.q)
+    _, psi_b = subtask_series(res_b.scenario, res_b.q)
+    return bool(psi_a[-1] > psi_b[-1] + margin and psi_a.min() >= psi_b.min())
+
+
 def test_subtask_improves_psi_without_disturbing_task(short_runs):
     res_on, res_off = short_runs
-    _, psi_on = subtask_series(res_on.scenario, res_on.q)
-    _, psi_off = subtask_series(res_off.scenario, res_off.q)
-    assert psi_on[-1] > psi_off[-1] + 0.01  # asserted direction: psi improves with the subtask
-    assert psi_on.min() >= psi_off.min()
+    assert psi_improved(res_on, res_off)  # asserted direction: psi improves with the subtask
+    assert not psi_improved(res_off, res_on)  # negative control: the reverse claim fails
     # the self-motion does not disturb the task: within a factor 1.25 of the k_s = 0 run
     assert res_on.int_e2 <= 1.25 * res_off.int_e2
     e_on = np.linalg.norm(res_on.e, axis=1).max()
     e_off = np.linalg.norm(res_off.e, axis=1).max()
     assert e_on <= 1.25 * e_off
-    # negative control: the k_s = 0 run against itself shows no improvement
-    assert not psi_off[-1] > psi_off[-1] + 0.01
 
 
 def test_bound_66_formula():
