@@ -17,6 +17,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from safl.systems.config import AflConfig
+from safl.systems.faults import FaultConfig, validate_faults
+from safl.systems.sensors import SimToRealConfig, validate_sim_to_real
 from safl.systems.subtasks import SubtaskConfig, validate_subtask_config
 from safl.systems.uncertain import KinematicAdaptationConfig
 
@@ -67,6 +69,9 @@ class Scenario:
         max_task_error_m: divergence guard: the run stops with an error when ``|e|``
             exceeds it or any signal becomes non-finite.
         subtask: ``k_s``, ``c_s``, objective of the redundant law's subtask (60)-(61).
+        sim_to_real: controller sampling/delay, encoder, velocity estimator, torque limit
+            (:mod:`safl.systems.sensors`); all off by default (the ideal simulation).
+        faults: plant-only model mismatch (:mod:`safl.systems.faults`); off by default.
         kinematic_adaptation: ``Gamma_J``, ``l_hat(0)``, box and ``sigma_min(J_hat)`` margin of
             the uncertain-Jacobian law (43) (see :mod:`safl.systems.uncertain`).
     """
@@ -82,6 +87,8 @@ class Scenario:
     simulator: SimulatorConfig = dc.field(default_factory=default_simulator_config)
     max_task_error_m: float = 0.5
     subtask: SubtaskConfig = dc.field(default_factory=SubtaskConfig)  # App. A (60)-(61); law redundant
+    sim_to_real: SimToRealConfig = dc.field(default_factory=SimToRealConfig)  # Sec. VI hardware
+    faults: FaultConfig = dc.field(default_factory=FaultConfig)  # plant-only mismatch
     kinematic_adaptation: KinematicAdaptationConfig = dc.field(  # Sec. V (43); law uncertain
         default_factory=KinematicAdaptationConfig)
 
@@ -145,6 +152,8 @@ def validate_scenario(s: Scenario) -> None:
         raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORIES)}, got {s.trajectory.kind!r}")
     if not s.max_task_error_m > 0:
         raise ValueError(f"max_task_error_m: must be > 0, got {s.max_task_error_m}")
+    validate_sim_to_real(s.sim_to_real)
+    validate_faults(s.faults)
     validate_subtask_config(s.subtask)
     if not s.simulator.accuracy > 0 and s.simulator.use_error_control:
         raise ValueError(f"simulator.accuracy: must be > 0 with error control, got {s.simulator.accuracy}")

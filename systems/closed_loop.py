@@ -23,6 +23,8 @@ from safl.models.robot import ArmModel, add_planar_arm
 from safl.models.scenario import Scenario, validate_scenario
 from safl.systems.controller import TaskSpaceController
 from safl.systems.factory import make_task_space_controller
+from safl.systems.faults import PlantFaults
+from safl.systems.sensors import connect_with_sensors, make_sampled
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
 
 
@@ -77,6 +79,11 @@ class ClosedLoop:
     trajectory: object
     quadrature: Integrator
     loggers: dict = field(default_factory=dict)
+    #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
+    sim_to_real: dict = field(default_factory=dict)
+    #: callables of the root context run before Initialize, and (t, callable) run at t
+    initial_actions: list = field(default_factory=list)
+    timed_actions: list = field(default_factory=list)
 
 
 def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
@@ -90,6 +97,9 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
     arm = add_planar_arm(plant, scenario.robot.variant)
+    faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
+    if faults is not None:
+        faults.add_bodies(plant, arm)
     plant.Finalize()
     if controller_factory is None:
         controller = make_task_space_controller(
@@ -98,10 +108,18 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
             extras={"scenario": scenario, "arm": arm})
     else:
         controller = controller_factory(plant, arm, scenario)
+    controller = make_sampled(controller, scenario.sim_to_real)  # itself unless sim_to_real.period_s > 0
     builder.AddSystem(controller)
     trajectory = builder.AddNamedSystem("trajectory", make_trajectory(scenario))
-    connect_task_space_controller(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
-                                  arm.joints)
+    inserted = {}
+    if scenario.sim_to_real.any_sensor():
+        inserted = connect_with_sensors(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
+                                        actuation_selector(plant, arm.joints), scenario.sim_to_real)
+    else:
+        connect_task_space_controller(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
+                                      arm.joints)
+    if faults is not None:
+        faults.connect(builder, plant, arm)
     quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
     builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
     loggers = {
@@ -117,7 +135,8 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers)
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted,
+                      faults.initial_actions if faults else [], faults.timed_actions if faults else [])
 
 
 @dataclass
@@ -189,16 +208,27 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
+    for action in loop.initial_actions:
+        action(context)
+    pending = sorted(loop.timed_actions, key=lambda a: a[0])
+
+    def advance(t_target):  # runs the timed actions (e.g. a payload pick-up) between steps
+        while pending and pending[0][0] <= t_target:
+            t_action, action = pending.pop(0)
+            simulator.AdvanceTo(t_action)
+            action(context)
+        simulator.AdvanceTo(t_target)
+
     simulator.set_monitor(_monitor(loop, scenario))
     simulator.Initialize()
     t0 = _time.perf_counter()
     try:
         if progress is None:
-            simulator.AdvanceTo(scenario.duration_s)
+            advance(scenario.duration_s)
         else:
             steps = 20
             for k in range(1, steps + 1):
-                simulator.AdvanceTo(scenario.duration_s * k / steps)
+                advance(scenario.duration_s * k / steps)
                 progress(scenario.duration_s * k / steps)
     except RuntimeError as err:
         raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "

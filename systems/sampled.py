@@ -1,0 +1,255 @@
+"""The discrete-time (sampled) task-space controller: the same law and compensator objects
+as :class:`~safl.systems.controller.TaskSpaceController`, updated by a periodic event.
+
+Every ``T = period_s`` seconds (1 ms by default, the paper's Simulink rate, Section VI)
+the controller samples its inputs, computes the torque (15) / (42) / (58) from the
+estimates it holds, and advances the estimates over one sample. The torque is held
+(zero-order hold) until the next sample; with ``delay_samples = 1`` the torque computed
+at ``t_k`` is applied only from ``t_{k+1}`` (a one-sample computation delay). The plant is
+integrated continuously by the simulator.
+
+Integration of the adaptation laws over a sample (``scheme``), with the sampled inputs
+(``x``, ``xdot``, ``q``, ``v``, ``x_d``, ``xdot_d``, ``xddot_d`` and ``t_k``) held:
+
+- ``"euler"`` (default, what a Simulink discrete integrator does at 1 kHz): explicit
+  forward Euler, ``theta_{k+1} = theta_k + T f(theta_k, y_k)``, where ``f`` is the
+  compensator's (16)-(18) and the law's own derivative (e.g. (43)), each already passed
+  through the smooth projection;
+- ``"rk4"``: the classical Runge-Kutta 4 step of ``theta' = f(theta, y_k)`` with the
+  input held over the sample ("exact-hold" RK: exact up to O(T^5) for the held input).
+
+The torque at ``t_k`` uses ``theta_k`` (the estimate available when the sample arrives).
+
+Discrete state layout: ``[theta (num_estimates); tau_applied (n); tau_pending (n);
+r_k (n); sigma_k (1)]``.
+
+Ports and accessors are those of ``TaskSpaceController`` (it drops into
+:mod:`safl.systems.closed_loop`). ``actuation``, ``r``, ``sigma_min`` and ``estimates``
+come from the discrete state (held between samples, no direct feedthrough);
+``task_error`` and ``task_position`` are evaluated continuously from the inputs, and
+``squared_norms = [|e(t)|^2, |tau_applied|^2]`` so that the quadrature of the closed loop
+integrates the (measured) error between samples too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+
+from safl.systems.compensators import Compensator
+from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.laws import TaskLaw
+from safl.systems.projection import BoxBounds
+
+SCHEMES = ("euler", "rk4")
+
+
+@dataclass
+class _Meas:
+    e: np.ndarray
+    x: np.ndarray
+
+
+class SampledTaskSpaceController(LeafSystem):
+    """Sampled ``tau = J_e^T e + K_r r + u_comp`` (see the module docstring).
+
+    Args:
+        kinematics, law, compensator, K_r: as for ``TaskSpaceController`` (the same
+            objects may be shared: they hold no per-run state).
+        period_s: sampling period ``T`` [s], > 0.
+        delay_samples: 0 (torque applied at the sample it was computed on) or 1 (applied
+            one sample later; zero torque during the first sample).
+        scheme: ``"euler"`` or ``"rk4"`` (adaptation over a sample, module docstring).
+        initial_estimates: ``theta_0``, shape ``(num_estimates,)``; if ``None`` it is
+            drawn from ``seed`` exactly as ``TaskSpaceController`` does.
+        seed: seed of the initial estimates (ignored if ``initial_estimates`` is given).
+
+    Raises:
+        ValueError: non-positive or non-finite ``period_s``, ``delay_samples`` not 0/1,
+            unknown ``scheme``, wrong ``K_r`` or ``initial_estimates`` shape.
+    """
+
+    def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator, K_r, *,
+                 period_s: float = 1e-3, delay_samples: int = 0, scheme: str = "euler",
+                 initial_estimates: np.ndarray | None = None, seed: int = 0):
+        LeafSystem.__init__(self)
+        if not (np.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
+        if delay_samples not in (0, 1):
+            raise ValueError(f"delay_samples: expected 0 or 1, got {delay_samples!r}")
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme: expected one of {list(SCHEMES)}, got {scheme!r}")
+        self.kinematics = kinematics
+        self.law = law
+        self.compensator = compensator
+        n = kinematics.num_joints
+        m = kinematics.num_task
+        K_r = np.asarray(K_r, dtype=float)
+        if K_r.shape != (n,) or np.any(K_r <= 0):
+            raise ValueError(f"K_r: need {n} positive entries, got {K_r}")
+        self.K_r = K_r
+        self.num_joints = n
+        self.num_task = m
+        self.period_s = float(period_s)
+        self.delay_samples = int(delay_samples)
+        self.scheme = scheme
+        self._nc = compensator.num_states
+        self._nl = law.num_states
+        self.num_estimates = self._nc + self._nl
+        if initial_estimates is None:
+            rng = np.random.default_rng(seed)
+            initial_estimates = np.concatenate([compensator.initial_state(rng), law.initial_state()])
+        x0 = np.asarray(initial_estimates, dtype=float).reshape(-1)
+        if x0.shape != (self.num_estimates,):
+            raise ValueError(f"initial_estimates: expected shape ({self.num_estimates},), got {x0.shape}")
+        self._x0 = x0.copy()
+        ne = self.num_estimates
+        self._i_tau = ne
+        self._i_pend = ne + n
+        self._i_r = ne + 2 * n
+        self._i_sigma = ne + 3 * n
+        xd0 = np.concatenate([x0, np.zeros(3 * n), [np.nan]])
+        self._xd = self.DeclareDiscreteState(BasicVector(xd0))
+        self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
+        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._periodic_update)
+        self._meas_cache = self.DeclareCacheEntry(
+            "measured_error",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_meas),
+            {self.all_input_ports_ticket()})
+        held = {self.xd_ticket()}
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation", n, lambda c, o: o.SetFromVector(self._held(c)[self._i_tau:self._i_pend]), held)
+        self._error_port = self.DeclareVectorOutputPort(
+            "task_error", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).e),
+            {self.all_input_ports_ticket()})
+        self._r_port = self.DeclareVectorOutputPort(
+            "r", n, lambda c, o: o.SetFromVector(self._held(c)[self._i_r:self._i_sigma]), held)
+        self._x_port = self.DeclareVectorOutputPort(
+            "task_position", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).x),
+            {self.all_input_ports_ticket()})
+        self._estimates_port = self.DeclareVectorOutputPort(
+            "estimates", ne, lambda c, o: o.SetFromVector(self._held(c)[:ne]), held)
+        self._norms_port = self.DeclareVectorOutputPort(
+            "squared_norms", 2, self._calc_norms, {self.all_input_ports_ticket(), self.xd_ticket()})
+        self._sigma_port = self.DeclareVectorOutputPort(
+            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[self._i_sigma]), held)
+
+    @classmethod
+    def from_continuous(cls, controller, *, period_s: float = 1e-3, delay_samples: int = 0,
+                        scheme: str = "euler") -> "SampledTaskSpaceController":
+        """The sampled twin of a ``TaskSpaceController``: same law, compensator, gains and
+        initial estimates."""
+        s = cls(controller.kinematics, controller.law, controller.compensator, controller.K_r,
+                period_s=period_s, delay_samples=delay_samples, scheme=scheme,
+                initial_estimates=controller.initial_estimates())
+        s.set_name(f"sampled_{controller.get_name()}")
+        return s
+
+    # ------------------------------------------------------------------ accessors
+    def get_input_port_estimated_state(self):
+        return self._state_port
+
+    def get_input_port_desired_trajectory(self):
+        return self._desired_port
+
+    def get_output_port_actuation(self):
+        return self._actuation_port
+
+    def get_output_port_task_error(self):
+        return self._error_port
+
+    def get_output_port_r(self):
+        return self._r_port
+
+    def get_output_port_task_position(self):
+        return self._x_port
+
+    def get_output_port_estimates(self):
+        return self._estimates_port
+
+    def get_output_port_squared_norms(self):
+        return self._norms_port
+
+    def get_output_port_sigma_min(self):
+        return self._sigma_port
+
+    def initial_estimates(self) -> np.ndarray:
+        """The default estimates ``theta_0``."""
+        return self._x0.copy()
+
+    def estimate_bounds(self) -> BoxBounds | None:
+        """The projection's outer set and layers for the whole estimate vector, if any."""
+        parts = [b for b in (self.compensator.bounds(), self.law.bounds()) if b is not None]
+        if not parts:
+            return None
+        return BoxBounds(np.concatenate([b.lower for b in parts]), np.concatenate([b.upper for b in parts]),
+                         np.concatenate([b.layer for b in parts]))
+
+    # ------------------------------------------------------------------ calc
+    def _held(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._xd).get_value()
+
+    def _calc_meas(self, context, abstract_value):
+        meas = self.kinematics.measure(self._state_port.Eval(context))
+        x_d = self._desired_port.Eval(context)[: self.num_task]
+        abstract_value.set_value(_Meas(e=x_d - meas.x, x=meas.x))  # (7)
+
+    def _calc_norms(self, context, output):
+        e = self._meas_cache.Eval(context).e
+        tau = self._held(context)[self._i_tau:self._i_pend]
+        output.SetFromVector([e @ e, tau @ tau])
+
+    def _rhs(self, theta, meas, x_d, xdot_d, xddot_d, t):
+        """Torque, ``d theta / dt`` and the law output at the held sample."""
+        law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc:], t)
+        chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
+        u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
+        tau = law.J_e.T @ law.e + self.K_r * law.r + u  # (15), (42), (58)
+        return tau, np.concatenate([comp_dot, law.theta_dot]), law
+
+    def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float) -> np.ndarray:
+        """One sample: the discrete state after the update at ``t`` (pure function; used by
+        the periodic event and by tests)."""
+        m, T = self.num_task, self.period_s
+        ne = self.num_estimates
+        x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
+        meas = self.kinematics.measure(plant_state)
+        theta = state[:ne]
+        tau, k1, law = self._rhs(theta, meas, x_d, xdot_d, xddot_d, t)
+        if ne == 0:
+            theta_next = theta
+        elif self.scheme == "euler":
+            theta_next = theta + T * k1  # explicit Euler over the sample
+        else:  # classical RK4 with the sampled input held
+            k2 = self._rhs(theta + 0.5 * T * k1, meas, x_d, xdot_d, xddot_d, t)[1]
+            k3 = self._rhs(theta + 0.5 * T * k2, meas, x_d, xdot_d, xddot_d, t)[1]
+            k4 = self._rhs(theta + T * k3, meas, x_d, xdot_d, xddot_d, t)[1]
+            theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(theta_next))):
+            raise RuntimeError(f"sampled controller diverged at t = {t:.6g} s: non-finite "
+                               f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate'} (q = {meas.q})")
+        n = self.num_joints
+        out = np.empty_like(state)
+        out[:ne] = theta_next
+        if self.delay_samples == 0:
+            out[self._i_tau:self._i_pend] = tau
+        else:
+            out[self._i_tau:self._i_pend] = state[self._i_pend:self._i_pend + n]
+        out[self._i_pend:self._i_pend + n] = tau
+        out[self._i_r:self._i_sigma] = law.r
+        out[self._i_sigma] = law.sigma_min
+        return out
+
+    def _periodic_update(self, context, discrete_state):
+        new = self.step(self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context),
+                        context.get_time())
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
+        return EventStatus.Succeeded()
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        # drake-notes: a Python override is still called without continuous state.
+        return

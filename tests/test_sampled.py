@@ -1,0 +1,174 @@
+"""The sampled controller: one update against an independent oracle, the hold and the
+delay, agreement with the continuous controller, and the other laws."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from safl.models.robot import make_planar_arm_plant
+from safl.models.scenario import load_scenario
+from safl.systems.closed_loop import build_closed_loop, simulate
+from safl.systems.factory import make_task_space_controller
+from safl.systems.sampled import SampledTaskSpaceController
+
+L = (0.30, 0.25)
+BASE = np.array([0.35, 0.0])
+
+
+def _controller(**kw):
+    plant, arm = make_planar_arm_plant("2dof")
+    cont = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
+                                      task_axes=arm.task_axes, seed=3)
+    return plant, cont, SampledTaskSpaceController.from_continuous(cont, **kw)
+
+
+def _oracle_rhs(cont, theta, q, v, desired):
+    """Torque and estimate derivative from the analytic arm and the compensator alone."""
+    a = q[0]
+    b = q[0] + q[1]
+    x = BASE + np.array([L[0] * np.cos(a) + L[1] * np.cos(b), L[0] * np.sin(a) + L[1] * np.sin(b)])
+    J = np.array([[-L[0] * np.sin(a) - L[1] * np.sin(b), -L[1] * np.sin(b)],
+                  [L[0] * np.cos(a) + L[1] * np.cos(b), L[1] * np.cos(b)]])
+    x_d, xd_d, xdd_d = desired[:2], desired[2:4], desired[4:]
+    e = x_d - x
+    alpha = np.asarray(cont.law.alpha)
+    r = np.linalg.solve(J, xd_d + alpha * e) - v
+    chi = np.concatenate([x, J @ v, x_d, xd_d, xdd_d])
+    u, dtheta = cont.compensator.evaluate(theta, chi, r)
+    return J.T @ e + cont.K_r * r + u, dtheta
+
+
+@pytest.fixture
+def sample_point():
+    q = np.array([0.2, 1.3])
+    v = np.array([0.4, -0.7])
+    desired = np.array([0.62, 0.28, 0.05, -0.02, 0.3, 0.1])
+    return q, v, desired
+
+
+def test_euler_update_matches_oracle(sample_point):
+    q, v, desired = sample_point
+    T = 1e-3
+    plant, cont, samp = _controller(period_s=T)
+    state = np.concatenate([samp.initial_estimates(), np.zeros(3 * 2), [np.nan]])
+    new = samp.step(state, np.concatenate([q, v]), desired, 0.0)
+    theta0 = samp.initial_estimates()
+    tau, dtheta = _oracle_rhs(cont, theta0, q, v, desired)
+    ne = samp.num_estimates
+    np.testing.assert_allclose(new[:ne], theta0 + T * dtheta, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(new[ne:ne + 2], tau, rtol=1e-10, atol=1e-10)  # applied now (no delay)
+    np.testing.assert_allclose(new[ne + 2:ne + 4], tau, rtol=1e-10, atol=1e-10)
+    # negative control: a wrong period is detected by the same comparison
+    assert not np.allclose(new[:ne], theta0 + 2 * T * dtheta, rtol=0, atol=1e-12)
+
+
+def test_rk4_update_matches_held_input_ode(sample_point):
+    """RK4 over a sample is the held-input ODE's solution to O(T^5); Euler is only O(T^2)."""
+    q, v, desired = sample_point
+    T = 5e-3  # a longer sample makes the scheme difference visible
+    _, cont, rk = _controller(period_s=T, scheme="rk4")
+    _, _, eu = _controller(period_s=T, scheme="euler")
+    theta0 = rk.initial_estimates()
+    state = np.concatenate([theta0, np.zeros(6), [np.nan]])
+    ne = rk.num_estimates
+    sol = solve_ivp(lambda t, th: _oracle_rhs(cont, th, q, v, desired)[1], (0.0, T), theta0,
+                    method="DOP853", rtol=1e-12, atol=1e-14)
+    exact = sol.y[:, -1]
+    err_rk = np.max(np.abs(rk.step(state, np.concatenate([q, v]), desired, 0.0)[:ne] - exact))
+    err_eu = np.max(np.abs(eu.step(state, np.concatenate([q, v]), desired, 0.0)[:ne] - exact))
+    assert err_rk < 1e-10
+    assert err_eu > 1e3 * err_rk  # negative control: Euler is measurably worse
+
+
+def test_delay_applies_previous_torque(sample_point):
+    q, v, desired = sample_point
+    _, cont, samp = _controller(period_s=1e-3, delay_samples=1)
+    ne = samp.num_estimates
+    state = np.concatenate([samp.initial_estimates(), np.zeros(6), [np.nan]])
+    s1 = samp.step(state, np.concatenate([q, v]), desired, 0.0)
+    tau0, _ = _oracle_rhs(cont, samp.initial_estimates(), q, v, desired)
+    np.testing.assert_array_equal(s1[ne:ne + 2], 0.0)  # nothing computed before the first sample
+    np.testing.assert_allclose(s1[ne + 2:ne + 4], tau0, rtol=1e-10)
+    s2 = samp.step(s1, np.concatenate([q + 0.01, v]), desired, 1e-3)
+    np.testing.assert_allclose(s2[ne:ne + 2], tau0, rtol=1e-10)  # applied one sample late
+    assert not np.allclose(s2[ne + 2:ne + 4], tau0, rtol=1e-6)  # the new one differs
+
+
+def test_torque_held_between_samples_in_diagram():
+    s = load_scenario("known-jacobian")
+    s.duration_s = 0.0105
+    s.sim_to_real.period_s = 2e-3
+    s.simulator.integration_scheme = "runge_kutta3"
+    res = simulate(s)
+    # every logged torque equals the one of the sample it belongs to: piecewise constant.
+    # A log entry at t_k is published at the end of the step that reaches t_k, before the
+    # update at t_k, so it belongs to the interval (t_{k-1}, t_k].
+    k = np.ceil(res.t / 2e-3 - 1e-9).astype(int)
+    for kk in np.unique(k):
+        block = res.tau[k == kk]
+        np.testing.assert_array_equal(block, np.broadcast_to(block[0], block.shape))
+    assert len(np.unique(k)) >= 5
+    # negative control: the continuous controller's torque changes within a sample
+    s.sim_to_real.period_s = 0.0
+    s.simulator.integration_scheme = "radau3"
+    res_c = simulate(s)
+    kc = np.floor(res_c.t / 2e-3 + 1e-9).astype(int)
+    assert any(np.ptp(res_c.tau[kc == kk], axis=0).max() > 0 for kk in np.unique(kc) if np.sum(kc == kk) > 1)
+
+
+def _run(period, delay=0, duration=2.0, law=None, controller=None, name="known-jacobian"):
+    s = load_scenario(name)
+    s.duration_s = duration
+    if controller:
+        s.controller = controller
+    s.sim_to_real.period_s = period
+    s.sim_to_real.delay_samples = delay
+    if period > 0:
+        s.simulator.integration_scheme = "runge_kutta3"
+        s.simulator.accuracy = 1e-4
+    return simulate(s)
+
+
+def test_1khz_matches_continuous():
+    cont = _run(0.0)
+    samp = _run(1e-3)
+    np.testing.assert_allclose(samp.int_e2, cont.int_e2, rtol=2e-2)
+    np.testing.assert_allclose(samp.int_tau2, cont.int_tau2, rtol=1e-2)
+    # negative control: a 1 ms computation delay on top is measurably different
+    late = _run(1e-3, delay=1)
+    assert abs(late.int_e2 - cont.int_e2) > 2e-2 * cont.int_e2 or abs(late.int_tau2 - cont.int_tau2) > 1e-2 * cont.int_tau2
+
+
+# The 3-DOF redundant arm is unstable under a 1 ms zero-order hold (measured: |tau| grows to
+# ~1.5e3 N m within 1 s; stable and within 0.05 % of continuous at 0.5 ms), so it is tested at 0.5 ms.
+@pytest.mark.parametrize("name, period", [("uncertain-jacobian", 1e-3), ("redundant", 5e-4)])
+def test_other_laws_sampled(name, period):
+    cont = _run(0.0, duration=1.0, name=name)
+    samp = _run(period, duration=1.0, name=name)
+    assert samp.estimates.shape[1] == cont.estimates.shape[1] > 0
+    np.testing.assert_allclose(samp.int_e2, cont.int_e2, rtol=5e-2)
+    np.testing.assert_allclose(samp.estimates[-1], cont.estimates[-1], rtol=0, atol=5e-2 * (1 + np.abs(cont.estimates[-1])).max())
+
+
+def test_same_ports_as_continuous():
+    _, cont, samp = _controller(period_s=1e-3)
+    for name in ("estimated_state", "desired_trajectory"):
+        assert samp.GetInputPort(name).size() == cont.GetInputPort(name).size()
+    for name in ("actuation", "task_error", "r", "task_position", "estimates", "squared_norms", "sigma_min"):
+        assert samp.GetOutputPort(name).size() == cont.GetOutputPort(name).size()
+    np.testing.assert_array_equal(samp.initial_estimates(), cont.initial_estimates())
+
+
+@pytest.mark.parametrize("kw, field", [({"period_s": 0.0}, "period_s"), ({"period_s": -1e-3}, "period_s"),
+                                       ({"delay_samples": 2}, "delay_samples"), ({"scheme": "rk2"}, "scheme")])
+def test_bad_arguments(kw, field):
+    args = {"period_s": 1e-3, **kw}
+    with pytest.raises(ValueError, match=field):
+        _controller(**args)
+
+
+def test_scenario_validation_names_field():
+    s = load_scenario("known-jacobian")
+    s.sim_to_real.delay_samples = 1  # without a sampled controller
+    with pytest.raises(ValueError, match="delay_samples"):
+        build_closed_loop(s)
