@@ -55,6 +55,16 @@ def run_simulate(args) -> int:
     return 0
 
 
+def run_reproduce(args) -> int:
+    """Table II + Figs. 2-7 of Section VI (:mod:`safl.analysis.reproduce`)."""
+    from safl.analysis.reproduce import reproduce
+
+    result = reproduce(args.out, duration=args.duration, seeds=args.seeds)
+    print(result.table_markdown)
+    print(f"wrote {Path(args.out) / 'index.md'} (table2.csv, table2.md, runs.csv, Figs. 2-7)")
+    return 0
+
+
 def run_show_config(args) -> int:
     print(dump_scenario(load_scenario(args.scenario)), end="")
     return 0
@@ -76,6 +86,12 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="safl-out", help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics")
     p.set_defaults(func=run_simulate)
+
+    p = sub.add_parser("reproduce", help="Section VI: Table II (+ extra rows) and Figs. 2-7 in one folder")
+    p.add_argument("--out", default="safl-reproduce", help="output folder")
+    p.add_argument("--duration", type=float, help="simulated time per run [s] (default: the scenarios' 60 s)")
+    p.add_argument("--seeds", type=int, default=1, help="initial-estimate seeds 0..N-1 (mean ± std)")
+    p.set_defaults(func=run_reproduce)
 
     p = sub.add_parser("show-config", help="print the full scenario YAML")
     p.add_argument("--scenario", default="known-jacobian", choices=names)
