@@ -1,0 +1,109 @@
+"""Section VI closed loop (known Jacobian): the 60 s paper scenario for AFL and PD, the
+accuracy convergence of the figures of merit, and (slow) 600 s soaks."""
+
+import numpy as np
+import pytest
+
+from safl.analysis.metrics import compute_metrics, outer_set_violation
+from safl.models.scenario import load_scenario
+from safl.systems.closed_loop import simulate
+
+
+def run(controller="afl", duration=None, accuracy=None, scheme=None):
+    s = load_scenario("known-jacobian")
+    s.controller = controller
+    if duration is not None:
+        s.duration_s = duration
+    if accuracy is not None:
+        s.simulator.accuracy = accuracy
+    if scheme is not None:
+        s.simulator.integration_scheme = scheme
+    res = simulate(s)
+    return res, compute_metrics(res)
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    """The committed 60 s scenario (default seed, Radau3 at 1e-3) for both controllers."""
+    return {c: run(c) for c in ("afl", "pd")}
+
+
+def check_estimates_in_outer_set(res):
+    lo, hi = res.estimate_lower, res.estimate_upper
+    assert res.estimates.shape[1] == lo.size == 45 * 2 + 2 * 30
+    assert np.all(res.estimates >= lo) and np.all(res.estimates <= hi)
+    assert outer_set_violation(res.estimates, lo, hi) == 0.0
+
+
+def test_paper_scenario_afl_tracks_below_1mm_and_quarter_of_pd(paper_runs):
+    (ra, ma), (rp, mp) = paper_runs["afl"], paper_runs["pd"]
+    assert ma["sim_time_s"] == pytest.approx(60.0, abs=1e-9) and mp["sim_time_s"] == pytest.approx(60.0, abs=1e-9)
+    assert ma["max_e_norm_after_10s"] < 1e-3
+    assert ma["max_e_norm_after_10s"] <= 0.25 * mp["max_e_norm_after_10s"]
+    assert ma["int_e2"] < mp["int_e2"]
+    # independent recomputation of the headline metric from the logged samples
+    en = np.linalg.norm(ra.e, axis=1)
+    assert ma["max_e_norm_after_10s"] == pytest.approx(en[ra.t >= 10.0].max(), rel=1e-12)
+    # same trajectory, same plant: the two runs track the same x_d
+    np.testing.assert_allclose(ra.x_d[0], [0.65, 0.25], rtol=0, atol=1e-15)
+    # the torque stays in a physical range (Table I: 7.82 N m nominal at the joint)
+    assert ma["max_tau_abs"] < 7.82
+
+
+def test_paper_scenario_estimates_stay_in_outer_set(paper_runs):
+    ra, ma = paper_runs["afl"]
+    check_estimates_in_outer_set(ra)
+    assert ma["max_estimate_abs"] <= 100.0
+    assert 0.0 <= ma["boundary_layer_time_s"] <= 60.0
+    rp, mp = paper_runs["pd"]
+    assert rp.estimates.shape[1] == 0 and mp["max_estimate_abs"] == 0.0
+
+
+def test_paper_scenario_error_decreases_after_transient(paper_runs):
+    ra, _ = paper_runs["afl"]
+    en = np.linalg.norm(ra.e, axis=1)
+    early = en[(ra.t >= 0.0) & (ra.t < 10.0)].max()
+    late = en[ra.t >= 50.0].max()
+    assert late < 0.5 * early
+
+
+# accuracy sweep: int_e2 and int_tau2 of a 20 s AFL run at decreasing accuracy (Radau3)
+SWEEP = (1e-2, 1e-3, 1e-4, 1e-5)
+
+
+@pytest.fixture(scope="module")
+def accuracy_sweep():
+    return {acc: run("afl", duration=20.0, accuracy=acc, scheme="radau3")[1] for acc in SWEEP}
+
+
+@pytest.mark.parametrize("key", ["int_e2", "int_tau2"])
+def test_metrics_converge_as_accuracy_is_tightened(accuracy_sweep, key):
+    ref = accuracy_sweep[SWEEP[-1]][key]
+    dev = {acc: abs(accuracy_sweep[acc][key] - ref) / ref for acc in SWEEP[:-1]}
+    # the default 1e-3 is within 1 % of the tightest run
+    assert dev[1e-3] < 0.01
+    # every looser run is within 1 %, and the deviation does not grow as accuracy tightens
+    assert all(d < 0.01 for d in dev.values())
+    assert dev[1e-4] <= max(dev[1e-2], dev[1e-3])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("key", ["int_e2", "int_tau2"])
+def test_metrics_converge_to_tightest_accuracy_slow(key):
+    """Adds 1e-6: the deviation of 1e-5 from it is far below that of the looser runs."""
+    vals = {acc: run("afl", duration=20.0, accuracy=acc)[1][key] for acc in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)}
+    dev = {acc: abs(v - vals[1e-6]) / vals[1e-6] for acc, v in vals.items() if acc != 1e-6}
+    assert dev[1e-3] < 0.01
+    assert dev[1e-5] < 0.2 * max(dev[1e-2], dev[1e-3], dev[1e-4])
+
+
+@pytest.mark.slow
+def test_600s_soak_is_stable():
+    (ra, ma), (rp, mp) = run("afl", duration=600.0), run("pd", duration=600.0)
+    assert ma["sim_time_s"] == pytest.approx(600.0, abs=1e-9)
+    assert ma["max_e_norm_after_10s"] < 1e-3
+    assert ma["max_e_norm_after_10s"] <= 0.25 * mp["max_e_norm_after_10s"]
+    check_estimates_in_outer_set(ra)
+    # no slow drift: the last 60 s are no worse than the first 60 s after the transient
+    en = np.linalg.norm(ra.e, axis=1)
+    assert en[ra.t >= 540.0].max() <= 1.1 * en[(ra.t >= 10.0) & (ra.t < 70.0)].max()
