@@ -77,3 +77,44 @@ def write_redundant_outputs(res, out_dir: Path, prefix: str = "") -> dict[str, P
     tag = f"{res.scenario.name}: {s.objective}, k_s = {s.k_s:g}, c_s = {s.c_s:g}"
     py, pp = plot_subtask(res.t, y_s, psi, tag, out_dir / f"{prefix}subtask_y_s.png", out_dir / f"{prefix}subtask_psi.png")
     return {"subtask_y_s": py, "subtask_psi": pp}
+
+
+# ----------------------------------------------------------------------------- paper-notes item 7
+def gravity_torque(kin: EndEffectorKinematics, q: np.ndarray) -> np.ndarray:
+    """``G(q)`` of the paper's convention (``M qdd + C qd + G + F qd = tau``) for the driven
+    joints [N m]; Drake's ``CalcGravityGeneralizedForces`` is ``-G`` (drake-notes)."""
+    plant = kin.plant
+    ctx = plant.CreateDefaultContext()
+    q_all = plant.GetPositions(ctx)
+    q_all[kin.q_index] = q
+    plant.SetPositions(ctx, q_all)
+    return -plant.CalcGravityGeneralizedForces(ctx)[kin.v_index]
+
+
+def self_motion_manifold(kin: EndEffectorKinematics, x: np.ndarray, q_start: np.ndarray, num: int = 201,
+                         tol: float = 1e-12) -> np.ndarray:
+    """Configurations ``(K, n)`` with task position ``x`` on the self-motion branch through
+    ``q_start`` (which must reach ``x``): the first joint is swept over its nominal range
+    in ``num`` steps, the others follow by Newton continuation; points leaving the joint box
+    or failing to converge end the sweep in that direction."""
+    lo = np.array([j.position_lower_limits()[0] for j in kin.joints])
+    hi = np.array([j.position_upper_limits()[0] for j in kin.joints])
+    zeros = np.zeros(kin.num_joints)
+    x = np.asarray(x, float)
+    grid = np.linspace(lo[0], hi[0], num)
+    out = []
+    for direction in (grid[grid >= q_start[0]], grid[grid < q_start[0]][::-1]):
+        q = np.asarray(q_start, float).copy()
+        for q1 in direction:
+            q[0] = q1
+            for _ in range(50):
+                meas = kin.measure(np.concatenate([q, zeros]))
+                dx = x - meas.x
+                if np.linalg.norm(dx) < tol:
+                    break
+                q[1:] += np.linalg.lstsq(meas.J[:, 1:], dx, rcond=None)[0]
+            if np.linalg.norm(x - kin.measure(np.concatenate([q, zeros])).x) > 1e-9 or np.any(q < lo) \
+                    or np.any(q > hi):
+                break
+            out.append(q.copy())
+    return np.array(sorted(out, key=lambda v: v[0]))

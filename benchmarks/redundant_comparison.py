@@ -19,6 +19,7 @@ import json
 import numpy as np
 
 from safl.analysis.metrics import compute_metrics
+from safl.analysis.redundant_outputs import gravity_torque, scenario_kinematics, self_motion_manifold
 from safl.analysis.subtask_bound import a_priori_constants, evaluate_bound
 from safl.models.scenario import load_scenario
 from safl.systems.closed_loop import simulate
@@ -38,7 +39,20 @@ def run(duration: float, num_samples: int) -> dict:
     r_bar = float(np.linalg.norm(res_off.r, axis=1).max())
     const = a_priori_constants(base, e_bar=e_bar, r_bar=r_bar, num_samples=num_samples)
     bound = evaluate_bound(res_on, const)
-    return {"with_subtask": m_on, "k_s_0": m_off, "constants": const.as_dict(),
+    # paper-notes item 7: f of (57) is not a function of chi for the redundant arm.
+    kin = scenario_kinematics(base)
+    manifold = self_motion_manifold(kin, np.array(base.trajectory.x0), np.array(base.robot.q0))
+    G = np.array([gravity_torque(kin, q) for q in manifold])
+    t_common = res_on.t[res_on.t <= min(res_on.t[-1], res_off.t[-1])]
+    q_off = np.stack([np.interp(t_common, res_off.t, res_off.q[:, k]) for k in range(res_off.q.shape[1])], axis=1)
+    q_on = res_on.q[: len(t_common)]
+    dG = np.array([gravity_torque(kin, a) - gravity_torque(kin, b) for a, b in zip(q_on, q_off)])
+    note7 = {"manifold_points": int(len(manifold)), "manifold_q1_range": [float(manifold[0, 0]), float(manifold[-1, 0])],
+             "G_spread_on_manifold": (G.max(0) - G.min(0)).tolist(),
+             "eps_bar_lower_bound": (0.5 * (G.max(0) - G.min(0))).tolist(),
+             "max_abs_dG_between_runs": np.abs(dG).max(0).tolist(),
+             "max_abs_dq_between_runs": np.abs(q_on - q_off).max(0).tolist()}
+    return {"with_subtask": m_on, "k_s_0": m_off, "constants": const.as_dict(), "note7": note7,
             "bound": {k: v for k, v in bound.items() if not isinstance(v, np.ndarray)},
             "ratios": {
                 "max_e_norm_after_10s": m_on["max_e_norm_after_10s"] / m_off["max_e_norm_after_10s"],
@@ -77,6 +91,16 @@ def print_table(out: dict) -> None:
              b["a_posteriori_ultimate"], b["a_posteriori_bound_over_observed_final"], b["a_posteriori_violated"]))
 
 
+def print_note7(n7: dict) -> None:
+    fmt = lambda v: "[" + ", ".join(f"{x:.3g}" for x in v) + "]"  # noqa: E731
+    print("paper-notes item 7 (f of (57) at fixed chi): on the self-motion manifold of x_d(0) "
+          f"({n7['manifold_points']} points, q1 in [{n7['manifold_q1_range'][0]:.3f}, {n7['manifold_q1_range'][1]:.3f}] rad)")
+    print(f"  gravity part of f at rest spreads by {fmt(n7['G_spread_on_manifold'])} N m per joint, so any function "
+          f"of chi misses it by at least {fmt(n7['eps_bar_lower_bound'])} N m (a lower bound on eps_bar)")
+    print(f"  between the two runs (same chi to within |e|): max |q_on - q_off| = {fmt(n7['max_abs_dq_between_runs'])} rad, "
+          f"max |G(q_on) - G(q_off)| = {fmt(n7['max_abs_dG_between_runs'])} N m")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=60.0, help="simulated time [s]")
@@ -85,6 +109,7 @@ def main() -> None:
     args = parser.parse_args()
     out = run(args.duration, args.samples)
     print_table(out)
+    print_note7(out["note7"])
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)
