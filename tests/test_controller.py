@@ -120,9 +120,10 @@ def fixed_context(ctrl, rng, theta=None, time=0.37):
     return ctx, q, v, desired
 
 
-def oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, bounds=None):
+def oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, bounds=None, taylor_sign=-1.0):
     """tau (15) and the state derivative (16)-(18) computed here from analytic J and the
-    brute-force network; with ``bounds`` the projection formula is applied."""
+    brute-force network; with ``bounds`` the projection formula is applied.
+    ``taylor_sign=+1`` flips the sign of the dphi terms of (16) (a negative control)."""
     n = m = 2
     x_d, xdot_d, xddot_d = desired[:2], desired[2:4], desired[4:]
     J = jac49(q)
@@ -138,7 +139,8 @@ def oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, bounds=None):
     phi, Dp, DD = fuzzy_oracle.network(rules, p, D, chi)
     tau = J.T @ e + np.asarray(cfg.K_r) * r + w.T @ phi  # (15)
     nr = np.linalg.norm(r)
-    w_dot = cfg.Gamma_w * (np.outer(phi, r) - np.outer(DD @ D, r) - np.outer(Dp @ p, r) - cfg.k_w * nr * w)  # (16)
+    w_dot = cfg.Gamma_w * (np.outer(phi, r) + taylor_sign * (np.outer(DD @ D, r) + np.outer(Dp @ p, r))
+                           - cfg.k_w * nr * w)  # (16)
     D_dot = cfg.Gamma_delta * (DD.T @ (w @ r) - cfg.k_delta * nr * D)  # (17)
     p_dot = cfg.Gamma_p * (Dp.T @ (w @ r) - cfg.k_p * nr * p)  # (18)
     dot = np.concatenate([w_dot.reshape(-1), p_dot, D_dot])
@@ -171,11 +173,9 @@ def test_torque_and_derivative_match_oracle_on_second_plant(rng, fuzzy_oracle):
             np.linalg.svd(jac49(q), compute_uv=False)[-1], rel=1e-10)
         ctrl.CalcTimeDerivatives(ctx, derivs)
         np.testing.assert_allclose(derivs.CopyToVector(), dot, rtol=1e-9, atol=1e-11)
-        # negative control: the paper-text sign in (16) (+dphi terms) gives a different update
-        tau_bad, dot_bad, *_ = oracle_control(cfg, q, v, desired, theta, fuzzy_oracle)
-        w_part = slice(0, ctrl.compensator.num_w)
-        assert np.abs(dot[w_part]).max() > 1e-6
-        assert not np.allclose(-dot[w_part], derivs.CopyToVector()[w_part], rtol=1e-9, atol=1e-11)
+        # negative control: flipping the sign of the dphi terms of (16) is detected
+        _, dot_bad, *_ = oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, taylor_sign=+1.0)
+        assert not np.allclose(dot_bad, derivs.CopyToVector(), rtol=1e-9, atol=1e-11)
 
 
 def test_derivative_matches_projected_oracle_in_boundary_layer(rng, fuzzy_oracle):
