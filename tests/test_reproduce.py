@@ -1,0 +1,114 @@
+"""``safl reproduce`` on a shortened duration: every output is written and consistent.
+
+The oracle for the table's numbers is an independent ``simulate`` of the same scenario
+(the table must report exactly what a single run gives), and the paper's Table II values
+typed in here from the paper.
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from safl.analysis.reproduce import ROWS, reproduce, summarize, RunRecord
+from safl.cli import main as cli_main
+from safl.models.scenario import load_scenario
+from safl.systems.closed_loop import simulate
+
+PAPER = {1: (0.0870, 5.758e3), 2: (0.3315, 5.811e3), 3: (0.5828, 1.399e4),
+         4: (0.5423, 4.183e3), 5: (1.2020, 4.250e3), 6: (0.6859, 7.285e3)}
+FIGURES = ["fig2_known_error.png", "fig3_known_torque.png", "fig4_uncertain_error.png",
+           "fig5_uncertain_torque.png", "fig6_link_lengths.png", "fig7_membership.png"]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    rc = cli_main(["reproduce", "--out", str(out), "--duration", "2", "--seeds", "1"])
+    return out, rc
+
+
+def test_reproduce_writes_every_output(short_run, capsys):
+    out, rc = short_run
+    assert rc == 0
+    for name in ["table2.csv", "table2.md", "runs.csv", "index.md"] + FIGURES:
+        path = out / name
+        assert path.exists() and path.stat().st_size > 0, name
+    for name in FIGURES:
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC, name
+    index = (out / "index.md").read_text()
+    for name in FIGURES:
+        assert f"]({name})" in index, name
+    # negative control: a figure that was not written is not referenced
+    assert "](fig8" not in index
+
+
+def test_table_has_the_rows_columns_and_paper_values(short_run):
+    out, _ = short_run
+    with open(out / "table2.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {"row", "jacobian", "controller", "int_e2", "int_tau2", "paper_int_e2", "paper_int_tau2"} <= set(rows[0])
+    assert [int(r["row"]) for r in rows] == [s.row for s in ROWS]
+    by_row = {int(r["row"]): r for r in rows}
+    expected = {1: ("known", "afl"), 2: ("known", "nn"), 3: ("known", "afl-fixed"),
+                4: ("uncertain", "afl"), 5: ("uncertain", "nn"), 6: ("uncertain", "afl-fixed")}
+    for k, (jac, ctrl) in expected.items():
+        assert (by_row[k]["jacobian"], by_row[k]["controller"]) == (jac, ctrl)
+        assert float(by_row[k]["paper_int_e2"]) == PAPER[k][0]
+        assert float(by_row[k]["paper_int_tau2"]) == PAPER[k][1]
+    assert "K_a = diag{55, 22}" in by_row[2]["gains"] and "K_b = diag{65, 26}" in by_row[5]["gains"]
+    assert by_row[8]["gains"].startswith("matched") and by_row[11]["gains"].startswith("matched")
+    extras = {by_row[k]["controller"] for k in by_row if k > 6}
+    assert {"afl-fixed-fair", "nn", "pd", "computed-torque"} <= extras
+    for k in by_row:
+        if k > 6:
+            assert by_row[k]["paper_int_e2"] == ""  # no paper value beside extra rows
+        assert math.isfinite(float(by_row[k]["int_e2"])) and float(by_row[k]["int_tau2"]) > 0
+    md = (out / "table2.md").read_text()
+    assert "0.087" in md and "1.202" in md and "1.399e+04" in md and "Rankings" in md
+
+
+def test_table_reports_what_a_single_run_gives(short_run):
+    """Row 1 against an independent simulate() of the same scenario and seed."""
+    out, _ = short_run
+    with open(out / "table2.csv") as f:
+        row1 = next(csv.DictReader(f))
+    sc = load_scenario("known-jacobian")
+    sc.duration_s = 2.0
+    res = simulate(sc)
+    assert float(row1["int_e2"]) == pytest.approx(res.int_e2, rel=1e-12)
+    assert float(row1["int_tau2"]) == pytest.approx(res.int_tau2, rel=1e-12)
+    # negative control: a different seed changes the AFL's int_e2
+    sc.seed = 1
+    assert simulate(sc).int_e2 != pytest.approx(float(row1["int_e2"]), rel=1e-6)
+    # the effort-matched row is within 2 % of row 1 (or says why not)
+    with open(out / "runs.csv") as f:
+        runs = {int(r["row"]): r for r in csv.DictReader(f)}
+    m = runs[8]["match"]
+    assert m.startswith("matched") or m.startswith("no match in [0.25, 4]")
+    if m.startswith("matched"):
+        assert abs(float(runs[8]["int_tau2"]) / float(runs[1]["int_tau2"]) - 1) <= 0.02
+
+
+def test_seed_statistics_are_mean_and_sample_std():
+    recs = [RunRecord(row=1, seed=s, K_r=[50, 20], int_e2=v, int_tau2=10.0 + s, e_final_norm=0.0,
+                      max_e_after_10s=0.0, wall_time_s=0.0) for s, v in enumerate([1.0, 2.0, 4.0])]
+    recs.append(RunRecord(row=1, seed=3, K_r=[50, 20], int_e2=math.nan, int_tau2=math.nan, e_final_norm=math.nan,
+                          max_e_after_10s=math.nan, wall_time_s=0.0, status="diverged: test"))
+    row = summarize(recs, ROWS[:1])[0]
+    assert row["int_e2"] == pytest.approx(7.0 / 3.0)
+    assert row["int_e2_std"] == pytest.approx(np.std([1.0, 2.0, 4.0], ddof=1))
+    assert (row["n_seeds"], row["n_ok"]) == (4, 3)  # a diverged seed is counted, not averaged
+    # negative control: the population std (ddof 0) is not what is reported
+    assert row["int_e2_std"] != pytest.approx(np.std([1.0, 2.0, 4.0]))
+
+
+def test_reproduce_rejects_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="seeds"):
+        reproduce(tmp_path, seeds=0)
+    with pytest.raises(ValueError, match="duration"):
+        reproduce(tmp_path, duration=-1.0)
+    assert cli_main(["reproduce", "--out", str(tmp_path), "--seeds", "0"]) == 2
+    assert not (tmp_path / "table2.csv").exists()
