@@ -30,6 +30,22 @@ class Compensator(Protocol):
     def bounds(self) -> BoxBounds | None: ...
 
 
+BACKENDS = ("auto", "numba", "numpy")
+
+
+def resolve_backend(backend: str) -> str:
+    """``"auto"`` -> ``"numba"`` when numba imports, else ``"numpy"``; validates the name."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
+    if backend == "numpy":
+        return "numpy"
+    from safl.systems.fuzzy_kernels import HAVE_NUMBA
+
+    if backend == "numba" and not HAVE_NUMBA:
+        raise ValueError("backend: 'numba' requested but numba is not importable (pip install numba)")
+    return "numba" if HAVE_NUMBA else "numpy"
+
+
 class NoCompensator:
     """PD-only baseline: no adaptive term, no state."""
 
@@ -72,10 +88,13 @@ class SelfAdjustingFuzzy:
         adapt_mfs: ``False`` freezes ``p`` and ``Delta`` at ``fixed_p``/``fixed_delta`` (the
             fixed-MF comparison controller of Section VI: only (16) with the p/Delta terms
             absent, since constant MFs have no estimation error).
+        backend: ``"auto"`` (default: the compiled kernel of :mod:`safl.systems.fuzzy_kernels`
+            when numba imports, else numpy), ``"numba"`` or ``"numpy"`` (the reference).
     """
 
     def __init__(self, config: AflConfig, num_joints: int, num_task: int, *, adapt_mfs: bool = True,
-                 fixed_p: np.ndarray | None = None, fixed_delta: np.ndarray | None = None):
+                 fixed_p: np.ndarray | None = None, fixed_delta: np.ndarray | None = None,
+                 backend: str = "auto"):
         self.config = config
         self.network = FuzzyNetwork(config.rules_per_input, config.input_scaling or None)
         if self.network.m != num_task:
@@ -95,6 +114,18 @@ class SelfAdjustingFuzzy:
             self.fixed_p = np.broadcast_to(np.asarray(fixed_p if fixed_p is not None else 1.0, float), (self.b,)).copy()
             self.fixed_delta = np.broadcast_to(
                 np.asarray(fixed_delta if fixed_delta is not None else 1.0, float), (self.b,)).copy()
+        self.backend = resolve_backend(backend)
+        self._kernel = None
+        if self.backend == "numba":
+            from safl.systems import fuzzy_kernels
+
+            full = self.bounds()
+            self._kernel_params = fuzzy_kernels.AflKernelParams.make(
+                self.network.rules_per_input, self.n, adapt_mfs,
+                (config.Gamma_w, config.Gamma_delta, config.Gamma_p, config.k_w, config.k_delta, config.k_p),
+                self.network.input_scaling, full.lower, full.upper, full.layer,
+                None if adapt_mfs else self.fixed_p, None if adapt_mfs else self.fixed_delta)
+            self._kernel = fuzzy_kernels.afl_evaluate
 
     # -------------------------------------------------------------- state layout
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -131,7 +162,20 @@ class SelfAdjustingFuzzy:
 
     # -------------------------------------------------------------- the law
     def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Returns ``(w_hat^T phi_hat, d theta / dt)`` for the measured ``chi`` and ``r``."""
+        """Returns ``(w_hat^T phi_hat, d theta / dt)`` for the measured ``chi`` and ``r``.
+
+        Runs the compiled kernel (:func:`safl.systems.fuzzy_kernels.afl_evaluate`) when
+        ``backend == "numba"``, else :meth:`evaluate_numpy` (the reference); both give the
+        same numbers to round-off (tests/test_kernels.py).
+        """
+        if self._kernel is not None:
+            kp = self._kernel_params
+            return self._kernel(np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(chi, dtype=float),
+                                np.ascontiguousarray(r, dtype=float), kp.iparams, kp.fparams, kp.bounds, kp.fixed)
+        return self.evaluate_numpy(theta, chi, r)
+
+    def evaluate_numpy(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Plain numpy (16)-(18) via :meth:`FuzzyNetwork.afl_terms`: the test oracle of the kernel."""
         c = self.config
         w, p, d = self.split(theta)
         terms = self.network.afl_terms(w, p, d, chi, r)

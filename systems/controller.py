@@ -43,6 +43,24 @@ class ControlSolution:
     x: np.ndarray
     state_dot: np.ndarray
     sigma_min: float
+    squared_norms: np.ndarray | None = None  # [|e|^2, |tau|^2], filled by TaskSpaceController
+
+
+def _fused_kernel(law, compensator, n: int, m: int):
+    """``(kernel, params)`` of the fused known-Jacobian + AFL fast path, or ``None`` when it
+    does not apply (another law or compensator, numpy backend, or ``m != 2`` / ``n != 2``)."""
+    from safl.systems.compensators import SelfAdjustingFuzzy
+    from safl.systems.laws import KnownJacobianLaw
+
+    if not (type(law) is KnownJacobianLaw and type(compensator) is SelfAdjustingFuzzy):
+        return None
+    if getattr(compensator, "_kernel", None) is None or n != 2 or m != 2 or law.num_states != 0:
+        return None
+    from safl.systems.fuzzy_kernels import KNOWN_HEADER, known_afl_step
+
+    if np.asarray(law.alpha).shape != (2,):
+        return None
+    return known_afl_step, compensator._kernel_params, KNOWN_HEADER
 
 
 class TaskSpaceController(LeafSystem):
@@ -75,6 +93,7 @@ class TaskSpaceController(LeafSystem):
         self.num_estimates = self._nc + self._nl
         rng = np.random.default_rng(seed)
         self._x0 = np.concatenate([compensator.initial_state(rng), law.initial_state()])
+        self._fused = _fused_kernel(law, compensator, n, m)
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
         self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
@@ -94,9 +113,7 @@ class TaskSpaceController(LeafSystem):
             "task_position", m, lambda c, o: o.SetFromVector(self._solution(c).x))
         self._estimates_port = self.DeclareVectorOutputPort(
             "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()})
-        self._norms_port = self.DeclareVectorOutputPort(
-            "squared_norms", 2, lambda c, o: o.SetFromVector(
-                [self._solution(c).e @ self._solution(c).e, self._solution(c).tau @ self._solution(c).tau]))
+        self._norms_port = self.DeclareVectorOutputPort("squared_norms", 2, self._calc_squared_norms)
         self._sigma_port = self.DeclareVectorOutputPort(
             "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
 
@@ -148,17 +165,29 @@ class TaskSpaceController(LeafSystem):
         if self.num_estimates:
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
+    def _calc_squared_norms(self, context, output):
+        sol = self._solution(context)
+        if sol.squared_norms is not None:
+            output.SetFromVector(sol.squared_norms)
+        else:  # a ControlSolution made elsewhere (e.g. by a subclass)
+            output.SetFromVector([sol.e @ sol.e, sol.tau @ sol.tau])
+
     def _calc_solution(self, context, abstract_value):
         t = context.get_time()
         plant_state = self._state_port.Eval(context)
         desired = self._desired_port.Eval(context)
         m = self.num_task
-        x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
         if self.num_estimates:
             theta = context.get_continuous_state_vector().CopyToVector()
         else:
             theta = self._x0
         meas = self.kinematics.measure(plant_state)
+        if self._fused is not None:
+            sol = self._fused_solution(meas, desired, theta)
+            if sol is not None:
+                abstract_value.set_value(sol)
+                return
+        x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
         law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc:], t)
         chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
         u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
@@ -170,7 +199,24 @@ class TaskSpaceController(LeafSystem):
                 f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate derivative'} "
                 f"(q = {meas.q}, |e| = {np.linalg.norm(law.e):.3g} m)")
         abstract_value.set_value(ControlSolution(tau=tau, e=law.e, r=law.r, x=meas.x, state_dot=state_dot,
-                                                 sigma_min=law.sigma_min))
+                                                 sigma_min=law.sigma_min,
+                                                 squared_norms=np.array([law.e @ law.e, tau @ tau])))
+
+    def _fused_solution(self, meas, desired, theta) -> ControlSolution | None:
+        """Known-Jacobian law + AFL compensator in one compiled call
+        (:func:`safl.systems.fuzzy_kernels.known_afl_step`); the same numbers as the
+        general path to round-off. Returns ``None`` (use the general path, which raises the
+        informative errors) when ``J`` is too close to singular or a value is not finite."""
+        kernel, kp, header = self._fused
+        law = self.law
+        out = np.empty(header + self._nc)
+        kernel(meas.x, meas.xdot, meas.J, meas.v, desired, law.alpha, self.K_r, theta, kp.iparams, kp.fparams,
+               kp.bounds, kp.fixed, out)
+        sigma = float(out[6])
+        if not (sigma >= law.min_sigma and out[9] == 1.0):
+            return None
+        return ControlSolution(tau=out[0:2], e=out[2:4], r=out[4:6], x=meas.x, state_dot=out[header:],
+                               sigma_min=sigma, squared_norms=out[7:9])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if not self.num_estimates:  # drake-notes: still called without continuous state

@@ -87,23 +87,61 @@ class EndEffectorKinematics:
         self.num_plant_states = plant.num_multibody_states()
         self._context = plant.CreateDefaultContext()
         self._world = plant.world_frame()
+        # Fast path: index arrays that are arithmetic progressions become slices (views, no
+        # fancy-index copies); the last measurement is memoised (see measure()).
+        nq = plant.num_positions()
+        self._nq = nq
+        self._axes_sel = _as_slice(self.task_axes)
+        self._q_sel = _as_slice(self.q_index)
+        self._v_sel = _as_slice(self.v_index)
+        self._last_state: bytes | None = None
+        self._last_measurement: TaskMeasurement | None = None
 
     def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
-        """``TaskMeasurement`` at the plant state ``[q_all; v_all]``."""
+        """``TaskMeasurement`` at the plant state ``[q_all; v_all]``.
+
+        The last result is memoised: called again with an equal ``plant_state`` (as happens
+        for most evaluations of an implicit integrator's finite-difference Jacobian, which
+        perturbs the controller's states one at a time) it returns the same object. Its
+        arrays are therefore read-only; copy them before modifying.
+        """
+        plant_state = np.asarray(plant_state, dtype=float)
+        key = plant_state.tobytes()
+        if key == self._last_state:
+            return self._last_measurement
         plant = self.plant
         ctx = self._context
         plant.SetPositionsAndVelocities(ctx, plant_state)
-        nq = plant.num_positions()
+        nq = self._nq
         q_all = plant_state[:nq]
         v_all = plant_state[nq:]
         p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
         Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
                                                     self._world, self._world)
-        J_task = Jv[self.task_axes]
-        return TaskMeasurement(
-            q=q_all[self.q_index].copy(),
-            v=v_all[self.v_index].copy(),
-            x=p_WP[self.task_axes],
+        J_task = Jv[self._axes_sel]
+        meas = TaskMeasurement(
+            q=q_all[self._q_sel].copy(),
+            v=v_all[self._v_sel].copy(),
+            x=p_WP[self._axes_sel].copy(),
             xdot=J_task @ v_all,
-            J=J_task[:, self.v_index],
+            J=np.ascontiguousarray(J_task[:, self._v_sel]),
         )
+        for arr in (meas.q, meas.v, meas.x, meas.xdot, meas.J):
+            arr.flags.writeable = False
+        self._last_state = key
+        self._last_measurement = meas
+        return meas
+
+
+def _as_slice(index: np.ndarray):
+    """``index`` as an equivalent ``slice`` when it is an increasing arithmetic progression,
+    else unchanged (both select the same elements, in the same order)."""
+    index = np.asarray(index, dtype=int)
+    if len(index) == 0:
+        return index
+    if len(index) == 1:
+        return slice(int(index[0]), int(index[0]) + 1)
+    step = int(index[1] - index[0])
+    if step > 0 and np.all(np.diff(index) == step):
+        return slice(int(index[0]), int(index[-1]) + 1, step)
+    return index

@@ -47,6 +47,15 @@ class TaskLaw(Protocol):
                  time: float) -> LawOutput: ...
 
 
+def solve_2x2(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``J^{-1} b`` for a 2 x 2 ``J`` by Cramer's rule (same result as ``np.linalg.solve`` to
+    round-off for a well-conditioned ``J``; callers check ``sigma_min`` first)."""
+    j00, j01, j10, j11 = float(J[0, 0]), float(J[0, 1]), float(J[1, 0]), float(J[1, 1])
+    b0, b1 = float(b[0]), float(b[1])
+    det = j00 * j11 - j01 * j10
+    return np.array([(j11 * b0 - j01 * b1) / det, (j00 * b1 - j10 * b0) / det])
+
+
 def sigma_min_2x2(J: np.ndarray) -> float:
     """Smallest singular value of a 2 x 2 matrix in closed form."""
     a, b, c, d = J[0, 0], J[0, 1], J[1, 0], J[1, 1]
@@ -98,5 +107,9 @@ class KnownJacobianLaw:
         J = meas.J
         s = check_singularity(J, self.min_sigma, time, meas.q)
         e = x_d - meas.x  # (7)
-        r = np.linalg.solve(J, xdot_d + self.alpha * e) - meas.v  # (9)
+        rhs = xdot_d + self.alpha * e
+        if J.shape == (2, 2):  # closed form: np.linalg.solve costs ~10 us on a 2 x 2
+            r = solve_2x2(J, rhs) - meas.v  # (9)
+        else:
+            r = np.linalg.solve(J, rhs) - meas.v  # (9)
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)
