@@ -112,6 +112,7 @@ class RunRecord:
     status: str = "ok"
     match: str = ""
     match_scale: float = math.nan
+    match_range: tuple = (math.nan, math.nan)
 
 
 @dataclass
@@ -227,6 +228,7 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
                         rec = _failed(spec, seed, m.K_r, wall, RuntimeError(m.message))
                     rec.match = m.message
                     rec.match_scale = float(m.scale)
+                    rec.match_range = tuple(float(v) for v in m.achieved_range)
             else:
                 try:
                     res = simulate(sc)
@@ -332,7 +334,8 @@ def _pm(mean: float, std: float, n: int, digits: int = 4) -> str:
     return _fmt(mean, digits) if n <= 1 else f"{_fmt(mean, digits)} ± {_fmt(std, 2)}"
 
 
-def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int], duration_text: str) -> str:
+def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int], duration_text: str,
+                   records: Sequence[RunRecord] = ()) -> str:
     n = len(seeds)
     lines = [
         f"# Table II, reproduced in simulation ({duration_text}, "
@@ -360,6 +363,14 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
         lines.append(f"| {k['case']} | {k['afl_row']} | {k['other_row']} | `{k['other']}` ({k['other_gains']}) | "
                      f"{k['afl_wins']}/{k['seeds']} | {_fmt(k['median_ratio'], 3)} | "
                      f"[{_fmt(k['min_ratio'], 3)}, {_fmt(k['max_ratio'], 3)}] |")
+    matched = [r for r in records if r.match]
+    if matched:
+        lines += ["", "## Effort matching (rows 8 and 11)", "",
+                  "| row | seed | result | (max - min) of int_tau2 over the bracket, relative |", "|---:|---:|---|---:|"]
+        for r in matched:
+            target = r.int_tau2 if math.isfinite(r.int_tau2) else math.nan
+            spread = (r.match_range[1] - r.match_range[0]) / target if target else math.nan
+            lines.append(f"| {r.row} | {r.seed} | {r.match} | {_fmt(100 * spread, 3)} % |")
     lines += ["", "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
               "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
               "`safl.systems.effort_matching.match_effort` (bracket [0.25, 4], 2 %); row 13 uses its own "
@@ -484,19 +495,23 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     summary = summarize(records, rows)
     ranks = rankings(records, rows)
     duration_text = f"{duration:g} s per run" if duration is not None else "scenario duration (60 s) per run"
-    table_md = table_markdown(summary, ranks, seed_list, duration_text)
+    table_md = table_markdown(summary, ranks, seed_list, duration_text, records)
     paths = {"table2_csv": write_csv(summary, out / "table2.csv"),
              "runs_csv": write_runs_csv(records, out / "runs.csv")}
     (out / "table2.md").write_text(table_md + "\n")
     paths["table2_md"] = out / "table2.md"
     figs = write_figures(first, out, summary)
     paths.update(figs)
-    import pydrake
+    from importlib.metadata import PackageNotFoundError, version
 
     import safl
 
+    try:
+        drake_version = version("drake")
+    except PackageNotFoundError:
+        drake_version = "unknown"
     header = (f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
-              f"safl {safl.__version__}, drake {getattr(pydrake, '__version__', 'unknown')}; "
+              f"safl {safl.__version__}, drake {drake_version}; "
               f"{len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
               f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`).")
     paths["index"] = write_index(out, table_md, figs, header)
