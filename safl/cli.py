@@ -65,6 +65,17 @@ def run_reproduce(args) -> int:
     return 0
 
 
+def run_montecarlo(args) -> int:
+    """N seeds in K worker processes, resumable (:mod:`safl.analysis.montecarlo`)."""
+    from safl.analysis.montecarlo import format_summary, parse_vary, run_study
+
+    summary = run_study(_scenario_from_args(args), args.seeds, workers=args.workers, out=args.out,
+                        vary=parse_vary(args.vary), progress=not args.no_progress)
+    print(format_summary(summary))
+    print(f"wrote {Path(args.out) / 'runs.jsonl'}, {Path(args.out) / 'summary.json'}")
+    return 0
+
+
 def run_show_config(args) -> int:
     print(dump_scenario(load_scenario(args.scenario)), end="")
     return 0
@@ -92,6 +103,18 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated time per run [s] (default: the scenarios' 60 s)")
     p.add_argument("--seeds", type=int, default=1, help="initial-estimate seeds 0..N-1 (mean ± std)")
     p.set_defaults(func=run_reproduce)
+
+    p = sub.add_parser("montecarlo", help="N seeds in parallel worker processes; resumable; summary")
+    p.add_argument("--scenario", default="known-jacobian", choices=names)
+    p.add_argument("--seeds", type=int, required=True, help="number of seeds N (seeds 0..N-1)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes K")
+    p.add_argument("--out", default="safl-montecarlo", help="output folder (rerun to resume)")
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), help="override the scenario's controller")
+    p.add_argument("--config", help="YAML file whose keys override the scenario's")
+    p.add_argument("--duration", type=float, help="simulated time per run [s]")
+    p.add_argument("--vary", action="append", metavar="FIELD=LO:HI", help="draw a fault field per seed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_montecarlo)
 
     p = sub.add_parser("show-config", help="print the full scenario YAML")
     p.add_argument("--scenario", default="known-jacobian", choices=names)

@@ -1,0 +1,261 @@
+"""Monte Carlo studies: N independent closed-loop runs in parallel worker processes.
+
+``safl montecarlo --scenario S --seeds N [--workers K] [--out DIR]``
+
+Run ``k`` uses seed ``k`` (``0 <= k < N``) for the controller's initial estimates (drawn
+in the scenario's ranges, i.e. the paper's), and optionally draws plant faults from
+ranges given with ``--vary FIELD=LO:HI`` (e.g. ``--vary link_mass_scale=0.7:1.3``), from
+an independent generator seeded by ``(k, FIELD)``. Each worker process builds its own
+diagram (Drake's ``MonteCarloSimulation`` runs serially from Python).
+
+Files in ``DIR``:
+
+- ``study.json``: the full scenario YAML, the ``vary`` ranges, the Drake version.
+- ``runs.jsonl``: one JSON object per finished run, appended (and fsync'ed) by the parent
+  as each run finishes, in completion order. Rerunning the same command resumes: finished
+  seeds are read back and not recomputed; a partial last line (a kill mid-write) is
+  dropped. A different scenario in the same ``DIR`` is an error.
+- ``summary.json``: count, count bounded, and mean / std / min / max / worst of the
+  metrics over the bounded runs (rewritten at the end of every invocation).
+
+A run is **bounded** when it completes its duration without tripping the closed loop's
+divergence guard (``|e| <= max_task_error_m``, finite state, non-singular Jacobian).
+Per-seed results do not depend on the number of workers (each run is a deterministic
+function of the scenario and its seed); ``wall_time_s`` is the only field that varies.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses as dc
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+RUNS_FILE = "runs.jsonl"
+STUDY_FILE = "study.json"
+SUMMARY_FILE = "summary.json"
+TRANSIENT_S = 10.0
+#: metrics summarised, and whether larger is worse
+SUMMARY_METRICS = {"int_e2": True, "int_tau2": True, "rms_e_after_transient": True, "max_e_after_transient": True,
+                   "e_final_norm": True, "boundary_layer_time_s": True, "outer_set_violation": True,
+                   "max_tau_abs": True}
+
+
+def parse_vary(items) -> dict:
+    """``["FIELD=LO:HI", ...]`` -> ``{FIELD: (LO, HI)}`` for fields of ``FaultConfig``."""
+    from safl.systems.faults import FaultConfig
+
+    names = {f.name for f in dc.fields(FaultConfig)}
+    out = {}
+    for item in items or []:
+        try:
+            name, rng = item.split("=")
+            lo, hi = (float(x) for x in rng.split(":"))
+        except ValueError:
+            raise ValueError(f"--vary: expected FIELD=LO:HI, got {item!r}") from None
+        if name not in names:
+            raise ValueError(f"--vary: unknown fault field {name!r}; valid: {sorted(names)}")
+        if not hi >= lo:
+            raise ValueError(f"--vary {name}: need LO <= HI, got {lo}, {hi}")
+        out[name] = (lo, hi)
+    return out
+
+
+def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
+    """The scenario of run ``seed``: the study's scenario with ``seed`` and drawn faults."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    from safl.models.scenario import Scenario, validate_scenario
+
+    s = yaml_load_typed(schema=Scenario, data=scenario_yaml)
+    s.seed = int(seed)
+    drawn = {}
+    for name, (lo, hi) in sorted(vary.items()):
+        g = np.random.default_rng([int(seed), zlib.crc32(name.encode())])
+        value = float(g.uniform(lo, hi))
+        setattr(s.faults, name, value)
+        drawn[name] = value
+    validate_scenario(s)
+    return s, drawn
+
+
+def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
+    """One run -> its JSON record (in a worker process)."""
+    from safl.analysis.metrics import boundary_layer_time, outer_set_violation
+    from safl.systems.closed_loop import SimulationDivergedError, simulate
+
+    t0 = time.perf_counter()
+    scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
+    rec = {"seed": int(seed), "faults": drawn}
+    try:
+        res = simulate(scenario)
+    except SimulationDivergedError as err:
+        rec.update(bounded=False, error=str(err))
+    else:
+        e = np.linalg.norm(res.e, axis=1)
+        after = res.t >= min(TRANSIENT_S, 0.5 * scenario.duration_s)
+        dt = np.diff(res.t)
+        w = dt[after[1:]]
+        ea = e[1:][after[1:]]
+        rec.update(
+            bounded=True,
+            int_e2=res.int_e2,
+            int_tau2=res.int_tau2,
+            e_final_norm=float(np.linalg.norm(res.e_final)),
+            max_e_after_transient=float(ea.max()) if ea.size else None,
+            rms_e_after_transient=float(np.sqrt(np.sum(w * ea ** 2) / np.sum(w))) if ea.size else None,
+            max_tau_abs=float(np.abs(res.tau).max()),
+            boundary_layer_time_s=boundary_layer_time(res.t, res.estimates, res.estimate_lower,
+                                                      res.estimate_upper, res.estimate_layer),
+            outer_set_violation=outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
+        )
+    rec["wall_time_s"] = time.perf_counter() - t0
+    return rec
+
+
+def read_runs(path: Path) -> list[dict]:
+    """Finished records in ``runs.jsonl``; a partial last line is dropped from the file."""
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):  # killed mid-write: keep whole lines only
+        data = data[: data.rfind(b"\n") + 1]
+        with open(path, "r+b") as f:
+            f.truncate(len(data))
+    out = []
+    for line in data.decode().splitlines():
+        if line.strip():
+            out.append(json.loads(line))
+    return out
+
+
+def summarize(records: list[dict], num_seeds: int) -> dict:
+    """Count, count bounded and statistics over the bounded runs."""
+    bounded = [r for r in records if r.get("bounded")]
+    out = {"num_seeds": num_seeds, "count": len(records), "count_bounded": len(bounded),
+           "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded"))}
+    stats = {}
+    for name, larger_worse in SUMMARY_METRICS.items():
+        vals = [(r[name], r["seed"]) for r in bounded if r.get(name) is not None]
+        if not vals:
+            continue
+        x = np.array([v for v, _ in vals])
+        worst = max(vals) if larger_worse else min(vals)
+        stats[name] = {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
+                       "min": float(x.min()), "median": float(np.median(x)), "p95": float(np.percentile(x, 95)),
+                       "max": float(x.max()), "worst": float(worst[0]), "worst_seed": int(worst[1])}
+    out["metrics"] = stats
+    return out
+
+
+class ProgressBar:
+    """A one-line text progress bar on ``stream`` (no dependency)."""
+
+    def __init__(self, total: int, done: int = 0, stream=sys.stderr, width: int = 30, enabled: bool = True):
+        self.total, self.done, self.stream, self.width, self.enabled = total, done, stream, width, enabled
+        self.start_done = done
+        self.t0 = time.perf_counter()
+        self.bad = 0
+
+    def update(self, bounded: bool):
+        self.done += 1
+        self.bad += 0 if bounded else 1
+        if not self.enabled:
+            return
+        frac = self.done / max(self.total, 1)
+        fill = int(round(frac * self.width))
+        rate = (self.done - self.start_done) / max(time.perf_counter() - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} "
+                          f"unbounded {self.bad}  eta {eta:6.0f} s")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "safl-montecarlo",
+              vary: dict | None = None, progress: bool = True, first_seed: int = 0) -> dict:
+    """Runs (or resumes) the study; returns the summary (also written to ``summary.json``).
+
+    Args:
+        scenario: a :class:`~safl.models.scenario.Scenario` (its ``seed`` is replaced).
+        num_seeds: ``N`` > 0; seeds ``first_seed .. first_seed + N - 1``.
+        workers: ``K`` >= 1 worker processes (``spawn``ed; each builds its own diagram).
+        out: output folder.
+        vary: ``{fault field: (lo, hi)}`` drawn per seed (:func:`parse_vary`).
+
+    Raises:
+        ValueError: bad ``num_seeds`` / ``workers``, or ``out`` holds a different study.
+    """
+    from safl.models.scenario import dump_scenario, validate_scenario
+    from safl.systems.sensors import drake_version
+
+    if not (isinstance(num_seeds, (int, np.integer)) and num_seeds > 0):
+        raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
+    if not (isinstance(workers, (int, np.integer)) and workers >= 1):
+        raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    validate_scenario(scenario)
+    vary = dict(vary or {})
+    scenario = dc.replace(scenario, seed=0)
+    text = dump_scenario(scenario)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    study = {"scenario_yaml": text, "vary": {k: list(v) for k, v in sorted(vary.items())},
+             "transient_s": TRANSIENT_S}
+    study_path = out / STUDY_FILE
+    if study_path.exists():
+        old = json.loads(study_path.read_text())
+        if old.get("scenario_yaml") != text or old.get("vary") != study["vary"]:
+            raise ValueError(f"out: {out} holds a different study (scenario or --vary differ); use another --out")
+    else:
+        study_path.write_text(json.dumps({**study, "drake_version": drake_version()}, indent=2))
+    runs_path = out / RUNS_FILE
+    records = read_runs(runs_path)
+    done = {r["seed"] for r in records}
+    seeds = list(range(first_seed, first_seed + num_seeds))
+    todo = [k for k in seeds if k not in done]
+    bar = ProgressBar(len(seeds), len(seeds) - len(todo), enabled=progress)
+    if todo:
+        with open(runs_path, "a") as f:
+            def write(rec):
+                f.write(json.dumps(rec) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+                records.append(rec)
+                bar.update(rec.get("bounded", False))
+
+            if workers == 1:
+                for k in todo:
+                    write(run_one(text, k, vary))
+            else:
+                ctx = mp.get_context("spawn")
+                with cf.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx) as pool:
+                    futures = [pool.submit(run_one, text, k, vary) for k in todo]
+                    for fut in cf.as_completed(futures):
+                        write(fut.result())
+    bar.close()
+    wanted = set(seeds)
+    summary = summarize([r for r in records if r["seed"] in wanted], len(seeds))
+    summary.update(scenario=scenario.name, controller=scenario.controller, law=scenario.law,
+                   duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version())
+    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def format_summary(summary: dict) -> str:
+    lines = [f"{summary['scenario']} ({summary['controller']}, {summary['law']}): "
+             f"{summary['count_bounded']}/{summary['count']} bounded of {summary['num_seeds']} seeds"]
+    for name, st in summary["metrics"].items():
+        lines.append(f"  {name:>24}: mean {st['mean']:.4g}  std {st['std']:.3g}  min {st['min']:.4g}  "
+                     f"max {st['max']:.4g}  worst {st['worst']:.4g} (seed {st['worst_seed']})")
+    return "\n".join(lines)
