@@ -107,3 +107,26 @@ def test_600s_soak_is_stable():
     # no slow drift: the last 60 s are no worse than the first 60 s after the transient
     en = np.linalg.norm(ra.e, axis=1)
     assert en[ra.t >= 540.0].max() <= 1.1 * en[(ra.t >= 10.0) & (ra.t < 70.0)].max()
+
+
+def test_benchmark_script_runs_and_reports_every_field():
+    """Smoke test of benchmarks/bench_paper_scenario.py (structure only, no timing limits)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_paper_scenario.py"
+    spec = importlib.util.spec_from_file_location("bench_paper_scenario", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    result = bench.run_benchmark(repeats=1, duration=1.0, calls=10)
+    table = bench.format_table(result)
+    for label in ("real-time factor", "derivative evaluations", "controller Eval + CalcTimeDerivatives",
+                  "law + compensator + torque (15)"):
+        assert label in table
+    afl = result["closed_loop"][0]
+    assert afl["controller"] == "afl" and afl["sim_time_s"] == pytest.approx(1.0, abs=1e-9)
+    assert afl["derivative_evaluations"] > 0 and afl["wall_time_s_median"] > 0
+    for row in result["per_call"]:
+        for key in ("system_eval_plus_derivatives_us", "law_evaluate_us", "compensator_evaluate_us",
+                    "law_plus_compensator_us"):
+            assert np.isfinite(row[key]) and row[key] > 0
