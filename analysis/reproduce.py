@@ -405,10 +405,20 @@ def write_figures(first: dict, out: Path, summary: list[dict]) -> dict[str, Path
         from safl.analysis.uncertain_report import link_length_estimates, true_link_lengths
 
         est = link_length_estimates(afl_u)
-        paths["fig6"] = plots.plot_series(afl_u.t, est, [f"$\\hat l_{k + 1}$" for k in range(est.shape[1])],
-                                          "link length estimate [m]",
-                                          "Fig. 6: uncertain Jacobian, link-length estimates (dashed: true)",
-                                          out / "fig6_link_lengths.png", reference=true_link_lengths(afl_u))
+        true = true_link_lengths(afl_u)
+        fig, ax = plt.subplots(figsize=(6.4, 3.6))
+        for k in range(est.shape[1]):
+            line, = ax.plot(afl_u.t, est[:, k], label=f"estimate $\\hat l_{k + 1}(t)$")
+            ax.axhline(true[k], color=line.get_color(), ls="--", lw=1, label=f"true $l_{k + 1}$ = {true[k]:g} m")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("link length [m]")
+        ax.set_title("Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths["fig6"] = out / "fig6_link_lengths.png"
+        fig.savefig(paths["fig6"], dpi=120)
+        plt.close(fig)
     # Fig. 7: the 1-D MF phi(p - Delta x) for Delta = 2, p = 0
     x = np.linspace(-1.0, 1.0, 801)
     fig, ax = plt.subplots(figsize=(5.0, 3.4))

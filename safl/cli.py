@@ -1,4 +1,4 @@
-"""Command line: ``safl simulate``, ``safl show-config``.
+"""Command line: ``safl simulate``, ``safl reproduce``, ``safl show-config``.
 
 Examples are reusable functions (:func:`run_simulate`) plus this thin argument layer.
 """
