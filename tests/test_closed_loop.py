@@ -83,8 +83,10 @@ def test_metrics_converge_as_accuracy_is_tightened(accuracy_sweep, key):
     # the default 1e-3 is within 1 % of the tightest run
     assert dev[1e-3] < 0.01
     # every looser run is within 1 %, and the deviation does not grow as accuracy tightens
+    # (measured: all of 1e-2..1e-4 are within ~4e-5 of 1e-5, so their order is round-off
+    # level; the factor 2 keeps the check about growth, not about that order)
     assert all(d < 0.01 for d in dev.values())
-    assert dev[1e-4] <= max(dev[1e-2], dev[1e-3])
+    assert dev[1e-4] <= 2.0 * max(dev[1e-2], dev[1e-3])
 
 
 @pytest.mark.slow
