@@ -98,6 +98,8 @@ def run_case(label: str, sc) -> dict:
     row = {"case": label, "controller": sc.controller, "law": sc.law, "duration_s": sc.duration_s,
            "max_e_norm_after_10s": m["max_e_norm_after_10s"], "int_e2": m["int_e2"], "int_tau2": m["int_tau2"],
            "min_sigma_J": m["min_sigma_J"], "outer_set_violation": m["outer_set_violation"],
+           "max_e_norm_last_tenth": float(np.linalg.norm(res.e[res.t >= 0.9 * sc.duration_s], axis=1).max()),
+           "e_final_norm": m["e_final_norm"],
            "wall_time_s": m["wall_time_s"]}
     if sc.law == "uncertain":
         est = res.estimates[:, -2:]
