@@ -46,6 +46,13 @@ evaluation and raises :class:`~safl.systems.kinematics.SingularConfigurationErro
 ``t``, ``q``, ``Phi_hat_J`` and the bound) when it is violated: a clear error, never a NaN
 from the solve. :func:`sigma_min_lower_bound` gives the guaranteed margin over the box at a
 given elbow angle.
+
+Numbers for the frozen scenario (box ``[0.1, 1.0]`` m, ``min_sigma_J_hat = 0.01``): along
+trajectory (50) the elbow stays in ``q_2 in [1.49, 2.40]`` rad, where ``sigma_min(J_hat) >=
+0.049`` for *every* ``Phi_hat_J`` in the box (grid over the box), five times the guard, so
+the guard cannot trip there whatever the estimates do. It trips only near the stretched or
+folded arm: at ``Phi_hat_J = (0.5, 0.5)`` m for ``|sin q_2| < ~0.045``; somewhere in the box
+for ``|sin q_2| < ~0.22``.
 """
 # NOTE: no ``from __future__ import annotations`` here: yaml_load_typed reads
 # KinematicAdaptationConfig (see the developers' brief).
