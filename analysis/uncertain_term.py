@@ -552,10 +552,41 @@ def case_for_scenario(scenario, model: PlantModel) -> Case:
 
 
 def subtask_function(scenario, model: PlantModel) -> Callable:
-    """``g(q)`` of (60) for the redundant scenario, built from the subtask module's ``psi``
-    and its gradient (the secondary-objective definition, not the control law)."""
-    from safl.analysis import subtask_bound  # noqa: F401  (imported lazily: optional extension)
-    return subtask_bound.subtask_g_function(scenario, model)
+    """``g(q)`` of (60) for the redundant scenario: ``g = -k_s [J_s N]^T y_s`` with
+    ``y_s = exp(-c_s psi)`` (61), ``J_s = -c_s y_s grad psi`` (62), ``N = I - J^+ J``, written
+    here; only ``psi`` and its gradient (the secondary objective's *definition*) come from
+    :mod:`safl.systems.subtasks`. The returned callable carries ``pieces(q) -> (y_s, J_s)``
+    and ``k_s``."""
+    from safl.systems.kinematics import EndEffectorKinematics
+    from safl.systems.subtasks import make_objective
+
+    arm = model.arm
+    kin = EndEffectorKinematics(model.plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+    objective = make_objective(scenario.subtask.objective, kin)
+    k_s, c_s = float(scenario.subtask.k_s), float(scenario.subtask.c_s)
+
+    def pieces(q):
+        J = model.jacobian(q)
+        psi, grad = objective.value_and_gradient(np.asarray(q, float), J)
+        ys = float(np.exp(-c_s * psi))  # (61)
+        return ys, -c_s * ys * np.asarray(grad, float)  # (62)
+
+    def g(q):
+        ys, Js = pieces(q)
+        J = model.jacobian(q)
+        N = np.eye(model.n) - J.T @ np.linalg.inv(J @ J.T) @ J
+        return -k_s * (N @ Js) * ys  # (60), N symmetric
+
+    g.pieces = pieces
+    g.k_s = k_s
+    g.c_s = c_s
+    return g
+
+
+def subtask_pieces(case: Case, q):
+    """``(y_s, J_s, k_s)`` at ``q`` for a redundant :class:`Case`."""
+    ys, Js = case.subtask_g.pieces(q)
+    return ys, Js, case.subtask_g.k_s
 
 
 def _fit_key(scenario, spec: SampleSpec) -> str:

@@ -1,0 +1,380 @@
+"""Lyapunov functions of the proofs along logged trajectories: V_1 (20), V_2 (45), V_s (64).
+
+``Vdot`` is computed two independent ways at every logged sample:
+
+(a) **Chain rule through Drake.** ``V(q, qdot, theta, x_d, xdot_d)`` is differentiated in the
+    direction of the closed loop's own time derivative: the root context of the kept
+    diagram is set to the logged state and ``diagram.EvalTimeDerivatives`` gives
+    ``(qdot, qddot)`` of the plant and ``theta_dot`` of the controller (whatever the
+    controller actually integrates); ``x_d`` moves with ``(xdot_d, xddot_d)``. The error
+    part ``e^T e / 2 + r^T M r / 2`` is differentiated by forward-mode autodiff (one
+    direction) through the plant's ``M(q)``, ``x(q)``, ``J(q)``; the estimation-error part
+    is a quadratic form, differentiated exactly.
+
+(b) **The proof's closed form.** From (24) with (10)/(40) (paper-notes item 1), (19)/(44)
+    (item 2), the Taylor split (27) with ``xi`` computed exactly (item 6), and the updates
+    (16)-(18) [and (43)] substituted with the signs of paper-notes items 10-11, plus the
+    projection's removal ``pi = theta_dot_0 - Proj(theta_dot_0)``:
+
+    .. math::
+
+        \\dot V_1 = -e^T\\alpha e - r^T K_r r + [e^T J r - r^T J^T e] + r^T(\\tfrac12\\dot M - C) r
+            + r^T\\epsilon + r^T w^T\\xi + k_w\\|r\\|\\mathrm{tr}(\\tilde w^T\\hat w)
+            + k_\\Delta\\|r\\|\\tilde\\Delta^T\\hat\\Delta + k_p\\|r\\|\\tilde p^T\\hat p
+            + \\Delta^T(\\partial\\hat\\phi/\\partial\\hat\\Delta)^T\\tilde w r
+            + p^T(\\partial\\hat\\phi/\\partial\\hat p)^T\\tilde w r
+            + \\mathrm{tr}(\\tilde w^T\\Gamma_w^{-1}\\pi_w) + \\tilde\\Delta^T\\Gamma_\\Delta^{-1}\\pi_\\Delta
+            + \\tilde p^T\\Gamma_p^{-1}\\pi_p
+
+    (the bracket and the skew term vanish by construction / Property 2 and are kept so
+    that a wrong sign shows). For V_2 add ``-e^T W_J Phi_tilde`` (the ``-J_tilde qdot`` of
+    (40)), ``+Phi_tilde^T W_J^T e`` (the update (43)) and ``Phi_tilde^T Gamma_J^{-1} pi_J``;
+    ``J`` is ``J_hat``. Every quantity comes from the logged state, the plant and this
+    package's own formulas (:mod:`safl.analysis.uncertain_term`), with the *assumed*
+    design (gains, signs), never from the controller's code.
+
+Agreement is judged against the sum of the magnitudes of the terms of (b): a relative
+error is meaningless where ``Vdot`` changes sign. All terms are exact (autodiff, closed
+forms); the only approximate one is the redundant case's ``d/dt[(I - J^+J) g(q)]``
+(Richardson central difference, see :mod:`safl.analysis.uncertain_term`), which enters
+(a) through the autodiff seed of ``(I - J^+J) g`` and (b) through ``f`` of (57).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+
+from safl.analysis.model_facts import PlantModel, ad_values
+from safl.analysis.uncertain_term import (Case, IdealParameters, Network, box_projection, chain_jacobian,
+                                          chain_regressor, chi_vector, ideal_parameters)
+
+#: default tolerance of the (a) vs (b) comparison, relative to the summed term magnitudes
+VDOT_TOL = 1e-6
+
+
+@dataclass
+class LyapunovTrace:
+    """``V`` and ``Vdot`` (both ways) along a run.
+
+    Arrays have one entry per logged sample. ``terms`` maps each closed-form term of (b)
+    to its values; ``term_scale = sum |terms|``; ``mismatch = |Vdot_a - Vdot_b|``.
+    """
+
+    law: str
+    t: np.ndarray
+    V: np.ndarray
+    V_err: np.ndarray
+    V_adapt: np.ndarray
+    Vdot_a: np.ndarray
+    Vdot_b: np.ndarray
+    terms: dict
+    term_scale: np.ndarray
+    mismatch: np.ndarray
+    z_norm: np.ndarray
+    e_norm: np.ndarray
+    r_norm: np.ndarray
+    eps_norm: np.ndarray
+    in_layer: np.ndarray
+    chi: np.ndarray
+    tilde_norms: dict = field(default_factory=dict)
+    ys: np.ndarray | None = None
+    Vs: np.ndarray | None = None
+    Vsdot_a: np.ndarray | None = None
+    Vsdot_b: np.ndarray | None = None
+    Vs_terms: dict | None = None
+
+    def comparison(self, tol: float = VDOT_TOL) -> dict:
+        """Worst ``mismatch / term_scale`` and whether it is within ``tol``."""
+        rel = self.mismatch / np.maximum(self.term_scale, 1e-300)
+        out = {"num_samples": int(len(self.t)), "max_mismatch_over_term_scale": float(rel.max()),
+               "max_abs_mismatch": float(self.mismatch.max()), "tol": tol,
+               "worst_time_s": float(self.t[int(np.argmax(rel))]), "passed": bool(rel.max() <= tol)}
+        if self.Vsdot_a is not None:
+            scale_s = sum(np.abs(v) for v in self.Vs_terms.values())
+            rel_s = np.abs(self.Vsdot_a - self.Vsdot_b) / np.maximum(scale_s, 1e-300)
+            out["Vs_max_mismatch_over_term_scale"] = float(rel_s.max())
+            out["Vs_passed"] = bool(rel_s.max() <= tol)
+            out["passed"] = out["passed"] and out["Vs_passed"]
+        return out
+
+
+def _ad(values, derivs) -> np.ndarray:
+    return np.array([AutoDiffXd(float(v), np.array([float(d)])) for v, d in zip(values, derivs)], dtype=object)
+
+
+def _inv2(A):
+    """Inverse of a 2 x 2 (object or float) matrix in closed form."""
+    a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]], dtype=object)
+
+
+class _DiagramProbe:
+    """Sets the kept diagram's root context to a logged state and returns the derivatives."""
+
+    def __init__(self, loop):
+        self.loop = loop
+        self.diagram = loop.diagram
+        self.context = self.diagram.CreateDefaultContext()
+        N = self.context.num_continuous_states()
+        self.context.SetContinuousState(np.arange(N, dtype=float))
+        pc = loop.plant.GetMyContextFromRoot(self.context)
+        cc = loop.controller.GetMyContextFromRoot(self.context)
+        self.plant_index = pc.get_continuous_state_vector().CopyToVector().astype(int)
+        nc = loop.controller.num_estimates
+        self.ctrl_index = (cc.get_continuous_state_vector().CopyToVector().astype(int) if nc
+                           else np.zeros(0, int))
+        self.context.SetContinuousState(np.zeros(N))
+        self.nq = loop.plant.num_positions()
+        self.q_idx = np.array([j.position_start() for j in loop.arm.joints])
+        self.v_idx = np.array([j.velocity_start() for j in loop.arm.joints])
+
+    def derivatives(self, t, q, v, theta):
+        ctx = self.context
+        ctx.SetTime(float(t))
+        x = ctx.get_continuous_state_vector().CopyToVector()
+        plant_x = np.zeros(len(self.plant_index))
+        plant_x[self.q_idx] = q
+        plant_x[self.nq + self.v_idx] = v
+        x[self.plant_index] = plant_x
+        x[self.ctrl_index] = theta
+        ctx.SetContinuousState(x)
+        d = self.diagram.EvalTimeDerivatives(ctx).CopyToVector()
+        dp = d[self.plant_index]
+        return dp[self.q_idx], dp[self.nq + self.v_idx], d[self.ctrl_index]
+
+
+@dataclass
+class AssumedDesign:
+    """What the analysis assumes the controller does (defaults: the scenario's own design).
+
+    ``e_dot_sign = -1`` uses the misprinted ``-J_hat r`` of (40); ``phi_update_sign = -1``
+    assumes (43) with its sign flipped.
+    """
+
+    gains: object
+    kinematic: object = None
+    e_dot_sign: float = 1.0
+    phi_update_sign: float = 1.0
+
+
+def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDesign | None = None,
+                model: PlantModel | None = None, stride: int = 1) -> LyapunovTrace:
+    """V and Vdot (a), (b) along ``result`` (a :class:`~safl.systems.closed_loop.SimulationResult`
+    simulated with ``keep_diagram=True``).
+
+    Args:
+        fit: the ideal parameters (default: :func:`~safl.analysis.uncertain_term.ideal_parameters`
+            of the scenario, which does not look at the run).
+        design: the assumed design (gains, signs); default: the scenario's.
+        model: the plant model (default: the run's own plant).
+        stride: analyse every ``stride``-th logged sample.
+    """
+    if result.closed_loop is None:
+        raise ValueError("result: simulate(..., keep_diagram=True) is needed for Vdot (a)")
+    sc = result.scenario
+    if getattr(getattr(sc, "sim_to_real", None), "enabled", False):
+        raise ValueError("scenario: the Lyapunov analysis needs the continuous-time controller (sim_to_real off)")
+    loop = result.closed_loop
+    model = model or PlantModel(loop.plant, loop.arm)
+    design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc, "kinematic_adaptation", None))
+    g = design.gains
+    for name in ("Gamma_w", "Gamma_delta", "Gamma_p"):
+        if not getattr(g, name) > 0:
+            raise ValueError(f"design.gains.{name}: V_1 (20) needs a positive definite adaptation gain, "
+                             f"got {getattr(g, name)}")
+    if fit is None:
+        fit, net, _ = ideal_parameters(sc, model, gains=g)
+    else:
+        net = Network(g.rules_per_input, g.input_scaling or None)
+    law = sc.law
+    scen = copy.copy(sc)
+    case = _case(scen, model, design)
+    probe = _DiagramProbe(loop)
+    a, b, n = net.a, net.b, model.n
+    nw = a * n
+    pc = g.projection
+    w_lo, w_hi, w_ly = -pc.w_max, pc.w_max, pc.w_layer
+    p_lo, p_hi, p_ly = -pc.p_max, pc.p_max, pc.p_layer
+    d_lo, d_hi, d_ly = pc.delta_min, pc.delta_max, pc.delta_layer
+    alpha = np.asarray(g.alpha, float)
+    K_r = np.asarray(g.K_r, float)
+    Phi_true = np.asarray(model.arm.link_lengths, float)
+    traj = loop.trajectory
+
+    idx = np.arange(0, len(result.t), max(1, int(stride)))
+    out = {k: [] for k in ("V", "V_err", "V_adapt", "Va", "Vb", "scale", "z", "e", "r", "eps", "layer", "chi",
+                           "wt", "pt", "dt", "Jt", "ys", "Vs", "Vsa", "Vsb")}
+    terms_all: dict = {}
+    vs_terms_all: dict = {}
+    for k in idx:
+        t = float(result.t[k])
+        q, v = result.q[k], result.v[k]
+        theta = result.estimates[k]
+        x_d, xd_d, xdd_d = traj.evaluate(t)
+        comp = theta[: nw + 2 * b]
+        w_hat = comp[:nw].reshape(a, n)
+        p_hat = comp[nw: nw + b]
+        d_hat = comp[nw + b: nw + 2 * b]
+        law_state = theta[nw + 2 * b:]
+
+        # ---------------------------------------------------------------- (a)
+        qdot, vdot, theta_dot = probe.derivatives(t, q, v, theta)
+        Verr, Verr_dot = _v_err_and_rate(model, case, q, v, qdot, vdot, x_d, xd_d, xdd_d, law_state,
+                                         theta_dot[nw + 2 * b:])
+        w_t = fit.w - w_hat
+        p_t = fit.p - p_hat
+        d_t = fit.delta - d_hat
+        Vad = 0.5 * (np.sum(w_t * w_t) / g.Gamma_w + d_t @ d_t / g.Gamma_delta + p_t @ p_t / g.Gamma_p)  # (20)
+        Vad_dot = -(np.sum(w_t.reshape(-1) * theta_dot[:nw]) / g.Gamma_w
+                    + d_t @ theta_dot[nw + b: nw + 2 * b] / g.Gamma_delta
+                    + p_t @ theta_dot[nw: nw + b] / g.Gamma_p)
+        if law == "uncertain":
+            GJ = np.asarray(design.kinematic.Gamma_J, float)
+            Phi_t = Phi_true - law_state
+            Vad += 0.5 * np.sum(Phi_t * Phi_t / GJ)  # (45)
+            Vad_dot += -np.sum(Phi_t * theta_dot[nw + 2 * b:] / GJ)
+        Va = Verr_dot + Vad_dot
+
+        # ---------------------------------------------------------------- (b)
+        st = case.state(q, v, x_d, xd_d, xdd_d, law_state if law == "uncertain" else None)
+        e, r = st.e, st.r
+        rn = float(np.linalg.norm(r))
+        chi = chi_vector(st, x_d, xd_d, xdd_d)
+        phi_hat, Jp, JD = net.dense_jacobians(p_hat, d_hat, chi)
+        phi_id = net.phi(fit.p, fit.delta, chi)[0]
+        eps = st.f - fit.w.T @ phi_id  # (13)
+        xi = phi_id - phi_hat - Jp @ p_t - JD @ d_t  # (27), exact remainder
+        # updates (16)-(18) with the assumed gains, then the projection
+        w_dot0 = g.Gamma_w * (np.outer(phi_hat - JD @ d_hat - Jp @ p_hat, r) - g.k_w * rn * w_hat)  # (16)
+        d_dot0 = g.Gamma_delta * (JD.T @ (w_hat @ r) - g.k_delta * rn * d_hat)  # (17)
+        p_dot0 = g.Gamma_p * (Jp.T @ (w_hat @ r) - g.k_p * rn * p_hat)  # (18)
+        pi_w = w_dot0.reshape(-1) - box_projection(w_hat.reshape(-1), w_dot0.reshape(-1), w_lo, w_hi, w_ly)
+        pi_d = d_dot0 - box_projection(d_hat, d_dot0, d_lo, d_hi, d_ly)
+        pi_p = p_dot0 - box_projection(p_hat, p_dot0, p_lo, p_hi, p_ly)
+        A = st.A
+        T = {
+            "-e'alpha e": -e @ (alpha * e),
+            "-r'K_r r": -r @ (K_r * r),
+            "e'(edot coupling) - r'A'e": design.e_dot_sign * (e @ (A @ r)) - r @ (A.T @ e),
+            "r'(Mdot/2 - C)r": r @ ((0.5 * st.Mdot - st.C) @ r),
+            "r'eps": r @ eps,
+            "r'w'xi": r @ (fit.w.T @ xi),
+            "k_w|r|tr(w~'w^)": g.k_w * rn * np.sum(w_t * w_hat),
+            "k_D|r|D~'D^": g.k_delta * rn * (d_t @ d_hat),
+            "k_p|r|p~'p^": g.k_p * rn * (p_t @ p_hat),
+            "D'(dphi/dD)'w~r": fit.delta @ (JD.T @ (w_t @ r)),
+            "p'(dphi/dp)'w~r": fit.p @ (Jp.T @ (w_t @ r)),
+            "proj_w": np.sum(w_t.reshape(-1) * pi_w) / g.Gamma_w,
+            "proj_D": d_t @ pi_d / g.Gamma_delta,
+            "proj_p": p_t @ pi_p / g.Gamma_p,
+        }
+        if law == "uncertain":
+            W = chain_regressor(q, v)
+            raw = -design.phi_update_sign * GJ * (W.T @ e)  # (43)
+            pi_J = raw - box_projection(law_state, raw, case.l_lower, case.l_upper, case.l_layer)
+            T["-e'W_J Phi~ (J~qdot of (40))"] = -e @ (W @ Phi_t)
+            T["-Phi~'Gamma_J^-1 raw (43)"] = -np.sum(Phi_t * raw / GJ)
+            T["proj_J"] = np.sum(Phi_t * pi_J / GJ)
+        Vb = sum(T.values())
+        for name, val in T.items():
+            terms_all.setdefault(name, []).append(float(val))
+        inl = not (np.all((w_hat >= w_lo + w_ly) & (w_hat <= w_hi - w_ly))
+                   and np.all((p_hat >= p_lo + p_ly) & (p_hat <= p_hi - p_ly))
+                   and np.all((d_hat >= d_lo + d_ly) & (d_hat <= d_hi - d_ly)))
+
+        # ---------------------------------------------------------------- V_s (64)
+        if law == "redundant":
+            ys, ys_dot_a, Ts = _subtask_rates(case, model, q, qdot, st, x_d, xd_d)
+            out["ys"].append(ys)
+            out["Vs"].append(0.5 * ys * ys)
+            out["Vsa"].append(ys * ys_dot_a)
+            out["Vsb"].append(sum(Ts.values()))
+            for name, val in Ts.items():
+                vs_terms_all.setdefault(name, []).append(float(val))
+
+        out["V"].append(Verr + Vad)
+        out["V_err"].append(Verr)
+        out["V_adapt"].append(Vad)
+        out["Va"].append(Va)
+        out["Vb"].append(Vb)
+        out["scale"].append(sum(abs(x) for x in T.values()))
+        out["z"].append(float(np.sqrt(e @ e + r @ r)))
+        out["e"].append(float(np.linalg.norm(e)))
+        out["r"].append(rn)
+        out["eps"].append(float(np.linalg.norm(eps)))
+        out["layer"].append(inl)
+        out["chi"].append(chi)
+        out["wt"].append(float(np.linalg.norm(w_t)))
+        out["pt"].append(float(np.linalg.norm(p_t)))
+        out["dt"].append(float(np.linalg.norm(d_t)))
+        if law == "uncertain":
+            out["Jt"].append(float(np.linalg.norm(Phi_t)))
+    arr = {k: np.array(v) for k, v in out.items()}
+    tr = LyapunovTrace(
+        law=law, t=result.t[idx], V=arr["V"], V_err=arr["V_err"], V_adapt=arr["V_adapt"], Vdot_a=arr["Va"],
+        Vdot_b=arr["Vb"], terms={k: np.array(v) for k, v in terms_all.items()}, term_scale=arr["scale"],
+        mismatch=np.abs(arr["Va"] - arr["Vb"]), z_norm=arr["z"], e_norm=arr["e"], r_norm=arr["r"],
+        eps_norm=arr["eps"], in_layer=arr["layer"].astype(bool), chi=arr["chi"],
+        tilde_norms={"w_F": arr["wt"], "p": arr["pt"], "Delta": arr["dt"],
+                     **({"Phi_J": arr["Jt"]} if law == "uncertain" else {})})
+    if law == "redundant":
+        tr.ys, tr.Vs, tr.Vsdot_a, tr.Vsdot_b = arr["ys"], arr["Vs"], arr["Vsa"], arr["Vsb"]
+        tr.Vs_terms = {k: np.array(v) for k, v in vs_terms_all.items()}
+    return tr
+
+
+def _case(scenario, model, design: AssumedDesign) -> Case:
+    from safl.analysis.uncertain_term import subtask_function
+    g = subtask_function(scenario, model) if scenario.law == "redundant" else None
+    case = Case(model, design.gains.alpha, scenario.law,
+                kinematic=design.kinematic if scenario.law == "uncertain" else None, subtask_g=g,
+                true_lengths=model.arm.link_lengths)
+    if scenario.law == "uncertain":
+        orig = case.phi_hat_dot
+        sign = design.phi_update_sign
+        case.phi_hat_dot = lambda q, v, e, ph, Gamma_J=None, sign_=sign: orig(q, v, e, ph, Gamma_J, sign_)
+    return case
+
+
+def _v_err_and_rate(model: PlantModel, case: Case, q, v, qdot, vdot, x_d, xd_d, xdd_d, law_state, law_dot):
+    """``e'e/2 + r'Mr/2`` and its time derivative along the Drake derivatives (autodiff)."""
+    q_ad = _ad(q, qdot)
+    v_ad = _ad(v, vdot)
+    x_d_ad = _ad(x_d, xd_d)  # x_d moving with xdot_d
+    xdot_d_ad = _ad(xd_d, xdd_d)  # xdot_d moving with xddot_d
+    M, x, J = model.ad_mass_and_kinematics(q_ad)
+    e = x_d_ad - x  # (7)
+    u = xdot_d_ad + case.alpha * e
+    if case.law == "known":
+        s = _inv2(J) @ u  # (9)
+    elif case.law == "uncertain":
+        ph = _ad(law_state, law_dot)
+        A = chain_jacobian(q_ad, ph)  # J_hat(q, Phi_hat_J)
+        s = _inv2(A) @ u  # (37)
+    else:
+        Jp = J.T @ _inv2(J @ J.T)  # (54)
+        ng = case._ng(np.asarray(q, float))
+        ng_dot = case._ng_dot(np.asarray(q, float), np.asarray(qdot, float))
+        s = Jp @ u + _ad(ng, ng_dot)  # (56)
+    r = s - v_ad
+    V = 0.5 * (e @ e) + 0.5 * (r @ (M @ r))
+    return float(V.value()), float(V.derivatives()[0]) if V.derivatives().size else 0.0
+
+
+def _subtask_rates(case: Case, model: PlantModel, q, qdot, st, x_d, xd_d):
+    """``y_s``, ``ydot_s`` from Drake's ``qdot`` (a) and the terms of (63) (b)."""
+    from safl.analysis.uncertain_term import subtask_pieces
+    ys, Js, k_s = subtask_pieces(case, q)
+    ys_dot_a = float(Js @ qdot)
+    Jp = st.extra["J_pinv"]
+    N = np.eye(model.n) - Jp @ st.J
+    JsN = Js @ N
+    Ts = {"-k_s|J_s N|^2 y_s^2": -k_s * float(JsN @ JsN) * ys * ys,  # (63) times y_s
+          "y_s J_s J^+(xdot_d + alpha e)": ys * float(Js @ (Jp @ (xd_d + case.alpha * st.e))),
+          "-y_s J_s r": -ys * float(Js @ st.r)}
+    return ys, ys_dot_a, Ts
