@@ -1,0 +1,263 @@
+"""A-priori constants of the UUB results and their check along a run: (22)-(23), (29)-(35),
+(46)-(47) for V_1, V_2 and (65)-(66) for V_s.
+
+Every constant is computed from the design (gains, projection bounds), the plant sample
+(Property 1 bounds, :mod:`safl.analysis.model_facts`) and the fit of (13)
+(:mod:`safl.analysis.uncertain_term`: ``w, p, Delta``, ``eps_bar`` and the sampled range
+of ``chi``), *before* the run is looked at. Norms are 2-norms (Frobenius for matrices)
+unless stated.
+
+Constants (corrections to the text stated where the text's form is not valid as printed)
+---------------------------------------------------------------------------------------
+- ``w_bar_F = sup ||w - w_hat||_F`` over the box ``|w_hat_ij| <= w_max``; (23) needs the
+  Frobenius norm (``tr(w~^T w~) = ||w~||_F^2``), which can exceed the text's induced
+  infinity norm by ``sqrt(a)``; ``w_bar_inf = sup ||w~||_i-inf`` is reported too.
+  ``Delta_bar``, ``p_bar`` (and ``Phi_bar_J`` of (47)) likewise over their boxes.
+- ``c_1`` (23), ``c_2`` (47); ``lambda_1 = min{1, m_1}``, ``lambda_2 = max{1, m_2}`` (22).
+- (29): ``|r^T w^T xi| <= (a_0 + a_1 |Delta~| + a_2 |p~|) |r|`` from
+  ``xi = phi~ - (dphi/dp) p~ - (dphi/dDelta) Delta~`` with ``|phi~_i| <= 1``:
+  ``a_0 = sum_i |w_i|`` (row norms), ``a_2 = ||B_p||_F``, ``a_1 = ||B_Delta||_F`` where
+  ``B_p[k, j] = phi'_max sum_{i uses j} |w_ik|`` and ``B_Delta = B_p`` scaled by the largest
+  ``|chi|`` feeding parameter ``j`` (``phi'_max = 3/2``).
+- (30)-(31): ``|Delta^T (dphi/dDelta)^T w~ r| <= ||(dphi/dDelta) Delta||_1 ||w~||_i-inf |r|``:
+  ``a_3 = sum_i sum_l phi'_max |chi|_max Delta_{j(i,l)}``, ``a_4 = sum_i sum_l phi'_max |p_{j(i,l)}|``.
+- (32)-(33), completing the squares in ``||w~||_F`` with ``||w~||_i-inf <= sqrt(n) ||w~||_F``
+  and ``tr(w~^T w) <= ||w~||_F ||w||_F``, and the bound ``eps_bar`` (paper-notes item 12):
+  ``gamma = a_0 + eps_bar + ((a_3 + a_4) sqrt(n) + k_w |w|_F)^2 / (4 k_w)
+  + (a_1 + k_Delta |Delta|)^2 / (4 k_Delta) + (a_2 + k_p |p|)^2 / (4 k_p)``.
+  The projection terms are <= 0 because the ideal parameters lie in the inner set.
+- ``delta``: the a-priori choice maximising ``delta * beta`` (so minimising the ultimate
+  bound): ``delta = lambda_min(K_r) - lambda_min(alpha)`` when positive, else
+  ``lambda_min(K_r) / 2``; ``beta`` from (35).
+- Ultimate bound: ``Vdot < 0`` for ``|z| > mu``, ``mu^2 = gamma^2 / (4 delta beta)``; with (22),
+  ``limsup |z| <= sqrt((lambda_2 mu^2 + 2 c) / lambda_1)``.
+
+For the uncertain-Jacobian case the extra terms of ``Vdot_2`` cancel exactly (the update
+(43) against ``-J~ qdot`` of (40)), so the same ``gamma`` holds with the fit of (41).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from safl.analysis.metrics import TRANSIENT_S
+from safl.analysis.model_facts import InertiaBounds, PlantModel, inertia_bounds
+from safl.analysis.uncertain_term import MF_PRIME_MAX, IdealParameters, Network
+
+
+@dataclass
+class UubConstants:
+    """All a-priori constants (see the module docstring)."""
+
+    law: str
+    m1: float
+    m2: float
+    lambda1: float
+    lambda2: float
+    w_bar_F: float
+    w_bar_inf: float
+    Delta_bar: float
+    p_bar: float
+    Phi_bar_J: float
+    c: float  # c_1 (23) or c_2 (47)
+    a0: float
+    a1: float
+    a2: float
+    a3: float
+    a4: float
+    eps_bar: float
+    gamma: float
+    delta: float
+    beta: float
+    mu: float
+    ultimate_bound_z: float
+    w_norm: float
+    Delta_norm: float
+    p_norm: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+_INERTIA_CACHE: dict = {}
+
+
+def cached_inertia_bounds(model: PlantModel) -> InertiaBounds:
+    key = (model.n, tuple(model.arm.link_lengths))
+    if key not in _INERTIA_CACHE:
+        _INERTIA_CACHE[key] = inertia_bounds(model)
+    return _INERTIA_CACHE[key]
+
+
+def a_priori_constants(scenario, fit: IdealParameters, net: Network, model: PlantModel, gains=None,
+                       kinematic=None, inertia: InertiaBounds | None = None) -> UubConstants:
+    """The constants of (22)-(35) / (46)-(47) for ``scenario``'s design (module docstring)."""
+    g = gains or scenario.gains
+    inertia = inertia or cached_inertia_bounds(model)
+    pc = g.projection
+    n = model.n
+    w, p, D = fit.w, fit.p, fit.delta
+    w_bar_F = float(np.sqrt(np.sum((np.abs(w) + pc.w_max) ** 2)))
+    w_bar_inf = float(np.max(np.sum(np.abs(w) + pc.w_max, axis=1)))
+    Delta_bar = float(np.sqrt(np.sum(np.maximum(D - pc.delta_min, pc.delta_max - D) ** 2)))
+    p_bar = float(np.sqrt(np.sum((np.abs(p) + pc.p_max) ** 2)))
+    c = 0.5 * (w_bar_F ** 2 / g.Gamma_w + Delta_bar ** 2 / g.Gamma_delta + p_bar ** 2 / g.Gamma_p)  # (23)
+    Phi_bar = 0.0
+    if scenario.law == "uncertain":
+        kin = kinematic or scenario.kinematic_adaptation
+        l_true = np.asarray(model.arm.link_lengths, float)
+        Phi_bar = float(np.sqrt(np.sum(np.maximum(l_true - kin.l_min, kin.l_max - l_true) ** 2)))
+        c += 0.5 * Phi_bar ** 2 / float(np.min(kin.Gamma_J))  # (47)
+    lam1, lam2 = min(1.0, inertia.m1), max(1.0, inertia.m2)
+    # input magnitudes feeding each parameter's MF (scaled chi), from the fit's sample
+    chi_bar = fit.chi_abs_max[net.param_input] * net.param_scale  # (b,)
+    Bp = np.zeros((n, net.b))
+    for l in range(net.m):
+        for i in range(net.a):
+            Bp[:, net.param[i, l]] += MF_PRIME_MAX * np.abs(w[i, :])
+    a0 = float(np.sum(np.linalg.norm(w, axis=1)))  # (29)
+    a2 = float(np.linalg.norm(Bp))
+    a1 = float(np.linalg.norm(Bp * chi_bar[None, :]))
+    a3 = float(np.sum(MF_PRIME_MAX * chi_bar[net.param] * np.abs(D[net.param])))  # (30)
+    a4 = float(np.sum(MF_PRIME_MAX * np.abs(p[net.param])))  # (31)
+    wF, DN, pN = float(np.linalg.norm(w)), float(np.linalg.norm(D)), float(np.linalg.norm(p))
+    gamma = (a0 + fit.eps_bar + ((a3 + a4) * np.sqrt(n) + g.k_w * wF) ** 2 / (4 * g.k_w)  # (33)
+             + (a1 + g.k_delta * DN) ** 2 / (4 * g.k_delta) + (a2 + g.k_p * pN) ** 2 / (4 * g.k_p))
+    amin, kmin = float(np.min(g.alpha)), float(np.min(g.K_r))
+    delta = kmin - amin if kmin - amin > 0 else 0.5 * kmin
+    beta = min(amin, kmin - delta)  # (35)
+    mu = float(np.sqrt(gamma ** 2 / (4 * delta * beta)))
+    ult = float(np.sqrt((lam2 * mu ** 2 + 2 * c) / lam1))
+    return UubConstants(law=scenario.law, m1=inertia.m1, m2=inertia.m2, lambda1=lam1, lambda2=lam2,
+                        w_bar_F=w_bar_F, w_bar_inf=w_bar_inf, Delta_bar=Delta_bar, p_bar=p_bar, Phi_bar_J=Phi_bar,
+                        c=float(c), a0=a0, a1=a1, a2=a2, a3=a3, a4=a4, eps_bar=fit.eps_bar, gamma=float(gamma),
+                        delta=float(delta), beta=float(beta), mu=mu, ultimate_bound_z=ult, w_norm=wF,
+                        Delta_norm=DN, p_norm=pN)
+
+
+def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: float = TRANSIENT_S) -> dict:
+    """(22)/(46) and (34) along a :class:`~safl.analysis.lyapunov.LyapunovTrace`, and the
+    ultimate bound beside the observed ``max |z|`` after the transient."""
+    z2 = trace.z_norm ** 2
+    rhs = -const.beta * z2 + const.gamma ** 2 / (4 * const.delta)  # (34)
+    Vdot = trace.Vdot_a
+    margin = rhs - Vdot
+    # the sandwich (22)/(46)
+    lo = 0.5 * const.lambda1 * z2
+    hi = 0.5 * const.lambda2 * z2 + const.c
+    sandwich_ok = (trace.V >= lo) & (trace.V <= hi)
+    after = trace.t >= transient_s
+    zmax = float(trace.z_norm[after].max()) if np.any(after) else float("nan")
+    # what gamma the run needed: Vdot + e'alpha e + r'K_r r <= gamma_run |r|
+    need = (Vdot - trace.terms["-e'alpha e"] - trace.terms["-r'K_r r"]) / np.maximum(trace.r_norm, 1e-300)
+    inside = np.all((trace.chi >= fit.chi_min - 1e-12) & (trace.chi <= fit.chi_max + 1e-12), axis=1)
+    return {
+        "samples_checked": int(len(Vdot)),
+        "samples_violated_34": int(np.sum(margin < 0)),
+        "fraction_holding_34": float(np.mean(margin >= 0)),
+        "worst_margin_34": float(margin.min()),
+        "rhs_34_constant_term": float(const.gamma ** 2 / (4 * const.delta)),
+        "max_Vdot": float(Vdot.max()),
+        "sandwich_violations": int(np.sum(~sandwich_ok)),
+        "ultimate_bound_z": const.ultimate_bound_z,
+        "observed_max_z_after_transient": zmax,
+        "transient_s": transient_s,
+        "bound_over_observed": float(const.ultimate_bound_z / zmax) if zmax > 0 else float("inf"),
+        "gamma_a_priori": const.gamma,
+        "gamma_needed_by_run": float(need.max()),
+        "eps_bar": fit.eps_bar,
+        "max_eps_along_run": float(trace.eps_norm.max()),
+        "eps_bar_exceeded": bool(trace.eps_norm.max() > fit.eps_bar),
+        "fraction_chi_in_fit_range": float(np.mean(inside)),
+        "time_in_boundary_layer_fraction": float(np.mean(trace.in_layer)),
+        "passed": bool(np.all(margin >= 0) and np.all(sandwich_ok)),
+    }
+
+
+# ====================================================================== V_s (65)-(66)
+def subtask_check(trace, scenario, e_bar: float, r_bar: float, num_samples: int = 1500) -> dict:
+    """(65) along the run and (66) beside the observed ``|y_s|``, with ``c, kappa`` of (65)
+    from :func:`safl.analysis.subtask_bound.a_priori_constants` (the redundant extension's
+    a-priori analysis, reused) for the given bounds ``e_bar`` [m], ``r_bar`` [rad/s]."""
+    from safl.analysis.subtask_bound import a_priori_constants as subtask_constants
+    from safl.analysis.subtask_bound import bound_66
+
+    k = subtask_constants(scenario, e_bar=e_bar, r_bar=r_bar, num_samples=num_samples)
+    ys = trace.ys
+    rhs = -k.c * ys * ys + k.kappa  # (65)
+    margin = rhs - trace.Vsdot_a
+    b66 = bound_66(trace.t - trace.t[0], abs(ys[0]), k.c, k.kappa)  # (66)
+    after = trace.t >= TRANSIENT_S
+    ymax = float(np.abs(ys[after]).max()) if np.any(after) else float(np.abs(ys).max())
+    return {
+        "e_bar": e_bar, "r_bar": r_bar, "c": k.c, "kappa": k.kappa, "beta2": k.beta2, "B": k.B,
+        "samples_checked": int(len(ys)),
+        "samples_violated_65": int(np.sum(margin < 0)),
+        "fraction_holding_65": float(np.mean(margin >= 0)),
+        "worst_margin_65": float(margin.min()),
+        "samples_violated_66": int(np.sum(b66 < np.abs(ys))),
+        "ultimate_bound_y_s": k.ultimate,
+        "trivial_bound_y_s": k.trivial_bound,
+        "observed_max_y_s_after_transient": ymax,
+        "bound_over_observed": float(k.ultimate / ymax) if ymax > 0 else float("inf"),
+        "passed": bool(np.all(margin >= 0) and np.all(b66 >= np.abs(ys))),
+    }
+
+
+# ====================================================================== the whole check
+def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | None = None, spec=None,
+                   stride: int = 1, subtask_samples: int = 1500, result=None, design=None) -> dict:
+    """Simulates ``scenario`` (a :class:`~safl.models.scenario.Scenario`), then reports the
+    model facts, the fit, the Vdot (a)/(b) comparison, the a-priori constants and the bound
+    checks. ``report["passed"]`` is False when a check fails: Property 2 not at round-off,
+    (a) and (b) not within ``tol`` of the summed term magnitudes, (22)/(34) [or (65)/(66)]
+    violated. ``result`` (kept diagram) skips the simulation; ``design`` is the assumed
+    design (:class:`~safl.analysis.lyapunov.AssumedDesign`)."""
+    import copy
+
+    from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, analyse_run
+    from safl.analysis.model_facts import check_property_2
+    from safl.analysis.uncertain_term import ideal_parameters
+    from safl.systems.closed_loop import simulate
+
+    tol = VDOT_TOL if tol is None else tol
+    if result is None:
+        sc = copy.deepcopy(scenario)
+        if duration_s is not None:
+            sc.duration_s = float(duration_s)
+        result = simulate(sc, keep_diagram=True)
+    sc = result.scenario
+    loop = result.closed_loop
+    model = PlantModel(loop.plant, loop.arm)
+    design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc, "kinematic_adaptation", None))
+    # ---- a priori: model facts, fit, constants (nothing here reads the run)
+    p2 = check_property_2(model)
+    inertia = cached_inertia_bounds(model)
+    fit, net, _ = ideal_parameters(sc, model, spec=spec, gains=design.gains)
+    const = a_priori_constants(sc, fit, net, model, gains=design.gains, kinematic=design.kinematic, inertia=inertia)
+    # ---- along the run
+    trace = analyse_run(result, fit=fit, design=design, model=model, stride=stride)
+    comp = trace.comparison(tol)
+    bounds = check_bounds(trace, const, fit)
+    report = {
+        "scenario": sc.name, "law": sc.law, "duration_s": float(result.t[-1]),
+        "property_1": inertia.as_dict(), "property_2": p2.as_dict(),
+        "property_2_passed": bool(p2.bias_error < 1e-10 and p2.skew_error < 1e-10),
+        "fit": fit.summary(), "constants": const.as_dict(), "vdot_comparison": comp, "bounds": bounds,
+        "lyapunov_function": {"known": "V1 (20)", "uncertain": "V2 (45)", "redundant": "V1 (20) with f of (57)"}[sc.law],
+    }
+    if sc.law == "redundant":
+        report["subtask_a_priori"] = subtask_check(trace, sc, e_bar=const.ultimate_bound_z,
+                                                   r_bar=const.ultimate_bound_z, num_samples=subtask_samples)
+        e_obs, r_obs = float(trace.e_norm.max()), float(trace.r_norm.max())
+        report["subtask_run_bounds_diagnostic"] = subtask_check(trace, sc, e_bar=e_obs, r_bar=r_obs,
+                                                                num_samples=subtask_samples)
+    passed = report["property_2_passed"] and comp["passed"] and bounds["passed"]
+    if sc.law == "redundant":
+        passed = passed and report["subtask_a_priori"]["passed"]
+    report["passed"] = bool(passed)
+    report["_trace"] = trace
+    report["_constants"] = const
+    return report
