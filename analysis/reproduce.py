@@ -39,6 +39,9 @@ import numpy as np
 K_A = (55.0, 22.0)
 K_B = (65.0, 26.0)
 SCENARIOS = {"known": "known-jacobian", "uncertain": "uncertain-jacobian"}
+#: ``--mode``: ``sim-to-real`` runs every row with the 1 kHz / 12-bit encoder / estimated
+#: velocity / torque-limit settings of :func:`safl.systems.sensors.apply_sim_to_real`.
+MODES = ("ideal", "sim-to-real")
 
 
 @dataclass(frozen=True)
@@ -158,10 +161,14 @@ def _gains_text(spec: RowSpec, K_r: Sequence[float], runs: list[RunRecord]) -> s
     return f"K_r = diag{{{K_r[0]:g}, {K_r[1]:g}}}"
 
 
-def _scenario_for(spec: RowSpec, seed: int, duration: float | None):
+def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = "ideal"):
     from safl.models.scenario import load_scenario, validate_scenario
 
     sc = load_scenario(spec.scenario_name)
+    if mode == "sim-to-real":
+        from safl.systems.sensors import apply_sim_to_real
+
+        apply_sim_to_real(sc)
     sc.controller = spec.controller
     sc.seed = int(seed)
     if duration is not None:
@@ -190,7 +197,7 @@ def _failed(spec: RowSpec, seed: int, K_r, wall: float, err: Exception) -> RunRe
 
 
 def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence[RowSpec] = ROWS,
-             log: Callable[[str], None] | None = None) -> tuple[list[RunRecord], dict]:
+             log: Callable[[str], None] | None = None, mode: str = "ideal") -> tuple[list[RunRecord], dict]:
     """Runs every row for every seed. Returns the records and the first seed's results
     (for the figures), keyed by row number."""
     from safl.systems.closed_loop import SimulationDivergedError, simulate
@@ -206,7 +213,7 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
     for seed in seeds:
         for spec in rows:
             k += 1
-            sc = _scenario_for(spec, seed, duration)
+            sc = _scenario_for(spec, seed, duration, mode)
             prefix = f"[{k:3d}/{total}] row {spec.row:2d} {spec.jacobian:9s} {spec.controller:15s} seed {seed}"
             t0 = _time.perf_counter()
             res = None
@@ -477,7 +484,8 @@ def write_index(out: Path, table_md: str, fig_paths: dict[str, Path], header: st
 
 
 def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int = 1,
-              log: Callable[[str], None] | None = None, rows: Sequence[RowSpec] = ROWS) -> ReproduceResult:
+              log: Callable[[str], None] | None = None, rows: Sequence[RowSpec] = ROWS,
+              mode: str = "ideal") -> ReproduceResult:
     """Runs Table II (+ extra rows) and writes every output (module docstring).
 
     Args:
@@ -486,12 +494,15 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
         seeds: number of initial-estimate seeds (``0 .. seeds - 1``), >= 1.
         log: progress sink (one line per simulation); ``None`` prints to stderr.
         rows: the rows to run (default :data:`ROWS`).
+        mode: ``ideal`` or ``sim-to-real`` (:data:`MODES`).
 
     Raises:
         ValueError: ``seeds < 1`` or a non-positive ``duration``.
     """
     if not isinstance(seeds, (int, np.integer)) or seeds < 1:
         raise ValueError(f"seeds: expected an integer >= 1, got {seeds!r}")
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {list(MODES)}, got {mode!r}")
     if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration: must be > 0 s, got {duration}")
     if log is None:
@@ -501,7 +512,7 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     out.mkdir(parents=True, exist_ok=True)
     seed_list = list(range(int(seeds)))
     t0 = _time.perf_counter()
-    records, first = run_rows(seed_list, duration, rows, log)
+    records, first = run_rows(seed_list, duration, rows, log, mode)
     summary = summarize(records, rows)
     ranks = rankings(records, rows)
     duration_text = f"{duration:g} s per run" if duration is not None else "scenario duration (60 s) per run"
@@ -522,7 +533,7 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
         drake_version = "unknown"
     header = (f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
               f"safl {safl.__version__}, drake {drake_version}; "
-              f"{len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
+              f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
               f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`).")
     paths["index"] = write_index(out, table_md, figs, header)
     return ReproduceResult(rows=tuple(rows), runs=records, summary=summary, rankings=ranks, paths=paths,

@@ -59,7 +59,7 @@ def run_reproduce(args) -> int:
     """Table II + Figs. 2-7 of Section VI (:mod:`safl.analysis.reproduce`)."""
     from safl.analysis.reproduce import reproduce
 
-    result = reproduce(args.out, duration=args.duration, seeds=args.seeds)
+    result = reproduce(args.out, duration=args.duration, seeds=args.seeds, mode=args.mode)
     print(result.table_markdown)
     print(f"wrote {Path(args.out) / 'index.md'} (table2.csv, table2.md, runs.csv, Figs. 2-7)")
     return 0
@@ -102,6 +102,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="safl-reproduce", help="output folder")
     p.add_argument("--duration", type=float, help="simulated time per run [s] (default: the scenarios' 60 s)")
     p.add_argument("--seeds", type=int, default=1, help="initial-estimate seeds 0..N-1 (mean ± std)")
+    p.add_argument("--mode", choices=["ideal", "sim-to-real"], default="ideal",
+                   help="sim-to-real: 1 kHz sampled controller, 12-bit encoders, estimated velocity, torque limit")
     p.set_defaults(func=run_reproduce)
 
     p = sub.add_parser("montecarlo", help="N seeds in parallel worker processes; resumable; summary")

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem, ValueProducer
 
 from safl.systems.compensators import Compensator
 from safl.systems.kinematics import EndEffectorKinematics
@@ -253,3 +253,108 @@ class SampledTaskSpaceController(LeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         # drake-notes: a Python override is still called without continuous state.
         return
+
+
+class SampleHold(LeafSystem):
+    """Samples its input every ``period_s`` and holds it; ``delay_samples = 1`` outputs the
+    previous sample instead. Before the first sample (and, delayed, during the first
+    interval) it outputs the first sample, so no artificial zero state is ever seen.
+
+    Ports: ``u`` -> ``y`` (``size``,). Discrete state ``[latest; previous; count]``.
+    """
+
+    def __init__(self, size: int, period_s: float, delay_samples: int = 0):
+        LeafSystem.__init__(self)
+        self.size, self.delay_samples = int(size), int(delay_samples)
+        self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(2 * self.size + 1)))
+        self._u = self.DeclareVectorInputPort("u", self.size)
+        self._y = self.DeclareVectorOutputPort("y", self.size, self._calc)
+        self.DeclarePeriodicDiscreteUpdateEvent(float(period_s), 0.0, self._update)
+
+    def _calc(self, context, output):
+        x = context.get_discrete_state(self._xd).get_value()
+        n, count = self.size, x[-1]
+        if count < 1:
+            output.SetFromVector(self._u.Eval(context))
+        elif self.delay_samples == 0 or count < 2:
+            output.SetFromVector(x[:n])
+        else:
+            output.SetFromVector(x[n:2 * n])
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._xd).get_value()
+        n = self.size
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(
+            np.concatenate([self._u.Eval(context), x[:n], [x[-1] + 1]]))
+        return EventStatus.Succeeded()
+
+
+class SampledStatelessController(Diagram):
+    """Sampled version of a controller system *without* adaptive state (e.g. the
+    ``computed-torque`` reference), which has no separate law/compensator to wrap.
+
+    Its inputs ``estimated_state`` and ``desired_trajectory`` are sampled every ``T`` by
+    :class:`SampleHold` systems (``delay_samples = 1``: the previous sample), so the
+    stateless controller's torque is a function of the held sample: exactly a sampled
+    controller with its torque held. Unlike
+    :class:`SampledTaskSpaceController`, ``task_error`` is also the held sample's.
+    Same port names and accessors as the wrapped controller.
+    """
+
+    def __init__(self, controller, *, period_s: float = 1e-3, delay_samples: int = 0):
+        Diagram.__init__(self)
+        if getattr(controller, "num_estimates", 0):
+            raise ValueError(f"controller '{controller.get_name()}': has {controller.num_estimates} adaptive "
+                             f"states; use SampledTaskSpaceController")
+        if not (np.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
+        if delay_samples not in (0, 1):
+            raise ValueError(f"delay_samples: expected 0 or 1, got {delay_samples!r}")
+        self.inner = controller
+        self.period_s, self.delay_samples = float(period_s), int(delay_samples)
+        for name in ("kinematics", "num_joints", "num_task", "num_estimates"):
+            setattr(self, name, getattr(controller, name))
+        b = DiagramBuilder()
+        b.AddSystem(controller)
+        for name in ("estimated_state", "desired_trajectory"):
+            port = controller.GetInputPort(name)
+            hold = b.AddNamedSystem(f"hold_{name}", SampleHold(port.size(), self.period_s, delay_samples))
+            b.ExportInput(hold.get_input_port(), name)
+            b.Connect(hold.get_output_port(), port)
+        for name in ("actuation", "task_error", "r", "task_position", "estimates", "squared_norms", "sigma_min"):
+            b.ExportOutput(controller.GetOutputPort(name), name)
+        b.BuildInto(self)
+        self.set_name(f"sampled_{controller.get_name()}")
+
+    def get_input_port_estimated_state(self):
+        return self.GetInputPort("estimated_state")
+
+    def get_input_port_desired_trajectory(self):
+        return self.GetInputPort("desired_trajectory")
+
+    def get_output_port_actuation(self):
+        return self.GetOutputPort("actuation")
+
+    def get_output_port_task_error(self):
+        return self.GetOutputPort("task_error")
+
+    def get_output_port_r(self):
+        return self.GetOutputPort("r")
+
+    def get_output_port_task_position(self):
+        return self.GetOutputPort("task_position")
+
+    def get_output_port_estimates(self):
+        return self.GetOutputPort("estimates")
+
+    def get_output_port_squared_norms(self):
+        return self.GetOutputPort("squared_norms")
+
+    def get_output_port_sigma_min(self):
+        return self.GetOutputPort("sigma_min")
+
+    def initial_estimates(self) -> np.ndarray:
+        return self.inner.initial_estimates()
+
+    def estimate_bounds(self):
+        return self.inner.estimate_bounds()

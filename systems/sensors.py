@@ -227,10 +227,15 @@ class TorqueSaturation(LeafSystem):
 
 def make_sampled(controller, config: SimToRealConfig):
     """The controller to put in the diagram: ``controller`` itself when ``period_s == 0``,
-    else its :class:`~safl.systems.sampled.SampledTaskSpaceController` twin."""
+    else its :class:`~safl.systems.sampled.SampledTaskSpaceController` twin (or, for a
+    controller system without law/compensator such as ``computed-torque``, a
+    :class:`~safl.systems.sampled.SampledStatelessController`)."""
     if config.period_s == 0:
         return controller
-    from safl.systems.sampled import SampledTaskSpaceController
+    from safl.systems.sampled import SampledStatelessController, SampledTaskSpaceController
+
+    if not (hasattr(controller, "law") and hasattr(controller, "compensator")):
+        return SampledStatelessController(controller, period_s=config.period_s, delay_samples=config.delay_samples)
 
     return SampledTaskSpaceController.from_continuous(
         controller, period_s=config.period_s, delay_samples=config.delay_samples,
@@ -273,3 +278,22 @@ def connect_with_sensors(builder, plant, controller, trajectory_port, actuation_
     builder.Connect(B.get_output_port(), plant.get_actuation_input_port())
     added["actuation_selector"] = B
     return added
+
+
+#: the committed scenario whose ``sim_to_real`` and ``simulator`` blocks define sim-to-real mode
+SIM_TO_REAL_TEMPLATE = "known-jacobian-sim-to-real"
+
+
+def apply_sim_to_real(scenario, template: str = SIM_TO_REAL_TEMPLATE):
+    """Puts ``scenario`` in sim-to-real mode in place (and returns it): its ``sim_to_real``
+    and ``simulator`` blocks are replaced by those of the committed ``template`` scenario
+    (1 kHz, 12-bit encoders, estimated velocity, torque limit; RK3 between samples).
+    Everything else (plant, law, gains, seed, duration) is kept."""
+    import copy
+
+    from safl.models.scenario import load_scenario
+
+    t = load_scenario(template)
+    scenario.sim_to_real = copy.deepcopy(t.sim_to_real)
+    scenario.simulator = copy.deepcopy(t.simulator)
+    return scenario

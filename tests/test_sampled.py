@@ -172,3 +172,29 @@ def test_scenario_validation_names_field():
     s.sim_to_real.delay_samples = 1  # without a sampled controller
     with pytest.raises(ValueError, match="delay_samples"):
         build_closed_loop(s)
+
+
+def test_stateless_controller_sampled():
+    """computed-torque (no law/compensator) is sampled by holding its inputs."""
+    cont = _run(0.0, duration=1.0, controller="computed-torque")
+    samp = _run(1e-3, duration=1.0, controller="computed-torque")
+    np.testing.assert_allclose(samp.int_e2, cont.int_e2, rtol=5e-2)
+    np.testing.assert_allclose(samp.int_tau2, cont.int_tau2, rtol=1e-2)
+    k = np.ceil(samp.t / 1e-3 - 1e-9).astype(int)
+    for kk in np.unique(k)[:50]:
+        block = samp.tau[k == kk]
+        np.testing.assert_array_equal(block, np.broadcast_to(block[0], block.shape))
+    assert samp.closed_loop is None and samp.scenario.sim_to_real.period_s == 1e-3
+
+
+def test_apply_sim_to_real_keeps_the_rest():
+    from safl.systems.sensors import apply_sim_to_real
+
+    s = load_scenario("uncertain-jacobian")
+    before = (s.law, s.gains.K_r, s.seed, s.duration_s)
+    apply_sim_to_real(s)
+    c = s.sim_to_real
+    assert (c.period_s, c.encoder, c.encoder_bits, c.velocity_estimator, c.torque_saturation) == (
+        1e-3, True, 12, True, True)
+    assert c.torque_limit() == pytest.approx(7.82)
+    assert (s.law, s.gains.K_r, s.seed, s.duration_s) == before
