@@ -430,6 +430,8 @@ def _main(argv=None) -> int:
     ap.add_argument("--duration", type=float, help="simulated time per run [s]")
     ap.add_argument("--controllers", default=None, help="comma-separated controller names")
     ap.add_argument("--out", required=True, help="output folder (rows.jsonl, table.md)")
+    ap.add_argument("--periods", help="stability: comma-separated sampling periods [s]")
+    ap.add_argument("--delays", help="stability: comma-separated delays [samples] (0, 1)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -438,6 +440,10 @@ def _main(argv=None) -> int:
         kw["duration"] = args.duration
     if args.controllers:
         kw["controllers"] = tuple(args.controllers.split(","))
+    if args.periods:
+        kw["periods"] = tuple(float(p) for p in args.periods.split(","))
+    if args.delays:
+        kw["delays"] = tuple(int(d) for d in args.delays.split(","))
     f = open(out / "rows.jsonl", "w")
 
     def log(line):
