@@ -261,3 +261,52 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
     report["_trace"] = trace
     report["_constants"] = const
     return report
+
+
+def public_report(report: dict) -> dict:
+    """``report`` without the private entries (the trace and constants objects), JSON-ready."""
+    def clean(v):
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items() if not str(k).startswith("_") and k != "t"}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+        if isinstance(v, (np.floating, np.integer, np.bool_)):
+            return v.item()
+        return v
+    return clean(report)
+
+
+def format_report(report: dict) -> str:
+    """The figures of :func:`check_lyapunov` as text."""
+    r = public_report(report)
+    c, b, v = r["constants"], r["bounds"], r["vdot_comparison"]
+    lines = [
+        f"scenario {r['scenario']} (law {r['law']}, {r['lyapunov_function']}), {r['duration_s']:g} s",
+        f"Property 1: m1 = {r['property_1']['m1']:.6g}, m2 = {r['property_1']['m2']:.6g} "
+        f"({r['property_1']['num_samples']} grid samples, margin {r['property_1']['margin']:.3g})",
+        f"Property 2: |C qdot - CalcBiasTerm| rel {r['property_2']['bias_rel_error']:.2e}, "
+        f"skew(Mdot - 2C) rel {r['property_2']['skew_rel_error']:.2e}",
+        f"fit of (13): eps_bar = {r['fit']['eps_bar']:.4g} N m (fit max {r['fit']['eps_max_fit']:.4g}, "
+        f"validation max {r['fit']['eps_max_validation']:.4g}, |f| rms {r['fit']['f_rms']:.4g})",
+        f"Vdot (a) vs (b): max |a - b| / sum|terms| = {v['max_mismatch_over_term_scale']:.3e} "
+        f"(tol {v['tol']:g}) over {v['num_samples']} samples -> {'ok' if v['passed'] else 'FAIL'}",
+        f"constants: c = {c['c']:.4g}, a0..a4 = {c['a0']:.4g}, {c['a1']:.4g}, {c['a2']:.4g}, {c['a3']:.4g}, "
+        f"{c['a4']:.4g}; gamma = {c['gamma']:.4g}, delta = {c['delta']:.4g}, beta = {c['beta']:.4g}",
+        f"(34): {b['samples_checked']} samples, {b['samples_violated_34']} violated, worst margin "
+        f"{b['worst_margin_34']:.4g}; sandwich (22)/(46) violations {b['sandwich_violations']}",
+        f"ultimate bound |z| <= {b['ultimate_bound_z']:.4g} vs observed max {b['observed_max_z_after_transient']:.4g}"
+        f" after {b['transient_s']:g} s (ratio {b['bound_over_observed']:.3g}); gamma needed by the run "
+        f"{b['gamma_needed_by_run']:.4g}; max |eps| along run {b['max_eps_along_run']:.4g}",
+    ]
+    for key in ("subtask_a_priori", "subtask_run_bounds_diagnostic"):
+        if key in r:
+            s = r[key]
+            lines.append(f"{key}: e_bar = {s['e_bar']:.4g}, r_bar = {s['r_bar']:.4g}: c = {s['c']:.4g}, "
+                         f"kappa = {s['kappa']:.4g}; (65) {s['samples_checked']} samples, "
+                         f"{s['samples_violated_65']} violated, worst margin {s['worst_margin_65']:.4g}; (66) "
+                         f"violated at {s['samples_violated_66']}; ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
+                         f"vs observed max {s['observed_max_y_s_after_transient']:.4g}")
+    lines.append("PASSED" if r["passed"] else "FAILED")
+    return "\n".join(lines)

@@ -76,6 +76,15 @@ def run_montecarlo(args) -> int:
     return 0
 
 
+def run_check_lyapunov(args) -> int:
+    from safl.analysis.uub import check_lyapunov, format_report, public_report
+
+    scenario = load_scenario(args.scenario)
+    report = check_lyapunov(scenario, duration_s=args.duration)
+    print(json.dumps(public_report(report)) if args.json else format_report(report))
+    return 0 if report["passed"] else 1
+
+
 def run_show_config(args) -> int:
     print(dump_scenario(load_scenario(args.scenario)), end="")
     return 0
@@ -117,6 +126,12 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--vary", action="append", metavar="FIELD=LO:HI", help="draw a fault field per seed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_montecarlo)
+
+    p = sub.add_parser("check-lyapunov", help="Lyapunov/UUB analysis (V1, V2, V_s) of a run: proof vs simulation")
+    p.add_argument("--scenario", default="known-jacobian", choices=["known-jacobian", "uncertain-jacobian", "redundant"])
+    p.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_check_lyapunov)
 
     p = sub.add_parser("show-config", help="print the full scenario YAML")
     p.add_argument("--scenario", default="known-jacobian", choices=names)
