@@ -42,7 +42,7 @@ def test_coriolis_2link_matches_analytic_oracle(model2, planar_arm, rng):
                                    atol=1e-13)
         np.testing.assert_allclose(model2.mass_matrix(q),
                                    planar_arm.mass_matrix_2link(q, lengths, masses, REFLECTED_INERTIA),
-                                   rtol=1e-10, atol=1e-13)
+                                   rtol=1e-9, atol=1e-11)  # the URDF's inertias are rounded to 1e-11
 
 
 def test_negative_control_non_christoffel_factorisation_fails_skew(model2, rng):
