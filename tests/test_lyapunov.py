@@ -1,0 +1,200 @@
+"""Numeric Lyapunov checks: Vdot (a) through Drake vs (b) the proof's closed form, the
+uncertain term f of (11)/(12) against Drake's accelerations, the a-priori bounds, and the
+three negative controls of issue 6 (each must make a check fail).
+
+Runs are short (a few simulated seconds) and the fit of (13) uses a reduced sample
+(:data:`SMALL`) so the default suite stays fast; the full figures come from
+``safl check-lyapunov``.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
+from safl.analysis.model_facts import PlantModel
+from safl.analysis.uncertain_term import SampleSpec, case_for_scenario, ideal_parameters
+from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report
+from safl.models.scenario import load_scenario
+from safl.systems.closed_loop import simulate
+
+SMALL = SampleSpec(num_fit=150, num_validation=60, max_nfev=8)
+DURATION = 3.0
+
+
+def _run(name, duration=DURATION, mutate=None, factory=None):
+    sc = load_scenario(name)
+    sc.duration_s = duration
+    if mutate is not None:
+        mutate(sc)
+    return simulate(sc, keep_diagram=True, controller_factory=factory)
+
+
+@pytest.fixture(scope="module")
+def known_run():
+    return _run("known-jacobian")
+
+
+@pytest.fixture(scope="module")
+def uncertain_run():
+    return _run("uncertain-jacobian")
+
+
+def _trace(res, design=None, spec=SMALL, gains=None):
+    model = PlantModel(res.closed_loop.plant, res.closed_loop.arm)
+    g = gains or (design.gains if design is not None else res.scenario.gains)
+    fit, _, _ = ideal_parameters(res.scenario, model, spec=spec, gains=g)
+    return analyse_run(res, fit=fit, design=design, model=model), fit, model
+
+
+def test_vdot_a_equals_b_known_jacobian(known_run):
+    tr, fit, model = _trace(known_run)
+    comp = tr.comparison(VDOT_TOL)
+    assert comp["passed"], comp
+    assert comp["max_mismatch_over_term_scale"] < 1e-10  # measured ~1e-14: every term is exact
+    # the terms that vanish by construction / Property 2 do vanish
+    assert np.max(np.abs(tr.terms["e'(edot coupling) - r'A'e"])) < 1e-12 * np.max(tr.term_scale)
+    assert np.max(np.abs(tr.terms["r'(Mdot/2 - C)r"])) < 1e-12 * np.max(tr.term_scale)
+    # V is the sum of its parts and the sandwich (22) holds with the a-priori constants
+    net_model = ideal_parameters(known_run.scenario, model, spec=SMALL)[1]
+    const = a_priori_constants(known_run.scenario, fit, net_model, model)
+    rep = check_bounds(tr, const, fit, transient_s=1.0)
+    assert rep["sandwich_violations"] == 0
+    assert rep["samples_violated_34"] == 0 and rep["samples_checked"] == len(tr.t)
+
+
+def test_open_loop_identity_11_against_drake_accelerations(known_run):
+    """M rdot = -C r - tau + f (11) with rdot from Drake's qddot and f of (12) from the plant."""
+    res = known_run
+    loop = res.closed_loop
+    model = PlantModel(loop.plant, loop.arm)
+    case = case_for_scenario(res.scenario, model)
+    probe = _DiagramProbe(loop)
+    for k in range(0, len(res.t), max(1, len(res.t) // 15)):
+        t = res.t[k]
+        x_d, xd, xdd = loop.trajectory.evaluate(t)
+        _, vdot, _ = probe.derivatives(t, res.q[k], res.v[k], res.estimates[k])
+        st = case.state(res.q[k], res.v[k], x_d, xd, xdd)
+        lhs = st.M @ (st.sdot - vdot)
+        rhs = -st.C @ st.r - res.tau[k] + st.f
+        np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-10 * (1 + np.abs(st.f).max() + np.abs(res.tau[k]).max()))
+        np.testing.assert_allclose(st.r, res.r[k], rtol=0, atol=1e-12)  # our r (9) == the logged r
+
+
+def test_vdot_a_equals_b_uncertain_jacobian(uncertain_run):
+    tr, _, _ = _trace(uncertain_run)
+    comp = tr.comparison(VDOT_TOL)
+    assert comp["passed"] and comp["max_mismatch_over_term_scale"] < 1e-10, comp
+    # the J~ qdot term of (40) and the update (43) cancel exactly (unprojected)
+    s = tr.terms["-e'W_J Phi~ (J~qdot of (40))"] + tr.terms["-Phi~'Gamma_J^-1 raw (43)"]
+    assert np.max(np.abs(s)) < 1e-12 * np.max(tr.term_scale)
+
+
+def test_negative_control_flipped_sign_of_43(uncertain_run):
+    """The controller integrates Phi_hat_dot = +Gamma_J W_J^T e; the analysis assumes (43)."""
+    def flipped(plant, arm, scenario):
+        from safl.systems.factory import make_task_space_controller
+
+        ctrl = make_task_space_controller(
+            plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, law=scenario.law,
+            controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
+            extras={"scenario": scenario, "arm": arm})
+        ctrl.law.Gamma_J = -ctrl.law.Gamma_J  # the sign of (43) flipped
+        return ctrl
+
+    bad = _run("uncertain-jacobian", factory=flipped)
+    design = AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.kinematic_adaptation)
+    tr, _, _ = _trace(bad, design)
+    comp = tr.comparison(VDOT_TOL)
+    assert not comp["passed"], comp
+    # measured 7.7e-6 on this 3 s run, vs ~1e-15 when the analysis matches the controller
+    assert comp["max_mismatch_over_term_scale"] > 3 * VDOT_TOL
+    # ... and an analysis that assumes the flipped law agrees again (the mismatch is the sign)
+    tr2, _, _ = _trace(bad, AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.kinematic_adaptation,
+                                          phi_update_sign=-1.0))
+    assert tr2.comparison(VDOT_TOL)["passed"]
+
+
+def test_negative_control_misprinted_minus_J_hat_r_of_40(uncertain_run):
+    sc = uncertain_run.scenario
+    tr, _, _ = _trace(uncertain_run, AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation,
+                                                   e_dot_sign=-1.0))
+    comp = tr.comparison(VDOT_TOL)
+    assert not comp["passed"], comp
+    assert comp["max_mismatch_over_term_scale"] > 10 * VDOT_TOL
+
+
+def test_negative_control_gamma_w_zero_with_analysis_assuming_16():
+    def no_w_adaptation(sc):
+        sc.gains.Gamma_w = 0.0
+
+    bad = _run("known-jacobian", mutate=no_w_adaptation)
+    paper = load_scenario("known-jacobian").gains  # the analysis still assumes (16) with Gamma_w = I
+    tr, _, _ = _trace(bad, AssumedDesign(gains=paper), gains=paper)
+    comp = tr.comparison(VDOT_TOL)
+    assert not comp["passed"], comp
+    assert comp["max_mismatch_over_term_scale"] > 10 * VDOT_TOL
+
+
+def test_analysis_rejects_zero_adaptation_gain_in_v(known_run):
+    g = copy.deepcopy(known_run.scenario.gains)
+    g.Gamma_p = 0.0
+    with pytest.raises(ValueError, match="Gamma_p"):
+        analyse_run(known_run, design=AssumedDesign(gains=g))
+
+
+def test_analysis_needs_kept_diagram():
+    sc = load_scenario("known-jacobian")
+    sc.duration_s = 0.2
+    res = simulate(sc)
+    with pytest.raises(ValueError, match="keep_diagram"):
+        analyse_run(res)
+
+
+def test_a_priori_constants_do_not_depend_on_the_run(known_run):
+    """Constants come from the design, the plant sample and the fit only."""
+    model = PlantModel(known_run.closed_loop.plant, known_run.closed_loop.arm)
+    fit, net, _ = ideal_parameters(known_run.scenario, model, spec=SMALL)
+    c1 = a_priori_constants(known_run.scenario, fit, net, model)
+    other = load_scenario("known-jacobian")
+    other.duration_s = 123.0
+    other.seed = 7
+    fit2, net2, _ = ideal_parameters(other, PlantModel.from_variant("2dof"), spec=SMALL)
+    c2 = a_priori_constants(other, fit2, net2, PlantModel.from_variant("2dof"))
+    assert c1.as_dict() == c2.as_dict()
+    assert c1.beta == pytest.approx(min(7.6, 20.0 - c1.delta))  # (35)
+    assert c1.ultimate_bound_z > 0 and np.isfinite(c1.ultimate_bound_z)
+    # ideal parameters lie in the projection's inner set (needed for the projection property)
+    th = fit.theta()
+    assert np.all(th >= fit.lower - 1e-12) and np.all(th <= fit.upper + 1e-12)
+
+
+def test_check_lyapunov_report_and_cli_exit_status(monkeypatch, known_run, capsys):
+    rep = check_lyapunov(known_run.scenario, result=known_run, spec=SMALL)
+    assert rep["passed"] and rep["property_2_passed"]
+    pub = public_report(rep)
+    assert "_trace" not in pub and pub["bounds"]["samples_checked"] == len(known_run.t)
+
+    import safl.analysis.uub as uub
+    from safl.cli import main
+
+    def failing(scenario, duration_s=None):
+        out = dict(rep)
+        out["passed"] = False
+        return out
+
+    monkeypatch.setattr(uub, "check_lyapunov", failing)
+    assert main(["check-lyapunov", "--scenario", "known-jacobian", "--json"]) == 1
+    monkeypatch.setattr(uub, "check_lyapunov", lambda scenario, duration_s=None: rep)
+    assert main(["check-lyapunov", "--scenario", "known-jacobian"]) == 0
+    assert "PASSED" in capsys.readouterr().out
+
+
+def test_redundant_vdot_and_vs():
+    res = _run("redundant", duration=1.5)
+    tr, _, _ = _trace(res, spec=SampleSpec(num_fit=100, num_validation=40, max_nfev=5))
+    comp = tr.comparison(VDOT_TOL)
+    assert comp["passed"], comp
+    assert comp["Vs_passed"], comp
+    np.testing.assert_allclose(tr.Vs, 0.5 * tr.ys ** 2)
