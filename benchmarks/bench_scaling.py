@@ -80,7 +80,23 @@ def law_cost(config, n: int, m: int, repeats: int, rng) -> tuple[float, float, i
     fast.evaluate(theta, chi, r)
     t_fast = median_time(lambda: fast.evaluate(theta, chi, r), repeats, 2000)
     t_ref = median_time(lambda: ref.evaluate(theta, chi, r), repeats, 100)
-    return t_fast, t_ref, kernel_flops(fast.a, fast.b, n, m)
+    t_fused = float("nan")
+    if n == 2 and m == 2:  # known-Jacobian law (7)-(10) + AFL + (15) in one call
+        from safl.systems import fuzzy_kernels as fk
+
+        kp = fast._kernel_params
+        out = np.empty(fk.KNOWN_HEADER + fast.num_states)
+        J = np.array([[-0.25, -0.25], [0.3, 0.0]])
+        x, xdot, qdot, desired = chi[:2].copy(), chi[2:4].copy(), r.copy(), chi[4:].copy()
+        alpha, K_r = np.asarray(config.alpha, float), np.asarray(config.K_r, float)
+
+        def fused():
+            fk.known_afl_step(x, xdot, J, qdot, desired, alpha, K_r, theta, kp.iparams, kp.fparams, kp.bounds,
+                              kp.fixed, out)
+
+        fused()
+        t_fused = median_time(fused, repeats, 2000)
+    return t_fast, t_ref, kernel_flops(fast.a, fast.b, n, m), t_fused
 
 
 def eval_cost(scenario, repeats: int) -> tuple[float, int]:
@@ -131,15 +147,17 @@ def main(argv=None):
         m = len(base.trajectory.x0)
         print(f"\n== scenario {name}: n = {n} joints, m = {m} task coordinates, law {base.law} ==")
         print(f"{'Lambda':>6s} {'a':>5s} {'b':>4s} {'states':>6s} {'flops':>7s} {'kernel us':>9s} {'Gflop/s':>7s} "
+              f"{'fused us':>8s} "
               f"{'numpy us':>9s} {'eval us':>8s} {'wall/sim-s':>10s} {'us/eval(sim)':>12s} {'evals':>7s}")
         rows = []
         for lam in args.lambdas:
             sc = copy.deepcopy(base)
             sc.gains.rules_per_input = [lam] * m
-            t_fast, t_ref, flops = law_cost(sc.gains, n, m, args.repeats, rng)
+            t_fast, t_ref, flops, t_fused = law_cost(sc.gains, n, m, args.repeats, rng)
             t_eval, nstates = eval_cost(sc, args.repeats)
             a, b = 5 * lam ** m, 5 * m * lam
-            row = dict(lam=lam, a=a, b=b, states=nstates, flops=flops, kernel=t_fast, numpy=t_ref, eval=t_eval)
+            row = dict(lam=lam, a=a, b=b, states=nstates, flops=flops, kernel=t_fast, numpy=t_ref, eval=t_eval,
+                       fused=t_fused)
             if not args.no_sim:
                 sc.duration_s = args.duration
                 res = simulate(sc)
@@ -148,6 +166,7 @@ def main(argv=None):
                            evals=res.derivative_evaluations)
             rows.append(row)
             print(f"{lam:6d} {a:5d} {b:4d} {nstates:6d} {flops:7d} {1e6 * t_fast:9.2f} {flops / t_fast / 1e9:7.2f} "
+                  f"{1e6 * t_fused:8.2f} "
                   f"{1e6 * t_ref:9.1f} {1e6 * t_eval:8.1f} "
                   + (f"{row['per_sim_s']:10.3f} {1e6 * row['per_eval_sim']:12.1f} {row['evals']:7d}"
                      if not args.no_sim else ""), flush=True)

@@ -157,7 +157,7 @@ def main(argv=None):
             summarize("safl tightest (1e-6)", [tight_safl], tight_safl),
             summarize("scipy tightest (1e-6)", [tight_scipy], tight_scipy)]
     if not args.quick:
-        for scheme, acc, ms in (("radau3", 1e-3, 1.0), ("radau3", 1e-3, 0.3), ("radau3", 1e-2, 1.0),
+        for scheme, acc, ms in (("radau3", 1e-3, 0.5), ("radau3", 1e-3, 1.0), ("radau3", 1e-2, 1.0),
                                 ("implicit_euler", 1e-3, 0.1)):
             sc = with_sim(base, scheme, acc, ms)
             runs = [run_safl(sc) for _ in range(max(args.runs, 1))]
@@ -169,10 +169,12 @@ def main(argv=None):
         runs = [ref_fast.simulate(T, rtol=1e-3, atol=1e-3) for _ in range(max(args.runs, 1))]
         rows.append(summarize("scipy Radau 1e-3, numba kernel law", runs, tight_scipy))
 
-    print(f"\n{'setting':42s} {'RTF':>7s} {'wall s':>7s} {'evals':>6s} {'int_e2':>12s} {'dev':>8s} "
+    ref_rtf = rows[1]["median_rtf"]
+    print(f"\n{'setting':42s} {'RTF':>7s} {'/scipy':>6s} {'wall s':>7s} {'evals':>6s} {'int_e2':>12s} {'dev':>8s} "
           f"{'int_tau2':>10s} {'dev':>8s} matched  runs")
     for r in rows:
-        print(f"{r['label']:42s} {r['median_rtf']:7.1f} {r['median_wall_s']:7.3f} {r['evals']:6d} "
+        print(f"{r['label']:42s} {r['median_rtf']:7.1f} {r['median_rtf'] / ref_rtf:6.2f} {r['median_wall_s']:7.3f} "
+              f"{r['evals']:6d} "
               f"{r['int_e2']:12.6e} {100 * r['rel_dev_e2']:7.3f}% {r['int_tau2']:10.4f} {100 * r['rel_dev_tau2']:7.3f}% "
               f"{'yes' if r['matched'] else 'NO ':7s} {r['walls']}")
     ratio = rows[0]["median_rtf"] / rows[1]["median_rtf"]
