@@ -243,11 +243,8 @@ class InertiaBounds:
     Attributes:
         m1, m2: the reported bounds, sampled extremes widened by ``margin``.
         lambda_min_sampled, lambda_max_sampled: extremes of eig(M) over the grid.
-        margin: ``1.25 * L * h sqrt(n) / 2`` with ``L`` the largest sampled
-            ``|| dM/dq ||`` (Frobenius of the stacked partials) and ``h`` the grid
-            spacing: a point of the box is within ``h sqrt(n)/2`` of a grid node and
-            ``|lambda(M(q)) - lambda(M(q'))| <= ||M(q) - M(q')||_2``; 1.25 covers the
-            sampled ``L``.
+        margin: the Lipschitz margin of :func:`inertia_bounds`.
+        lipschitz: the largest sampled ``||dM/dq_k||_2``.
         lower, upper: the joint box sampled [rad] (the URDF's position limits).
         points_per_axis, num_samples: the grid.
     """
@@ -271,29 +268,49 @@ class InertiaBounds:
                 "num_samples": self.num_samples}
 
 
-def inertia_bounds(model: PlantModel, points_per_axis: int | None = None) -> InertiaBounds:
+def inertia_bounds(model: PlantModel, points_per_axis: int | None = None, probe_samples: int = 50,
+                   seed: int = 0) -> InertiaBounds:
     """Samples ``M(q)`` on a regular grid of the joint box (URDF limits) and returns
-    Property 1's ``m1``, ``m2`` with the Lipschitz margin documented in :class:`InertiaBounds`."""
+    Property 1's ``m1``, ``m2`` with a Lipschitz margin.
+
+    First ``probe_samples`` random configurations find the coordinates ``M`` depends on
+    (``dM/dq_k`` is exactly zero by autodiff for the others, e.g. the first joint of a
+    planar arm); those axes get ``points_per_axis`` grid points, the others 3. The margin is
+    ``1.25 * sum_k L_k h_k / 2`` with ``L_k`` the largest sampled ``||dM/dq_k||_2`` and
+    ``h_k`` the grid spacing: a point of the box is within ``h_k / 2`` of a node in every
+    coordinate and ``|lambda(M(q)) - lambda(M(q'))| <= ||M(q) - M(q')||_2``; ``L_k`` is
+    sampled (autodiff) on a coarser grid of up to 21 points per axis and the factor 1.25
+    covers what that sampling misses. Default: 81 points per axis for n = 2, 201 for n = 3.
+    """
     n = model.n
     if points_per_axis is None:
-        points_per_axis = 81 if n <= 2 else 21
+        points_per_axis = 81 if n <= 2 else 201
     if points_per_axis < 2:
         raise ValueError(f"points_per_axis: need >= 2, got {points_per_axis}")
     lo, hi = model.lower_limits, model.upper_limits
-    axes = [np.linspace(lo[i], hi[i], points_per_axis) for i in range(n)]
-    h = float(np.max((hi - lo) / (points_per_axis - 1)))
-    lam_min, lam_max, L = np.inf, -np.inf, 0.0
-    count = 0
-    for q in np.array(np.meshgrid(*axes, indexing="ij")).reshape(n, -1).T:
-        M, dM = model.mass_matrix_partials(q)
-        ev = np.linalg.eigvalsh(0.5 * (M + M.T))
-        lam_min, lam_max = min(lam_min, ev[0]), max(lam_max, ev[-1])
-        L = max(L, float(np.sqrt(np.sum(dM * dM))))
-        count += 1
-    margin = 1.25 * L * h * np.sqrt(n) / 2.0
+    rng = np.random.default_rng(seed)
+    depends = np.zeros(n, bool)
+    for _ in range(probe_samples):
+        _, dM = model.mass_matrix_partials(rng.uniform(lo, hi))
+        depends |= np.max(np.abs(dM), axis=(0, 1)) > 0.0
+    counts = np.where(depends, points_per_axis, 3)
+    axes = [np.linspace(lo[i], hi[i], counts[i]) for i in range(n)]
+    h = (hi - lo) / (counts - 1)
+    grid = np.array(np.meshgrid(*axes, indexing="ij")).reshape(n, -1).T
+    Ms = np.array([model.mass_matrix(q) for q in grid])  # the plant's M on the fine grid
+    ev = np.linalg.eigvalsh(0.5 * (Ms + np.transpose(Ms, (0, 2, 1))))
+    lam_min, lam_max = float(ev[:, 0].min()), float(ev[:, -1].max())
+    count = len(grid)
+    # Lipschitz constants from autodiff partials on a coarser grid of the same box
+    coarse = [np.linspace(lo[i], hi[i], min(counts[i], 21)) for i in range(n)]
+    L = np.zeros(n)
+    for q in np.array(np.meshgrid(*coarse, indexing="ij")).reshape(n, -1).T:
+        _, dM = model.mass_matrix_partials(q)
+        L = np.maximum(L, [np.linalg.norm(dM[:, :, k], 2) for k in range(n)])
+    margin = float(1.25 * np.sum(L * h) / 2.0)
     return InertiaBounds(m1=float(lam_min - margin), m2=float(lam_max + margin),
                          lambda_min_sampled=float(lam_min), lambda_max_sampled=float(lam_max),
-                         margin=float(margin), lipschitz=L, lower=lo.copy(), upper=hi.copy(),
+                         margin=margin, lipschitz=float(np.max(L)), lower=lo.copy(), upper=hi.copy(),
                          points_per_axis=points_per_axis, num_samples=count)
 
 

@@ -110,6 +110,9 @@ def a_priori_constants(scenario, fit: IdealParameters, net: Network, model: Plan
         l_true = np.asarray(model.arm.link_lengths, float)
         Phi_bar = float(np.sqrt(np.sum(np.maximum(l_true - kin.l_min, kin.l_max - l_true) ** 2)))
         c += 0.5 * Phi_bar ** 2 / float(np.min(kin.Gamma_J))  # (47)
+    if not inertia.m1 > 0:
+        raise ValueError(f"inertia: m1 = {inertia.m1:.3g} <= 0 (the sampling margin exceeds the smallest sampled "
+                         f"eigenvalue); refine the grid (points_per_axis)")
     lam1, lam2 = min(1.0, inertia.m1), max(1.0, inertia.m2)
     # input magnitudes feeding each parameter's MF (scaled chi), from the fit's sample
     chi_bar = fit.chi_abs_max[net.param_input] * net.param_scale  # (b,)
@@ -310,3 +313,40 @@ def format_report(report: dict) -> str:
                          f"vs observed max {s['observed_max_y_s_after_transient']:.4g}")
     lines.append("PASSED" if r["passed"] else "FAILED")
     return "\n".join(lines)
+
+
+def plot_report(report: dict, title: str | None = None):
+    """Figure of a :func:`check_lyapunov` report: V(t); Vdot (a), (b); |Vdot| beside the
+    right-hand side of (34) (log scale); |z(t)| beside the ultimate bound (log scale)."""
+    import matplotlib.pyplot as plt
+
+    tr, const = report["_trace"], report["_constants"]
+    rhs = -const.beta * tr.z_norm ** 2 + const.gamma ** 2 / (4 * const.delta)
+    nrow = 5 if tr.Vs is not None else 4
+    fig, ax = plt.subplots(nrow, 1, figsize=(8, 2.3 * nrow), sharex=True)
+    ax[0].plot(tr.t, tr.V, label="V")
+    ax[0].set_ylabel("V")
+    ax[0].legend()
+    ax[1].plot(tr.t, tr.Vdot_a, label="Vdot (a): grad V . Drake derivatives")
+    ax[1].plot(tr.t, tr.Vdot_b, "--", label="Vdot (b): closed form (26)-(28)")
+    ax[1].set_ylabel("Vdot")
+    ax[1].legend(fontsize=8)
+    ax[2].semilogy(tr.t, np.abs(tr.Vdot_a), label="|Vdot|")
+    ax[2].semilogy(tr.t, np.abs(rhs), label="-beta |z|^2 + gamma^2/(4 delta)  (34)")
+    ax[2].semilogy(tr.t, np.maximum(tr.mismatch, 1e-300), ":", label="|(a) - (b)|")
+    ax[2].legend(fontsize=8)
+    ax[3].semilogy(tr.t, tr.z_norm, label="|z| = |[e; r]|")
+    ax[3].axhline(const.ultimate_bound_z, color="C3", label="ultimate bound from (22), (34)")
+    ax[3].legend(fontsize=8)
+    if tr.Vs is not None:
+        sub = report.get("subtask_a_priori", {})
+        ax[4].plot(tr.t, tr.Vsdot_a, label="Vdot_s (a)")
+        ax[4].plot(tr.t, tr.Vsdot_b, "--", label="Vdot_s (b): (63)")
+        if sub:
+            ax[4].plot(tr.t, -sub["c"] * tr.ys ** 2 + sub["kappa"], label="-c y_s^2 + kappa (65)")
+        ax[4].legend(fontsize=8)
+    ax[-1].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
