@@ -252,8 +252,11 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
         "lyapunov_function": {"known": "V1 (20)", "uncertain": "V2 (45)", "redundant": "V1 (20) with f of (57)"}[sc.law],
     }
     if sc.law == "redundant":
-        report["subtask_a_priori"] = subtask_check(trace, sc, e_bar=const.ultimate_bound_z,
-                                                   r_bar=const.ultimate_bound_z, num_samples=subtask_samples)
+        # a priori: |e| <= min(ultimate bound, max_task_error_m) (a run that exceeds the guard aborts),
+        # |r| <= the ultimate bound on |z|
+        e_bar = float(min(const.ultimate_bound_z, sc.max_task_error_m))
+        report["subtask_a_priori"] = subtask_check(trace, sc, e_bar=e_bar, r_bar=const.ultimate_bound_z,
+                                                   num_samples=subtask_samples)
         e_obs, r_obs = float(trace.e_norm.max()), float(trace.r_norm.max())
         report["subtask_run_bounds_diagnostic"] = subtask_check(trace, sc, e_bar=e_obs, r_bar=r_obs,
                                                                 num_samples=subtask_samples)
