@@ -148,26 +148,26 @@ def main(argv=None):
                               x0=base.trajectory.x0)
     tight_scipy = ref.simulate(T, rtol=1e-6, atol=1e-6)
 
-    safl_runs, scipy_runs = [], []
-    for _ in range(max(args.runs, 1)):
-        safl_runs.append(run_safl(base))
-        scipy_runs.append(ref.simulate(T, rtol=1e-3, atol=1e-3))
-    rows = [summarize("safl default (kernel)", safl_runs, tight_safl),
-            summarize("scipy Radau 1e-3 (numpy law)", scipy_runs, tight_scipy),
-            summarize("safl tightest (1e-6)", [tight_safl], tight_safl),
-            summarize("scipy tightest (1e-6)", [tight_scipy], tight_scipy)]
+    # every setting once per round, rounds repeated: all medians see the same load history
+    settings = [("safl default (kernel)", lambda: run_safl(base), tight_safl),
+                ("scipy Radau 1e-3 (numpy law)", lambda: ref.simulate(T, rtol=1e-3, atol=1e-3), tight_scipy)]
     if not args.quick:
         for scheme, acc, ms in (("radau3", 1e-3, 0.5), ("radau3", 1e-3, 1.0), ("radau3", 1e-2, 1.0),
                                 ("implicit_euler", 1e-3, 0.1)):
             sc = with_sim(base, scheme, acc, ms)
-            runs = [run_safl(sc) for _ in range(max(args.runs, 1))]
-            rows.append(summarize(f"safl {scheme} {acc:g} max_step {ms:g}", runs, tight_safl))
-        runs = [run_safl(base, safl_numpy_factory) for _ in range(max(args.runs, 1))]
-        rows.append(summarize("safl default, numpy backend", runs, tight_safl))
+            settings.append((f"safl {scheme} {acc:g} max_step {ms:g}", lambda sc=sc: run_safl(sc), tight_safl))
+        settings.append(("safl default, numpy backend", lambda: run_safl(base, safl_numpy_factory), tight_safl))
         ref_fast = ReferenceClosedLoop(base.gains, seed=base.seed, q0=base.robot.q0, v0=base.robot.v0,
                                        x0=base.trajectory.x0, backend="numba")
-        runs = [ref_fast.simulate(T, rtol=1e-3, atol=1e-3) for _ in range(max(args.runs, 1))]
-        rows.append(summarize("scipy Radau 1e-3, numba kernel law", runs, tight_scipy))
+        settings.append(("scipy Radau 1e-3, numba kernel law", lambda: ref_fast.simulate(T, rtol=1e-3, atol=1e-3),
+                         tight_scipy))
+    results = [[] for _ in settings]
+    for _ in range(max(args.runs, 1)):
+        for k, (_, fn, _) in enumerate(settings):
+            results[k].append(fn())
+    rows = [summarize(label, res, tight) for (label, _, tight), res in zip(settings, results)]
+    rows[2:2] = [summarize("safl tightest (1e-6)", [tight_safl], tight_safl),
+                 summarize("scipy tightest (1e-6)", [tight_scipy], tight_scipy)]
 
     ref_rtf = rows[1]["median_rtf"]
     print(f"\n{'setting':42s} {'RTF':>7s} {'/scipy':>6s} {'wall s':>7s} {'evals':>6s} {'int_e2':>12s} {'dev':>8s} "

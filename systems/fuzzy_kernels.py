@@ -17,10 +17,11 @@ compensators default to their numpy backend instead. Compiled code is cached on 
 once per process.
 
 Flop count of one :func:`afl_evaluate` call (a rules, b MF parameters, n outputs, m task
-coordinates, adaptive MFs): about ``12 b`` for the MFs and their slopes,
-``a (2 m^2 + 7 n + 8)`` for the rule products, ``v = w r``, ``u``, (16) and its projection,
-and ``14 b`` for (17), (18) and their projections: for a = 45, b = 30, n = m = 2 about
-2 900 flops (see benchmarks/README.md for the measured time per call).
+coordinates, adaptive MFs), counted from the source: ``12 b`` for the MFs and their slopes,
+``a (m^2 + 7 m + 11 n + 1)`` for the rule products, ``v = w r``, ``u``, (16) and its
+projection, ``16 b`` for (17), (18) and their projections, ``2 n + 1`` for ``|r|``: 2 690
+flops for a = 45, b = 30, n = m = 2 (benchmarks/bench_scaling.py prints the measured time
+per call next to it).
 """
 
 from __future__ import annotations
