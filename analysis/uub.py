@@ -76,6 +76,10 @@ class UubConstants:
     w_norm: float
     Delta_norm: float
     p_norm: float
+    n_out: int = 2
+    k_w: float = 0.0
+    k_delta: float = 0.0
+    k_p: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -137,7 +141,8 @@ def a_priori_constants(scenario, fit: IdealParameters, net: Network, model: Plan
                         w_bar_F=w_bar_F, w_bar_inf=w_bar_inf, Delta_bar=Delta_bar, p_bar=p_bar, Phi_bar_J=Phi_bar,
                         c=float(c), a0=a0, a1=a1, a2=a2, a3=a3, a4=a4, eps_bar=fit.eps_bar, gamma=float(gamma),
                         delta=float(delta), beta=float(beta), mu=mu, ultimate_bound_z=ult, w_norm=wF,
-                        Delta_norm=DN, p_norm=pN)
+                        Delta_norm=DN, p_norm=pN, n_out=int(n), k_w=float(g.k_w), k_delta=float(g.k_delta),
+                        k_p=float(g.k_p))
 
 
 def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: float = TRANSIENT_S) -> dict:
@@ -156,6 +161,21 @@ def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: 
     # what gamma the run needed: Vdot + e'alpha e + r'K_r r <= gamma_run |r|
     need = (Vdot - trace.terms["-e'alpha e"] - trace.terms["-r'K_r r"]) / np.maximum(trace.r_norm, 1e-300)
     inside = np.all((trace.chi >= fit.chi_min - 1e-12) & (trace.chi <= fit.chi_max + 1e-12), axis=1)
+    # (29)-(31) term by term and (32) with the run's own |w~|_F, |Delta~|, |p~| (tighter than (34))
+    rn = trace.r_norm
+    wt, dt, pt = trace.tilde_norms["w_F"], trace.tilde_norms["Delta"], trace.tilde_norms["p"]
+    n_out = const.n_out
+    lhs29 = np.abs(trace.terms["r'w'xi"])
+    rhs29 = (const.a0 + const.a1 * dt + const.a2 * pt) * rn
+    lhs30 = np.abs(trace.terms["D'(dphi/dD)'w~r"])
+    rhs30 = const.a3 * np.sqrt(n_out) * wt * rn
+    lhs31 = np.abs(trace.terms["p'(dphi/dp)'w~r"])
+    rhs31 = const.a4 * np.sqrt(n_out) * wt * rn
+    rhs32 = (trace.terms["-e'alpha e"] + trace.terms["-r'K_r r"] + rn * (
+        const.a0 + const.eps_bar + (const.a3 + const.a4) * np.sqrt(n_out) * wt + const.k_w * (wt * const.w_norm - wt ** 2)
+        + const.a1 * dt + const.k_delta * (dt * const.Delta_norm - dt ** 2)
+        + const.a2 * pt + const.k_p * (pt * const.p_norm - pt ** 2)))
+    margin32 = rhs32 - Vdot
     return {
         "samples_checked": int(len(Vdot)),
         "samples_violated_34": int(np.sum(margin < 0)),
@@ -170,12 +190,21 @@ def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: 
         "bound_over_observed": float(const.ultimate_bound_z / zmax) if zmax > 0 else float("inf"),
         "gamma_a_priori": const.gamma,
         "gamma_needed_by_run": float(need.max()),
+        "samples_violated_29": int(np.sum(lhs29 > rhs29)),
+        "samples_violated_30": int(np.sum(lhs30 > rhs30)),
+        "samples_violated_31": int(np.sum(lhs31 > rhs31)),
+        "max_ratio_29": float(np.max(lhs29 / np.maximum(rhs29, 1e-300))),
+        "max_ratio_30": float(np.max(lhs30 / np.maximum(rhs30, 1e-300))),
+        "max_ratio_31": float(np.max(lhs31 / np.maximum(rhs31, 1e-300))),
+        "samples_violated_32": int(np.sum(margin32 < 0)),
+        "worst_margin_32": float(margin32.min()),
         "eps_bar": fit.eps_bar,
         "max_eps_along_run": float(trace.eps_norm.max()),
         "eps_bar_exceeded": bool(trace.eps_norm.max() > fit.eps_bar),
         "fraction_chi_in_fit_range": float(np.mean(inside)),
         "time_in_boundary_layer_fraction": float(np.mean(trace.in_layer)),
-        "passed": bool(np.all(margin >= 0) and np.all(sandwich_ok)),
+        "passed": bool(np.all(margin >= 0) and np.all(sandwich_ok) and np.all(margin32 >= 0)
+                       and np.all(lhs29 <= rhs29) and np.all(lhs30 <= rhs30) and np.all(lhs31 <= rhs31)),
     }
 
 
@@ -302,6 +331,10 @@ def format_report(report: dict) -> str:
         f"{c['a4']:.4g}; gamma = {c['gamma']:.4g}, delta = {c['delta']:.4g}, beta = {c['beta']:.4g}",
         f"(34): {b['samples_checked']} samples, {b['samples_violated_34']} violated, worst margin "
         f"{b['worst_margin_34']:.4g}; sandwich (22)/(46) violations {b['sandwich_violations']}",
+        f"(29)-(31) violated at {b['samples_violated_29']}, {b['samples_violated_30']}, {b['samples_violated_31']} "
+        f"samples (max lhs/rhs {b['max_ratio_29']:.3g}, {b['max_ratio_30']:.3g}, {b['max_ratio_31']:.3g}); "
+        f"(32) with the run's |w~|, |D~|, |p~|: {b['samples_violated_32']} violated, worst margin "
+        f"{b['worst_margin_32']:.4g}",
         f"ultimate bound |z| <= {b['ultimate_bound_z']:.4g} vs observed max {b['observed_max_z_after_transient']:.4g}"
         f" after {b['transient_s']:g} s (ratio {b['bound_over_observed']:.3g}); gamma needed by the run "
         f"{b['gamma_needed_by_run']:.4g}; max |eps| along run {b['max_eps_along_run']:.4g}",
