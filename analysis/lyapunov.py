@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 
-from safl.analysis.model_facts import PlantModel, ad_values
+from safl.analysis.model_facts import PlantModel
 from safl.analysis.uncertain_term import (Case, IdealParameters, Network, box_projection, chain_jacobian,
                                           chain_regressor, chi_vector, ideal_parameters)
 

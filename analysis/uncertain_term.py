@@ -53,7 +53,6 @@ independent validation sample of the same family, times ``1 + eps_margin``.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
@@ -217,10 +216,8 @@ class Case:
         alpha: diagonal of ``alpha``.
         law: ``"known"``, ``"uncertain"`` or ``"redundant"``.
         kinematic: the uncertain law's config (``Gamma_J``, box, layer) for (41)/(43).
-        subtask_g: ``g(q)`` of (60) for the redundant law.
-        e_dot_sign: ``+1`` (paper-notes item 1, the correct (40)); ``-1`` reproduces the
-            misprinted ``-J_hat r`` of (40) (a negative control; only the Lyapunov closed
-            form uses it).
+        subtask_g: ``g(q)`` of (60) for the redundant law (see :func:`subtask_function`).
+        true_lengths: the plant's link lengths (the true ``Phi_J``).
     """
 
     def __init__(self, model: PlantModel, alpha, law: str = "known", kinematic=None,
