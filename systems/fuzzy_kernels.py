@@ -339,4 +339,9 @@ def warm_up() -> float:
     out = np.empty(KNOWN_HEADER + ns)
     known_afl_step(np.zeros(2), np.zeros(2), np.eye(2), np.zeros(2), np.zeros(6), np.ones(2), np.ones(2), theta,
                    ip, fp, bounds, fixed, out)
+    # the controller passes the kinematics' memoised (read-only) arrays: a separate specialization
+    ro = [np.zeros(2), np.zeros(2), np.eye(2), np.zeros(2)]
+    for arr in ro:
+        arr.flags.writeable = False
+    known_afl_step(ro[0], ro[1], ro[2], ro[3], np.zeros(6), np.ones(2), np.ones(2), theta, ip, fp, bounds, fixed, out)
     return time.perf_counter() - t0
