@@ -127,7 +127,7 @@ class EndEffectorKinematics:
             J=np.ascontiguousarray(J_task[:, self._v_sel]),
         )
         for arr in (meas.q, meas.v, meas.x, meas.xdot, meas.J):
-            arr.flags.writeable = False
+            arr.setflags(write=False)
         self._last_state = key
         self._last_measurement = meas
         return meas
