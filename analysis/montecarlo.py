@@ -354,8 +354,9 @@ def sim_to_real_effects(duration: float = 60.0, controllers=("afl",), effects=No
             s = load_scenario(scenario_name)
             s.duration_s, s.controller = duration, ctrl
             base = s.sim_to_real
-            s.sim_to_real = dc.replace(base, period_s=0.0, delay_samples=0, encoder=False, velocity_estimator=False,
-                                       torque_saturation=False, **over)
+            switches = {"period_s": 0.0, "delay_samples": 0, "encoder": False, "velocity_estimator": False,
+                        "torque_saturation": False, **over}
+            s.sim_to_real = dc.replace(base, **switches)
             if s.sim_to_real.period_s == 0:
                 s.simulator = load_scenario("known-jacobian").simulator
             rows.append({"controller": ctrl, "effects": label, **_metrics_of(s)})
