@@ -230,6 +230,7 @@ def subtask_check(trace, scenario, e_bar: float, r_bar: float, num_samples: int 
         "fraction_holding_65": float(np.mean(margin >= 0)),
         "worst_margin_65": float(margin.min()),
         "samples_violated_66": int(np.sum(b66 < np.abs(ys))),
+        "worst_margin_66": float(np.min(b66 - np.abs(ys))),
         "ultimate_bound_y_s": k.ultimate,
         "trivial_bound_y_s": k.trivial_bound,
         "observed_max_y_s_after_transient": ymax,
@@ -345,7 +346,7 @@ def format_report(report: dict) -> str:
             lines.append(f"{key}: e_bar = {s['e_bar']:.4g}, r_bar = {s['r_bar']:.4g}: c = {s['c']:.4g}, "
                          f"kappa = {s['kappa']:.4g}; (65) {s['samples_checked']} samples, "
                          f"{s['samples_violated_65']} violated, worst margin {s['worst_margin_65']:.4g}; (66) "
-                         f"violated at {s['samples_violated_66']}; ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
+                         f"violated at {s['samples_violated_66']}, worst margin {s['worst_margin_66']:.4g}; ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
                          f"vs observed max {s['observed_max_y_s_after_transient']:.4g}")
     lines.append("PASSED" if r["passed"] else "FAILED")
     return "\n".join(lines)
