@@ -184,7 +184,8 @@ class ProgressBar:
 
 
 def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "safl-montecarlo",
-              vary: dict | None = None, progress: bool = True, first_seed: int = 0) -> dict:
+              vary: dict | None = None, progress: bool = True, first_seed: int = 0,
+              backend: str = "local", scheduler: str | None = None) -> dict:
     """Runs (or resumes) the study; returns the summary (also written to ``summary.json``).
 
     Args:
@@ -193,6 +194,10 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
         workers: ``K`` >= 1 worker processes (``spawn``ed; each builds its own diagram).
         out: output folder.
         vary: ``{fault field: (lo, hi)}`` drawn per seed (:func:`parse_vary`).
+        backend: ``local`` (a process pool of ``workers``) or ``dask`` (the optional extra
+            ``safl[dask]``: runs are submitted to the Dask scheduler at ``scheduler``, e.g.
+            ``tcp://host:8786``; without one, a ``LocalCluster`` of ``workers`` single-threaded
+            worker processes is started). Records are written by this process in both cases.
 
     Raises:
         ValueError: bad ``num_seeds`` / ``workers``, or ``out`` holds a different study.
@@ -204,6 +209,8 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
         raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
     validate_scenario(scenario)
     vary = dict(vary or {})
     scenario = dc.replace(scenario, seed=0)
@@ -234,7 +241,9 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
                 records.append(rec)
                 bar.update(rec.get("bounded", False))
 
-            if workers == 1:
+            if backend == "dask":
+                _run_dask(text, todo, vary, workers, scheduler, write)
+            elif workers == 1:
                 for k in todo:
                     write(run_one(text, k, vary))
             else:
@@ -250,6 +259,30 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
                    duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version())
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
     return summary
+
+
+BACKENDS = ("local", "dask")
+
+
+def _run_dask(text: str, seeds: list, vary: dict, workers: int, scheduler: str | None, write) -> None:
+    """Submits the runs to Dask; ``write`` is called in this process as each finishes."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ValueError("backend 'dask': needs the optional extra (pip install 'safl[dask]')") from None
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(scheduler if scheduler is not None else cluster)
+    try:
+        futures = [client.submit(run_one, text, k, vary, pure=False, key=f"safl-seed-{k}") for k in seeds]
+        for fut in as_completed(futures):
+            write(fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def format_summary(summary: dict) -> str:

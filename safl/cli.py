@@ -70,7 +70,8 @@ def run_montecarlo(args) -> int:
     from safl.analysis.montecarlo import format_summary, parse_vary, run_study
 
     summary = run_study(_scenario_from_args(args), args.seeds, workers=args.workers, out=args.out,
-                        vary=parse_vary(args.vary), progress=not args.no_progress)
+                        vary=parse_vary(args.vary), progress=not args.no_progress, backend=args.backend,
+                        scheduler=args.scheduler)
     print(format_summary(summary))
     print(f"wrote {Path(args.out) / 'runs.jsonl'}, {Path(args.out) / 'summary.json'}")
     return 0
@@ -125,6 +126,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated time per run [s]")
     p.add_argument("--vary", action="append", metavar="FIELD=LO:HI", help="draw a fault field per seed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--backend", choices=["local", "dask"], default="local",
+                   help="local process pool, or Dask (optional extra safl[dask])")
+    p.add_argument("--scheduler", help="dask: scheduler address (default: a LocalCluster of --workers)")
     p.set_defaults(func=run_montecarlo)
 
     p = sub.add_parser("check-lyapunov", help="Lyapunov/UUB analysis (V1, V2, V_s) of a run: proof vs simulation")

@@ -124,3 +124,14 @@ def test_resume_after_kill(tmp_path, monkeypatch):
         if r["seed"] in (min(done), max(calls)):
             assert _strip(r) == _strip(original(text, r["seed"], {}))
     assert json.loads((out / mc.SUMMARY_FILE).read_text())["count_bounded"] == n
+
+
+def test_dask_local_cluster_same_results(tmp_path):
+    pytest.importorskip("dask.distributed")
+    mc.run_study(_scenario(), 3, workers=1, out=tmp_path / "local", progress=False)
+    mc.run_study(_scenario(), 3, workers=2, out=tmp_path / "dask", progress=False, backend="dask")
+    r1 = {r["seed"]: _strip(r) for r in mc.read_runs(tmp_path / "local" / mc.RUNS_FILE)}
+    r2 = {r["seed"]: _strip(r) for r in mc.read_runs(tmp_path / "dask" / mc.RUNS_FILE)}
+    assert r1 == r2 and sorted(r2) == [0, 1, 2]
+    with pytest.raises(ValueError, match="backend"):
+        mc.run_study(_scenario(), 1, out=tmp_path / "x", progress=False, backend="ray")
