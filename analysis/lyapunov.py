@@ -33,6 +33,9 @@
     package's own formulas (:mod:`safl.analysis.uncertain_term`), with the *assumed*
     design (gains, signs), never from the controller's code.
 
+For V_s (64): (a) ``y_s J_s qdot`` with Drake's ``qdot``; (b) ``y_s`` times (63) with the
+logged ``r`` (so that a controller whose ``g`` differs from the assumed (60) is caught).
+
 Agreement is judged against the sum of the magnitudes of the terms of (b): a relative
 error is meaningless where ``Vdot`` changes sign. All terms are exact (autodiff, closed
 forms); the only approximate one is the redundant case's ``d/dt[(I - J^+J) g(q)]``
@@ -153,13 +156,14 @@ class AssumedDesign:
     """What the analysis assumes the controller does (defaults: the scenario's own design).
 
     ``e_dot_sign = -1`` uses the misprinted ``-J_hat r`` of (40); ``phi_update_sign = -1``
-    assumes (43) with its sign flipped.
+    assumes (43) with its sign flipped; ``subtask`` replaces the assumed ``k_s, c_s, psi``.
     """
 
     gains: object
     kinematic: object = None
     e_dot_sign: float = 1.0
     phi_update_sign: float = 1.0
+    subtask: object = None  # SubtaskConfig of (60)-(61); None: the scenario's
 
 
 def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDesign | None = None,
@@ -289,7 +293,7 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
 
         # ---------------------------------------------------------------- V_s (64)
         if law == "redundant":
-            ys, ys_dot_a, Ts = _subtask_rates(case, model, q, qdot, st, x_d, xd_d)
+            ys, ys_dot_a, Ts = _subtask_rates(case, model, q, qdot, st, x_d, xd_d, result.r[k])
             out["ys"].append(ys)
             out["Vs"].append(0.5 * ys * ys)
             out["Vsa"].append(ys * ys_dot_a)
@@ -330,6 +334,9 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
 
 def _case(scenario, model, design: AssumedDesign) -> Case:
     from safl.analysis.uncertain_term import subtask_function
+    if design.subtask is not None:
+        scenario = copy.copy(scenario)
+        scenario.subtask = design.subtask
     g = subtask_function(scenario, model) if scenario.law == "redundant" else None
     case = Case(model, design.gains.alpha, scenario.law,
                 kinematic=design.kinematic if scenario.law == "uncertain" else None, subtask_g=g,
@@ -366,8 +373,12 @@ def _v_err_and_rate(model: PlantModel, case: Case, q, v, qdot, vdot, x_d, xd_d, 
     return float(V.value()), float(V.derivatives()[0]) if V.derivatives().size else 0.0
 
 
-def _subtask_rates(case: Case, model: PlantModel, q, qdot, st, x_d, xd_d):
-    """``y_s``, ``ydot_s`` from Drake's ``qdot`` (a) and the terms of (63) (b)."""
+def _subtask_rates(case: Case, model: PlantModel, q, qdot, st, x_d, xd_d, r_logged):
+    """``y_s``, ``ydot_s`` from Drake's ``qdot`` (a) and the terms of (63) (b).
+
+    (63) uses the *logged* ``r`` (the controller's output): with the analysis' own ``r``
+    (56) it would be an identity for any assumed subtask; with the logged one it holds
+    only if the controller's ``r`` is (56) with the assumed ``g`` of (60)."""
     from safl.analysis.uncertain_term import subtask_pieces
     ys, Js, k_s = subtask_pieces(case, q)
     ys_dot_a = float(Js @ qdot)
@@ -376,5 +387,5 @@ def _subtask_rates(case: Case, model: PlantModel, q, qdot, st, x_d, xd_d):
     JsN = Js @ N
     Ts = {"-k_s|J_s N|^2 y_s^2": -k_s * float(JsN @ JsN) * ys * ys,  # (63) times y_s
           "y_s J_s J^+(xdot_d + alpha e)": ys * float(Js @ (Jp @ (xd_d + case.alpha * st.e))),
-          "-y_s J_s r": -ys * float(Js @ st.r)}
+          "-y_s J_s r": -ys * float(Js @ np.asarray(r_logged, float))}
     return ys, ys_dot_a, Ts

@@ -198,3 +198,21 @@ def test_redundant_vdot_and_vs():
     assert comp["passed"], comp
     assert comp["Vs_passed"], comp
     np.testing.assert_allclose(tr.Vs, 0.5 * tr.ys ** 2)
+
+
+def test_redundant_report_65_66_and_wrong_subtask_gain_is_caught():
+    res = _run("redundant", duration=1.5)
+    spec = SampleSpec(num_fit=100, num_validation=40, max_nfev=5)
+    rep = check_lyapunov(res.scenario, result=res, spec=spec, subtask_samples=200)
+    sub = rep["subtask_a_priori"]
+    assert sub["samples_checked"] == len(res.t)
+    for key in ("samples_violated_65", "worst_margin_65", "samples_violated_66", "worst_margin_66",
+                "ultimate_bound_y_s", "observed_max_y_s_after_transient", "c", "kappa"):
+        assert key in sub
+    assert rep["vdot_comparison"]["Vs_passed"]
+    # negative control: the analysis assumes k_s = 5 while the controller runs k_s = 10
+    wrong = copy.deepcopy(res.scenario.subtask)
+    wrong.k_s = 0.5 * res.scenario.subtask.k_s
+    tr, _, _ = _trace(res, AssumedDesign(gains=res.scenario.gains, subtask=wrong), spec=spec)
+    comp = tr.comparison(VDOT_TOL)
+    assert not comp["Vs_passed"] and not comp["passed"], comp
