@@ -14,12 +14,16 @@ from safl.systems.closed_loop import SimulationResult
 
 
 def versions() -> dict:
-    import pydrake
+    """Installed versions of safl, Drake (the ``drake`` distribution) and numpy."""
+    from importlib import metadata
 
     import safl
 
-    return {"safl": safl.__version__, "drake": getattr(pydrake, "__version__", "unknown"),
-            "numpy": np.__version__}
+    try:
+        drake = metadata.version("drake")
+    except metadata.PackageNotFoundError:  # e.g. a Drake built from source
+        drake = "unknown"
+    return {"safl": safl.__version__, "drake": drake, "numpy": np.__version__}
 
 
 def save_npz(res: SimulationResult, path: Path, metrics: dict | None = None) -> Path:
