@@ -606,7 +606,7 @@ def ideal_parameters(scenario, model: PlantModel | None = None, spec: SampleSpec
     spec = spec or SampleSpec()
     model = model or PlantModel.from_variant(scenario.robot.variant)
     gains = gains or scenario.gains
-    key = _fit_key(scenario, spec) + str(id(gains) if gains is not scenario.gains else "")
+    key = _fit_key(scenario, spec) + json.dumps(asdict(gains), sort_keys=True, default=str)
     net = Network(gains.rules_per_input, gains.input_scaling or None)
     case = case_for_scenario(scenario, model)
     if key not in _FIT_CACHE:
