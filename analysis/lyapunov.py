@@ -84,6 +84,8 @@ class LyapunovTrace:
     in_layer: np.ndarray
     chi: np.ndarray
     tilde_norms: dict = field(default_factory=dict)
+    f: np.ndarray | None = None  # f of (12)/(41)/(57) from the plant, (N, n) [N m]
+    eps: np.ndarray | None = None  # eps = f - w^T phi (13), (N, n) [N m]
     ys: np.ndarray | None = None
     Vs: np.ndarray | None = None
     Vsdot_a: np.ndarray | None = None
@@ -212,7 +214,7 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
 
     idx = np.arange(0, len(result.t), max(1, int(stride)))
     out = {k: [] for k in ("V", "V_err", "V_adapt", "Va", "Vb", "scale", "z", "e", "r", "eps", "layer", "chi",
-                           "wt", "pt", "dt", "Jt", "ys", "Vs", "Vsa", "Vsb")}
+                           "wt", "pt", "dt", "Jt", "ys", "Vs", "Vsa", "Vsb", "f", "epsv")}
     terms_all: dict = {}
     vs_terms_all: dict = {}
     for k in idx:
@@ -311,6 +313,8 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
         out["e"].append(float(np.linalg.norm(e)))
         out["r"].append(rn)
         out["eps"].append(float(np.linalg.norm(eps)))
+        out["f"].append(st.f)
+        out["epsv"].append(eps)
         out["layer"].append(inl)
         out["chi"].append(chi)
         out["wt"].append(float(np.linalg.norm(w_t)))
@@ -325,7 +329,8 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
         mismatch=np.abs(arr["Va"] - arr["Vb"]), z_norm=arr["z"], e_norm=arr["e"], r_norm=arr["r"],
         eps_norm=arr["eps"], in_layer=arr["layer"].astype(bool), chi=arr["chi"],
         tilde_norms={"w_F": arr["wt"], "p": arr["pt"], "Delta": arr["dt"],
-                     **({"Phi_J": arr["Jt"]} if law == "uncertain" else {})})
+                     **({"Phi_J": arr["Jt"]} if law == "uncertain" else {})},
+        f=arr["f"], eps=arr["epsv"])
     if law == "redundant":
         tr.ys, tr.Vs, tr.Vsdot_a, tr.Vsdot_b = arr["ys"], arr["Vs"], arr["Vsa"], arr["Vsb"]
         tr.Vs_terms = {k: np.array(v) for k, v in vs_terms_all.items()}
