@@ -183,8 +183,7 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
     if result.closed_loop is None:
         raise ValueError("result: simulate(..., keep_diagram=True) is needed for Vdot (a)")
     sc = result.scenario
-    if getattr(getattr(sc, "sim_to_real", None), "enabled", False):
-        raise ValueError("scenario: the Lyapunov analysis needs the continuous-time controller (sim_to_real off)")
+    _require_ideal_simulation(sc)
     loop = result.closed_loop
     model = model or PlantModel(loop.plant, loop.arm)
     design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc, "kinematic_adaptation", None))
@@ -335,6 +334,17 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
         tr.ys, tr.Vs, tr.Vsdot_a, tr.Vsdot_b = arr["ys"], arr["Vs"], arr["Vsa"], arr["Vsb"]
         tr.Vs_terms = {k: np.array(v) for k, v in vs_terms_all.items()}
     return tr
+
+
+def _require_ideal_simulation(sc) -> None:
+    """The proofs are about the continuous controller on the nominal plant (4): reject
+    sampled/sensor/actuator effects and plant faults (Coulomb friction, payloads are not in
+    the model the analysis reads)."""
+    for name in ("sim_to_real", "faults"):
+        cfg = getattr(sc, name, None)
+        if cfg is not None and cfg != type(cfg)():
+            raise ValueError(f"scenario.{name}: the Lyapunov analysis needs the ideal continuous-time simulation "
+                             f"(all {name} settings at their defaults), got {cfg}")
 
 
 def _case(scenario, model, design: AssumedDesign) -> Case:

@@ -216,3 +216,11 @@ def test_redundant_report_65_66_and_wrong_subtask_gain_is_caught():
     tr, _, _ = _trace(res, AssumedDesign(gains=res.scenario.gains, subtask=wrong), spec=spec)
     comp = tr.comparison(VDOT_TOL)
     assert not comp["Vs_passed"] and not comp["passed"], comp
+
+
+def test_analysis_rejects_sampled_controller_before_simulating(known_run):
+    res = copy.copy(known_run)
+    res.scenario = copy.deepcopy(known_run.scenario)
+    res.scenario.sim_to_real.period_s = 1e-3
+    with pytest.raises(ValueError, match="sim_to_real"):
+        analyse_run(res)
