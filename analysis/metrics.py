@@ -2,8 +2,11 @@
 
 ``int_e2`` and ``int_tau2`` are integrated by the simulator itself (an ``Integrator`` on
 ``[|e|^2, |tau|^2]`` inside the diagram, under the same error control as the closed
-loop), in m^2 s and N^2 m^2 s. Peak values are taken over the logged samples (one per
-integrator step), so a peak between steps can be missed.
+loop), in m^2 s and N^2 m^2 s. ``max_e_norm_after_10s`` is the peak of the true task
+error on a 10 ms grid reconstructed between the integrator steps (cubic Hermite in q, see
+``closed_loop.true_task_error_on_grid``), so it does not depend on the step size;
+``max_e_norm_after_10s_logged`` is the same peak over the logged steps only. Other peaks
+(``max_tau_abs``, estimates) are over the logged steps.
 """
 
 from __future__ import annotations
@@ -33,6 +36,17 @@ def outer_set_violation(estimates: np.ndarray, lower: np.ndarray | None, upper: 
     return float(max(0.0, np.max(lower - estimates), np.max(estimates - upper)))
 
 
+def _max_after(res: SimulationResult, transient_s: float) -> float | None:
+    """Peak true task error after the transient: on the 10 ms grid reconstructed between
+    integrator steps (``SimulationResult.e_fine``) when available, else over the logged
+    steps."""
+    if res.e_fine is not None:
+        after = res.t_fine >= transient_s
+        return float(np.linalg.norm(res.e_fine[after], axis=1).max()) if np.any(after) else None
+    after = res.t >= transient_s
+    return float(np.linalg.norm(res.e[after], axis=1).max()) if np.any(after) else None
+
+
 def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> dict:
     """The metrics dictionary printed by ``safl simulate --json``."""
     e_norm = np.linalg.norm(res.e, axis=1)
@@ -45,7 +59,8 @@ def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> 
         "int_e2": res.int_e2,
         "int_tau2": res.int_tau2,
         "e_final_norm": float(np.linalg.norm(res.e_final)),
-        "max_e_norm_after_10s": float(e_norm[after].max()) if np.any(after) else None,
+        "max_e_norm_after_10s": _max_after(res, transient_s),
+        "max_e_norm_after_10s_logged": float(e_norm[after].max()) if np.any(after) else None,
         "max_tau_abs": float(np.abs(res.tau).max()),
         "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
         "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,

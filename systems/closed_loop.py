@@ -167,6 +167,54 @@ class SimulationResult:
     estimate_upper: np.ndarray | None
     estimate_layer: np.ndarray | None
     closed_loop: ClosedLoop | None = None
+    t_fine: np.ndarray | None = None
+    e_fine: np.ndarray | None = None
+
+
+#: Grid [s] on which the true task error is reconstructed between integrator steps.
+FINE_GRID_S = 0.01
+
+
+def hermite_positions(t: np.ndarray, q: np.ndarray, v: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolation of positions ``q`` (``(N, nq)``) with their exact time
+    derivatives ``v`` at the sample times ``t``, evaluated at ``t_query`` (``(K,)``)."""
+    k = np.clip(np.searchsorted(t, t_query, side="right") - 1, 0, len(t) - 2)
+    h = (t[k + 1] - t[k])[:, None]
+    s = np.where(h > 0, (t_query[:, None] - t[k][:, None]) / np.where(h > 0, h, 1.0), 0.0)
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    return h00 * q[k] + h10 * h * v[k] + h01 * q[k + 1] + h11 * h * v[k + 1]
+
+
+def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S):
+    """The true task error ``x_d(t) - x(q(t))`` on a uniform grid of step ``dt``.
+
+    The per-step log misses what happens between integrator steps (with a 0.5 s step a
+    peak can fall between samples); the joint positions are reconstructed there by cubic
+    Hermite interpolation of the logged ``q`` and ``qdot`` (exact derivatives, so the
+    interpolation error is fourth order in the step), and ``x`` by the plant's forward
+    kinematics. Returns ``(t_grid, e_grid)`` or ``(None, None)`` when the plant's state is
+    not continuous or its positions are not integrals of its velocities.
+    """
+    plant = loop.plant
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    if plant.time_step() > 0 or nq != nv or len(t) < 2 or not hasattr(loop.trajectory, "evaluate"):
+        return None, None
+    t_grid = np.arange(t[0], t[-1], dt)
+    t_grid = np.append(t_grid, t[-1])
+    Q = hermite_positions(t, X[:, :nq], X[:, nq:], t_grid)
+    ctx = plant.CreateDefaultContext()
+    frame_E, world = loop.arm.end_effector_frame, plant.world_frame()
+    p_EP = np.asarray(loop.arm.p_EP, float).reshape(3, 1)
+    axes = list(loop.arm.task_axes)
+    e = np.empty((len(t_grid), len(axes)))
+    for i, (ti, qi) in enumerate(zip(t_grid, Q)):
+        plant.SetPositions(ctx, qi)
+        x = plant.CalcPointsPositions(ctx, frame_E, p_EP, world)[axes, 0]
+        e[i] = loop.trajectory.evaluate(ti)[0] - x
+    return t_grid, e
 
 
 def _monitor(loop: ClosedLoop, scenario: Scenario):
@@ -250,6 +298,7 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     m = ctrl.num_task
     desired = log("desired").data().T
     bounds = ctrl.estimate_bounds()
+    t_fine, e_fine = true_task_error_on_grid(loop, t, X)
     return SimulationResult(
         scenario=scenario, t=t, q=X[:, qi], v=X[:, vi],
         tau=log("tau").data().T, e=log("e").data().T, r=log("r").data().T, x=log("x").data().T,
@@ -263,4 +312,5 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         estimate_upper=None if bounds is None else bounds.upper,
         estimate_layer=None if bounds is None else bounds.layer,
         closed_loop=loop if keep_diagram else None,
+        t_fine=t_fine, e_fine=e_fine,
     )

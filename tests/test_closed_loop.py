@@ -41,9 +41,13 @@ def test_paper_scenario_afl_tracks_below_1mm_and_quarter_of_pd(paper_runs):
     assert ma["max_e_norm_after_10s"] < 1e-3
     assert ma["max_e_norm_after_10s"] <= 0.25 * mp["max_e_norm_after_10s"]
     assert ma["int_e2"] < mp["int_e2"]
-    # independent recomputation of the headline metric from the logged samples
+    # independent recomputation of the logged-sample peak
     en = np.linalg.norm(ra.e, axis=1)
-    assert ma["max_e_norm_after_10s"] == pytest.approx(en[ra.t >= 10.0].max(), rel=1e-12)
+    assert ma["max_e_norm_after_10s_logged"] == pytest.approx(en[ra.t >= 10.0].max(), rel=1e-12)
+    # the peak on the reconstructed 10 ms grid cannot be (much) below the sampled one,
+    # and at a 0.1 s max step the two agree closely
+    assert ma["max_e_norm_after_10s"] >= ma["max_e_norm_after_10s_logged"] * (1 - 1e-6)
+    assert ma["max_e_norm_after_10s"] == pytest.approx(ma["max_e_norm_after_10s_logged"], rel=0.02)
     # same trajectory, same plant: the two runs track the same x_d
     np.testing.assert_allclose(ra.x_d[0], [0.65, 0.25], rtol=0, atol=1e-15)
     # the torque stays in a physical range (Table I: 7.82 N m nominal at the joint)
@@ -132,3 +136,25 @@ def test_benchmark_script_runs_and_reports_every_field():
         for key in ("system_eval_plus_derivatives_us", "law_evaluate_us", "compensator_evaluate_us",
                     "law_plus_compensator_us"):
             assert np.isfinite(row[key]) and row[key] > 0
+
+
+def test_fine_grid_error_reconstruction_matches_logged_error_at_the_steps(paper_runs):
+    """Hermite interpolation is exact at the nodes: the true error rebuilt at the logged
+    step times equals the controller's logged e (an independent path: plant FK + x_d)."""
+    from safl.systems.closed_loop import hermite_positions
+
+    ra, _ = paper_runs["afl"]
+    q_nodes = hermite_positions(ra.t, ra.q, ra.v, ra.t[:-1])
+    np.testing.assert_allclose(q_nodes, ra.q[:-1], rtol=0, atol=1e-12)
+    # between the nodes, the grid error stays within the neighbouring samples' envelope
+    # up to the variation of e over one step (a smoothness check of the reconstruction)
+    en_fine = np.linalg.norm(ra.e_fine, axis=1)
+    en = np.linalg.norm(ra.e, axis=1)
+    assert ra.t_fine[0] == ra.t[0] and ra.t_fine[-1] == pytest.approx(ra.t[-1])
+    assert np.max(en_fine[ra.t_fine >= 10]) <= 1.05 * np.max(en[ra.t >= 10])
+    # negative control: a reconstruction with zero velocities (linear-in-nothing, piecewise
+    # constant derivative) is measurably different from the Hermite one mid-step
+    mid = 0.5 * (ra.t[:-1] + ra.t[1:])
+    q_h = hermite_positions(ra.t, ra.q, ra.v, mid)
+    q_0 = hermite_positions(ra.t, ra.q, np.zeros_like(ra.v), mid)
+    assert np.max(np.abs(q_h - q_0)) > 1e-6
