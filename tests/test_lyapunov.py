@@ -64,22 +64,30 @@ def test_vdot_a_equals_b_known_jacobian(known_run):
     assert rep["samples_violated_34"] == 0 and rep["samples_checked"] == len(tr.t)
 
 
-def test_open_loop_identity_11_against_drake_accelerations(known_run):
-    """M rdot = -C r - tau + f (11) with rdot from Drake's qddot and f of (12) from the plant."""
-    res = known_run
+@pytest.mark.parametrize("name, rtol", [("known-jacobian", 1e-10), ("uncertain-jacobian", 1e-10),
+                                         ("redundant", 1e-7)])  # (57): d/dt[(I - J^+J) g] is a 4th-order FD
+def test_open_loop_identity_11_against_drake_accelerations(name, rtol, known_run, uncertain_run):
+    """M rdot = -C r - tau + f (11) with rdot from Drake's qddot and f of (12)/(41)/(57) from
+    the plant and this package's formulas (Phi_hat_dot from (43) computed here)."""
+    res = {"known-jacobian": known_run, "uncertain-jacobian": uncertain_run}.get(name) or _run(name, duration=1.0)
     loop = res.closed_loop
     model = PlantModel(loop.plant, loop.arm)
     case = case_for_scenario(res.scenario, model)
     probe = _DiagramProbe(loop)
+    nl = len(res.estimates[0]) - loop.controller.compensator.num_states
     for k in range(0, len(res.t), max(1, len(res.t) // 15)):
         t = res.t[k]
         x_d, xd, xdd = loop.trajectory.evaluate(t)
-        _, vdot, _ = probe.derivatives(t, res.q[k], res.v[k], res.estimates[k])
-        st = case.state(res.q[k], res.v[k], x_d, xd, xdd)
+        _, vdot, th_dot = probe.derivatives(t, res.q[k], res.v[k], res.estimates[k])
+        law_state = res.estimates[k][len(res.estimates[k]) - nl:] if nl else None
+        st = case.state(res.q[k], res.v[k], x_d, xd, xdd, law_state)
+        if nl:  # our (43) is what the controller integrates
+            np.testing.assert_allclose(st.extra["phi_hat_dot"], th_dot[-nl:], rtol=0, atol=1e-14)
         lhs = st.M @ (st.sdot - vdot)
         rhs = -st.C @ st.r - res.tau[k] + st.f
-        np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-10 * (1 + np.abs(st.f).max() + np.abs(res.tau[k]).max()))
-        np.testing.assert_allclose(st.r, res.r[k], rtol=0, atol=1e-12)  # our r (9) == the logged r
+        scale = 1 + np.abs(st.f).max() + np.abs(res.tau[k]).max()
+        np.testing.assert_allclose(lhs, rhs, rtol=0, atol=rtol * scale)
+        np.testing.assert_allclose(st.r, res.r[k], rtol=0, atol=1e-12)  # our r == the logged r
 
 
 def test_vdot_a_equals_b_uncertain_jacobian(uncertain_run):
@@ -168,6 +176,10 @@ def test_a_priori_constants_do_not_depend_on_the_run(known_run):
     # ideal parameters lie in the projection's inner set (needed for the projection property)
     th = fit.theta()
     assert np.all(th >= fit.lower - 1e-12) and np.all(th <= fit.upper + 1e-12)
+    # the fit is a fit: the refinement does not increase the cost, eps_bar covers both samples
+    assert fit.cost_final <= fit.cost_initial
+    assert fit.eps_bar >= max(fit.eps_max_fit, fit.eps_max_validation)
+    assert fit.eps_rms_fit < 0.2 * fit.f_rms  # the network explains most of f (measured ~1.5 % rms)
 
 
 def test_check_lyapunov_report_and_cli_exit_status(monkeypatch, known_run, capsys):
