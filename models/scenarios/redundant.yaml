@@ -53,7 +53,7 @@ gains:
 simulator:
   integration_scheme: radau3
   accuracy: 0.001
-  max_step_size: 0.1
+  max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
 subtask:
