@@ -49,7 +49,7 @@ class TrajectoryScenario:
 
 
 def default_simulator_config() -> SimulatorConfig:
-    return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.1,
+    return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5,
                            use_error_control=True)
 
 
