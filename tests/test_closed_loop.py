@@ -44,10 +44,8 @@ def test_paper_scenario_afl_tracks_below_1mm_and_quarter_of_pd(paper_runs):
     # independent recomputation of the logged-sample peak
     en = np.linalg.norm(ra.e, axis=1)
     assert ma["max_e_norm_after_10s_logged"] == pytest.approx(en[ra.t >= 10.0].max(), rel=1e-12)
-    # the peak on the reconstructed 10 ms grid cannot be (much) below the sampled one,
-    # and at a 0.1 s max step the two agree closely
+    # the peak on the reconstructed 10 ms grid cannot be (much) below the sampled one
     assert ma["max_e_norm_after_10s"] >= ma["max_e_norm_after_10s_logged"] * (1 - 1e-6)
-    assert ma["max_e_norm_after_10s"] == pytest.approx(ma["max_e_norm_after_10s_logged"], rel=0.02)
     # same trajectory, same plant: the two runs track the same x_d
     np.testing.assert_allclose(ra.x_d[0], [0.65, 0.25], rtol=0, atol=1e-15)
     # the torque stays in a physical range (Table I: 7.82 N m nominal at the joint)
@@ -158,3 +156,14 @@ def test_fine_grid_error_reconstruction_matches_logged_error_at_the_steps(paper_
     q_h = hermite_positions(ra.t, ra.q, ra.v, mid)
     q_0 = hermite_positions(ra.t, ra.q, np.zeros_like(ra.v), mid)
     assert np.max(np.abs(q_h - q_0)) > 1e-6
+
+
+def test_peak_metric_does_not_depend_on_the_step_cap(paper_runs):
+    """The reconstructed-grid peak at the default 0.5 s step cap agrees with a run capped
+    at 0.02 s (where the per-step samples are dense) to 0.5 %."""
+    _, ma = paper_runs["afl"]
+    s = load_scenario("known-jacobian")
+    s.simulator.max_step_size = 0.02
+    dense = compute_metrics(simulate(s))
+    assert ma["max_e_norm_after_10s"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
+    assert dense["max_e_norm_after_10s_logged"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
