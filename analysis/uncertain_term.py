@@ -175,9 +175,10 @@ def chain_regressor(q, qdot):
 
 def box_projection(theta, theta_dot, lower, upper, layer):
     """The smooth box projection (this analysis' own copy of the documented formula):
-    outward components scaled by ``clip(distance to the outer bound / layer, 0, 1)``."""
-    up = np.clip((upper - theta) / layer, 0.0, 1.0)
-    down = np.clip((theta - lower) / layer, 0.0, 1.0)
+    outward components scaled by ``clip(signed distance to the outer bound / layer, -1, 1)``
+    (reversed beyond the outer bound)."""
+    up = np.clip((upper - theta) / layer, -1.0, 1.0)
+    down = np.clip((theta - lower) / layer, -1.0, 1.0)
     return theta_dot * np.where(theta_dot > 0.0, up, down)
 
 

@@ -100,8 +100,8 @@ def _project_scalar(theta, theta_dot, lo, hi, eps):
         s = (hi - theta) / eps
     else:
         s = (theta - lo) / eps
-    if s < 0.0:
-        s = 0.0
+    if s < -1.0:
+        s = -1.0
     elif s > 1.0:
         s = 1.0
     return theta_dot * s

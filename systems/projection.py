@@ -6,16 +6,22 @@ layer: for an estimate ``theta`` with outer set ``[lo, hi]`` and layer width ``e
 
 .. math::
 
-    \\mathrm{Proj}(\\theta, \\dot\\theta_0) =
-    \\begin{cases}
-      \\dot\\theta_0 \\, \\mathrm{clip}\\big((hi - \\theta)/\\varepsilon, 0, 1\\big) & \\dot\\theta_0 > 0 \\\\
-      \\dot\\theta_0 \\, \\mathrm{clip}\\big((\\theta - lo)/\\varepsilon, 0, 1\\big) & \\dot\\theta_0 \\le 0
-    \\end{cases}
+    \mathrm{Proj}(\theta, \dot\theta_0) =
+    \begin{cases}
+      \dot\theta_0 \, \mathrm{clip}\big((hi - \theta)/\varepsilon, -1, 1\big) & \dot\theta_0 > 0 \\
+      \dot\theta_0 \, \mathrm{clip}\big((\theta - lo)/\varepsilon, -1, 1\big) & \dot\theta_0 \le 0
+    \end{cases}
 
 - inner set ``[lo + eps, hi - eps]``: the law is exactly the unprojected one;
 - boundary layer: the outward component is scaled down linearly (continuous in ``theta``
   and in ``theta_dot_0``, Lipschitz in ``theta``);
-- at the outer boundary the outward component is zero, so the flow never leaves ``[lo, hi]``.
+- at the outer boundary the outward component is zero, so the exact flow never leaves
+  ``[lo, hi]``;
+- beyond the outer boundary (reachable only through integration error) an outward update
+  is reversed, so the flow returns. Clipping at 0 instead would make every point beyond the
+  boundary a fixed point of the outward flow, and an implicit integrator taking long steps
+  can settle there (measured: 1 cm beyond a 0.4 m bound with 0.5 s steps); with the
+  reversal the implicit stage equations have no such spurious solutions.
 
 With a diagonal adaptation gain and ideal parameters inside the inner set, each removed
 component has the sign of ``theta_dot_0`` while ``theta_tilde = theta* - theta`` has the
@@ -61,6 +67,6 @@ class BoxBounds:
 
 def project(theta: np.ndarray, theta_dot: np.ndarray, bounds: BoxBounds) -> np.ndarray:
     """Projected update ``Proj(theta, theta_dot)``; shapes ``(N,)``."""
-    up = np.clip((bounds.upper - theta) / bounds.layer, 0.0, 1.0)
-    down = np.clip((theta - bounds.lower) / bounds.layer, 0.0, 1.0)
+    up = np.clip((bounds.upper - theta) / bounds.layer, -1.0, 1.0)
+    down = np.clip((theta - bounds.lower) / bounds.layer, -1.0, 1.0)
     return theta_dot * np.where(theta_dot > 0.0, up, down)

@@ -33,8 +33,14 @@ def test_outward_update_at_outer_boundary_is_zero():
     theta = np.array([HI, HI, LO, LO])
     outward = np.array([5.0, 1e-9, -5.0, -1e-9])
     np.testing.assert_array_equal(project(theta, outward, b), np.zeros(4))
-    # beyond the outer set (round-off) the outward update stays zero
-    np.testing.assert_array_equal(project(theta + [1e-9, 1e-3, -1e-9, -1e-3], outward, b), np.zeros(4))
+    # beyond the outer set (reachable only through integration error) an outward update
+    # is reversed, scaled by the distance beyond the bound over the layer (at most -1)
+    beyond = np.array([1e-9, 1e-3, -1e-9, -1e-3])
+    out = project(theta + beyond, outward, b)
+    np.testing.assert_allclose(out, -outward * np.minimum(np.abs(beyond) / EPS, 1.0), rtol=1e-6, atol=1e-14)
+    assert np.all(np.sign(out) == -np.sign(outward))
+    far = project(theta + 10 * EPS * np.sign(beyond), outward, b)
+    np.testing.assert_allclose(far, -outward, rtol=1e-12, atol=0)
 
 
 def test_inward_updates_are_unchanged_anywhere():
@@ -76,11 +82,13 @@ def test_continuity_across_the_boundary_layer(theta_dot):
     values = np.array([project(np.array([t]), np.array([theta_dot]), b)[0] for t in theta])
     L = abs(theta_dot) / EPS  # Lipschitz constant of the linear layer
     assert lipschitz_violations(theta, values, L).size == 0
-    # it is the law inside and 0 (outward) beyond the outer boundary
+    # it is the law inside, and an outward update points back inward beyond the boundary
     inner = (theta >= LO + EPS) & (theta <= HI - EPS)
     np.testing.assert_array_equal(values[inner], theta_dot)
     outside = theta > HI if theta_dot > 0 else theta < LO
-    np.testing.assert_array_equal(values[outside], 0.0)
+    assert np.all(np.sign(values[outside]) == -np.sign(theta_dot))
+    dist = (theta[outside] - HI) if theta_dot > 0 else (LO - theta[outside])
+    np.testing.assert_allclose(values[outside], -theta_dot * np.minimum(dist / EPS, 1.0), rtol=1e-9, atol=1e-15)
 
 
 def test_continuity_in_the_update_through_zero():

@@ -353,11 +353,15 @@ def test_negative_control_flipped_sign_of_43_degrades_estimates_and_tracking():
 
 
 def test_projection_keeps_estimates_in_box_closed_loop():
-    """A tight box [0.4, 0.6] m that the estimates run into: they stay inside (to the
-    integrator's error at accuracy 1e-3; exactly at 1e-6)."""
-    for accuracy, tol in ((1e-3, 2e-4), (1e-6, 0.0)):
+    """A tight box [0.4, 0.6] m that the estimates run into: they stay inside to the
+    integrator's error. Measured (10 s): 6.0e-5 m at accuracy 1e-3 with 0.1 s steps, 0 at
+    1e-4 and at 1e-6 with the default 0.5 s step cap. (At 1e-3 with 0.5 s steps the
+    overshoot is 5.9e-3 m, which is why a scenario whose projection is active should use
+    accuracy <= 1e-4 or a smaller step cap; `outer_set_violation` reports it.)"""
+    for accuracy, max_step, tol in ((1e-3, 0.1, 2e-4), (1e-4, 0.5, 1e-6), (1e-6, 0.5, 0.0)):
         sc = _offset_scenario("pd", 10.0, gamma=100.0)
         sc.simulator.accuracy = accuracy
+        sc.simulator.max_step_size = max_step
         ka = sc.kinematic_adaptation
         ka.l_min, ka.l_max, ka.layer = 0.4, 0.6, 0.02
         res = simulate(sc)
