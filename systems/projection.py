@@ -6,11 +6,11 @@ layer: for an estimate ``theta`` with outer set ``[lo, hi]`` and layer width ``e
 
 .. math::
 
-    \mathrm{Proj}(\theta, \dot\theta_0) =
-    \begin{cases}
-      \dot\theta_0 \, \mathrm{clip}\big((hi - \theta)/\varepsilon, -1, 1\big) & \dot\theta_0 > 0 \\
-      \dot\theta_0 \, \mathrm{clip}\big((\theta - lo)/\varepsilon, -1, 1\big) & \dot\theta_0 \le 0
-    \end{cases}
+    \\mathrm{Proj}(\\theta, \\dot\\theta_0) =
+    \\begin{cases}
+      \\dot\\theta_0 \\, \\mathrm{clip}\\big((hi - \\theta)/\\varepsilon, -1, 1\\big) & \\dot\\theta_0 > 0 \\\\
+      \\dot\\theta_0 \\, \\mathrm{clip}\\big((\\theta - lo)/\\varepsilon, -1, 1\\big) & \\dot\\theta_0 \\le 0
+    \\end{cases}
 
 - inner set ``[lo + eps, hi - eps]``: the law is exactly the unprojected one;
 - boundary layer: the outward component is scaled down linearly (continuous in ``theta``
