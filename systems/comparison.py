@@ -55,6 +55,7 @@ from safl.systems.config import AflConfig, validate_afl_config, validate_gains
 from safl.systems.fuzzy import NUM_SIGNALS
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import check_singularity
+from safl.systems.ports import TaskSpacePorts
 from safl.systems.projection import BoxBounds
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
 
@@ -215,7 +216,7 @@ class _CtSolution:
     sigma_min: float
 
 
-class ComputedTorqueController(LeafSystem):
+class ComputedTorqueController(TaskSpacePorts, LeafSystem):
     """Task-space computed torque with the true model: the ideal reference (not adaptive).
 
     .. math::
@@ -283,33 +284,6 @@ class ComputedTorqueController(LeafSystem):
         self._sigma_port = self.DeclareVectorOutputPort(
             "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._sol(c).sigma_min))
 
-    # accessors (same as TaskSpaceController)
-    def get_input_port_estimated_state(self):
-        return self._state_port
-
-    def get_input_port_desired_trajectory(self):
-        return self._desired_port
-
-    def get_output_port_actuation(self):
-        return self._actuation_port
-
-    def get_output_port_task_error(self):
-        return self._error_port
-
-    def get_output_port_r(self):
-        return self._r_port
-
-    def get_output_port_task_position(self):
-        return self._x_port
-
-    def get_output_port_estimates(self):
-        return self._estimates_port
-
-    def get_output_port_squared_norms(self):
-        return self._norms_port
-
-    def get_output_port_sigma_min(self):
-        return self._sigma_port
 
     def initial_estimates(self) -> np.ndarray:
         return np.zeros(0)

@@ -42,6 +42,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Even
 from safl.systems.compensators import Compensator
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw
+from safl.systems.ports import TaskSpacePorts, combined_bounds
 from safl.systems.projection import BoxBounds
 
 SCHEMES = ("euler", "rk4")
@@ -53,7 +54,7 @@ class _Meas:
     x: np.ndarray
 
 
-class SampledTaskSpaceController(LeafSystem):
+class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
     """Sampled ``tau = J_e^T e + K_r r + u_comp`` (see the module docstring).
 
     Args:
@@ -149,33 +150,6 @@ class SampledTaskSpaceController(LeafSystem):
         s.set_name(f"sampled_{controller.get_name()}")
         return s
 
-    # ------------------------------------------------------------------ accessors
-    def get_input_port_estimated_state(self):
-        return self._state_port
-
-    def get_input_port_desired_trajectory(self):
-        return self._desired_port
-
-    def get_output_port_actuation(self):
-        return self._actuation_port
-
-    def get_output_port_task_error(self):
-        return self._error_port
-
-    def get_output_port_r(self):
-        return self._r_port
-
-    def get_output_port_task_position(self):
-        return self._x_port
-
-    def get_output_port_estimates(self):
-        return self._estimates_port
-
-    def get_output_port_squared_norms(self):
-        return self._norms_port
-
-    def get_output_port_sigma_min(self):
-        return self._sigma_port
 
     def initial_estimates(self) -> np.ndarray:
         """The default estimates ``theta_0``."""
@@ -183,11 +157,7 @@ class SampledTaskSpaceController(LeafSystem):
 
     def estimate_bounds(self) -> BoxBounds | None:
         """The projection's outer set and layers for the whole estimate vector, if any."""
-        parts = [b for b in (self.compensator.bounds(), self.law.bounds()) if b is not None]
-        if not parts:
-            return None
-        return BoxBounds(np.concatenate([b.lower for b in parts]), np.concatenate([b.upper for b in parts]),
-                         np.concatenate([b.layer for b in parts]))
+        return combined_bounds(self.compensator.bounds(), self.law.bounds())
 
     # ------------------------------------------------------------------ calc
     def _held(self, context) -> np.ndarray:

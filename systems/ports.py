@@ -1,0 +1,58 @@
+"""The port interface shared by every task-space controller of safl.
+
+Each controller (continuous ``TaskSpaceController``, ``SampledTaskSpaceController``,
+the computed-torque reference) declares the same named ports and keeps their handles in
+the attributes below; this mixin gives them the Drake-style accessors, so that a
+scenario can swap controllers by name.
+
+Inputs: ``estimated_state`` (plant ``[q; v]``), ``desired_trajectory``
+(``[x_d; xdot_d; xddot_d]``). Outputs: ``actuation``, ``task_error``, ``r``,
+``task_position``, ``estimates``, ``squared_norms`` (``[|e|^2, |tau|^2]``), ``sigma_min``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safl.systems.projection import BoxBounds
+
+
+class TaskSpacePorts:
+    """Accessors for the ports a task-space controller stores as ``self._*_port``."""
+
+    def get_input_port_estimated_state(self):
+        return self._state_port
+
+    def get_input_port_desired_trajectory(self):
+        return self._desired_port
+
+    def get_output_port_actuation(self):
+        return self._actuation_port
+
+    def get_output_port_task_error(self):
+        return self._error_port
+
+    def get_output_port_r(self):
+        return self._r_port
+
+    def get_output_port_task_position(self):
+        return self._x_port
+
+    def get_output_port_estimates(self):
+        return self._estimates_port
+
+    def get_output_port_squared_norms(self):
+        return self._norms_port
+
+    def get_output_port_sigma_min(self):
+        return self._sigma_port
+
+
+def combined_bounds(*parts: BoxBounds | None) -> BoxBounds | None:
+    """The outer set and layers of a state made of the given parts (``None`` parts own no
+    bounded state); ``None`` when no part has bounds."""
+    parts = [b for b in parts if b is not None]
+    if not parts:
+        return None
+    return BoxBounds(np.concatenate([b.lower for b in parts]), np.concatenate([b.upper for b in parts]),
+                     np.concatenate([b.layer for b in parts]))
