@@ -7,6 +7,11 @@ task coordinates, in closed form (no integration error):
   integrated analytically from ``x_d(0)``:
   ``x_d = x_d(0) + [0.15 (cos(0.1 t) - 1), 0.05 sin(0.2 t)]``.
 - :class:`CircleTrajectory`: ``x_d = c + R [cos(w t + phase), sin(w t + phase)]``.
+
+Both are sinusoids per coordinate, ``x_d = offset + A sin(omega t + phi)``, so they are
+built as small Drake diagrams of C++ primitives (``Sine`` for the value and its two
+derivatives, a constant offset, a multiplexer): the closed loop evaluates them without
+Python. :meth:`evaluate` gives the same closed form in numpy for analysis code.
 """
 
 from __future__ import annotations
@@ -14,51 +19,70 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Multiplexer, Sine
 
 
-class _TaskTrajectory(LeafSystem):
-    """Base class: subclasses implement ``evaluate(t) -> (x_d, xdot_d, xddot_d)``."""
+class SinusoidalTaskTrajectory(Diagram):
+    """``x_d(t) = offset + A * sin(omega * t + phi)`` per task coordinate, with its first two
+    derivatives, on the output port ``desired_trajectory`` (``[x_d; xdot_d; xddot_d]``).
 
-    def __init__(self, m: int):
-        LeafSystem.__init__(self)
+    Args:
+        offset, amplitude, frequency, phase: shape ``(m,)`` each; [m], [m], [rad/s], [rad].
+    """
+
+    def __init__(self, offset: Sequence[float], amplitude: Sequence[float], frequency: Sequence[float],
+                 phase: Sequence[float]):
+        Diagram.__init__(self)
+        self._offset = np.asarray(offset, dtype=float)
+        self._A = np.asarray(amplitude, dtype=float)
+        self._w = np.asarray(frequency, dtype=float)
+        self._phi = np.asarray(phase, dtype=float)
+        m = self._offset.size
+        for name, v in (("amplitude", self._A), ("frequency", self._w), ("phase", self._phi)):
+            if v.shape != (m,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"trajectory {name}: expected {m} finite entries, got {v}")
         self.num_task = m
-        self._port = self.DeclareVectorOutputPort("desired_trajectory", 3 * m, self._calc)
+        builder = DiagramBuilder()
+        sine = builder.AddNamedSystem("sine", Sine(self._A, self._w, self._phi))
+        offset_source = builder.AddNamedSystem("offset", ConstantVectorSource(self._offset))
+        add = builder.AddNamedSystem("add_offset", Adder(2, m))
+        mux = builder.AddNamedSystem("stack", Multiplexer([m, m, m]))
+        builder.Connect(offset_source.get_output_port(), add.get_input_port(0))
+        builder.Connect(sine.get_output_port(0), add.get_input_port(1))
+        builder.Connect(add.get_output_port(), mux.get_input_port(0))
+        builder.Connect(sine.get_output_port(1), mux.get_input_port(1))
+        builder.Connect(sine.get_output_port(2), mux.get_input_port(2))
+        self._port = builder.ExportOutput(mux.get_output_port(), "desired_trajectory")
+        builder.BuildInto(self)
 
     def get_output_port_desired_trajectory(self):
-        return self._port
-
-    def _calc(self, context, output):
-        output.SetFromVector(np.concatenate(self.evaluate(context.get_time())))
+        return self.get_output_port(self._port)
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """``(x_d, xdot_d, xddot_d)`` at time ``t`` [s], in numpy."""
+        a = self._w * t + self._phi
+        s, c = np.sin(a), np.cos(a)
+        return self._offset + self._A * s, self._A * self._w * c, -self._A * self._w**2 * s
 
 
-class PaperTrajectory(_TaskTrajectory):
+class PaperTrajectory(SinusoidalTaskTrajectory):
     """Eq. (50) of the paper, from ``x0 = x_d(0)`` [m] (default (0.65, 0.25))."""
 
     def __init__(self, x0: Sequence[float] = (0.65, 0.25)):
-        super().__init__(2)
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (2,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"trajectory.x0: expected 2 finite coordinates [m], got {x0}")
         self.x0 = x0
-
-    def evaluate(self, t: float):
-        s1, c1 = np.sin(0.1 * t), np.cos(0.1 * t)
-        s2, c2 = np.sin(0.2 * t), np.cos(0.2 * t)
-        x = self.x0 + np.array([0.15 * (c1 - 1.0), 0.05 * s2])
-        xd = np.array([-0.015 * s1, 0.01 * c2])  # (50)
-        xdd = np.array([-0.0015 * c1, -0.002 * s2])
-        return x, xd, xdd
+        # x_d = x0 + [0.15 (cos(0.1 t) - 1), 0.05 sin(0.2 t)], cos(a) = sin(a + pi/2)  (50)
+        super().__init__(offset=x0 - [0.15, 0.0], amplitude=[0.15, 0.05], frequency=[0.1, 0.2],
+                         phase=[np.pi / 2, 0.0])
 
 
-class CircleTrajectory(_TaskTrajectory):
+class CircleTrajectory(SinusoidalTaskTrajectory):
     """A circle of radius ``radius`` [m] about ``center`` at ``rate`` [rad/s]."""
 
     def __init__(self, center: Sequence[float], radius: float, rate: float, phase: float = 0.0):
-        super().__init__(2)
         c = np.asarray(center, dtype=float)
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise ValueError(f"trajectory.center: expected 2 finite coordinates [m], got {center}")
@@ -67,10 +91,5 @@ class CircleTrajectory(_TaskTrajectory):
         if not np.isfinite(rate):
             raise ValueError(f"trajectory.rate: must be finite [rad/s], got {rate}")
         self.center, self.radius, self.rate, self.phase = c, float(radius), float(rate), float(phase)
-
-    def evaluate(self, t: float):
-        a = self.rate * t + self.phase
-        R, w = self.radius, self.rate
-        u = np.array([np.cos(a), np.sin(a)])
-        du = np.array([-np.sin(a), np.cos(a)])
-        return self.center + R * u, R * w * du, -R * w * w * u
+        super().__init__(offset=c, amplitude=[radius, radius], frequency=[rate, rate],
+                         phase=[phase + np.pi / 2, phase])

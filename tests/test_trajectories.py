@@ -1,0 +1,65 @@
+"""Trajectory source systems against independent formulas of eq. (50) and a circle."""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+
+
+def output(system, t):
+    ctx = system.CreateDefaultContext()
+    ctx.SetTime(t)
+    return system.get_output_port_desired_trajectory().Eval(ctx)
+
+
+def paper_xdot(t):  # eq. (50), literally
+    return np.array([-0.015 * np.sin(0.1 * t), 0.01 * np.cos(0.2 * t)])
+
+
+@pytest.mark.parametrize("t", [0.0, 0.37, 5.0, 31.4, 59.9, 600.0])
+def test_paper_trajectory_integrates_eq_50(t):
+    x0 = np.array([0.65, 0.25])
+    traj = PaperTrajectory(x0)
+    y = output(traj, t)
+    # x_d(t) = x_d(0) + integral of (50), by quadrature (independent of the closed form)
+    x_quad = x0 + np.array([quad(lambda s: paper_xdot(s)[k], 0.0, t, epsabs=1e-14, epsrel=1e-13, limit=500)[0]
+                            for k in range(2)])
+    np.testing.assert_allclose(y[:2], x_quad, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y[2:4], paper_xdot(t), rtol=0, atol=1e-15)
+    h = 1e-4
+    xdd_fd = (paper_xdot(t + h) - paper_xdot(t - h)) / (2 * h)
+    np.testing.assert_allclose(y[4:], xdd_fd, rtol=0, atol=1e-10)
+    # the numpy evaluate() used by analysis code is the same function
+    np.testing.assert_allclose(np.concatenate(traj.evaluate(t)), y, rtol=0, atol=1e-15)
+
+
+def test_paper_trajectory_starts_at_x0():
+    np.testing.assert_allclose(output(PaperTrajectory([0.5, 0.1]), 0.0)[:2], [0.5, 0.1], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("t", [0.0, 1.3, 7.7])
+def test_circle_trajectory(t):
+    c, R, w, ph = np.array([0.6, 0.2]), 0.05, 0.7, 0.3
+    y = output(CircleTrajectory(c, R, w, ph), t)
+    a = w * t + ph
+    np.testing.assert_allclose(y[:2], c + R * np.array([np.cos(a), np.sin(a)]), atol=1e-15)
+    assert np.linalg.norm(y[:2] - c) == pytest.approx(R, abs=1e-15)
+    np.testing.assert_allclose(y[2:4] @ (y[:2] - c), 0.0, atol=1e-15)  # tangent
+    np.testing.assert_allclose(y[4:], -w**2 * (y[:2] - c), atol=1e-15)  # centripetal
+
+
+def test_negative_control_wrong_phase_is_detected():
+    """A circle built with the cosine/sine phases swapped would not start at c + R e_x."""
+    y = output(CircleTrajectory([0, 0], 1.0, 1.0, 0.0), 0.0)
+    assert np.linalg.norm(y[:2] - [0.0, 1.0]) > 0.5  # the wrong start
+    np.testing.assert_allclose(y[:2], [1.0, 0.0], atol=1e-15)
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError, match="x0"):
+        PaperTrajectory([0.1])
+    with pytest.raises(ValueError, match="radius"):
+        CircleTrajectory([0, 0], -1.0, 1.0)
+    with pytest.raises(ValueError, match="rate"):
+        CircleTrajectory([0, 0], 1.0, np.nan)
