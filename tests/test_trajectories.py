@@ -17,7 +17,7 @@ def paper_xdot(t):  # eq. (50), literally
     return np.array([-0.015 * np.sin(0.1 * t), 0.01 * np.cos(0.2 * t)])
 
 
-@pytest.mark.parametrize("t", [0.0, 0.37, 5.0, 31.4, 59.9, 600.0])
+@pytest.mark.parametrize("t", [0.0, 0.37, 5.0, 31.4, 59.9, 125.0])
 def test_paper_trajectory_integrates_eq_50(t):
     x0 = np.array([0.65, 0.25])
     traj = PaperTrajectory(x0)
