@@ -23,7 +23,7 @@ def test_paper_trajectory_integrates_eq_50(t):
     traj = PaperTrajectory(x0)
     y = output(traj, t)
     # x_d(t) = x_d(0) + integral of (50), by quadrature (independent of the closed form)
-    x_quad = x0 + np.array([quad(lambda s: paper_xdot(s)[k], 0.0, t, epsabs=1e-14, epsrel=1e-13, limit=500)[0]
+    x_quad = x0 + np.array([quad(lambda s: paper_xdot(s)[k], 0.0, t, epsabs=1e-13, epsrel=1e-11, limit=500)[0]
                             for k in range(2)])
     np.testing.assert_allclose(y[:2], x_quad, rtol=0, atol=1e-12)
     np.testing.assert_allclose(y[2:4], paper_xdot(t), rtol=0, atol=1e-15)
