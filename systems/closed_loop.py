@@ -24,7 +24,7 @@ from safl.models.scenario import Scenario, validate_scenario
 from safl.systems.controller import TaskSpaceController
 from safl.systems.factory import make_task_space_controller
 from safl.systems.faults import PlantFaults
-from safl.systems.sensors import connect_with_sensors, make_sampled
+from safl.systems.sensors import connect_task_sensor, connect_with_sensors, make_sampled, with_measured_task_input
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
 
 
@@ -108,6 +108,8 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
             extras={"scenario": scenario, "arm": arm})
     else:
         controller = controller_factory(plant, arm, scenario)
+    if scenario.sim_to_real.task_sensor:  # x, xdot from the external sensor (declares the input port)
+        controller = with_measured_task_input(controller)
     controller = make_sampled(controller, scenario.sim_to_real)  # itself unless sim_to_real.period_s > 0
     builder.AddSystem(controller)
     trajectory = builder.AddNamedSystem("trajectory", make_trajectory(scenario))
@@ -118,6 +120,9 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     else:
         connect_task_space_controller(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
                                       arm.joints)
+    if scenario.sim_to_real.task_sensor:
+        inserted["task_sensor"] = connect_task_sensor(builder, plant, arm, controller, scenario.sim_to_real,
+                                                      scenario.seed)
     if faults is not None:
         faults.connect(builder, plant, arm)
     quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]

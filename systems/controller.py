@@ -12,6 +12,10 @@ Ports (all vector-valued):
 
 - input ``estimated_state``: the plant's full state ``[q; v]`` (``num_multibody_states``).
 - input ``desired_trajectory``: ``[x_d; xdot_d; xddot_d]``, shape ``(3 m,)``.
+- optional input ``measured_task_state`` (declared only with ``measured_task_input=True``):
+  ``[x; xdot]`` ``(2 m,)`` from an external sensor
+  (:class:`~safl.systems.sensors.TaskSpaceSensor`); it replaces the ``x`` and ``xdot`` of
+  the controller's kinematics in the law (``e``, (7)) and in the fuzzy input ``chi``.
 - output ``actuation``: joint torques of the driven joints, in the order given [N m].
 - output ``task_error``: ``e = x_d - x`` [m]; ``r``: auxiliary error [rad/s];
   ``task_position``: measured ``x`` [m]; ``estimates``: the continuous state;
@@ -21,14 +25,14 @@ Ports (all vector-valued):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from safl.systems.compensators import Compensator
-from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.kinematics import EndEffectorKinematics, TaskMeasurement
 from safl.systems.laws import TaskLaw
 from safl.systems.ports import TaskSpacePorts, combined_bounds
 from safl.systems.projection import BoxBounds
@@ -45,6 +49,13 @@ class ControlSolution:
     state_dot: np.ndarray
     sigma_min: float
     squared_norms: np.ndarray | None = None  # [|e|^2, |tau|^2], filled by TaskSpaceController
+
+
+def with_task_state(meas: TaskMeasurement, task_state: np.ndarray, m: int) -> TaskMeasurement:
+    """``meas`` with ``x``, ``xdot`` replaced by ``task_state = [x; xdot]`` (``(2 m,)``); ``q``,
+    ``v`` and ``J`` are kept."""
+    y = np.asarray(task_state, dtype=float)
+    return replace(meas, x=y[:m].copy(), xdot=y[m:2 * m].copy())
 
 
 def _fused_kernel(law, compensator, n: int, m: int):
@@ -73,10 +84,14 @@ class TaskSpaceController(TaskSpacePorts, LeafSystem):
         compensator: the adaptive term (e.g. :class:`~safl.systems.compensators.SelfAdjustingFuzzy`).
         K_r: diagonal of ``K_r``, shape ``(n,)`` [N m s / rad].
         seed: seed of the initial estimates drawn by the compensator (default state).
+        initial_estimates: ``theta_0`` (``(num_estimates,)``); if given, ``seed`` is not used.
+        measured_task_input: declare the input port ``measured_task_state`` (module
+            docstring); off by default (the general, non-fused path is used when on).
     """
 
     def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator,
-                 K_r, seed: int = 0):
+                 K_r, seed: int = 0, *, initial_estimates: np.ndarray | None = None,
+                 measured_task_input: bool = False):
         LeafSystem.__init__(self)
         self.kinematics = kinematics
         self.law = law
@@ -94,10 +109,17 @@ class TaskSpaceController(TaskSpacePorts, LeafSystem):
         self.num_estimates = self._nc + self._nl
         rng = np.random.default_rng(seed)
         self._x0 = np.concatenate([compensator.initial_state(rng), law.initial_state()])
-        self._fused = _fused_kernel(law, compensator, n, m)
+        if initial_estimates is not None:
+            x0 = np.asarray(initial_estimates, dtype=float).reshape(-1)
+            if x0.shape != self._x0.shape:
+                raise ValueError(f"initial_estimates: expected shape {self._x0.shape}, got {x0.shape}")
+            self._x0 = x0.copy()
+        self.has_measured_task_input = bool(measured_task_input)
+        self._fused = None if measured_task_input else _fused_kernel(law, compensator, n, m)
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
         self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+        self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
         if self.num_estimates > 0:
             self.DeclareContinuousState(BasicVector(self._x0))
         self._cache = self.DeclareCacheEntry(
@@ -118,6 +140,13 @@ class TaskSpaceController(TaskSpacePorts, LeafSystem):
         self._sigma_port = self.DeclareVectorOutputPort(
             "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
 
+
+    def get_input_port_measured_task_state(self):
+        """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
+        if self._task_port is None:
+            raise ValueError(f"measured_task_state: controller '{self.get_name()}' was built without "
+                             f"measured_task_input=True")
+        return self._task_port
 
     def initial_estimates(self) -> np.ndarray:
         """The default continuous state (drawn from ``seed`` at construction)."""
@@ -152,6 +181,8 @@ class TaskSpaceController(TaskSpacePorts, LeafSystem):
         else:
             theta = self._x0
         meas = self.kinematics.measure(plant_state)
+        if self._task_port is not None:  # x, xdot from the external sensor
+            meas = with_task_state(meas, self._task_port.Eval(context), m)
         if self._fused is not None:
             sol = self._fused_solution(meas, desired, theta)
             if sol is not None:

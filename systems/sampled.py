@@ -23,6 +23,10 @@ The torque at ``t_k`` uses ``theta_k`` (the estimate available when the sample a
 Discrete state layout: ``[theta (num_estimates); tau_applied (n); tau_pending (n);
 r_k (n); sigma_k (1)]``.
 
+With ``measured_task_input=True`` the optional input ``measured_task_state`` (``[x; xdot]``
+from :class:`~safl.systems.sensors.TaskSpaceSensor`) replaces the kinematics' ``x`` and
+``xdot`` at each sample and in ``task_error`` / ``task_position``.
+
 Ports and accessors are those of ``TaskSpaceController`` (it drops into
 :mod:`safl.systems.closed_loop`). ``actuation``, ``r``, ``sigma_min`` and ``estimates``
 come from the discrete state (held between samples, no direct feedthrough);
@@ -40,6 +44,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem, ValueProducer
 
 from safl.systems.compensators import Compensator
+from safl.systems.controller import with_task_state
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw
 from safl.systems.ports import TaskSpacePorts, combined_bounds
@@ -67,6 +72,8 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
         initial_estimates: ``theta_0``, shape ``(num_estimates,)``; if ``None`` it is
             drawn from ``seed`` exactly as ``TaskSpaceController`` does.
         seed: seed of the initial estimates (ignored if ``initial_estimates`` is given).
+        measured_task_input: declare the optional input ``measured_task_state`` (module
+            docstring); off by default.
 
     Raises:
         ValueError: non-positive or non-finite ``period_s``, ``delay_samples`` not 0/1,
@@ -75,7 +82,7 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
 
     def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator, K_r, *,
                  period_s: float = 1e-3, delay_samples: int = 0, scheme: str = "euler",
-                 initial_estimates: np.ndarray | None = None, seed: int = 0):
+                 initial_estimates: np.ndarray | None = None, seed: int = 0, measured_task_input: bool = False):
         LeafSystem.__init__(self)
         if not (np.isfinite(period_s) and period_s > 0):
             raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
@@ -116,6 +123,8 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
         self._xd = self.DeclareDiscreteState(BasicVector(xd0))
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
         self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+        self.has_measured_task_input = bool(measured_task_input)
+        self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._periodic_update)
         self._meas_cache = self.DeclareCacheEntry(
             "measured_error",
@@ -146,10 +155,18 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
         initial estimates."""
         s = cls(controller.kinematics, controller.law, controller.compensator, controller.K_r,
                 period_s=period_s, delay_samples=delay_samples, scheme=scheme,
-                initial_estimates=controller.initial_estimates())
+                initial_estimates=controller.initial_estimates(),
+                measured_task_input=getattr(controller, "has_measured_task_input", False))
         s.set_name(f"sampled_{controller.get_name()}")
         return s
 
+
+    def get_input_port_measured_task_state(self):
+        """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
+        if self._task_port is None:
+            raise ValueError(f"measured_task_state: controller '{self.get_name()}' was built without "
+                             f"measured_task_input=True")
+        return self._task_port
 
     def initial_estimates(self) -> np.ndarray:
         """The default estimates ``theta_0``."""
@@ -165,6 +182,8 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
 
     def _calc_meas(self, context, abstract_value):
         meas = self.kinematics.measure(self._state_port.Eval(context))
+        if self._task_port is not None:  # x, xdot from the external sensor
+            meas = with_task_state(meas, self._task_port.Eval(context), self.num_task)
         x_d = self._desired_port.Eval(context)[: self.num_task]
         abstract_value.set_value(_Meas(e=x_d - meas.x, x=meas.x))  # (7)
 
@@ -181,13 +200,17 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
         tau = law.J_e.T @ law.e + self.K_r * law.r + u  # (15), (42), (58)
         return tau, np.concatenate([comp_dot, law.theta_dot]), law
 
-    def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float) -> np.ndarray:
+    def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float,
+             measured_task_state: np.ndarray | None = None) -> np.ndarray:
         """One sample: the discrete state after the update at ``t`` (pure function; used by
-        the periodic event and by tests)."""
+        the periodic event and by tests). ``measured_task_state`` (``[x; xdot]``), if given,
+        replaces the kinematics' ``x`` and ``xdot``."""
         m, T = self.num_task, self.period_s
         ne = self.num_estimates
         x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
         meas = self.kinematics.measure(plant_state)
+        if measured_task_state is not None:
+            meas = with_task_state(meas, measured_task_state, m)
         theta = state[:ne]
         tau, k1, law = self._rhs(theta, meas, x_d, xdot_d, xddot_d, t)
         if ne == 0:
@@ -215,8 +238,9 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
         return out
 
     def _periodic_update(self, context, discrete_state):
+        y = None if self._task_port is None else self._task_port.Eval(context)
         new = self.step(self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context),
-                        context.get_time())
+                        context.get_time(), y)
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
         return EventStatus.Succeeded()
 

@@ -27,19 +27,44 @@ switchable system (``SimToRealConfig``), inserted by
 - The one-sample computation delay is an option of the sampled controller
   (:class:`~safl.systems.sampled.SampledTaskSpaceController`, ``delay_samples``).
 
-The task-space external sensor for the uncertain-Jacobian case is not implemented here.
+- :class:`TaskSpaceSensor`: the external task-space sensor of the uncertain-Jacobian case
+  (Section V: ``x`` and ``xdot`` "available via alternative sensing", e.g. a camera or an
+  optical tracker looking at the end effector). It reads the *plant's* true state and
+  computes ``[x; xdot]`` with the plant's own kinematics (the world, i.e. the true link
+  lengths; never the controller's kinematic model), samples it at ``rate_hz`` (zero-order
+  hold; 100 Hz by default, a camera-like rate), and adds seeded Gaussian noise of std
+  ``noise_std_x`` on ``x`` and ``noise_std_xdot`` on ``xdot`` (defaults 0.1 mm and 1 mm/s:
+  the static accuracy class of a commercial optical tracker at ~1 m range, and a tracker's
+  filtered velocity output; an unfiltered finite difference of 0.1 mm noise at 100 Hz
+  would be ~14 mm/s, see the ``task_sensor_noise_xdot_mps`` field) plus an optional
+  constant calibration bias on ``x``. Its output feeds the controller's optional input
+  port ``measured_task_state``, which replaces the ``x`` and ``xdot`` of the controller's
+  kinematics in the law's ``e`` (7) and in the fuzzy input ``chi`` (joint ``q`` and
+  ``qdot`` still come from the encoders). With the sampled controller at the same instant
+  ``t_k`` as a sensor sample, the controller's update reads the sample taken at
+  ``t_{k-1}`` (Drake evaluates simultaneous discrete updates on the pre-update state): a
+  one-controller-sample acquisition latency. ``continuous`` mode (no sampling, noise 0)
+  is the ideal read-out that reproduces the default run.
 """
 
 
 import dataclasses as dc
 from importlib import metadata
+from typing import List
 
 import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 #: Table I: nominal torque of the Maxon motors [N m] and gear ratio.
 MOTOR_NOMINAL_TORQUE_NM = 78.2e-3
 GEAR_RATIO = 100.0
+
+#: External task-space sensor defaults (module docstring): rate [Hz], noise std on x [m]
+#: and on xdot [m/s].
+TASK_SENSOR_RATE_HZ = 100.0
+TASK_SENSOR_NOISE_X_M = 1e-4
+TASK_SENSOR_NOISE_XDOT_MPS = 1e-3
 
 
 @dc.dataclass
@@ -59,6 +84,18 @@ class SimToRealConfig:
             ``0 < f_c``; must stay below the Nyquist rate ``1 / (2 T)``.
         torque_saturation: clip the joint torques at ``motor_nominal_torque_Nm * gear_ratio``.
         motor_nominal_torque_Nm, gear_ratio: Table I (78.2e-3 N m, 100 -> 7.82 N m).
+        task_sensor: feed the controller ``x`` and ``xdot`` from the external
+            :class:`TaskSpaceSensor` instead of its own forward kinematics (meant for the
+            uncertain-Jacobian law; with the known law it replaces ``x``, ``xdot`` too).
+        task_sensor_rate_hz: sensor sampling rate [Hz], > 0 (zero-order hold).
+        task_sensor_noise_x_m: std of the Gaussian noise on ``x`` [m], >= 0.
+        task_sensor_noise_xdot_mps: std of the Gaussian noise on ``xdot`` [m/s], >= 0.
+        task_sensor_bias_m: constant calibration offset added to ``x`` [m]: empty (none)
+            or one entry per task coordinate.
+        task_sensor_seed: extra seed word of the noise (the stream is seeded by
+            ``(scenario seed, task_sensor_seed)``), >= 0.
+        task_sensor_continuous: ideal continuous read-out (no sampling; both noise stds
+            must be 0).
     """
 
     period_s: float = 0.0
@@ -71,6 +108,13 @@ class SimToRealConfig:
     torque_saturation: bool = False
     motor_nominal_torque_Nm: float = MOTOR_NOMINAL_TORQUE_NM
     gear_ratio: float = GEAR_RATIO
+    task_sensor: bool = False
+    task_sensor_rate_hz: float = TASK_SENSOR_RATE_HZ
+    task_sensor_noise_x_m: float = TASK_SENSOR_NOISE_X_M
+    task_sensor_noise_xdot_mps: float = TASK_SENSOR_NOISE_XDOT_MPS
+    task_sensor_bias_m: List[float] = dc.field(default_factory=list)
+    task_sensor_seed: int = 0
+    task_sensor_continuous: bool = False
 
     def torque_limit(self) -> float:
         """Joint torque limit [N m]."""
@@ -101,6 +145,20 @@ def validate_sim_to_real(c: SimToRealConfig) -> None:
     if not (c.motor_nominal_torque_Nm > 0 and c.gear_ratio > 0):
         raise ValueError(f"sim_to_real.motor_nominal_torque_Nm and gear_ratio: must be > 0, got "
                          f"{c.motor_nominal_torque_Nm}, {c.gear_ratio}")
+    if not (np.isfinite(c.task_sensor_rate_hz) and c.task_sensor_rate_hz > 0):
+        raise ValueError(f"sim_to_real.task_sensor_rate_hz: must be a finite rate > 0 Hz, got {c.task_sensor_rate_hz}")
+    for name in ("task_sensor_noise_x_m", "task_sensor_noise_xdot_mps"):
+        v = getattr(c, name)
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"sim_to_real.{name}: noise std must be finite and >= 0, got {v}")
+    if not np.all(np.isfinite(np.asarray(c.task_sensor_bias_m, dtype=float))):
+        raise ValueError(f"sim_to_real.task_sensor_bias_m: entries must be finite, got {c.task_sensor_bias_m}")
+    if not (isinstance(c.task_sensor_seed, int) and c.task_sensor_seed >= 0):
+        raise ValueError(f"sim_to_real.task_sensor_seed: expected an integer >= 0, got {c.task_sensor_seed}")
+    if c.task_sensor and c.task_sensor_continuous and (c.task_sensor_noise_x_m or c.task_sensor_noise_xdot_mps):
+        raise ValueError(f"sim_to_real.task_sensor_noise_x_m / task_sensor_noise_xdot_mps: must be 0 with "
+                         f"task_sensor_continuous (no samples to draw noise for), got {c.task_sensor_noise_x_m}, "
+                         f"{c.task_sensor_noise_xdot_mps}")
 
 
 def drake_version() -> str:
@@ -223,6 +281,175 @@ class TorqueSaturation(LeafSystem):
 
     def _calc(self, context, output):
         output.SetFromVector(np.clip(self._in.Eval(context), -self.limit, self.limit))
+
+
+class TaskSpaceSensor(LeafSystem):
+    r"""External task-space sensor (module docstring): ``[x; xdot]`` of the task point from
+    the plant's true state, sampled at ``rate_hz`` and held, with seeded Gaussian noise.
+
+    The sample taken at ``t_k = k / rate_hz`` (``k = 0, 1, ...``) is
+
+    .. math::  y_k = [x(q_k) + b + \sigma_x n^x_k;\; J(q_k) v_k + \sigma_{\dot x} n^{\dot x}_k],
+
+    ``x`` and ``J`` from the plant's own kinematics (true link lengths), ``n_k`` standard
+    normal, drawn as a function of ``(seed, k)`` only (reproducible whatever the order of
+    evaluation or the number of runs). Before the first sample the output is ``y_0`` of the
+    current input. In ``continuous`` mode the output is ``[x + b; J v]`` at all times (no
+    events, no noise).
+
+    Ports: input ``plant_state`` (the plant's ``[q; v]``, ``num_multibody_states``), output
+    ``measured_task_state`` ``(2 m,)`` [m, m/s]. Discrete state ``[y (2 m); k (1)]``.
+
+    Args:
+        plant: the (finalized) plant whose kinematics is the sensor's truth.
+        frame_E, p_EP, task_axes: the task point ``P`` (``p_EP`` in ``frame_E``) and the
+            world axes of the task coordinates, as for the controller.
+        rate_hz: sampling rate [Hz], finite and > 0.
+        noise_std_x: std of the noise on ``x`` [m], >= 0.
+        noise_std_xdot: std of the noise on ``xdot`` [m/s], >= 0.
+        bias_x: constant offset on ``x`` [m], shape ``(m,)``; ``None`` or empty = 0.
+        seed: non-negative integer or sequence of them (noise stream).
+        continuous: ideal continuous read-out (both stds must be 0).
+
+    Raises:
+        ValueError: naming ``rate_hz``, ``noise_std_x``, ``noise_std_xdot``, ``bias_x``,
+            ``seed`` or ``task_axes`` and the valid range.
+    """
+
+    _BLOCK = 1024  # noise samples drawn per generator call
+
+    def __init__(self, plant, frame_E, p_EP=(0.0, 0.0, 0.0), task_axes=(0, 2), *,
+                 rate_hz: float = TASK_SENSOR_RATE_HZ, noise_std_x: float = TASK_SENSOR_NOISE_X_M,
+                 noise_std_xdot: float = TASK_SENSOR_NOISE_XDOT_MPS, bias_x=None, seed=0,
+                 continuous: bool = False):
+        LeafSystem.__init__(self)
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz: must be a finite rate > 0 Hz, got {rate_hz}")
+        for name, v in (("noise_std_x", noise_std_x), ("noise_std_xdot", noise_std_xdot)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: noise std must be finite and >= 0, got {v}")
+        if continuous and (noise_std_x or noise_std_xdot):
+            raise ValueError(f"noise_std_x / noise_std_xdot: must be 0 in continuous mode, got "
+                             f"{noise_std_x}, {noise_std_xdot}")
+        axes = [int(a) for a in task_axes]
+        if len(axes) < 1 or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
+            raise ValueError(f"task_axes: distinct world axes among 0, 1, 2, got {list(task_axes)}")
+        m = len(axes)
+        bias = np.zeros(m) if bias_x is None or len(bias_x) == 0 else np.asarray(bias_x, dtype=float).reshape(-1)
+        if bias.shape != (m,) or not np.all(np.isfinite(bias)):
+            raise ValueError(f"bias_x: expected {m} finite entries (or none), got {bias_x}")
+        seed_words = [int(s) for s in np.atleast_1d(seed)]
+        if any(s < 0 for s in seed_words):
+            raise ValueError(f"seed: expected non-negative integers, got {seed}")
+        self.plant = plant
+        self.frame_E = frame_E
+        self.p_EP = np.asarray(p_EP, dtype=float).reshape(3, 1)
+        self.task_axes = np.array(axes)
+        self.num_task = m
+        self.rate_hz = float(rate_hz)
+        self.period_s = 1.0 / self.rate_hz
+        self.noise_std = np.concatenate([np.full(m, float(noise_std_x)), np.full(m, float(noise_std_xdot))])
+        self.bias_x = bias
+        self.seed_words = seed_words
+        self.continuous = bool(continuous)
+        self._ctx = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+        self._nq = plant.num_positions()
+        self._blocks: dict = {}
+        self._in = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        if self.continuous:
+            self._out = self.DeclareVectorOutputPort(
+                "measured_task_state", 2 * m, lambda c, o: o.SetFromVector(self._biased_truth(self._in.Eval(c))))
+            return
+        self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(2 * m + 1)))
+        self._out = self.DeclareVectorOutputPort("measured_task_state", 2 * m, self._calc,
+                                                 {self.all_input_ports_ticket(), self.xd_ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._update)
+
+    def get_input_port_plant_state(self):
+        return self._in
+
+    def get_output_port_measured_task_state(self):
+        return self._out
+
+    def truth(self, plant_state: np.ndarray) -> np.ndarray:
+        """Noise-free ``[x; xdot]`` at the plant state ``[q; v]`` from the plant's own
+        kinematics, shape ``(2 m,)`` [m, m/s]."""
+        plant, ctx = self.plant, self._ctx
+        plant_state = np.asarray(plant_state, dtype=float)
+        plant.SetPositionsAndVelocities(ctx, plant_state)
+        p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
+        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
+                                                    self._world, self._world)
+        return np.concatenate([p_WP[self.task_axes], Jv[self.task_axes] @ plant_state[self._nq:]])
+
+    def noise(self, k: int) -> np.ndarray:
+        """The noise added to sample ``k``, shape ``(2 m,)`` (a function of ``(seed, k)``)."""
+        b, i = divmod(int(k), self._BLOCK)
+        block = self._blocks.get(b)
+        if block is None:
+            rng = np.random.default_rng(np.random.SeedSequence(self.seed_words + [b]))
+            block = rng.standard_normal((self._BLOCK, 2 * self.num_task))
+            if len(self._blocks) > 8:
+                self._blocks.clear()
+            self._blocks[b] = block
+        return self.noise_std * block[i]
+
+    def _biased_truth(self, plant_state):
+        y = self.truth(plant_state)
+        y[: self.num_task] += self.bias_x
+        return y
+
+    def sample(self, plant_state: np.ndarray, k: int) -> np.ndarray:
+        """Sample ``k`` taken at the plant state (pure function; ``y_k`` of the class docstring)."""
+        return self._biased_truth(plant_state) + self.noise(k)
+
+    def _calc(self, context, output):
+        s = context.get_discrete_state(self._xd).get_value()
+        if s[-1] < 1:  # before the first sample: what the first sample will hold
+            output.SetFromVector(self.sample(self._in.Eval(context), 0))
+        else:
+            output.SetFromVector(s[:-1])
+
+    def _update(self, context, discrete_state):
+        s = context.get_discrete_state(self._xd).get_value()
+        k = int(s[-1])
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(
+            np.concatenate([self.sample(self._in.Eval(context), k), [k + 1]]))
+        return EventStatus.Succeeded()
+
+
+def with_measured_task_input(controller):
+    """A copy of ``controller`` (a continuous ``TaskSpaceController``) with the optional
+    input port ``measured_task_state`` declared: same kinematics, law, compensator, gains,
+    initial estimates and name.
+
+    Raises:
+        ValueError: ``controller`` has no law/compensator (e.g. ``computed-torque``).
+    """
+    from safl.systems.controller import TaskSpaceController
+
+    if type(controller) is not TaskSpaceController:
+        raise ValueError(f"sim_to_real.task_sensor: needs a TaskSpaceController (law + compensator); "
+                         f"controller '{controller.get_name()}' is a {type(controller).__name__}")
+    c = TaskSpaceController(controller.kinematics, controller.law, controller.compensator, controller.K_r,
+                            initial_estimates=controller.initial_estimates(), measured_task_input=True)
+    c.set_name(controller.get_name())
+    return c
+
+
+def connect_task_sensor(builder, plant, arm, controller, config: SimToRealConfig, seed: int = 0) -> TaskSpaceSensor:
+    """Adds a :class:`TaskSpaceSensor` on the plant's true state (configured by the
+    ``task_sensor_*`` fields, noise seeded by ``(seed, task_sensor_seed)``) and connects it
+    to the controller's ``measured_task_state`` input."""
+    sensor = builder.AddNamedSystem("task_sensor", TaskSpaceSensor(
+        plant, arm.end_effector_frame, arm.p_EP, arm.task_axes, rate_hz=config.task_sensor_rate_hz,
+        noise_std_x=config.task_sensor_noise_x_m, noise_std_xdot=config.task_sensor_noise_xdot_mps,
+        bias_x=config.task_sensor_bias_m, seed=(int(seed), int(config.task_sensor_seed)),
+        continuous=config.task_sensor_continuous))
+    builder.Connect(plant.get_state_output_port(), sensor.get_input_port_plant_state())
+    builder.Connect(sensor.get_output_port_measured_task_state(), controller.get_input_port_measured_task_state())
+    return sensor
 
 
 def make_sampled(controller, config: SimToRealConfig):
