@@ -261,3 +261,21 @@ def test_biased_sensor_shifts_the_steady_error():
     sensor = TaskSpaceSensor(plant, arm.end_effector_frame, arm.p_EP, arm.task_axes)
     x_true = np.array([sensor.truth(np.concatenate([q, v]))[:2] for q, v in zip(res.q, res.v)])
     np.testing.assert_allclose(res.x - x_true, np.broadcast_to(b, x_true.shape), rtol=0, atol=1e-12)
+
+
+def test_scenario_yaml_switch(tmp_path):
+    f = tmp_path / "o.yaml"
+    f.write_text("sim_to_real:\n  task_sensor: true\n  task_sensor_rate_hz: 200.0\n"
+                 "  task_sensor_bias_m: [0.001, 0.0]\n")
+    s = load_scenario("uncertain-jacobian", overrides=f)
+    c = s.sim_to_real
+    assert c.task_sensor and c.task_sensor_rate_hz == 200.0 and c.task_sensor_bias_m == [0.001, 0.0]
+    assert c.task_sensor_noise_x_m == TASK_SENSOR_NOISE_X_M  # untouched fields keep the defaults
+    sensor = build_closed_loop(s).sim_to_real["task_sensor"]
+    assert sensor.period_s == pytest.approx(5e-3) and np.array_equal(sensor.bias_x, [0.001, 0.0])
+    f.write_text("sim_to_real:\n  task_sensor_rate_hz: -5.0\n")
+    with pytest.raises(ValueError, match="sim_to_real.task_sensor_rate_hz"):
+        load_scenario("uncertain-jacobian", overrides=f)
+    f.write_text("sim_to_real:\n  task_sensor_rate: 5.0\n")  # misspelt key
+    with pytest.raises(ValueError, match="task_sensor_rate"):
+        load_scenario("uncertain-jacobian", overrides=f)
