@@ -34,8 +34,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from safl.systems.compensators import Compensator
 from safl.systems.kinematics import EndEffectorKinematics, TaskMeasurement
 from safl.systems.laws import TaskLaw
-from safl.systems.ports import TaskSpacePorts, combined_bounds
-from safl.systems.projection import BoxBounds
+from safl.systems.ports import LawCompensatorPorts
 
 
 @dataclass
@@ -75,7 +74,7 @@ def _fused_kernel(law, compensator, n: int, m: int):
     return known_afl_step, compensator._kernel_params, KNOWN_HEADER
 
 
-class TaskSpaceController(TaskSpacePorts, LeafSystem):
+class TaskSpaceController(LawCompensatorPorts, LeafSystem):
     """Task-space controller ``tau = J_e^T e + K_r r + u_comp`` (see module docstring).
 
     Args:
@@ -139,22 +138,6 @@ class TaskSpaceController(TaskSpacePorts, LeafSystem):
         self._norms_port = self.DeclareVectorOutputPort("squared_norms", 2, self._calc_squared_norms)
         self._sigma_port = self.DeclareVectorOutputPort(
             "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
-
-
-    def get_input_port_measured_task_state(self):
-        """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
-        if self._task_port is None:
-            raise ValueError(f"measured_task_state: controller '{self.get_name()}' was built without "
-                             f"measured_task_input=True")
-        return self._task_port
-
-    def initial_estimates(self) -> np.ndarray:
-        """The default continuous state (drawn from ``seed`` at construction)."""
-        return self._x0.copy()
-
-    def estimate_bounds(self) -> BoxBounds | None:
-        """The projection's outer set and layers for the whole estimate vector, if any."""
-        return combined_bounds(self.compensator.bounds(), self.law.bounds())
 
     # ------------------------------------------------------------------ calc
     def _solution(self, context) -> ControlSolution:

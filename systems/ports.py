@@ -56,3 +56,25 @@ def combined_bounds(*parts: BoxBounds | None) -> BoxBounds | None:
         return None
     return BoxBounds(np.concatenate([b.lower for b in parts]), np.concatenate([b.upper for b in parts]),
                      np.concatenate([b.layer for b in parts]))
+
+
+class LawCompensatorPorts(TaskSpacePorts):
+    """Shared parts of the controllers composed of a law and a compensator (the continuous
+    ``TaskSpaceController`` and the ``SampledTaskSpaceController``): the optional
+    ``measured_task_state`` input and the estimate vector ``[compensator; law]``."""
+
+    def get_input_port_measured_task_state(self):
+        """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
+        if self._task_port is None:
+            raise ValueError(f"measured_task_state: controller '{self.get_name()}' was built without "
+                             f"measured_task_input=True")
+        return self._task_port
+
+    def initial_estimates(self) -> np.ndarray:
+        """The default estimates ``[compensator state; law state]`` (drawn from the seed at
+        construction, or given)."""
+        return self._x0.copy()
+
+    def estimate_bounds(self) -> BoxBounds | None:
+        """The projection's outer set and layers for the whole estimate vector, if any."""
+        return combined_bounds(self.compensator.bounds(), self.law.bounds())

@@ -47,8 +47,7 @@ from safl.systems.compensators import Compensator
 from safl.systems.controller import with_task_state
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw
-from safl.systems.ports import TaskSpacePorts, combined_bounds
-from safl.systems.projection import BoxBounds
+from safl.systems.ports import LawCompensatorPorts
 
 SCHEMES = ("euler", "rk4")
 
@@ -59,7 +58,7 @@ class _Meas:
     x: np.ndarray
 
 
-class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
+class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
     """Sampled ``tau = J_e^T e + K_r r + u_comp`` (see the module docstring).
 
     Args:
@@ -159,22 +158,6 @@ class SampledTaskSpaceController(TaskSpacePorts, LeafSystem):
                 measured_task_input=getattr(controller, "has_measured_task_input", False))
         s.set_name(f"sampled_{controller.get_name()}")
         return s
-
-
-    def get_input_port_measured_task_state(self):
-        """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
-        if self._task_port is None:
-            raise ValueError(f"measured_task_state: controller '{self.get_name()}' was built without "
-                             f"measured_task_input=True")
-        return self._task_port
-
-    def initial_estimates(self) -> np.ndarray:
-        """The default estimates ``theta_0``."""
-        return self._x0.copy()
-
-    def estimate_bounds(self) -> BoxBounds | None:
-        """The projection's outer set and layers for the whole estimate vector, if any."""
-        return combined_bounds(self.compensator.bounds(), self.law.bounds())
 
     # ------------------------------------------------------------------ calc
     def _held(self, context) -> np.ndarray:
