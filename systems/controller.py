@@ -92,27 +92,8 @@ class TaskSpaceController(LawCompensatorPorts, LeafSystem):
                  K_r, seed: int = 0, *, initial_estimates: np.ndarray | None = None,
                  measured_task_input: bool = False):
         LeafSystem.__init__(self)
-        self.kinematics = kinematics
-        self.law = law
-        self.compensator = compensator
-        n = kinematics.num_joints
-        m = kinematics.num_task
-        K_r = np.asarray(K_r, dtype=float)
-        if K_r.shape != (n,) or np.any(K_r <= 0):
-            raise ValueError(f"K_r: need {n} positive entries, got {K_r}")
-        self.K_r = K_r
-        self.num_joints = n
-        self.num_task = m
-        self._nc = compensator.num_states
-        self._nl = law.num_states
-        self.num_estimates = self._nc + self._nl
-        rng = np.random.default_rng(seed)
-        self._x0 = np.concatenate([compensator.initial_state(rng), law.initial_state()])
-        if initial_estimates is not None:
-            x0 = np.asarray(initial_estimates, dtype=float).reshape(-1)
-            if x0.shape != self._x0.shape:
-                raise ValueError(f"initial_estimates: expected shape {self._x0.shape}, got {x0.shape}")
-            self._x0 = x0.copy()
+        self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
+        n, m = self.num_joints, self.num_task
         self.has_measured_task_input = bool(measured_task_input)
         self._fused = None if measured_task_input else _fused_kernel(law, compensator, n, m)
 

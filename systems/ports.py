@@ -17,8 +17,22 @@ import numpy as np
 from safl.systems.projection import BoxBounds
 
 
+#: (attribute, port name, is input) of the shared interface.
+PORTS = (("_state_port", "estimated_state", True), ("_desired_port", "desired_trajectory", True),
+         ("_actuation_port", "actuation", False), ("_error_port", "task_error", False),
+         ("_r_port", "r", False), ("_x_port", "task_position", False),
+         ("_estimates_port", "estimates", False), ("_norms_port", "squared_norms", False),
+         ("_sigma_port", "sigma_min", False))
+
+
 class TaskSpacePorts:
     """Accessors for the ports a task-space controller stores as ``self._*_port``."""
+
+    def _keep_port_handles_by_name(self) -> None:
+        """Sets the ``_*_port`` handles from the ports' names (for a ``Diagram`` that
+        exports the interface of an inner controller)."""
+        for attr, name, is_input in PORTS:
+            setattr(self, attr, self.GetInputPort(name) if is_input else self.GetOutputPort(name))
 
     def get_input_port_estimated_state(self):
         return self._state_port
@@ -62,6 +76,31 @@ class LawCompensatorPorts(TaskSpacePorts):
     """Shared parts of the controllers composed of a law and a compensator (the continuous
     ``TaskSpaceController`` and the ``SampledTaskSpaceController``): the optional
     ``measured_task_state`` input and the estimate vector ``[compensator; law]``."""
+
+    def _set_up_parts(self, kinematics, law, compensator, K_r, seed: int,
+                      initial_estimates: np.ndarray | None) -> None:
+        """Stores the parts, checks ``K_r`` (shape ``(n,)``, positive) and sets the default
+        estimates ``_x0``: ``initial_estimates`` if given, else drawn from ``seed``."""
+        self.kinematics = kinematics
+        self.law = law
+        self.compensator = compensator
+        n = kinematics.num_joints
+        K_r = np.asarray(K_r, dtype=float)
+        if K_r.shape != (n,) or np.any(K_r <= 0):
+            raise ValueError(f"K_r: need {n} positive entries, got {K_r}")
+        self.K_r = K_r
+        self.num_joints = n
+        self.num_task = kinematics.num_task
+        self._nc = compensator.num_states
+        self._nl = law.num_states
+        self.num_estimates = self._nc + self._nl
+        if initial_estimates is None:
+            rng = np.random.default_rng(seed)
+            initial_estimates = np.concatenate([compensator.initial_state(rng), law.initial_state()])
+        x0 = np.asarray(initial_estimates, dtype=float).reshape(-1)
+        if x0.shape != (self.num_estimates,):
+            raise ValueError(f"initial_estimates: expected shape ({self.num_estimates},), got {x0.shape}")
+        self._x0 = x0.copy()
 
     def get_input_port_measured_task_state(self):
         """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""

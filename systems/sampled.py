@@ -47,9 +47,16 @@ from safl.systems.compensators import Compensator
 from safl.systems.controller import with_task_state
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw
-from safl.systems.ports import LawCompensatorPorts
+from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
 
 SCHEMES = ("euler", "rk4")
+
+
+def _check_sampling(period_s: float, delay_samples: int) -> None:
+    if not (np.isfinite(period_s) and period_s > 0):
+        raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
+    if delay_samples not in (0, 1):
+        raise ValueError(f"delay_samples: expected 0 or 1, got {delay_samples!r}")
 
 
 @dataclass
@@ -83,36 +90,15 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
                  period_s: float = 1e-3, delay_samples: int = 0, scheme: str = "euler",
                  initial_estimates: np.ndarray | None = None, seed: int = 0, measured_task_input: bool = False):
         LeafSystem.__init__(self)
-        if not (np.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
-        if delay_samples not in (0, 1):
-            raise ValueError(f"delay_samples: expected 0 or 1, got {delay_samples!r}")
+        _check_sampling(period_s, delay_samples)
         if scheme not in SCHEMES:
             raise ValueError(f"scheme: expected one of {list(SCHEMES)}, got {scheme!r}")
-        self.kinematics = kinematics
-        self.law = law
-        self.compensator = compensator
-        n = kinematics.num_joints
-        m = kinematics.num_task
-        K_r = np.asarray(K_r, dtype=float)
-        if K_r.shape != (n,) or np.any(K_r <= 0):
-            raise ValueError(f"K_r: need {n} positive entries, got {K_r}")
-        self.K_r = K_r
-        self.num_joints = n
-        self.num_task = m
+        self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
+        n, m = self.num_joints, self.num_task
+        x0 = self._x0
         self.period_s = float(period_s)
         self.delay_samples = int(delay_samples)
         self.scheme = scheme
-        self._nc = compensator.num_states
-        self._nl = law.num_states
-        self.num_estimates = self._nc + self._nl
-        if initial_estimates is None:
-            rng = np.random.default_rng(seed)
-            initial_estimates = np.concatenate([compensator.initial_state(rng), law.initial_state()])
-        x0 = np.asarray(initial_estimates, dtype=float).reshape(-1)
-        if x0.shape != (self.num_estimates,):
-            raise ValueError(f"initial_estimates: expected shape ({self.num_estimates},), got {x0.shape}")
-        self._x0 = x0.copy()
         ne = self.num_estimates
         self._i_tau = ne
         self._i_pend = ne + n
@@ -266,7 +252,7 @@ class SampleHold(LeafSystem):
         return EventStatus.Succeeded()
 
 
-class SampledStatelessController(Diagram):
+class SampledStatelessController(TaskSpacePorts, Diagram):
     """Sampled version of a controller system *without* adaptive state (e.g. the
     ``computed-torque`` reference), which has no separate law/compensator to wrap.
 
@@ -283,10 +269,7 @@ class SampledStatelessController(Diagram):
         if getattr(controller, "num_estimates", 0):
             raise ValueError(f"controller '{controller.get_name()}': has {controller.num_estimates} adaptive "
                              f"states; use SampledTaskSpaceController")
-        if not (np.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
-        if delay_samples not in (0, 1):
-            raise ValueError(f"delay_samples: expected 0 or 1, got {delay_samples!r}")
+        _check_sampling(period_s, delay_samples)
         self.inner = controller
         self.period_s, self.delay_samples = float(period_s), int(delay_samples)
         for name in ("kinematics", "num_joints", "num_task", "num_estimates"):
@@ -298,37 +281,12 @@ class SampledStatelessController(Diagram):
             hold = b.AddNamedSystem(f"hold_{name}", SampleHold(port.size(), self.period_s, delay_samples))
             b.ExportInput(hold.get_input_port(), name)
             b.Connect(hold.get_output_port(), port)
-        for name in ("actuation", "task_error", "r", "task_position", "estimates", "squared_norms", "sigma_min"):
-            b.ExportOutput(controller.GetOutputPort(name), name)
+        for _, name, is_input in PORTS:
+            if not is_input:
+                b.ExportOutput(controller.GetOutputPort(name), name)
         b.BuildInto(self)
+        self._keep_port_handles_by_name()
         self.set_name(f"sampled_{controller.get_name()}")
-
-    def get_input_port_estimated_state(self):
-        return self.GetInputPort("estimated_state")
-
-    def get_input_port_desired_trajectory(self):
-        return self.GetInputPort("desired_trajectory")
-
-    def get_output_port_actuation(self):
-        return self.GetOutputPort("actuation")
-
-    def get_output_port_task_error(self):
-        return self.GetOutputPort("task_error")
-
-    def get_output_port_r(self):
-        return self.GetOutputPort("r")
-
-    def get_output_port_task_position(self):
-        return self.GetOutputPort("task_position")
-
-    def get_output_port_estimates(self):
-        return self.GetOutputPort("estimates")
-
-    def get_output_port_squared_norms(self):
-        return self.GetOutputPort("squared_norms")
-
-    def get_output_port_sigma_min(self):
-        return self.GetOutputPort("sigma_min")
 
     def initial_estimates(self) -> np.ndarray:
         return self.inner.initial_estimates()
