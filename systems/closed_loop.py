@@ -223,7 +223,10 @@ def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: 
 
 
 def _monitor(loop: ClosedLoop, scenario: Scenario):
-    ctrl = loop.controller
+    # The failure is reported against the diagram, not the (Python) controller: under
+    # pydrake 1.51 an EventStatus.Failed naming a Python LeafSystem after t = 0 crashes the
+    # process inside AdvanceTo, while one naming the diagram raises a RuntimeError.
+    ctrl, diagram = loop.controller, loop.diagram
     limit = scenario.max_task_error_m
 
     def monitor(root_context):
@@ -231,12 +234,12 @@ def _monitor(loop: ClosedLoop, scenario: Scenario):
         x = root_context.get_continuous_state_vector().CopyToVector()
         t = root_context.get_time()
         if not np.all(np.isfinite(x)):
-            return EventStatus.Failed(ctrl, f"state became non-finite at t = {t:.6g} s")
+            return EventStatus.Failed(diagram, f"state became non-finite at t = {t:.6g} s")
         e = ctrl.get_output_port_task_error().Eval(cc)
         ne = float(np.linalg.norm(e))
         if not ne <= limit:
             return EventStatus.Failed(
-                ctrl, f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s")
+                diagram, f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s")
         return EventStatus.Succeeded()
 
     return monitor
