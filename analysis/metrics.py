@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safl.systems.closed_loop import SimulationResult
+from safl.analysis.simulation import SimulationResult
 
 TRANSIENT_S = 10.0
 

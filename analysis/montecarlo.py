@@ -50,7 +50,7 @@ SUMMARY_METRICS = {"int_e2": True, "int_tau2": True, "rms_e_after_transient": Tr
 
 def parse_vary(items) -> dict:
     """``["FIELD=LO:HI", ...]`` -> ``{FIELD: (LO, HI)}`` for fields of ``FaultConfig``."""
-    from safl.systems.faults import FaultConfig
+    from safl.systems.config import FaultConfig
 
     names = {f.name for f in dc.fields(FaultConfig)}
     out = {}
@@ -72,7 +72,8 @@ def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
     """The scenario of run ``seed``: the study's scenario with ``seed`` and drawn faults."""
     from pydrake.common.yaml import yaml_load_typed
 
-    from safl.models.scenario import Scenario, validate_scenario
+    from safl.systems.config import Scenario
+    from safl.models.scenario import validate_scenario
 
     s = yaml_load_typed(schema=Scenario, data=scenario_yaml)
     s.seed = int(seed)
@@ -89,7 +90,7 @@ def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
 def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
     """One run -> its JSON record (in a worker process)."""
     from safl.analysis.metrics import boundary_layer_time, outer_set_violation
-    from safl.systems.closed_loop import SimulationDivergedError, simulate
+    from safl.analysis.simulation import SimulationDivergedError, simulate
 
     t0 = time.perf_counter()
     scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
@@ -203,7 +204,7 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
         ValueError: bad ``num_seeds`` / ``workers``, or ``out`` holds a different study.
     """
     from safl.models.scenario import dump_scenario, validate_scenario
-    from safl.systems.sensors import drake_version
+    from safl.versions import drake_version
 
     if not (isinstance(num_seeds, (int, np.integer)) and num_seeds > 0):
         raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
@@ -300,7 +301,7 @@ def format_summary(summary: dict) -> str:
 def _metrics_of(scenario) -> dict:
     """Runs ``scenario`` once -> bounded flag and figures of merit (no exception)."""
     from safl.analysis.metrics import boundary_layer_time, outer_set_violation
-    from safl.systems.closed_loop import SimulationDivergedError, simulate
+    from safl.analysis.simulation import SimulationDivergedError, simulate
 
     t0 = time.perf_counter()
     try:
@@ -456,7 +457,7 @@ def rows_markdown(rows: list[dict], key: str) -> str:
 def _main(argv=None) -> int:
     import argparse
 
-    from safl.systems.sensors import drake_version
+    from safl.versions import drake_version
 
     ap = argparse.ArgumentParser(prog="python -m safl.analysis.montecarlo",
                                  description="named sim-to-real and robustness studies (one command each)")

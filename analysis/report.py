@@ -10,20 +10,8 @@ import numpy as np
 from safl.analysis import plots
 from safl.analysis.metrics import compute_metrics
 from safl.models.scenario import dump_scenario
-from safl.systems.closed_loop import SimulationResult
-
-
-def versions() -> dict:
-    """Installed versions of safl, Drake (the ``drake`` distribution) and numpy."""
-    from importlib import metadata
-
-    import safl
-
-    try:
-        drake = metadata.version("drake")
-    except metadata.PackageNotFoundError:  # e.g. a Drake built from source
-        drake = "unknown"
-    return {"safl": safl.__version__, "drake": drake, "numpy": np.__version__}
+from safl.versions import versions
+from safl.analysis.simulation import SimulationResult
 
 
 def save_npz(res: SimulationResult, path: Path, metrics: dict | None = None) -> Path:

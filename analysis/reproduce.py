@@ -166,7 +166,7 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
 
     sc = load_scenario(spec.scenario_name)
     if mode == "sim-to-real":
-        from safl.systems.sensors import apply_sim_to_real
+        from safl.models.scenario import apply_sim_to_real
 
         apply_sim_to_real(sc)
     sc.controller = spec.controller
@@ -200,8 +200,8 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
              log: Callable[[str], None] | None = None, mode: str = "ideal") -> tuple[list[RunRecord], dict]:
     """Runs every row for every seed. Returns the records and the first seed's results
     (for the figures), keyed by row number."""
-    from safl.systems.closed_loop import SimulationDivergedError, simulate
-    from safl.systems.effort_matching import match_effort
+    from safl.analysis.simulation import SimulationDivergedError, simulate
+    from safl.analysis.effort_matching import match_effort
 
     log = log or (lambda s: None)
     records: list[RunRecord] = []
@@ -523,16 +523,10 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     paths["table2_md"] = out / "table2.md"
     figs = write_figures(first, out, summary)
     paths.update(figs)
-    from importlib.metadata import PackageNotFoundError, version
-
     import safl
-
-    try:
-        drake_version = version("drake")
-    except PackageNotFoundError:
-        drake_version = "unknown"
+    from safl.versions import drake_version
     header = (f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
-              f"safl {safl.__version__}, drake {drake_version}; "
+              f"safl {safl.__version__}, drake {drake_version()}; "
               f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
               f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`).")
     paths["index"] = write_index(out, table_md, figs, header)

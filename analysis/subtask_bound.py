@@ -50,7 +50,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from safl.analysis.redundant_outputs import scenario_kinematics
-from safl.systems.closed_loop import make_trajectory
+from safl.systems.trajectories import make_trajectory
 from safl.systems.redundant import pseudoinverse
 from safl.systems.subtasks import make_objective, subtask_function
 
@@ -82,7 +82,7 @@ class SubtaskBoundConstants:
 
 def trajectory_samples(scenario, num: int = 6001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(t, x_d (num, m), xdot_d (num, m))`` of the scenario's trajectory on ``[0, duration_s]``."""
-    traj = make_trajectory(scenario)
+    traj = make_trajectory(scenario.trajectory)
     t = np.linspace(0.0, scenario.duration_s, num)
     vals = [traj.evaluate(tk) for tk in t]
     return t, np.array([v[0] for v in vals]), np.array([v[1] for v in vals])
@@ -183,7 +183,7 @@ def run_signals(res) -> dict:
     s = res.scenario
     kin = scenario_kinematics(s)
     objective = make_objective(s.subtask.objective, kin)
-    traj = make_trajectory(s)
+    traj = make_trajectory(s.trajectory)
     alpha = np.asarray(s.gains.alpha, float)
     y, b2, forcing = [], [], []
     for k, tk in enumerate(res.t):

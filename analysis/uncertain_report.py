@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from safl.analysis import plots  # noqa: F401  (selects the Agg backend)
-from safl.systems.closed_loop import SimulationResult
+from safl.analysis.simulation import SimulationResult
 
 
 def link_length_estimates(res: SimulationResult) -> np.ndarray:

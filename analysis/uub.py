@@ -253,7 +253,7 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
     from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, analyse_run
     from safl.analysis.model_facts import check_property_2
     from safl.analysis.uncertain_term import ideal_parameters
-    from safl.systems.closed_loop import simulate
+    from safl.analysis.simulation import simulate
 
     tol = VDOT_TOL if tol is None else tol
     if result is None:

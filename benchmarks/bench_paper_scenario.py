@@ -31,7 +31,7 @@ import numpy as np
 
 from safl.analysis.metrics import compute_metrics
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop, simulate
+from safl.analysis.simulation import build_closed_loop, simulate
 
 
 def _per_call_us(fn, calls: int) -> float:

@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 from safl.models.scenario import load_scenario  # noqa: E402
-from safl.systems.closed_loop import simulate  # noqa: E402
+from safl.analysis.simulation import simulate  # noqa: E402
 
 JIT_PROBE = ("import time; t0 = time.perf_counter(); from safl.systems import fuzzy_kernels as k; "
              "t1 = time.perf_counter(); k.warm_up(); print(t1 - t0, time.perf_counter() - t1)")

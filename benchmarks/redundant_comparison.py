@@ -22,7 +22,7 @@ from safl.analysis.metrics import compute_metrics
 from safl.analysis.redundant_outputs import gravity_torque, scenario_kinematics, self_motion_manifold
 from safl.analysis.subtask_bound import a_priori_constants, evaluate_bound
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 ROWS = ("max_e_norm_after_10s", "e_final_norm", "int_e2", "int_tau2", "max_tau_abs", "psi_min", "psi_final",
         "y_s_final", "y_s_max_after_10s", "min_sigma_J", "wall_time_s")

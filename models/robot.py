@@ -20,12 +20,13 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint, ModelInstanceIndex
 
+from safl.systems.config import GEAR_RATIO  # Table I; the model files' drake:gear_ratio
+
 #: Reference parameters of the model files (also the hand-written test oracles' inputs).
 LINK_LENGTHS = (0.35, 0.30, 0.25)  # [m]
 LINK_MASSES = (1.0, 0.8, 0.5)  # [kg]
 VISCOUS_FRICTION = (0.2, 0.2, 0.1)  # [N m s / rad]
 ROTOR_INERTIA = 1e-6  # [kg m^2]
-GEAR_RATIO = 100.0
 REFLECTED_INERTIA = ROTOR_INERTIA * GEAR_RATIO**2  # 0.01 kg m^2
 GRAVITY = 9.81  # [m / s^2]
 TASK_AXES = (0, 2)  # world x and z

@@ -28,7 +28,7 @@ def _scenario_from_args(args):
 def run_simulate(args) -> int:
     from safl.analysis.metrics import compute_metrics
     from safl.analysis.report import write_run_outputs
-    from safl.systems.closed_loop import simulate
+    from safl.analysis.simulation import simulate
     from safl.systems.factory import CONTROLLERS
 
     scenario = _scenario_from_args(args)

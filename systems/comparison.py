@@ -322,38 +322,35 @@ class ComputedTorqueController(TaskSpacePorts, LeafSystem):
 
 
 # ============================================================== registry builders
-def _fair_ranges(config: AflConfig, kin, extras: dict) -> np.ndarray:
-    if "chi_ranges" in extras:
-        return np.asarray(extras["chi_ranges"], dtype=float)
-    scenario = extras.get("scenario")
-    if scenario is None:
-        raise ValueError("afl-fixed-fair: needs the reference trajectory: build it from a scenario "
-                         "(extras['scenario']) or pass extras['chi_ranges'] of shape (5, m, 2)")
-    from safl.systems.closed_loop import make_trajectory  # lazy: closed_loop imports the factory
-
-    return reference_chi_ranges(make_trajectory(scenario))
+def _fair_ranges(options) -> np.ndarray:
+    if options.chi_ranges is not None:
+        return np.asarray(options.chi_ranges, dtype=float)
+    if options.reference_trajectory is None:
+        raise ValueError("afl-fixed-fair: needs the reference trajectory: pass reference_trajectory (a "
+                         "trajectory system with evaluate(t)) or chi_ranges of shape (5, m, 2)")
+    return reference_chi_ranges(options.reference_trajectory)
 
 
-def build_afl_fixed(config: AflConfig, kin, extras: dict):
+def build_afl_fixed(config: AflConfig, kin, options):
     """``CONTROLLERS["afl-fixed"]``: the paper's ``p_c = Delta_c = 1``."""
     validate_afl_config(config, kin.num_joints, kin.num_task)
     return paper_fixed_mf(config, kin.num_joints, kin.num_task)
 
 
-def build_afl_fixed_fair(config: AflConfig, kin, extras: dict):
+def build_afl_fixed_fair(config: AflConfig, kin, options):
     """``CONTROLLERS["afl-fixed-fair"]``: MFs from the reference trajectory's ranges."""
     validate_afl_config(config, kin.num_joints, kin.num_task)
-    return fair_fixed_mf(config, kin.num_joints, kin.num_task, _fair_ranges(config, kin, extras or {}))
+    return fair_fixed_mf(config, kin.num_joints, kin.num_task, _fair_ranges(options))
 
 
-def build_nn(config: AflConfig, kin, extras: dict):
-    """``CONTROLLERS["nn"]``: ``Gamma_nn`` from ``extras['Gamma_nn']`` (default 20)."""
+def build_nn(config: AflConfig, kin, options):
+    """``CONTROLLERS["nn"]``: ``Gamma_nn`` from ``options.gamma_nn`` (default 20)."""
     validate_afl_config(config, kin.num_joints, kin.num_task)
     return NeuralNetworkCompensator(config, kin.num_joints, kin.num_task,
-                                    gamma_nn=(extras or {}).get("Gamma_nn", GAMMA_NN))
+                                    gamma_nn=options.gamma_nn)
 
 
-def build_computed_torque(config: AflConfig, kin, extras: dict) -> ComputedTorqueController:
+def build_computed_torque(config: AflConfig, kin, options) -> ComputedTorqueController:
     """``CONTROLLERS["computed-torque"]``: returns a whole controller system (not a compensator)."""
     validate_gains(config, kin.num_joints, kin.num_task)
     return ComputedTorqueController(kin, config.alpha, config.min_sigma_J)

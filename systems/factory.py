@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -14,34 +15,57 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 from pydrake.systems.framework import LeafSystem
 
-from safl.systems.comparison import build_afl_fixed, build_afl_fixed_fair, build_computed_torque, build_nn
+from safl.systems.comparison import (GAMMA_NN, build_afl_fixed, build_afl_fixed_fair, build_computed_torque,
+                                     build_nn)
 from safl.systems.compensators import NoCompensator, SelfAdjustingFuzzy
-from safl.systems.config import AflConfig, validate_afl_config, validate_gains
+from safl.systems.config import (AflConfig, KinematicAdaptationConfig, SubtaskConfig, validate_afl_config,
+                                 validate_gains)
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import KnownJacobianLaw
 from safl.systems.redundant import make_redundant_law
 from safl.systems.uncertain import make_uncertain_law
 
-#: law name -> builder(config, kinematics, scenario_extras) returning a TaskLaw
+
+@dataclass
+class ControllerOptions:
+    """Settings a law or compensator needs beyond :class:`~safl.systems.config.AflConfig`.
+
+    Attributes:
+        subtask: the redundant law's subtask (60)-(61); ``None``: off.
+        kinematic_adaptation: the uncertain law's (43) settings; ``None``: the paper's.
+        reference_trajectory: the desired-trajectory system (with ``evaluate(t)``) whose
+            signal ranges place the MFs of ``afl-fixed-fair``.
+        chi_ranges: those ranges given directly, shape ``(5, m, 2)`` (instead of the trajectory).
+        gamma_nn: adaptation gain of the ``nn`` comparison controller.
+    """
+
+    subtask: SubtaskConfig | None = None
+    kinematic_adaptation: KinematicAdaptationConfig | None = None
+    reference_trajectory: object | None = None
+    chi_ranges: np.ndarray | None = None
+    gamma_nn: float = GAMMA_NN
+
+
+#: law name -> builder(config, kinematics, options) returning a TaskLaw (the one registry of law names)
 LAWS: dict[str, Callable] = {
-    "known": lambda config, kin, extras: KnownJacobianLaw(config, kin.num_joints, kin.num_task),
+    "known": lambda config, kin, options: KnownJacobianLaw(config, kin.num_joints, kin.num_task),
     "redundant": make_redundant_law,  # Appendix A, (54)-(62)
     "uncertain": make_uncertain_law,  # Section V, (37), (42), (43)
 }
 
 
-def _afl(config, kin, extras):
+def _afl(config, kin, options):
     validate_afl_config(config, kin.num_joints, kin.num_task)
     return SelfAdjustingFuzzy(config, kin.num_joints, kin.num_task)
 
 
-def _pd(config, kin, extras):
+def _pd(config, kin, options):
     validate_gains(config, kin.num_joints, kin.num_task)
     return NoCompensator(kin.num_joints)
 
 
-#: controller name -> builder(config, kinematics, extras) returning a Compensator (or, for a
+#: controller name -> builder(config, kinematics, options) returning a Compensator (or, for a
 #: model-based reference such as ``computed-torque``, a whole controller LeafSystem with the
 #: ports of TaskSpaceController; see systems/comparison.py)
 CONTROLLERS: dict[str, Callable] = {
@@ -57,9 +81,10 @@ CONTROLLERS: dict[str, Callable] = {
 def make_task_space_controller(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame, *,
                                p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
                                law: str = "known", controller: str = "afl", config: AflConfig | None = None,
-                               seed: int = 0, extras: dict | None = None) -> TaskSpaceController:
+                               seed: int = 0, options: ControllerOptions | None = None) -> TaskSpaceController:
     """A :class:`TaskSpaceController` for ``plant`` driving ``joints``, tracking point ``P``
-    (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes``.
+    (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes``; ``options`` carries
+    the settings of the redundant/uncertain laws and the comparison controllers.
 
     Raises:
         ValueError: unknown ``law``/``controller`` (the message lists the valid names),
@@ -76,9 +101,11 @@ def make_task_space_controller(plant: MultibodyPlant, joints: Sequence[Joint], f
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
     kin = EndEffectorKinematics(plant, joints, frame_E, p_EP, task_axes)
-    extras = extras or {}
-    task_law = LAWS[law](config, kin, extras)
-    compensator = CONTROLLERS[controller](config, kin, extras)
+    options = ControllerOptions() if options is None else options
+    if not isinstance(options, ControllerOptions):
+        raise TypeError(f"options: expected ControllerOptions, got {type(options).__name__}")
+    task_law = LAWS[law](config, kin, options)
+    compensator = CONTROLLERS[controller](config, kin, options)
     if isinstance(compensator, LeafSystem):  # a complete controller system (computed-torque)
         compensator.set_name(f"{controller}_controller")
         return compensator

@@ -20,59 +20,14 @@
 """
 
 
-import dataclasses as dc
-
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.framework import LeafSystem
 
+from safl.systems.config import FaultConfig, validate_faults
+
 PAYLOAD_RADIUS_M = 0.02
-
-
-@dc.dataclass
-class FaultConfig:
-    """Plant-only model mismatch (all off by default). See the module docstring.
-
-    Attributes:
-        payload_kg: payload mass at the end effector [kg], >= 0.
-        payload_time_s: when the payload is picked up [s]; 0 = from the start.
-        link_mass_scale: factor on every moving link's mass (1 = nominal), > 0.
-        coulomb_Nm: Coulomb friction torque on every driven joint [N m], >= 0.
-        coulomb_smoothing_rad_s: ``v_s`` of the ``tanh`` smoothing [rad/s], > 0.
-        friction_step_time_s: time of the friction step [s]; 0 = no step.
-        friction_step_coulomb_Nm: Coulomb torque added at the step [N m], >= 0.
-        friction_step_viscous: viscous coefficient added at the step [N m s/rad], >= 0.
-    """
-
-    payload_kg: float = 0.0
-    payload_time_s: float = 0.0
-    link_mass_scale: float = 1.0
-    coulomb_Nm: float = 0.0
-    coulomb_smoothing_rad_s: float = 0.01
-    friction_step_time_s: float = 0.0
-    friction_step_coulomb_Nm: float = 0.0
-    friction_step_viscous: float = 0.0
-
-    def any(self) -> bool:
-        return (self.payload_kg > 0 or self.link_mass_scale != 1.0 or self.has_friction())
-
-    def has_friction(self) -> bool:
-        return self.coulomb_Nm > 0 or (self.friction_step_time_s > 0 and (
-            self.friction_step_coulomb_Nm > 0 or self.friction_step_viscous > 0))
-
-
-def validate_faults(f: FaultConfig) -> None:
-    """Raises ``ValueError`` naming the field and its valid range."""
-    for name in ("payload_kg", "payload_time_s", "coulomb_Nm", "friction_step_time_s",
-                 "friction_step_coulomb_Nm", "friction_step_viscous"):
-        v = getattr(f, name)
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"faults.{name}: must be a finite value >= 0, got {v}")
-    if not (np.isfinite(f.link_mass_scale) and f.link_mass_scale > 0):
-        raise ValueError(f"faults.link_mass_scale: must be > 0, got {f.link_mass_scale}")
-    if not (np.isfinite(f.coulomb_smoothing_rad_s) and f.coulomb_smoothing_rad_s > 0):
-        raise ValueError(f"faults.coulomb_smoothing_rad_s: must be > 0, got {f.coulomb_smoothing_rad_s}")
 
 
 class JointFriction(LeafSystem):

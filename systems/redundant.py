@@ -27,7 +27,8 @@ from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
 from safl.systems.laws import LawOutput
 from safl.systems.projection import BoxBounds
-from safl.systems.subtasks import SubtaskConfig, make_objective, subtask_function, validate_subtask_config
+from safl.systems.config import SubtaskConfig, validate_subtask_config
+from safl.systems.subtasks import make_objective, subtask_function
 
 
 @dataclass
@@ -140,11 +141,7 @@ class RedundantLaw:
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)  # J_e = J in (58)
 
 
-def make_redundant_law(config: AflConfig, kinematics, extras: dict | None) -> RedundantLaw:
-    """``LAWS['redundant']`` builder: the subtask settings come from ``extras['scenario'].subtask``
-    (or ``extras['subtask']``); without either the subtask is off (``k_s = 0``)."""
-    extras = extras or {}
-    subtask = extras.get("subtask")
-    if subtask is None and extras.get("scenario") is not None:
-        subtask = getattr(extras["scenario"], "subtask", None)
-    return RedundantLaw(config, kinematics, subtask)
+def make_redundant_law(config: AflConfig, kinematics, options) -> RedundantLaw:
+    """``LAWS['redundant']`` builder: the subtask settings are ``options.subtask``
+    (:class:`~safl.systems.factory.ControllerOptions`; ``None``: the subtask is off, ``k_s = 0``)."""
+    return RedundantLaw(config, kinematics, options.subtask)

@@ -24,48 +24,13 @@ NOTE: no ``from __future__ import annotations`` here: :class:`SubtaskConfig` is 
 ``yaml_load_typed`` as a field of the scenario.
 """
 
-import dataclasses as dc
 from typing import Optional, Tuple
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.multibody.tree import JacobianWrtVariable
 
-OBJECTIVES = ("joint_limits", "manipulability")
-
-
-@dc.dataclass
-class SubtaskConfig:
-    """Subtask controller of eqs. (60)-(61).
-
-    Attributes:
-        k_s: gain of (60), ``>= 0``; ``0`` switches the subtask off (``g = 0``).
-        c_s: constant of (61), ``> 0`` (the ``c`` of ``y_s = exp(-c psi)``).
-        objective: name of ``psi``: one of :data:`OBJECTIVES`.
-    """
-
-    k_s: float = 0.0
-    c_s: float = 1.0
-    objective: str = "joint_limits"
-
-
-def validate_subtask_config(config: SubtaskConfig) -> None:
-    """Raises ``ValueError`` naming the field and its valid range."""
-    if not isinstance(config, SubtaskConfig):
-        raise TypeError(f"subtask: expected SubtaskConfig, got {type(config).__name__}")
-    try:
-        k_s = float(config.k_s)
-        c_s = float(config.c_s)
-    except (TypeError, ValueError):
-        raise ValueError(f"subtask.k_s / subtask.c_s: expected numbers, got {config.k_s!r} / {config.c_s!r}") \
-            from None
-    if not (np.isfinite(k_s) and k_s >= 0):
-        raise ValueError(f"subtask.k_s: must be finite and >= 0 (0 switches the subtask off), got {config.k_s}")
-    if not (np.isfinite(c_s) and c_s > 0):
-        raise ValueError(f"subtask.c_s: must be finite and > 0 (y_s = exp(-c_s psi), eq. (61)), got {config.c_s}")
-    if config.objective not in OBJECTIVES:
-        raise ValueError(f"subtask.objective: expected one of {list(OBJECTIVES)}, got {config.objective!r}")
-
+from safl.systems.config import OBJECTIVES
 
 class JointLimitObjective:
     """Joint-limit avoidance ``psi(q)`` (module docstring), limits per driven joint [rad].

@@ -93,3 +93,22 @@ class CircleTrajectory(SinusoidalTaskTrajectory):
         self.center, self.radius, self.rate, self.phase = c, float(radius), float(rate), float(phase)
         super().__init__(offset=c, amplitude=[radius, radius], frequency=[rate, rate],
                          phase=[phase + np.pi / 2, phase])
+
+
+#: ``trajectory.kind`` of a scenario -> the builder of its source system.
+TRAJECTORY_KINDS = {
+    "paper": lambda tr: PaperTrajectory(tr.x0),  # eq. (50)
+    "circle": lambda tr: CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase),
+}
+
+
+def make_trajectory(config) -> SinusoidalTaskTrajectory:
+    """The source system of a scenario's ``trajectory`` block
+    (:class:`~safl.systems.config.TrajectoryScenario`).
+
+    Raises:
+        ValueError: an unknown ``kind`` (the message lists the valid ones) or bad geometry.
+    """
+    if config.kind not in TRAJECTORY_KINDS:
+        raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORY_KINDS)}, got {config.kind!r}")
+    return TRAJECTORY_KINDS[config.kind](config)

@@ -54,77 +54,17 @@ the guard cannot trip there whatever the estimates do. It trips only near the st
 folded arm: at ``Phi_hat_J = (0.5, 0.5)`` m for ``|sin q_2| < ~0.045``; somewhere in the box
 for ``|sin q_2| < ~0.22``.
 """
-# NOTE: no ``from __future__ import annotations`` here: yaml_load_typed reads
-# KinematicAdaptationConfig (see the developers' brief).
-
 import dataclasses as dc
-from typing import List, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 
-from safl.systems.config import AflConfig
+from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
 from safl.systems.laws import LawOutput, smallest_singular_value
 from safl.systems.projection import BoxBounds, project
-
-
-@dc.dataclass
-class KinematicAdaptationConfig:
-    """Kinematic adaptation of Section V (used only when ``law == "uncertain"``).
-
-    Attributes:
-        Gamma_J: diagonal of ``Gamma_J`` (``s x s``, one entry per link), eq. (43)
-            [1/s per (m^2/s) of ``W_J^T e``]. Every entry must be > 0 (positive definite, as
-            (45) needs ``Gamma_J^{-1}``), or *all* entries exactly 0: the documented switch-off
-            that freezes ``Phi_hat_J`` at ``l_hat0`` (negative control / fixed-estimate
-            baseline). Negative or partly-zero diagonals are rejected.
-        l_hat0: initial link-length estimates ``Phi_hat_J(0)`` [m], shape ``(s,)``; must lie
-            in the projection's inner set ``[l_min + layer, l_max - layer]``.
-        l_min, l_max: the projection's outer set for every link length [m]
-            (``0 < l_min < l_max``). The paper's arm has links of 0.30 and 0.25 m and starts
-            from 0.5 m; ``[0.1, 1.0]`` m is the a-priori knowledge "every link is between
-            10 cm and 1 m", fixed before any run.
-        layer: boundary-layer width of the smooth projection [m].
-        min_sigma_J_hat: enforced lower bound on ``sigma_min(J_hat)`` [m/rad]; below it
-            the run stops with ``SingularConfigurationError``.
-    """
-
-    Gamma_J: List[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    l_hat0: List[float] = dc.field(default_factory=lambda: [0.5, 0.5])
-    l_min: float = 0.1
-    l_max: float = 1.0
-    layer: float = 0.02
-    min_sigma_J_hat: float = 0.01
-
-
-def validate_kinematic_adaptation(cfg: KinematicAdaptationConfig, num_links: int) -> None:
-    """Raises ``ValueError`` naming the field and the valid range."""
-    if not isinstance(cfg, KinematicAdaptationConfig):
-        raise TypeError(f"kinematic_adaptation: expected KinematicAdaptationConfig, got {type(cfg).__name__}")
-    G = np.asarray(cfg.Gamma_J, dtype=float)
-    if G.shape != (num_links,):
-        raise ValueError(f"kinematic_adaptation.Gamma_J: expected {num_links} diagonal entries (one per link, "
-                         f"Gamma_J is s x s), got {list(np.atleast_1d(cfg.Gamma_J))}")
-    if not np.all(np.isfinite(G)) or not (np.all(G > 0) or np.all(G == 0)):
-        raise ValueError(f"kinematic_adaptation.Gamma_J: every entry must be finite and > 0 (positive definite), "
-                         f"or all exactly 0 to switch the adaptation off; got {list(G)}")
-    for name in ("l_min", "l_max", "layer", "min_sigma_J_hat"):
-        v = float(getattr(cfg, name))
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"kinematic_adaptation.{name}: must be finite and > 0, got {getattr(cfg, name)}")
-    if not cfg.l_max - cfg.l_min > 2 * cfg.layer:
-        raise ValueError(f"kinematic_adaptation: need l_max - l_min > 2 * layer (a non-empty inner set), got "
-                         f"[{cfg.l_min}, {cfg.l_max}] with layer {cfg.layer}")
-    l0 = np.asarray(cfg.l_hat0, dtype=float)
-    if l0.shape != (num_links,):
-        raise ValueError(f"kinematic_adaptation.l_hat0: expected {num_links} initial link lengths, "
-                         f"got {list(np.atleast_1d(cfg.l_hat0))}")
-    lo, hi = cfg.l_min + cfg.layer, cfg.l_max - cfg.layer
-    if not (np.all(np.isfinite(l0)) and np.all(l0 >= lo) and np.all(l0 <= hi)):
-        raise ValueError(f"kinematic_adaptation.l_hat0: every entry must lie in the projection's inner set "
-                         f"[l_min + layer, l_max - layer] = [{lo:g}, {hi:g}] m, got {list(l0)}")
 
 
 # --------------------------------------------------------------------------- planar chain
@@ -335,14 +275,11 @@ class UncertainJacobianLaw:
         return LawOutput(e=e, r=r, J_e=J_hat, theta_dot=phi_dot, sigma_min=s)  # J_e = J_hat: (42)
 
 
-def make_uncertain_law(config: AflConfig, kin, extras: dict) -> UncertainJacobianLaw:
-    """``LAWS["uncertain"]`` builder: the chain from the plant, the adaptation config from
-    ``extras["kinematic_adaptation"]``, else ``extras["scenario"].kinematic_adaptation``,
-    else the defaults (the paper's values)."""
-    extras = extras or {}
-    cfg = extras.get("kinematic_adaptation")
-    if cfg is None and extras.get("scenario") is not None:
-        cfg = getattr(extras["scenario"], "kinematic_adaptation", None)
+def make_uncertain_law(config: AflConfig, kin, options) -> UncertainJacobianLaw:
+    """``LAWS["uncertain"]`` builder: the chain from the plant, the adaptation config
+    ``options.kinematic_adaptation`` (:class:`~safl.systems.factory.ControllerOptions`;
+    ``None``: the defaults, the paper's values)."""
+    cfg = options.kinematic_adaptation
     if cfg is None:
         cfg = KinematicAdaptationConfig()
     chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),

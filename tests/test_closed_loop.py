@@ -6,7 +6,7 @@ import pytest
 
 from safl.analysis.metrics import compute_metrics, outer_set_violation
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 
 def run(controller="afl", duration=None, accuracy=None, scheme=None):
@@ -139,7 +139,7 @@ def test_benchmark_script_runs_and_reports_every_field():
 def test_fine_grid_error_reconstruction_matches_logged_error_at_the_steps(paper_runs):
     """Hermite interpolation is exact at the nodes: the true error rebuilt at the logged
     step times equals the controller's logged e (an independent path: plant FK + x_d)."""
-    from safl.systems.closed_loop import hermite_positions
+    from safl.analysis.simulation import hermite_positions
 
     ra, _ = paper_runs["afl"]
     q_nodes = hermite_positions(ra.t, ra.q, ra.v, ra.t[:-1])

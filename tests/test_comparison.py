@@ -17,16 +17,16 @@ from pydrake.systems.framework import LeafSystem
 from safl.cli import main as cli_main
 from safl.models.robot import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA, VISCOUS_FRICTION, make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop, simulate
+from safl.analysis.simulation import build_closed_loop, simulate
 from safl.systems.comparison import (GAMMA_NN, ComputedTorqueController, NeuralNetworkCompensator,
                                      fair_mf_parameters, paper_fixed_mf, reference_chi_ranges)
 from safl.systems.compensators import SelfAdjustingFuzzy
 from safl.systems.config import AflConfig
-from safl.systems.effort_matching import match_effort
-from safl.systems.factory import CONTROLLERS, make_task_space_controller
+from safl.analysis.effort_matching import match_effort
+from safl.systems.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
 from safl.systems.fuzzy import FuzzyNetwork
 from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.trajectories import PaperTrajectory
+from safl.systems.trajectories import PaperTrajectory, make_trajectory
 
 N, M = 2, 2
 LENGTHS = LINK_LENGTHS[1:]  # driven links of the 2-DOF variant
@@ -107,7 +107,8 @@ def test_fair_fixed_mf_update_law_matches_oracle(rng, fuzzy_oracle):
     sc = load_scenario("known-jacobian")
     plant, arm = make_planar_arm_plant("2dof")
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    comp = CONTROLLERS["afl-fixed-fair"](cfg, kin, {"scenario": sc})
+    comp = CONTROLLERS["afl-fixed-fair"](
+        cfg, kin, ControllerOptions(reference_trajectory=make_trajectory(sc.trajectory)))
     p, d = fair_mf_parameters(reference_chi_ranges(PaperTrajectory(sc.trajectory.x0)), [3, 3])
     np.testing.assert_allclose(comp.fixed_p, p, rtol=1e-14)
     np.testing.assert_allclose(comp.fixed_delta, d, rtol=1e-14)
@@ -123,9 +124,9 @@ def test_fair_fixed_mf_update_law_matches_oracle(rng, fuzzy_oracle):
     chi_in = np.array([0.5, 0.25, 0.0, 0.0, 0.5, 0.25, 0.0, 0.0, 0.0, 0.0])
     phi_in, _, _ = fuzzy_oracle.network([3, 3], p, d, chi_in)
     np.testing.assert_allclose(phi_in.reshape(5, 9).sum(axis=1), np.ones(5), rtol=1e-12)
-    # negative control: without a scenario (no reference trajectory) the builder refuses
+    # negative control: without a reference trajectory the builder refuses
     with pytest.raises(ValueError, match="afl-fixed-fair"):
-        CONTROLLERS["afl-fixed-fair"](cfg, kin, {})
+        CONTROLLERS["afl-fixed-fair"](cfg, kin, ControllerOptions())
 
 
 # ------------------------------------------------------------------ neural network

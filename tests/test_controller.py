@@ -17,8 +17,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import default_simulator_config, load_scenario
-from safl.systems.closed_loop import SimulationDivergedError, build_closed_loop, connect_task_space_controller, simulate
+from safl.systems.config import default_simulator_config
+from safl.models.scenario import load_scenario
+from safl.analysis.simulation import SimulationDivergedError, build_closed_loop, simulate
+from safl.systems.closed_loop import connect_task_space_controller
 from safl.systems.config import AflConfig, ProjectionConfig
 from safl.systems.factory import make_task_space_controller
 from safl.systems.kinematics import SingularConfigurationError

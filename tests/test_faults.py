@@ -5,8 +5,9 @@ import pytest
 
 from safl.models.robot import REFLECTED_INERTIA
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop, simulate
-from safl.systems.faults import PAYLOAD_RADIUS_M, FaultConfig, JointFriction, validate_faults
+from safl.analysis.simulation import build_closed_loop, simulate
+from safl.systems.faults import PAYLOAD_RADIUS_M, JointFriction
+from safl.systems.config import FaultConfig, validate_faults
 
 Q = np.array([0.3, 1.1])
 L = (0.30, 0.25)

@@ -276,7 +276,7 @@ def test_short_simulation_same_on_both_backends():
     """1 s of the paper scenario: the figures of merit agree between the fused kernel and
     numpy backends far inside the 1 % matched-accuracy band (round-off only)."""
     from safl.models.scenario import load_scenario
-    from safl.systems.closed_loop import simulate
+    from safl.analysis.simulation import simulate
 
     sc = load_scenario("known-jacobian")
     sc.duration_s = 1.0

@@ -17,7 +17,7 @@ from safl.analysis.model_facts import PlantModel
 from safl.analysis.uncertain_term import SampleSpec, case_for_scenario, ideal_parameters
 from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 SMALL = SampleSpec(num_fit=150, num_validation=60, max_nfev=8)
 DURATION = 3.0
@@ -102,12 +102,12 @@ def test_vdot_a_equals_b_uncertain_jacobian(uncertain_run):
 def test_negative_control_flipped_sign_of_43(uncertain_run):
     """The controller integrates Phi_hat_dot = +Gamma_J W_J^T e; the analysis assumes (43)."""
     def flipped(plant, arm, scenario):
-        from safl.systems.factory import make_task_space_controller
+        from safl.systems.factory import ControllerOptions, make_task_space_controller
 
         ctrl = make_task_space_controller(
             plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, law=scenario.law,
             controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
-            extras={"scenario": scenario, "arm": arm})
+            options=ControllerOptions(kinematic_adaptation=scenario.kinematic_adaptation))
         ctrl.law.Gamma_J = -ctrl.law.Gamma_J  # the sign of (43) flipped
         return ctrl
 

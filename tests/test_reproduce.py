@@ -14,7 +14,7 @@ import pytest
 from safl.analysis.reproduce import ROWS, reproduce, summarize, RunRecord
 from safl.cli import main as cli_main
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 PAPER = {1: (0.0870, 5.758e3), 2: (0.3315, 5.811e3), 3: (0.5828, 1.399e4),
          4: (0.5423, 4.183e3), 5: (1.2020, 4.250e3), 6: (0.6859, 7.285e3)}

@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop, simulate
+from safl.analysis.simulation import build_closed_loop, simulate
 from safl.systems.factory import make_task_space_controller
 from safl.systems.sampled import SampledTaskSpaceController
 
@@ -188,7 +188,7 @@ def test_stateless_controller_sampled():
 
 
 def test_apply_sim_to_real_keeps_the_rest():
-    from safl.systems.sensors import apply_sim_to_real
+    from safl.models.scenario import apply_sim_to_real
 
     s = load_scenario("uncertain-jacobian")
     before = (s.law, s.gains.K_r, s.seed, s.duration_s)

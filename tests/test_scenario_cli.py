@@ -8,7 +8,8 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 from safl.cli import main
-from safl.models.scenario import Scenario, available_scenarios, dump_scenario, load_scenario, scenario_path
+from safl.systems.config import Scenario
+from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
 from safl.systems.config import AflConfig
 
 REQUIRED_KEYS = ("int_e2", "int_tau2", "e_final_norm", "max_e_norm_after_10s", "max_estimate_abs",

@@ -6,9 +6,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop
-from safl.systems.sensors import (EncoderQuantizer, SimToRealConfig, TorqueSaturation, VelocityEstimator,
-                                  drake_version, quantize, validate_sim_to_real)
+from safl.analysis.simulation import build_closed_loop
+from safl.systems.sensors import EncoderQuantizer, TorqueSaturation, VelocityEstimator, quantize
+from safl.systems.config import SimToRealConfig, validate_sim_to_real
+from safl.versions import drake_version
 
 RES12 = 2 * np.pi / 4096
 

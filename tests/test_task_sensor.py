@@ -13,12 +13,12 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop, simulate
+from safl.analysis.simulation import build_closed_loop, simulate
 from safl.systems.controller import TaskSpaceController
 from safl.systems.factory import make_task_space_controller
 from safl.systems.sampled import SampledTaskSpaceController
-from safl.systems.sensors import (TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ,
-                                  SimToRealConfig, TaskSpaceSensor, validate_sim_to_real)
+from safl.systems.config import (TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ, SimToRealConfig, validate_sim_to_real)
+from safl.systems.sensors import TaskSpaceSensor
 
 IDEAL = dict(task_sensor=True, task_sensor_continuous=True, task_sensor_noise_x_m=0.0, task_sensor_noise_xdot_mps=0.0)
 

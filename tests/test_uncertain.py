@@ -15,14 +15,14 @@ from safl.analysis.metrics import compute_metrics
 from safl.analysis.report import write_run_outputs
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import SimulationDivergedError, simulate
+from safl.analysis.simulation import SimulationDivergedError, simulate
 from safl.systems.config import AflConfig
 from safl.systems.controller import TaskSpaceController
-from safl.systems.factory import CONTROLLERS, make_task_space_controller
+from safl.systems.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
 from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError, TaskMeasurement
 from safl.systems.projection import project
-from safl.systems.uncertain import (KinematicAdaptationConfig, UncertainJacobianLaw, planar_chain_from_plant,
-                                    sigma_min_lower_bound, validate_kinematic_adaptation)
+from safl.systems.config import KinematicAdaptationConfig, validate_kinematic_adaptation
+from safl.systems.uncertain import UncertainJacobianLaw, planar_chain_from_plant, sigma_min_lower_bound
 
 TRUE_2DOF = np.array([0.30, 0.25])  # the model file's link lengths (independent of the law)
 RTOL, ATOL = 1e-12, 1e-13
@@ -299,7 +299,7 @@ def _factory(law_class):
         kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         law = law_class(sc.gains, chain, sc.kinematic_adaptation, kin.num_task)
-        return TaskSpaceController(kin, law, CONTROLLERS[sc.controller](sc.gains, kin, {}), sc.gains.K_r,
+        return TaskSpaceController(kin, law, CONTROLLERS[sc.controller](sc.gains, kin, ControllerOptions()), sc.gains.K_r,
                                    seed=sc.seed)
     return factory
 

@@ -27,8 +27,8 @@ from typing import Callable
 
 import numpy as np
 
-from safl.models.scenario import Scenario
-from safl.systems.closed_loop import SimulationDivergedError, SimulationResult, simulate
+from safl.systems.config import Scenario
+from safl.analysis.simulation import SimulationDivergedError, SimulationResult, simulate
 
 #: relative tolerance of the match (2 %).
 EFFORT_RTOL = 0.02

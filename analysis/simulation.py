@@ -1,0 +1,294 @@
+"""Running a scenario: the whole closed-loop diagram and its simulation.
+
+:func:`build_closed_loop` builds plant + controller + trajectory + loggers (and the
+sim-to-real systems and faults a scenario switches on) from a
+:class:`~safl.systems.config.Scenario`; :func:`simulate` runs it with the scenario's
+integrator settings and returns the logged time series; the figures of merit of a run are
+computed from its result by :func:`safl.analysis.metrics.compute_metrics`, the one metrics
+path of ``safl simulate``, ``safl reproduce`` and ``safl montecarlo``.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import Integrator, LogVectorOutput
+
+from safl.models.robot import ArmModel, add_planar_arm
+from safl.models.scenario import validate_scenario
+from safl.systems.closed_loop import (actuation_selector, connect_task_sensor, connect_task_space_controller,
+                                      connect_with_sensors, make_sampled, with_measured_task_input)
+from safl.systems.config import Scenario
+from safl.systems.controller import TaskSpaceController
+from safl.systems.factory import ControllerOptions, make_task_space_controller
+from safl.systems.faults import PlantFaults
+from safl.systems.trajectories import make_trajectory
+
+
+class SimulationDivergedError(RuntimeError):
+    """A closed-loop run left the region where its results mean anything."""
+
+
+@dataclass
+class ClosedLoop:
+    """Handles into a built closed-loop diagram."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    arm: ArmModel
+    controller: TaskSpaceController
+    trajectory: object
+    quadrature: Integrator
+    loggers: dict = field(default_factory=dict)
+    #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
+    sim_to_real: dict = field(default_factory=dict)
+    #: callables of the root context run before Initialize, and (t, callable) run at t
+    initial_actions: list = field(default_factory=list)
+    timed_actions: list = field(default_factory=list)
+
+
+def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
+    """Builds plant + controller + trajectory + loggers for ``scenario``.
+
+    ``controller_factory(plant, arm, scenario)`` may replace the default
+    :func:`~safl.systems.factory.make_task_space_controller` call (it must return a system
+    with the same ports).
+    """
+    validate_scenario(scenario)
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
+    arm = add_planar_arm(plant, scenario.robot.variant)
+    faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
+    if faults is not None:
+        faults.add_bodies(plant, arm)
+    plant.Finalize()
+    trajectory = make_trajectory(scenario.trajectory)
+    if controller_factory is None:
+        options = ControllerOptions(subtask=scenario.subtask, kinematic_adaptation=scenario.kinematic_adaptation,
+                                    reference_trajectory=trajectory)
+        controller = make_task_space_controller(
+            plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes,
+            law=scenario.law, controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
+            options=options)
+    else:
+        controller = controller_factory(plant, arm, scenario)
+    if scenario.sim_to_real.task_sensor:  # x, xdot from the external sensor (declares the input port)
+        controller = with_measured_task_input(controller)
+    controller = make_sampled(controller, scenario.sim_to_real)  # itself unless sim_to_real.period_s > 0
+    builder.AddSystem(controller)
+    builder.AddNamedSystem("trajectory", trajectory)
+    inserted = {}
+    if scenario.sim_to_real.any_sensor():
+        inserted = connect_with_sensors(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
+                                        actuation_selector(plant, arm.joints), scenario.sim_to_real)
+    else:
+        connect_task_space_controller(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
+                                      arm.joints)
+    if scenario.sim_to_real.task_sensor:
+        inserted["task_sensor"] = connect_task_sensor(builder, plant, arm, controller, scenario.sim_to_real,
+                                                      scenario.seed)
+    if faults is not None:
+        faults.connect(builder, plant, arm)
+    quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
+    builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
+    loggers = {
+        "plant_state": LogVectorOutput(plant.get_state_output_port(), builder),
+        "tau": LogVectorOutput(controller.get_output_port_actuation(), builder),
+        "e": LogVectorOutput(controller.get_output_port_task_error(), builder),
+        "r": LogVectorOutput(controller.get_output_port_r(), builder),
+        "x": LogVectorOutput(controller.get_output_port_task_position(), builder),
+        "desired": LogVectorOutput(trajectory.get_output_port_desired_trajectory(), builder),
+        "sigma_min": LogVectorOutput(controller.get_output_port_sigma_min(), builder),
+    }
+    if controller.num_estimates:
+        loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+    diagram = builder.Build()
+    diagram.set_name(scenario.name)
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted,
+                      faults.initial_actions if faults else [], faults.timed_actions if faults else [])
+
+
+@dataclass
+class SimulationResult:
+    """Logged time series of one run (per integrator step) and run statistics.
+
+    Arrays are ``(num_samples, size)``; ``t`` is ``(num_samples,)`` [s].
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    e: np.ndarray
+    r: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    sigma_min: np.ndarray
+    estimates: np.ndarray
+    int_e2: float
+    int_tau2: float
+    e_final: np.ndarray
+    sim_time_s: float
+    wall_time_s: float
+    derivative_evaluations: int
+    estimate_lower: np.ndarray | None
+    estimate_upper: np.ndarray | None
+    estimate_layer: np.ndarray | None
+    closed_loop: ClosedLoop | None = None
+    t_fine: np.ndarray | None = None
+    e_fine: np.ndarray | None = None
+
+
+#: Grid [s] on which the true task error is reconstructed between integrator steps.
+FINE_GRID_S = 0.01
+
+
+def hermite_positions(t: np.ndarray, q: np.ndarray, v: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolation of positions ``q`` (``(N, nq)``) with their exact time
+    derivatives ``v`` at the sample times ``t``, evaluated at ``t_query`` (``(K,)``)."""
+    k = np.clip(np.searchsorted(t, t_query, side="right") - 1, 0, len(t) - 2)
+    h = (t[k + 1] - t[k])[:, None]
+    s = np.where(h > 0, (t_query[:, None] - t[k][:, None]) / np.where(h > 0, h, 1.0), 0.0)
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    return h00 * q[k] + h10 * h * v[k] + h01 * q[k + 1] + h11 * h * v[k + 1]
+
+
+def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S):
+    """The true task error ``x_d(t) - x(q(t))`` on a uniform grid of step ``dt``.
+
+    The per-step log misses what happens between integrator steps (with a 0.5 s step a
+    peak can fall between samples); the joint positions are reconstructed there by cubic
+    Hermite interpolation of the logged ``q`` and ``qdot`` (exact derivatives, so the
+    interpolation error is fourth order in the step), and ``x`` by the plant's forward
+    kinematics. Returns ``(t_grid, e_grid)`` or ``(None, None)`` when the plant's state is
+    not continuous or its positions are not integrals of its velocities.
+    """
+    plant = loop.plant
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    if plant.time_step() > 0 or nq != nv or len(t) < 2 or not hasattr(loop.trajectory, "evaluate"):
+        return None, None
+    t_grid = np.arange(t[0], t[-1], dt)
+    t_grid = np.append(t_grid, t[-1])
+    Q = hermite_positions(t, X[:, :nq], X[:, nq:], t_grid)
+    ctx = plant.CreateDefaultContext()
+    frame_E, world = loop.arm.end_effector_frame, plant.world_frame()
+    p_EP = np.asarray(loop.arm.p_EP, float).reshape(3, 1)
+    axes = list(loop.arm.task_axes)
+    e = np.empty((len(t_grid), len(axes)))
+    for i, (ti, qi) in enumerate(zip(t_grid, Q)):
+        plant.SetPositions(ctx, qi)
+        x = plant.CalcPointsPositions(ctx, frame_E, p_EP, world)[axes, 0]
+        e[i] = loop.trajectory.evaluate(ti)[0] - x
+    return t_grid, e
+
+
+def _monitor(loop: ClosedLoop, scenario: Scenario):
+    # The failure is reported against the diagram, not the (Python) controller: under
+    # pydrake 1.51 an EventStatus.Failed naming a Python LeafSystem after t = 0 crashes the
+    # process inside AdvanceTo, while one naming the diagram raises a RuntimeError.
+    ctrl, diagram = loop.controller, loop.diagram
+    limit = scenario.max_task_error_m
+
+    def monitor(root_context):
+        cc = ctrl.GetMyContextFromRoot(root_context)
+        x = root_context.get_continuous_state_vector().CopyToVector()
+        t = root_context.get_time()
+        if not np.all(np.isfinite(x)):
+            return EventStatus.Failed(diagram, f"state became non-finite at t = {t:.6g} s")
+        e = ctrl.get_output_port_task_error().Eval(cc)
+        ne = float(np.linalg.norm(e))
+        if not ne <= limit:
+            return EventStatus.Failed(
+                diagram, f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s")
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
+             progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Builds and simulates ``scenario`` for ``duration_s``.
+
+    Raises:
+        SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
+            singular Jacobian; the message names the time and the signal.
+    """
+    loop = build_closed_loop(scenario, controller_factory=controller_factory)
+    plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    q0 = np.asarray(scenario.robot.q0, float)
+    v0 = np.asarray(scenario.robot.v0, float)
+    for k, j in enumerate(loop.arm.joints):
+        j.set_angle(pc, q0[k])
+        j.set_angular_rate(pc, v0[k])
+    for action in loop.initial_actions:
+        action(context)
+    pending = sorted(loop.timed_actions, key=lambda a: a[0])
+
+    def advance(t_target):  # runs the timed actions (e.g. a payload pick-up) between steps
+        while pending and pending[0][0] <= t_target:
+            t_action, action = pending.pop(0)
+            simulator.AdvanceTo(t_action)
+            action(context)
+        simulator.AdvanceTo(t_target)
+
+    simulator.set_monitor(_monitor(loop, scenario))
+    simulator.Initialize()
+    t0 = _time.perf_counter()
+    try:
+        if progress is None:
+            advance(scenario.duration_s)
+        else:
+            steps = 20
+            for k in range(1, steps + 1):
+                advance(scenario.duration_s * k / steps)
+                progress(scenario.duration_s * k / steps)
+    except RuntimeError as err:
+        raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "
+                                      f"{err}") from err
+    wall = _time.perf_counter() - t0
+    integ = simulator.get_integrator()
+    quad = loop.quadrature.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+    cc = ctrl.GetMyContextFromRoot(context)
+
+    def log(name):
+        return loop.loggers[name].FindLog(context)
+
+    state_log = log("plant_state")
+    t = state_log.sample_times()
+    X = state_log.data().T
+    nq = plant.num_positions()
+    qi = [j.position_start() for j in loop.arm.joints]
+    vi = [nq + j.velocity_start() for j in loop.arm.joints]
+    m = ctrl.num_task
+    desired = log("desired").data().T
+    bounds = ctrl.estimate_bounds()
+    t_fine, e_fine = true_task_error_on_grid(loop, t, X)
+    return SimulationResult(
+        scenario=scenario, t=t, q=X[:, qi], v=X[:, vi],
+        tau=log("tau").data().T, e=log("e").data().T, r=log("r").data().T, x=log("x").data().T,
+        x_d=desired[:, :m], sigma_min=log("sigma_min").data().T[:, 0],
+        estimates=log("estimates").data().T if "estimates" in loop.loggers else np.zeros((len(t), 0)),
+        int_e2=float(quad[0]), int_tau2=float(quad[1]),
+        e_final=ctrl.get_output_port_task_error().Eval(cc).copy(),
+        sim_time_s=float(context.get_time()), wall_time_s=wall,
+        derivative_evaluations=int(integ.get_num_derivative_evaluations()),
+        estimate_lower=None if bounds is None else bounds.lower,
+        estimate_upper=None if bounds is None else bounds.upper,
+        estimate_layer=None if bounds is None else bounds.layer,
+        closed_loop=loop if keep_diagram else None,
+        t_fine=t_fine, e_fine=e_fine,
+    )
