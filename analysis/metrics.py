@@ -1,20 +1,41 @@
-"""Figures of merit of a closed-loop run (Table II and the `--json` output of the CLI).
+"""Figures of merit of a closed-loop run: the one metrics path of safl.
 
-``int_e2`` and ``int_tau2`` are integrated by the simulator itself (an ``Integrator`` on
-``[|e|^2, |tau|^2]`` inside the diagram, under the same error control as the closed
-loop), in m^2 s and N^2 m^2 s. ``max_e_norm_after_10s`` is the peak of the true task
-error on a 10 ms grid reconstructed between the integrator steps (cubic Hermite in q, see
-``closed_loop.true_task_error_on_grid``), so it does not depend on the step size;
-``max_e_norm_after_10s_logged`` is the same peak over the logged steps only. Other peaks
-(``max_tau_abs``, estimates) are over the logged steps.
+:func:`compute_metrics` turns a :class:`~safl.analysis.simulation.SimulationResult` into
+the metrics dictionary that ``safl simulate --json`` prints, that ``safl reproduce`` puts
+in Table II and that ``safl montecarlo`` writes per seed; nothing else computes metrics.
+
+- ``int_e2`` [m^2 s] and ``int_tau2`` [N^2 m^2 s] are integrated by the simulator itself
+  (an ``Integrator`` on ``[|e|^2, |tau|^2]`` inside the diagram, under the same error
+  control as the closed loop).
+- ``max_e_norm_after_10s`` [m] is the peak of the true task error after 10 s on a 10 ms
+  grid reconstructed between the integrator steps (cubic Hermite in q, see
+  :func:`safl.analysis.simulation.true_task_error_on_grid`), so it does not depend on the
+  step size; ``max_e_norm_after_10s_logged`` is the same peak over the logged steps only.
+  Both are ``None`` for a run of 10 s or less.
+- ``max_e_norm_after_transient`` and ``rms_e_after_transient`` [m] use the transient
+  ``min(10 s, duration / 2)`` (defined for short Monte Carlo runs too); the RMS is the
+  trapezoid rule over the reconstructed grid (the logged steps where no grid exists).
+- Other peaks (torques, estimates) are over the logged steps. Undefined figures are
+  ``None`` (JSON ``null``), never NaN.
+- Law-specific figures: the redundant law's subtask signals ``y_s``, ``psi`` (61) and the
+  uncertain law's link-length estimates ``Phi_hat_J``, recomputed here from the log.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from safl.analysis.simulation import SimulationResult
+from safl.models.robot import make_planar_arm_plant
+from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.subtasks import make_objective
 
+#: The metrics that measure the machine, not the run (they differ between repeated runs).
+TIMING_FIELDS = ("wall_time_s", "realtime_factor")
+
+#: Transient [s] after which the steady-state figures are taken (the paper's Figs. 2-5).
 TRANSIENT_S = 10.0
 
 
@@ -36,47 +57,139 @@ def outer_set_violation(estimates: np.ndarray, lower: np.ndarray | None, upper: 
     return float(max(0.0, np.max(lower - estimates), np.max(estimates - upper)))
 
 
-def _max_after(res: SimulationResult, transient_s: float) -> float | None:
-    """Peak true task error after the transient: on the 10 ms grid reconstructed between
-    integrator steps (``SimulationResult.e_fine``) when available, else over the logged
-    steps."""
+def task_error_series(res: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, |e(t)|)``: on the reconstructed 10 ms grid when the run has one, else at the
+    logged steps. Shapes ``(N,)``, ``(N,)`` [s], [m]."""
     if res.e_fine is not None:
-        after = res.t_fine >= transient_s
-        return float(np.linalg.norm(res.e_fine[after], axis=1).max()) if np.any(after) else None
-    after = res.t >= transient_s
-    return float(np.linalg.norm(res.e[after], axis=1).max()) if np.any(after) else None
+        return res.t_fine, np.linalg.norm(res.e_fine, axis=1)
+    return res.t, np.linalg.norm(res.e, axis=1)
 
 
-def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> dict:
-    """The metrics dictionary printed by ``safl simulate --json``."""
-    e_norm = np.linalg.norm(res.e, axis=1)
-    after = res.t >= transient_s
+def _peak_after(t: np.ndarray, values: np.ndarray, t0: float) -> float | None:
+    after = t >= t0
+    return float(values[after].max()) if np.any(after) else None
+
+
+def _rms_after(t: np.ndarray, values: np.ndarray, t0: float) -> float | None:
+    after = t >= t0
+    ta, va = t[after], values[after]
+    if len(ta) < 2 or ta[-1] <= ta[0]:
+        return None
+    sq = va ** 2
+    return float(np.sqrt(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(ta)) / (ta[-1] - ta[0])))
+
+
+def _finite_min(values: np.ndarray) -> float | None:
+    """Smallest finite entry (a sampled controller's held output is NaN before its first
+    update), ``None`` when there is none."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.min()) if v.size else None
+
+
+# ------------------------------------------------------------------ law-specific signals
+def scenario_kinematics(scenario) -> EndEffectorKinematics:
+    """A stand-alone ``EndEffectorKinematics`` of the scenario's arm."""
+    plant, arm = make_planar_arm_plant(scenario.robot.variant)
+    return EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+
+
+def subtask_series(scenario, q: np.ndarray, kin: EndEffectorKinematics | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``(y_s (N,), psi (N,))`` of the redundant law's subtask along logged joint positions
+    ``q (N, n)`` [rad], with the controller's objective and ``c_s`` (61)."""
+    kin = scenario_kinematics(scenario) if kin is None else kin
+    objective = make_objective(scenario.subtask.objective, kin)
+    psi = np.array([objective.value(qk) for qk in np.asarray(q, float)])
+    y_s = np.exp(-float(scenario.subtask.c_s) * psi)  # (61)
+    return y_s, psi
+
+
+def link_length_estimates(res: SimulationResult) -> np.ndarray:
+    """``Phi_hat_J(t)`` [m] of an uncertain-Jacobian run, shape ``(num_samples, s)``: the last
+    ``s`` entries of the estimate vector ``[compensator state; law state]``."""
+    s = res.q.shape[1]
+    if res.estimates.shape[1] < s:
+        raise ValueError(f"estimates: expected at least {s} columns (Phi_hat_J), got {res.estimates.shape[1]}")
+    return res.estimates[:, -s:]
+
+
+def true_link_lengths(res: SimulationResult) -> np.ndarray:
+    """The model's link lengths ``Phi_J`` [m] (analysis only; the controller never sees them)."""
+    _, arm = make_planar_arm_plant(res.scenario.robot.variant)
+    return np.asarray(arm.link_lengths, dtype=float)
+
+
+def _redundant_metrics(res: SimulationResult) -> dict:
+    y_s, psi = subtask_series(res.scenario, res.q)
+    st = res.scenario.subtask
+    return {
+        "subtask_objective": st.objective,
+        "k_s": float(st.k_s),
+        "c_s": float(st.c_s),
+        "y_s_final": float(y_s[-1]),
+        "y_s_max_after_10s": _peak_after(res.t, y_s, TRANSIENT_S),
+        "psi_min": float(psi.min()),
+        "psi_final": float(psi[-1]),
+    }
+
+
+def _uncertain_metrics(res: SimulationResult) -> dict:
+    est = link_length_estimates(res)
+    # the law's inverted Jacobian is J_hat, so the logged sigma_min is sigma_min(J_hat)
+    return {"link_length_estimates_final": [float(v) for v in est[-1]],
+            "min_sigma_J_hat": _finite_min(res.sigma_min)}
+
+
+# ------------------------------------------------------------------ the one metrics path
+def compute_metrics(res: SimulationResult) -> dict:
+    """The figures of merit of one run (module docstring): a flat dict of JSON-ready values
+    (floats, ints, strings, lists; ``None`` where undefined)."""
+    sc = res.scenario
+    t_e, e_norm = task_error_series(res)
+    e_norm_logged = np.linalg.norm(res.e, axis=1)
+    transient = min(TRANSIENT_S, 0.5 * sc.duration_s)
     out = {
-        "scenario": res.scenario.name,
-        "controller": res.scenario.controller,
-        "law": res.scenario.law,
-        "seed": res.scenario.seed,
-        "int_e2": res.int_e2,
-        "int_tau2": res.int_tau2,
+        "scenario": sc.name,
+        "controller": sc.controller,
+        "law": sc.law,
+        "seed": int(sc.seed),
+        "int_e2": float(res.int_e2),
+        "int_tau2": float(res.int_tau2),
         "e_final_norm": float(np.linalg.norm(res.e_final)),
-        "max_e_norm_after_10s": _max_after(res, transient_s),
-        "max_e_norm_after_10s_logged": float(e_norm[after].max()) if np.any(after) else None,
+        "max_e_norm_after_10s": _peak_after(t_e, e_norm, TRANSIENT_S),
+        "max_e_norm_after_10s_logged": _peak_after(res.t, e_norm_logged, TRANSIENT_S),
+        "transient_s": transient,
+        "max_e_norm_after_transient": _peak_after(t_e, e_norm, transient),
+        "rms_e_after_transient": _rms_after(t_e, e_norm, transient),
         "max_tau_abs": float(np.abs(res.tau).max()),
         "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
         "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,
                                                      res.estimate_upper, res.estimate_layer),
         "outer_set_violation": outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
-        "min_sigma_J": float(res.sigma_min.min()),
-        "sim_time_s": res.sim_time_s,
-        "wall_time_s": res.wall_time_s,
+        "min_sigma_J": _finite_min(res.sigma_min),
+        "sim_time_s": float(res.sim_time_s),
+        "wall_time_s": float(res.wall_time_s),
         "realtime_factor": res.sim_time_s / res.wall_time_s if res.wall_time_s > 0 else None,
-        "derivative_evaluations": res.derivative_evaluations,
+        "derivative_evaluations": int(res.derivative_evaluations),
         "num_samples": int(len(res.t)),
     }
-    if res.scenario.law == "redundant":  # Appendix A subtask signals, from the logged q
-        from safl.analysis.redundant_outputs import redundant_metrics
-        out.update(redundant_metrics(res, transient_s))
-    if res.scenario.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
-        from safl.analysis.uncertain_report import uncertain_metrics
-        out.update(uncertain_metrics(res))
-    return out
+    if sc.law == "redundant":  # Appendix A subtask signals, from the logged q
+        out.update(_redundant_metrics(res))
+    if sc.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
+        out.update(_uncertain_metrics(res))
+    return json_ready(out)
+
+
+def json_ready(value):
+    """``value`` with every non-finite float replaced by ``None`` (recursively through
+    dicts, lists and tuples), so ``json.dumps(..., allow_nan=False)`` always succeeds."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value

@@ -35,6 +35,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from safl.models.robot import ArmModel, make_planar_arm_plant
+from safl.systems.kinematics import EndEffectorKinematics
 
 
 def _ad_vector(values: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
@@ -355,3 +356,44 @@ def check_property_2(model: PlantModel, num_samples: int = 50, seed: int = 0, v_
         skew = max(skew, float(np.max(np.abs(S + S.T)) / (np.max(np.abs(S)) + 1e-300)))
         sym = max(sym, float(np.max(np.abs(M - M.T))))
     return Property2Check(num_samples, bias_rel, bias_abs, skew, sym)
+
+
+# ----------------------------------------------------------------------------- f depends on q, not only on chi (Appendix A)
+def gravity_torque(kin: EndEffectorKinematics, q: np.ndarray) -> np.ndarray:
+    """``G(q)`` of the paper's convention (``M qdd + C qd + G + F qd = tau``) for the driven
+    joints [N m]; Drake's ``CalcGravityGeneralizedForces`` is the force *on* the system, ``-G``."""
+    plant = kin.plant
+    ctx = plant.CreateDefaultContext()
+    q_all = plant.GetPositions(ctx)
+    q_all[kin.q_index] = q
+    plant.SetPositions(ctx, q_all)
+    return -plant.CalcGravityGeneralizedForces(ctx)[kin.v_index]
+
+
+def self_motion_manifold(kin: EndEffectorKinematics, x: np.ndarray, q_start: np.ndarray, num: int = 201,
+                         tol: float = 1e-12) -> np.ndarray:
+    """Configurations ``(K, n)`` with task position ``x`` on the self-motion branch through
+    ``q_start`` (which must reach ``x``): the first joint is swept over its nominal range
+    in ``num`` steps, the others follow by Newton continuation; points leaving the joint box
+    or failing to converge end the sweep in that direction."""
+    lo = np.array([j.position_lower_limits()[0] for j in kin.joints])
+    hi = np.array([j.position_upper_limits()[0] for j in kin.joints])
+    zeros = np.zeros(kin.num_joints)
+    x = np.asarray(x, float)
+    grid = np.linspace(lo[0], hi[0], num)
+    out = []
+    for direction in (grid[grid >= q_start[0]], grid[grid < q_start[0]][::-1]):
+        q = np.asarray(q_start, float).copy()
+        for q1 in direction:
+            q[0] = q1
+            for _ in range(50):
+                meas = kin.measure(np.concatenate([q, zeros]))
+                dx = x - meas.x
+                if np.linalg.norm(dx) < tol:
+                    break
+                q[1:] += np.linalg.lstsq(meas.J[:, 1:], dx, rcond=None)[0]
+            if np.linalg.norm(x - kin.measure(np.concatenate([q, zeros])).x) > 1e-9 or np.any(q < lo) \
+                    or np.any(q > hi):
+                break
+            out.append(q.copy())
+    return np.array(sorted(out, key=lambda v: v[0]))

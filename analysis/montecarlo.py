@@ -37,21 +37,25 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from safl.analysis.metrics import TRANSIENT_S, compute_metrics
+from safl.analysis.simulation import SimulationDivergedError, simulate
+from safl.models.scenario import dump_scenario, load_scenario, validate_scenario
+from safl.systems.config import FaultConfig, Scenario
+from safl.versions import drake_version
 
 RUNS_FILE = "runs.jsonl"
 STUDY_FILE = "study.json"
 SUMMARY_FILE = "summary.json"
-TRANSIENT_S = 10.0
 #: metrics summarised, and whether larger is worse
-SUMMARY_METRICS = {"int_e2": True, "int_tau2": True, "rms_e_after_transient": True, "max_e_after_transient": True,
+SUMMARY_METRICS = {"int_e2": True, "int_tau2": True, "rms_e_after_transient": True, "max_e_norm_after_transient": True,
                    "e_final_norm": True, "boundary_layer_time_s": True, "outer_set_violation": True,
                    "max_tau_abs": True}
 
 
 def parse_vary(items) -> dict:
     """``["FIELD=LO:HI", ...]`` -> ``{FIELD: (LO, HI)}`` for fields of ``FaultConfig``."""
-    from safl.systems.config import FaultConfig
-
     names = {f.name for f in dc.fields(FaultConfig)}
     out = {}
     for item in items or []:
@@ -70,11 +74,6 @@ def parse_vary(items) -> dict:
 
 def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
     """The scenario of run ``seed``: the study's scenario with ``seed`` and drawn faults."""
-    from pydrake.common.yaml import yaml_load_typed
-
-    from safl.systems.config import Scenario
-    from safl.models.scenario import validate_scenario
-
     s = yaml_load_typed(schema=Scenario, data=scenario_yaml)
     s.seed = int(seed)
     drawn = {}
@@ -88,35 +87,14 @@ def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
 
 
 def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
-    """One run -> its JSON record (in a worker process)."""
-    from safl.analysis.metrics import boundary_layer_time, outer_set_violation
-    from safl.analysis.simulation import SimulationDivergedError, simulate
-
+    """One run -> its JSON record (in a worker process): the seed, the drawn faults and the
+    figures of :func:`safl.analysis.metrics.compute_metrics` (the same numbers as
+    ``safl simulate`` for the same scenario and seed)."""
     t0 = time.perf_counter()
     scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
     rec = {"seed": int(seed), "faults": drawn}
-    try:
-        res = simulate(scenario)
-    except SimulationDivergedError as err:
-        rec.update(bounded=False, error=str(err))
-    else:
-        e = np.linalg.norm(res.e, axis=1)
-        after = res.t >= min(TRANSIENT_S, 0.5 * scenario.duration_s)
-        dt = np.diff(res.t)
-        w = dt[after[1:]]
-        ea = e[1:][after[1:]]
-        rec.update(
-            bounded=True,
-            int_e2=res.int_e2,
-            int_tau2=res.int_tau2,
-            e_final_norm=float(np.linalg.norm(res.e_final)),
-            max_e_after_transient=float(ea.max()) if ea.size else None,
-            rms_e_after_transient=float(np.sqrt(np.sum(w * ea ** 2) / np.sum(w))) if ea.size else None,
-            max_tau_abs=float(np.abs(res.tau).max()),
-            boundary_layer_time_s=boundary_layer_time(res.t, res.estimates, res.estimate_lower,
-                                                      res.estimate_upper, res.estimate_layer),
-            outer_set_violation=outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
-        )
+    rec.update(_metrics_of(scenario))
+    rec["seed"] = int(seed)
     rec["wall_time_s"] = time.perf_counter() - t0
     return rec
 
@@ -203,8 +181,6 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
     Raises:
         ValueError: bad ``num_seeds`` / ``workers``, or ``out`` holds a different study.
     """
-    from safl.models.scenario import dump_scenario, validate_scenario
-    from safl.versions import drake_version
 
     if not (isinstance(num_seeds, (int, np.integer)) and num_seeds > 0):
         raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
@@ -299,24 +275,15 @@ def format_summary(summary: dict) -> str:
 # Each is one command: ``python -m safl.analysis.montecarlo {stability,sim-to-real,robustness}``.
 
 def _metrics_of(scenario) -> dict:
-    """Runs ``scenario`` once -> bounded flag and figures of merit (no exception)."""
-    from safl.analysis.metrics import boundary_layer_time, outer_set_violation
-    from safl.analysis.simulation import SimulationDivergedError, simulate
-
+    """Runs ``scenario`` once -> ``bounded`` and the figures of
+    :func:`~safl.analysis.metrics.compute_metrics` (``bounded: False`` and the error's
+    message when the run diverged; no exception)."""
     t0 = time.perf_counter()
     try:
         res = simulate(scenario)
     except SimulationDivergedError as err:
         return {"bounded": False, "error": str(err)[-300:], "wall_time_s": time.perf_counter() - t0}
-    e = np.linalg.norm(res.e, axis=1)
-    after = res.t >= min(TRANSIENT_S, 0.5 * scenario.duration_s)
-    return {"bounded": True, "int_e2": res.int_e2, "int_tau2": res.int_tau2,
-            "max_e_after_transient": float(e[after].max()), "e_final_norm": float(np.linalg.norm(res.e_final)),
-            "max_tau_abs": float(np.abs(res.tau).max()),
-            "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,
-                                                      res.estimate_upper, res.estimate_layer),
-            "outer_set_violation": outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
-            "wall_time_s": time.perf_counter() - t0}
+    return {"bounded": True, **compute_metrics(res), "wall_time_s": time.perf_counter() - t0}
 
 
 def _sampled_simulator(s):
@@ -336,8 +303,6 @@ def sampling_stability(periods=(0.25e-3, 0.5e-3, 1e-3, 1.5e-3, 2e-3, 3e-3), dela
     within 5 % of the continuous controller's (an unstable ZOH loop shows up first as a
     growing torque oscillation, long before ``|e|`` trips the guard).
     """
-    from safl.models.scenario import load_scenario
-
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     rows = []
     for ctrl in controllers:
@@ -378,8 +343,6 @@ def sim_to_real_effects(duration: float = 60.0, controllers=("afl",), effects=No
     """Table II figures of the paper scenario with each effect alone and all together.
     The sim-to-real scenario's own settings (cut-off, bits, limit) are used; the effects
     not named in a row are switched off."""
-    from safl.models.scenario import load_scenario
-
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     rows = []
     effects = SIM_TO_REAL_EFFECTS if effects is None else effects
@@ -416,8 +379,6 @@ def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, lo
     """Each fault case for each controller: bounded or not, figures of merit, and the
     growth of ``int_e2`` and of the post-transient error over the same controller's
     nominal run (``*_ratio``)."""
-    from safl.models.scenario import load_scenario
-
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     cases = ROBUSTNESS_CASES if cases is None else cases
     rows, nominal = [], {}
@@ -432,14 +393,14 @@ def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, lo
             ref = nominal.get(ctrl)
             if m["bounded"] and ref and ref["bounded"]:
                 m["int_e2_ratio"] = m["int_e2"] / ref["int_e2"]
-                m["max_e_after_transient_ratio"] = m["max_e_after_transient"] / ref["max_e_after_transient"]
+                m["max_e_after_transient_ratio"] = m["max_e_norm_after_transient"] / ref["max_e_norm_after_transient"]
             rows.append({"controller": ctrl, "case": label, **m})
             log(json.dumps(rows[-1]))
     return rows
 
 
 def rows_markdown(rows: list[dict], key: str) -> str:
-    cols = ["bounded", "int_e2", "int_tau2", "max_e_after_transient", "int_e2_ratio", "max_e_after_transient_ratio",
+    cols = ["bounded", "int_e2", "int_tau2", "max_e_norm_after_transient", "int_e2_ratio", "max_e_after_transient_ratio",
             "boundary_layer_time_s", "outer_set_violation", "stable"]
     cols = [c for c in cols if any(c in r for r in rows)]
     lines = ["| controller | " + key + " | " + " | ".join(cols) + " |",
@@ -457,7 +418,6 @@ def rows_markdown(rows: list[dict], key: str) -> str:
 def _main(argv=None) -> int:
     import argparse
 
-    from safl.versions import drake_version
 
     ap = argparse.ArgumentParser(prog="python -m safl.analysis.montecarlo",
                                  description="named sim-to-real and robustness studies (one command each)")

@@ -1,80 +1,123 @@
-"""Figures in the style of the paper's Figs. 2-7 (matplotlib, Agg backend)."""
+"""Every figure of safl: the paper's Figs. 2-7 and the comparison figures.
+
+Each function returns a ``matplotlib.figure.Figure`` built without ``pyplot``, so no
+backend is selected at import (a notebook user's backend stays as it is; in Jupyter the
+returned figure displays itself) and figures are written headless with :func:`save`.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from safl.systems.fuzzy import membership
 
-from safl.systems.fuzzy import membership  # noqa: E402
-
-
-def plot_task_error(t: np.ndarray, e: np.ndarray, title: str, path: Path) -> Path:
-    """Fig. 2 / Fig. 4 style: task-space tracking error components [mm] against time."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    labels = ["$e_1$ (x)", "$e_2$ (y)", "$e_3$"]
-    for k in range(e.shape[1]):
-        ax.plot(t, 1e3 * e[:, k], label=labels[k])
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("tracking error $e(t)$ [mm]")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+#: Resolution of the written PNG files [dots per inch].
+DPI = 120
 
 
-def plot_torque(t: np.ndarray, tau: np.ndarray, title: str, path: Path) -> Path:
-    """Fig. 3 / Fig. 5 style: joint torques [N m] against time."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    for k in range(tau.shape[1]):
-        ax.plot(t, tau[:, k], label=f"$\\tau_{k + 1}$")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("control torque $\\tau(t)$ [N m]")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+def save(fig: Figure, path: Path) -> Path:
+    """Writes ``fig`` to ``path`` (PNG at :data:`DPI`) and returns the path."""
+    fig.savefig(path, dpi=DPI)
+    return Path(path)
 
 
-def plot_membership(path: Path, p: float = 0.0, delta: float = 2.0) -> Path:
-    """Fig. 7: the 1-D MF ``phi(p - Delta x)`` for ``Delta = 2, p = 0``."""
-    x = np.linspace(-1.0, 1.0, 801)
-    fig, ax = plt.subplots(figsize=(5.0, 3.4))
-    ax.plot(x, membership(p - delta * x))
-    ax.set_xlabel("input $x$")
-    ax.set_ylabel(f"$\\mu = \\varphi({p:g} - {delta:g}x)$")
-    ax.set_title(f"1-D membership function, $\\Delta = {delta:g}$, $p = {p:g}$")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def plot_series(t: np.ndarray, y: np.ndarray, labels: list[str], ylabel: str, title: str, path: Path,
-                reference: np.ndarray | None = None) -> Path:
-    """Generic time-series figure (e.g. link-length estimates against the true lengths)."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    for k in range(y.shape[1]):
-        line, = ax.plot(t, y[:, k], label=labels[k])
-        if reference is not None:
-            ax.axhline(reference[k], color=line.get_color(), ls="--", lw=1, label=f"{labels[k]} true")
-    ax.set_xlabel("time [s]")
+def _axes(figsize=(6.4, 3.6), title: str = "", xlabel: str = "time [s]", ylabel: str = ""):
+    fig = Figure(figsize=figsize, layout="tight")
+    ax = fig.add_subplot()
+    ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
+    ax.ticklabel_format(axis="y", useOffset=False)
+    return fig, ax
+
+
+def task_error_figure(t: np.ndarray, e: np.ndarray, title: str) -> Figure:
+    """Fig. 2 / Fig. 4: task-space tracking error components ``e(t)`` [mm] against time [s]."""
+    fig, ax = _axes(title=title, ylabel="tracking error $e(t)$ [mm]")
+    labels = ["$e_1$ (x)", "$e_2$ (y)", "$e_3$ (z)"]
+    for k in range(e.shape[1]):
+        ax.plot(t, 1e3 * e[:, k], label=labels[k] if k < 3 else f"$e_{k + 1}$")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def torque_figure(t: np.ndarray, tau: np.ndarray, title: str) -> Figure:
+    """Fig. 3 / Fig. 5: joint torques ``tau(t)`` [N m] against time [s]."""
+    fig, ax = _axes(title=title, ylabel="control torque $\\tau(t)$ [N m]")
+    for k in range(tau.shape[1]):
+        ax.plot(t, tau[:, k], label=f"$\\tau_{k + 1}$")
+    ax.legend()
+    return fig
+
+
+def membership_figure(p: float = 0.0, delta: float = 2.0, title: str | None = None) -> Figure:
+    """Fig. 7: the 1-D MF ``phi(p - Delta x)`` (67) over ``x in [-1, 1]``."""
+    x = np.linspace(-1.0, 1.0, 801)
+    fig, ax = _axes(figsize=(5.0, 3.4), xlabel="MF input $x$ [input units]",
+                    ylabel=f"membership $\\mu = \\varphi({p:g} - {delta:g}x)$ [-]",
+                    title=title or f"1-D membership function, $\\Delta = {delta:g}$, $p = {p:g}$")
+    ax.plot(x, membership(p - delta * x))
+    return fig
+
+
+def link_lengths_figure(t: np.ndarray, estimates: np.ndarray, true: np.ndarray, title: str,
+                        caption: str | None = None) -> Figure:
+    """Fig. 6: link-length estimates ``l_hat_k(t)`` [m] against the true ``l_k`` (dashed, top)
+    and the drift ``l_hat_k(t) - l_hat_k(0)`` [mm] (bottom)."""
+    fig = Figure(figsize=(6.4, 5.2), layout="tight")
+    ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for k in range(estimates.shape[1]):
+        line, = ax.plot(t, estimates[:, k], label=f"$\\hat l_{k + 1}$")
+        ax.axhline(true[k], color=line.get_color(), ls="--", lw=1, label=f"$l_{k + 1}$ = {true[k]:.2f} m (true)")
+        ax2.plot(t, 1e3 * (estimates[:, k] - estimates[0, k]), color=line.get_color())
+    ax.set_ylabel("link length [m]")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("$\\hat l(t) - \\hat l(0)$ [mm]")
+    ax2.grid(True, alpha=0.3)
+    ax2.ticklabel_format(axis="y", useOffset=False)
+    if caption:
+        fig.text(0.01, 0.005, caption, fontsize=7, va="bottom", ha="left", wrap=True)
+    return fig
+
+
+def subtask_figures(t: np.ndarray, y_s: np.ndarray, psi: np.ndarray, title: str) -> tuple[Figure, Figure]:
+    """Appendix A: the subtask function ``y_s(t)`` (61) and the objective ``psi(q(t))`` [-]."""
+    figs = []
+    for values, label in ((y_s, "$y_s = \\exp(-c_s\\,\\psi(q))$ [-]"), (psi, "$\\psi(q(t))$ [-]")):
+        fig, ax = _axes(title=title, ylabel=label)
+        ax.plot(t, values)
+        figs.append(fig)
+    return figs[0], figs[1]
+
+
+def error_norm_comparison_figure(curves: list[tuple[str, np.ndarray, np.ndarray]], title: str,
+                                 floor_m: float = 1e-6) -> Figure:
+    """``|e(t)|`` [mm] of several runs on a log axis; ``curves`` = ``[(label, t, e_norm)]``.
+    Values below ``floor_m`` (e.g. the exact zero at ``t = 0``) are not drawn, so the axis
+    spans the data rather than round-off."""
+    fig, ax = _axes(figsize=(7.0, 4.0), title=title, ylabel="tracking error norm $\\|e(t)\\|$ [mm]")
+    for k, (label, t, e_norm) in enumerate(curves):
+        y = np.where(e_norm >= floor_m, 1e3 * e_norm, np.nan)
+        ax.semilogy(t, y, label=label, lw=1.2 if k == 0 else 0.9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def time_series_figure(t: np.ndarray, y: np.ndarray, labels: list[str], ylabel: str, title: str,
+                       reference: np.ndarray | None = None) -> Figure:
+    """Generic time-series figure; ``reference`` draws one dashed level per column."""
+    fig, ax = _axes(title=title, ylabel=ylabel)
+    for k in range(y.shape[1]):
+        line, = ax.plot(t, y[:, k], label=labels[k])
+        if reference is not None:
+            ax.axhline(reference[k], color=line.get_color(), ls="--", lw=1, label=f"{labels[k]} (reference)")
+    ax.legend()
+    return fig

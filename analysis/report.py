@@ -1,4 +1,4 @@
-"""Writing a run's outputs: the npz log (with config and versions) and its figures."""
+"""Writing a run's outputs: the npz log (time series, scenario YAML, versions, metrics) and its figures."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from safl.analysis import plots
-from safl.analysis.metrics import compute_metrics
+from safl.analysis.metrics import compute_metrics, link_length_estimates, subtask_series, true_link_lengths
+from safl.analysis.simulation import SimulationResult
 from safl.models.scenario import dump_scenario
 from safl.versions import versions
-from safl.analysis.simulation import SimulationResult
 
 
 def save_npz(res: SimulationResult, path: Path, metrics: dict | None = None) -> Path:
@@ -22,28 +22,37 @@ def save_npz(res: SimulationResult, path: Path, metrics: dict | None = None) -> 
         sigma_min=res.sigma_min, estimates=res.estimates,
         scenario_yaml=np.array(dump_scenario(res.scenario)),
         versions_json=np.array(json.dumps(v)),
-        metrics_json=np.array(json.dumps(metrics or compute_metrics(res))),
+        metrics_json=np.array(json.dumps(metrics or compute_metrics(res), allow_nan=False)),
     )
     return path
 
 
-def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "") -> dict[str, Path]:
-    """npz + Figs. 2/3 (or 4/5) style e(t), tau(t) + Fig. 7 MF. Returns the paths."""
+def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "", *, metrics: dict | None = None,
+                      figures: bool = True) -> dict[str, Path]:
+    """Writes the outputs of one run into ``out_dir`` and returns their paths: the npz log,
+    Figs. 2/3 (or 4/5) style ``e(t)`` and ``tau(t)``, the Fig. 7 MF, and for the redundant
+    law ``y_s(t)``, ``psi(q(t))``, for the uncertain law Fig. 6 (link-length estimates).
+    ``figures=False`` writes the log only."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"npz": save_npz(res, out_dir / f"{prefix}log.npz", metrics)}
+    if not figures:
+        return paths
     s = res.scenario
     tag = f"{s.name} ({s.controller})"
-    paths = {
-        "npz": save_npz(res, out_dir / f"{prefix}log.npz"),
-        "task_error": plots.plot_task_error(res.t, res.e, f"Task-space tracking error, {tag}",
-                                            out_dir / f"{prefix}task_error.png"),
-        "torque": plots.plot_torque(res.t, res.tau, f"Control input torque, {tag}", out_dir / f"{prefix}torque.png"),
-        "membership": plots.plot_membership(out_dir / f"{prefix}membership_function.png"),
-    }
+    paths["task_error"] = plots.save(plots.task_error_figure(res.t, res.e, f"Task-space tracking error, {tag}"),
+                                     out_dir / f"{prefix}task_error.png")
+    paths["torque"] = plots.save(plots.torque_figure(res.t, res.tau, f"Control input torque, {tag}"),
+                                 out_dir / f"{prefix}torque.png")
+    paths["membership"] = plots.save(plots.membership_figure(), out_dir / f"{prefix}membership_function.png")
     if s.law == "redundant":  # y_s(t), psi(q(t)) of Appendix A
-        from safl.analysis.redundant_outputs import write_redundant_outputs
-        paths.update(write_redundant_outputs(res, out_dir, prefix))
+        y_s, psi = subtask_series(s, res.q)
+        st = s.subtask
+        fy, fp = plots.subtask_figures(res.t, y_s, psi, f"{s.name}: {st.objective}, k_s = {st.k_s:g}, c_s = {st.c_s:g}")
+        paths["subtask_y_s"] = plots.save(fy, out_dir / f"{prefix}subtask_y_s.png")
+        paths["subtask_psi"] = plots.save(fp, out_dir / f"{prefix}subtask_psi.png")
     if s.law == "uncertain" and res.estimates.shape[1]:  # Fig. 6 (computed-torque has no estimates)
-        from safl.analysis.uncertain_report import write_uncertain_outputs
-        paths.update(write_uncertain_outputs(res, out_dir, prefix))
+        fig = plots.link_lengths_figure(res.t, link_length_estimates(res), true_link_lengths(res),
+                                        f"Estimates of link lengths, {tag}")
+        paths["link_lengths"] = plots.save(fig, out_dir / f"{prefix}link_lengths.png")
     return paths

@@ -4,7 +4,7 @@ Runs the six rows of Table II (known Jacobian: AFL, NN with ``K_a``, fixed-MF; u
 Jacobian: AFL, NN with ``K_b``, fixed-MF) on the frozen scenarios ``known-jacobian`` and
 ``uncertain-jacobian``, plus rows beyond the paper: the fair fixed-MF compensator, the NN
 with its ``K`` effort-matched automatically to the AFL run of the same seed
-(:func:`safl.systems.effort_matching.match_effort`), the PD-only baseline, and the
+(:func:`safl.analysis.effort_matching.match_effort`), the PD-only baseline, and the
 computed-torque controller that knows the true model (the ideal reference). The scenarios
 are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed`` and, with
 ``--duration``, ``duration_s`` are set per run.
@@ -14,7 +14,7 @@ Outputs in ``out_dir``:
 - ``table2.csv``: one line per row (mean and sample std over seeds, ``ddof = 1``), with
   the paper's values beside the six paper rows and the ratio to the AFL row of the same
   Jacobian case (the paper's experiment and this simulation differ in scale, so ratios
-  and orderings are the comparable quantities, paper-notes item 8);
+  and orderings are the comparable quantities);
 - ``runs.csv``: every simulation (row, seed, gains, figures of merit, status);
 - ``table2.md``: the table, the gains used by each row, and the measured rankings;
 - ``fig2_known_error.png`` ... ``fig7_membership.png`` (Figs. 2-7 of the paper, from the
@@ -35,12 +35,19 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from safl.analysis import plots
+from safl.analysis.effort_matching import match_effort
+from safl.analysis.metrics import compute_metrics, link_length_estimates, task_error_series, true_link_lengths
+from safl.analysis.simulation import SimulationDivergedError, simulate
+from safl.models.scenario import apply_sim_to_real, load_scenario, validate_scenario
+from safl.versions import drake_version
+
 #: the paper's K_a (known J) and K_b (uncertain J) of the NN rows, Section VI.
 K_A = (55.0, 22.0)
 K_B = (65.0, 26.0)
 SCENARIOS = {"known": "known-jacobian", "uncertain": "uncertain-jacobian"}
 #: ``--mode``: ``sim-to-real`` runs every row with the 1 kHz / 12-bit encoder / estimated
-#: velocity / torque-limit settings of :func:`safl.systems.sensors.apply_sim_to_real`.
+#: velocity / torque-limit settings of :func:`safl.models.scenario.apply_sim_to_real`.
 MODES = ("ideal", "sim-to-real")
 
 
@@ -113,6 +120,8 @@ class RunRecord:
     max_e_after_10s: float
     wall_time_s: float
     status: str = "ok"
+    #: everything :func:`safl.analysis.metrics.compute_metrics` reported (empty on failure)
+    metrics: dict = field(default_factory=dict)
     match: str = ""
     match_scale: float = math.nan
     match_range: tuple = (math.nan, math.nan)
@@ -162,12 +171,8 @@ def _gains_text(spec: RowSpec, K_r: Sequence[float], runs: list[RunRecord]) -> s
 
 
 def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = "ideal"):
-    from safl.models.scenario import load_scenario, validate_scenario
-
     sc = load_scenario(spec.scenario_name)
     if mode == "sim-to-real":
-        from safl.models.scenario import apply_sim_to_real
-
         apply_sim_to_real(sc)
     sc.controller = spec.controller
     sc.seed = int(seed)
@@ -183,11 +188,13 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
 
 
 def _record(spec: RowSpec, seed: int, res, K_r, wall: float) -> RunRecord:
-    e_norm = np.linalg.norm(res.e, axis=1)
-    after = res.t >= 10.0
-    return RunRecord(row=spec.row, seed=seed, K_r=[float(k) for k in K_r], int_e2=float(res.int_e2),
-                     int_tau2=float(res.int_tau2), e_final_norm=float(np.linalg.norm(res.e_final)),
-                     max_e_after_10s=float(e_norm[after].max()) if np.any(after) else math.nan, wall_time_s=wall)
+    """The record of a finished run; its figures are those of :func:`compute_metrics` (the
+    same numbers ``safl simulate`` prints for the same run)."""
+    m = compute_metrics(res)
+    peak = m["max_e_norm_after_10s"]
+    return RunRecord(row=spec.row, seed=seed, K_r=[float(k) for k in K_r], int_e2=m["int_e2"],
+                     int_tau2=m["int_tau2"], e_final_norm=m["e_final_norm"],
+                     max_e_after_10s=math.nan if peak is None else peak, wall_time_s=wall, metrics=m)
 
 
 def _failed(spec: RowSpec, seed: int, K_r, wall: float, err: Exception) -> RunRecord:
@@ -200,9 +207,6 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
              log: Callable[[str], None] | None = None, mode: str = "ideal") -> tuple[list[RunRecord], dict]:
     """Runs every row for every seed. Returns the records and the first seed's results
     (for the figures), keyed by row number."""
-    from safl.analysis.simulation import SimulationDivergedError, simulate
-    from safl.analysis.effort_matching import match_effort
-
     log = log or (lambda s: None)
     records: list[RunRecord] = []
     first: dict[int, object] = {}
@@ -388,75 +392,30 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
 
 def write_figures(first: dict, out: Path, summary: list[dict]) -> dict[str, Path]:
     """Figs. 2-7 (paper style) from the first seed's runs, plus two comparison figures."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from safl.analysis import plots
-    from safl.systems.fuzzy import membership
-
     paths: dict[str, Path] = {}
     afl_k, afl_u = first.get(1), first.get(4)
     if afl_k is not None:
-        paths["fig2"] = plots.plot_task_error(afl_k.t, afl_k.e, "Fig. 2: known Jacobian, tracking error e(t) (AFL)",
-                                              out / "fig2_known_error.png")
-        paths["fig3"] = plots.plot_torque(afl_k.t, afl_k.tau, "Fig. 3: known Jacobian, control torque τ(t) (AFL)",
-                                          out / "fig3_known_torque.png")
+        paths["fig2"] = plots.save(plots.task_error_figure(
+            afl_k.t, afl_k.e, "Fig. 2: known Jacobian, tracking error e(t) (AFL)"), out / "fig2_known_error.png")
+        paths["fig3"] = plots.save(plots.torque_figure(
+            afl_k.t, afl_k.tau, "Fig. 3: known Jacobian, control torque τ(t) (AFL)"), out / "fig3_known_torque.png")
     if afl_u is not None:
-        paths["fig4"] = plots.plot_task_error(afl_u.t, afl_u.e,
-                                              "Fig. 4: uncertain Jacobian, tracking error e(t) (AFL)",
-                                              out / "fig4_uncertain_error.png")
-        paths["fig5"] = plots.plot_torque(afl_u.t, afl_u.tau, "Fig. 5: uncertain Jacobian, control torque τ(t) (AFL)",
-                                          out / "fig5_uncertain_torque.png")
-        from safl.analysis.uncertain_report import link_length_estimates, true_link_lengths
-
-        est = link_length_estimates(afl_u)
-        true = true_link_lengths(afl_u)
-        fig, ax = plt.subplots(figsize=(6.4, 3.6))
-        for k in range(est.shape[1]):
-            line, = ax.plot(afl_u.t, est[:, k], label=f"estimate $\\hat l_{k + 1}(t)$")
-            ax.axhline(true[k], color=line.get_color(), ls="--", lw=1, label=f"true $l_{k + 1}$ = {true[k]:g} m")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("link length [m]")
-        ax.set_title("Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        paths["fig6"] = out / "fig6_link_lengths.png"
-        fig.savefig(paths["fig6"], dpi=120)
-        plt.close(fig)
-    # Fig. 7: the 1-D MF phi(p - Delta x) for Delta = 2, p = 0
-    x = np.linspace(-1.0, 1.0, 801)
-    fig, ax = plt.subplots(figsize=(5.0, 3.4))
-    ax.plot(x, membership(0.0 - 2.0 * x))
-    ax.set_xlabel("MF input $x$ [input units, here dimensionless]")
-    ax.set_ylabel("membership $\\mu = \\varphi(p - \\Delta x)$ [-]")
-    ax.set_title("Fig. 7: 1-D MF for $\\Delta = 2$, $p = 0$")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    paths["fig7"] = out / "fig7_membership.png"
-    fig.savefig(paths["fig7"], dpi=120)
-    plt.close(fig)
+        paths["fig4"] = plots.save(plots.task_error_figure(
+            afl_u.t, afl_u.e, "Fig. 4: uncertain Jacobian, tracking error e(t) (AFL)"),
+            out / "fig4_uncertain_error.png")
+        paths["fig5"] = plots.save(plots.torque_figure(
+            afl_u.t, afl_u.tau, "Fig. 5: uncertain Jacobian, control torque τ(t) (AFL)"),
+            out / "fig5_uncertain_torque.png")
+        paths["fig6"] = plots.save(plots.link_lengths_figure(
+            afl_u.t, link_length_estimates(afl_u), true_link_lengths(afl_u),
+            "Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)"), out / "fig6_link_lengths.png")
+    paths["fig7"] = plots.save(plots.membership_figure(0.0, 2.0, "Fig. 7: 1-D MF for $\\Delta = 2$, $p = 0$"),
+                               out / "fig7_membership.png")
     labels = {r["row"]: f"{r['row']}: {r['controller']} ({r['gains'].split(' (')[0].split(':')[0]})" for r in summary}
     for case, rows in (("known", (1, 2, 3, 7, 8, 9, 13)), ("uncertain", (4, 5, 6, 10, 11, 12))):
-        fig, ax = plt.subplots(figsize=(7.0, 4.0))
-        for row in rows:
-            res = first.get(row)
-            if res is None:
-                continue
-            ax.semilogy(res.t[1:], 1e3 * np.maximum(np.linalg.norm(res.e[1:], axis=1), 1e-12), label=labels[row],
-                        lw=1.2 if row in (1, 4) else 0.9)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("tracking error norm ‖e(t)‖ [mm]")
-        ax.set_title(f"{case} Jacobian: all controllers (first seed)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-        fig.tight_layout()
-        p = out / f"fig_compare_{case}.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths[f"compare_{case}"] = p
+        curves = [(labels[row], *task_error_series(first[row])) for row in rows if first.get(row) is not None]
+        fig = plots.error_norm_comparison_figure(curves, f"{case} Jacobian: all controllers (first seed)")
+        paths[f"compare_{case}"] = plots.save(fig, out / f"fig_compare_{case}.png")
     return paths
 
 
@@ -524,7 +483,6 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     figs = write_figures(first, out, summary)
     paths.update(figs)
     import safl
-    from safl.versions import drake_version
     header = (f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
               f"safl {safl.__version__}, drake {drake_version()}; "
               f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "

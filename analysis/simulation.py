@@ -192,12 +192,21 @@ def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: 
     return t_grid, e
 
 
-def _monitor(loop: ClosedLoop, scenario: Scenario):
+#: Wall time [s] between two calls of a run's ``progress`` callback.
+PROGRESS_PERIOD_S = 0.5
+
+
+def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], None] | None = None):
+    """The simulator monitor: the divergence guard, checked after every integrator step,
+    and the (throttled) progress report. Reporting progress from the monitor, rather than
+    by splitting the run into several ``AdvanceTo`` calls, leaves the integrator's steps,
+    and hence every figure of merit, identical with and without a progress display."""
     # The failure is reported against the diagram, not the (Python) controller: under
     # pydrake 1.51 an EventStatus.Failed naming a Python LeafSystem after t = 0 crashes the
     # process inside AdvanceTo, while one naming the diagram raises a RuntimeError.
     ctrl, diagram = loop.controller, loop.diagram
     limit = scenario.max_task_error_m
+    last_report = [_time.perf_counter()]
 
     def monitor(root_context):
         cc = ctrl.GetMyContextFromRoot(root_context)
@@ -210,6 +219,9 @@ def _monitor(loop: ClosedLoop, scenario: Scenario):
         if not ne <= limit:
             return EventStatus.Failed(
                 diagram, f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s")
+        if progress is not None and _time.perf_counter() - last_report[0] >= PROGRESS_PERIOD_S:
+            last_report[0] = _time.perf_counter()
+            progress(t)
         return EventStatus.Succeeded()
 
     return monitor
@@ -245,17 +257,13 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
             action(context)
         simulator.AdvanceTo(t_target)
 
-    simulator.set_monitor(_monitor(loop, scenario))
+    simulator.set_monitor(_monitor(loop, scenario, progress))
     simulator.Initialize()
     t0 = _time.perf_counter()
     try:
-        if progress is None:
-            advance(scenario.duration_s)
-        else:
-            steps = 20
-            for k in range(1, steps + 1):
-                advance(scenario.duration_s * k / steps)
-                progress(scenario.duration_s * k / steps)
+        advance(scenario.duration_s)
+        if progress is not None:
+            progress(float(context.get_time()))
     except RuntimeError as err:
         raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "
                                       f"{err}") from err

@@ -49,7 +49,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from safl.analysis.redundant_outputs import scenario_kinematics
+from safl.analysis.metrics import scenario_kinematics
 from safl.systems.trajectories import make_trajectory
 from safl.systems.redundant import pseudoinverse
 from safl.systems.subtasks import make_objective, subtask_function

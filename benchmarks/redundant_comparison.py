@@ -19,7 +19,8 @@ import json
 import numpy as np
 
 from safl.analysis.metrics import compute_metrics
-from safl.analysis.redundant_outputs import gravity_torque, scenario_kinematics, self_motion_manifold
+from safl.analysis.metrics import scenario_kinematics
+from safl.analysis.model_facts import gravity_torque, self_motion_manifold
 from safl.analysis.subtask_bound import a_priori_constants, evaluate_bound
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate

@@ -44,10 +44,10 @@ def run_simulate(args) -> int:
         print(file=sys.stderr)
     metrics = compute_metrics(res)
     out = Path(args.out)
-    paths = write_run_outputs(res, out)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    paths = write_run_outputs(res, out, metrics=metrics)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False))
     if args.json:
-        print(json.dumps(metrics))
+        print(json.dumps(metrics, allow_nan=False))
     else:
         for k, v in metrics.items():
             print(f"{k:>24}: {v}")

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import safl.analysis.montecarlo as mc
+from safl.analysis.metrics import TIMING_FIELDS
 from safl.models.scenario import dump_scenario, load_scenario
 
 DURATION = 0.4
@@ -24,7 +25,7 @@ def _scenario(duration=DURATION):
 
 
 def _strip(rec):
-    return {k: v for k, v in rec.items() if k != "wall_time_s"}
+    return {k: v for k, v in rec.items() if k not in TIMING_FIELDS}
 
 
 def test_reproducible_by_seed():

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from safl.analysis.metrics import compute_metrics
-from safl.analysis.redundant_outputs import scenario_kinematics, subtask_series
+from safl.analysis.metrics import scenario_kinematics, subtask_series
 from safl.analysis.subtask_bound import a_priori_constants, bound_66, evaluate_bound
 from safl.models.robot import LINK_LENGTHS, make_planar_arm_plant
 from safl.systems.config import Scenario
