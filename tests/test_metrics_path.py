@@ -1,0 +1,55 @@
+"""One metrics path: ``safl simulate``, ``safl reproduce`` and ``safl montecarlo`` report the
+same figures for the same run (scenario, seed, duration), because all three take them from
+:func:`safl.analysis.metrics.compute_metrics`."""
+
+import dataclasses as dc
+import io
+import json
+from contextlib import redirect_stdout
+
+import pytest
+
+from safl import cli
+from safl.analysis import montecarlo, reproduce
+from safl.analysis.metrics import TIMING_FIELDS
+from safl.models.scenario import dump_scenario, load_scenario
+
+DURATION_S = 12.0  # > 10 s, so that the after-10-s peak is defined
+
+
+@pytest.fixture(scope="module")
+def three_paths(tmp_path_factory):
+    out = tmp_path_factory.mktemp("simulate")
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        code = cli.main(["simulate", "--scenario", "known-jacobian", "--duration", str(DURATION_S), "--json",
+                         "--out", str(out)])
+    assert code == 0
+    simulated = json.loads(buf.getvalue().strip().splitlines()[-1])
+    records, _ = reproduce.run_rows([0], duration=DURATION_S, rows=[reproduce.ROWS[0]])
+    scenario = dc.replace(load_scenario("known-jacobian"), duration_s=DURATION_S)
+    mc_record = montecarlo.run_one(dump_scenario(scenario), 0, {})
+    return simulated, records[0], mc_record
+
+
+def test_the_three_commands_agree(three_paths):
+    simulated, rec, mc_record = three_paths
+    assert rec.row == 1 and rec.status == "ok" and mc_record["bounded"]
+    for name in ("int_e2", "int_tau2", "max_e_norm_after_10s", "e_final_norm", "max_tau_abs"):
+        assert simulated[name] == pytest.approx(rec.metrics[name], rel=1e-12, abs=0), name
+        assert simulated[name] == pytest.approx(mc_record[name], rel=1e-12, abs=0), name
+    # Table II's columns are the same numbers
+    assert (rec.int_e2, rec.int_tau2, rec.max_e_after_10s) == (
+        simulated["int_e2"], simulated["int_tau2"], simulated["max_e_norm_after_10s"])
+    # every figure that does not measure the machine agrees, not only the ones above
+    same = {k for k in simulated if k not in set(TIMING_FIELDS) | {"scenario"}}
+    assert {k: simulated[k] for k in same} == {k: mc_record[k] for k in same}
+
+
+def test_the_peak_from_the_logged_steps_would_not_agree(three_paths):
+    """Negative control: the peak over the logged steps (what reproduce and montecarlo used
+    to report) differs from the grid peak by more than the tolerance above, so a path that
+    computed its own peak would fail the agreement test."""
+    simulated, _, _ = three_paths
+    grid, logged = simulated["max_e_norm_after_10s"], simulated["max_e_norm_after_10s_logged"]
+    assert abs(grid - logged) > 1e-6 * grid
