@@ -273,7 +273,7 @@ class UncertainJacobianLaw:
 
     Args:
         config: the controller gains (only ``alpha`` is used here).
-        chain: the planar chain's structure (no link lengths).
+        chain: the chain's structure, a ``PlanarChain`` or a ``serial_chain.SerialChain`` (no offsets).
         kinematic: ``Gamma_J``, initial estimates, box, margin.
         num_task: number of task coordinates ``m`` (must equal ``s``: ``J_hat`` is inverted).
 
@@ -284,9 +284,10 @@ class UncertainJacobianLaw:
     def __init__(self, config: AflConfig, chain: PlanarChain, kinematic: KinematicAdaptationConfig,
                  num_task: int = 2):
         s = chain.num_links
-        if s != num_task:
+        n_joints = getattr(chain, "num_joints", s)  # PlanarChain: one link length per joint
+        if n_joints != num_task:
             raise ValueError(f"uncertain-Jacobian law: J_hat must be square: {num_task} task coordinates but "
-                             f"{s} driven joints (a redundant chain needs the redundant controller)")
+                             f"{n_joints} driven joints (a redundant chain needs the redundant controller)")
         alpha = np.asarray(config.alpha, dtype=float)
         if alpha.shape != (num_task,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
             raise ValueError(f"alpha: expected {num_task} positive diagonal entries, got {config.alpha}")
@@ -345,6 +346,11 @@ def make_uncertain_law(config: AflConfig, kin, extras: dict) -> UncertainJacobia
         cfg = getattr(extras["scenario"], "kinematic_adaptation", None)
     if cfg is None:
         cfg = KinematicAdaptationConfig()
-    chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
-                                    kin.task_axes)
+    if kin.num_task == 2:
+        chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
+                                        kin.task_axes)
+    else:  # any serial chain; positive link lengths, so the box [l_min, l_max] applies (serial_chain.py)
+        from safl.systems.serial_chain import serial_chain_from_plant
+        chain = serial_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
+                                        kin.task_axes, parameterization="lengths")
     return UncertainJacobianLaw(config, chain, cfg, kin.num_task)
