@@ -47,14 +47,18 @@ UR5_KINEMATIC = KinematicAdaptationConfig(Gamma_J=[1.0, 1.0, 1.0], l_hat0=[0.2, 
 
 
 def k_r_gains(plant, arm, rule: str) -> np.ndarray:
-    """``K_r`` diagonal: ``"uniform"`` (K_R_UNIFORM on every joint) or ``"inertia"``
-    (``OMEGA_R * M_ii(q0)``, floored at K_R_MIN: the designer's sizing from the published
-    model at the nominal pose; the controller itself never reads ``M``)."""
+    """``K_r`` diagonal: ``"uniform"`` (K_R_UNIFORM on every joint), ``"inertia"``
+    (``OMEGA_R * M_ii(q0)``) or ``"scaled"`` (``K_R_UNIFORM * M_ii(q0) / max_j M_jj(q0)``), the
+    last two floored at K_R_MIN: the designer's sizing from the published model at the
+    nominal pose; the controller itself never reads ``M``."""
     if rule == "uniform":
         return np.full(arm.num_joints, K_R_UNIFORM)
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, arm.q0)
-    return np.maximum(OMEGA_R * np.diag(plant.CalcMassMatrix(ctx)), K_R_MIN)
+    M_ii = np.diag(plant.CalcMassMatrix(ctx))
+    if rule == "scaled":
+        return np.maximum(K_R_UNIFORM * M_ii / M_ii.max(), K_R_MIN)
+    return np.maximum(OMEGA_R * M_ii, K_R_MIN)
 
 
 def build(variant: str, law: str, controller: str, k_r_rule: str, k_s: float):
@@ -117,7 +121,7 @@ def main():
     ap.add_argument("--duration", type=float, default=4.0)
     ap.add_argument("--scheme", default="runge_kutta3")
     ap.add_argument("--accuracy", type=float, default=1e-3)
-    ap.add_argument("--k-r-rule", default="inertia", choices=["inertia", "uniform"])
+    ap.add_argument("--k-r-rule", default="inertia", choices=["inertia", "uniform", "scaled"])
     ap.add_argument("--k-s", type=float, default=0.0, help="subtask gain of the redundant law")
     args = ap.parse_args()
     print(f"# {args.scheme} accuracy {args.accuracy:g}, {args.duration:g} s, K_r rule {args.k_r_rule}, "
