@@ -26,11 +26,9 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from safl.models.arms import ARMS
 from safl.systems.closed_loop import connect_task_space_controller
-from safl.systems.config import AflConfig
-from safl.systems.factory import make_task_space_controller
-from safl.systems.subtasks import SubtaskConfig
+from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig
+from safl.systems.factory import ControllerOptions, make_task_space_controller
 from safl.systems.trajectories import PlaneCircleTrajectory, SmoothStart
-from safl.systems.uncertain import KinematicAdaptationConfig
 
 RADIUS, RATE, T_BLEND, T_TRANSIENT = 0.05, 0.5, 1.0, 2.0
 ALPHA = 8.0  # [1/s], the paper's first-axis value, on all three task axes
@@ -68,10 +66,10 @@ def build(variant: str, law: str, controller: str, k_r_rule: str, k_s: float):
     plant.Finalize()
     K_r = k_r_gains(plant, arm, k_r_rule)
     config = AflConfig(K_r=K_r.tolist(), alpha=[ALPHA] * 3, rules_per_input=[RULES] * 3)
-    extras = {"subtask": SubtaskConfig(k_s=k_s, c_s=1.0), "kinematic_adaptation": UR5_KINEMATIC}
+    options = ControllerOptions(subtask=SubtaskConfig(k_s=k_s, c_s=1.0), kinematic_adaptation=UR5_KINEMATIC)
     ctrl = builder.AddSystem(make_task_space_controller(
         plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=(0, 1, 2), law=law,
-        controller=controller, config=config, seed=0, extras=extras))
+        controller=controller, config=config, seed=0, options=options))
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, arm.q0)
     x0 = plant.CalcPointsPositions(ctx, arm.end_effector_frame, arm.p_EP.reshape(3, 1), plant.world_frame())[:, 0]

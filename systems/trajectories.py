@@ -348,3 +348,20 @@ class SmoothStart(Diagram):
         if t >= self.T_blend:
             return xr, vr, ar
         return _blend(t, self.T_blend, self.x_start, xr, vr, ar)
+#: ``trajectory.kind`` of a scenario -> the builder of its source system.
+TRAJECTORY_KINDS = {
+    "paper": lambda tr: PaperTrajectory(tr.x0),  # eq. (50)
+    "circle": lambda tr: CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase),
+}
+
+
+def make_trajectory(config) -> SinusoidalTaskTrajectory:
+    """The source system of a scenario's ``trajectory`` block
+    (:class:`~safl.systems.config.TrajectoryScenario`).
+
+    Raises:
+        ValueError: an unknown ``kind`` (the message lists the valid ones) or bad geometry.
+    """
+    if config.kind not in TRAJECTORY_KINDS:
+        raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORY_KINDS)}, got {config.kind!r}")
+    return TRAJECTORY_KINDS[config.kind](config)

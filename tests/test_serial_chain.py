@@ -11,7 +11,8 @@ from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable, Prism
 
 from safl.models.robot import make_planar_arm_plant
 from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
-from safl.systems.uncertain import KinematicAdaptationConfig, planar_chain_from_plant
+from safl.systems.config import KinematicAdaptationConfig
+from safl.systems.uncertain import planar_chain_from_plant
 
 arms = pytest.importorskip("safl.models.arms")
 
@@ -146,14 +147,14 @@ def test_planar_regressor_51_is_a_special_case(variant, rng):
 
 
 def test_uncertain_law_runs_on_ur5_wrist_locked(loaded):
-    from safl.systems.factory import make_task_space_controller
     from safl.systems.config import AflConfig
+    from safl.systems.factory import ControllerOptions, make_task_space_controller
     plant, arm = loaded["ur5-wrist-locked"]
     kin_cfg = KinematicAdaptationConfig(Gamma_J=[1.0] * 3, l_hat0=[0.2, 0.5, 0.5])
     cfg = AflConfig(K_r=[20.0] * 3, alpha=[8.0] * 3, rules_per_input=[3] * 3)
     ctrl = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=(0, 1, 2),
                                       law="uncertain", controller="pd", config=cfg,
-                                      extras={"kinematic_adaptation": kin_cfg})
+                                      options=ControllerOptions(kinematic_adaptation=kin_cfg))
     law = ctrl.law if hasattr(ctrl, "law") else ctrl._law
     phi = true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
     ctx = plant.CreateDefaultContext()
@@ -163,7 +164,7 @@ def test_uncertain_law_runs_on_ur5_wrist_locked(loaded):
     with pytest.raises(ValueError, match="Gamma_J"):
         make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=(0, 1, 2),
                                    law="uncertain", controller="pd", config=cfg,
-                                   extras={"kinematic_adaptation": KinematicAdaptationConfig()})
+                                   options=ControllerOptions(kinematic_adaptation=KinematicAdaptationConfig()))
 
 
 def test_bad_inputs(loaded):
