@@ -30,7 +30,7 @@
     that a wrong sign shows). For V_2 add ``-e^T W_J Phi_tilde`` (the ``-J_tilde qdot`` of
     (40)), ``+Phi_tilde^T W_J^T e`` (the update (43)) and ``Phi_tilde^T Gamma_J^{-1} pi_J``;
     ``J`` is ``J_hat``. Every quantity comes from the logged state, the plant and this
-    package's own formulas (:mod:`safl.analysis.uncertain_term`), with the *assumed*
+    package's own formulas (:mod:`safl.analysis.error_dynamics`), with the *assumed*
     design (gains, signs), never from the controller's code.
 
 For V_s (64): (a) ``y_s J_s qdot`` with Drake's ``qdot``; (b) ``y_s`` times (63) with the
@@ -39,7 +39,7 @@ logged ``r`` (so that a controller whose ``g`` differs from the assumed (60) is 
 Agreement is judged against the sum of the magnitudes of the terms of (b): a relative
 error is meaningless where ``Vdot`` changes sign. All terms are exact (autodiff, closed
 forms); the only approximate one is the redundant case's ``d/dt[(I - J^+J) g(q)]``
-(Richardson central difference, see :mod:`safl.analysis.uncertain_term`), which enters
+(Richardson central difference, see :mod:`safl.analysis.error_dynamics`), which enters
 (a) through the autodiff seed of ``(I - J^+J) g`` and (b) through ``f`` of (57).
 """
 
@@ -52,8 +52,10 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 
 from safl.analysis.model_facts import PlantModel
-from safl.analysis.uncertain_term import (Case, IdealParameters, Network, box_projection, chain_jacobian,
-                                          chain_regressor, chi_vector, ideal_parameters)
+from safl.analysis.error_dynamics import Case, case_for_scenario, chi_vector, subtask_pieces
+from safl.analysis.ideal_network import IdealParameters, ideal_parameters
+from safl.systems.fuzzy import FuzzyNetwork
+from safl.systems.projection import BoxBounds, project
 
 #: default tolerance of the (a) vs (b) comparison, relative to the summed term magnitudes
 VDOT_TOL = 1e-6
@@ -170,11 +172,11 @@ class AssumedDesign:
 
 def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDesign | None = None,
                 model: PlantModel | None = None, stride: int = 1) -> LyapunovTrace:
-    """V and Vdot (a), (b) along ``result`` (a :class:`~safl.systems.closed_loop.SimulationResult`
+    """V and Vdot (a), (b) along ``result`` (a :class:`~safl.analysis.simulation.SimulationResult`
     simulated with ``keep_diagram=True``).
 
     Args:
-        fit: the ideal parameters (default: :func:`~safl.analysis.uncertain_term.ideal_parameters`
+        fit: the ideal parameters (default: :func:`~safl.analysis.ideal_network.ideal_parameters`
             of the scenario, which does not look at the run).
         design: the assumed design (gains, signs); default: the scenario's.
         model: the plant model (default: the run's own plant).
@@ -186,7 +188,7 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
     _require_ideal_simulation(sc)
     loop = result.closed_loop
     model = model or PlantModel(loop.plant, loop.arm)
-    design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc, "kinematic_adaptation", None))
+    design = design or AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation)
     g = design.gains
     for name in ("Gamma_w", "Gamma_delta", "Gamma_p"):
         if not getattr(g, name) > 0:
@@ -195,7 +197,7 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
     if fit is None:
         fit, net, _ = ideal_parameters(sc, model, gains=g)
     else:
-        net = Network(g.rules_per_input, g.input_scaling or None)
+        net = FuzzyNetwork(g.rules_per_input, g.input_scaling or None)
     law = sc.law
     scen = copy.copy(sc)
     case = _case(scen, model, design)
@@ -206,6 +208,9 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
     w_lo, w_hi, w_ly = -pc.w_max, pc.w_max, pc.w_layer
     p_lo, p_hi, p_ly = -pc.p_max, pc.p_max, pc.p_layer
     d_lo, d_hi, d_ly = pc.delta_min, pc.delta_max, pc.delta_layer
+    w_box = BoxBounds.make(w_lo, w_hi, w_ly, nw, "projection.w")
+    p_box = BoxBounds.make(p_lo, p_hi, p_ly, b, "projection.p")
+    d_box = BoxBounds.make(d_lo, d_hi, d_ly, b, "projection.delta")
     alpha = np.asarray(g.alpha, float)
     K_r = np.asarray(g.K_r, float)
     Phi_true = np.asarray(model.arm.link_lengths, float)
@@ -250,17 +255,18 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
         e, r = st.e, st.r
         rn = float(np.linalg.norm(r))
         chi = chi_vector(st, x_d, xd_d, xdd_d)
-        phi_hat, Jp, JD = net.dense_jacobians(p_hat, d_hat, chi)
-        phi_id = net.phi(fit.p, fit.delta, chi)[0]
+        phi_hat = net.phi(p_hat, d_hat, chi)
+        Jp, JD = net.jacobians(p_hat, d_hat, chi)
+        phi_id = net.phi(fit.p, fit.delta, chi)
         eps = st.f - fit.w.T @ phi_id  # (13)
         xi = phi_id - phi_hat - Jp @ p_t - JD @ d_t  # (27), exact remainder
         # updates (16)-(18) with the assumed gains, then the projection
         w_dot0 = g.Gamma_w * (np.outer(phi_hat - JD @ d_hat - Jp @ p_hat, r) - g.k_w * rn * w_hat)  # (16)
         d_dot0 = g.Gamma_delta * (JD.T @ (w_hat @ r) - g.k_delta * rn * d_hat)  # (17)
         p_dot0 = g.Gamma_p * (Jp.T @ (w_hat @ r) - g.k_p * rn * p_hat)  # (18)
-        pi_w = w_dot0.reshape(-1) - box_projection(w_hat.reshape(-1), w_dot0.reshape(-1), w_lo, w_hi, w_ly)
-        pi_d = d_dot0 - box_projection(d_hat, d_dot0, d_lo, d_hi, d_ly)
-        pi_p = p_dot0 - box_projection(p_hat, p_dot0, p_lo, p_hi, p_ly)
+        pi_w = w_dot0.reshape(-1) - project(w_hat.reshape(-1), w_dot0.reshape(-1), w_box)
+        pi_d = d_dot0 - project(d_hat, d_dot0, d_box)
+        pi_p = p_dot0 - project(p_hat, p_dot0, p_box)
         A = st.A
         T = {
             "-e'alpha e": -e @ (alpha * e),
@@ -279,9 +285,9 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
             "proj_p": p_t @ pi_p / g.Gamma_p,
         }
         if law == "uncertain":
-            W = chain_regressor(q, v)
+            W = case.chain.regressor(q, v)
             raw = -design.phi_update_sign * GJ * (W.T @ e)  # (43)
-            pi_J = raw - box_projection(law_state, raw, case.l_lower, case.l_upper, case.l_layer)
+            pi_J = raw - project(law_state, raw, case.l_bounds)
             T["-e'W_J Phi~ (J~qdot of (40))"] = -e @ (W @ Phi_t)
             T["-Phi~'Gamma_J^-1 raw (43)"] = -np.sum(Phi_t * raw / GJ)
             T["proj_J"] = np.sum(Phi_t * pi_J / GJ)
@@ -340,27 +346,16 @@ def _require_ideal_simulation(sc) -> None:
     """The proofs are about the continuous controller on the nominal plant (4): reject
     sampled/sensor/actuator effects and plant faults (Coulomb friction, payloads are not in
     the model the analysis reads)."""
-    for name in ("sim_to_real", "faults"):
-        cfg = getattr(sc, name, None)
-        if cfg is not None and cfg != type(cfg)():
+    for name, cfg in (("sim_to_real", sc.sim_to_real), ("faults", sc.faults)):
+        if cfg != type(cfg)():
             raise ValueError(f"scenario.{name}: the Lyapunov analysis needs the ideal continuous-time simulation "
                              f"(all {name} settings at their defaults), got {cfg}")
 
 
 def _case(scenario, model, design: AssumedDesign) -> Case:
-    from safl.analysis.uncertain_term import subtask_function
-    if design.subtask is not None:
-        scenario = copy.copy(scenario)
-        scenario.subtask = design.subtask
-    g = subtask_function(scenario, model) if scenario.law == "redundant" else None
-    case = Case(model, design.gains.alpha, scenario.law,
-                kinematic=design.kinematic if scenario.law == "uncertain" else None, subtask_g=g,
-                true_lengths=model.arm.link_lengths)
-    if scenario.law == "uncertain":
-        orig = case.phi_hat_dot
-        sign = design.phi_update_sign
-        case.phi_hat_dot = lambda q, v, e, ph, Gamma_J=None, sign_=sign: orig(q, v, e, ph, Gamma_J, sign_)
-    return case
+    """The error dynamics of the *assumed* design (gains, subtask, sign of (43))."""
+    return case_for_scenario(scenario, model, gains=design.gains, kinematic=design.kinematic,
+                             subtask=design.subtask, phi_update_sign=design.phi_update_sign)
 
 
 def _v_err_and_rate(model: PlantModel, case: Case, q, v, qdot, vdot, x_d, xd_d, xdd_d, law_state, law_dot):
@@ -376,12 +371,12 @@ def _v_err_and_rate(model: PlantModel, case: Case, q, v, qdot, vdot, x_d, xd_d, 
         s = _inv2(J) @ u  # (9)
     elif case.law == "uncertain":
         ph = _ad(law_state, law_dot)
-        A = chain_jacobian(q_ad, ph)  # J_hat(q, Phi_hat_J)
+        A = case.chain.jacobian(q_ad, ph)  # J_hat(q, Phi_hat_J) (38)
         s = _inv2(A) @ u  # (37)
     else:
         Jp = J.T @ _inv2(J @ J.T)  # (54)
-        ng = case._ng(np.asarray(q, float))
-        ng_dot = case._ng_dot(np.asarray(q, float), np.asarray(qdot, float))
+        ng = case.null_space_term(np.asarray(q, float))
+        ng_dot = case.null_space_term_rate(np.asarray(q, float), np.asarray(qdot, float))
         s = Jp @ u + _ad(ng, ng_dot)  # (56)
     r = s - v_ad
     V = 0.5 * (e @ e) + 0.5 * (r @ (M @ r))
@@ -394,7 +389,6 @@ def _subtask_rates(case: Case, model: PlantModel, q, qdot, st, x_d, xd_d, r_logg
     (63) uses the *logged* ``r`` (the controller's output): with the analysis' own ``r``
     (56) it would be an identity for any assumed subtask; with the logged one it holds
     only if the controller's ``r`` is (56) with the assumed ``g`` of (60)."""
-    from safl.analysis.uncertain_term import subtask_pieces
     ys, Js, k_s = subtask_pieces(case, q)
     ys_dot_a = float(Js @ qdot)
     Jp = st.extra["J_pinv"]

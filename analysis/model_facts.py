@@ -2,7 +2,7 @@
 Property 2 (eq. (6)).
 
 Everything here reads the *plant* (the simulation's ``MultibodyPlant``), never the
-controller. The analysis modules (:mod:`safl.analysis.uncertain_term`,
+controller. The analysis modules (:mod:`safl.analysis.error_dynamics`,
 :mod:`safl.analysis.lyapunov`, :mod:`safl.analysis.uub`) get M, C, G, F, x, J and
 ``Jdot`` through :class:`PlantModel`.
 

@@ -3,7 +3,7 @@
 
 Every constant is computed from the design (gains, projection bounds), the plant sample
 (Property 1 bounds, :mod:`safl.analysis.model_facts`) and the fit of (13)
-(:mod:`safl.analysis.uncertain_term`: ``w, p, Delta``, ``eps_bar`` and the sampled range
+(:mod:`safl.analysis.ideal_network`: ``w, p, Delta``, ``eps_bar`` and the sampled range
 of ``chi``), *before* the run is looked at. Norms are 2-norms (Frobenius for matrices)
 unless stated.
 
@@ -38,13 +38,19 @@ For the uncertain-Jacobian case the extra terms of ``Vdot_2`` cancel exactly (th
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from safl.analysis.ideal_network import MF_PRIME_MAX, IdealParameters, ideal_parameters
+from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, analyse_run
 from safl.analysis.metrics import TRANSIENT_S
-from safl.analysis.model_facts import InertiaBounds, PlantModel, inertia_bounds
-from safl.analysis.uncertain_term import MF_PRIME_MAX, IdealParameters, Network
+from safl.analysis.model_facts import InertiaBounds, PlantModel, check_property_2, inertia_bounds
+from safl.analysis.simulation import simulate
+from safl.analysis.subtask_bound import a_priori_constants as subtask_constants
+from safl.analysis.subtask_bound import bound_66
+from safl.systems.fuzzy import FuzzyNetwork
 
 
 @dataclass
@@ -95,7 +101,7 @@ def cached_inertia_bounds(model: PlantModel) -> InertiaBounds:
     return _INERTIA_CACHE[key]
 
 
-def a_priori_constants(scenario, fit: IdealParameters, net: Network, model: PlantModel, gains=None,
+def a_priori_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, model: PlantModel, gains=None,
                        kinematic=None, inertia: InertiaBounds | None = None) -> UubConstants:
     """The constants of (22)-(35) / (46)-(47) for ``scenario``'s design (module docstring)."""
     g = gains or scenario.gains
@@ -119,16 +125,18 @@ def a_priori_constants(scenario, fit: IdealParameters, net: Network, model: Plan
                          f"eigenvalue); refine the grid (points_per_axis)")
     lam1, lam2 = min(1.0, inertia.m1), max(1.0, inertia.m2)
     # input magnitudes feeding each parameter's MF (scaled chi), from the fit's sample
-    chi_bar = fit.chi_abs_max[net.param_input] * net.param_scale  # (b,)
+    k_in = net.parameter_input_index()
+    param = net.rule_parameter_index()
+    chi_bar = fit.chi_abs_max[k_in] * net.input_scaling[k_in // net.m]  # (b,)
     Bp = np.zeros((n, net.b))
     for l in range(net.m):
         for i in range(net.a):
-            Bp[:, net.param[i, l]] += MF_PRIME_MAX * np.abs(w[i, :])
+            Bp[:, param[i, l]] += MF_PRIME_MAX * np.abs(w[i, :])
     a0 = float(np.sum(np.linalg.norm(w, axis=1)))  # (29)
     a2 = float(np.linalg.norm(Bp))
     a1 = float(np.linalg.norm(Bp * chi_bar[None, :]))
-    a3 = float(np.sum(MF_PRIME_MAX * chi_bar[net.param] * np.abs(D[net.param])))  # (30)
-    a4 = float(np.sum(MF_PRIME_MAX * np.abs(p[net.param])))  # (31)
+    a3 = float(np.sum(MF_PRIME_MAX * chi_bar[param] * np.abs(D[param])))  # (30)
+    a4 = float(np.sum(MF_PRIME_MAX * np.abs(p[param])))  # (31)
     wF, DN, pN = float(np.linalg.norm(w)), float(np.linalg.norm(D)), float(np.linalg.norm(p))
     gamma = (a0 + fit.eps_bar + ((a3 + a4) * np.sqrt(n) + g.k_w * wF) ** 2 / (4 * g.k_w)  # (33)
              + (a1 + g.k_delta * DN) ** 2 / (4 * g.k_delta) + (a2 + g.k_p * pN) ** 2 / (4 * g.k_p))
@@ -213,8 +221,6 @@ def subtask_check(trace, scenario, e_bar: float, r_bar: float, num_samples: int 
     """(65) along the run and (66) beside the observed ``|y_s|``, with ``c, kappa`` of (65)
     from :func:`safl.analysis.subtask_bound.a_priori_constants` (the redundant extension's
     a-priori analysis, reused) for the given bounds ``e_bar`` [m], ``r_bar`` [rad/s]."""
-    from safl.analysis.subtask_bound import a_priori_constants as subtask_constants
-    from safl.analysis.subtask_bound import bound_66
 
     k = subtask_constants(scenario, e_bar=e_bar, r_bar=r_bar, num_samples=num_samples)
     ys = trace.ys
@@ -248,13 +254,6 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
     (a) and (b) not within ``tol`` of the summed term magnitudes, (22)/(34) [or (65)/(66)]
     violated. ``result`` (kept diagram) skips the simulation; ``design`` is the assumed
     design (:class:`~safl.analysis.lyapunov.AssumedDesign`)."""
-    import copy
-
-    from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, analyse_run
-    from safl.analysis.model_facts import check_property_2
-    from safl.analysis.uncertain_term import ideal_parameters
-    from safl.analysis.simulation import simulate
-
     tol = VDOT_TOL if tol is None else tol
     if result is None:
         sc = copy.deepcopy(scenario)
@@ -264,7 +263,7 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
     sc = result.scenario
     loop = result.closed_loop
     model = PlantModel(loop.plant, loop.arm)
-    design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc, "kinematic_adaptation", None))
+    design = design or AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation)
     # ---- a priori: model facts, fit, constants (nothing here reads the run)
     p2 = check_property_2(model)
     inertia = cached_inertia_bounds(model)

@@ -198,6 +198,47 @@ class FuzzyNetwork:
             dphi_p_T_v=np.concatenate(gp, axis=1).reshape(self.b),
         )
 
+    # ------------------------------------------------------------------ batches (analysis)
+    def rule_parameter_index(self) -> np.ndarray:
+        """``param[i, l]``: index in ``p`` / ``Delta`` of rule ``i``'s MF on input ``l``,
+        shape ``(a, m)`` (rule ``i`` of signal group ``s`` is ``s * prod(Lambda) +
+        ravel_multi_index((j_1, ..., j_m), Lambda)``; parameter ``s * sum(Lambda) +
+        sum(Lambda[:l]) + j``)."""
+        P, S = self.rules_per_group, self.params_per_group
+        multi = np.array(np.unravel_index(np.arange(P), self.rules_per_input)).T  # (P, m), C order
+        param = np.zeros((self.a, self.m), dtype=int)
+        for s in range(NUM_SIGNALS):
+            param[s * P:(s + 1) * P] = s * S + self._offsets[:-1][None, :] + multi
+        return param
+
+    def parameter_input_index(self) -> np.ndarray:
+        """``k[j]``: the entry of ``chi`` (``(5 m,)``) that feeds MF parameter ``j``, shape ``(b,)``."""
+        idx = np.empty(self.b, dtype=int)
+        for s in range(NUM_SIGNALS):
+            for l in range(self.m):
+                lo = s * self.params_per_group + self._offsets[l]
+                idx[lo:lo + self.rules_per_input[l]] = s * self.m + l
+        return idx
+
+    def evaluate_batch(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``phi`` (69) at ``N`` inputs ``chi`` ``(N, 5 m)`` and its local partials: returns
+        ``phi (N, a)``, ``dphi_i / dp_{param[i, l]}`` ``(N, a, m)`` and
+        ``dphi_i / dDelta_{param[i, l]}`` ``(N, a, m)`` (``param`` of
+        :meth:`rule_parameter_index`). For fits over many samples; same values as
+        :meth:`phi` and :meth:`jacobians` at each sample (tests/test_fuzzy.py)."""
+        param = self.rule_parameter_index()
+        k = self.parameter_input_index()
+        X = np.atleast_2d(np.asarray(chi, dtype=float))[:, k] * self.input_scaling[k // self.m]  # (N, b)
+        U = np.asarray(p, dtype=float)[None, :] - np.asarray(delta, dtype=float)[None, :] * X  # (68)
+        MU, DMU = membership(U)[:, param], membership_derivative(U)[:, param]  # (N, a, m)
+        phi = np.prod(MU, axis=2)  # (69)
+        Dp = np.empty_like(MU)
+        for l in range(self.m):
+            others = np.prod(np.delete(MU, l, axis=2), axis=2) if self.m > 1 else 1.0
+            Dp[:, :, l] = DMU[:, :, l] * others
+        return phi, Dp, -X[:, param] * Dp
+
     def centres_and_half_widths(self, p: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MF centres ``p / Delta`` and half-widths ``1 / Delta`` in (scaled) input units."""
         p = np.asarray(p, dtype=float)

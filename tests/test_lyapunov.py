@@ -14,7 +14,8 @@ import pytest
 
 from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
 from safl.analysis.model_facts import PlantModel
-from safl.analysis.uncertain_term import SampleSpec, case_for_scenario, ideal_parameters
+from safl.analysis.error_dynamics import case_for_scenario
+from safl.analysis.ideal_network import SampleSpec, ideal_parameters
 from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from safl.analysis.model_facts import PlantModel, check_property_2, christoffel_coriolis, inertia_bounds
-from safl.analysis.uncertain_term import (Network, chain_jacobian, chain_jacobian_dot, chain_regressor, mf,
-                                          mf_prime)
+from safl.analysis.error_dynamics import estimated_jacobian_dot
+from safl.systems.uncertain import planar_chain_from_plant
 from safl.models.robot import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA
-from safl.systems.fuzzy import FuzzyNetwork
+from safl.systems.fuzzy import FuzzyNetwork, membership, membership_derivative
 
 ROUND_OFF = 1e-12
 
@@ -103,46 +103,64 @@ def test_inertia_bounds_reject_bad_grid(model2):
 
 
 @pytest.mark.parametrize("variant", ["2dof", "3dof"])
-def test_own_chain_formulas_match_plant(variant, model2, model3, rng):
+def test_chain_formulas_match_plant(variant, model2, model3, rng):
+    """J_hat(q; l_true), its time derivative and W_J of the controller's chain model against
+    the plant's Jacobian and its autodiff derivative, and d/dt J_hat with moving estimates
+    against a central difference."""
     model = model2 if variant == "2dof" else model3
-    L = np.asarray(model.arm.link_lengths)
+    arm = model.arm
+    chain = planar_chain_from_plant(model.plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+    L = np.asarray(arm.link_lengths)
     for _ in range(5):
         q = rng.uniform(-2, 2, model.n)
         v = rng.uniform(-2, 2, model.n)
         J_plant, Jdot_plant = model.jacobian_and_dot(q, v)
-        np.testing.assert_allclose(chain_jacobian(q, L), J_plant, rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(chain_jacobian_dot(q, v, L, np.zeros_like(L)), Jdot_plant, rtol=1e-12,
-                                   atol=1e-14)
-        np.testing.assert_allclose(chain_regressor(q, v) @ L, J_plant @ v, rtol=1e-12, atol=1e-14)  # (36)
-        # d/dt J_hat with moving estimates, against a finite difference along (qdot, ldot)
+        np.testing.assert_allclose(chain.jacobian(q, L), J_plant, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(estimated_jacobian_dot(chain, q, v, L, np.zeros_like(L)), Jdot_plant,
+                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(chain.regressor(q, v) @ L, J_plant @ v, rtol=1e-12, atol=1e-14)  # (36)
         ldot = rng.uniform(-1, 1, model.n)
         h = 1e-6
-        fd = (chain_jacobian(q + h * v, L + h * ldot) - chain_jacobian(q - h * v, L - h * ldot)) / (2 * h)
-        np.testing.assert_allclose(chain_jacobian_dot(q, v, L, ldot), fd, rtol=1e-7, atol=1e-9)
+        fd = (chain.jacobian(q + h * v, L + h * ldot) - chain.jacobian(q - h * v, L - h * ldot)) / (2 * h)
+        np.testing.assert_allclose(estimated_jacobian_dot(chain, q, v, L, ldot), fd, rtol=1e-7, atol=1e-9)
+        # negative control: without the estimates' motion the derivative misses the ldot term
+        assert not np.allclose(estimated_jacobian_dot(chain, q, v, L, np.zeros_like(L)), fd, rtol=1e-7, atol=1e-9)
 
 
-def test_own_network_matches_controller_network_and_finite_differences(rng):
-    net = Network([3, 3])
-    ref = FuzzyNetwork([3, 3])
+@pytest.mark.parametrize("rules", [[3, 3], [2, 4], [3, 2, 2]])
+def test_batch_network_matches_single_sample_network_and_finite_differences(rules, rng):
+    """FuzzyNetwork.evaluate_batch (used by the fit) against FuzzyNetwork.phi/jacobians at
+    each sample and against central differences of phi."""
+    net = FuzzyNetwork(rules)
     p = rng.uniform(-1, 1, net.b)
     d = rng.uniform(0.2, 3, net.b)
-    chi = rng.uniform(-0.6, 0.6, 10)
-    phi, Jp, JD = net.dense_jacobians(p, d, chi)
-    np.testing.assert_allclose(phi, ref.phi(p, d, chi), rtol=0, atol=1e-14)
-    h = 1e-7
-    for j in rng.choice(net.b, 8, replace=False):
-        e = np.zeros(net.b)
-        e[j] = h
-        np.testing.assert_allclose(Jp[:, j], (net.phi(p + e, d, chi)[0] - net.phi(p - e, d, chi)[0]) / (2 * h),
-                                   atol=1e-7)
-        np.testing.assert_allclose(JD[:, j], (net.phi(p, d + e, chi)[0] - net.phi(p, d - e, chi)[0]) / (2 * h),
-                                   atol=1e-7)
+    chis = rng.uniform(-0.6, 0.6, (4, 5 * net.m))
+    phi_b, Dp_b, DD_b = net.evaluate_batch(p, d, chis)
+    param = net.rule_parameter_index()
+    for k, chi in enumerate(chis):
+        np.testing.assert_allclose(phi_b[k], net.phi(p, d, chi), rtol=0, atol=1e-14)
+        Jp, JD = net.jacobians(p, d, chi)
+        Jp_b = np.zeros_like(Jp)
+        JD_b = np.zeros_like(JD)
+        for l in range(net.m):
+            Jp_b[np.arange(net.a), param[:, l]] += Dp_b[k, :, l]
+            JD_b[np.arange(net.a), param[:, l]] += DD_b[k, :, l]
+        np.testing.assert_allclose(Jp_b, Jp, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(JD_b, JD, rtol=0, atol=1e-13)
+        h = 1e-7
+        for j in rng.choice(net.b, 6, replace=False):
+            e = np.zeros(net.b)
+            e[j] = h
+            np.testing.assert_allclose(Jp[:, j], (net.phi(p + e, d, chi) - net.phi(p - e, d, chi)) / (2 * h),
+                                       atol=1e-7)
+    # negative control: the batch at another parameter vector differs
+    assert not np.allclose(net.evaluate_batch(p + 0.1, d, chis)[0], phi_b)
 
 
 def test_mf_shape():
     u = np.array([-1.0, -0.5, 0.0, 0.5, 1.0, 2.0])
-    np.testing.assert_allclose(mf(u), [0.0, 0.5, 1.0, 0.5, 0.0, 0.0])
-    np.testing.assert_allclose(mf_prime(u), [0.0, 1.5, 0.0, -1.5, 0.0, 0.0])
+    np.testing.assert_allclose(membership(u), [0.0, 0.5, 1.0, 0.5, 0.0, 0.0])
+    np.testing.assert_allclose(membership_derivative(u), [0.0, 1.5, 0.0, -1.5, 0.0, 0.0])
 
 
 def test_plant_model_rejects_unfinalized_plant():
