@@ -145,3 +145,28 @@ def _as_slice(index: np.ndarray):
     if step > 0 and np.all(np.diff(index) == step):
         return slice(int(index[0]), int(index[-1]) + 1, step)
     return index
+
+
+def _path_joints(plant: MultibodyPlant, frame_E: Frame) -> list:
+    """Joints from the world to the body of ``frame_E``, base to tip."""
+    inbound = {int(plant.get_joint(ji).child_body().index()): plant.get_joint(ji) for ji in plant.GetJointIndices()}
+    world = int(plant.world_body().index())
+    body = int(frame_E.body().index())
+    path = []
+    while body != world:
+        if body not in inbound:
+            raise ValueError(f"frame_E: body '{frame_E.body().name()}' is not connected to the world by joints")
+        path.append(inbound[body])
+        body = int(inbound[body].parent_body().index())
+    return path[::-1]
+
+
+def check_serial_path(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame) -> None:
+    """Raises ``ValueError`` unless ``joints`` are exactly the movable joints on the path
+    world -> ``frame_E``, base to tip (a serial chain with every DOF on it driven)."""
+    path = _path_joints(plant, frame_E)
+    movable = [j for j in path if j.num_velocities() > 0]
+    if [int(j.index()) for j in movable] != [int(j.index()) for j in joints]:
+        raise ValueError(f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
+                         f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
+                         f"{[j.name() for j in movable]}")

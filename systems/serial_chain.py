@@ -52,6 +52,8 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 
+from safl.systems.kinematics import check_serial_path
+
 PARAMETERIZATIONS = ("vectors", "lengths")
 
 
@@ -179,20 +181,6 @@ class SerialChain:
         return self.jacobian(q, np.zeros(self.num_links))
 
 
-def _path_joints(plant: MultibodyPlant, frame_E: Frame) -> list:
-    """Joints from the world to the body of ``frame_E``, base to tip."""
-    inbound = {int(plant.get_joint(ji).child_body().index()): plant.get_joint(ji) for ji in plant.GetJointIndices()}
-    world = int(plant.world_body().index())
-    body = int(frame_E.body().index())
-    path = []
-    while body != world:
-        if body not in inbound:
-            raise ValueError(f"frame_E: body '{frame_E.body().name()}' is not connected to the world by joints")
-        path.append(inbound[body])
-        body = int(inbound[body].parent_body().index())
-    return path[::-1]
-
-
 def _serial_structure(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame, p_EP, task_axes):
     """Checks the arguments; returns (joints, axes, prismatic, R_WF1, p_WF1, R_c, offsets (n, 3))."""
     if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
@@ -210,12 +198,7 @@ def _serial_structure(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: F
         if j.type_name() not in ("revolute", "prismatic"):
             raise ValueError(f"joints: '{j.name()}' is a {j.type_name()} joint; a serial chain needs revolute or "
                              f"prismatic joints")
-    path = _path_joints(plant, frame_E)
-    movable = [j for j in path if j.num_velocities() > 0]
-    if [int(j.index()) for j in movable] != [int(j.index()) for j in joints]:
-        raise ValueError(f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
-                         f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
-                         f"{[j.name() for j in movable]}")
+    check_serial_path(plant, joints, frame_E)
     ctx = plant.CreateDefaultContext()  # the constant poses below do not depend on q
     axes = np.array([np.asarray(j.revolute_axis() if j.type_name() == "revolute" else j.translation_axis(),
                                 dtype=float) for j in joints])

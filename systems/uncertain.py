@@ -62,7 +62,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
-from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
+from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement, check_serial_path
 from safl.systems.laws import LawOutput, smallest_singular_value
 from safl.systems.projection import BoxBounds, project
 
@@ -111,25 +111,6 @@ class PlanarChain:
         return self.base + np.array([np.sum(phi * np.cos(th)), np.sum(phi * np.sin(th))])
 
 
-def _path_joints(plant: MultibodyPlant, frame_E: Frame) -> list:
-    """Joints from the world to the body of ``frame_E``, base to tip."""
-    inbound = {}
-    for ji in plant.GetJointIndices():
-        j = plant.get_joint(ji)
-        inbound[int(j.child_body().index())] = j
-    world = int(plant.world_body().index())
-    body = int(frame_E.body().index())
-    path = []
-    while body != world:
-        if body not in inbound:
-            raise ValueError(f"frame_E: body '{plant.get_body(frame_E.body().index()).name()}' is not connected "
-                             f"to the world by joints")
-        j = inbound[body]
-        path.append(j)
-        body = int(j.parent_body().index())
-    return path[::-1]
-
-
 def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
                             p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
                             *, parallel_tol: float = 1e-9, min_link: float = 1e-9) -> PlanarChain:
@@ -156,12 +137,7 @@ def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
         if j.type_name() != "revolute":
             raise ValueError(f"joints: '{j.name()}' is a {j.type_name()} joint; the uncertain-Jacobian law needs "
                              f"a planar serial chain of revolute joints")
-    path = _path_joints(plant, frame_E)
-    movable = [j for j in path if j.num_velocities() > 0]
-    if [int(j.index()) for j in movable] != [int(j.index()) for j in joints]:
-        raise ValueError(f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
-                         f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
-                         f"{[j.name() for j in movable]}")
+    check_serial_path(plant, joints, frame_E)
     ctx = plant.CreateDefaultContext()
     for j in joints:
         j.set_angle(ctx, 0.0)
