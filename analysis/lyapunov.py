@@ -11,9 +11,9 @@
     direction) through the plant's ``M(q)``, ``x(q)``, ``J(q)``; the estimation-error part
     is a quadratic form, differentiated exactly.
 
-(b) **The proof's closed form.** From (24) with (10)/(40) (paper-notes item 1), (19)/(44)
+(b) **The proof's closed form.** From (24) with (10)/(40) (docs/paper-corrections.md §1), (19)/(44)
     (item 2), the Taylor split (27) with ``xi`` computed exactly (item 6), and the updates
-    (16)-(18) [and (43)] substituted with the signs of paper-notes items 10-11, plus the
+    (16)-(18) [and (43)] substituted with the signs of docs/paper-corrections.md §10-§11, plus the
     projection's removal ``pi = theta_dot_0 - Proj(theta_dot_0)``:
 
     .. math::

@@ -354,7 +354,7 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
         "",
         "int_e2 = ∫‖e‖² dt [m² s], int_tau2 = ∫‖τ‖² dt [N² m² s]. Rows 1-6 are the paper's, in its order; "
         "the paper's values are its experiment's (different scale: compare ratios and orderings, "
-        "paper-notes item 8). 'ratio' = int_e2 / int_e2 of the AFL row of the same case (row 1 or 4).",
+        "docs/paper-corrections.md §8). 'ratio' = int_e2 / int_e2 of the AFL row of the same case (row 1 or 4).",
         "",
         "| row | jacobian | controller | gains | int_e2 | int_tau2 | ratio | paper int_e2 | paper int_tau2 "
         "| paper ratio | seeds ok | note |",

@@ -22,7 +22,7 @@ Constants (corrections to the text stated where the text's form is not valid as 
 - (30)-(31): ``|Delta^T (dphi/dDelta)^T w~ r| <= ||(dphi/dDelta) Delta||_1 ||w~||_i-inf |r|``:
   ``a_3 = sum_i sum_l phi'_max |chi|_max Delta_{j(i,l)}``, ``a_4 = sum_i sum_l phi'_max |p_{j(i,l)}|``.
 - (32)-(33), completing the squares in ``||w~||_F`` with ``||w~||_i-inf <= sqrt(n) ||w~||_F``
-  and ``tr(w~^T w) <= ||w~||_F ||w||_F``, and the bound ``eps_bar`` (paper-notes item 12):
+  and ``tr(w~^T w) <= ||w~||_F ||w||_F``, and the bound ``eps_bar`` (docs/paper-corrections.md §12):
   ``gamma = a_0 + eps_bar + ((a_3 + a_4) sqrt(n) + k_w |w|_F)^2 / (4 k_w)
   + (a_1 + k_Delta |Delta|)^2 / (4 k_Delta) + (a_2 + k_p |p|)^2 / (4 k_p)``.
   The projection terms are <= 0 because the ideal parameters lie in the inner set.

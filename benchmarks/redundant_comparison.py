@@ -40,7 +40,7 @@ def run(duration: float, num_samples: int) -> dict:
     r_bar = float(np.linalg.norm(res_off.r, axis=1).max())
     const = a_priori_constants(base, e_bar=e_bar, r_bar=r_bar, num_samples=num_samples)
     bound = evaluate_bound(res_on, const)
-    # paper-notes item 7: f of (57) is not a function of chi for the redundant arm.
+    # docs/paper-corrections.md §7: f of (57) is not a function of chi for the redundant arm.
     kin = scenario_kinematics(base)
     manifold = self_motion_manifold(kin, np.array(base.trajectory.x0), np.array(base.robot.q0))
     G = np.array([gravity_torque(kin, q) for q in manifold])
@@ -94,7 +94,7 @@ def print_table(out: dict) -> None:
 
 def print_note7(n7: dict) -> None:
     fmt = lambda v: "[" + ", ".join(f"{x:.3g}" for x in v) + "]"  # noqa: E731
-    print("paper-notes item 7 (f of (57) at fixed chi): on the self-motion manifold of x_d(0) "
+    print("docs/paper-corrections.md §7 (f of (57) at fixed chi): on the self-motion manifold of x_d(0) "
           f"({n7['manifold_points']} points, q1 in [{n7['manifold_q1_range'][0]:.3f}, {n7['manifold_q1_range'][1]:.3f}] rad)")
     print(f"  gravity part of f at rest spreads by {fmt(n7['G_spread_on_manifold'])} N m per joint, so any function "
           f"of chi misses it by at least {fmt(n7['eps_bar_lower_bound'])} N m (a lower bound on eps_bar)")

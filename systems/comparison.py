@@ -21,7 +21,7 @@ scenario swaps them with its ``controller`` field (registered in
     every MF the half-width of the spacing, ``h = (hi - lo) / (Lambda_i - 1)``. Then
     neighbouring cubic MFs sum to one on ``[lo, hi]`` (``phi(u) + phi(1 - u) = 1``), and
     ``Delta = 1 / h``, ``p = centre / h`` (centre ``p / Delta``, half-width ``1 / Delta``,
-    paper-notes item 5). A degenerate range (``hi - lo < 1e-9``) is widened to
+    docs/paper-corrections.md §5). A degenerate range (``hi - lo < 1e-9``) is widened to
     ``[lo - 1e-3, hi + 1e-3]``. Ranges are in the network's (scaled) input units.
 
 ``nn`` -- the adaptive one-layer neural network ``w_nn^T psi(chi)`` of Section VI

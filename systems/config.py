@@ -28,7 +28,7 @@ class ProjectionConfig:
     """Outer sets and boundary layers of the smooth projection (see ``projection.py``).
 
     ``w_hat`` entries in ``[-w_max, w_max]``, ``p_hat`` in ``[-p_max, p_max]``,
-    ``Delta_hat`` in ``[delta_min, delta_max]`` with ``delta_min > 0`` (paper-notes item 5:
+    ``Delta_hat`` in ``[delta_min, delta_max]`` with ``delta_min > 0`` (docs/paper-corrections.md §5:
     ``Delta -> 0`` flattens an MF to a constant; the positive floor keeps every MF
     informative). Bounds were fixed before any comparison: ``w_max = 100`` is about 40x the
     largest gravity torque of the reference arm (2.65 N m), ``p_max = 10`` is 10x the
@@ -57,7 +57,7 @@ class AflConfig:
     Initial estimates are drawn uniformly from the ``*_range`` intervals (the paper:
     ``w_hat(0), p_hat(0)`` in [-1, 1], ``Delta_hat(0)`` in [0, 1]; we draw widths from
     ``[delta_min + delta_layer, 1]``, the part of [0, 1] inside the projection's inner set,
-    paper-notes item 9). ``w0_zero`` starts ``w_hat`` at exactly 0.
+    docs/paper-corrections.md §9). ``w0_zero`` starts ``w_hat`` at exactly 0.
     """
 
     K_r: List[float] = dc.field(default_factory=lambda: [50.0, 20.0])

@@ -184,6 +184,6 @@ class TaskSpaceController(LawCompensatorPorts, LeafSystem):
                                sigma_min=sigma, squared_norms=out[7:9])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        if not self.num_estimates:  # drake-notes: still called without continuous state
+        if not self.num_estimates:  # docs/drake-pitfalls.md: still called without continuous state
             return
         derivatives.get_mutable_vector().SetFromVector(self._solution(context).state_dot)

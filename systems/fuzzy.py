@@ -13,9 +13,9 @@ conditions on ``R``; both are the same even polynomial
 which is C^1 on the real line (zero slope at -1, 0, 1). The MF of an input ``x_l`` with
 centre parameter ``p`` and width parameter ``Delta`` is ``mu = phi(p - Delta * x_l)`` (68):
 it is centred at ``x = p / Delta`` with half-width ``1 / Delta`` (``Delta`` is an inverse
-width; see ``../shared/paper-notes.md`` item 5).
+width; see docs/paper-corrections.md §5).
 
-Network structure (paper-notes item 4)
+Network structure (docs/paper-corrections.md §4)
 --------------------------------------
 ``chi = [x, xdot, x_d, xdot_d, xddot_d]`` has ``S = 5`` signals of ``m`` task coordinates.
 Each signal ``s`` has its own product-grid sub-network over its ``m`` inputs with

@@ -214,7 +214,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         return EventStatus.Succeeded()
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        # drake-notes: a Python override is still called without continuous state.
+        # docs/drake-pitfalls.md: a Python override is still called without continuous state.
         return
 
 

@@ -6,7 +6,7 @@ function ``y_s = exp(-c_s psi(q))`` (61) is driven down by the subtask controlle
 
 .. math::  J_s = -c_s\\, y_s\\, \\nabla\\psi(q)^T.
 
-(paper-notes item 13: the constant of (61) is called ``c_s`` here; the ``c`` of (65)-(66)
+(docs/paper-corrections.md §13: the constant of (61) is called ``c_s`` here; the ``c`` of (65)-(66)
 is a different constant, see ``safl.analysis.subtask_bound``.)
 
 Objectives shipped (each with an exact gradient, checked against finite differences in

@@ -29,9 +29,9 @@ The law (:class:`UncertainJacobianLaw`):
 - ``r = J_hat^{-1}(xdot_d + alpha e) - qdot``  (37)
 - the torque term ``J_hat^T e`` (``J_e = J_hat``), eq. (42)
 - ``Phi_hat_J_dot = Proj(-Gamma_J W_J^T e)``  (43), with ``Gamma_J`` an ``s x s``
-  diagonal (paper-notes item 3) and the smooth box projection of ``projection.py``.
+  diagonal (docs/paper-corrections.md §3) and the smooth box projection of ``projection.py``.
 
-Sign of (43): from (37), ``edot = J_hat r - alpha e - J_tilde qdot`` (paper-notes item 1: the
+Sign of (43): from (37), ``edot = J_hat r - alpha e - J_tilde qdot`` (docs/paper-corrections.md §1: the
 text prints ``-J_hat r``), and ``J_tilde qdot = W_J Phi_tilde_J`` (39). In ``V_2`` (45) the
 term ``-e^T W_J Phi_tilde_J`` cancels against ``Phi_tilde_J^T Gamma_J^{-1} Phi_tilde_J_dot =
 -Phi_tilde_J^T Gamma_J^{-1} Phi_hat_J_dot`` exactly when ``Phi_hat_J_dot = -Gamma_J W_J^T e``.

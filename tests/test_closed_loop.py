@@ -6,7 +6,7 @@ import pytest
 
 from safl.analysis.metrics import compute_metrics, outer_set_violation
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
+from safl.analysis.simulation import SimulationDivergedError, simulate
 
 
 def run(controller="afl", duration=None, accuracy=None, scheme=None):
@@ -167,3 +167,22 @@ def test_peak_metric_does_not_depend_on_the_step_cap(paper_runs):
     dense = compute_metrics(simulate(s))
     assert ma["max_e_norm_after_10s"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
     assert dense["max_e_norm_after_10s_logged"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
+
+
+def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
+    """The guard trips after t = 0 (|e| grows past a 1 mm limit during the transient) and the
+    run stops with SimulationDivergedError naming the signal, the threshold and the time; a
+    guard that named the Python controller instead of the diagram would crash the process
+    here (the test would not report at all)."""
+    sc = load_scenario("known-jacobian")
+    sc.duration_s = 5.0
+    sc.max_task_error_m = 1e-3
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate(sc)
+    msg = str(info.value)
+    assert "exceeded max_task_error_m = 0.001 m" in msg and "\n" not in msg
+    t_trip = float(msg.split("at t = ")[-1].split(" s")[0])
+    assert 0.0 < t_trip < 5.0
+    # negative control: with the scenario's own limit the same run completes
+    sc.max_task_error_m = load_scenario("known-jacobian").max_task_error_m
+    assert simulate(sc).sim_time_s == pytest.approx(5.0)
