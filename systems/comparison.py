@@ -21,7 +21,7 @@ scenario swaps them with its ``controller`` field (registered in
     every MF the half-width of the spacing, ``h = (hi - lo) / (Lambda_i - 1)``. Then
     neighbouring cubic MFs sum to one on ``[lo, hi]`` (``phi(u) + phi(1 - u) = 1``), and
     ``Delta = 1 / h``, ``p = centre / h`` (centre ``p / Delta``, half-width ``1 / Delta``,
-    paper-notes item 5). A degenerate range (``hi - lo < 1e-9``) is widened to
+    see :mod:`safl.systems.fuzzy`). A degenerate range (``hi - lo < 1e-9``) is widened to
     ``[lo - 1e-3, hi + 1e-3]``. Ranges are in the network's (scaled) input units.
 
 ``nn`` -- the adaptive one-layer neural network ``w_nn^T psi(chi)`` of Section VI
@@ -50,7 +50,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from safl.systems.compensators import SelfAdjustingFuzzy
+from safl.systems.compensators import CompensatorBase, SelfAdjustingFuzzy
 from safl.systems.config import AflConfig, validate_afl_config, validate_gains
 from safl.systems.fuzzy import NUM_SIGNALS
 from safl.systems.kinematics import EndEffectorKinematics
@@ -143,12 +143,13 @@ def fair_fixed_mf(config: AflConfig, num_joints: int, num_task: int, ranges: np.
 
 
 # ============================================================== neural network compensator
-class NeuralNetworkCompensator:
+class NeuralNetworkCompensator(CompensatorBase):
     """One-layer NN ``u = w_nn^T psi(chi)``, ``w_nn_dot = Gamma_nn psi(chi) r^T`` (Section VI).
 
     ``psi(chi) = [tanh(s * chi); 1]`` (``N = 5 m + 1`` entries with the bias, ``5 m``
     without); ``s`` is the optional per-signal ``input_scaling`` of the config (SI units by
-    default). State layout: ``vec(w_nn)`` row-major, ``w_nn[k, j]`` at ``k * n + j``
+    default). Parameter (context): ``Gamma_nn``. Any scalar type (numpy only: the law is
+    a handful of array operations). State layout: ``vec(w_nn)`` row-major, ``w_nn[k, j]`` at ``k * n + j``
     (shape ``(N, n)``), so ``num_states = N n``.
 
     Args:
@@ -168,36 +169,43 @@ class NeuralNetworkCompensator:
         self.n = int(num_joints)
         self.m = int(num_task)
         self.gamma_nn = gamma_nn
+        self.parameter_names = ("Gamma_nn",)
         self.bias = bool(bias)
         self.num_features = NUM_SIGNALS * self.m + (1 if self.bias else 0)
         self.num_states = self.num_features * self.n
         scale = np.asarray(config.input_scaling, dtype=float) if config.input_scaling else np.ones(NUM_SIGNALS)
         self._scale = np.repeat(scale, self.m)
 
+    def default_parameters(self) -> np.ndarray:
+        """``[Gamma_nn]``."""
+        return np.array([self.gamma_nn])
+
     def features(self, chi: np.ndarray) -> np.ndarray:
         """``psi(chi)``, shape ``(N,)``."""
-        chi = np.asarray(chi, dtype=float)
+        chi = np.asarray(chi)
+        if chi.dtype != object:
+            chi = chi.astype(float)
         if chi.shape != (NUM_SIGNALS * self.m,):
             raise ValueError(f"chi: expected shape ({NUM_SIGNALS * self.m},), got {chi.shape}")
         psi = np.tanh(self._scale * chi)
         return np.append(psi, 1.0) if self.bias else psi
 
     def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """Uniform in ``w0_range`` (or 0 with ``w0_zero``), like the fuzzy ``w_hat(0)``."""
         c = self.config
         if c.w0_zero:
             return np.zeros(self.num_states)
         return rng.uniform(c.w0_range[0], c.w0_range[1], self.num_states)
 
-    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(w_nn^T psi, vec(Gamma_nn psi r^T))``."""
+    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
+                 params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(w_nn^T psi, vec(Gamma_nn psi r^T))``; ``params = [Gamma_nn]`` (context)."""
+        gamma_nn = self.gamma_nn if params is None else params[0]
         W = np.asarray(theta).reshape(self.num_features, self.n)
         psi = self.features(chi)
         u = W.T @ psi
-        W_dot = self.gamma_nn * np.outer(psi, r)  # Lewis et al. (4.2.9), Section VI
+        W_dot = gamma_nn * np.outer(psi, r)  # Lewis et al. (4.2.9), Section VI
         return u, W_dot.reshape(-1)
-
-    def in_boundary_layer(self, theta) -> bool:
-        return False
 
     def bounds(self) -> BoxBounds:
         """No projection (the paper's law): an infinite box with zero layer, so that the

@@ -2,7 +2,18 @@
 
 A compensator owns a slice of the controller's continuous state. Its :meth:`evaluate`
 returns the torque contribution and the time derivative of its state; it never sees the
-plant's M, C, G or F.
+plant's M, C, G or F. The protocol is :class:`Compensator`; :class:`CompensatorBase`
+gives the defaults of its optional members.
+
+Equations in this module:
+
+- (16)-(18) with the projection: :func:`afl_adaptation_rates` (numpy, any scalar type),
+  run by :meth:`SelfAdjustingFuzzy.evaluate_numpy`; its compiled ``float`` twins are
+  :func:`safl.systems.fuzzy_kernels.afl_evaluate` (``u`` and the rates) and
+  :func:`safl.systems.fuzzy_kernels.afl_torque_step` (the same plus the torque (15)).
+  The numpy path has a runtime role: it runs in the controller's non-``float``
+  instances (``AutoDiffXd``: linearization, automatic Jacobians of the implicit
+  integrators) and is the tests' oracle of the kernels.
 """
 
 from __future__ import annotations
@@ -13,21 +24,82 @@ import numpy as np
 
 from safl.systems.config import AflConfig
 from safl.systems.fuzzy import FuzzyNetwork
+from safl.systems.laws import LawOutput, task_space_torque
 from safl.systems.projection import BoxBounds, project
 
 
 class Compensator(Protocol):
-    """Interface of an adaptive compensator with ``num_states`` continuous states."""
+    """What an adaptive compensator offers the controllers (:class:`CompensatorBase` has
+    the defaults of the optional members).
+
+    Attributes:
+        num_states: number of continuous states it owns (first slice of the controller's
+            state).
+        parameter_names: names of the entries of its numeric parameter vector (the
+            adaptation gains; declared by the controller as a Drake numeric parameter).
+    """
 
     num_states: int
+    parameter_names: tuple[str, ...]
 
-    def initial_state(self, rng: np.random.Generator) -> np.ndarray: ...
+    def default_parameters(self) -> np.ndarray:
+        """The gains it was built with, shape ``(len(parameter_names),)``."""
+        ...
 
-    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """Initial estimates drawn from ``rng`` (the same ``rng`` state gives the same
+        draw), shape ``(num_states,)``."""
+        ...
 
-    def in_boundary_layer(self, theta: np.ndarray) -> bool: ...
+    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
+                 params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(u, d theta / dt)``: its torque term ``(n,)`` and the state derivative, for
+        ``chi = [x, xdot, x_d, xdot_d, xddot_d]`` ``(5 m,)`` and ``r`` ``(n,)``. Works for
+        every scalar type of the controller (object arrays of ``AutoDiffXd``).
+        ``params`` (``None``: :meth:`default_parameters`) are the context's gains."""
+        ...
 
-    def bounds(self) -> BoxBounds | None: ...
+    def torque_float(self, theta: np.ndarray, meas, desired: np.ndarray, law: LawOutput, K_r: np.ndarray,
+                     params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """The ``float`` fast path: ``(tau, d theta / dt, [|e|^2, |tau|^2], all_finite)``
+        with ``tau = J_e^T e + K_r r + u`` (15), by the compensator's fastest path."""
+        ...
+
+    def in_boundary_layer(self, theta: np.ndarray) -> bool:
+        """Whether some estimate is in the projection's boundary layer (or outside)."""
+        ...
+
+    def bounds(self) -> BoxBounds | None:
+        """Projection box of its state (``None``: no bounded state)."""
+        ...
+
+
+class CompensatorBase:
+    """Defaults of the optional :class:`Compensator` members: no parameters, no bounds,
+    the ``float`` fast path through :meth:`evaluate` and
+    :func:`~safl.systems.laws.task_space_torque`."""
+
+    parameter_names: tuple[str, ...] = ()
+
+    def default_parameters(self) -> np.ndarray:
+        """No parameters: an empty vector."""
+        return np.zeros(0)
+
+    def in_boundary_layer(self, theta) -> bool:
+        """No projection: never in a boundary layer."""
+        return False
+
+    def bounds(self) -> BoxBounds | None:
+        """No bounded state."""
+        return None
+
+    def torque_float(self, theta, meas, desired, law: LawOutput, K_r, params):
+        """``evaluate`` + :func:`~safl.systems.laws.task_space_torque` (see :class:`Compensator`)."""
+        chi = np.concatenate([meas.x, meas.xdot, desired])
+        u, theta_dot = self.evaluate(theta, chi, law.r, params)
+        tau = task_space_torque(law.J_e, law.e, K_r, law.r, u)
+        finite = bool(np.all(np.isfinite(tau)) and np.all(np.isfinite(theta_dot)))
+        return tau, theta_dot, np.array([law.e @ law.e, tau @ tau]), finite
 
 
 BACKENDS = ("auto", "numba", "numpy")
@@ -46,7 +118,11 @@ def resolve_backend(backend: str) -> str:
     return "numba" if HAVE_NUMBA else "numpy"
 
 
-class NoCompensator:
+def _is_float(*arrays) -> bool:
+    return all(np.asarray(a).dtype != object for a in arrays)
+
+
+class NoCompensator(CompensatorBase):
     """PD-only baseline: no adaptive term, no state."""
 
     def __init__(self, num_joints: int):
@@ -54,23 +130,67 @@ class NoCompensator:
         self.num_states = 0
 
     def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """No state."""
         return np.zeros(0)
 
-    def evaluate(self, theta, chi, r):
+    def evaluate(self, theta, chi, r, params=None):
+        """``(0, [])``: the torque is the PD part alone."""
         return np.zeros(self.num_joints), np.zeros(0)
 
-    def in_boundary_layer(self, theta) -> bool:
-        return False
 
-    def bounds(self) -> BoxBounds | None:
-        return None
+#: names of the adaptation gains of (16)-(18), in the order of the parameter vector.
+AFL_GAIN_NAMES = ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p")
 
 
-class SelfAdjustingFuzzy:
+def afl_adaptation_rates(network: FuzzyNetwork, w: np.ndarray, p: np.ndarray, delta: np.ndarray,
+                         chi: np.ndarray, r: np.ndarray, gains: np.ndarray, bounds: BoxBounds,
+                         adapt_mfs: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The AFL term ``w_hat^T phi_hat`` and the projected update laws (16)-(18), numpy.
+
+    Any scalar type (object arrays of ``AutoDiffXd`` included): the ``float`` controller
+    runs the compiled twin :func:`safl.systems.fuzzy_kernels.afl_evaluate` instead.
+
+    Args:
+        network: the fuzzy network (rules, scaling).
+        w: ``w_hat``, shape ``(a, n)``; p, delta: ``p_hat``, ``Delta_hat``, shape ``(b,)``.
+        chi: ``[x, xdot, x_d, xdot_d, xddot_d]``, shape ``(5 m,)``; r: ``(n,)``.
+        gains: ``[Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p]``.
+        bounds: projection box of the state ``[vec(w), p, Delta]`` (``vec(w)`` only when
+            ``adapt_mfs`` is off).
+        adapt_mfs: ``False``: fixed MFs, only (16) without the p/Delta terms.
+
+    Returns:
+        ``(u (n,), theta_dot)`` with ``theta_dot = [vec(w_dot), p_dot, Delta_dot]``.
+    """
+    g_w, g_d, g_p, k_w, k_d, k_p = gains
+    terms = network.afl_terms(w, p, delta, chi, r)
+    u = w.T @ terms.phi  # the AFL part of (15)
+    r_norm = np.sqrt(r @ r)
+    # phi_hat - (dphi/dDelta) Delta_hat - (dphi/dp) p_hat: the factor of r^T in (16)
+    phi_minus_dphi_theta = terms.phi - terms.dphi_theta if adapt_mfs else terms.phi
+    num_w = w.size
+    w_dot = g_w * (np.outer(phi_minus_dphi_theta, r) - k_w * r_norm * w)  # (16)
+    w_dot = project(w.reshape(-1), w_dot.reshape(-1), _slice(bounds, 0, num_w))
+    if not adapt_mfs:
+        return u, w_dot
+    b = p.shape[0]
+    d_dot = g_d * (terms.dphi_delta_T_v - k_d * r_norm * delta)  # (17)
+    p_dot = g_p * (terms.dphi_p_T_v - k_p * r_norm * p)  # (18)
+    p_dot = project(p, p_dot, _slice(bounds, num_w, num_w + b))
+    d_dot = project(delta, d_dot, _slice(bounds, num_w + b, num_w + 2 * b))
+    return u, np.concatenate([w_dot, p_dot, d_dot])
+
+
+def _slice(bounds: BoxBounds, lo: int, hi: int) -> BoxBounds:
+    return BoxBounds(bounds.lower[lo:hi], bounds.upper[lo:hi], bounds.layer[lo:hi])
+
+
+class SelfAdjustingFuzzy(CompensatorBase):
     """The self-adjusting AFL term ``w_hat^T phi_hat(p_hat, Delta_hat, chi)`` with (16)-(18).
 
     State layout ``theta = [vec(w_hat) (a*n, row-major: w_hat[k, j] at k*n + j), p_hat (b),
-    Delta_hat (b)]``.
+    Delta_hat (b)]``. Parameters (context): :data:`AFL_GAIN_NAMES` (``Gamma_w``, ``k_w``
+    only with fixed MFs).
 
     .. math::
 
@@ -79,7 +199,7 @@ class SelfAdjustingFuzzy:
         \\dot{\\hat\\Delta} &= \\Gamma_\\Delta (\\tfrac{\\partial\\hat\\phi}{\\partial\\hat\\Delta})^T\\hat w r - k_\\Delta\\|r\\|\\Gamma_\\Delta\\hat\\Delta \\quad (17) \\\\
         \\dot{\\hat p} &= \\Gamma_p (\\tfrac{\\partial\\hat\\phi}{\\partial\\hat p})^T\\hat w r - k_p\\|r\\|\\Gamma_p\\hat p \\quad (18)
 
-    each passed through the smooth box projection.
+    each passed through the smooth box projection (:func:`afl_adaptation_rates`).
 
     Args:
         config: gains, rules, projection bounds and initial ranges.
@@ -88,8 +208,8 @@ class SelfAdjustingFuzzy:
         adapt_mfs: ``False`` freezes ``p`` and ``Delta`` at ``fixed_p``/``fixed_delta`` (the
             fixed-MF comparison controller of Section VI: only (16) with the p/Delta terms
             absent, since constant MFs have no estimation error).
-        backend: ``"auto"`` (default: the compiled kernel of :mod:`safl.systems.fuzzy_kernels`
-            when numba imports, else numpy), ``"numba"`` or ``"numpy"`` (the reference).
+        backend: ``"auto"`` (default: the compiled kernels of :mod:`safl.systems.fuzzy_kernels`
+            for ``float`` when numba imports, else numpy), ``"numba"`` or ``"numpy"``.
     """
 
     def __init__(self, config: AflConfig, num_joints: int, num_task: int, *, adapt_mfs: bool = True,
@@ -114,18 +234,22 @@ class SelfAdjustingFuzzy:
             self.fixed_p = np.broadcast_to(np.asarray(fixed_p if fixed_p is not None else 1.0, float), (self.b,)).copy()
             self.fixed_delta = np.broadcast_to(
                 np.asarray(fixed_delta if fixed_delta is not None else 1.0, float), (self.b,)).copy()
+        self._gains = np.array([config.Gamma_w, config.Gamma_delta, config.Gamma_p,
+                                config.k_w, config.k_delta, config.k_p], dtype=float)
+        self.parameter_names = AFL_GAIN_NAMES if adapt_mfs else ("Gamma_w", "k_w")
+        self._bounds = self._all_bounds()
         self.backend = resolve_backend(backend)
-        self._kernel = None
+        self.kernel_params = None
         if self.backend == "numba":
             from safl.systems import fuzzy_kernels
 
-            full = self.bounds()
-            self._kernel_params = fuzzy_kernels.AflKernelParams.make(
-                self.network.rules_per_input, self.n, adapt_mfs,
-                (config.Gamma_w, config.Gamma_delta, config.Gamma_p, config.k_w, config.k_delta, config.k_p),
+            full = self._bounds
+            self.kernel_params = fuzzy_kernels.AflKernelParams.make(
+                self.network.rules_per_input, self.n, adapt_mfs, self._gains,
                 self.network.input_scaling, full.lower, full.upper, full.layer,
                 None if adapt_mfs else self.fixed_p, None if adapt_mfs else self.fixed_delta)
-            self._kernel = fuzzy_kernels.afl_evaluate
+            self._afl_evaluate = fuzzy_kernels.afl_evaluate
+            self._afl_torque_step = fuzzy_kernels.afl_torque_step
 
     # -------------------------------------------------------------- state layout
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -137,7 +261,7 @@ class SelfAdjustingFuzzy:
         d = theta[self.num_w + self.b:]
         return w, p, d
 
-    def bounds(self) -> BoxBounds:
+    def _all_bounds(self) -> BoxBounds:
         if not self.adapt_mfs:
             return self.w_bounds
         return BoxBounds(
@@ -145,7 +269,27 @@ class SelfAdjustingFuzzy:
             np.concatenate([self.w_bounds.upper, self.p_bounds.upper, self.delta_bounds.upper]),
             np.concatenate([self.w_bounds.layer, self.p_bounds.layer, self.delta_bounds.layer]))
 
+    def bounds(self) -> BoxBounds:
+        """Projection box of ``[vec(w), p, Delta]`` (``vec(w)`` only with fixed MFs)."""
+        return self._bounds
+
+    def default_parameters(self) -> np.ndarray:
+        """The gains of :attr:`parameter_names` from the config."""
+        return self._gains.copy() if self.adapt_mfs else self._gains[[0, 3]].copy()
+
+    def _full_gains(self, params) -> np.ndarray:
+        """The 6 gains of (16)-(18) from a parameter vector (``None``: the config's)."""
+        if params is None:
+            return self._gains
+        if self.adapt_mfs:
+            return params
+        g = np.zeros(6, dtype=np.asarray(params).dtype)
+        g[0], g[3] = params[0], params[1]
+        return g
+
     def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """``w_hat(0)`` uniform in ``w0_range`` (or 0), ``p_hat(0)``, ``Delta_hat(0)``
+        uniform in ``p0_range``, ``delta0_range``."""
         c = self.config
         if c.w0_zero:
             w0 = np.zeros(self.num_w)
@@ -158,39 +302,45 @@ class SelfAdjustingFuzzy:
         return np.concatenate([w0, p0, d0])
 
     def in_boundary_layer(self, theta: np.ndarray) -> bool:
-        return not bool(np.all(self.bounds().in_inner_set(theta)))
+        """Whether some estimate is outside the projection's inner set."""
+        return not bool(np.all(self._bounds.in_inner_set(theta)))
 
     # -------------------------------------------------------------- the law
-    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
+                 params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Returns ``(w_hat^T phi_hat, d theta / dt)`` for the measured ``chi`` and ``r``.
 
-        Runs the compiled kernel (:func:`safl.systems.fuzzy_kernels.afl_evaluate`) when
-        ``backend == "numba"``, else :meth:`evaluate_numpy` (the reference); both give the
-        same numbers to round-off (tests/test_kernels.py).
+        ``float`` inputs with ``backend == "numba"``: the compiled kernel
+        (:func:`safl.systems.fuzzy_kernels.afl_evaluate`); otherwise (another scalar type,
+        or the numpy backend) :meth:`evaluate_numpy`. Both give the same numbers to
+        round-off (tests/test_kernels.py).
         """
-        if self._kernel is not None:
-            kp = self._kernel_params
-            return self._kernel(np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(chi, dtype=float),
-                                np.ascontiguousarray(r, dtype=float), kp.iparams, kp.fparams, kp.bounds, kp.fixed)
-        return self.evaluate_numpy(theta, chi, r)
+        if self.kernel_params is not None and _is_float(theta, chi, r) and (params is None or _is_float(params)):
+            kp = self.kernel_params
+            fp = kp.fparams
+            if params is not None:
+                fp = fp.copy()
+                fp[:6] = self._full_gains(params)
+            return self._afl_evaluate(np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(chi, dtype=float),
+                                      np.ascontiguousarray(r, dtype=float), kp.iparams, fp, kp.bounds, kp.fixed)
+        return self.evaluate_numpy(theta, chi, r, params)
 
-    def evaluate_numpy(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Plain numpy (16)-(18) via :meth:`FuzzyNetwork.afl_terms`: the test oracle of the kernel."""
-        c = self.config
+    def evaluate_numpy(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
+                       params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Plain numpy (16)-(18) (:func:`afl_adaptation_rates`): any scalar type; the
+        test oracle of the kernels."""
         w, p, d = self.split(theta)
-        terms = self.network.afl_terms(w, p, d, chi, r)
-        u = w.T @ terms.phi  # the AFL part of (15)
-        r_norm = float(np.sqrt(r @ r))
-        if self.adapt_mfs:
-            regress = terms.phi - terms.dphi_theta
-        else:
-            regress = terms.phi
-        w_dot = c.Gamma_w * (np.outer(regress, r) - c.k_w * r_norm * w)  # (16)
-        w_dot = project(theta[: self.num_w], w_dot.reshape(-1), self.w_bounds)
-        if not self.adapt_mfs:
-            return u, w_dot
-        d_dot = c.Gamma_delta * (terms.dphi_delta_T_v - c.k_delta * r_norm * d)  # (17)
-        p_dot = c.Gamma_p * (terms.dphi_p_T_v - c.k_p * r_norm * p)  # (18)
-        p_dot = project(p, p_dot, self.p_bounds)
-        d_dot = project(d, d_dot, self.delta_bounds)
-        return u, np.concatenate([w_dot, p_dot, d_dot])
+        return afl_adaptation_rates(self.network, w, p, d, chi, r, self._full_gains(params), self._bounds,
+                                    self.adapt_mfs)
+
+    def torque_float(self, theta, meas, desired, law: LawOutput, K_r, params):
+        """``(tau, theta_dot, [|e|^2, |tau|^2], all_finite)`` in one compiled call
+        (:func:`safl.systems.fuzzy_kernels.afl_torque_step`, any ``n``, ``m``)."""
+        kp = self.kernel_params
+        if kp is None:
+            return CompensatorBase.torque_float(self, theta, meas, desired, law, K_r, params)
+        n = self.n
+        out = np.empty(n + 3 + self.num_states)
+        self._afl_torque_step(theta, meas.x, meas.xdot, desired, law.e, law.r, law.J_e, K_r, self._full_gains(params),
+                              kp.iparams, kp.fparams, kp.bounds, kp.fixed, out)
+        return out[:n], out[n + 3:], out[n:n + 2], out[n + 2] == 1.0

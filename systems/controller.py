@@ -1,4 +1,4 @@
-"""The task-space AFL controller as a Drake ``LeafSystem``.
+"""The task-space AFL controller as a Drake ``LeafSystem``, scalar-convertible.
 
 ``TaskSpaceController`` composes a task-space law (``laws.py``: how e, r and the Jacobian
 of ``J^T e`` are formed, with optional kinematic estimates) and a compensator
@@ -8,7 +8,26 @@ the simulator's integrator. The torque is (15) / (42) / (58):
 
 .. math::  \\tau = J_e^T e + K_r r + u_{\\mathrm{comp}}.
 
-Ports (all vector-valued):
+Scalar types: ``TaskSpaceController_[T]`` for ``T`` in ``float``, ``AutoDiffXd``
+(pydrake's ``TemplateSystem``; ``TaskSpaceController`` is the ``float`` one), so
+``diagram.ToAutoDiffXd()``, ``Linearize`` and ``FirstOrderTaylorApproximation`` of a closed
+loop work, and an implicit integrator can use the automatic Jacobian. The ``float``
+instance runs the laws' and compensators' compiled fast paths
+(:meth:`TaskLaw.evaluate_float`, :meth:`Compensator.torque_float`); the ``AutoDiffXd``
+instance their numpy paths, with the kinematics of ``plant.ToAutoDiffXd()``
+(:meth:`EndEffectorKinematics.to_autodiff`). ``symbolic::Expression`` is not offered: the
+fuzzy MFs (67) are piecewise polynomials whose branch ``|u| < 1`` a symbolic value cannot
+decide, and the singularity guard needs the numeric ``sigma_min(J)``
+(:meth:`ToSymbolic` raises saying so).
+
+Parameters (Drake numeric parameters, read from the context at every evaluation):
+``K_r`` (index :attr:`K_r_parameter_index`), the law's (e.g. ``alpha``) and the
+compensator's (``Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p``); see
+:meth:`get_parameter_names`. Initial estimates: the default state is drawn from ``seed``
+with numpy at construction (as before); :meth:`set_random_estimates` draws them from a
+Drake ``RandomGenerator`` (see :func:`safl.systems.ports.set_random_context`).
+
+Ports (all vector-valued; the interface of :mod:`safl.systems.ports`):
 
 - input ``estimated_state``: the plant's full state ``[q; v]`` (``num_multibody_states``).
 - input ``desired_trajectory``: ``[x_d; xdot_d; xddot_d]``, shape ``(3 m,)``.
@@ -28,13 +47,18 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from safl.systems.compensators import Compensator
 from safl.systems.kinematics import EndEffectorKinematics, TaskMeasurement
-from safl.systems.laws import TaskLaw
+from safl.systems.laws import TaskLaw, scalar_value, task_space_torque, values
 from safl.systems.ports import LawCompensatorPorts
+
+#: the scalar types of the controllers (see the module docstring for why not Expression).
+SCALAR_TYPES = [float, AutoDiffXd]
 
 
 @dataclass
@@ -47,143 +71,142 @@ class ControlSolution:
     x: np.ndarray
     state_dot: np.ndarray
     sigma_min: float
-    squared_norms: np.ndarray | None = None  # [|e|^2, |tau|^2], filled by TaskSpaceController
+    squared_norms: np.ndarray
 
 
 def with_task_state(meas: TaskMeasurement, task_state: np.ndarray, m: int) -> TaskMeasurement:
     """``meas`` with ``x``, ``xdot`` replaced by ``task_state = [x; xdot]`` (``(2 m,)``); ``q``,
-    ``v`` and ``J`` are kept."""
-    y = np.asarray(task_state, dtype=float)
+    ``v`` and ``J`` are kept. Any scalar type."""
+    y = np.asarray(task_state)
+    if y.dtype != object:
+        y = y.astype(float)
     return replace(meas, x=y[:m].copy(), xdot=y[m:2 * m].copy())
 
 
-def _fused_kernel(law, compensator, n: int, m: int):
-    """``(kernel, params)`` of the fused known-Jacobian + AFL fast path, or ``None`` when it
-    does not apply (another law or compensator, numpy backend, or ``m != 2`` / ``n != 2``)."""
-    from safl.systems.compensators import SelfAdjustingFuzzy
-    from safl.systems.laws import KnownJacobianLaw
-
-    if not (type(law) is KnownJacobianLaw and type(compensator) is SelfAdjustingFuzzy):
-        return None
-    if getattr(compensator, "_kernel", None) is None or n != 2 or m != 2 or law.num_states != 0:
-        return None
-    from safl.systems.fuzzy_kernels import KNOWN_HEADER, known_afl_step
-
-    if np.asarray(law.alpha).shape != (2,):
-        return None
-    return known_afl_step, compensator._kernel_params, KNOWN_HEADER
+def no_symbolic(system) -> None:
+    """Raises the error that explains why a safl controller has no ``Expression`` form."""
+    raise RuntimeError(
+        f"{system.get_name()}: scalar conversion to symbolic::Expression is not supported: the fuzzy "
+        f"membership functions (67) and the projection are piecewise (branches on |u| < 1 and on the "
+        f"sign of the update), and the singularity guard needs the numeric sigma_min(J); a symbolic "
+        f"value cannot decide those branches. Use ToAutoDiffXd() for derivatives.")
 
 
-class TaskSpaceController(LawCompensatorPorts, LeafSystem):
-    """Task-space controller ``tau = J_e^T e + K_r r + u_comp`` (see module docstring).
+@TemplateSystem.define("TaskSpaceController_", T_list=SCALAR_TYPES)
+def TaskSpaceController_(T):
+    """``TaskSpaceController_[T]``: the task-space controller for scalar type ``T``."""
 
-    Args:
-        kinematics: where x, xdot, J and the joint states are read from the plant state.
-        law: the task-space law (e.g. :class:`~safl.systems.laws.KnownJacobianLaw`).
-        compensator: the adaptive term (e.g. :class:`~safl.systems.compensators.SelfAdjustingFuzzy`).
-        K_r: diagonal of ``K_r``, shape ``(n,)`` [N m s / rad].
-        seed: seed of the initial estimates drawn by the compensator (default state).
-        initial_estimates: ``theta_0`` (``(num_estimates,)``); if given, ``seed`` is not used.
-        measured_task_input: declare the input port ``measured_task_state`` (module
-            docstring); off by default (the general, non-fused path is used when on).
-    """
+    class Impl(LawCompensatorPorts, LeafSystem_[T]):
+        """Task-space controller ``tau = J_e^T e + K_r r + u_comp`` (see module docstring).
 
-    def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator,
-                 K_r, seed: int = 0, *, initial_estimates: np.ndarray | None = None,
-                 measured_task_input: bool = False):
-        LeafSystem.__init__(self)
-        self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
-        n, m = self.num_joints, self.num_task
-        self.has_measured_task_input = bool(measured_task_input)
-        self._fused = None if measured_task_input else _fused_kernel(law, compensator, n, m)
+        Args:
+            kinematics: where x, xdot, J and the joint states are read from the plant
+                state (a ``float`` plant; the ``AutoDiffXd`` instance uses its
+                :meth:`~EndEffectorKinematics.to_autodiff`).
+            law: the task-space law (e.g. :class:`~safl.systems.laws.KnownJacobianLaw`).
+            compensator: the adaptive term (e.g. :class:`~safl.systems.compensators.SelfAdjustingFuzzy`).
+            K_r: diagonal of ``K_r``, shape ``(n,)`` [N m s / rad] (the parameter's default).
+            seed: seed of the initial estimates drawn by the compensator (default state).
+            initial_estimates: ``theta_0`` (``(num_estimates,)``); if given, ``seed`` is not used.
+            measured_task_input: declare the input port ``measured_task_state`` (module
+                docstring); off by default.
+        """
 
-        self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
-        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
-        self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
-        if self.num_estimates > 0:
-            self.DeclareContinuousState(BasicVector(self._x0))
-        self._cache = self.DeclareCacheEntry(
-            "control_solution",
-            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution),
-            {self.all_sources_ticket()})
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", n, lambda c, o: o.SetFromVector(self._solution(c).tau))
-        self._error_port = self.DeclareVectorOutputPort(
-            "task_error", m, lambda c, o: o.SetFromVector(self._solution(c).e))
-        self._r_port = self.DeclareVectorOutputPort(
-            "r", n, lambda c, o: o.SetFromVector(self._solution(c).r))
-        self._x_port = self.DeclareVectorOutputPort(
-            "task_position", m, lambda c, o: o.SetFromVector(self._solution(c).x))
-        self._estimates_port = self.DeclareVectorOutputPort(
-            "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()})
-        self._norms_port = self.DeclareVectorOutputPort("squared_norms", 2, self._calc_squared_norms)
-        self._sigma_port = self.DeclareVectorOutputPort(
-            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
+        def _construct(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator,
+                       K_r, seed: int = 0, *, initial_estimates: np.ndarray | None = None,
+                       measured_task_input: bool = False, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
+            n, m = self.num_joints, self.num_task
+            self.has_measured_task_input = bool(measured_task_input)
+            self._is_float = T is float
+            self._kin = kinematics if self._is_float else kinematics.to_autodiff()
 
-    # ------------------------------------------------------------------ calc
-    def _solution(self, context) -> ControlSolution:
-        return self._cache.Eval(context)
+            self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
+            self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+            self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input \
+                else None
+            self._declare_gain_parameters(BasicVector_[T])
+            if self.num_estimates > 0:
+                self.DeclareContinuousState(BasicVector_[T](self._x0))
+            self._cache = self.DeclareCacheEntry(
+                "control_solution",
+                ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution),
+                {self.all_sources_ticket()})
+            self._actuation_port = self.DeclareVectorOutputPort(
+                "actuation", n, lambda c, o: o.SetFromVector(self._solution(c).tau))
+            self._error_port = self.DeclareVectorOutputPort(
+                "task_error", m, lambda c, o: o.SetFromVector(self._solution(c).e))
+            self._r_port = self.DeclareVectorOutputPort(
+                "r", n, lambda c, o: o.SetFromVector(self._solution(c).r))
+            self._x_port = self.DeclareVectorOutputPort(
+                "task_position", m, lambda c, o: o.SetFromVector(self._solution(c).x))
+            self._estimates_port = self.DeclareVectorOutputPort(
+                "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()})
+            self._norms_port = self.DeclareVectorOutputPort(
+                "squared_norms", 2, lambda c, o: o.SetFromVector(self._solution(c).squared_norms))
+            self._sigma_port = self.DeclareVectorOutputPort(
+                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
 
-    def _calc_estimates(self, context, output):
-        if self.num_estimates:
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.kinematics, other.law, other.compensator, other.K_r,
+                            initial_estimates=other.initial_estimates(),
+                            measured_task_input=other.has_measured_task_input, converter=converter)
 
-    def _calc_squared_norms(self, context, output):
-        sol = self._solution(context)
-        if sol.squared_norms is not None:
-            output.SetFromVector(sol.squared_norms)
-        else:  # a ControlSolution made elsewhere (e.g. by a subclass)
-            output.SetFromVector([sol.e @ sol.e, sol.tau @ sol.tau])
+        def ToSymbolic(self):
+            """Not offered: raises, saying why (module docstring)."""
+            no_symbolic(self)
 
-    def _calc_solution(self, context, abstract_value):
-        t = context.get_time()
-        plant_state = self._state_port.Eval(context)
-        desired = self._desired_port.Eval(context)
-        m = self.num_task
-        if self.num_estimates:
-            theta = context.get_continuous_state_vector().CopyToVector()
-        else:
-            theta = self._x0
-        meas = self.kinematics.measure(plant_state)
-        if self._task_port is not None:  # x, xdot from the external sensor
-            meas = with_task_state(meas, self._task_port.Eval(context), m)
-        if self._fused is not None:
-            sol = self._fused_solution(meas, desired, theta)
-            if sol is not None:
-                abstract_value.set_value(sol)
+        # -------------------------------------------------------------- calc
+        def _solution(self, context) -> ControlSolution:
+            return self._cache.Eval(context)
+
+        def _calc_estimates(self, context, output):
+            if self.num_estimates:
+                output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+        def _calc_solution(self, context, abstract_value):
+            t = context.get_time() if self._is_float else scalar_value(context.get_time())
+            plant_state = self._state_port.Eval(context)
+            desired = self._desired_port.Eval(context)
+            m, nc = self.num_task, self._nc
+            theta = context.get_continuous_state_vector().CopyToVector() if self.num_estimates else self._x0
+            meas = self._kin.measure(plant_state)
+            if self._task_port is not None:  # x, xdot from the external sensor
+                meas = with_task_state(meas, self._task_port.Eval(context), m)
+            K_r, law_params, comp_params = self._gain_parameters(context)
+            theta_c, theta_l = theta[:nc], theta[nc:]
+            if self._is_float:
+                law = self.law.evaluate_float(meas, desired, theta_l, t, law_params)
+                if law is None:  # the law's numpy path (raises the informative errors)
+                    law = self.law.evaluate(meas, desired[:m], desired[m:2 * m], theta_l, t, law_params)
+                tau, comp_dot, norms, finite = self.compensator.torque_float(theta_c, meas, desired, law, K_r,
+                                                                              comp_params)
+                state_dot = comp_dot if self._nl == 0 else np.concatenate([comp_dot, law.theta_dot])
+                finite = finite and (self._nl == 0 or bool(np.all(np.isfinite(law.theta_dot))))
+            else:
+                law = self.law.evaluate(meas, desired[:m], desired[m:2 * m], theta_l, t, law_params)
+                chi = np.concatenate([meas.x, meas.xdot, desired])
+                u, comp_dot = self.compensator.evaluate(theta_c, chi, law.r, comp_params)
+                tau = task_space_torque(law.J_e, law.e, K_r, law.r, u)  # (15), (42), (58)
+                state_dot = np.concatenate([comp_dot, law.theta_dot])
+                norms = np.array([law.e @ law.e, tau @ tau])
+                finite = bool(np.all(np.isfinite(values(tau))) and np.all(np.isfinite(values(state_dot))))
+            if not finite:
+                bad = "torque" if not np.all(np.isfinite(values(tau))) else "estimate derivative"
+                raise RuntimeError(
+                    f"controller diverged at t = {t:.6g} s: non-finite {bad} "
+                    f"(q = {values(meas.q)}, |e| = {np.linalg.norm(values(law.e)):.3g} m)")
+            abstract_value.set_value(ControlSolution(tau=tau, e=law.e, r=law.r, x=meas.x, state_dot=state_dot,
+                                                     sigma_min=law.sigma_min, squared_norms=norms))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            if not self.num_estimates:  # Drake calls a Python override even without continuous state
                 return
-        x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
-        law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc:], t)
-        chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
-        u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
-        tau = law.J_e.T @ law.e + self.K_r * law.r + u  # (15), (42), (58)
-        state_dot = np.concatenate([comp_dot, law.theta_dot])
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(state_dot))):
-            raise RuntimeError(
-                f"controller diverged at t = {t:.6g} s: non-finite "
-                f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate derivative'} "
-                f"(q = {meas.q}, |e| = {np.linalg.norm(law.e):.3g} m)")
-        abstract_value.set_value(ControlSolution(tau=tau, e=law.e, r=law.r, x=meas.x, state_dot=state_dot,
-                                                 sigma_min=law.sigma_min,
-                                                 squared_norms=np.array([law.e @ law.e, tau @ tau])))
+            derivatives.get_mutable_vector().SetFromVector(self._solution(context).state_dot)
 
-    def _fused_solution(self, meas, desired, theta) -> ControlSolution | None:
-        """Known-Jacobian law + AFL compensator in one compiled call
-        (:func:`safl.systems.fuzzy_kernels.known_afl_step`); the same numbers as the
-        general path to round-off. Returns ``None`` (use the general path, which raises the
-        informative errors) when ``J`` is too close to singular or a value is not finite."""
-        kernel, kp, header = self._fused
-        law = self.law
-        out = np.empty(header + self._nc)
-        kernel(meas.x, meas.xdot, meas.J, meas.v, desired, law.alpha, self.K_r, theta, kp.iparams, kp.fparams,
-               kp.bounds, kp.fixed, out)
-        sigma = float(out[6])
-        if not (sigma >= law.min_sigma and out[9] == 1.0):
-            return None
-        return ControlSolution(tau=out[0:2], e=out[2:4], r=out[4:6], x=meas.x, state_dot=out[header:],
-                               sigma_min=sigma, squared_norms=out[7:9])
+    return Impl
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        if not self.num_estimates:  # drake-notes: still called without continuous state
-            return
-        derivatives.get_mutable_vector().SetFromVector(self._solution(context).state_dot)
+
+#: the ``float`` task-space controller (``TaskSpaceController_[float]``).
+TaskSpaceController = TaskSpaceController_[None]

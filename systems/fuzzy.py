@@ -1,6 +1,7 @@
 """Self-adjusting fuzzy network of Appendix B, eqs. (67)-(70), in the grouped form of (13).
 
-Plain, vectorized numpy; no Drake. The controller LeafSystems wrap it.
+Plain, vectorized numpy; no Drake. The controller LeafSystems wrap it. Every function
+takes ``float`` arrays or object arrays of ``AutoDiffXd`` (the scalar-converted controller).
 
 Membership function
 -------------------
@@ -42,16 +43,24 @@ NUM_SIGNALS = 5
 SIGNAL_NAMES = ("x", "xdot", "x_d", "xdot_d", "xddot_d")
 
 
+def _as_array(a) -> np.ndarray:
+    """``a`` as a ``float`` array, or unchanged if it is an object array (``AutoDiffXd``
+    entries: the network's numpy path works for every scalar type)."""
+    a = np.asarray(a)
+    return a if a.dtype == object else a.astype(float, copy=False)
+
+
 def membership(u: np.ndarray) -> np.ndarray:
-    """The 1-D polynomial MF of (67) with support [-1, 1]; vectorized over ``u``."""
-    u = np.asarray(u, dtype=float)
+    """The 1-D polynomial MF of (67) with support [-1, 1]; vectorized over ``u`` (any
+    scalar type)."""
+    u = _as_array(u)
     au = np.abs(u)
     return np.where(au < 1.0, 1.0 - 3.0 * u * u + 2.0 * au * au * au, 0.0)
 
 
 def membership_derivative(u: np.ndarray) -> np.ndarray:
     """d(phi)/du = 6 u (|u| - 1) on [-1, 1], 0 outside (continuous, zero at -1, 0, 1)."""
-    u = np.asarray(u, dtype=float)
+    u = _as_array(u)
     au = np.abs(u)
     return np.where(au < 1.0, 6.0 * u * (au - 1.0), 0.0)
 
@@ -115,7 +124,7 @@ class FuzzyNetwork:
     # ------------------------------------------------------------------ helpers
     def scaled_inputs(self, chi: np.ndarray) -> np.ndarray:
         """``chi`` (shape ``(5 m,)``) as a scaled ``(5, m)`` array."""
-        chi = np.asarray(chi, dtype=float)
+        chi = _as_array(chi)
         if chi.shape != (NUM_SIGNALS * self.m,):
             raise ValueError(f"chi: expected shape ({NUM_SIGNALS * self.m},), got {chi.shape}")
         return chi.reshape(NUM_SIGNALS, self.m) * self.input_scaling[:, None]
@@ -123,8 +132,8 @@ class FuzzyNetwork:
     def _arguments(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray):
         """Per input ``i``: ``u_i = p - Delta * chi`` of shape (5, Lambda_i), and chi_i (5,)."""
         X = self.scaled_inputs(chi)
-        P = np.asarray(p, dtype=float).reshape(NUM_SIGNALS, self.params_per_group)
-        D = np.asarray(delta, dtype=float).reshape(NUM_SIGNALS, self.params_per_group)
+        P = _as_array(p).reshape(NUM_SIGNALS, self.params_per_group)
+        D = _as_array(delta).reshape(NUM_SIGNALS, self.params_per_group)
         U = P - D * np.repeat(X, self.rules_per_input, axis=1)  # (68)
         return X, [U[:, self._offsets[i]:self._offsets[i + 1]] for i in range(self.m)]
 

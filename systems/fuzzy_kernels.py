@@ -4,8 +4,14 @@ The plain numpy implementation (:meth:`safl.systems.fuzzy.FuzzyNetwork.afl_terms
 :meth:`safl.systems.compensators.SelfAdjustingFuzzy.evaluate_numpy`) is the reference
 and the test oracle; these kernels compute the same numbers in one compiled call, without
 numpy's per-call overhead on tiny arrays (tests/test_kernels.py compares the two to
-round-off). The known-Jacobian law (7)-(10) and the torque (15) can be fused into the same
-call (:func:`known_afl_step`).
+round-off). The known-Jacobian law (7), (9) has its compiled twin
+(:func:`known_jacobian_law`, any square ``J``), and the torque (15) with the AFL term and
+(16)-(18) is one call for any ``n``, ``m`` (:func:`afl_torque_step`).
+
+Why two implementations of the same equations: the numpy ones run for every scalar type
+(``AutoDiffXd`` in the scalar-converted controller, used for linearization and for the
+implicit integrators' automatic Jacobian), the compiled ones only for ``float``; the
+``float`` controller uses these, the others the numpy path.
 
 Parameters are packed by :class:`AflKernelParams` into a few contiguous arrays so that a
 call unboxes only a handful of arguments (numba's per-argument dispatch cost is ~0.1 us).
@@ -262,66 +268,132 @@ def sigma_min_2x2(j00, j01, j10, j11):
     return math.sqrt(h)
 
 
-#: number of leading entries of :func:`known_afl_step`'s ``out`` before ``theta_dot``.
-KNOWN_HEADER = 10
+@_jit
+def _solve_in_place(A, b):
+    """Solves ``A y = b`` for square ``A`` by Gaussian elimination with partial pivoting;
+    overwrites ``A`` and ``b`` (``b`` becomes ``y``). A singular ``A`` gives non-finite ``y``."""
+    n = A.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        if p != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = tmp
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            for j in range(k, n):
+                A[i, j] -= f * A[k, j]
+            b[i] -= f * b[k]
+    for k in range(n - 1, -1, -1):
+        acc = b[k]
+        for j in range(k + 1, n):
+            acc -= A[k, j] * b[j]
+        b[k] = acc / A[k, k]
 
 
 @_jit
-def known_afl_step(x, xdot, J, qdot, desired, alpha, K_r, theta, iparams, fparams, bounds, fixed, out):
-    """Known-Jacobian law (7)-(10) + AFL compensator (15)-(18) for ``m = n = 2`` in one call.
+def known_jacobian_law(x, J, qdot, desired, alpha, out):
+    """Known-Jacobian law (7), (9) for a square ``J`` of any size ``n = m``: the compiled
+    ``float`` twin of :meth:`safl.systems.laws.KnownJacobianLaw.evaluate`.
 
     Args:
-        x, xdot: measured task position and velocity, shape ``(2,)``.
-        J: task Jacobian, shape ``(2, 2)``.
-        qdot: joint velocities, shape ``(2,)``.
-        desired: ``[x_d, xdot_d, xddot_d]``, shape ``(6,)``.
-        alpha, K_r: gain diagonals, shape ``(2,)``.
-        theta: compensator state; ``iparams`` ... ``fixed``: :class:`AflKernelParams`.
-        out: float64 buffer of length ``KNOWN_HEADER + num_states``, filled with
-            ``[tau (2), e (2), r (2), sigma_min, |e|^2, |tau|^2, all_finite (1.0 or 0.0),
-            theta_dot]``.
+        x: measured task position, ``(m,)``; J: task Jacobian, ``(m, m)``;
+        qdot: joint velocities, ``(m,)``; desired: ``[x_d, xdot_d, xddot_d]``, ``(3 m,)``;
+        alpha: gain diagonal, ``(m,)``.
+        out: float64 buffer ``(2 m + 1,)``, filled with ``[e (m), r (m), sigma_min(J)]``.
 
-    ``r = J^{-1}(xdot_d + alpha e) - qdot`` (9) is solved by Cramer's rule; a singular
-    ``J`` gives non-finite ``r`` (callers check ``sigma_min`` first).
+    ``m = 2``: ``r`` by Cramer's rule and ``sigma_min`` in closed form (the arithmetic of
+    :func:`safl.systems.laws.solve_2x2` / ``sigma_min_2x2``); else Gaussian elimination
+    with partial pivoting and ``sigma_min`` from LAPACK's SVD. A singular ``J`` gives
+    non-finite ``r``; callers check ``sigma_min`` first.
     """
-    j00 = J[0, 0]
-    j01 = J[0, 1]
-    j10 = J[1, 0]
-    j11 = J[1, 1]
-    out[6] = sigma_min_2x2(j00, j01, j10, j11)
-    e0 = desired[0] - x[0]  # (7)
-    e1 = desired[1] - x[1]
-    b0 = desired[2] + alpha[0] * e0
-    b1 = desired[3] + alpha[1] * e1
-    det = j00 * j11 - j01 * j10
-    r0 = (j11 * b0 - j01 * b1) / det - qdot[0]  # (9)
-    r1 = (j00 * b1 - j10 * b0) / det - qdot[1]
-    out[2] = e0
-    out[3] = e1
-    out[4] = r0
-    out[5] = r1
-    chi = np.empty(10)
-    chi[0] = x[0]
-    chi[1] = x[1]
-    chi[2] = xdot[0]
-    chi[3] = xdot[1]
+    m = x.shape[0]
+    for i in range(m):
+        out[i] = desired[i] - x[i]  # (7)
+    if m == 2:
+        j00 = J[0, 0]
+        j01 = J[0, 1]
+        j10 = J[1, 0]
+        j11 = J[1, 1]
+        out[4] = sigma_min_2x2(j00, j01, j10, j11)
+        b0 = desired[2] + alpha[0] * out[0]
+        b1 = desired[3] + alpha[1] * out[1]
+        det = j00 * j11 - j01 * j10
+        out[2] = (j11 * b0 - j01 * b1) / det - qdot[0]  # (9)
+        out[3] = (j00 * b1 - j10 * b0) / det - qdot[1]
+        return
+    A = np.empty((m, m))
+    y = np.empty(m)
+    for i in range(m):
+        y[i] = desired[m + i] + alpha[i] * out[i]
+        for j in range(m):
+            A[i, j] = J[i, j]
+    sv = np.linalg.svd(A)[1]
+    out[2 * m] = sv[m - 1]
+    _solve_in_place(A, y)
+    for i in range(m):
+        out[m + i] = y[i] - qdot[i]  # (9)
+
+
+@_jit
+def afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, iparams, fparams, bounds, fixed, out):
+    """The torque (15) / (42) / (58) with the AFL term and the projected (16)-(18), any
+    ``n``, ``m``, in one call: the compiled ``float`` twin of
+    :func:`safl.systems.laws.task_space_torque` + :meth:`SelfAdjustingFuzzy.evaluate_numpy`.
+
+    Args:
+        theta: compensator state ``[vec(w_hat), p_hat, Delta_hat]``.
+        x, xdot: measured task position and velocity, ``(m,)``;
+        desired: ``[x_d, xdot_d, xddot_d]``, ``(3 m,)`` (with ``x``, ``xdot``: ``chi``).
+        e: ``(m,)``, r: ``(n,)``, J_e: ``(m, n)``: the law's output.
+        K_r: diagonal of ``K_r``, ``(n,)``.
+        gains: ``[Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p]`` (the context's values).
+        iparams, fparams, bounds, fixed: the packed :class:`AflKernelParams` (``fparams``'
+            gain slots are ignored: ``gains`` replaces them).
+        out: float64 ``(n + 3 + num_states,)``, filled with
+            ``[tau (n), |e|^2, |tau|^2, all_finite (1.0 or 0.0), theta_dot]``.
+    """
+    m = iparams[I_M]
+    n = iparams[I_N]
+    fp = fparams.copy()
     for k in range(6):
-        chi[4 + k] = desired[k]
-    r = out[4:6]
-    u = np.empty(2)
-    _afl_core(theta, chi, r, iparams, fparams, bounds, fixed, u, out[KNOWN_HEADER:])
-    t0 = (j00 * e0 + j10 * e1) + K_r[0] * r0 + u[0]  # (15)
-    t1 = (j01 * e0 + j11 * e1) + K_r[1] * r1 + u[1]
-    out[0] = t0
-    out[1] = t1
-    out[7] = e0 * e0 + e1 * e1
-    out[8] = t0 * t0 + t1 * t1
+        fp[k] = gains[k]
+    chi = np.empty(5 * m)
+    for i in range(m):
+        chi[i] = x[i]
+        chi[m + i] = xdot[i]
+    for k in range(3 * m):
+        chi[2 * m + k] = desired[k]
+    u = np.empty(n)
+    _afl_core(theta, chi, r, iparams, fp, bounds, fixed, u, out[n + 3:])
+    ee = 0.0
+    for i in range(m):
+        ee += e[i] * e[i]
+    tt = 0.0
+    for c in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += J_e[i, c] * e[i]
+        t = acc + K_r[c] * r[c] + u[c]  # (15), (42), (58)
+        out[c] = t
+        tt += t * t
+    out[n] = ee
+    out[n + 1] = tt
     finite = 1.0
     for k in range(out.shape[0]):
-        if k != 9 and not math.isfinite(out[k]):
+        if k != n + 2 and not math.isfinite(out[k]):
             finite = 0.0
             break
-    out[9] = finite
+    out[n + 2] = finite
 
 
 def warm_up() -> float:
@@ -336,12 +408,17 @@ def warm_up() -> float:
     fixed = np.ones((2, 20))
     theta = np.zeros(ns)
     afl_evaluate(theta, np.zeros(10), np.zeros(2), ip, fp, bounds, fixed)
-    out = np.empty(KNOWN_HEADER + ns)
-    known_afl_step(np.zeros(2), np.zeros(2), np.eye(2), np.zeros(2), np.zeros(6), np.ones(2), np.ones(2), theta,
-                   ip, fp, bounds, fixed, out)
     # the controller passes the kinematics' memoised (read-only) arrays: a separate specialization
-    ro = [np.zeros(2), np.zeros(2), np.eye(2), np.zeros(2)]
-    for arr in ro:
-        arr.flags.writeable = False
-    known_afl_step(ro[0], ro[1], ro[2], ro[3], np.zeros(6), np.ones(2), np.ones(2), theta, ip, fp, bounds, fixed, out)
+    for writeable in (True, False):
+        x, xdot, J, qdot = np.zeros(2), np.zeros(2), np.eye(2), np.zeros(2)
+        for arr in (x, xdot, J, qdot):
+            arr.flags.writeable = writeable
+        for m in (2, 3):
+            xm, Jm = np.zeros(m), np.eye(m)
+            for arr in (xm, Jm):
+                arr.flags.writeable = writeable
+            known_jacobian_law(xm, Jm, xm, np.zeros(3 * m), np.ones(m), np.empty(2 * m + 1))
+        out = np.empty(2 + 3 + ns)
+        afl_torque_step(theta, x, xdot, np.zeros(6), np.zeros(2), np.zeros(2), J, np.ones(2), np.ones(6), ip, fp,
+                        bounds, fixed, out)
     return time.perf_counter() - t0

@@ -10,8 +10,12 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from pydrake.multibody.tree import Frame, JacobianWrtVariable, Joint
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, Frame_, JacobianWrtVariable, Joint, Joint_
+from pydrake.multibody.plant import MultibodyPlant, MultibodyPlant_
+
+
+_ANY_JOINT = tuple(Joint_[T] for (T,) in Joint_.param_list)
+_ANY_FRAME = tuple(Frame_[T] for (T,) in Frame_.param_list)
 
 
 class SingularConfigurationError(RuntimeError):
@@ -41,7 +45,9 @@ class EndEffectorKinematics:
     """Task coordinates of point ``P`` fixed in frame ``E``, as rows ``task_axes`` of ``p_WP``.
 
     Args:
-        plant: a finalized ``MultibodyPlant`` (continuous or discrete).
+        plant: a finalized ``MultibodyPlant`` (continuous or discrete), of scalar type
+            ``float`` or ``AutoDiffXd`` (the controller's ``AutoDiffXd`` instance reads its
+            kinematics from :meth:`to_autodiff`, a converted copy of the same plant).
         joints: the driven single-DOF joints, in the order of the torque output.
         frame_E: the end-effector frame (must belong to ``plant``).
         p_EP: position of the task point in ``E``, shape ``(3,)`` [m].
@@ -51,7 +57,7 @@ class EndEffectorKinematics:
 
     def __init__(self, plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
                  p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2)):
-        if not isinstance(plant, MultibodyPlant):
+        if not isinstance(plant, tuple(MultibodyPlant_[T] for (T,) in MultibodyPlant_.param_list)):
             raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
         if not plant.is_finalized():
             raise ValueError("plant: must be finalized before building a controller")
@@ -59,13 +65,13 @@ class EndEffectorKinematics:
         if not joints:
             raise ValueError("joints: need at least one driven joint")
         for j in joints:
-            if not isinstance(j, Joint):
+            if not isinstance(j, _ANY_JOINT):
                 raise TypeError(f"joints: expected Joint objects, got {type(j).__name__}")
             if j.GetParentPlant() is not plant:
                 raise ValueError(f"joints: joint '{j.name()}' is not in this plant")
             if j.num_velocities() != 1 or j.num_positions() != 1:
                 raise ValueError(f"joints: joint '{j.name()}' must have one DOF, has {j.num_velocities()}")
-        if not isinstance(frame_E, Frame):
+        if not isinstance(frame_E, _ANY_FRAME):
             raise TypeError(f"frame_E: expected a Frame, got {type(frame_E).__name__}")
         if frame_E.GetParentPlant() is not plant:
             raise ValueError(f"frame_E: frame '{frame_E.name()}' is not in this plant")
@@ -96,6 +102,23 @@ class EndEffectorKinematics:
         self._v_sel = _as_slice(self.v_index)
         self._last_state: bytes | None = None
         self._last_measurement: TaskMeasurement | None = None
+        self._is_float = isinstance(plant, MultibodyPlant)
+        self._autodiff: EndEffectorKinematics | None = None
+
+    def to_autodiff(self) -> "EndEffectorKinematics":
+        """The same kinematics on ``plant.ToAutoDiffXd()`` (same joints, frame, task point
+        and axes, looked up by index), made once and kept. Its :meth:`measure` takes and
+        returns object arrays of ``AutoDiffXd``. It is a private copy of the model (the
+        controller reads only kinematics from it), so a converted diagram need not hand
+        its converted plant to the controller."""
+        if not self._is_float:
+            return self
+        if self._autodiff is None:
+            plant_ad = self.plant.ToAutoDiffXd()
+            joints = [plant_ad.get_joint(j.index()) for j in self.joints]
+            self._autodiff = EndEffectorKinematics(plant_ad, joints, plant_ad.get_frame(self.frame_E.index()),
+                                                   self.p_EP.reshape(3), self.task_axes)
+        return self._autodiff
 
     def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
         """``TaskMeasurement`` at the plant state ``[q_all; v_all]``.
@@ -103,8 +126,11 @@ class EndEffectorKinematics:
         The last result is memoised: called again with an equal ``plant_state`` (as happens
         for most evaluations of an implicit integrator's finite-difference Jacobian, which
         perturbs the controller's states one at a time) it returns the same object. Its
-        arrays are therefore read-only; copy them before modifying.
+        arrays are therefore read-only; copy them before modifying. On an ``AutoDiffXd``
+        plant (:meth:`to_autodiff`) it is not memoised.
         """
+        if not self._is_float:
+            return self._measure_any(np.asarray(plant_state))
         plant_state = np.asarray(plant_state, dtype=float)
         key = plant_state.tobytes()
         if key == self._last_state:
@@ -131,6 +157,19 @@ class EndEffectorKinematics:
         self._last_state = key
         self._last_measurement = meas
         return meas
+
+
+    def _measure_any(self, plant_state: np.ndarray) -> TaskMeasurement:
+        """:meth:`measure` for a non-``float`` plant (no memo, no read-only flags)."""
+        plant, ctx = self.plant, self._context
+        plant.SetPositionsAndVelocities(ctx, plant_state)
+        v_all = plant_state[self._nq:]
+        p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
+        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
+                                                    self._world, self._world)
+        J_task = Jv[self.task_axes]
+        return TaskMeasurement(q=plant_state[self.q_index], v=v_all[self.v_index], x=p_WP[self.task_axes],
+                               xdot=J_task @ v_all, J=J_task[:, self.v_index])
 
 
 def _as_slice(index: np.ndarray):

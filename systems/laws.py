@@ -1,7 +1,22 @@
 """Task-space error laws: how ``e``, ``r`` and the Jacobian in ``J^T e`` are formed.
 
 A law may own continuous state (the kinematic estimates of Section V); the
-known-Jacobian law of Section III owns none.
+known-Jacobian law of Section III owns none. The protocol every law follows is
+:class:`TaskLaw`; :class:`TaskLawBase` gives the defaults of its optional members.
+
+Equations in this module:
+
+- (7) ``e = x_d - x`` and (9) ``r = J^{-1}(xdot_d + alpha e) - qdot``:
+  :meth:`KnownJacobianLaw.evaluate` (any scalar type: ``float``, ``AutoDiffXd``,
+  ``Expression``) and its compiled ``float`` twin
+  :func:`safl.systems.fuzzy_kernels.known_jacobian_law` (used by
+  :meth:`KnownJacobianLaw.evaluate_float`). Both exist because the numpy one has a
+  runtime role: it is the path of the controller's non-``float`` instances (scalar
+  conversion, linearization), and the oracle of the compiled one in the tests.
+- the PD part and the torque (15), (42), (58) ``tau = J_e^T e + K_r r + u``:
+  :func:`task_space_torque` (any scalar type; its compiled ``float`` twin is
+  :func:`safl.systems.fuzzy_kernels.afl_torque_step`, which adds the AFL term in the
+  same call).
 """
 
 from __future__ import annotations
@@ -26,7 +41,8 @@ class LawOutput:
         J_e: the matrix whose transpose multiplies ``e`` in the torque (``J`` in (15),
             ``J_hat`` in (42)), shape ``(m, n)``.
         theta_dot: derivative of the law's own state, shape ``(num_states,)``.
-        sigma_min: smallest singular value of the Jacobian the law inverts.
+        sigma_min: smallest singular value of the Jacobian the law inverts (a ``float``
+            for every scalar type: it is a monitored quantity, not differentiated).
     """
 
     e: np.ndarray
@@ -37,23 +53,147 @@ class LawOutput:
 
 
 class TaskLaw(Protocol):
+    """What a task-space law offers the controllers (:class:`TaskLawBase` has the defaults).
+
+    Attributes:
+        num_states: number of continuous states the law owns (its slice of the
+            controller's state follows the compensator's).
+        parameter_names: names of the entries of the law's numeric parameter vector
+            (declared by the controller as a Drake numeric parameter, so they can be
+            changed in the context); ``()`` when it has none.
+    """
+
     num_states: int
+    parameter_names: tuple[str, ...]
 
-    def initial_state(self) -> np.ndarray: ...
+    def default_parameters(self) -> np.ndarray:
+        """The parameter vector the law was built with, shape ``(len(parameter_names),)``."""
+        ...
 
-    def bounds(self) -> BoxBounds | None: ...
+    def initial_state(self) -> np.ndarray:
+        """Default value of the law's state, shape ``(num_states,)``."""
+        ...
+
+    def bounds(self) -> BoxBounds | None:
+        """Projection box of the law's state (``None``: no bounded state)."""
+        ...
 
     def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float) -> LawOutput: ...
+                 time: float, params: np.ndarray | None = None) -> LawOutput:
+        """``e``, ``r``, ``J_e`` and the law-state derivative at one evaluation.
+
+        Written in numpy operations that work for every scalar type the controller is
+        instantiated with (``float``; ``AutoDiffXd`` for the linearization), so
+        ``meas``, ``x_d``, ``xdot_d``, ``theta`` and ``params`` may be object arrays.
+        ``params`` (``None``: :meth:`default_parameters`) are the gains read from the
+        context. Raises :class:`SingularConfigurationError` near a singularity.
+        """
+        ...
+
+    def evaluate_float(self, meas: TaskMeasurement, desired: np.ndarray, theta: np.ndarray, time: float,
+                       params: np.ndarray) -> LawOutput:
+        """The same numbers as :meth:`evaluate` for ``float`` inputs, by the law's fastest
+        path (``desired = [x_d; xdot_d; xddot_d]``). May return ``None`` to hand the
+        evaluation to :meth:`evaluate` (which raises the informative errors)."""
+        ...
+
+
+class TaskLawBase:
+    """Defaults of the optional :class:`TaskLaw` members: no parameters, no compiled path
+    (``evaluate_float`` is ``evaluate``)."""
+
+    num_states = 0
+    parameter_names: tuple[str, ...] = ()
+
+    def default_parameters(self) -> np.ndarray:
+        """No parameters: an empty vector."""
+        return np.zeros(0)
+
+    def initial_state(self) -> np.ndarray:
+        """No state: an empty vector."""
+        return np.zeros(0)
+
+    def bounds(self) -> BoxBounds | None:
+        """No bounded state."""
+        return None
+
+    def evaluate_float(self, meas, desired, theta, time, params=None) -> LawOutput:
+        """:meth:`evaluate` on the split ``desired`` (no compiled path)."""
+        m = len(desired) // 3
+        return self.evaluate(meas, desired[:m], desired[m:2 * m], theta, time)
+
+
+def task_space_torque(J_e: np.ndarray, e: np.ndarray, K_r: np.ndarray, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The torque (15) / (42) / (58), any scalar type.
+
+    .. math::  \\tau = J_e^T e + K_r r + u
+
+    Args:
+        J_e: ``(m, n)``; e: ``(m,)``; K_r: diagonal of ``K_r``, ``(n,)``; r: ``(n,)``;
+        u: the compensator's term, ``(n,)``.
+
+    Returns:
+        ``tau``, shape ``(n,)`` [N m]. The ``float`` controller computes the same in
+        :func:`safl.systems.fuzzy_kernels.afl_torque_step` (with the AFL term) or here.
+    """
+    return J_e.T @ e + K_r * r + u  # (15), (42), (58)
+
+
+def _is_float_array(a: np.ndarray) -> bool:
+    return np.asarray(a).dtype != object
 
 
 def solve_2x2(J: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``J^{-1} b`` for a 2 x 2 ``J`` by Cramer's rule (same result as ``np.linalg.solve`` to
-    round-off for a well-conditioned ``J``; callers check ``sigma_min`` first)."""
-    j00, j01, j10, j11 = float(J[0, 0]), float(J[0, 1]), float(J[1, 0]), float(J[1, 1])
-    b0, b1 = float(b[0]), float(b[1])
+    round-off for a well-conditioned ``J``; callers check ``sigma_min`` first). Any scalar
+    type."""
+    j00, j01, j10, j11 = J[0, 0], J[0, 1], J[1, 0], J[1, 1]
+    b0, b1 = b[0], b[1]
     det = j00 * j11 - j01 * j10
     return np.array([(j11 * b0 - j01 * b1) / det, (j00 * b1 - j10 * b0) / det])
+
+
+def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``A^{-1} b`` for a small square ``A`` of any scalar type (``np.linalg.solve`` does
+    not take object arrays): Cramer's rule for 2 x 2, else Gaussian elimination with
+    partial pivoting on the values. ``float`` arrays go to ``np.linalg.solve``."""
+    n = A.shape[0]
+    if n == 2:
+        return solve_2x2(A, b)
+    if _is_float_array(A) and _is_float_array(b):
+        return np.linalg.solve(A, b)
+    M = np.array(A, dtype=object)
+    y = np.array(b, dtype=object)
+    for k in range(n):
+        p = k + int(np.argmax([abs(scalar_value(M[i, k])) for i in range(k, n)]))
+        if p != k:
+            M[[k, p]] = M[[p, k]]
+            y[[k, p]] = y[[p, k]]
+        for i in range(k + 1, n):
+            f = M[i, k] / M[k, k]
+            M[i, k:] = M[i, k:] - f * M[k, k:]
+            y[i] = y[i] - f * y[k]
+    x = np.empty(n, dtype=object)
+    for k in range(n - 1, -1, -1):
+        x[k] = (y[k] - M[k, k + 1:] @ x[k + 1:]) / M[k, k] if k < n - 1 else y[k] / M[k, k]
+    return x
+
+
+def scalar_value(s) -> float:
+    """The ``float`` value of a scalar of any type (``AutoDiffXd.value()``; ``float`` of an
+    ``Expression`` that is a constant)."""
+    v = getattr(s, "value", None)
+    if v is not None:
+        return float(v())
+    return float(s)
+
+
+def values(a: np.ndarray) -> np.ndarray:
+    """``a`` as a ``float`` array (the values of an ``AutoDiffXd`` array)."""
+    a = np.asarray(a)
+    if a.dtype != object:
+        return a.astype(float, copy=False)
+    return np.vectorize(scalar_value, otypes=[float])(a) if a.size else np.zeros(a.shape)
 
 
 def sigma_min_2x2(J: np.ndarray) -> float:
@@ -66,6 +206,8 @@ def sigma_min_2x2(J: np.ndarray) -> float:
 
 
 def smallest_singular_value(J: np.ndarray) -> float:
+    """``sigma_min(J)`` of the values of ``J`` (any scalar type; a ``float``)."""
+    J = values(J)
     if J.shape == (2, 2):
         return sigma_min_2x2(J)
     return float(np.linalg.svd(J, compute_uv=False)[-1])
@@ -77,14 +219,15 @@ def check_singularity(J: np.ndarray, threshold: float, time: float, q: np.ndarra
     if not s >= threshold:
         raise SingularConfigurationError(
             f"sigma_min({name}) = {s:.3g} fell below min_sigma_J = {threshold:g} at t = {time:.6g} s, "
-            f"q = {np.array2string(np.asarray(q), precision=4)} rad (configuration near a kinematic singularity)")
+            f"q = {np.array2string(values(q), precision=4)} rad (configuration near a kinematic singularity)")
     return s
 
 
-class KnownJacobianLaw:
+class KnownJacobianLaw(TaskLawBase):
     """Known-Jacobian law, eqs. (7)-(10): ``e = x_d - x``, ``r = J^{-1}(xdot_d + alpha e) - qdot``.
 
     Requires a square task Jacobian (``m == n``); the redundant case is Appendix A.
+    Parameters (context): ``alpha`` (``m`` entries) [1/s].
     """
 
     num_states = 0
@@ -95,21 +238,39 @@ class KnownJacobianLaw:
                              f"coordinates but {num_joints} driven joints (use the redundant controller)")
         self.alpha = np.asarray(config.alpha, dtype=float)
         self.min_sigma = float(config.min_sigma_J)
+        self.parameter_names = tuple(f"alpha[{i}]" for i in range(num_task))
+        from safl.systems import fuzzy_kernels
 
-    def initial_state(self) -> np.ndarray:
-        return np.zeros(0)
+        self._kernel = fuzzy_kernels.known_jacobian_law if fuzzy_kernels.HAVE_NUMBA else None
 
-    def bounds(self) -> BoxBounds | None:
-        return None
+    def default_parameters(self) -> np.ndarray:
+        """``alpha``, shape ``(m,)``."""
+        return self.alpha.copy()
 
     def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float) -> LawOutput:
+                 time: float, params: np.ndarray | None = None) -> LawOutput:
+        """(7), (9) in numpy, any scalar type (see :class:`TaskLaw`)."""
+        alpha = self.alpha if params is None else params
         J = meas.J
         s = check_singularity(J, self.min_sigma, time, meas.q)
         e = x_d - meas.x  # (7)
-        rhs = xdot_d + self.alpha * e
-        if J.shape == (2, 2):  # closed form: np.linalg.solve costs ~10 us on a 2 x 2
-            r = solve_2x2(J, rhs) - meas.v  # (9)
-        else:
-            r = np.linalg.solve(J, rhs) - meas.v  # (9)
+        rhs = xdot_d + alpha * e
+        r = solve_small(J, rhs) - meas.v  # (9); Cramer's rule for 2 x 2
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)
+
+    def evaluate_float(self, meas: TaskMeasurement, desired: np.ndarray, theta: np.ndarray, time: float,
+                       params: np.ndarray | None = None) -> LawOutput | None:
+        """(7), (9) by :func:`safl.systems.fuzzy_kernels.known_jacobian_law` (any ``n = m``);
+        ``None`` (use :meth:`evaluate`) near a singularity or without numba."""
+        if self._kernel is None:
+            return None
+        m = self.alpha.shape[0]
+        out = np.empty(2 * m + 1)
+        self._kernel(meas.x, meas.J, meas.v, desired, self.alpha if params is None else params, out)
+        s = out[2 * m]
+        if not s >= self.min_sigma:
+            return None
+        return LawOutput(e=out[:m], r=out[m:2 * m], J_e=meas.J, theta_dot=_EMPTY, sigma_min=float(s))
+
+
+_EMPTY = np.zeros(0)

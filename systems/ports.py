@@ -1,13 +1,33 @@
 """The port interface shared by every task-space controller of safl.
 
 Each controller (continuous ``TaskSpaceController``, ``SampledTaskSpaceController``,
-the computed-torque reference) declares the same named ports and keeps their handles in
-the attributes below; this mixin gives them the Drake-style accessors, so that a
-scenario can swap controllers by name.
+the comparison controllers, the computed-torque reference) declares the same named ports
+and keeps their handles in the attributes below; this mixin gives them the Drake-style
+accessors, so that a scenario can swap controllers by name.
 
 Inputs: ``estimated_state`` (plant ``[q; v]``), ``desired_trajectory``
 (``[x_d; xdot_d; xddot_d]``). Outputs: ``actuation``, ``task_error``, ``r``,
 ``task_position``, ``estimates``, ``squared_norms`` (``[|e|^2, |tau|^2]``), ``sigma_min``.
+
+Why one packed ``desired_trajectory`` and not Drake's ``desired_state`` +
+``desired_acceleration`` (``InverseDynamicsController``): Drake's pair is a *joint-space*
+convention (``[q_d; v_d]`` of size ``2 n`` and ``vdot_d`` of size ``n``), while every
+controller here tracks a *task-space* reference of ``3 m`` numbers, all three of which
+enter the law at once (``x_d``, ``xdot_d`` in (7)-(9) and all three in the fuzzy input
+``chi`` of (13)). Drake's ``TrajectorySource(trajectory, output_derivative_order=2)``
+produces exactly this packing (value, first and second derivative stacked), so a
+``PiecewisePolynomial`` of ``x_d(t)`` connects without an adapter, and one port keeps the
+three signals sampled together (a sampled controller holds them as one vector). The
+choice is the same for every controller of safl. A diagram that has a
+``desired_state``/``desired_acceleration`` pair in task coordinates joins them with a
+``Multiplexer([2 m, m])``.
+
+Parameters and random initial estimates (:class:`LawCompensatorPorts`): the gains are
+Drake numeric parameters of the context; :func:`set_random_context` randomizes a whole
+diagram's context and draws every safl controller's initial estimates from the same
+``RandomGenerator``. (pydrake 1.51 gives a Python ``LeafSystem`` no hook into
+``SetRandomState``: an override is never called by ``System.SetRandomContext``, so the
+controllers' random draw is this explicit step.)
 """
 
 from __future__ import annotations
@@ -102,6 +122,65 @@ class LawCompensatorPorts(TaskSpacePorts):
             raise ValueError(f"initial_estimates: expected shape ({self.num_estimates},), got {x0.shape}")
         self._x0 = x0.copy()
 
+    # ------------------------------------------------------------ parameters
+    def _declare_gain_parameters(self, vector_type) -> None:
+        """Declares the numeric parameters ``K_r``, the law's and the compensator's gains
+        (``vector_type`` is ``BasicVector_[T]``)."""
+        self._law_param_names = tuple(self.law.parameter_names)
+        self._comp_param_names = tuple(self.compensator.parameter_names)
+        self.K_r_parameter_index = self.DeclareNumericParameter(vector_type(self.K_r))
+        self.law_parameter_index = self.DeclareNumericParameter(
+            vector_type(np.asarray(self.law.default_parameters(), float))) if self._law_param_names else None
+        self.compensator_parameter_index = self.DeclareNumericParameter(
+            vector_type(np.asarray(self.compensator.default_parameters(), float))) if self._comp_param_names \
+            else None
+
+    def _gain_parameters(self, context):
+        """``(K_r, law parameters or None, compensator parameters or None)`` from ``context``."""
+        K_r = context.get_numeric_parameter(self.K_r_parameter_index).get_value()
+        lp = None if self.law_parameter_index is None else \
+            context.get_numeric_parameter(self.law_parameter_index).get_value()
+        cp = None if self.compensator_parameter_index is None else \
+            context.get_numeric_parameter(self.compensator_parameter_index).get_value()
+        return K_r, lp, cp
+
+    def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
+        """Numeric parameter index -> names of its entries (``K_r[i]``, the law's, the
+        compensator's)."""
+        names = {self.K_r_parameter_index: tuple(f"K_r[{i}]" for i in range(self.num_joints))}
+        if self.law_parameter_index is not None:
+            names[self.law_parameter_index] = self._law_param_names
+        if self.compensator_parameter_index is not None:
+            names[self.compensator_parameter_index] = self._comp_param_names
+        return names
+
+    def set_gain(self, context, name: str, value: float) -> None:
+        """Sets the parameter entry ``name`` (one of :meth:`get_parameter_names`) in
+        ``context`` (the controller's own context)."""
+        for index, names in self.get_parameter_names().items():
+            if name in names:
+                context.get_mutable_numeric_parameter(index).SetAtIndex(names.index(name), value)
+                return
+        valid = [n for names in self.get_parameter_names().values() for n in names]
+        raise ValueError(f"name: expected one of {valid}, got {name!r}")
+
+    # ------------------------------------------------------------ random estimates
+    def draw_initial_estimates(self, generator) -> np.ndarray:
+        """Initial estimates ``[compensator state; law state]`` drawn from a Drake
+        ``RandomGenerator`` (its next four outputs seed the compensator's draw, so the same
+        generator state gives the same estimates)."""
+        rng = np.random.default_rng([int(generator()) for _ in range(4)])
+        return np.concatenate([self.compensator.initial_state(rng), self.law.initial_state()])
+
+    def set_random_estimates(self, context, generator) -> None:
+        """Writes :meth:`draw_initial_estimates` into this controller's ``context``."""
+        if not self.num_estimates:
+            return
+        self._write_estimates(context, self.draw_initial_estimates(generator))
+
+    def _write_estimates(self, context, theta: np.ndarray) -> None:
+        context.SetContinuousState(theta)
+
     def get_input_port_measured_task_state(self):
         """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
         if self._task_port is None:
@@ -117,3 +196,28 @@ class LawCompensatorPorts(TaskSpacePorts):
     def estimate_bounds(self) -> BoxBounds | None:
         """The projection's outer set and layers for the whole estimate vector, if any."""
         return combined_bounds(self.compensator.bounds(), self.law.bounds())
+
+
+def set_random_context(diagram, context, generator) -> None:
+    """``diagram.SetRandomContext(context, generator)``, then the initial estimates of
+    every safl law+compensator controller in ``diagram`` (nested diagrams included) drawn
+    from the same ``generator`` (:meth:`LawCompensatorPorts.set_random_estimates`).
+
+    Args:
+        diagram: a built ``Diagram`` (or a single controller).
+        context: its (root) context.
+        generator: ``pydrake.common.RandomGenerator``; the same seed reproduces the run.
+    """
+    diagram.SetRandomContext(context, generator)
+    for system in _leaf_systems(diagram):
+        if isinstance(system, LawCompensatorPorts):
+            sub = context if system is diagram else system.GetMyMutableContextFromRoot(context)
+            system.set_random_estimates(sub, generator)
+
+
+def _leaf_systems(system):
+    yield system
+    get = getattr(system, "GetSystems", None)
+    if get is not None:
+        for s in get():
+            yield from _leaf_systems(s)

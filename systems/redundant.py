@@ -25,9 +25,10 @@ import numpy as np
 
 from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
-from safl.systems.laws import LawOutput
+from safl.systems.laws import LawOutput, TaskLawBase, solve_small, values
 from safl.systems.projection import BoxBounds
-from safl.systems.subtasks import SubtaskConfig, make_objective, subtask_function, validate_subtask_config
+from safl.systems.subtasks import (JointLimitObjective, SubtaskConfig, make_objective, subtask_function,
+                                   validate_subtask_config)
 
 
 @dataclass
@@ -52,8 +53,18 @@ class RedundantTerms:
 
 
 def pseudoinverse(J: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(J^+ = J^T (J J^T)^{-1}, sigma_min(J))`` for a full-row-rank ``J (m x n)``, ``m <= n`` (54)."""
+    """``(J^+ = J^T (J J^T)^{-1}, sigma_min(J))`` for a full-row-rank ``J (m x n)``, ``m <= n`` (54).
+
+    Any scalar type: object arrays (``AutoDiffXd``) use :func:`~safl.systems.laws.solve_small`
+    on ``J J^T``; ``sigma_min`` is always the ``float`` of the values.
+    """
     A = J @ J.T
+    if A.dtype == object:
+        Av = values(A)
+        lam_min = float(np.linalg.eigvalsh(Av)[0])
+        m = A.shape[0]
+        A_inv = np.column_stack([solve_small(A, np.eye(m)[:, k]) for k in range(m)])
+        return J.T @ A_inv, float(np.sqrt(max(lam_min, 0.0)))  # (54)
     if A.shape == (2, 2):
         a, b, d = A[0, 0], A[0, 1], A[1, 1]
         det = a * d - b * b
@@ -66,7 +77,7 @@ def pseudoinverse(J: np.ndarray) -> tuple[np.ndarray, float]:
     return J.T @ A_inv, float(np.sqrt(max(lam_min, 0.0)))  # (54)
 
 
-class RedundantLaw:
+class RedundantLaw(TaskLawBase):
     """Redundant known-Jacobian law of Appendix A: ``r`` of (56) with the subtask (60)-(62).
 
     Args:
@@ -74,6 +85,11 @@ class RedundantLaw:
         kinematics: the ``EndEffectorKinematics`` (the objective reads joint limits and, for
             manipulability, the plant's kinematics from it).
         subtask: ``k_s``, ``c_s`` and the objective name.
+
+    Parameters (context): ``alpha`` (``m`` entries) and ``k_s``. Any scalar type with the
+    ``joint_limits`` objective (its gradient is written here generically); the
+    ``manipulability`` objective is ``float`` only (its gradient needs second derivatives
+    of the kinematics).
 
     Raises:
         ValueError: ``n <= m`` (not redundant: use the ``known`` law), invalid subtask
@@ -100,12 +116,28 @@ class RedundantLaw:
         self.objective = make_objective(subtask.objective, kinematics)
         self.n, self.m = n, m
         self._I = np.eye(n)
+        self.parameter_names = tuple(f"alpha[{i}]" for i in range(m)) + ("k_s",)
 
-    def initial_state(self) -> np.ndarray:
-        return np.zeros(0)
+    def default_parameters(self) -> np.ndarray:
+        """``[alpha (m), k_s]``."""
+        return np.concatenate([self.alpha, [self.k_s]])
 
-    def bounds(self) -> BoxBounds | None:
-        return None
+    def _subtask_terms(self, q, J):
+        """``(y_s, J_s)`` of (61), (62): the objective's own ``float`` code, or for other
+        scalar types the joint-limit objective written here generically."""
+        if np.asarray(q).dtype != object:
+            y_s, J_s, _, _ = subtask_function(self.objective, self.c_s, q, J)  # (61), (62)
+            return y_s, J_s
+        if not isinstance(self.objective, JointLimitObjective):
+            raise ValueError(f"law 'redundant': the subtask objective '{self.objective.name}' supports only float "
+                             f"(its gradient needs second derivatives of the kinematics); use 'joint_limits' or "
+                             f"k_s = 0 for AutoDiffXd")
+        lo, hi = self.objective.lower, self.objective.upper
+        scale = 4.0 / ((hi - lo) ** 2 * lo.size)
+        psi = np.sum(scale * (q - lo) * (hi - q))
+        grad = scale * (hi + lo - 2.0 * q)
+        y_s = np.exp(-self.c_s * psi)  # (61)
+        return y_s, -self.c_s * y_s * grad  # (62)
 
     def terms(self, q: np.ndarray, J: np.ndarray) -> RedundantTerms:
         """Pseudoinverse, projector and subtask quantities at ``(q, J)`` (no singularity check)."""
@@ -122,21 +154,23 @@ class RedundantLaw:
         return RedundantTerms(J_pinv=J_pinv, N=N, g=g, y_s=y_s, J_s=J_s, psi=psi)
 
     def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float) -> LawOutput:
+                 time: float, params: np.ndarray | None = None) -> LawOutput:
+        """(54), (56), (60)-(62) in numpy (any scalar type; see the class docstring)."""
+        alpha, k_s = (self.alpha, self.k_s) if params is None else (params[:self.m], params[self.m])
         J = meas.J
         J_pinv, s = pseudoinverse(J)  # (54)
         if not s >= self.min_sigma:
             raise SingularConfigurationError(
                 f"sigma_min(J) = {s:.3g} fell below min_sigma_J = {self.min_sigma:g} at t = {time:.6g} s, "
-                f"q = {np.array2string(np.asarray(meas.q), precision=4)} rad (near a kinematic singularity)")
+                f"q = {np.array2string(values(meas.q), precision=4)} rad (near a kinematic singularity)")
         e = x_d - meas.x  # (7)
         N = self._I - J_pinv @ J
-        if self.k_s > 0.0:
-            y_s, J_s, _, _ = subtask_function(self.objective, self.c_s, meas.q, J)  # (61), (62)
-            g = -self.k_s * (N @ J_s) * y_s  # (60)
-            r = J_pinv @ (xdot_d + self.alpha * e) + N @ g - meas.v  # (56)
+        if self.k_s > 0.0:  # k_s > 0 at construction declares the subtask on (its value may change)
+            y_s, J_s = self._subtask_terms(meas.q, J)  # (61), (62)
+            g = -k_s * (N @ J_s) * y_s  # (60)
+            r = J_pinv @ (xdot_d + alpha * e) + N @ g - meas.v  # (56)
         else:
-            r = J_pinv @ (xdot_d + self.alpha * e) - meas.v  # (56) with g = 0
+            r = J_pinv @ (xdot_d + alpha * e) - meas.v  # (56) with g = 0
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)  # J_e = J in (58)
 
 

@@ -66,7 +66,7 @@ from pydrake.multibody.tree import Frame, Joint
 
 from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
-from safl.systems.laws import LawOutput, smallest_singular_value
+from safl.systems.laws import LawOutput, TaskLawBase, smallest_singular_value
 from safl.systems.projection import BoxBounds, project
 
 
@@ -265,7 +265,7 @@ def sigma_min_lower_bound(q2_rel: float, l_min: float, l_max: float) -> float:
 
 
 # --------------------------------------------------------------------------- the law
-class UncertainJacobianLaw:
+class UncertainJacobianLaw(TaskLawBase):
     """Uncertain-Jacobian law of Section V with state ``Phi_hat_J`` (``s`` link lengths).
 
     ``e = x_d - x`` (7) from the measured ``x``; ``r = J_hat^{-1}(xdot_d + alpha e) - qdot`` (37);
@@ -315,7 +315,7 @@ class UncertainJacobianLaw:
         return self.chain.jacobian(q, phi_hat)
 
     def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float) -> LawOutput:
+                 time: float, params=None) -> LawOutput:
         phi_hat = theta
         if not np.all(np.isfinite(phi_hat)):
             raise RuntimeError(f"uncertain-Jacobian law: non-finite Phi_hat_J = {phi_hat} at t = {time:.6g} s")

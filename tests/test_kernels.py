@@ -25,7 +25,7 @@ from safl.systems.compensators import SelfAdjustingFuzzy, resolve_backend
 from safl.systems.config import AflConfig
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError
-from safl.systems.laws import KnownJacobianLaw, solve_2x2
+from safl.systems.laws import KnownJacobianLaw, solve_2x2, task_space_torque
 
 pytestmark = pytest.mark.skipif(not fk.HAVE_NUMBA, reason="numba not installed: the compiled path is off")
 
@@ -122,7 +122,7 @@ def test_kernel_negative_controls(rng):
     r = rng.normal(size=2)
     theta = _edge_state(ref, rng, chi)
     u_r, d_r = ref.evaluate(theta, chi, r)
-    kp = fast._kernel_params
+    kp = fast.kernel_params
     for k in (fk.F_GAMMA_W, fk.F_GAMMA_P, fk.F_GAMMA_DELTA, fk.F_K_W):
         fp = kp.fparams.copy()
         fp[k] *= 1 + 1e-6
@@ -156,38 +156,59 @@ def _known_oracle(cfg, comp, x, xdot, J, qdot, desired, theta):
     return tau, e, r, th_dot
 
 
-def test_fused_known_step_matches_oracle(rng):
-    cfg = AflConfig()
-    comp = SelfAdjustingFuzzy(cfg, 2, 2, backend="numba")
-    kp = comp._kernel_params
+@pytest.mark.parametrize("n", [2, 3])
+def test_known_jacobian_law_kernel_matches_oracle(rng, n):
+    """The compiled (7), (9) (any square J) against numpy's solve and SVD."""
+    alpha = rng.uniform(1, 10, n)
+    out = np.empty(2 * n + 1)
     for _ in range(20):
-        J = rng.normal(size=(2, 2)) * 0.3
-        x, xdot, qdot = rng.normal(size=2) * 0.5, rng.normal(size=2) * 0.1, rng.normal(size=2)
-        desired = rng.normal(size=6) * 0.3
-        chi = np.concatenate([x, xdot, desired])
-        theta = _edge_state(comp, rng, chi)
-        out = np.empty(fk.KNOWN_HEADER + comp.num_states)
-        fk.known_afl_step(x, xdot, J, qdot, desired, np.asarray(cfg.alpha, float), np.asarray(cfg.K_r, float),
-                          theta, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out)
-        tau, e, r, th_dot = _known_oracle(cfg, comp, x, xdot, J, qdot, desired, theta)
+        J = rng.normal(size=(n, n)) * 0.3
+        x, qdot, desired = rng.normal(size=n), rng.normal(size=n), rng.normal(size=3 * n)
+        fk.known_jacobian_law(x, J, qdot, desired, alpha, out)
+        e = desired[:n] - x
+        r = np.linalg.solve(J, desired[n:2 * n] + alpha * e) - qdot
         cond = np.linalg.cond(J)
-        np.testing.assert_allclose(out[0:2], tau, rtol=1e-11 * cond, atol=1e-12 * cond)
-        np.testing.assert_allclose(out[2:4], e, rtol=0, atol=0)
-        np.testing.assert_allclose(out[4:6], r, rtol=1e-11 * cond, atol=1e-12 * cond)
-        assert out[6] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
-        assert out[7] == pytest.approx(e @ e, rel=1e-14) and out[8] == pytest.approx(tau @ tau, rel=1e-10)
-        assert out[9] == 1.0
-        np.testing.assert_allclose(out[fk.KNOWN_HEADER:], th_dot, rtol=1e-10 * cond,
-                                   atol=1e-11 * cond * max(1, np.abs(th_dot).max()))
-    # negative controls: transposed J; a NaN input is flagged non-finite
-    out_t = np.empty_like(out)
-    fk.known_afl_step(x, xdot, J.T.copy(), qdot, desired, np.asarray(cfg.alpha, float), np.asarray(cfg.K_r, float),
-                      theta, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out_t)
-    assert not np.allclose(out_t[4:6], r, rtol=1e-6)
-    fk.known_afl_step(x, xdot, J, qdot, desired, np.asarray(cfg.alpha, float), np.asarray(cfg.K_r, float),
-                      np.where(np.arange(len(theta)) == 0, np.nan, theta), kp.iparams, kp.fparams, kp.bounds,
-                      kp.fixed, out_t)
-    assert out_t[9] == 0.0
+        np.testing.assert_array_equal(out[:n], e)
+        np.testing.assert_allclose(out[n:2 * n], r, rtol=1e-11 * cond, atol=1e-12 * cond)
+        assert out[2 * n] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
+    fk.known_jacobian_law(x, J.T.copy(), qdot, desired, alpha, out)  # negative control: J^T
+    assert not np.allclose(out[n:2 * n], r, rtol=1e-6)
+
+
+@pytest.mark.parametrize("n,m", [(2, 2), (3, 2), (3, 3), (7, 3), (6, 3)])
+def test_afl_torque_step_matches_oracle(rng, n, m):
+    """(15) with the AFL term and (16)-(18) in one call, any n, m, against
+    ``task_space_torque`` + ``evaluate_numpy`` (numpy, the oracle)."""
+    cfg = dc.replace(AflConfig(), K_r=list(rng.uniform(5, 50, n)), alpha=list(rng.uniform(1, 9, m)),
+                     rules_per_input=[3] * m)
+    comp = SelfAdjustingFuzzy(cfg, n, m, backend="numba")
+    kp = comp.kernel_params
+    K_r = np.asarray(cfg.K_r)
+    gains = comp.default_parameters()
+    out = np.empty(n + 3 + comp.num_states)
+    for _ in range(10):
+        J_e = rng.normal(size=(m, n)) * 0.3
+        x, xdot, e = rng.normal(size=m) * 0.5, rng.normal(size=m) * 0.1, rng.normal(size=m) * 0.05
+        r, desired = rng.normal(size=n), rng.normal(size=3 * m) * 0.3
+        chi = np.concatenate([x, xdot, desired])
+        theta = _edge_state(comp, rng, chi) if n == m == 2 else comp.initial_state(rng)
+        fk.afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, kp.iparams, kp.fparams, kp.bounds,
+                           kp.fixed, out)
+        u, th_dot = comp.evaluate_numpy(theta, chi, r)
+        tau = task_space_torque(J_e, e, K_r, r, u)
+        scale = max(1.0, np.abs(th_dot).max())
+        np.testing.assert_allclose(out[:n], tau, rtol=1e-11, atol=1e-12 * max(1.0, np.abs(tau).max()))
+        assert out[n] == pytest.approx(e @ e, rel=1e-14) and out[n + 1] == pytest.approx(tau @ tau, rel=1e-10)
+        assert out[n + 2] == 1.0
+        np.testing.assert_allclose(out[n + 3:], th_dot, rtol=1e-10, atol=1e-11 * scale)
+    # negative controls: a changed gain vector changes the rates; a NaN state is flagged
+    bad = out.copy()
+    fk.afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains * np.array([1.01, 1, 1, 1, 1, 1]),
+                       kp.iparams, kp.fparams, kp.bounds, kp.fixed, bad)
+    assert not np.allclose(bad[n + 3:], th_dot, rtol=1e-6)
+    fk.afl_torque_step(np.where(np.arange(len(theta)) == 0, np.nan, theta), x, xdot, desired, e, r, J_e, K_r,
+                       gains, kp.iparams, kp.fparams, kp.bounds, kp.fixed, bad)
+    assert bad[n + 2] == 0.0
 
 
 def test_solve_2x2(rng):
@@ -244,7 +265,7 @@ def test_controller_fused_path_matches_numpy_backend(rng):
     plant, arm = make_planar_arm_plant("2dof")
     cfg = AflConfig()
     fast, ref = _controller("auto", plant, arm, cfg), _controller("numpy", plant, arm, cfg)
-    assert fast._fused is not None and ref._fused is None
+    assert fast.compensator.kernel_params is not None and ref.compensator.kernel_params is None
     np.testing.assert_array_equal(fast.initial_estimates(), ref.initial_estimates())
     for _ in range(10):
         plant_state = np.concatenate([[0.0, np.pi / 2] + rng.normal(scale=0.3, size=2), rng.normal(size=2)])

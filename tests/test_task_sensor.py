@@ -168,12 +168,12 @@ def test_port_declared_only_when_asked_for():
     c = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
                                    task_axes=arm.task_axes)
     assert c.num_input_ports() == 2 and not c.HasInputPort("measured_task_state")
-    assert c._fused is not None  # the default keeps the fused fast path
+    assert c.compensator.kernel_params is not None  # the default keeps the compiled fast path
     with pytest.raises(ValueError, match="measured_task_state"):
         c.get_input_port_measured_task_state()
     c2 = TaskSpaceController(c.kinematics, c.law, c.compensator, c.K_r, initial_estimates=c.initial_estimates(),
                              measured_task_input=True)
-    assert c2.get_input_port_measured_task_state().size() == 4 and c2._fused is None
+    assert c2.get_input_port_measured_task_state().size() == 4
     s = SampledTaskSpaceController.from_continuous(c2)
     assert s.get_input_port_measured_task_state().size() == 4
     assert not SampledTaskSpaceController.from_continuous(c).HasInputPort("measured_task_state")
