@@ -47,14 +47,16 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces_
+from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from safl.systems.compensators import CompensatorBase, SelfAdjustingFuzzy
 from safl.systems.config import AflConfig, validate_afl_config, validate_gains
 from safl.systems.fuzzy import NUM_SIGNALS
 from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.laws import check_singularity
+from safl.systems.laws import check_singularity, scalar_value, solve_small
+from safl.systems.controller import SCALAR_TYPES, refuse_symbolic
 from safl.systems.ports import TaskSpacePorts
 from safl.systems.projection import BoxBounds
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
@@ -224,109 +226,127 @@ class _CtSolution:
     sigma_min: float
 
 
-class ComputedTorqueController(TaskSpacePorts, LeafSystem):
-    """Task-space computed torque with the true model: the ideal reference (not adaptive).
+@TemplateSystem.define("ComputedTorqueController_", T_list=SCALAR_TYPES)
+def ComputedTorqueController_(T):
+    """``ComputedTorqueController_[T]`` for ``T`` in ``float``, ``AutoDiffXd``."""
 
-    .. math::
+    class Impl(TaskSpacePorts, LeafSystem_[T]):
+        """Task-space computed torque with the true model: the ideal reference (not adaptive).
 
-        \\ddot x_{ref} = \\ddot x_d + K_v \\dot e + K_p e, \\quad
-        \\ddot q_{ref} = J^{-1}(\\ddot x_{ref} - \\dot J \\dot q), \\quad
-        \\tau = M \\ddot q_{ref} + C \\dot q + G + F \\dot q
+        .. math::
 
-    The last line is Drake's ``CalcInverseDynamics`` on a plant context of its own, with
-    the plant's force elements (gravity, joint damping) from
-    ``CalcForceElementsContribution``; ``J`` and ``J_dot q_dot`` are the plant's true
-    kinematics. The closed loop is ``e_ddot + K_v e_dot + K_p e = 0``; the gains are
-    ``K_p = alpha^2``, ``K_v = 2 alpha`` (both poles at ``-alpha``, the rate of the AFL's
-    outer loop ``e_dot = -alpha e + J r``), not tuned. The ``r`` output is (9) for
-    comparison with the other controllers. It has no estimates (``estimates`` is size 0).
+            \\ddot x_{ref} = \\ddot x_d + K_v \\dot e + K_p e, \\quad
+            \\ddot q_{ref} = J^{-1}(\\ddot x_{ref} - \\dot J \\dot q), \\quad
+            \\tau = M \\ddot q_{ref} + C \\dot q + G + F \\dot q
 
-    Ports and accessors are those of :class:`~safl.systems.controller.TaskSpaceController`.
+        The last line is Drake's ``CalcInverseDynamics`` on a plant context of its own, with
+        the plant's force elements (gravity, joint damping) from
+        ``CalcForceElementsContribution``; ``J`` and ``J_dot q_dot`` are the plant's true
+        kinematics. The closed loop is ``e_ddot + K_v e_dot + K_p e = 0``; the gains are
+        ``K_p = alpha^2``, ``K_v = 2 alpha`` (both poles at ``-alpha``, the rate of the AFL's
+        outer loop ``e_dot = -alpha e + J r``), not tuned. The ``r`` output is (9) for
+        comparison with the other controllers. It has no estimates (``estimates`` is size 0).
 
-    Args:
-        kinematics: where x, xdot, J are read; its plant provides the inverse dynamics. The
-            driven joints must be all of the plant's velocities and ``m == n``.
-        alpha: diagonal of ``alpha``, shape ``(m,)`` [1/s].
-        min_sigma_J: singularity guard on ``sigma_min(J)`` (as the known-Jacobian law).
-    """
+        Ports and accessors are those of :class:`~safl.systems.controller.TaskSpaceController`;
+        scalar types ``float`` and ``AutoDiffXd`` (the latter on ``plant.ToAutoDiffXd()``).
 
-    def __init__(self, kinematics: EndEffectorKinematics, alpha, min_sigma_J: float = 1e-2):
-        LeafSystem.__init__(self)
-        plant = kinematics.plant
-        n, m = kinematics.num_joints, kinematics.num_task
-        if n != m:
-            raise ValueError(f"computed-torque: the task Jacobian must be square, got {m} task coordinates "
-                             f"and {n} driven joints")
-        if n != plant.num_velocities():
-            raise ValueError(f"computed-torque: the driven joints ({n}) must be all of the plant's "
-                             f"{plant.num_velocities()} velocities")
-        alpha = np.asarray(alpha, dtype=float)
-        if alpha.shape != (m,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
-            raise ValueError(f"alpha: need {m} positive entries, got {alpha}")
-        self.kinematics = kinematics
-        self.plant = plant
-        self.num_joints, self.num_task = n, m
-        self.num_estimates = 0
-        self.K_p = alpha * alpha
-        self.K_v = 2.0 * alpha
-        self.alpha = alpha
-        self.min_sigma = float(min_sigma_J)
-        self._ctx = plant.CreateDefaultContext()
-        self._forces = MultibodyForces(plant)
-        self._world = plant.world_frame()
+        Args:
+            kinematics: where x, xdot, J are read; its plant provides the inverse dynamics. The
+                driven joints must be all of the plant's velocities and ``m == n``.
+            alpha: diagonal of ``alpha``, shape ``(m,)`` [1/s].
+            min_sigma_J: singularity guard on ``sigma_min(J)`` (as the known-Jacobian law).
+        """
 
-        self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
-        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
-        self._cache = self.DeclareCacheEntry(
-            "control_solution", ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc),
-            {self.all_sources_ticket()})
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", n, lambda c, o: o.SetFromVector(self._sol(c).tau))
-        self._error_port = self.DeclareVectorOutputPort("task_error", m, lambda c, o: o.SetFromVector(self._sol(c).e))
-        self._r_port = self.DeclareVectorOutputPort("r", n, lambda c, o: o.SetFromVector(self._sol(c).r))
-        self._x_port = self.DeclareVectorOutputPort("task_position", m, lambda c, o: o.SetFromVector(self._sol(c).x))
-        self._estimates_port = self.DeclareVectorOutputPort("estimates", 0, lambda c, o: None)
-        self._norms_port = self.DeclareVectorOutputPort(
-            "squared_norms", 2, lambda c, o: o.SetFromVector([self._sol(c).e @ self._sol(c).e,
-                                                              self._sol(c).tau @ self._sol(c).tau]))
-        self._sigma_port = self.DeclareVectorOutputPort(
-            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._sol(c).sigma_min))
+        def _construct(self, kinematics: EndEffectorKinematics, alpha, min_sigma_J: float = 1e-2, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            plant = kinematics.plant
+            n, m = kinematics.num_joints, kinematics.num_task
+            if n != m:
+                raise ValueError(f"computed-torque: the task Jacobian must be square, got {m} task coordinates "
+                                 f"and {n} driven joints")
+            if n != plant.num_velocities():
+                raise ValueError(f"computed-torque: the driven joints ({n}) must be all of the plant's "
+                                 f"{plant.num_velocities()} velocities")
+            alpha = np.asarray(alpha, dtype=float)
+            if alpha.shape != (m,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
+                raise ValueError(f"alpha: need {m} positive entries, got {alpha}")
+            self.kinematics = kinematics
+            self._kin = kinematics if T is float else kinematics.to_autodiff()
+            plant = self._kin.plant  # the controller's own model (AutoDiffXd copy for T = AutoDiffXd)
+            self.plant = plant
+            self.num_joints, self.num_task = n, m
+            self.num_estimates = 0
+            self.K_p = alpha * alpha
+            self.K_v = 2.0 * alpha
+            self.alpha = alpha
+            self.min_sigma = float(min_sigma_J)
+            self._ctx = plant.CreateDefaultContext()
+            self._forces = MultibodyForces_[T](plant)
+            self._world = plant.world_frame()
+
+            self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
+            self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+            self._cache = self.DeclareCacheEntry(
+                "control_solution", ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc),
+                {self.all_sources_ticket()})
+            self._actuation_port = self.DeclareVectorOutputPort(
+                "actuation", n, lambda c, o: o.SetFromVector(self._sol(c).tau))
+            self._error_port = self.DeclareVectorOutputPort("task_error", m, lambda c, o: o.SetFromVector(self._sol(c).e))
+            self._r_port = self.DeclareVectorOutputPort("r", n, lambda c, o: o.SetFromVector(self._sol(c).r))
+            self._x_port = self.DeclareVectorOutputPort("task_position", m, lambda c, o: o.SetFromVector(self._sol(c).x))
+            self._estimates_port = self.DeclareVectorOutputPort("estimates", 0, lambda c, o: None)
+            self._norms_port = self.DeclareVectorOutputPort(
+                "squared_norms", 2, lambda c, o: o.SetFromVector([self._sol(c).e @ self._sol(c).e,
+                                                                  self._sol(c).tau @ self._sol(c).tau]))
+            self._sigma_port = self.DeclareVectorOutputPort(
+                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._sol(c).sigma_min))
 
 
-    def initial_estimates(self) -> np.ndarray:
-        return np.zeros(0)
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, converter=converter)
 
-    def estimate_bounds(self) -> BoxBounds | None:
-        return None
+        def initial_estimates(self) -> np.ndarray:
+            return np.zeros(0)
 
-    def _sol(self, context) -> _CtSolution:
-        return self._cache.Eval(context)
+        def estimate_bounds(self) -> BoxBounds | None:
+            return None
 
-    def torque(self, plant_state: np.ndarray, x_d, xdot_d, xddot_d, time: float = 0.0) -> _CtSolution:
-        """The control law at one plant state (also used by the tests)."""
-        kin, plant, ctx = self.kinematics, self.plant, self._ctx
-        meas = kin.measure(plant_state)
-        s = check_singularity(meas.J, self.min_sigma, time, meas.q)
-        plant.SetPositionsAndVelocities(ctx, plant_state)
-        Jdot_v = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, kin.frame_E, kin.p_EP,
-                                                         self._world, self._world)[kin.task_axes, 0]
-        e = np.asarray(x_d) - meas.x
-        edot = np.asarray(xdot_d) - meas.xdot
-        xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
-        vdot = np.zeros(plant.num_velocities())
-        vdot[kin.v_index] = np.linalg.solve(meas.J, xdd_ref - Jdot_v)
-        plant.CalcForceElementsContribution(ctx, self._forces)
-        tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
-        tau = tau_all[kin.v_index]
-        r = np.linalg.solve(meas.J, np.asarray(xdot_d) + self.alpha * e) - meas.v  # (9), reported only
-        return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
+        def _sol(self, context) -> _CtSolution:
+            return self._cache.Eval(context)
 
-    def _calc(self, context, abstract_value):
-        m = self.num_task
-        desired = self._desired_port.Eval(context)
-        sol = self.torque(self._state_port.Eval(context), desired[:m], desired[m:2 * m], desired[2 * m:],
-                          context.get_time())
-        abstract_value.set_value(sol)
+        def torque(self, plant_state: np.ndarray, x_d, xdot_d, xddot_d, time: float = 0.0) -> _CtSolution:
+            """The control law at one plant state (also used by the tests)."""
+            kin, plant, ctx = self._kin, self.plant, self._ctx
+            meas = kin.measure(plant_state)
+            s = check_singularity(meas.J, self.min_sigma, time, meas.q)
+            plant.SetPositionsAndVelocities(ctx, plant_state)
+            Jdot_v = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, kin.frame_E, kin.p_EP,
+                                                             self._world, self._world)[kin.task_axes, 0]
+            e = np.asarray(x_d) - meas.x
+            edot = np.asarray(xdot_d) - meas.xdot
+            xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
+            vdot = np.zeros(plant.num_velocities(), dtype=meas.J.dtype)
+            vdot[kin.v_index] = solve_small(meas.J, xdd_ref - Jdot_v)
+            plant.CalcForceElementsContribution(ctx, self._forces)
+            tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
+            tau = tau_all[kin.v_index]
+            r = solve_small(meas.J, np.asarray(xdot_d) + self.alpha * e) - meas.v  # (9), reported only
+            return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
+
+        def _calc(self, context, abstract_value):
+            m = self.num_task
+            desired = self._desired_port.Eval(context)
+            t = context.get_time()
+            sol = self.torque(self._state_port.Eval(context), desired[:m], desired[m:2 * m], desired[2 * m:],
+                              t if T is float else scalar_value(t))
+            abstract_value.set_value(sol)
+
+    return Impl
+
+
+#: the ``float`` computed-torque controller.
+ComputedTorqueController = ComputedTorqueController_[None]
+refuse_symbolic(ComputedTorqueController_)
 
 
 # ============================================================== registry builders

@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 
 from safl.systems.config import AflConfig
 from safl.systems.fuzzy import FuzzyNetwork
@@ -37,10 +38,12 @@ class Compensator(Protocol):
             state).
         parameter_names: names of the entries of its numeric parameter vector (the
             adaptation gains; declared by the controller as a Drake numeric parameter).
+        scalar_types: the scalar types :meth:`evaluate` supports (``float`` always).
     """
 
     num_states: int
     parameter_names: tuple[str, ...]
+    scalar_types: tuple[type, ...]
 
     def default_parameters(self) -> np.ndarray:
         """The gains it was built with, shape ``(len(parameter_names),)``."""
@@ -80,6 +83,8 @@ class CompensatorBase:
     :func:`~safl.systems.laws.task_space_torque`."""
 
     parameter_names: tuple[str, ...] = ()
+    #: the compensators of this module and of comparison.py are written in generic numpy.
+    scalar_types: tuple[type, ...] = (float, AutoDiffXd)
 
     def default_parameters(self) -> np.ndarray:
         """No parameters: an empty vector."""

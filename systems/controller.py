@@ -92,6 +92,14 @@ def no_symbolic(system) -> None:
         f"value cannot decide those branches. Use ToAutoDiffXd() for derivatives.")
 
 
+def refuse_symbolic(template) -> None:
+    """Makes ``ToSymbolic`` of every instantiation of ``template`` raise
+    :func:`no_symbolic`'s explanation (``TemplateSystem`` installs its own, which only says
+    "does not support")."""
+    for T in SCALAR_TYPES:
+        template[T].ToSymbolic = no_symbolic
+
+
 @TemplateSystem.define("TaskSpaceController_", T_list=SCALAR_TYPES)
 def TaskSpaceController_(T):
     """``TaskSpaceController_[T]``: the task-space controller for scalar type ``T``."""
@@ -116,6 +124,12 @@ def TaskSpaceController_(T):
                        K_r, seed: int = 0, *, initial_estimates: np.ndarray | None = None,
                        measured_task_input: bool = False, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            for part in (law, compensator):
+                if T not in part.scalar_types:
+                    raise RuntimeError(
+                        f"TaskSpaceController: {type(part).__name__} supports the scalar types "
+                        f"{[t.__name__ for t in part.scalar_types]}, not {T.__name__} (its numpy path is "
+                        f"float-only), so this controller cannot be converted to {T.__name__}")
             self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
             n, m = self.num_joints, self.num_task
             self.has_measured_task_input = bool(measured_task_input)
@@ -152,10 +166,6 @@ def TaskSpaceController_(T):
             Impl._construct(self, other.kinematics, other.law, other.compensator, other.K_r,
                             initial_estimates=other.initial_estimates(),
                             measured_task_input=other.has_measured_task_input, converter=converter)
-
-        def ToSymbolic(self):
-            """Not offered: raises, saying why (module docstring)."""
-            no_symbolic(self)
 
         # -------------------------------------------------------------- calc
         def _solution(self, context) -> ControlSolution:
@@ -210,3 +220,4 @@ def TaskSpaceController_(T):
 
 #: the ``float`` task-space controller (``TaskSpaceController_[float]``).
 TaskSpaceController = TaskSpaceController_[None]
+refuse_symbolic(TaskSpaceController_)

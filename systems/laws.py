@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 
 from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
@@ -61,10 +62,13 @@ class TaskLaw(Protocol):
         parameter_names: names of the entries of the law's numeric parameter vector
             (declared by the controller as a Drake numeric parameter, so they can be
             changed in the context); ``()`` when it has none.
+        scalar_types: the scalar types :meth:`evaluate` supports (``float`` always;
+            ``AutoDiffXd`` lets the controller be scalar-converted).
     """
 
     num_states: int
     parameter_names: tuple[str, ...]
+    scalar_types: tuple[type, ...]
 
     def default_parameters(self) -> np.ndarray:
         """The parameter vector the law was built with, shape ``(len(parameter_names),)``."""
@@ -104,6 +108,7 @@ class TaskLawBase:
 
     num_states = 0
     parameter_names: tuple[str, ...] = ()
+    scalar_types: tuple[type, ...] = (float,)
 
     def default_parameters(self) -> np.ndarray:
         """No parameters: an empty vector."""
@@ -227,10 +232,12 @@ class KnownJacobianLaw(TaskLawBase):
     """Known-Jacobian law, eqs. (7)-(10): ``e = x_d - x``, ``r = J^{-1}(xdot_d + alpha e) - qdot``.
 
     Requires a square task Jacobian (``m == n``); the redundant case is Appendix A.
-    Parameters (context): ``alpha`` (``m`` entries) [1/s].
+    Parameters (context): ``alpha`` (``m`` entries) [1/s]. Scalar types: ``float``,
+    ``AutoDiffXd``.
     """
 
     num_states = 0
+    scalar_types = (float, AutoDiffXd)
 
     def __init__(self, config: AflConfig, num_joints: int, num_task: int):
         if num_joints != num_task:

@@ -137,11 +137,11 @@ class LawCompensatorPorts(TaskSpacePorts):
 
     def _gain_parameters(self, context):
         """``(K_r, law parameters or None, compensator parameters or None)`` from ``context``."""
-        K_r = context.get_numeric_parameter(self.K_r_parameter_index).get_value()
+        K_r = context.get_numeric_parameter(self.K_r_parameter_index).CopyToVector()
         lp = None if self.law_parameter_index is None else \
-            context.get_numeric_parameter(self.law_parameter_index).get_value()
+            context.get_numeric_parameter(self.law_parameter_index).CopyToVector()
         cp = None if self.compensator_parameter_index is None else \
-            context.get_numeric_parameter(self.compensator_parameter_index).get_value()
+            context.get_numeric_parameter(self.compensator_parameter_index).CopyToVector()
         return K_r, lp, cp
 
     def get_parameter_names(self) -> dict[int, tuple[str, ...]]:

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 
 from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
@@ -97,6 +98,7 @@ class RedundantLaw(TaskLawBase):
     """
 
     num_states = 0
+    scalar_types = (float, AutoDiffXd)
 
     def __init__(self, config: AflConfig, kinematics, subtask: SubtaskConfig | None = None):
         n, m = kinematics.num_joints, kinematics.num_task
