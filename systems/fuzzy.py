@@ -14,9 +14,10 @@ conditions on ``R``; both are the same even polynomial
 which is C^1 on the real line (zero slope at -1, 0, 1). The MF of an input ``x_l`` with
 centre parameter ``p`` and width parameter ``Delta`` is ``mu = phi(p - Delta * x_l)`` (68):
 it is centred at ``x = p / Delta`` with half-width ``1 / Delta`` (``Delta`` is an inverse
-width; see ``../shared/paper-notes.md`` item 5).
+width: ``Delta -> 0`` flattens the MF to a constant, which is why the projection keeps
+``Delta_hat`` above a positive floor).
 
-Network structure (paper-notes item 4)
+Network structure (the grouping of (13))
 --------------------------------------
 ``chi = [x, xdot, x_d, xdot_d, xddot_d]`` has ``S = 5`` signals of ``m`` task coordinates.
 Each signal ``s`` has its own product-grid sub-network over its ``m`` inputs with

@@ -46,7 +46,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Even
 from safl.systems.compensators import Compensator
 from safl.systems.controller import with_task_state
 from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.laws import TaskLaw
+from safl.systems.laws import TaskLaw, task_space_torque
 from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
 
 SCHEMES = ("euler", "rk4")
@@ -166,7 +166,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc:], t)
         chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
         u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
-        tau = law.J_e.T @ law.e + self.K_r * law.r + u  # (15), (42), (58)
+        tau = task_space_torque(law.J_e, law.e, self.K_r, law.r, u)  # (15), (42), (58)
         return tau, np.concatenate([comp_dot, law.theta_dot]), law
 
     def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float,
@@ -214,7 +214,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         return EventStatus.Succeeded()
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        # drake-notes: a Python override is still called without continuous state.
+        # Drake calls a Python override even when the system has no continuous state.
         return
 
 
