@@ -126,6 +126,7 @@ class LawCompensatorPorts(TaskSpacePorts):
     def _declare_gain_parameters(self, vector_type) -> None:
         """Declares the numeric parameters ``K_r``, the law's and the compensator's gains
         (``vector_type`` is ``BasicVector_[T]``)."""
+        self._params_are_views = vector_type.__name__ == "BasicVector"  # the float instantiation
         self._law_param_names = tuple(self.law.parameter_names)
         self._comp_param_names = tuple(self.compensator.parameter_names)
         self.K_r_parameter_index = self.DeclareNumericParameter(vector_type(self.K_r))
@@ -136,12 +137,16 @@ class LawCompensatorPorts(TaskSpacePorts):
             else None
 
     def _gain_parameters(self, context):
-        """``(K_r, law parameters or None, compensator parameters or None)`` from ``context``."""
-        K_r = context.get_numeric_parameter(self.K_r_parameter_index).CopyToVector()
-        lp = None if self.law_parameter_index is None else \
-            context.get_numeric_parameter(self.law_parameter_index).CopyToVector()
-        cp = None if self.compensator_parameter_index is None else \
-            context.get_numeric_parameter(self.compensator_parameter_index).CopyToVector()
+        """``(K_r, law parameters or None, compensator parameters or None)`` from ``context``
+        (views into a ``float`` context; copies for other scalar types, whose object
+        arrays pydrake cannot reference)."""
+        if self._params_are_views:
+            get = lambda i: context.get_numeric_parameter(i).get_value()  # noqa: E731
+        else:
+            get = lambda i: context.get_numeric_parameter(i).CopyToVector()  # noqa: E731
+        K_r = get(self.K_r_parameter_index)
+        lp = None if self.law_parameter_index is None else get(self.law_parameter_index)
+        cp = None if self.compensator_parameter_index is None else get(self.compensator_parameter_index)
         return K_r, lp, cp
 
     def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
