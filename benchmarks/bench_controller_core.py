@@ -113,7 +113,7 @@ def jacobian_costs(duration: float, reps: int = 3):
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from safl.models.scenario import load_scenario
-    from safl.systems.closed_loop import build_closed_loop
+    from safl.analysis.simulation import build_closed_loop
 
     sc = dc.replace(load_scenario("known-jacobian"), duration_s=duration)
     loop = build_closed_loop(sc)

@@ -17,7 +17,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.primitives import FirstOrderTaylorApproximation
 
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop
+from safl.analysis.simulation import build_closed_loop
 from safl.systems.factory import CONTROLLERS, LAWS
 from safl.systems.ports import set_random_context
 
