@@ -1,17 +1,20 @@
-"""safl's paper scenario vs the hand-written scipy Radau closed loop, side by side (issue 8).
+"""safl's paper scenario vs the hand-written scipy Radau closed loop, side by side.
 
 Both run in this one process, interleaved (safl, scipy, safl, scipy, ...), so that the
 load of the shared machine hits both alike; the figures are medians of ``--runs`` runs.
 
-- **Matched accuracy**: every run's ``int |e|^2`` and ``int |tau|^2`` must lie within 1 %
+- **Matched accuracy**: every run's ``int |e|^2`` and ``int |tau|^2`` must lie within 0.1 %
   of its own tightest-accuracy run (safl: Radau3 at accuracy 1e-6; scipy: Radau at
-  rtol = atol = 1e-6). The table flags each setting.
+  rtol = atol = 1e-6). The table flags each setting; the script exits with status 1 when
+  the two headline rows are not both matched.
 - **safl** runs the frozen scenario ``known-jacobian`` as loaded (default settings: Radau3,
-  accuracy 1e-3, max step 0.1 s), plus, for the record, the same scenario with other
-  integrator settings (``--candidates``) and on the plain numpy backend (the pre-kernel
-  code path).
-- **scipy** runs :class:`scipy_reference.ReferenceClosedLoop` (analytic dynamics, the same
-  numpy AFL law) at rtol = atol = 1e-3.
+  accuracy 1e-3, max step 0.5 s), plus, unless ``--quick``, the same scenario with other
+  integrator settings and on the plain numpy backend (the pre-kernel code path).
+- **scipy** runs :class:`scipy_reference.ReferenceClosedLoop` (analytic dynamics and the
+  AFL law written by hand in numpy, vectorized right-hand side; it imports nothing of
+  safl) at rtol = atol = 1e-3. Both start from the same initial estimates (same seed).
+- **Ratio**: ``speed-up = scipy wall / safl wall`` (= safl's real-time factor over scipy's);
+  ``safl wall / scipy wall`` is its inverse. Medians over the rounds.
 - **JIT**: the compile time of the numba kernels is measured in a subprocess with an empty
   numba cache (cold) and again with the cache filled (what every later process pays); the
   first safl run of this process is reported separately and left out of the medians.
@@ -22,7 +25,7 @@ load of the shared machine hits both alike; the figures are medians of ``--runs`
 
 Usage::
 
-    /work/venv/bin/python benchmarks/bench_vs_scipy.py [--runs 3] [--duration 60] [--quick]
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_vs_scipy.py [--runs 3] [--duration 60] [--quick]
 """
 
 import os
@@ -47,6 +50,9 @@ from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 from safl.models.scenario import load_scenario  # noqa: E402
 from safl.systems.closed_loop import simulate  # noqa: E402
+
+#: "equal accuracy": int_e2 and int_tau2 within this relative distance of the run's own 1e-6 run
+MATCH_RTOL = 1e-3
 
 JIT_PROBE = ("import time; t0 = time.perf_counter(); from safl.systems import fuzzy_kernels as k; "
              "t1 = time.perf_counter(); k.warm_up(); print(t1 - t0, time.perf_counter() - t1)")
@@ -114,7 +120,7 @@ def summarize(label, runs, tight) -> dict:
     evals = first.get("evals", first.get("rhs_calls"))
     return dict(label=label, n=len(runs), median_wall_s=med["wall_s"], median_rtf=med["rtf"],
                 walls=[round(r["wall_s"], 3) for r in runs], evals=evals, int_e2=first["int_e2"],
-                int_tau2=first["int_tau2"], rel_dev_e2=de, rel_dev_tau2=dt, matched=bool(de <= 0.01 and dt <= 0.01))
+                int_tau2=first["int_tau2"], rel_dev_e2=de, rel_dev_tau2=dt, matched=bool(de <= MATCH_RTOL and dt <= MATCH_RTOL))
 
 
 def main(argv=None):
@@ -150,17 +156,13 @@ def main(argv=None):
 
     # every setting once per round, rounds repeated: all medians see the same load history
     settings = [("safl default (kernel)", lambda: run_safl(base), tight_safl),
-                ("scipy Radau 1e-3 (numpy law)", lambda: ref.simulate(T, rtol=1e-3, atol=1e-3), tight_scipy)]
+                ("scipy Radau 1e-3 (hand-written numpy)", lambda: ref.simulate(T, rtol=1e-3, atol=1e-3), tight_scipy)]
     if not args.quick:
         for scheme, acc, ms in (("radau3", 1e-3, 0.5), ("radau3", 1e-3, 1.0), ("radau3", 1e-2, 1.0),
                                 ("implicit_euler", 1e-3, 0.1)):
             sc = with_sim(base, scheme, acc, ms)
             settings.append((f"safl {scheme} {acc:g} max_step {ms:g}", lambda sc=sc: run_safl(sc), tight_safl))
         settings.append(("safl default, numpy backend", lambda: run_safl(base, safl_numpy_factory), tight_safl))
-        ref_fast = ReferenceClosedLoop(base.gains, seed=base.seed, q0=base.robot.q0, v0=base.robot.v0,
-                                       x0=base.trajectory.x0, backend="numba")
-        settings.append(("scipy Radau 1e-3, numba kernel law", lambda: ref_fast.simulate(T, rtol=1e-3, atol=1e-3),
-                         tight_scipy))
     results = [[] for _ in settings]
     for _ in range(max(args.runs, 1)):
         for k, (_, fn, _) in enumerate(settings):
@@ -178,13 +180,19 @@ def main(argv=None):
               f"{r['int_e2']:12.6e} {100 * r['rel_dev_e2']:7.3f}% {r['int_tau2']:10.4f} {100 * r['rel_dev_tau2']:7.3f}% "
               f"{'yes' if r['matched'] else 'NO ':7s} {r['walls']}")
     ratio = rows[0]["median_rtf"] / rows[1]["median_rtf"]
-    print(f"\nratio safl default / scipy reference (median real-time factors): {ratio:.2f}  "
-          f"({rows[0]['median_rtf']:.1f}x vs {rows[1]['median_rtf']:.1f}x real time)")
+    walls = rows[0]["median_wall_s"] / rows[1]["median_wall_s"]
+    print(f"\nspeed-up of safl's default over the scipy reference (median real-time factors): {ratio:.2f}  "
+          f"({rows[0]['median_rtf']:.1f}x vs {rows[1]['median_rtf']:.1f}x real time); "
+          f"safl wall / scipy wall = {walls:.2f} ({rows[0]['median_wall_s']:.3f} s vs {rows[1]['median_wall_s']:.3f} s)")
+    both = rows[0]["matched"] and rows[1]["matched"]
+    print(f"equal accuracy (both within {100 * MATCH_RTOL:g} % of their own 1e-6 runs on int_e2 and int_tau2): "
+          f"{'yes' if both else 'NO'}")
     print(f"load average after: {load_average()}")
     if args.json:
-        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, first_run=first), indent=1))
-    return rows, ratio
+        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, wall_ratio=walls,
+                                                   matched=both, first_run=first), indent=1))
+    return rows, ratio, both
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(0 if main()[2] else 1)

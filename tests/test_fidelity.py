@@ -287,3 +287,119 @@ def test_paper_orderings_counts_seeds():
     assert c12r[("int_e2", 1, 2)]["seeds_reproduced"] == 2
     with pytest.raises(ValueError, match="no values"):
         paper_orderings(recs, rows, metrics=("int_effort_beyond_gravity",))
+
+
+# ----------------------------------------------------------------------------- scipy reference
+def _reference_module():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import scipy_reference
+    finally:
+        sys.path.pop(0)
+    return scipy_reference
+
+
+SAFL_IMPORT = re.compile(r"^\s*(from\s+safl[\s.]|import\s+safl\b)", re.M)
+
+
+def test_scipy_reference_does_not_import_safl():
+    src = (ROOT / "benchmarks" / "scipy_reference.py").read_text()
+    assert SAFL_IMPORT.search(src) is None
+    assert SAFL_IMPORT.search("import numpy\nfrom safl.systems.fuzzy import membership\n")  # negative control
+    code = ("import sys; sys.path.insert(0, %r); import scipy_reference; "
+            "print(any(m == 'safl' or m.startswith('safl.') for m in sys.modules))" % str(ROOT / "benchmarks"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_scipy_reference_dynamics_match_drake(rng):
+    ref = _reference_module()
+    plant, arm = make_planar_arm_plant("2dof")
+    ctx = plant.CreateDefaultContext()
+    for _ in range(20):
+        q, v, tau = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3, 3, 2), rng.uniform(-5, 5, 2)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        np.testing.assert_allclose(ref.mass_matrix(q), plant.CalcMassMatrix(ctx), rtol=1e-9, atol=1e-12)  # URDF: 10 digits
+        np.testing.assert_allclose(ref.coriolis(q, v), plant.CalcBiasTerm(ctx), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(ref.gravity(q), -plant.CalcGravityGeneralizedForces(ctx), rtol=1e-12, atol=1e-12)
+        # friction and the whole forward dynamics: Drake's qdd under tau
+        plant.get_actuation_input_port().FixValue(ctx, tau)
+        qdd = plant.EvalTimeDerivatives(ctx).CopyToVector()[2:]
+        mine = np.linalg.solve(ref.mass_matrix(q), tau - ref.coriolis(q, v) - ref.gravity(q) - ref.FRICTION * v)
+        np.testing.assert_allclose(mine, qdd, rtol=1e-8, atol=1e-8)
+        wrong = np.linalg.solve(ref.mass_matrix(q), tau - ref.coriolis(q, v) + ref.gravity(q) - ref.FRICTION * v)
+        assert not np.allclose(wrong, qdd, rtol=1e-3, atol=1e-6)  # negative control: Drake's gravity sign
+
+
+def _random_loop_state(ref_mod, loop, rng, near_bounds: bool):
+    y = loop.y0.copy()
+    y[0:2] = [rng.uniform(-0.5, 0.5), rng.uniform(1.0, 2.2)]
+    y[2:4] = rng.uniform(-1, 1, 2)
+    th = y[4:4 + ref_mod.NTH]
+    th[:] += rng.uniform(-0.5, 0.5, th.size)
+    if near_bounds:  # inside the boundary layers and beyond the outer set
+        nw, nb = ref_mod.NW, ref_mod.NB
+        th[:6] = [98.0, -97.0, 101.0, -100.5, 96.0, -99.9]
+        th[nw:nw + 3] = [9.8, -9.7, 10.2]
+        th[nw + nb:nw + nb + 3] = [0.06, 0.04, 9.99]
+    return y
+
+
+def test_scipy_reference_law_matches_safl(rng):
+    from pydrake.multibody.tree import JacobianWrtVariable as JW
+
+    from safl.systems.compensators import SelfAdjustingFuzzy
+    from safl.systems.trajectories import PaperTrajectory
+
+    ref = _reference_module()
+    sc = load_scenario("known-jacobian")
+    loop = ref.ReferenceClosedLoop(sc.gains, seed=7)
+    comp = SelfAdjustingFuzzy(sc.gains, 2, 2, backend="numpy")
+    np.testing.assert_array_equal(loop.y0[4:4 + ref.NTH], comp.initial_state(np.random.default_rng(7)))
+    plant, arm = make_planar_arm_plant("2dof")
+    ctx = plant.CreateDefaultContext()
+    traj = PaperTrajectory(sc.trajectory.x0)
+    alpha, K_r = np.array(sc.gains.alpha), np.array(sc.gains.K_r)
+    for k in range(12):
+        y = _random_loop_state(ref, loop, rng, near_bounds=k % 2 == 1)
+        t = float(rng.uniform(0, 60))
+        q, v, th = y[0:2], y[2:4], y[4:4 + ref.NTH]
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        x = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.zeros(3), plant.world_frame())[[0, 2], 0]
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JW.kV, arm.end_effector_frame, np.zeros(3),
+                                                    plant.world_frame(), plant.world_frame())[[0, 2]]
+        x_d, xdot_d, xddot_d = traj.evaluate(t)
+        e = x_d - x
+        r = np.linalg.solve(J, xdot_d + alpha * e) - v
+        u, th_dot = comp.evaluate_numpy(th, np.concatenate([x, J @ v, x_d, xdot_d, xddot_d]), r)
+        tau = J.T @ e + K_r * r + u
+        plant.get_actuation_input_port().FixValue(ctx, tau)
+        qdd = plant.EvalTimeDerivatives(ctx).CopyToVector()[2:]
+        dy = loop.rhs(t, y)
+        np.testing.assert_allclose(dy[4:4 + ref.NTH], th_dot, rtol=1e-9, atol=1e-11)
+        np.testing.assert_allclose(dy[2:4], qdd, rtol=1e-8, atol=1e-8)
+        assert dy[-2] == pytest.approx(e @ e, rel=1e-10)
+        assert dy[-1] == pytest.approx(tau @ tau, rel=1e-10)
+        np.testing.assert_allclose(loop.rhs_batch(t, y[:, None])[:, 0], dy, rtol=1e-12, atol=1e-14)
+    # negative control: another Gamma_p changes the p-rows of the law
+    bad = ref.ReferenceClosedLoop(dc.replace(sc.gains, Gamma_p=0.7), seed=7)
+    nw, nb = ref.NW, ref.NB
+    assert not np.allclose(bad.rhs(t, y)[4 + nw:4 + nw + nb], th_dot[nw:nw + nb], rtol=1e-6, atol=1e-9)
+
+
+def test_scipy_reference_batch_equals_single(rng):
+    ref = _reference_module()
+    loop = ref.ReferenceClosedLoop(seed=3)
+    Y = np.stack([_random_loop_state(ref, loop, rng, near_bounds=k % 2 == 0) for k in range(5)], axis=1)
+    batch = loop.rhs(12.5, Y)
+    for k in range(Y.shape[1]):
+        np.testing.assert_allclose(batch[:, k], loop.rhs_single(12.5, Y[:, k]), rtol=1e-12, atol=1e-14)
+
+
+def test_scipy_reference_rejects_a_network_it_does_not_implement():
+    ref = _reference_module()
+    g = load_scenario("known-jacobian").gains
+    with pytest.raises(ValueError, match="rules_per_input"):
+        ref.Gains.from_config(dc.replace(g, rules_per_input=[5, 5]))
