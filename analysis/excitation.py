@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from safl.systems.closed_loop import SimulationResult
+from safl.analysis.simulation import SimulationResult
 
 #: Keys this module adds to the metrics of an uncertain-Jacobian run.
 METRIC_KEYS = ("excitation_lambda_min", "excitation_eigs", "link_length_error_final",
@@ -145,7 +145,7 @@ def desired_path_gramian(scenario, dt: float = 0.01) -> np.ndarray:
         ValueError: not a 2-link chain, ``dt`` not > 0, or a point of the path the arm cannot
             reach (or reaches only stretched/folded).
     """
-    from safl.systems.closed_loop import make_trajectory
+    from safl.systems.trajectories import make_trajectory
 
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: must be > 0 s, got {dt}")
@@ -156,7 +156,7 @@ def desired_path_gramian(scenario, dt: float = 0.01) -> np.ndarray:
     l1, l2 = lengths
     th0 = chain.angles(np.asarray(scenario.robot.q0, dtype=float))
     branch = 1.0 if np.sin(th0[1] - th0[0]) >= 0 else -1.0
-    traj = make_trajectory(scenario)
+    traj = make_trajectory(scenario.trajectory)
     t = np.arange(0.0, scenario.duration_s + 0.5 * dt, dt)
     W = np.empty((t.size, 2, 2))
     for i, ti in enumerate(t):

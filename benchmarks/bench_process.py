@@ -34,7 +34,7 @@ def mark(name): T.append((name, time.perf_counter()))
 import safl.cli
 mark("import safl.cli (scenario loader, pydrake yaml)")
 from safl.analysis.metrics import compute_metrics
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 from safl.systems.factory import CONTROLLERS
 mark("import simulation + metrics (pydrake systems, multibody)")
 from safl.analysis.report import write_run_outputs

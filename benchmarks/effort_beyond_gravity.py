@@ -46,9 +46,10 @@ def simulate_with_effort(scenario) -> dict:
     from pydrake.systems.primitives import Integrator, LogVectorOutput
 
     from safl.models.robot import add_planar_arm
-    from safl.systems.closed_loop import connect_task_space_controller, make_trajectory
+    from safl.systems.closed_loop import connect_task_space_controller
     from safl.systems.effort import connect_effort_beyond_gravity
-    from safl.systems.factory import make_task_space_controller
+    from safl.systems.factory import ControllerOptions, make_task_space_controller
+    from safl.systems.trajectories import make_trajectory
 
     if scenario.sim_to_real.any_sensor() or scenario.sim_to_real.period_s > 0 or scenario.faults.any():
         raise ValueError("scenario: simulate_with_effort builds the ideal closed loop only (no sim_to_real, "
@@ -57,11 +58,13 @@ def simulate_with_effort(scenario) -> dict:
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
     arm = add_planar_arm(plant, scenario.robot.variant)
     plant.Finalize()
+    traj = make_trajectory(scenario.trajectory)
+    options = ControllerOptions(subtask=scenario.subtask, kinematic_adaptation=scenario.kinematic_adaptation,
+                                reference_trajectory=traj)
     ctrl = builder.AddSystem(make_task_space_controller(
         plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, law=scenario.law,
-        controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
-        extras={"scenario": scenario, "arm": arm}))
-    traj = builder.AddNamedSystem("trajectory", make_trajectory(scenario))
+        controller=scenario.controller, config=scenario.gains, seed=scenario.seed, options=options))
+    builder.AddNamedSystem("trajectory", traj)
     connect_task_space_controller(builder, plant, ctrl, traj.get_output_port_desired_trajectory(), arm.joints)
     quad = builder.AddNamedSystem("quadrature", Integrator(2))
     builder.Connect(ctrl.get_output_port_squared_norms(), quad.get_input_port())

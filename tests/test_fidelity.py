@@ -23,7 +23,7 @@ from safl.analysis.excitation import (desired_path_gramian, excitation_gramian, 
 from safl.analysis.metrics import compute_metrics
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 G0 = 9.81
