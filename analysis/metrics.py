@@ -178,6 +178,9 @@ def compute_metrics(res: SimulationResult) -> dict:
         out.update(_redundant_metrics(res))
     if sc.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
         out.update(_uncertain_metrics(res))
+    if sc.law == "uncertain":  # excitation lambda_min(int W_J^T W_J dt), link_length_error_final
+        from safl.analysis.excitation import excitation_metrics
+        out.update(excitation_metrics(res))
     return json_ready(out)
 
 

@@ -403,3 +403,13 @@ def test_scipy_reference_rejects_a_network_it_does_not_implement():
     g = load_scenario("known-jacobian").gains
     with pytest.raises(ValueError, match="rules_per_input"):
         ref.Gains.from_config(dc.replace(g, rules_per_input=[5, 5]))
+
+
+def test_uncertain_metrics_json_carries_excitation_and_error(pe_run):
+    m = compute_metrics(pe_run)
+    for key in ("excitation_lambda_min", "excitation_eigs", "link_length_error_final",
+                "predicted_convergence_exponent"):
+        assert key in m
+    assert m["link_length_error_final"] == pytest.approx(link_length_error_final(pe_run), rel=1e-12)
+    assert "link_length_error_final" not in compute_metrics(dc.replace(pe_run, scenario=load_scenario(
+        "known-jacobian")))  # negative control: not for the known-Jacobian law
