@@ -63,12 +63,36 @@ def model_path(variant: str) -> Path:
     return Path(str(resources.files("safl.models").joinpath(VARIANTS[variant])))
 
 
-def add_planar_arm(plant: MultibodyPlant, variant: str = "2dof", gravity: float = GRAVITY) -> ArmModel:
-    """Adds the arm to an un-finalized ``plant`` (gravity ``-gravity`` along world z)."""
+def scale_link_inertias(urdf: str, scale: float) -> str:
+    """The URDF text ``urdf`` with every link's mass and rotational inertia times ``scale``
+    (centres of mass unchanged: a denser link of the same shape)."""
+    import xml.etree.ElementTree as ET
+
+    ET.register_namespace("drake", "http://drake.mit.edu")  # keeps `drake:rotor_inertia` spelt so
+    root = ET.fromstring(urdf)
+    for inertial in root.iter("inertial"):
+        mass = inertial.find("mass")
+        mass.set("value", repr(scale * float(mass.get("value"))))
+        inertia = inertial.find("inertia")
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            inertia.set(key, repr(scale * float(inertia.get(key, "0"))))
+    return ET.tostring(root, encoding="unicode")
+
+
+def add_planar_arm(plant: MultibodyPlant, variant: str = "2dof", gravity: float = GRAVITY,
+                   link_mass_scale: float = 1.0) -> ArmModel:
+    """Adds the arm to an un-finalized ``plant`` (gravity ``-gravity`` along world z);
+    ``link_mass_scale`` multiplies every link's mass and inertia (model-mismatch fault,
+    :mod:`safl.systems.faults`) in the plant's default parameters."""
     path = model_path(variant)
     if plant.is_finalized():
         raise ValueError("plant: must not be finalized yet (call before plant.Finalize())")
-    (instance,) = Parser(plant).AddModels(str(path))
+    if not (np.isfinite(link_mass_scale) and link_mass_scale > 0):
+        raise ValueError(f"link_mass_scale: must be > 0, got {link_mass_scale}")
+    if link_mass_scale == 1.0:
+        (instance,) = Parser(plant).AddModels(str(path))
+    else:
+        (instance,) = Parser(plant).AddModelsFromString(scale_link_inertias(path.read_text(), link_mass_scale), "urdf")
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -float(gravity)])
     names = ["joint2", "joint3"] if variant == "2dof" else ["joint1", "joint2", "joint3"]
     joints = [plant.GetJointByName(nm, instance) for nm in names]

@@ -81,9 +81,6 @@ class ClosedLoop:
     loggers: dict = field(default_factory=dict)
     #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
     sim_to_real: dict = field(default_factory=dict)
-    #: callables of the root context run before Initialize, and (t, callable) run at t
-    initial_actions: list = field(default_factory=list)
-    timed_actions: list = field(default_factory=list)
 
 
 def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
@@ -96,7 +93,7 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     validate_scenario(scenario)
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
-    arm = add_planar_arm(plant, scenario.robot.variant)
+    arm = add_planar_arm(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
     if faults is not None:
         faults.add_bodies(plant, arm)
@@ -140,8 +137,7 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted,
-                      faults.initial_actions if faults else [], faults.timed_actions if faults else [])
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted)
 
 
 @dataclass
@@ -261,27 +257,16 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
-    for action in loop.initial_actions:
-        action(context)
-    pending = sorted(loop.timed_actions, key=lambda a: a[0])
-
-    def advance(t_target):  # runs the timed actions (e.g. a payload pick-up) between steps
-        while pending and pending[0][0] <= t_target:
-            t_action, action = pending.pop(0)
-            simulator.AdvanceTo(t_action)
-            action(context)
-        simulator.AdvanceTo(t_target)
-
     simulator.set_monitor(_monitor(loop, scenario))
     simulator.Initialize()
     t0 = _time.perf_counter()
     try:
         if progress is None:
-            advance(scenario.duration_s)
+            simulator.AdvanceTo(scenario.duration_s)
         else:
             steps = 20
             for k in range(1, steps + 1):
-                advance(scenario.duration_s * k / steps)
+                simulator.AdvanceTo(scenario.duration_s * k / steps)
                 progress(scenario.duration_s * k / steps)
     except RuntimeError as err:
         raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "

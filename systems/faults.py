@@ -4,19 +4,50 @@
 
 - a **payload** of ``payload_kg`` at the end-effector point, a solid sphere of radius
   ``PAYLOAD_RADIUS_M`` welded to the end-effector frame; present from the start
-  (``payload_time_s = 0``) or picked up at ``payload_time_s`` (its mass parameter is 0
-  until then and is set between two simulator steps; the state is continuous across the
-  switch, i.e. the payload is caught at the end-effector's velocity);
-- **scaled link masses**: every arm link moved by the driven joints gets mass
-  ``link_mass_scale * m`` with its centre of mass and unit inertia unchanged (a denser
-  link of the same shape: its rotational inertia scales too); the rotor's reflected
-  inertia is a property of the actuator and is not scaled;
+  (``payload_time_s = 0``) or picked up at ``payload_time_s`` (see "Picking up" below;
+  the state is continuous across the switch, i.e. the payload is caught at the
+  end-effector's velocity);
+- **scaled link masses**: every arm link gets mass ``link_mass_scale * m`` with its
+  centre of mass and unit inertia unchanged (a denser link of the same shape: its
+  rotational inertia scales too); the rotor's reflected inertia is a property of the
+  actuator and is not scaled. The scaling is applied to the model file's inertial
+  elements before parsing (:func:`safl.models.robot.add_planar_arm`), so the scaled
+  masses are the plant's *default* parameters;
 - **smoothed Coulomb friction** on every driven joint, applied through the plant's
   generalized-force input: ``tau_f = -F_c tanh(v / v_s)`` with ``F_c = coulomb_Nm`` and
   ``v_s = coulomb_smoothing_rad_s``;
 - a **step change in friction** at ``friction_step_time_s`` (> 0 switches it on): from
   then on ``friction_step_coulomb_Nm`` is added to ``F_c`` and ``friction_step_viscous``
   [N m s/rad] of viscous friction ``-b v`` to the URDF's joint damping.
+
+Every fault lives inside the diagram, in its default context: the masses are default
+parameters of the plant, and the two switches (payload pick-up, friction step) are
+discrete states flipped by an event at their time. The closed-loop diagram therefore
+behaves the same when it is embedded in a larger diagram and run with a plain
+``Simulator`` (or after ``SetRandomContext``, which resets parameters to their defaults).
+Each switch is a one-shot timed event: a periodic discrete update whose offset is the
+switch time and whose period (:data:`ONE_SHOT_PERIOD_S`) outlasts any run, plus an
+initialization event so that a run started after the switch time starts switched. The
+simulator stops exactly at the switch time, as it does at any discrete event.
+
+Picking up (``payload_time_s > 0``) is exact, not a smoothed approximation. A
+``MultibodyPlant`` parameter (the payload's mass) cannot be changed from another system,
+so the payload is welded with its full mass from the start and, until the pick-up,
+:class:`PayloadPickup` applies the generalized force that cancels its effect exactly:
+with ``a_0`` the acceleration of the arm without payload under the same actuation and
+applied forces (the forward dynamics of the plant in a private context whose payload
+mass is 0),
+
+.. math::
+    \tau_{cancel} = ID_m(q, v, a_0) - ID_0(q, v, a_0),
+
+where ``ID_m``/``ID_0`` are the plant's inverse dynamics with payload mass ``m``/``0``,
+force elements (gravity, joint damping) included. Every term that does not involve the payload (joint damping, rotor inertia, the links)
+cancels in the difference, so the plant's acceleration with the payload plus
+``tau_cancel`` is ``a_0`` to round-off. The force depends on the actuation (direct
+feedthrough from the plant's actuation input source) but not on the plant's acceleration,
+so there is no algebraic loop. It needs a continuous plant (``time_step = 0``): the
+discrete plant's step is not an acceleration solve.
 """
 
 
@@ -24,10 +55,14 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import SpatialInertia, UnitInertia
-from pydrake.systems.framework import LeafSystem
+from pydrake.multibody.tree import MultibodyForces, SpatialInertia, UnitInertia
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import Adder
 
 PAYLOAD_RADIUS_M = 0.02
+
+#: Period [s] of the one-shot switch events (longer than any run: fires once, at its offset).
+ONE_SHOT_PERIOD_S = 1e9
 
 
 @dc.dataclass
@@ -75,11 +110,30 @@ def validate_faults(f: FaultConfig) -> None:
         raise ValueError(f"faults.coulomb_smoothing_rad_s: must be > 0, got {f.coulomb_smoothing_rad_s}")
 
 
+def _declare_switch(system: LeafSystem, name: str, t_switch: float):
+    """Declares a discrete state ``name`` (one entry: 0 before ``t_switch``, 1 from it on)
+    flipped by a one-shot event at ``t_switch`` and set right at initialization. Returns
+    the state's index."""
+    index = system.DeclareDiscreteState(BasicVector([0.0]))
+    system.DeclareStateOutputPort(name, index)
+
+    def at_switch(context, discrete_state):
+        discrete_state.get_mutable_vector(index).SetAtIndex(0, 1.0)
+
+    def at_start(context, discrete_state):
+        discrete_state.get_mutable_vector(index).SetAtIndex(0, 1.0 if context.get_time() >= t_switch else 0.0)
+
+    system.DeclarePeriodicDiscreteUpdateEvent(ONE_SHOT_PERIOD_S, t_switch, at_switch)
+    system.DeclareInitializationDiscreteUpdateEvent(at_start)
+    return index
+
+
 class JointFriction(LeafSystem):
     """Smoothed Coulomb friction and a friction step, as generalized forces.
 
     Ports: input ``state`` (plant state ``[q; v]``), output ``generalized_force``
-    ``(nv,)`` [N m], nonzero on ``v_index`` only.
+    ``(nv,)`` [N m], nonzero on ``v_index`` only; with a friction step also the output
+    ``stepped`` (its discrete state: 0 before ``friction_step_time_s``, 1 from it on).
     """
 
     def __init__(self, num_positions: int, num_velocities: int, v_index, config: FaultConfig):
@@ -90,6 +144,9 @@ class JointFriction(LeafSystem):
         self.config = config
         self._in = self.DeclareVectorInputPort("state", self.nq + self.nv)
         self._out = self.DeclareVectorOutputPort("generalized_force", self.nv, self._calc)
+        self._stepped = None
+        if config.friction_step_time_s > 0:
+            self._stepped = _declare_switch(self, "stepped", config.friction_step_time_s)
 
     def get_input_port_state(self):
         return self._in
@@ -97,31 +154,122 @@ class JointFriction(LeafSystem):
     def get_output_port_generalized_force(self):
         return self._out
 
-    def friction(self, v: np.ndarray, t: float) -> np.ndarray:
-        """Friction torque on the driven joints at joint rates ``v`` [rad/s] and time ``t``."""
+    def friction(self, v: np.ndarray, stepped: bool) -> np.ndarray:
+        """Friction torque on the driven joints at joint rates ``v`` [rad/s], before
+        (``stepped = False``) or after the friction step."""
         c = self.config
         Fc, b = c.coulomb_Nm, 0.0
-        if c.friction_step_time_s > 0 and t >= c.friction_step_time_s:
+        if stepped:
             Fc += c.friction_step_coulomb_Nm
             b += c.friction_step_viscous
         return -Fc * np.tanh(v / c.coulomb_smoothing_rad_s) - b * v
+
+    def is_stepped(self, context) -> bool:
+        """Whether the friction step has happened in ``context`` (this system's)."""
+        return self._stepped is not None and context.get_discrete_state(self._stepped).GetAtIndex(0) > 0.5
 
     def _calc(self, context, output):
         x = self._in.Eval(context)
         v = x[self.nq:][self.v_index]
         out = np.zeros(self.nv)
-        out[self.v_index] = self.friction(v, context.get_time())
+        out[self.v_index] = self.friction(v, self.is_stepped(context))
         output.SetFromVector(out)
+
+
+class PayloadPickup(LeafSystem):
+    """Cancels a welded payload exactly until ``t_pick`` (module docstring, "Picking up").
+
+    Args:
+        plant: the finalized continuous plant that holds ``payload`` (with its mass).
+        payload: the payload body.
+        t_pick: pick-up time [s], > 0.
+
+    Ports: inputs ``state`` (plant state ``[q; v]``), ``actuation`` (the plant's actuation
+    input, ``(num_actuated_dofs,)``) and ``applied_generalized_force`` (the other
+    generalized forces applied to the plant, ``(nv,)`` [N m]; may be left unconnected =
+    zero); output ``generalized_force`` ``(nv,)`` [N m] (``tau_cancel`` before ``t_pick``,
+    zero from it on) and ``picked`` (the switch state).
+    """
+
+    def __init__(self, plant, payload, t_pick: float):
+        LeafSystem.__init__(self)
+        if plant.time_step() > 0:
+            raise ValueError(f"faults.payload_time_s: a pick-up needs a continuous plant (robot.time_step = 0), "
+                             f"got time_step = {plant.time_step()}")
+        if not (np.isfinite(t_pick) and t_pick > 0):
+            raise ValueError(f"faults.payload_time_s: must be a finite value > 0 for a pick-up, got {t_pick}")
+        self.plant = plant
+        self.payload = payload
+        self.t_pick = float(t_pick)
+        nq, nv, nu = plant.num_positions(), plant.num_velocities(), plant.num_actuated_dofs()
+        self._ctx_held = plant.CreateDefaultContext()  # payload with its default (full) mass
+        self._ctx_free = plant.CreateDefaultContext()
+        payload.SetMass(self._ctx_free, 0.0)  # the arm without payload
+        self._forces_held = MultibodyForces(plant)
+        self._forces_free = MultibodyForces(plant)
+        self._in_state = self.DeclareVectorInputPort("state", nq + nv)
+        self._in_u = self.DeclareVectorInputPort("actuation", nu)
+        self._in_f = self.DeclareVectorInputPort("applied_generalized_force", nv)
+        self._out = self.DeclareVectorOutputPort("generalized_force", nv, self._calc)
+        self._picked = _declare_switch(self, "picked", self.t_pick)
+
+    def get_input_port_state(self):
+        return self._in_state
+
+    def get_input_port_actuation(self):
+        return self._in_u
+
+    def get_input_port_applied_generalized_force(self):
+        return self._in_f
+
+    def get_output_port_generalized_force(self):
+        return self._out
+
+    def is_picked(self, context) -> bool:
+        """Whether the payload has been picked up in ``context`` (this system's)."""
+        return context.get_discrete_state(self._picked).GetAtIndex(0) > 0.5
+
+    def cancelling_force(self, x: np.ndarray, u: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """``tau_cancel`` (nv,) [N m] at plant state ``x``, actuation ``u`` and applied
+        generalized force ``f``."""
+        plant, free, held = self.plant, self._ctx_free, self._ctx_held
+        plant.SetPositionsAndVelocities(free, x)
+        plant.SetPositionsAndVelocities(held, x)
+        plant.get_actuation_input_port().FixValue(free, u)
+        plant.get_applied_generalized_force_input_port().FixValue(free, f)
+        nq = plant.num_positions()
+        a0 = plant.EvalTimeDerivatives(free).CopyToVector()[nq:]  # arm without payload
+        # CalcInverseDynamics leaves out the force elements (gravity, joint damping):
+        # pass them in, or the payload's weight would not be cancelled
+        plant.CalcForceElementsContribution(held, self._forces_held)
+        plant.CalcForceElementsContribution(free, self._forces_free)
+        return (plant.CalcInverseDynamics(held, a0, self._forces_held)
+                - plant.CalcInverseDynamics(free, a0, self._forces_free))
+
+    def _calc(self, context, output):
+        if self.is_picked(context):
+            output.SetFromVector(np.zeros(self.plant.num_velocities()))
+            return
+        f = self._in_f.Eval(context) if self._in_f.HasValue(context) else np.zeros(self.plant.num_velocities())
+        output.SetFromVector(self.cancelling_force(self._in_state.Eval(context), self._in_u.Eval(context), f))
+
+
+def _source_of(builder, input_port):
+    """The output port connected to ``input_port`` in ``builder`` (``None`` if none)."""
+    key = (input_port.get_system(), input_port.get_index())
+    for (system, index), (src, out_index) in builder.connection_map().items():
+        if system is key[0] and index == key[1]:
+            return src.get_output_port(out_index)
+    return None
 
 
 class PlantFaults:
     """Applies a :class:`FaultConfig` to a plant while the closed loop is built.
 
-    Use: ``faults = PlantFaults(config)``; ``faults.add_bodies(plant, arm)`` before
-    ``plant.Finalize()``; ``faults.connect(builder, plant, arm)`` after it. Then
-    ``initial_actions`` (callables of the root context, run before ``Initialize``) and
-    ``timed_actions`` (``(t, callable)``, run when the simulation reaches ``t``) carry the
-    parameter changes to :func:`safl.systems.closed_loop.simulate`.
+    Use: ``add_planar_arm(plant, variant, link_mass_scale=config.link_mass_scale)``;
+    ``faults = PlantFaults(config)``; ``faults.add_bodies(plant, arm)`` before
+    ``plant.Finalize()``; ``faults.connect(builder, plant, arm)`` after the plant's
+    actuation input is connected. Everything is then in the diagram (module docstring).
     """
 
     def __init__(self, config: FaultConfig):
@@ -129,8 +277,7 @@ class PlantFaults:
         self.config = config
         self.payload = None
         self.friction = None
-        self.initial_actions = []
-        self.timed_actions = []
+        self.pickup = None
 
     def add_bodies(self, plant, arm) -> None:
         c = self.config
@@ -139,44 +286,31 @@ class PlantFaults:
             self.payload = plant.AddRigidBody("payload", arm.model_instance, M)
             plant.WeldFrames(arm.end_effector_frame, self.payload.body_frame(), RigidTransform(arm.p_EP))
 
-    def moving_links(self, plant, arm):
-        """The arm's link bodies moved by the driven joints (not the payload)."""
-        bodies = plant.GetBodiesKinematicallyAffectedBy([j.index() for j in arm.joints])
-        out = []
-        for bi in bodies:
-            body = plant.get_body(bi)
-            if body.model_instance() == arm.model_instance and body.name().startswith("link"):
-                out.append(body)
-        return out
-
     def connect(self, builder, plant, arm) -> None:
         c = self.config
-        if c.link_mass_scale != 1.0:
-            links = self.moving_links(plant, arm)
-
-            def scale_masses(root_context, plant=plant, links=links, s=c.link_mass_scale):
-                pc = plant.GetMyMutableContextFromRoot(root_context)
-                for body in links:
-                    M0 = body.default_spatial_inertia()
-                    body.SetSpatialInertiaInBodyFrame(
-                        pc, SpatialInertia(s * M0.get_mass(), M0.get_com(), M0.get_unit_inertia()))
-
-            self.initial_actions.append(scale_masses)
-        if self.payload is not None and c.payload_time_s > 0:
-            body = self.payload
-
-            def drop(root_context, plant=plant, body=body):
-                body.SetMass(plant.GetMyMutableContextFromRoot(root_context), 0.0)
-
-            def pick_up(root_context, plant=plant, body=body, m=c.payload_kg):
-                body.SetMass(plant.GetMyMutableContextFromRoot(root_context), m)
-
-            self.initial_actions.append(drop)
-            self.timed_actions.append((c.payload_time_s, pick_up))
+        forces = []
         if c.has_friction():
             self.friction = builder.AddNamedSystem(
                 "joint_friction", JointFriction(plant.num_positions(), plant.num_velocities(),
                                                 [j.velocity_start() for j in arm.joints], c))
             builder.Connect(plant.get_state_output_port(), self.friction.get_input_port_state())
-            builder.Connect(self.friction.get_output_port_generalized_force(),
-                            plant.get_applied_generalized_force_input_port())
+            forces.append(self.friction.get_output_port_generalized_force())
+        if self.payload is not None and c.payload_time_s > 0:
+            u_source = _source_of(builder, plant.get_actuation_input_port())
+            if u_source is None:
+                raise ValueError("faults.payload_time_s: the plant's actuation input must be connected "
+                                 "before PlantFaults.connect")
+            self.pickup = builder.AddNamedSystem("payload_pickup", PayloadPickup(plant, self.payload, c.payload_time_s))
+            builder.Connect(plant.get_state_output_port(), self.pickup.get_input_port_state())
+            builder.Connect(u_source, self.pickup.get_input_port_actuation())
+            if self.friction is not None:
+                builder.Connect(self.friction.get_output_port_generalized_force(),
+                                self.pickup.get_input_port_applied_generalized_force())
+            forces.append(self.pickup.get_output_port_generalized_force())
+        if len(forces) == 1:
+            builder.Connect(forces[0], plant.get_applied_generalized_force_input_port())
+        elif forces:
+            total = builder.AddNamedSystem("fault_forces", Adder(len(forces), plant.num_velocities()))
+            for k, port in enumerate(forces):
+                builder.Connect(port, total.get_input_port(k))
+            builder.Connect(total.get_output_port(), plant.get_applied_generalized_force_input_port())

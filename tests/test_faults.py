@@ -3,6 +3,9 @@
 import numpy as np
 import pytest
 
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+
 from safl.models.robot import REFLECTED_INERTIA
 from safl.models.scenario import load_scenario
 from safl.systems.closed_loop import build_closed_loop, simulate
@@ -19,8 +22,6 @@ def _loop(**faults):
         setattr(s.faults, k, v)
     loop = build_closed_loop(s)
     ctx = loop.diagram.CreateDefaultContext()
-    for action in loop.initial_actions:
-        action(ctx)
     pc = loop.plant.GetMyMutableContextFromRoot(ctx)
     loop.plant.SetPositions(pc, Q)
     return loop, ctx, pc
@@ -56,20 +57,63 @@ def test_payload_from_start():
     assert not np.allclose(M - M0, _payload_oracle(0.4)[0], rtol=1e-3)  # negative control
 
 
-def test_payload_picked_up_at_t0():
-    nominal, _, pc0 = _loop()
-    M0, G0 = _M_G(nominal, pc0)
-    loop, ctx, pc = _loop(payload_kg=0.5, payload_time_s=1.0)
-    M, Gf = _M_G(loop, pc)
-    np.testing.assert_allclose(M, M0, rtol=1e-12, atol=1e-14)  # absent before t0
-    np.testing.assert_allclose(Gf, G0, rtol=1e-12, atol=1e-14)
-    (t0, pick_up), = loop.timed_actions
-    assert t0 == 1.0
-    pick_up(ctx)
-    M1, G1 = _M_G(loop, pc)
-    dM, dG = _payload_oracle(0.5)
-    np.testing.assert_allclose(M1 - M0, dM, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(G1 - G0, dG, rtol=1e-10, atol=1e-12)
+def _plant_vdot(loop, ctx, x):
+    """The plant's acceleration in the closed loop's context at plant state ``x`` (all its
+    inputs, the controller torque and the fault forces, as wired in the diagram)."""
+    pc = loop.plant.GetMyMutableContextFromRoot(ctx)
+    loop.plant.SetPositionsAndVelocities(pc, x)
+    return loop.plant.EvalTimeDerivatives(pc).CopyToVector()[2:]
+
+
+def _set_switch(loop, ctx, name, value):
+    system = loop.diagram.GetSubsystemByName(name)
+    system.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state(0).SetAtIndex(0, value)
+
+
+X = np.concatenate([Q, [0.2, -0.4]])
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.5])
+def test_payload_pickup_cancels_exactly(friction):
+    """Before t0 the plant moves as the arm without payload, from t0 on as the arm with it
+    (oracles: the plant's own dynamics in the nominal and payload-from-start loops)."""
+    nominal, ctx0, _ = _loop(coulomb_Nm=friction)
+    held, ctx1, _ = _loop(payload_kg=0.5, coulomb_Nm=friction)
+    loop, ctx, _ = _loop(payload_kg=0.5, payload_time_s=1.0, coulomb_Nm=friction)
+    a_nominal, a_held = _plant_vdot(nominal, ctx0, X), _plant_vdot(held, ctx1, X)
+    np.testing.assert_allclose(_plant_vdot(loop, ctx, X), a_nominal, rtol=1e-10, atol=1e-10)
+    _set_switch(loop, ctx, "payload_pickup", 1.0)
+    np.testing.assert_allclose(_plant_vdot(loop, ctx, X), a_held, rtol=1e-10, atol=1e-10)
+    assert not np.allclose(a_held, a_nominal, rtol=1e-3)  # negative control: the payload matters
+
+
+def test_payload_pickup_needs_continuous_plant():
+    s = load_scenario("known-jacobian")
+    s.robot.time_step = 1e-3
+    s.faults.payload_kg, s.faults.payload_time_s = 0.5, 1.0
+    with pytest.raises(ValueError, match="payload_time_s"):
+        build_closed_loop(s)
+
+
+def test_switch_flips_at_its_time():
+    """The one-shot event flips the switch at t0 (Drake applies an update due at t0 when the
+    run continues from t0, so the step that starts at t0 sees it); a run started after t0
+    starts switched."""
+    fr = JointFriction(2, 2, [0, 1], FaultConfig(friction_step_time_s=2.0, friction_step_viscous=0.5))
+    sim = Simulator(fr)
+    ctx = sim.get_mutable_context()
+    fr.get_input_port_state().FixValue(ctx, X)
+    sim.AdvanceTo(1.999)
+    assert not fr.is_stepped(ctx)
+    sim.AdvanceTo(2.0)
+    assert not fr.is_stepped(ctx) and ctx.get_time() == 2.0
+    sim.AdvanceTo(2.0 + 1e-9)
+    assert fr.is_stepped(ctx)
+    late = Simulator(fr)
+    late.get_mutable_context().SetTime(3.0)
+    fr.get_input_port_state().FixValue(late.get_mutable_context(), X)
+    late.Initialize()
+    assert fr.is_stepped(late.get_context())
 
 
 def test_payload_pickup_in_simulation():
@@ -136,8 +180,8 @@ def test_friction_step():
     c = FaultConfig(friction_step_time_s=2.0, friction_step_coulomb_Nm=0.3, friction_step_viscous=0.5)
     fr = JointFriction(2, 2, [0, 1], c)
     v = np.array([0.4, -0.2])
-    np.testing.assert_array_equal(fr.friction(v, 1.999), 0.0)
-    np.testing.assert_allclose(fr.friction(v, 2.0), -0.3 * np.tanh(v / 0.01) - 0.5 * v, rtol=1e-12)
+    np.testing.assert_array_equal(fr.friction(v, False), 0.0)
+    np.testing.assert_allclose(fr.friction(v, True), -0.3 * np.tanh(v / 0.01) - 0.5 * v, rtol=1e-12)
     assert c.has_friction() and not FaultConfig(friction_step_viscous=0.5).has_friction()  # no time -> off
 
 
@@ -155,3 +199,53 @@ def test_validation(field, value):
     setattr(c, field, value)
     with pytest.raises(ValueError, match=field):
         validate_faults(c)
+
+
+EMBED_FAULTS = {
+    "payload_from_start": {"payload_kg": 0.5},
+    "payload_pickup": {"payload_kg": 0.5, "payload_time_s": 1.0},
+    "link_mass_scale": {"link_mass_scale": 1.3},
+    "coulomb": {"coulomb_Nm": 0.5},
+    "friction_step": {"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
+}
+
+
+def _fault_scenario(**faults):
+    s = load_scenario("known-jacobian")
+    s.duration_s = 2.0
+    for k, v in faults.items():
+        setattr(s.faults, k, v)
+    return s
+
+
+def _embedded_int_e2(s) -> float:
+    """The closed loop as one block of a larger diagram, run by a plain Simulator (no
+    runner code: only the initial joint state is set, as a user would)."""
+    loop = build_closed_loop(s)
+    outer = DiagramBuilder()
+    outer.AddNamedSystem("closed_loop", loop.diagram)
+    diagram = outer.Build()
+    sim = Simulator(diagram)
+    ApplySimulatorConfig(s.simulator, sim)
+    pc = loop.plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    for k, j in enumerate(loop.arm.joints):
+        j.set_angle(pc, s.robot.q0[k])
+        j.set_angular_rate(pc, s.robot.v0[k])
+    sim.AdvanceTo(s.duration_s)
+    return loop.quadrature.GetMyContextFromRoot(sim.get_context()).get_continuous_state_vector()[0]
+
+
+@pytest.fixture(scope="module")
+def nominal_int_e2():
+    return simulate(_fault_scenario()).int_e2
+
+
+@pytest.mark.parametrize("name", list(EMBED_FAULTS))
+def test_fault_survives_embedding(name, nominal_int_e2):
+    """Embedded in a larger diagram, the closed loop keeps every fault: the same int_e2 as
+    the runner with the same faults, and (negative control) not the nominal int_e2."""
+    s = _fault_scenario(**EMBED_FAULTS[name])
+    runner = simulate(s).int_e2
+    embedded = _embedded_int_e2(s)
+    np.testing.assert_allclose(embedded, runner, rtol=1e-9)
+    assert abs(runner - nominal_int_e2) > 1e-3 * nominal_int_e2, (name, runner, nominal_int_e2)
