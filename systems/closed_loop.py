@@ -83,16 +83,18 @@ class ClosedLoop:
     sim_to_real: dict = field(default_factory=dict)
 
 
-def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None,
+                      builder_hook: Callable | None = None) -> ClosedLoop:
     """Builds plant + controller + trajectory + loggers for ``scenario``.
 
     ``controller_factory(plant, arm, scenario)`` may replace the default
     :func:`~safl.systems.factory.make_task_space_controller` call (it must return a system
-    with the same ports).
+    with the same ports). ``builder_hook(builder, plant, scene_graph)`` runs just before
+    ``Build()`` (e.g. to add a Meshcat visualizer, :mod:`safl.analysis.visualize`).
     """
     validate_scenario(scenario)
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
     arm = add_planar_arm(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
     if faults is not None:
@@ -135,6 +137,8 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     }
     if controller.num_estimates:
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+    if builder_hook is not None:
+        builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted)
@@ -239,14 +243,14 @@ def _monitor(loop: ClosedLoop, scenario: Scenario):
 
 
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
-             progress: Callable[[float], None] | None = None) -> SimulationResult:
+             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
 
     Raises:
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
             singular Jacobian; the message names the time and the signal.
     """
-    loop = build_closed_loop(scenario, controller_factory=controller_factory)
+    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)

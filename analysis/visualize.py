@@ -1,0 +1,201 @@
+"""Meshcat views of a closed-loop run: live in the browser, and a self-contained HTML replay.
+
+Two ways in, for two uses:
+
+- **Live** (:func:`simulate_live`, ``safl simulate --meshcat``): a ``MeshcatVisualizer``
+  is added to the closed-loop builder (:func:`add_meshcat_visualizer`, with the diagram's
+  own ``SceneGraph``), so the browser shows the arm while the simulator runs; the run is
+  also recorded and published as an animation when it ends (the browser's
+  "Animation" controls replay it). The visualizer's periodic publish makes the
+  integrator stop every ``publish_period`` (a step-size cap), so the run's figures may
+  differ from a run without the viewer by about the integrator's tolerance.
+- **Replay** (:func:`write_html_replay`, ``safl simulate --html FILE``): the run is
+  simulated as usual and then replayed from its log into Meshcat's recording at a
+  uniform frame rate (joint positions at the frame times by the cubic Hermite
+  interpolation of the logged ``q``, ``qdot`` for a continuous plant, linear for a
+  discrete one), so the figures are exactly those of the plain run. The recording
+  spans the whole run, ``[0, duration_s]``. ``meshcat.StaticHtml()`` then writes one
+  file that needs no server.
+
+Both draw the desired path (the trajectory on a fine grid) and the actual end-effector
+path (the true task error's reconstruction on a fine grid for a continuous plant, the
+logged task position otherwise) as lines in the task plane, at :data:`DESIRED_PATH` and
+:data:`ACTUAL_PATH`. The arm is drawn from its model file's visual geometry (the planar
+arms' links are cylinders; arms with meshes show their meshes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Rgba, StartMeshcat
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+#: Meshcat paths of the two lines.
+DESIRED_PATH = "/safl/desired_path"
+ACTUAL_PATH = "/safl/actual_path"
+#: Replay frame rate [frames / s].
+REPLAY_FPS = 32.0
+#: Grid [s] on which the desired path is drawn.
+PATH_GRID_S = 0.01
+DESIRED_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
+ACTUAL_RGBA = Rgba(0.1, 0.3, 0.9, 1.0)
+
+
+def add_meshcat_visualizer(builder: DiagramBuilder, scene_graph, meshcat: Meshcat,
+                           publish_period: float = 1.0 / REPLAY_FPS) -> MeshcatVisualizer:
+    """Adds a ``MeshcatVisualizer`` of ``scene_graph``'s illustration geometry to
+    ``builder`` (call before ``Build()``). ``publish_period`` [s], > 0."""
+    if not (np.isfinite(publish_period) and publish_period > 0):
+        raise ValueError(f"publish_period: must be a finite value > 0 s, got {publish_period}")
+    params = MeshcatVisualizerParams()
+    params.publish_period = float(publish_period)
+    return MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+
+
+def task_to_world(points: np.ndarray, task_axes) -> np.ndarray:
+    """Task-space points ``(N, m)`` as world points ``(3, N)`` (the other axes 0)."""
+    points = np.atleast_2d(np.asarray(points, float))
+    out = np.zeros((3, points.shape[0]))
+    for k, axis in enumerate(task_axes):
+        out[axis] = points[:, k]
+    return out
+
+
+def desired_path(result, dt: float = PATH_GRID_S) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, x_d)``: the trajectory ``x_d(t)`` on a grid of step ``dt`` over the run."""
+    trajectory = result.closed_loop.trajectory
+    t = np.append(np.arange(0.0, result.sim_time_s, dt), result.sim_time_s)
+    if hasattr(trajectory, "evaluate"):
+        return t, np.array([trajectory.evaluate(ti)[0] for ti in t])
+    return result.t, result.x_d
+
+
+def actual_path(result) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, x)``: the end-effector path, ``x_d - e`` on the fine grid when the run has
+    one (continuous plant), else the logged task position."""
+    if result.t_fine is not None:
+        t = result.t_fine
+        traj = result.closed_loop.trajectory
+        return t, np.array([traj.evaluate(ti)[0] for ti in t]) - result.e_fine
+    return result.t, result.x
+
+
+def draw_paths(meshcat: Meshcat, result, line_width: float = 3.0) -> None:
+    """Draws the desired (red) and actual (blue) end-effector paths of ``result``."""
+    axes = result.closed_loop.arm.task_axes
+    meshcat.SetLine(DESIRED_PATH, task_to_world(desired_path(result)[1], axes), line_width, DESIRED_RGBA)
+    meshcat.SetLine(ACTUAL_PATH, task_to_world(actual_path(result)[1], axes), line_width, ACTUAL_RGBA)
+
+
+def joint_positions_at(result, t_query: np.ndarray) -> np.ndarray:
+    """The driven joints' positions ``(K, n)`` at ``t_query`` from the run's log."""
+    from safl.systems.closed_loop import hermite_positions
+
+    t_query = np.clip(t_query, result.t[0], result.t[-1])
+    if result.closed_loop.plant.time_step() == 0 and len(result.t) > 1:
+        return hermite_positions(result.t, result.q, result.v, t_query)
+    return np.column_stack([np.interp(t_query, result.t, result.q[:, k]) for k in range(result.q.shape[1])])
+
+
+def _check_result(result) -> None:
+    if getattr(result, "closed_loop", None) is None:
+        raise ValueError("result: needs the closed loop (simulate(..., keep_diagram=True))")
+
+
+def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatVisualizer:
+    """Replays ``result`` into ``meshcat``'s recording (frames every ``1 / fps`` s over
+    ``[0, sim_time_s]``, the last frame at ``sim_time_s``), publishes the recording and
+    draws both paths. Returns the visualizer (its ``get_recording()`` holds the frames)."""
+    from safl.models.robot import add_planar_arm
+
+    _check_result(result)
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps: must be a finite value > 0, got {fps}")
+    scenario = result.scenario
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    arm = add_planar_arm(plant, scenario.robot.variant)
+    plant.Finalize()
+    meshcat.Delete()
+    visualizer = add_meshcat_visualizer(builder, scene_graph, meshcat, publish_period=1.0 / fps)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    vc = visualizer.GetMyContextFromRoot(context)
+    t_frames = np.append(np.arange(0.0, result.sim_time_s, 1.0 / fps), result.sim_time_s)
+    Q = joint_positions_at(result, t_frames)
+    visualizer.StartRecording(set_transforms_while_recording=False)
+    for t, q in zip(t_frames, Q):
+        context.SetTime(float(t))
+        for k, joint in enumerate(arm.joints):
+            joint.set_angle(pc, float(q[k]))
+        visualizer.ForcedPublish(vc)
+    visualizer.StopRecording()
+    visualizer.PublishRecording()
+    draw_paths(meshcat, result)
+    return visualizer
+
+
+def write_html_replay(result, path: str | Path, meshcat: Meshcat | None = None, fps: float = REPLAY_FPS) -> Path:
+    """Writes the self-contained HTML replay of ``result`` (needs the closed loop:
+    ``simulate(..., keep_diagram=True)``) to ``path``; returns the path. ``meshcat``:
+    a server to reuse (one is started on a free port if ``None``)."""
+    _check_result(result)
+    meshcat = meshcat or StartMeshcat()
+    record_replay(result, meshcat, fps=fps)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(meshcat.StaticHtml())
+    return path
+
+
+def write_replays(results: Mapping[str, object], out_dir: str | Path, meshcat: Meshcat | None = None,
+                  fps: float = REPLAY_FPS) -> dict[str, Path]:
+    """One HTML replay per run: ``{name: out_dir / f"replay-{name}.html"}`` (e.g. one per
+    Jacobian case of ``safl reproduce``). The runs need their closed loops."""
+    meshcat = meshcat or StartMeshcat()
+    out_dir = Path(out_dir)
+    return {name: write_html_replay(res, out_dir / f"replay-{name}.html", meshcat, fps) for name, res in results.items()}
+
+
+def replay_links_markdown(paths: Mapping[str, Path], relative_to: str | Path) -> str:
+    """A markdown list linking the replays (for ``index.md``)."""
+    lines = ["## Replays (Meshcat, open in a browser)", ""]
+    for name, p in paths.items():
+        lines.append(f"- [{name}]({Path(p).relative_to(relative_to).as_posix()})")
+    return "\n".join(lines) + "\n"
+
+
+def meshcat_builder_hook(meshcat: Meshcat, publish_period: float = 1.0 / REPLAY_FPS) -> Callable:
+    """A ``builder_hook(builder, plant, scene_graph)`` for
+    :func:`~safl.systems.closed_loop.build_closed_loop` that adds a recording
+    ``MeshcatVisualizer``; the visualizer is kept in the hook's ``visualizer`` attribute."""
+
+    def hook(builder, plant, scene_graph):
+        hook.visualizer = add_meshcat_visualizer(builder, scene_graph, meshcat, publish_period)
+        hook.visualizer.StartRecording(set_transforms_while_recording=True)
+
+    hook.visualizer = None
+    return hook
+
+
+def simulate_live(scenario, meshcat: Meshcat | None = None, *, print_url: Callable[[str], None] | None = print,
+                  publish_period: float = 1.0 / REPLAY_FPS, **simulate_kwargs):
+    """Simulates ``scenario`` with the arm shown live in Meshcat (prints the URL via
+    ``print_url``); when the run ends, publishes its recording and draws both paths.
+    Returns ``(result, meshcat)``."""
+    from safl.systems.closed_loop import simulate
+
+    meshcat = meshcat or StartMeshcat()
+    if print_url is not None:
+        print_url(f"Meshcat: {meshcat.web_url()}")
+    hook = meshcat_builder_hook(meshcat, publish_period)
+    result = simulate(scenario, keep_diagram=True, builder_hook=hook, **simulate_kwargs)
+    hook.visualizer.StopRecording()
+    hook.visualizer.PublishRecording()
+    draw_paths(meshcat, result)
+    return result, meshcat
