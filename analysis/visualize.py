@@ -93,7 +93,7 @@ def draw_paths(meshcat: Meshcat, result, line_width: float = 3.0) -> None:
 
 def joint_positions_at(result, t_query: np.ndarray) -> np.ndarray:
     """The driven joints' positions ``(K, n)`` at ``t_query`` from the run's log."""
-    from safl.systems.closed_loop import hermite_positions
+    from safl.analysis.simulation import hermite_positions
 
     t_query = np.clip(t_query, result.t[0], result.t[-1])
     if result.closed_loop.plant.time_step() == 0 and len(result.t) > 1:
@@ -172,7 +172,7 @@ def replay_links_markdown(paths: Mapping[str, Path], relative_to: str | Path) ->
 
 def meshcat_builder_hook(meshcat: Meshcat, publish_period: float = 1.0 / REPLAY_FPS) -> Callable:
     """A ``builder_hook(builder, plant, scene_graph)`` for
-    :func:`~safl.systems.closed_loop.build_closed_loop` that adds a recording
+    :func:`~safl.analysis.simulation.build_closed_loop` that adds a recording
     ``MeshcatVisualizer``; the visualizer is kept in the hook's ``visualizer`` attribute."""
 
     def hook(builder, plant, scene_graph):
@@ -188,7 +188,7 @@ def simulate_live(scenario, meshcat: Meshcat | None = None, *, print_url: Callab
     """Simulates ``scenario`` with the arm shown live in Meshcat (prints the URL via
     ``print_url``); when the run ends, publishes its recording and draws both paths.
     Returns ``(result, meshcat)``."""
-    from safl.systems.closed_loop import simulate
+    from safl.analysis.simulation import simulate
 
     meshcat = meshcat or StartMeshcat()
     if print_url is not None:

@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 
 def design(name: str, duration: float):

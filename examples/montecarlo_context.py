@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import build_closed_loop
+from safl.analysis.simulation import build_closed_loop
 
 
 def initial_estimates_for_seed(controller, seed: int) -> np.ndarray:

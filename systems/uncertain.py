@@ -54,77 +54,17 @@ the guard cannot trip there whatever the estimates do. It trips only near the st
 folded arm: at ``Phi_hat_J = (0.5, 0.5)`` m for ``|sin q_2| < ~0.045``; somewhere in the box
 for ``|sin q_2| < ~0.22``.
 """
-# NOTE: no ``from __future__ import annotations`` here: yaml_load_typed reads
-# KinematicAdaptationConfig (see the developers' brief).
-
 import dataclasses as dc
-from typing import List, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 
-from safl.systems.config import AflConfig
-from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
+from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
+from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement, check_serial_path
 from safl.systems.laws import LawOutput, smallest_singular_value
 from safl.systems.projection import BoxBounds, project
-
-
-@dc.dataclass
-class KinematicAdaptationConfig:
-    """Kinematic adaptation of Section V (used only when ``law == "uncertain"``).
-
-    Attributes:
-        Gamma_J: diagonal of ``Gamma_J`` (``s x s``, one entry per link), eq. (43)
-            [1/s per (m^2/s) of ``W_J^T e``]. Every entry must be > 0 (positive definite, as
-            (45) needs ``Gamma_J^{-1}``), or *all* entries exactly 0: the documented switch-off
-            that freezes ``Phi_hat_J`` at ``l_hat0`` (negative control / fixed-estimate
-            baseline). Negative or partly-zero diagonals are rejected.
-        l_hat0: initial link-length estimates ``Phi_hat_J(0)`` [m], shape ``(s,)``; must lie
-            in the projection's inner set ``[l_min + layer, l_max - layer]``.
-        l_min, l_max: the projection's outer set for every link length [m]
-            (``0 < l_min < l_max``). The paper's arm has links of 0.30 and 0.25 m and starts
-            from 0.5 m; ``[0.1, 1.0]`` m is the a-priori knowledge "every link is between
-            10 cm and 1 m", fixed before any run.
-        layer: boundary-layer width of the smooth projection [m].
-        min_sigma_J_hat: enforced lower bound on ``sigma_min(J_hat)`` [m/rad]; below it
-            the run stops with ``SingularConfigurationError``.
-    """
-
-    Gamma_J: List[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    l_hat0: List[float] = dc.field(default_factory=lambda: [0.5, 0.5])
-    l_min: float = 0.1
-    l_max: float = 1.0
-    layer: float = 0.02
-    min_sigma_J_hat: float = 0.01
-
-
-def validate_kinematic_adaptation(cfg: KinematicAdaptationConfig, num_links: int) -> None:
-    """Raises ``ValueError`` naming the field and the valid range."""
-    if not isinstance(cfg, KinematicAdaptationConfig):
-        raise TypeError(f"kinematic_adaptation: expected KinematicAdaptationConfig, got {type(cfg).__name__}")
-    G = np.asarray(cfg.Gamma_J, dtype=float)
-    if G.shape != (num_links,):
-        raise ValueError(f"kinematic_adaptation.Gamma_J: expected {num_links} diagonal entries (one per link, "
-                         f"Gamma_J is s x s), got {list(np.atleast_1d(cfg.Gamma_J))}")
-    if not np.all(np.isfinite(G)) or not (np.all(G > 0) or np.all(G == 0)):
-        raise ValueError(f"kinematic_adaptation.Gamma_J: every entry must be finite and > 0 (positive definite), "
-                         f"or all exactly 0 to switch the adaptation off; got {list(G)}")
-    for name in ("l_min", "l_max", "layer", "min_sigma_J_hat"):
-        v = float(getattr(cfg, name))
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"kinematic_adaptation.{name}: must be finite and > 0, got {getattr(cfg, name)}")
-    if not cfg.l_max - cfg.l_min > 2 * cfg.layer:
-        raise ValueError(f"kinematic_adaptation: need l_max - l_min > 2 * layer (a non-empty inner set), got "
-                         f"[{cfg.l_min}, {cfg.l_max}] with layer {cfg.layer}")
-    l0 = np.asarray(cfg.l_hat0, dtype=float)
-    if l0.shape != (num_links,):
-        raise ValueError(f"kinematic_adaptation.l_hat0: expected {num_links} initial link lengths, "
-                         f"got {list(np.atleast_1d(cfg.l_hat0))}")
-    lo, hi = cfg.l_min + cfg.layer, cfg.l_max - cfg.layer
-    if not (np.all(np.isfinite(l0)) and np.all(l0 >= lo) and np.all(l0 <= hi)):
-        raise ValueError(f"kinematic_adaptation.l_hat0: every entry must lie in the projection's inner set "
-                         f"[l_min + layer, l_max - layer] = [{lo:g}, {hi:g}] m, got {list(l0)}")
 
 
 # --------------------------------------------------------------------------- planar chain
@@ -171,25 +111,6 @@ class PlanarChain:
         return self.base + np.array([np.sum(phi * np.cos(th)), np.sum(phi * np.sin(th))])
 
 
-def _path_joints(plant: MultibodyPlant, frame_E: Frame) -> list:
-    """Joints from the world to the body of ``frame_E``, base to tip."""
-    inbound = {}
-    for ji in plant.GetJointIndices():
-        j = plant.get_joint(ji)
-        inbound[int(j.child_body().index())] = j
-    world = int(plant.world_body().index())
-    body = int(frame_E.body().index())
-    path = []
-    while body != world:
-        if body not in inbound:
-            raise ValueError(f"frame_E: body '{plant.get_body(frame_E.body().index()).name()}' is not connected "
-                             f"to the world by joints")
-        j = inbound[body]
-        path.append(j)
-        body = int(j.parent_body().index())
-    return path[::-1]
-
-
 def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
                             p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
                             *, parallel_tol: float = 1e-9, min_link: float = 1e-9) -> PlanarChain:
@@ -216,12 +137,7 @@ def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
         if j.type_name() != "revolute":
             raise ValueError(f"joints: '{j.name()}' is a {j.type_name()} joint; the uncertain-Jacobian law needs "
                              f"a planar serial chain of revolute joints")
-    path = _path_joints(plant, frame_E)
-    movable = [j for j in path if j.num_velocities() > 0]
-    if [int(j.index()) for j in movable] != [int(j.index()) for j in joints]:
-        raise ValueError(f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
-                         f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
-                         f"{[j.name() for j in movable]}")
+    check_serial_path(plant, joints, frame_E)
     ctx = plant.CreateDefaultContext()
     for j in joints:
         j.set_angle(ctx, 0.0)
@@ -273,7 +189,7 @@ class UncertainJacobianLaw:
 
     Args:
         config: the controller gains (only ``alpha`` is used here).
-        chain: the planar chain's structure (no link lengths).
+        chain: the chain's structure, a ``PlanarChain`` or a ``serial_chain.SerialChain`` (no offsets).
         kinematic: ``Gamma_J``, initial estimates, box, margin.
         num_task: number of task coordinates ``m`` (must equal ``s``: ``J_hat`` is inverted).
 
@@ -284,9 +200,10 @@ class UncertainJacobianLaw:
     def __init__(self, config: AflConfig, chain: PlanarChain, kinematic: KinematicAdaptationConfig,
                  num_task: int = 2):
         s = chain.num_links
-        if s != num_task:
+        n_joints = getattr(chain, "num_joints", s)  # PlanarChain: one link length per joint
+        if n_joints != num_task:
             raise ValueError(f"uncertain-Jacobian law: J_hat must be square: {num_task} task coordinates but "
-                             f"{s} driven joints (a redundant chain needs the redundant controller)")
+                             f"{n_joints} driven joints (a redundant chain needs the redundant controller)")
         alpha = np.asarray(config.alpha, dtype=float)
         if alpha.shape != (num_task,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
             raise ValueError(f"alpha: expected {num_task} positive diagonal entries, got {config.alpha}")
@@ -335,16 +252,18 @@ class UncertainJacobianLaw:
         return LawOutput(e=e, r=r, J_e=J_hat, theta_dot=phi_dot, sigma_min=s)  # J_e = J_hat: (42)
 
 
-def make_uncertain_law(config: AflConfig, kin, extras: dict) -> UncertainJacobianLaw:
-    """``LAWS["uncertain"]`` builder: the chain from the plant, the adaptation config from
-    ``extras["kinematic_adaptation"]``, else ``extras["scenario"].kinematic_adaptation``,
-    else the defaults (the paper's values)."""
-    extras = extras or {}
-    cfg = extras.get("kinematic_adaptation")
-    if cfg is None and extras.get("scenario") is not None:
-        cfg = getattr(extras["scenario"], "kinematic_adaptation", None)
+def make_uncertain_law(config: AflConfig, kin, options) -> UncertainJacobianLaw:
+    """``LAWS["uncertain"]`` builder: the chain from the plant, the adaptation config
+    ``options.kinematic_adaptation`` (:class:`~safl.systems.factory.ControllerOptions`;
+    ``None``: the defaults, the paper's values)."""
+    cfg = options.kinematic_adaptation
     if cfg is None:
         cfg = KinematicAdaptationConfig()
-    chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
-                                    kin.task_axes)
+    if kin.num_task == 2:
+        chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
+                                        kin.task_axes)
+    else:  # any serial chain; positive link lengths, so the box [l_min, l_max] applies (serial_chain.py)
+        from safl.systems.serial_chain import serial_chain_from_plant
+        chain = serial_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
+                                        kin.task_axes, parameterization="lengths")
     return UncertainJacobianLaw(config, chain, cfg, kin.num_task)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 from safl.systems.sampled import SampledTaskSpaceController
 
 DURATION = 2.0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from safl.models.scenario import load_scenario
-from safl.systems.closed_loop import simulate
+from safl.analysis.simulation import simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
