@@ -48,22 +48,21 @@ class ClosedLoop:
     loggers: dict = field(default_factory=dict)
     #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
     sim_to_real: dict = field(default_factory=dict)
-    #: callables of the root context run before Initialize, and (t, callable) run at t
-    initial_actions: list = field(default_factory=list)
-    timed_actions: list = field(default_factory=list)
 
 
-def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None,
+                      builder_hook: Callable | None = None) -> ClosedLoop:
     """Builds plant + controller + trajectory + loggers for ``scenario``.
 
     ``controller_factory(plant, arm, scenario)`` may replace the default
     :func:`~safl.systems.factory.make_task_space_controller` call (it must return a system
-    with the same ports).
+    with the same ports). ``builder_hook(builder, plant, scene_graph)`` runs just before
+    ``Build()`` (e.g. to add a Meshcat visualizer, :mod:`safl.analysis.visualize`).
     """
     validate_scenario(scenario)
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
-    arm = add_planar_arm(plant, scenario.robot.variant)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
+    arm = add_planar_arm(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
     if faults is not None:
         faults.add_bodies(plant, arm)
@@ -108,10 +107,11 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     }
     if controller.num_estimates:
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+    if builder_hook is not None:
+        builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted,
-                      faults.initial_actions if faults else [], faults.timed_actions if faults else [])
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted)
 
 
 @dataclass
@@ -228,14 +228,14 @@ def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], N
 
 
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
-             progress: Callable[[float], None] | None = None) -> SimulationResult:
+             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
 
     Raises:
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
             singular Jacobian; the message names the time and the signal.
     """
-    loop = build_closed_loop(scenario, controller_factory=controller_factory)
+    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -246,22 +246,11 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
-    for action in loop.initial_actions:
-        action(context)
-    pending = sorted(loop.timed_actions, key=lambda a: a[0])
-
-    def advance(t_target):  # runs the timed actions (e.g. a payload pick-up) between steps
-        while pending and pending[0][0] <= t_target:
-            t_action, action = pending.pop(0)
-            simulator.AdvanceTo(t_action)
-            action(context)
-        simulator.AdvanceTo(t_target)
-
     simulator.set_monitor(_monitor(loop, scenario, progress))
     simulator.Initialize()
     t0 = _time.perf_counter()
     try:
-        advance(scenario.duration_s)
+        simulator.AdvanceTo(scenario.duration_s)
         if progress is not None:
             progress(float(context.get_time()))
     except RuntimeError as err:
