@@ -68,7 +68,6 @@ def test_montecarlo_context_matches_rebuilt_runs(capsys):
     assert len({round(v, 14) for v in reused.values()}) == 3  # negative control: seeds differ
 
 
-@pytest.mark.xfail(reason="needs scalar conversion", raises=RuntimeError, strict=True)
 def test_linearize_matches_finite_differences(capsys):
     ex = _load("linearize")
     assert ex.main(["--time", "1.0"]) == 0

@@ -8,13 +8,11 @@ and inside the projection boundary layers. Every comparison has a negative contr
 
 Also here: the fast paths of the kinematics (memoised measurement), the 2 x 2 solve of the
 known law, the controller's fused path (against the same controller on the numpy
-backend), and the analytic robot of benchmarks/scipy_reference.py against Drake's plant.
+backend). The scipy reference of benchmarks/ is checked in tests/test_fidelity.py.
 No timings are asserted.
 """
 
 import dataclasses as dc
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -309,54 +307,3 @@ def test_short_simulation_same_on_both_backends():
     assert fast.int_e2 == pytest.approx(ref.int_e2, rel=1e-7)
     assert fast.int_tau2 == pytest.approx(ref.int_tau2, rel=1e-7)
     np.testing.assert_allclose(fast.e_final, ref.e_final, rtol=1e-6, atol=1e-10)
-
-
-# --------------------------------------------------------------------- the scipy reference
-def _load_reference():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "scipy_reference.py"
-    spec = importlib.util.spec_from_file_location("scipy_reference", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_scipy_reference_robot_matches_drake_plant(rng):
-    ref = _load_reference()
-    plant, arm = make_planar_arm_plant("2dof")
-    ctx = plant.CreateDefaultContext()
-    kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    for _ in range(10):
-        q, v = rng.uniform(-np.pi, np.pi, 2), rng.normal(size=2)
-        tau = rng.normal(size=2)
-        plant.SetPositionsAndVelocities(ctx, np.concatenate([q, v]))
-        plant.get_actuation_input_port().FixValue(ctx, tau)
-        vdot = plant.EvalTimeDerivatives(ctx).CopyToVector()[2:]
-        # the model file rounds the rod inertias to 10 digits (e.g. 0.002604166667)
-        np.testing.assert_allclose(ref.mass_matrix(q), plant.CalcMassMatrix(ctx), rtol=1e-9, atol=1e-12)
-        want = np.linalg.solve(ref.mass_matrix(q), tau - ref.bias(q, v))
-        np.testing.assert_allclose(vdot, want, rtol=1e-8, atol=1e-9)
-        x, J = ref.forward_kinematics(q)
-        meas = kin.measure(np.concatenate([q, v]))
-        np.testing.assert_allclose(x, meas.x, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(J, meas.J, rtol=0, atol=1e-14)
-    # negative control: without the reflected rotor inertia the accelerations differ
-    M_bad = ref.mass_matrix(q) - ref.ROTOR * np.eye(2)
-    assert not np.allclose(np.linalg.solve(M_bad, tau - ref.bias(q, v)), vdot, rtol=1e-3)
-
-
-def test_scipy_reference_rhs_uses_the_same_law(rng):
-    """The reference right-hand side's estimate derivatives equal the safl controller's."""
-    ref = _load_reference()
-    loop = ref.ReferenceClosedLoop()
-    plant, arm = make_planar_arm_plant("2dof")
-    ctrl = _controller("numpy", plant, arm, AflConfig(), seed=0)
-    np.testing.assert_array_equal(loop.y0[4:-2], ctrl.initial_estimates())
-    t = 7.3
-    y = loop.y0.copy()
-    y[:4] = [0.1, 1.4, 0.05, -0.2]
-    dy = loop.rhs(t, y)
-    x_d, xd_d, xdd_d = ref.paper_trajectory(t)
-    out = _outputs(ctrl, y[:4], np.concatenate([x_d, xd_d, xdd_d]), y[4:-2])
-    np.testing.assert_allclose(dy[4:-2], out["derivatives"], rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(dy[-2:], out["squared_norms"], rtol=1e-10)
-    assert not np.allclose(loop.rhs(t + 1.0, y)[-2:], out["squared_norms"], rtol=1e-6)  # negative control
