@@ -147,7 +147,21 @@ def test_other_laws_sampled(name, period):
     samp = _run(period, duration=1.0, name=name)
     assert samp.estimates.shape[1] == cont.estimates.shape[1] > 0
     np.testing.assert_allclose(samp.int_e2, cont.int_e2, rtol=5e-2)
-    np.testing.assert_allclose(samp.estimates[-1], cont.estimates[-1], rtol=0, atol=5e-2 * (1 + np.abs(cont.estimates[-1])).max())
+    # the sampled estimates move as the continuous ones do: the change over the run agrees to
+    # 1 % of the largest continuous change (measured 6e-5 of it for both laws; the largest
+    # change is 0.059 for the uncertain law and 0.17 for the redundant one)
+    assert estimate_changes_agree(samp.estimates, cont.estimates, rtol=1e-2)
+    # negative control: a sampled controller that never adapts (estimates held at theta_0)
+    frozen = np.broadcast_to(samp.estimates[0], samp.estimates.shape)
+    assert not estimate_changes_agree(frozen, cont.estimates, rtol=1e-2)
+
+
+def estimate_changes_agree(est, ref, rtol):
+    """``max |(est[-1] - est[0]) - (ref[-1] - ref[0])| <= rtol * max |ref[-1] - ref[0]|``, and the
+    reference does move (so the comparison is not between two constants)."""
+    d, d_ref = est[-1] - est[0], ref[-1] - ref[0]
+    scale = np.abs(d_ref).max()
+    return bool(scale > 1e-3 and np.abs(d - d_ref).max() <= rtol * scale)
 
 
 def test_same_ports_as_continuous():
