@@ -15,7 +15,7 @@ import pytest
 from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
 from safl.analysis.model_facts import PlantModel
 from safl.analysis.uncertain_term import SampleSpec, case_for_scenario, ideal_parameters
-from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report
+from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report, subtask_check
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate
 
@@ -218,9 +218,27 @@ def test_redundant_report_65_66_and_wrong_subtask_gain_is_caught():
     rep = check_lyapunov(res.scenario, result=res, spec=spec, subtask_samples=200)
     sub = rep["subtask_a_priori"]
     assert sub["samples_checked"] == len(res.t)
-    for key in ("samples_violated_65", "worst_margin_65", "samples_violated_66", "worst_margin_66",
-                "ultimate_bound_y_s", "observed_max_y_s_after_transient", "c", "kappa"):
-        assert key in sub
+    # the counts and margins are the run's: recomputed here from the trace with the report's c, kappa
+    tr = rep["_trace"]
+    c, kappa = sub["c"], sub["kappa"]
+    assert c > 0 and kappa > 0
+    margin_65 = -c * tr.ys ** 2 + kappa - tr.Vsdot_a  # (65)
+    bound_66 = np.sqrt(tr.ys[0] ** 2 * np.exp(-2 * c * (tr.t - tr.t[0])) + kappa / c)  # (66)
+    assert sub["samples_violated_65"] == np.sum(margin_65 < 0) == 0
+    assert sub["worst_margin_65"] == pytest.approx(margin_65.min(), rel=1e-9)
+    assert sub["samples_violated_66"] == np.sum(bound_66 < np.abs(tr.ys)) == 0
+    assert sub["worst_margin_66"] == pytest.approx(np.min(bound_66 - np.abs(tr.ys)), rel=1e-9)
+    assert sub["ultimate_bound_y_s"] == pytest.approx(np.sqrt(kappa / c), rel=1e-12)
+    assert sub["observed_max_y_s_after_transient"] == pytest.approx(np.abs(tr.ys).max(), rel=1e-12)  # 1.5 s run
+    assert sub["passed"] and rep["passed"]
+    # negative control: a trace in which (65) fails at 3 samples and (66) at 2 is reported so
+    bad = copy.copy(tr)
+    bad.Vsdot_a, bad.ys = tr.Vsdot_a.copy(), tr.ys.copy()
+    bad.Vsdot_a[[3, 5, 7]] = 2 * kappa
+    bad.ys[[-1, -2]] = 2 * sub["ultimate_bound_y_s"] + 2 * abs(tr.ys[0])
+    bad_sub = subtask_check(bad, res.scenario, e_bar=sub["e_bar"], r_bar=sub["r_bar"], num_samples=200)
+    # (the raised y_s also breaks (65) at its 2 samples: c y_s^2 > 4 kappa there)
+    assert bad_sub["samples_violated_65"] == 5 and bad_sub["samples_violated_66"] == 2 and not bad_sub["passed"]
     assert rep["vdot_comparison"]["Vs_passed"]
     # negative control: the analysis assumes k_s = 5 while the controller runs k_s = 10
     wrong = copy.deepcopy(res.scenario.subtask)
