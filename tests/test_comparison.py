@@ -358,7 +358,8 @@ def test_effort_search_logic_on_a_known_function():
 
 
 def test_effort_matching_on_a_short_run():
-    """NN against the AFL's int_tau2 over 1 s: converges, or reports no match with its range."""
+    """NN against the AFL's int_tau2 over 1 s: it matches (measured: at K = 1 x K_base,
+    +0.31 %, 3 evaluations), and the matched run is the one reported."""
     afl = load_scenario("known-jacobian")
     afl.duration_s = 1.0
     target = simulate(afl).int_tau2
@@ -367,11 +368,10 @@ def test_effort_matching_on_a_short_run():
     m = match_effort(nn, target)
     lo, hi = m.achieved_range
     assert lo <= hi and len(m.evaluations) >= 3
-    if m.matched:
-        assert abs(m.int_tau2 - target) <= 0.02 * target
-        assert m.result is not None and m.result.int_tau2 == m.int_tau2
-    else:
-        assert m.message.startswith("no match in [0.25, 4]")
+    assert m.matched, m.message
+    assert m.message.startswith("matched at K") and f"vs target {target:.6g}" in m.message
+    assert abs(m.int_tau2 - target) <= 0.02 * target
+    assert m.result is not None and m.result.int_tau2 == m.int_tau2
     # negative control: ten times the AFL's effort is out of reach -> no match, with the range
     far = match_effort(nn, 10.0 * target)
     assert not far.matched and f"{far.achieved_range[1]:.6g}" in far.message

@@ -83,13 +83,15 @@ def test_table_reports_what_a_single_run_gives(short_run):
     # negative control: a different seed changes the AFL's int_e2
     sc.seed = 1
     assert simulate(sc).int_e2 != pytest.approx(float(row1["int_e2"]), rel=1e-6)
-    # the effort-matched row is within 2 % of row 1 (or says why not)
+    # the effort-matched rows are matched to their AFL rows (measured over 2 s: row 8 at +0.15 %,
+    # row 11 at +0.28 % of rows 1 and 4), and the message names the AFL row's int_tau2 as target
     with open(out / "runs.csv") as f:
         runs = {int(r["row"]): r for r in csv.DictReader(f)}
-    m = runs[8]["match"]
-    assert m.startswith("matched") or m.startswith("no match in [0.25, 4]")
-    if m.startswith("matched"):
-        assert abs(float(runs[8]["int_tau2"]) / float(runs[1]["int_tau2"]) - 1) <= 0.02
+    for row, afl_row in ((8, 1), (11, 4)):
+        m = runs[row]["match"]
+        assert m.startswith("matched at K"), m
+        assert f"vs target {float(runs[afl_row]['int_tau2']):.6g}" in m
+        assert abs(float(runs[row]["int_tau2"]) / float(runs[afl_row]["int_tau2"]) - 1) <= 0.02
 
 
 def test_seed_statistics_are_mean_and_sample_std():
