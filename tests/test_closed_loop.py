@@ -4,7 +4,7 @@ accuracy convergence of the figures of merit, and (slow) 600 s soaks."""
 import numpy as np
 import pytest
 
-from safl.analysis.metrics import compute_metrics, outer_set_violation
+from safl.analysis.metrics import boundary_layer_time, compute_metrics, outer_set_violation
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate
 
@@ -55,8 +55,21 @@ def test_paper_scenario_afl_tracks_below_1mm_and_quarter_of_pd(paper_runs):
 def test_paper_scenario_estimates_stay_in_outer_set(paper_runs):
     ra, ma = paper_runs["afl"]
     check_estimates_in_outer_set(ra)
-    assert ma["max_estimate_abs"] <= 100.0
-    assert 0.0 <= ma["boundary_layer_time_s"] <= 60.0
+    # the projection never acts in the paper run: every estimate stays in its inner set
+    # (measured: max |estimate| 1.28, the inner bound of w_hat is w_max - w_layer = 95), so no
+    # time is spent in a boundary layer
+    pc = ra.scenario.gains.projection
+    assert ma["max_estimate_abs"] < pc.w_max - pc.w_layer
+    assert ma["boundary_layer_time_s"] == 0.0
+    # the metric counts layer time where there is some: a box tightened to |w_hat| <= 1.25 with a
+    # 0.1 layer, against a loop over the logged steps (left-point rule)
+    lo, hi, layer = ra.estimate_lower.copy(), ra.estimate_upper.copy(), ra.estimate_layer.copy()
+    nw = 45 * 2
+    lo[:nw], hi[:nw], layer[:nw] = -1.25, 1.25, 0.1
+    expected = sum(ra.t[k + 1] - ra.t[k] for k in range(len(ra.t) - 1)
+                   if np.any(np.abs(ra.estimates[k, :nw]) > 1.15))
+    assert expected > 1.0  # measured: some w_hat entry is above 1.15 for part of the run
+    assert boundary_layer_time(ra.t, ra.estimates, lo, hi, layer) == pytest.approx(expected, rel=1e-12)
     rp, mp = paper_runs["pd"]
     assert rp.estimates.shape[1] == 0 and mp["max_estimate_abs"] == 0.0
 
