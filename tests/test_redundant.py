@@ -260,9 +260,15 @@ def test_y_s_bounded_short_run(short_runs):
     np.testing.assert_allclose(psi, [obj.value(q) for q in res_on.q], rtol=1e-12)
     assert np.all(np.isfinite(y)) and np.all(y > 0) and np.all(y < 1)  # psi in (0, 1]: inside the box
     assert y.max() <= y[0] + 1e-3  # the subtask keeps y_s from rising above y_s(0)
+    # the metrics against psi written out from the URDF limits (not the objective's code)
+    psi_hand = np.mean(4 * (res_on.q - URDF_LOWER) * (URDF_UPPER - res_on.q) / (URDF_UPPER - URDF_LOWER) ** 2, axis=1)
+    c_s = res_on.scenario.subtask.c_s
     m = compute_metrics(res_on)
-    assert m["y_s_final"] == pytest.approx(np.exp(-res_on.scenario.subtask.c_s * obj.value(res_on.q[-1])))
-    assert m["psi_min"] == pytest.approx(psi.min())
+    assert m["y_s_final"] == pytest.approx(np.exp(-c_s * psi_hand[-1]), rel=1e-9)  # (61)
+    assert m["psi_min"] == pytest.approx(psi_hand.min(), rel=1e-9)
+    # negative controls: the y_s of twice c_s, and the final psi instead of its minimum, are off
+    assert m["y_s_final"] != pytest.approx(np.exp(-2 * c_s * psi_hand[-1]), rel=1e-3)
+    assert m["psi_min"] != pytest.approx(psi_hand[-1], rel=1e-3)
     ev = evaluate_bound(res_on, a_priori_constants(res_on.scenario, e_bar=0.02, r_bar=0.2, num_samples=200))
     assert not ev["a_priori_violated"]
 

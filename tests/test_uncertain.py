@@ -313,6 +313,16 @@ def _offset_scenario(controller, duration, gamma=None):
     return sc
 
 
+def _min_sigma_eq51(q, l_hat):
+    """min over the samples of sigma_min(J_hat(q, l_hat)), J_hat of eq. (51) with the estimates."""
+    out = []
+    for (q1, q2), (l1, l2) in zip(q, l_hat):
+        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q1 + q2), np.cos(q1 + q2)
+        J_hat = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
+        out.append(np.linalg.svd(J_hat, compute_uv=False)[-1])
+    return float(min(out))
+
+
 def test_closed_loop_tracking_error_decreases_and_outputs(tmp_path):
     """The frozen AFL + uncertain-Jacobian controller from a 33 mm initial error."""
     res = simulate(_offset_scenario("afl", 10.0))
@@ -321,9 +331,28 @@ def test_closed_loop_tracking_error_decreases_and_outputs(tmp_path):
     assert en[res.t >= 8.0].max() < 0.15 * en[0]
     m = compute_metrics(res)
     est = res.estimates[:, -2:]
-    assert m["link_length_estimates_final"] == pytest.approx(list(est[-1]), abs=0)
-    assert m["min_sigma_J_hat"] == pytest.approx(res.sigma_min.min(), abs=0)
+    # min sigma(J_hat) over the run from eq. (51) with the logged estimates (not the controller's output)
+    sigma_hat = _min_sigma_eq51(res.q, est)
+    assert m["min_sigma_J_hat"] == pytest.approx(sigma_hat, rel=1e-9)
     assert m["min_sigma_J_hat"] > 0.01
+    # negative control: J with the true link lengths has a different margin (measured 0.159 vs 0.284)
+    assert abs(_min_sigma_eq51(res.q, np.broadcast_to([0.30, 0.25], est.shape)) / sigma_hat - 1) > 0.1
+    # the final estimates are (43) integrated along the run, Phi_hat_J(T) = Phi_hat_J(0) - Gamma_J
+    # int W_J^T e dt (the projection is inactive: the estimates stay in the inner set), by the
+    # trapezoid rule over the logged steps (measured: within 1.5 % of the change 1.7 mm)
+    ka = res.scenario.kinematic_adaptation
+    lo, hi = ka.l_min + ka.layer, ka.l_max - ka.layer
+    assert np.all((est >= lo) & (est <= hi))
+    th, om = np.cumsum(res.q, axis=1), np.cumsum(res.v, axis=1)
+    WJ_T_e = np.stack([(-np.sin(th[:, k]) * res.e[:, 0] + np.cos(th[:, k]) * res.e[:, 1]) * om[:, k]
+                       for k in range(2)], axis=1)
+    gamma_J = np.asarray(ka.Gamma_J)
+    change = gamma_J * np.trapezoid(WJ_T_e, res.t, axis=0)
+    final = np.asarray(m["link_length_estimates_final"])
+    np.testing.assert_allclose(final, est[0] - change, rtol=0, atol=0.05 * np.abs(change).max())
+    # negative control: the sign of (43) flipped, or no adaptation, is far outside that tolerance
+    for wrong in (est[0] + change, est[0]):
+        assert np.abs(final - wrong).max() > 0.5 * np.abs(change).max()
     assert m["outer_set_violation"] == 0.0
     np.testing.assert_allclose(est[0], [0.5, 0.5])
     paths = write_run_outputs(res, tmp_path)
