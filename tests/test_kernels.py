@@ -240,7 +240,23 @@ def _outputs(ctrl, plant_state, desired, theta):
     return out
 
 
-def test_controller_fused_path_matches_numpy_backend(rng):
+def _controller_chi(plant_state, desired, planar_arm):
+    """``chi = [x, xdot, x_d, xdot_d, xddot_d]`` that the 2-DOF controller forms at this state
+    (the locked first link, 0.35 m, puts the base of the two free links at (0.35, 0))."""
+    q, v = plant_state[:2], plant_state[2:]
+    x = planar_arm.fk(q, [0.30, 0.25], base=(0.35, 0.0))
+    return np.concatenate([x, planar_arm.jacobian(q, [0.30, 0.25]) @ v, desired])
+
+
+def _num_edge_arguments(comp, theta, chi):
+    """How many MF arguments ``u = p - Delta x`` (68) lie within 1e-8 of a support edge +-1."""
+    _, p, d = comp.split(theta)
+    X = np.asarray(chi).reshape(5, -1)
+    u = p - d * np.repeat(X, comp.network.rules_per_input, axis=1).reshape(-1)
+    return int(np.sum(np.abs(np.abs(u) - 1.0) < 1e-8))
+
+
+def test_controller_fused_path_matches_numpy_backend(rng, planar_arm):
     plant, arm = make_planar_arm_plant("2dof")
     cfg = AflConfig()
     fast, ref = _controller("auto", plant, arm, cfg), _controller("numpy", plant, arm, cfg)
@@ -249,9 +265,14 @@ def test_controller_fused_path_matches_numpy_backend(rng):
     for _ in range(10):
         plant_state = np.concatenate([[0.0, np.pi / 2] + rng.normal(scale=0.3, size=2), rng.normal(size=2)])
         desired = np.concatenate([[0.65, 0.25] + rng.normal(scale=0.02, size=2), rng.normal(scale=0.01, size=4)])
-        chi = np.zeros(10)
+        chi = _controller_chi(plant_state, desired, planar_arm)  # the MFs are placed at the controller's chi
         theta = _edge_state(ref.compensator, rng, chi)
+        # the placement is reached: MF arguments at the support edges |u| = 1 (measured 14-17 of 30)
+        assert _num_edge_arguments(ref.compensator, theta, chi) >= 10
+        # negative control: placed for chi = 0 (the old test), no argument is at an edge
+        assert _num_edge_arguments(ref.compensator, _edge_state(ref.compensator, rng, np.zeros(10)), chi) == 0
         a, b = _outputs(fast, plant_state, desired, theta), _outputs(ref, plant_state, desired, theta)
+        np.testing.assert_allclose(b["task_position"], chi[:2], rtol=0, atol=1e-12)  # the chi the controller uses
         for k in a:
             scale = max(1.0, np.abs(b[k]).max())
             np.testing.assert_allclose(a[k], b[k], rtol=1e-10, atol=1e-11 * scale, err_msg=k)
