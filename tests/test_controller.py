@@ -423,11 +423,23 @@ def test_bad_pd_gains_raise(bad, field):
         make_controller(plant, joints, frame, controller="pd", config=dc.replace(AflConfig(), **bad))
 
 
-def test_default_config_builds():  # positive control of the bad-config tests
+def test_default_config_builds(rng):
+    """Positive control of the bad-config tests: valid configs build, with the sizes they imply
+    (rules [3, 3]: a = 5 * 9 rules x 2 joints, b = 5 * 6 centres and widths), and a valid
+    input scaling is used, not dropped."""
     plant, joints, frame = make_test_plant()
-    for c in ("afl", "pd"):
-        make_controller(plant, joints, frame, controller=c)
-    make_controller(plant, joints, frame, config=AflConfig(input_scaling=[1.0, 2.0, 1.0, 10.0, 100.0]))
+    afl = make_controller(plant, joints, frame, controller="afl")
+    assert afl.num_estimates == 45 * 2 + 2 * 30 and afl.get_output_port_actuation().size() == 2
+    pd = make_controller(plant, joints, frame, controller="pd")
+    assert pd.num_estimates == 0 and pd.get_output_port_actuation().size() == 2
+    scale = [1.0, 2.0, 1.0, 10.0, 100.0]
+    scaled = make_controller(plant, joints, frame, config=AflConfig(input_scaling=scale))
+    np.testing.assert_array_equal(scaled.compensator.network.input_scaling, scale)
+    theta = random_estimates(rng, afl)
+    seed = int(rng.integers(1 << 30))
+    tau = [c.get_output_port_actuation().Eval(fixed_context(c, np.random.default_rng(seed), theta)[0]).copy()
+           for c in (afl, scaled)]
+    assert np.max(np.abs(tau[0] - tau[1])) > 1e-6  # same state and estimates, other MF inputs
 
 
 def test_frame_or_joint_from_another_plant_rejected():

@@ -211,9 +211,14 @@ def test_bad_rule_counts_raise(rules):
         FuzzyNetwork(rules)
 
 
-def test_valid_rule_counts_build():  # positive control of the above
-    FuzzyNetwork([2, 2])
-    FuzzyNetwork([2.0, 3.0])
+def test_valid_rule_counts_build():
+    """Positive control of the above: valid counts build a network of the sizes of (13),
+    a = 5 prod(Lambda), b = 5 sum(Lambda); integral floats are accepted as integers."""
+    net = FuzzyNetwork([2, 2])
+    assert net.rules_per_input == (2, 2) and (net.a, net.b) == (20, 20)
+    net = FuzzyNetwork([2.0, 3.0])
+    assert net.rules_per_input == (2, 3) and (net.a, net.b) == (30, 25)
+    assert net.phi(np.zeros(net.b), np.ones(net.b), np.zeros(10)).shape == (30,)
 
 
 @pytest.mark.parametrize("scale", [[1, 1, 1, 1], [1, 1, 1, 1, 0], [1, 1, -1, 1, 1], [1, 1, np.nan, 1, 1],
