@@ -62,7 +62,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
-from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
+from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement, check_serial_path
 from safl.systems.laws import LawOutput, smallest_singular_value
 from safl.systems.projection import BoxBounds, project
 
@@ -111,25 +111,6 @@ class PlanarChain:
         return self.base + np.array([np.sum(phi * np.cos(th)), np.sum(phi * np.sin(th))])
 
 
-def _path_joints(plant: MultibodyPlant, frame_E: Frame) -> list:
-    """Joints from the world to the body of ``frame_E``, base to tip."""
-    inbound = {}
-    for ji in plant.GetJointIndices():
-        j = plant.get_joint(ji)
-        inbound[int(j.child_body().index())] = j
-    world = int(plant.world_body().index())
-    body = int(frame_E.body().index())
-    path = []
-    while body != world:
-        if body not in inbound:
-            raise ValueError(f"frame_E: body '{plant.get_body(frame_E.body().index()).name()}' is not connected "
-                             f"to the world by joints")
-        j = inbound[body]
-        path.append(j)
-        body = int(j.parent_body().index())
-    return path[::-1]
-
-
 def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
                             p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
                             *, parallel_tol: float = 1e-9, min_link: float = 1e-9) -> PlanarChain:
@@ -156,12 +137,7 @@ def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
         if j.type_name() != "revolute":
             raise ValueError(f"joints: '{j.name()}' is a {j.type_name()} joint; the uncertain-Jacobian law needs "
                              f"a planar serial chain of revolute joints")
-    path = _path_joints(plant, frame_E)
-    movable = [j for j in path if j.num_velocities() > 0]
-    if [int(j.index()) for j in movable] != [int(j.index()) for j in joints]:
-        raise ValueError(f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
-                         f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
-                         f"{[j.name() for j in movable]}")
+    check_serial_path(plant, joints, frame_E)
     ctx = plant.CreateDefaultContext()
     for j in joints:
         j.set_angle(ctx, 0.0)
@@ -213,7 +189,7 @@ class UncertainJacobianLaw:
 
     Args:
         config: the controller gains (only ``alpha`` is used here).
-        chain: the planar chain's structure (no link lengths).
+        chain: the chain's structure, a ``PlanarChain`` or a ``serial_chain.SerialChain`` (no offsets).
         kinematic: ``Gamma_J``, initial estimates, box, margin.
         num_task: number of task coordinates ``m`` (must equal ``s``: ``J_hat`` is inverted).
 
@@ -224,9 +200,10 @@ class UncertainJacobianLaw:
     def __init__(self, config: AflConfig, chain: PlanarChain, kinematic: KinematicAdaptationConfig,
                  num_task: int = 2):
         s = chain.num_links
-        if s != num_task:
+        n_joints = getattr(chain, "num_joints", s)  # PlanarChain: one link length per joint
+        if n_joints != num_task:
             raise ValueError(f"uncertain-Jacobian law: J_hat must be square: {num_task} task coordinates but "
-                             f"{s} driven joints (a redundant chain needs the redundant controller)")
+                             f"{n_joints} driven joints (a redundant chain needs the redundant controller)")
         alpha = np.asarray(config.alpha, dtype=float)
         if alpha.shape != (num_task,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
             raise ValueError(f"alpha: expected {num_task} positive diagonal entries, got {config.alpha}")
@@ -282,6 +259,11 @@ def make_uncertain_law(config: AflConfig, kin, options) -> UncertainJacobianLaw:
     cfg = options.kinematic_adaptation
     if cfg is None:
         cfg = KinematicAdaptationConfig()
-    chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
-                                    kin.task_axes)
+    if kin.num_task == 2:
+        chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
+                                        kin.task_axes)
+    else:  # any serial chain; positive link lengths, so the box [l_min, l_max] applies (serial_chain.py)
+        from safl.systems.serial_chain import serial_chain_from_plant
+        chain = serial_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
+                                        kin.task_axes, parameterization="lengths")
     return UncertainJacobianLaw(config, chain, cfg, kin.num_task)
