@@ -16,6 +16,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
+from safl.models import validation
 from safl.systems.config import AflConfig
 from safl.systems.faults import FaultConfig, validate_faults
 from safl.systems.sensors import SimToRealConfig, validate_sim_to_real
@@ -95,6 +96,9 @@ class Scenario:
 
 def scenario_path(name: str) -> Path:
     """Path of a committed scenario file."""
+    if not isinstance(name, str) or not name or "/" in name or "\\" in name:
+        raise ValueError(f"scenario: expected the name of a committed scenario ({', '.join(available_scenarios())}), "
+                         f"got {name!r}")
     path = Path(str(resources.files("safl.models").joinpath("scenarios", f"{name}.yaml")))
     if not path.exists():
         raise ValueError(f"scenario: unknown name {name!r}; available: {available_scenarios()}")
@@ -106,27 +110,49 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in folder.glob("*.yaml"))
 
 
+def describe_scenario(name: str) -> str:
+    """The first sentence of the committed scenario's header comment (its summary)."""
+    words = []
+    for line in scenario_path(name).read_text(encoding="utf-8").splitlines():
+        if not line.startswith("#"):
+            break
+        words += line.lstrip("#").split()
+    text = " ".join(words)
+    return text.split(": ", 1)[0] if ": " in text[:80] else text[:80]
+
+
 def load_scenario(name: str | None = None, *, filename: str | Path | None = None,
                   overrides: str | Path | None = None) -> Scenario:
     """Loads a committed scenario by ``name`` or a YAML ``filename``; ``overrides`` (a YAML
-    file) is applied on top. Unknown keys raise ``ValueError``."""
+    file) is applied on top; the result is validated (:func:`validate_scenario`).
+
+    Raises:
+        ValueError: (:class:`~safl.models.validation.ConfigError`) one line naming the
+            field: an unknown or misspelt key, a duplicated key, a value of the wrong type,
+            a YAML syntax error (with line and column), a missing, binary or unreadable
+            file, a directory, or a value out of its range.
+    """
     if (name is None) == (filename is None):
         raise ValueError("load_scenario: give exactly one of name or filename")
     path = scenario_path(name) if name is not None else Path(filename)
-    scenario = _load(path, Scenario())
+    scenario = _load(path, Scenario(), label="scenario file" if name is None else "scenario")
     if overrides is not None:
-        scenario = _load(Path(overrides), scenario)
+        scenario = _load(Path(overrides), scenario, label="--config")
     validate_scenario(scenario)
     return scenario
 
 
-def _load(path: Path, defaults: Scenario) -> Scenario:
-    if not path.exists():
-        raise ValueError(f"scenario file {str(path)!r} does not exist")
+def _load(path: Path, defaults: Scenario, label: str = "scenario file") -> Scenario:
+    """``defaults`` updated by the YAML file ``path``, after the file checks of
+    :func:`~safl.models.validation.read_yaml_mapping` and the type checks of
+    :func:`~safl.models.validation.check_yaml_types` (Drake's loader reports neither the
+    field nor the line of a wrong type, and keeps the last of duplicated keys)."""
+    data = validation.read_yaml_mapping(path, label=label)
+    validation.check_yaml_types(data, Scenario)
     try:
-        return yaml_load_typed(schema=Scenario, filename=str(path), defaults=defaults)
-    except RuntimeError as err:
-        raise ValueError(f"scenario file {path}: {err}") from None
+        return yaml_load_typed(schema=Scenario, data=path.read_text(encoding="utf-8"), defaults=defaults)
+    except (RuntimeError, ValueError, TypeError, AssertionError) as err:  # not expected after the checks above
+        raise validation.ConfigError(f"{label} {str(path)!r}: {' '.join(str(err).split())}") from None
 
 
 def dump_scenario(scenario: Scenario) -> str:
@@ -135,25 +161,13 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 def validate_scenario(s: Scenario) -> None:
-    """Scenario-level checks (sizes are checked again when the controller is built)."""
-    if s.law not in LAWS:
-        raise ValueError(f"law: expected one of {list(LAWS)}, got {s.law!r}")
-    if not (np.isfinite(s.duration_s) and s.duration_s > 0):
-        raise ValueError(f"duration_s: must be > 0, got {s.duration_s}")
-    if s.robot.variant not in ("2dof", "3dof"):
-        raise ValueError(f"robot.variant: expected '2dof' or '3dof', got {s.robot.variant!r}")
-    n = 2 if s.robot.variant == "2dof" else 3
-    if len(s.robot.q0) != n or len(s.robot.v0) != n:
-        raise ValueError(f"robot.q0 / robot.v0: need {n} entries for variant {s.robot.variant}, "
-                         f"got {s.robot.q0} / {s.robot.v0}")
-    if s.robot.time_step < 0:
-        raise ValueError(f"robot.time_step: must be >= 0 (0 = continuous plant), got {s.robot.time_step}")
-    if s.trajectory.kind not in TRAJECTORIES:
-        raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORIES)}, got {s.trajectory.kind!r}")
-    if not s.max_task_error_m > 0:
-        raise ValueError(f"max_task_error_m: must be > 0, got {s.max_task_error_m}")
+    """Every field of ``s`` (type, finiteness, range, length, cross-field checks; see
+    :func:`safl.models.validation.validate_scenario`), then the subsystems' own checks.
+
+    Raises:
+        ValueError: one line naming the first bad field and its valid range.
+    """
+    validation.validate_scenario(s)
     validate_sim_to_real(s.sim_to_real)
     validate_faults(s.faults)
     validate_subtask_config(s.subtask)
-    if not s.simulator.accuracy > 0 and s.simulator.use_error_control:
-        raise ValueError(f"simulator.accuracy: must be > 0 with error control, got {s.simulator.accuracy}")

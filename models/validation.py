@@ -1,0 +1,678 @@
+"""One validation layer for scenarios and the command line, run before any work starts.
+
+Three stages, each raising :class:`ConfigError` (a ``ValueError``) with one line that names
+the field and its valid range:
+
+1. :func:`read_yaml_mapping` / :func:`check_yaml_types`: the YAML file itself. It must be a
+   readable text file; syntax errors are reported with line and column (and the nearest
+   key); duplicated keys are rejected (plain YAML silently keeps the last one); every
+   value must have the type of its field (a number for a float, a list of numbers for a
+   vector, a mapping for a nested block), and unknown keys are named with the closest
+   valid spelling.
+2. :func:`validate_scenario`: finiteness, ranges, list lengths for the robot variant,
+   cross-field checks (step sizes, event times inside the run, bounds ordered, initial
+   estimates inside their sets, law and robot variant compatible).
+3. :func:`check_cost`: an estimate of the work (:func:`estimate_cost`: continuous states,
+   rules, integrator steps, controller samples) that refuses settings that cannot finish
+   in reasonable time (a 12 500-rule network, a 1e9 s run, a 1e-9 s step cap, an
+   adaptation gain of 1e12 that makes the loop so stiff the integrator crawls) unless the
+   caller passes ``force=True`` (``--force`` on the command line).
+
+The checks read the configuration objects by attribute only, so they work on the
+dataclasses wherever those are defined.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import difflib
+import math
+import os
+import typing
+from pathlib import Path
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A bad input: one line naming the field and its valid range."""
+
+
+# ----------------------------------------------------------------------------- limits
+#: soft limits (refused unless ``force``): beyond them a run does not finish in useful time
+MAX_DURATION_S = 1.0e4
+MAX_STEPS = 2.0e7  # integrator steps forced by a step cap, a discrete plant or sampling events
+MAX_RULES = 2000  # a = 5 * prod(rules_per_input)
+MAX_STATES = 5000  # continuous states of the controller + plant
+MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
+#: hard limits
+MAX_SEED = 2**32 - 1
+MAX_TASK_ERROR_M = 10.0
+LAWS = ("known", "uncertain", "redundant")
+TRAJECTORIES = ("paper", "circle")
+VARIANTS = {"2dof": 2, "3dof": 3}
+NUM_TASK = 2
+NUM_SIGNALS = 5  # chi = [x, xdot, x_d, xdot_d, xddot_d]
+OBJECTIVES = ("joint_limits",)
+
+
+def _fail(field: str, message: str) -> typing.NoReturn:
+    raise ConfigError(f"{field}: {message}")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, str):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return f"{v!r}" if not isinstance(v, float) else f"{v:g}"
+
+
+# ----------------------------------------------------------------------------- YAML files
+class _DuplicateKey(Exception):
+    def __init__(self, key: str, line: int, column: int):
+        super().__init__(key)
+        self.key, self.line, self.column = key, line, column
+
+
+class _Key(str):
+    """A mapping key that remembers where it was written."""
+
+    line: int = 0
+    column: int = 0
+
+
+class _MarkedLoader(yaml.SafeLoader):
+    """SafeLoader (the loader Drake's ``yaml_load_typed`` uses) that rejects duplicated
+    keys and keeps the line/column of every key and value."""
+
+
+def _construct_mapping(loader, node, deep=False):
+    out = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if isinstance(key, str):
+            k = _Key(key)
+            k.line, k.column = key_node.start_mark.line + 1, key_node.start_mark.column + 1
+        else:
+            k = key
+        if key in out:
+            raise _DuplicateKey(str(key), key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+        value = loader.construct_object(value_node, deep=True)
+        out[k] = _Marked.wrap(value, value_node)
+    return out
+
+
+class _Marked:
+    """Position of a value node (kept beside the value in :data:`_POSITIONS`)."""
+
+    @staticmethod
+    def wrap(value, node):
+        _POSITIONS[id(value)] = (node.start_mark.line + 1, node.start_mark.column + 1)
+        _KEEP.append(value)  # keep ids unique while the tree is checked
+        return value
+
+
+_POSITIONS: dict[int, tuple[int, int]] = {}
+_KEEP: list = []
+_MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _where(value, key=None) -> str:
+    pos = _POSITIONS.get(id(value)) if isinstance(value, (list, dict)) else None
+    if pos is None and isinstance(key, _Key):
+        pos = (key.line, key.column)
+    return f" (line {pos[0]}, column {pos[1]})" if pos else ""
+
+
+def _key_near(text: str, line: int) -> str | None:
+    """Dotted path of the last ``key:`` at or above 1-based ``line`` (indentation nesting)."""
+    stack: list[tuple[int, str]] = []
+    found = None
+    for raw in text.splitlines()[:max(line, 1)]:
+        stripped = raw.lstrip(" ")
+        if not stripped or stripped.startswith("#") or ":" not in stripped:
+            continue
+        name = stripped.split(":", 1)[0].strip().lstrip("- ")
+        if not name.replace("_", "").isalnum():
+            continue
+        indent = len(raw) - len(stripped)
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        stack.append((indent, name))
+        found = ".".join(n for _, n in stack)
+    return found
+
+
+def read_yaml_mapping(path, label: str = "--config") -> dict:
+    """Reads YAML file ``path`` into a (possibly empty) mapping, with clear errors.
+
+    Raises:
+        ConfigError: ``path`` missing, a directory, unreadable, not UTF-8 text, a YAML
+            syntax error (line, column and the nearest key), a duplicated key, or a top
+            level that is not a mapping.
+    """
+    p = Path(path)
+    if str(path) == "":
+        _fail(label, "expected the path of a YAML file, got an empty string")
+    if not p.exists():
+        _fail(label, f"file {str(p)!r} does not exist")
+    if p.is_dir():
+        _fail(label, f"{str(p)!r} is a directory; expected a YAML file")
+    try:
+        data = p.read_bytes()
+    except OSError as err:
+        _fail(label, f"cannot read {str(p)!r}: {err.strerror or err}")
+    nul = data.find(bytes(1))
+    if nul >= 0:
+        _fail(label, f"{str(p)!r} is a binary file (NUL byte at offset {nul}); expected YAML text")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        _fail(label, f"{str(p)!r} is not UTF-8 text (byte 0x{data[err.start]:02x} at offset {err.start}); "
+                     f"expected a YAML file")
+    return parse_yaml_mapping(text, label=f"{label} {str(p)!r}")
+
+
+def parse_yaml_mapping(text: str, label: str = "config") -> dict:
+    """Parses YAML ``text`` (see :func:`read_yaml_mapping`)."""
+    _POSITIONS.clear()
+    _KEEP.clear()
+    try:
+        data = yaml.load(text, Loader=_MarkedLoader)
+    except _DuplicateKey as err:
+        field = _key_near(text, err.line) or err.key
+        _fail(field, f"duplicated key in {label} at line {err.line}, column {err.column} (YAML would silently "
+                     f"keep only the last value)")
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark else (0, 0)
+        near = _key_near(text, line)
+        problem = " ".join(str(err.problem or err.context or "syntax error").split())
+        field = near if near else "config"
+        _fail(field, f"YAML syntax error in {label} at line {line}, column {col}: {problem}")
+    except yaml.YAMLError as err:
+        _fail("config", f"YAML error in {label}: {' '.join(str(err).split())}")
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        _fail("config", f"{label}: expected a mapping of scenario fields at the top level, got {type(data).__name__}")
+    return data
+
+
+def _fields_of(schema) -> list[tuple[str, object]]:
+    if dc.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return [(f.name, hints.get(f.name, f.type)) for f in dc.fields(schema)]
+    if hasattr(schema, "__fields__"):  # pybind11 structs (Drake's SimulatorConfig)
+        return [(f.name, f.type) for f in schema.__fields__]
+    return []
+
+
+def _is_struct(t) -> bool:
+    return isinstance(t, type) and bool(_fields_of(t))
+
+
+def _type_name(t) -> str:
+    if t is float:
+        return "a number"
+    if t is int:
+        return "an integer"
+    if t is bool:
+        return "true or false"
+    if t is str:
+        return "a string"
+    origin = typing.get_origin(t)
+    if origin in (list, typing.List):
+        (elem,) = typing.get_args(t) or (float,)
+        return f"a list of {'numbers' if elem is float else 'integers' if elem is int else 'values'}"
+    return "a mapping of fields"
+
+
+def _check_scalar(field: str, t, value, key) -> None:
+    where = _where(value, key)
+    bad = f"expected {_type_name(t)}, got {_fmt(value) if not isinstance(value, (dict, list)) else type(value).__name__}"
+    if t is bool:
+        if not isinstance(value, bool):
+            _fail(field, bad + where)
+    elif t is float:
+        if isinstance(value, bool) or value is None:
+            _fail(field, bad + where)
+        if isinstance(value, (int, float)):
+            return
+        if isinstance(value, str):
+            try:
+                float(value)
+                return
+            except ValueError:
+                pass
+        _fail(field, bad + where)
+    elif t is int:
+        if isinstance(value, bool) or value is None:
+            _fail(field, bad + where)
+        if isinstance(value, int):
+            return
+        if isinstance(value, float) and math.isfinite(value) and value == int(value):
+            return
+        if isinstance(value, str):
+            try:
+                int(value)
+                return
+            except ValueError:
+                pass
+        _fail(field, bad + where)
+    elif t is str:
+        if not isinstance(value, str):
+            _fail(field, bad + where)
+
+
+def check_yaml_types(data, schema, prefix: str = "") -> None:
+    """Checks the raw YAML ``data`` (from :func:`read_yaml_mapping`) against ``schema`` (a
+    dataclass or a pybind11 struct): unknown keys (with the closest valid name), and the
+    type of every value, naming the dotted field and the line/column."""
+    fields = dict(_fields_of(schema))
+    if not isinstance(data, dict):
+        name = prefix.rstrip(".") or "config"
+        _fail(name, f"expected a mapping of fields ({', '.join(fields)}), got "
+                    f"{_fmt(data) if not isinstance(data, list) else 'a list'}{_where(data)}")
+    for key, value in data.items():
+        if prefix == "" and isinstance(key, str) and key.startswith("_"):
+            continue  # Drake drops root-level private keys (YAML anchors/templates)
+        field = f"{prefix}{key}"
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), list(fields), n=1)
+            hint = f"; did you mean {prefix}{close[0]}?" if close else ""
+            _fail(field, f"unknown key{_where(None, key)}; valid keys{' of ' + prefix.rstrip('.') if prefix else ''}: "
+                         f"{', '.join(fields)}{hint}")
+        t = fields[key]
+        origin = typing.get_origin(t)
+        if _is_struct(t):
+            check_yaml_types(value, t, prefix=f"{field}.")
+        elif origin in (list, typing.List):
+            (elem,) = typing.get_args(t) or (float,)
+            if not isinstance(value, list):
+                _fail(field, f"expected {_type_name(t)} like [1.0, 2.0], got "
+                             f"{_fmt(value) if not isinstance(value, dict) else 'a mapping'}{_where(value, key)}")
+            for i, v in enumerate(value):
+                if isinstance(v, (list, dict)):
+                    _fail(field, f"expected {_type_name(t)}, entry {i} is a {type(v).__name__}{_where(value, key)}")
+                _check_scalar(f"{field}[{i}]", elem, v, key)
+        else:
+            if isinstance(value, (list, dict)):
+                _fail(field, f"expected {_type_name(t)}, got a {'list' if isinstance(value, list) else 'mapping'}"
+                             f"{_where(value, key)}")
+            _check_scalar(field, t, value, key)
+
+
+# ----------------------------------------------------------------------------- values
+def _num(field: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            _fail(field, f"expected a number, got {_fmt(value)}")
+    return float(value)
+
+
+def check_real(field: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+               hi_open: bool = False, unit: str = "", note: str = "") -> float:
+    """A finite number in the interval ``lo .. hi`` (open or closed ends); returns it."""
+    v = _num(field, value)
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    interval = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    u = f" {unit}" if unit else ""
+    ok = math.isfinite(v)
+    if ok and lo is not None:
+        ok = v > lo if lo_open else v >= lo
+    if ok and hi is not None:
+        ok = v < hi if hi_open else v <= hi
+    if not ok:
+        _fail(field, f"must be a finite number in {interval}{u}{' (' + note + ')' if note else ''}, got {_fmt(value)}")
+    return v
+
+
+def check_int(field: str, value, lo: int, hi: int, note: str = "") -> int:
+    """An integer in ``[lo, hi]``; returns it."""
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        _fail(field, f"expected an integer in [{lo}, {hi}]{' (' + note + ')' if note else ''}, got {_fmt(value)}")
+    return int(value)
+
+
+def check_choice(field: str, value, choices) -> str:
+    if not isinstance(value, str) or value not in choices:
+        _fail(field, f"expected one of {', '.join(map(str, choices))}, got {_fmt(value)}")
+    return value
+
+
+def check_vector(field: str, value, size: int | tuple, lo=None, hi=None, *, lo_open=False, hi_open=False,
+                 unit: str = "", note: str = "") -> list[float]:
+    """A list of ``size`` (or one of the sizes in a tuple) finite numbers in the interval."""
+    sizes = size if isinstance(size, tuple) else (size,)
+    if not isinstance(value, (list, tuple)):
+        _fail(field, f"expected a list of {' or '.join(map(str, sizes))} numbers, got {_fmt(value)}")
+    if len(value) not in sizes:
+        what = note or "entries"
+        _fail(field, f"expected {' or '.join(map(str, sizes))} {what}, got {len(value)}: {_fmt(list(value))}")
+    out = []
+    for i, v in enumerate(value):
+        out.append(check_real(f"{field}[{i}]", v, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit))
+    return out
+
+
+def _check_bool(field: str, value) -> None:
+    if not isinstance(value, bool):
+        _fail(field, f"expected true or false, got {_fmt(value)}")
+
+
+def _interval(field: str, value, lo: float, hi: float, unit: str = "") -> None:
+    v = check_vector(field, value, 2, note="entries [low, high]")
+    if not v[0] <= v[1]:
+        _fail(field, f"expected [low, high] with low <= high, got {_fmt(list(value))}")
+    if v[0] < lo or v[1] > hi:
+        _fail(field, f"must lie inside the projection's inner set [{lo:g}, {hi:g}]{unit}, got {_fmt(list(value))}")
+
+
+def validate_scenario(s) -> None:
+    """Every field of scenario ``s``: type, finiteness, range, length, cross-field checks.
+
+    Raises:
+        ConfigError: the first bad field, one line naming it and its valid range.
+    """
+    if not isinstance(s.name, str):
+        _fail("name", f"expected a string, got {_fmt(s.name)}")
+    law = check_choice("law", s.law, LAWS)
+    from safl.systems.factory import CONTROLLERS  # noqa: PLC0415 (heavy; only when validating)
+
+    check_choice("controller", s.controller, sorted(CONTROLLERS))
+    duration = check_real("duration_s", s.duration_s, 0.0, None, lo_open=True, unit="s")
+    check_int("seed", s.seed, 0, MAX_SEED)
+    check_real("max_task_error_m", s.max_task_error_m, 0.0, MAX_TASK_ERROR_M, lo_open=True, unit="m",
+               note="divergence guard on |e|")
+    # robot
+    r = s.robot
+    variant = check_choice("robot.variant", r.variant, list(VARIANTS))
+    n = VARIANTS[variant]
+    if law == "redundant" and n <= NUM_TASK:
+        _fail("law", f"'redundant' needs more joints than task coordinates (robot.variant: 3dof), got "
+                     f"robot.variant {variant!r}")
+    if law != "redundant" and n != NUM_TASK:
+        _fail("law", f"{law!r} needs a square Jacobian (robot.variant: 2dof); use law: redundant with "
+                     f"robot.variant {variant!r}")
+    check_vector("robot.q0", r.q0, n, -2 * math.pi, 2 * math.pi, unit="rad", note=f"joint angles ({variant})")
+    check_vector("robot.v0", r.v0, n, -100.0, 100.0, unit="rad/s", note=f"joint rates ({variant})")
+    ts = check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
+    # trajectory
+    tr = s.trajectory
+    check_choice("trajectory.kind", tr.kind, TRAJECTORIES)
+    check_vector("trajectory.x0", tr.x0, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
+    check_vector("trajectory.center", tr.center, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
+    check_real("trajectory.radius", tr.radius, 0.0, 10.0, lo_open=True, unit="m")
+    check_real("trajectory.rate", tr.rate, -1e3, 1e3, unit="rad/s")
+    check_real("trajectory.phase", tr.phase, -1e3, 1e3, unit="rad")
+    _validate_gains(s.gains, n)
+    _validate_simulator(s.simulator, duration)
+    _validate_sim_to_real(s.sim_to_real, duration, ts)
+    _validate_faults(s.faults, duration)
+    _validate_subtask(s.subtask)
+    if law == "uncertain":  # the block is used (and sized) only by the uncertain-Jacobian law
+        _validate_kinematic_adaptation(s.kinematic_adaptation, n)
+    else:
+        ka = s.kinematic_adaptation
+        for name in ("Gamma_J", "l_hat0"):
+            check_vector(f"kinematic_adaptation.{name}", getattr(ka, name), len(getattr(ka, name)), None, None)
+
+
+def _validate_gains(g, n: int) -> None:
+    p = "gains."
+    check_vector(p + "K_r", g.K_r, n, 0.0, None, lo_open=True, note=f"diagonal entries, one per driven joint")
+    check_vector(p + "alpha", g.alpha, NUM_TASK, 0.0, None, lo_open=True, note="diagonal entries, one per task "
+                                                                               "coordinate")
+    for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
+        check_real(p + name, getattr(g, name), 0.0, None, note="0 switches the term off")
+    rules = g.rules_per_input
+    if not isinstance(rules, (list, tuple)) or len(rules) != NUM_TASK:
+        _fail(p + "rules_per_input", f"expected {NUM_TASK} integers >= 2 (one per task coordinate), got {_fmt(rules)}")
+    for i, k in enumerate(rules):
+        check_int(f"{p}rules_per_input[{i}]", k, 2, 10**6, note="membership functions per input")
+    if len(g.input_scaling):
+        check_vector(p + "input_scaling", g.input_scaling, 5, 0.0, None, lo_open=True,
+                     note="factors for [x, xdot, x_d, xdot_d, xddot_d] (or [] for none)")
+    pc = g.projection
+    for name in ("w_max", "w_layer", "p_max", "p_layer", "delta_min", "delta_max", "delta_layer"):
+        check_real(f"{p}projection.{name}", getattr(pc, name), 0.0, None, lo_open=True)
+    if not pc.w_max > pc.w_layer:
+        _fail(p + "projection.w_layer", f"must be < w_max = {pc.w_max:g}, got {pc.w_layer:g}")
+    if not pc.p_max > pc.p_layer:
+        _fail(p + "projection.p_layer", f"must be < p_max = {pc.p_max:g}, got {pc.p_layer:g}")
+    if not pc.delta_max - pc.delta_min > 2 * pc.delta_layer:
+        _fail(p + "projection.delta_max", f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
+                                          f"[{pc.delta_min:g}, {pc.delta_max:g}] with layer {pc.delta_layer:g}")
+    _interval(p + "w0_range", g.w0_range, -pc.w_max + pc.w_layer, pc.w_max - pc.w_layer)
+    _interval(p + "p0_range", g.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
+    _interval(p + "delta0_range", g.delta0_range, pc.delta_min + pc.delta_layer, pc.delta_max - pc.delta_layer)
+    _check_bool(p + "w0_zero", g.w0_zero)
+    check_real(p + "min_sigma_J", g.min_sigma_J, 0.0, 1.0, lo_open=True, unit="m/rad",
+               note="singularity guard on sigma_min(J)")
+
+
+def _validate_simulator(c, duration: float) -> None:
+    from pydrake.systems.analysis import GetIntegrationSchemes
+
+    p = "simulator."
+    check_choice(p + "integration_scheme", c.integration_scheme, list(GetIntegrationSchemes()))
+    _check_bool(p + "use_error_control", c.use_error_control)
+    _check_bool(p + "publish_every_time_step", c.publish_every_time_step)
+    check_real(p + "max_step_size", c.max_step_size, 0.0, None, lo_open=True, unit="s")
+    if c.use_error_control:
+        check_real(p + "accuracy", c.accuracy, 0.0, 1.0, lo_open=True, hi_open=True,
+                   note="relative accuracy of the error-controlled integrator")
+    else:
+        check_real(p + "accuracy", c.accuracy, 0.0, 1.0, hi_open=True)
+    start = check_real(p + "start_time", c.start_time, None, None, unit="s")
+    if start != 0.0:
+        _fail(p + "start_time", f"must be 0 s (trajectories, faults and metrics are timed from t = 0), got {start:g}")
+    check_real(p + "target_realtime_rate", c.target_realtime_rate, 0.0, 100.0, unit="",
+               note="0 = as fast as possible")
+
+
+def _validate_sim_to_real(c, duration: float, plant_time_step: float) -> None:
+    p = "sim_to_real."
+    T = check_real(p + "period_s", c.period_s, 0.0, None, unit="s", note="0 = continuous controller")
+    if T > duration:
+        _fail(p + "period_s", f"must be <= duration_s = {duration:g} s (at least one sample), got {T:g}")
+    check_int(p + "delay_samples", c.delay_samples, 0, 1)
+    if c.delay_samples and T == 0:
+        _fail(p + "delay_samples", "a computation delay needs a sampled controller (sim_to_real.period_s > 0)")
+    check_choice(p + "adaptation_scheme", c.adaptation_scheme, ("euler", "rk4"))
+    for name in ("encoder", "velocity_estimator", "torque_saturation", "task_sensor", "task_sensor_continuous"):
+        _check_bool(p + name, getattr(c, name))
+    check_int(p + "encoder_bits", c.encoder_bits, 1, 32, note="bits per revolution")
+    if c.velocity_estimator and T == 0:
+        _fail(p + "velocity_estimator", "needs a sampled controller (sim_to_real.period_s > 0)")
+    fc = check_real(p + "velocity_cutoff_hz", c.velocity_cutoff_hz, 0.0, None, lo_open=True, unit="Hz")
+    if c.velocity_estimator and not fc < 0.5 / T:
+        _fail(p + "velocity_cutoff_hz", f"must be in (0, {0.5 / T:g}) Hz (below the Nyquist rate of period_s), "
+                                        f"got {fc:g}")
+    check_real(p + "motor_nominal_torque_Nm", c.motor_nominal_torque_Nm, 0.0, None, lo_open=True, unit="N m")
+    check_real(p + "gear_ratio", c.gear_ratio, 0.0, None, lo_open=True)
+    check_real(p + "task_sensor_rate_hz", c.task_sensor_rate_hz, 0.0, None, lo_open=True, unit="Hz")
+    check_real(p + "task_sensor_noise_x_m", c.task_sensor_noise_x_m, 0.0, 1.0, unit="m", note="noise std")
+    check_real(p + "task_sensor_noise_xdot_mps", c.task_sensor_noise_xdot_mps, 0.0, 10.0, unit="m/s",
+               note="noise std")
+    if len(c.task_sensor_bias_m):
+        check_vector(p + "task_sensor_bias_m", c.task_sensor_bias_m, NUM_TASK, -1.0, 1.0, unit="m",
+                     note="offsets (one per task coordinate, or [] for none)")
+    check_int(p + "task_sensor_seed", c.task_sensor_seed, 0, MAX_SEED)
+    if c.task_sensor and c.task_sensor_continuous and (c.task_sensor_noise_x_m or c.task_sensor_noise_xdot_mps):
+        _fail(p + "task_sensor_noise_x_m", "must be 0 (and task_sensor_noise_xdot_mps too) with "
+                                           "task_sensor_continuous (no samples to draw noise for)")
+
+
+def _validate_faults(f, duration: float) -> None:
+    p = "faults."
+    check_real(p + "payload_kg", f.payload_kg, 0.0, 100.0, unit="kg")
+    check_real(p + "link_mass_scale", f.link_mass_scale, 0.0, 1000.0, lo_open=True, note="1 = nominal")
+    for name in ("coulomb_Nm", "friction_step_coulomb_Nm"):
+        check_real(p + name, getattr(f, name), 0.0, 1000.0, unit="N m")
+    check_real(p + "friction_step_viscous", f.friction_step_viscous, 0.0, 1000.0, unit="N m s/rad")
+    check_real(p + "coulomb_smoothing_rad_s", f.coulomb_smoothing_rad_s, 0.0, 100.0, lo_open=True, unit="rad/s")
+    for name in ("payload_time_s", "friction_step_time_s"):
+        check_real(p + name, getattr(f, name), 0.0, duration, hi_open=True, unit="s",
+                   note=f"inside the run: duration_s = {duration:g} s; 0 = from the start")
+
+
+def _validate_subtask(c) -> None:
+    check_real("subtask.k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
+    check_real("subtask.c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
+    check_choice("subtask.objective", c.objective, OBJECTIVES)
+
+
+def _validate_kinematic_adaptation(c, n: int) -> None:
+    p = "kinematic_adaptation."
+    G = check_vector(p + "Gamma_J", c.Gamma_J, n, 0.0, None, note="diagonal entries, one per link")
+    if not (all(x > 0 for x in G) or all(x == 0 for x in G)):
+        _fail(p + "Gamma_J", f"every entry must be > 0 (positive definite), or all exactly 0 (adaptation off), "
+                             f"got {_fmt(list(c.Gamma_J))}")
+    lmin = check_real(p + "l_min", c.l_min, 0.0, 10.0, lo_open=True, unit="m")
+    lmax = check_real(p + "l_max", c.l_max, 0.0, 10.0, lo_open=True, unit="m")
+    layer = check_real(p + "layer", c.layer, 0.0, None, lo_open=True, unit="m")
+    check_real(p + "min_sigma_J_hat", c.min_sigma_J_hat, 0.0, 1.0, lo_open=True, unit="m/rad")
+    if not lmax - lmin > 2 * layer:
+        _fail(p + "l_max", f"need l_max - l_min > 2 * layer (a non-empty inner set), got [{lmin:g}, {lmax:g}] "
+                           f"with layer {layer:g}")
+    check_vector(p + "l_hat0", c.l_hat0, n, lmin + layer, lmax - layer, unit="m",
+                 note="initial link lengths inside [l_min + layer, l_max - layer]")
+
+
+# ----------------------------------------------------------------------------- cost
+def estimate_cost(s) -> dict:
+    """Work estimate of scenario ``s`` before building anything.
+
+    Returns a dict: ``rules`` (a = 5 prod(rules_per_input)), ``states`` (continuous
+    states of plant, controller estimates and quadrature), ``min_steps`` (integrator steps
+    the run cannot avoid: ``duration / max_step_size``, the discrete plant's and the
+    sampled controller's events), ``expected_evaluations`` (a rough count of derivative
+    evaluations: 4 per step for explicit schemes, ``4 + states`` per step for implicit
+    ones, which form a Jacobian by differences).
+    """
+    n = VARIANTS.get(s.robot.variant, 2)
+    m = NUM_TASK
+    prod = 1
+    for k in s.gains.rules_per_input:
+        prod *= int(k)
+    a = NUM_SIGNALS * prod
+    b = NUM_SIGNALS * sum(int(k) for k in s.gains.rules_per_input)
+    estimates = a * n + 2 * b
+    if s.controller in ("pd", "computed-torque"):
+        estimates = 0
+    if s.law == "uncertain":
+        estimates += n
+    states = 2 * n + estimates + 2
+    T = float(s.duration_s)
+    steps = T / float(s.simulator.max_step_size)
+    if s.robot.time_step > 0:
+        steps = max(steps, T / s.robot.time_step)
+    if s.sim_to_real.period_s > 0:
+        steps = max(steps, T / s.sim_to_real.period_s)
+    if s.sim_to_real.task_sensor and not s.sim_to_real.task_sensor_continuous:
+        steps = max(steps, T * s.sim_to_real.task_sensor_rate_hz)
+    implicit = s.simulator.integration_scheme in ("radau1", "radau3", "implicit_euler", "velocity_implicit_euler")
+    per_step = 4 + (states if implicit else 0)
+    return {"rules": a, "states": states, "min_steps": steps, "expected_evaluations": steps * per_step,
+            "duration_s": T}
+
+
+def check_cost(s, force: bool = False) -> dict:
+    """Refuses (:class:`ConfigError`) settings whose work estimate is absurd, unless
+    ``force``; returns :func:`estimate_cost`."""
+    c = estimate_cost(s)
+    if force:
+        return c
+    hint = "; pass --force to run anyway"
+    if c["duration_s"] > MAX_DURATION_S:
+        _fail("duration_s", f"{c['duration_s']:g} s is beyond the supported {MAX_DURATION_S:g} s{hint}")
+    if c["rules"] > MAX_RULES:
+        _fail("gains.rules_per_input", f"{_fmt(list(s.gains.rules_per_input))} gives {c['rules']} rules "
+                                       f"({c['states']} states), beyond the supported {MAX_RULES}{hint}")
+    if c["states"] > MAX_STATES:
+        _fail("gains.rules_per_input", f"{c['states']} continuous states, beyond the supported {MAX_STATES}{hint}")
+    if c["min_steps"] > MAX_STEPS:
+        field = "simulator.max_step_size"
+        T = c["duration_s"]
+        if s.sim_to_real.period_s > 0 and T / s.sim_to_real.period_s >= c["min_steps"]:
+            field = "sim_to_real.period_s"
+        elif s.robot.time_step > 0 and T / s.robot.time_step >= c["min_steps"]:
+            field = "robot.time_step"
+        elif s.sim_to_real.task_sensor and T * s.sim_to_real.task_sensor_rate_hz >= c["min_steps"]:
+            field = "sim_to_real.task_sensor_rate_hz"
+        _fail(field, f"forces at least {c['min_steps']:.3g} integrator steps over duration_s = {T:g} s, beyond the "
+                     f"supported {MAX_STEPS:.0e}{hint}")
+    g = s.gains
+    for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
+        if getattr(g, name) > MAX_GAIN:
+            _fail(f"gains.{name}", f"{getattr(g, name):g} is beyond the supported [0, {MAX_GAIN:g}] (the loop becomes "
+                                   f"too stiff to integrate in useful time){hint}")
+    for name in ("K_r", "alpha"):
+        if max(getattr(g, name)) > MAX_GAIN:
+            _fail(f"gains.{name}", f"entries beyond the supported (0, {MAX_GAIN:g}] make the loop too stiff to "
+                                   f"integrate in useful time, got {_fmt(list(getattr(g, name)))}{hint}")
+    if s.subtask.k_s > MAX_GAIN:
+        _fail("subtask.k_s", f"{s.subtask.k_s:g} is beyond the supported [0, {MAX_GAIN:g}]{hint}")
+    if s.law == "uncertain" and max(s.kinematic_adaptation.Gamma_J) > MAX_GAIN:
+        _fail("kinematic_adaptation.Gamma_J", f"entries beyond the supported [0, {MAX_GAIN:g}], got "
+                                              f"{_fmt(list(s.kinematic_adaptation.Gamma_J))}{hint}")
+    return c
+
+
+# ----------------------------------------------------------------------------- CLI paths
+def check_output_dir(path, label: str = "--out") -> Path:
+    """``path`` names a folder that exists and is writable, or can be created (its nearest
+    existing ancestor is a writable folder). Nothing is created here."""
+    if path is None or str(path).strip() == "":
+        _fail(label, "expected an output folder, got an empty string")
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            _fail(label, f"{str(p)!r} exists and is not a folder")
+        if not os.access(p, os.W_OK | os.X_OK):
+            _fail(label, f"folder {str(p)!r} is not writable")
+        return p
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        _fail(label, f"cannot create {str(p)!r}: {str(parent)!r} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        _fail(label, f"cannot create {str(p)!r}: folder {str(parent)!r} is not writable")
+    return p
+
+
+def parse_seeds(text: str, label: str = "--seeds") -> list[int]:
+    """``N`` (seeds 0..N-1), ``A:B`` (seeds A..B-1, as a Python range) or ``a,b,c``."""
+    t = str(text).strip()
+    try:
+        if ":" in t:
+            a, b = t.split(":")
+            seeds = list(range(int(a), int(b)))
+            if not seeds:
+                _fail(label, f"range {t!r} is empty; expected A:B with A < B (seeds A..B-1)")
+        elif "," in t:
+            seeds = [int(x) for x in t.split(",") if x.strip() != ""]
+            if len(set(seeds)) != len(seeds):
+                _fail(label, f"list {t!r} repeats a seed")
+        else:
+            n = int(t)
+            if n < 1:
+                _fail(label, f"expected a count N >= 1, a range A:B or a list a,b,c, got {t!r}")
+            seeds = list(range(n))
+    except ValueError as err:
+        if isinstance(err, ConfigError):
+            raise
+        _fail(label, f"expected a count N >= 1, a range A:B (seeds A..B-1) or a list a,b,c of integers, got {t!r}")
+    if not seeds:
+        _fail(label, f"expected at least one seed, got {t!r}")
+    for k in seeds:
+        if not 0 <= k <= MAX_SEED:
+            _fail(label, f"seeds must be integers in [0, {MAX_SEED}], got {k}")
+    return seeds
