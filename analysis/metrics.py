@@ -47,6 +47,14 @@ def _max_after(res: SimulationResult, transient_s: float) -> float | None:
     return float(np.linalg.norm(res.e[after], axis=1).max()) if np.any(after) else None
 
 
+def _min_defined(x: np.ndarray) -> float | None:
+    """Minimum over the defined (finite) samples; ``None`` if there is none. A sampled
+    controller's held outputs are undefined (NaN) before its first sample at t = 0."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.min()) if x.size else None
+
+
 def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> dict:
     """The metrics dictionary printed by ``safl simulate --json``."""
     e_norm = np.linalg.norm(res.e, axis=1)
@@ -61,12 +69,13 @@ def compute_metrics(res: SimulationResult, transient_s: float = TRANSIENT_S) -> 
         "e_final_norm": float(np.linalg.norm(res.e_final)),
         "max_e_norm_after_10s": _max_after(res, transient_s),
         "max_e_norm_after_10s_logged": float(e_norm[after].max()) if np.any(after) else None,
-        "max_tau_abs": float(np.abs(res.tau).max()),
+        "max_tau_abs": float(np.abs(res.tau).max()),  # applied (after any torque saturation)
+        "max_tau_commanded_abs": float(np.abs(res.tau if res.tau_commanded is None else res.tau_commanded).max()),
         "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
         "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,
                                                      res.estimate_upper, res.estimate_layer),
         "outer_set_violation": outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
-        "min_sigma_J": float(res.sigma_min.min()),
+        "min_sigma_J": _min_defined(res.sigma_min),
         "sim_time_s": res.sim_time_s,
         "wall_time_s": res.wall_time_s,
         "realtime_factor": res.sim_time_s / res.wall_time_s if res.wall_time_s > 0 else None,

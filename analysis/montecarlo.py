@@ -87,17 +87,25 @@ def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
 
 
 def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
-    """One run -> its JSON record (in a worker process)."""
+    """One run -> its JSON record (in a worker process); never raises.
+
+    ``status`` is ``ok`` (bounded), ``stopped`` (a guard tripped: ``reason`` names the
+    time, the signal and the threshold) or ``error`` (any other exception: ``reason`` is
+    its one-line message); ``bounded`` is ``status == "ok"``.
+    """
     from safl.analysis.metrics import boundary_layer_time, outer_set_violation
     from safl.systems.closed_loop import SimulationDivergedError, simulate
 
     t0 = time.perf_counter()
-    scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
-    rec = {"seed": int(seed), "faults": drawn}
+    rec = {"seed": int(seed), "faults": {}}
     try:
+        scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
+        rec["faults"] = drawn
         res = simulate(scenario)
     except SimulationDivergedError as err:
-        rec.update(bounded=False, error=str(err))
+        rec.update(status="stopped", bounded=False, reason=_reason(err))
+    except Exception as err:  # noqa: BLE001 -- recorded, so the other seeds finish
+        rec.update(status="error", bounded=False, reason=f"{type(err).__name__}: {_reason(err)}")
     else:
         e = np.linalg.norm(res.e, axis=1)
         after = res.t >= min(TRANSIENT_S, 0.5 * scenario.duration_s)
@@ -105,7 +113,7 @@ def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
         w = dt[after[1:]]
         ea = e[1:][after[1:]]
         rec.update(
-            bounded=True,
+            status="ok", bounded=True,
             int_e2=res.int_e2,
             int_tau2=res.int_tau2,
             e_final_norm=float(np.linalg.norm(res.e_final)),
@@ -120,6 +128,15 @@ def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
     return rec
 
 
+def _reason(err) -> str:
+    """One line: the guard's own message (time, signal, threshold) out of Drake's text."""
+    import re
+
+    text = " ".join(str(err).split())
+    m = re.search(r'failed with message: "(.*)"', text)
+    return m.group(1) if m else text
+
+
 def read_runs(path: Path) -> list[dict]:
     """Finished records in ``runs.jsonl``; a partial last line is dropped from the file."""
     if not path.exists():
@@ -129,18 +146,21 @@ def read_runs(path: Path) -> list[dict]:
         data = data[: data.rfind(b"\n") + 1]
         with open(path, "r+b") as f:
             f.truncate(len(data))
-    out = []
+    by_seed = {}
     for line in data.decode().splitlines():
         if line.strip():
-            out.append(json.loads(line))
-    return out
+            rec = json.loads(line)
+            by_seed[rec["seed"]] = rec  # a retried seed (status "crashed") supersedes its old line
+    return list(by_seed.values())
 
 
 def summarize(records: list[dict], num_seeds: int) -> dict:
     """Count, count bounded and statistics over the bounded runs."""
     bounded = [r for r in records if r.get("bounded")]
     out = {"num_seeds": num_seeds, "count": len(records), "count_bounded": len(bounded),
-           "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded"))}
+           "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded")),
+           "failed": {str(r["seed"]): {"status": r.get("status", "stopped"), "reason": r.get("reason", r.get("error"))}
+                      for r in sorted(records, key=lambda r: r["seed"]) if not r.get("bounded")}}
     stats = {}
     for name, larger_worse in SUMMARY_METRICS.items():
         vals = [(r[name], r["seed"]) for r in bounded if r.get(name) is not None]
@@ -173,8 +193,9 @@ class ProgressBar:
         fill = int(round(frac * self.width))
         rate = (self.done - self.start_done) / max(time.perf_counter() - self.t0, 1e-9)
         eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} "
-                          f"unbounded {self.bad}  eta {eta:6.0f} s")
+        elapsed = time.perf_counter() - self.t0
+        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} seeds, "
+                          f"failed {self.bad}, {elapsed:5.0f} s elapsed, ~{eta:5.0f} s left")
         self.stream.flush()
 
     def close(self):
@@ -183,14 +204,19 @@ class ProgressBar:
             self.stream.flush()
 
 
-def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "safl-montecarlo",
+class StudyInterrupted(RuntimeError):
+    """Ctrl-C during :func:`run_study`; the finished seeds are kept (message says where)."""
+
+
+def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-montecarlo",
               vary: dict | None = None, progress: bool = True, first_seed: int = 0,
               backend: str = "local", scheduler: str | None = None) -> dict:
     """Runs (or resumes) the study; returns the summary (also written to ``summary.json``).
 
     Args:
         scenario: a :class:`~safl.models.scenario.Scenario` (its ``seed`` is replaced).
-        num_seeds: ``N`` > 0; seeds ``first_seed .. first_seed + N - 1``.
+        num_seeds: ``N`` > 0 (seeds ``first_seed .. first_seed + N - 1``), or the seeds
+            themselves as a sequence of distinct integers >= 0 (e.g. ``range(100, 120)``).
         workers: ``K`` >= 1 worker processes (``spawn``ed; each builds its own diagram).
         out: output folder.
         vary: ``{fault field: (lo, hi)}`` drawn per seed (:func:`parse_vary`).
@@ -199,14 +225,30 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
             ``tcp://host:8786``; without one, a ``LocalCluster`` of ``workers`` single-threaded
             worker processes is started). Records are written by this process in both cases.
 
+    A seed whose run fails (a guard trips, or any exception) is recorded with its
+    ``status`` and ``reason`` and the other seeds go on. A worker process that dies is
+    recorded as ``crashed`` (retried on the next invocation).
+
     Raises:
         ValueError: bad ``num_seeds`` / ``workers``, or ``out`` holds a different study.
+        StudyInterrupted: Ctrl-C; the finished seeds stay in ``runs.jsonl`` and the
+            partial summary is written.
     """
     from safl.models.scenario import dump_scenario, validate_scenario
     from safl.systems.sensors import drake_version
 
-    if not (isinstance(num_seeds, (int, np.integer)) and num_seeds > 0):
-        raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
+    if isinstance(num_seeds, (int, np.integer)) and not isinstance(num_seeds, bool):
+        if not num_seeds > 0:
+            raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
+        seeds = list(range(first_seed, first_seed + int(num_seeds)))
+    else:
+        try:
+            seeds = [int(k) for k in num_seeds]
+        except (TypeError, ValueError):
+            raise ValueError(f"seeds: expected a count N > 0 or a sequence of integers, got {num_seeds!r}") from None
+        if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0 \
+                or any(k != v for k, v in zip(seeds, num_seeds)):
+            raise ValueError(f"seeds: expected distinct integers >= 0, got {list(num_seeds)!r}")
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
     if backend not in BACKENDS:
@@ -220,44 +262,59 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
     study = {"scenario_yaml": text, "vary": {k: list(v) for k, v in sorted(vary.items())},
              "transient_s": TRANSIENT_S}
     study_path = out / STUDY_FILE
+    from safl.jsonio import dumps
     if study_path.exists():
         old = json.loads(study_path.read_text())
         if old.get("scenario_yaml") != text or old.get("vary") != study["vary"]:
             raise ValueError(f"out: {out} holds a different study (scenario or --vary differ); use another --out")
     else:
-        study_path.write_text(json.dumps({**study, "drake_version": drake_version()}, indent=2))
+        study_path.write_text(dumps({**study, "drake_version": drake_version()}, indent=2))
     runs_path = out / RUNS_FILE
-    records = read_runs(runs_path)
-    done = {r["seed"] for r in records}
-    seeds = list(range(first_seed, first_seed + num_seeds))
-    todo = [k for k in seeds if k not in done]
+    records = {r["seed"]: r for r in read_runs(runs_path)}
+    todo = [k for k in seeds if k not in records or records[k].get("status") == "crashed"]
     bar = ProgressBar(len(seeds), len(seeds) - len(todo), enabled=progress)
+    interrupted = False
     if todo:
         with open(runs_path, "a") as f:
             def write(rec):
-                f.write(json.dumps(rec) + "\n")
+                f.write(dumps(rec) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
-                records.append(rec)
+                records[rec["seed"]] = rec
                 bar.update(rec.get("bounded", False))
 
-            if backend == "dask":
-                _run_dask(text, todo, vary, workers, scheduler, write)
-            elif workers == 1:
-                for k in todo:
-                    write(run_one(text, k, vary))
-            else:
-                ctx = mp.get_context("spawn")
-                with cf.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx) as pool:
-                    futures = [pool.submit(run_one, text, k, vary) for k in todo]
-                    for fut in cf.as_completed(futures):
-                        write(fut.result())
+            try:
+                if backend == "dask":
+                    _run_dask(text, todo, vary, workers, scheduler, write)
+                elif workers == 1:
+                    for k in todo:
+                        write(run_one(text, k, vary))
+                else:
+                    ctx = mp.get_context("spawn")
+                    pool = cf.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx)
+                    try:
+                        futures = {pool.submit(run_one, text, k, vary): k for k in todo}
+                        for fut in cf.as_completed(futures):
+                            try:
+                                rec = fut.result()
+                            except Exception as err:  # noqa: BLE001 -- a worker died (e.g. a signal)
+                                rec = {"seed": futures[fut], "faults": {}, "status": "crashed", "bounded": False,
+                                       "reason": f"worker process failed: {type(err).__name__}: {_reason(err)}"}
+                            write(rec)
+                    finally:
+                        pool.shutdown(wait=True, cancel_futures=True)
+            except KeyboardInterrupt:
+                interrupted = True
     bar.close()
-    wanted = set(seeds)
-    summary = summarize([r for r in records if r["seed"] in wanted], len(seeds))
+    summary = summarize([records[k] for k in seeds if k in records], len(seeds))
     summary.update(scenario=scenario.name, controller=scenario.controller, law=scenario.law,
-                   duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version())
-    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+                   duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version(),
+                   complete=not interrupted)
+    (out / SUMMARY_FILE).write_text(dumps(summary, indent=2))
+    if interrupted:
+        raise StudyInterrupted(f"interrupted: {summary['count']} of {len(seeds)} seeds finished and are kept in "
+                               f"{runs_path}; partial summary in {out / SUMMARY_FILE}; rerun the same command "
+                               f"to resume")
     return summary
 
 

@@ -627,24 +627,33 @@ def check_cost(s, force: bool = False) -> dict:
 
 # ----------------------------------------------------------------------------- CLI paths
 def check_output_dir(path, label: str = "--out") -> Path:
-    """``path`` names a folder that exists and is writable, or can be created (its nearest
-    existing ancestor is a writable folder). Nothing is created here."""
+    """``path`` names a folder that exists and is writable, or can be created. Checked by
+    trying (a probe file, or the first missing folder, removed at once), since permission
+    bits do not tell (e.g. for root, or under /proc). Nothing is left behind."""
+    import tempfile
+
     if path is None or str(path).strip() == "":
         _fail(label, "expected an output folder, got an empty string")
     p = Path(path)
     if p.exists():
         if not p.is_dir():
             _fail(label, f"{str(p)!r} exists and is not a folder")
-        if not os.access(p, os.W_OK | os.X_OK):
-            _fail(label, f"folder {str(p)!r} is not writable")
+        try:
+            with tempfile.TemporaryFile(dir=p):
+                pass
+        except OSError as err:
+            _fail(label, f"folder {str(p)!r} is not writable: {err.strerror or err}")
         return p
-    parent = p.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        _fail(label, f"cannot create {str(p)!r}: {str(parent)!r} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        _fail(label, f"cannot create {str(p)!r}: folder {str(parent)!r} is not writable")
+    missing = p.absolute()
+    while not missing.parent.exists():
+        missing = missing.parent
+    if not missing.parent.is_dir():
+        _fail(label, f"cannot create {str(p)!r}: {str(missing.parent)!r} is not a folder")
+    try:
+        missing.mkdir()
+        missing.rmdir()
+    except OSError as err:
+        _fail(label, f"cannot create {str(p)!r}: {err.strerror or err}")
     return p
 
 
@@ -676,3 +685,38 @@ def parse_seeds(text: str, label: str = "--seeds") -> list[int]:
         if not 0 <= k <= MAX_SEED:
             _fail(label, f"seeds must be integers in [0, {MAX_SEED}], got {k}")
     return seeds
+
+
+#: distance [m] between the desired start and the arm's initial end effector above which
+#: the command line warns (the controller starts with that error and a torque spike)
+START_OFFSET_WARN_M = 0.005
+
+
+def initial_offset(s) -> float:
+    """Distance [m] between the trajectory's start ``x_d(0)`` and the end-effector position
+    of the arm at ``robot.q0`` (forward kinematics of the plant model), for a valid ``s``.
+
+    Raises:
+        ConfigError: the offset already exceeds ``max_task_error_m`` (the divergence
+            guard would stop the run at t = 0).
+    """
+    import numpy as np
+
+    from safl.models.robot import make_planar_arm_plant
+    from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+
+    plant, arm = make_planar_arm_plant(s.robot.variant)
+    ctx = plant.CreateDefaultContext()
+    for k, j in enumerate(arm.joints):
+        j.set_angle(ctx, float(s.robot.q0[k]))
+    p = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1),
+                                  plant.world_frame())[list(arm.task_axes), 0]
+    tr = s.trajectory
+    traj = PaperTrajectory(tr.x0) if tr.kind == "paper" else CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase)
+    x_d0 = traj.evaluate(0.0)[0]
+    d = float(np.linalg.norm(x_d0 - p))
+    if not d < s.max_task_error_m:
+        _fail("trajectory", f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
+                            f"effector ({p[0]:.4g}, {p[1]:.4g}) m, beyond max_task_error_m = {s.max_task_error_m:g} m "
+                            f"(the guard would stop the run at t = 0); move trajectory.x0/center or robot.q0")
+    return d

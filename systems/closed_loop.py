@@ -129,13 +129,16 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
     loggers = {
         "plant_state": LogVectorOutput(plant.get_state_output_port(), builder),
-        "tau": LogVectorOutput(controller.get_output_port_actuation(), builder),
+        "tau": LogVectorOutput(controller.get_output_port_actuation(), builder),  # applied (replaced below)
         "e": LogVectorOutput(controller.get_output_port_task_error(), builder),
         "r": LogVectorOutput(controller.get_output_port_r(), builder),
         "x": LogVectorOutput(controller.get_output_port_task_position(), builder),
         "desired": LogVectorOutput(trajectory.get_output_port_desired_trajectory(), builder),
         "sigma_min": LogVectorOutput(controller.get_output_port_sigma_min(), builder),
     }
+    if "torque_saturation" in inserted:  # log the torque applied after the limit; commanded under its own name
+        loggers["tau_commanded"] = loggers["tau"]
+        loggers["tau"] = LogVectorOutput(inserted["torque_saturation"].get_output_port_applied_torque(), builder)
     if controller.num_estimates:
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
     diagram = builder.Build()
@@ -174,6 +177,8 @@ class SimulationResult:
     closed_loop: ClosedLoop | None = None
     t_fine: np.ndarray | None = None
     e_fine: np.ndarray | None = None
+    #: the controller's torque before the saturation (``None`` when there is none; then ``tau`` is it)
+    tau_commanded: np.ndarray | None = None
 
 
 #: Grid [s] on which the true task error is reconstructed between integrator steps.
@@ -321,4 +326,5 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         estimate_layer=None if bounds is None else bounds.layer,
         closed_loop=loop if keep_diagram else None,
         t_fine=t_fine, e_fine=e_fine,
+        tau_commanded=log("tau_commanded").data().T if "tau_commanded" in loop.loggers else None,
     )
