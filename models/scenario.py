@@ -7,7 +7,9 @@ comparison is made (changes are logged in CHANGELOG.md).
 """
 
 
+import copy
 import dataclasses as dc
+import functools
 from importlib import resources
 from pathlib import Path
 from typing import List
@@ -134,12 +136,22 @@ def load_scenario(name: str | None = None, *, filename: str | Path | None = None
     """
     if (name is None) == (filename is None):
         raise ValueError("load_scenario: give exactly one of name or filename")
-    path = scenario_path(name) if name is not None else Path(filename)
-    scenario = _load(path, Scenario(), label="scenario file" if name is None else "scenario")
+    if name is not None:
+        path = scenario_path(name)
+        scenario = copy.deepcopy(_committed(name, path.stat().st_mtime_ns))
+    else:
+        scenario = _load(Path(filename), Scenario(), label="scenario file")
     if overrides is not None:
         scenario = _load(Path(overrides), scenario, label="--config")
     validate_scenario(scenario)
     return scenario
+
+
+@functools.lru_cache(maxsize=16)
+def _committed(name: str, mtime_ns: int) -> Scenario:
+    """The committed scenario ``name`` as loaded from its file (cached per file version;
+    callers get a deep copy)."""
+    return _load(scenario_path(name), Scenario(), label="scenario")
 
 
 def _load(path: Path, defaults: Scenario, label: str = "scenario file") -> Scenario:

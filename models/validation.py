@@ -82,9 +82,10 @@ class _Key(str):
     column: int = 0
 
 
-class _MarkedLoader(yaml.SafeLoader):
-    """SafeLoader (the loader Drake's ``yaml_load_typed`` uses) that rejects duplicated
-    keys and keeps the line/column of every key and value."""
+class _MarkedLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """SafeLoader (the resolver Drake's ``yaml_load_typed`` uses; libyaml's fast parser when
+    available) that rejects duplicated keys and keeps the line/column of every key and
+    value."""
 
 
 def _construct_mapping(loader, node, deep=False):
@@ -130,6 +131,7 @@ def _key_near(text: str, line: int) -> str | None:
     stack: list[tuple[int, str]] = []
     found = None
     for raw in text.splitlines()[:max(line, 1)]:
+        raw = raw.expandtabs(8)
         stripped = raw.lstrip(" ")
         if not stripped or stripped.startswith("#") or ":" not in stripped:
             continue
@@ -415,12 +417,9 @@ def validate_scenario(s) -> None:
     _validate_sim_to_real(s.sim_to_real, duration, ts)
     _validate_faults(s.faults, duration)
     _validate_subtask(s.subtask)
-    if law == "uncertain":  # the block is used (and sized) only by the uncertain-Jacobian law
-        _validate_kinematic_adaptation(s.kinematic_adaptation, n)
-    else:
-        ka = s.kinematic_adaptation
-        for name in ("Gamma_J", "l_hat0"):
-            check_vector(f"kinematic_adaptation.{name}", getattr(ka, name), len(getattr(ka, name)), None, None)
+    # the block is used (and sized: one entry per link) only by the uncertain-Jacobian law
+    ka = s.kinematic_adaptation
+    _validate_kinematic_adaptation(ka, n if law == "uncertain" else max(len(ka.Gamma_J), 1))
 
 
 def _validate_gains(g, n: int) -> None:
@@ -446,7 +445,8 @@ def _validate_gains(g, n: int) -> None:
     if not pc.p_max > pc.p_layer:
         _fail(p + "projection.p_layer", f"must be < p_max = {pc.p_max:g}, got {pc.p_layer:g}")
     if not pc.delta_max - pc.delta_min > 2 * pc.delta_layer:
-        _fail(p + "projection.delta_max", f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
+        _fail(f"{p}projection.delta_min, {p}projection.delta_max, {p}projection.delta_layer",
+              f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
                                           f"[{pc.delta_min:g}, {pc.delta_max:g}] with layer {pc.delta_layer:g}")
     _interval(p + "w0_range", g.w0_range, -pc.w_max + pc.w_layer, pc.w_max - pc.w_layer)
     _interval(p + "p0_range", g.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
@@ -539,8 +539,10 @@ def _validate_kinematic_adaptation(c, n: int) -> None:
     layer = check_real(p + "layer", c.layer, 0.0, None, lo_open=True, unit="m")
     check_real(p + "min_sigma_J_hat", c.min_sigma_J_hat, 0.0, 1.0, lo_open=True, unit="m/rad")
     if not lmax - lmin > 2 * layer:
-        _fail(p + "l_max", f"need l_max - l_min > 2 * layer (a non-empty inner set), got [{lmin:g}, {lmax:g}] "
-                           f"with layer {layer:g}")
+        _fail(f"{p}l_min, {p}l_max, {p}layer", f"need l_max - l_min > 2 * layer (a non-empty inner set), got "
+                                               f"[{lmin:g}, {lmax:g}] with layer {layer:g}")
+    if len(c.l_hat0) != len(G):
+        _fail(f"{p}Gamma_J, {p}l_hat0", f"need one entry per link in both, got {len(G)} and {len(c.l_hat0)}")
     check_vector(p + "l_hat0", c.l_hat0, n, lmin + layer, lmax - layer, unit="m",
                  note="initial link lengths inside [l_min + layer, l_max - layer]")
 
@@ -619,7 +621,7 @@ def check_cost(s, force: bool = False) -> dict:
                                    f"integrate in useful time, got {_fmt(list(getattr(g, name)))}{hint}")
     if s.subtask.k_s > MAX_GAIN:
         _fail("subtask.k_s", f"{s.subtask.k_s:g} is beyond the supported [0, {MAX_GAIN:g}]{hint}")
-    if s.law == "uncertain" and max(s.kinematic_adaptation.Gamma_J) > MAX_GAIN:
+    if max(s.kinematic_adaptation.Gamma_J, default=0.0) > MAX_GAIN:
         _fail("kinematic_adaptation.Gamma_J", f"entries beyond the supported [0, {MAX_GAIN:g}], got "
                                               f"{_fmt(list(s.kinematic_adaptation.Gamma_J))}{hint}")
     return c

@@ -12,6 +12,7 @@ time, the signal and the threshold, and exits with code 1. Ctrl-C exits with cod
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import re
 import sys
@@ -217,6 +218,7 @@ def run_show_config(args) -> int:
     return EXIT_OK
 
 
+@functools.lru_cache(maxsize=1)
 def _scenario_list() -> str:
     names = available_scenarios()
     width = max(len(n) for n in names)
