@@ -551,8 +551,10 @@ def _validate_kinematic_adaptation(c, n: int) -> None:
 def estimate_cost(s) -> dict:
     """Work estimate of scenario ``s`` before building anything.
 
-    Returns a dict: ``rules`` (a = 5 prod(rules_per_input)), ``states`` (continuous
-    states of plant, controller estimates and quadrature), ``min_steps`` (integrator steps
+    Returns a dict: ``rules`` (a = 5 prod(rules_per_input)), ``states`` (states of the
+    plant, the controller's estimates -- continuous, or sampled with ``period_s > 0`` --
+    and the quadrature; exact for ``afl`` and ``pd``, an upper bound for the compensators
+    with fewer estimates), ``min_steps`` (integrator steps
     the run cannot avoid: ``duration / max_step_size``, the discrete plant's and the
     sampled controller's events), ``expected_evaluations`` (a rough count of derivative
     evaluations: 4 per step for explicit schemes, ``4 + states`` per step for implicit

@@ -1,6 +1,7 @@
 """Typed YAML scenarios and the ``safl`` command line."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -132,17 +133,17 @@ def test_simulate_pd_with_overrides(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["simulate", "--duration", "-1"], "duration_s"),
-    (["simulate", "--duration", "0"], "duration_s"),
-    (["simulate", "--seed", "-2", "--duration", "0.1"], "seed"),
+    (["simulate", "--duration", "-1"], "--duration"),
+    (["simulate", "--duration", "0"], "--duration"),
+    (["simulate", "--seed", "-2", "--duration", "0.1"], "--seed"),
     (["simulate", "--config", "/nonexistent/over.yaml"], "does not exist"),
 ])
 def test_bad_cli_input_returns_nonzero_with_message(tmp_path, capsys, argv, message):
     code = main(argv + ["--out", str(tmp_path / "x"), "--json"])
     err = capsys.readouterr().err
-    assert code != 0
-    assert "safl: error" in err and message in err
-    assert not (tmp_path / "x" / "log.npz").exists()  # nothing was simulated
+    assert code == 2
+    assert "error" in err and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()  # nothing was simulated or written
 
 
 def test_cli_unknown_key_in_config_names_the_key(tmp_path, capsys):
@@ -161,12 +162,229 @@ def test_cli_bad_gain_in_config_is_rejected_before_simulating(tmp_path, capsys):
 @pytest.mark.parametrize("argv", [["simulate", "--controller", "nonsense"], ["simulate", "--scenario", "nope"],
                                   ["simulate", "--duration", "abc"], ["frobnicate"], []])
 def test_argparse_errors_exit_nonzero(capsys, argv):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code != 0
-    assert "usage: safl" in capsys.readouterr().err
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("safl") and "error" in err and len(err.strip().splitlines()) == 1
 
 
 def test_scenario_path_points_to_package_data():
     p = scenario_path("known-jacobian")
     assert isinstance(p, Path) and p.suffix == ".yaml" and p.is_file()
+
+
+# ----------------------------------------------------------------------------- user-facing CLI
+def test_help_lists_scenarios_and_documents_flags(capsys):
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    for name in available_scenarios():
+        assert name in top
+    assert "exit codes" in top and ":func:" not in top
+    assert main(["simulate", "--help"]) == 0
+    sim = capsys.readouterr().out
+    assert "--scenario NAME" in sim and "frozen scenario to run" in sim and "--force" in sim and "--check" in sim
+    assert main(["montecarlo", "--help"]) == 0
+    assert "100:120" in capsys.readouterr().out
+
+
+def test_version(capsys):
+    import safl
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"safl {safl.__version__}"
+
+
+def test_check_prints_the_work_estimate_and_writes_nothing(tmp_path, capsys):
+    assert main(["simulate", "--check", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "156 continuous states" in out and "45 rules" in out
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("name", ["known-jacobian", "uncertain-jacobian", "redundant"])
+@pytest.mark.parametrize("controller", ["afl", "pd"])
+def test_state_estimate_matches_the_built_diagram(name, controller):
+    """Oracle: Drake's own count of the diagram's continuous states."""
+    from safl.models.validation import estimate_cost
+    from safl.systems.closed_loop import build_closed_loop
+
+    s = load_scenario(name)
+    s.controller = controller
+    ctx = build_closed_loop(s).diagram.CreateDefaultContext()
+    assert estimate_cost(s)["states"] == ctx.num_continuous_states()
+    s.gains.rules_per_input = [4, 3]  # negative control: a different network changes both
+    assert estimate_cost(s)["states"] != ctx.num_continuous_states() or controller == "pd"
+
+
+@pytest.mark.parametrize("text, field", [
+    ("gains:\n  rules_per_input: [50, 50]\n", "gains.rules_per_input"),
+    ("gains:\n  Gamma_w: 1.0e12\n", "gains.Gamma_w"),
+    ("simulator:\n  max_step_size: 1.0e-9\n", "simulator.max_step_size"),
+    ("duration_s: 1.0e9\n", "duration_s"),
+    ("sim_to_real:\n  period_s: 1.0e-9\n", "sim_to_real.period_s"),
+])
+def test_cost_guard_refuses_absurd_work_unless_forced(tmp_path, capsys, text, field):
+    cfg = write(tmp_path, "c.yaml", text)
+    assert main(["simulate", "--config", str(cfg), "--check", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert field in err and "--force" in err and len(err.strip().splitlines()) == 1
+    assert main(["simulate", "--config", str(cfg), "--check", "--force", "--out", str(tmp_path / "o")]) == 0
+
+
+def test_yaml_errors_name_field_and_position(tmp_path):
+    from safl.models.validation import ConfigError
+
+    cases = [("duration_s: 1\nduration_s: 2\n", "duration_s: duplicated key", "line 2"),
+             ("gains:\n  Gamma_w: 1\n  Gamma_w: 3\n", "gains.Gamma_w: duplicated key", "line 3"),
+             ("gains:\n  K_r: [1, 2\n  alpha: 3\n", "gains.alpha: YAML syntax error", "line 3"),
+             ("gains:\n\tK_r: [1, 2]\n", "gains.K_r: YAML syntax error", "line 2"),
+             ("duration_s: sixty\n", "duration_s: expected a number", "line 1"),
+             ("gains:\n  K_r: abc\n", "gains.K_r: expected a list of numbers", "line 2"),
+             ("gains:\n  rules_per_input: [3.5, 3]\n", "gains.rules_per_input[0]: expected an integer", "line 2"),
+             ("gains: 5\n", "gains: expected a mapping", ""),
+             ("robot: ~\n", "robot: expected a mapping", "")]
+    for text, message, where in cases:
+        with pytest.raises(ConfigError) as err:
+            load_scenario("known-jacobian", overrides=write(tmp_path, "e.yaml", text))
+        assert message in str(err.value) and where in str(err.value), str(err.value)
+    # negative control: the same keys, well-formed, load
+    s = load_scenario("known-jacobian", overrides=write(tmp_path, "ok.yaml", "duration_s: 2\ngains:\n  Gamma_w: 3\n"))
+    assert (s.duration_s, s.gains.Gamma_w) == (2.0, 3.0)
+
+
+def test_trajectory_far_from_the_arm_warns(tmp_path, capsys):
+    cfg = write(tmp_path, "c.yaml", "trajectory:\n  kind: circle\n  center: [0.6, 0.3]\n")  # start 64 mm away
+    assert main(["simulate", "--config", str(cfg), "--check", "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "mm from the arm's initial end effector" in err
+    assert main(["simulate", "--check", "--out", str(tmp_path / "o")]) == 0  # negative control: starts on the arm
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_seed_specs():
+    from safl.models.validation import ConfigError, parse_seeds
+
+    assert parse_seeds("3") == [0, 1, 2]
+    assert parse_seeds("100:103") == [100, 101, 102]
+    assert parse_seeds("3,7,11") == [3, 7, 11]
+    for bad in ("0", "-1", "5:2", "a:b", "1.5", "3,3", "1,-2", ""):
+        with pytest.raises(ConfigError, match="--seeds"):
+            parse_seeds(bad)
+
+
+# ----------------------------------------------------------------------------- guards mid-run
+def _strict_json(text):
+    def no_constant(name):
+        raise AssertionError(f"non-JSON constant {name}")
+    return json.loads(text, parse_constant=no_constant)
+
+
+@pytest.mark.parametrize("text", [
+    "max_task_error_m: 0.001\n",  # continuous controller: the error guard trips at t ~ 0.1 s
+    "sim_to_real:\n  period_s: 0.4\n",  # sampled controller: a 0.4 s hold diverges within the run
+])
+def test_guard_tripping_mid_run_exits_1_with_one_line(tmp_path, capsys, text):
+    cfg = write(tmp_path, "g.yaml", text)
+    code = main(["simulate", "--config", str(cfg), "--duration", "2", "--json", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1, err
+    m = re.search(r"task error \|e\| = ([0-9.e+-]+) m exceeded max_task_error_m = ([0-9.e+-]+) m at t = ([0-9.e+-]+) s",
+                  err[0])
+    assert m, err[0]
+    ne, limit, t = (float(g) for g in m.groups())
+    assert ne > limit and 0 < t < 2  # mid-run, not at t = 0
+    assert not (tmp_path / "o").exists()
+
+
+def test_sim_to_real_json_is_strict_and_torque_is_applied(tmp_path, capsys):
+    """Sampled mode: min_sigma_J a number (not the NaN held before the first sample), the
+    applied torque within the limit, the commanded one beyond it (limit lowered to 3 N m so
+    it saturates within 0.5 s)."""
+    cfg = write(tmp_path, "t.yaml", "sim_to_real:\n  motor_nominal_torque_Nm: 0.03\n")
+    assert main(["simulate", "--scenario", "known-jacobian-sim-to-real", "--config", str(cfg), "--duration", "0.5",
+                 "--json", "--out", str(tmp_path / "o")]) == 0
+    m = _strict_json(capsys.readouterr().out)
+    assert isinstance(m["min_sigma_J"], float) and 0 < m["min_sigma_J"] < 1
+    assert m["max_tau_abs"] <= 3.0 + 1e-12
+    assert m["max_tau_commanded_abs"] > 3.0  # negative control: logging the commanded torque would fail above
+    log = np.load(tmp_path / "o" / "log.npz")
+    assert np.abs(log["tau"]).max() == pytest.approx(m["max_tau_abs"], rel=0, abs=0)
+    assert m["max_e_norm_after_10s"] is None  # undefined in a 0.5 s run: null, not NaN
+    _strict_json((tmp_path / "o" / "metrics.json").read_text())
+
+
+def _mc_scenario_with_failing_seed(monkeypatch, failing_seed):
+    import safl.analysis.montecarlo as mc
+
+    orig = mc.seeded_scenario
+
+    def seeded(text, seed, vary):
+        s, drawn = orig(text, seed, vary)
+        if seed == failing_seed:
+            s.max_task_error_m = 1e-3  # the real guard trips mid-run for this seed only
+        return s, drawn
+
+    monkeypatch.setattr(mc, "seeded_scenario", seeded)
+
+
+def test_montecarlo_records_a_failed_seed_and_finishes_the_others(tmp_path, capsys, monkeypatch):
+    _mc_scenario_with_failing_seed(monkeypatch, 7)
+    out = tmp_path / "mc"
+    code = main(["montecarlo", "--seeds", "3,7,11", "--duration", "0.5", "--controller", "pd", "--no-progress",
+                 "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "1 of 3 seeds failed" in err[0] and "[7]" in err[0]
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    recs = {r["seed"]: r for r in map(_strict_json, lines)}
+    assert set(recs) == {3, 7, 11}
+    assert recs[7]["status"] == "stopped" and not recs[7]["bounded"]
+    assert "max_task_error_m = 0.001 m at t = " in recs[7]["reason"]
+    assert recs[3]["status"] == recs[11]["status"] == "ok" and recs[3]["int_e2"] > 0
+    summary = _strict_json((out / "summary.json").read_text())
+    assert summary["count"] == 3 and summary["count_bounded"] == 2 and summary["failed"]["7"]["status"] == "stopped"
+
+
+def test_montecarlo_ctrl_c_keeps_the_partial_result(tmp_path, capsys, monkeypatch):
+    import safl.analysis.montecarlo as mc
+
+    orig = mc.run_one
+
+    def run_one(text, seed, vary):
+        if seed == 2:
+            raise KeyboardInterrupt
+        return orig(text, seed, vary)
+
+    monkeypatch.setattr(mc, "run_one", run_one)
+    out = tmp_path / "mc"
+    code = main(["montecarlo", "--seeds", "4", "--duration", "0.3", "--controller", "pd", "--no-progress",
+                 "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 130 and "interrupted: 2 of 4 seeds finished" in err and "resume" in err
+    assert sorted(r["seed"] for r in mc.read_runs(out / "runs.jsonl")) == [0, 1]
+    assert _strict_json((out / "summary.json").read_text())["complete"] is False
+    monkeypatch.setattr(mc, "run_one", orig)  # rerun resumes: only seeds 2, 3 are computed
+    assert main(["montecarlo", "--seeds", "4", "--duration", "0.3", "--controller", "pd", "--no-progress",
+                 "--out", str(out)]) == 0
+    assert sorted(r["seed"] for r in mc.read_runs(out / "runs.jsonl")) == [0, 1, 2, 3]
+
+
+def test_reproduce_guard_trip_exits_1_and_keeps_the_table(tmp_path, capsys, monkeypatch):
+    import functools
+
+    import safl.analysis.reproduce as rp
+
+    orig_for = rp._scenario_for
+
+    def scenario_for(spec, seed, duration, mode):
+        s = orig_for(spec, seed, duration, mode)
+        if spec.controller == "afl":
+            s.max_task_error_m = 1e-3
+        return s
+
+    monkeypatch.setattr(rp, "_scenario_for", scenario_for)
+    rows = [r for r in rp.ROWS if r.controller in ("afl", "pd")][:2]
+    monkeypatch.setattr(rp, "reproduce", functools.partial(rp.reproduce, rows=rows))
+    code = main(["reproduce", "--duration", "0.5", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip().splitlines()
+    stopped = [ln for ln in err if ln.startswith("safl: run stopped")]
+    assert code == 1 and stopped and all("max_task_error_m = 0.001 m at t = " in ln for ln in stopped)
+    assert err[-1].startswith("safl: ") and "stopped by a guard" in err[-1]
+    assert (tmp_path / "r" / "runs.csv").is_file()
