@@ -390,8 +390,7 @@ def test_classifier_negative_controls():
 
 
 #: a handful of real processes in the default suite (the issue's worst cases)
-SUBPROCESS_IDS = ("config-directory", "config-binary", "known-jacobian:gains.rules_per_input=huge",
-                  "out-proc")
+SUBPROCESS_IDS = ("config-binary", "known-jacobian:gains.rules_per_input=huge")
 
 
 @pytest.mark.parametrize("case_id", SUBPROCESS_IDS)

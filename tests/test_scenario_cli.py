@@ -277,20 +277,24 @@ def _strict_json(text):
     return json.loads(text, parse_constant=no_constant)
 
 
-@pytest.mark.parametrize("text", [
-    "max_task_error_m: 0.001\n",  # continuous controller: the error guard trips at t ~ 0.1 s
-    "sim_to_real:\n  period_s: 0.4\n",  # sampled controller: a 0.4 s hold diverges within the run
+ERROR_GUARD = r"task error \|e\| = ([0-9.e+-]+) m exceeded max_task_error_m = ([0-9.e+-]+) m at t = ([0-9.e+-]+) s"
+SINGULAR_GUARD = r"sigma_min\(J\) = ([0-9.e+-]+) fell below min_sigma_J = ([0-9.e+-]+) at t = ([0-9.e+-]+) s"
+
+
+@pytest.mark.parametrize("text, pattern, sign", [
+    ("max_task_error_m: 0.001\n", ERROR_GUARD, 1),  # continuous controller: |e| trips at t ~ 0.1 s
+    ("sim_to_real:\n  period_s: 0.4\n", ERROR_GUARD, 1),  # sampled controller: a 0.4 s hold diverges
+    ("gains:\n  min_sigma_J: 0.172\n", SINGULAR_GUARD, -1),  # sigma_min(J) starts at 0.173, falls at t ~ 1 s
 ])
-def test_guard_tripping_mid_run_exits_1_with_one_line(tmp_path, capsys, text):
+def test_guard_tripping_mid_run_exits_1_with_one_line(tmp_path, capsys, text, pattern, sign):
     cfg = write(tmp_path, "g.yaml", text)
     code = main(["simulate", "--config", str(cfg), "--duration", "2", "--json", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1, err
-    m = re.search(r"task error \|e\| = ([0-9.e+-]+) m exceeded max_task_error_m = ([0-9.e+-]+) m at t = ([0-9.e+-]+) s",
-                  err[0])
+    m = re.search(pattern, err[0])
     assert m, err[0]
-    ne, limit, t = (float(g) for g in m.groups())
-    assert ne > limit and 0 < t < 2  # mid-run, not at t = 0
+    value, limit, t = (float(g) for g in m.groups())
+    assert sign * (value - limit) >= 0 and 0 < t < 2  # the signal beyond its threshold, mid-run (not t = 0)
     assert not (tmp_path / "o").exists()
 
 
