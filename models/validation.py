@@ -48,12 +48,10 @@ MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
 #: hard limits
 MAX_SEED = 2**32 - 1
 MAX_TASK_ERROR_M = 10.0
-LAWS = ("known", "uncertain", "redundant")
-TRAJECTORIES = ("paper", "circle")
-VARIANTS = {"2dof": 2, "3dof": 3}
+#: driven joints of each robot variant (the names are those of safl.models.robot.VARIANTS)
+NUM_JOINTS = {"2dof": 2, "3dof": 3}
 NUM_TASK = 2
 NUM_SIGNALS = 5  # chi = [x, xdot, x_d, xdot_d, xddot_d]
-OBJECTIVES = ("joint_limits",)
 
 
 def _fail(field: str, message: str) -> typing.NoReturn:
@@ -383,18 +381,20 @@ def validate_scenario(s) -> None:
     """
     if not isinstance(s.name, str):
         _fail("name", f"expected a string, got {_fmt(s.name)}")
-    law = check_choice("law", s.law, LAWS)
-    from safl.systems.factory import CONTROLLERS  # noqa: PLC0415 (heavy; only when validating)
+    from safl.models.robot import VARIANTS  # the registries (imported here: heavy modules)
+    from safl.systems.factory import CONTROLLERS, LAWS
+    from safl.systems.trajectories import TRAJECTORY_KINDS
 
-    check_choice("controller", s.controller, sorted(CONTROLLERS))
+    law = check_choice("law", s.law, list(LAWS))
+    check_choice("controller", s.controller, list(CONTROLLERS))
     duration = check_real("duration_s", s.duration_s, 0.0, None, lo_open=True, unit="s")
     check_int("seed", s.seed, 0, MAX_SEED)
     check_real("max_task_error_m", s.max_task_error_m, 0.0, MAX_TASK_ERROR_M, lo_open=True, unit="m",
                note="divergence guard on |e|")
     # robot
     r = s.robot
-    variant = check_choice("robot.variant", r.variant, list(VARIANTS))
-    n = VARIANTS[variant]
+    variant = check_choice("robot.variant", r.variant, [v for v in VARIANTS if v in NUM_JOINTS])
+    n = NUM_JOINTS[variant]
     if law == "redundant" and n <= NUM_TASK:
         _fail("law", f"'redundant' needs more joints than task coordinates (robot.variant: 3dof), got "
                      f"robot.variant {variant!r}")
@@ -406,7 +406,7 @@ def validate_scenario(s) -> None:
     ts = check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
     # trajectory
     tr = s.trajectory
-    check_choice("trajectory.kind", tr.kind, TRAJECTORIES)
+    check_choice("trajectory.kind", tr.kind, list(TRAJECTORY_KINDS))
     check_vector("trajectory.x0", tr.x0, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
     check_vector("trajectory.center", tr.center, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
     check_real("trajectory.radius", tr.radius, 0.0, 10.0, lo_open=True, unit="m")
@@ -523,6 +523,8 @@ def _validate_faults(f, duration: float) -> None:
 
 
 def _validate_subtask(c) -> None:
+    from safl.systems.config import OBJECTIVES
+
     check_real("subtask.k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
     check_real("subtask.c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
     check_choice("subtask.objective", c.objective, OBJECTIVES)
@@ -560,7 +562,7 @@ def estimate_cost(s) -> dict:
     evaluations: 4 per step for explicit schemes, ``4 + states`` per step for implicit
     ones, which form a Jacobian by differences).
     """
-    n = VARIANTS.get(s.robot.variant, 2)
+    n = NUM_JOINTS.get(s.robot.variant, 2)
     m = NUM_TASK
     prod = 1
     for k in s.gains.rules_per_input:
@@ -707,7 +709,7 @@ def initial_offset(s) -> float:
     import numpy as np
 
     from safl.models.robot import make_planar_arm_plant
-    from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+    from safl.systems.trajectories import make_trajectory
 
     plant, arm = make_planar_arm_plant(s.robot.variant)
     ctx = plant.CreateDefaultContext()
@@ -716,8 +718,7 @@ def initial_offset(s) -> float:
     p = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1),
                                   plant.world_frame())[list(arm.task_axes), 0]
     tr = s.trajectory
-    traj = PaperTrajectory(tr.x0) if tr.kind == "paper" else CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase)
-    x_d0 = traj.evaluate(0.0)[0]
+    x_d0 = make_trajectory(tr).evaluate(0.0)[0]
     d = float(np.linalg.norm(x_d0 - p))
     if not d < s.max_task_error_m:
         _fail("trajectory", f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "

@@ -116,7 +116,7 @@ def run_simulate(args) -> int:
     """``safl simulate``: one run -> log, figures and ``metrics.json`` in ``--out``."""
     from safl.analysis.metrics import compute_metrics
     from safl.analysis.report import write_run_outputs
-    from safl.systems.closed_loop import SimulationDivergedError, simulate
+    from safl.analysis.simulation import SimulationDivergedError, simulate
 
     out = validation.check_output_dir(args.out)
     scenario = _scenario_from_args(args)
@@ -144,7 +144,7 @@ def run_simulate(args) -> int:
         print(file=sys.stderr)
     metrics = json_safe(compute_metrics(res))
     out.mkdir(parents=True, exist_ok=True)
-    paths = write_run_outputs(res, out)
+    paths = write_run_outputs(res, out, metrics=metrics)
     (out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
     if args.json:
         print(dumps(metrics))
@@ -358,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as stop:  # --help, --version, or a usage error (already printed)
         return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_BAD_INPUT
-    from safl.systems.closed_loop import SimulationDivergedError
+    from safl.analysis.simulation import SimulationDivergedError
 
     try:
         return args.func(args)

@@ -9,7 +9,8 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 from safl.cli import main
-from safl.models.scenario import Scenario, available_scenarios, dump_scenario, load_scenario, scenario_path
+from safl.systems.config import Scenario
+from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
 from safl.systems.config import AflConfig
 
 REQUIRED_KEYS = ("int_e2", "int_tau2", "e_final_norm", "max_e_norm_after_10s", "max_estimate_abs",
@@ -204,7 +205,7 @@ def test_check_prints_the_work_estimate_and_writes_nothing(tmp_path, capsys):
 def test_state_estimate_matches_the_built_diagram(name, controller):
     """Oracle: Drake's own count of the diagram's continuous states."""
     from safl.models.validation import estimate_cost
-    from safl.systems.closed_loop import build_closed_loop
+    from safl.analysis.simulation import build_closed_loop
 
     s = load_scenario(name)
     s.controller = controller
