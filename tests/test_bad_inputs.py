@@ -360,10 +360,14 @@ def test_battery_size_and_coverage():
     assert {"type", "nan", "inf", "-inf", "zero", "negative", "huge", "length", "misspelt"} <= tags
 
 
-def test_bad_inputs_in_process(tmp_path):
-    """Every case through ``main(argv)``: all must be classified ``ok``."""
+#: default suite: every CLI case, every accepted value, every other rejected mutation
+#: (about 540 cases, a few seconds); the opt-in slow tier runs all of them
+DEFAULT = [c for i, c in enumerate(ALL) if ":" not in c.id or c.verdict != "r" or i % 2 == 0]
+
+
+def _check_in_process(cases, tmp_path):
     failures = []
-    for i, case in enumerate(ALL):
+    for i, case in enumerate(cases):
         if case.argv[:1] == ["reproduce"] and case.verdict != "r":
             continue
         tmp = tmp_path / f"c{i}"
@@ -373,6 +377,17 @@ def test_bad_inputs_in_process(tmp_path):
         if verdict != "ok":
             failures.append(f"{case.id}: {verdict}: exit {o.code}, stderr {o.err.strip()!r}")
     assert not failures, "\n".join(failures[:30])
+
+
+def test_bad_inputs_in_process(tmp_path):
+    """The default cases through ``main(argv)``: all must be classified ``ok``."""
+    assert len(DEFAULT) >= 150
+    _check_in_process(DEFAULT, tmp_path)
+
+
+@pytest.mark.slow
+def test_all_bad_inputs_in_process(tmp_path):
+    _check_in_process(ALL, tmp_path)
 
 
 def test_classifier_negative_controls():
@@ -390,7 +405,7 @@ def test_classifier_negative_controls():
 
 
 #: a handful of real processes in the default suite (the issue's worst cases)
-SUBPROCESS_IDS = ("config-binary", "known-jacobian:gains.rules_per_input=huge")
+SUBPROCESS_IDS = ("known-jacobian:gains.rules_per_input=huge",)  # the issue's 12 500-rule hang
 
 
 @pytest.mark.parametrize("case_id", SUBPROCESS_IDS)
