@@ -105,6 +105,9 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         "desired": LogVectorOutput(trajectory.get_output_port_desired_trajectory(), builder),
         "sigma_min": LogVectorOutput(controller.get_output_port_sigma_min(), builder),
     }
+    if "torque_saturation" in inserted:  # log the torque applied after the limit; commanded under its own name
+        loggers["tau_commanded"] = loggers["tau"]
+        loggers["tau"] = LogVectorOutput(inserted["torque_saturation"].get_output_port_applied_torque(), builder)
     if controller.num_estimates:
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
     if builder_hook is not None:
@@ -144,6 +147,8 @@ class SimulationResult:
     closed_loop: ClosedLoop | None = None
     t_fine: np.ndarray | None = None
     e_fine: np.ndarray | None = None
+    #: the controller's torque before the saturation (``None`` without one: then ``tau`` is it)
+    tau_commanded: np.ndarray | None = None
 
 
 #: Grid [s] on which the true task error is reconstructed between integrator steps.
@@ -287,5 +292,6 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         estimate_upper=None if bounds is None else bounds.upper,
         estimate_layer=None if bounds is None else bounds.layer,
         closed_loop=loop if keep_diagram else None,
+        tau_commanded=log("tau_commanded").data().T if "tau_commanded" in loop.loggers else None,
         t_fine=t_fine, e_fine=e_fine,
     )
