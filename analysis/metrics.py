@@ -23,14 +23,13 @@ in Table II and that ``safl montecarlo`` writes per seed; nothing else computes 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from safl.analysis.simulation import SimulationResult
 from safl.models.robot import make_planar_arm_plant
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.subtasks import make_objective
+from safl.jsonio import json_safe
 
 #: The metrics that measure the machine, not the run (they differ between repeated runs).
 TIMING_FIELDS = ("wall_time_s", "realtime_factor")
@@ -182,18 +181,4 @@ def compute_metrics(res: SimulationResult) -> dict:
     if sc.law == "uncertain":  # excitation lambda_min(int W_J^T W_J dt), link_length_error_final
         from safl.analysis.excitation import excitation_metrics
         out.update(excitation_metrics(res))
-    return json_ready(out)
-
-
-def json_ready(value):
-    """``value`` with every non-finite float replaced by ``None`` (recursively through
-    dicts, lists and tuples), so ``json.dumps(..., allow_nan=False)`` always succeeds."""
-    if isinstance(value, dict):
-        return {k: json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
+    return json_safe(out)

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from safl.jsonio import dumps, json_safe
+from safl.jsonio import dumps
 from safl.models import validation
 from safl.models.scenario import available_scenarios, describe_scenario, dump_scenario, load_scenario, validate_scenario
 
@@ -142,7 +142,7 @@ def run_simulate(args) -> int:
         raise _Stopped(EXIT_INTERRUPTED, "safl: interrupted; nothing written") from None
     if not args.json:
         print(file=sys.stderr)
-    metrics = json_safe(compute_metrics(res))
+    metrics = compute_metrics(res)
     out.mkdir(parents=True, exist_ok=True)
     paths = write_run_outputs(res, out, metrics=metrics)
     (out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
