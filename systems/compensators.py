@@ -292,6 +292,11 @@ class SelfAdjustingFuzzy(CompensatorBase):
         g[0], g[3] = params[0], params[1]
         return g
 
+    def kernel_gains(self, params) -> np.ndarray:
+        """The 6 gains ``[Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p]`` of the kernels
+        from a parameter vector of :attr:`parameter_names` (``None``: the config's)."""
+        return self._full_gains(params)
+
     def initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """``w_hat(0)`` uniform in ``w0_range`` (or 0), ``p_hat(0)``, ``Delta_hat(0)``
         uniform in ``p0_range``, ``delta0_range``."""

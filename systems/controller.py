@@ -53,6 +53,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from safl.systems.compensators import Compensator
+from safl.systems.fuzzy_kernels import STATUS_OK
 from safl.systems.kinematics import EndEffectorKinematics, TaskMeasurement
 from safl.systems.laws import TaskLaw, scalar_value, task_space_torque, values
 from safl.systems.ports import LawCompensatorPorts
@@ -72,6 +73,78 @@ class ControlSolution:
     state_dot: np.ndarray
     sigma_min: float
     squared_norms: np.ndarray
+
+
+class FusedSolution:
+    """:class:`ControlSolution`'s fields as views of the buffer filled by
+    :func:`safl.systems.fuzzy_kernels.known_afl_controller` (layout there): no copies,
+    no per-field allocation at construction."""
+
+    __slots__ = ("out", "n", "m")
+
+    def __init__(self, out: np.ndarray, n: int, m: int):
+        self.out, self.n, self.m = out, n, m
+
+    @property
+    def tau(self) -> np.ndarray:
+        """Torque ``(n,)`` [N m]."""
+        return self.out[:self.n]
+
+    @property
+    def e(self) -> np.ndarray:
+        """Task error ``(m,)`` [m]."""
+        return self.out[self.n:self.n + self.m]
+
+    @property
+    def r(self) -> np.ndarray:
+        """Auxiliary error ``(n,)`` [rad/s]."""
+        return self.out[self.n + self.m:2 * self.n + self.m]
+
+    @property
+    def x(self) -> np.ndarray:
+        """Measured task position ``(m,)`` [m]."""
+        return self.out[2 * self.n + self.m:2 * self.n + 2 * self.m]
+
+    @property
+    def squared_norms(self) -> np.ndarray:
+        """``[|e|^2, |tau|^2]``."""
+        o = 2 * (self.n + self.m)
+        return self.out[o:o + 2]
+
+    @property
+    def sigma_min(self) -> float:
+        """``sigma_min(J)``."""
+        return float(self.out[2 * (self.n + self.m) + 2])
+
+    @property
+    def state_dot(self) -> np.ndarray:
+        """Derivative of the compensator state."""
+        return self.out[2 * (self.n + self.m) + 4:]
+
+
+def fused_arguments(controller) -> tuple | None:
+    """The constant arguments of the one-call ``float`` path
+    (:func:`safl.systems.fuzzy_kernels.known_afl_controller`) of ``controller``, or ``None``
+    when it does not apply: it needs the known-Jacobian law and the AFL compensator on their
+    compiled kernels, a serial chain of revolute / prismatic joints
+    (:meth:`EndEffectorKinematics.chain_arrays`) and no ``measured_task_state`` input.
+    The parts then run their own fast paths (``evaluate_float``, ``torque_float``)."""
+    from safl.systems import fuzzy_kernels as fk
+    from safl.systems.compensators import SelfAdjustingFuzzy
+    from safl.systems.laws import KnownJacobianLaw
+
+    law, comp = controller.law, controller.compensator
+    if controller._task_port is not None or type(law) is not KnownJacobianLaw or law._kernel is None \
+            or type(comp) is not SelfAdjustingFuzzy or comp.kernel_params is None:
+        return None
+    chain = controller.kinematics.chain_arrays()
+    if chain is None:
+        return None
+    n, m = controller.num_joints, controller.num_task
+    kp = comp.kernel_params
+    controller._status_index = 2 * (n + m) + 3
+    return (fk.known_afl_controller, chain[0], chain[1], kp.iparams, kp.fparams, kp.bounds, kp.fixed,
+            float(law.min_sigma), 2 * (n + m) + 4 + comp.num_states)
 
 
 def with_task_state(meas: TaskMeasurement, task_state: np.ndarray, m: int) -> TaskMeasurement:
@@ -143,24 +216,31 @@ def TaskSpaceController_(T):
             self._declare_gain_parameters(BasicVector_[T])
             if self.num_estimates > 0:
                 self.DeclareContinuousState(BasicVector_[T](self._x0))
-            self._cache = self.DeclareCacheEntry(
+            self._fused = fused_arguments(self) if self._is_float else None
+            if self._fused is not None:  # the gains packed for the kernel, once per parameter change
+                self._gains_cache = self.DeclareCacheEntry(
+                    "kernel_gains", ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_gains),
+                    {self.all_parameters_ticket()})
+            self._cache = cache = self.DeclareCacheEntry(
                 "control_solution",
-                ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution),
+                ValueProducer(allocate=lambda: AbstractValue.Make(None),
+                              calc=self._calc_fused if self._fused is not None else self._calc_solution),
                 {self.all_sources_ticket()})
+            # (the port calcs read the cache entry directly: they run at every evaluation)
             self._actuation_port = self.DeclareVectorOutputPort(
-                "actuation", n, lambda c, o: o.SetFromVector(self._solution(c).tau))
+                "actuation", n, lambda c, o: o.SetFromVector(cache.Eval(c).tau))
             self._error_port = self.DeclareVectorOutputPort(
-                "task_error", m, lambda c, o: o.SetFromVector(self._solution(c).e))
+                "task_error", m, lambda c, o: o.SetFromVector(cache.Eval(c).e))
             self._r_port = self.DeclareVectorOutputPort(
-                "r", n, lambda c, o: o.SetFromVector(self._solution(c).r))
+                "r", n, lambda c, o: o.SetFromVector(cache.Eval(c).r))
             self._x_port = self.DeclareVectorOutputPort(
-                "task_position", m, lambda c, o: o.SetFromVector(self._solution(c).x))
+                "task_position", m, lambda c, o: o.SetFromVector(cache.Eval(c).x))
             self._estimates_port = self.DeclareVectorOutputPort(
                 "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()})
             self._norms_port = self.DeclareVectorOutputPort(
-                "squared_norms", 2, lambda c, o: o.SetFromVector(self._solution(c).squared_norms))
+                "squared_norms", 2, lambda c, o: o.SetFromVector(cache.Eval(c).squared_norms))
             self._sigma_port = self.DeclareVectorOutputPort(
-                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._solution(c).sigma_min))
+                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, cache.Eval(c).sigma_min))
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.kinematics, other.law, other.compensator, other.K_r,
@@ -174,6 +254,26 @@ def TaskSpaceController_(T):
         def _calc_estimates(self, context, output):
             if self.num_estimates:
                 output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+        def _calc_gains(self, context, abstract_value):
+            K_r, law_params, comp_params = self._gain_parameters(context)
+            abstract_value.set_value((np.array(K_r, dtype=float), np.array(law_params, dtype=float),
+                                      np.array(self.compensator.kernel_gains(comp_params), dtype=float)))
+
+        def _calc_fused(self, context, abstract_value):
+            """The whole evaluation in one compiled call
+            (:func:`~safl.systems.fuzzy_kernels.known_afl_controller`); near a singularity,
+            or with a non-finite result, :meth:`_calc_solution` (which raises the
+            informative error)."""
+            kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, size = self._fused
+            K_r, alpha, gains = self._gains_cache.Eval(context)
+            out = np.empty(size)
+            kernel(self._state_port.Eval(context), self._desired_port.Eval(context),
+                   context.get_continuous_state_vector().get_value(), K_r, alpha, gains, ci, cf, iparams, fparams,
+                   bounds, fixed, min_sigma, out)
+            if out[self._status_index] != STATUS_OK:
+                return self._calc_solution(context, abstract_value)
+            abstract_value.set_value(FusedSolution(out, self.num_joints, self.num_task))
 
         def _calc_solution(self, context, abstract_value):
             t = context.get_time() if self._is_float else scalar_value(context.get_time())
@@ -213,7 +313,7 @@ def TaskSpaceController_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if not self.num_estimates:  # Drake calls a Python override even without continuous state
                 return
-            derivatives.get_mutable_vector().SetFromVector(self._solution(context).state_dot)
+            derivatives.SetFromVector(self._cache.Eval(context).state_dot)
 
     return Impl
 

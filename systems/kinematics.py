@@ -104,6 +104,7 @@ class EndEffectorKinematics:
         self._last_measurement: TaskMeasurement | None = None
         self._is_float = isinstance(plant, MultibodyPlant)
         self._autodiff: EndEffectorKinematics | None = None
+        self._chain: tuple | None = None
 
     def to_autodiff(self) -> "EndEffectorKinematics":
         """The same kinematics on ``plant.ToAutoDiffXd()`` (same joints, frame, task point
@@ -119,6 +120,17 @@ class EndEffectorKinematics:
             self._autodiff = EndEffectorKinematics(plant_ad, joints, plant_ad.get_frame(self.frame_E.index()),
                                                    self.p_EP.reshape(3), self.task_axes)
         return self._autodiff
+
+    def chain_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The packed serial chain ``(ci, cf)`` of
+        :func:`safl.systems.fuzzy_kernels.chain_kinematics` (the compiled twin of
+        :meth:`measure`), or ``None`` when it does not apply: a non-``float`` plant, a
+        joint on the path that is neither revolute, prismatic nor a weld, or driven
+        joints that are not exactly the movable joints of the path world -> ``frame_E``.
+        Read once from the plant (joint axes, the constant frame poses), then kept."""
+        if self._chain is None:
+            self._chain = (_pack_chain(self),)
+        return self._chain[0]
 
     def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
         """``TaskMeasurement`` at the plant state ``[q_all; v_all]``.
@@ -170,6 +182,29 @@ class EndEffectorKinematics:
         J_task = Jv[self.task_axes]
         return TaskMeasurement(q=plant_state[self.q_index], v=v_all[self.v_index], x=p_WP[self.task_axes],
                                xdot=J_task @ v_all, J=J_task[:, self.v_index])
+
+
+def _pack_chain(kin: EndEffectorKinematics):
+    """``(ci, cf)`` of the chain of ``kin`` (see :meth:`EndEffectorKinematics.chain_arrays`)."""
+    if not kin._is_float:
+        return None
+    from safl.systems.serial_chain import _serial_structure  # the structure reader (imports this module)
+
+    try:
+        joints, axes, prismatic, R_WF1, p_WF1, R_c, offsets, rows = _serial_structure(
+            kin.plant, kin.joints, kin.frame_E, kin.p_EP.reshape(3), kin.task_axes)
+    except ValueError:
+        return None
+    path = [j for j in _path_joints(kin.plant, kin.frame_E) if j.num_velocities() > 0]
+    if any(j.type_name() not in ("revolute", "prismatic") for j in path) or any(
+            j.type_name() not in ("revolute", "prismatic", "weld") for j in _path_joints(kin.plant, kin.frame_E)):
+        return None
+    n, m = len(joints), len(rows)
+    ci = np.array([n, m, kin._nq] + [j.position_start() for j in joints] + [j.velocity_start() for j in joints]
+                  + [int(b) for b in prismatic] + list(rows), dtype=np.int64)
+    cf = np.concatenate([np.asarray(R_WF1, float).reshape(-1), np.asarray(p_WF1, float), axes.reshape(-1),
+                         np.asarray(R_c, float).reshape(-1), np.asarray(offsets, float).reshape(-1)])
+    return ci, np.ascontiguousarray(cf)
 
 
 def _as_slice(index: np.ndarray):
