@@ -414,7 +414,7 @@ def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
     ``q_k a_k`` (prismatic); the constant pose from ``M_k`` to ``F_{k+1}`` is
     ``(R_c[k], p_k)``, and ``p_n`` runs from ``M_n`` to the task point ``P``:
 
-    .. math::  p_{WF_{k+1}} = p_{WM_k} + R_{WM_k} p_k,\quad R_{WF_{k+1}} = R_{WM_k} R^c_k,
+    .. math::  p_{WF_{k+1}} = p_{WM_k} + R_{WM_k} p_k,\\quad R_{WF_{k+1}} = R_{WM_k} R^c_k,
 
     Jacobian column ``k``: ``(R_{WF_k} a_k) x (p_WP - p_{WF_k})`` (revolute) or ``R_{WF_k} a_k``
     (prismatic); ``xdot = J v``.
@@ -590,4 +590,15 @@ def warm_up() -> float:
         out = np.empty(2 + 3 + ns)
         afl_torque_step(theta, x, xdot, np.zeros(6), np.zeros(2), np.zeros(2), J, np.ones(2), np.ones(6), ip, fp,
                         bounds, fixed, out)
+    # the one-call controller path (a 2-link revolute chain in the x-z plane)
+    ci = np.array([2, 2, 2, 0, 1, 0, 1, 0, 0, 0, 2], dtype=np.int64)
+    cf = np.concatenate([np.eye(3).reshape(-1), np.zeros(3), np.tile([0.0, 1.0, 0.0], 2), np.eye(3).reshape(-1),
+                         [0.0, 0.0, -0.3, 0.0, 0.0, -0.25]])
+    x, xdot, J, q, v = np.empty(2), np.empty(2), np.empty((2, 2)), np.empty(2), np.empty(2)
+    chain_kinematics(np.array([0.0, 1.5, 0.0, 0.0]), ci, cf, x, xdot, J, q, v)
+    theta_view = theta.copy()
+    theta_view.flags.writeable = False  # the controller passes a read-only view of its context's state
+    for th in (theta, theta_view):
+        known_afl_controller(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), th, np.ones(2), np.ones(2), np.ones(6), ci,
+                             cf, ip, fp, bounds, fixed, 0.01, np.empty(2 * 4 + 4 + ns))
     return time.perf_counter() - t0

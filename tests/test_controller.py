@@ -218,8 +218,11 @@ def test_control_math_runs_once_per_evaluation(rng):
     plant, joints, frame = make_test_plant()
     ctrl = make_controller(plant, joints, frame)
     calls = []  # every path through the controller math starts with one plant measurement
-    orig = ctrl.kinematics.measure
+    orig = ctrl.kinematics.measure  # (or, on the one-call float path, with one kernel call)
     ctrl.kinematics.measure = lambda *a: (calls.append(1), orig(*a))[1]
+    if ctrl._fused is not None:
+        kernel = ctrl._fused[0]
+        ctrl._fused = ((lambda *a: (calls.append(1), kernel(*a))[1]),) + ctrl._fused[1:]
     ctx, *_ = fixed_context(ctrl, rng, random_estimates(rng, ctrl))
     derivs = ctrl.AllocateTimeDerivatives()
     ctrl.get_output_port_actuation().Eval(ctx)

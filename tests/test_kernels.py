@@ -239,6 +239,40 @@ def test_measure_memo_is_never_stale(rng):
     assert not np.allclose(kin.measure(states[2]).x, m.x)
 
 
+# --------------------------------------------------------------------- compiled kinematics
+@pytest.mark.parametrize("variant", ["2dof", "3dof"])
+def test_chain_kinematics_matches_drake(rng, variant):
+    """The compiled chain (kinematics read from the plant) against Drake's own
+    CalcPointsPositions / CalcJacobianTranslationalVelocity (EndEffectorKinematics.measure)
+    at random states, and a negative control with one link offset changed by 1 mm."""
+    plant, arm = make_planar_arm_plant(variant)
+    kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+    ci, cf = kin.chain_arrays()
+    n, m = kin.num_joints, kin.num_task
+    def compiled(state, cf=cf):
+        x, xd, J, q, v = np.empty(m), np.empty(m), np.empty((m, n)), np.empty(n), np.empty(n)
+        fk.chain_kinematics(state, ci, cf, x, xd, J, q, v)
+        return dict(x=x, xdot=xd, J=J, q=q, v=v)
+    for _ in range(30):
+        state = rng.normal(scale=2.0, size=kin.num_plant_states)
+        want, got = kin.measure(state), compiled(state)
+        for f in ("q", "v", "x", "xdot", "J"):
+            np.testing.assert_allclose(got[f], getattr(want, f), rtol=0, atol=1e-13, err_msg=f)
+    bad = cf.copy()
+    bad[-3:] += 1e-3  # the last offset (to the task point) 1 mm longer
+    assert not np.allclose(compiled(state, bad)["x"], kin.measure(state).x, rtol=0, atol=1e-4)
+
+
+def test_chain_arrays_refuse_what_they_cannot_model():
+    """Only the driven joints of the path world -> frame_E (all of them): a kinematics whose
+    driven joints skip a movable path joint gets no compiled chain (the Drake path stays)."""
+    plant, arm = make_planar_arm_plant("3dof")
+    kin = EndEffectorKinematics(plant, arm.joints[1:], arm.end_effector_frame, arm.p_EP, arm.task_axes)
+    assert kin.chain_arrays() is None
+    full = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+    assert full.chain_arrays() is not None  # negative control
+
+
 # --------------------------------------------------------------------- controller fast path
 def _controller(backend, plant, arm, cfg, seed=3):
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
@@ -280,6 +314,7 @@ def test_controller_fused_path_matches_numpy_backend(rng, planar_arm):
     cfg = AflConfig()
     fast, ref = _controller("auto", plant, arm, cfg), _controller("numpy", plant, arm, cfg)
     assert fast.compensator.kernel_params is not None and ref.compensator.kernel_params is None
+    assert fast._fused is not None and ref._fused is None  # the one-call path against the numpy one
     np.testing.assert_array_equal(fast.initial_estimates(), ref.initial_estimates())
     for _ in range(10):
         plant_state = np.concatenate([[0.0, np.pi / 2] + rng.normal(scale=0.3, size=2), rng.normal(size=2)])
