@@ -509,6 +509,23 @@ def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
         xdot[r] = acc
 
 
+@_jit
+def chain_task_error(plant_state, desired, ci, cf, out):
+    """``out = [e (m), x (m)]`` with ``e = x_d - x`` (7) and ``x`` from
+    :func:`chain_kinematics` (the sampled controller's continuously evaluated error)."""
+    n = ci[C_N]
+    m = ci[C_M]
+    x = np.empty(m)
+    xdot = np.empty(m)
+    J = np.empty((m, n))
+    q = np.empty(n)
+    v = np.empty(n)
+    chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v)
+    for i in range(m):
+        out[i] = desired[i] - x[i]  # (7)
+        out[m + i] = x[i]
+
+
 #: status codes of known_afl_controller (out[2 n + 2 m + 3])
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR = 1.0, 0.0, -1.0
 
@@ -596,6 +613,7 @@ def warm_up() -> float:
                          [0.0, 0.0, -0.3, 0.0, 0.0, -0.25]])
     x, xdot, J, q, v = np.empty(2), np.empty(2), np.empty((2, 2)), np.empty(2), np.empty(2)
     chain_kinematics(np.array([0.0, 1.5, 0.0, 0.0]), ci, cf, x, xdot, J, q, v)
+    chain_task_error(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), ci, cf, np.empty(4))
     theta_view = theta.copy()
     theta_view.flags.writeable = False  # the controller passes a read-only view of its context's state
     for th in (theta, theta_view):

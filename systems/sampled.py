@@ -44,7 +44,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem, ValueProducer
 
 from safl.systems.compensators import Compensator
-from safl.systems.controller import with_task_state
+from safl.systems.controller import fused_arguments, with_task_state
+from safl.systems.fuzzy_kernels import STATUS_OK, chain_task_error
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw, task_space_torque
 from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
@@ -96,6 +97,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
         n, m = self.num_joints, self.num_task
         x0 = self._x0
+        self._task_port = True if measured_task_input else None  # (the port itself is declared below)
         self.period_s = float(period_s)
         self.delay_samples = int(delay_samples)
         self.scheme = scheme
@@ -104,6 +106,14 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._i_pend = ne + n
         self._i_r = ne + 2 * n
         self._i_sigma = ne + 3 * n
+        # the one-call float path (known-Jacobian law + AFL on their kernels, a serial chain),
+        # with the gains the parts were built with (this controller declares no parameters)
+        self._fused = fused_arguments(self)
+        if self._fused is not None:
+            self._fused_gains = (np.array(self.K_r, dtype=float), np.array(law.default_parameters(), dtype=float),
+                                 np.array(compensator.kernel_gains(None), dtype=float))
+            self._o_dot = 2 * (n + m) + 4  # start of theta_dot in the kernel's output
+        self._chain = None if measured_task_input else kinematics.chain_arrays()  # for task_error
         xd0 = np.concatenate([x0, np.zeros(3 * n), [np.nan]])
         self._xd = self.DeclareDiscreteState(BasicVector(xd0))
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
@@ -150,6 +160,13 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         return context.get_discrete_state(self._xd).get_value()
 
     def _calc_meas(self, context, abstract_value):
+        if self._chain is not None:  # compiled kinematics (no external sensor)
+            m = self.num_task
+            out = np.empty(2 * m)
+            chain_task_error(self._state_port.Eval(context), self._desired_port.Eval(context), self._chain[0],
+                             self._chain[1], out)
+            abstract_value.set_value(_Meas(e=out[:m], x=out[m:]))
+            return
         meas = self.kinematics.measure(self._state_port.Eval(context))
         if self._task_port is not None:  # x, xdot from the external sensor
             meas = with_task_state(meas, self._task_port.Eval(context), self.num_task)
@@ -169,11 +186,55 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         tau = task_space_torque(law.J_e, law.e, self.K_r, law.r, u)  # (15), (42), (58)
         return tau, np.concatenate([comp_dot, law.theta_dot]), law
 
+    def _rhs_fused(self, theta, plant_state, desired):
+        """The kernel's output buffer at the held sample (``None`` when the numpy path must
+        run instead: near a singularity, or a non-finite result, to raise its error)."""
+        kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, size = self._fused
+        K_r, alpha, gains = self._fused_gains
+        out = np.empty(size)
+        kernel(plant_state, desired, theta, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma, out)
+        return out if out[self._status_index] == STATUS_OK else None
+
+    def _step_fused(self, state, plant_state, desired):
+        """:meth:`step` by the one-call kernel; ``None`` to fall back to the numpy path."""
+        ne, n, T = self.num_estimates, self.num_joints, self.period_s
+        theta = np.ascontiguousarray(state[:ne])
+        out = self._rhs_fused(theta, plant_state, desired)
+        if out is None:
+            return None
+        o = self._o_dot
+        k1 = out[o:]
+        if self.scheme == "euler":
+            theta_next = theta + T * k1  # explicit Euler over the sample
+        else:  # classical RK4 with the sampled input held
+            stages = [k1]
+            for c in (0.5, 0.5, 1.0):
+                o_k = self._rhs_fused(theta + c * T * stages[-1], plant_state, desired)
+                if o_k is None:
+                    return None
+                stages.append(o_k[o:])
+            k1, k2, k3, k4 = stages
+            theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        new = np.empty_like(state)
+        new[:ne] = theta_next
+        new[self._i_tau:self._i_pend] = out[:n] if self.delay_samples == 0 else state[self._i_pend:self._i_pend + n]
+        new[self._i_pend:self._i_pend + n] = out[:n]
+        m = self.num_task
+        new[self._i_r:self._i_sigma] = out[n + m:2 * n + m]
+        new[self._i_sigma] = out[2 * (n + m) + 2]
+        return new
+
     def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float,
              measured_task_state: np.ndarray | None = None) -> np.ndarray:
         """One sample: the discrete state after the update at ``t`` (pure function; used by
         the periodic event and by tests). ``measured_task_state`` (``[x; xdot]``), if given,
-        replaces the kinematics' ``x`` and ``xdot``."""
+        replaces the kinematics' ``x`` and ``xdot``. The ``float`` controller takes the
+        one-call path (:func:`~safl.systems.fuzzy_kernels.known_afl_controller`) when it
+        applies (the same numbers to round-off; the numpy path raises the errors)."""
+        if self._fused is not None and measured_task_state is None:
+            new = self._step_fused(state, plant_state, desired)
+            if new is not None:
+                return new
         m, T = self.num_task, self.period_s
         ne = self.num_estimates
         x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
