@@ -10,6 +10,7 @@ path of ``safl simulate``, ``safl reproduce`` and ``safl montecarlo``.
 
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -200,35 +201,55 @@ def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: 
 #: Wall time [s] between two calls of a run's ``progress`` callback.
 PROGRESS_PERIOD_S = 0.5
 
+#: Simulated time [s] between two divergence checks of the monitor: a step that ends less
+#: than this after the last checked one is not checked (every step of the continuous
+#: scenarios is longer; a 1 ms discrete plant is checked every 10th step), and the end of
+#: the run always is. A diverging run stops at most this much later, with the same message.
+MONITOR_PERIOD_S = 0.01
+
 
 def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], None] | None = None):
-    """The simulator monitor: the divergence guard, checked after every integrator step,
-    and the (throttled) progress report. Reporting progress from the monitor, rather than
-    by splitting the run into several ``AdvanceTo`` calls, leaves the integrator's steps,
-    and hence every figure of merit, identical with and without a progress display."""
+    """The simulator monitor: the divergence guard, checked after integrator steps at most
+    every :data:`MONITOR_PERIOD_S` of simulated time, and the (throttled) progress report.
+    Reporting progress from the monitor, rather than by splitting the run into several
+    ``AdvanceTo`` calls, leaves the integrator's steps, and hence every figure of merit,
+    identical with and without a progress display. ``monitor.check(root_context)`` runs
+    the guard now and returns its message (``None``: fine)."""
     # The failure is reported against the diagram, not the (Python) controller: under
     # pydrake 1.51 an EventStatus.Failed naming a Python LeafSystem after t = 0 crashes the
     # process inside AdvanceTo, while one naming the diagram raises a RuntimeError.
     ctrl, diagram = loop.controller, loop.diagram
     limit = scenario.max_task_error_m
+    error_port = ctrl.get_output_port_task_error()
     last_report = [_time.perf_counter()]
+    next_check = [-math.inf]
+    succeeded = EventStatus.Succeeded()
+
+    def check(root_context) -> str | None:
+        t = root_context.get_time()
+        x = root_context.get_continuous_state_vector().CopyToVector()
+        if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):  # a finite sum: all finite
+            return f"state became non-finite at t = {t:.6g} s"
+        e = error_port.Eval(ctrl.GetMyContextFromRoot(root_context))
+        ne = math.sqrt(float(e @ e))  # = np.linalg.norm(e)
+        if not ne <= limit:
+            return f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s"
+        return None
 
     def monitor(root_context):
-        cc = ctrl.GetMyContextFromRoot(root_context)
-        x = root_context.get_continuous_state_vector().CopyToVector()
         t = root_context.get_time()
-        if not np.all(np.isfinite(x)):
-            return EventStatus.Failed(diagram, f"state became non-finite at t = {t:.6g} s")
-        e = ctrl.get_output_port_task_error().Eval(cc)
-        ne = float(np.linalg.norm(e))
-        if not ne <= limit:
-            return EventStatus.Failed(
-                diagram, f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s")
+        if t < next_check[0]:
+            return succeeded
+        next_check[0] = t + MONITOR_PERIOD_S
+        message = check(root_context)
+        if message is not None:
+            return EventStatus.Failed(diagram, message)
         if progress is not None and _time.perf_counter() - last_report[0] >= PROGRESS_PERIOD_S:
             last_report[0] = _time.perf_counter()
             progress(t)
-        return EventStatus.Succeeded()
+        return succeeded
 
+    monitor.check = check
     return monitor
 
 
@@ -251,11 +272,15 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
-    simulator.set_monitor(_monitor(loop, scenario, progress))
+    monitor = _monitor(loop, scenario, progress)
+    simulator.set_monitor(monitor)
     simulator.Initialize()
     t0 = _time.perf_counter()
     try:
         simulator.AdvanceTo(scenario.duration_s)
+        message = monitor.check(context)  # the last step, whether or not the monitor checked it
+        if message is not None:
+            raise RuntimeError(message)
         if progress is not None:
             progress(float(context.get_time()))
     except RuntimeError as err:

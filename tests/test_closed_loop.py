@@ -182,6 +182,27 @@ def test_peak_metric_does_not_depend_on_the_step_cap(paper_runs):
     assert dense["max_e_norm_after_10s_logged"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
 
 
+def test_divergence_guard_on_a_discrete_plant_and_at_the_end(monkeypatch):
+    """The guard checks every MONITOR_PERIOD_S of simulated time (every 10th step of a 1 ms
+    discrete plant): a run whose error passes a 1 mm limit still stops mid-run with the
+    one-line message; with checks disabled during the run (period 1e9 s), the check after
+    the last step still reports it. Negative control: the scenario's own limit completes."""
+    import safl.analysis.simulation as sim
+
+    sc = load_scenario("known-jacobian-discrete")
+    sc.duration_s = 0.5
+    sc.max_task_error_m = 1e-3
+    with pytest.raises(SimulationDivergedError, match=r"exceeded max_task_error_m = 0.001 m at t = ") as info:
+        simulate(sc)
+    t_trip = float(str(info.value).split("at t = ")[-1].split(" s")[0])
+    assert 0.0 < t_trip < 0.5 and "\n" not in str(info.value)
+    monkeypatch.setattr(sim, "MONITOR_PERIOD_S", 1e9)
+    with pytest.raises(SimulationDivergedError, match=r"at t = 0.5 s"):
+        simulate(sc)
+    sc.max_task_error_m = load_scenario("known-jacobian-discrete").max_task_error_m
+    assert simulate(sc).sim_time_s == pytest.approx(0.5)
+
+
 def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
     """The guard trips after t = 0 (|e| grows past a 1 mm limit during the transient) and the
     run stops with SimulationDivergedError naming the signal, the threshold and the time; a
