@@ -174,9 +174,15 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         abstract_value.set_value(_Meas(e=x_d - meas.x, x=meas.x))  # (7)
 
     def _calc_norms(self, context, output):
-        e = self._meas_cache.Eval(context).e
+        if self._chain is not None:  # one compiled call (cheaper than the measurement cache entry)
+            out = np.empty(2 * self.num_task)
+            chain_task_error(self._state_port.Eval(context), self._desired_port.Eval(context), self._chain[0],
+                             self._chain[1], out)
+            e = out[:self.num_task]
+        else:
+            e = self._meas_cache.Eval(context).e
         tau = self._held(context)[self._i_tau:self._i_pend]
-        output.SetFromVector([e @ e, tau @ tau])
+        output.SetFromVector(np.array([e @ e, tau @ tau]))
 
     def _rhs(self, theta, meas, x_d, xdot_d, xddot_d, t):
         """Torque, ``d theta / dt`` and the law output at the held sample."""
@@ -273,10 +279,6 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
                         context.get_time(), y)
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
         return EventStatus.Succeeded()
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        # Drake calls a Python override even when the system has no continuous state.
-        return
 
 
 class SampleHold(LeafSystem):

@@ -9,6 +9,10 @@ from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop, simulate
 from safl.systems.factory import make_task_space_controller
+from safl.systems.compensators import SelfAdjustingFuzzy
+from safl.systems.config import AflConfig
+from safl.systems.controller import TaskSpaceController
+from safl.systems.laws import KnownJacobianLaw
 from safl.systems.sampled import SampledTaskSpaceController
 
 L = (0.30, 0.25)
@@ -60,6 +64,45 @@ def test_euler_update_matches_oracle(sample_point):
     np.testing.assert_allclose(new[ne + 2:ne + 4], tau, rtol=1e-10, atol=1e-10)
     # negative control: a wrong period is detected by the same comparison
     assert not np.allclose(new[:ne], theta0 + 2 * T * dtheta, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("scheme, delay", [("euler", 0), ("rk4", 0), ("euler", 1)])
+def test_one_call_path_matches_numpy_path(rng, scheme, delay):
+    """The periodic update by the compiled one-call kernel against the same update on the
+    numpy path (numpy compensator backend: Drake kinematics, numpy law), every field of
+    the discrete state, at random states; and the continuously evaluated ports
+    (task_error, task_position, squared_norms) of the compiled chain against Drake's."""
+    plant, arm = make_planar_arm_plant("2dof")
+    cont = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
+                                      task_axes=arm.task_axes, seed=3)
+    cfg = AflConfig()
+    ref_cont = TaskSpaceController(cont.kinematics, KnownJacobianLaw(cfg, 2, 2),
+                                   SelfAdjustingFuzzy(cfg, 2, 2, backend="numpy"), cont.K_r,
+                                   initial_estimates=cont.initial_estimates())
+    fast = SampledTaskSpaceController.from_continuous(cont, period_s=1e-3, scheme=scheme, delay_samples=delay)
+    ref = SampledTaskSpaceController.from_continuous(ref_cont, period_s=1e-3, scheme=scheme, delay_samples=delay)
+    ref._chain = None  # its ports from Drake's kinematics
+    assert fast._fused is not None and ref._fused is None and fast._chain is not None
+    ne = fast.num_estimates
+    for _ in range(5):
+        theta = fast.initial_estimates() + rng.normal(scale=0.1, size=ne)
+        state = np.concatenate([theta, rng.normal(size=6), [np.nan]])
+        plant_state = np.concatenate([[0.2, 1.3] + rng.normal(scale=0.2, size=2), rng.normal(size=2)])
+        desired = np.array([0.62, 0.28, 0.05, -0.02, 0.3, 0.1]) + rng.normal(scale=0.01, size=6)
+        a, b = fast.step(state, plant_state, desired, 0.0), ref.step(state, plant_state, desired, 0.0)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        ports = {}
+        for name, c in (("fast", fast), ("ref", ref)):
+            ctx = c.CreateDefaultContext()
+            c.get_input_port_estimated_state().FixValue(ctx, plant_state)
+            c.get_input_port_desired_trajectory().FixValue(ctx, desired)
+            ctx.SetDiscreteState(a)
+            ports[name] = [c.GetOutputPort(p).Eval(ctx).copy() for p in ("task_error", "task_position",
+                                                                           "squared_norms")]
+        for u, w in zip(ports["fast"], ports["ref"]):
+            np.testing.assert_allclose(u, w, rtol=1e-13, atol=1e-14)
+    # negative control: another state gives another update
+    assert not np.allclose(fast.step(state, plant_state + 0.01, desired, 0.0), b, rtol=1e-6)
 
 
 def test_rk4_update_matches_held_input_ode(sample_point):
