@@ -52,14 +52,24 @@ class ClosedLoop:
 
 
 def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None,
-                      builder_hook: Callable | None = None) -> ClosedLoop:
+                      builder_hook: Callable | None = None, log_period_s: float | None = None) -> ClosedLoop:
     """Builds plant + controller + trajectory + loggers for ``scenario``.
 
     ``controller_factory(plant, arm, scenario)`` may replace the default
     :func:`~safl.systems.factory.make_task_space_controller` call (it must return a system
     with the same ports). ``builder_hook(builder, plant, scene_graph)`` runs just before
     ``Build()`` (e.g. to add a Meshcat visualizer, :mod:`safl.analysis.visualize`).
+    ``log_period_s``: the loggers record every integrator step (``None``, default) or
+    every ``log_period_s`` seconds (see :func:`simulate`).
     """
+    if log_period_s is not None and not (math.isfinite(log_period_s) and log_period_s > 0):
+        raise ValueError(f"log_period_s: must be a finite value > 0 s (or None: every step), got {log_period_s}")
+
+    def log(port):
+        if log_period_s is None:
+            return LogVectorOutput(port, builder)
+        return LogVectorOutput(port, builder, publish_period=log_period_s)
+
     validate_scenario(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
@@ -98,19 +108,19 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
     builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
     loggers = {
-        "plant_state": LogVectorOutput(plant.get_state_output_port(), builder),
-        "tau": LogVectorOutput(controller.get_output_port_actuation(), builder),
-        "e": LogVectorOutput(controller.get_output_port_task_error(), builder),
-        "r": LogVectorOutput(controller.get_output_port_r(), builder),
-        "x": LogVectorOutput(controller.get_output_port_task_position(), builder),
-        "desired": LogVectorOutput(trajectory.get_output_port_desired_trajectory(), builder),
-        "sigma_min": LogVectorOutput(controller.get_output_port_sigma_min(), builder),
+        "plant_state": log(plant.get_state_output_port()),
+        "tau": log(controller.get_output_port_actuation()),
+        "e": log(controller.get_output_port_task_error()),
+        "r": log(controller.get_output_port_r()),
+        "x": log(controller.get_output_port_task_position()),
+        "desired": log(trajectory.get_output_port_desired_trajectory()),
+        "sigma_min": log(controller.get_output_port_sigma_min()),
     }
     if "torque_saturation" in inserted:  # log the torque applied after the limit; commanded under its own name
         loggers["tau_commanded"] = loggers["tau"]
-        loggers["tau"] = LogVectorOutput(inserted["torque_saturation"].get_output_port_applied_torque(), builder)
+        loggers["tau"] = log(inserted["torque_saturation"].get_output_port_applied_torque())
     if controller.num_estimates:
-        loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+        loggers["estimates"] = log(controller.get_output_port_estimates())
     if builder_hook is not None:
         builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
@@ -254,14 +264,24 @@ def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], N
 
 
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
-             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None) -> SimulationResult:
+             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None,
+             log_period_s: float | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
+
+    ``log_period_s`` (``None``: every integrator step) makes the time series periodic
+    samples instead; ``int_e2``, ``int_tau2`` (the quadrature) and ``e_final`` do not
+    depend on it, the sampled series and what is computed from them (maxima, plots) do.
+    Beside a 1 ms discrete plant, logging every 10th step saves most of the per-step
+    Python port evaluations of the loggers (benchmarks/README.md). With a continuous plant
+    the publish times also end integrator steps, so the run itself changes: there, keep
+    the default.
 
     Raises:
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
             singular Jacobian; the message names the time and the signal.
     """
-    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook)
+    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook,
+                             log_period_s=log_period_s)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)

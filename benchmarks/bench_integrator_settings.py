@@ -4,7 +4,8 @@ For safl (the frozen ``known-jacobian`` scenario with only its ``simulator`` blo
 and for the hand-written scipy reference (``scipy_reference.py``, Radau at other
 tolerances): ``int |e|^2`` and ``int |tau|^2`` relative to the same side's tightest run
 (safl: Radau3 at accuracy 1e-6; scipy: Radau at rtol = atol = 1e-6), derivative
-evaluations, steps, and the median CPU and wall time of ``--runs`` runs. A setting is
+evaluations, steps, and the median CPU and wall time of ``--runs`` runs (safl: of
+``AdvanceTo``, as ``wall_time_s``; scipy: of ``solve_ivp``). A setting is
 *matched* when both figures lie within 0.1 % of its side's tight run (the criterion of
 ``bench_vs_scipy.py``). CPU time (``time.process_time``) is printed beside wall time
 because the machine is shared: CPU time is what the run itself costs.
@@ -31,9 +32,10 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from pydrake.systems.analysis import Simulator  # noqa: E402
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
-from safl.analysis.simulation import simulate  # noqa: E402
+from safl.analysis.simulation import SimulationDivergedError, simulate  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
 
 MATCH_RTOL = 1e-3
@@ -54,15 +56,31 @@ def load_average() -> str:
         return " ".join(f.read().split()[:3])
 
 
+_ADVANCE_CPU = []
+
+
+def _timed_advance(advance):
+    """``Simulator.AdvanceTo`` that records its own CPU time (what ``wall_time_s`` times)."""
+    def timed(self, t):
+        c0 = time.process_time()
+        try:
+            return advance(self, t)
+        finally:
+            _ADVANCE_CPU.append(time.process_time() - c0)
+    return timed
+
+
+Simulator.AdvanceTo = _timed_advance(Simulator.AdvanceTo)
+
+
 def safl_run(base, scheme, accuracy, max_step):
     sc = copy.deepcopy(base)
     sc.simulator.integration_scheme = scheme
     sc.simulator.accuracy = accuracy
     sc.simulator.max_step_size = max_step
-    c0, w0 = time.process_time(), time.perf_counter()
     r = simulate(sc)
     return dict(int_e2=r.int_e2, int_tau2=r.int_tau2, evals=r.derivative_evaluations, steps=len(r.t) - 1,
-                cpu=time.process_time() - c0, wall=r.wall_time_s, total_wall=time.perf_counter() - w0)
+                cpu=_ADVANCE_CPU[-1], wall=r.wall_time_s)
 
 
 def scipy_run(ref, T, rtol):
@@ -103,19 +121,29 @@ def main(argv=None):
     sruns = {r: [] for r in SCIPY_RTOLS}
     for _ in range(max(1, args.runs)):  # interleaved rounds: every setting sees the same load history
         for s in settings:
-            if s in EXPLICIT and runs[s]:
+            if runs[s] and (s in EXPLICIT or "failed" in runs[s][0]):
                 continue  # one run of the slow explicit schemes is enough
-            runs[s].append(safl_run(base, *s))
+            try:
+                runs[s].append(safl_run(base, *s))
+            except SimulationDivergedError as err:  # a setting that cannot run this loop: say so in its row
+                runs[s] = [dict(failed=str(err).split(": ", 1)[-1][:90])]
         for rt in SCIPY_RTOLS:
             sruns[rt].append(scipy_run(ref, T, rt))
     for s in settings:
-        rows.append(row(f"safl {s[0]} {s[1]:g} max {s[2]:g}", runs[s], tight_safl))
+        label = f"safl {s[0]} {s[1]:g} max {s[2]:g}"
+        if "failed" in runs[s][0]:
+            rows.append(dict(label=label, failed=runs[s][0]["failed"]))
+        else:
+            rows.append(row(label, runs[s], tight_safl))
     for rt in SCIPY_RTOLS:
         rows.append(row(f"scipy Radau {rt:g}", sruns[rt], tight_scipy))
     print(f"\n{T:g} s simulated; deviations from the same side's 1e-6 run; medians of {args.runs} runs\n")
     print(f"| setting | evals | steps | dev int_e2 | dev int_tau2 | matched (0.1 %) | CPU s | wall s |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
+        if "failed" in r:
+            print(f"| {r['label']} | | | | | diverged: {r['failed']} | | |")
+            continue
         print(f"| {r['label']} | {r['evals']} | {r['steps']} | {100 * r['de']:+.4f} % | {100 * r['dt']:+.4f} % | "
               f"{'yes' if r['matched'] else 'NO'} | {r['cpu']:.3f} | {r['wall']:.3f} |")
     print(f"\nload average after: {load_average()}")

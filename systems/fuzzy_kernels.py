@@ -526,6 +526,24 @@ def chain_task_error(plant_state, desired, ci, cf, out):
         out[m + i] = x[i]
 
 
+@_jit
+def chain_squared_norms(plant_state, desired, held, tau_start, ci, cf, out):
+    """``out = [|e|^2, |tau|^2]`` with ``e`` of :func:`chain_task_error` and ``tau =
+    held[tau_start:tau_start + n]`` (the sampled controller's held torque)."""
+    n = ci[C_N]
+    m = ci[C_M]
+    e = np.empty(2 * m)
+    chain_task_error(plant_state, desired, ci, cf, e)
+    ee = 0.0
+    for i in range(m):
+        ee += e[i] * e[i]
+    tt = 0.0
+    for c in range(n):
+        tt += held[tau_start + c] * held[tau_start + c]
+    out[0] = ee
+    out[1] = tt
+
+
 #: status codes of known_afl_controller (out[2 n + 2 m + 3])
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR = 1.0, 0.0, -1.0
 
@@ -582,6 +600,51 @@ def known_afl_controller(plant_state, desired, theta, K_r, alpha, gains, ci, cf,
         out[o + 4 + k] = tmp[n + 3 + k]
 
 
+@_jit
+def sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed,
+                      min_sigma, period, delay, out_state):
+    """One sample of the sampled known-Jacobian AFL controller with the explicit Euler
+    adaptation step, in one call: :func:`known_afl_controller` at the held sample, then
+    ``theta_{k+1} = theta_k + T theta_dot`` and the held torque, ``r`` and ``sigma_min``.
+
+    Args:
+        state: the controller's discrete state ``[theta (ne); tau_applied (n);
+            tau_pending (n); r (n); sigma (1)]`` (``ne = len(state) - 3 n - 1``).
+        plant_state, desired, K_r ... min_sigma: as for :func:`known_afl_controller`.
+        period: ``T`` [s]; delay: 0 (torque applied now) or 1 (one sample later).
+        out_state: the next discrete state (same layout), written unless the status
+            is not :data:`STATUS_OK`.
+
+    Returns:
+        The status of :func:`known_afl_controller`.
+    """
+    n = ci[C_N]
+    m = ci[C_M]
+    ne = state.shape[0] - 3 * n - 1
+    o = 2 * (n + m)
+    buf = np.empty(o + 4 + ne)
+    known_afl_controller(plant_state, desired, state[:ne], K_r, alpha, gains, ci, cf, iparams, fparams, bounds,
+                         fixed, min_sigma, buf)
+    status = buf[o + 3]
+    if status != STATUS_OK:
+        return status
+    for k in range(ne):
+        out_state[k] = state[k] + period * buf[o + 4 + k]  # explicit Euler over the sample
+    for c in range(n):
+        out_state[ne + c] = buf[c] if delay == 0 else state[ne + n + c]
+        out_state[ne + n + c] = buf[c]
+        out_state[ne + 2 * n + c] = buf[n + m + c]
+    out_state[ne + 3 * n] = buf[o + 2]
+    return status
+
+
+def theta_state_view(size: int) -> np.ndarray:
+    """A read-only zero vector (the type of a context's state view), for :func:`warm_up`."""
+    a = np.zeros(size)
+    a.flags.writeable = False
+    return a
+
+
 def warm_up() -> float:
     """Compiles (or loads from the on-disk cache) every kernel; returns the seconds spent."""
     import time
@@ -614,6 +677,10 @@ def warm_up() -> float:
     x, xdot, J, q, v = np.empty(2), np.empty(2), np.empty((2, 2)), np.empty(2), np.empty(2)
     chain_kinematics(np.array([0.0, 1.5, 0.0, 0.0]), ci, cf, x, xdot, J, q, v)
     chain_task_error(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), ci, cf, np.empty(4))
+    for st in (np.zeros(ns + 7), theta_state_view(ns + 7)):
+        chain_squared_norms(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), st, ns, ci, cf, np.empty(2))
+        sampled_afl_euler(st, np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), np.ones(2), np.ones(2), np.ones(6), ci, cf,
+                          ip, fp, bounds, fixed, 0.01, 1e-3, 0, np.empty(ns + 7))
     theta_view = theta.copy()
     theta_view.flags.writeable = False  # the controller passes a read-only view of its context's state
     for th in (theta, theta_view):

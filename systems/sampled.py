@@ -45,7 +45,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Even
 
 from safl.systems.compensators import Compensator
 from safl.systems.controller import fused_arguments, with_task_state
-from safl.systems.fuzzy_kernels import STATUS_OK, chain_task_error
+from safl.systems.fuzzy_kernels import STATUS_OK, chain_squared_norms, chain_task_error, sampled_afl_euler
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw, task_space_torque
 from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
@@ -174,13 +174,11 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         abstract_value.set_value(_Meas(e=x_d - meas.x, x=meas.x))  # (7)
 
     def _calc_norms(self, context, output):
-        if self._chain is not None:  # one compiled call (cheaper than the measurement cache entry)
-            out = np.empty(2 * self.num_task)
-            chain_task_error(self._state_port.Eval(context), self._desired_port.Eval(context), self._chain[0],
-                             self._chain[1], out)
-            e = out[:self.num_task]
-        else:
-            e = self._meas_cache.Eval(context).e
+        if self._chain is not None:  # one compiled call, written into the output (no measurement cache entry)
+            chain_squared_norms(self._state_port.Eval(context), self._desired_port.Eval(context), self._held(context),
+                                self._i_tau, self._chain[0], self._chain[1], output.get_mutable_value())
+            return
+        e = self._meas_cache.Eval(context).e
         tau = self._held(context)[self._i_tau:self._i_pend]
         output.SetFromVector(np.array([e @ e, tau @ tau]))
 
@@ -204,23 +202,26 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
     def _step_fused(self, state, plant_state, desired):
         """:meth:`step` by the one-call kernel; ``None`` to fall back to the numpy path."""
         ne, n, T = self.num_estimates, self.num_joints, self.period_s
+        if self.scheme == "euler":  # the whole update in one compiled call
+            kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
+            K_r, alpha, gains = self._fused_gains
+            new = np.empty_like(state)
+            status = sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, iparams, fparams,
+                                       bounds, fixed, min_sigma, T, self.delay_samples, new)
+            return new if status == STATUS_OK else None
         theta = np.ascontiguousarray(state[:ne])
         out = self._rhs_fused(theta, plant_state, desired)
         if out is None:
             return None
         o = self._o_dot
-        k1 = out[o:]
-        if self.scheme == "euler":
-            theta_next = theta + T * k1  # explicit Euler over the sample
-        else:  # classical RK4 with the sampled input held
-            stages = [k1]
-            for c in (0.5, 0.5, 1.0):
-                o_k = self._rhs_fused(theta + c * T * stages[-1], plant_state, desired)
-                if o_k is None:
-                    return None
-                stages.append(o_k[o:])
-            k1, k2, k3, k4 = stages
-            theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        stages = [out[o:]]  # classical RK4 with the sampled input held
+        for c in (0.5, 0.5, 1.0):
+            o_k = self._rhs_fused(theta + c * T * stages[-1], plant_state, desired)
+            if o_k is None:
+                return None
+            stages.append(o_k[o:])
+        k1, k2, k3, k4 = stages
+        theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         new = np.empty_like(state)
         new[:ne] = theta_next
         new[self._i_tau:self._i_pend] = out[:n] if self.delay_samples == 0 else state[self._i_pend:self._i_pend + n]
@@ -274,6 +275,16 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         return out
 
     def _periodic_update(self, context, discrete_state):
+        if self._task_port is None and self._fused is not None and self.scheme == "euler":
+            # the whole update compiled, written straight into the next discrete state
+            kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
+            K_r, alpha, gains = self._fused_gains
+            status = sampled_afl_euler(context.get_discrete_state(self._xd).get_value(), self._state_port.Eval(context),
+                                       self._desired_port.Eval(context), K_r, alpha, gains, ci, cf, iparams, fparams,
+                                       bounds, fixed, min_sigma, self.period_s, self.delay_samples,
+                                       discrete_state.get_mutable_vector(self._xd).get_mutable_value())
+            if status == STATUS_OK:
+                return EventStatus.Succeeded()
         y = None if self._task_port is None else self._task_port.Eval(context)
         new = self.step(self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context),
                         context.get_time(), y)
