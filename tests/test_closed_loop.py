@@ -220,3 +220,20 @@ def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
     # negative control: with the scenario's own limit the same run completes
     sc.max_task_error_m = load_scenario("known-jacobian").max_task_error_m
     assert simulate(sc).sim_time_s == pytest.approx(5.0)
+
+
+def test_decimated_logging_keeps_the_figures_of_merit_of_a_discrete_plant():
+    """log_period_s = 10 ms beside the 1 ms discrete plant: the quadrature (int_e2, int_tau2)
+    and the final error are the same numbers, the logs hold every 10th sample; a bad
+    period is refused by name before anything runs."""
+    sc = load_scenario("known-jacobian-discrete")
+    sc.duration_s = 0.2
+    every, decimated = simulate(sc), simulate(sc, log_period_s=0.01)
+    assert decimated.int_e2 == every.int_e2 and decimated.int_tau2 == every.int_tau2
+    np.testing.assert_array_equal(decimated.e_final, every.e_final)
+    assert len(every.t) == 201 and len(decimated.t) == 21  # negative control: the logs do differ
+    np.testing.assert_allclose(decimated.t, every.t[::10], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(decimated.e, every.e[::10], rtol=0, atol=1e-15)
+    for bad in (0.0, -1e-3, float("nan")):
+        with pytest.raises(ValueError, match="log_period_s"):
+            simulate(sc, log_period_s=bad)
