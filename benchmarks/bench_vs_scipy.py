@@ -14,7 +14,9 @@ load of the shared machine hits both alike; the figures are medians of ``--runs`
   AFL law written by hand in numpy, vectorized right-hand side; it imports nothing of
   safl) at rtol = atol = 1e-3. Both start from the same initial estimates (same seed).
 - **Ratio**: ``speed-up = scipy wall / safl wall`` (= safl's real-time factor over scipy's);
-  ``safl wall / scipy wall`` is its inverse. Medians over the rounds.
+  ``safl wall / scipy wall`` is its inverse. Medians over the rounds. The CPU times of
+  ``AdvanceTo`` and ``solve_ivp`` (``time.process_time``) are printed beside them: on the
+  shared machine they move less with the other tenants' load than wall times.
 - **JIT**: the compile time of the numba kernels is measured in a subprocess with an empty
   numba cache (cold) and again with the cache filled (what every later process pays); the
   first safl run of this process is reported separately and left out of the medians.
@@ -46,6 +48,7 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from pydrake.systems.analysis import Simulator  # noqa: E402
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 from safl.models.scenario import load_scenario  # noqa: E402
@@ -93,10 +96,34 @@ def safl_numpy_factory(plant, arm, scenario):
                                g.K_r, seed=scenario.seed)
 
 
+_ADVANCE_CPU = []
+
+
+def _timed_advance(advance):
+    """``Simulator.AdvanceTo`` that records its own CPU time (the span ``wall_time_s`` times)."""
+    def timed(self, t):
+        c0 = time.process_time()
+        try:
+            return advance(self, t)
+        finally:
+            _ADVANCE_CPU.append(time.process_time() - c0)
+    return timed
+
+
+Simulator.AdvanceTo = _timed_advance(Simulator.AdvanceTo)
+
+
 def run_safl(scenario, factory=None) -> dict:
     r = simulate(scenario, controller_factory=factory)
     return dict(int_e2=r.int_e2, int_tau2=r.int_tau2, wall_s=r.wall_time_s, rtf=r.sim_time_s / r.wall_time_s,
-                evals=r.derivative_evaluations, steps=len(r.t) - 1)
+                cpu_s=_ADVANCE_CPU[-1], evals=r.derivative_evaluations, steps=len(r.t) - 1)
+
+
+def run_scipy(ref, T, tol) -> dict:
+    c0 = time.process_time()
+    r = ref.simulate(T, rtol=tol, atol=tol)
+    r["cpu_s"] = time.process_time() - c0
+    return r
 
 
 def with_sim(scenario, scheme=None, accuracy=None, max_step=None, duration=None):
@@ -113,12 +140,13 @@ def with_sim(scenario, scheme=None, accuracy=None, max_step=None, duration=None)
 
 
 def summarize(label, runs, tight) -> dict:
-    med = {k: statistics.median(r[k] for r in runs) for k in ("wall_s", "rtf")}
+    med = {k: statistics.median(r[k] for r in runs) for k in ("wall_s", "rtf", "cpu_s")}
     first = runs[0]
     de = abs(first["int_e2"] / tight["int_e2"] - 1)
     dt = abs(first["int_tau2"] / tight["int_tau2"] - 1)
     evals = first.get("evals", first.get("rhs_calls"))
     return dict(label=label, n=len(runs), median_wall_s=med["wall_s"], median_rtf=med["rtf"],
+                median_cpu_s=med["cpu_s"], min_cpu_s=min(r["cpu_s"] for r in runs),
                 walls=[round(r["wall_s"], 3) for r in runs], evals=evals, int_e2=first["int_e2"],
                 int_tau2=first["int_tau2"], rel_dev_e2=de, rel_dev_tau2=dt, matched=bool(de <= MATCH_RTOL and dt <= MATCH_RTOL))
 
@@ -152,14 +180,15 @@ def main(argv=None):
     tight_safl = run_safl(with_sim(base, accuracy=1e-6))
     ref = ReferenceClosedLoop(base.gains, seed=base.seed, q0=base.robot.q0, v0=base.robot.v0,
                               x0=base.trajectory.x0)
-    tight_scipy = ref.simulate(T, rtol=1e-6, atol=1e-6)
+    tight_scipy = run_scipy(ref, T, 1e-6)
 
     # every setting once per round, rounds repeated: all medians see the same load history
     settings = [("safl default (kernel)", lambda: run_safl(base), tight_safl),
-                ("scipy Radau 1e-3 (hand-written numpy)", lambda: ref.simulate(T, rtol=1e-3, atol=1e-3), tight_scipy)]
+                ("scipy Radau 1e-3 (hand-written numpy)", lambda: run_scipy(ref, T, 1e-3), tight_scipy)]
     if not args.quick:
-        for scheme, acc, ms in (("radau3", 1e-3, 0.5), ("radau3", 1e-3, 1.0), ("radau3", 1e-2, 1.0),
-                                ("implicit_euler", 1e-3, 0.1)):
+        # the fastest matched settings of bench_integrator_settings.py, and a first-order one
+        for scheme, acc, ms in (("radau3", 1e-2, 0.5), ("radau3", 3e-3, 1.0), ("radau3", 3e-3, 0.5),
+                                ("implicit_euler", 1e-3, 0.5)):
             sc = with_sim(base, scheme, acc, ms)
             settings.append((f"safl {scheme} {acc:g} max_step {ms:g}", lambda sc=sc: run_safl(sc), tight_safl))
         settings.append(("safl default, numpy backend", lambda: run_safl(base, safl_numpy_factory), tight_safl))
@@ -172,11 +201,11 @@ def main(argv=None):
                  summarize("scipy tightest (1e-6)", [tight_scipy], tight_scipy)]
 
     ref_rtf = rows[1]["median_rtf"]
-    print(f"\n{'setting':42s} {'RTF':>7s} {'/scipy':>6s} {'wall s':>7s} {'evals':>6s} {'int_e2':>12s} {'dev':>8s} "
-          f"{'int_tau2':>10s} {'dev':>8s} matched  runs")
+    print(f"\n{'setting':42s} {'RTF':>7s} {'/scipy':>6s} {'wall s':>7s} {'CPU s':>7s} {'evals':>6s} {'int_e2':>12s} "
+          f"{'dev':>8s} {'int_tau2':>10s} {'dev':>8s} matched  runs")
     for r in rows:
         print(f"{r['label']:42s} {r['median_rtf']:7.1f} {r['median_rtf'] / ref_rtf:6.2f} {r['median_wall_s']:7.3f} "
-              f"{r['evals']:6d} "
+              f"{r['median_cpu_s']:7.3f} {r['evals']:6d} "
               f"{r['int_e2']:12.6e} {100 * r['rel_dev_e2']:7.3f}% {r['int_tau2']:10.4f} {100 * r['rel_dev_tau2']:7.3f}% "
               f"{'yes' if r['matched'] else 'NO ':7s} {r['walls']}")
     ratio = rows[0]["median_rtf"] / rows[1]["median_rtf"]
@@ -184,12 +213,16 @@ def main(argv=None):
     print(f"\nspeed-up of safl's default over the scipy reference (median real-time factors): {ratio:.2f}  "
           f"({rows[0]['median_rtf']:.1f}x vs {rows[1]['median_rtf']:.1f}x real time); "
           f"safl wall / scipy wall = {walls:.2f} ({rows[0]['median_wall_s']:.3f} s vs {rows[1]['median_wall_s']:.3f} s)")
+    cpu = rows[0]["median_cpu_s"] / rows[1]["median_cpu_s"]
+    print(f"CPU time (AdvanceTo vs solve_ivp, medians): safl / scipy = {cpu:.2f} ({rows[0]['median_cpu_s']:.3f} s vs "
+          f"{rows[1]['median_cpu_s']:.3f} s); per safl derivative evaluation, all included: "
+          f"{1e6 * rows[0]['median_cpu_s'] / rows[0]['evals']:.1f} us")
     both = rows[0]["matched"] and rows[1]["matched"]
     print(f"equal accuracy (both within {100 * MATCH_RTOL:g} % of their own 1e-6 runs on int_e2 and int_tau2): "
           f"{'yes' if both else 'NO'}")
     print(f"load average after: {load_average()}")
     if args.json:
-        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, wall_ratio=walls,
+        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, wall_ratio=walls, cpu_ratio=cpu,
                                                    matched=both, first_run=first), indent=1))
     return rows, ratio, both
 
