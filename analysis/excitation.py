@@ -221,26 +221,14 @@ def fig6_caption(res: SimulationResult) -> str:
 
 def plot_fig6(res: SimulationResult, path: str | Path) -> tuple[Path, str]:
     """Draws Fig. 6 (``l_hat_k(t)`` and the true ``l_k``) for ``res`` into ``path`` (PNG);
-    returns ``(path, caption)`` (the caption is also written under the axes)."""
-    from safl.analysis import plots  # noqa: F401  (selects the Agg backend)
-    import matplotlib.pyplot as plt
-
-    est = link_length_estimates(res)
-    true = true_link_lengths(res)
-    caption = fig6_caption(res)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    for k in range(est.shape[1]):
-        line, = ax.plot(res.t, est[:, k], label=f"$\\hat l_{k + 1}$")
-        ax.axhline(true[k], color=line.get_color(), ls="--", lw=1, label=f"$l_{k + 1}$ = {true[k]:.2f} m (true)")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("link length [m]")
-    ax.set_title(f"Estimates of link lengths, {res.scenario.name}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    returns ``(path, caption)`` (the caption, with the measured excitation and outcome, is
+    also written under the axes)."""
     import textwrap
-    fig.text(0.01, 0.01, "\n".join(textwrap.wrap(caption, 120)), fontsize=6, va="bottom", ha="left")
-    fig.tight_layout(rect=(0, 0.14, 1, 1))
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path, caption
+
+    from safl.analysis import plots  # matplotlib only when a figure is drawn
+
+    caption = fig6_caption(res)
+    fig = plots.link_lengths_figure(res.t, link_length_estimates(res), true_link_lengths(res),
+                                    f"Estimates of link lengths, {res.scenario.name}",
+                                    caption="\n".join(textwrap.wrap(caption, 120)))
+    return plots.save(fig, Path(path)), caption

@@ -41,7 +41,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from safl.analysis.metrics import TRANSIENT_S, compute_metrics
 from safl.analysis.simulation import SimulationDivergedError, simulate
-from safl.models.scenario import dump_scenario, load_scenario, validate_scenario
+from safl.models.scenario import dump_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
 from safl.versions import drake_version
 
@@ -100,7 +100,7 @@ def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
     try:
         scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
         rec["faults"] = drawn
-        rec.update(_metrics_of(scenario))
+        rec.update(run_metrics(scenario))
     except Exception as err:  # noqa: BLE001 -- recorded, so the other seeds finish
         rec.update(status="error", bounded=False, reason=f"{type(err).__name__}: {_reason(err)}")
     else:
@@ -333,10 +333,7 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-# =========================================================================== named studies
-# Each is one command: ``python -m safl.analysis.montecarlo {stability,sim-to-real,robustness}``.
-
-def _metrics_of(scenario) -> dict:
+def run_metrics(scenario) -> dict:
     """Runs ``scenario`` once -> ``bounded`` and the figures of
     :func:`~safl.analysis.metrics.compute_metrics` (``bounded: False`` and the error's
     message when the run diverged; no exception)."""
@@ -346,179 +343,3 @@ def _metrics_of(scenario) -> dict:
     except SimulationDivergedError as err:
         return {"bounded": False, "error": _reason(err), "wall_time_s": time.perf_counter() - t0}
     return {"bounded": True, **compute_metrics(res), "wall_time_s": time.perf_counter() - t0}
-
-
-def _sampled_simulator(s):
-    """Simulator settings of the sampled runs: error-controlled RK3 (the plant alone is not
-    stiff between samples; Radau3 restarting at every 1 ms event is 4x slower for the same
-    result, see tests/test_sampled.py)."""
-    s.simulator.integration_scheme = "runge_kutta3"
-    s.simulator.accuracy = 1e-3
-
-
-def sampling_stability(periods=(0.25e-3, 0.5e-3, 1e-3, 1.5e-3, 2e-3, 3e-3), delays=(0, 1),
-                       controllers=("afl", "pd"), duration: float = 20.0, scenario_name: str = "known-jacobian",
-                       log=None) -> list[dict]:
-    """Which ``(period, delay)`` keep the loop stable, gains and inertia untouched.
-
-    A combination is called **stable** when the run is bounded and its ``int_tau2`` is
-    within 5 % of the continuous controller's (an unstable ZOH loop shows up first as a
-    growing torque oscillation, long before ``|e|`` trips the guard).
-    """
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    rows = []
-    for ctrl in controllers:
-        s = load_scenario(scenario_name)
-        s.duration_s, s.controller = duration, ctrl
-        ref = _metrics_of(s)
-        rows.append({"controller": ctrl, "period_s": 0.0, "delay_samples": 0, **ref, "stable": ref["bounded"]})
-        log(json.dumps(rows[-1]))
-        for per in periods:
-            for d in delays:
-                s = load_scenario(scenario_name)
-                s.duration_s, s.controller = duration, ctrl
-                s.sim_to_real.period_s, s.sim_to_real.delay_samples = per, d
-                _sampled_simulator(s)
-                m = _metrics_of(s)
-                stable = m["bounded"] and ref["bounded"] and abs(m["int_tau2"] / ref["int_tau2"] - 1) < 0.05
-                rows.append({"controller": ctrl, "period_s": per, "delay_samples": d, **m, "stable": stable})
-                log(json.dumps(rows[-1]))
-    return rows
-
-
-#: the sim-to-real effects, switched on one at a time, then together
-SIM_TO_REAL_EFFECTS = {
-    "ideal (continuous)": {},
-    "1 kHz ZOH": {"period_s": 1e-3},
-    "1 kHz + 1-sample delay": {"period_s": 1e-3, "delay_samples": 1},
-    "1 kHz + 12-bit encoder": {"period_s": 1e-3, "encoder": True},
-    "1 kHz + velocity estimator": {"period_s": 1e-3, "velocity_estimator": True},
-    "1 kHz + torque limit 7.82 N m": {"period_s": 1e-3, "torque_saturation": True},
-    "1 kHz + encoder + velocity estimator": {"period_s": 1e-3, "encoder": True, "velocity_estimator": True},
-    "sim-to-real (all, no delay)": {"period_s": 1e-3, "encoder": True, "velocity_estimator": True,
-                                    "torque_saturation": True},
-}
-
-
-def sim_to_real_effects(duration: float = 60.0, controllers=("afl",), effects=None, log=None,
-                        scenario_name: str = "known-jacobian-sim-to-real") -> list[dict]:
-    """Table II figures of the paper scenario with each effect alone and all together.
-    The sim-to-real scenario's own settings (cut-off, bits, limit) are used; the effects
-    not named in a row are switched off."""
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    rows = []
-    effects = SIM_TO_REAL_EFFECTS if effects is None else effects
-    for ctrl in controllers:
-        for label, over in effects.items():
-            s = load_scenario(scenario_name)
-            s.duration_s, s.controller = duration, ctrl
-            base = s.sim_to_real
-            switches = {"period_s": 0.0, "delay_samples": 0, "encoder": False, "velocity_estimator": False,
-                        "torque_saturation": False, **over}
-            s.sim_to_real = dc.replace(base, **switches)
-            if s.sim_to_real.period_s == 0:
-                s.simulator = load_scenario("known-jacobian").simulator
-            rows.append({"controller": ctrl, "effects": label, **_metrics_of(s)})
-            log(json.dumps(rows[-1]))
-    return rows
-
-
-#: plant faults of the robustness study (FaultConfig fields)
-ROBUSTNESS_CASES = {
-    "nominal": {},
-    "payload +0.5 kg": {"payload_kg": 0.5},
-    "payload +0.5 kg at 30 s": {"payload_kg": 0.5, "payload_time_s": 30.0},
-    "masses +30 %": {"link_mass_scale": 1.3},
-    "masses -30 %": {"link_mass_scale": 0.7},
-    "Coulomb 0.3 N m": {"coulomb_Nm": 0.3},
-    "friction step at 30 s (+0.3 N m Coulomb, +0.2 N m s viscous)": {
-        "friction_step_time_s": 30.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
-}
-
-
-def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, log=None,
-               scenario_name: str = "known-jacobian") -> list[dict]:
-    """Each fault case for each controller: bounded or not, figures of merit, and the
-    growth of ``int_e2`` and of the post-transient error over the same controller's
-    nominal run (``*_ratio``)."""
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    cases = ROBUSTNESS_CASES if cases is None else cases
-    rows, nominal = [], {}
-    for ctrl in controllers:
-        for label, faults in cases.items():
-            s = load_scenario(scenario_name)
-            s.duration_s, s.controller = duration, ctrl
-            s.faults = dc.replace(s.faults, **faults)
-            m = _metrics_of(s)
-            if not faults:
-                nominal[ctrl] = m
-            ref = nominal.get(ctrl)
-            if m["bounded"] and ref and ref["bounded"]:
-                m["int_e2_ratio"] = m["int_e2"] / ref["int_e2"]
-                m["max_e_after_transient_ratio"] = m["max_e_norm_after_transient"] / ref["max_e_norm_after_transient"]
-            rows.append({"controller": ctrl, "case": label, **m})
-            log(json.dumps(rows[-1]))
-    return rows
-
-
-def rows_markdown(rows: list[dict], key: str) -> str:
-    cols = ["bounded", "int_e2", "int_tau2", "max_e_norm_after_transient", "int_e2_ratio", "max_e_after_transient_ratio",
-            "boundary_layer_time_s", "outer_set_violation", "stable"]
-    cols = [c for c in cols if any(c in r for r in rows)]
-    lines = ["| controller | " + key + " | " + " | ".join(cols) + " |",
-             "|---|---|" + "---|" * len(cols)]
-    for r in rows:
-        cells = []
-        for c in cols:
-            v = r.get(c)
-            cells.append("" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v)))
-        name = r.get(key) if key in r else f"T = {r['period_s'] * 1e3:g} ms, delay {r['delay_samples']}"
-        lines.append(f"| {r['controller']} | {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _main(argv=None) -> int:
-    import argparse
-
-
-    ap = argparse.ArgumentParser(prog="python -m safl.analysis.montecarlo",
-                                 description="named sim-to-real and robustness studies (one command each)")
-    ap.add_argument("study", choices=["stability", "sim-to-real", "robustness"])
-    ap.add_argument("--duration", type=float, help="simulated time per run [s]")
-    ap.add_argument("--controllers", default=None, help="comma-separated controller names")
-    ap.add_argument("--out", required=True, help="output folder (rows.jsonl, table.md)")
-    ap.add_argument("--periods", help="stability: comma-separated sampling periods [s]")
-    ap.add_argument("--delays", help="stability: comma-separated delays [samples] (0, 1)")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    kw = {}
-    if args.duration is not None:
-        kw["duration"] = args.duration
-    if args.controllers:
-        kw["controllers"] = tuple(args.controllers.split(","))
-    if args.periods:
-        kw["periods"] = tuple(float(p) for p in args.periods.split(","))
-    if args.delays:
-        kw["delays"] = tuple(int(d) for d in args.delays.split(","))
-    f = open(out / "rows.jsonl", "w")
-
-    def log(line):
-        f.write(line + "\n")
-        f.flush()
-        print(line, file=sys.stderr, flush=True)
-
-    if args.study == "stability":
-        rows, key = sampling_stability(log=log, **kw), "sampling"
-    elif args.study == "sim-to-real":
-        rows, key = sim_to_real_effects(log=log, **kw), "effects"
-    else:
-        rows, key = robustness(log=log, **kw), "case"
-    f.close()
-    (out / "table.md").write_text(f"drake {drake_version()}, {args.study}, {kw}\n\n" + rows_markdown(rows, key) + "\n")
-    print(rows_markdown(rows, key))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())

@@ -68,7 +68,8 @@ def link_lengths_figure(t: np.ndarray, estimates: np.ndarray, true: np.ndarray, 
                         caption: str | None = None) -> Figure:
     """Fig. 6: link-length estimates ``l_hat_k(t)`` [m] against the true ``l_k`` (dashed, top)
     and the drift ``l_hat_k(t) - l_hat_k(0)`` [mm] (bottom)."""
-    fig = Figure(figsize=(6.4, 5.2), layout="tight")
+    fig = Figure(figsize=(6.4, 6.2 if caption else 5.2))
+    fig.set_layout_engine("tight", rect=(0, 0.16 if caption else 0, 1, 1))
     ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     for k in range(estimates.shape[1]):
         line, = ax.plot(t, estimates[:, k], label=f"$\\hat l_{k + 1}$")
@@ -83,7 +84,7 @@ def link_lengths_figure(t: np.ndarray, estimates: np.ndarray, true: np.ndarray, 
     ax2.grid(True, alpha=0.3)
     ax2.ticklabel_format(axis="y", useOffset=False)
     if caption:
-        fig.text(0.01, 0.005, caption, fontsize=7, va="bottom", ha="left", wrap=True)
+        fig.text(0.01, 0.01, caption, fontsize=7, va="bottom", ha="left")
     return fig
 
 

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from safl.analysis import plots
 from safl.analysis.metrics import compute_metrics, link_length_estimates, subtask_series, true_link_lengths
 from safl.analysis.simulation import SimulationResult
 from safl.models.scenario import dump_scenario
@@ -38,6 +37,8 @@ def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "", *,
     paths = {"npz": save_npz(res, out_dir / f"{prefix}log.npz", metrics)}
     if not figures:
         return paths
+    from safl.analysis import plots  # matplotlib only when figures are written (start-up of --no-plots)
+
     s = res.scenario
     tag = f"{s.name} ({s.controller})"
     paths["task_error"] = plots.save(plots.task_error_figure(res.t, res.e, f"Task-space tracking error, {tag}"),

@@ -663,6 +663,18 @@ def check_output_dir(path, label: str = "--out") -> Path:
     return p
 
 
+def check_output_file(path, label: str) -> Path:
+    """``path`` names a file that can be written: not empty, not a folder, in a folder that
+    exists and is writable or can be created (:func:`check_output_dir`)."""
+    if path is None or str(path).strip() == "":
+        _fail(label, "expected a file name, got an empty string")
+    p = Path(path)
+    if p.is_dir():
+        _fail(label, f"{str(p)!r} is a folder; expected a file name")
+    check_output_dir(p.parent if str(p.parent) else ".", label)
+    return p
+
+
 def parse_seeds(text: str, label: str = "--seeds") -> list[int]:
     """``N`` (seeds 0..N-1), ``A:B`` (seeds A..B-1, as a Python range) or ``a,b,c``."""
     t = str(text).strip()

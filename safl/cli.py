@@ -119,6 +119,7 @@ def run_simulate(args) -> int:
     from safl.analysis.simulation import SimulationDivergedError, simulate
 
     out = validation.check_output_dir(args.out)
+    html = validation.check_output_file(args.html, "--html") if args.html else None
     scenario = _scenario_from_args(args)
     if _check_mode(args, scenario):
         return EXIT_OK
@@ -133,7 +134,12 @@ def run_simulate(args) -> int:
               end="", file=sys.stderr, flush=True)
 
     try:
-        res = simulate(scenario, progress=progress)
+        if args.meshcat:
+            from safl.analysis.visualize import simulate_live
+
+            res, _ = simulate_live(scenario, print_url=lambda s: print(s, file=sys.stderr), progress=progress)
+        else:
+            res = simulate(scenario, progress=progress, keep_diagram=html is not None)
     except SimulationDivergedError as err:
         if not args.json:
             print(file=sys.stderr)
@@ -144,8 +150,12 @@ def run_simulate(args) -> int:
         print(file=sys.stderr)
     metrics = compute_metrics(res)
     out.mkdir(parents=True, exist_ok=True)
-    paths = write_run_outputs(res, out, metrics=metrics)
+    paths = write_run_outputs(res, out, metrics=metrics, figures=not args.no_plots)
     (out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
+    if html is not None:
+        from safl.analysis.visualize import write_html_replay
+
+        paths["replay"] = write_html_replay(res, html)
     if args.json:
         print(dumps(metrics))
     else:
@@ -172,6 +182,44 @@ def run_reproduce(args) -> int:
             print(f"safl: run stopped: row {r.row} seed {r.seed}: {_guard_line(r.status)}", file=sys.stderr)
         raise _Stopped(EXIT_FAILED, f"safl: {len(failed)} of {len(result.runs)} runs stopped by a guard "
                                     f"(status in {Path(out) / 'runs.csv'})")
+    return EXIT_OK
+
+
+def run_study_command(args) -> int:
+    """``safl study NAME``: one named study (:mod:`safl.analysis.studies`)."""
+    from safl.analysis.studies import run_named_study
+    from safl.systems.factory import CONTROLLERS
+
+    out = validation.check_output_dir(args.out)
+    kw = {}
+    if args.duration is not None:
+        if args.duration > validation.MAX_DURATION_S:
+            raise validation.ConfigError(f"--duration: {args.duration:g} s per run is beyond the supported "
+                                         f"{validation.MAX_DURATION_S:g} s")
+        kw["duration"] = args.duration
+    if args.controllers:
+        names = tuple(c.strip() for c in args.controllers.split(","))
+        bad = [c for c in names if c not in CONTROLLERS]
+        if bad:
+            raise validation.ConfigError(f"--controllers: unknown {bad}; expected names of {sorted(CONTROLLERS)}")
+        kw["controllers"] = names
+    if args.name != "stability" and (args.periods or args.delays):
+        raise validation.ConfigError(f"--periods / --delays: only for the 'stability' study, not {args.name!r}")
+    try:
+        if args.periods:
+            kw["periods"] = tuple(float(v) for v in args.periods.split(","))
+        if args.delays:
+            kw["delays"] = tuple(int(v) for v in args.delays.split(","))
+    except ValueError:
+        raise validation.ConfigError("--periods / --delays: expected comma-separated numbers, e.g. 1e-3,2e-3 "
+                                     "and 0,1") from None
+    if any(not (0 < v <= 0.1) for v in kw.get("periods", ())):
+        raise validation.ConfigError(f"--periods: each period must be in (0, 0.1] s, got {kw['periods']}")
+    if any(d not in (0, 1) for d in kw.get("delays", ())):
+        raise validation.ConfigError(f"--delays: each delay must be 0 or 1 samples, got {kw['delays']}")
+    rows, table = run_named_study(args.name, out, **kw)
+    print(table.read_text())
+    print(f"wrote {out / 'rows.jsonl'}, {table}")
     return EXIT_OK
 
 
@@ -282,6 +330,13 @@ def make_parser() -> argparse.ArgumentParser:
                    help="seed of the random initial estimates (integer >= 0)")
     p.add_argument("--out", default="safl-out", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics (null = undefined)")
+    p.add_argument("--no-plots", action="store_true",
+                   help="write the log and metrics only, no figures (faster: matplotlib is not imported)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="show the run live in Meshcat (prints the URL; the viewer's publish events cap the "
+                        "integrator step, so figures may differ from a plain run at the integrator tolerance)")
+    p.add_argument("--html", metavar="FILE",
+                   help="also write a self-contained HTML replay of the run (arm, desired and actual path)")
     p.add_argument("--check", action="store_true",
                    help="only validate the input and print the work estimate; simulate nothing")
     p.add_argument("--force", action="store_true", help=force_help)
@@ -329,6 +384,22 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true", help="only validate the input and print the work estimate")
     p.add_argument("--force", action="store_true", help=force_help)
     p.set_defaults(func=run_montecarlo)
+
+    p = sub.add_parser(
+        "study", help="named studies: sampling stability, sim-to-real effects, robustness to plant faults",
+        formatter_class=fmt,
+        description="Run one named study (analysis/studies.py): 'stability' sweeps the sampled controller's "
+                    "period and delay; 'sim-to-real' switches each sim-to-real effect on alone, then all; "
+                    "'robustness' adds plant faults (payload, link masses, friction). Rows go to DIR/rows.jsonl "
+                    "as they finish, the table to DIR/table.md.")
+    p.add_argument("name", choices=["stability", "sim-to-real", "robustness"], metavar="STUDY",
+                   help="stability, sim-to-real or robustness")
+    p.add_argument("--out", default="safl-study", metavar="DIR", help="output folder (default: %(default)s)")
+    p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
+    p.add_argument("--controllers", metavar="A,B", help=f"comma-separated, of: {', '.join(controllers)}")
+    p.add_argument("--periods", metavar="T1,T2", help="stability: sampling periods [s], e.g. 1e-3,2e-3")
+    p.add_argument("--delays", metavar="D1,D2", help="stability: delays [samples], 0 and/or 1")
+    p.set_defaults(func=run_study_command)
 
     lyap = ["known-jacobian", "uncertain-jacobian", "redundant"]
     p = sub.add_parser("check-lyapunov", help="Lyapunov/UUB analysis of a run: the proofs' bounds vs simulation",

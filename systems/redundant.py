@@ -27,7 +27,6 @@ from pydrake.autodiffutils import AutoDiffXd
 from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
 from safl.systems.laws import LawOutput, TaskLawBase, solve_small, values
-from safl.systems.projection import BoxBounds
 from safl.systems.config import SubtaskConfig, validate_subtask_config
 from safl.systems.subtasks import JointLimitObjective, make_objective, subtask_function
 

@@ -52,7 +52,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from safl.systems.config import (TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ, SimToRealConfig)
+from safl.systems.config import TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ
 
 def quantize(q: np.ndarray, bits: int) -> np.ndarray:
     """Mid-tread quantization of angles [rad] to ``2 pi / 2^bits``."""
