@@ -733,7 +733,9 @@ def initial_offset(s) -> float:
     x_d0 = make_trajectory(tr).evaluate(0.0)[0]
     d = float(np.linalg.norm(x_d0 - p))
     if not d < s.max_task_error_m:
-        _fail("trajectory", f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
+        fields = ("trajectory.x0" if tr.kind == "paper" else
+                  " / ".join(f"trajectory.{k}" for k in ("center", "radius", "phase")))
+        _fail(fields, f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
                             f"effector ({p[0]:.4g}, {p[1]:.4g}) m, beyond max_task_error_m = {s.max_task_error_m:g} m "
-                            f"(the guard would stop the run at t = 0); move trajectory.x0/center or robot.q0")
+                            f"(the guard would stop the run at t = 0); move the trajectory or robot.q0")
     return d

@@ -74,6 +74,8 @@ SPEC_BY_SCENARIO = {
     ("known-jacobian-sim-to-real", "sim_to_real.period_s"): "rrr",
     ("known-jacobian-sim-to-real", "simulator.max_step_size"): "rra",
     ("redundant", "robot.q0"): "**r",
+    # a circle centred at 0 or at -1 m starts 0.6 m / 2 m from the arm: beyond the guard at t = 0
+    ("uncertain-jacobian-pe", "trajectory.center"): "rrr",
 }
 #: blocks mutated for each scenario (known-jacobian: all; the others: what they add)
 BLOCKS = {
@@ -125,8 +127,18 @@ def _misspelt(path: str) -> str:
     return ".".join(keys)
 
 
+def _blocks(name: str):
+    """The blocks mutated for ``name``: :data:`BLOCKS`, else the leaves in which the scenario
+    differs from ``known-jacobian`` (what it adds)."""
+    if name in BLOCKS:
+        return BLOCKS[name]
+    base = dict(_leaves(yaml.safe_load(dump_scenario(load_scenario("known-jacobian")))))
+    own = dict(_leaves(yaml.safe_load(dump_scenario(load_scenario(name)))))
+    return tuple(k for k, v in own.items() if k != "name" and base.get(k) != v)
+
+
 def _selected(name: str, path: str) -> bool:
-    blocks = BLOCKS[name]
+    blocks = _blocks(name)
     return blocks is None or any(path == b or path.startswith(b + ".") for b in blocks)
 
 
@@ -176,7 +188,7 @@ def scenario_cases() -> list[Case]:
                 cases.append(Case(f"{name}:{path}={tag}", base, path, verdict, _override(path, v)))
             bad_key = _misspelt(path)
             cases.append(Case(f"{name}:{path}=misspelt", base, bad_key, "r", _override(bad_key, value)))
-        if BLOCKS[name] is None:
+        if _blocks(name) is None:
             for block in STRUCTS:
                 for tag, v in (("scalar", 5), ("null", None), ("list", [1, 2])):
                     cases.append(Case(f"{name}:{block}={tag}", base, block, "r", _override(block, v)))
