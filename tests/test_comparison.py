@@ -315,9 +315,7 @@ def test_bad_controller_names_are_rejected_with_the_valid_list(capsys):
     sc.controller = "NN"
     with pytest.raises(ValueError, match="afl-fixed-fair"):
         build_closed_loop(sc)
-    with pytest.raises(SystemExit) as exit_info:
-        cli_main(["simulate", "--controller", "bogus", "--duration", "0.1"])
-    assert exit_info.value.code == 2
+    assert cli_main(["simulate", "--controller", "bogus", "--duration", "0.1"]) == 2
     msg = capsys.readouterr().err
     assert "invalid choice" in msg and all(name in msg for name in COMPARISON)
     # negative control: a valid name is accepted

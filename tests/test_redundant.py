@@ -204,8 +204,8 @@ def test_non_redundant_robot_rejected():
 
 
 @pytest.mark.parametrize("field,value,match", [
-    ("k_s", -1.0, r"subtask\.k_s.*>= 0"), ("k_s", float("nan"), r"subtask\.k_s"),
-    ("c_s", 0.0, r"subtask\.c_s.*> 0"), ("c_s", -2.0, r"subtask\.c_s"),
+    ("k_s", -1.0, r"subtask\.k_s.*(>= 0|\[0, inf\))"), ("k_s", float("nan"), r"subtask\.k_s"),
+    ("c_s", 0.0, r"subtask\.c_s.*(> 0|\(0, inf\))"), ("c_s", -2.0, r"subtask\.c_s"),
     ("objective", "potential_energy", r"subtask\.objective"),
 ])
 def test_invalid_subtask_rejected(field, value, match):
