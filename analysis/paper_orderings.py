@@ -23,13 +23,7 @@ from typing import Iterable, Sequence
 PAPER_METRICS = ("int_e2", "int_tau2")
 
 
-def _rows_default():
-    from safl.analysis.reproduce import ROWS
-
-    return ROWS
-
-
-def paper_orderings(records: Iterable, rows: Sequence | None = None, metrics: Sequence[str] = PAPER_METRICS,
+def paper_orderings(records: Iterable, rows: Sequence, metrics: Sequence[str] = PAPER_METRICS,
                     tie_rtol: float = 0.02) -> list[dict]:
     """Per case, metric and pair of the paper's rows: on how many seeds the simulated
     ordering agrees with the paper's.
@@ -52,7 +46,6 @@ def paper_orderings(records: Iterable, rows: Sequence | None = None, metrics: Se
     Raises:
         ValueError: a metric without paper values, or ``tie_rtol`` not in [0, 1).
     """
-    rows = _rows_default() if rows is None else rows
     if not (0.0 <= tie_rtol < 1.0):
         raise ValueError(f"tie_rtol: must be in [0, 1), got {tie_rtol}")
     for m in metrics:
@@ -96,7 +89,7 @@ def paper_orderings(records: Iterable, rows: Sequence | None = None, metrics: Se
     return out
 
 
-def paper_ordering_lines(records: Iterable, rows: Sequence | None = None, metrics: Sequence[str] = PAPER_METRICS,
+def paper_ordering_lines(records: Iterable, rows: Sequence, metrics: Sequence[str] = PAPER_METRICS,
                          tie_rtol: float = 0.02) -> list[str]:
     """One Markdown bullet per comparison of :func:`paper_orderings`, e.g. ``- known, int_e2:
     paper row 1 (afl) 0.087 < row 2 (nn) 0.3315; reproduced: partly, 1 of 3 seeds (median

@@ -37,8 +37,11 @@ import numpy as np
 
 from safl.analysis import plots
 from safl.analysis.effort_matching import match_effort
+from safl.analysis.excitation import fig6_caption
 from safl.analysis.metrics import compute_metrics, link_length_estimates, task_error_series, true_link_lengths
+from safl.analysis.paper_orderings import paper_ordering_lines
 from safl.analysis.simulation import SimulationDivergedError, simulate
+from safl.analysis.visualize import replay_links_markdown, write_replays
 from safl.models.scenario import apply_sim_to_real, load_scenario, validate_scenario
 from safl.versions import drake_version
 
@@ -105,6 +108,10 @@ ROWS: tuple[RowSpec, ...] = (
 )
 #: which AFL row an effort-matched row (or a ratio) refers to.
 AFL_ROW = {"known": 1, "uncertain": 4, "true": 1}
+#: the rows whose first-seed run is replayed in Meshcat (one per Jacobian case)
+REPLAY_ROWS = {"known-jacobian": 1, "uncertain-jacobian": 4}
+#: the persistently exciting uncertain-Jacobian scenario whose Fig. 6 stands beside row 4's
+PE_SCENARIO = "uncertain-jacobian-pe"
 
 
 @dataclass
@@ -242,7 +249,7 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
                     rec.match_range = tuple(float(v) for v in m.achieved_range)
             else:
                 try:
-                    res = simulate(sc)
+                    res = simulate(sc, keep_diagram=seed == seeds[0] and spec.row in REPLAY_ROWS.values())
                     rec = _record(spec, seed, res, sc.gains.K_r, _time.perf_counter() - t0)
                 except SimulationDivergedError as err:
                     rec = _failed(spec, seed, sc.gains.K_r, _time.perf_counter() - t0, err)
@@ -252,7 +259,9 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
                 first[spec.row] = res
             status = (f"int_e2 = {rec.int_e2:.4g} m^2 s, int_tau2 = {rec.int_tau2:.6g} N^2 m^2 s"
                       if rec.status == "ok" else rec.status[:120])
-            log(f"{prefix}: {status}  ({rec.wall_time_s:.1f} s; {_time.perf_counter() - t_start:.0f} s total)")
+            elapsed = _time.perf_counter() - t_start
+            log(f"{prefix}: {status}  ({rec.wall_time_s:.1f} s; {elapsed:.0f} s elapsed, "
+                f"~{elapsed * (total - k) / k:.0f} s left)")
     return records, first
 
 
@@ -390,6 +399,15 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
     return "\n".join(lines)
 
 
+def _fig6(res, title: str, path: Path) -> Path:
+    """Fig. 6 of ``res`` with its caption (the measured excitation and outcome) under the axes."""
+    import textwrap
+
+    fig = plots.link_lengths_figure(res.t, link_length_estimates(res), true_link_lengths(res), title,
+                                    caption="\n".join(textwrap.wrap(fig6_caption(res), 120)))
+    return plots.save(fig, path)
+
+
 def write_figures(first: dict, out: Path, summary: list[dict]) -> dict[str, Path]:
     """Figs. 2-7 (paper style) from the first seed's runs, plus two comparison figures."""
     paths: dict[str, Path] = {}
@@ -406,9 +424,8 @@ def write_figures(first: dict, out: Path, summary: list[dict]) -> dict[str, Path
         paths["fig5"] = plots.save(plots.torque_figure(
             afl_u.t, afl_u.tau, "Fig. 5: uncertain Jacobian, control torque τ(t) (AFL)"),
             out / "fig5_uncertain_torque.png")
-        paths["fig6"] = plots.save(plots.link_lengths_figure(
-            afl_u.t, link_length_estimates(afl_u), true_link_lengths(afl_u),
-            "Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)"), out / "fig6_link_lengths.png")
+        paths["fig6"] = _fig6(afl_u, "Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)",
+                              out / "fig6_link_lengths.png")
     paths["fig7"] = plots.save(plots.membership_figure(0.0, 2.0, "Fig. 7: 1-D MF for $\\Delta = 2$, $p = 0$"),
                                out / "fig7_membership.png")
     labels = {r["row"]: f"{r['row']}: {r['controller']} ({r['gains'].split(' (')[0].split(':')[0]})" for r in summary}
@@ -425,21 +442,52 @@ FIGURE_CAPTIONS = (
     ("fig4", "Fig. 4. Uncertain Jacobian case: task-space tracking error e(t) (row 4, AFL)."),
     ("fig5", "Fig. 5. Uncertain Jacobian case: control input torque τ(t) (row 4)."),
     ("fig6", "Fig. 6. Uncertain Jacobian case: estimates of the link lengths (row 4; dashed: true lengths)."),
+    ("fig6_pe", "Fig. 6 on the persistently exciting path (scenario uncertain-jacobian-pe, AFL)."),
     ("fig7", "Fig. 7. 1-D MF for Δ = 2, p = 0."),
     ("compare_known", "Beyond the paper: ‖e(t)‖ of every known-Jacobian row (log scale)."),
     ("compare_uncertain", "Beyond the paper: ‖e(t)‖ of every uncertain-Jacobian row (log scale)."),
 )
 
 
-def write_index(out: Path, table_md: str, fig_paths: dict[str, Path], header: str) -> Path:
-    lines = [header, "", table_md, "", "## Figures", ""]
-    for key, caption in FIGURE_CAPTIONS:
+def write_index(out: Path, table_md: str, fig_paths: dict[str, Path], header: str,
+                orderings: Sequence[str] = (), captions: dict[str, str] | None = None, extra: str = "") -> Path:
+    """``index.md``: the header, the table, one line per paper comparison (is the paper's
+    ordering reproduced, over how many seeds), every figure with its caption
+    (``captions`` replaces a default caption of :data:`FIGURE_CAPTIONS`), and ``extra``."""
+    captions = {**dict(FIGURE_CAPTIONS), **(captions or {})}
+    lines = [header, "", table_md, ""]
+    if orderings:
+        lines += ["## Is the paper's ordering reproduced?", "",
+                  "One line per pair of the paper's rows of a Jacobian case and figure of merit (the paper's "
+                  "values give the claimed order; 'reproduced' counts the seeds whose simulated values are in "
+                  "that order).", "", *orderings, ""]
+    lines += ["## Figures", ""]
+    for key in [k for k, _ in FIGURE_CAPTIONS] + [k for k in captions if k not in dict(FIGURE_CAPTIONS)]:
         if key in fig_paths:
-            lines += [f"![{caption}]({fig_paths[key].name})", "", f"*{caption}*", ""]
+            lines += [f"![{captions[key]}]({fig_paths[key].name})", "", f"*{captions[key]}*", ""]
+    if extra:
+        lines += [extra, ""]
     lines += ["Files: `table2.csv` (per row), `runs.csv` (per simulation), `table2.md`.", ""]
     path = out / "index.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _pe_run(seed: int, duration: float | None, mode: str, log):
+    """The AFL run of :data:`PE_SCENARIO` (for the second Fig. 6), or ``None`` if it stopped."""
+    sc = load_scenario(PE_SCENARIO)
+    if mode == "sim-to-real":
+        apply_sim_to_real(sc)
+    sc.seed = int(seed)
+    if duration is not None:
+        sc.duration_s = float(duration)
+    try:
+        res = simulate(sc)
+    except SimulationDivergedError as err:
+        log(f"{PE_SCENARIO}: {err}")
+        return None
+    log(f"{PE_SCENARIO}: int_e2 = {res.int_e2:.4g} m^2 s ({res.wall_time_s:.1f} s)")
+    return res
 
 
 def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int = 1,
@@ -481,12 +529,27 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     (out / "table2.md").write_text(table_md + "\n")
     paths["table2_md"] = out / "table2.md"
     figs = write_figures(first, out, summary)
+    captions = {}
+    if first.get(4) is not None:
+        captions["fig6"] = fig6_caption(first[4])
+    pe = _pe_run(seed_list[0], duration, mode, log or (lambda s: None))
+    if pe is not None:
+        figs["fig6_pe"] = _fig6(pe, "Fig. 6 (persistently exciting path): estimates of link lengths (AFL)",
+                                out / "fig6_link_lengths_pe.png")
+        captions["fig6_pe"] = fig6_caption(pe)
     paths.update(figs)
+    replays = {name: first[row] for name, row in REPLAY_ROWS.items() if first.get(row) is not None}
+    replay_md = ""
+    if replays:
+        replay_paths = write_replays(replays, out)
+        paths.update({f"replay_{k}": v for k, v in replay_paths.items()})
+        replay_md = replay_links_markdown(replay_paths, out)
     import safl
     header = (f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
               f"safl {safl.__version__}, drake {drake_version()}; "
               f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
               f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`).")
-    paths["index"] = write_index(out, table_md, figs, header)
+    paths["index"] = write_index(out, table_md, figs, header, paper_ordering_lines(records, rows), captions,
+                                 replay_md)
     return ReproduceResult(rows=tuple(rows), runs=records, summary=summary, rankings=ranks, paths=paths,
                            table_markdown=table_md)

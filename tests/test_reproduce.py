@@ -19,7 +19,7 @@ from safl.analysis.simulation import simulate
 PAPER = {1: (0.0870, 5.758e3), 2: (0.3315, 5.811e3), 3: (0.5828, 1.399e4),
          4: (0.5423, 4.183e3), 5: (1.2020, 4.250e3), 6: (0.6859, 7.285e3)}
 FIGURES = ["fig2_known_error.png", "fig3_known_torque.png", "fig4_uncertain_error.png",
-           "fig5_uncertain_torque.png", "fig6_link_lengths.png", "fig7_membership.png"]
+           "fig5_uncertain_torque.png", "fig6_link_lengths.png", "fig6_link_lengths_pe.png", "fig7_membership.png"]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -43,6 +43,22 @@ def test_reproduce_writes_every_output(short_run, capsys):
         assert f"]({name})" in index, name
     # negative control: a figure that was not written is not referenced
     assert "](fig8" not in index
+
+
+def test_index_has_orderings_fig6_captions_and_replays(short_run):
+    """The paper-ordering lines (12: 3 pairs x 2 figures x 2 cases), Fig. 6 captions stating the
+    measured excitation, and one Meshcat replay per Jacobian case, linked."""
+    out, _ = short_run
+    index = (out / "index.md").read_text()
+    orderings = [ln for ln in index.splitlines() if ln.startswith("- ") and "reproduced:" in ln]
+    assert len(orderings) == 12 and all(" of 1 seeds" in ln for ln in orderings)
+    captions = [ln for ln in index.splitlines() if ln.startswith("*Fig. 6 (")]
+    assert len(captions) == 2 and all("lambda_min(int W_J^T W_J dt) =" in c for c in captions)
+    assert any("uncertain-jacobian-pe" in c for c in captions)
+    for name in ("known-jacobian", "uncertain-jacobian"):
+        replay = out / f"replay-{name}.html"
+        assert replay.stat().st_size > 10_000 and f"](replay-{name}.html)" in index
+    assert "](replay-redundant.html)" not in index  # negative control: no replay that was not written
 
 
 def test_table_has_the_rows_columns_and_paper_values(short_run):
