@@ -21,6 +21,8 @@ nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+#: the proof-versus-simulation notebooks (a ``report`` of check_lyapunov)
+LYAPUNOV = [p for p in NOTEBOOKS if p.stem.startswith("lyapunov_")]
 KERNEL = "safl-test-python"
 #: appended to each notebook by the test: prints the live report of the run as JSON
 PROBE = ('import json\nprint("SAFL_REPORT " + json.dumps({"passed": bool(report["passed"]), '
@@ -79,7 +81,7 @@ def _check_report(rep: dict, text: str) -> None:
     assert f"samples analysed: {rep['num_samples']} over" in text
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", LYAPUNOV, ids=[p.stem for p in LYAPUNOV])
 def test_notebook_runs(path, kernel_env, monkeypatch):
     monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
     # the inline backend (what Jupyter uses): figures come back as image/png outputs
@@ -106,3 +108,27 @@ def test_notebook_runs(path, kernel_env, monkeypatch):
     _check_report(_report_of(nb.cells[-3].outputs), text)
     with pytest.raises(AssertionError, match="checks failed"):
         _check_report(_report_of(nb.cells[-1].outputs), text)
+
+
+LINEARIZATION_PROBE = 'import json\nprint("SAFL_REPORT " + json.dumps({"passed": bool(report["passed"]), "num_samples": 0}))'
+
+
+def test_linearization_notebook_runs(kernel_env, monkeypatch):
+    """The linearization notebook: AutoDiff A matches central differences (its report), the
+    mode table is printed from the run, a figure is drawn; the failed-report control must
+    be seen as failed."""
+    path = Path(__file__).resolve().parents[1] / "notebooks" / "linearization.ipynb"
+    monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    monkeypatch.setenv("SAFL_NOTEBOOK_LINEARIZE_T", "1.0")
+    nb = nbformat.read(path, as_version=4)
+    nb.cells += [nbformat.v4.new_code_cell(LINEARIZATION_PROBE), nbformat.v4.new_code_cell('report["passed"] = False'),
+                 nbformat.v4.new_code_cell(LINEARIZATION_PROBE)]
+    client = nbclient.NotebookClient(nb, timeout=600, kernel_name=KERNEL,
+                                     resources={"metadata": {"path": str(path.parent)}})
+    client.execute()
+    text = "".join(o.get("text", "") for c in nb.cells[:-3] if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "AutoDiff vs central differences" in text and "| joint-space PD 1 |" in text and "t = 1 s" in text
+    assert any("image/png" in o.get("data", {}) for c in nb.cells for o in c.get("outputs", [])), "no figure"
+    assert _report_of(nb.cells[-3].outputs)["passed"] is True
+    assert _report_of(nb.cells[-1].outputs)["passed"] is False  # negative control
