@@ -77,3 +77,18 @@ def test_linearize_matches_finite_differences(capsys):
     assert out["max_rel_diff"] < 1e-6
     other = ex.linearize(3.0)  # negative control: another point of the trajectory, another A
     assert np.max(np.abs(other["A"] - out["A_fd"])) > 1e-3 * np.max(np.abs(out["A"]))
+
+
+def test_readme_snippet_is_the_example_code():
+    """The README's embedding snippet is ``build_diagram`` of examples/embed_controller.py,
+    character for character (so the README shows code that the tests run)."""
+    import inspect
+    import re
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    m = re.search(r"<!-- example: examples/embed_controller.py build_diagram -->\n```python\n(.*?)```", readme, re.S)
+    assert m, "README: the marked example block is missing"
+    source = inspect.getsource(_load("embed_controller").build_diagram)
+    assert m.group(1) == source
+    # negative control: a changed line would be noticed
+    assert m.group(1).replace("seed=0", "seed=1") != source
