@@ -15,6 +15,12 @@ in Table II and that ``safl montecarlo`` writes per seed; nothing else computes 
 - ``max_e_norm_after_transient`` and ``rms_e_after_transient`` [m] use the transient
   ``min(10 s, duration / 2)`` (defined for short Monte Carlo runs too); the RMS is the
   trapezoid rule over the reconstructed grid (the logged steps where no grid exists).
+- ``min_joint_limit_margin_rad`` [rad]: the smallest distance of any driven joint to its
+  position limit (from the model file) over the run, ``min_k,i min(q_i - lo_i, hi_i - q_i)``,
+  negative when a limit is crossed (the continuous plant does not enforce the limits);
+  taken over the logged steps *and* the reconstructed 10 ms grid of joint positions (the
+  same cubic Hermite reconstruction as the task error), so a crossing between two long
+  integrator steps is not missed. ``None`` when no driven joint has a finite limit.
 - Other peaks (torques, estimates) are over the logged steps. Undefined figures are
   ``None`` (JSON ``null``), never NaN.
 - Law-specific figures: the redundant law's subtask signals ``y_s``, ``psi`` (61) and the
@@ -28,7 +34,7 @@ import math
 import numpy as np
 
 from safl.analysis.simulation import SimulationResult
-from safl.models.robot import make_planar_arm_plant
+from safl.models.robot import VARIANTS, make_robot_plant
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.subtasks import make_objective
 
@@ -90,7 +96,7 @@ def _finite_min(values: np.ndarray) -> float | None:
 # ------------------------------------------------------------------ law-specific signals
 def scenario_kinematics(scenario) -> EndEffectorKinematics:
     """A stand-alone ``EndEffectorKinematics`` of the scenario's arm."""
-    plant, arm = make_planar_arm_plant(scenario.robot.variant)
+    plant, arm = make_robot_plant(scenario.robot.variant)
     return EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
 
 
@@ -116,8 +122,30 @@ def link_length_estimates(res: SimulationResult) -> np.ndarray:
 
 def true_link_lengths(res: SimulationResult) -> np.ndarray:
     """The model's link lengths ``Phi_J`` [m] (analysis only; the controller never sees them)."""
-    _, arm = make_planar_arm_plant(res.scenario.robot.variant)
-    return np.asarray(arm.link_lengths, dtype=float)
+    variant = res.scenario.robot.variant
+    if variant in VARIANTS:
+        _, arm = make_robot_plant(variant)
+        return np.asarray(arm.link_lengths, dtype=float)
+    from safl.systems.serial_chain import true_offset_parameters  # spatial arm: the "lengths" regressor's Phi_J
+    plant, arm = make_robot_plant(variant)
+    return true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
+
+
+def joint_limit_margin(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float | None:
+    """``min over samples and joints of min(q - lower, upper - q)`` [rad] for positions
+    ``q (N, n)`` and limits ``(n,)``; negative when a limit is crossed; joints without a
+    finite limit are ignored (``None`` when none has one)."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    margin = np.minimum(q - np.asarray(lower, float), np.asarray(upper, float) - q)
+    margin = margin[:, np.all(np.isfinite(margin), axis=0)]
+    return float(margin.min()) if margin.size else None
+
+
+def _min_joint_limit_margin(res: SimulationResult) -> float | None:
+    if res.q_lower is None:
+        return None
+    q = res.q if res.q_fine is None else np.vstack([res.q, res.q_fine])  # logged steps + reconstructed grid
+    return joint_limit_margin(q, res.q_lower, res.q_upper)
 
 
 def _redundant_metrics(res: SimulationResult) -> dict:
@@ -168,6 +196,7 @@ def compute_metrics(res: SimulationResult) -> dict:
                                                      res.estimate_upper, res.estimate_layer),
         "outer_set_violation": outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
         "min_sigma_J": _finite_min(res.sigma_min),
+        "min_joint_limit_margin_rad": _min_joint_limit_margin(res),
         "sim_time_s": float(res.sim_time_s),
         "wall_time_s": float(res.wall_time_s),
         "realtime_factor": res.sim_time_s / res.wall_time_s if res.wall_time_s > 0 else None,

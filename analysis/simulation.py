@@ -20,7 +20,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import Integrator, LogVectorOutput
 
-from safl.models.robot import ArmModel, add_planar_arm
+from safl.models.robot import ArmModel, add_robot
 from safl.models.scenario import validate_scenario
 from safl.systems.closed_loop import (actuation_selector, connect_task_sensor, connect_task_space_controller,
                                       connect_with_sensors, make_sampled, with_measured_task_input)
@@ -41,7 +41,7 @@ class ClosedLoop:
 
     diagram: Diagram
     plant: MultibodyPlant
-    arm: ArmModel
+    arm: ArmModel  # or a SpatialArmModel (models/arms.py)
     controller: TaskSpaceController
     trajectory: object
     quadrature: Integrator
@@ -63,12 +63,13 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     validate_scenario(scenario)
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
-    arm = add_planar_arm(plant, scenario.robot.variant)
+    arm = add_robot(plant, scenario.robot.variant)  # a planar arm or a spatial arm (models/arms.py)
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
     if faults is not None:
         faults.add_bodies(plant, arm)
     plant.Finalize()
-    trajectory = make_trajectory(scenario.trajectory)
+    q0, _ = initial_state(scenario, arm)
+    trajectory = make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
     if controller_factory is None:
         options = ControllerOptions(subtask=scenario.subtask, kinematic_adaptation=scenario.kinematic_adaptation,
                                     reference_trajectory=trajectory)
@@ -114,6 +115,31 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
                       faults.initial_actions if faults else [], faults.timed_actions if faults else [])
 
 
+def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
+    """``(q0, v0)`` of the driven joints [rad], [rad/s]: the scenario's ``robot.q0``/``v0``,
+    or the arm's nominal ``q0`` / rest where they are empty."""
+    q0 = np.asarray(scenario.robot.q0 if len(scenario.robot.q0) else arm.q0, dtype=float)
+    v0 = np.asarray(scenario.robot.v0, dtype=float) if len(scenario.robot.v0) else np.zeros(len(arm.joints))
+    return q0, v0
+
+
+def initial_task_position(plant: MultibodyPlant, arm, q0: np.ndarray) -> np.ndarray:
+    """``x(q0)``: the task point in the task coordinates at the driven joints' ``q0`` (the
+    other positions at their defaults) [m], shape ``(m,)``."""
+    ctx = plant.CreateDefaultContext()
+    for k, j in enumerate(arm.joints):
+        j.set_angle(ctx, q0[k])
+    p = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1),
+                                  plant.world_frame())
+    return p[list(arm.task_axes), 0].copy()
+
+
+def joint_limits(arm) -> tuple[np.ndarray, np.ndarray]:
+    """Position limits ``(lower, upper)`` of the driven joints from the model [rad] (inf where none)."""
+    return (np.array([j.position_lower_limits()[0] for j in arm.joints]),
+            np.array([j.position_upper_limits()[0] for j in arm.joints]))
+
+
 @dataclass
 class SimulationResult:
     """Logged time series of one run (per integrator step) and run statistics.
@@ -144,6 +170,11 @@ class SimulationResult:
     closed_loop: ClosedLoop | None = None
     t_fine: np.ndarray | None = None
     e_fine: np.ndarray | None = None
+    #: driven-joint positions on the grid ``t_fine`` [rad], ``(K, n)`` (cubic Hermite)
+    q_fine: np.ndarray | None = None
+    #: the driven joints' position limits from the model [rad], ``(n,)`` each
+    q_lower: np.ndarray | None = None
+    q_upper: np.ndarray | None = None
 
 
 #: Grid [s] on which the true task error is reconstructed between integrator steps.
@@ -163,20 +194,23 @@ def hermite_positions(t: np.ndarray, q: np.ndarray, v: np.ndarray, t_query: np.n
     return h00 * q[k] + h10 * h * v[k] + h01 * q[k + 1] + h11 * h * v[k + 1]
 
 
-def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S):
+def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S,
+                            return_positions: bool = False):
     """The true task error ``x_d(t) - x(q(t))`` on a uniform grid of step ``dt``.
 
     The per-step log misses what happens between integrator steps (with a 0.5 s step a
     peak can fall between samples); the joint positions are reconstructed there by cubic
     Hermite interpolation of the logged ``q`` and ``qdot`` (exact derivatives, so the
     interpolation error is fourth order in the step), and ``x`` by the plant's forward
-    kinematics. Returns ``(t_grid, e_grid)`` or ``(None, None)`` when the plant's state is
-    not continuous or its positions are not integrals of its velocities.
+    kinematics (any task axes: the planar arms' ``(x, z)``, the spatial arms' ``(x, y, z)``).
+    Returns ``(t_grid, e_grid)`` or ``(None, None)`` when the plant's state is not
+    continuous or its positions are not integrals of its velocities; with
+    ``return_positions``, ``(t_grid, e_grid, Q_grid)`` (all plant positions on the grid).
     """
     plant = loop.plant
     nq, nv = plant.num_positions(), plant.num_velocities()
     if plant.time_step() > 0 or nq != nv or len(t) < 2 or not hasattr(loop.trajectory, "evaluate"):
-        return None, None
+        return (None, None, None) if return_positions else (None, None)
     t_grid = np.arange(t[0], t[-1], dt)
     t_grid = np.append(t_grid, t[-1])
     Q = hermite_positions(t, X[:, :nq], X[:, nq:], t_grid)
@@ -189,7 +223,7 @@ def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: 
         plant.SetPositions(ctx, qi)
         x = plant.CalcPointsPositions(ctx, frame_E, p_EP, world)[axes, 0]
         e[i] = loop.trajectory.evaluate(ti)[0] - x
-    return t_grid, e
+    return (t_grid, e, Q) if return_positions else (t_grid, e)
 
 
 #: Wall time [s] between two calls of a run's ``progress`` callback.
@@ -241,8 +275,7 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     pc = plant.GetMyMutableContextFromRoot(context)
-    q0 = np.asarray(scenario.robot.q0, float)
-    v0 = np.asarray(scenario.robot.v0, float)
+    q0, v0 = initial_state(scenario, loop.arm)
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
@@ -284,7 +317,8 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     m = ctrl.num_task
     desired = log("desired").data().T
     bounds = ctrl.estimate_bounds()
-    t_fine, e_fine = true_task_error_on_grid(loop, t, X)
+    t_fine, e_fine, Q_fine = true_task_error_on_grid(loop, t, X, return_positions=True)
+    q_lower, q_upper = joint_limits(loop.arm)
     return SimulationResult(
         scenario=scenario, t=t, q=X[:, qi], v=X[:, vi],
         tau=log("tau").data().T, e=log("e").data().T, r=log("r").data().T, x=log("x").data().T,
@@ -298,5 +332,6 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         estimate_upper=None if bounds is None else bounds.upper,
         estimate_layer=None if bounds is None else bounds.layer,
         closed_loop=loop if keep_diagram else None,
-        t_fine=t_fine, e_fine=e_fine,
+        t_fine=t_fine, e_fine=e_fine, q_fine=None if Q_fine is None else Q_fine[:, qi],
+        q_lower=q_lower, q_upper=q_upper,
     )

@@ -274,6 +274,11 @@ ARMS: dict[str, Callable[[MultibodyPlant], SpatialArmModel]] = {
 }
 
 
+#: variant name -> (driven joints n, task coordinates m), known without loading the model
+ARM_SIZES: dict[str, tuple[int, int]] = {"panda": (len(PANDA_JOINTS), 3), "ur5": (len(UR5_JOINTS), 3),
+                                         "ur5-wrist-locked": (3, 3)}
+
+
 def add_arm(plant: MultibodyPlant, variant: str) -> SpatialArmModel:
     """Adds the arm ``variant`` (a key of :data:`ARMS`) to an un-finalized ``plant``.
 

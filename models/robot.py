@@ -11,7 +11,7 @@ horizontal ``x`` and vertical ``y``; gravity is Drake's default ``-z``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
@@ -32,6 +32,8 @@ GRAVITY = 9.81  # [m / s^2]
 TASK_AXES = (0, 2)  # world x and z
 
 VARIANTS = {"2dof": "planar_2dof_locked.urdf", "3dof": "planar_3dof.urdf"}
+#: nominal initial configuration of each planar variant [rad] (end effector at (0.65, 0.25) m)
+PLANAR_Q0 = {"2dof": (0.0, np.pi / 2), "3dof": (0.0, 0.0, np.pi / 2)}
 
 
 @dataclass
@@ -46,6 +48,7 @@ class ArmModel:
         task_axes: world axes of the task coordinates.
         link_lengths: lengths of the links moved by ``joints`` [m] (the true Phi_J).
         base_position: task-space position of the first driven joint [m].
+        q0: nominal initial configuration [rad], shape ``(n,)`` (:data:`PLANAR_Q0`).
     """
 
     model_instance: ModelInstanceIndex
@@ -55,6 +58,7 @@ class ArmModel:
     task_axes: tuple[int, int]
     link_lengths: tuple[float, ...]
     base_position: np.ndarray
+    q0: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def model_path(variant: str) -> Path:
@@ -83,6 +87,7 @@ def add_planar_arm(plant: MultibodyPlant, variant: str = "2dof", gravity: float 
         task_axes=TASK_AXES,
         link_lengths=tuple(lengths),
         base_position=base,
+        q0=np.array(PLANAR_Q0[variant], dtype=float),
     )
 
 
@@ -90,5 +95,57 @@ def make_planar_arm_plant(variant: str = "2dof", time_step: float = 0.0) -> tupl
     """A finalized stand-alone plant holding only the arm (for analysis and tests)."""
     plant = MultibodyPlant(time_step)
     arm = add_planar_arm(plant, variant)
+    plant.Finalize()
+    return plant, arm
+
+
+# ------------------------------------------------------------------ every robot variant
+def _spatial_arms() -> dict:
+    from safl.models.arms import ARMS  # the spatial arms of example-robot-data (models/arms.py)
+    return ARMS
+
+
+def robot_variants() -> list[str]:
+    """Every valid ``robot.variant``: the planar :data:`VARIANTS` and the spatial
+    :data:`safl.models.arms.ARMS` (the one registry of robot names)."""
+    return list(VARIANTS) + list(_spatial_arms())
+
+
+def robot_sizes(variant: str) -> tuple[int, int]:
+    """``(n, m)``: driven joints and task coordinates of ``variant``, without loading a model.
+
+    Raises:
+        ValueError: unknown ``variant`` (the message lists the valid names).
+    """
+    if variant in VARIANTS:
+        return len(PLANAR_Q0[variant]), len(TASK_AXES)
+    from safl.models.arms import ARM_SIZES
+    if variant in ARM_SIZES:
+        return ARM_SIZES[variant]
+    raise ValueError(f"robot.variant: expected one of {robot_variants()}, got {variant!r}")
+
+
+def add_robot(plant: MultibodyPlant, variant: str):
+    """Adds the robot ``variant`` (any name of :func:`robot_variants`) to an un-finalized
+    ``plant``; returns its :class:`ArmModel` (planar) or
+    :class:`~safl.models.arms.SpatialArmModel` (both have ``joints``,
+    ``end_effector_frame``, ``p_EP``, ``task_axes`` and ``q0``).
+
+    Raises:
+        ValueError: unknown ``variant``.
+        ModuleNotFoundError: a spatial arm without the ``example-robot-data`` package.
+    """
+    if variant in VARIANTS:
+        return add_planar_arm(plant, variant)
+    arms = _spatial_arms()
+    if variant in arms:
+        return arms[variant](plant)
+    raise ValueError(f"robot.variant: expected one of {robot_variants()}, got {variant!r}")
+
+
+def make_robot_plant(variant: str, time_step: float = 0.0):
+    """A finalized stand-alone plant holding only the robot ``variant`` (analysis, tests)."""
+    plant = MultibodyPlant(time_step)
+    arm = add_robot(plant, variant)
     plant.Finalize()
     return plant, arm

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from safl.models.robot import VARIANTS
+from safl.models.robot import robot_sizes, robot_variants
 from safl.systems.config import Scenario, validate_faults, validate_sim_to_real, validate_subtask_config
 from safl.systems.factory import CONTROLLERS, LAWS
 from safl.systems.trajectories import TRAJECTORY_KINDS
@@ -68,12 +68,11 @@ def validate_scenario(s: Scenario) -> None:
         raise ValueError(f"controller: expected one of {list(CONTROLLERS)}, got {s.controller!r}")
     if not (np.isfinite(s.duration_s) and s.duration_s > 0):
         raise ValueError(f"duration_s: must be > 0, got {s.duration_s}")
-    if s.robot.variant not in VARIANTS:
-        raise ValueError(f"robot.variant: expected one of {list(VARIANTS)}, got {s.robot.variant!r}")
-    n = 2 if s.robot.variant == "2dof" else 3
-    if len(s.robot.q0) != n or len(s.robot.v0) != n:
-        raise ValueError(f"robot.q0 / robot.v0: need {n} entries for variant {s.robot.variant}, "
-                         f"got {s.robot.q0} / {s.robot.v0}")
+    variants = robot_variants()
+    if s.robot.variant not in variants:
+        raise ValueError(f"robot.variant: expected one of {variants}, got {s.robot.variant!r}")
+    n, m = robot_sizes(s.robot.variant)
+    _check_sizes(s, n, m)
     if s.robot.time_step < 0:
         raise ValueError(f"robot.time_step: must be >= 0 (0 = continuous plant), got {s.robot.time_step}")
     if s.trajectory.kind not in TRAJECTORY_KINDS:
@@ -85,6 +84,55 @@ def validate_scenario(s: Scenario) -> None:
     validate_subtask_config(s.subtask)
     if not s.simulator.accuracy > 0 and s.simulator.use_error_control:
         raise ValueError(f"simulator.accuracy: must be > 0 with error control, got {s.simulator.accuracy}")
+
+
+def _size(field: str, value, size: int, what: str, allow_empty: str = "") -> None:
+    """One-line size check: ``field`` must have ``size`` entries (or none, if ``allow_empty``
+    says what empty means)."""
+    k = len(value)
+    if k == size or (allow_empty and k == 0):
+        return
+    empty = f" or none ({allow_empty})" if allow_empty else ""
+    raise ValueError(f"{field}: expected {size} entries ({what}){empty}, got {k}: {list(value)}")
+
+
+def _check_sizes(s: Scenario, n: int, m: int) -> None:
+    """Every per-joint and per-task-coordinate field against the robot's ``n`` driven joints
+    and ``m`` task coordinates (before any model is loaded)."""
+    arm = f"robot.variant {s.robot.variant!r}"
+    joints, task = f"one per driven joint of {arm}", f"one per task coordinate of {arm}"
+    if s.law == "redundant" and not n > m:
+        raise ValueError(f"law: 'redundant' needs more driven joints than task coordinates, {arm} has n = {n}, "
+                         f"m = {m} (use law 'known' or 'uncertain')")
+    if s.law in ("known", "uncertain") and n != m:
+        raise ValueError(f"law: {s.law!r} needs a square Jacobian, {arm} has n = {n} joints and m = {m} task "
+                         f"coordinates (use law 'redundant')")
+    _size("robot.q0", s.robot.q0, n, joints, "the arm's nominal configuration")
+    _size("robot.v0", s.robot.v0, n, joints, "at rest")
+    g = s.gains
+    _size("gains.K_r", g.K_r, n, joints)
+    _size("gains.alpha", g.alpha, m, task)
+    _size("gains.rules_per_input", g.rules_per_input, m, task)
+    tr = s.trajectory
+    if tr.kind == "paper":
+        if m != 2:
+            raise ValueError(f"trajectory.kind: 'paper' (eq. (50)) is 2-D, {arm} has m = {m} task coordinates")
+        _size("trajectory.x0", tr.x0, m, task)
+    else:
+        _size("trajectory.center", tr.center, m, task)
+    if tr.kind in ("figure_eight", "circle") and (tr.kind == "figure_eight" or tr.axis_u or tr.axis_v):
+        _size("trajectory.axis_u", tr.axis_u, m, task)
+        _size("trajectory.axis_v", tr.axis_v, m, task)
+    if tr.kind == "lissajous":
+        _size("trajectory.amplitude", tr.amplitude, m, task)
+        _size("trajectory.frequency", tr.frequency, m, task)
+        _size("trajectory.phases", tr.phases, m, task, "all 0")
+    if not (np.isfinite(tr.smooth_start_s) and tr.smooth_start_s >= 0):
+        raise ValueError(f"trajectory.smooth_start_s: must be a finite time >= 0 s (0 = off), got {tr.smooth_start_s}")
+    if s.law == "uncertain":  # one link length per joint (planar chains, the wrist-locked UR5)
+        links = f"one link length per driven joint of {arm}"
+        _size("kinematic_adaptation.Gamma_J", s.kinematic_adaptation.Gamma_J, n, links)
+        _size("kinematic_adaptation.l_hat0", s.kinematic_adaptation.l_hat0, n, links)
 
 
 #: the committed scenario whose ``sim_to_real`` and ``simulator`` blocks define sim-to-real mode

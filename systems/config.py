@@ -388,7 +388,15 @@ def validate_faults(f: FaultConfig) -> None:
 # ---------------------------------------------------------------- the scenario
 @dc.dataclass
 class RobotScenario:
-    """The plant: model variant, initial state, plant time step (0 = continuous)."""
+    """The plant: model variant, initial state, plant time step (0 = continuous).
+
+    Attributes:
+        variant: a planar arm (``2dof``, ``3dof``) or a spatial arm (``panda``, ``ur5``,
+            ``ur5-wrist-locked``; ``safl.models.robot.robot_variants()``).
+        q0, v0: initial joint positions [rad] and rates [rad/s], one entry per driven joint;
+            an empty ``q0`` is the arm's nominal configuration, an empty ``v0`` is rest.
+        time_step: plant time step [s]; 0 = continuous plant.
+    """
 
     variant: str = "2dof"
     q0: List[float] = dc.field(default_factory=lambda: [0.0, float(np.pi / 2)])
@@ -398,7 +406,25 @@ class RobotScenario:
 
 @dc.dataclass
 class TrajectoryScenario:
-    """``kind: paper`` is eq. (50) from ``x0``; ``kind: circle`` uses center/radius/rate/phase."""
+    """The desired trajectory (``safl.systems.trajectories.TRAJECTORY_KINDS``).
+
+    Kinds and the fields they read (every length in world task coordinates [m], rates
+    [rad/s], phases [rad]; ``m`` entries where a vector):
+
+    - ``paper``: eq. (50) from ``x0`` (``m = 2``).
+    - ``circle``: ``center``, ``radius``, ``rate``, ``phase``; with ``axis_u``/``axis_v``
+      empty the circle of the task plane ``(m = 2)``, else the circle
+      ``c + R (cos(w t + phase) u + sin(w t + phase) v)`` in the plane of the orthonormal
+      ``axis_u``, ``axis_v`` (any ``m >= 2``).
+    - ``lissajous``: ``x_i = center_i + amplitude_i sin(frequency_i t + phases_i)``
+      (``phases`` empty = zeros).
+    - ``figure_eight``: ``center + half_width sin(th) u + half_height sin(2 th) v``,
+      ``th = rate t + phase``, in the plane of ``axis_u``, ``axis_v``.
+
+    ``smooth_start_s``: 0 = off; ``> 0`` blends from the arm's actual ``x(q0)`` (at rest)
+    into the trajectory over that many seconds (quintic, ``SmoothStart``), so a trajectory
+    that does not begin at ``x(q0)`` does not make a torque spike.
+    """
 
     kind: str = "paper"
     x0: List[float] = dc.field(default_factory=lambda: [0.65, 0.25])
@@ -406,6 +432,14 @@ class TrajectoryScenario:
     radius: float = 0.05
     rate: float = 0.2
     phase: float = 0.0
+    axis_u: List[float] = dc.field(default_factory=list)
+    axis_v: List[float] = dc.field(default_factory=list)
+    amplitude: List[float] = dc.field(default_factory=list)
+    frequency: List[float] = dc.field(default_factory=list)
+    phases: List[float] = dc.field(default_factory=list)
+    half_width: float = 0.05
+    half_height: float = 0.025
+    smooth_start_s: float = 0.0
 
 
 def default_simulator_config() -> SimulatorConfig:

@@ -349,19 +349,37 @@ class SmoothStart(Diagram):
             return xr, vr, ar
         return _blend(t, self.T_blend, self.x_start, xr, vr, ar)
 #: ``trajectory.kind`` of a scenario -> the builder of its source system.
+def _circle(tr):
+    if not tr.axis_u and not tr.axis_v:  # the task plane of a planar arm
+        return CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase)
+    return PlaneCircleTrajectory(tr.center, tr.axis_u, tr.axis_v, tr.radius, tr.rate, tr.phase)
+
+
 TRAJECTORY_KINDS = {
     "paper": lambda tr: PaperTrajectory(tr.x0),  # eq. (50)
-    "circle": lambda tr: CircleTrajectory(tr.center, tr.radius, tr.rate, tr.phase),
+    "circle": _circle,
+    "lissajous": lambda tr: LissajousTrajectory(tr.center, tr.amplitude, tr.frequency, tr.phases or None),
+    "figure_eight": lambda tr: FigureEightTrajectory(tr.center, tr.axis_u, tr.axis_v, tr.half_width,
+                                                     tr.half_height, tr.rate, tr.phase),
 }
 
 
-def make_trajectory(config) -> SinusoidalTaskTrajectory:
+def make_trajectory(config, x_start: Sequence[float] | None = None):
     """The source system of a scenario's ``trajectory`` block
-    (:class:`~safl.systems.config.TrajectoryScenario`).
+    (:class:`~safl.systems.config.TrajectoryScenario`); with ``config.smooth_start_s > 0``
+    it is wrapped in :class:`SmoothStart` from ``x_start`` (the arm's ``x(q0)`` [m], required then).
 
     Raises:
         ValueError: an unknown ``kind`` (the message lists the valid ones) or bad geometry.
     """
     if config.kind not in TRAJECTORY_KINDS:
         raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORY_KINDS)}, got {config.kind!r}")
-    return TRAJECTORY_KINDS[config.kind](config)
+    trajectory = TRAJECTORY_KINDS[config.kind](config)
+    T = _scalar("smooth_start_s", getattr(config, "smooth_start_s", 0.0))
+    if T < 0:
+        raise ValueError(f"trajectory.smooth_start_s: must be >= 0 s (0 = off), got {T}")
+    if T == 0:
+        return trajectory
+    if x_start is None:
+        raise ValueError("trajectory.smooth_start_s: the smooth start needs the arm's initial task position x_start")
+    return SmoothStart(trajectory, x_start, T)

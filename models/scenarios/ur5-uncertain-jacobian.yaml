@@ -1,0 +1,80 @@
+# Universal Robots UR5 with its three wrist joints welded at 0 rad (models/arms.py,
+# "ur5-wrist-locked"): 3 driven joints (pan, lift, elbow), task point = the wrist centre:
+# a square 3 x 3 position Jacobian, the spatial analogue of the paper's locked joint.
+# Frozen before any comparison; later changes are logged in CHANGELOG.md with their reason.
+#
+# q(0) = [0, -1.2, 1.6] (the arm's nominal q0; wrist centre at (0.5153, 0.1092, 0.3325) m).
+# Uncertain-Jacobian law (Section V, (37), (42), (43)) with the general serial-chain
+# regressor (systems/serial_chain.py, "lengths": Phi_J = the lengths of the three constant
+# link offsets, true 0.136, 0.442, 0.403 m; their directions are structure, read from the plant).
+# Gains (fixed before any comparison, the same rule on every arm): alpha = 8 I3 (the paper's
+# first-axis value on all three axes), Lambda = 3 rules per input (a = 3^3 = 27 rules),
+# K_r,i = max(2, 20 M_ii(q0) / max_j M_jj(q0)) N m s/rad: the designer sizes the r-loop gain
+# of each joint in proportion to its inertia at the nominal pose (from the published model,
+# evaluated once offline and written here; the controller never reads M), 20 on the
+# heaviest joint as the paper's second joint, floor 2 for the light wrist joints. The
+# adaptation gains, leakages, initial-estimate ranges and projection bounds are the
+# paper's (w_max = 100 N m is about 3x the largest gravity torque, 30 N m on the UR5's
+# shoulder at q0).
+#
+# Kinematic adaptation: the a-priori knowledge "every link offset is between 10 cm and 1 m"
+# (the planar scenario's box), estimates start at (0.2, 0.5, 0.5) m, Gamma_J = I3 (the paper's).
+name: ur5-uncertain-jacobian
+law: uncertain
+controller: afl
+duration_s: 60.0
+seed: 0
+robot:
+  variant: ur5-wrist-locked
+  q0: []
+  v0: []
+  time_step: 0.0
+# Trajectory: a circle of radius 5 cm at 0.5 rad/s in the world y-z plane about x(q0) (the wrist centre at q0),
+# starting at c + R u, 5 cm from the hand (+y); entered through a 1 s smooth start from the
+# arm's actual x(q0) (quintic C2 blend, no torque spike).
+trajectory:
+  kind: circle
+  center: [0.5153, 0.1092, 0.3325]
+  axis_u: [0.0, 1.0, 0.0]
+  axis_v: [0.0, 0.0, 1.0]
+  radius: 0.05
+  rate: 0.5
+  phase: 0.0
+  smooth_start_s: 1.0
+gains:
+  K_r: [14.44, 20.0, 7.06]
+  alpha: [8.0, 8.0, 8.0]
+  Gamma_w: 1.0
+  Gamma_delta: 0.02
+  Gamma_p: 0.07
+  k_w: 0.002
+  k_delta: 0.8
+  k_p: 0.5
+  rules_per_input: [3, 3, 3]
+  input_scaling: []
+  w0_range: [-1.0, 1.0]
+  p0_range: [-1.0, 1.0]
+  delta0_range: [0.1, 1.0]
+  w0_zero: false
+  projection:
+    w_max: 100.0
+    w_layer: 5.0
+    p_max: 10.0
+    p_layer: 0.5
+    delta_min: 0.05
+    delta_max: 10.0
+    delta_layer: 0.05
+  min_sigma_J: 0.01
+simulator:
+  integration_scheme: runge_kutta3
+  accuracy: 0.001
+  max_step_size: 0.01
+  use_error_control: true
+max_task_error_m: 0.5
+kinematic_adaptation:
+  Gamma_J: [1.0, 1.0, 1.0]
+  l_hat0: [0.2, 0.5, 0.5]
+  l_min: 0.1
+  l_max: 1.0
+  layer: 0.02
+  min_sigma_J_hat: 0.01
