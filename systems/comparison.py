@@ -233,11 +233,16 @@ class ComputedTorqueController(TaskSpacePorts, LeafSystem):
     outer loop ``e_dot = -alpha e + J r``), not tuned. The ``r`` output is (9) for
     comparison with the other controllers. It has no estimates (``estimates`` is size 0).
 
+    Redundant arms (``n > m``): ``qddot_ref = J^+ (xddot_ref - Jdot qdot) - (I_n - J^+ J) K_N qdot``
+    with ``J^+ = J^T (J J^T)^{-1}`` (54): the task part is the same, the self-motion is
+    damped at ``K_N = 2 mean(alpha)`` [1/s] (the task's velocity gain, not tuned); ``r`` is
+    then (56) with ``g = 0``.
+
     Ports and accessors are those of :class:`~safl.systems.controller.TaskSpaceController`.
 
     Args:
         kinematics: where x, xdot, J are read; its plant provides the inverse dynamics. The
-            driven joints must be all of the plant's velocities and ``m == n``.
+            driven joints must be all of the plant's velocities and ``n >= m``.
         alpha: diagonal of ``alpha``, shape ``(m,)`` [1/s].
         min_sigma_J: singularity guard on ``sigma_min(J)`` (as the known-Jacobian law).
     """
@@ -246,9 +251,9 @@ class ComputedTorqueController(TaskSpacePorts, LeafSystem):
         LeafSystem.__init__(self)
         plant = kinematics.plant
         n, m = kinematics.num_joints, kinematics.num_task
-        if n != m:
-            raise ValueError(f"computed-torque: the task Jacobian must be square, got {m} task coordinates "
-                             f"and {n} driven joints")
+        if n < m:
+            raise ValueError(f"computed-torque: needs at least as many driven joints as task coordinates, got "
+                             f"{m} task coordinates and {n} driven joints")
         if n != plant.num_velocities():
             raise ValueError(f"computed-torque: the driven joints ({n}) must be all of the plant's "
                              f"{plant.num_velocities()} velocities")
@@ -262,6 +267,7 @@ class ComputedTorqueController(TaskSpacePorts, LeafSystem):
         self.K_p = alpha * alpha
         self.K_v = 2.0 * alpha
         self.alpha = alpha
+        self.K_N = 2.0 * float(np.mean(alpha))  # self-motion damping (n > m) [1/s]
         self.min_sigma = float(min_sigma_J)
         self._ctx = plant.CreateDefaultContext()
         self._forces = MultibodyForces(plant)
@@ -306,11 +312,19 @@ class ComputedTorqueController(TaskSpacePorts, LeafSystem):
         edot = np.asarray(xdot_d) - meas.xdot
         xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
         vdot = np.zeros(plant.num_velocities())
-        vdot[kin.v_index] = np.linalg.solve(meas.J, xdd_ref - Jdot_v)
+        J = meas.J
+        if self.num_joints == self.num_task:
+            J_inv = None
+            vdot[kin.v_index] = np.linalg.solve(J, xdd_ref - Jdot_v)
+        else:  # redundant: pseudoinverse (54) and damped self-motion (class docstring)
+            J_inv = J.T @ np.linalg.inv(J @ J.T)
+            N = np.eye(self.num_joints) - J_inv @ J
+            vdot[kin.v_index] = J_inv @ (xdd_ref - Jdot_v) - self.K_N * (N @ meas.v)
         plant.CalcForceElementsContribution(ctx, self._forces)
         tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
         tau = tau_all[kin.v_index]
-        r = np.linalg.solve(meas.J, np.asarray(xdot_d) + self.alpha * e) - meas.v  # (9), reported only
+        xr = np.asarray(xdot_d) + self.alpha * e
+        r = (np.linalg.solve(J, xr) if J_inv is None else J_inv @ xr) - meas.v  # (9) / (56), reported only
         return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
 
     def _calc(self, context, abstract_value):
