@@ -189,3 +189,42 @@ def test_short_closed_loop_error_decreases(robot):
     _, _, e_pd = _short_run(RUNS[robot], "pd")
     assert e_pd[-1] > 4 * e[-1]
     assert not (e_pd[-1] < 0.25 * e_pd.max())  # the same check fails for PD-only
+
+
+# ---------------------------------------------------------------- computed torque on a redundant arm
+@pytest.mark.parametrize("perturb", [False, True])
+def test_redundant_computed_torque_against_the_plants_forward_dynamics(rng, perturb):
+    """Panda (n = 7 > m = 3): the plant's own forward dynamics under the computed torque give
+    the task acceleration ``xddot_d + K_v edot + K_p e`` and the damped self-motion
+    ``N qddot = -K_N N qdot`` (``N = I - J^+ J``). Negative control: a torque 1 N m off on
+    one joint breaks them."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from safl.models.robot import make_robot_plant
+    from safl.systems.comparison import ComputedTorqueController
+    from safl.systems.kinematics import EndEffectorKinematics
+
+    plant, arm = make_robot_plant("panda")
+    kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+    alpha = np.array([8.0, 6.0, 7.0])
+    ct = ComputedTorqueController(kin, alpha)
+    q = arm.q0 + rng.uniform(-0.3, 0.3, 7)
+    v = rng.uniform(-0.5, 0.5, 7)
+    x_d, xd_d, xdd_d = rng.uniform(-0.1, 0.1, 3) + [0.3, 0.0, 0.6], rng.uniform(-0.1, 0.1, 3), rng.uniform(-1, 1, 3)
+    sol = ct.torque(np.concatenate([q, v]), x_d, xd_d, xdd_d)
+    tau = sol.tau + (np.eye(7)[2] if perturb else 0.0)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, np.concatenate([q, v]))
+    plant.get_actuation_input_port().FixValue(ctx, tau)
+    qdd = plant.EvalTimeDerivatives(ctx).CopyToVector()[7:]
+    W = plant.world_frame()
+    p = arm.p_EP.reshape(3, 1)
+    J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, arm.end_effector_frame, p, W, W)
+    Jdv = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, arm.end_effector_frame, p, W, W)[:, 0]
+    x = plant.CalcPointsPositions(ctx, arm.end_effector_frame, p, W)[:, 0]
+    e, edot = x_d - x, xd_d - J @ v
+    xdd_expected = xdd_d + 2 * alpha * edot + alpha**2 * e
+    N = np.eye(7) - np.linalg.pinv(J) @ J
+    ok_task = np.allclose(J @ qdd + Jdv, xdd_expected, rtol=0, atol=1e-8)
+    ok_null = np.allclose(N @ qdd, -2 * alpha.mean() * (N @ v), rtol=0, atol=1e-8)
+    assert (ok_task and ok_null) is (not perturb)
