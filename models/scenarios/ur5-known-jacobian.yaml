@@ -60,9 +60,14 @@ gains:
     delta_max: 10.0
     delta_layer: 0.05
   min_sigma_J: 0.01
+# Integrator: error-controlled RK3 at accuracy 1e-2, max step 0.5 s, picked from
+# benchmarks/spatial_integrators.py (benchmarks/README.md, "Spatial arms"): the fewest
+# derivative evaluations of the settings measured on the four spatial scenarios (145-173
+# per simulated second), int_e2 and int_tau2 within 0.01 % of a tight RK5 run (the bound
+# is 1 %); Radau3 (a finite-difference Jacobian of ~1 000 states) ran at 0.16-1x real time.
 simulator:
   integration_scheme: runge_kutta3
-  accuracy: 0.001
-  max_step_size: 0.01
+  accuracy: 0.01
+  max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
