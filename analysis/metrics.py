@@ -29,14 +29,13 @@ in Table II and that ``safl montecarlo`` writes per seed; nothing else computes 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from safl.analysis.simulation import SimulationResult
 from safl.models.robot import VARIANTS, make_robot_plant
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.subtasks import make_objective
+from safl.jsonio import json_safe
 
 #: The metrics that measure the machine, not the run (they differ between repeated runs).
 TIMING_FIELDS = ("wall_time_s", "realtime_factor")
@@ -190,7 +189,8 @@ def compute_metrics(res: SimulationResult) -> dict:
         "transient_s": transient,
         "max_e_norm_after_transient": _peak_after(t_e, e_norm, transient),
         "rms_e_after_transient": _rms_after(t_e, e_norm, transient),
-        "max_tau_abs": float(np.abs(res.tau).max()),
+        "max_tau_abs": float(np.abs(res.tau).max()),  # applied (after any torque saturation)
+        "max_tau_commanded_abs": float(np.abs(res.tau if res.tau_commanded is None else res.tau_commanded).max()),
         "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
         "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,
                                                      res.estimate_upper, res.estimate_layer),
@@ -207,18 +207,7 @@ def compute_metrics(res: SimulationResult) -> dict:
         out.update(_redundant_metrics(res))
     if sc.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
         out.update(_uncertain_metrics(res))
-    return json_ready(out)
-
-
-def json_ready(value):
-    """``value`` with every non-finite float replaced by ``None`` (recursively through
-    dicts, lists and tuples), so ``json.dumps(..., allow_nan=False)`` always succeeds."""
-    if isinstance(value, dict):
-        return {k: json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
+    if sc.law == "uncertain":  # excitation lambda_min(int W_J^T W_J dt), link_length_error_final
+        from safl.analysis.excitation import excitation_metrics
+        out.update(excitation_metrics(res))
+    return json_safe(out)

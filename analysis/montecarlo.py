@@ -41,7 +41,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from safl.analysis.metrics import TRANSIENT_S, compute_metrics
 from safl.analysis.simulation import SimulationDivergedError, simulate
-from safl.models.scenario import dump_scenario, load_scenario, validate_scenario
+from safl.models.scenario import dump_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
 from safl.versions import drake_version
 
@@ -89,14 +89,37 @@ def seeded_scenario(scenario_yaml: str, seed: int, vary: dict):
 def run_one(scenario_yaml: str, seed: int, vary: dict) -> dict:
     """One run -> its JSON record (in a worker process): the seed, the drawn faults and the
     figures of :func:`safl.analysis.metrics.compute_metrics` (the same numbers as
-    ``safl simulate`` for the same scenario and seed)."""
+    ``safl simulate`` for the same scenario and seed). Never raises:
+
+    ``status`` is ``ok`` (bounded), ``stopped`` (a guard tripped: ``reason`` names the
+    time, the signal and the threshold) or ``error`` (any other exception: ``reason`` is
+    its one-line message); ``bounded`` is ``status == "ok"``.
+    """
     t0 = time.perf_counter()
-    scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
-    rec = {"seed": int(seed), "faults": drawn}
-    rec.update(_metrics_of(scenario))
+    rec = {"seed": int(seed), "faults": {}}
+    try:
+        scenario, drawn = seeded_scenario(scenario_yaml, seed, vary)
+        rec["faults"] = drawn
+        rec.update(run_metrics(scenario))
+    except Exception as err:  # noqa: BLE001 -- recorded, so the other seeds finish
+        rec.update(status="error", bounded=False, reason=f"{type(err).__name__}: {_reason(err)}")
+    else:
+        if rec["bounded"]:
+            rec["status"] = "ok"
+        else:
+            rec.update(status="stopped", reason=rec.pop("error"))
     rec["seed"] = int(seed)
     rec["wall_time_s"] = time.perf_counter() - t0
     return rec
+
+
+def _reason(err) -> str:
+    """One line: the guard's own message (time, signal, threshold) out of Drake's text."""
+    import re
+
+    text = " ".join(str(err).split())
+    m = re.search(r'failed with message: "(.*)"', text)
+    return m.group(1) if m else text
 
 
 def read_runs(path: Path) -> list[dict]:
@@ -108,18 +131,21 @@ def read_runs(path: Path) -> list[dict]:
         data = data[: data.rfind(b"\n") + 1]
         with open(path, "r+b") as f:
             f.truncate(len(data))
-    out = []
+    by_seed = {}
     for line in data.decode().splitlines():
         if line.strip():
-            out.append(json.loads(line))
-    return out
+            rec = json.loads(line)
+            by_seed[rec["seed"]] = rec  # a retried seed (status "crashed") supersedes its old line
+    return list(by_seed.values())
 
 
 def summarize(records: list[dict], num_seeds: int) -> dict:
     """Count, count bounded and statistics over the bounded runs."""
     bounded = [r for r in records if r.get("bounded")]
     out = {"num_seeds": num_seeds, "count": len(records), "count_bounded": len(bounded),
-           "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded"))}
+           "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded")),
+           "failed": {str(r["seed"]): {"status": r.get("status", "stopped"), "reason": r.get("reason", r.get("error"))}
+                      for r in sorted(records, key=lambda r: r["seed"]) if not r.get("bounded")}}
     stats = {}
     for name, larger_worse in SUMMARY_METRICS.items():
         vals = [(r[name], r["seed"]) for r in bounded if r.get(name) is not None]
@@ -152,8 +178,9 @@ class ProgressBar:
         fill = int(round(frac * self.width))
         rate = (self.done - self.start_done) / max(time.perf_counter() - self.t0, 1e-9)
         eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} "
-                          f"unbounded {self.bad}  eta {eta:6.0f} s")
+        elapsed = time.perf_counter() - self.t0
+        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} seeds, "
+                          f"failed {self.bad}, {elapsed:5.0f} s elapsed, ~{eta:5.0f} s left")
         self.stream.flush()
 
     def close(self):
@@ -162,14 +189,19 @@ class ProgressBar:
             self.stream.flush()
 
 
-def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "safl-montecarlo",
+class StudyInterrupted(RuntimeError):
+    """Ctrl-C during :func:`run_study`; the finished seeds are kept (message says where)."""
+
+
+def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-montecarlo",
               vary: dict | None = None, progress: bool = True, first_seed: int = 0,
               backend: str = "local", scheduler: str | None = None) -> dict:
     """Runs (or resumes) the study; returns the summary (also written to ``summary.json``).
 
     Args:
         scenario: a :class:`~safl.models.scenario.Scenario` (its ``seed`` is replaced).
-        num_seeds: ``N`` > 0; seeds ``first_seed .. first_seed + N - 1``.
+        num_seeds: ``N`` > 0 (seeds ``first_seed .. first_seed + N - 1``), or the seeds
+            themselves as a sequence of distinct integers >= 0 (e.g. ``range(100, 120)``).
         workers: ``K`` >= 1 worker processes (``spawn``ed; each builds its own diagram).
         out: output folder.
         vary: ``{fault field: (lo, hi)}`` drawn per seed (:func:`parse_vary`).
@@ -178,12 +210,27 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
             ``tcp://host:8786``; without one, a ``LocalCluster`` of ``workers`` single-threaded
             worker processes is started). Records are written by this process in both cases.
 
+    A seed whose run fails (a guard trips, or any exception) is recorded with its
+    ``status`` and ``reason`` and the other seeds go on. A worker process that dies is
+    recorded as ``crashed`` (retried on the next invocation).
+
     Raises:
         ValueError: bad ``num_seeds`` / ``workers``, or ``out`` holds a different study.
+        StudyInterrupted: Ctrl-C; the finished seeds stay in ``runs.jsonl`` and the
+            partial summary is written.
     """
-
-    if not (isinstance(num_seeds, (int, np.integer)) and num_seeds > 0):
-        raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
+    if isinstance(num_seeds, (int, np.integer)) and not isinstance(num_seeds, bool):
+        if not num_seeds > 0:
+            raise ValueError(f"seeds: expected a positive integer, got {num_seeds!r}")
+        seeds = list(range(first_seed, first_seed + int(num_seeds)))
+    else:
+        try:
+            seeds = [int(k) for k in num_seeds]
+        except (TypeError, ValueError):
+            raise ValueError(f"seeds: expected a count N > 0 or a sequence of integers, got {num_seeds!r}") from None
+        if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0 \
+                or any(k != v for k, v in zip(seeds, num_seeds)):
+            raise ValueError(f"seeds: expected distinct integers >= 0, got {list(num_seeds)!r}")
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
     if backend not in BACKENDS:
@@ -197,44 +244,59 @@ def run_study(scenario, num_seeds: int, *, workers: int = 1, out: str | Path = "
     study = {"scenario_yaml": text, "vary": {k: list(v) for k, v in sorted(vary.items())},
              "transient_s": TRANSIENT_S}
     study_path = out / STUDY_FILE
+    from safl.jsonio import dumps
     if study_path.exists():
         old = json.loads(study_path.read_text())
         if old.get("scenario_yaml") != text or old.get("vary") != study["vary"]:
             raise ValueError(f"out: {out} holds a different study (scenario or --vary differ); use another --out")
     else:
-        study_path.write_text(json.dumps({**study, "drake_version": drake_version()}, indent=2))
+        study_path.write_text(dumps({**study, "drake_version": drake_version()}, indent=2))
     runs_path = out / RUNS_FILE
-    records = read_runs(runs_path)
-    done = {r["seed"] for r in records}
-    seeds = list(range(first_seed, first_seed + num_seeds))
-    todo = [k for k in seeds if k not in done]
+    records = {r["seed"]: r for r in read_runs(runs_path)}
+    todo = [k for k in seeds if k not in records or records[k].get("status") == "crashed"]
     bar = ProgressBar(len(seeds), len(seeds) - len(todo), enabled=progress)
+    interrupted = False
     if todo:
         with open(runs_path, "a") as f:
             def write(rec):
-                f.write(json.dumps(rec) + "\n")
+                f.write(dumps(rec) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
-                records.append(rec)
+                records[rec["seed"]] = rec
                 bar.update(rec.get("bounded", False))
 
-            if backend == "dask":
-                _run_dask(text, todo, vary, workers, scheduler, write)
-            elif workers == 1:
-                for k in todo:
-                    write(run_one(text, k, vary))
-            else:
-                ctx = mp.get_context("spawn")
-                with cf.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx) as pool:
-                    futures = [pool.submit(run_one, text, k, vary) for k in todo]
-                    for fut in cf.as_completed(futures):
-                        write(fut.result())
+            try:
+                if backend == "dask":
+                    _run_dask(text, todo, vary, workers, scheduler, write)
+                elif workers == 1:
+                    for k in todo:
+                        write(run_one(text, k, vary))
+                else:
+                    ctx = mp.get_context("spawn")
+                    pool = cf.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx)
+                    try:
+                        futures = {pool.submit(run_one, text, k, vary): k for k in todo}
+                        for fut in cf.as_completed(futures):
+                            try:
+                                rec = fut.result()
+                            except Exception as err:  # noqa: BLE001 -- a worker died (e.g. a signal)
+                                rec = {"seed": futures[fut], "faults": {}, "status": "crashed", "bounded": False,
+                                       "reason": f"worker process failed: {type(err).__name__}: {_reason(err)}"}
+                            write(rec)
+                    finally:
+                        pool.shutdown(wait=True, cancel_futures=True)
+            except KeyboardInterrupt:
+                interrupted = True
     bar.close()
-    wanted = set(seeds)
-    summary = summarize([r for r in records if r["seed"] in wanted], len(seeds))
+    summary = summarize([records[k] for k in seeds if k in records], len(seeds))
     summary.update(scenario=scenario.name, controller=scenario.controller, law=scenario.law,
-                   duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version())
-    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+                   duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version(),
+                   complete=not interrupted)
+    (out / SUMMARY_FILE).write_text(dumps(summary, indent=2))
+    if interrupted:
+        raise StudyInterrupted(f"interrupted: {summary['count']} of {len(seeds)} seeds finished and are kept in "
+                               f"{runs_path}; partial summary in {out / SUMMARY_FILE}; rerun the same command "
+                               f"to resume")
     return summary
 
 
@@ -271,10 +333,7 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-# =========================================================================== named studies
-# Each is one command: ``python -m safl.analysis.montecarlo {stability,sim-to-real,robustness}``.
-
-def _metrics_of(scenario) -> dict:
+def run_metrics(scenario) -> dict:
     """Runs ``scenario`` once -> ``bounded`` and the figures of
     :func:`~safl.analysis.metrics.compute_metrics` (``bounded: False`` and the error's
     message when the run diverged; no exception)."""
@@ -282,181 +341,5 @@ def _metrics_of(scenario) -> dict:
     try:
         res = simulate(scenario)
     except SimulationDivergedError as err:
-        return {"bounded": False, "error": str(err)[-300:], "wall_time_s": time.perf_counter() - t0}
+        return {"bounded": False, "error": _reason(err), "wall_time_s": time.perf_counter() - t0}
     return {"bounded": True, **compute_metrics(res), "wall_time_s": time.perf_counter() - t0}
-
-
-def _sampled_simulator(s):
-    """Simulator settings of the sampled runs: error-controlled RK3 (the plant alone is not
-    stiff between samples; Radau3 restarting at every 1 ms event is 4x slower for the same
-    result, see tests/test_sampled.py)."""
-    s.simulator.integration_scheme = "runge_kutta3"
-    s.simulator.accuracy = 1e-3
-
-
-def sampling_stability(periods=(0.25e-3, 0.5e-3, 1e-3, 1.5e-3, 2e-3, 3e-3), delays=(0, 1),
-                       controllers=("afl", "pd"), duration: float = 20.0, scenario_name: str = "known-jacobian",
-                       log=None) -> list[dict]:
-    """Which ``(period, delay)`` keep the loop stable, gains and inertia untouched.
-
-    A combination is called **stable** when the run is bounded and its ``int_tau2`` is
-    within 5 % of the continuous controller's (an unstable ZOH loop shows up first as a
-    growing torque oscillation, long before ``|e|`` trips the guard).
-    """
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    rows = []
-    for ctrl in controllers:
-        s = load_scenario(scenario_name)
-        s.duration_s, s.controller = duration, ctrl
-        ref = _metrics_of(s)
-        rows.append({"controller": ctrl, "period_s": 0.0, "delay_samples": 0, **ref, "stable": ref["bounded"]})
-        log(json.dumps(rows[-1]))
-        for per in periods:
-            for d in delays:
-                s = load_scenario(scenario_name)
-                s.duration_s, s.controller = duration, ctrl
-                s.sim_to_real.period_s, s.sim_to_real.delay_samples = per, d
-                _sampled_simulator(s)
-                m = _metrics_of(s)
-                stable = m["bounded"] and ref["bounded"] and abs(m["int_tau2"] / ref["int_tau2"] - 1) < 0.05
-                rows.append({"controller": ctrl, "period_s": per, "delay_samples": d, **m, "stable": stable})
-                log(json.dumps(rows[-1]))
-    return rows
-
-
-#: the sim-to-real effects, switched on one at a time, then together
-SIM_TO_REAL_EFFECTS = {
-    "ideal (continuous)": {},
-    "1 kHz ZOH": {"period_s": 1e-3},
-    "1 kHz + 1-sample delay": {"period_s": 1e-3, "delay_samples": 1},
-    "1 kHz + 12-bit encoder": {"period_s": 1e-3, "encoder": True},
-    "1 kHz + velocity estimator": {"period_s": 1e-3, "velocity_estimator": True},
-    "1 kHz + torque limit 7.82 N m": {"period_s": 1e-3, "torque_saturation": True},
-    "1 kHz + encoder + velocity estimator": {"period_s": 1e-3, "encoder": True, "velocity_estimator": True},
-    "sim-to-real (all, no delay)": {"period_s": 1e-3, "encoder": True, "velocity_estimator": True,
-                                    "torque_saturation": True},
-}
-
-
-def sim_to_real_effects(duration: float = 60.0, controllers=("afl",), effects=None, log=None,
-                        scenario_name: str = "known-jacobian-sim-to-real") -> list[dict]:
-    """Table II figures of the paper scenario with each effect alone and all together.
-    The sim-to-real scenario's own settings (cut-off, bits, limit) are used; the effects
-    not named in a row are switched off."""
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    rows = []
-    effects = SIM_TO_REAL_EFFECTS if effects is None else effects
-    for ctrl in controllers:
-        for label, over in effects.items():
-            s = load_scenario(scenario_name)
-            s.duration_s, s.controller = duration, ctrl
-            base = s.sim_to_real
-            switches = {"period_s": 0.0, "delay_samples": 0, "encoder": False, "velocity_estimator": False,
-                        "torque_saturation": False, **over}
-            s.sim_to_real = dc.replace(base, **switches)
-            if s.sim_to_real.period_s == 0:
-                s.simulator = load_scenario("known-jacobian").simulator
-            rows.append({"controller": ctrl, "effects": label, **_metrics_of(s)})
-            log(json.dumps(rows[-1]))
-    return rows
-
-
-#: plant faults of the robustness study (FaultConfig fields)
-ROBUSTNESS_CASES = {
-    "nominal": {},
-    "payload +0.5 kg": {"payload_kg": 0.5},
-    "payload +0.5 kg at 30 s": {"payload_kg": 0.5, "payload_time_s": 30.0},
-    "masses +30 %": {"link_mass_scale": 1.3},
-    "masses -30 %": {"link_mass_scale": 0.7},
-    "Coulomb 0.3 N m": {"coulomb_Nm": 0.3},
-    "friction step at 30 s (+0.3 N m Coulomb, +0.2 N m s viscous)": {
-        "friction_step_time_s": 30.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
-}
-
-
-def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, log=None,
-               scenario_name: str = "known-jacobian") -> list[dict]:
-    """Each fault case for each controller: bounded or not, figures of merit, and the
-    growth of ``int_e2`` and of the post-transient error over the same controller's
-    nominal run (``*_ratio``)."""
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    cases = ROBUSTNESS_CASES if cases is None else cases
-    rows, nominal = [], {}
-    for ctrl in controllers:
-        for label, faults in cases.items():
-            s = load_scenario(scenario_name)
-            s.duration_s, s.controller = duration, ctrl
-            s.faults = dc.replace(s.faults, **faults)
-            m = _metrics_of(s)
-            if not faults:
-                nominal[ctrl] = m
-            ref = nominal.get(ctrl)
-            if m["bounded"] and ref and ref["bounded"]:
-                m["int_e2_ratio"] = m["int_e2"] / ref["int_e2"]
-                m["max_e_after_transient_ratio"] = m["max_e_norm_after_transient"] / ref["max_e_norm_after_transient"]
-            rows.append({"controller": ctrl, "case": label, **m})
-            log(json.dumps(rows[-1]))
-    return rows
-
-
-def rows_markdown(rows: list[dict], key: str) -> str:
-    cols = ["bounded", "int_e2", "int_tau2", "max_e_norm_after_transient", "int_e2_ratio", "max_e_after_transient_ratio",
-            "boundary_layer_time_s", "outer_set_violation", "stable"]
-    cols = [c for c in cols if any(c in r for r in rows)]
-    lines = ["| controller | " + key + " | " + " | ".join(cols) + " |",
-             "|---|---|" + "---|" * len(cols)]
-    for r in rows:
-        cells = []
-        for c in cols:
-            v = r.get(c)
-            cells.append("" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v)))
-        name = r.get(key) if key in r else f"T = {r['period_s'] * 1e3:g} ms, delay {r['delay_samples']}"
-        lines.append(f"| {r['controller']} | {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _main(argv=None) -> int:
-    import argparse
-
-
-    ap = argparse.ArgumentParser(prog="python -m safl.analysis.montecarlo",
-                                 description="named sim-to-real and robustness studies (one command each)")
-    ap.add_argument("study", choices=["stability", "sim-to-real", "robustness"])
-    ap.add_argument("--duration", type=float, help="simulated time per run [s]")
-    ap.add_argument("--controllers", default=None, help="comma-separated controller names")
-    ap.add_argument("--out", required=True, help="output folder (rows.jsonl, table.md)")
-    ap.add_argument("--periods", help="stability: comma-separated sampling periods [s]")
-    ap.add_argument("--delays", help="stability: comma-separated delays [samples] (0, 1)")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    kw = {}
-    if args.duration is not None:
-        kw["duration"] = args.duration
-    if args.controllers:
-        kw["controllers"] = tuple(args.controllers.split(","))
-    if args.periods:
-        kw["periods"] = tuple(float(p) for p in args.periods.split(","))
-    if args.delays:
-        kw["delays"] = tuple(int(d) for d in args.delays.split(","))
-    f = open(out / "rows.jsonl", "w")
-
-    def log(line):
-        f.write(line + "\n")
-        f.flush()
-        print(line, file=sys.stderr, flush=True)
-
-    if args.study == "stability":
-        rows, key = sampling_stability(log=log, **kw), "sampling"
-    elif args.study == "sim-to-real":
-        rows, key = sim_to_real_effects(log=log, **kw), "effects"
-    else:
-        rows, key = robustness(log=log, **kw), "case"
-    f.close()
-    (out / "table.md").write_text(f"drake {drake_version()}, {args.study}, {kw}\n\n" + rows_markdown(rows, key) + "\n")
-    print(rows_markdown(rows, key))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())

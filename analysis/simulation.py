@@ -48,22 +48,22 @@ class ClosedLoop:
     loggers: dict = field(default_factory=dict)
     #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
     sim_to_real: dict = field(default_factory=dict)
-    #: callables of the root context run before Initialize, and (t, callable) run at t
-    initial_actions: list = field(default_factory=list)
-    timed_actions: list = field(default_factory=list)
 
 
-def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None,
+                      builder_hook: Callable | None = None) -> ClosedLoop:
     """Builds plant + controller + trajectory + loggers for ``scenario``.
 
     ``controller_factory(plant, arm, scenario)`` may replace the default
     :func:`~safl.systems.factory.make_task_space_controller` call (it must return a system
-    with the same ports).
+    with the same ports). ``builder_hook(builder, plant, scene_graph)`` runs just before
+    ``Build()`` (e.g. to add a Meshcat visualizer, :mod:`safl.analysis.visualize`).
     """
     validate_scenario(scenario)
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
-    arm = add_robot(plant, scenario.robot.variant)  # a planar arm or a spatial arm (models/arms.py)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
+    # a planar arm or a spatial arm (models/arms.py)
+    arm = add_robot(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
     if faults is not None:
         faults.add_bodies(plant, arm)
@@ -107,12 +107,16 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         "desired": LogVectorOutput(trajectory.get_output_port_desired_trajectory(), builder),
         "sigma_min": LogVectorOutput(controller.get_output_port_sigma_min(), builder),
     }
+    if "torque_saturation" in inserted:  # log the torque applied after the limit; commanded under its own name
+        loggers["tau_commanded"] = loggers["tau"]
+        loggers["tau"] = LogVectorOutput(inserted["torque_saturation"].get_output_port_applied_torque(), builder)
     if controller.num_estimates:
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+    if builder_hook is not None:
+        builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted,
-                      faults.initial_actions if faults else [], faults.timed_actions if faults else [])
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted)
 
 
 def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
@@ -170,6 +174,8 @@ class SimulationResult:
     closed_loop: ClosedLoop | None = None
     t_fine: np.ndarray | None = None
     e_fine: np.ndarray | None = None
+    #: the controller's torque before the saturation (``None`` without one: then ``tau`` is it)
+    tau_commanded: np.ndarray | None = None
     #: driven-joint positions on the grid ``t_fine`` [rad], ``(K, n)`` (cubic Hermite)
     q_fine: np.ndarray | None = None
     #: the driven joints' position limits from the model [rad], ``(n,)`` each
@@ -262,14 +268,14 @@ def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], N
 
 
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
-             progress: Callable[[float], None] | None = None) -> SimulationResult:
+             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
 
     Raises:
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
             singular Jacobian; the message names the time and the signal.
     """
-    loop = build_closed_loop(scenario, controller_factory=controller_factory)
+    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -279,22 +285,11 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
-    for action in loop.initial_actions:
-        action(context)
-    pending = sorted(loop.timed_actions, key=lambda a: a[0])
-
-    def advance(t_target):  # runs the timed actions (e.g. a payload pick-up) between steps
-        while pending and pending[0][0] <= t_target:
-            t_action, action = pending.pop(0)
-            simulator.AdvanceTo(t_action)
-            action(context)
-        simulator.AdvanceTo(t_target)
-
     simulator.set_monitor(_monitor(loop, scenario, progress))
     simulator.Initialize()
     t0 = _time.perf_counter()
     try:
-        advance(scenario.duration_s)
+        simulator.AdvanceTo(scenario.duration_s)
         if progress is not None:
             progress(float(context.get_time()))
     except RuntimeError as err:
@@ -332,6 +327,7 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         estimate_upper=None if bounds is None else bounds.upper,
         estimate_layer=None if bounds is None else bounds.layer,
         closed_loop=loop if keep_diagram else None,
+        tau_commanded=log("tau_commanded").data().T if "tau_commanded" in loop.loggers else None,
         t_fine=t_fine, e_fine=e_fine, q_fine=None if Q_fine is None else Q_fine[:, qi],
         q_lower=q_lower, q_upper=q_upper,
     )

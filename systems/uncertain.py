@@ -29,9 +29,9 @@ The law (:class:`UncertainJacobianLaw`):
 - ``r = J_hat^{-1}(xdot_d + alpha e) - qdot``  (37)
 - the torque term ``J_hat^T e`` (``J_e = J_hat``), eq. (42)
 - ``Phi_hat_J_dot = Proj(-Gamma_J W_J^T e)``  (43), with ``Gamma_J`` an ``s x s``
-  diagonal (paper-notes item 3) and the smooth box projection of ``projection.py``.
+  diagonal (docs/paper-corrections.md §3) and the smooth box projection of ``projection.py``.
 
-Sign of (43): from (37), ``edot = J_hat r - alpha e - J_tilde qdot`` (paper-notes item 1: the
+Sign of (43): from (37), ``edot = J_hat r - alpha e - J_tilde qdot`` (docs/paper-corrections.md §1: the
 text prints ``-J_hat r``), and ``J_tilde qdot = W_J Phi_tilde_J`` (39). In ``V_2`` (45) the
 term ``-e^T W_J Phi_tilde_J`` cancels against ``Phi_tilde_J^T Gamma_J^{-1} Phi_tilde_J_dot =
 -Phi_tilde_J^T Gamma_J^{-1} Phi_hat_J_dot`` exactly when ``Phi_hat_J_dot = -Gamma_J W_J^T e``.
@@ -63,7 +63,7 @@ from pydrake.multibody.tree import Frame, Joint
 
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement, check_serial_path
-from safl.systems.laws import LawOutput, smallest_singular_value
+from safl.systems.laws import LawOutput, TaskLawBase, smallest_singular_value
 from safl.systems.projection import BoxBounds, project
 
 
@@ -181,7 +181,7 @@ def sigma_min_lower_bound(q2_rel: float, l_min: float, l_max: float) -> float:
 
 
 # --------------------------------------------------------------------------- the law
-class UncertainJacobianLaw:
+class UncertainJacobianLaw(TaskLawBase):
     """Uncertain-Jacobian law of Section V with state ``Phi_hat_J`` (``s`` link lengths).
 
     ``e = x_d - x`` (7) from the measured ``x``; ``r = J_hat^{-1}(xdot_d + alpha e) - qdot`` (37);
@@ -232,7 +232,7 @@ class UncertainJacobianLaw:
         return self.chain.jacobian(q, phi_hat)
 
     def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float) -> LawOutput:
+                 time: float, params=None) -> LawOutput:
         phi_hat = theta
         if not np.all(np.isfinite(phi_hat)):
             raise RuntimeError(f"uncertain-Jacobian law: non-finite Phi_hat_J = {phi_hat} at t = {time:.6g} s")

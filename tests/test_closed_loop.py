@@ -4,9 +4,9 @@ accuracy convergence of the figures of merit, and (slow) 600 s soaks."""
 import numpy as np
 import pytest
 
-from safl.analysis.metrics import compute_metrics, outer_set_violation
+from safl.analysis.metrics import boundary_layer_time, compute_metrics, outer_set_violation
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
+from safl.analysis.simulation import SimulationDivergedError, simulate
 
 
 def run(controller="afl", duration=None, accuracy=None, scheme=None):
@@ -55,8 +55,21 @@ def test_paper_scenario_afl_tracks_below_1mm_and_quarter_of_pd(paper_runs):
 def test_paper_scenario_estimates_stay_in_outer_set(paper_runs):
     ra, ma = paper_runs["afl"]
     check_estimates_in_outer_set(ra)
-    assert ma["max_estimate_abs"] <= 100.0
-    assert 0.0 <= ma["boundary_layer_time_s"] <= 60.0
+    # the projection never acts in the paper run: every estimate stays in its inner set
+    # (measured: max |estimate| 1.28, the inner bound of w_hat is w_max - w_layer = 95), so no
+    # time is spent in a boundary layer
+    pc = ra.scenario.gains.projection
+    assert ma["max_estimate_abs"] < pc.w_max - pc.w_layer
+    assert ma["boundary_layer_time_s"] == 0.0
+    # the metric counts layer time where there is some: a box tightened to |w_hat| <= 1.25 with a
+    # 0.1 layer, against a loop over the logged steps (left-point rule)
+    lo, hi, layer = ra.estimate_lower.copy(), ra.estimate_upper.copy(), ra.estimate_layer.copy()
+    nw = 45 * 2
+    lo[:nw], hi[:nw], layer[:nw] = -1.25, 1.25, 0.1
+    expected = sum(ra.t[k + 1] - ra.t[k] for k in range(len(ra.t) - 1)
+                   if np.any(np.abs(ra.estimates[k, :nw]) > 1.15))
+    assert expected > 1.0  # measured: some w_hat entry is above 1.15 for part of the run
+    assert boundary_layer_time(ra.t, ra.estimates, lo, hi, layer) == pytest.approx(expected, rel=1e-12)
     rp, mp = paper_runs["pd"]
     assert rp.estimates.shape[1] == 0 and mp["max_estimate_abs"] == 0.0
 
@@ -167,3 +180,22 @@ def test_peak_metric_does_not_depend_on_the_step_cap(paper_runs):
     dense = compute_metrics(simulate(s))
     assert ma["max_e_norm_after_10s"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
     assert dense["max_e_norm_after_10s_logged"] == pytest.approx(dense["max_e_norm_after_10s"], rel=5e-3)
+
+
+def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
+    """The guard trips after t = 0 (|e| grows past a 1 mm limit during the transient) and the
+    run stops with SimulationDivergedError naming the signal, the threshold and the time; a
+    guard that named the Python controller instead of the diagram would crash the process
+    here (the test would not report at all)."""
+    sc = load_scenario("known-jacobian")
+    sc.duration_s = 5.0
+    sc.max_task_error_m = 1e-3
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate(sc)
+    msg = str(info.value)
+    assert "exceeded max_task_error_m = 0.001 m" in msg and "\n" not in msg
+    t_trip = float(msg.split("at t = ")[-1].split(" s")[0])
+    assert 0.0 < t_trip < 5.0
+    # negative control: with the scenario's own limit the same run completes
+    sc.max_task_error_m = load_scenario("known-jacobian").max_task_error_m
+    assert simulate(sc).sim_time_s == pytest.approx(5.0)

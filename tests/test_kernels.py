@@ -8,13 +8,11 @@ and inside the projection boundary layers. Every comparison has a negative contr
 
 Also here: the fast paths of the kinematics (memoised measurement), the 2 x 2 solve of the
 known law, the controller's fused path (against the same controller on the numpy
-backend), and the analytic robot of benchmarks/scipy_reference.py against Drake's plant.
+backend). The scipy reference of benchmarks/ is checked in tests/test_fidelity.py.
 No timings are asserted.
 """
 
 import dataclasses as dc
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +23,7 @@ from safl.systems.compensators import SelfAdjustingFuzzy, resolve_backend
 from safl.systems.config import AflConfig
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError
-from safl.systems.laws import KnownJacobianLaw, solve_2x2
+from safl.systems.laws import KnownJacobianLaw, solve_2x2, task_space_torque
 
 pytestmark = pytest.mark.skipif(not fk.HAVE_NUMBA, reason="numba not installed: the compiled path is off")
 
@@ -122,7 +120,7 @@ def test_kernel_negative_controls(rng):
     r = rng.normal(size=2)
     theta = _edge_state(ref, rng, chi)
     u_r, d_r = ref.evaluate(theta, chi, r)
-    kp = fast._kernel_params
+    kp = fast.kernel_params
     for k in (fk.F_GAMMA_W, fk.F_GAMMA_P, fk.F_GAMMA_DELTA, fk.F_K_W):
         fp = kp.fparams.copy()
         fp[k] *= 1 + 1e-6
@@ -156,38 +154,59 @@ def _known_oracle(cfg, comp, x, xdot, J, qdot, desired, theta):
     return tau, e, r, th_dot
 
 
-def test_fused_known_step_matches_oracle(rng):
-    cfg = AflConfig()
-    comp = SelfAdjustingFuzzy(cfg, 2, 2, backend="numba")
-    kp = comp._kernel_params
+@pytest.mark.parametrize("n", [2, 3])
+def test_known_jacobian_law_kernel_matches_oracle(rng, n):
+    """The compiled (7), (9) (any square J) against numpy's solve and SVD."""
+    alpha = rng.uniform(1, 10, n)
+    out = np.empty(2 * n + 1)
     for _ in range(20):
-        J = rng.normal(size=(2, 2)) * 0.3
-        x, xdot, qdot = rng.normal(size=2) * 0.5, rng.normal(size=2) * 0.1, rng.normal(size=2)
-        desired = rng.normal(size=6) * 0.3
-        chi = np.concatenate([x, xdot, desired])
-        theta = _edge_state(comp, rng, chi)
-        out = np.empty(fk.KNOWN_HEADER + comp.num_states)
-        fk.known_afl_step(x, xdot, J, qdot, desired, np.asarray(cfg.alpha, float), np.asarray(cfg.K_r, float),
-                          theta, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out)
-        tau, e, r, th_dot = _known_oracle(cfg, comp, x, xdot, J, qdot, desired, theta)
+        J = rng.normal(size=(n, n)) * 0.3
+        x, qdot, desired = rng.normal(size=n), rng.normal(size=n), rng.normal(size=3 * n)
+        fk.known_jacobian_law(x, J, qdot, desired, alpha, out)
+        e = desired[:n] - x
+        r = np.linalg.solve(J, desired[n:2 * n] + alpha * e) - qdot
         cond = np.linalg.cond(J)
-        np.testing.assert_allclose(out[0:2], tau, rtol=1e-11 * cond, atol=1e-12 * cond)
-        np.testing.assert_allclose(out[2:4], e, rtol=0, atol=0)
-        np.testing.assert_allclose(out[4:6], r, rtol=1e-11 * cond, atol=1e-12 * cond)
-        assert out[6] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
-        assert out[7] == pytest.approx(e @ e, rel=1e-14) and out[8] == pytest.approx(tau @ tau, rel=1e-10)
-        assert out[9] == 1.0
-        np.testing.assert_allclose(out[fk.KNOWN_HEADER:], th_dot, rtol=1e-10 * cond,
-                                   atol=1e-11 * cond * max(1, np.abs(th_dot).max()))
-    # negative controls: transposed J; a NaN input is flagged non-finite
-    out_t = np.empty_like(out)
-    fk.known_afl_step(x, xdot, J.T.copy(), qdot, desired, np.asarray(cfg.alpha, float), np.asarray(cfg.K_r, float),
-                      theta, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out_t)
-    assert not np.allclose(out_t[4:6], r, rtol=1e-6)
-    fk.known_afl_step(x, xdot, J, qdot, desired, np.asarray(cfg.alpha, float), np.asarray(cfg.K_r, float),
-                      np.where(np.arange(len(theta)) == 0, np.nan, theta), kp.iparams, kp.fparams, kp.bounds,
-                      kp.fixed, out_t)
-    assert out_t[9] == 0.0
+        np.testing.assert_array_equal(out[:n], e)
+        np.testing.assert_allclose(out[n:2 * n], r, rtol=1e-11 * cond, atol=1e-12 * cond)
+        assert out[2 * n] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
+    fk.known_jacobian_law(x, J.T.copy(), qdot, desired, alpha, out)  # negative control: J^T
+    assert not np.allclose(out[n:2 * n], r, rtol=1e-6)
+
+
+@pytest.mark.parametrize("n,m", [(2, 2), (3, 2), (3, 3), (7, 3), (6, 3)])
+def test_afl_torque_step_matches_oracle(rng, n, m):
+    """(15) with the AFL term and (16)-(18) in one call, any n, m, against
+    ``task_space_torque`` + ``evaluate_numpy`` (numpy, the oracle)."""
+    cfg = dc.replace(AflConfig(), K_r=list(rng.uniform(5, 50, n)), alpha=list(rng.uniform(1, 9, m)),
+                     rules_per_input=[3] * m)
+    comp = SelfAdjustingFuzzy(cfg, n, m, backend="numba")
+    kp = comp.kernel_params
+    K_r = np.asarray(cfg.K_r)
+    gains = comp.default_parameters()
+    out = np.empty(n + 3 + comp.num_states)
+    for _ in range(10):
+        J_e = rng.normal(size=(m, n)) * 0.3
+        x, xdot, e = rng.normal(size=m) * 0.5, rng.normal(size=m) * 0.1, rng.normal(size=m) * 0.05
+        r, desired = rng.normal(size=n), rng.normal(size=3 * m) * 0.3
+        chi = np.concatenate([x, xdot, desired])
+        theta = _edge_state(comp, rng, chi) if n == m == 2 else comp.initial_state(rng)
+        fk.afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, kp.iparams, kp.fparams, kp.bounds,
+                           kp.fixed, out)
+        u, th_dot = comp.evaluate_numpy(theta, chi, r)
+        tau = task_space_torque(J_e, e, K_r, r, u)
+        scale = max(1.0, np.abs(th_dot).max())
+        np.testing.assert_allclose(out[:n], tau, rtol=1e-11, atol=1e-12 * max(1.0, np.abs(tau).max()))
+        assert out[n] == pytest.approx(e @ e, rel=1e-14) and out[n + 1] == pytest.approx(tau @ tau, rel=1e-10)
+        assert out[n + 2] == 1.0
+        np.testing.assert_allclose(out[n + 3:], th_dot, rtol=1e-10, atol=1e-11 * scale)
+    # negative controls: a changed gain vector changes the rates; a NaN state is flagged
+    bad = out.copy()
+    fk.afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains * np.array([1.01, 1, 1, 1, 1, 1]),
+                       kp.iparams, kp.fparams, kp.bounds, kp.fixed, bad)
+    assert not np.allclose(bad[n + 3:], th_dot, rtol=1e-6)
+    fk.afl_torque_step(np.where(np.arange(len(theta)) == 0, np.nan, theta), x, xdot, desired, e, r, J_e, K_r,
+                       gains, kp.iparams, kp.fparams, kp.bounds, kp.fixed, bad)
+    assert bad[n + 2] == 0.0
 
 
 def test_solve_2x2(rng):
@@ -240,18 +259,39 @@ def _outputs(ctrl, plant_state, desired, theta):
     return out
 
 
-def test_controller_fused_path_matches_numpy_backend(rng):
+def _controller_chi(plant_state, desired, planar_arm):
+    """``chi = [x, xdot, x_d, xdot_d, xddot_d]`` that the 2-DOF controller forms at this state
+    (the locked first link, 0.35 m, puts the base of the two free links at (0.35, 0))."""
+    q, v = plant_state[:2], plant_state[2:]
+    x = planar_arm.fk(q, [0.30, 0.25], base=(0.35, 0.0))
+    return np.concatenate([x, planar_arm.jacobian(q, [0.30, 0.25]) @ v, desired])
+
+
+def _num_edge_arguments(comp, theta, chi):
+    """How many MF arguments ``u = p - Delta x`` (68) lie within 1e-8 of a support edge +-1."""
+    _, p, d = comp.split(theta)
+    X = np.asarray(chi).reshape(5, -1)
+    u = p - d * np.repeat(X, comp.network.rules_per_input, axis=1).reshape(-1)
+    return int(np.sum(np.abs(np.abs(u) - 1.0) < 1e-8))
+
+
+def test_controller_fused_path_matches_numpy_backend(rng, planar_arm):
     plant, arm = make_planar_arm_plant("2dof")
     cfg = AflConfig()
     fast, ref = _controller("auto", plant, arm, cfg), _controller("numpy", plant, arm, cfg)
-    assert fast._fused is not None and ref._fused is None
+    assert fast.compensator.kernel_params is not None and ref.compensator.kernel_params is None
     np.testing.assert_array_equal(fast.initial_estimates(), ref.initial_estimates())
     for _ in range(10):
         plant_state = np.concatenate([[0.0, np.pi / 2] + rng.normal(scale=0.3, size=2), rng.normal(size=2)])
         desired = np.concatenate([[0.65, 0.25] + rng.normal(scale=0.02, size=2), rng.normal(scale=0.01, size=4)])
-        chi = np.zeros(10)
+        chi = _controller_chi(plant_state, desired, planar_arm)  # the MFs are placed at the controller's chi
         theta = _edge_state(ref.compensator, rng, chi)
+        # the placement is reached: MF arguments at the support edges |u| = 1 (measured 14-17 of 30)
+        assert _num_edge_arguments(ref.compensator, theta, chi) >= 10
+        # negative control: placed for chi = 0 (the old test), no argument is at an edge
+        assert _num_edge_arguments(ref.compensator, _edge_state(ref.compensator, rng, np.zeros(10)), chi) == 0
         a, b = _outputs(fast, plant_state, desired, theta), _outputs(ref, plant_state, desired, theta)
+        np.testing.assert_allclose(b["task_position"], chi[:2], rtol=0, atol=1e-12)  # the chi the controller uses
         for k in a:
             scale = max(1.0, np.abs(b[k]).max())
             np.testing.assert_allclose(a[k], b[k], rtol=1e-10, atol=1e-11 * scale, err_msg=k)
@@ -288,54 +328,3 @@ def test_short_simulation_same_on_both_backends():
     assert fast.int_e2 == pytest.approx(ref.int_e2, rel=1e-7)
     assert fast.int_tau2 == pytest.approx(ref.int_tau2, rel=1e-7)
     np.testing.assert_allclose(fast.e_final, ref.e_final, rtol=1e-6, atol=1e-10)
-
-
-# --------------------------------------------------------------------- the scipy reference
-def _load_reference():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "scipy_reference.py"
-    spec = importlib.util.spec_from_file_location("scipy_reference", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_scipy_reference_robot_matches_drake_plant(rng):
-    ref = _load_reference()
-    plant, arm = make_planar_arm_plant("2dof")
-    ctx = plant.CreateDefaultContext()
-    kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    for _ in range(10):
-        q, v = rng.uniform(-np.pi, np.pi, 2), rng.normal(size=2)
-        tau = rng.normal(size=2)
-        plant.SetPositionsAndVelocities(ctx, np.concatenate([q, v]))
-        plant.get_actuation_input_port().FixValue(ctx, tau)
-        vdot = plant.EvalTimeDerivatives(ctx).CopyToVector()[2:]
-        # the model file rounds the rod inertias to 10 digits (e.g. 0.002604166667)
-        np.testing.assert_allclose(ref.mass_matrix(q), plant.CalcMassMatrix(ctx), rtol=1e-9, atol=1e-12)
-        want = np.linalg.solve(ref.mass_matrix(q), tau - ref.bias(q, v))
-        np.testing.assert_allclose(vdot, want, rtol=1e-8, atol=1e-9)
-        x, J = ref.forward_kinematics(q)
-        meas = kin.measure(np.concatenate([q, v]))
-        np.testing.assert_allclose(x, meas.x, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(J, meas.J, rtol=0, atol=1e-14)
-    # negative control: without the reflected rotor inertia the accelerations differ
-    M_bad = ref.mass_matrix(q) - ref.ROTOR * np.eye(2)
-    assert not np.allclose(np.linalg.solve(M_bad, tau - ref.bias(q, v)), vdot, rtol=1e-3)
-
-
-def test_scipy_reference_rhs_uses_the_same_law(rng):
-    """The reference right-hand side's estimate derivatives equal the safl controller's."""
-    ref = _load_reference()
-    loop = ref.ReferenceClosedLoop()
-    plant, arm = make_planar_arm_plant("2dof")
-    ctrl = _controller("numpy", plant, arm, AflConfig(), seed=0)
-    np.testing.assert_array_equal(loop.y0[4:-2], ctrl.initial_estimates())
-    t = 7.3
-    y = loop.y0.copy()
-    y[:4] = [0.1, 1.4, 0.05, -0.2]
-    dy = loop.rhs(t, y)
-    x_d, xd_d, xdd_d = ref.paper_trajectory(t)
-    out = _outputs(ctrl, y[:4], np.concatenate([x_d, xd_d, xdd_d]), y[4:-2])
-    np.testing.assert_allclose(dy[4:-2], out["derivatives"], rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(dy[-2:], out["squared_norms"], rtol=1e-10)
-    assert not np.allclose(loop.rhs(t + 1.0, y)[-2:], out["squared_norms"], rtol=1e-6)  # negative control

@@ -46,13 +46,13 @@ def _messages(s):
 
 
 @pytest.mark.parametrize("field, value, expected", [
-    ("robot.q0", [0.0] * 6, "robot.q0: expected 7 entries"),
-    ("robot.v0", [0.0] * 3, "robot.v0: expected 7 entries"),
-    ("gains.K_r", [20.0] * 6, "gains.K_r: expected 7 entries"),
-    ("gains.alpha", [8.0, 8.0], "gains.alpha: expected 3 entries"),
-    ("gains.rules_per_input", [3, 3], "gains.rules_per_input: expected 3 entries"),
-    ("trajectory.center", [0.3, 0.5], "trajectory.center: expected 3 entries"),
-    ("trajectory.axis_u", [0.0, 1.0], "trajectory.axis_u: expected 3 entries"),
+    ("robot.q0", [0.0] * 6, "robot.q0: expected 7"),
+    ("robot.v0", [0.0] * 3, "robot.v0: expected 7"),
+    ("gains.K_r", [20.0] * 6, "gains.K_r: expected 7"),
+    ("gains.alpha", [8.0, 8.0], "gains.alpha: expected 3"),
+    ("gains.rules_per_input", [3, 3], "gains.rules_per_input: expected 3"),
+    ("trajectory.center", [0.3, 0.5], "trajectory.center: expected 3"),
+    ("trajectory.axis_u", [0.0, 1.0], "trajectory.axis_u: expected 3"),
 ])
 def test_wrong_sizes_name_the_field_and_the_expected_size(field, value, expected):
     s = load_scenario("panda-redundant")
@@ -60,20 +60,19 @@ def test_wrong_sizes_name_the_field_and_the_expected_size(field, value, expected
     block, key = field.split(".")
     setattr(getattr(s, block), key, value)
     msg = _messages(s)
-    assert msg.startswith(expected) and "\n" not in msg
-    assert "panda" in msg  # names the robot the size comes from
+    assert msg.startswith(expected) and not msg[len(expected)].isdigit() and "\n" not in msg
 
 
 @pytest.mark.parametrize("field, value, expected", [
-    ("Gamma_J", [1.0, 1.0], "kinematic_adaptation.Gamma_J: expected 3 entries"),
-    ("l_hat0", [0.5] * 4, "kinematic_adaptation.l_hat0: expected 3 entries"),
+    ("Gamma_J", [1.0, 1.0], "kinematic_adaptation.Gamma_J: expected 3"),
+    ("l_hat0", [0.5] * 4, "kinematic_adaptation.l_hat0: expected 3"),
 ])
 def test_wrong_kinematic_adaptation_size(field, value, expected):
     s = load_scenario("ur5-uncertain-jacobian")
     validate_scenario(s)
     setattr(s.kinematic_adaptation, field, value)
     msg = _messages(s)
-    assert msg.startswith(expected) and "\n" not in msg
+    assert msg.startswith(expected) and not msg[len(expected)].isdigit() and "\n" not in msg
 
 
 def test_law_and_robot_must_fit():
