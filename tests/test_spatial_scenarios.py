@@ -65,14 +65,16 @@ def test_wrong_sizes_name_the_field_and_the_expected_size(field, value, expected
 
 @pytest.mark.parametrize("field, value, expected", [
     ("Gamma_J", [1.0, 1.0], "kinematic_adaptation.Gamma_J: expected 3"),
-    ("l_hat0", [0.5] * 4, "kinematic_adaptation.l_hat0: expected 3"),
+    ("l_hat0", [0.5] * 4, "kinematic_adaptation.Gamma_J, kinematic_adaptation.l_hat0: need one entry per link in "
+                          "both, got 3 and 4"),
 ])
 def test_wrong_kinematic_adaptation_size(field, value, expected):
     s = load_scenario("ur5-uncertain-jacobian")
     validate_scenario(s)
     setattr(s.kinematic_adaptation, field, value)
     msg = _messages(s)
-    assert msg.startswith(expected) and not msg[len(expected)].isdigit() and "\n" not in msg
+    assert msg.startswith(expected) and (len(msg) == len(expected) or not msg[len(expected)].isdigit())
+    assert "\n" not in msg
 
 
 def test_law_and_robot_must_fit():
