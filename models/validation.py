@@ -437,8 +437,7 @@ def validate_scenario(s) -> None:
                      note=f"entries, one per task coordinate of {variant} (or none)")
     check_real("trajectory.half_width", tr.half_width, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.half_height", tr.half_height, 0.0, 10.0, lo_open=True, unit="m")
-    check_real("trajectory.smooth_start_s", tr.smooth_start_s, 0.0, duration, unit="s",
-               note="0 = off; at most duration_s")
+    check_real("trajectory.smooth_start_s", tr.smooth_start_s, 0.0, MAX_DURATION_S, unit="s", note="0 = off")
     _validate_gains(s.gains, n, m)
     _validate_simulator(s.simulator, duration)
     _validate_sim_to_real(s.sim_to_real, duration, ts)

@@ -229,3 +229,39 @@ def test_redundant_computed_torque_against_the_plants_forward_dynamics(rng, pert
     ok_task = np.allclose(J @ qdd + Jdv, xdd_expected, rtol=0, atol=1e-8)
     ok_null = np.allclose(N @ qdd, -2 * alpha.mean() * (N @ v), rtol=0, atol=1e-8)
     assert (ok_task and ok_null) is (not perturb)
+
+
+# ---------------------------------------------------------------- replay with the arm's meshes
+def _mesh_paths(html: str) -> set[str]:
+    """Meshcat paths of the mesh objects in a static replay (decoded from its messages)."""
+    import base64
+    import re
+
+    out = set()
+    for blob in re.findall(r"base64,([A-Za-z0-9+/=]{1000,})", html):
+        data = base64.b64decode(blob)
+        if data.startswith(b"\x83\xa4type\xaaset_object"):
+            m = re.search(rb"/drake/visualizer/[\x21-\x7e]*?/Mesh", data)
+            if m:
+                out.add(m.group(0).decode())
+    return out
+
+
+def test_html_replay_shows_the_arms_meshes(tmp_path):
+    """The UR5 replay carries one visual mesh per link (the package's .dae files); the planar
+    arm's replay (negative control) has none of them."""
+    from pydrake.geometry import StartMeshcat
+
+    from safl.analysis.visualize import write_html_replay
+
+    meshcat = StartMeshcat()
+    s = load_scenario("ur5-known-jacobian")
+    s.duration_s = 0.2
+    path = write_html_replay(simulate(s, keep_diagram=True), tmp_path / "ur5.html", meshcat, fps=10)
+    meshes = _mesh_paths(path.read_text())
+    for link in ("base_link", "shoulder_link", "upper_arm_link", "forearm_link"):
+        assert any(f"/{link}/" in p for p in meshes), (link, sorted(meshes))
+    s = load_scenario("known-jacobian")
+    s.duration_s = 0.2
+    path = write_html_replay(simulate(s, keep_diagram=True), tmp_path / "planar.html", meshcat, fps=10)
+    assert not any("shoulder_link" in p for p in _mesh_paths(path.read_text()))
