@@ -44,6 +44,9 @@ SPEC = {
     "robot.q0": "**r", "robot.v0": "aar", "robot.time_step": "arr",
     "trajectory.x0": "rrr", "trajectory.center": "aar", "trajectory.radius": "rrr", "trajectory.rate": "aar",
     "trajectory.phase": "aar",
+    "trajectory.axis_u": "rrr", "trajectory.axis_v": "rrr", "trajectory.amplitude": "arr",
+    "trajectory.frequency": "aar", "trajectory.phases": "aar", "trajectory.half_width": "rrr",
+    "trajectory.half_height": "rrr", "trajectory.smooth_start_s": "arr",
     "gains.K_r": "rrf", "gains.alpha": "rrf",
     "gains.Gamma_w": "arf", "gains.Gamma_delta": "arf", "gains.Gamma_p": "arf",
     "gains.k_w": "arf", "gains.k_delta": "arf", "gains.k_p": "arf",
@@ -76,6 +79,9 @@ SPEC_BY_SCENARIO = {
     ("redundant", "robot.q0"): "**r",
     # a circle centred at 0 or at -1 m starts 0.6 m / 2 m from the arm: beyond the guard at t = 0
     ("uncertain-jacobian-pe", "trajectory.center"): "rrr",
+    # the spatial arms' v0 is empty (at rest): the generated 2-entry lists have the wrong length
+    **{(name, "robot.v0"): "rrr" for name in ("panda-redundant", "ur5-redundant", "ur5-known-jacobian",
+                                              "ur5-uncertain-jacobian")},
 }
 #: blocks mutated for each scenario (known-jacobian: all; the others: what they add)
 BLOCKS = {
