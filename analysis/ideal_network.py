@@ -173,6 +173,7 @@ class IdealParameters:
         return np.concatenate([self.w.reshape(-1), self.p, self.delta])
 
     def summary(self) -> dict:
+        """The fit's figures (errors, sample sizes, cost, largest parameters) as a JSON-ready dict."""
         return {"eps_bar": self.eps_bar, "eps_max_fit": self.eps_max_fit,
                 "eps_max_validation": self.eps_max_validation, "eps_rms_fit": self.eps_rms_fit,
                 "f_rms": self.f_rms, "num_fit": self.spec.num_fit, "num_validation": self.spec.num_validation,

@@ -262,6 +262,7 @@ class InertiaBounds:
     num_samples: int
 
     def as_dict(self) -> dict:
+        """The bounds and how they were sampled, as a JSON-ready dict."""
         return {"m1": self.m1, "m2": self.m2, "lambda_min_sampled": self.lambda_min_sampled,
                 "lambda_max_sampled": self.lambda_max_sampled, "margin": self.margin,
                 "lipschitz_dM": self.lipschitz, "joint_box_lower": self.lower.tolist(),
@@ -333,6 +334,7 @@ class Property2Check:
     samples: list = field(default_factory=list, repr=False)
 
     def as_dict(self) -> dict:
+        """The check's figures as a JSON-ready dict."""
         return {"num_samples": self.num_samples, "bias_rel_error": self.bias_error,
                 "bias_abs_error": self.bias_abs_error, "skew_rel_error": self.skew_error,
                 "mass_symmetry_error": self.symmetry_error}

@@ -45,8 +45,11 @@ from safl.models.scenario import dump_scenario, load_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
 from safl.versions import drake_version
 
+#: file names in a study's output folder: one JSON record per finished seed (appended: resumable)
 RUNS_FILE = "runs.jsonl"
+#: the study's definition (scenario, seeds, variations), to resume it
 STUDY_FILE = "study.json"
+#: the per-metric statistics over the seeds
 SUMMARY_FILE = "summary.json"
 #: metrics summarised, and whether larger is worse
 SUMMARY_METRICS = {"int_e2": True, "int_tau2": True, "rms_e_after_transient": True, "max_e_norm_after_transient": True,
@@ -170,6 +173,7 @@ class ProgressBar:
         self.bad = 0
 
     def update(self, bounded: bool):
+        """Counts one finished seed (``bounded``: whether it stayed bounded) and redraws the bar."""
         self.done += 1
         self.bad += 0 if bounded else 1
         if not self.enabled:
@@ -184,6 +188,7 @@ class ProgressBar:
         self.stream.flush()
 
     def close(self):
+        """Ends the bar's line (when it is shown)."""
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
@@ -300,6 +305,7 @@ def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-
     return summary
 
 
+#: where the seeds of a study run: this process's workers or a dask cluster
 BACKENDS = ("local", "dask")
 
 
@@ -325,6 +331,7 @@ def _run_dask(text: str, seeds: list, vary: dict, workers: int, scheduler: str |
 
 
 def format_summary(summary: dict) -> str:
+    """A study summary (:func:`summarize`'s dict) as text: bounded count and per-metric statistics."""
     lines = [f"{summary['scenario']} ({summary['controller']}, {summary['law']}): "
              f"{summary['count_bounded']}/{summary['count']} bounded of {summary['num_seeds']} seeds"]
     for name, st in summary["metrics"].items():
@@ -462,6 +469,7 @@ def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, lo
 
 
 def rows_markdown(rows: list[dict], key: str) -> str:
+    """A Markdown table of study rows (one per controller and ``key`` value), the columns present in ``rows``."""
     cols = ["bounded", "int_e2", "int_tau2", "max_e_norm_after_transient", "int_e2_ratio", "max_e_after_transient_ratio",
             "boundary_layer_time_s", "outer_set_violation", "stable"]
     cols = [c for c in cols if any(c in r for r in rows)]

@@ -44,7 +44,9 @@ from safl.versions import drake_version
 
 #: the paper's K_a (known J) and K_b (uncertain J) of the NN rows, Section VI.
 K_A = (55.0, 22.0)
+#: the paper's K_b of the NN row with the uncertain Jacobian (row 5)
 K_B = (65.0, 26.0)
+#: Jacobian case of a row -> committed scenario
 SCENARIOS = {"known": "known-jacobian", "uncertain": "uncertain-jacobian"}
 #: ``--mode``: ``sim-to-real`` runs every row with the 1 kHz / 12-bit encoder / estimated
 #: velocity / torque-limit settings of :func:`safl.models.scenario.apply_sim_to_real`.
@@ -76,13 +78,16 @@ class RowSpec:
 
     @property
     def scenario_name(self) -> str:
+        """The committed scenario the row runs (``known-jacobian`` or ``uncertain-jacobian``)."""
         return SCENARIOS["known" if self.jacobian == "true" else self.jacobian]
 
     @property
     def in_paper(self) -> bool:
+        """Whether the row is one of the paper's Table II (it has the paper's numbers)."""
         return self.paper_int_e2 is not None
 
 
+#: the rows of Table II (1-6 the paper's, in its order) and the rows beyond the paper
 ROWS: tuple[RowSpec, ...] = (
     RowSpec(1, "known", "afl", "K_r", "J^T e + K_r r + w^T phi(p_hat, Delta_hat, chi)", 0.0870, 5.758e3),
     RowSpec(2, "known", "nn", "K_a", "J^T e + K_a r + w_nn^T psi(chi)", 0.3315, 5.811e3),
@@ -313,12 +318,14 @@ def rankings(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[d
 
 
 # ------------------------------------------------------------------------------- writing
+#: columns of ``table2.csv``
 CSV_FIELDS = ("row", "jacobian", "controller", "gains", "int_e2", "int_e2_std", "int_tau2", "int_tau2_std",
               "paper_int_e2", "paper_int_tau2", "int_e2_ratio_to_afl", "paper_int_e2_ratio_to_afl",
               "max_e_after_10s", "n_seeds", "n_ok", "in_paper", "label", "note")
 
 
 def write_csv(summary: list[dict], path: Path) -> Path:
+    """Writes the per-row summary to ``path`` (columns :data:`CSV_FIELDS`); returns ``path``."""
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
         w.writeheader()
@@ -328,6 +335,7 @@ def write_csv(summary: list[dict], path: Path) -> Path:
 
 
 def write_runs_csv(records: list[RunRecord], path: Path) -> Path:
+    """Writes one line per simulation (row, seed, gains, figures of merit, status) to ``path``; returns ``path``."""
     fields = ("row", "seed", "K_r", "int_e2", "int_tau2", "e_final_norm", "max_e_after_10s", "wall_time_s",
               "status", "match", "match_scale")
     with open(path, "w", newline="") as f:
@@ -347,6 +355,8 @@ def _pm(mean: float, std: float, n: int, digits: int = 4) -> str:
 
 def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int], duration_text: str,
                    records: Sequence[RunRecord] = ()) -> str:
+    """Table II as Markdown: the per-row means (and std over seeds) beside the paper's numbers, the orderings, and
+    the runs."""
     n = len(seeds)
     lines = [
         f"# Table II, reproduced in simulation ({duration_text}, "
@@ -419,6 +429,7 @@ def write_figures(first: dict, out: Path, summary: list[dict]) -> dict[str, Path
     return paths
 
 
+#: (file stem, caption) of Figs. 2-7
 FIGURE_CAPTIONS = (
     ("fig2", "Fig. 2. Known Jacobian case: task-space tracking error e(t) (row 1, AFL)."),
     ("fig3", "Fig. 3. Known Jacobian case: control input torque τ(t) (row 1)."),
@@ -432,6 +443,7 @@ FIGURE_CAPTIONS = (
 
 
 def write_index(out: Path, table_md: str, fig_paths: dict[str, Path], header: str) -> Path:
+    """Writes ``out/index.md``: ``header``, the table and the figures with their captions; returns its path."""
     lines = [header, "", table_md, "", "## Figures", ""]
     for key, caption in FIGURE_CAPTIONS:
         if key in fig_paths:

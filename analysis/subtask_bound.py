@@ -77,6 +77,7 @@ class SubtaskBoundConstants:
     trivial_bound: float  # sup_Q y_s = exp(-c_s inf_Q psi) [-]
 
     def as_dict(self) -> dict:
+        """The constants as a JSON-ready dict."""
         return asdict(self)
 
 

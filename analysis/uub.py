@@ -88,6 +88,7 @@ class UubConstants:
     k_p: float = 0.0
 
     def as_dict(self) -> dict:
+        """The constants as a JSON-ready dict."""
         return asdict(self)
 
 
@@ -95,6 +96,8 @@ _INERTIA_CACHE: dict = {}
 
 
 def cached_inertia_bounds(model: PlantModel) -> InertiaBounds:
+    """Property 1 bounds of ``model`` (:func:`~safl.analysis.model_facts.inertia_bounds`), computed once per arm in
+    a process."""
     key = (model.n, tuple(model.arm.link_lengths))
     if key not in _INERTIA_CACHE:
         _INERTIA_CACHE[key] = inertia_bounds(model)

@@ -36,12 +36,14 @@ from pydrake.systems.framework import DiagramBuilder
 
 #: Meshcat paths of the two lines.
 DESIRED_PATH = "/safl/desired_path"
-ACTUAL_PATH = "/safl/actual_path"
+ACTUAL_PATH = "/safl/actual_path"  # the actual end-effector path
 #: Replay frame rate [frames / s].
 REPLAY_FPS = 32.0
 #: Grid [s] on which the desired path is drawn.
 PATH_GRID_S = 0.01
+#: colours of the desired and actual paths in Meshcat
 DESIRED_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
+#: colour of the actual path
 ACTUAL_RGBA = Rgba(0.1, 0.3, 0.9, 1.0)
 
 

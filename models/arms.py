@@ -89,7 +89,9 @@ PANDA_VISCOUS = _sigmoid_slope_at_rest(*PANDA_FRICTION_PHI)
 #: UR5 joint viscous friction [N m s/rad], assumption (pan, lift, elbow, wrist 1-3)
 UR5_VISCOUS = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5)
 
+#: driven joints of the Panda, base to tip
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+#: driven joints of the UR5, base to tip
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
               "wrist_3_joint")
 

@@ -31,6 +31,7 @@ REFLECTED_INERTIA = ROTOR_INERTIA * GEAR_RATIO**2  # 0.01 kg m^2
 GRAVITY = 9.81  # [m / s^2]
 TASK_AXES = (0, 2)  # world x and z
 
+#: robot.variant of a scenario -> model file of the planar arm
 VARIANTS = {"2dof": "planar_2dof_locked.urdf", "3dof": "planar_3dof.urdf"}
 
 

@@ -30,6 +30,7 @@ def scenario_path(name: str) -> Path:
 
 
 def available_scenarios() -> list[str]:
+    """Names of the committed scenarios (``models/scenarios/*.yaml``), sorted."""
     folder = Path(str(resources.files("safl.models").joinpath("scenarios")))
     return sorted(p.stem for p in folder.glob("*.yaml"))
 

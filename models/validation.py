@@ -47,9 +47,11 @@ MAX_STATES = 5000  # continuous states of the controller + plant
 MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
 #: hard limits
 MAX_SEED = 2**32 - 1
+#: largest accepted divergence guard max_task_error_m [m]
 MAX_TASK_ERROR_M = 10.0
 #: driven joints of each robot variant (the names are those of safl.models.robot.VARIANTS)
 NUM_JOINTS = {"2dof": 2, "3dof": 3}
+#: task coordinates of the planar arms (world x, z)
 NUM_TASK = 2
 NUM_SIGNALS = 5  # chi = [x, xdot, x_d, xdot_d, xddot_d]
 
@@ -340,6 +342,8 @@ def check_int(field: str, value, lo: int, hi: int, note: str = "") -> int:
 
 
 def check_choice(field: str, value, choices) -> str:
+    """Returns ``value`` if it is one of ``choices``; else raises :class:`ConfigError` naming ``field`` and the
+    choices."""
     if not isinstance(value, str) or value not in choices:
         _fail(field, f"expected one of {', '.join(map(str, choices))}, got {_fmt(value)}")
     return value

@@ -23,6 +23,7 @@ from safl.jsonio import dumps
 from safl.models import validation
 from safl.models.scenario import available_scenarios, describe_scenario, dump_scenario, load_scenario, validate_scenario
 
+#: exit codes: success, a run stopped by a guard or a failed check, bad input, Ctrl-C
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -225,11 +226,13 @@ def _scenario_list() -> str:
     return "\n".join(f"  {n:<{width}}  {describe_scenario(n)}" for n in names)
 
 
+#: the text of ``safl --help`` above the commands
 DESCRIPTION = """\
 Self-adjusting fuzzy task-space control of robot manipulators (Yilmaz et al., IEEE TIE
 2021), simulated with Drake. Each command runs a frozen scenario (a YAML file shipped with
 safl); change fields with --config FILE.yaml (only the keys you give are changed)."""
 
+#: the text of ``safl --help`` below the commands (``{scenarios}``: the committed scenarios)
 EPILOG_TEMPLATE = """\
 scenarios (--scenario NAME; print one in full with `safl show-config --scenario NAME`):
 {scenarios}

@@ -306,9 +306,11 @@ def ComputedTorqueController_(T):
             Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, converter=converter)
 
         def initial_estimates(self) -> np.ndarray:
+            """No estimates: an empty vector (the interface of the adaptive controllers)."""
             return np.zeros(0)
 
         def estimate_bounds(self) -> BoxBounds | None:
+            """No estimates, no projection box: ``None``."""
             return None
 
         def _sol(self, context) -> _CtSolution:

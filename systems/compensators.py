@@ -107,6 +107,7 @@ class CompensatorBase:
         return tau, theta_dot, np.array([law.e @ law.e, tau @ tau]), finite
 
 
+#: implementations of the AFL compensator: auto (numba when importable), numba, numpy
 BACKENDS = ("auto", "numba", "numpy")
 
 

@@ -140,6 +140,7 @@ def validate_afl_config(config: AflConfig, num_joints: int, num_task: int) -> No
 
 
 # ---------------------------------------------------------------- subtask (Appendix A)
+#: names of the subtask objectives psi(q) of (61) (systems/subtasks.py)
 OBJECTIVES = ("joint_limits", "manipulability")
 
 
@@ -241,7 +242,9 @@ MOTOR_NOMINAL_TORQUE_NM = 78.2e-3
 #: External task-space sensor defaults (module docstring): rate [Hz], noise std on x [m]
 #: and on xdot [m/s].
 TASK_SENSOR_RATE_HZ = 100.0
+#: default noise std of the task-space sensor on x [m]
 TASK_SENSOR_NOISE_X_M = 1e-4
+#: default noise std of the task-space sensor on xdot [m/s]
 TASK_SENSOR_NOISE_XDOT_MPS = 1e-3
 
 
@@ -299,6 +302,7 @@ class SimToRealConfig:
         return self.motor_nominal_torque_Nm * self.gear_ratio
 
     def any_sensor(self) -> bool:
+        """Whether the encoder, the velocity estimator or the torque saturation is switched on."""
         return self.encoder or self.velocity_estimator or self.torque_saturation
 
 
@@ -365,9 +369,11 @@ class FaultConfig:
     friction_step_viscous: float = 0.0
 
     def any(self) -> bool:
+        """Whether any fault is switched on."""
         return (self.payload_kg > 0 or self.link_mass_scale != 1.0 or self.has_friction())
 
     def has_friction(self) -> bool:
+        """Whether Coulomb friction or a friction step is switched on."""
         return self.coulomb_Nm > 0 or (self.friction_step_time_s > 0 and (
             self.friction_step_coulomb_Nm > 0 or self.friction_step_viscous > 0))
 
@@ -409,6 +415,7 @@ class TrajectoryScenario:
 
 
 def default_simulator_config() -> SimulatorConfig:
+    """The default integrator: Radau3, accuracy 1e-3, error control, step cap 0.5 s."""
     return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5,
                            use_error_control=True)
 

@@ -211,6 +211,7 @@ def TaskSpaceController_(T):
                                                      sigma_min=law.sigma_min, squared_norms=norms))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            """Writes the estimates' derivative (the compensator's and the law's) from the cache entry."""
             if not self.num_estimates:  # Drake calls a Python override even without continuous state
                 return
             derivatives.get_mutable_vector().SetFromVector(self._solution(context).state_dot)

@@ -69,15 +69,19 @@ class EffortBeyondGravity(LeafSystem):
         self._e_port = self.DeclareVectorOutputPort("squared_effort_beyond_gravity", 1, self._calc_squared)
 
     def get_input_port_plant_state(self):
+        """Input: the plant's state ``[q; v]``."""
         return self._state_port
 
     def get_input_port_applied_torque(self):
+        """Input: the torques applied to the joints, shape ``(n,)`` [N m]."""
         return self._tau_port
 
     def get_output_port_gravity_torque(self) -> OutputPort:
+        """Output: ``g(q)``, the torque that holds the arm still, shape ``(n,)`` [N m]."""
         return self._g_port
 
     def get_output_port_squared_effort_beyond_gravity(self) -> OutputPort:
+        """Output: ``||tau - g(q)||^2`` [N^2 m^2]."""
         return self._e_port
 
     def gravity_torque(self, q: np.ndarray) -> np.ndarray:

@@ -59,6 +59,7 @@ from pydrake.systems.primitives import Adder
 
 from safl.systems.config import FaultConfig, validate_faults
 
+#: radius of the payload sphere [m] (its inertia; the mass is payload_kg)
 PAYLOAD_RADIUS_M = 0.02
 
 #: Period [s] of the one-shot switch events (longer than any run: fires once, at its offset).
@@ -104,9 +105,11 @@ class JointFriction(LeafSystem):
             self._stepped = _declare_switch(self, "stepped", config.friction_step_time_s)
 
     def get_input_port_state(self):
+        """Input: the plant's state ``[q; v]``."""
         return self._in
 
     def get_output_port_generalized_force(self):
+        """Output: the friction as generalized forces, one per plant velocity [N m]."""
         return self._out
 
     def friction(self, v: np.ndarray, stepped: bool) -> np.ndarray:
@@ -169,15 +172,19 @@ class PayloadPickup(LeafSystem):
         self._picked = _declare_switch(self, "picked", self.t_pick)
 
     def get_input_port_state(self):
+        """Input: the plant's state ``[q; v]``."""
         return self._in_state
 
     def get_input_port_actuation(self):
+        """Input: the plant's actuation (the same signal the plant receives) [N m]."""
         return self._in_u
 
     def get_input_port_applied_generalized_force(self):
+        """Input: the other generalized forces applied to the plant (e.g. friction) [N m]."""
         return self._in_f
 
     def get_output_port_generalized_force(self):
+        """Output: the generalized force that cancels the payload until the pick-up, zero after [N m]."""
         return self._out
 
     def is_picked(self, context) -> bool:
@@ -235,6 +242,7 @@ class PlantFaults:
         self.pickup = None
 
     def add_bodies(self, plant, arm) -> None:
+        """Adds the payload body to the un-finalized ``plant`` (call before ``Finalize``)."""
         c = self.config
         if c.payload_kg > 0:
             M = SpatialInertia(c.payload_kg, np.zeros(3), UnitInertia.SolidSphere(PAYLOAD_RADIUS_M))
@@ -242,6 +250,8 @@ class PlantFaults:
             plant.WeldFrames(arm.end_effector_frame, self.payload.body_frame(), RigidTransform(arm.p_EP))
 
     def connect(self, builder, plant, arm) -> None:
+        """Adds the friction and payload systems to ``builder`` and connects them to the plant's generalized-force
+        input."""
         c = self.config
         forces = []
         if c.has_friction():

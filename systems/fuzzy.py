@@ -40,7 +40,9 @@ from typing import Sequence
 
 import numpy as np
 
+#: number of signals of chi = [x, xdot, x_d, xdot_d, xddot_d] (the 5 of (13))
 NUM_SIGNALS = 5
+#: names of the signals of chi, in order
 SIGNAL_NAMES = ("x", "xdot", "x_d", "xdot_d", "xddot_d")
 
 

@@ -53,11 +53,14 @@ def _jit(fn):
 
 
 # Layout of the packed float parameters (fparams).
+#: indices of the six adaptation gains in fparams
 F_GAMMA_W, F_GAMMA_DELTA, F_GAMMA_P, F_K_W, F_K_DELTA, F_K_P = range(6)
 F_SCALE = 6  # 5 per-signal input scale factors follow
+#: length of fparams: 6 gains and 5 input scale factors
 NUM_FPARAMS = F_SCALE + 5
 
 # Layout of the packed integer parameters (iparams): [m, n, adapt_mfs, Lambda_1..Lambda_m].
+#: indices in iparams: m, n, adapt_mfs, first Lambda_i
 I_M, I_N, I_ADAPT, I_RULES = 0, 1, 2, 3
 
 

@@ -55,30 +55,39 @@ class TaskSpacePorts:
             setattr(self, attr, self.GetInputPort(name) if is_input else self.GetOutputPort(name))
 
     def get_input_port_estimated_state(self):
+        """Input ``estimated_state``: the plant's state ``[q; v]``."""
         return self._state_port
 
     def get_input_port_desired_trajectory(self):
+        """Input ``desired_trajectory``: ``[x_d; xdot_d; xddot_d]``, shape ``(3 m,)``."""
         return self._desired_port
 
     def get_output_port_actuation(self):
+        """Output ``actuation``: the driven joints' torques, shape ``(n,)`` [N m]."""
         return self._actuation_port
 
     def get_output_port_task_error(self):
+        """Output ``task_error``: ``e = x_d - x``, shape ``(m,)`` [m]."""
         return self._error_port
 
     def get_output_port_r(self):
+        """Output ``r``: the auxiliary error, shape ``(n,)`` [rad/s]."""
         return self._r_port
 
     def get_output_port_task_position(self):
+        """Output ``task_position``: the measured ``x``, shape ``(m,)`` [m]."""
         return self._x_port
 
     def get_output_port_estimates(self):
+        """Output ``estimates``: the adaptive state ``[compensator; law]``."""
         return self._estimates_port
 
     def get_output_port_squared_norms(self):
+        """Output ``squared_norms``: ``[|e|^2, |tau|^2]`` (integrated for the figures of merit)."""
         return self._norms_port
 
     def get_output_port_sigma_min(self):
+        """Output ``sigma_min``: smallest singular value of the Jacobian the law inverts."""
         return self._sigma_port
 
 

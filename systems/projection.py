@@ -46,6 +46,8 @@ class BoxBounds:
 
     @staticmethod
     def make(lower, upper, layer, size: int, name: str) -> "BoxBounds":
+        """Bounds of ``size`` entries from scalars or arrays; raises ``ValueError`` naming ``name`` when they are
+        not finite, a layer is not > 0 or the inner set is empty."""
         lo = np.broadcast_to(np.asarray(lower, dtype=float), (size,)).copy()
         hi = np.broadcast_to(np.asarray(upper, dtype=float), (size,)).copy()
         eps = np.broadcast_to(np.asarray(layer, dtype=float), (size,)).copy()
@@ -59,9 +61,11 @@ class BoxBounds:
         return BoxBounds(lo, hi, eps)
 
     def contains(self, theta: np.ndarray, tol: float = 0.0) -> bool:
+        """Whether every entry of ``theta`` lies in the outer set, up to ``tol``."""
         return bool(np.all(theta >= self.lower - tol) and np.all(theta <= self.upper + tol))
 
     def in_inner_set(self, theta: np.ndarray) -> np.ndarray:
+        """Per entry: whether ``theta`` lies in the inner set ``[lower + layer, upper - layer]``."""
         return (theta >= self.lower + self.layer) & (theta <= self.upper - self.layer)
 
 

@@ -49,6 +49,7 @@ from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import TaskLaw, task_space_torque
 from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
 
+#: integration schemes of the adaptation over one sample
 SCHEMES = ("euler", "rk4")
 
 
@@ -215,6 +216,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         # Drake calls a Python override even when the system has no continuous state.
+        """No continuous state: nothing to write."""
         return
 
 
@@ -289,7 +291,9 @@ class SampledStatelessController(TaskSpacePorts, Diagram):
         self.set_name(f"sampled_{controller.get_name()}")
 
     def initial_estimates(self) -> np.ndarray:
+        """The inner controller's estimates (none for a stateless controller)."""
         return self.inner.initial_estimates()
 
     def estimate_bounds(self):
+        """The inner controller's projection box (``None`` without estimates)."""
         return self.inner.estimate_bounds()

@@ -4,7 +4,7 @@ The paper's experiment (Section VI, Table I) ran the controller at 1 kHz in Simu
 read AS5045 12-bit magnetic encoders and drove Maxon motors (nominal torque
 78.2e-3 N m, gear ratio 100) through PWM drivers. Each effect below is a separate,
 switchable system (``SimToRealConfig``), inserted by
-:func:`safl.systems.closed_loop.build_closed_loop` between the plant and the controller:
+:func:`safl.analysis.simulation.build_closed_loop` between the plant and the controller:
 
     plant state -> EncoderQuantizer -> VelocityEstimator -> controller
     controller actuation -> TorqueSaturation -> actuation selector -> plant
@@ -78,9 +78,11 @@ class EncoderQuantizer(LeafSystem):
         self._out = self.DeclareVectorOutputPort("measured_state", size, self._calc)
 
     def get_input_port_state(self):
+        """Input: the plant's state ``[q; v]``."""
         return self._in
 
     def get_output_port_measured_state(self):
+        """Output: ``[quantize(q); v]``."""
         return self._out
 
     def _calc(self, context, output):
@@ -119,9 +121,11 @@ class VelocityEstimator(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._update)
 
     def get_input_port_measured_state(self):
+        """Input: the (quantized) state ``[q; v]``; only ``q`` is used."""
         return self._in
 
     def get_output_port_estimated_state(self):
+        """Output: ``[q; v_hat]``, the positions with the estimated velocities."""
         return self._out
 
     def filter_step(self, q_prev: np.ndarray, v_prev: np.ndarray, started: bool, q: np.ndarray) -> np.ndarray:
@@ -159,9 +163,11 @@ class TorqueSaturation(LeafSystem):
         self._out = self.DeclareVectorOutputPort("applied_torque", num_joints, self._calc)
 
     def get_input_port_commanded_torque(self):
+        """Input ``commanded_torque``, shape ``(n,)`` [N m]."""
         return self._in
 
     def get_output_port_applied_torque(self):
+        """Output ``applied_torque``: the clipped torque, shape ``(n,)`` [N m]."""
         return self._out
 
     def _calc(self, context, output):
@@ -252,9 +258,11 @@ class TaskSpaceSensor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._update)
 
     def get_input_port_plant_state(self):
+        """Input: the plant's true state ``[q; v]``."""
         return self._in
 
     def get_output_port_measured_task_state(self):
+        """Output ``measured_task_state``: ``[x; xdot]`` as measured, shape ``(2 m,)``."""
         return self._out
 
     def truth(self, plant_state: np.ndarray) -> np.ndarray:

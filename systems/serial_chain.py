@@ -54,6 +54,7 @@ from pydrake.multibody.tree import Frame, Joint
 
 from safl.systems.kinematics import check_serial_path
 
+#: unknowns of a serial chain: offset vectors (3 per link) or link lengths (1 per link)
 PARAMETERIZATIONS = ("vectors", "lengths")
 
 

@@ -63,6 +63,7 @@ class JointLimitObjective:
         return JointLimitObjective(lo, hi)
 
     def value(self, q: np.ndarray, J: Optional[np.ndarray] = None) -> float:
+        """``psi(q)`` (module docstring); ``J`` is unused."""
         q = np.asarray(q, dtype=float)
         return float(np.sum(self._scale * (q - self.lower) * (self.upper - q)))
 
@@ -130,6 +131,7 @@ class ManipulabilityObjective:
         return J, dJ
 
     def value(self, q: np.ndarray, J: Optional[np.ndarray] = None) -> float:
+        """``psi = sqrt(det(J J^T))`` at ``q`` (``J``: the task Jacobian there, computed if not given)."""
         J = self.jacobian(q) if J is None else np.asarray(J, float)
         return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
 

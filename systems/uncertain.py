@@ -86,6 +86,7 @@ class PlanarChain:
 
     @property
     def num_links(self) -> int:
+        """Number of links ``s`` (= joints = unknown link lengths)."""
         return len(self.signs)
 
     def angles(self, q: np.ndarray) -> np.ndarray:
@@ -218,9 +219,11 @@ class UncertainJacobianLaw(TaskLawBase):
         self._phi0 = np.asarray(kinematic.l_hat0, dtype=float).copy()
 
     def initial_state(self) -> np.ndarray:
+        """``Phi_hat_J(0) = l_hat0`` [m], shape ``(s,)``."""
         return self._phi0.copy()
 
     def bounds(self) -> Optional[BoxBounds]:
+        """The projection box ``[l_min, l_max]`` of every link-length estimate."""
         return self._bounds
 
     def raw_update(self, W_J: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -233,6 +236,9 @@ class UncertainJacobianLaw(TaskLawBase):
 
     def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
                  time: float, params=None) -> LawOutput:
+        """(7), (37), (42), (43) at one evaluation (class docstring). Raises
+        :class:`~safl.systems.kinematics.SingularConfigurationError` when ``sigma_min(J_hat) <
+        min_sigma_J_hat``."""
         phi_hat = theta
         if not np.all(np.isfinite(phi_hat)):
             raise RuntimeError(f"uncertain-Jacobian law: non-finite Phi_hat_J = {phi_hat} at t = {time:.6g} s")
