@@ -241,14 +241,24 @@ def _ast_has(tree: ast.Module, qualname: str) -> bool:
     return True
 
 
+def _output_folders(root: Path) -> tuple[str, ...]:
+    """Folders that ``.gitignore`` lists (``results/``, ``docs/api/``): generated outputs."""
+    ignore = root / ".gitignore"
+    lines = ignore.read_text(encoding="utf-8").splitlines() if ignore.exists() else []
+    return tuple(line.strip().lstrip("/") for line in lines if line.strip().endswith("/") and "*" not in line)
+
+
 def broken_code_references(files, root: Path = ROOT) -> list[str]:
     """Backticked file paths (``systems/laws.py``) that do not exist, and ``file.py:name``
-    / ``tests/test_x.py::test_name`` references whose object is not in that file."""
+    / ``tests/test_x.py::test_name`` references whose object is not in that file. A bare
+    file name (``log.npz``) and a path in an ignored output folder (``results/index.md``)
+    name what a command writes, not a source, and are not checked."""
     bad = []
+    outputs = _output_folders(root)
     for md in files:
         for path, sep, name in CODE.findall(md.read_text(encoding="utf-8")):
-            if "/" not in path and not (root / path).exists():
-                continue  # a bare file name such as `log.npz` or `metrics.json` is an output, not a source
+            if ("/" not in path and not (root / path).exists()) or path.startswith(outputs):
+                continue
             where = f"{md.relative_to(root)}: `{path}{sep}{name}`"
             if not (root / path).exists():
                 bad.append(where)
@@ -301,9 +311,10 @@ def test_link_and_reference_checks_find_planted_faults(tmp_path):
     (tmp_path / "systems" / "laws.py").write_text("def real():\n    pass\n")
     (tmp_path / "tests" / "test_a.py").write_text("def test_one():\n    pass\n")
     (tmp_path / "README.md").write_text("[ok](docs/page.md) [web](https://example.org) [gone](docs/none.md#x)\n")
+    (tmp_path / ".gitignore").write_text("results/\n*.pyc\n")
     (tmp_path / "docs" / "page.md").write_text(
         "[up](../README.md) `systems/laws.py` `tests/test_a.py::test_one` `tests/test_a.py::test_two` "
-        "`tests/missing.py` `log.npz`\n")
+        "`tests/missing.py` `log.npz` `results/index.md`\n")
     files = markdown_files(tmp_path)
     assert broken_links(files, tmp_path) == ["README.md: docs/none.md#x"]
     assert broken_code_references(files, tmp_path) == ["docs/page.md: `tests/test_a.py::test_two`",
