@@ -368,15 +368,26 @@ def test_outside_reference_check_finds_a_planted_one(tmp_path):
 
 
 # ====================================================================== figure and examples
+def _svg_texts(path: Path) -> list[str]:
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    return ["".join(t.itertext()) for t in root.iter("{http://www.w3.org/2000/svg}text")]
+
+
 def test_design_figure_is_what_the_script_draws(tmp_path):
-    """``docs/make_figures.py`` redraws the data-flow figure; the committed SVG is its output
-    (the script writes SVG deterministically: no dates, fixed ids)."""
+    """``docs/make_figures.py`` redraws the data-flow figure; the committed SVG has the same
+    text (labels compared, not bytes, so another matplotlib version does not fail it)."""
     ns = _load_script("make_figures.py")
     out = ns["draw_data_flow"](tmp_path / "data_flow.svg")
-    committed = (DOCS / "data_flow.svg").read_text(encoding="utf-8")
-    assert out.read_text(encoding="utf-8") == committed, "run: python docs/make_figures.py"
+    drawn, committed = _svg_texts(out), _svg_texts(DOCS / "data_flow.svg")
+    assert drawn == committed, "docs/data_flow.svg is stale: run python docs/make_figures.py"
+    text = " ".join(committed)
     for label in ("Scenario", "build_closed_loop", "TaskSpaceController", "compute_metrics", "metrics.json"):
-        assert label in committed, label
+        assert label in text, label
+    # control: a figure with one label changed is told apart
+    ns["BOXES"]["metrics"] = ns["BOXES"]["metrics"][:4] + ("compute_metrics_v2",) + ns["BOXES"]["metrics"][5:]
+    assert _svg_texts(ns["draw_data_flow"](tmp_path / "changed.svg")) != committed
 
 
 def test_extending_examples_run():
