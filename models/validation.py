@@ -667,6 +667,18 @@ def check_output_dir(path, label: str = "--out") -> Path:
     return p
 
 
+def check_output_file(path, label: str) -> Path:
+    """``path`` names a file that can be written: not empty, not a folder, in a folder that
+    exists and is writable or can be created (:func:`check_output_dir`)."""
+    if path is None or str(path).strip() == "":
+        _fail(label, "expected a file name, got an empty string")
+    p = Path(path)
+    if p.is_dir():
+        _fail(label, f"{str(p)!r} is a folder; expected a file name")
+    check_output_dir(p.parent if str(p.parent) else ".", label)
+    return p
+
+
 def parse_seeds(text: str, label: str = "--seeds") -> list[int]:
     """``N`` (seeds 0..N-1), ``A:B`` (seeds A..B-1, as a Python range) or ``a,b,c``."""
     t = str(text).strip()
@@ -725,7 +737,9 @@ def initial_offset(s) -> float:
     x_d0 = make_trajectory(tr).evaluate(0.0)[0]
     d = float(np.linalg.norm(x_d0 - p))
     if not d < s.max_task_error_m:
-        _fail("trajectory", f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
+        fields = ("trajectory.x0" if tr.kind == "paper" else
+                  " / ".join(f"trajectory.{k}" for k in ("center", "radius", "phase")))
+        _fail(fields, f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
                             f"effector ({p[0]:.4g}, {p[1]:.4g}) m, beyond max_task_error_m = {s.max_task_error_m:g} m "
-                            f"(the guard would stop the run at t = 0); move trajectory.x0/center or robot.q0")
+                            f"(the guard would stop the run at t = 0); move the trajectory or robot.q0")
     return d
