@@ -47,6 +47,7 @@ MAX_STATES = 5000  # continuous states of the controller + plant
 MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
 #: hard limits
 MAX_SEED = 2**32 - 1
+#: largest accepted divergence guard max_task_error_m [m]
 MAX_TASK_ERROR_M = 10.0
 #: driven joints of each planar robot variant (every variant, spatial arms included:
 #: :func:`safl.models.robot.robot_sizes`)
@@ -341,6 +342,8 @@ def check_int(field: str, value, lo: int, hi: int, note: str = "") -> int:
 
 
 def check_choice(field: str, value, choices) -> str:
+    """Returns ``value`` if it is one of ``choices``; else raises :class:`ConfigError` naming ``field`` and the
+    choices."""
     if not isinstance(value, str) or value not in choices:
         _fail(field, f"expected one of {', '.join(map(str, choices))}, got {_fmt(value)}")
     return value

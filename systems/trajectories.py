@@ -325,6 +325,7 @@ def _circle(tr):
     return PlaneCircleTrajectory(tr.center, tr.axis_u, tr.axis_v, tr.radius, tr.rate, tr.phase)
 
 
+#: ``trajectory.kind`` of a scenario -> the builder of its source system (one registry).
 TRAJECTORY_KINDS = {
     "paper": lambda tr: PaperTrajectory(tr.x0),  # eq. (50)
     "circle": _circle,
