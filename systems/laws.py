@@ -123,9 +123,9 @@ class TaskLawBase:
         return None
 
     def evaluate_float(self, meas, desired, theta, time, params=None) -> LawOutput:
-        """:meth:`evaluate` on the split ``desired`` (no compiled path)."""
+        """:meth:`evaluate` on the split ``desired`` with the context's ``params`` (no compiled path)."""
         m = len(desired) // 3
-        return self.evaluate(meas, desired[:m], desired[m:2 * m], theta, time)
+        return self.evaluate(meas, desired[:m], desired[m:2 * m], theta, time, params)
 
 
 def task_space_torque(J_e: np.ndarray, e: np.ndarray, K_r: np.ndarray, r: np.ndarray, u: np.ndarray) -> np.ndarray:

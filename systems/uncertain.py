@@ -54,6 +54,8 @@ the guard cannot trip there whatever the estimates do. It trips only near the st
 folded arm: at ``Phi_hat_J = (0.5, 0.5)`` m for ``|sin q_2| < ~0.045``; somewhere in the box
 for ``|sin q_2| < ~0.22``.
 """
+from __future__ import annotations
+
 import dataclasses as dc
 from typing import Optional, Sequence
 
@@ -217,6 +219,12 @@ class UncertainJacobianLaw(TaskLawBase):
         self.min_sigma = float(kinematic.min_sigma_J_hat)
         self._bounds = BoxBounds.make(kinematic.l_min, kinematic.l_max, kinematic.layer, s, "kinematic_adaptation")
         self._phi0 = np.asarray(kinematic.l_hat0, dtype=float).copy()
+        self.parameter_names = (tuple(f"alpha[{i}]" for i in range(num_task))
+                                + tuple(f"Gamma_J[{k}]" for k in range(s)))
+
+    def default_parameters(self) -> np.ndarray:
+        """``[alpha (m), Gamma_J (s)]`` (the context's numeric parameters of this law)."""
+        return np.concatenate([self.alpha, self.Gamma_J])
 
     def initial_state(self) -> np.ndarray:
         """``Phi_hat_J(0) = l_hat0`` [m], shape ``(s,)``."""
@@ -226,9 +234,11 @@ class UncertainJacobianLaw(TaskLawBase):
         """The projection box ``[l_min, l_max]`` of every link-length estimate."""
         return self._bounds
 
-    def raw_update(self, W_J: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """Unprojected right-hand side of (43), ``-Gamma_J W_J^T e``, shape ``(s,)``."""
-        return -self.Gamma_J * (W_J.T @ e)  # (43)
+    def raw_update(self, W_J: np.ndarray, e: np.ndarray, Gamma_J: np.ndarray | None = None) -> np.ndarray:
+        """Unprojected right-hand side of (43), ``-Gamma_J W_J^T e``, shape ``(s,)``
+        (``Gamma_J``: the diagonal to use; default the configured one)."""
+        G = self.Gamma_J if Gamma_J is None else Gamma_J
+        return -G * (W_J.T @ e)  # (43)
 
     def estimated_jacobian(self, q: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
         """``J_hat(q, Phi_hat_J)``, shape ``(2, s)``."""
@@ -240,6 +250,8 @@ class UncertainJacobianLaw(TaskLawBase):
         :class:`~safl.systems.kinematics.SingularConfigurationError` when ``sigma_min(J_hat) <
         min_sigma_J_hat``."""
         phi_hat = theta
+        m = len(self.alpha)
+        alpha, Gamma_J = (self.alpha, self.Gamma_J) if params is None else (params[:m], params[m:])
         if not np.all(np.isfinite(phi_hat)):
             raise RuntimeError(f"uncertain-Jacobian law: non-finite Phi_hat_J = {phi_hat} at t = {time:.6g} s")
         q, qdot = meas.q, meas.v  # meas.J (the plant's true Jacobian) is never read here
@@ -252,9 +264,9 @@ class UncertainJacobianLaw(TaskLawBase):
                 f"{np.array2string(phi_hat, precision=4)} m (the configuration is near a kinematic singularity; "
                 f"the estimates are kept >= l_min = {self.kinematic.l_min:g} m by the projection)")
         e = x_d - meas.x  # (7), x measured
-        r = np.linalg.solve(J_hat, xdot_d + self.alpha * e) - qdot  # (37)
+        r = np.linalg.solve(J_hat, xdot_d + alpha * e) - qdot  # (37)
         W_J = self.chain.regressor(q, qdot)  # (36), (51)
-        phi_dot = project(phi_hat, self.raw_update(W_J, e), self._bounds)  # Proj of (43)
+        phi_dot = project(phi_hat, self.raw_update(W_J, e, Gamma_J), self._bounds)  # Proj of (43)
         return LawOutput(e=e, r=r, J_e=J_hat, theta_dot=phi_dot, sigma_min=s)  # J_e = J_hat: (42)
 
 

@@ -109,7 +109,8 @@ def test_negative_control_flipped_sign_of_43(uncertain_run):
             plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, law=scenario.law,
             controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
             options=ControllerOptions(kinematic_adaptation=scenario.kinematic_adaptation))
-        ctrl.law.Gamma_J = -ctrl.law.Gamma_J  # the sign of (43) flipped
+        raw = ctrl.law.raw_update  # the sign of (43) flipped (Gamma_J itself is a context parameter)
+        ctrl.law.raw_update = lambda W_J, e, Gamma_J=None: -raw(W_J, e, Gamma_J)
         return ctrl
 
     bad = _run("uncertain-jacobian", factory=flipped)

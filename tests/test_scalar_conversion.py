@@ -140,6 +140,43 @@ def test_gain_parameters_change_the_torque_as_the_formulas_say():
         c.set_gain(ctx, "K_x", 1.0)
 
 
+@pytest.mark.parametrize("law", ["redundant", "uncertain"])
+def test_law_parameters_reach_the_float_controller(law):
+    """alpha from the context changes r for the laws without a compiled path too: the
+    redundant law's r (56) by J^+ (alpha' - alpha) e, the uncertain law's (37) by
+    J_hat^{-1} (alpha' - alpha) e (a float controller that ignored its parameters would
+    leave r unchanged)."""
+    sc, loop = _loop(law, "afl")
+    c = loop.controller
+    names = [nm for group in c.get_parameter_names().values() for nm in group]
+    assert "alpha[0]" in names
+    ctx = c.CreateDefaultContext()
+    n = c.num_joints
+    q0 = np.asarray(sc.robot.q0, float) + 0.1
+    state = np.concatenate([q0, np.full(n, 0.05)])
+    c.get_input_port_estimated_state().FixValue(ctx, state)
+    c.get_input_port_desired_trajectory().FixValue(ctx, [0.6, 0.3, 0.01, 0.0, 0.0, 0.0])
+    r0 = c.get_output_port_r().Eval(ctx).copy()
+    e0 = c.get_output_port_task_error().Eval(ctx).copy()
+    c.set_gain(ctx, "alpha[0]", sc.gains.alpha[0] + 5.0)
+    dr = c.get_output_port_r().Eval(ctx) - r0
+    assert np.linalg.norm(dr) > 1e-6
+    if law == "redundant":
+        J = c.kinematics.measure(state).J
+        expected = J.T @ np.linalg.solve(J @ J.T, [5.0 * e0[0], 0.0])  # J^+ (alpha' - alpha) e
+    else:
+        phi_hat = ctx.get_continuous_state_vector().CopyToVector()[-c.law.num_states:]
+        J_hat = c.law.estimated_jacobian(c.kinematics.measure(state).q, phi_hat)
+        expected = np.linalg.solve(J_hat, [5.0 * e0[0], 0.0])  # J_hat^{-1} (alpha' - alpha) e
+        # Gamma_J from the context scales (43) in the projection's inner set
+        d0 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states:]
+        c.set_gain(ctx, "Gamma_J[0]", 3.0 * sc.kinematic_adaptation.Gamma_J[0])
+        d1 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states:]
+        assert c.law.bounds().in_inner_set(phi_hat).all()
+        np.testing.assert_allclose(d1, [3.0 * d0[0], d0[1]], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(dr, expected, rtol=1e-9, atol=1e-12)
+
+
 def test_random_context_reproduces_estimates_for_a_seed():
     sc, loop = _loop("known", "afl")
     d = loop.diagram

@@ -290,8 +290,8 @@ def test_non_planar_prismatic_and_non_serial_robots_are_rejected():
 class FlippedSignLaw(UncertainJacobianLaw):
     """Negative control: (43) with the wrong sign, Phi_hat_J_dot = +Gamma_J W_J^T e."""
 
-    def raw_update(self, W_J, e):
-        return -super().raw_update(W_J, e)
+    def raw_update(self, W_J, e, Gamma_J=None):
+        return -super().raw_update(W_J, e, Gamma_J)
 
 
 def _factory(law_class):
