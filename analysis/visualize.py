@@ -36,12 +36,14 @@ from pydrake.systems.framework import DiagramBuilder
 
 #: Meshcat paths of the two lines.
 DESIRED_PATH = "/safl/desired_path"
-ACTUAL_PATH = "/safl/actual_path"
+ACTUAL_PATH = "/safl/actual_path"  # the actual end-effector path
 #: Replay frame rate [frames / s].
 REPLAY_FPS = 32.0
 #: Grid [s] on which the desired path is drawn.
 PATH_GRID_S = 0.01
+#: colours of the desired and actual paths in Meshcat
 DESIRED_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
+#: colour of the actual path
 ACTUAL_RGBA = Rgba(0.1, 0.3, 0.9, 1.0)
 
 
@@ -110,7 +112,7 @@ def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatV
     """Replays ``result`` into ``meshcat``'s recording (frames every ``1 / fps`` s over
     ``[0, sim_time_s]``, the last frame at ``sim_time_s``), publishes the recording and
     draws both paths. Returns the visualizer (its ``get_recording()`` holds the frames)."""
-    from safl.models.robot import add_planar_arm
+    from safl.models.robot import add_robot  # planar or spatial arm (models/arms.py: visual meshes)
 
     _check_result(result)
     if not (np.isfinite(fps) and fps > 0):
@@ -118,7 +120,7 @@ def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatV
     scenario = result.scenario
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    arm = add_planar_arm(plant, scenario.robot.variant)
+    arm = add_robot(plant, scenario.robot.variant)
     plant.Finalize()
     meshcat.Delete()
     visualizer = add_meshcat_visualizer(builder, scene_graph, meshcat, publish_period=1.0 / fps)

@@ -89,7 +89,9 @@ PANDA_VISCOUS = _sigmoid_slope_at_rest(*PANDA_FRICTION_PHI)
 #: UR5 joint viscous friction [N m s/rad], assumption (pan, lift, elbow, wrist 1-3)
 UR5_VISCOUS = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5)
 
+#: driven joints of the Panda, base to tip
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+#: driven joints of the UR5, base to tip
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
               "wrist_3_joint")
 
@@ -272,6 +274,11 @@ ARMS: dict[str, Callable[[MultibodyPlant], SpatialArmModel]] = {
     "ur5": add_ur5,
     "ur5-wrist-locked": add_ur5_wrist_locked,
 }
+
+
+#: variant name -> (driven joints n, task coordinates m), known without loading the model
+ARM_SIZES: dict[str, tuple[int, int]] = {"panda": (len(PANDA_JOINTS), 3), "ur5": (len(UR5_JOINTS), 3),
+                                         "ur5-wrist-locked": (3, 3)}
 
 
 def add_arm(plant: MultibodyPlant, variant: str) -> SpatialArmModel:

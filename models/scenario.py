@@ -12,9 +12,11 @@ import functools
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from safl.models import validation
+from safl.models.robot import robot_sizes
 from safl.systems.config import Scenario, validate_faults, validate_sim_to_real, validate_subtask_config
 
 
@@ -30,6 +32,7 @@ def scenario_path(name: str) -> Path:
 
 
 def available_scenarios() -> list[str]:
+    """Names of the committed scenarios (``models/scenarios/*.yaml``), sorted."""
     folder = Path(str(resources.files("safl.models").joinpath("scenarios")))
     return sorted(p.stem for p in folder.glob("*.yaml"))
 
@@ -96,15 +99,48 @@ def dump_scenario(scenario: Scenario) -> str:
 
 def validate_scenario(s: Scenario) -> None:
     """Every field of ``s`` (type, finiteness, range, length, cross-field checks; see
-    :func:`safl.models.validation.validate_scenario`), then the subsystems' own checks.
+    :func:`safl.models.validation.validate_scenario`), the trajectory fields that depend on
+    the robot's size, then the subsystems' own checks.
 
     Raises:
         ValueError: one line naming the first bad field and its valid range.
     """
     validation.validate_scenario(s)
+    _check_sizes(s, *robot_sizes(s.robot.variant))
     validate_sim_to_real(s.sim_to_real)
     validate_faults(s.faults)
     validate_subtask_config(s.subtask)
+
+
+def _size(field: str, value, size: int, what: str, allow_empty: str = "") -> None:
+    """One-line size check: ``field`` must have ``size`` entries (or none, if ``allow_empty``
+    says what empty means)."""
+    k = len(value)
+    if k == size or (allow_empty and k == 0):
+        return
+    empty = f" or none ({allow_empty})" if allow_empty else ""
+    raise ValueError(f"{field}: expected {size} entries ({what}){empty}, got {k}: {list(value)}")
+
+
+def _check_sizes(s: Scenario, n: int, m: int) -> None:
+    """The trajectory fields against the robot's ``m`` task coordinates (before any model is
+    loaded); the gains, ``q0``, ``v0``, ``center`` and the kinematic adaptation are checked
+    against ``n`` and ``m`` by :func:`safl.models.validation.validate_scenario`."""
+    arm = f"robot.variant {s.robot.variant!r}"
+    task = f"one per task coordinate of {arm}"
+    tr = s.trajectory
+    if tr.kind == "paper" and m != 2:
+        raise ValueError(f"trajectory.kind: 'paper' (eq. (50)) is 2-D, {arm} has m = {m} task coordinates")
+    if tr.kind == "figure_eight" or (tr.kind == "circle" and (tr.axis_u or tr.axis_v or m != 2)):
+        _size("trajectory.axis_u", tr.axis_u, m, task)
+        _size("trajectory.axis_v", tr.axis_v, m, task)
+    if tr.kind == "lissajous":
+        _size("trajectory.amplitude", tr.amplitude, m, task)
+        _size("trajectory.frequency", tr.frequency, m, task)
+        _size("trajectory.phases", tr.phases, m, task, "all 0")
+    if not (np.isfinite(tr.smooth_start_s) and tr.smooth_start_s >= 0):
+        raise ValueError(f"trajectory.smooth_start_s: must be a finite time >= 0 s (0 = off), got {tr.smooth_start_s}")
+
 
 
 #: the committed scenario whose ``sim_to_real`` and ``simulator`` blocks define sim-to-real mode

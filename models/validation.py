@@ -47,10 +47,12 @@ MAX_STATES = 5000  # continuous states of the controller + plant
 MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
 #: hard limits
 MAX_SEED = 2**32 - 1
+#: largest accepted divergence guard max_task_error_m [m]
 MAX_TASK_ERROR_M = 10.0
-#: driven joints of each robot variant (the names are those of safl.models.robot.VARIANTS)
+#: driven joints of each planar robot variant (every variant, spatial arms included:
+#: :func:`safl.models.robot.robot_sizes`)
 NUM_JOINTS = {"2dof": 2, "3dof": 3}
-NUM_TASK = 2
+NUM_TASK = 2  # the planar arms' task coordinates (x, z); eq. (50) is 2-D
 NUM_SIGNALS = 5  # chi = [x, xdot, x_d, xdot_d, xddot_d]
 
 
@@ -340,6 +342,8 @@ def check_int(field: str, value, lo: int, hi: int, note: str = "") -> int:
 
 
 def check_choice(field: str, value, choices) -> str:
+    """Returns ``value`` if it is one of ``choices``; else raises :class:`ConfigError` naming ``field`` and the
+    choices."""
     if not isinstance(value, str) or value not in choices:
         _fail(field, f"expected one of {', '.join(map(str, choices))}, got {_fmt(value)}")
     return value
@@ -381,7 +385,7 @@ def validate_scenario(s) -> None:
     """
     if not isinstance(s.name, str):
         _fail("name", f"expected a string, got {_fmt(s.name)}")
-    from safl.models.robot import VARIANTS  # the registries (imported here: heavy modules)
+    from safl.models.robot import robot_sizes, robot_variants  # the registries (imported here: heavy modules)
     from safl.systems.factory import CONTROLLERS, LAWS
     from safl.systems.trajectories import TRAJECTORY_KINDS
 
@@ -393,26 +397,51 @@ def validate_scenario(s) -> None:
                note="divergence guard on |e|")
     # robot
     r = s.robot
-    variant = check_choice("robot.variant", r.variant, [v for v in VARIANTS if v in NUM_JOINTS])
-    n = NUM_JOINTS[variant]
-    if law == "redundant" and n <= NUM_TASK:
-        _fail("law", f"'redundant' needs more joints than task coordinates (robot.variant: 3dof), got "
-                     f"robot.variant {variant!r}")
-    if law != "redundant" and n != NUM_TASK:
-        _fail("law", f"{law!r} needs a square Jacobian (robot.variant: 2dof); use law: redundant with "
-                     f"robot.variant {variant!r}")
-    check_vector("robot.q0", r.q0, n, -2 * math.pi, 2 * math.pi, unit="rad", note=f"joint angles ({variant})")
-    check_vector("robot.v0", r.v0, n, -100.0, 100.0, unit="rad/s", note=f"joint rates ({variant})")
+    variant = check_choice("robot.variant", r.variant, robot_variants())
+    n, m = robot_sizes(variant)
+    if law == "redundant" and n <= m:
+        _fail("law", f"'redundant' needs more joints than task coordinates (robot.variant: 3dof, panda, ur5), got "
+                     f"robot.variant {variant!r} (n = {n}, m = {m})")
+    if law != "redundant" and n != m:
+        _fail("law", f"{law!r} needs a square Jacobian (robot.variant: 2dof, ur5-wrist-locked); use law: redundant "
+                     f"with robot.variant {variant!r} (n = {n}, m = {m})")
+    # empty q0 / v0: the arm's nominal configuration / rest
+    check_vector("robot.q0", r.q0, (n, 0), -2 * math.pi, 2 * math.pi, unit="rad",
+                 note=f"joint angles, one per driven joint of {variant} (or none: its nominal q0)")
+    check_vector("robot.v0", r.v0, (n, 0), -100.0, 100.0, unit="rad/s",
+                 note=f"joint rates, one per driven joint of {variant} (or none: at rest)")
     ts = check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
     # trajectory
     tr = s.trajectory
     check_choice("trajectory.kind", tr.kind, list(TRAJECTORY_KINDS))
     check_vector("trajectory.x0", tr.x0, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
-    check_vector("trajectory.center", tr.center, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
+    check_vector("trajectory.center", tr.center, m, -10.0, 10.0, unit="m",
+                 note=f"task coordinates of {variant}")
     check_real("trajectory.radius", tr.radius, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.rate", tr.rate, -1e3, 1e3, unit="rad/s")
     check_real("trajectory.phase", tr.phase, -1e3, 1e3, unit="rad")
-    _validate_gains(s.gains, n)
+    # the m-D kinds (empty lists: unused / default); which kind needs which is checked in
+    # safl.models.scenario._check_sizes
+    for name in ("axis_u", "axis_v"):
+        axis = getattr(tr, name)
+        if isinstance(axis, (list, tuple)) and len(axis) == 0:
+            continue
+        a = check_vector(f"trajectory.{name}", axis, m, -1.0, 1.0, note=f"entries of a unit vector in the task "
+                                                                       f"coordinates of {variant} (or none)")
+        if abs(math.sqrt(sum(x * x for x in a)) - 1.0) > 1e-9:
+            _fail(f"trajectory.{name}", f"must be a unit vector (norm 1 within 1e-9), got {_fmt(list(axis))}")
+    if len(tr.axis_u) and len(tr.axis_v) and abs(sum(x * y for x, y in zip(tr.axis_u, tr.axis_v))) > 1e-9:
+        _fail("trajectory.axis_u, trajectory.axis_v", f"must be orthogonal (|u . v| <= 1e-9), got "
+                                                      f"{_fmt(list(tr.axis_u))}, {_fmt(list(tr.axis_v))}")
+    for name, lo, hi, unit in (("amplitude", 0.0, 10.0, "m"), ("frequency", -1e3, 1e3, "rad/s"),
+                               ("phases", -1e3, 1e3, "rad")):
+        vec = getattr(tr, name)
+        check_vector(f"trajectory.{name}", vec, (m, 0), lo, hi, unit=unit,
+                     note=f"entries, one per task coordinate of {variant} (or none)")
+    check_real("trajectory.half_width", tr.half_width, 0.0, 10.0, lo_open=True, unit="m")
+    check_real("trajectory.half_height", tr.half_height, 0.0, 10.0, lo_open=True, unit="m")
+    check_real("trajectory.smooth_start_s", tr.smooth_start_s, 0.0, MAX_DURATION_S, unit="s", note="0 = off")
+    _validate_gains(s.gains, n, m)
     _validate_simulator(s.simulator, duration)
     _validate_sim_to_real(s.sim_to_real, duration, ts)
     _validate_faults(s.faults, duration)
@@ -422,16 +451,16 @@ def validate_scenario(s) -> None:
     _validate_kinematic_adaptation(ka, n if law == "uncertain" else max(len(ka.Gamma_J), 1))
 
 
-def _validate_gains(g, n: int) -> None:
+def _validate_gains(g, n: int, m: int = NUM_TASK) -> None:
     p = "gains."
     check_vector(p + "K_r", g.K_r, n, 0.0, None, lo_open=True, note=f"diagonal entries, one per driven joint")
-    check_vector(p + "alpha", g.alpha, NUM_TASK, 0.0, None, lo_open=True, note="diagonal entries, one per task "
-                                                                               "coordinate")
+    check_vector(p + "alpha", g.alpha, m, 0.0, None, lo_open=True, note="diagonal entries, one per task "
+                                                                        "coordinate")
     for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
         check_real(p + name, getattr(g, name), 0.0, None, note="0 switches the term off")
     rules = g.rules_per_input
-    if not isinstance(rules, (list, tuple)) or len(rules) != NUM_TASK:
-        _fail(p + "rules_per_input", f"expected {NUM_TASK} integers >= 2 (one per task coordinate), got {_fmt(rules)}")
+    if not isinstance(rules, (list, tuple)) or len(rules) != m:
+        _fail(p + "rules_per_input", f"expected {m} integers >= 2 (one per task coordinate), got {_fmt(rules)}")
     for i, k in enumerate(rules):
         check_int(f"{p}rules_per_input[{i}]", k, 2, 10**6, note="membership functions per input")
     if len(g.input_scaling):
@@ -562,8 +591,9 @@ def estimate_cost(s) -> dict:
     evaluations: 4 per step for explicit schemes, ``4 + states`` per step for implicit
     ones, which form a Jacobian by differences).
     """
-    n = NUM_JOINTS.get(s.robot.variant, 2)
-    m = NUM_TASK
+    from safl.models.robot import robot_sizes
+
+    n, m = robot_sizes(s.robot.variant)
     prod = 1
     for k in s.gains.rules_per_input:
         prod *= int(k)
@@ -663,6 +693,18 @@ def check_output_dir(path, label: str = "--out") -> Path:
     return p
 
 
+def check_output_file(path, label: str) -> Path:
+    """``path`` names a file that can be written: not empty, not a folder, in a folder that
+    exists and is writable or can be created (:func:`check_output_dir`)."""
+    if path is None or str(path).strip() == "":
+        _fail(label, "expected a file name, got an empty string")
+    p = Path(path)
+    if p.is_dir():
+        _fail(label, f"{str(p)!r} is a folder; expected a file name")
+    check_output_dir(p.parent if str(p.parent) else ".", label)
+    return p
+
+
 def parse_seeds(text: str, label: str = "--seeds") -> list[int]:
     """``N`` (seeds 0..N-1), ``A:B`` (seeds A..B-1, as a Python range) or ``a,b,c``."""
     t = str(text).strip()
@@ -708,20 +750,23 @@ def initial_offset(s) -> float:
     """
     import numpy as np
 
-    from safl.models.robot import make_planar_arm_plant
+    from safl.models.robot import make_robot_plant
     from safl.systems.trajectories import make_trajectory
 
-    plant, arm = make_planar_arm_plant(s.robot.variant)
+    plant, arm = make_robot_plant(s.robot.variant)
+    q0 = s.robot.q0 if len(s.robot.q0) else arm.q0  # empty: the arm's nominal configuration
     ctx = plant.CreateDefaultContext()
     for k, j in enumerate(arm.joints):
-        j.set_angle(ctx, float(s.robot.q0[k]))
+        j.set_angle(ctx, float(q0[k]))
     p = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1),
                                   plant.world_frame())[list(arm.task_axes), 0]
     tr = s.trajectory
-    x_d0 = make_trajectory(tr).evaluate(0.0)[0]
+    x_d0 = make_trajectory(tr, x_start=p).evaluate(0.0)[0]  # with a smooth start: x(q0) itself
     d = float(np.linalg.norm(x_d0 - p))
     if not d < s.max_task_error_m:
-        _fail("trajectory", f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
+        fields = ("trajectory.x0" if tr.kind == "paper" else
+                  " / ".join(f"trajectory.{k}" for k in ("center", "radius", "phase")))
+        _fail(fields, f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
                             f"effector ({p[0]:.4g}, {p[1]:.4g}) m, beyond max_task_error_m = {s.max_task_error_m:g} m "
-                            f"(the guard would stop the run at t = 0); move trajectory.x0/center or robot.q0")
+                            f"(the guard would stop the run at t = 0); move the trajectory or robot.q0")
     return d

@@ -247,12 +247,17 @@ def ComputedTorqueController_(T):
         outer loop ``e_dot = -alpha e + J r``), not tuned. The ``r`` output is (9) for
         comparison with the other controllers. It has no estimates (``estimates`` is size 0).
 
+        Redundant arms (``n > m``): ``qddot_ref = J^+ (xddot_ref - Jdot qdot) - (I_n - J^+ J) K_N qdot``
+        with ``J^+ = J^T (J J^T)^{-1}`` (54): the task part is the same, the self-motion is
+        damped at ``K_N = 2 mean(alpha)`` [1/s] (the task's velocity gain, not tuned); ``r`` is
+        then (56) with ``g = 0``.
+
         Ports and accessors are those of :class:`~safl.systems.controller.TaskSpaceController`;
         scalar types ``float`` and ``AutoDiffXd`` (the latter on ``plant.ToAutoDiffXd()``).
 
         Args:
             kinematics: where x, xdot, J are read; its plant provides the inverse dynamics. The
-                driven joints must be all of the plant's velocities and ``m == n``.
+                driven joints must be all of the plant's velocities and ``n >= m``.
             alpha: diagonal of ``alpha``, shape ``(m,)`` [1/s].
             min_sigma_J: singularity guard on ``sigma_min(J)`` (as the known-Jacobian law).
         """
@@ -261,9 +266,9 @@ def ComputedTorqueController_(T):
             LeafSystem_[T].__init__(self, converter)
             plant = kinematics.plant
             n, m = kinematics.num_joints, kinematics.num_task
-            if n != m:
-                raise ValueError(f"computed-torque: the task Jacobian must be square, got {m} task coordinates "
-                                 f"and {n} driven joints")
+            if n < m:
+                raise ValueError(f"computed-torque: needs at least as many driven joints as task coordinates, "
+                                 f"got {m} task coordinates and {n} driven joints")
             if n != plant.num_velocities():
                 raise ValueError(f"computed-torque: the driven joints ({n}) must be all of the plant's "
                                  f"{plant.num_velocities()} velocities")
@@ -279,6 +284,7 @@ def ComputedTorqueController_(T):
             self.K_p = alpha * alpha
             self.K_v = 2.0 * alpha
             self.alpha = alpha
+            self.K_N = 2.0 * float(np.mean(alpha))  # self-motion damping (n > m) [1/s]
             self.min_sigma = float(min_sigma_J)
             self._ctx = plant.CreateDefaultContext()
             self._forces = MultibodyForces_[T](plant)
@@ -306,9 +312,11 @@ def ComputedTorqueController_(T):
             Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, converter=converter)
 
         def initial_estimates(self) -> np.ndarray:
+            """No estimates: an empty vector (the interface of the adaptive controllers)."""
             return np.zeros(0)
 
         def estimate_bounds(self) -> BoxBounds | None:
+            """No estimates, no projection box: ``None``."""
             return None
 
         def _sol(self, context) -> _CtSolution:
@@ -326,11 +334,20 @@ def ComputedTorqueController_(T):
             edot = np.asarray(xdot_d) - meas.xdot
             xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
             vdot = np.zeros(plant.num_velocities(), dtype=meas.J.dtype)
-            vdot[kin.v_index] = solve_small(meas.J, xdd_ref - Jdot_v)
+            J = meas.J
+            if self.num_joints == self.num_task:
+                vdot[kin.v_index] = solve_small(J, xdd_ref - Jdot_v)
+            else:  # redundant: pseudoinverse (54) and damped self-motion (class docstring)
+                JJt = J @ J.T
+                pinv = lambda b: J.T @ solve_small(JJt, b)  # noqa: E731  J^+ b
+                v = np.asarray(meas.v)
+                Nv = v - pinv(J @ v)
+                vdot[kin.v_index] = pinv(xdd_ref - Jdot_v) - self.K_N * Nv
             plant.CalcForceElementsContribution(ctx, self._forces)
             tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
             tau = tau_all[kin.v_index]
-            r = solve_small(meas.J, np.asarray(xdot_d) + self.alpha * e) - meas.v  # (9), reported only
+            xr = np.asarray(xdot_d) + self.alpha * e
+            r = (solve_small(J, xr) if self.num_joints == self.num_task else pinv(xr)) - meas.v  # (9)/(56), reported
             return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
 
         def _calc(self, context, abstract_value):

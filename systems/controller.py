@@ -311,6 +311,7 @@ def TaskSpaceController_(T):
                                                      sigma_min=law.sigma_min, squared_norms=norms))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            """Writes the estimates' derivative (the compensator's and the law's) from the cache entry."""
             if not self.num_estimates:  # Drake calls a Python override even without continuous state
                 return
             derivatives.SetFromVector(self._cache.Eval(context).state_dot)

@@ -44,6 +44,9 @@ SPEC = {
     "robot.q0": "**r", "robot.v0": "aar", "robot.time_step": "arr",
     "trajectory.x0": "rrr", "trajectory.center": "aar", "trajectory.radius": "rrr", "trajectory.rate": "aar",
     "trajectory.phase": "aar",
+    "trajectory.axis_u": "rrr", "trajectory.axis_v": "rrr", "trajectory.amplitude": "arr",
+    "trajectory.frequency": "aar", "trajectory.phases": "aar", "trajectory.half_width": "rrr",
+    "trajectory.half_height": "rrr", "trajectory.smooth_start_s": "arr",
     "gains.K_r": "rrf", "gains.alpha": "rrf",
     "gains.Gamma_w": "arf", "gains.Gamma_delta": "arf", "gains.Gamma_p": "arf",
     "gains.k_w": "arf", "gains.k_delta": "arf", "gains.k_p": "arf",
@@ -74,6 +77,11 @@ SPEC_BY_SCENARIO = {
     ("known-jacobian-sim-to-real", "sim_to_real.period_s"): "rrr",
     ("known-jacobian-sim-to-real", "simulator.max_step_size"): "rra",
     ("redundant", "robot.q0"): "**r",
+    # a circle centred at 0 or at -1 m starts 0.6 m / 2 m from the arm: beyond the guard at t = 0
+    ("uncertain-jacobian-pe", "trajectory.center"): "rrr",
+    # the spatial arms' v0 is empty (at rest): the generated 2-entry lists have the wrong length
+    **{(name, "robot.v0"): "rrr" for name in ("panda-redundant", "ur5-redundant", "ur5-known-jacobian",
+                                              "ur5-uncertain-jacobian")},
 }
 #: blocks mutated for each scenario (known-jacobian: all; the others: what they add)
 BLOCKS = {
@@ -125,8 +133,18 @@ def _misspelt(path: str) -> str:
     return ".".join(keys)
 
 
+def _blocks(name: str):
+    """The blocks mutated for ``name``: :data:`BLOCKS`, else the leaves in which the scenario
+    differs from ``known-jacobian`` (what it adds)."""
+    if name in BLOCKS:
+        return BLOCKS[name]
+    base = dict(_leaves(yaml.safe_load(dump_scenario(load_scenario("known-jacobian")))))
+    own = dict(_leaves(yaml.safe_load(dump_scenario(load_scenario(name)))))
+    return tuple(k for k, v in own.items() if k != "name" and base.get(k) != v)
+
+
 def _selected(name: str, path: str) -> bool:
-    blocks = BLOCKS[name]
+    blocks = _blocks(name)
     return blocks is None or any(path == b or path.startswith(b + ".") for b in blocks)
 
 
@@ -176,7 +194,7 @@ def scenario_cases() -> list[Case]:
                 cases.append(Case(f"{name}:{path}={tag}", base, path, verdict, _override(path, v)))
             bad_key = _misspelt(path)
             cases.append(Case(f"{name}:{path}=misspelt", base, bad_key, "r", _override(bad_key, value)))
-        if BLOCKS[name] is None:
+        if _blocks(name) is None:
             for block in STRUCTS:
                 for tag, v in (("scalar", 5), ("null", None), ("list", [1, 2])):
                     cases.append(Case(f"{name}:{block}={tag}", base, block, "r", _override(block, v)))
