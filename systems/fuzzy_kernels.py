@@ -403,6 +403,7 @@ def afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, iparams, fpa
 # safl.systems.kinematics.EndEffectorKinematics.chain_arrays):
 # ci int64 [n, m, nq, q index (n), v index (n), prismatic (n), task rows (m)];
 # cf float64 [R_WF1 (9, row-major), p_WF1 (3), axes a_k (3 n), R_c (9 (n - 1)), offsets p_k (3 n)].
+#: indices in ci of n, m, nq and the first q index
 C_N, C_M, C_NQ, C_Q = 0, 1, 2, 3
 
 
