@@ -217,12 +217,15 @@ def main(argv=None):
     print(f"CPU time (AdvanceTo vs solve_ivp, medians): safl / scipy = {cpu:.2f} ({rows[0]['median_cpu_s']:.3f} s vs "
           f"{rows[1]['median_cpu_s']:.3f} s); per safl derivative evaluation, all included: "
           f"{1e6 * rows[0]['median_cpu_s'] / rows[0]['evals']:.1f} us")
+    best = rows[0]["min_cpu_s"] / rows[1]["min_cpu_s"]
+    print(f"fastest runs (min CPU): safl / scipy = {best:.2f} ({rows[0]['min_cpu_s']:.3f} s vs "
+          f"{rows[1]['min_cpu_s']:.3f} s)")
     both = rows[0]["matched"] and rows[1]["matched"]
     print(f"equal accuracy (both within {100 * MATCH_RTOL:g} % of their own 1e-6 runs on int_e2 and int_tau2): "
           f"{'yes' if both else 'NO'}")
     print(f"load average after: {load_average()}")
     if args.json:
-        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, wall_ratio=walls, cpu_ratio=cpu,
+        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, wall_ratio=walls, cpu_ratio=cpu, min_cpu_ratio=best,
                                                    matched=both, first_run=first), indent=1))
     return rows, ratio, both
 
