@@ -363,3 +363,37 @@ def test_short_simulation_same_on_both_backends():
     assert fast.int_e2 == pytest.approx(ref.int_e2, rel=1e-7)
     assert fast.int_tau2 == pytest.approx(ref.int_tau2, rel=1e-7)
     np.testing.assert_allclose(fast.e_final, ref.e_final, rtol=1e-6, atol=1e-10)
+
+
+def test_fixed_mf_controller_one_call_path_matches_numpy():
+    """The fixed-MF comparison controller (only (16), p = Delta = 1) also runs the one-call
+    path; 1 s of the paper scenario agrees with its numpy backend to round-off (negative
+    control: doubling Gamma_w changes the run)."""
+    from safl.analysis.simulation import simulate
+    from safl.models.scenario import load_scenario
+    from safl.systems.comparison import paper_fixed_mf
+
+    sc = load_scenario("known-jacobian")
+    sc.duration_s = 1.0
+    sc.controller = "afl-fixed"
+
+    def factory(backend):
+        def make(plant, arm, s):
+            kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+            comp = paper_fixed_mf(s.gains, 2, 2)
+            if backend == "numpy":
+                comp = SelfAdjustingFuzzy(s.gains, 2, 2, adapt_mfs=False, fixed_p=1.0, fixed_delta=1.0,
+                                          backend="numpy")
+            c = TaskSpaceController(kin, KnownJacobianLaw(s.gains, 2, 2), comp, s.gains.K_r, seed=s.seed)
+            assert (c._fused is not None) == (backend == "auto")
+            return c
+        return make
+
+    fast = simulate(sc, controller_factory=factory("auto"))
+    ref = simulate(sc, controller_factory=factory("numpy"))
+    assert fast.int_e2 == pytest.approx(ref.int_e2, rel=1e-9)
+    assert fast.int_tau2 == pytest.approx(ref.int_tau2, rel=1e-9)
+    # negative control: another Gamma_w gives another run
+    sc.gains.Gamma_w *= 2.0
+    other = simulate(sc, controller_factory=factory("auto"))
+    assert other.int_e2 != pytest.approx(fast.int_e2, rel=1e-6)
