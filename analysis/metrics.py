@@ -183,6 +183,7 @@ def compute_metrics(res: SimulationResult) -> dict:
         "seed": int(sc.seed),
         "int_e2": float(res.int_e2),
         "int_tau2": float(res.int_tau2),
+        "int_tau_minus_g2": res.int_tau_minus_g2,
         "e_final_norm": float(np.linalg.norm(res.e_final)),
         "max_e_norm_after_10s": _peak_after(t_e, e_norm, TRANSIENT_S),
         "max_e_norm_after_10s_logged": _peak_after(res.t, e_norm_logged, TRANSIENT_S),

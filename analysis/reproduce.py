@@ -6,8 +6,9 @@ Jacobian: AFL, NN with ``K_b``, fixed-MF) on the frozen scenarios ``known-jacobi
 with its ``K`` effort-matched automatically to the AFL run of the same seed
 (:func:`safl.analysis.effort_matching.match_effort`), the PD-only baseline, and the
 computed-torque controller that knows the true model (the ideal reference). The scenarios
-are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed`` and, with
-``--duration``, ``duration_s`` are set per run.
+are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed``,
+``effort_beyond_gravity: true`` (the ``int |tau - g(q)|^2`` column) and, with ``--duration``,
+``duration_s`` are set per run.
 
 Outputs in ``out_dir``:
 
@@ -101,12 +102,12 @@ ROWS: tuple[RowSpec, ...] = (
     RowSpec(7, "known", "afl-fixed-fair", "K_r", "J^T e + K_r r + w^T phi(p_fair, Delta_fair, chi)",
             note="beyond the paper: fixed MFs placed from the reference ranges"),
     RowSpec(8, "known", "nn", "matched", "J^T e + K r + w_nn^T psi(chi), K effort-matched to row 1",
-            note="beyond the paper: K = s K_r with int_tau2 within 2 % of row 1"),
+            note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 1"),
     RowSpec(9, "known", "pd", "K_r", "J^T e + K_r r", note="baseline: no adaptive term"),
     RowSpec(10, "uncertain", "afl-fixed-fair", "K_r", "J_hat^T e + K_r r + w^T phi(p_fair, Delta_fair, chi)",
             note="beyond the paper: fixed MFs placed from the reference ranges"),
     RowSpec(11, "uncertain", "nn", "matched", "J_hat^T e + K r + w_nn^T psi(chi), K effort-matched to row 4",
-            note="beyond the paper: K = s K_r with int_tau2 within 2 % of row 4"),
+            note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 4"),
     RowSpec(12, "uncertain", "pd", "K_r", "J_hat^T e + K_r r", note="baseline: no adaptive term"),
     RowSpec(13, "true", "computed-torque", "alpha", "M J^-1 (xdd_d + 2 alpha e_dot + alpha^2 e - Jdot qdot) + C qdot + G + F qdot",
             note="ideal reference: knows the true M, C, G, F and J (not adaptive)"),
@@ -132,6 +133,8 @@ class RunRecord:
     max_e_after_10s: float
     wall_time_s: float
     status: str = "ok"
+    #: ``int |tau - g(q)|^2 dt`` [N^2 m^2 s] (NaN when the scenario does not integrate it)
+    int_tau_minus_g2: float = math.nan
     #: everything :func:`safl.analysis.metrics.compute_metrics` reported (empty on failure)
     metrics: dict = field(default_factory=dict)
     match: str = ""
@@ -188,6 +191,7 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
         apply_sim_to_real(sc)
     sc.controller = spec.controller
     sc.seed = int(seed)
+    sc.effort_beyond_gravity = True  # the int |tau - g(q)|^2 column and the figure the NN rows match
     if duration is not None:
         sc.duration_s = float(duration)
     if spec.gains == "K_a":
@@ -204,9 +208,11 @@ def _record(spec: RowSpec, seed: int, res, K_r, wall: float) -> RunRecord:
     same numbers ``safl simulate`` prints for the same run)."""
     m = compute_metrics(res)
     peak = m["max_e_norm_after_10s"]
+    effort = m["int_tau_minus_g2"]
     return RunRecord(row=spec.row, seed=seed, K_r=[float(k) for k in K_r], int_e2=m["int_e2"],
                      int_tau2=m["int_tau2"], e_final_norm=m["e_final_norm"],
-                     max_e_after_10s=math.nan if peak is None else peak, wall_time_s=wall, metrics=m)
+                     max_e_after_10s=math.nan if peak is None else peak, wall_time_s=wall, metrics=m,
+                     int_tau_minus_g2=math.nan if effort is None else effort)
 
 
 def _failed(spec: RowSpec, seed: int, K_r, wall: float, err: Exception) -> RunRecord:
@@ -235,14 +241,16 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
             res = None
             if spec.gains == "matched":
                 target_rec = by_key.get((AFL_ROW[spec.jacobian], seed))
-                if target_rec is None or not math.isfinite(target_rec.int_tau2):
+                metric = "int_tau_minus_g2" if sc.effort_beyond_gravity else "int_tau2"
+                target = None if target_rec is None else getattr(target_rec, metric)
+                if target is None or not math.isfinite(target):
                     rec = _failed(spec, seed, sc.gains.K_r, 0.0, RuntimeError("no AFL run to match"))
                 else:
                     def prog(ev, prefix=prefix):
-                        val = "diverged" if ev.int_tau2 is None else f"int_tau2 = {ev.int_tau2:.6g}"
+                        val = "diverged" if ev.value is None else f"{metric} = {ev.value:.6g}"
                         log(f"{prefix}   effort search: K = {ev.scale:.4g} K_r -> {val}")
 
-                    m = match_effort(sc, target_rec.int_tau2, progress=prog)
+                    m = match_effort(sc, target, progress=prog, metric=metric)
                     wall = _time.perf_counter() - t0
                     if m.result is not None:
                         res = m.result
@@ -278,12 +286,14 @@ def summarize(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[
         runs = [r for r in records if r.row == spec.row]
         e_m, e_s, n_ok = _mean_std([r.int_e2 for r in runs])
         t_m, t_s, _ = _mean_std([r.int_tau2 for r in runs])
+        g_m, g_s, _ = _mean_std([r.int_tau_minus_g2 for r in runs])
         means[spec.row] = (e_m, t_m)
         K = runs[0].K_r if runs else []
         out.append({
             "row": spec.row, "jacobian": spec.jacobian, "controller": spec.controller,
             "gains": _gains_text(spec, K, runs), "label": spec.label, "in_paper": spec.in_paper,
             "int_e2": e_m, "int_e2_std": e_s, "int_tau2": t_m, "int_tau2_std": t_s,
+            "int_tau_minus_g2": g_m, "int_tau_minus_g2_std": g_s,
             "paper_int_e2": spec.paper_int_e2, "paper_int_tau2": spec.paper_int_tau2,
             "n_seeds": len(runs), "n_ok": n_ok, "note": spec.note,
             "max_e_after_10s": _mean_std([r.max_e_after_10s for r in runs])[0],
@@ -329,6 +339,7 @@ def rankings(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[d
 # ------------------------------------------------------------------------------- writing
 #: columns of ``table2.csv``
 CSV_FIELDS = ("row", "jacobian", "controller", "gains", "int_e2", "int_e2_std", "int_tau2", "int_tau2_std",
+              "int_tau_minus_g2", "int_tau_minus_g2_std",
               "paper_int_e2", "paper_int_tau2", "int_e2_ratio_to_afl", "paper_int_e2_ratio_to_afl",
               "max_e_after_10s", "n_seeds", "n_ok", "in_paper", "label", "note")
 
@@ -345,13 +356,14 @@ def write_csv(summary: list[dict], path: Path) -> Path:
 
 def write_runs_csv(records: list[RunRecord], path: Path) -> Path:
     """Writes one line per simulation (row, seed, gains, figures of merit, status) to ``path``; returns ``path``."""
-    fields = ("row", "seed", "K_r", "int_e2", "int_tau2", "e_final_norm", "max_e_after_10s", "wall_time_s",
-              "status", "match", "match_scale")
+    fields = ("row", "seed", "K_r", "int_e2", "int_tau2", "int_tau_minus_g2", "e_final_norm", "max_e_after_10s",
+              "wall_time_s", "status", "match", "match_scale")
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(fields)
         for r in records:
-            w.writerow([r.row, r.seed, " ".join(f"{k:g}" for k in r.K_r), r.int_e2, r.int_tau2, r.e_final_norm,
+            w.writerow([r.row, r.seed, " ".join(f"{k:g}" for k in r.K_r), r.int_e2, r.int_tau2, r.int_tau_minus_g2,
+                        r.e_final_norm,
                         r.max_e_after_10s, f"{r.wall_time_s:.2f}", r.status, r.match, r.match_scale])
     return path
 
@@ -371,19 +383,23 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
         f"# Table II, reproduced in simulation ({duration_text}, "
         f"{'seed ' + str(seeds[0]) if n == 1 else f'{n} seeds {seeds[0]}-{seeds[-1]}, mean ± std (ddof 1)'})",
         "",
-        "int_e2 = ∫‖e‖² dt [m² s], int_tau2 = ∫‖τ‖² dt [N² m² s]. Rows 1-6 are the paper's, in its order; "
+        "int_e2 = ∫‖e‖² dt [m² s], int_tau2 = ∫‖τ‖² dt [N² m² s] (the paper's effort figure; on this arm it is "
+        "dominated by gravity, ≈ 293 N² m² s in every row), int_tau_minus_g2 = ∫‖τ − g(q)‖² dt [N² m² s] (the "
+        "effort beyond gravity compensation, g from the plant at the true q; the figure the effort-matched NN "
+        "rows match). Rows 1-6 are the paper's, in its order; "
         "the paper's values are its experiment's (different scale: compare ratios and orderings, "
         "docs/paper-corrections.md §8). 'ratio' = int_e2 / int_e2 of the AFL row of the same case (row 1 or 4).",
         "",
-        "| row | jacobian | controller | gains | int_e2 | int_tau2 | ratio | paper int_e2 | paper int_tau2 "
-        "| paper ratio | seeds ok | note |",
-        "|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+        "| row | jacobian | controller | gains | int_e2 | int_tau2 | int_tau_minus_g2 | ratio | paper int_e2 "
+        "| paper int_tau2 | paper ratio | seeds ok | note |",
+        "|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in summary:
         seeds_ok = f"{r['n_ok']}/{r['n_seeds']}"
         lines.append(
             f"| {r['row']} | {r['jacobian']} | `{r['controller']}` | {r['gains']} | "
             f"{_pm(r['int_e2'], r['int_e2_std'], r['n_ok'])} | {_pm(r['int_tau2'], r['int_tau2_std'], r['n_ok'], 6)} | "
+            f"{_pm(r['int_tau_minus_g2'], r['int_tau_minus_g2_std'], r['n_ok'])} | "
             f"{_fmt(r['int_e2_ratio_to_afl'], 3)} | {_fmt(r['paper_int_e2'])} | {_fmt(r['paper_int_tau2'])} | "
             f"{_fmt(r['paper_int_e2_ratio_to_afl'], 3)} | {seeds_ok} | {r['note']} |")
     lines += ["", "## Rankings in int_e2 (seed by seed)", "",
@@ -396,14 +412,16 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
     matched = [r for r in records if r.match]
     if matched:
         lines += ["", "## Effort matching (rows 8 and 11)", "",
-                  "| row | seed | result | (max - min) of int_tau2 over the bracket, relative |", "|---:|---:|---|---:|"]
+                  "| row | seed | result | (max - min) of the matched figure over the bracket, relative |",
+                  "|---:|---:|---|---:|"]
         for r in matched:
-            target = r.int_tau2 if math.isfinite(r.int_tau2) else math.nan
+            value = r.int_tau_minus_g2 if math.isfinite(r.int_tau_minus_g2) else r.int_tau2
+            target = value if math.isfinite(value) else math.nan
             spread = (r.match_range[1] - r.match_range[0]) / target if target else math.nan
             lines.append(f"| {r.row} | {r.seed} | {r.match} | {_fmt(100 * spread, 3)} % |")
     lines += ["", "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
               "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
-              "`safl.systems.effort_matching.match_effort` (bracket [0.25, 4], 2 %); row 13 uses its own "
+              "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); row 13 uses its own "
               "task-space PD gains on the true model. The uncertain-Jacobian case has no separate "
               "computed-torque row: that controller uses the true kinematics, so its row would be identical.", ""]
     return "\n".join(lines)

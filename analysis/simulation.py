@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
-from pydrake.systems.primitives import Integrator, LogVectorOutput
+from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
 
 from safl.models.robot import ArmModel, add_robot
 from safl.models.scenario import validate_scenario
@@ -26,6 +26,7 @@ from safl.systems.closed_loop import (actuation_selector, connect_task_sensor, c
                                       connect_with_sensors, make_sampled, with_measured_task_input)
 from safl.systems.config import Scenario
 from safl.systems.controller import TaskSpaceController
+from safl.systems.effort import connect_effort_beyond_gravity
 from safl.systems.factory import ControllerOptions, make_task_space_controller
 from safl.systems.faults import PlantFaults
 from safl.systems.trajectories import make_trajectory
@@ -48,6 +49,16 @@ class ClosedLoop:
     loggers: dict = field(default_factory=dict)
     #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
     sim_to_real: dict = field(default_factory=dict)
+    #: the integrator of ``EFFORT_METER_SCALE |tau - g(q)|^2`` (``scenario.effort_beyond_gravity``)
+    effort_quadrature: Integrator | None = None
+
+
+#: Factor on ``|tau - g(q)|^2`` before its integrator. The integral is small (~5e-3 N^2 m^2 s
+#: over the 60 s paper run) and the integrator's error control is absolute for small states,
+#: so unscaled it came out 17.5 % off a 1e-7-accuracy run at the scenario's accuracy 1e-3;
+#: scaled by 100 it is within 0.4 % (AFL) / 0.9 % (PD) at +6 % / +17 % derivative
+#: evaluations (scaled by 1e4: 0.006 % at 2.4x the evaluations).
+EFFORT_METER_SCALE = 100.0
 
 
 def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None,
@@ -112,11 +123,20 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         loggers["tau"] = LogVectorOutput(inserted["torque_saturation"].get_output_port_applied_torque(), builder)
     if controller.num_estimates:
         loggers["estimates"] = LogVectorOutput(controller.get_output_port_estimates(), builder)
+    effort_quad = None
+    if scenario.effort_beyond_gravity:  # applied torque: after the saturation when there is one
+        applied = (inserted["torque_saturation"].get_output_port_applied_torque() if "torque_saturation" in inserted
+                   else controller.get_output_port_actuation())
+        meter = connect_effort_beyond_gravity(builder, plant, arm.joints, applied)
+        gain = builder.AddNamedSystem("effort_meter_scale", Gain(EFFORT_METER_SCALE, 1))
+        effort_quad = builder.AddNamedSystem("effort_quadrature", Integrator(1))
+        builder.Connect(meter.GetOutputPort("squared_effort_beyond_gravity"), gain.get_input_port())
+        builder.Connect(gain.get_output_port(), effort_quad.get_input_port())
     if builder_hook is not None:
         builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted)
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad)
 
 
 def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
@@ -178,6 +198,8 @@ class SimulationResult:
     tau_commanded: np.ndarray | None = None
     #: driven-joint positions on the grid ``t_fine`` [rad], ``(K, n)`` (cubic Hermite)
     q_fine: np.ndarray | None = None
+    #: ``int |tau - g(q)|^2 dt`` [N^2 m^2 s] (``scenario.effort_beyond_gravity``; else ``None``)
+    int_tau_minus_g2: float | None = None
     #: the driven joints' position limits from the model [rad], ``(n,)`` each
     q_lower: np.ndarray | None = None
     q_upper: np.ndarray | None = None
@@ -320,6 +342,9 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         x_d=desired[:, :m], sigma_min=log("sigma_min").data().T[:, 0],
         estimates=log("estimates").data().T if "estimates" in loop.loggers else np.zeros((len(t), 0)),
         int_e2=float(quad[0]), int_tau2=float(quad[1]),
+        int_tau_minus_g2=None if loop.effort_quadrature is None else float(
+            loop.effort_quadrature.GetMyContextFromRoot(context).get_continuous_state_vector()[0])
+        / EFFORT_METER_SCALE,
         e_final=ctrl.get_output_port_task_error().Eval(cc).copy(),
         sim_time_s=float(context.get_time()), wall_time_s=wall,
         derivative_evaluations=int(integ.get_num_derivative_evaluations()),

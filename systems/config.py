@@ -475,6 +475,11 @@ class Scenario:
         faults: plant-only model mismatch (:mod:`safl.systems.faults`); off by default.
         kinematic_adaptation: ``Gamma_J``, ``l_hat(0)``, box and ``sigma_min(J_hat)`` margin of
             the uncertain-Jacobian law (43) (see :mod:`safl.systems.uncertain`).
+        effort_beyond_gravity: also integrate ``int |tau - g(q)|^2 dt`` inside the diagram
+            (the effort beyond gravity compensation, ``g`` from the plant at the true ``q``;
+            an analysis signal, never seen by the controller), reported as
+            ``int_tau_minus_g2`` [N^2 m^2 s]. Off by default (it adds one state to the
+            integrator's error control).
     """
 
     name: str = "known-jacobian"
@@ -492,3 +497,4 @@ class Scenario:
     faults: FaultConfig = dc.field(default_factory=FaultConfig)  # plant-only mismatch
     kinematic_adaptation: KinematicAdaptationConfig = dc.field(  # Sec. V (43); law uncertain
         default_factory=KinematicAdaptationConfig)
+    effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)

@@ -47,9 +47,16 @@ def all_modules() -> list[types.ModuleType]:
 
 # ====================================================================== (a) pdoc
 def test_api_reference_builds_without_warnings(tmp_path):
-    build = _load_script("build_api.py")["build"]
-    found = build(tmp_path / "api")
-    assert found == [], "pdoc warnings:\n" + "\n".join(found)
+    """Built in a fresh interpreter, as a user (and CI) builds it: in a process that has
+    already imported the subpackages, pdoc would find them twice (through ``safl`` and as
+    the explicit specs of :data:`PACKAGES`) and warn about the repetition."""
+    import subprocess
+
+    script = Path(__file__).resolve().parents[1] / "docs" / "build_api.py"
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "api")], capture_output=True, text=True,
+                          timeout=300)
+    found = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 0 and found == [], "pdoc warnings:\n" + "\n".join(found)
     pages = {p.relative_to(tmp_path / "api").as_posix() for p in (tmp_path / "api").rglob("*.html")}
     # one page per module: the subpackages (outside safl/) are in the reference too
     expected = {m.__name__.replace(".", "/") + ".html" for m in all_modules()}

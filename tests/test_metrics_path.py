@@ -20,14 +20,16 @@ DURATION_S = 12.0  # > 10 s, so that the after-10-s peak is defined
 @pytest.fixture(scope="module")
 def three_paths(tmp_path_factory):
     out = tmp_path_factory.mktemp("simulate")
+    config = out / "table2.yaml"  # reproduce's runs integrate the effort beyond gravity as well
+    config.write_text("effort_beyond_gravity: true\n")
     buf = io.StringIO()
     with redirect_stdout(buf):
         code = cli.main(["simulate", "--scenario", "known-jacobian", "--duration", str(DURATION_S), "--json",
-                         "--out", str(out)])
+                         "--config", str(config), "--out", str(out)])
     assert code == 0
     simulated = json.loads(buf.getvalue().strip().splitlines()[-1])
     records, _ = reproduce.run_rows([0], duration=DURATION_S, rows=[reproduce.ROWS[0]])
-    scenario = dc.replace(load_scenario("known-jacobian"), duration_s=DURATION_S)
+    scenario = dc.replace(load_scenario("known-jacobian"), duration_s=DURATION_S, effort_beyond_gravity=True)
     mc_record = montecarlo.run_one(dump_scenario(scenario), 0, {})
     return simulated, records[0], mc_record
 
@@ -35,7 +37,7 @@ def three_paths(tmp_path_factory):
 def test_the_three_commands_agree(three_paths):
     simulated, rec, mc_record = three_paths
     assert rec.row == 1 and rec.status == "ok" and mc_record["bounded"]
-    for name in ("int_e2", "int_tau2", "max_e_norm_after_10s", "e_final_norm", "max_tau_abs"):
+    for name in ("int_e2", "int_tau2", "int_tau_minus_g2", "max_e_norm_after_10s", "e_final_norm", "max_tau_abs"):
         assert simulated[name] == pytest.approx(rec.metrics[name], rel=1e-12, abs=0), name
         assert simulated[name] == pytest.approx(mc_record[name], rel=1e-12, abs=0), name
     # Table II's columns are the same numbers
@@ -53,3 +55,36 @@ def test_the_peak_from_the_logged_steps_would_not_agree(three_paths):
     simulated, _, _ = three_paths
     grid, logged = simulated["max_e_norm_after_10s"], simulated["max_e_norm_after_10s_logged"]
     assert abs(grid - logged) > 1e-6 * grid
+
+
+def test_effort_beyond_gravity_is_integrated_in_the_diagram():
+    """int |tau - g(q)|^2 dt from the diagram's quadrature against the trapezoid rule over a
+    densely logged run (max step 2 ms, accuracy 1e-6), with g = -CalcGravityGeneralizedForces
+    of the plant at the logged q (Drake's convention: the force on the system is -G)."""
+    import numpy as np
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from safl.analysis.simulation import simulate
+    from safl.models.robot import add_planar_arm
+
+    sc = load_scenario("known-jacobian")
+    sc.effort_beyond_gravity = True
+    sc.duration_s, sc.simulator.accuracy, sc.simulator.max_step_size = 2.0, 1e-6, 2e-3
+    res = simulate(sc)
+    plant = MultibodyPlant(0.0)
+    add_planar_arm(plant, "2dof")
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    f = []
+    for q, tau in zip(res.q, res.tau):
+        plant.SetPositions(ctx, q)
+        d = tau + plant.CalcGravityGeneralizedForces(ctx)  # tau - G(q)
+        f.append(d @ d)
+    f = np.array(f)
+    oracle = float(np.sum(np.diff(res.t) * 0.5 * (f[1:] + f[:-1])))
+    assert res.int_tau_minus_g2 == pytest.approx(oracle, rel=1e-2)
+    # negative control: without subtracting gravity the figure is int_tau2, 4 orders larger
+    assert res.int_tau2 > 1e3 * res.int_tau_minus_g2
+    # and a scenario that does not ask for it reports None
+    sc.effort_beyond_gravity, sc.duration_s = False, 0.2
+    assert simulate(sc).int_tau_minus_g2 is None

@@ -6,6 +6,7 @@ typed in here from the paper.
 """
 
 import csv
+import re
 import math
 
 import numpy as np
@@ -92,22 +93,30 @@ def test_table_reports_what_a_single_run_gives(short_run):
     with open(out / "table2.csv") as f:
         row1 = next(csv.DictReader(f))
     sc = load_scenario("known-jacobian")
-    sc.duration_s = 2.0
+    sc.duration_s, sc.effort_beyond_gravity = 2.0, True  # reproduce's runs integrate int |tau - g|^2 too
     res = simulate(sc)
     assert float(row1["int_e2"]) == pytest.approx(res.int_e2, rel=1e-12)
     assert float(row1["int_tau2"]) == pytest.approx(res.int_tau2, rel=1e-12)
     # negative control: a different seed changes the AFL's int_e2
     sc.seed = 1
     assert simulate(sc).int_e2 != pytest.approx(float(row1["int_e2"]), rel=1e-6)
-    # the effort-matched rows are matched to their AFL rows (measured over 2 s: row 8 at +0.15 %,
-    # row 11 at +0.28 % of rows 1 and 4), and the message names the AFL row's int_tau2 as target
+    # the effort-matched rows are matched on the effort beyond gravity of their AFL rows: either
+    # within 2 % of it, or -- when no scale in the bracket reaches it (measured over 60 s for row 8:
+    # the NN's least effort beyond gravity, 0.00484 at K = 2.5 K_r, is 13 % above the AFL's) -- a
+    # "no match" whose achieved range excludes the target, reported at the closest scale
     with open(out / "runs.csv") as f:
         runs = {int(r["row"]): r for r in csv.DictReader(f)}
     for row, afl_row in ((8, 1), (11, 4)):
         m = runs[row]["match"]
-        assert m.startswith("matched at K"), m
-        assert f"vs target {float(runs[afl_row]['int_tau2']):.6g}" in m
-        assert abs(float(runs[row]["int_tau2"]) / float(runs[afl_row]["int_tau2"]) - 1) <= 0.02
+        target = float(runs[afl_row]["int_tau_minus_g2"])
+        assert f"target {target:.6g}" in m, m
+        value = float(runs[row]["int_tau_minus_g2"])
+        if m.startswith("matched at K"):
+            assert abs(value / target - 1) <= 0.02
+        else:
+            lo, hi = (float(v) for v in re.search(r"in \[([^,]+), ([^\]]+)\], target", m).groups())
+            assert m.startswith("no match") and not lo <= target <= hi, m
+            assert lo <= value <= hi
 
 
 def test_seed_statistics_are_mean_and_sample_std():
