@@ -199,6 +199,7 @@ def compute_metrics(res: SimulationResult) -> dict:
         "min_sigma_J": _finite_min(res.sigma_min),
         "min_joint_limit_margin_rad": _min_joint_limit_margin(res),
         "sim_time_s": float(res.sim_time_s),
+        "interrupted": bool(res.interrupted),
         "wall_time_s": float(res.wall_time_s),
         "realtime_factor": res.sim_time_s / res.wall_time_s if res.wall_time_s > 0 else None,
         "derivative_evaluations": int(res.derivative_evaluations),

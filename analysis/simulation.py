@@ -198,6 +198,8 @@ class SimulationResult:
     tau_commanded: np.ndarray | None = None
     #: driven-joint positions on the grid ``t_fine`` [rad], ``(K, n)`` (cubic Hermite)
     q_fine: np.ndarray | None = None
+    #: the run was stopped by Ctrl-C before ``duration_s`` (the logs end at the last step)
+    interrupted: bool = False
     #: ``int |tau - g(q)|^2 dt`` [N^2 m^2 s] (``scenario.effort_beyond_gravity``; else ``None``)
     int_tau_minus_g2: float | None = None
     #: the driven joints' position limits from the model [rad], ``(n,)`` each
@@ -289,9 +291,26 @@ def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], N
     return monitor
 
 
+class _Log:
+    """The first ``num`` samples of a Drake ``VectorLog`` (same accessors)."""
+
+    def __init__(self, log, num: int):
+        self._log, self._num = log, num
+
+    def sample_times(self) -> np.ndarray:
+        return self._log.sample_times()[:self._num]
+
+    def data(self) -> np.ndarray:
+        return self._log.data()[:, :self._num]
+
+
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
              progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
+
+    A ``KeyboardInterrupt`` (Ctrl-C) stops the run early without losing it: the result then
+    holds the logs up to the last completed step and ``interrupted`` is True (the quadratures
+    are their values at the interruption).
 
     Raises:
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
@@ -310,10 +329,13 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     simulator.set_monitor(_monitor(loop, scenario, progress))
     simulator.Initialize()
     t0 = _time.perf_counter()
+    interrupted = False
     try:
         simulator.AdvanceTo(scenario.duration_s)
         if progress is not None:
             progress(float(context.get_time()))
+    except KeyboardInterrupt:
+        interrupted = True
     except RuntimeError as err:
         raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "
                                       f"{err}") from err
@@ -322,8 +344,11 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     quad = loop.quadrature.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
     cc = ctrl.GetMyContextFromRoot(context)
 
+    # an interruption inside a step's publish can leave one logger a sample ahead of another
+    num = min(loop.loggers[name].FindLog(context).num_samples() for name in loop.loggers)
+
     def log(name):
-        return loop.loggers[name].FindLog(context)
+        return _Log(loop.loggers[name].FindLog(context), num)
 
     state_log = log("plant_state")
     t = state_log.sample_times()
@@ -345,8 +370,8 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         int_tau_minus_g2=None if loop.effort_quadrature is None else float(
             loop.effort_quadrature.GetMyContextFromRoot(context).get_continuous_state_vector()[0])
         / EFFORT_METER_SCALE,
-        e_final=ctrl.get_output_port_task_error().Eval(cc).copy(),
-        sim_time_s=float(context.get_time()), wall_time_s=wall,
+        e_final=log("e").data()[:, -1].copy() if interrupted else ctrl.get_output_port_task_error().Eval(cc).copy(),
+        sim_time_s=float(t[-1]) if interrupted else float(context.get_time()), wall_time_s=wall,
         derivative_evaluations=int(integ.get_num_derivative_evaluations()),
         estimate_lower=None if bounds is None else bounds.lower,
         estimate_upper=None if bounds is None else bounds.upper,
@@ -354,5 +379,5 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         closed_loop=loop if keep_diagram else None,
         tau_commanded=log("tau_commanded").data().T if "tau_commanded" in loop.loggers else None,
         t_fine=t_fine, e_fine=e_fine, q_fine=None if Q_fine is None else Q_fine[:, qi],
-        q_lower=q_lower, q_upper=q_upper,
+        q_lower=q_lower, q_upper=q_upper, interrupted=interrupted,
     )

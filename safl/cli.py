@@ -145,7 +145,7 @@ def run_simulate(args) -> int:
         if not args.json:
             print(file=sys.stderr)
         raise _Stopped(EXIT_FAILED, f"safl: run stopped: {_guard_line(err)}; nothing written") from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # outside the integration (building, writing): nothing to keep
         raise _Stopped(EXIT_INTERRUPTED, "safl: interrupted; nothing written") from None
     if not args.json:
         print(file=sys.stderr)
@@ -163,6 +163,9 @@ def run_simulate(args) -> int:
         for k, v in metrics.items():
             print(f"{k:>28}: {v}")
         print(f"wrote {', '.join(str(p) for p in paths.values())}, {out / 'metrics.json'}")
+    if res.interrupted:
+        raise _Stopped(EXIT_INTERRUPTED, f"safl: interrupted at t = {res.sim_time_s:.6g} s of {scenario.duration_s:g} s; "
+                                         f"the partial run is written to {out}")
     return EXIT_OK
 
 

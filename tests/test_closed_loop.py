@@ -199,3 +199,64 @@ def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
     # negative control: with the scenario's own limit the same run completes
     sc.max_task_error_m = load_scenario("known-jacobian").max_task_error_m
     assert simulate(sc).sim_time_s == pytest.approx(5.0)
+
+
+def test_ctrl_c_keeps_the_partial_run():
+    """A KeyboardInterrupt during the integration (here raised from the progress callback at
+    t >= 1 s) ends the run early with its logs up to the last step and ``interrupted``."""
+    sc = load_scenario("known-jacobian")
+    sc.duration_s = 5.0
+    seen = []
+
+    def progress(t):
+        seen.append(t)
+        if t >= 1.0:
+            raise KeyboardInterrupt
+
+    import safl.analysis.simulation as simulation
+    period = simulation.PROGRESS_PERIOD_S
+    simulation.PROGRESS_PERIOD_S = 0.0  # report after every step
+    try:
+        res = simulate(sc, progress=progress)
+    finally:
+        simulation.PROGRESS_PERIOD_S = period
+    assert res.interrupted and 1.0 <= res.sim_time_s < 5.0
+    assert res.t[-1] == res.sim_time_s and len(res.t) == len(res.tau) == len(res.e) == len(res.estimates)
+    m = compute_metrics(res)
+    assert m["interrupted"] is True and m["sim_time_s"] == res.sim_time_s
+    # negative control: without the interruption the run is complete
+    full = simulate(sc)
+    assert not full.interrupted and full.sim_time_s == pytest.approx(5.0)
+
+
+def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path):
+    """SIGINT to a running ``safl simulate``: exit code 130, one line saying so, and the
+    partial log and metrics written."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from safl.cli import main; sys.exit(main())",
+                             "simulate", "--scenario", "uncertain-jacobian", "--duration", "3000", "--no-plots",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    # the progress display rewrites one line with '\r': read characters, not lines
+    reader = threading.Thread(target=lambda: lines.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
+    reader.start()
+    deadline = time.time() + 60  # wait until the integration runs (the progress line appears)
+    while time.time() < deadline and "simulated" not in "".join(lines):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=120)
+    reader.join(timeout=10)
+    stderr = "".join(lines)
+    assert proc.returncode == 130, stderr
+    last = stderr.strip().replace("\r", "\n").splitlines()[-1]
+    assert last.startswith("safl: interrupted at t = ") and "partial run is written" in last
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["interrupted"] is True and 0 < metrics["sim_time_s"] < 3000
+    assert (out / "log.npz").exists() and "Traceback" not in stderr
