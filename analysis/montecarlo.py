@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from safl.analysis.metrics import TRANSIENT_S, compute_metrics
-from safl.analysis.simulation import SimulationDivergedError, simulate
+from safl.analysis.simulation import SimulationDivergedError, build_closed_loop, reusable_across_seeds, simulate
 from safl.models.scenario import dump_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
 from safl.versions import drake_version
@@ -340,13 +340,30 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def run_metrics(scenario) -> dict:
+#: this worker process's closed loops, by scenario YAML with the seed zeroed (built once,
+#: reused for every seed of a study: :func:`~safl.analysis.simulation.reusable_across_seeds`)
+_LOOPS: dict = {}
+
+
+def _loop_for(scenario):
+    """The cached closed loop for ``scenario`` (any seed), or ``None`` when it cannot be reused."""
+    if not reusable_across_seeds(scenario):
+        return None
+    key = dump_scenario(dc.replace(scenario, seed=0))
+    if key not in _LOOPS:
+        _LOOPS.clear()  # one study at a time per worker
+        _LOOPS[key] = build_closed_loop(scenario)
+    return _LOOPS[key]
+
+
+def run_metrics(scenario, reuse: bool = True) -> dict:
     """Runs ``scenario`` once -> ``bounded`` and the figures of
     :func:`~safl.analysis.metrics.compute_metrics` (``bounded: False`` and the error's
-    message when the run diverged; no exception)."""
+    message when the run diverged; no exception). ``reuse``: run on this process's cached
+    closed loop for the scenario (built on first use), not a new one."""
     t0 = time.perf_counter()
     try:
-        res = simulate(scenario)
+        res = simulate(scenario, loop=_loop_for(scenario) if reuse else None)
     except SimulationDivergedError as err:
         return {"bounded": False, "error": _reason(err), "wall_time_s": time.perf_counter() - t0}
     return {"bounded": True, **compute_metrics(res), "wall_time_s": time.perf_counter() - t0}

@@ -304,9 +304,23 @@ class _Log:
         return self._log.data()[:, :self._num]
 
 
+def reusable_across_seeds(scenario: Scenario) -> bool:
+    """Whether a closed loop built for ``scenario`` serves every seed (:func:`simulate`'s
+    ``loop``): the seed enters only through the controller's initial estimates, unless an
+    external task sensor draws its noise from it."""
+    return not scenario.sim_to_real.task_sensor
+
+
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
-             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None) -> SimulationResult:
+             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None,
+             loop: ClosedLoop | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
+
+    ``loop``: a closed loop built earlier by :func:`build_closed_loop` for the same
+    scenario but possibly another seed (:func:`reusable_across_seeds`), reused instead of
+    building a new one (a Monte Carlo worker builds once); the controller then starts from
+    the estimates of ``scenario.seed`` (``estimates_for_seed``), exactly as a loop built for
+    that seed would.
 
     A ``KeyboardInterrupt`` (Ctrl-C) stops the run early without losing it: the result then
     holds the logs up to the last completed step and ``interrupted`` is True (the quadratures
@@ -316,7 +330,16 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
             singular Jacobian; the message names the time and the signal.
     """
-    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook)
+    reused = loop is not None
+    if reused:
+        if controller_factory is not None or builder_hook is not None:
+            raise ValueError("loop: a reused closed loop takes no controller_factory or builder_hook")
+        if not reusable_across_seeds(scenario):
+            raise ValueError("loop: a scenario with sim_to_real.task_sensor draws its sensor noise from the seed; "
+                             "build its closed loop per seed")
+        validate_scenario(scenario)
+    else:
+        loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -326,6 +349,8 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
+    if reused and ctrl.num_estimates:
+        ctrl.write_estimates(ctrl.GetMyMutableContextFromRoot(context), ctrl.estimates_for_seed(scenario.seed))
     simulator.set_monitor(_monitor(loop, scenario, progress))
     simulator.Initialize()
     t0 = _time.perf_counter()

@@ -190,9 +190,18 @@ class LawCompensatorPorts(TaskSpacePorts):
         """Writes :meth:`draw_initial_estimates` into this controller's ``context``."""
         if not self.num_estimates:
             return
-        self._write_estimates(context, self.draw_initial_estimates(generator))
+        self.write_estimates(context, self.draw_initial_estimates(generator))
 
-    def _write_estimates(self, context, theta: np.ndarray) -> None:
+    def estimates_for_seed(self, seed: int) -> np.ndarray:
+        """The initial estimates a controller built with ``seed`` starts from (the same draw
+        as at construction: ``numpy.random.default_rng(seed)`` through the compensator), so
+        one diagram can be reused across seeds."""
+        rng = np.random.default_rng(int(seed))
+        return np.concatenate([self.compensator.initial_state(rng), self.law.initial_state()])
+
+    def write_estimates(self, context, theta: np.ndarray) -> None:
+        """Sets the estimates ``[compensator state; law state]`` in this controller's
+        ``context`` (its continuous state; the sampled controller overrides it)."""
         context.SetContinuousState(theta)
 
     def get_input_port_measured_task_state(self):

@@ -147,6 +147,13 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         return s
 
     # ------------------------------------------------------------------ calc
+    def write_estimates(self, context, theta: np.ndarray) -> None:
+        """Sets the estimates (the first ``num_estimates`` entries of the discrete state) in
+        this controller's ``context``; the held torques and the rest are kept."""
+        xd = context.get_discrete_state(self._xd).CopyToVector()
+        xd[:self.num_estimates] = theta
+        context.get_mutable_discrete_state(self._xd).SetFromVector(xd)
+
     def _held(self, context) -> np.ndarray:
         return context.get_discrete_state(self._xd).get_value()
 

@@ -136,3 +136,24 @@ def test_dask_local_cluster_same_results(tmp_path):
     assert r1 == r2 and sorted(r2) == [0, 1, 2]
     with pytest.raises(ValueError, match="backend"):
         mc.run_study(_scenario(), 1, out=tmp_path / "x", progress=False, backend="ray")
+
+
+@pytest.mark.parametrize("name", ["known-jacobian", "known-jacobian-sim-to-real", "uncertain-jacobian"])
+def test_reused_closed_loop_gives_the_runs_of_fresh_builds(name):
+    """One diagram for every seed (a Monte Carlo worker's cache): seeds 3, 0, 3 on the same
+    closed loop give, figure for figure, what closed loops built for each seed give (the
+    sampled controller's estimates live in its discrete state, the continuous one's in its
+    continuous state)."""
+    from safl.analysis.simulation import build_closed_loop, simulate
+
+    sc = load_scenario(name)
+    sc.duration_s = 1.0
+    loop = build_closed_loop(sc)
+    for seed in (3, 0, 3):
+        sc.seed = seed
+        fresh, reused = simulate(sc), simulate(sc, loop=loop)
+        assert reused.int_e2 == fresh.int_e2 and reused.int_tau2 == fresh.int_tau2
+        np.testing.assert_array_equal(reused.estimates[0], fresh.estimates[0])
+    # negative control: a different seed on the same loop gives a different run
+    sc.seed = 4
+    assert simulate(sc, loop=loop).int_e2 != fresh.int_e2
