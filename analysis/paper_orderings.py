@@ -68,8 +68,7 @@ def paper_orderings(records: Iterable, rows: Sequence, metrics: Sequence[str] = 
                 ratios = []
                 for seed in seeds:
                     rl, rh = by.get((lo.row, seed)), by.get((hi.row, seed))
-                    if rl is None or rh is None or getattr(rl, "status", "ok") != "ok" \
-                            or getattr(rh, "status", "ok") != "ok":
+                    if rl is None or rh is None or rl.status != "ok" or rh.status != "ok":
                         continue
                     vl, vh = float(getattr(rl, m)), float(getattr(rh, m))
                     if not (math.isfinite(vl) and math.isfinite(vh)) or vl <= 0:

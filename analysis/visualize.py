@@ -104,7 +104,7 @@ def joint_positions_at(result, t_query: np.ndarray) -> np.ndarray:
 
 
 def _check_result(result) -> None:
-    if getattr(result, "closed_loop", None) is None:
+    if result.closed_loop is None:
         raise ValueError("result: needs the closed loop (simulate(..., keep_diagram=True))")
 
 

@@ -346,7 +346,7 @@ def make_trajectory(config, x_start: Sequence[float] | None = None):
     if config.kind not in TRAJECTORY_KINDS:
         raise ValueError(f"trajectory.kind: expected one of {list(TRAJECTORY_KINDS)}, got {config.kind!r}")
     trajectory = TRAJECTORY_KINDS[config.kind](config)
-    T = _scalar("smooth_start_s", getattr(config, "smooth_start_s", 0.0))
+    T = _scalar("smooth_start_s", config.smooth_start_s)
     if T < 0:
         raise ValueError(f"trajectory.smooth_start_s: must be >= 0 s (0 = off), got {T}")
     if T == 0:

@@ -87,6 +87,11 @@ class PlanarChain:
     task_axes: tuple
 
     @property
+    def num_joints(self) -> int:
+        """Number of driven joints (one link length per joint for the planar chain)."""
+        return len(self.signs)
+
+    @property
     def num_links(self) -> int:
         """Number of links ``s`` (= joints = unknown link lengths)."""
         return len(self.signs)
@@ -203,7 +208,7 @@ class UncertainJacobianLaw(TaskLawBase):
     def __init__(self, config: AflConfig, chain: PlanarChain, kinematic: KinematicAdaptationConfig,
                  num_task: int = 2):
         s = chain.num_links
-        n_joints = getattr(chain, "num_joints", s)  # PlanarChain: one link length per joint
+        n_joints = chain.num_joints
         if n_joints != num_task:
             raise ValueError(f"uncertain-Jacobian law: J_hat must be square: {num_task} task coordinates but "
                              f"{n_joints} driven joints (a redundant chain needs the redundant controller)")
