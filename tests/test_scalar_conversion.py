@@ -194,3 +194,19 @@ def test_random_context_reproduces_estimates_for_a_seed():
     np.testing.assert_array_equal(
         loop.controller.GetMyContextFromRoot(d.CreateDefaultContext()).get_continuous_state_vector().CopyToVector(),
         default)
+
+
+@pytest.mark.parametrize("name", ["known-jacobian-sim-to-real", "known-jacobian-discrete"])
+def test_sampled_controller_refuses_autodiff_naming_the_system(name):
+    """The sampled controller (sim-to-real and discrete-plant scenarios) is float-only: its
+    periodic update is one compiled call. Converting its closed loop fails with Drake's
+    message naming the system that cannot convert, not with a crash or a wrong result."""
+    sc = load_scenario(name)
+    loop = build_closed_loop(sc)
+    with pytest.raises(RuntimeError, match="SampledTaskSpaceController does not support scalar conversion"):
+        loop.diagram.ToAutoDiffXd()
+    # negative control: the same scenario with the continuous controller converts
+    sc.sim_to_real = type(sc.sim_to_real)()
+    sc.robot.time_step = 0.0
+    sc.simulator = load_scenario("known-jacobian").simulator
+    build_closed_loop(sc).diagram.ToAutoDiffXd()
