@@ -335,9 +335,16 @@ class _Log:
         return self._log.data()[:, :self._num]
 
 
+def reusable_across_seeds(scenario: Scenario) -> bool:
+    """Whether a closed loop built for ``scenario`` serves every seed (:func:`simulate`'s
+    ``loop``): the seed enters only through the controller's initial estimates, unless an
+    external task sensor draws its noise from it."""
+    return not scenario.sim_to_real.task_sensor
+
+
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
              progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None,
-             log_period_s: float | None = None) -> SimulationResult:
+             log_period_s: float | None = None, loop: ClosedLoop | None = None) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
 
     ``log_period_s`` (``None``: every integrator step) makes the time series periodic
@@ -346,7 +353,13 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     Beside a 1 ms discrete plant, logging every 10th step saves most of the per-step
     Python port evaluations of the loggers (benchmarks/README.md). With a continuous plant
     the publish times also end integrator steps, so the run itself changes: there, keep
-    the default.
+    the default. A reused ``loop`` keeps the logging it was built with.
+
+    ``loop``: a closed loop built earlier by :func:`build_closed_loop` for the same
+    scenario but possibly another seed (:func:`reusable_across_seeds`), reused instead of
+    building a new one (a Monte Carlo worker builds once); the controller then starts from
+    the estimates of ``scenario.seed`` (``estimates_for_seed``), exactly as a loop built for
+    that seed would.
 
     A ``KeyboardInterrupt`` (Ctrl-C) stops the run early without losing it: the result then
     holds the logs up to the last completed step and ``interrupted`` is True (the quadratures
@@ -356,8 +369,17 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
             singular Jacobian; the message names the time and the signal.
     """
-    loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook,
-                             log_period_s=log_period_s)
+    reused = loop is not None
+    if reused:
+        if controller_factory is not None or builder_hook is not None:
+            raise ValueError("loop: a reused closed loop takes no controller_factory or builder_hook")
+        if not reusable_across_seeds(scenario):
+            raise ValueError("loop: a scenario with sim_to_real.task_sensor draws its sensor noise from the seed; "
+                             "build its closed loop per seed")
+        validate_scenario(scenario)
+    else:
+        loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook,
+                                 log_period_s=log_period_s)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -367,6 +389,8 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
+    if reused and ctrl.num_estimates:
+        ctrl.write_estimates(ctrl.GetMyMutableContextFromRoot(context), ctrl.estimates_for_seed(scenario.seed))
     monitor = _monitor(loop, scenario, progress)
     simulator.set_monitor(monitor)
     simulator.Initialize()
