@@ -47,21 +47,29 @@ from pathlib import Path
 import numpy as np
 
 from safl.analysis.simulation import SimulationResult
+from safl.models.robot import VARIANTS, make_robot_plant
+from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
+from safl.systems.uncertain import planar_chain_from_plant
 
 #: Keys this module adds to the metrics of an uncertain-Jacobian run.
 METRIC_KEYS = ("excitation_lambda_min", "excitation_eigs", "link_length_error_final",
                "predicted_convergence_exponent")
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=8)
 def _chain_and_lengths(variant: str):
-    """The planar chain's structure and the model's true link lengths (analysis only)."""
-    from safl.models.robot import make_planar_arm_plant
-    from safl.systems.uncertain import planar_chain_from_plant
-
-    plant, arm = make_planar_arm_plant(variant)
-    chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    return chain, np.asarray(arm.link_lengths, dtype=float)
+    """The chain model of the uncertain law for ``variant`` (the planar chain for the planar
+    arms, the general serial chain with one length per link otherwise, as
+    :func:`safl.systems.uncertain.make_uncertain_law` builds it) and the model's true
+    ``Phi_J`` (analysis only: the controller never sees it)."""
+    plant, arm = make_robot_plant(variant)
+    if variant in VARIANTS:
+        chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
+        return chain, np.asarray(arm.link_lengths, dtype=float)
+    chain = serial_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes,
+                                    parameterization="lengths")
+    true = true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
+    return chain, np.asarray(true, dtype=float)
 
 
 def true_link_lengths(res: SimulationResult) -> np.ndarray:
@@ -187,6 +195,8 @@ def excitation_metrics(res: SimulationResult) -> dict:
     """
     if res.scenario.law != "uncertain":
         raise ValueError(f"res: excitation metrics are for law 'uncertain', got {res.scenario.law!r}")
+    if len(res.t) < 2:  # e.g. a run interrupted at its first step: nothing to integrate
+        return {key: None for key in METRIC_KEYS}
     G = excitation_gramian(res)
     eig = np.linalg.eigvalsh(G)
     has_state = res.estimates.shape[1] >= res.q.shape[1]

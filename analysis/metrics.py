@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from safl.analysis.excitation import excitation_metrics, link_length_estimates
 from safl.analysis.simulation import SimulationResult
-from safl.models.robot import VARIANTS, make_robot_plant
+from safl.models.robot import make_robot_plant
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.subtasks import make_objective
 from safl.jsonio import json_safe
@@ -108,26 +109,6 @@ def subtask_series(scenario, q: np.ndarray, kin: EndEffectorKinematics | None = 
     psi = np.array([objective.value(qk) for qk in np.asarray(q, float)])
     y_s = np.exp(-float(scenario.subtask.c_s) * psi)  # (61)
     return y_s, psi
-
-
-def link_length_estimates(res: SimulationResult) -> np.ndarray:
-    """``Phi_hat_J(t)`` [m] of an uncertain-Jacobian run, shape ``(num_samples, s)``: the last
-    ``s`` entries of the estimate vector ``[compensator state; law state]``."""
-    s = res.q.shape[1]
-    if res.estimates.shape[1] < s:
-        raise ValueError(f"estimates: expected at least {s} columns (Phi_hat_J), got {res.estimates.shape[1]}")
-    return res.estimates[:, -s:]
-
-
-def true_link_lengths(res: SimulationResult) -> np.ndarray:
-    """The model's link lengths ``Phi_J`` [m] (analysis only; the controller never sees them)."""
-    variant = res.scenario.robot.variant
-    if variant in VARIANTS:
-        _, arm = make_robot_plant(variant)
-        return np.asarray(arm.link_lengths, dtype=float)
-    from safl.systems.serial_chain import true_offset_parameters  # spatial arm: the "lengths" regressor's Phi_J
-    plant, arm = make_robot_plant(variant)
-    return true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
 
 
 def joint_limit_margin(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float | None:
@@ -210,6 +191,5 @@ def compute_metrics(res: SimulationResult) -> dict:
     if sc.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
         out.update(_uncertain_metrics(res))
     if sc.law == "uncertain":  # excitation lambda_min(int W_J^T W_J dt), link_length_error_final
-        from safl.analysis.excitation import excitation_metrics
         out.update(excitation_metrics(res))
     return json_safe(out)

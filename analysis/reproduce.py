@@ -38,8 +38,8 @@ import numpy as np
 
 from safl.analysis import plots
 from safl.analysis.effort_matching import match_effort
-from safl.analysis.excitation import fig6_caption
-from safl.analysis.metrics import compute_metrics, link_length_estimates, task_error_series, true_link_lengths
+from safl.analysis.excitation import fig6_caption, link_length_estimates, true_link_lengths
+from safl.analysis.metrics import compute_metrics, task_error_series
 from safl.analysis.paper_orderings import paper_ordering_lines
 from safl.analysis.simulation import SimulationDivergedError, simulate
 from safl.analysis.visualize import replay_links_markdown, write_replays

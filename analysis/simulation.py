@@ -378,6 +378,8 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
                              "build its closed loop per seed")
         validate_scenario(scenario)
     else:
+        if log_period_s is None and scenario.log_period_s > 0:
+            log_period_s = scenario.log_period_s
         loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook,
                                  log_period_s=log_period_s)
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller

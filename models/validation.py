@@ -395,6 +395,7 @@ def validate_scenario(s) -> None:
     check_int("seed", s.seed, 0, MAX_SEED)
     check_real("max_task_error_m", s.max_task_error_m, 0.0, MAX_TASK_ERROR_M, lo_open=True, unit="m",
                note="divergence guard on |e|")
+    check_real("log_period_s", s.log_period_s, 0.0, duration, unit="s", note="0 logs after every integrator step")
     # robot
     r = s.robot
     variant = check_choice("robot.variant", r.variant, robot_variants())

@@ -480,6 +480,11 @@ class Scenario:
             an analysis signal, never seen by the controller), reported as
             ``int_tau_minus_g2`` [N^2 m^2 s]. Off by default (it adds one state to the
             integrator's error control).
+        log_period_s: the time series are logged every ``log_period_s`` seconds, or after
+            every integrator step when 0 (the default). Meant for discrete plants, whose
+            1 ms steps make per-step logging the main cost; the integrated figures do not
+            depend on it, the peaks are taken over the logged samples (with a continuous
+            plant, periodic logging also stops the integrator at the logging times).
     """
 
     name: str = "known-jacobian"
@@ -498,3 +503,4 @@ class Scenario:
     kinematic_adaptation: KinematicAdaptationConfig = dc.field(  # Sec. V (43); law uncertain
         default_factory=KinematicAdaptationConfig)
     effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)
+    log_period_s: float = 0.0  # 0: log after every integrator step

@@ -40,7 +40,7 @@ TIME_BOUND_S = 120.0
 # f = rejected unless --force (cost guard), * = either (depends on geometry).
 # "negative" is -1 in every entry; "huge" is 1e12 (integers: 10**12).
 SPEC = {
-    "duration_s": "rrf", "seed": "arr", "max_task_error_m": "rrr",
+    "duration_s": "rrf", "seed": "arr", "max_task_error_m": "rrr", "log_period_s": "arr",
     "robot.q0": "**r", "robot.v0": "aar", "robot.time_step": "arr",
     "trajectory.x0": "rrr", "trajectory.center": "aar", "trajectory.radius": "rrr", "trajectory.rate": "aar",
     "trajectory.phase": "aar",

@@ -227,7 +227,8 @@ def test_decimated_logging_keeps_the_figures_of_merit_of_a_discrete_plant():
     and the final error are the same numbers, the logs hold every 10th sample; a bad
     period is refused by name before anything runs."""
     sc = load_scenario("known-jacobian-discrete")
-    sc.duration_s = 0.2
+    assert sc.log_period_s == 0.01  # the committed scenario logs every 10 ms (CHANGELOG)
+    sc.duration_s, sc.log_period_s = 0.2, 0.0
     every, decimated = simulate(sc), simulate(sc, log_period_s=0.01)
     assert decimated.int_e2 == every.int_e2 and decimated.int_tau2 == every.int_tau2
     np.testing.assert_array_equal(decimated.e_final, every.e_final)
@@ -286,7 +287,9 @@ def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path):
     reader = threading.Thread(target=lambda: lines.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
     reader.start()
     deadline = time.time() + 60  # wait until the integration runs (the progress line appears)
-    while time.time() < deadline and "simulated" not in "".join(lines):
+    # the progress line shows simulated time > 0 (the integration has taken steps)
+    started = __import__("re").compile(r"simulated\s+(?!0\.00\b)\d+\.\d\d")
+    while time.time() < deadline and not started.search("".join(lines)):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=120)

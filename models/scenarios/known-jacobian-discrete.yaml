@@ -51,6 +51,10 @@ simulator:
   max_step_size: 0.001
   use_error_control: false
 max_task_error_m: 0.5
+# 2026-12-16 (CHANGELOG): the time series logged every 10 ms, not after every 1 ms plant step
+# (per-step logging of six Python ports was ~40 % of the run's cost; int_e2, int_tau2 and the
+# final error are unchanged, tests/test_closed_loop.py)
+log_period_s: 0.01
 sim_to_real:
   # the controller sampled at the plant's rate (the paper's 1 kHz), adaptation by forward
   # Euler over a sample; no sensors or saturation (the ideal loop, discretized)
