@@ -108,7 +108,8 @@ def error_norm_comparison_figure(curves: list[tuple[str, np.ndarray, np.ndarray]
         y = np.where(e_norm >= floor_m, 1e3 * e_norm, np.nan)
         ax.semilogy(t, y, label=label, lw=1.2 if k == 0 else 0.9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    if curves:
+        ax.legend(fontsize=7, loc="best")
     return fig
 
 
