@@ -229,10 +229,10 @@ def test_ideal_read_out_reproduces_the_sampled_run():
 
 
 def test_uncertain_run_with_noisy_sensor_is_bounded_and_tracks():
-    dur = 5.0
+    dur = 3.0  # every 100 Hz sample restarts the integrator: the noisy run is the expensive one
     ref = simulate(_scenario(duration=dur))
     res = simulate(_scenario(duration=dur, task_sensor=True))  # 100 Hz, 0.1 mm, 1 mm/s
-    w = res.t_fine >= 3.0
+    w = res.t_fine >= 2.0
     peak, peak_ref = (np.linalg.norm(r.e_fine[w], axis=1).max() for r in (res, ref))
     assert peak <= 1.1 * peak_ref + 2e-4  # tracks like the default (true error, plant FK)
     assert abs(res.int_e2 - ref.int_e2) < 0.05 * ref.int_e2
