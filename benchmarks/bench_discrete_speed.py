@@ -18,7 +18,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph  # noqa: E402
@@ -29,6 +31,10 @@ from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
 from safl.analysis.simulation import simulate  # noqa: E402
 from safl.models.robot import add_planar_arm  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
+from cpu_timing import install as _install_cpu_timing  # noqa: E402
 
 
 def load_average() -> str:
@@ -52,20 +58,6 @@ def drake_floor(scenario, duration: float) -> float:
     return time.process_time() - c0
 
 
-_ADVANCE_CPU = []
-
-
-def _timed_advance(advance):
-    """``Simulator.AdvanceTo`` that records its own CPU time (what ``wall_time_s`` times)."""
-    def timed(self, t):
-        c0 = time.process_time()
-        try:
-            return advance(self, t)
-        finally:
-            _ADVANCE_CPU.append(time.process_time() - c0)
-    return timed
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0)
@@ -81,15 +73,13 @@ def main(argv=None):
     walls = {v: [] for v in variants}
     cpus = {v: [] for v in variants}
     res = {}
-    advance = Simulator.AdvanceTo
-    Simulator.AdvanceTo = _timed_advance(advance)
+    _install_cpu_timing()
     for _ in range(max(1, args.runs)):
         for v in variants:
             r = simulate(sc, log_period_s=v)
             walls[v].append(r.wall_time_s)
             cpus[v].append(_ADVANCE_CPU[-1])
             res[v] = r
-    Simulator.AdvanceTo = advance
     floor = min(drake_floor(sc, args.duration) for _ in range(3))
     steps = round(args.duration / sc.robot.time_step)
     print(f"\n{args.duration:g} s simulated, {steps} plant steps; medians of {args.runs} runs\n")

@@ -32,8 +32,9 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from pydrake.systems.analysis import Simulator  # noqa: E402
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
+from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
+from cpu_timing import install as _install_cpu_timing  # noqa: E402
 
 from safl.analysis.simulation import SimulationDivergedError, simulate  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
@@ -51,26 +52,13 @@ EXPLICIT = [("runge_kutta3", 1e-3, 0.5), ("runge_kutta5", 1e-3, 0.5)]
 SCIPY_RTOLS = [1e-3, 3e-3, 1e-2]
 
 
+_install_cpu_timing()  # AdvanceTo records its CPU time (cpu_timing.py)
+
 def load_average() -> str:
     with open("/proc/loadavg") as f:
         return " ".join(f.read().split()[:3])
 
 
-_ADVANCE_CPU = []
-
-
-def _timed_advance(advance):
-    """``Simulator.AdvanceTo`` that records its own CPU time (what ``wall_time_s`` times)."""
-    def timed(self, t):
-        c0 = time.process_time()
-        try:
-            return advance(self, t)
-        finally:
-            _ADVANCE_CPU.append(time.process_time() - c0)
-    return timed
-
-
-Simulator.AdvanceTo = _timed_advance(Simulator.AdvanceTo)
 
 
 def safl_run(base, scheme, accuracy, max_step):

@@ -48,8 +48,9 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from pydrake.systems.analysis import Simulator  # noqa: E402
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
+from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
+from cpu_timing import install as _install_cpu_timing  # noqa: E402
 
 from safl.models.scenario import load_scenario  # noqa: E402
 from safl.analysis.simulation import simulate  # noqa: E402
@@ -60,6 +61,8 @@ MATCH_RTOL = 1e-3
 JIT_PROBE = ("import time; t0 = time.perf_counter(); from safl.systems import fuzzy_kernels as k; "
              "t1 = time.perf_counter(); k.warm_up(); print(t1 - t0, time.perf_counter() - t1)")
 
+
+_install_cpu_timing()  # AdvanceTo records its CPU time (cpu_timing.py)
 
 def load_average() -> str:
     try:
@@ -96,21 +99,6 @@ def safl_numpy_factory(plant, arm, scenario):
                                g.K_r, seed=scenario.seed)
 
 
-_ADVANCE_CPU = []
-
-
-def _timed_advance(advance):
-    """``Simulator.AdvanceTo`` that records its own CPU time (the span ``wall_time_s`` times)."""
-    def timed(self, t):
-        c0 = time.process_time()
-        try:
-            return advance(self, t)
-        finally:
-            _ADVANCE_CPU.append(time.process_time() - c0)
-    return timed
-
-
-Simulator.AdvanceTo = _timed_advance(Simulator.AdvanceTo)
 
 
 def run_safl(scenario, factory=None) -> dict:
