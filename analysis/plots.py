@@ -99,7 +99,7 @@ def subtask_figures(t: np.ndarray, y_s: np.ndarray, psi: np.ndarray, title: str)
 
 
 def error_norm_comparison_figure(curves: list[tuple[str, np.ndarray, np.ndarray]], title: str,
-                                 floor_m: float = 1e-6) -> Figure:
+                                 floor_m: float = 1e-10) -> Figure:
     """``|e(t)|`` [mm] of several runs on a log axis; ``curves`` = ``[(label, t, e_norm)]``.
     Values below ``floor_m`` (e.g. the exact zero at ``t = 0``) are not drawn, so the axis
     spans the data rather than round-off."""
