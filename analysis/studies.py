@@ -17,7 +17,9 @@ as they finish and as a table to ``DIR/table.md``.
 from __future__ import annotations
 
 import dataclasses as dc
+import inspect
 import sys
+import time
 from pathlib import Path
 
 from safl.analysis.montecarlo import run_metrics
@@ -160,6 +162,22 @@ def rows_markdown(rows: list[dict], key: str) -> str:
     return "\n".join(lines)
 
 
+def _num_rows(study: str, kwargs: dict) -> int:
+    """How many rows (simulations) the study runs with these arguments (for the time left)."""
+    def default(fn, name):
+        return inspect.signature(fn).parameters[name].default
+
+    if study == "stability":
+        ctrl = kwargs.get("controllers", default(sampling_stability, "controllers"))
+        return len(ctrl) * (1 + len(kwargs.get("periods", default(sampling_stability, "periods")))
+                            * len(kwargs.get("delays", default(sampling_stability, "delays"))))
+    if study == "sim-to-real":
+        effects = kwargs.get("effects") or SIM_TO_REAL_EFFECTS
+        return len(kwargs.get("controllers", default(sim_to_real_effects, "controllers"))) * len(effects)
+    cases = kwargs.get("cases") or ROBUSTNESS_CASES
+    return len(kwargs.get("controllers", default(robustness, "controllers"))) * len(cases)
+
+
 def run_named_study(study: str, out: str | Path, **kwargs) -> tuple[list[dict], Path]:
     """Runs the study ``study`` (one of :data:`STUDIES`) with keyword arguments of its
     function; writes ``out/rows.jsonl`` (one JSON object per finished row) and
@@ -168,11 +186,17 @@ def run_named_study(study: str, out: str | Path, **kwargs) -> tuple[list[dict], 
         raise ValueError(f"study: expected one of {list(STUDIES)}, got {study!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    total = _num_rows(study, kwargs)
+    t0 = time.perf_counter()
+    done = [0]
     with open(out / "rows.jsonl", "w") as f:
         def log(line):
             f.write(line + "\n")
             f.flush()
-            print(line, file=sys.stderr, flush=True)
+            done[0] += 1
+            elapsed = time.perf_counter() - t0
+            print(f"[{done[0]}/{total}, {elapsed:.0f} s elapsed, ~{elapsed * (total - done[0]) / done[0]:.0f} s "
+                  f"left] {line}", file=sys.stderr, flush=True)
 
         if study == "stability":
             rows, key = sampling_stability(log=log, **kwargs), "sampling"

@@ -250,19 +250,21 @@ def subtask_check(trace, scenario, e_bar: float, r_bar: float, num_samples: int 
 
 # ====================================================================== the whole check
 def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | None = None, spec=None,
-                   stride: int = 1, subtask_samples: int = 1500, result=None, design=None) -> dict:
+                   stride: int = 1, subtask_samples: int = 1500, result=None, design=None,
+                   progress=None) -> dict:
     """Simulates ``scenario`` (a :class:`~safl.models.scenario.Scenario`), then reports the
     model facts, the fit, the Vdot (a)/(b) comparison, the a-priori constants and the bound
     checks. ``report["passed"]`` is False when a check fails: Property 2 not at round-off,
     (a) and (b) not within ``tol`` of the summed term magnitudes, (22)/(34) [or (65)/(66)]
     violated. ``result`` (kept diagram) skips the simulation; ``design`` is the assumed
-    design (:class:`~safl.analysis.lyapunov.AssumedDesign`)."""
+    design (:class:`~safl.analysis.lyapunov.AssumedDesign`); ``progress(t)`` is passed to
+    the simulation."""
     tol = VDOT_TOL if tol is None else tol
     if result is None:
         sc = copy.deepcopy(scenario)
         if duration_s is not None:
             sc.duration_s = float(duration_s)
-        result = simulate(sc, keep_diagram=True)
+        result = simulate(sc, keep_diagram=True, progress=progress)
     sc = result.scenario
     loop = result.closed_loop
     model = PlantModel(loop.plant, loop.arm)

@@ -113,6 +113,18 @@ def _check_mode(args, scenario) -> bool:
     return True
 
 
+def _progress_line(duration_s: float):
+    """A ``progress(t)`` that rewrites one stderr line: simulated time, elapsed, time left."""
+    t_wall = time.perf_counter()
+
+    def progress(t):
+        elapsed = time.perf_counter() - t_wall
+        left = elapsed * (duration_s - t) / t if t > 0 else float("nan")
+        print(f"\r  simulated {t:7.2f} / {duration_s:g} s, {elapsed:5.0f} s elapsed, ~{left:5.0f} s left",
+              end="", file=sys.stderr, flush=True)
+    return progress
+
+
 def run_simulate(args) -> int:
     """``safl simulate``: one run -> log, figures and ``metrics.json`` in ``--out``."""
     from safl.analysis.metrics import compute_metrics
@@ -124,15 +136,7 @@ def run_simulate(args) -> int:
     scenario = _scenario_from_args(args)
     if _check_mode(args, scenario):
         return EXIT_OK
-    t_wall = time.perf_counter()
-
-    def progress(t):
-        if args.json:
-            return
-        elapsed = time.perf_counter() - t_wall
-        left = elapsed * (scenario.duration_s - t) / t if t > 0 else float("nan")
-        print(f"\r  simulated {t:7.2f} / {scenario.duration_s:g} s, {elapsed:5.0f} s elapsed, ~{left:5.0f} s left",
-              end="", file=sys.stderr, flush=True)
+    progress = (lambda t: None) if args.json else _progress_line(scenario.duration_s)
 
     try:
         if args.meshcat:
@@ -259,7 +263,10 @@ def run_check_lyapunov(args) -> int:
     if args.duration is not None:
         scenario.duration_s = args.duration
     validation.check_cost(scenario)
-    report = check_lyapunov(scenario, duration_s=args.duration)
+    report = check_lyapunov(scenario, duration_s=args.duration,
+                            progress=None if args.json else _progress_line(scenario.duration_s))
+    if not args.json:
+        print(file=sys.stderr)
     print(dumps(public_report(report)) if args.json else format_report(report))
     return EXIT_OK if report["passed"] else EXIT_FAILED
 

@@ -193,14 +193,14 @@ def test_check_lyapunov_report_and_cli_exit_status(monkeypatch, known_run, capsy
     import safl.analysis.uub as uub
     from safl.cli import main
 
-    def failing(scenario, duration_s=None):
+    def failing(scenario, duration_s=None, progress=None):
         out = dict(rep)
         out["passed"] = False
         return out
 
     monkeypatch.setattr(uub, "check_lyapunov", failing)
     assert main(["check-lyapunov", "--scenario", "known-jacobian", "--json"]) == 1
-    monkeypatch.setattr(uub, "check_lyapunov", lambda scenario, duration_s=None: rep)
+    monkeypatch.setattr(uub, "check_lyapunov", lambda scenario, duration_s=None, progress=None: rep)
     assert main(["check-lyapunov", "--scenario", "known-jacobian"]) == 0
     assert "PASSED" in capsys.readouterr().out
 
