@@ -17,7 +17,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from safl.models import validation
 from safl.models.robot import robot_sizes
-from safl.systems.config import Scenario, validate_faults, validate_sim_to_real, validate_subtask_config
+from safl.systems.config import Scenario
 
 
 def scenario_path(name: str) -> Path:
@@ -100,16 +100,13 @@ def dump_scenario(scenario: Scenario) -> str:
 def validate_scenario(s: Scenario) -> None:
     """Every field of ``s`` (type, finiteness, range, length, cross-field checks; see
     :func:`safl.models.validation.validate_scenario`), the trajectory fields that depend on
-    the robot's size, then the subsystems' own checks.
+    the robot's size.
 
     Raises:
         ValueError: one line naming the first bad field and its valid range.
     """
-    validation.validate_scenario(s)
+    validation.validate_scenario(s)  # every field, once (the rules live in systems/config.py)
     _check_sizes(s, *robot_sizes(s.robot.variant))
-    validate_sim_to_real(s.sim_to_real)
-    validate_faults(s.faults)
-    validate_subtask_config(s.subtask)
 
 
 def _size(field: str, value, size: int, what: str, allow_empty: str = "") -> None:

@@ -27,15 +27,14 @@ from __future__ import annotations
 import dataclasses as dc
 import difflib
 import math
-import os
 import typing
 from pathlib import Path
 
 import yaml
 
-
-class ConfigError(ValueError):
-    """A bad input: one line naming the field and its valid range."""
+from safl.systems.config import (MAX_SEED, ConfigError, _check_bool, _fail, _fmt, check_choice, check_int,
+                                 check_real, check_vector, validate_afl_config, validate_faults, validate_kinematic_adaptation,
+                                 validate_sim_to_real, validate_subtask_config)
 
 
 # ----------------------------------------------------------------------------- limits
@@ -46,7 +45,6 @@ MAX_RULES = 2000  # a = 5 * prod(rules_per_input)
 MAX_STATES = 5000  # continuous states of the controller + plant
 MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
 #: hard limits
-MAX_SEED = 2**32 - 1
 #: largest accepted divergence guard max_task_error_m [m]
 MAX_TASK_ERROR_M = 10.0
 #: driven joints of each planar robot variant (every variant, spatial arms included:
@@ -54,18 +52,6 @@ MAX_TASK_ERROR_M = 10.0
 NUM_JOINTS = {"2dof": 2, "3dof": 3}
 NUM_TASK = 2  # the planar arms' task coordinates (x, z); eq. (50) is 2-D
 NUM_SIGNALS = 5  # chi = [x, xdot, x_d, xdot_d, xddot_d]
-
-
-def _fail(field: str, message: str) -> typing.NoReturn:
-    raise ConfigError(f"{field}: {message}")
-
-
-def _fmt(v) -> str:
-    if isinstance(v, str):
-        return repr(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return f"{v!r}" if not isinstance(v, float) else f"{v:g}"
 
 
 # ----------------------------------------------------------------------------- YAML files
@@ -307,76 +293,6 @@ def check_yaml_types(data, schema, prefix: str = "") -> None:
 
 
 # ----------------------------------------------------------------------------- values
-def _num(field: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        try:
-            return float(value)
-        except (TypeError, ValueError):
-            _fail(field, f"expected a number, got {_fmt(value)}")
-    return float(value)
-
-
-def check_real(field: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-               hi_open: bool = False, unit: str = "", note: str = "") -> float:
-    """A finite number in the interval ``lo .. hi`` (open or closed ends); returns it."""
-    v = _num(field, value)
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
-    interval = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
-    u = f" {unit}" if unit else ""
-    ok = math.isfinite(v)
-    if ok and lo is not None:
-        ok = v > lo if lo_open else v >= lo
-    if ok and hi is not None:
-        ok = v < hi if hi_open else v <= hi
-    if not ok:
-        _fail(field, f"must be a finite number in {interval}{u}{' (' + note + ')' if note else ''}, got {_fmt(value)}")
-    return v
-
-
-def check_int(field: str, value, lo: int, hi: int, note: str = "") -> int:
-    """An integer in ``[lo, hi]``; returns it."""
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        _fail(field, f"expected an integer in [{lo}, {hi}]{' (' + note + ')' if note else ''}, got {_fmt(value)}")
-    return int(value)
-
-
-def check_choice(field: str, value, choices) -> str:
-    """Returns ``value`` if it is one of ``choices``; else raises :class:`ConfigError` naming ``field`` and the
-    choices."""
-    if not isinstance(value, str) or value not in choices:
-        _fail(field, f"expected one of {', '.join(map(str, choices))}, got {_fmt(value)}")
-    return value
-
-
-def check_vector(field: str, value, size: int | tuple, lo=None, hi=None, *, lo_open=False, hi_open=False,
-                 unit: str = "", note: str = "") -> list[float]:
-    """A list of ``size`` (or one of the sizes in a tuple) finite numbers in the interval."""
-    sizes = size if isinstance(size, tuple) else (size,)
-    if not isinstance(value, (list, tuple)):
-        _fail(field, f"expected a list of {' or '.join(map(str, sizes))} numbers, got {_fmt(value)}")
-    if len(value) not in sizes:
-        what = note or "entries"
-        _fail(field, f"expected {' or '.join(map(str, sizes))} {what}, got {len(value)}: {_fmt(list(value))}")
-    out = []
-    for i, v in enumerate(value):
-        out.append(check_real(f"{field}[{i}]", v, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit))
-    return out
-
-
-def _check_bool(field: str, value) -> None:
-    if not isinstance(value, bool):
-        _fail(field, f"expected true or false, got {_fmt(value)}")
-
-
-def _interval(field: str, value, lo: float, hi: float, unit: str = "") -> None:
-    v = check_vector(field, value, 2, note="entries [low, high]")
-    if not v[0] <= v[1]:
-        _fail(field, f"expected [low, high] with low <= high, got {_fmt(list(value))}")
-    if v[0] < lo or v[1] > hi:
-        _fail(field, f"must lie inside the projection's inner set [{lo:g}, {hi:g}]{unit}, got {_fmt(list(value))}")
-
-
 def validate_scenario(s) -> None:
     """Every field of scenario ``s``: type, finiteness, range, length, cross-field checks.
 
@@ -411,7 +327,7 @@ def validate_scenario(s) -> None:
                  note=f"joint angles, one per driven joint of {variant} (or none: its nominal q0)")
     check_vector("robot.v0", r.v0, (n, 0), -100.0, 100.0, unit="rad/s",
                  note=f"joint rates, one per driven joint of {variant} (or none: at rest)")
-    ts = check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
+    check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
     # trajectory
     tr = s.trajectory
     check_choice("trajectory.kind", tr.kind, list(TRAJECTORY_KINDS))
@@ -442,48 +358,14 @@ def validate_scenario(s) -> None:
     check_real("trajectory.half_width", tr.half_width, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.half_height", tr.half_height, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.smooth_start_s", tr.smooth_start_s, 0.0, MAX_DURATION_S, unit="s", note="0 = off")
-    _validate_gains(s.gains, n, m)
+    validate_afl_config(s.gains, n, m)
     _validate_simulator(s.simulator, duration)
-    _validate_sim_to_real(s.sim_to_real, duration, ts)
-    _validate_faults(s.faults, duration)
-    _validate_subtask(s.subtask)
+    validate_sim_to_real(s.sim_to_real, duration, m)
+    validate_faults(s.faults, duration)
+    validate_subtask_config(s.subtask)
     # the block is used (and sized: one entry per link) only by the uncertain-Jacobian law
     ka = s.kinematic_adaptation
-    _validate_kinematic_adaptation(ka, n if law == "uncertain" else max(len(ka.Gamma_J), 1))
-
-
-def _validate_gains(g, n: int, m: int = NUM_TASK) -> None:
-    p = "gains."
-    check_vector(p + "K_r", g.K_r, n, 0.0, None, lo_open=True, note=f"diagonal entries, one per driven joint")
-    check_vector(p + "alpha", g.alpha, m, 0.0, None, lo_open=True, note="diagonal entries, one per task "
-                                                                        "coordinate")
-    for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
-        check_real(p + name, getattr(g, name), 0.0, None, note="0 switches the term off")
-    rules = g.rules_per_input
-    if not isinstance(rules, (list, tuple)) or len(rules) != m:
-        _fail(p + "rules_per_input", f"expected {m} integers >= 2 (one per task coordinate), got {_fmt(rules)}")
-    for i, k in enumerate(rules):
-        check_int(f"{p}rules_per_input[{i}]", k, 2, 10**6, note="membership functions per input")
-    if len(g.input_scaling):
-        check_vector(p + "input_scaling", g.input_scaling, 5, 0.0, None, lo_open=True,
-                     note="factors for [x, xdot, x_d, xdot_d, xddot_d] (or [] for none)")
-    pc = g.projection
-    for name in ("w_max", "w_layer", "p_max", "p_layer", "delta_min", "delta_max", "delta_layer"):
-        check_real(f"{p}projection.{name}", getattr(pc, name), 0.0, None, lo_open=True)
-    if not pc.w_max > pc.w_layer:
-        _fail(p + "projection.w_layer", f"must be < w_max = {pc.w_max:g}, got {pc.w_layer:g}")
-    if not pc.p_max > pc.p_layer:
-        _fail(p + "projection.p_layer", f"must be < p_max = {pc.p_max:g}, got {pc.p_layer:g}")
-    if not pc.delta_max - pc.delta_min > 2 * pc.delta_layer:
-        _fail(f"{p}projection.delta_min, {p}projection.delta_max, {p}projection.delta_layer",
-              f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
-                                          f"[{pc.delta_min:g}, {pc.delta_max:g}] with layer {pc.delta_layer:g}")
-    _interval(p + "w0_range", g.w0_range, -pc.w_max + pc.w_layer, pc.w_max - pc.w_layer)
-    _interval(p + "p0_range", g.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
-    _interval(p + "delta0_range", g.delta0_range, pc.delta_min + pc.delta_layer, pc.delta_max - pc.delta_layer)
-    _check_bool(p + "w0_zero", g.w0_zero)
-    check_real(p + "min_sigma_J", g.min_sigma_J, 0.0, 1.0, lo_open=True, unit="m/rad",
-               note="singularity guard on sigma_min(J)")
+    validate_kinematic_adaptation(ka, n if law == "uncertain" else max(len(ka.Gamma_J), 1))
 
 
 def _validate_simulator(c, duration: float) -> None:
@@ -504,79 +386,6 @@ def _validate_simulator(c, duration: float) -> None:
         _fail(p + "start_time", f"must be 0 s (trajectories, faults and metrics are timed from t = 0), got {start:g}")
     check_real(p + "target_realtime_rate", c.target_realtime_rate, 0.0, 100.0, unit="",
                note="0 = as fast as possible")
-
-
-def _validate_sim_to_real(c, duration: float, plant_time_step: float) -> None:
-    p = "sim_to_real."
-    T = check_real(p + "period_s", c.period_s, 0.0, None, unit="s", note="0 = continuous controller")
-    if T > duration:
-        _fail(p + "period_s", f"must be <= duration_s = {duration:g} s (at least one sample), got {T:g}")
-    check_int(p + "delay_samples", c.delay_samples, 0, 1)
-    if c.delay_samples and T == 0:
-        _fail(p + "delay_samples", "a computation delay needs a sampled controller (sim_to_real.period_s > 0)")
-    check_choice(p + "adaptation_scheme", c.adaptation_scheme, ("euler", "rk4"))
-    for name in ("encoder", "velocity_estimator", "torque_saturation", "task_sensor", "task_sensor_continuous"):
-        _check_bool(p + name, getattr(c, name))
-    check_int(p + "encoder_bits", c.encoder_bits, 1, 32, note="bits per revolution")
-    if c.velocity_estimator and T == 0:
-        _fail(p + "velocity_estimator", "needs a sampled controller (sim_to_real.period_s > 0)")
-    fc = check_real(p + "velocity_cutoff_hz", c.velocity_cutoff_hz, 0.0, None, lo_open=True, unit="Hz")
-    if c.velocity_estimator and not fc < 0.5 / T:
-        _fail(p + "velocity_cutoff_hz", f"must be in (0, {0.5 / T:g}) Hz (below the Nyquist rate of period_s), "
-                                        f"got {fc:g}")
-    check_real(p + "motor_nominal_torque_Nm", c.motor_nominal_torque_Nm, 0.0, None, lo_open=True, unit="N m")
-    check_real(p + "gear_ratio", c.gear_ratio, 0.0, None, lo_open=True)
-    check_real(p + "task_sensor_rate_hz", c.task_sensor_rate_hz, 0.0, None, lo_open=True, unit="Hz")
-    check_real(p + "task_sensor_noise_x_m", c.task_sensor_noise_x_m, 0.0, 1.0, unit="m", note="noise std")
-    check_real(p + "task_sensor_noise_xdot_mps", c.task_sensor_noise_xdot_mps, 0.0, 10.0, unit="m/s",
-               note="noise std")
-    if len(c.task_sensor_bias_m):
-        check_vector(p + "task_sensor_bias_m", c.task_sensor_bias_m, NUM_TASK, -1.0, 1.0, unit="m",
-                     note="offsets (one per task coordinate, or [] for none)")
-    check_int(p + "task_sensor_seed", c.task_sensor_seed, 0, MAX_SEED)
-    if c.task_sensor and c.task_sensor_continuous and (c.task_sensor_noise_x_m or c.task_sensor_noise_xdot_mps):
-        _fail(p + "task_sensor_noise_x_m", "must be 0 (and task_sensor_noise_xdot_mps too) with "
-                                           "task_sensor_continuous (no samples to draw noise for)")
-
-
-def _validate_faults(f, duration: float) -> None:
-    p = "faults."
-    check_real(p + "payload_kg", f.payload_kg, 0.0, 100.0, unit="kg")
-    check_real(p + "link_mass_scale", f.link_mass_scale, 0.0, 1000.0, lo_open=True, note="1 = nominal")
-    for name in ("coulomb_Nm", "friction_step_coulomb_Nm"):
-        check_real(p + name, getattr(f, name), 0.0, 1000.0, unit="N m")
-    check_real(p + "friction_step_viscous", f.friction_step_viscous, 0.0, 1000.0, unit="N m s/rad")
-    check_real(p + "coulomb_smoothing_rad_s", f.coulomb_smoothing_rad_s, 0.0, 100.0, lo_open=True, unit="rad/s")
-    for name in ("payload_time_s", "friction_step_time_s"):
-        check_real(p + name, getattr(f, name), 0.0, duration, hi_open=True, unit="s",
-                   note=f"inside the run: duration_s = {duration:g} s; 0 = from the start")
-
-
-def _validate_subtask(c) -> None:
-    from safl.systems.config import OBJECTIVES
-
-    check_real("subtask.k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
-    check_real("subtask.c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
-    check_choice("subtask.objective", c.objective, OBJECTIVES)
-
-
-def _validate_kinematic_adaptation(c, n: int) -> None:
-    p = "kinematic_adaptation."
-    G = check_vector(p + "Gamma_J", c.Gamma_J, n, 0.0, None, note="diagonal entries, one per link")
-    if not (all(x > 0 for x in G) or all(x == 0 for x in G)):
-        _fail(p + "Gamma_J", f"every entry must be > 0 (positive definite), or all exactly 0 (adaptation off), "
-                             f"got {_fmt(list(c.Gamma_J))}")
-    lmin = check_real(p + "l_min", c.l_min, 0.0, 10.0, lo_open=True, unit="m")
-    lmax = check_real(p + "l_max", c.l_max, 0.0, 10.0, lo_open=True, unit="m")
-    layer = check_real(p + "layer", c.layer, 0.0, None, lo_open=True, unit="m")
-    check_real(p + "min_sigma_J_hat", c.min_sigma_J_hat, 0.0, 1.0, lo_open=True, unit="m/rad")
-    if not lmax - lmin > 2 * layer:
-        _fail(f"{p}l_min, {p}l_max, {p}layer", f"need l_max - l_min > 2 * layer (a non-empty inner set), got "
-                                               f"[{lmin:g}, {lmax:g}] with layer {layer:g}")
-    if len(c.l_hat0) != len(G):
-        _fail(f"{p}Gamma_J, {p}l_hat0", f"need one entry per link in both, got {len(G)} and {len(c.l_hat0)}")
-    check_vector(p + "l_hat0", c.l_hat0, n, lmin + layer, lmax - layer, unit="m",
-                 note="initial link lengths inside [l_min + layer, l_max - layer]")
 
 
 # ----------------------------------------------------------------------------- cost

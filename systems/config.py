@@ -15,6 +15,8 @@ types of these dataclasses at run time.
 
 
 import dataclasses as dc
+import math
+import typing
 from typing import List
 
 import numpy as np
@@ -78,67 +80,6 @@ class AflConfig:
     min_sigma_J: float = 1e-2
 
 
-def _check_positive_vector(name: str, value, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (size,):
-        raise ValueError(f"{name}: expected {size} diagonal entries, got {list(np.atleast_1d(value))}")
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"{name}: every entry must be finite and > 0, got {list(arr)}")
-    return arr
-
-
-def _check_nonnegative(name: str, value) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v < 0:
-        raise ValueError(f"{name}: must be finite and >= 0 (0 switches the term off), got {value}")
-    return v
-
-
-def _check_range(name: str, value, lo: float, hi: float):
-    if len(value) != 2 or not value[0] <= value[1]:
-        raise ValueError(f"{name}: expected [low, high] with low <= high, got {value}")
-    if value[0] < lo or value[1] > hi:
-        raise ValueError(f"{name}: must lie inside the projection's inner set [{lo}, {hi}], got {value}")
-    return float(value[0]), float(value[1])
-
-
-def validate_gains(config: AflConfig, num_joints: int, num_task: int) -> None:
-    """Checks the PD part (``K_r``, ``alpha``, ``min_sigma_J``)."""
-    _check_positive_vector("K_r", config.K_r, num_joints)
-    _check_positive_vector("alpha", config.alpha, num_task)
-    if not np.isfinite(config.min_sigma_J) or config.min_sigma_J <= 0:
-        raise ValueError(f"min_sigma_J: must be > 0, got {config.min_sigma_J}")
-
-
-def validate_afl_config(config: AflConfig, num_joints: int, num_task: int) -> None:
-    """Checks every field of ``config`` for a robot with the given sizes."""
-    if not isinstance(config, AflConfig):
-        raise TypeError(f"config: expected AflConfig, got {type(config).__name__}")
-    validate_gains(config, num_joints, num_task)
-    for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
-        _check_nonnegative(name, getattr(config, name))
-    rules = list(config.rules_per_input)
-    if len(rules) != num_task or any(int(k) != k or k < 2 for k in rules):
-        raise ValueError(f"rules_per_input: need {num_task} integers >= 2 (one per task coordinate), got {rules}")
-    if config.input_scaling and (len(config.input_scaling) != 5 or any(s <= 0 for s in config.input_scaling)):
-        raise ValueError(f"input_scaling: empty (off) or 5 positive factors for [x, xdot, x_d, xdot_d, xddot_d], "
-                         f"got {config.input_scaling}")
-    pc = config.projection
-    if not pc.delta_min > 0:
-        raise ValueError(f"projection.delta_min: must be > 0, got {pc.delta_min}")
-    for name in ("w_max", "p_max", "w_layer", "p_layer", "delta_layer"):
-        if not getattr(pc, name) > 0:
-            raise ValueError(f"projection.{name}: must be > 0, got {getattr(pc, name)}")
-    if not pc.delta_max - pc.delta_min > 2 * pc.delta_layer:
-        raise ValueError(f"projection: need delta_max - delta_min > 2 * delta_layer, got "
-                         f"[{pc.delta_min}, {pc.delta_max}] with layer {pc.delta_layer}")
-    if not pc.w_max > pc.w_layer or not pc.p_max > pc.p_layer:
-        raise ValueError("projection: need w_max > w_layer and p_max > p_layer")
-    _check_range("w0_range", config.w0_range, -pc.w_max + pc.w_layer, pc.w_max - pc.w_layer)
-    _check_range("p0_range", config.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
-    _check_range("delta0_range", config.delta0_range, pc.delta_min + pc.delta_layer, pc.delta_max - pc.delta_layer)
-
-
 # ---------------------------------------------------------------- subtask (Appendix A)
 #: names of the subtask objectives psi(q) of (61) (systems/subtasks.py)
 OBJECTIVES = ("joint_limits", "manipulability")
@@ -157,24 +98,6 @@ class SubtaskConfig:
     k_s: float = 0.0
     c_s: float = 1.0
     objective: str = "joint_limits"
-
-
-def validate_subtask_config(config: SubtaskConfig) -> None:
-    """Raises ``ValueError`` naming the field and its valid range."""
-    if not isinstance(config, SubtaskConfig):
-        raise TypeError(f"subtask: expected SubtaskConfig, got {type(config).__name__}")
-    try:
-        k_s = float(config.k_s)
-        c_s = float(config.c_s)
-    except (TypeError, ValueError):
-        raise ValueError(f"subtask.k_s / subtask.c_s: expected numbers, got {config.k_s!r} / {config.c_s!r}") \
-            from None
-    if not (np.isfinite(k_s) and k_s >= 0):
-        raise ValueError(f"subtask.k_s: must be finite and >= 0 (0 switches the subtask off), got {config.k_s}")
-    if not (np.isfinite(c_s) and c_s > 0):
-        raise ValueError(f"subtask.c_s: must be finite and > 0 (y_s = exp(-c_s psi), eq. (61)), got {config.c_s}")
-    if config.objective not in OBJECTIVES:
-        raise ValueError(f"subtask.objective: expected one of {list(OBJECTIVES)}, got {config.objective!r}")
 
 
 # ---------------------------------------------------------------- kinematic adaptation (Section V)
@@ -205,34 +128,6 @@ class KinematicAdaptationConfig:
     l_max: float = 1.0
     layer: float = 0.02
     min_sigma_J_hat: float = 0.01
-
-
-def validate_kinematic_adaptation(cfg: KinematicAdaptationConfig, num_links: int) -> None:
-    """Raises ``ValueError`` naming the field and the valid range."""
-    if not isinstance(cfg, KinematicAdaptationConfig):
-        raise TypeError(f"kinematic_adaptation: expected KinematicAdaptationConfig, got {type(cfg).__name__}")
-    G = np.asarray(cfg.Gamma_J, dtype=float)
-    if G.shape != (num_links,):
-        raise ValueError(f"kinematic_adaptation.Gamma_J: expected {num_links} diagonal entries (one per link, "
-                         f"Gamma_J is s x s), got {list(np.atleast_1d(cfg.Gamma_J))}")
-    if not np.all(np.isfinite(G)) or not (np.all(G > 0) or np.all(G == 0)):
-        raise ValueError(f"kinematic_adaptation.Gamma_J: every entry must be finite and > 0 (positive definite), "
-                         f"or all exactly 0 to switch the adaptation off; got {list(G)}")
-    for name in ("l_min", "l_max", "layer", "min_sigma_J_hat"):
-        v = float(getattr(cfg, name))
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"kinematic_adaptation.{name}: must be finite and > 0, got {getattr(cfg, name)}")
-    if not cfg.l_max - cfg.l_min > 2 * cfg.layer:
-        raise ValueError(f"kinematic_adaptation: need l_max - l_min > 2 * layer (a non-empty inner set), got "
-                         f"[{cfg.l_min}, {cfg.l_max}] with layer {cfg.layer}")
-    l0 = np.asarray(cfg.l_hat0, dtype=float)
-    if l0.shape != (num_links,):
-        raise ValueError(f"kinematic_adaptation.l_hat0: expected {num_links} initial link lengths, "
-                         f"got {list(np.atleast_1d(cfg.l_hat0))}")
-    lo, hi = cfg.l_min + cfg.layer, cfg.l_max - cfg.layer
-    if not (np.all(np.isfinite(l0)) and np.all(l0 >= lo) and np.all(l0 <= hi)):
-        raise ValueError(f"kinematic_adaptation.l_hat0: every entry must lie in the projection's inner set "
-                         f"[l_min + layer, l_max - layer] = [{lo:g}, {hi:g}] m, got {list(l0)}")
 
 
 # ---------------------------------------------------------------- sim-to-real (Section VI hardware)
@@ -306,43 +201,6 @@ class SimToRealConfig:
         return self.encoder or self.velocity_estimator or self.torque_saturation
 
 
-def validate_sim_to_real(c: SimToRealConfig) -> None:
-    """Raises ``ValueError`` naming the field and its valid range."""
-    if not (np.isfinite(c.period_s) and c.period_s >= 0):
-        raise ValueError(f"sim_to_real.period_s: must be >= 0 s (0 = continuous controller), got {c.period_s}")
-    if c.delay_samples not in (0, 1):
-        raise ValueError(f"sim_to_real.delay_samples: expected 0 or 1, got {c.delay_samples}")
-    if c.delay_samples and c.period_s == 0:
-        raise ValueError("sim_to_real.delay_samples: a computation delay needs a sampled controller (period_s > 0)")
-    if c.adaptation_scheme not in ("euler", "rk4"):
-        raise ValueError(f"sim_to_real.adaptation_scheme: expected 'euler' or 'rk4', got {c.adaptation_scheme!r}")
-    if not (isinstance(c.encoder_bits, int) and 1 <= c.encoder_bits <= 32):
-        raise ValueError(f"sim_to_real.encoder_bits: expected an integer in [1, 32], got {c.encoder_bits}")
-    if c.velocity_estimator:
-        if c.period_s == 0:
-            raise ValueError("sim_to_real.velocity_estimator: needs a sampled controller (period_s > 0)")
-        if not (0 < c.velocity_cutoff_hz < 0.5 / c.period_s):
-            raise ValueError(f"sim_to_real.velocity_cutoff_hz: must be in (0, {0.5 / c.period_s:g}) Hz "
-                             f"(Nyquist of period_s), got {c.velocity_cutoff_hz}")
-    if not (c.motor_nominal_torque_Nm > 0 and c.gear_ratio > 0):
-        raise ValueError(f"sim_to_real.motor_nominal_torque_Nm and gear_ratio: must be > 0, got "
-                         f"{c.motor_nominal_torque_Nm}, {c.gear_ratio}")
-    if not (np.isfinite(c.task_sensor_rate_hz) and c.task_sensor_rate_hz > 0):
-        raise ValueError(f"sim_to_real.task_sensor_rate_hz: must be a finite rate > 0 Hz, got {c.task_sensor_rate_hz}")
-    for name in ("task_sensor_noise_x_m", "task_sensor_noise_xdot_mps"):
-        v = getattr(c, name)
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"sim_to_real.{name}: noise std must be finite and >= 0, got {v}")
-    if not np.all(np.isfinite(np.asarray(c.task_sensor_bias_m, dtype=float))):
-        raise ValueError(f"sim_to_real.task_sensor_bias_m: entries must be finite, got {c.task_sensor_bias_m}")
-    if not (isinstance(c.task_sensor_seed, int) and c.task_sensor_seed >= 0):
-        raise ValueError(f"sim_to_real.task_sensor_seed: expected an integer >= 0, got {c.task_sensor_seed}")
-    if c.task_sensor and c.task_sensor_continuous and (c.task_sensor_noise_x_m or c.task_sensor_noise_xdot_mps):
-        raise ValueError(f"sim_to_real.task_sensor_noise_x_m / task_sensor_noise_xdot_mps: must be 0 with "
-                         f"task_sensor_continuous (no samples to draw noise for), got {c.task_sensor_noise_x_m}, "
-                         f"{c.task_sensor_noise_xdot_mps}")
-
-
 # ---------------------------------------------------------------- faults (plant-only mismatch)
 @dc.dataclass
 class FaultConfig:
@@ -376,19 +234,6 @@ class FaultConfig:
         """Whether Coulomb friction or a friction step is switched on."""
         return self.coulomb_Nm > 0 or (self.friction_step_time_s > 0 and (
             self.friction_step_coulomb_Nm > 0 or self.friction_step_viscous > 0))
-
-
-def validate_faults(f: FaultConfig) -> None:
-    """Raises ``ValueError`` naming the field and its valid range."""
-    for name in ("payload_kg", "payload_time_s", "coulomb_Nm", "friction_step_time_s",
-                 "friction_step_coulomb_Nm", "friction_step_viscous"):
-        v = getattr(f, name)
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"faults.{name}: must be a finite value >= 0, got {v}")
-    if not (np.isfinite(f.link_mass_scale) and f.link_mass_scale > 0):
-        raise ValueError(f"faults.link_mass_scale: must be > 0, got {f.link_mass_scale}")
-    if not (np.isfinite(f.coulomb_smoothing_rad_s) and f.coulomb_smoothing_rad_s > 0):
-        raise ValueError(f"faults.coulomb_smoothing_rad_s: must be > 0, got {f.coulomb_smoothing_rad_s}")
 
 
 # ---------------------------------------------------------------- the scenario
@@ -504,3 +349,228 @@ class Scenario:
         default_factory=KinematicAdaptationConfig)
     effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)
     log_period_s: float = 0.0  # 0: log after every integrator step
+
+
+# ---------------------------------------------------------------- validation (one definition per field)
+#: largest accepted seed (numpy's and Drake's generators take 32-bit seeds)
+MAX_SEED = 2**32 - 1
+
+
+class ConfigError(ValueError):
+    """A bad input: one line naming the field and its valid range."""
+
+
+def _fail(field: str, message: str) -> typing.NoReturn:
+    raise ConfigError(f"{field}: {message}")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, str):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return f"{v!r}" if not isinstance(v, float) else f"{v:g}"
+
+
+def _num(field: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            _fail(field, f"expected a number, got {_fmt(value)}")
+    return float(value)
+
+
+def check_real(field: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+               hi_open: bool = False, unit: str = "", note: str = "") -> float:
+    """A finite number in the interval ``lo .. hi`` (open or closed ends); returns it."""
+    v = _num(field, value)
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    interval = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    u = f" {unit}" if unit else ""
+    ok = math.isfinite(v)
+    if ok and lo is not None:
+        ok = v > lo if lo_open else v >= lo
+    if ok and hi is not None:
+        ok = v < hi if hi_open else v <= hi
+    if not ok:
+        _fail(field, f"must be a finite number in {interval}{u}{' (' + note + ')' if note else ''}, got {_fmt(value)}")
+    return v
+
+
+def check_int(field: str, value, lo: int, hi: int, note: str = "") -> int:
+    """An integer in ``[lo, hi]``; returns it."""
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        _fail(field, f"expected an integer in [{lo}, {hi}]{' (' + note + ')' if note else ''}, got {_fmt(value)}")
+    return int(value)
+
+
+def check_choice(field: str, value, choices) -> str:
+    """Returns ``value`` if it is one of ``choices``; else raises :class:`ConfigError` naming ``field`` and the
+    choices."""
+    if not isinstance(value, str) or value not in choices:
+        _fail(field, f"expected one of {', '.join(map(str, choices))}, got {_fmt(value)}")
+    return value
+
+
+def check_vector(field: str, value, size: int | tuple, lo=None, hi=None, *, lo_open=False, hi_open=False,
+                 unit: str = "", note: str = "") -> list[float]:
+    """A list of ``size`` (or one of the sizes in a tuple) finite numbers in the interval."""
+    sizes = size if isinstance(size, tuple) else (size,)
+    if not isinstance(value, (list, tuple)):
+        _fail(field, f"expected a list of {' or '.join(map(str, sizes))} numbers, got {_fmt(value)}")
+    if len(value) not in sizes:
+        what = note or "entries"
+        _fail(field, f"expected {' or '.join(map(str, sizes))} {what}, got {len(value)}: {_fmt(list(value))}")
+    out = []
+    for i, v in enumerate(value):
+        out.append(check_real(f"{field}[{i}]", v, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit))
+    return out
+
+
+def _check_bool(field: str, value) -> None:
+    if not isinstance(value, bool):
+        _fail(field, f"expected true or false, got {_fmt(value)}")
+
+
+def _interval(field: str, value, lo: float, hi: float, unit: str = "") -> None:
+    v = check_vector(field, value, 2, note="entries [low, high]")
+    if not v[0] <= v[1]:
+        _fail(field, f"expected [low, high] with low <= high, got {_fmt(list(value))}")
+    if v[0] < lo or v[1] > hi:
+        _fail(field, f"must lie inside the projection's inner set [{lo:g}, {hi:g}]{unit}, got {_fmt(list(value))}")
+
+
+def validate_gains(config: AflConfig, num_joints: int, num_task: int, prefix: str = "gains.") -> None:
+    """Checks the PD part of ``config`` (``K_r``, ``alpha``, ``min_sigma_J``) for a robot with
+    ``num_joints`` driven joints and ``num_task`` task coordinates; raises :class:`ConfigError`
+    naming the field (``prefix`` + name) and its valid range."""
+    g, n, m, p = config, num_joints, num_task, prefix
+    check_vector(p + "K_r", g.K_r, n, 0.0, None, lo_open=True, note="diagonal entries, one per driven joint")
+    check_vector(p + "alpha", g.alpha, m, 0.0, None, lo_open=True, note="diagonal entries, one per task "
+                                                                        "coordinate")
+    check_real(p + "min_sigma_J", g.min_sigma_J, 0.0, 1.0, lo_open=True, unit="m/rad",
+               note="singularity guard on sigma_min(J)")
+
+
+def validate_afl_config(config: AflConfig, num_joints: int, num_task: int, prefix: str = "gains.") -> None:
+    """Checks every field of ``config`` (:func:`validate_gains`, the adaptation gains and
+    leakages, the rules, the input scaling, the projection and the initial-estimate ranges);
+    raises :class:`ConfigError` naming the field (``prefix`` + name) and its valid range."""
+    if not isinstance(config, AflConfig):
+        raise TypeError(f"config: expected AflConfig, got {type(config).__name__}")
+    validate_gains(config, num_joints, num_task, prefix)
+    g, m, p = config, num_task, prefix
+    for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
+        check_real(p + name, getattr(g, name), 0.0, None, note="0 switches the term off")
+    rules = g.rules_per_input
+    if not isinstance(rules, (list, tuple)) or len(rules) != m:
+        _fail(p + "rules_per_input", f"expected {m} integers >= 2 (one per task coordinate), got {_fmt(rules)}")
+    for i, k in enumerate(rules):
+        check_int(f"{p}rules_per_input[{i}]", k, 2, 10**6, note="membership functions per input")
+    if len(g.input_scaling):
+        check_vector(p + "input_scaling", g.input_scaling, 5, 0.0, None, lo_open=True,
+                     note="factors for [x, xdot, x_d, xdot_d, xddot_d] (or [] for none)")
+    pc = g.projection
+    for name in ("w_max", "w_layer", "p_max", "p_layer", "delta_min", "delta_max", "delta_layer"):
+        check_real(f"{p}projection.{name}", getattr(pc, name), 0.0, None, lo_open=True)
+    if not pc.w_max > pc.w_layer:
+        _fail(p + "projection.w_layer", f"must be < w_max = {pc.w_max:g}, got {pc.w_layer:g}")
+    if not pc.p_max > pc.p_layer:
+        _fail(p + "projection.p_layer", f"must be < p_max = {pc.p_max:g}, got {pc.p_layer:g}")
+    if not pc.delta_max - pc.delta_min > 2 * pc.delta_layer:
+        _fail(f"{p}projection.delta_min, {p}projection.delta_max, {p}projection.delta_layer",
+              f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
+                                          f"[{pc.delta_min:g}, {pc.delta_max:g}] with layer {pc.delta_layer:g}")
+    _interval(p + "w0_range", g.w0_range, -pc.w_max + pc.w_layer, pc.w_max - pc.w_layer)
+    _interval(p + "p0_range", g.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
+    _interval(p + "delta0_range", g.delta0_range, pc.delta_min + pc.delta_layer, pc.delta_max - pc.delta_layer)
+    _check_bool(p + "w0_zero", g.w0_zero)
+
+
+def validate_sim_to_real(c: SimToRealConfig, duration: float | None = None, num_task: int = 2) -> None:
+    """Checks ``c`` (and, given the run's ``duration`` [s], that a sample falls inside it);
+    raises :class:`ConfigError` naming the field and its valid range."""
+    p = "sim_to_real."
+    T = check_real(p + "period_s", c.period_s, 0.0, None, unit="s", note="0 = continuous controller")
+    if duration is not None and T > duration:
+        _fail(p + "period_s", f"must be <= duration_s = {duration:g} s (at least one sample), got {T:g}")
+    check_int(p + "delay_samples", c.delay_samples, 0, 1)
+    if c.delay_samples and T == 0:
+        _fail(p + "delay_samples", "a computation delay needs a sampled controller (sim_to_real.period_s > 0)")
+    check_choice(p + "adaptation_scheme", c.adaptation_scheme, ("euler", "rk4"))
+    for name in ("encoder", "velocity_estimator", "torque_saturation", "task_sensor", "task_sensor_continuous"):
+        _check_bool(p + name, getattr(c, name))
+    check_int(p + "encoder_bits", c.encoder_bits, 1, 32, note="bits per revolution")
+    if c.velocity_estimator and T == 0:
+        _fail(p + "velocity_estimator", "needs a sampled controller (sim_to_real.period_s > 0)")
+    fc = check_real(p + "velocity_cutoff_hz", c.velocity_cutoff_hz, 0.0, None, lo_open=True, unit="Hz")
+    if c.velocity_estimator and not fc < 0.5 / T:
+        _fail(p + "velocity_cutoff_hz", f"must be in (0, {0.5 / T:g}) Hz (below the Nyquist rate of period_s), "
+                                        f"got {fc:g}")
+    check_real(p + "motor_nominal_torque_Nm", c.motor_nominal_torque_Nm, 0.0, None, lo_open=True, unit="N m")
+    check_real(p + "gear_ratio", c.gear_ratio, 0.0, None, lo_open=True)
+    check_real(p + "task_sensor_rate_hz", c.task_sensor_rate_hz, 0.0, None, lo_open=True, unit="Hz")
+    check_real(p + "task_sensor_noise_x_m", c.task_sensor_noise_x_m, 0.0, 1.0, unit="m", note="noise std")
+    check_real(p + "task_sensor_noise_xdot_mps", c.task_sensor_noise_xdot_mps, 0.0, 10.0, unit="m/s",
+               note="noise std")
+    if len(c.task_sensor_bias_m):
+        check_vector(p + "task_sensor_bias_m", c.task_sensor_bias_m, num_task, -1.0, 1.0, unit="m",
+                     note="offsets (one per task coordinate, or [] for none)")
+    check_int(p + "task_sensor_seed", c.task_sensor_seed, 0, MAX_SEED)
+    if c.task_sensor and c.task_sensor_continuous and (c.task_sensor_noise_x_m or c.task_sensor_noise_xdot_mps):
+        _fail(p + "task_sensor_noise_x_m", "must be 0 (and task_sensor_noise_xdot_mps too) with "
+                                           "task_sensor_continuous (no samples to draw noise for)")
+
+
+def validate_faults(f: FaultConfig, duration: float | None = None) -> None:
+    """Checks ``f`` (and, given the run's ``duration`` [s], that the fault times fall inside
+    it); raises :class:`ConfigError` naming the field and its valid range."""
+    p = "faults."
+    check_real(p + "payload_kg", f.payload_kg, 0.0, 100.0, unit="kg")
+    check_real(p + "link_mass_scale", f.link_mass_scale, 0.0, 1000.0, lo_open=True, note="1 = nominal")
+    for name in ("coulomb_Nm", "friction_step_coulomb_Nm"):
+        check_real(p + name, getattr(f, name), 0.0, 1000.0, unit="N m")
+    check_real(p + "friction_step_viscous", f.friction_step_viscous, 0.0, 1000.0, unit="N m s/rad")
+    check_real(p + "coulomb_smoothing_rad_s", f.coulomb_smoothing_rad_s, 0.0, 100.0, lo_open=True, unit="rad/s")
+    for name in ("payload_time_s", "friction_step_time_s"):
+        if duration is None:
+            check_real(p + name, getattr(f, name), 0.0, None, unit="s", note="0 = from the start")
+        else:
+            check_real(p + name, getattr(f, name), 0.0, duration, hi_open=True, unit="s",
+                       note=f"inside the run: duration_s = {duration:g} s; 0 = from the start")
+
+
+def validate_subtask_config(c: SubtaskConfig) -> None:
+    """Checks ``c`` (``k_s``, ``c_s`` of (60)-(61), the objective's name); raises
+    :class:`ConfigError` naming the field and its valid range."""
+    if not isinstance(c, SubtaskConfig):
+        raise TypeError(f"subtask: expected SubtaskConfig, got {type(c).__name__}")
+    check_real("subtask.k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
+    check_real("subtask.c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
+    check_choice("subtask.objective", c.objective, OBJECTIVES)
+
+
+def validate_kinematic_adaptation(c: KinematicAdaptationConfig, num_links: int) -> None:
+    """Checks ``c`` for a chain of ``num_links`` kinematic parameters; raises
+    :class:`ConfigError` naming the field and its valid range."""
+    if not isinstance(c, KinematicAdaptationConfig):
+        raise TypeError(f"kinematic_adaptation: expected KinematicAdaptationConfig, got {type(c).__name__}")
+    n = num_links
+    p = "kinematic_adaptation."
+    G = check_vector(p + "Gamma_J", c.Gamma_J, n, 0.0, None, note="diagonal entries, one per link")
+    if not (all(x > 0 for x in G) or all(x == 0 for x in G)):
+        _fail(p + "Gamma_J", f"every entry must be > 0 (positive definite), or all exactly 0 (adaptation off), "
+                             f"got {_fmt(list(c.Gamma_J))}")
+    lmin = check_real(p + "l_min", c.l_min, 0.0, 10.0, lo_open=True, unit="m")
+    lmax = check_real(p + "l_max", c.l_max, 0.0, 10.0, lo_open=True, unit="m")
+    layer = check_real(p + "layer", c.layer, 0.0, None, lo_open=True, unit="m")
+    check_real(p + "min_sigma_J_hat", c.min_sigma_J_hat, 0.0, 1.0, lo_open=True, unit="m/rad")
+    if not lmax - lmin > 2 * layer:
+        _fail(f"{p}l_min, {p}l_max, {p}layer", f"need l_max - l_min > 2 * layer (a non-empty inner set), got "
+                                               f"[{lmin:g}, {lmax:g}] with layer {layer:g}")
+    if len(c.l_hat0) != len(G):
+        _fail(f"{p}Gamma_J, {p}l_hat0", f"need one entry per link in both, got {len(G)} and {len(c.l_hat0)}")
+    check_vector(p + "l_hat0", c.l_hat0, n, lmin + layer, lmax - layer, unit="m",
+                 note="initial link lengths inside [l_min + layer, l_max - layer]")
