@@ -39,19 +39,35 @@ class SimulationDivergedError(RuntimeError):
 
 @dataclass
 class ClosedLoop:
-    """Handles into a built closed-loop diagram."""
+    """Handles into a built closed-loop diagram.
+
+    ``quadrature`` is the ``Integrator`` of ``[|e|^2, |tau|^2]``, or ``None`` when the
+    sampled controller beside a discrete plant keeps the running integrals itself (its
+    ``quadrature`` output: the loop then has no continuous state); read them with
+    :meth:`quadrature_values` either way.
+    """
 
     diagram: Diagram
     plant: MultibodyPlant
     arm: ArmModel  # or a SpatialArmModel (models/arms.py)
     controller: TaskSpaceController
     trajectory: object
-    quadrature: Integrator
+    quadrature: Integrator | None
     loggers: dict = field(default_factory=dict)
     #: sim-to-real systems inserted (encoder, velocity_estimator, torque_saturation, ...)
     sim_to_real: dict = field(default_factory=dict)
     #: the integrator of ``EFFORT_METER_SCALE |tau - g(q)|^2`` (``scenario.effort_beyond_gravity``)
     effort_quadrature: Integrator | None = None
+
+    def quadrature_values(self, root_context) -> tuple[float, float]:
+        """``(int |e|^2 dt, int |tau|^2 dt)`` [m^2 s, N^2 m^2 s] up to the time of
+        ``root_context`` (a context of :attr:`diagram`)."""
+        if self.quadrature is None:
+            port = self.controller.get_output_port_quadrature()
+            v = port.Eval(self.controller.GetMyContextFromRoot(root_context))
+        else:
+            v = self.quadrature.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
+        return float(v[0]), float(v[1])
 
 
 #: Factor on ``|tau - g(q)|^2`` before its integrator. The integral is small (~5e-3 N^2 m^2 s
@@ -103,7 +119,11 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         controller = controller_factory(plant, arm, scenario)
     if scenario.sim_to_real.task_sensor:  # x, xdot from the external sensor (declares the input port)
         controller = with_measured_task_input(controller)
-    controller = make_sampled(controller, scenario.sim_to_real)  # itself unless sim_to_real.period_s > 0
+    # itself unless sim_to_real.period_s > 0; beside a discrete plant the sampled controller keeps the
+    # running integrals (no continuous state left in the loop: the simulator steps event to event)
+    discrete_plant = scenario.robot.time_step > 0
+    controller = make_sampled(controller, scenario.sim_to_real, quadrature=discrete_plant)
+    own_quadrature = bool(getattr(controller, "has_quadrature", False))
     builder.AddSystem(controller)
     builder.AddNamedSystem("trajectory", trajectory)
     inserted = {}
@@ -118,8 +138,10 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
                                                       scenario.seed)
     if faults is not None:
         faults.connect(builder, plant, arm)
-    quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
-    builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
+    quad = None
+    if not own_quadrature:
+        quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
+        builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
     loggers = {
         "plant_state": log(plant.get_state_output_port()),
         "tau": log(controller.get_output_port_actuation()),
@@ -412,7 +434,7 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
                                       f"{err}") from err
     wall = _time.perf_counter() - t0
     integ = simulator.get_integrator()
-    quad = loop.quadrature.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+    quad = loop.quadrature_values(context)
     cc = ctrl.GetMyContextFromRoot(context)
 
     # an interruption inside a step's publish can leave one logger a sample ahead of another

@@ -39,7 +39,7 @@ def run_seeds(seeds, duration: float = 10.0, scenario_name: str = "known-jacobia
         joint.set_default_angle(q)
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
-    ctrl, quad = loop.controller, loop.quadrature
+    ctrl = loop.controller
     out = {}
     for seed in seeds:
         context.SetTime(0.0)  # SetDefaultContext resets state and parameters, not time
@@ -53,7 +53,7 @@ def run_seeds(seeds, duration: float = 10.0, scenario_name: str = "known-jacobia
         ApplySimulatorConfig(scenario.simulator, simulator)
         simulator.Initialize()
         simulator.AdvanceTo(duration)
-        out[seed] = float(quad.GetMyContextFromRoot(context).get_continuous_state_vector()[0])
+        out[seed] = loop.quadrature_values(context)[0]
     return out
 
 

@@ -84,11 +84,13 @@ def connect_task_sensor(builder, plant, arm, controller, config: SimToRealConfig
     return sensor
 
 
-def make_sampled(controller, config: SimToRealConfig):
+def make_sampled(controller, config: SimToRealConfig, *, quadrature: bool = False):
     """The controller to put in the diagram: ``controller`` itself when ``period_s == 0``,
     else its :class:`~safl.systems.sampled.SampledTaskSpaceController` twin (or, for a
     controller system without law/compensator such as ``computed-torque``, a
-    :class:`~safl.systems.sampled.SampledStatelessController`)."""
+    :class:`~safl.systems.sampled.SampledStatelessController`). ``quadrature``: the
+    sampled twin keeps the running integrals in its discrete state (its ``quadrature``
+    output); ignored for the other two."""
     if config.period_s == 0:
         return controller
     if not (hasattr(controller, "law") and hasattr(controller, "compensator")):
@@ -96,7 +98,7 @@ def make_sampled(controller, config: SimToRealConfig):
 
     return SampledTaskSpaceController.from_continuous(
         controller, period_s=config.period_s, delay_samples=config.delay_samples,
-        scheme=config.adaptation_scheme)
+        scheme=config.adaptation_scheme, quadrature=quadrature)
 
 
 def connect_with_sensors(builder, plant, controller, trajectory_port, actuation_selector_matrix,

@@ -606,16 +606,22 @@ def known_afl_controller(plant_state, desired, theta, K_r, alpha, gains, ci, cf,
 
 @_jit
 def sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed,
-                      min_sigma, period, delay, out_state):
+                      min_sigma, period, delay, quadrature, out_state):
     """One sample of the sampled known-Jacobian AFL controller with the explicit Euler
     adaptation step, in one call: :func:`known_afl_controller` at the held sample, then
-    ``theta_{k+1} = theta_k + T theta_dot`` and the held torque, ``r`` and ``sigma_min``.
+    ``theta_{k+1} = theta_k + T theta_dot`` and the held torque, ``r`` and ``sigma_min``
+    (and, with ``quadrature``, the two running integrals).
 
     Args:
         state: the controller's discrete state ``[theta (ne); tau_applied (n);
-            tau_pending (n); r (n); sigma (1)]`` (``ne = len(state) - 3 n - 1``).
+            tau_pending (n); r (n); sigma (1)]``, followed with ``quadrature`` by
+            ``[int |e|^2, int |tau|^2]`` (``ne = len(state) - 3 n - 1 - 2 quadrature``).
         plant_state, desired, K_r ... min_sigma: as for :func:`known_afl_controller`.
         period: ``T`` [s]; delay: 0 (torque applied now) or 1 (one sample later).
+        quadrature: 1 to advance the running integrals over the sample ``[t_k, t_k + T]``
+            by ``T |e_k|^2`` (the sampled error) and ``T |tau_applied|^2`` (the torque
+            held over that sample: ``state``'s, which the plant's step at ``t_k``
+            applies), else 0.
         out_state: the next discrete state (same layout), written unless the status
             is not :data:`STATUS_OK`.
 
@@ -624,7 +630,7 @@ def sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, ip
     """
     n = ci[C_N]
     m = ci[C_M]
-    ne = state.shape[0] - 3 * n - 1
+    ne = state.shape[0] - 3 * n - 1 - 2 * quadrature
     o = 2 * (n + m)
     buf = np.empty(o + 4 + ne)
     known_afl_controller(plant_state, desired, state[:ne], K_r, alpha, gains, ci, cf, iparams, fparams, bounds,
@@ -632,6 +638,13 @@ def sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, ip
     status = buf[o + 3]
     if status != STATUS_OK:
         return status
+    if quadrature:
+        iq = ne + 3 * n + 1
+        tt = 0.0
+        for c in range(n):
+            tt += state[ne + c] * state[ne + c]
+        out_state[iq] = state[iq] + period * buf[o]  # int |e|^2: the sampled error over [t_k, t_k + T]
+        out_state[iq + 1] = state[iq + 1] + period * tt  # int |tau|^2: the held torque, exact
     for k in range(ne):
         out_state[k] = state[k] + period * buf[o + 4 + k]  # explicit Euler over the sample
     for c in range(n):
@@ -683,8 +696,11 @@ def warm_up() -> float:
     chain_task_error(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), ci, cf, np.empty(4))
     for st in (np.zeros(ns + 7), theta_state_view(ns + 7)):
         chain_squared_norms(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), st, ns, ci, cf, np.empty(2))
-        sampled_afl_euler(st, np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), np.ones(2), np.ones(2), np.ones(6), ci, cf,
-                          ip, fp, bounds, fixed, 0.01, 1e-3, 0, np.empty(ns + 7))
+    for quadrature in (0, 1):
+        size = ns + 7 + 2 * quadrature
+        for st in (np.zeros(size), theta_state_view(size)):
+            sampled_afl_euler(st, np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), np.ones(2), np.ones(2), np.ones(6),
+                              ci, cf, ip, fp, bounds, fixed, 0.01, 1e-3, 0, quadrature, np.empty(size))
     theta_view = theta.copy()
     theta_view.flags.writeable = False  # the controller passes a read-only view of its context's state
     for th in (theta, theta_view):

@@ -21,7 +21,24 @@ Integration of the adaptation laws over a sample (``scheme``), with the sampled 
 The torque at ``t_k`` uses ``theta_k`` (the estimate available when the sample arrives).
 
 Discrete state layout: ``[theta (num_estimates); tau_applied (n); tau_pending (n);
-r_k (n); sigma_k (1)]``.
+r_k (n); sigma_k (1)]``, followed with ``quadrature=True`` by the running integrals
+``[int |e|^2 dt, int |tau|^2 dt]``. A second discrete group holds a copy of
+``tau_applied``, so that ``actuation`` is a state output port (evaluated by Drake, not by a
+Python callback, at every plant step); :meth:`SampledTaskSpaceController.write_state`
+sets both.
+
+The running integrals (``quadrature=True``) make a loop around a discrete plant free of
+continuous state, so the simulator only steps from event to event (no integrator, no
+per-step evaluation of ``squared_norms``; benchmarks/README.md). Each update at ``t_k``
+adds the sample ``[t_k, t_k + T]``: ``T |e_k|^2`` with the error ``e_k`` the update
+samples (the one its torque is computed from) and ``T |tau_applied|^2`` with the torque
+held over that sample (exact for the zero-order hold). Beside a discrete
+``MultibodyPlant`` (default ``use_sampled_output_ports``) the plant's step at ``t_k`` is
+applied before this update, so ``e_k = x_d(t_k) - x(q_{k+1})``: the state after the step,
+the desired point of ``t_k`` (docs/drake-pitfalls.md). Before the update at ``t_k`` the state holds the
+integrals over ``[0, t_k]``; the simulator leaves the update at the final time to the next
+``AdvanceTo``, so at the end of a run they are the integrals over the whole run. They are
+the output ``quadrature``.
 
 With ``measured_task_input=True`` the optional input ``measured_task_state`` (``[x; xdot]``
 from :class:`~safl.systems.sensors.TaskSpaceSensor`) replaces the kinematics' ``x`` and
@@ -53,6 +70,8 @@ from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
 #: integration schemes of the adaptation over one sample
 SCHEMES = ("euler", "rk4")
 
+_SUCCEEDED = EventStatus.Succeeded()  # returned by every periodic update (one object, not one per sample)
+
 
 def _check_sampling(period_s: float, delay_samples: int) -> None:
     if not (np.isfinite(period_s) and period_s > 0):
@@ -82,6 +101,9 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         seed: seed of the initial estimates (ignored if ``initial_estimates`` is given).
         measured_task_input: declare the optional input ``measured_task_state`` (module
             docstring); off by default.
+        quadrature: keep the running integrals ``[int |e|^2, int |tau|^2]`` in the
+            discrete state and declare the output ``quadrature`` (module docstring); off
+            by default.
 
     Raises:
         ValueError: non-positive or non-finite ``period_s``, ``delay_samples`` not 0/1,
@@ -90,7 +112,8 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator, K_r, *,
                  period_s: float = 1e-3, delay_samples: int = 0, scheme: str = "euler",
-                 initial_estimates: np.ndarray | None = None, seed: int = 0, measured_task_input: bool = False):
+                 initial_estimates: np.ndarray | None = None, seed: int = 0, measured_task_input: bool = False,
+                 quadrature: bool = False):
         LeafSystem.__init__(self)
         _check_sampling(period_s, delay_samples)
         if scheme not in SCHEMES:
@@ -107,6 +130,8 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._i_pend = ne + n
         self._i_r = ne + 2 * n
         self._i_sigma = ne + 3 * n
+        self.has_quadrature = bool(quadrature)
+        self._i_quad = ne + 3 * n + 1
         # the one-call float path (known-Jacobian law + AFL on their kernels, a serial chain),
         # with the gains the parts were built with (this controller declares no parameters)
         self._fused = fused_arguments(self)
@@ -114,9 +139,18 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             self._fused_gains = (np.array(self.K_r, dtype=float), np.array(law.default_parameters(), dtype=float),
                                  np.array(compensator.kernel_gains(None), dtype=float))
             self._o_dot = 2 * (n + m) + 4  # start of theta_dot in the kernel's output
+        # the arguments of sampled_afl_euler after (state, plant_state, desired), when the periodic
+        # update is that one compiled call (the fused path, Euler, no external task sensor)
+        self._euler_args = None
+        if self._fused is not None and scheme == "euler" and not measured_task_input:
+            _, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
+            self._euler_args = (*self._fused_gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma,
+                                self.period_s, self.delay_samples, int(quadrature))
         self._chain = None if measured_task_input else kinematics.chain_arrays()  # for task_error
-        xd0 = np.concatenate([x0, np.zeros(3 * n), [np.nan]])
+        xd0 = np.concatenate([x0, np.zeros(3 * n), [np.nan], np.zeros(2 if quadrature else 0)])
         self._xd = self.DeclareDiscreteState(BasicVector(xd0))
+        self._tau_group = self.DeclareDiscreteState(BasicVector(np.zeros(n)))  # = tau_applied, for `actuation`
+        self._i_xd, self._i_tau_group = int(self._xd), int(self._tau_group)
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
         self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
         self.has_measured_task_input = bool(measured_task_input)
@@ -127,8 +161,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_meas),
             {self.all_input_ports_ticket()})
         held = {self.xd_ticket()}
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", n, lambda c, o: o.SetFromVector(self._held(c)[self._i_tau:self._i_pend]), held)
+        self._actuation_port = self.DeclareStateOutputPort("actuation", self._tau_group)
         self._error_port = self.DeclareVectorOutputPort(
             "task_error", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).e),
             {self.all_input_ports_ticket()})
@@ -143,20 +176,39 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             "squared_norms", 2, self._calc_norms, {self.all_input_ports_ticket(), self.xd_ticket()})
         self._sigma_port = self.DeclareVectorOutputPort(
             "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[self._i_sigma]), held)
+        self._quadrature_port = None
+        if quadrature:
+            self._quadrature_port = self.DeclareVectorOutputPort(
+                "quadrature", 2, lambda c, o: o.SetFromVector(self._held(c)[self._i_quad:self._i_quad + 2]), held)
 
     @classmethod
     def from_continuous(cls, controller, *, period_s: float = 1e-3, delay_samples: int = 0,
-                        scheme: str = "euler") -> "SampledTaskSpaceController":
+                        scheme: str = "euler", quadrature: bool = False) -> "SampledTaskSpaceController":
         """The sampled twin of a ``TaskSpaceController``: same law, compensator, gains and
         initial estimates."""
         s = cls(controller.kinematics, controller.law, controller.compensator, controller.K_r,
                 period_s=period_s, delay_samples=delay_samples, scheme=scheme,
                 initial_estimates=controller.initial_estimates(),
-                measured_task_input=getattr(controller, "has_measured_task_input", False))
+                measured_task_input=getattr(controller, "has_measured_task_input", False), quadrature=quadrature)
         s.set_name(f"sampled_{controller.get_name()}")
         return s
 
+    def get_output_port_quadrature(self):
+        """Output ``quadrature``: ``[int |e|^2 dt, int |tau|^2 dt]`` over ``[0, t_k]``
+        [m^2 s, N^2 m^2 s] (``quadrature=True`` only; module docstring)."""
+        if self._quadrature_port is None:
+            raise RuntimeError(f"{self.get_name()}: built without quadrature=True, it has no 'quadrature' output")
+        return self._quadrature_port
+
     # ------------------------------------------------------------------ calc
+    def write_state(self, context, state: np.ndarray) -> None:
+        """Sets this controller's discrete state in ``context`` to ``state`` (the layout of
+        the module docstring, as :meth:`step` returns it), the copy of ``tau_applied``
+        behind ``actuation`` with it."""
+        state = np.asarray(state, dtype=float)
+        context.get_mutable_discrete_state(self._xd).SetFromVector(state)
+        context.get_mutable_discrete_state(self._tau_group).SetFromVector(state[self._i_tau:self._i_pend])
+
     def write_estimates(self, context, theta: np.ndarray) -> None:
         """Sets the estimates (the first ``num_estimates`` entries of the discrete state) in
         this controller's ``context``; the held torques and the rest are kept."""
@@ -215,7 +267,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             K_r, alpha, gains = self._fused_gains
             new = np.empty_like(state)
             status = sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, iparams, fparams,
-                                       bounds, fixed, min_sigma, T, self.delay_samples, new)
+                                       bounds, fixed, min_sigma, T, self.delay_samples, int(self.has_quadrature), new)
             return new if status == STATUS_OK else None
         theta = np.ascontiguousarray(state[:ne])
         out = self._rhs_fused(theta, plant_state, desired)
@@ -237,7 +289,17 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         m = self.num_task
         new[self._i_r:self._i_sigma] = out[n + m:2 * n + m]
         new[self._i_sigma] = out[2 * (n + m) + 2]
+        if self.has_quadrature:
+            self._advance_quadrature(state, out[2 * (n + m)], new)
         return new
+
+    def _advance_quadrature(self, state, e_squared, new) -> None:
+        """``new``'s running integrals: ``state``'s plus the sample ``[t_k, t_k + T]``
+        (the sampled ``|e_k|^2`` and the torque ``state`` holds over it)."""
+        i, T = self._i_quad, self.period_s
+        tau = state[self._i_tau:self._i_pend]
+        new[i] = state[i] + T * e_squared
+        new[i + 1] = state[i + 1] + T * float(tau @ tau)
 
     def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float,
              measured_task_state: np.ndarray | None = None) -> np.ndarray:
@@ -280,23 +342,25 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         out[self._i_pend:self._i_pend + n] = tau
         out[self._i_r:self._i_sigma] = law.r
         out[self._i_sigma] = law.sigma_min
+        if self.has_quadrature:
+            self._advance_quadrature(state, float(law.e @ law.e), out)
         return out
 
     def _periodic_update(self, context, discrete_state):
-        if self._task_port is None and self._fused is not None and self.scheme == "euler":
-            # the whole update compiled, written straight into the next discrete state
-            kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
-            K_r, alpha, gains = self._fused_gains
+        # (called at every sample: the fast path keeps its Python work to a few calls)
+        args = self._euler_args
+        if args is not None:  # the whole update compiled, written straight into the next discrete state
+            new = discrete_state.get_mutable_value(self._i_xd)
             status = sampled_afl_euler(context.get_discrete_state(self._xd).get_value(), self._state_port.Eval(context),
-                                       self._desired_port.Eval(context), K_r, alpha, gains, ci, cf, iparams, fparams,
-                                       bounds, fixed, min_sigma, self.period_s, self.delay_samples,
-                                       discrete_state.get_mutable_vector(self._xd).get_mutable_value())
+                                       self._desired_port.Eval(context), *args, new)
             if status == STATUS_OK:
-                return EventStatus.Succeeded()
+                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self._i_tau:self._i_pend]
+                return _SUCCEEDED
         y = None if self._task_port is None else self._task_port.Eval(context)
         new = self.step(self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context),
                         context.get_time(), y)
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
+        discrete_state.get_mutable_vector(self._tau_group).SetFromVector(new[self._i_tau:self._i_pend])
         return EventStatus.Succeeded()
 
 

@@ -233,7 +233,7 @@ def _embedded_int_e2(s) -> float:
         j.set_angle(pc, s.robot.q0[k])
         j.set_angular_rate(pc, s.robot.v0[k])
     sim.AdvanceTo(s.duration_s)
-    return loop.quadrature.GetMyContextFromRoot(sim.get_context()).get_continuous_state_vector()[0]
+    return loop.quadrature_values(sim.get_context())[0]
 
 
 @pytest.fixture(scope="module")

@@ -66,6 +66,61 @@ def test_euler_update_matches_oracle(sample_point):
     assert not np.allclose(new[:ne], theta0 + 2 * T * dtheta, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("fused", [True, False])
+def test_running_integrals_of_one_update(sample_point, fused):
+    """``quadrature=True``: one update adds ``T |e|^2`` (the sampled error, from the analytic
+    arm) and ``T |tau_held|^2`` (the torque the state held before the update, not the new
+    one), on the compiled and on the numpy path; the rest of the update is unchanged."""
+    q, v, desired = sample_point
+    T = 1e-3
+    _, cont, plain = _controller(period_s=T)
+    samp = SampledTaskSpaceController.from_continuous(cont, period_s=T, quadrature=True)
+    if not fused:
+        samp._fused = samp._euler_args = None
+    assert samp.has_quadrature and not plain.has_quadrature
+    ne = samp.num_estimates
+    held_tau = np.array([1.5, -0.25])
+    state = np.concatenate([samp.initial_estimates(), held_tau, np.zeros(4), [np.nan], [0.125, 2.0]])
+    new = samp.step(state, np.concatenate([q, v]), desired, 0.0)
+    a = q[0] + np.array([0.0, q[1]])
+    x = BASE + np.array([L[0] * np.cos(a[0]) + L[1] * np.cos(a[1]), L[0] * np.sin(a[0]) + L[1] * np.sin(a[1])])
+    e2 = float(np.sum((desired[:2] - x) ** 2))
+    np.testing.assert_allclose(new[-2:], [0.125 + T * e2, 2.0 + T * float(held_tau @ held_tau)], rtol=1e-13)
+    if not fused:
+        plain._fused = plain._euler_args = None
+    np.testing.assert_array_equal(new[:-2], plain.step(state[:-2], np.concatenate([q, v]), desired, 0.0))
+    # negative control: the new torque in place of the held one is another sum
+    tau_new = new[ne:ne + 2]
+    assert abs((2.0 + T * float(tau_new @ tau_new)) - new[-1]) > 1e-6
+    # the output ports: `quadrature` and `actuation` (a state output port) from write_state
+    ctx = samp.CreateDefaultContext()
+    samp.write_state(ctx, new)
+    np.testing.assert_array_equal(samp.get_output_port_quadrature().Eval(ctx), new[-2:])
+    np.testing.assert_array_equal(samp.get_output_port_actuation().Eval(ctx), tau_new)
+    with pytest.raises(RuntimeError, match="quadrature=True"):
+        plain.get_output_port_quadrature()
+
+
+def test_actuation_follows_the_update(sample_point):
+    """The ``actuation`` state output port holds the torque of the last periodic update
+    (the copy in the second discrete group is written with the first)."""
+    q, v, desired = sample_point
+    _, _, samp = _controller(period_s=1e-3)
+    ctx = samp.CreateDefaultContext()
+    samp.get_input_port_estimated_state().FixValue(ctx, np.concatenate([q, v]))
+    samp.get_input_port_desired_trajectory().FixValue(ctx, desired)
+    np.testing.assert_array_equal(samp.get_output_port_actuation().Eval(ctx), [0.0, 0.0])
+    state = ctx.get_discrete_state(0).CopyToVector()
+    expected = samp.step(state, np.concatenate([q, v]), desired, 0.0)
+    values = samp.AllocateDiscreteVariables()
+    samp.CalcForcedDiscreteVariableUpdate(ctx, values)  # no forced event: nothing changes
+    samp._periodic_update(ctx, values)
+    ctx.SetDiscreteState(values)
+    ne = samp.num_estimates
+    np.testing.assert_allclose(samp.get_output_port_actuation().Eval(ctx), expected[ne:ne + 2], rtol=1e-14)
+    assert np.linalg.norm(expected[ne:ne + 2]) > 1e-3  # (a torque that a stale copy would miss)
+
+
 @pytest.mark.parametrize("scheme, delay", [("euler", 0), ("rk4", 0), ("euler", 1)])
 def test_one_call_path_matches_numpy_path(rng, scheme, delay):
     """The periodic update by the compiled one-call kernel against the same update on the
@@ -96,7 +151,7 @@ def test_one_call_path_matches_numpy_path(rng, scheme, delay):
             ctx = c.CreateDefaultContext()
             c.get_input_port_estimated_state().FixValue(ctx, plant_state)
             c.get_input_port_desired_trajectory().FixValue(ctx, desired)
-            ctx.SetDiscreteState(a)
+            c.write_state(ctx, a)
             ports[name] = [c.GetOutputPort(p).Eval(ctx).copy() for p in ("task_error", "task_position",
                                                                            "squared_norms")]
         for u, w in zip(ports["fast"], ports["ref"]):

@@ -44,8 +44,9 @@ gains:
     delta_layer: 0.05
   min_sigma_J: 0.01
 simulator:
-  # only the quadrature [int |e|^2, int |tau|^2] is continuous: one explicit Euler step per
-  # plant step (the 1 kHz events bound every step to 1 ms anyway)
+  # 2026-12-16 (CHANGELOG): nothing continuous is left to integrate (the sampled controller
+  # keeps [int |e|^2, int |tau|^2] in its discrete state); the simulator steps event to event
+  # and these settings only apply if a continuous system is added
   integration_scheme: explicit_euler
   accuracy: 0.001
   max_step_size: 0.001
