@@ -40,7 +40,8 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from safl.analysis.metrics import TRANSIENT_S, compute_metrics
-from safl.analysis.simulation import SimulationDivergedError, build_closed_loop, reusable_across_seeds, simulate
+from safl.analysis.simulation import (SimulationDivergedError, build_closed_loop, loop_structure, reusable_across_seeds,
+                                     simulate)
 from safl.models.scenario import dump_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
 from safl.versions import drake_version
@@ -340,16 +341,18 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-#: this worker process's closed loops, by scenario YAML with the seed zeroed (built once,
-#: reused for every seed of a study: :func:`~safl.analysis.simulation.reusable_across_seeds`)
+#: this worker process's closed loops, by the YAML of their
+#: :func:`~safl.analysis.simulation.loop_structure` (built once, reused for every seed and
+#: every drawn fault value of a study: :func:`~safl.analysis.simulation.reusable_across_seeds`)
 _LOOPS: dict = {}
 
 
 def _loop_for(scenario):
-    """The cached closed loop for ``scenario`` (any seed), or ``None`` when it cannot be reused."""
+    """The cached closed loop for ``scenario`` (any seed, any fault values of the same
+    structure), or ``None`` when it cannot be reused."""
     if not reusable_across_seeds(scenario):
         return None
-    key = dump_scenario(dc.replace(scenario, seed=0))
+    key = dump_scenario(loop_structure(scenario))
     if key not in _LOOPS:
         _LOOPS.clear()  # one study at a time per worker
         _LOOPS[key] = build_closed_loop(scenario)

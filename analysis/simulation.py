@@ -10,6 +10,7 @@ path of ``safl simulate``, ``safl reproduce`` and ``safl montecarlo``.
 
 from __future__ import annotations
 
+import copy
 import math
 import time as _time
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ from safl.systems.config import Scenario
 from safl.systems.controller import TaskSpaceController
 from safl.systems.effort import connect_effort_beyond_gravity
 from safl.systems.factory import ControllerOptions, make_task_space_controller
-from safl.systems.faults import PlantFaults
+from safl.systems.faults import PlantFaults, fault_structure
 from safl.systems.trajectories import make_trajectory
 
 
@@ -58,6 +59,9 @@ class ClosedLoop:
     sim_to_real: dict = field(default_factory=dict)
     #: the integrator of ``EFFORT_METER_SCALE |tau - g(q)|^2`` (``scenario.effort_beyond_gravity``)
     effort_quadrature: Integrator | None = None
+    #: the faults' systems and bodies (``None`` without faults); their values are context
+    #: values (:meth:`~safl.systems.faults.PlantFaults.write`)
+    faults: PlantFaults | None = None
 
     def quadrature_values(self, root_context) -> tuple[float, float]:
         """``(int |e|^2 dt, int |tau|^2 dt)`` [m^2 s, N^2 m^2 s] up to the time of
@@ -169,7 +173,7 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad)
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad, faults)
 
 
 def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
@@ -364,6 +368,24 @@ def reusable_across_seeds(scenario: Scenario) -> bool:
     return not scenario.sim_to_real.task_sensor
 
 
+def loop_structure(scenario: Scenario) -> Scenario:
+    """What a closed loop built for ``scenario`` fixes, as a scenario: ``scenario`` with
+    seed 0 and the fault values that are context values replaced by placeholders
+    (:func:`~safl.systems.faults.fault_structure`). Scenarios with equal structures can run
+    on one loop (:func:`simulate`'s ``loop``), if :func:`reusable_across_seeds`. With
+    ``effort_beyond_gravity`` the masses stay (the meter's gravity model is the loop's
+    default one)."""
+    out = copy.deepcopy(scenario)
+    out.seed = 0
+    if scenario.effort_beyond_gravity:
+        masses = (scenario.faults.payload_kg, scenario.faults.link_mass_scale)
+        out.faults = fault_structure(scenario.faults)
+        out.faults.payload_kg, out.faults.link_mass_scale = masses
+    else:
+        out.faults = fault_structure(scenario.faults)
+    return out
+
+
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
              progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None,
              log_period_s: float | None = None, loop: ClosedLoop | None = None) -> SimulationResult:
@@ -377,11 +399,12 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     the publish times also end integrator steps, so the run itself changes: there, keep
     the default. A reused ``loop`` keeps the logging it was built with.
 
-    ``loop``: a closed loop built earlier by :func:`build_closed_loop` for the same
-    scenario but possibly another seed (:func:`reusable_across_seeds`), reused instead of
-    building a new one (a Monte Carlo worker builds once); the controller then starts from
-    the estimates of ``scenario.seed`` (``estimates_for_seed``), exactly as a loop built for
-    that seed would.
+    ``loop``: a closed loop built earlier by :func:`build_closed_loop` for a scenario with
+    the same :func:`loop_structure` (possibly another seed and other fault values;
+    :func:`reusable_across_seeds`), reused instead of building a new one (a Monte Carlo
+    worker builds once); the controller then starts from the estimates of
+    ``scenario.seed`` (``estimates_for_seed``) and the faults take ``scenario.faults``'
+    values, exactly as in a loop built for that scenario.
 
     A ``KeyboardInterrupt`` (Ctrl-C) stops the run early without losing it: the result then
     holds the logs up to the last completed step and ``interrupted`` is True (the quadratures
@@ -415,6 +438,10 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         j.set_angular_rate(pc, v0[k])
     if reused and ctrl.num_estimates:
         ctrl.write_estimates(ctrl.GetMyMutableContextFromRoot(context), ctrl.estimates_for_seed(scenario.seed))
+    if reused and loop.faults is not None:
+        loop.faults.write(context, plant, scenario.faults)
+    elif reused and scenario.faults.any():
+        raise ValueError("loop: built without faults; scenario.faults switches some on (build a new closed loop)")
     monitor = _monitor(loop, scenario, progress)
     simulator.set_monitor(monitor)
     simulator.Initialize()

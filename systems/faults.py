@@ -21,14 +21,20 @@
   [N m s/rad] of viscous friction ``-b v`` to the URDF's joint damping.
 
 Every fault lives inside the diagram, in its default context: the masses are default
-parameters of the plant, and the two switches (payload pick-up, friction step) are
-discrete states flipped by an event at their time. The closed-loop diagram therefore
+parameters of the plant, the friction values numeric parameters of :class:`JointFriction`,
+and the two switches (payload pick-up, friction step) are discrete states flipped by an
+event at their time. The closed-loop diagram therefore
 behaves the same when it is embedded in a larger diagram and run with a plain
 ``Simulator`` (or after ``SetRandomContext``, which resets parameters to their defaults).
 Each switch is a one-shot timed event: a periodic discrete update whose offset is the
 switch time and whose period (:data:`ONE_SHOT_PERIOD_S`) outlasts any run, plus an
 initialization event so that a run started after the switch time starts switched. The
 simulator stops exactly at the switch time, as it does at any discrete event.
+
+**Values in the context.** What a built closed loop fixes is only which faults exist and
+when the switches happen (:func:`fault_structure`); the magnitudes (payload mass, link mass
+scale, the friction values) are context values that :meth:`PlantFaults.write` sets, so
+one diagram serves every value of them (a Monte Carlo worker's ``--vary``).
 
 Picking up (``payload_time_s > 0``) is exact, not a smoothed approximation. A
 ``MultibodyPlant`` parameter (the payload's mass) cannot be changed from another system,
@@ -57,7 +63,30 @@ from pydrake.multibody.tree import MultibodyForces, SpatialInertia, UnitInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Adder
 
+import dataclasses
+
 from safl.systems.config import FaultConfig, validate_faults
+
+#: the FaultConfig fields that are context values of a built loop (:meth:`PlantFaults.write`);
+#: the others (the switch times) are the offsets of its timed events
+CONTEXT_FIELDS = ("payload_kg", "link_mass_scale", "coulomb_Nm", "coulomb_smoothing_rad_s",
+                  "friction_step_coulomb_Nm", "friction_step_viscous")
+
+#: order of JointFriction's numeric parameter
+_FRICTION_FIELDS = ("coulomb_Nm", "coulomb_smoothing_rad_s", "friction_step_coulomb_Nm", "friction_step_viscous")
+
+
+def fault_structure(config: FaultConfig) -> FaultConfig:
+    """What a closed loop built for ``config`` fixes: ``config`` with each context value
+    (:data:`CONTEXT_FIELDS`) replaced by a placeholder that switches the same systems on
+    (payload present or not, friction present or not, a mass scale or not) and the switch
+    times kept. Two configs with equal structures can share one diagram."""
+    return dataclasses.replace(
+        config, payload_kg=1.0 if config.payload_kg > 0 else 0.0,
+        link_mass_scale=1.0 if config.link_mass_scale == 1.0 else 2.0,
+        coulomb_Nm=1.0 if config.coulomb_Nm > 0 else 0.0, coulomb_smoothing_rad_s=0.01,
+        friction_step_coulomb_Nm=1.0 if config.friction_step_coulomb_Nm > 0 else 0.0,
+        friction_step_viscous=1.0 if config.friction_step_viscous > 0 else 0.0)
 
 #: radius of the payload sphere [m] (its inertia; the mass is payload_kg)
 PAYLOAD_RADIUS_M = 0.02
@@ -90,6 +119,8 @@ class JointFriction(LeafSystem):
     Ports: input ``state`` (plant state ``[q; v]``), output ``generalized_force``
     ``(nv,)`` [N m], nonzero on ``v_index`` only; with a friction step also the output
     ``stepped`` (its discrete state: 0 before ``friction_step_time_s``, 1 from it on).
+    Numeric parameter: ``[coulomb_Nm, coulomb_smoothing_rad_s, friction_step_coulomb_Nm,
+    friction_step_viscous]``, by default ``config``'s (:meth:`set_values`).
     """
 
     def __init__(self, num_positions: int, num_velocities: int, v_index, config: FaultConfig):
@@ -98,6 +129,7 @@ class JointFriction(LeafSystem):
         self.nq, self.nv = int(num_positions), int(num_velocities)
         self.v_index = np.asarray(v_index, dtype=int)
         self.config = config
+        self._values = self.DeclareNumericParameter(BasicVector([float(getattr(config, f)) for f in _FRICTION_FIELDS]))
         self._in = self.DeclareVectorInputPort("state", self.nq + self.nv)
         self._out = self.DeclareVectorOutputPort("generalized_force", self.nv, self._calc)
         self._stepped = None
@@ -112,15 +144,24 @@ class JointFriction(LeafSystem):
         """Output: the friction as generalized forces, one per plant velocity [N m]."""
         return self._out
 
-    def friction(self, v: np.ndarray, stepped: bool) -> np.ndarray:
+    def set_values(self, context, config: FaultConfig) -> None:
+        """Sets the friction values of ``config`` in this system's ``context``."""
+        validate_faults(config)
+        context.get_mutable_numeric_parameter(self._values).SetFromVector(
+            [float(getattr(config, f)) for f in _FRICTION_FIELDS])
+
+    def friction(self, v: np.ndarray, stepped: bool, values=None) -> np.ndarray:
         """Friction torque on the driven joints at joint rates ``v`` [rad/s], before
-        (``stepped = False``) or after the friction step."""
-        c = self.config
-        Fc, b = c.coulomb_Nm, 0.0
+        (``stepped = False``) or after the friction step; ``values``: the numeric parameter
+        (default: the constructor's ``config``)."""
+        if values is None:
+            values = [getattr(self.config, f) for f in _FRICTION_FIELDS]
+        Fc, v_s, step_Fc, step_b = values
+        b = 0.0
         if stepped:
-            Fc += c.friction_step_coulomb_Nm
-            b += c.friction_step_viscous
-        return -Fc * np.tanh(v / c.coulomb_smoothing_rad_s) - b * v
+            Fc += step_Fc
+            b += step_b
+        return -Fc * np.tanh(v / v_s) - b * v
 
     def is_stepped(self, context) -> bool:
         """Whether the friction step has happened in ``context`` (this system's)."""
@@ -130,7 +171,7 @@ class JointFriction(LeafSystem):
         x = self._in.Eval(context)
         v = x[self.nq:][self.v_index]
         out = np.zeros(self.nv)
-        out[self.v_index] = self.friction(v, self.is_stepped(context))
+        out[self.v_index] = self.friction(v, self.is_stepped(context), context.get_numeric_parameter(self._values).get_value())
         output.SetFromVector(out)
 
 
@@ -146,7 +187,9 @@ class PayloadPickup(LeafSystem):
     input, ``(num_actuated_dofs,)``) and ``applied_generalized_force`` (the other
     generalized forces applied to the plant, ``(nv,)`` [N m]; may be left unconnected =
     zero); output ``generalized_force`` ``(nv,)`` [N m] (``tau_cancel`` before ``t_pick``,
-    zero from it on) and ``picked`` (the switch state).
+    zero from it on) and ``picked`` (the switch state). Numeric parameter: ``[payload_kg]``,
+    by default the payload's default mass; it must equal the payload's mass in the plant's
+    context (:meth:`PlantFaults.write` sets both).
     """
 
     def __init__(self, plant, payload, t_pick: float):
@@ -160,7 +203,8 @@ class PayloadPickup(LeafSystem):
         self.payload = payload
         self.t_pick = float(t_pick)
         nq, nv, nu = plant.num_positions(), plant.num_velocities(), plant.num_actuated_dofs()
-        self._ctx_held = plant.CreateDefaultContext()  # payload with its default (full) mass
+        self._ctx_held = plant.CreateDefaultContext()  # payload with its mass (the parameter's, set per call)
+        self._mass = self.DeclareNumericParameter(BasicVector([payload.default_mass()]))
         self._ctx_free = plant.CreateDefaultContext()
         payload.SetMass(self._ctx_free, 0.0)  # the arm without payload
         self._forces_held = MultibodyForces(plant)
@@ -191,10 +235,19 @@ class PayloadPickup(LeafSystem):
         """Whether the payload has been picked up in ``context`` (this system's)."""
         return context.get_discrete_state(self._picked).GetAtIndex(0) > 0.5
 
-    def cancelling_force(self, x: np.ndarray, u: np.ndarray, f: np.ndarray) -> np.ndarray:
+    def set_mass(self, context, payload_kg: float) -> None:
+        """Sets the payload mass [kg] (> 0) in this system's ``context``."""
+        if not (np.isfinite(payload_kg) and payload_kg > 0):
+            raise ValueError(f"faults.payload_kg: must be a finite value > 0 for a pick-up, got {payload_kg}")
+        context.get_mutable_numeric_parameter(self._mass).SetAtIndex(0, float(payload_kg))
+
+    def cancelling_force(self, x: np.ndarray, u: np.ndarray, f: np.ndarray, payload_kg: float | None = None) -> np.ndarray:
         """``tau_cancel`` (nv,) [N m] at plant state ``x``, actuation ``u`` and applied
-        generalized force ``f``."""
+        generalized force ``f``, for a payload of ``payload_kg`` (default: its default mass)."""
         plant, free, held = self.plant, self._ctx_free, self._ctx_held
+        m = self.payload.default_mass() if payload_kg is None else float(payload_kg)
+        if self.payload.get_mass(held) != m:
+            self.payload.SetMass(held, m)
         plant.SetPositionsAndVelocities(free, x)
         plant.SetPositionsAndVelocities(held, x)
         plant.get_actuation_input_port().FixValue(free, u)
@@ -213,7 +266,8 @@ class PayloadPickup(LeafSystem):
             output.SetFromVector(np.zeros(self.plant.num_velocities()))
             return
         f = self._in_f.Eval(context) if self._in_f.HasValue(context) else np.zeros(self.plant.num_velocities())
-        output.SetFromVector(self.cancelling_force(self._in_state.Eval(context), self._in_u.Eval(context), f))
+        output.SetFromVector(self.cancelling_force(self._in_state.Eval(context), self._in_u.Eval(context), f,
+                                                   context.get_numeric_parameter(self._mass).GetAtIndex(0)))
 
 
 def _source_of(builder, input_port):
@@ -240,10 +294,12 @@ class PlantFaults:
         self.payload = None
         self.friction = None
         self.pickup = None
+        self._links = []  # (body, default mass at the built link_mass_scale)
 
     def add_bodies(self, plant, arm) -> None:
         """Adds the payload body to the un-finalized ``plant`` (call before ``Finalize``)."""
         c = self.config
+        self._links = [plant.get_body(b) for b in plant.GetBodyIndices(arm.model_instance)]
         if c.payload_kg > 0:
             M = SpatialInertia(c.payload_kg, np.zeros(3), UnitInertia.SolidSphere(PAYLOAD_RADIUS_M))
             self.payload = plant.AddRigidBody("payload", arm.model_instance, M)
@@ -279,3 +335,31 @@ class PlantFaults:
             for k, port in enumerate(forces):
                 builder.Connect(port, total.get_input_port(k))
             builder.Connect(total.get_output_port(), plant.get_applied_generalized_force_input_port())
+
+    def write(self, root_context, plant, config: FaultConfig) -> None:
+        """Sets the context values of ``config`` (:data:`CONTEXT_FIELDS`) in ``root_context``
+        (a context of the diagram holding ``plant`` and these systems): the link masses and
+        the payload mass in the plant's context, the friction values and the pick-up's mass
+        in theirs. ``config`` must have the structure this loop was built for.
+
+        Raises:
+            ValueError: another structure (:func:`fault_structure`: a fault switched on or
+                off, or another switch time); the message names the field.
+        """
+        validate_faults(config)
+        built, wanted = fault_structure(self.config), fault_structure(config)
+        if built != wanted:
+            field = next(f.name for f in dataclasses.fields(FaultConfig) if getattr(built, f.name) != getattr(wanted, f.name))
+            raise ValueError(f"faults.{field}: this closed loop was built with {field} = "
+                             f"{getattr(self.config, field)!r}, which fixes its structure; got {getattr(config, field)!r} "
+                             f"(build a new closed loop)")
+        pc = plant.GetMyMutableContextFromRoot(root_context)
+        factor = config.link_mass_scale / self.config.link_mass_scale
+        for body in self._links:  # every arm link: a denser link of the same shape
+            body.SetMass(pc, body.default_mass() * factor)
+        if self.payload is not None:
+            self.payload.SetMass(pc, config.payload_kg)
+        if self.friction is not None:
+            self.friction.set_values(self.friction.GetMyMutableContextFromRoot(root_context), config)
+        if self.pickup is not None:
+            self.pickup.set_mass(self.pickup.GetMyMutableContextFromRoot(root_context), config.payload_kg)

@@ -250,3 +250,43 @@ def test_fault_survives_embedding(name, nominal_int_e2):
     embedded = _embedded_int_e2(s)
     np.testing.assert_allclose(embedded, runner, rtol=1e-9)
     assert abs(runner - nominal_int_e2) > 1e-3 * nominal_int_e2, (name, runner, nominal_int_e2)
+
+
+#: each context-valued fault: (the value the loop is built with, the value written per run)
+REUSE_FAULTS = {
+    "payload_from_start": ({"payload_kg": 0.5}, {"payload_kg": 0.9}),
+    "payload_pickup": ({"payload_kg": 0.5, "payload_time_s": 1.0}, {"payload_kg": 0.2, "payload_time_s": 1.0}),
+    "link_mass_scale": ({"link_mass_scale": 1.3}, {"link_mass_scale": 0.8}),
+    "coulomb": ({"coulomb_Nm": 0.5}, {"coulomb_Nm": 0.15, "coulomb_smoothing_rad_s": 0.05}),
+    "friction_step": ({"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
+                      {"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.1, "friction_step_viscous": 0.6}),
+}
+
+
+@pytest.mark.parametrize("name", list(REUSE_FAULTS))
+def test_fault_values_are_context_values(name):
+    """A closed loop built with one fault value and run with another (written into the
+    context by PlantFaults.write, as a Monte Carlo worker does) gives the run of a loop
+    built with the other value; negative control: the built value's own run differs."""
+    built, wanted = REUSE_FAULTS[name]
+    s_built, s_wanted = _fault_scenario(**built), _fault_scenario(**wanted)
+    loop = build_closed_loop(s_built)
+    fresh = simulate(s_wanted)
+    reused = simulate(s_wanted, loop=loop)
+    np.testing.assert_allclose([reused.int_e2, reused.int_tau2], [fresh.int_e2, fresh.int_tau2], rtol=1e-9)
+    own = simulate(s_built)
+    assert abs(own.int_e2 / fresh.int_e2 - 1) > 1e-4 or abs(own.int_tau2 / fresh.int_tau2 - 1) > 1e-4
+    # and back: the loop is not left with the last values
+    np.testing.assert_allclose(simulate(s_built, loop=loop).int_e2, own.int_e2, rtol=1e-9)
+
+
+def test_fault_structure_needs_a_new_loop():
+    """A switch time, or a fault switched on or off, is the loop's structure: running it
+    with another one is an error naming the field."""
+    loop = build_closed_loop(_fault_scenario(friction_step_time_s=1.0, friction_step_coulomb_Nm=0.3))
+    with pytest.raises(ValueError, match="faults.friction_step_time_s"):
+        simulate(_fault_scenario(friction_step_time_s=1.5, friction_step_coulomb_Nm=0.3), loop=loop)
+    with pytest.raises(ValueError, match="faults.payload_kg"):
+        simulate(_fault_scenario(friction_step_time_s=1.0, friction_step_coulomb_Nm=0.3, payload_kg=0.5), loop=loop)
+    with pytest.raises(ValueError, match="built without faults"):
+        simulate(_fault_scenario(coulomb_Nm=0.2), loop=build_closed_loop(_fault_scenario()))

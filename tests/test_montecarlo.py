@@ -157,3 +157,27 @@ def test_reused_closed_loop_gives_the_runs_of_fresh_builds(name):
     # negative control: a different seed on the same loop gives a different run
     sc.seed = 4
     assert simulate(sc, loop=loop).int_e2 != fresh.int_e2
+
+
+def test_one_build_for_every_seed_and_vary_value(monkeypatch):
+    """With --vary of fault values a worker builds its closed loop once (the values are
+    context values), and every record equals the one of a loop built for that seed and
+    those values; a varied switch time is structure and rebuilds (negative control)."""
+    builds = []
+    original = mc.build_closed_loop
+    monkeypatch.setattr(mc, "build_closed_loop", lambda s: builds.append(1) or original(s))
+    monkeypatch.setattr(mc, "_LOOPS", {})
+    text = dump_scenario(_scenario())
+    vary = mc.parse_vary(["coulomb_Nm=0.05:0.3", "link_mass_scale=0.8:1.2", "payload_kg=0.1:0.5"])
+    seeds = (0, 1, 2)
+    reused = [mc.run_one(text, k, vary) for k in seeds]
+    assert len(builds) == 1
+    assert len({json.dumps(r["faults"], sort_keys=True) for r in reused}) == 3
+    for k, rec in zip(seeds, reused):
+        scenario, _ = mc.seeded_scenario(text, k, vary)
+        fresh = mc.run_metrics(scenario, reuse=False)
+        np.testing.assert_allclose([rec["int_e2"], rec["int_tau2"]], [fresh["int_e2"], fresh["int_tau2"]], rtol=1e-9)
+    builds.clear()
+    for k in seeds:
+        mc.run_one(text, k, mc.parse_vary(["friction_step_time_s=0.1:0.3"]))
+    assert len(builds) == 3
