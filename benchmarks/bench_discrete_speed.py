@@ -1,8 +1,9 @@
 """Real-time factor of the discrete-plant scenario ``known-jacobian-discrete`` (plant
-time step 1 ms, sampled controller at 1 kHz, explicit Euler for the quadrature), with the
+time step 1 ms, sampled controller at 1 kHz keeping the running integrals, no continuous
+state), with the
 time series logged at every plant step (as ``safl simulate`` does) and at a decimated
 rate (``simulate(..., log_period_s=...)``), interleaved; the figures of merit must be the
-same (they come from the quadrature, not from the logs).
+same (they come from the running integrals, not from the logs).
 
 Also: the Drake floor, the same discrete plant with a constant torque and nothing in
 Python (what no change in safl's code can go below).
