@@ -25,7 +25,9 @@ from __future__ import annotations
 import argparse
 import dataclasses as dc
 import os
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -108,8 +110,8 @@ def jacobian_costs(duration: float, reps: int = 3):
     """Cost of one closed-loop Jacobian at t = 1 s of the paper run: forward finite
     differences (Drake's default for the implicit integrators: N + 1 float evaluations,
     N = number of continuous states) against one AutoDiffXd evaluation with N partials.
-    Also the whole float run (Radau3 default settings) for its evaluation count."""
-    from pydrake.autodiffutils import InitializeAutoDiff
+    Also the whole float run (Radau3 default settings) for its evaluation count. The
+    measurement itself is ``bench_jacobian_scheme.jacobian_costs`` (CPU time)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from safl.models.scenario import load_scenario
@@ -124,38 +126,10 @@ def jacobian_costs(duration: float, reps: int = 3):
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, sc.robot.q0[k])
     sim.AdvanceTo(1.0)
-    d = loop.diagram
-    x0 = ctx.get_continuous_state_vector().CopyToVector()
-    N = len(x0)
-    work = ctx.Clone()
-    der = d.AllocateTimeDerivatives()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_jacobian_scheme import jacobian_costs as _jacobian_costs  # the one FD-vs-AD measurement
 
-    def f(x):
-        work.SetContinuousState(x)
-        d.CalcTimeDerivatives(work, der)
-        return der.CopyToVector()
-
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        f0 = f(x0)
-        A_fd = np.empty((N, N))
-        for k in range(N):
-            xp = x0.copy()
-            h = 1e-8 * max(1.0, abs(x0[k]))
-            xp[k] += h
-            A_fd[:, k] = (f(xp) - f0) / h
-    t_fd = (time.perf_counter() - t0) / reps
-    d_ad = d.ToAutoDiffXd()
-    ctx_ad = d_ad.CreateDefaultContext()
-    ctx_ad.SetTimeStateAndParametersFrom(ctx)
-    der_ad = d_ad.AllocateTimeDerivatives()
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        ctx_ad.SetContinuousState(InitializeAutoDiff(x0).reshape(-1))
-        d_ad.CalcTimeDerivatives(ctx_ad, der_ad)
-        A_ad = np.array([v.derivatives() for v in der_ad.CopyToVector()])
-    t_ad = (time.perf_counter() - t0) / reps
-    err = np.abs(A_ad - A_fd).max() / np.abs(A_ad).max()
+    t_fd, t_ad, err, N = _jacobian_costs(loop, ctx, reps)
     # the whole float run
     loop = build_closed_loop(sc)
     sim = Simulator(loop.diagram)
