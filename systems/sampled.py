@@ -206,6 +206,9 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         the module docstring, as :meth:`step` returns it), the copy of ``tau_applied``
         behind ``actuation`` with it."""
         state = np.asarray(state, dtype=float)
+        size = context.get_discrete_state(self._xd).size()
+        if state.shape != (size,):
+            raise ValueError(f"state: expected shape ({size},) (the layout of systems/sampled.py), got {state.shape}")
         context.get_mutable_discrete_state(self._xd).SetFromVector(state)
         context.get_mutable_discrete_state(self._tau_group).SetFromVector(state[self._i_tau:self._i_pend])
 

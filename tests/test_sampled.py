@@ -99,6 +99,8 @@ def test_running_integrals_of_one_update(sample_point, fused):
     np.testing.assert_array_equal(samp.get_output_port_actuation().Eval(ctx), tau_new)
     with pytest.raises(RuntimeError, match="quadrature=True"):
         plain.get_output_port_quadrature()
+    with pytest.raises(ValueError, match=r"state: expected shape"):
+        samp.write_state(ctx, new[:-2])
 
 
 def test_actuation_follows_the_update(sample_point):
