@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
 
 from safl.models.robot import ArmModel, add_robot
@@ -62,6 +62,9 @@ class ClosedLoop:
     #: the faults' systems and bodies (``None`` without faults); their values are context
     #: values (:meth:`~safl.systems.faults.PlantFaults.write`)
     faults: PlantFaults | None = None
+    #: the divergence guard inside the diagram (:class:`DivergenceGuard`), in a loop without
+    #: continuous state (else ``None``: :func:`simulate` guards with the simulator's monitor)
+    guard: "DivergenceGuard | None" = None
 
     def quadrature_values(self, root_context) -> tuple[float, float]:
         """``(int |e|^2 dt, int |tau|^2 dt)`` [m^2 s, N^2 m^2 s] up to the time of
@@ -142,6 +145,11 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
                                                       scenario.seed)
     if faults is not None:
         faults.connect(builder, plant, arm)
+    guard = None
+    if own_quadrature and not scenario.effort_beyond_gravity:  # a loop without continuous state
+        guard = builder.AddNamedSystem("divergence_guard", DivergenceGuard(controller.num_task,
+                                                                           scenario.max_task_error_m))
+        builder.Connect(controller.get_output_port_task_error(), guard.get_input_port_task_error())
     quad = None
     if not own_quadrature:
         quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
@@ -173,7 +181,7 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad, faults)
+    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad, faults, guard)
 
 
 def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
@@ -298,9 +306,58 @@ PROGRESS_PERIOD_S = 0.5
 
 #: Simulated time [s] between two divergence checks of the monitor: a step that ends less
 #: than this after the last checked one is not checked (every step of the continuous
-#: scenarios is longer; a 1 ms discrete plant is checked every 10th step), and the end of
-#: the run always is. A diverging run stops at most this much later, with the same message.
+#: scenarios is longer), and the end of the run always is. A diverging run stops at most
+#: this much later, with the same message. A loop without continuous state (a 1 ms discrete
+#: plant) is checked at this period by its :class:`DivergenceGuard` (every 10th step).
 MONITOR_PERIOD_S = 0.01
+
+
+def _task_error_message(e: np.ndarray, limit: float, t: float) -> str | None:
+    """The guard's message when ``|e| > limit`` (or ``e`` is not finite) at time ``t``, else ``None``."""
+    ne = math.sqrt(float(e @ e))  # = np.linalg.norm(e)
+    if not ne <= limit:
+        return f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s"
+    return None
+
+
+class DivergenceGuard(LeafSystem):
+    """The divergence guard of a closed loop without continuous state, inside its diagram.
+
+    Beside a discrete plant every simulator step is one 1 ms sample, and a simulator monitor
+    (a Python call after every step) cost 7-17 % of each step (benchmarks/README.md). This
+    system instead checks ``|e| <= max_task_error_m`` in a periodic publish event every
+    :data:`MONITOR_PERIOD_S` (the monitor's own rate: every 10th plant step) and raises a
+    ``RuntimeError`` naming the time, the signal and the threshold, which ends
+    ``AdvanceTo`` (in :func:`simulate`, or in any larger diagram that embeds the loop). It
+    also calls :attr:`progress` (throttled to :data:`PROGRESS_PERIOD_S` of wall time).
+
+    Ports: input ``task_error`` (``(m,)`` [m]); no outputs.
+    """
+
+    def __init__(self, num_task: int, max_task_error_m: float):
+        LeafSystem.__init__(self)
+        if not (math.isfinite(max_task_error_m) and max_task_error_m > 0):
+            raise ValueError(f"max_task_error_m: must be a finite value > 0 m, got {max_task_error_m}")
+        self.max_task_error_m = float(max_task_error_m)
+        #: ``progress(t)`` or ``None``; :func:`simulate` sets it for the length of a run
+        self.progress: Callable[[float], None] | None = None
+        self._last_report = -math.inf
+        self._e = self.DeclareVectorInputPort("task_error", int(num_task))
+        self.DeclarePeriodicPublishEvent(MONITOR_PERIOD_S, 0.0, self._check)
+
+    def get_input_port_task_error(self):
+        """Input: the controller's task error ``e`` [m]."""
+        return self._e
+
+    def _check(self, context):
+        t = context.get_time()
+        message = _task_error_message(self._e.Eval(context), self.max_task_error_m, t)
+        if message is not None:
+            raise RuntimeError(message)
+        if self.progress is not None and _time.perf_counter() - self._last_report >= PROGRESS_PERIOD_S:
+            self._last_report = _time.perf_counter()
+            self.progress(t)
+        return EventStatus.Succeeded()
 
 
 def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], None] | None = None):
@@ -325,11 +382,7 @@ def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], N
         x = root_context.get_continuous_state_vector().CopyToVector()
         if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):  # a finite sum: all finite
             return f"state became non-finite at t = {t:.6g} s"
-        e = error_port.Eval(ctrl.GetMyContextFromRoot(root_context))
-        ne = math.sqrt(float(e @ e))  # = np.linalg.norm(e)
-        if not ne <= limit:
-            return f"task error |e| = {ne:.3g} m exceeded max_task_error_m = {limit:g} m at t = {t:.6g} s"
-        return None
+        return _task_error_message(error_port.Eval(ctrl.GetMyContextFromRoot(root_context)), limit, t)
 
     def monitor(root_context):
         t = root_context.get_time()
@@ -443,7 +496,12 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     elif reused and scenario.faults.any():
         raise ValueError("loop: built without faults; scenario.faults switches some on (build a new closed loop)")
     monitor = _monitor(loop, scenario, progress)
-    simulator.set_monitor(monitor)
+    guard = loop.guard if loop.diagram.num_continuous_states() == 0 else None
+    if guard is None:
+        simulator.set_monitor(monitor)
+    else:  # the guard in the diagram checks (and reports progress) every MONITOR_PERIOD_S
+        guard.max_task_error_m = scenario.max_task_error_m
+        guard.progress, guard._last_report = progress, _time.perf_counter()
     simulator.Initialize()
     t0 = _time.perf_counter()
     interrupted = False
@@ -459,6 +517,9 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     except RuntimeError as err:
         raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "
                                       f"{err}") from err
+    finally:
+        if guard is not None:
+            guard.progress = None
     wall = _time.perf_counter() - t0
     integ = simulator.get_integrator()
     quad = loop.quadrature_values(context)

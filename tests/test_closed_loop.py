@@ -203,12 +203,14 @@ def test_divergence_guard_on_a_discrete_plant_and_at_the_end(monkeypatch):
     assert simulate(sc).sim_time_s == pytest.approx(0.5)
 
 
-def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
+@pytest.mark.parametrize("name", ["known-jacobian", "known-jacobian-discrete"])
+def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold(name):
     """The guard trips after t = 0 (|e| grows past a 1 mm limit during the transient) and the
     run stops with SimulationDivergedError naming the signal, the threshold and the time; a
     guard that named the Python controller instead of the diagram would crash the process
-    here (the test would not report at all)."""
-    sc = load_scenario("known-jacobian")
+    here (the test would not report at all). The discrete loop's guard is the
+    DivergenceGuard inside its diagram, the continuous loop's the simulator's monitor."""
+    sc = load_scenario(name)
     sc.duration_s = 5.0
     sc.max_task_error_m = 1e-3
     with pytest.raises(SimulationDivergedError) as info:
@@ -218,8 +220,45 @@ def test_divergence_guard_tripping_mid_run_raises_with_time_and_threshold():
     t_trip = float(msg.split("at t = ")[-1].split(" s")[0])
     assert 0.0 < t_trip < 5.0
     # negative control: with the scenario's own limit the same run completes
-    sc.max_task_error_m = load_scenario("known-jacobian").max_task_error_m
+    sc.max_task_error_m = load_scenario(name).max_task_error_m
     assert simulate(sc).sim_time_s == pytest.approx(5.0)
+
+
+def test_discrete_loop_carries_its_guard():
+    """The loop without continuous state holds a DivergenceGuard: embedded in a larger
+    diagram and run by a plain Simulator (no monitor, no runner code) it still stops with
+    the guard's one-line message; the guard reports progress every 10 ms of simulated time
+    (throttled by wall time); a continuous loop has no guard system (its monitor guards)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    import safl.analysis.simulation as simulation
+
+    sc = load_scenario("known-jacobian-discrete")
+    sc.duration_s, sc.max_task_error_m = 1.0, 1e-3
+    loop = simulation.build_closed_loop(sc)
+    assert loop.guard is not None and loop.diagram.num_continuous_states() == 0
+    outer = DiagramBuilder()
+    outer.AddNamedSystem("closed_loop", loop.diagram)
+    sim = Simulator(outer.Build())
+    ApplySimulatorConfig(sc.simulator, sim)
+    pc = loop.plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    for k, j in enumerate(loop.arm.joints):
+        j.set_angle(pc, sc.robot.q0[k])
+    with pytest.raises(RuntimeError, match=r"exceeded max_task_error_m = 0.001 m at t = 0\.0\d+ s"):
+        sim.AdvanceTo(sc.duration_s)
+    assert sim.get_context().get_time() < 0.1  # stopped at the trip, not at the end
+    seen = []
+    period = simulation.PROGRESS_PERIOD_S
+    simulation.PROGRESS_PERIOD_S = 0.0
+    try:
+        sc.max_task_error_m = 0.5
+        simulate(sc, progress=seen.append)
+    finally:
+        simulation.PROGRESS_PERIOD_S = period
+    assert len(seen) >= 100 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+    np.testing.assert_allclose(np.diff(seen[:-1]), 0.01, atol=1e-9)
+    assert simulation.build_closed_loop(load_scenario("known-jacobian")).guard is None
 
 
 def test_decimated_logging_keeps_the_figures_of_merit_of_a_discrete_plant():
@@ -240,10 +279,12 @@ def test_decimated_logging_keeps_the_figures_of_merit_of_a_discrete_plant():
             simulate(sc, log_period_s=bad)
 
 
-def test_ctrl_c_keeps_the_partial_run():
+@pytest.mark.parametrize("name", ["known-jacobian", "known-jacobian-discrete"])
+def test_ctrl_c_keeps_the_partial_run(name):
     """A KeyboardInterrupt during the integration (here raised from the progress callback at
-    t >= 1 s) ends the run early with its logs up to the last step and ``interrupted``."""
-    sc = load_scenario("known-jacobian")
+    t >= 1 s: the monitor's, or the discrete loop's guard's) ends the run early with its logs
+    up to the last step and ``interrupted``."""
+    sc = load_scenario(name)
     sc.duration_s = 5.0
     seen = []
 
@@ -259,7 +300,8 @@ def test_ctrl_c_keeps_the_partial_run():
         res = simulate(sc, progress=progress)
     finally:
         simulation.PROGRESS_PERIOD_S = period
-    assert res.interrupted and 1.0 <= res.sim_time_s < 5.0
+    # (the logs end at the last logged sample: with 10 ms logging, up to 10 ms before the interruption)
+    assert res.interrupted and 1.0 - sc.log_period_s - 1e-9 <= res.sim_time_s < 5.0
     assert res.t[-1] == res.sim_time_s and len(res.t) == len(res.tau) == len(res.e) == len(res.estimates)
     m = compute_metrics(res)
     assert m["interrupted"] is True and m["sim_time_s"] == res.sim_time_s
@@ -268,9 +310,11 @@ def test_ctrl_c_keeps_the_partial_run():
     assert not full.interrupted and full.sim_time_s == pytest.approx(5.0)
 
 
-def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path):
+@pytest.mark.parametrize("name", ["uncertain-jacobian", "known-jacobian-discrete"])
+def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path, name):
     """SIGINT to a running ``safl simulate``: exit code 130, one line saying so, and the
-    partial log and metrics written."""
+    partial log and metrics written (the discrete loop: the signal lands in a Python
+    callback of the diagram, there being no monitor)."""
     import json
     import signal
     import subprocess
@@ -280,7 +324,7 @@ def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path):
 
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from safl.cli import main; sys.exit(main())",
-                             "simulate", "--scenario", "uncertain-jacobian", "--duration", "3000", "--no-plots",
+                             "simulate", "--scenario", name, "--duration", "3000", "--no-plots",
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines = []
     # the progress display rewrites one line with '\r': read characters, not lines
