@@ -112,38 +112,18 @@ def jacobian_costs(duration: float, reps: int = 3):
     N = number of continuous states) against one AutoDiffXd evaluation with N partials.
     Also the whole float run (Radau3 default settings) for its evaluation count. The
     measurement itself is ``bench_jacobian_scheme.jacobian_costs`` (CPU time)."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-
     from safl.models.scenario import load_scenario
-    from safl.analysis.simulation import build_closed_loop
 
-    sc = dc.replace(load_scenario("known-jacobian"), duration_s=duration)
-    loop = build_closed_loop(sc)
-    sim = Simulator(loop.diagram)
-    ApplySimulatorConfig(sc.simulator, sim)
-    ctx = sim.get_mutable_context()
-    pc = loop.plant.GetMyMutableContextFromRoot(ctx)
-    for k, j in enumerate(loop.arm.joints):
-        j.set_angle(pc, sc.robot.q0[k])
-    sim.AdvanceTo(1.0)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_jacobian_scheme import jacobian_costs as _jacobian_costs  # the one FD-vs-AD measurement
+    from bench_jacobian_scheme import radau_run
 
-    t_fd, t_ad, err, N = _jacobian_costs(loop, ctx, reps)
-    # the whole float run
-    loop = build_closed_loop(sc)
-    sim = Simulator(loop.diagram)
-    ApplySimulatorConfig(sc.simulator, sim)
-    c = sim.get_mutable_context()
-    pc = loop.plant.GetMyMutableContextFromRoot(c)
-    for k, j in enumerate(loop.arm.joints):
-        j.set_angle(pc, sc.robot.q0[k])
-    sim.Initialize()
-    t0 = time.perf_counter()
-    sim.AdvanceTo(duration)
-    wall = time.perf_counter() - t0
-    integ = sim.get_integrator()
-    return N, t_fd, t_ad, err, integ.get_num_derivative_evaluations(), integ.get_num_steps_taken(), wall
+    sc = dc.replace(load_scenario("known-jacobian"), duration_s=1.0)
+    _, _, loop, sim = radau_run(sc)  # to t = 1 s
+    t_fd, t_ad, err, N = _jacobian_costs(loop, sim.get_context(), reps)
+    cpu, stats, _, _ = radau_run(dc.replace(sc, duration_s=duration))  # the whole float run
+    return (N, t_fd, t_ad, err, int(stats["integrator_num_derivative_evaluations"]),
+            int(stats["integrator_num_steps_taken"]), cpu)
 
 
 def main():
@@ -160,13 +140,13 @@ def main():
             ns, tf, ta = eval_cost(n, m, args.calls, rng)
             print(f"({n}, {m}) | {ns} | {1e6 * tf:.1f} | {1e3 * ta:.1f}")
     if args.part in ("jacobian", "all"):
-        N, t_fd, t_ad, err, evals, steps, wall = jacobian_costs(args.duration)
+        N, t_fd, t_ad, err, evals, steps, cpu = jacobian_costs(args.duration)
         print(f"\nclosed-loop Jacobian (known-jacobian, t = 1 s, N = {N} states):")
         print(f"  forward differences ({N + 1} float evaluations): {1e3 * t_fd:.1f} ms")
         print(f"  AutoDiffXd (one evaluation, {N} partials):        {1e3 * t_ad:.1f} ms  (ratio {t_ad / t_fd:.1f}x)")
         print(f"  max |A_ad - A_fd| / max |A_ad| = {err:.2e}")
         print(f"Radau3 default run, {args.duration:g} s: {evals} derivative evaluations, {steps} steps, "
-              f"{wall:.2f} s wall")
+              f"{cpu:.2f} s CPU")
     print(f"load average: {os.getloadavg()}")
 
 
