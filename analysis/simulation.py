@@ -10,10 +10,9 @@ path of ``safl simulate``, ``safl reproduce`` and ``safl montecarlo``.
 
 from __future__ import annotations
 
-import copy
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -428,15 +427,10 @@ def loop_structure(scenario: Scenario) -> Scenario:
     on one loop (:func:`simulate`'s ``loop``), if :func:`reusable_across_seeds`. With
     ``effort_beyond_gravity`` the masses stay (the meter's gravity model is the loop's
     default one)."""
-    out = copy.deepcopy(scenario)
-    out.seed = 0
+    faults = fault_structure(scenario.faults)
     if scenario.effort_beyond_gravity:
-        masses = (scenario.faults.payload_kg, scenario.faults.link_mass_scale)
-        out.faults = fault_structure(scenario.faults)
-        out.faults.payload_kg, out.faults.link_mass_scale = masses
-    else:
-        out.faults = fault_structure(scenario.faults)
-    return out
+        faults.payload_kg, faults.link_mass_scale = scenario.faults.payload_kg, scenario.faults.link_mass_scale
+    return replace(scenario, seed=0, faults=faults)
 
 
 def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,

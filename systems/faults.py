@@ -294,7 +294,7 @@ class PlantFaults:
         self.payload = None
         self.friction = None
         self.pickup = None
-        self._links = []  # (body, default mass at the built link_mass_scale)
+        self._links = []  # the arm's bodies (their default masses are at the built link_mass_scale)
 
     def add_bodies(self, plant, arm) -> None:
         """Adds the payload body to the un-finalized ``plant`` (call before ``Finalize``)."""

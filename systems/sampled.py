@@ -139,10 +139,11 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             self._fused_gains = (np.array(self.K_r, dtype=float), np.array(law.default_parameters(), dtype=float),
                                  np.array(compensator.kernel_gains(None), dtype=float))
             self._o_dot = 2 * (n + m) + 4  # start of theta_dot in the kernel's output
-        # the arguments of sampled_afl_euler after (state, plant_state, desired), when the periodic
-        # update is that one compiled call (the fused path, Euler, no external task sensor)
+        # the arguments of sampled_afl_euler after (state, plant_state, desired), when an Euler
+        # update is that one compiled call (the fused path; the periodic update also needs no
+        # external task sensor)
         self._euler_args = None
-        if self._fused is not None and scheme == "euler" and not measured_task_input:
+        if self._fused is not None and scheme == "euler":
             _, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
             self._euler_args = (*self._fused_gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma,
                                 self.period_s, self.delay_samples, int(quadrature))
@@ -265,12 +266,9 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
     def _step_fused(self, state, plant_state, desired):
         """:meth:`step` by the one-call kernel; ``None`` to fall back to the numpy path."""
         ne, n, T = self.num_estimates, self.num_joints, self.period_s
-        if self.scheme == "euler":  # the whole update in one compiled call
-            kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
-            K_r, alpha, gains = self._fused_gains
+        if self._euler_args is not None:  # the whole update in one compiled call
             new = np.empty_like(state)
-            status = sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, iparams, fparams,
-                                       bounds, fixed, min_sigma, T, self.delay_samples, int(self.has_quadrature), new)
+            status = sampled_afl_euler(state, plant_state, desired, *self._euler_args, new)
             return new if status == STATUS_OK else None
         theta = np.ascontiguousarray(state[:ne])
         out = self._rhs_fused(theta, plant_state, desired)
@@ -352,7 +350,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
     def _periodic_update(self, context, discrete_state):
         # (called at every sample: the fast path keeps its Python work to a few calls)
         args = self._euler_args
-        if args is not None:  # the whole update compiled, written straight into the next discrete state
+        if args is not None and self._task_port is None:  # the whole update compiled, into the next state
             new = discrete_state.get_mutable_value(self._i_xd)
             status = sampled_afl_euler(context.get_discrete_state(self._xd).get_value(), self._state_port.Eval(context),
                                        self._desired_port.Eval(context), *args, new)
