@@ -108,9 +108,17 @@ def _validate(target: float, bracket, rtol: float, max_evaluations: int):
     return a, b
 
 
-def match_effort(scenario: Scenario, target: float, *, bracket=DEFAULT_BRACKET, rtol: float = EFFORT_RTOL,
-                 max_evaluations: int = 12, progress: Callable[[EffortEvaluation], None] | None = None,
-                 run: Callable[[Scenario], SimulationResult] = simulate, metric: str = "int_tau2") -> EffortMatch:
+def match_effort(
+    scenario: Scenario,
+    target: float,
+    *,
+    bracket=DEFAULT_BRACKET,
+    rtol: float = EFFORT_RTOL,
+    max_evaluations: int = 12,
+    progress: Callable[[EffortEvaluation], None] | None = None,
+    run: Callable[[Scenario], SimulationResult] = simulate,
+    metric: str = "int_tau2",
+) -> EffortMatch:
     """Finds ``s`` in ``bracket`` with ``|metric(s K_base) - target| <= rtol * target``.
 
     Args:
@@ -146,8 +154,9 @@ def match_effort(scenario: Scenario, target: float, *, bracket=DEFAULT_BRACKET, 
         sc.gains.K_r = [float(v) for v in s * K_base]
         try:
             res = run(sc)
-            ev = EffortEvaluation(s, list(sc.gains.K_r), float(res.int_tau2), float(res.int_e2),
-                                  value=float(getattr(res, metric)))
+            ev = EffortEvaluation(
+                s, list(sc.gains.K_r), float(res.int_tau2), float(res.int_e2), value=float(getattr(res, metric))
+            )
             results[s] = res
         except SimulationDivergedError as err:
             ev = EffortEvaluation(s, list(sc.gains.K_r), None, None, str(err))
@@ -165,19 +174,35 @@ def match_effort(scenario: Scenario, target: float, *, bracket=DEFAULT_BRACKET, 
         if ev is None:  # no match: report the closest
             ev = min(valid, key=lambda e: abs(e.value - target)) if valid else evals[0]
         if matched:
-            msg = (f"matched at K = {ev.scale:.4g} x K_base ({metric} {ev.value:.6g} vs target {target:.6g}, "
-                   f"{100 * (ev.value / target - 1):+.2f} %; range over [{a:g}, {b:g}]: "
-                   f"[{rng[0]:.6g}, {rng[1]:.6g}])")
+            msg = (
+                f"matched at K = {ev.scale:.4g} x K_base ({metric} {ev.value:.6g} vs target {target:.6g}, "
+                f"{100 * (ev.value / target - 1):+.2f} %; range over [{a:g}, {b:g}]: "
+                f"[{rng[0]:.6g}, {rng[1]:.6g}])"
+            )
         else:
-            msg = (f"no match in [{a:g}, {b:g}]: {metric} in [{rng[0]:.6g}, {rng[1]:.6g}], target {target:.6g} "
-                   f"(rtol {100 * rtol:g} %)")
+            msg = (
+                f"no match in [{a:g}, {b:g}]: {metric} in [{rng[0]:.6g}, {rng[1]:.6g}], target {target:.6g} "
+                f"(rtol {100 * rtol:g} %)"
+            )
             failed = [e for e in evals if e.error]
             if failed:
                 msg += f"; {len(failed)} run(s) diverged"
-        return EffortMatch(matched=matched, scale=ev.scale, K_r=ev.K_r, target=float(target),
-                           int_tau2=ev.int_tau2, int_e2=ev.int_e2, bracket=(a, b), rtol=rtol,
-                           achieved_range=rng, evaluations=evals, message=msg, result=results.get(ev.scale),
-                           metric=metric, value=ev.value)
+        return EffortMatch(
+            matched=matched,
+            scale=ev.scale,
+            K_r=ev.K_r,
+            target=float(target),
+            int_tau2=ev.int_tau2,
+            int_e2=ev.int_e2,
+            bracket=(a, b),
+            rtol=rtol,
+            achieved_range=rng,
+            evaluations=evals,
+            message=msg,
+            result=results.get(ev.scale),
+            metric=metric,
+            value=ev.value,
+        )
 
     def sign_change():
         pts = sorted((e for e in evals if e.value is not None), key=lambda e: e.scale)

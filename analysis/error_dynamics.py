@@ -49,8 +49,9 @@ def estimated_jacobian_dot(chain: PlanarChain, q, qdot, phi, phi_dot) -> np.ndar
     l_k [-sin th_k, cos th_k]``, ``th_k = th_k^0 + sum_{i <= k} s_i q_i``)."""
     th = chain.angles(q)
     om = np.cumsum(chain.signs * np.asarray(qdot))
-    cols = (np.vstack([-np.cos(th), -np.sin(th)]) * (np.asarray(phi) * om)
-            + np.vstack([-np.sin(th), np.cos(th)]) * np.asarray(phi_dot))
+    cols = np.vstack([-np.cos(th), -np.sin(th)]) * (np.asarray(phi) * om) + np.vstack(
+        [-np.sin(th), np.cos(th)]
+    ) * np.asarray(phi_dot)
     return np.cumsum(cols[:, ::-1], axis=1)[:, ::-1] * chain.signs
 
 
@@ -94,8 +95,16 @@ class Case:
             negative control of the analysis).
     """
 
-    def __init__(self, model: PlantModel, alpha, law: str = "known", kinematic=None,
-                 subtask_g: Callable | None = None, true_lengths=None, phi_update_sign: float = 1.0):
+    def __init__(
+        self,
+        model: PlantModel,
+        alpha,
+        law: str = "known",
+        kinematic=None,
+        subtask_g: Callable | None = None,
+        true_lengths=None,
+        phi_update_sign: float = 1.0,
+    ):
         if law not in ("known", "uncertain", "redundant"):
             raise ValueError(f"law: expected known, uncertain or redundant, got {law!r}")
         self.model = model
@@ -106,15 +115,13 @@ class Case:
         self.true_lengths = None if true_lengths is None else np.asarray(true_lengths, float)
         self.phi_update_sign = float(phi_update_sign)
         arm = model.arm
-        self.chain = planar_chain_from_plant(model.plant, arm.joints, arm.end_effector_frame, arm.p_EP,
-                                             arm.task_axes)
+        self.chain = planar_chain_from_plant(model.plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         if law == "uncertain":
             if kinematic is None:
                 raise ValueError("kinematic: the uncertain case needs the kinematic adaptation config")
             self.Gamma_J = np.asarray(kinematic.Gamma_J, float)
             s = len(self.Gamma_J)
-            self.l_bounds = BoxBounds.make(kinematic.l_min, kinematic.l_max, kinematic.layer, s,
-                                           "kinematic_adaptation")
+            self.l_bounds = BoxBounds.make(kinematic.l_min, kinematic.l_max, kinematic.layer, s, "kinematic_adaptation")
         if law == "redundant" and subtask_g is None:
             raise ValueError("subtask_g: the redundant case needs g(q) of (60)")
 
@@ -184,8 +191,9 @@ class Case:
             extra = {"J_pinv": Jp, "Ng": ng}
         r = s - v
         f = M @ sdot + C @ s + G + m.friction(v)  # (12), (41), (57)
-        return ErrorState(e=e, edot=edot, r=r, s=s, sdot=sdot, A=A, J=J, M=M, C=C, Mdot=Mdot, G=G, f=f,
-                          x=x, xdot=xdot, extra=extra)
+        return ErrorState(
+            e=e, edot=edot, r=r, s=s, sdot=sdot, A=A, J=J, M=M, C=C, Mdot=Mdot, G=G, f=f, x=x, xdot=xdot, extra=extra
+        )
 
 
 def chi_vector(st: ErrorState, x_d, xd_d, xdd_d) -> np.ndarray:
@@ -193,8 +201,9 @@ def chi_vector(st: ErrorState, x_d, xd_d, xdd_d) -> np.ndarray:
     return np.concatenate([st.x, st.xdot, x_d, xd_d, xdd_d])
 
 
-def case_for_scenario(scenario, model: PlantModel, *, gains=None, kinematic=None, subtask=None,
-                      phi_update_sign: float = 1.0) -> Case:
+def case_for_scenario(
+    scenario, model: PlantModel, *, gains=None, kinematic=None, subtask=None, phi_update_sign: float = 1.0
+) -> Case:
     """The :class:`Case` of a scenario's law (the plant's true link lengths for (45)).
 
     ``gains``, ``kinematic`` and ``subtask`` override the scenario's (the analysis' *assumed*
@@ -203,8 +212,15 @@ def case_for_scenario(scenario, model: PlantModel, *, gains=None, kinematic=None
     kinematic = scenario.kinematic_adaptation if kinematic is None else kinematic
     subtask = scenario.subtask if subtask is None else subtask
     g = subtask_function(subtask, model) if scenario.law == "redundant" else None
-    return Case(model, gains.alpha, scenario.law, kinematic=kinematic if scenario.law == "uncertain" else None,
-                subtask_g=g, true_lengths=model.arm.link_lengths, phi_update_sign=phi_update_sign)
+    return Case(
+        model,
+        gains.alpha,
+        scenario.law,
+        kinematic=kinematic if scenario.law == "uncertain" else None,
+        subtask_g=g,
+        true_lengths=model.arm.link_lengths,
+        phi_update_sign=phi_update_sign,
+    )
 
 
 def subtask_function(subtask, model: PlantModel) -> Callable:

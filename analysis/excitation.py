@@ -52,8 +52,7 @@ from safl.systems.serial_chain import serial_chain_from_plant, true_offset_param
 from safl.systems.uncertain import planar_chain_from_plant
 
 #: Keys this module adds to the metrics of an uncertain-Jacobian run.
-METRIC_KEYS = ("excitation_lambda_min", "excitation_eigs", "link_length_error_final",
-               "predicted_convergence_exponent")
+METRIC_KEYS = ("excitation_lambda_min", "excitation_eigs", "link_length_error_final", "predicted_convergence_exponent")
 
 
 @lru_cache(maxsize=8)
@@ -66,8 +65,9 @@ def _chain_and_lengths(variant: str):
     if variant in VARIANTS:
         chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         return chain, np.asarray(arm.link_lengths, dtype=float)
-    chain = serial_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes,
-                                    parameterization="lengths")
+    chain = serial_chain_from_plant(
+        plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes, parameterization="lengths"
+    )
     true = true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
     return chain, np.asarray(true, dtype=float)
 
@@ -81,8 +81,10 @@ def regressor_series(res: SimulationResult) -> np.ndarray:
     """``W_J(q, qdot)`` (36) at every logged step, shape ``(num_samples, 2, s)`` [rad/s]."""
     chain, _ = _chain_and_lengths(res.scenario.robot.variant)
     if res.q.shape[1] != chain.num_links:
-        raise ValueError(f"res.q: expected {chain.num_links} joint columns for variant "
-                         f"{res.scenario.robot.variant!r}, got {res.q.shape[1]}")
+        raise ValueError(
+            f"res.q: expected {chain.num_links} joint columns for variant "
+            f"{res.scenario.robot.variant!r}, got {res.q.shape[1]}"
+        )
     return np.stack([chain.regressor(q, v) for q, v in zip(res.q, res.v)])
 
 
@@ -159,8 +161,9 @@ def desired_path_gramian(scenario, dt: float = 0.01) -> np.ndarray:
         raise ValueError(f"dt: must be > 0 s, got {dt}")
     chain, lengths = _chain_and_lengths(scenario.robot.variant)
     if chain.num_links != 2:
-        raise ValueError(f"desired_path_gramian: needs a 2-link chain, variant {scenario.robot.variant!r} has "
-                         f"{chain.num_links}")
+        raise ValueError(
+            f"desired_path_gramian: needs a 2-link chain, variant {scenario.robot.variant!r} has {chain.num_links}"
+        )
     l1, l2 = lengths
     th0 = chain.angles(np.asarray(scenario.robot.q0, dtype=float))
     branch = 1.0 if np.sin(th0[1] - th0[0]) >= 0 else -1.0
@@ -172,8 +175,10 @@ def desired_path_gramian(scenario, dt: float = 0.01) -> np.ndarray:
         d = x_d - chain.base
         c = (d @ d - l1**2 - l2**2) / (2 * l1 * l2)
         if not abs(c) < 1.0:
-            raise ValueError(f"trajectory: x_d({ti:.3g} s) = {np.round(x_d, 4).tolist()} m is outside the reachable "
-                             f"annulus (or on its edge) of the arm with links {lengths.tolist()} m")
+            raise ValueError(
+                f"trajectory: x_d({ti:.3g} s) = {np.round(x_d, 4).tolist()} m is outside the reachable "
+                f"annulus (or on its edge) of the arm with links {lengths.tolist()} m"
+            )
         phi = branch * np.arccos(c)
         th1 = np.arctan2(d[1], d[0]) - np.arctan2(l2 * np.sin(phi), l1 + l2 * np.cos(phi))
         th = np.array([th1, th1 + phi])
@@ -204,8 +209,11 @@ def excitation_metrics(res: SimulationResult) -> dict:
         "excitation_lambda_min": float(eig[0]),
         "excitation_eigs": [float(v) for v in eig],
         "link_length_error_final": link_length_error_final(res) if has_state else None,
-        "predicted_convergence_exponent": (predicted_convergence_exponent(
-            res.scenario.kinematic_adaptation.Gamma_J, res.scenario.gains.alpha, G) if has_state else None),
+        "predicted_convergence_exponent": (
+            predicted_convergence_exponent(res.scenario.kinematic_adaptation.Gamma_J, res.scenario.gains.alpha, G)
+            if has_state
+            else None
+        ),
     }
 
 
@@ -216,17 +224,23 @@ def fig6_caption(res: SimulationResult) -> str:
     est = link_length_estimates(res)[-1]
     true = true_link_lengths(res)
     err = m["link_length_error_final"]
-    outcome = ("the estimates converge to the true lengths" if err < 0.05 else
-               "the estimates do not converge within the run")
+    outcome = (
+        "the estimates converge to the true lengths" if err < 0.05 else "the estimates do not converge within the run"
+    )
     tr = s.trajectory
-    path = ("the paper's trajectory (50)" if tr.kind == "paper" else
-            f"a circle of radius {tr.radius:g} m about ({tr.center[0]:g}, {tr.center[1]:g}) m at {tr.rate:g} rad/s")
-    return (f"Fig. 6 ({s.name}, {s.controller}, seed {s.seed}): link-length estimates l_hat_k(t) (solid) against "
-            f"the true lengths (dashed) over {res.t[-1]:g} s of {path}, Gamma_J = diag{tuple(s.kinematic_adaptation.Gamma_J)}. "
-            f"Measured excitation lambda_min(int W_J^T W_J dt) = {m['excitation_lambda_min']:.3g} rad^2/s, "
-            f"predicted contraction exponent min(Gamma_J) lambda_min / max(alpha) = "
-            f"{m['predicted_convergence_exponent']:.3g}; at the end l_hat = ({', '.join(f'{v:.4f}' for v in est)}) m "
-            f"against ({', '.join(f'{v:.2f}' for v in true)}) m, link_length_error_final = {err:.3g}: {outcome}.")
+    path = (
+        "the paper's trajectory (50)"
+        if tr.kind == "paper"
+        else f"a circle of radius {tr.radius:g} m about ({tr.center[0]:g}, {tr.center[1]:g}) m at {tr.rate:g} rad/s"
+    )
+    return (
+        f"Fig. 6 ({s.name}, {s.controller}, seed {s.seed}): link-length estimates l_hat_k(t) (solid) against "
+        f"the true lengths (dashed) over {res.t[-1]:g} s of {path}, Gamma_J = diag{tuple(s.kinematic_adaptation.Gamma_J)}. "
+        f"Measured excitation lambda_min(int W_J^T W_J dt) = {m['excitation_lambda_min']:.3g} rad^2/s, "
+        f"predicted contraction exponent min(Gamma_J) lambda_min / max(alpha) = "
+        f"{m['predicted_convergence_exponent']:.3g}; at the end l_hat = ({', '.join(f'{v:.4f}' for v in est)}) m "
+        f"against ({', '.join(f'{v:.2f}' for v in true)}) m, link_length_error_final = {err:.3g}: {outcome}."
+    )
 
 
 def plot_fig6(res: SimulationResult, path: str | Path) -> tuple[Path, str]:
@@ -238,7 +252,11 @@ def plot_fig6(res: SimulationResult, path: str | Path) -> tuple[Path, str]:
     from safl.analysis import plots  # matplotlib only when a figure is drawn
 
     caption = fig6_caption(res)
-    fig = plots.link_lengths_figure(res.t, link_length_estimates(res), true_link_lengths(res),
-                                    f"Estimates of link lengths, {res.scenario.name}",
-                                    caption="\n".join(textwrap.wrap(caption, 120)))
+    fig = plots.link_lengths_figure(
+        res.t,
+        link_length_estimates(res),
+        true_link_lengths(res),
+        f"Estimates of link lengths, {res.scenario.name}",
+        caption="\n".join(textwrap.wrap(caption, 120)),
+    )
     return plots.save(fig, Path(path)), caption

@@ -73,6 +73,7 @@ def trajectory_family(trajectory_config):
     def ev(t, shift):
         x, xd, xdd = trajectory.evaluate(t)
         return x + shift, xd, xdd
+
     return ev, trajectory_period(trajectory)
 
 
@@ -174,23 +175,45 @@ class IdealParameters:
 
     def summary(self) -> dict:
         """The fit's figures (errors, sample sizes, cost, largest parameters) as a JSON-ready dict."""
-        return {"eps_bar": self.eps_bar, "eps_max_fit": self.eps_max_fit,
-                "eps_max_validation": self.eps_max_validation, "eps_rms_fit": self.eps_rms_fit,
-                "f_rms": self.f_rms, "num_fit": self.spec.num_fit, "num_validation": self.spec.num_validation,
-                "seed": self.spec.seed, "e_radius": self.spec.e_radius, "edot_radius": self.spec.edot_radius,
-                "x0_box": self.spec.x0_box, "eps_margin": self.spec.eps_margin,
-                "cost_initial": self.cost_initial, "cost_final": self.cost_final, "nfev": self.nfev,
-                "w_abs_max": float(np.abs(self.w).max()), "p_abs_max": float(np.abs(self.p).max()),
-                "delta_range": [float(self.delta.min()), float(self.delta.max())]}
+        return {
+            "eps_bar": self.eps_bar,
+            "eps_max_fit": self.eps_max_fit,
+            "eps_max_validation": self.eps_max_validation,
+            "eps_rms_fit": self.eps_rms_fit,
+            "f_rms": self.f_rms,
+            "num_fit": self.spec.num_fit,
+            "num_validation": self.spec.num_validation,
+            "seed": self.spec.seed,
+            "e_radius": self.spec.e_radius,
+            "edot_radius": self.spec.edot_radius,
+            "x0_box": self.spec.x0_box,
+            "eps_margin": self.spec.eps_margin,
+            "cost_initial": self.cost_initial,
+            "cost_final": self.cost_final,
+            "nfev": self.nfev,
+            "w_abs_max": float(np.abs(self.w).max()),
+            "p_abs_max": float(np.abs(self.p).max()),
+            "delta_range": [float(self.delta.min()), float(self.delta.max())],
+        }
 
 
 def inner_bounds(gains, a: int, n: int, b: int) -> tuple[np.ndarray, np.ndarray]:
     """The projection's inner set for ``[vec(w), p, Delta]``."""
     pc = gains.projection
-    lo = np.concatenate([np.full(a * n, -pc.w_max + pc.w_layer), np.full(b, -pc.p_max + pc.p_layer),
-                         np.full(b, pc.delta_min + pc.delta_layer)])
-    hi = np.concatenate([np.full(a * n, pc.w_max - pc.w_layer), np.full(b, pc.p_max - pc.p_layer),
-                         np.full(b, pc.delta_max - pc.delta_layer)])
+    lo = np.concatenate(
+        [
+            np.full(a * n, -pc.w_max + pc.w_layer),
+            np.full(b, -pc.p_max + pc.p_layer),
+            np.full(b, pc.delta_min + pc.delta_layer),
+        ]
+    )
+    hi = np.concatenate(
+        [
+            np.full(a * n, pc.w_max - pc.w_layer),
+            np.full(b, pc.p_max - pc.p_layer),
+            np.full(b, pc.delta_max - pc.delta_layer),
+        ]
+    )
     return lo, hi
 
 
@@ -213,8 +236,8 @@ def fit_network(net: FuzzyNetwork, sample: Sample, validation: Sample, gains, sp
             h = max((xmax[idx[0]] - xmin[idx[0]]) / (L - 1), 1e-12)
             d0[idx] = 1.0 / h
             start += L
-            d0[idx] = np.clip(d0[idx], lo[a * n + b:][idx], hi[a * n + b:][idx])
-            p0[idx] = np.clip(c * d0[idx], lo[a * n:a * n + b][idx], hi[a * n:a * n + b][idx])
+            d0[idx] = np.clip(d0[idx], lo[a * n + b :][idx], hi[a * n + b :][idx])
+            p0[idx] = np.clip(c * d0[idx], lo[a * n : a * n + b][idx], hi[a * n : a * n + b][idx])
     phi0 = net.evaluate_batch(p0, d0, sample.chi)[0]
     w0 = np.zeros((a, n))
     for k in range(n):
@@ -226,7 +249,7 @@ def fit_network(net: FuzzyNetwork, sample: Sample, validation: Sample, gains, sp
     param = net.rule_parameter_index()
 
     def unpack(x):
-        return x[: a * n].reshape(a, n), x[a * n:a * n + b], x[a * n + b:]
+        return x[: a * n].reshape(a, n), x[a * n : a * n + b], x[a * n + b :]
 
     def residual(x):
         w, p, d = unpack(x)
@@ -237,7 +260,7 @@ def fit_network(net: FuzzyNetwork, sample: Sample, validation: Sample, gains, sp
         phi, Dp, DD = net.evaluate_batch(p, d, sample.chi)
         Jm = np.zeros((N, n, a * n + 2 * b))
         for k in range(n):
-            Jm[:, k, k: a * n: n] = phi  # d res_k / d w[i, k]
+            Jm[:, k, k : a * n : n] = phi  # d res_k / d w[i, k]
         for l in range(net.m):
             for k in range(n):
                 # d res_k / d p_j = sum_{i: param[i,l] = j} w[i,k] Dp[:, i, l]
@@ -250,20 +273,43 @@ def fit_network(net: FuzzyNetwork, sample: Sample, validation: Sample, gains, sp
         return Jm.reshape(N * n, -1)
 
     c0 = 0.5 * float(residual(x0) @ residual(x0))
-    sol = least_squares(residual, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                        tr_solver="lsmr", max_nfev=spec.max_nfev, ftol=1e-8, xtol=1e-8, gtol=1e-8)
+    sol = least_squares(
+        residual,
+        x0,
+        jac=jac,
+        bounds=(lo, hi),
+        method="trf",
+        x_scale="jac",
+        tr_solver="lsmr",
+        max_nfev=spec.max_nfev,
+        ftol=1e-8,
+        xtol=1e-8,
+        gtol=1e-8,
+    )
     w, p, d = unpack(sol.x)
     eps_fit = np.linalg.norm(sample.f - net.evaluate_batch(p, d, sample.chi)[0] @ w, axis=1)
     eps_val = np.linalg.norm(validation.f - net.evaluate_batch(p, d, validation.chi)[0] @ w, axis=1)
     chis = np.vstack([sample.chi, validation.chi])
     emax = float(max(eps_fit.max(), eps_val.max()))
     return IdealParameters(
-        w=w.copy(), p=p.copy(), delta=d.copy(), eps_bar=emax * (1.0 + spec.eps_margin),
-        eps_max_fit=float(eps_fit.max()), eps_max_validation=float(eps_val.max()),
-        eps_rms_fit=float(np.sqrt(np.mean(eps_fit ** 2))),
-        f_rms=float(np.sqrt(np.mean(np.sum(sample.f ** 2, axis=1)))),
-        chi_abs_max=np.abs(chis).max(axis=0), chi_min=chis.min(axis=0), chi_max=chis.max(axis=0),
-        spec=spec, cost_initial=c0, cost_final=float(sol.cost), nfev=int(sol.nfev), lower=lo, upper=hi)
+        w=w.copy(),
+        p=p.copy(),
+        delta=d.copy(),
+        eps_bar=emax * (1.0 + spec.eps_margin),
+        eps_max_fit=float(eps_fit.max()),
+        eps_max_validation=float(eps_val.max()),
+        eps_rms_fit=float(np.sqrt(np.mean(eps_fit**2))),
+        f_rms=float(np.sqrt(np.mean(np.sum(sample.f**2, axis=1)))),
+        chi_abs_max=np.abs(chis).max(axis=0),
+        chi_min=chis.min(axis=0),
+        chi_max=chis.max(axis=0),
+        spec=spec,
+        cost_initial=c0,
+        cost_final=float(sol.cost),
+        nfev=int(sol.nfev),
+        lower=lo,
+        upper=hi,
+    )
 
 
 def _fit_key(scenario, spec: SampleSpec) -> str:
@@ -276,8 +322,9 @@ def _fit_key(scenario, spec: SampleSpec) -> str:
 _FIT_CACHE: dict = {}
 
 
-def ideal_parameters(scenario, model: PlantModel | None = None, spec: SampleSpec | None = None,
-                     gains=None) -> tuple[IdealParameters, FuzzyNetwork, Case]:
+def ideal_parameters(
+    scenario, model: PlantModel | None = None, spec: SampleSpec | None = None, gains=None
+) -> tuple[IdealParameters, FuzzyNetwork, Case]:
     """The fit for ``scenario`` (cached per process by the scenario's plant/gains and ``spec``).
 
     ``gains`` overrides the scenario's gains for the projection bounds and network size

@@ -66,11 +66,25 @@ def linearization_diagram(scenario: Scenario):
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     arm = add_planar_arm(plant, scenario.robot.variant)
     plant.Finalize()
-    options = ControllerOptions(subtask=scenario.subtask, kinematic_adaptation=scenario.kinematic_adaptation,
-                                reference_trajectory=make_trajectory(scenario.trajectory))
-    ctrl = builder.AddSystem(make_task_space_controller(
-        plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, law=scenario.law,
-        controller=scenario.controller, config=scenario.gains, seed=scenario.seed, options=options))
+    options = ControllerOptions(
+        subtask=scenario.subtask,
+        kinematic_adaptation=scenario.kinematic_adaptation,
+        reference_trajectory=make_trajectory(scenario.trajectory),
+    )
+    ctrl = builder.AddSystem(
+        make_task_space_controller(
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            p_EP=arm.p_EP,
+            task_axes=arm.task_axes,
+            law=scenario.law,
+            controller=scenario.controller,
+            config=scenario.gains,
+            seed=scenario.seed,
+            options=options,
+        )
+    )
     desired = builder.AddSystem(PassThrough(ctrl.get_input_port_desired_trajectory().size()))
     builder.ExportInput(desired.get_input_port(), "desired_trajectory")
     connect_task_space_controller(builder, plant, ctrl, desired.get_output_port(), arm.joints)
@@ -103,14 +117,23 @@ def predicted_modes(scenario: Scenario, plant, joints, context, r: np.ndarray) -
     M = plant.CalcMassMatrix(plant.GetMyContextFromRoot(context))[np.ix_(vi, vi)]
     pd = np.sort(scipy.linalg.eigvals(np.diag(g.K_r), M).real)[::-1]
     rn = float(np.linalg.norm(r))
-    out = [{"mode": f"joint-space PD {k + 1}", "predicted": -float(v), "set_by": "K_r, M(q) (rotor inertia)"}
-           for k, v in enumerate(pd)]
-    out += [{"mode": f"task-space {k + 1}", "predicted": -float(a), "set_by": f"alpha_{k + 1}"}
-            for k, a in enumerate(g.alpha)]
-    out += [{"mode": "leakage of w_hat (16)", "predicted": -g.Gamma_w * g.k_w * rn, "set_by": "Gamma_w k_w |r|"},
-            {"mode": "leakage of Delta_hat (17)", "predicted": -g.Gamma_delta * g.k_delta * rn,
-             "set_by": "Gamma_Delta k_Delta |r|"},
-            {"mode": "leakage of p_hat (18)", "predicted": -g.Gamma_p * g.k_p * rn, "set_by": "Gamma_p k_p |r|"}]
+    out = [
+        {"mode": f"joint-space PD {k + 1}", "predicted": -float(v), "set_by": "K_r, M(q) (rotor inertia)"}
+        for k, v in enumerate(pd)
+    ]
+    out += [
+        {"mode": f"task-space {k + 1}", "predicted": -float(a), "set_by": f"alpha_{k + 1}"}
+        for k, a in enumerate(g.alpha)
+    ]
+    out += [
+        {"mode": "leakage of w_hat (16)", "predicted": -g.Gamma_w * g.k_w * rn, "set_by": "Gamma_w k_w |r|"},
+        {
+            "mode": "leakage of Delta_hat (17)",
+            "predicted": -g.Gamma_delta * g.k_delta * rn,
+            "set_by": "Gamma_Delta k_Delta |r|",
+        },
+        {"mode": "leakage of p_hat (18)", "predicted": -g.Gamma_p * g.k_p * rn, "set_by": "Gamma_p k_p |r|"},
+    ]
     return out
 
 
@@ -126,8 +149,10 @@ def linearize_closed_loop(scenario: Scenario, t: float = 5.0) -> Linearization:
         raise ValueError(f"t: must be a finite time > 0 s, got {t}")
     for name, cfg in (("sim_to_real", scenario.sim_to_real), ("faults", scenario.faults)):
         if cfg != type(cfg)():
-            raise ValueError(f"scenario.{name}: the linearization needs the ideal continuous loop (all {name} "
-                             f"settings at their defaults)")
+            raise ValueError(
+                f"scenario.{name}: the linearization needs the ideal continuous loop (all {name} "
+                f"settings at their defaults)"
+            )
     sc = copy.deepcopy(scenario)
     sc.duration_s = float(t)
     run = simulate(sc)
@@ -147,9 +172,15 @@ def linearize_closed_loop(scenario: Scenario, t: float = 5.0) -> Linearization:
     rel = float(np.max(np.abs(A - A_fd)) / np.max(np.abs(A)))
     eig = np.linalg.eigvals(A)
     r = ctrl.get_output_port_r().Eval(ctrl.GetMyContextFromRoot(context))
-    return Linearization(t=float(t), x=context.get_continuous_state_vector().CopyToVector(), A=A, A_fd=A_fd,
-                         max_rel_diff=rel, eigenvalues=eig[np.argsort(eig.real)],
-                         predicted=predicted_modes(sc, plant, arm.joints, context, r))
+    return Linearization(
+        t=float(t),
+        x=context.get_continuous_state_vector().CopyToVector(),
+        A=A,
+        A_fd=A_fd,
+        max_rel_diff=rel,
+        eigenvalues=eig[np.argsort(eig.real)],
+        predicted=predicted_modes(sc, plant, arm.joints, context, r),
+    )
 
 
 def mode_table(lin: Linearization, num_slow: int = 4) -> str:
@@ -159,8 +190,10 @@ def mode_table(lin: Linearization, num_slow: int = 4) -> str:
     lines = ["| mode | predicted [1/s] | set by | nearest eigenvalue of A [1/s] |", "|---|---|---|---|"]
     for p in lin.predicted:
         near = eig[np.argmin(np.abs(eig - p["predicted"]))]
-        lines.append(f"| {p['mode']} | {p['predicted']:.4g} | {p['set_by']} | {near.real:.4g}"
-                     f"{'' if abs(near.imag) < 1e-12 else f' {near.imag:+.3g}j'} |")
+        lines.append(
+            f"| {p['mode']} | {p['predicted']:.4g} | {p['set_by']} | {near.real:.4g}"
+            f"{'' if abs(near.imag) < 1e-12 else f' {near.imag:+.3g}j'} |"
+        )
     slow = eig[np.argsort(np.abs(eig.real))][:num_slow]
     lines += ["", f"slowest {num_slow} eigenvalues [1/s]: " + ", ".join(f"{v.real:.3g}" for v in slow)]
     return "\n".join(lines)

@@ -97,9 +97,14 @@ class LyapunovTrace:
     def comparison(self, tol: float = VDOT_TOL) -> dict:
         """Worst ``mismatch / term_scale`` and whether it is within ``tol``."""
         rel = self.mismatch / np.maximum(self.term_scale, 1e-300)
-        out = {"num_samples": int(len(self.t)), "max_mismatch_over_term_scale": float(rel.max()),
-               "max_abs_mismatch": float(self.mismatch.max()), "tol": tol,
-               "worst_time_s": float(self.t[int(np.argmax(rel))]), "passed": bool(rel.max() <= tol)}
+        out = {
+            "num_samples": int(len(self.t)),
+            "max_mismatch_over_term_scale": float(rel.max()),
+            "max_abs_mismatch": float(self.mismatch.max()),
+            "tol": tol,
+            "worst_time_s": float(self.t[int(np.argmax(rel))]),
+            "passed": bool(rel.max() <= tol),
+        }
         if self.Vsdot_a is not None:
             scale_s = sum(np.abs(v) for v in self.Vs_terms.values())
             rel_s = np.abs(self.Vsdot_a - self.Vsdot_b) / np.maximum(scale_s, 1e-300)
@@ -133,8 +138,7 @@ class _DiagramProbe:
         cc = loop.controller.GetMyContextFromRoot(self.context)
         self.plant_index = pc.get_continuous_state_vector().CopyToVector().astype(int)
         nc = loop.controller.num_estimates
-        self.ctrl_index = (cc.get_continuous_state_vector().CopyToVector().astype(int) if nc
-                           else np.zeros(0, int))
+        self.ctrl_index = cc.get_continuous_state_vector().CopyToVector().astype(int) if nc else np.zeros(0, int)
         self.context.SetContinuousState(np.zeros(N))
         self.nq = loop.plant.num_positions()
         self.q_idx = np.array([j.position_start() for j in loop.arm.joints])
@@ -170,8 +174,14 @@ class AssumedDesign:
     subtask: object = None  # SubtaskConfig of (60)-(61); None: the scenario's
 
 
-def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDesign | None = None,
-                model: PlantModel | None = None, stride: int = 1) -> LyapunovTrace:
+def analyse_run(
+    result,
+    *,
+    fit: IdealParameters | None = None,
+    design: AssumedDesign | None = None,
+    model: PlantModel | None = None,
+    stride: int = 1,
+) -> LyapunovTrace:
     """V and Vdot (a), (b) along ``result`` (a :class:`~safl.analysis.simulation.SimulationResult`
     simulated with ``keep_diagram=True``).
 
@@ -192,8 +202,9 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
     g = design.gains
     for name in ("Gamma_w", "Gamma_delta", "Gamma_p"):
         if not getattr(g, name) > 0:
-            raise ValueError(f"design.gains.{name}: V_1 (20) needs a positive definite adaptation gain, "
-                             f"got {getattr(g, name)}")
+            raise ValueError(
+                f"design.gains.{name}: V_1 (20) needs a positive definite adaptation gain, got {getattr(g, name)}"
+            )
     if fit is None:
         fit, net, _ = ideal_parameters(sc, model, gains=g)
     else:
@@ -217,8 +228,33 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
     traj = loop.trajectory
 
     idx = np.arange(0, len(result.t), max(1, int(stride)))
-    out = {k: [] for k in ("V", "V_err", "V_adapt", "Va", "Vb", "scale", "z", "e", "r", "eps", "layer", "chi",
-                           "wt", "pt", "dt", "Jt", "ys", "Vs", "Vsa", "Vsb", "f", "epsv")}
+    out = {
+        k: []
+        for k in (
+            "V",
+            "V_err",
+            "V_adapt",
+            "Va",
+            "Vb",
+            "scale",
+            "z",
+            "e",
+            "r",
+            "eps",
+            "layer",
+            "chi",
+            "wt",
+            "pt",
+            "dt",
+            "Jt",
+            "ys",
+            "Vs",
+            "Vsa",
+            "Vsb",
+            "f",
+            "epsv",
+        )
+    }
     terms_all: dict = {}
     vs_terms_all: dict = {}
     for k in idx:
@@ -228,26 +264,29 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
         x_d, xd_d, xdd_d = traj.evaluate(t)
         comp = theta[: nw + 2 * b]
         w_hat = comp[:nw].reshape(a, n)
-        p_hat = comp[nw: nw + b]
-        d_hat = comp[nw + b: nw + 2 * b]
-        law_state = theta[nw + 2 * b:]
+        p_hat = comp[nw : nw + b]
+        d_hat = comp[nw + b : nw + 2 * b]
+        law_state = theta[nw + 2 * b :]
 
         # ---------------------------------------------------------------- (a)
         qdot, vdot, theta_dot = probe.derivatives(t, q, v, theta)
-        Verr, Verr_dot = _v_err_and_rate(model, case, q, v, qdot, vdot, x_d, xd_d, xdd_d, law_state,
-                                         theta_dot[nw + 2 * b:])
+        Verr, Verr_dot = _v_err_and_rate(
+            model, case, q, v, qdot, vdot, x_d, xd_d, xdd_d, law_state, theta_dot[nw + 2 * b :]
+        )
         w_t = fit.w - w_hat
         p_t = fit.p - p_hat
         d_t = fit.delta - d_hat
         Vad = 0.5 * (np.sum(w_t * w_t) / g.Gamma_w + d_t @ d_t / g.Gamma_delta + p_t @ p_t / g.Gamma_p)  # (20)
-        Vad_dot = -(np.sum(w_t.reshape(-1) * theta_dot[:nw]) / g.Gamma_w
-                    + d_t @ theta_dot[nw + b: nw + 2 * b] / g.Gamma_delta
-                    + p_t @ theta_dot[nw: nw + b] / g.Gamma_p)
+        Vad_dot = -(
+            np.sum(w_t.reshape(-1) * theta_dot[:nw]) / g.Gamma_w
+            + d_t @ theta_dot[nw + b : nw + 2 * b] / g.Gamma_delta
+            + p_t @ theta_dot[nw : nw + b] / g.Gamma_p
+        )
         if law == "uncertain":
             GJ = np.asarray(design.kinematic.Gamma_J, float)
             Phi_t = Phi_true - law_state
             Vad += 0.5 * np.sum(Phi_t * Phi_t / GJ)  # (45)
-            Vad_dot += -np.sum(Phi_t * theta_dot[nw + 2 * b:] / GJ)
+            Vad_dot += -np.sum(Phi_t * theta_dot[nw + 2 * b :] / GJ)
         Va = Verr_dot + Vad_dot
 
         # ---------------------------------------------------------------- (b)
@@ -294,9 +333,11 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
         Vb = sum(T.values())
         for name, val in T.items():
             terms_all.setdefault(name, []).append(float(val))
-        inl = not (np.all((w_hat >= w_lo + w_ly) & (w_hat <= w_hi - w_ly))
-                   and np.all((p_hat >= p_lo + p_ly) & (p_hat <= p_hi - p_ly))
-                   and np.all((d_hat >= d_lo + d_ly) & (d_hat <= d_hi - d_ly)))
+        inl = not (
+            np.all((w_hat >= w_lo + w_ly) & (w_hat <= w_hi - w_ly))
+            and np.all((p_hat >= p_lo + p_ly) & (p_hat <= p_hi - p_ly))
+            and np.all((d_hat >= d_lo + d_ly) & (d_hat <= d_hi - d_ly))
+        )
 
         # ---------------------------------------------------------------- V_s (64)
         if law == "redundant":
@@ -329,13 +370,31 @@ def analyse_run(result, *, fit: IdealParameters | None = None, design: AssumedDe
             out["Jt"].append(float(np.linalg.norm(Phi_t)))
     arr = {k: np.array(v) for k, v in out.items()}
     tr = LyapunovTrace(
-        law=law, t=result.t[idx], V=arr["V"], V_err=arr["V_err"], V_adapt=arr["V_adapt"], Vdot_a=arr["Va"],
-        Vdot_b=arr["Vb"], terms={k: np.array(v) for k, v in terms_all.items()}, term_scale=arr["scale"],
-        mismatch=np.abs(arr["Va"] - arr["Vb"]), z_norm=arr["z"], e_norm=arr["e"], r_norm=arr["r"],
-        eps_norm=arr["eps"], in_layer=arr["layer"].astype(bool), chi=arr["chi"],
-        tilde_norms={"w_F": arr["wt"], "p": arr["pt"], "Delta": arr["dt"],
-                     **({"Phi_J": arr["Jt"]} if law == "uncertain" else {})},
-        f=arr["f"], eps=arr["epsv"])
+        law=law,
+        t=result.t[idx],
+        V=arr["V"],
+        V_err=arr["V_err"],
+        V_adapt=arr["V_adapt"],
+        Vdot_a=arr["Va"],
+        Vdot_b=arr["Vb"],
+        terms={k: np.array(v) for k, v in terms_all.items()},
+        term_scale=arr["scale"],
+        mismatch=np.abs(arr["Va"] - arr["Vb"]),
+        z_norm=arr["z"],
+        e_norm=arr["e"],
+        r_norm=arr["r"],
+        eps_norm=arr["eps"],
+        in_layer=arr["layer"].astype(bool),
+        chi=arr["chi"],
+        tilde_norms={
+            "w_F": arr["wt"],
+            "p": arr["pt"],
+            "Delta": arr["dt"],
+            **({"Phi_J": arr["Jt"]} if law == "uncertain" else {}),
+        },
+        f=arr["f"],
+        eps=arr["epsv"],
+    )
     if law == "redundant":
         tr.ys, tr.Vs, tr.Vsdot_a, tr.Vsdot_b = arr["ys"], arr["Vs"], arr["Vsa"], arr["Vsb"]
         tr.Vs_terms = {k: np.array(v) for k, v in vs_terms_all.items()}
@@ -348,14 +407,22 @@ def _require_ideal_simulation(sc) -> None:
     the model the analysis reads)."""
     for name, cfg in (("sim_to_real", sc.sim_to_real), ("faults", sc.faults)):
         if cfg != type(cfg)():
-            raise ValueError(f"scenario.{name}: the Lyapunov analysis needs the ideal continuous-time simulation "
-                             f"(all {name} settings at their defaults), got {cfg}")
+            raise ValueError(
+                f"scenario.{name}: the Lyapunov analysis needs the ideal continuous-time simulation "
+                f"(all {name} settings at their defaults), got {cfg}"
+            )
 
 
 def _case(scenario, model, design: AssumedDesign) -> Case:
     """The error dynamics of the *assumed* design (gains, subtask, sign of (43))."""
-    return case_for_scenario(scenario, model, gains=design.gains, kinematic=design.kinematic,
-                             subtask=design.subtask, phi_update_sign=design.phi_update_sign)
+    return case_for_scenario(
+        scenario,
+        model,
+        gains=design.gains,
+        kinematic=design.kinematic,
+        subtask=design.subtask,
+        phi_update_sign=design.phi_update_sign,
+    )
 
 
 def _v_err_and_rate(model: PlantModel, case: Case, q, v, qdot, vdot, x_d, xd_d, xdd_d, law_state, law_dot):
@@ -394,7 +461,9 @@ def _subtask_rates(case: Case, model: PlantModel, q, qdot, st, x_d, xd_d, r_logg
     Jp = st.extra["J_pinv"]
     N = np.eye(model.n) - Jp @ st.J
     JsN = Js @ N
-    Ts = {"-k_s|J_s N|^2 y_s^2": -k_s * float(JsN @ JsN) * ys * ys,  # (63) times y_s
-          "y_s J_s J^+(xdot_d + alpha e)": ys * float(Js @ (Jp @ (xd_d + case.alpha * st.e))),
-          "-y_s J_s r": -ys * float(Js @ np.asarray(r_logged, float))}
+    Ts = {
+        "-k_s|J_s N|^2 y_s^2": -k_s * float(JsN @ JsN) * ys * ys,  # (63) times y_s
+        "y_s J_s J^+(xdot_d + alpha e)": ys * float(Js @ (Jp @ (xd_d + case.alpha * st.e))),
+        "-y_s J_s r": -ys * float(Js @ np.asarray(r_logged, float)),
+    }
     return ys, ys_dot_a, Ts

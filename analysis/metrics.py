@@ -45,8 +45,9 @@ TIMING_FIELDS = ("wall_time_s", "realtime_factor")
 TRANSIENT_S = 10.0
 
 
-def boundary_layer_time(t: np.ndarray, estimates: np.ndarray, lower: np.ndarray | None,
-                        upper: np.ndarray | None, layer: np.ndarray | None) -> float:
+def boundary_layer_time(
+    t: np.ndarray, estimates: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None, layer: np.ndarray | None
+) -> float:
     """Time [s] during which at least one estimate is in its projection boundary layer
     (left-point rule over the logged steps)."""
     if lower is None or estimates.shape[1] == 0 or len(t) < 2:
@@ -81,7 +82,7 @@ def _rms_after(t: np.ndarray, values: np.ndarray, t0: float) -> float | None:
     ta, va = t[after], values[after]
     if len(ta) < 2 or ta[-1] <= ta[0]:
         return None
-    sq = va ** 2
+    sq = va**2
     return float(np.sqrt(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(ta)) / (ta[-1] - ta[0])))
 
 
@@ -100,8 +101,7 @@ def scenario_kinematics(scenario) -> EndEffectorKinematics:
     return EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
 
 
-def subtask_series(scenario, q: np.ndarray, kin: EndEffectorKinematics | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def subtask_series(scenario, q: np.ndarray, kin: EndEffectorKinematics | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(y_s (N,), psi (N,))`` of the redundant law's subtask along logged joint positions
     ``q (N, n)`` [rad], with the controller's objective and ``c_s`` (61)."""
     kin = scenario_kinematics(scenario) if kin is None else kin
@@ -145,8 +145,7 @@ def _redundant_metrics(res: SimulationResult) -> dict:
 def _uncertain_metrics(res: SimulationResult) -> dict:
     est = link_length_estimates(res)
     # the law's inverted Jacobian is J_hat, so the logged sigma_min is sigma_min(J_hat)
-    return {"link_length_estimates_final": [float(v) for v in est[-1]],
-            "min_sigma_J_hat": _finite_min(res.sigma_min)}
+    return {"link_length_estimates_final": [float(v) for v in est[-1]], "min_sigma_J_hat": _finite_min(res.sigma_min)}
 
 
 # ------------------------------------------------------------------ the one metrics path
@@ -174,8 +173,9 @@ def compute_metrics(res: SimulationResult) -> dict:
         "max_tau_abs": float(np.abs(res.tau).max()),  # applied (after any torque saturation)
         "max_tau_commanded_abs": float(np.abs(res.tau if res.tau_commanded is None else res.tau_commanded).max()),
         "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
-        "boundary_layer_time_s": boundary_layer_time(res.t, res.estimates, res.estimate_lower,
-                                                     res.estimate_upper, res.estimate_layer),
+        "boundary_layer_time_s": boundary_layer_time(
+            res.t, res.estimates, res.estimate_lower, res.estimate_upper, res.estimate_layer
+        ),
         "outer_set_violation": outer_set_violation(res.estimates, res.estimate_lower, res.estimate_upper),
         "min_sigma_J": _finite_min(res.sigma_min),
         "min_joint_limit_margin_rad": _min_joint_limit_margin(res),

@@ -81,8 +81,10 @@ class PlantModel:
             raise ValueError("plant: must be finalized")
         n = len(arm.joints)
         if plant.num_positions() != n or plant.num_velocities() != n:
-            raise ValueError(f"plant: expected exactly the {n} driven joints as generalized coordinates, "
-                             f"got nq = {plant.num_positions()}, nv = {plant.num_velocities()}")
+            raise ValueError(
+                f"plant: expected exactly the {n} driven joints as generalized coordinates, "
+                f"got nq = {plant.num_positions()}, nv = {plant.num_velocities()}"
+            )
         self.plant = plant
         self.arm = arm
         self.n = n
@@ -181,8 +183,13 @@ class PlantModel:
         """``J(q) = dx/dq``, shape ``(m, n)`` [m/rad] (3)."""
         self._set(q)
         Jv = self.plant.CalcJacobianTranslationalVelocity(
-            self.context, JacobianWrtVariable.kV, self.frame, self.p_EP, self.plant.world_frame(),
-            self.plant.world_frame())
+            self.context,
+            JacobianWrtVariable.kV,
+            self.frame,
+            self.p_EP,
+            self.plant.world_frame(),
+            self.plant.world_frame(),
+        )
         return Jv[self.task_axes][:, self.v_index]
 
     def jacobian_and_dot(self, q, v) -> tuple[np.ndarray, np.ndarray]:
@@ -191,8 +198,13 @@ class PlantModel:
         v = np.asarray(v, float)
         self._set_ad(_ad_vector(q, v.reshape(-1, 1)))
         Jad = self.plant_ad.CalcJacobianTranslationalVelocity(
-            self.context_ad, JacobianWrtVariable.kV, self.frame_ad, self.p_EP, self.plant_ad.world_frame(),
-            self.plant_ad.world_frame())
+            self.context_ad,
+            JacobianWrtVariable.kV,
+            self.frame_ad,
+            self.p_EP,
+            self.plant_ad.world_frame(),
+            self.plant_ad.world_frame(),
+        )
         Jad = Jad[self.task_axes][:, self.v_index]
         return ad_values(Jad), ad_derivatives(Jad, 1)[..., 0]
 
@@ -201,8 +213,13 @@ class PlantModel:
         :meth:`jacobian_and_dot`)."""
         self._set(q, v)
         a = self.plant.CalcBiasTranslationalAcceleration(
-            self.context, JacobianWrtVariable.kV, self.frame, self.p_EP, self.plant.world_frame(),
-            self.plant.world_frame())[:, 0]
+            self.context,
+            JacobianWrtVariable.kV,
+            self.frame,
+            self.p_EP,
+            self.plant.world_frame(),
+            self.plant.world_frame(),
+        )[:, 0]
         return a[self.task_axes]
 
     def inverse_kinematics(self, x_target, q_guess, tol: float = 1e-13, max_iter: int = 50) -> np.ndarray:
@@ -224,7 +241,8 @@ class PlantModel:
         W = self.plant_ad.world_frame()
         p = self.plant_ad.CalcPointsPositions(self.context_ad, self.frame_ad, self.p_EP, W)[:, 0]
         Jv = self.plant_ad.CalcJacobianTranslationalVelocity(
-            self.context_ad, JacobianWrtVariable.kV, self.frame_ad, self.p_EP, W, W)
+            self.context_ad, JacobianWrtVariable.kV, self.frame_ad, self.p_EP, W, W
+        )
         return M, p[self.task_axes], Jv[self.task_axes][:, self.v_index]
 
 
@@ -263,15 +281,23 @@ class InertiaBounds:
 
     def as_dict(self) -> dict:
         """The bounds and how they were sampled, as a JSON-ready dict."""
-        return {"m1": self.m1, "m2": self.m2, "lambda_min_sampled": self.lambda_min_sampled,
-                "lambda_max_sampled": self.lambda_max_sampled, "margin": self.margin,
-                "lipschitz_dM": self.lipschitz, "joint_box_lower": self.lower.tolist(),
-                "joint_box_upper": self.upper.tolist(), "points_per_axis": self.points_per_axis,
-                "num_samples": self.num_samples}
+        return {
+            "m1": self.m1,
+            "m2": self.m2,
+            "lambda_min_sampled": self.lambda_min_sampled,
+            "lambda_max_sampled": self.lambda_max_sampled,
+            "margin": self.margin,
+            "lipschitz_dM": self.lipschitz,
+            "joint_box_lower": self.lower.tolist(),
+            "joint_box_upper": self.upper.tolist(),
+            "points_per_axis": self.points_per_axis,
+            "num_samples": self.num_samples,
+        }
 
 
-def inertia_bounds(model: PlantModel, points_per_axis: int | None = None, probe_samples: int = 50,
-                   seed: int = 0) -> InertiaBounds:
+def inertia_bounds(
+    model: PlantModel, points_per_axis: int | None = None, probe_samples: int = 50, seed: int = 0
+) -> InertiaBounds:
     """Samples ``M(q)`` on a regular grid of the joint box (URDF limits) and returns
     Property 1's ``m1``, ``m2`` with a Lipschitz margin.
 
@@ -310,10 +336,18 @@ def inertia_bounds(model: PlantModel, points_per_axis: int | None = None, probe_
         _, dM = model.mass_matrix_partials(q)
         L = np.maximum(L, [np.linalg.norm(dM[:, :, k], 2) for k in range(n)])
     margin = float(1.25 * np.sum(L * h) / 2.0)
-    return InertiaBounds(m1=float(lam_min - margin), m2=float(lam_max + margin),
-                         lambda_min_sampled=float(lam_min), lambda_max_sampled=float(lam_max),
-                         margin=margin, lipschitz=float(np.max(L)), lower=lo.copy(), upper=hi.copy(),
-                         points_per_axis=points_per_axis, num_samples=count)
+    return InertiaBounds(
+        m1=float(lam_min - margin),
+        m2=float(lam_max + margin),
+        lambda_min_sampled=float(lam_min),
+        lambda_max_sampled=float(lam_max),
+        margin=margin,
+        lipschitz=float(np.max(L)),
+        lower=lo.copy(),
+        upper=hi.copy(),
+        points_per_axis=points_per_axis,
+        num_samples=count,
+    )
 
 
 # ====================================================================== Property 2
@@ -335,9 +369,13 @@ class Property2Check:
 
     def as_dict(self) -> dict:
         """The check's figures as a JSON-ready dict."""
-        return {"num_samples": self.num_samples, "bias_rel_error": self.bias_error,
-                "bias_abs_error": self.bias_abs_error, "skew_rel_error": self.skew_error,
-                "mass_symmetry_error": self.symmetry_error}
+        return {
+            "num_samples": self.num_samples,
+            "bias_rel_error": self.bias_error,
+            "bias_abs_error": self.bias_abs_error,
+            "skew_rel_error": self.skew_error,
+            "mass_symmetry_error": self.symmetry_error,
+        }
 
 
 def check_property_2(model: PlantModel, num_samples: int = 50, seed: int = 0, v_scale: float = 3.0) -> Property2Check:
@@ -372,8 +410,9 @@ def gravity_torque(kin: EndEffectorKinematics, q: np.ndarray) -> np.ndarray:
     return -plant.CalcGravityGeneralizedForces(ctx)[kin.v_index]
 
 
-def self_motion_manifold(kin: EndEffectorKinematics, x: np.ndarray, q_start: np.ndarray, num: int = 201,
-                         tol: float = 1e-12) -> np.ndarray:
+def self_motion_manifold(
+    kin: EndEffectorKinematics, x: np.ndarray, q_start: np.ndarray, num: int = 201, tol: float = 1e-12
+) -> np.ndarray:
     """Configurations ``(K, n)`` with task position ``x`` on the self-motion branch through
     ``q_start`` (which must reach ``x``): the first joint is swept over its nominal range
     in ``num`` steps, the others follow by Newton continuation; points leaving the joint box
@@ -394,8 +433,7 @@ def self_motion_manifold(kin: EndEffectorKinematics, x: np.ndarray, q_start: np.
                 if np.linalg.norm(dx) < tol:
                     break
                 q[1:] += np.linalg.lstsq(meas.J[:, 1:], dx, rcond=None)[0]
-            if np.linalg.norm(x - kin.measure(np.concatenate([q, zeros])).x) > 1e-9 or np.any(q < lo) \
-                    or np.any(q > hi):
+            if np.linalg.norm(x - kin.measure(np.concatenate([q, zeros])).x) > 1e-9 or np.any(q < lo) or np.any(q > hi):
                 break
             out.append(q.copy())
     return np.array(sorted(out, key=lambda v: v[0]))

@@ -40,8 +40,13 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from safl.analysis.metrics import TRANSIENT_S, compute_metrics
-from safl.analysis.simulation import (SimulationDivergedError, build_closed_loop, loop_structure, reusable_across_seeds,
-                                     simulate)
+from safl.analysis.simulation import (
+    SimulationDivergedError,
+    build_closed_loop,
+    loop_structure,
+    reusable_across_seeds,
+    simulate,
+)
 from safl.models.scenario import dump_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
 from safl.versions import drake_version
@@ -53,9 +58,16 @@ STUDY_FILE = "study.json"
 #: the per-metric statistics over the seeds
 SUMMARY_FILE = "summary.json"
 #: metrics summarised, and whether larger is worse
-SUMMARY_METRICS = {"int_e2": True, "int_tau2": True, "rms_e_after_transient": True, "max_e_norm_after_transient": True,
-                   "e_final_norm": True, "boundary_layer_time_s": True, "outer_set_violation": True,
-                   "max_tau_abs": True}
+SUMMARY_METRICS = {
+    "int_e2": True,
+    "int_tau2": True,
+    "rms_e_after_transient": True,
+    "max_e_norm_after_transient": True,
+    "e_final_norm": True,
+    "boundary_layer_time_s": True,
+    "outer_set_violation": True,
+    "max_tau_abs": True,
+}
 
 
 def parse_vary(items) -> dict:
@@ -146,10 +158,17 @@ def read_runs(path: Path) -> list[dict]:
 def summarize(records: list[dict], num_seeds: int) -> dict:
     """Count, count bounded and statistics over the bounded runs."""
     bounded = [r for r in records if r.get("bounded")]
-    out = {"num_seeds": num_seeds, "count": len(records), "count_bounded": len(bounded),
-           "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded")),
-           "failed": {str(r["seed"]): {"status": r.get("status", "stopped"), "reason": r.get("reason", r.get("error"))}
-                      for r in sorted(records, key=lambda r: r["seed"]) if not r.get("bounded")}}
+    out = {
+        "num_seeds": num_seeds,
+        "count": len(records),
+        "count_bounded": len(bounded),
+        "unbounded_seeds": sorted(r["seed"] for r in records if not r.get("bounded")),
+        "failed": {
+            str(r["seed"]): {"status": r.get("status", "stopped"), "reason": r.get("reason", r.get("error"))}
+            for r in sorted(records, key=lambda r: r["seed"])
+            if not r.get("bounded")
+        },
+    }
     stats = {}
     for name, larger_worse in SUMMARY_METRICS.items():
         vals = [(r[name], r["seed"]) for r in bounded if r.get(name) is not None]
@@ -157,9 +176,16 @@ def summarize(records: list[dict], num_seeds: int) -> dict:
             continue
         x = np.array([v for v, _ in vals])
         worst = max(vals) if larger_worse else min(vals)
-        stats[name] = {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
-                       "min": float(x.min()), "median": float(np.median(x)), "p95": float(np.percentile(x, 95)),
-                       "max": float(x.max()), "worst": float(worst[0]), "worst_seed": int(worst[1])}
+        stats[name] = {
+            "mean": float(x.mean()),
+            "std": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
+            "min": float(x.min()),
+            "median": float(np.median(x)),
+            "p95": float(np.percentile(x, 95)),
+            "max": float(x.max()),
+            "worst": float(worst[0]),
+            "worst_seed": int(worst[1]),
+        }
     out["metrics"] = stats
     return out
 
@@ -184,8 +210,10 @@ class ProgressBar:
         rate = (self.done - self.start_done) / max(time.perf_counter() - self.t0, 1e-9)
         eta = (self.total - self.done) / rate if rate > 0 else float("inf")
         elapsed = time.perf_counter() - self.t0
-        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} seeds, "
-                          f"failed {self.bad}, {elapsed:5.0f} s elapsed, ~{eta:5.0f} s left")
+        self.stream.write(
+            f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} seeds, "
+            f"failed {self.bad}, {elapsed:5.0f} s elapsed, ~{eta:5.0f} s left"
+        )
         self.stream.flush()
 
     def close(self):
@@ -199,9 +227,18 @@ class StudyInterrupted(RuntimeError):
     """Ctrl-C during :func:`run_study`; the finished seeds are kept (message says where)."""
 
 
-def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-montecarlo",
-              vary: dict | None = None, progress: bool = True, first_seed: int = 0,
-              backend: str = "local", scheduler: str | None = None) -> dict:
+def run_study(
+    scenario,
+    num_seeds,
+    *,
+    workers: int = 1,
+    out: str | Path = "safl-montecarlo",
+    vary: dict | None = None,
+    progress: bool = True,
+    first_seed: int = 0,
+    backend: str = "local",
+    scheduler: str | None = None,
+) -> dict:
     """Runs (or resumes) the study; returns the summary (also written to ``summary.json``).
 
     Args:
@@ -234,8 +271,12 @@ def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-
             seeds = [int(k) for k in num_seeds]
         except (TypeError, ValueError):
             raise ValueError(f"seeds: expected a count N > 0 or a sequence of integers, got {num_seeds!r}") from None
-        if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0 \
-                or any(k != v for k, v in zip(seeds, num_seeds)):
+        if (
+            not seeds
+            or len(set(seeds)) != len(seeds)
+            or min(seeds) < 0
+            or any(k != v for k, v in zip(seeds, num_seeds))
+        ):
             raise ValueError(f"seeds: expected distinct integers >= 0, got {list(num_seeds)!r}")
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
@@ -247,10 +288,10 @@ def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-
     text = dump_scenario(scenario)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    study = {"scenario_yaml": text, "vary": {k: list(v) for k, v in sorted(vary.items())},
-             "transient_s": TRANSIENT_S}
+    study = {"scenario_yaml": text, "vary": {k: list(v) for k, v in sorted(vary.items())}, "transient_s": TRANSIENT_S}
     study_path = out / STUDY_FILE
     from safl.jsonio import dumps
+
     if study_path.exists():
         old = json.loads(study_path.read_text())
         if old.get("scenario_yaml") != text or old.get("vary") != study["vary"]:
@@ -264,6 +305,7 @@ def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-
     interrupted = False
     if todo:
         with open(runs_path, "a") as f:
+
             def write(rec):
                 f.write(dumps(rec) + "\n")
                 f.flush()
@@ -286,8 +328,13 @@ def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-
                             try:
                                 rec = fut.result()
                             except Exception as err:  # noqa: BLE001 -- a worker died (e.g. a signal)
-                                rec = {"seed": futures[fut], "faults": {}, "status": "crashed", "bounded": False,
-                                       "reason": f"worker process failed: {type(err).__name__}: {_reason(err)}"}
+                                rec = {
+                                    "seed": futures[fut],
+                                    "faults": {},
+                                    "status": "crashed",
+                                    "bounded": False,
+                                    "reason": f"worker process failed: {type(err).__name__}: {_reason(err)}",
+                                }
                             write(rec)
                     finally:
                         pool.shutdown(wait=True, cancel_futures=True)
@@ -295,14 +342,22 @@ def run_study(scenario, num_seeds, *, workers: int = 1, out: str | Path = "safl-
                 interrupted = True
     bar.close()
     summary = summarize([records[k] for k in seeds if k in records], len(seeds))
-    summary.update(scenario=scenario.name, controller=scenario.controller, law=scenario.law,
-                   duration_s=scenario.duration_s, vary=study["vary"], drake_version=drake_version(),
-                   complete=not interrupted)
+    summary.update(
+        scenario=scenario.name,
+        controller=scenario.controller,
+        law=scenario.law,
+        duration_s=scenario.duration_s,
+        vary=study["vary"],
+        drake_version=drake_version(),
+        complete=not interrupted,
+    )
     (out / SUMMARY_FILE).write_text(dumps(summary, indent=2))
     if interrupted:
-        raise StudyInterrupted(f"interrupted: {summary['count']} of {len(seeds)} seeds finished and are kept in "
-                               f"{runs_path}; partial summary in {out / SUMMARY_FILE}; rerun the same command "
-                               f"to resume")
+        raise StudyInterrupted(
+            f"interrupted: {summary['count']} of {len(seeds)} seeds finished and are kept in "
+            f"{runs_path}; partial summary in {out / SUMMARY_FILE}; rerun the same command "
+            f"to resume"
+        )
     return summary
 
 
@@ -318,8 +373,7 @@ def _run_dask(text: str, seeds: list, vary: dict, workers: int, scheduler: str |
         raise ValueError("backend 'dask': needs the optional extra (pip install 'safl[dask]')") from None
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=None)
     client = Client(scheduler if scheduler is not None else cluster)
     try:
         futures = [client.submit(run_one, text, k, vary, pure=False, key=f"safl-seed-{k}") for k in seeds]
@@ -333,11 +387,15 @@ def _run_dask(text: str, seeds: list, vary: dict, workers: int, scheduler: str |
 
 def format_summary(summary: dict) -> str:
     """A study summary (:func:`summarize`'s dict) as text: bounded count and per-metric statistics."""
-    lines = [f"{summary['scenario']} ({summary['controller']}, {summary['law']}): "
-             f"{summary['count_bounded']}/{summary['count']} bounded of {summary['num_seeds']} seeds"]
+    lines = [
+        f"{summary['scenario']} ({summary['controller']}, {summary['law']}): "
+        f"{summary['count_bounded']}/{summary['count']} bounded of {summary['num_seeds']} seeds"
+    ]
     for name, st in summary["metrics"].items():
-        lines.append(f"  {name:>24}: mean {st['mean']:.4g}  std {st['std']:.3g}  min {st['min']:.4g}  "
-                     f"max {st['max']:.4g}  worst {st['worst']:.4g} (seed {st['worst_seed']})")
+        lines.append(
+            f"  {name:>24}: mean {st['mean']:.4g}  std {st['std']:.3g}  min {st['min']:.4g}  "
+            f"max {st['max']:.4g}  worst {st['worst']:.4g} (seed {st['worst_seed']})"
+        )
     return "\n".join(lines)
 
 

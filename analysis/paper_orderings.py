@@ -23,8 +23,9 @@ from typing import Iterable, Sequence
 PAPER_METRICS = ("int_e2", "int_tau2")
 
 
-def paper_orderings(records: Iterable, rows: Sequence, metrics: Sequence[str] = PAPER_METRICS,
-                    tie_rtol: float = 0.02) -> list[dict]:
+def paper_orderings(
+    records: Iterable, rows: Sequence, metrics: Sequence[str] = PAPER_METRICS, tie_rtol: float = 0.02
+) -> list[dict]:
     """Per case, metric and pair of the paper's rows: on how many seeds the simulated
     ordering agrees with the paper's.
 
@@ -77,19 +78,30 @@ def paper_orderings(records: Iterable, rows: Sequence, metrics: Sequence[str] = 
                     ratios.append(vh / vl)
                     ok += (abs(vh - vl) <= tie_rtol * max(abs(vh), abs(vl))) if tie else (vl < vh)
                 ratios.sort()
-                median = (0.5 * (ratios[(len(ratios) - 1) // 2] + ratios[len(ratios) // 2]) if ratios else math.nan)
-                out.append({"case": case, "metric": m, "lower_row": lo.row, "higher_row": hi.row,
-                            "lower_controller": lo.controller, "higher_controller": hi.controller,
-                            "paper_lower": plo, "paper_higher": phi, "claim": "~" if tie else "<",
-                            "seeds": n, "seeds_reproduced": int(ok),
-                            "reproduced": ("no runs" if n == 0 else "yes" if ok == n else "no" if ok == 0
-                                           else "partly"),
-                            "median_ratio": median})
+                median = 0.5 * (ratios[(len(ratios) - 1) // 2] + ratios[len(ratios) // 2]) if ratios else math.nan
+                out.append(
+                    {
+                        "case": case,
+                        "metric": m,
+                        "lower_row": lo.row,
+                        "higher_row": hi.row,
+                        "lower_controller": lo.controller,
+                        "higher_controller": hi.controller,
+                        "paper_lower": plo,
+                        "paper_higher": phi,
+                        "claim": "~" if tie else "<",
+                        "seeds": n,
+                        "seeds_reproduced": int(ok),
+                        "reproduced": ("no runs" if n == 0 else "yes" if ok == n else "no" if ok == 0 else "partly"),
+                        "median_ratio": median,
+                    }
+                )
     return out
 
 
-def paper_ordering_lines(records: Iterable, rows: Sequence, metrics: Sequence[str] = PAPER_METRICS,
-                         tie_rtol: float = 0.02) -> list[str]:
+def paper_ordering_lines(
+    records: Iterable, rows: Sequence, metrics: Sequence[str] = PAPER_METRICS, tie_rtol: float = 0.02
+) -> list[str]:
     """One Markdown bullet per comparison of :func:`paper_orderings`, e.g. ``- known, int_e2:
     paper row 1 (afl) 0.087 < row 2 (nn) 0.3315; reproduced: partly, 1 of 3 seeds (median
     simulated ratio row 2 / row 1 = 0.52)``."""
@@ -100,5 +112,6 @@ def paper_ordering_lines(records: Iterable, rows: Sequence, metrics: Sequence[st
             f"- {c['case']}, {c['metric']}: paper row {c['lower_row']} ({c['lower_controller']}) "
             f"{c['paper_lower']:.4g} {rel} row {c['higher_row']} ({c['higher_controller']}) {c['paper_higher']:.4g}; "
             f"reproduced: {c['reproduced']}, {c['seeds_reproduced']} of {c['seeds']} seeds "
-            f"(median simulated ratio row {c['higher_row']} / row {c['lower_row']} = {c['median_ratio']:.3g})")
+            f"(median simulated ratio row {c['higher_row']} / row {c['lower_row']} = {c['median_ratio']:.3g})"
+        )
     return lines

@@ -57,22 +57,26 @@ def torque_figure(t: np.ndarray, tau: np.ndarray, title: str) -> Figure:
 def membership_figure(p: float = 0.0, delta: float = 2.0, title: str | None = None) -> Figure:
     """Fig. 7: the 1-D MF ``phi(p - Delta x)`` (67) over ``x in [-1, 1]``."""
     x = np.linspace(-1.0, 1.0, 801)
-    fig, ax = _axes(figsize=(5.0, 3.4), xlabel="MF input $x$ [input units]",
-                    ylabel=f"membership $\\mu = \\varphi({p:g} - {delta:g}x)$ [-]",
-                    title=title or f"1-D membership function, $\\Delta = {delta:g}$, $p = {p:g}$")
+    fig, ax = _axes(
+        figsize=(5.0, 3.4),
+        xlabel="MF input $x$ [input units]",
+        ylabel=f"membership $\\mu = \\varphi({p:g} - {delta:g}x)$ [-]",
+        title=title or f"1-D membership function, $\\Delta = {delta:g}$, $p = {p:g}$",
+    )
     ax.plot(x, membership(p - delta * x))
     return fig
 
 
-def link_lengths_figure(t: np.ndarray, estimates: np.ndarray, true: np.ndarray, title: str,
-                        caption: str | None = None) -> Figure:
+def link_lengths_figure(
+    t: np.ndarray, estimates: np.ndarray, true: np.ndarray, title: str, caption: str | None = None
+) -> Figure:
     """Fig. 6: link-length estimates ``l_hat_k(t)`` [m] against the true ``l_k`` (dashed, top)
     and the drift ``l_hat_k(t) - l_hat_k(0)`` [mm] (bottom)."""
     fig = Figure(figsize=(6.4, 6.2 if caption else 5.2))
     fig.set_layout_engine("tight", rect=(0, 0.16 if caption else 0, 1, 1))
     ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     for k in range(estimates.shape[1]):
-        line, = ax.plot(t, estimates[:, k], label=f"$\\hat l_{k + 1}$")
+        (line,) = ax.plot(t, estimates[:, k], label=f"$\\hat l_{k + 1}$")
         ax.axhline(true[k], color=line.get_color(), ls="--", lw=1, label=f"$l_{k + 1}$ = {true[k]:.2f} m (true)")
         ax2.plot(t, 1e3 * (estimates[:, k] - estimates[0, k]), color=line.get_color())
     ax.set_ylabel("link length [m]")
@@ -98,8 +102,9 @@ def subtask_figures(t: np.ndarray, y_s: np.ndarray, psi: np.ndarray, title: str)
     return figs[0], figs[1]
 
 
-def error_norm_comparison_figure(curves: list[tuple[str, np.ndarray, np.ndarray]], title: str,
-                                 floor_m: float = 1e-10) -> Figure:
+def error_norm_comparison_figure(
+    curves: list[tuple[str, np.ndarray, np.ndarray]], title: str, floor_m: float = 1e-10
+) -> Figure:
     """``|e(t)|`` [mm] of several runs on a log axis; ``curves`` = ``[(label, t, e_norm)]``.
     Values below ``floor_m`` (e.g. the exact zero at ``t = 0``) are not drawn, so the axis
     spans the data rather than round-off."""
@@ -113,12 +118,13 @@ def error_norm_comparison_figure(curves: list[tuple[str, np.ndarray, np.ndarray]
     return fig
 
 
-def time_series_figure(t: np.ndarray, y: np.ndarray, labels: list[str], ylabel: str, title: str,
-                       reference: np.ndarray | None = None) -> Figure:
+def time_series_figure(
+    t: np.ndarray, y: np.ndarray, labels: list[str], ylabel: str, title: str, reference: np.ndarray | None = None
+) -> Figure:
     """Generic time-series figure; ``reference`` draws one dashed level per column."""
     fig, ax = _axes(title=title, ylabel=ylabel)
     for k in range(y.shape[1]):
-        line, = ax.plot(t, y[:, k], label=labels[k])
+        (line,) = ax.plot(t, y[:, k], label=labels[k])
         if reference is not None:
             ax.axhline(reference[k], color=line.get_color(), ls="--", lw=1, label=f"{labels[k]} (reference)")
     ax.legend()

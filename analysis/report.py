@@ -18,8 +18,17 @@ def save_npz(res: SimulationResult, path: Path, metrics: dict | None = None) -> 
     """Time series, scenario YAML, versions and metrics in one ``.npz``."""
     v = versions()
     np.savez_compressed(
-        path, t=res.t, q=res.q, v=res.v, tau=res.tau, e=res.e, r=res.r, x=res.x, x_d=res.x_d,
-        sigma_min=res.sigma_min, estimates=res.estimates,
+        path,
+        t=res.t,
+        q=res.q,
+        v=res.v,
+        tau=res.tau,
+        e=res.e,
+        r=res.r,
+        x=res.x,
+        x_d=res.x_d,
+        sigma_min=res.sigma_min,
+        estimates=res.estimates,
         scenario_yaml=np.array(dump_scenario(res.scenario)),
         versions_json=np.array(json.dumps(v)),
         metrics_json=np.array(json.dumps(metrics or compute_metrics(res), allow_nan=False)),
@@ -27,8 +36,9 @@ def save_npz(res: SimulationResult, path: Path, metrics: dict | None = None) -> 
     return path
 
 
-def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "", *, metrics: dict | None = None,
-                      figures: bool = True) -> dict[str, Path]:
+def write_run_outputs(
+    res: SimulationResult, out_dir: Path, prefix: str = "", *, metrics: dict | None = None, figures: bool = True
+) -> dict[str, Path]:
     """Writes the outputs of one run into ``out_dir`` and returns their paths: the npz log,
     Figs. 2/3 (or 4/5) style ``e(t)`` and ``tau(t)``, the Fig. 7 MF, and for the redundant
     law ``y_s(t)``, ``psi(q(t))``, for the uncertain law Fig. 6 (link-length estimates).
@@ -42,10 +52,12 @@ def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "", *,
 
     s = res.scenario
     tag = f"{s.name} ({s.controller})"
-    paths["task_error"] = plots.save(plots.task_error_figure(res.t, res.e, f"Task-space tracking error, {tag}"),
-                                     out_dir / f"{prefix}task_error.png")
-    paths["torque"] = plots.save(plots.torque_figure(res.t, res.tau, f"Control input torque, {tag}"),
-                                 out_dir / f"{prefix}torque.png")
+    paths["task_error"] = plots.save(
+        plots.task_error_figure(res.t, res.e, f"Task-space tracking error, {tag}"), out_dir / f"{prefix}task_error.png"
+    )
+    paths["torque"] = plots.save(
+        plots.torque_figure(res.t, res.tau, f"Control input torque, {tag}"), out_dir / f"{prefix}torque.png"
+    )
     paths["membership"] = plots.save(plots.membership_figure(), out_dir / f"{prefix}membership_function.png")
     if s.law == "redundant":  # y_s(t), psi(q(t)) of Appendix A
         y_s, psi = subtask_series(s, res.q)
@@ -54,7 +66,8 @@ def write_run_outputs(res: SimulationResult, out_dir: Path, prefix: str = "", *,
         paths["subtask_y_s"] = plots.save(fy, out_dir / f"{prefix}subtask_y_s.png")
         paths["subtask_psi"] = plots.save(fp, out_dir / f"{prefix}subtask_psi.png")
     if s.law == "uncertain" and res.estimates.shape[1]:  # Fig. 6 (computed-torque has no estimates)
-        fig = plots.link_lengths_figure(res.t, link_length_estimates(res), true_link_lengths(res),
-                                        f"Estimates of link lengths, {tag}")
+        fig = plots.link_lengths_figure(
+            res.t, link_length_estimates(res), true_link_lengths(res), f"Estimates of link lengths, {tag}"
+        )
         paths["link_lengths"] = plots.save(fig, out_dir / f"{prefix}link_lengths.png")
     return paths

@@ -99,18 +99,48 @@ ROWS: tuple[RowSpec, ...] = (
     RowSpec(4, "uncertain", "afl", "K_r", "J_hat^T e + K_r r + w^T phi(p_hat, Delta_hat, chi)", 0.5423, 4.183e3),
     RowSpec(5, "uncertain", "nn", "K_b", "J_hat^T e + K_b r + w_nn^T psi(chi)", 1.2020, 4.250e3),
     RowSpec(6, "uncertain", "afl-fixed", "K_r", "J_hat^T e + K_r r + w^T phi(p_c, Delta_c, chi)", 0.6859, 7.285e3),
-    RowSpec(7, "known", "afl-fixed-fair", "K_r", "J^T e + K_r r + w^T phi(p_fair, Delta_fair, chi)",
-            note="beyond the paper: fixed MFs placed from the reference ranges"),
-    RowSpec(8, "known", "nn", "matched", "J^T e + K r + w_nn^T psi(chi), K effort-matched to row 1",
-            note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 1"),
+    RowSpec(
+        7,
+        "known",
+        "afl-fixed-fair",
+        "K_r",
+        "J^T e + K_r r + w^T phi(p_fair, Delta_fair, chi)",
+        note="beyond the paper: fixed MFs placed from the reference ranges",
+    ),
+    RowSpec(
+        8,
+        "known",
+        "nn",
+        "matched",
+        "J^T e + K r + w_nn^T psi(chi), K effort-matched to row 1",
+        note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 1",
+    ),
     RowSpec(9, "known", "pd", "K_r", "J^T e + K_r r", note="baseline: no adaptive term"),
-    RowSpec(10, "uncertain", "afl-fixed-fair", "K_r", "J_hat^T e + K_r r + w^T phi(p_fair, Delta_fair, chi)",
-            note="beyond the paper: fixed MFs placed from the reference ranges"),
-    RowSpec(11, "uncertain", "nn", "matched", "J_hat^T e + K r + w_nn^T psi(chi), K effort-matched to row 4",
-            note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 4"),
+    RowSpec(
+        10,
+        "uncertain",
+        "afl-fixed-fair",
+        "K_r",
+        "J_hat^T e + K_r r + w^T phi(p_fair, Delta_fair, chi)",
+        note="beyond the paper: fixed MFs placed from the reference ranges",
+    ),
+    RowSpec(
+        11,
+        "uncertain",
+        "nn",
+        "matched",
+        "J_hat^T e + K r + w_nn^T psi(chi), K effort-matched to row 4",
+        note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 4",
+    ),
     RowSpec(12, "uncertain", "pd", "K_r", "J_hat^T e + K_r r", note="baseline: no adaptive term"),
-    RowSpec(13, "true", "computed-torque", "alpha", "M J^-1 (xdd_d + 2 alpha e_dot + alpha^2 e - Jdot qdot) + C qdot + G + F qdot",
-            note="ideal reference: knows the true M, C, G, F and J (not adaptive)"),
+    RowSpec(
+        13,
+        "true",
+        "computed-torque",
+        "alpha",
+        "M J^-1 (xdd_d + 2 alpha e_dot + alpha^2 e - Jdot qdot) + C qdot + G + F qdot",
+        note="ideal reference: knows the true M, C, G, F and J (not adaptive)",
+    ),
 )
 #: which AFL row an effort-matched row (or a ratio) refers to.
 AFL_ROW = {"known": 1, "uncertain": 4, "true": 1}
@@ -178,8 +208,9 @@ def _gains_text(spec: RowSpec, K_r: Sequence[float], runs: list[RunRecord]) -> s
         n_ok = sum(1 for r in runs if r.match.startswith("matched"))
         if not scales:
             return "matched: no run"
-        return (f"matched (auto): s K_r, s in [{min(scales):.3g}, {max(scales):.3g}], "
-                f"{n_ok}/{len(runs)} seeds within 2 %")
+        return (
+            f"matched (auto): s K_r, s in [{min(scales):.3g}, {max(scales):.3g}], {n_ok}/{len(runs)} seeds within 2 %"
+        )
     if spec.gains == "alpha":
         return "K_p = alpha^2, K_v = 2 alpha (true model)"
     return f"K_r = diag{{{K_r[0]:g}, {K_r[1]:g}}}"
@@ -209,20 +240,41 @@ def _record(spec: RowSpec, seed: int, res, K_r, wall: float) -> RunRecord:
     m = compute_metrics(res)
     peak = m["max_e_norm_after_10s"]
     effort = m["int_tau_minus_g2"]
-    return RunRecord(row=spec.row, seed=seed, K_r=[float(k) for k in K_r], int_e2=m["int_e2"],
-                     int_tau2=m["int_tau2"], e_final_norm=m["e_final_norm"],
-                     max_e_after_10s=math.nan if peak is None else peak, wall_time_s=wall, metrics=m,
-                     int_tau_minus_g2=math.nan if effort is None else effort)
+    return RunRecord(
+        row=spec.row,
+        seed=seed,
+        K_r=[float(k) for k in K_r],
+        int_e2=m["int_e2"],
+        int_tau2=m["int_tau2"],
+        e_final_norm=m["e_final_norm"],
+        max_e_after_10s=math.nan if peak is None else peak,
+        wall_time_s=wall,
+        metrics=m,
+        int_tau_minus_g2=math.nan if effort is None else effort,
+    )
 
 
 def _failed(spec: RowSpec, seed: int, K_r, wall: float, err: Exception) -> RunRecord:
-    return RunRecord(row=spec.row, seed=seed, K_r=[float(k) for k in K_r], int_e2=math.nan, int_tau2=math.nan,
-                     e_final_norm=math.nan, max_e_after_10s=math.nan, wall_time_s=wall,
-                     status=f"diverged: {err}".replace("\n", " "))
+    return RunRecord(
+        row=spec.row,
+        seed=seed,
+        K_r=[float(k) for k in K_r],
+        int_e2=math.nan,
+        int_tau2=math.nan,
+        e_final_norm=math.nan,
+        max_e_after_10s=math.nan,
+        wall_time_s=wall,
+        status=f"diverged: {err}".replace("\n", " "),
+    )
 
 
-def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence[RowSpec] = ROWS,
-             log: Callable[[str], None] | None = None, mode: str = "ideal") -> tuple[list[RunRecord], dict]:
+def run_rows(
+    seeds: Sequence[int],
+    duration: float | None = None,
+    rows: Sequence[RowSpec] = ROWS,
+    log: Callable[[str], None] | None = None,
+    mode: str = "ideal",
+) -> tuple[list[RunRecord], dict]:
     """Runs every row for every seed. Returns the records and the first seed's results
     (for the figures), keyed by row number."""
     log = log or (lambda s: None)
@@ -246,6 +298,7 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
                 if target is None or not math.isfinite(target):
                     rec = _failed(spec, seed, sc.gains.K_r, 0.0, RuntimeError("no AFL run to match"))
                 else:
+
                     def prog(ev, prefix=prefix):
                         val = "diverged" if ev.value is None else f"{metric} = {ev.value:.6g}"
                         log(f"{prefix}   effort search: K = {ev.scale:.4g} K_r -> {val}")
@@ -270,11 +323,16 @@ def run_rows(seeds: Sequence[int], duration: float | None = None, rows: Sequence
             by_key[(spec.row, seed)] = rec
             if seed == seeds[0] and res is not None:
                 first[spec.row] = res
-            status = (f"int_e2 = {rec.int_e2:.4g} m^2 s, int_tau2 = {rec.int_tau2:.6g} N^2 m^2 s"
-                      if rec.status == "ok" else rec.status[:120])
+            status = (
+                f"int_e2 = {rec.int_e2:.4g} m^2 s, int_tau2 = {rec.int_tau2:.6g} N^2 m^2 s"
+                if rec.status == "ok"
+                else rec.status[:120]
+            )
             elapsed = _time.perf_counter() - t_start
-            log(f"{prefix}: {status}  ({rec.wall_time_s:.1f} s; {elapsed:.0f} s elapsed, "
-                f"~{elapsed * (total - k) / k:.0f} s left)")
+            log(
+                f"{prefix}: {status}  ({rec.wall_time_s:.1f} s; {elapsed:.0f} s elapsed, "
+                f"~{elapsed * (total - k) / k:.0f} s left)"
+            )
     return records, first
 
 
@@ -289,23 +347,38 @@ def summarize(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[
         g_m, g_s, _ = _mean_std([r.int_tau_minus_g2 for r in runs])
         means[spec.row] = (e_m, t_m)
         K = runs[0].K_r if runs else []
-        out.append({
-            "row": spec.row, "jacobian": spec.jacobian, "controller": spec.controller,
-            "gains": _gains_text(spec, K, runs), "label": spec.label, "in_paper": spec.in_paper,
-            "int_e2": e_m, "int_e2_std": e_s, "int_tau2": t_m, "int_tau2_std": t_s,
-            "int_tau_minus_g2": g_m, "int_tau_minus_g2_std": g_s,
-            "paper_int_e2": spec.paper_int_e2, "paper_int_tau2": spec.paper_int_tau2,
-            "n_seeds": len(runs), "n_ok": n_ok, "note": spec.note,
-            "max_e_after_10s": _mean_std([r.max_e_after_10s for r in runs])[0],
-        })
+        out.append(
+            {
+                "row": spec.row,
+                "jacobian": spec.jacobian,
+                "controller": spec.controller,
+                "gains": _gains_text(spec, K, runs),
+                "label": spec.label,
+                "in_paper": spec.in_paper,
+                "int_e2": e_m,
+                "int_e2_std": e_s,
+                "int_tau2": t_m,
+                "int_tau2_std": t_s,
+                "int_tau_minus_g2": g_m,
+                "int_tau_minus_g2_std": g_s,
+                "paper_int_e2": spec.paper_int_e2,
+                "paper_int_tau2": spec.paper_int_tau2,
+                "n_seeds": len(runs),
+                "n_ok": n_ok,
+                "note": spec.note,
+                "max_e_after_10s": _mean_std([r.max_e_after_10s for r in runs])[0],
+            }
+        )
     for row in out:
         ref = AFL_ROW[row["jacobian"]]
         ref_spec = next((s for s in rows if s.row == ref), None)
         e_ref = means.get(ref, (math.nan, math.nan))[0]
         row["int_e2_ratio_to_afl"] = row["int_e2"] / e_ref if e_ref and math.isfinite(e_ref) else math.nan
-        row["paper_int_e2_ratio_to_afl"] = (row["paper_int_e2"] / ref_spec.paper_int_e2
-                                            if row["paper_int_e2"] is not None and ref_spec is not None
-                                            and ref_spec.paper_int_e2 else None)
+        row["paper_int_e2_ratio_to_afl"] = (
+            row["paper_int_e2"] / ref_spec.paper_int_e2
+            if row["paper_int_e2"] is not None and ref_spec is not None and ref_spec.paper_int_e2
+            else None
+        )
     return out
 
 
@@ -328,20 +401,47 @@ def rankings(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[d
                 n += 1
                 wins += a.int_e2 < o.int_e2
                 ratios.append(o.int_e2 / a.int_e2)
-            out.append({"case": case, "afl_row": afl, "other_row": spec.row, "other": spec.controller,
-                        "other_gains": spec.gains, "afl_wins": wins, "seeds": n,
-                        "median_ratio": float(np.median(ratios)) if ratios else math.nan,
-                        "min_ratio": float(np.min(ratios)) if ratios else math.nan,
-                        "max_ratio": float(np.max(ratios)) if ratios else math.nan})
+            out.append(
+                {
+                    "case": case,
+                    "afl_row": afl,
+                    "other_row": spec.row,
+                    "other": spec.controller,
+                    "other_gains": spec.gains,
+                    "afl_wins": wins,
+                    "seeds": n,
+                    "median_ratio": float(np.median(ratios)) if ratios else math.nan,
+                    "min_ratio": float(np.min(ratios)) if ratios else math.nan,
+                    "max_ratio": float(np.max(ratios)) if ratios else math.nan,
+                }
+            )
     return out
 
 
 # ------------------------------------------------------------------------------- writing
 #: columns of ``table2.csv``
-CSV_FIELDS = ("row", "jacobian", "controller", "gains", "int_e2", "int_e2_std", "int_tau2", "int_tau2_std",
-              "int_tau_minus_g2", "int_tau_minus_g2_std",
-              "paper_int_e2", "paper_int_tau2", "int_e2_ratio_to_afl", "paper_int_e2_ratio_to_afl",
-              "max_e_after_10s", "n_seeds", "n_ok", "in_paper", "label", "note")
+CSV_FIELDS = (
+    "row",
+    "jacobian",
+    "controller",
+    "gains",
+    "int_e2",
+    "int_e2_std",
+    "int_tau2",
+    "int_tau2_std",
+    "int_tau_minus_g2",
+    "int_tau_minus_g2_std",
+    "paper_int_e2",
+    "paper_int_tau2",
+    "int_e2_ratio_to_afl",
+    "paper_int_e2_ratio_to_afl",
+    "max_e_after_10s",
+    "n_seeds",
+    "n_ok",
+    "in_paper",
+    "label",
+    "note",
+)
 
 
 def write_csv(summary: list[dict], path: Path) -> Path:
@@ -356,15 +456,40 @@ def write_csv(summary: list[dict], path: Path) -> Path:
 
 def write_runs_csv(records: list[RunRecord], path: Path) -> Path:
     """Writes one line per simulation (row, seed, gains, figures of merit, status) to ``path``; returns ``path``."""
-    fields = ("row", "seed", "K_r", "int_e2", "int_tau2", "int_tau_minus_g2", "e_final_norm", "max_e_after_10s",
-              "wall_time_s", "status", "match", "match_scale")
+    fields = (
+        "row",
+        "seed",
+        "K_r",
+        "int_e2",
+        "int_tau2",
+        "int_tau_minus_g2",
+        "e_final_norm",
+        "max_e_after_10s",
+        "wall_time_s",
+        "status",
+        "match",
+        "match_scale",
+    )
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(fields)
         for r in records:
-            w.writerow([r.row, r.seed, " ".join(f"{k:g}" for k in r.K_r), r.int_e2, r.int_tau2, r.int_tau_minus_g2,
-                        r.e_final_norm,
-                        r.max_e_after_10s, f"{r.wall_time_s:.2f}", r.status, r.match, r.match_scale])
+            w.writerow(
+                [
+                    r.row,
+                    r.seed,
+                    " ".join(f"{k:g}" for k in r.K_r),
+                    r.int_e2,
+                    r.int_tau2,
+                    r.int_tau_minus_g2,
+                    r.e_final_norm,
+                    r.max_e_after_10s,
+                    f"{r.wall_time_s:.2f}",
+                    r.status,
+                    r.match,
+                    r.match_scale,
+                ]
+            )
     return path
 
 
@@ -374,8 +499,9 @@ def _pm(mean: float, std: float, n: int, digits: int = 4) -> str:
     return _fmt(mean, digits) if n <= 1 else f"{_fmt(mean, digits)} ± {_fmt(std, 2)}"
 
 
-def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int], duration_text: str,
-                   records: Sequence[RunRecord] = ()) -> str:
+def table_markdown(
+    summary: list[dict], ranks: list[dict], seeds: Sequence[int], duration_text: str, records: Sequence[RunRecord] = ()
+) -> str:
     """Table II as Markdown: the per-row means (and std over seeds) beside the paper's numbers, the orderings, and
     the runs."""
     n = len(seeds)
@@ -401,29 +527,44 @@ def table_markdown(summary: list[dict], ranks: list[dict], seeds: Sequence[int],
             f"{_pm(r['int_e2'], r['int_e2_std'], r['n_ok'])} | {_pm(r['int_tau2'], r['int_tau2_std'], r['n_ok'], 6)} | "
             f"{_pm(r['int_tau_minus_g2'], r['int_tau_minus_g2_std'], r['n_ok'])} | "
             f"{_fmt(r['int_e2_ratio_to_afl'], 3)} | {_fmt(r['paper_int_e2'])} | {_fmt(r['paper_int_tau2'])} | "
-            f"{_fmt(r['paper_int_e2_ratio_to_afl'], 3)} | {seeds_ok} | {r['note']} |")
-    lines += ["", "## Rankings in int_e2 (seed by seed)", "",
-              "| case | AFL row | vs row | controller (gains) | AFL lower in | median ratio other/AFL | range |",
-              "|---|---:|---:|---|---:|---:|---|"]
+            f"{_fmt(r['paper_int_e2_ratio_to_afl'], 3)} | {seeds_ok} | {r['note']} |"
+        )
+    lines += [
+        "",
+        "## Rankings in int_e2 (seed by seed)",
+        "",
+        "| case | AFL row | vs row | controller (gains) | AFL lower in | median ratio other/AFL | range |",
+        "|---|---:|---:|---|---:|---:|---|",
+    ]
     for k in ranks:
-        lines.append(f"| {k['case']} | {k['afl_row']} | {k['other_row']} | `{k['other']}` ({k['other_gains']}) | "
-                     f"{k['afl_wins']}/{k['seeds']} | {_fmt(k['median_ratio'], 3)} | "
-                     f"[{_fmt(k['min_ratio'], 3)}, {_fmt(k['max_ratio'], 3)}] |")
+        lines.append(
+            f"| {k['case']} | {k['afl_row']} | {k['other_row']} | `{k['other']}` ({k['other_gains']}) | "
+            f"{k['afl_wins']}/{k['seeds']} | {_fmt(k['median_ratio'], 3)} | "
+            f"[{_fmt(k['min_ratio'], 3)}, {_fmt(k['max_ratio'], 3)}] |"
+        )
     matched = [r for r in records if r.match]
     if matched:
-        lines += ["", "## Effort matching (rows 8 and 11)", "",
-                  "| row | seed | result | (max - min) of the matched figure over the bracket, relative |",
-                  "|---:|---:|---|---:|"]
+        lines += [
+            "",
+            "## Effort matching (rows 8 and 11)",
+            "",
+            "| row | seed | result | (max - min) of the matched figure over the bracket, relative |",
+            "|---:|---:|---|---:|",
+        ]
         for r in matched:
             value = r.int_tau_minus_g2 if math.isfinite(r.int_tau_minus_g2) else r.int_tau2
             target = value if math.isfinite(value) else math.nan
             spread = (r.match_range[1] - r.match_range[0]) / target if target else math.nan
             lines.append(f"| {r.row} | {r.seed} | {r.match} | {_fmt(100 * spread, 3)} % |")
-    lines += ["", "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
-              "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
-              "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); row 13 uses its own "
-              "task-space PD gains on the true model. The uncertain-Jacobian case has no separate "
-              "computed-torque row: that controller uses the true kinematics, so its row would be identical.", ""]
+    lines += [
+        "",
+        "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
+        "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
+        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); row 13 uses its own "
+        "task-space PD gains on the true model. The uncertain-Jacobian case has no separate "
+        "computed-torque row: that controller uses the true kinematics, so its row would be identical.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -431,8 +572,13 @@ def _fig6(res, title: str, path: Path) -> Path:
     """Fig. 6 of ``res`` with its caption (the measured excitation and outcome) under the axes."""
     import textwrap
 
-    fig = plots.link_lengths_figure(res.t, link_length_estimates(res), true_link_lengths(res), title,
-                                    caption="\n".join(textwrap.wrap(fig6_caption(res), 120)))
+    fig = plots.link_lengths_figure(
+        res.t,
+        link_length_estimates(res),
+        true_link_lengths(res),
+        title,
+        caption="\n".join(textwrap.wrap(fig6_caption(res), 120)),
+    )
     return plots.save(fig, path)
 
 
@@ -441,21 +587,29 @@ def write_figures(first: dict, out: Path, summary: list[dict]) -> dict[str, Path
     paths: dict[str, Path] = {}
     afl_k, afl_u = first.get(1), first.get(4)
     if afl_k is not None:
-        paths["fig2"] = plots.save(plots.task_error_figure(
-            afl_k.t, afl_k.e, "Fig. 2: known Jacobian, tracking error e(t) (AFL)"), out / "fig2_known_error.png")
-        paths["fig3"] = plots.save(plots.torque_figure(
-            afl_k.t, afl_k.tau, "Fig. 3: known Jacobian, control torque τ(t) (AFL)"), out / "fig3_known_torque.png")
+        paths["fig2"] = plots.save(
+            plots.task_error_figure(afl_k.t, afl_k.e, "Fig. 2: known Jacobian, tracking error e(t) (AFL)"),
+            out / "fig2_known_error.png",
+        )
+        paths["fig3"] = plots.save(
+            plots.torque_figure(afl_k.t, afl_k.tau, "Fig. 3: known Jacobian, control torque τ(t) (AFL)"),
+            out / "fig3_known_torque.png",
+        )
     if afl_u is not None:
-        paths["fig4"] = plots.save(plots.task_error_figure(
-            afl_u.t, afl_u.e, "Fig. 4: uncertain Jacobian, tracking error e(t) (AFL)"),
-            out / "fig4_uncertain_error.png")
-        paths["fig5"] = plots.save(plots.torque_figure(
-            afl_u.t, afl_u.tau, "Fig. 5: uncertain Jacobian, control torque τ(t) (AFL)"),
-            out / "fig5_uncertain_torque.png")
-        paths["fig6"] = _fig6(afl_u, "Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)",
-                              out / "fig6_link_lengths.png")
-    paths["fig7"] = plots.save(plots.membership_figure(0.0, 2.0, "Fig. 7: 1-D MF for $\\Delta = 2$, $p = 0$"),
-                               out / "fig7_membership.png")
+        paths["fig4"] = plots.save(
+            plots.task_error_figure(afl_u.t, afl_u.e, "Fig. 4: uncertain Jacobian, tracking error e(t) (AFL)"),
+            out / "fig4_uncertain_error.png",
+        )
+        paths["fig5"] = plots.save(
+            plots.torque_figure(afl_u.t, afl_u.tau, "Fig. 5: uncertain Jacobian, control torque τ(t) (AFL)"),
+            out / "fig5_uncertain_torque.png",
+        )
+        paths["fig6"] = _fig6(
+            afl_u, "Fig. 6: uncertain Jacobian, estimates of link lengths (AFL)", out / "fig6_link_lengths.png"
+        )
+    paths["fig7"] = plots.save(
+        plots.membership_figure(0.0, 2.0, "Fig. 7: 1-D MF for $\\Delta = 2$, $p = 0$"), out / "fig7_membership.png"
+    )
     labels = {r["row"]: f"{r['row']}: {r['controller']} ({r['gains'].split(' (')[0].split(':')[0]})" for r in summary}
     for case, rows in (("known", (1, 2, 3, 7, 8, 9, 13)), ("uncertain", (4, 5, 6, 10, 11, 12))):
         curves = [(labels[row], *task_error_series(first[row])) for row in rows if first.get(row) is not None]
@@ -478,18 +632,31 @@ FIGURE_CAPTIONS = (
 )
 
 
-def write_index(out: Path, table_md: str, fig_paths: dict[str, Path], header: str,
-                orderings: Sequence[str] = (), captions: dict[str, str] | None = None, extra: str = "") -> Path:
+def write_index(
+    out: Path,
+    table_md: str,
+    fig_paths: dict[str, Path],
+    header: str,
+    orderings: Sequence[str] = (),
+    captions: dict[str, str] | None = None,
+    extra: str = "",
+) -> Path:
     """``index.md``: the header, the table, one line per paper comparison (is the paper's
     ordering reproduced, over how many seeds), every figure with its caption
     (``captions`` replaces a default caption of :data:`FIGURE_CAPTIONS`), and ``extra``."""
     captions = {**dict(FIGURE_CAPTIONS), **(captions or {})}
     lines = [header, "", table_md, ""]
     if orderings:
-        lines += ["## Is the paper's ordering reproduced?", "",
-                  "One line per pair of the paper's rows of a Jacobian case and figure of merit (the paper's "
-                  "values give the claimed order; 'reproduced' counts the seeds whose simulated values are in "
-                  "that order).", "", *orderings, ""]
+        lines += [
+            "## Is the paper's ordering reproduced?",
+            "",
+            "One line per pair of the paper's rows of a Jacobian case and figure of merit (the paper's "
+            "values give the claimed order; 'reproduced' counts the seeds whose simulated values are in "
+            "that order).",
+            "",
+            *orderings,
+            "",
+        ]
     lines += ["## Figures", ""]
     for key in [k for k, _ in FIGURE_CAPTIONS] + [k for k in captions if k not in dict(FIGURE_CAPTIONS)]:
         if key in fig_paths:
@@ -519,9 +686,15 @@ def _pe_run(seed: int, duration: float | None, mode: str, log):
     return res
 
 
-def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int = 1,
-              log: Callable[[str], None] | None = None, rows: Sequence[RowSpec] = ROWS,
-              mode: str = "ideal") -> ReproduceResult:
+def reproduce(
+    out_dir: str | Path,
+    *,
+    duration: float | None = None,
+    seeds: int = 1,
+    log: Callable[[str], None] | None = None,
+    rows: Sequence[RowSpec] = ROWS,
+    mode: str = "ideal",
+) -> ReproduceResult:
     """Runs Table II (+ extra rows) and writes every output (module docstring).
 
     Args:
@@ -542,8 +715,10 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration: must be > 0 s, got {duration}")
     if log is None:
+
         def log(s):
             print(s, file=sys.stderr, flush=True)
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seed_list = list(range(int(seeds)))
@@ -553,8 +728,10 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
     ranks = rankings(records, rows)
     duration_text = f"{duration:g} s per run" if duration is not None else "scenario duration (60 s) per run"
     table_md = table_markdown(summary, ranks, seed_list, duration_text, records)
-    paths = {"table2_csv": write_csv(summary, out / "table2.csv"),
-             "runs_csv": write_runs_csv(records, out / "runs.csv")}
+    paths = {
+        "table2_csv": write_csv(summary, out / "table2.csv"),
+        "runs_csv": write_runs_csv(records, out / "runs.csv"),
+    }
     (out / "table2.md").write_text(table_md + "\n")
     paths["table2_md"] = out / "table2.md"
     figs = write_figures(first, out, summary)
@@ -563,8 +740,9 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
         captions["fig6"] = fig6_caption(first[4])
     pe = _pe_run(seed_list[0], duration, mode, log or (lambda s: None))
     if pe is not None:
-        figs["fig6_pe"] = _fig6(pe, "Fig. 6 (persistently exciting path): estimates of link lengths (AFL)",
-                                out / "fig6_link_lengths_pe.png")
+        figs["fig6_pe"] = _fig6(
+            pe, "Fig. 6 (persistently exciting path): estimates of link lengths (AFL)", out / "fig6_link_lengths_pe.png"
+        )
         captions["fig6_pe"] = fig6_caption(pe)
     paths.update(figs)
     replays = {name: first[row] for name, row in REPLAY_ROWS.items() if first.get(row) is not None}
@@ -574,11 +752,14 @@ def reproduce(out_dir: str | Path, *, duration: float | None = None, seeds: int 
         paths.update({f"replay_{k}": v for k, v in replay_paths.items()})
         replay_md = replay_links_markdown(replay_paths, out)
     import safl
-    header = (f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
-              f"safl {safl.__version__}, drake {drake_version()}; "
-              f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
-              f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`).")
-    paths["index"] = write_index(out, table_md, figs, header, paper_ordering_lines(records, rows), captions,
-                                 replay_md)
-    return ReproduceResult(rows=tuple(rows), runs=records, summary=summary, rankings=ranks, paths=paths,
-                           table_markdown=table_md)
+
+    header = (
+        f"# safl reproduce: Section VI of Yilmaz et al. (IEEE TIE 2021) in simulation\n\n"
+        f"safl {safl.__version__}, drake {drake_version()}; "
+        f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
+        f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`)."
+    )
+    paths["index"] = write_index(out, table_md, figs, header, paper_ordering_lines(records, rows), captions, replay_md)
+    return ReproduceResult(
+        rows=tuple(rows), runs=records, summary=summary, rankings=ranks, paths=paths, table_markdown=table_md
+    )

@@ -23,8 +23,14 @@ from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
 
 from safl.models.robot import ArmModel, add_robot
 from safl.models.scenario import validate_scenario
-from safl.systems.closed_loop import (actuation_selector, connect_task_sensor, connect_task_space_controller,
-                                      connect_with_sensors, make_sampled, with_measured_task_input)
+from safl.systems.closed_loop import (
+    actuation_selector,
+    connect_task_sensor,
+    connect_task_space_controller,
+    connect_with_sensors,
+    make_sampled,
+    with_measured_task_input,
+)
 from safl.systems.config import Scenario
 from safl.systems.controller import TaskSpaceController
 from safl.systems.effort import connect_effort_beyond_gravity
@@ -84,8 +90,13 @@ class ClosedLoop:
 EFFORT_METER_SCALE = 100.0
 
 
-def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None = None,
-                      builder_hook: Callable | None = None, log_period_s: float | None = None) -> ClosedLoop:
+def build_closed_loop(
+    scenario: Scenario,
+    *,
+    controller_factory: Callable | None = None,
+    builder_hook: Callable | None = None,
+    log_period_s: float | None = None,
+) -> ClosedLoop:
     """Builds plant + controller + trajectory + loggers for ``scenario``.
 
     ``controller_factory(plant, arm, scenario)`` may replace the default
@@ -115,12 +126,23 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     q0, _ = initial_state(scenario, arm)
     trajectory = make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
     if controller_factory is None:
-        options = ControllerOptions(subtask=scenario.subtask, kinematic_adaptation=scenario.kinematic_adaptation,
-                                    reference_trajectory=trajectory)
+        options = ControllerOptions(
+            subtask=scenario.subtask,
+            kinematic_adaptation=scenario.kinematic_adaptation,
+            reference_trajectory=trajectory,
+        )
         controller = make_task_space_controller(
-            plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes,
-            law=scenario.law, controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
-            options=options)
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            p_EP=arm.p_EP,
+            task_axes=arm.task_axes,
+            law=scenario.law,
+            controller=scenario.controller,
+            config=scenario.gains,
+            seed=scenario.seed,
+            options=options,
+        )
     else:
         controller = controller_factory(plant, arm, scenario)
     if scenario.sim_to_real.task_sensor:  # x, xdot from the external sensor (declares the input port)
@@ -134,20 +156,29 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
     builder.AddNamedSystem("trajectory", trajectory)
     inserted = {}
     if scenario.sim_to_real.any_sensor():
-        inserted = connect_with_sensors(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
-                                        actuation_selector(plant, arm.joints), scenario.sim_to_real)
+        inserted = connect_with_sensors(
+            builder,
+            plant,
+            controller,
+            trajectory.get_output_port_desired_trajectory(),
+            actuation_selector(plant, arm.joints),
+            scenario.sim_to_real,
+        )
     else:
-        connect_task_space_controller(builder, plant, controller, trajectory.get_output_port_desired_trajectory(),
-                                      arm.joints)
+        connect_task_space_controller(
+            builder, plant, controller, trajectory.get_output_port_desired_trajectory(), arm.joints
+        )
     if scenario.sim_to_real.task_sensor:
-        inserted["task_sensor"] = connect_task_sensor(builder, plant, arm, controller, scenario.sim_to_real,
-                                                      scenario.seed)
+        inserted["task_sensor"] = connect_task_sensor(
+            builder, plant, arm, controller, scenario.sim_to_real, scenario.seed
+        )
     if faults is not None:
         faults.connect(builder, plant, arm)
     guard = None
     if own_quadrature and not scenario.effort_beyond_gravity:  # a loop without continuous state
-        guard = builder.AddNamedSystem("divergence_guard", DivergenceGuard(controller.num_task,
-                                                                           scenario.max_task_error_m))
+        guard = builder.AddNamedSystem(
+            "divergence_guard", DivergenceGuard(controller.num_task, scenario.max_task_error_m)
+        )
         builder.Connect(controller.get_output_port_task_error(), guard.get_input_port_task_error())
     quad = None
     if not own_quadrature:
@@ -169,8 +200,11 @@ def build_closed_loop(scenario: Scenario, *, controller_factory: Callable | None
         loggers["estimates"] = log(controller.get_output_port_estimates())
     effort_quad = None
     if scenario.effort_beyond_gravity:  # applied torque: after the saturation when there is one
-        applied = (inserted["torque_saturation"].get_output_port_applied_torque() if "torque_saturation" in inserted
-                   else controller.get_output_port_actuation())
+        applied = (
+            inserted["torque_saturation"].get_output_port_applied_torque()
+            if "torque_saturation" in inserted
+            else controller.get_output_port_actuation()
+        )
         meter = connect_effort_beyond_gravity(builder, plant, arm.joints, applied)
         gain = builder.AddNamedSystem("effort_meter_scale", Gain(EFFORT_METER_SCALE, 1))
         effort_quad = builder.AddNamedSystem("effort_quadrature", Integrator(1))
@@ -197,15 +231,18 @@ def initial_task_position(plant: MultibodyPlant, arm, q0: np.ndarray) -> np.ndar
     ctx = plant.CreateDefaultContext()
     for k, j in enumerate(arm.joints):
         j.set_angle(ctx, q0[k])
-    p = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1),
-                                  plant.world_frame())
+    p = plant.CalcPointsPositions(
+        ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1), plant.world_frame()
+    )
     return p[list(arm.task_axes), 0].copy()
 
 
 def joint_limits(arm) -> tuple[np.ndarray, np.ndarray]:
     """Position limits ``(lower, upper)`` of the driven joints from the model [rad] (inf where none)."""
-    return (np.array([j.position_lower_limits()[0] for j in arm.joints]),
-            np.array([j.position_upper_limits()[0] for j in arm.joints]))
+    return (
+        np.array([j.position_lower_limits()[0] for j in arm.joints]),
+        np.array([j.position_upper_limits()[0] for j in arm.joints]),
+    )
 
 
 @dataclass
@@ -268,8 +305,9 @@ def hermite_positions(t: np.ndarray, q: np.ndarray, v: np.ndarray, t_query: np.n
     return h00 * q[k] + h10 * h * v[k] + h01 * q[k + 1] + h11 * h * v[k + 1]
 
 
-def true_task_error_on_grid(loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S,
-                            return_positions: bool = False):
+def true_task_error_on_grid(
+    loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S, return_positions: bool = False
+):
     """The true task error ``x_d(t) - x(q(t))`` on a uniform grid of step ``dt``.
 
     The per-step log misses what happens between integrator steps (with a 0.5 s step a
@@ -407,10 +445,10 @@ class _Log:
         self._log, self._num = log, num
 
     def sample_times(self) -> np.ndarray:
-        return self._log.sample_times()[:self._num]
+        return self._log.sample_times()[: self._num]
 
     def data(self) -> np.ndarray:
-        return self._log.data()[:, :self._num]
+        return self._log.data()[:, : self._num]
 
 
 def reusable_across_seeds(scenario: Scenario) -> bool:
@@ -433,9 +471,16 @@ def loop_structure(scenario: Scenario) -> Scenario:
     return replace(scenario, seed=0, faults=faults)
 
 
-def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_factory: Callable | None = None,
-             progress: Callable[[float], None] | None = None, builder_hook: Callable | None = None,
-             log_period_s: float | None = None, loop: ClosedLoop | None = None) -> SimulationResult:
+def simulate(
+    scenario: Scenario,
+    *,
+    keep_diagram: bool = False,
+    controller_factory: Callable | None = None,
+    progress: Callable[[float], None] | None = None,
+    builder_hook: Callable | None = None,
+    log_period_s: float | None = None,
+    loop: ClosedLoop | None = None,
+) -> SimulationResult:
     """Builds and simulates ``scenario`` for ``duration_s``.
 
     ``log_period_s`` (``None``: every integrator step) makes the time series periodic
@@ -466,14 +511,17 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
         if controller_factory is not None or builder_hook is not None:
             raise ValueError("loop: a reused closed loop takes no controller_factory or builder_hook")
         if not reusable_across_seeds(scenario):
-            raise ValueError("loop: a scenario with sim_to_real.task_sensor draws its sensor noise from the seed; "
-                             "build its closed loop per seed")
+            raise ValueError(
+                "loop: a scenario with sim_to_real.task_sensor draws its sensor noise from the seed; "
+                "build its closed loop per seed"
+            )
         validate_scenario(scenario)
     else:
         if log_period_s is None and scenario.log_period_s > 0:
             log_period_s = scenario.log_period_s
-        loop = build_closed_loop(scenario, controller_factory=controller_factory, builder_hook=builder_hook,
-                                 log_period_s=log_period_s)
+        loop = build_closed_loop(
+            scenario, controller_factory=controller_factory, builder_hook=builder_hook, log_period_s=log_period_s
+        )
     plant, diagram, ctrl = loop.plant, loop.diagram, loop.controller
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -509,8 +557,9 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     except KeyboardInterrupt:
         interrupted = True
     except RuntimeError as err:
-        raise SimulationDivergedError(f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): "
-                                      f"{err}") from err
+        raise SimulationDivergedError(
+            f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): {err}"
+        ) from err
     finally:
         if guard is not None:
             guard.progress = None
@@ -537,22 +586,36 @@ def simulate(scenario: Scenario, *, keep_diagram: bool = False, controller_facto
     t_fine, e_fine, Q_fine = true_task_error_on_grid(loop, t, X, return_positions=True)
     q_lower, q_upper = joint_limits(loop.arm)
     return SimulationResult(
-        scenario=scenario, t=t, q=X[:, qi], v=X[:, vi],
-        tau=log("tau").data().T, e=log("e").data().T, r=log("r").data().T, x=log("x").data().T,
-        x_d=desired[:, :m], sigma_min=log("sigma_min").data().T[:, 0],
+        scenario=scenario,
+        t=t,
+        q=X[:, qi],
+        v=X[:, vi],
+        tau=log("tau").data().T,
+        e=log("e").data().T,
+        r=log("r").data().T,
+        x=log("x").data().T,
+        x_d=desired[:, :m],
+        sigma_min=log("sigma_min").data().T[:, 0],
         estimates=log("estimates").data().T if "estimates" in loop.loggers else np.zeros((len(t), 0)),
-        int_e2=float(quad[0]), int_tau2=float(quad[1]),
-        int_tau_minus_g2=None if loop.effort_quadrature is None else float(
-            loop.effort_quadrature.GetMyContextFromRoot(context).get_continuous_state_vector()[0])
+        int_e2=float(quad[0]),
+        int_tau2=float(quad[1]),
+        int_tau_minus_g2=None
+        if loop.effort_quadrature is None
+        else float(loop.effort_quadrature.GetMyContextFromRoot(context).get_continuous_state_vector()[0])
         / EFFORT_METER_SCALE,
         e_final=log("e").data()[:, -1].copy() if interrupted else ctrl.get_output_port_task_error().Eval(cc).copy(),
-        sim_time_s=float(t[-1]) if interrupted else float(context.get_time()), wall_time_s=wall,
+        sim_time_s=float(t[-1]) if interrupted else float(context.get_time()),
+        wall_time_s=wall,
         derivative_evaluations=int(integ.get_num_derivative_evaluations()),
         estimate_lower=None if bounds is None else bounds.lower,
         estimate_upper=None if bounds is None else bounds.upper,
         estimate_layer=None if bounds is None else bounds.layer,
         closed_loop=loop if keep_diagram else None,
         tau_commanded=log("tau_commanded").data().T if "tau_commanded" in loop.loggers else None,
-        t_fine=t_fine, e_fine=e_fine, q_fine=None if Q_fine is None else Q_fine[:, qi],
-        q_lower=q_lower, q_upper=q_upper, interrupted=interrupted,
+        t_fine=t_fine,
+        e_fine=e_fine,
+        q_fine=None if Q_fine is None else Q_fine[:, qi],
+        q_lower=q_lower,
+        q_upper=q_upper,
+        interrupted=interrupted,
     )

@@ -39,9 +39,14 @@ def _sampled_simulator(s):
     s.simulator.accuracy = 1e-3
 
 
-def sampling_stability(periods=(0.25e-3, 0.5e-3, 1e-3, 1.5e-3, 2e-3, 3e-3), delays=(0, 1),
-                       controllers=("afl", "pd"), duration: float = 20.0, scenario_name: str = "known-jacobian",
-                       log=None) -> list[dict]:
+def sampling_stability(
+    periods=(0.25e-3, 0.5e-3, 1e-3, 1.5e-3, 2e-3, 3e-3),
+    delays=(0, 1),
+    controllers=("afl", "pd"),
+    duration: float = 20.0,
+    scenario_name: str = "known-jacobian",
+    log=None,
+) -> list[dict]:
     """Which ``(period, delay)`` keep the loop stable, gains and inertia untouched.
 
     A combination is called **stable** when the run is bounded and its ``int_tau2`` is
@@ -78,13 +83,22 @@ SIM_TO_REAL_EFFECTS = {
     "1 kHz + velocity estimator": {"period_s": 1e-3, "velocity_estimator": True},
     "1 kHz + torque limit 7.82 N m": {"period_s": 1e-3, "torque_saturation": True},
     "1 kHz + encoder + velocity estimator": {"period_s": 1e-3, "encoder": True, "velocity_estimator": True},
-    "sim-to-real (all, no delay)": {"period_s": 1e-3, "encoder": True, "velocity_estimator": True,
-                                    "torque_saturation": True},
+    "sim-to-real (all, no delay)": {
+        "period_s": 1e-3,
+        "encoder": True,
+        "velocity_estimator": True,
+        "torque_saturation": True,
+    },
 }
 
 
-def sim_to_real_effects(duration: float = 60.0, controllers=("afl",), effects=None, log=None,
-                        scenario_name: str = "known-jacobian-sim-to-real") -> list[dict]:
+def sim_to_real_effects(
+    duration: float = 60.0,
+    controllers=("afl",),
+    effects=None,
+    log=None,
+    scenario_name: str = "known-jacobian-sim-to-real",
+) -> list[dict]:
     """Table II figures of the paper scenario with each effect alone and all together.
     The sim-to-real scenario's own settings (cut-off, bits, limit) are used; the effects
     not named in a row are switched off."""
@@ -96,8 +110,14 @@ def sim_to_real_effects(duration: float = 60.0, controllers=("afl",), effects=No
             s = load_scenario(scenario_name)
             s.duration_s, s.controller = duration, ctrl
             base = s.sim_to_real
-            switches = {"period_s": 0.0, "delay_samples": 0, "encoder": False, "velocity_estimator": False,
-                        "torque_saturation": False, **over}
+            switches = {
+                "period_s": 0.0,
+                "delay_samples": 0,
+                "encoder": False,
+                "velocity_estimator": False,
+                "torque_saturation": False,
+                **over,
+            }
             s.sim_to_real = dc.replace(base, **switches)
             if s.sim_to_real.period_s == 0:
                 s.simulator = load_scenario("known-jacobian").simulator
@@ -115,12 +135,16 @@ ROBUSTNESS_CASES = {
     "masses -30 %": {"link_mass_scale": 0.7},
     "Coulomb 0.3 N m": {"coulomb_Nm": 0.3},
     "friction step at 30 s (+0.3 N m Coulomb, +0.2 N m s viscous)": {
-        "friction_step_time_s": 30.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
+        "friction_step_time_s": 30.0,
+        "friction_step_coulomb_Nm": 0.3,
+        "friction_step_viscous": 0.2,
+    },
 }
 
 
-def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, log=None,
-               scenario_name: str = "known-jacobian") -> list[dict]:
+def robustness(
+    duration: float = 60.0, controllers=("afl", "pd"), cases=None, log=None, scenario_name: str = "known-jacobian"
+) -> list[dict]:
     """Each fault case for each controller: bounded or not, figures of merit, and the
     growth of ``int_e2`` and of the post-transient error over the same controller's
     nominal run (``*_ratio``)."""
@@ -147,11 +171,19 @@ def robustness(duration: float = 60.0, controllers=("afl", "pd"), cases=None, lo
 def rows_markdown(rows: list[dict], key: str) -> str:
     """The rows of a study as a markdown table, one row per simulation (``key``: the
     column that names the setting)."""
-    cols = ["bounded", "int_e2", "int_tau2", "max_e_norm_after_transient", "int_e2_ratio", "max_e_after_transient_ratio",
-            "boundary_layer_time_s", "outer_set_violation", "stable"]
+    cols = [
+        "bounded",
+        "int_e2",
+        "int_tau2",
+        "max_e_norm_after_transient",
+        "int_e2_ratio",
+        "max_e_after_transient_ratio",
+        "boundary_layer_time_s",
+        "outer_set_violation",
+        "stable",
+    ]
     cols = [c for c in cols if any(c in r for r in rows)]
-    lines = ["| controller | " + key + " | " + " | ".join(cols) + " |",
-             "|---|---|" + "---|" * len(cols)]
+    lines = ["| controller | " + key + " | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for r in rows:
         cells = []
         for c in cols:
@@ -164,13 +196,17 @@ def rows_markdown(rows: list[dict], key: str) -> str:
 
 def _num_rows(study: str, kwargs: dict) -> int:
     """How many rows (simulations) the study runs with these arguments (for the time left)."""
+
     def default(fn, name):
         return inspect.signature(fn).parameters[name].default
 
     if study == "stability":
         ctrl = kwargs.get("controllers", default(sampling_stability, "controllers"))
-        return len(ctrl) * (1 + len(kwargs.get("periods", default(sampling_stability, "periods")))
-                            * len(kwargs.get("delays", default(sampling_stability, "delays"))))
+        return len(ctrl) * (
+            1
+            + len(kwargs.get("periods", default(sampling_stability, "periods")))
+            * len(kwargs.get("delays", default(sampling_stability, "delays")))
+        )
     if study == "sim-to-real":
         effects = kwargs.get("effects") or SIM_TO_REAL_EFFECTS
         return len(kwargs.get("controllers", default(sim_to_real_effects, "controllers"))) * len(effects)
@@ -190,13 +226,18 @@ def run_named_study(study: str, out: str | Path, **kwargs) -> tuple[list[dict], 
     t0 = time.perf_counter()
     done = [0]
     with open(out / "rows.jsonl", "w") as f:
+
         def log(line):
             f.write(line + "\n")
             f.flush()
             done[0] += 1
             elapsed = time.perf_counter() - t0
-            print(f"[{done[0]}/{total}, {elapsed:.0f} s elapsed, ~{elapsed * (total - done[0]) / done[0]:.0f} s "
-                  f"left] {line}", file=sys.stderr, flush=True)
+            print(
+                f"[{done[0]}/{total}, {elapsed:.0f} s elapsed, ~{elapsed * (total - done[0]) / done[0]:.0f} s "
+                f"left] {line}",
+                file=sys.stderr,
+                flush=True,
+            )
 
         if study == "stability":
             rows, key = sampling_stability(log=log, **kwargs), "sampling"

@@ -97,8 +97,16 @@ def _constants_from(k_s: float, beta2: float, B: float) -> tuple[float, float, f
     return c, kappa, float(np.sqrt(kappa / c))
 
 
-def a_priori_constants(scenario, *, e_bar: float, r_bar: float, num_samples: int = 4000, seed: int = 0,
-                       k_s: float | None = None, newton_steps: int = 30) -> SubtaskBoundConstants:
+def a_priori_constants(
+    scenario,
+    *,
+    e_bar: float,
+    r_bar: float,
+    num_samples: int = 4000,
+    seed: int = 0,
+    k_s: float | None = None,
+    newton_steps: int = 30,
+) -> SubtaskBoundConstants:
     """``c`` and ``kappa`` of (65) from a workspace sample (module docstring).
 
     Args:
@@ -159,16 +167,30 @@ def a_priori_constants(scenario, *, e_bar: float, r_bar: float, num_samples: int
         forcing.append(float(np.linalg.norm(J_s @ J_pinv) * v_bar + np.linalg.norm(J_s) * r_bar))
         y_vals.append(y_s)
     if not beta2:
-        raise ValueError("workspace sample: no configuration passed the sigma_min / distance filters; "
-                         "increase num_samples or e_bar")
+        raise ValueError(
+            "workspace sample: no configuration passed the sigma_min / distance filters; increase num_samples or e_bar"
+        )
     beta2 = np.array(beta2)
     B = float(np.max(forcing))
     c, kappa, ultimate = _constants_from(k_s, float(beta2.min()), B)
     return SubtaskBoundConstants(
-        k_s=k_s, c_s=c_s, objective=sub.objective, e_bar=float(e_bar), r_bar=float(r_bar), xdot_d_bar=xdot_d_bar,
-        num_drawn=int(num_samples), num_kept=int(beta2.size), beta2=float(beta2.min()),
-        beta2_q01=float(np.quantile(beta2, 0.01)), beta2_median=float(np.median(beta2)), B=B, c=c, kappa=kappa,
-        ultimate=ultimate, trivial_bound=float(np.max(y_vals)))
+        k_s=k_s,
+        c_s=c_s,
+        objective=sub.objective,
+        e_bar=float(e_bar),
+        r_bar=float(r_bar),
+        xdot_d_bar=xdot_d_bar,
+        num_drawn=int(num_samples),
+        num_kept=int(beta2.size),
+        beta2=float(beta2.min()),
+        beta2_q01=float(np.quantile(beta2, 0.01)),
+        beta2_median=float(np.median(beta2)),
+        B=B,
+        c=c,
+        kappa=kappa,
+        ultimate=ultimate,
+        trivial_bound=float(np.max(y_vals)),
+    )
 
 
 def bound_66(t: np.ndarray, y0: float, c: float, kappa: float) -> np.ndarray:

@@ -104,8 +104,15 @@ def cached_inertia_bounds(model: PlantModel) -> InertiaBounds:
     return _INERTIA_CACHE[key]
 
 
-def a_priori_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, model: PlantModel, gains=None,
-                       kinematic=None, inertia: InertiaBounds | None = None) -> UubConstants:
+def a_priori_constants(
+    scenario,
+    fit: IdealParameters,
+    net: FuzzyNetwork,
+    model: PlantModel,
+    gains=None,
+    kinematic=None,
+    inertia: InertiaBounds | None = None,
+) -> UubConstants:
     """The constants of (22)-(35) / (46)-(47) for ``scenario``'s design (module docstring)."""
     g = gains or scenario.gains
     inertia = inertia or cached_inertia_bounds(model)
@@ -116,16 +123,18 @@ def a_priori_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, model:
     w_bar_inf = float(np.max(np.sum(np.abs(w) + pc.w_max, axis=1)))
     Delta_bar = float(np.sqrt(np.sum(np.maximum(D - pc.delta_min, pc.delta_max - D) ** 2)))
     p_bar = float(np.sqrt(np.sum((np.abs(p) + pc.p_max) ** 2)))
-    c = 0.5 * (w_bar_F ** 2 / g.Gamma_w + Delta_bar ** 2 / g.Gamma_delta + p_bar ** 2 / g.Gamma_p)  # (23)
+    c = 0.5 * (w_bar_F**2 / g.Gamma_w + Delta_bar**2 / g.Gamma_delta + p_bar**2 / g.Gamma_p)  # (23)
     Phi_bar = 0.0
     if scenario.law == "uncertain":
         kin = kinematic or scenario.kinematic_adaptation
         l_true = np.asarray(model.arm.link_lengths, float)
         Phi_bar = float(np.sqrt(np.sum(np.maximum(l_true - kin.l_min, kin.l_max - l_true) ** 2)))
-        c += 0.5 * Phi_bar ** 2 / float(np.min(kin.Gamma_J))  # (47)
+        c += 0.5 * Phi_bar**2 / float(np.min(kin.Gamma_J))  # (47)
     if not inertia.m1 > 0:
-        raise ValueError(f"inertia: m1 = {inertia.m1:.3g} <= 0 (the sampling margin exceeds the smallest sampled "
-                         f"eigenvalue); refine the grid (points_per_axis)")
+        raise ValueError(
+            f"inertia: m1 = {inertia.m1:.3g} <= 0 (the sampling margin exceeds the smallest sampled "
+            f"eigenvalue); refine the grid (points_per_axis)"
+        )
     lam1, lam2 = min(1.0, inertia.m1), max(1.0, inertia.m2)
     # input magnitudes feeding each parameter's MF (scaled chi), from the fit's sample
     k_in = net.parameter_input_index()
@@ -141,26 +150,56 @@ def a_priori_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, model:
     a3 = float(np.sum(MF_PRIME_MAX * chi_bar[param] * np.abs(D[param])))  # (30)
     a4 = float(np.sum(MF_PRIME_MAX * np.abs(p[param])))  # (31)
     wF, DN, pN = float(np.linalg.norm(w)), float(np.linalg.norm(D)), float(np.linalg.norm(p))
-    gamma = (a0 + fit.eps_bar + ((a3 + a4) * np.sqrt(n) + g.k_w * wF) ** 2 / (4 * g.k_w)  # (33)
-             + (a1 + g.k_delta * DN) ** 2 / (4 * g.k_delta) + (a2 + g.k_p * pN) ** 2 / (4 * g.k_p))
+    gamma = (
+        a0
+        + fit.eps_bar
+        + ((a3 + a4) * np.sqrt(n) + g.k_w * wF) ** 2 / (4 * g.k_w)  # (33)
+        + (a1 + g.k_delta * DN) ** 2 / (4 * g.k_delta)
+        + (a2 + g.k_p * pN) ** 2 / (4 * g.k_p)
+    )
     amin, kmin = float(np.min(g.alpha)), float(np.min(g.K_r))
     delta = kmin - amin if kmin - amin > 0 else 0.5 * kmin
     beta = min(amin, kmin - delta)  # (35)
-    mu = float(np.sqrt(gamma ** 2 / (4 * delta * beta)))
-    ult = float(np.sqrt((lam2 * mu ** 2 + 2 * c) / lam1))
-    return UubConstants(law=scenario.law, m1=inertia.m1, m2=inertia.m2, lambda1=lam1, lambda2=lam2,
-                        w_bar_F=w_bar_F, w_bar_inf=w_bar_inf, Delta_bar=Delta_bar, p_bar=p_bar, Phi_bar_J=Phi_bar,
-                        c=float(c), a0=a0, a1=a1, a2=a2, a3=a3, a4=a4, eps_bar=fit.eps_bar, gamma=float(gamma),
-                        delta=float(delta), beta=float(beta), mu=mu, ultimate_bound_z=ult, w_norm=wF,
-                        Delta_norm=DN, p_norm=pN, n_out=int(n), k_w=float(g.k_w), k_delta=float(g.k_delta),
-                        k_p=float(g.k_p))
+    mu = float(np.sqrt(gamma**2 / (4 * delta * beta)))
+    ult = float(np.sqrt((lam2 * mu**2 + 2 * c) / lam1))
+    return UubConstants(
+        law=scenario.law,
+        m1=inertia.m1,
+        m2=inertia.m2,
+        lambda1=lam1,
+        lambda2=lam2,
+        w_bar_F=w_bar_F,
+        w_bar_inf=w_bar_inf,
+        Delta_bar=Delta_bar,
+        p_bar=p_bar,
+        Phi_bar_J=Phi_bar,
+        c=float(c),
+        a0=a0,
+        a1=a1,
+        a2=a2,
+        a3=a3,
+        a4=a4,
+        eps_bar=fit.eps_bar,
+        gamma=float(gamma),
+        delta=float(delta),
+        beta=float(beta),
+        mu=mu,
+        ultimate_bound_z=ult,
+        w_norm=wF,
+        Delta_norm=DN,
+        p_norm=pN,
+        n_out=int(n),
+        k_w=float(g.k_w),
+        k_delta=float(g.k_delta),
+        k_p=float(g.k_p),
+    )
 
 
 def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: float = TRANSIENT_S) -> dict:
     """(22)/(46) and (34) along a :class:`~safl.analysis.lyapunov.LyapunovTrace`, and the
     ultimate bound beside the observed ``max |z|`` after the transient."""
-    z2 = trace.z_norm ** 2
-    rhs = -const.beta * z2 + const.gamma ** 2 / (4 * const.delta)  # (34)
+    z2 = trace.z_norm**2
+    rhs = -const.beta * z2 + const.gamma**2 / (4 * const.delta)  # (34)
     Vdot = trace.Vdot_a
     margin = rhs - Vdot
     # the sandwich (22)/(46)
@@ -182,17 +221,28 @@ def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: 
     rhs30 = const.a3 * np.sqrt(n_out) * wt * rn
     lhs31 = np.abs(trace.terms["p'(dphi/dp)'w~r"])
     rhs31 = const.a4 * np.sqrt(n_out) * wt * rn
-    rhs32 = (trace.terms["-e'alpha e"] + trace.terms["-r'K_r r"] + rn * (
-        const.a0 + const.eps_bar + (const.a3 + const.a4) * np.sqrt(n_out) * wt + const.k_w * (wt * const.w_norm - wt ** 2)
-        + const.a1 * dt + const.k_delta * (dt * const.Delta_norm - dt ** 2)
-        + const.a2 * pt + const.k_p * (pt * const.p_norm - pt ** 2)))
+    rhs32 = (
+        trace.terms["-e'alpha e"]
+        + trace.terms["-r'K_r r"]
+        + rn
+        * (
+            const.a0
+            + const.eps_bar
+            + (const.a3 + const.a4) * np.sqrt(n_out) * wt
+            + const.k_w * (wt * const.w_norm - wt**2)
+            + const.a1 * dt
+            + const.k_delta * (dt * const.Delta_norm - dt**2)
+            + const.a2 * pt
+            + const.k_p * (pt * const.p_norm - pt**2)
+        )
+    )
     margin32 = rhs32 - Vdot
     return {
         "samples_checked": int(len(Vdot)),
         "samples_violated_34": int(np.sum(margin < 0)),
         "fraction_holding_34": float(np.mean(margin >= 0)),
         "worst_margin_34": float(margin.min()),
-        "rhs_34_constant_term": float(const.gamma ** 2 / (4 * const.delta)),
+        "rhs_34_constant_term": float(const.gamma**2 / (4 * const.delta)),
         "max_Vdot": float(Vdot.max()),
         "sandwich_violations": int(np.sum(~sandwich_ok)),
         "ultimate_bound_z": const.ultimate_bound_z,
@@ -214,8 +264,14 @@ def check_bounds(trace, const: UubConstants, fit: IdealParameters, transient_s: 
         "eps_bar_exceeded": bool(trace.eps_norm.max() > fit.eps_bar),
         "fraction_chi_in_fit_range": float(np.mean(inside)),
         "time_in_boundary_layer_fraction": float(np.mean(trace.in_layer)),
-        "passed": bool(np.all(margin >= 0) and np.all(sandwich_ok) and np.all(margin32 >= 0)
-                       and np.all(lhs29 <= rhs29) and np.all(lhs30 <= rhs30) and np.all(lhs31 <= rhs31)),
+        "passed": bool(
+            np.all(margin >= 0)
+            and np.all(sandwich_ok)
+            and np.all(margin32 >= 0)
+            and np.all(lhs29 <= rhs29)
+            and np.all(lhs30 <= rhs30)
+            and np.all(lhs31 <= rhs31)
+        ),
     }
 
 
@@ -233,7 +289,12 @@ def subtask_check(trace, scenario, e_bar: float, r_bar: float, num_samples: int 
     after = trace.t >= TRANSIENT_S
     ymax = float(np.abs(ys[after]).max()) if np.any(after) else float(np.abs(ys).max())
     return {
-        "e_bar": e_bar, "r_bar": r_bar, "c": k.c, "kappa": k.kappa, "beta2": k.beta2, "B": k.B,
+        "e_bar": e_bar,
+        "r_bar": r_bar,
+        "c": k.c,
+        "kappa": k.kappa,
+        "beta2": k.beta2,
+        "B": k.B,
         "samples_checked": int(len(ys)),
         "samples_violated_65": int(np.sum(margin < 0)),
         "fraction_holding_65": float(np.mean(margin >= 0)),
@@ -249,9 +310,18 @@ def subtask_check(trace, scenario, e_bar: float, r_bar: float, num_samples: int 
 
 
 # ====================================================================== the whole check
-def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | None = None, spec=None,
-                   stride: int = 1, subtask_samples: int = 1500, result=None, design=None,
-                   progress=None) -> dict:
+def check_lyapunov(
+    scenario,
+    *,
+    duration_s: float | None = None,
+    tol: float | None = None,
+    spec=None,
+    stride: int = 1,
+    subtask_samples: int = 1500,
+    result=None,
+    design=None,
+    progress=None,
+) -> dict:
     """Simulates ``scenario`` (a :class:`~safl.models.scenario.Scenario`), then reports the
     model facts, the fit, the Vdot (a)/(b) comparison, the a-priori constants and the bound
     checks. ``report["passed"]`` is False when a check fails: Property 2 not at round-off,
@@ -279,21 +349,31 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
     comp = trace.comparison(tol)
     bounds = check_bounds(trace, const, fit)
     report = {
-        "scenario": sc.name, "law": sc.law, "duration_s": float(result.t[-1]),
-        "property_1": inertia.as_dict(), "property_2": p2.as_dict(),
+        "scenario": sc.name,
+        "law": sc.law,
+        "duration_s": float(result.t[-1]),
+        "property_1": inertia.as_dict(),
+        "property_2": p2.as_dict(),
         "property_2_passed": bool(p2.bias_error < 1e-10 and p2.skew_error < 1e-10),
-        "fit": fit.summary(), "constants": const.as_dict(), "vdot_comparison": comp, "bounds": bounds,
-        "lyapunov_function": {"known": "V1 (20)", "uncertain": "V2 (45)", "redundant": "V1 (20) with f of (57)"}[sc.law],
+        "fit": fit.summary(),
+        "constants": const.as_dict(),
+        "vdot_comparison": comp,
+        "bounds": bounds,
+        "lyapunov_function": {"known": "V1 (20)", "uncertain": "V2 (45)", "redundant": "V1 (20) with f of (57)"}[
+            sc.law
+        ],
     }
     if sc.law == "redundant":
         # a priori: |e| <= min(ultimate bound, max_task_error_m) (a run that exceeds the guard aborts),
         # |r| <= the ultimate bound on |z|
         e_bar = float(min(const.ultimate_bound_z, sc.max_task_error_m))
-        report["subtask_a_priori"] = subtask_check(trace, sc, e_bar=e_bar, r_bar=const.ultimate_bound_z,
-                                                   num_samples=subtask_samples)
+        report["subtask_a_priori"] = subtask_check(
+            trace, sc, e_bar=e_bar, r_bar=const.ultimate_bound_z, num_samples=subtask_samples
+        )
         e_obs, r_obs = float(trace.e_norm.max()), float(trace.r_norm.max())
-        report["subtask_run_bounds_diagnostic"] = subtask_check(trace, sc, e_bar=e_obs, r_bar=r_obs,
-                                                                num_samples=subtask_samples)
+        report["subtask_run_bounds_diagnostic"] = subtask_check(
+            trace, sc, e_bar=e_obs, r_bar=r_obs, num_samples=subtask_samples
+        )
     passed = report["property_2_passed"] and comp["passed"] and bounds["passed"]
     if sc.law == "redundant":
         passed = passed and report["subtask_a_priori"]["passed"]
@@ -305,6 +385,7 @@ def check_lyapunov(scenario, *, duration_s: float | None = None, tol: float | No
 
 def public_report(report: dict) -> dict:
     """``report`` without the private entries (the trace and constants objects), JSON-ready."""
+
     def clean(v):
         if isinstance(v, dict):
             return {k: clean(x) for k, x in v.items() if not str(k).startswith("_") and k != "t"}
@@ -315,6 +396,7 @@ def public_report(report: dict) -> dict:
         if isinstance(v, (np.floating, np.integer, np.bool_)):
             return v.item()
         return v
+
     return clean(report)
 
 
@@ -347,11 +429,13 @@ def format_report(report: dict) -> str:
     for key in ("subtask_a_priori", "subtask_run_bounds_diagnostic"):
         if key in r:
             s = r[key]
-            lines.append(f"{key}: e_bar = {s['e_bar']:.4g}, r_bar = {s['r_bar']:.4g}: c = {s['c']:.4g}, "
-                         f"kappa = {s['kappa']:.4g}; (65) {s['samples_checked']} samples, "
-                         f"{s['samples_violated_65']} violated, worst margin {s['worst_margin_65']:.4g}; (66) "
-                         f"violated at {s['samples_violated_66']}, worst margin {s['worst_margin_66']:.4g}; ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
-                         f"vs observed max {s['observed_max_y_s_after_transient']:.4g}")
+            lines.append(
+                f"{key}: e_bar = {s['e_bar']:.4g}, r_bar = {s['r_bar']:.4g}: c = {s['c']:.4g}, "
+                f"kappa = {s['kappa']:.4g}; (65) {s['samples_checked']} samples, "
+                f"{s['samples_violated_65']} violated, worst margin {s['worst_margin_65']:.4g}; (66) "
+                f"violated at {s['samples_violated_66']}, worst margin {s['worst_margin_66']:.4g}; ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
+                f"vs observed max {s['observed_max_y_s_after_transient']:.4g}"
+            )
     lines.append("PASSED" if r["passed"] else "FAILED")
     return "\n".join(lines)
 
@@ -362,7 +446,7 @@ def plot_report(report: dict, title: str | None = None):
     import matplotlib.pyplot as plt
 
     tr, const = report["_trace"], report["_constants"]
-    rhs = -const.beta * tr.z_norm ** 2 + const.gamma ** 2 / (4 * const.delta)
+    rhs = -const.beta * tr.z_norm**2 + const.gamma**2 / (4 * const.delta)
     nrow = 5 if tr.Vs is not None else 4
     fig, ax = plt.subplots(nrow, 1, figsize=(8, 2.3 * nrow), sharex=True)
     ax[0].plot(tr.t, tr.V, label="V")
@@ -384,7 +468,7 @@ def plot_report(report: dict, title: str | None = None):
         ax[4].plot(tr.t, tr.Vsdot_a, label="Vdot_s (a)")
         ax[4].plot(tr.t, tr.Vsdot_b, "--", label="Vdot_s (b): (63)")
         if sub:
-            ax[4].plot(tr.t, -sub["c"] * tr.ys ** 2 + sub["kappa"], label="-c y_s^2 + kappa (65)")
+            ax[4].plot(tr.t, -sub["c"] * tr.ys**2 + sub["kappa"], label="-c y_s^2 + kappa (65)")
         ax[4].legend(fontsize=8)
     ax[-1].set_xlabel("t [s]")
     if title:

@@ -47,8 +47,9 @@ DESIRED_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
 ACTUAL_RGBA = Rgba(0.1, 0.3, 0.9, 1.0)
 
 
-def add_meshcat_visualizer(builder: DiagramBuilder, scene_graph, meshcat: Meshcat,
-                           publish_period: float = 1.0 / REPLAY_FPS) -> MeshcatVisualizer:
+def add_meshcat_visualizer(
+    builder: DiagramBuilder, scene_graph, meshcat: Meshcat, publish_period: float = 1.0 / REPLAY_FPS
+) -> MeshcatVisualizer:
     """Adds a ``MeshcatVisualizer`` of ``scene_graph``'s illustration geometry to
     ``builder`` (call before ``Build()``). ``publish_period`` [s], > 0."""
     if not (np.isfinite(publish_period) and publish_period > 0):
@@ -155,13 +156,16 @@ def write_html_replay(result, path: str | Path, meshcat: Meshcat | None = None, 
     return path
 
 
-def write_replays(results: Mapping[str, object], out_dir: str | Path, meshcat: Meshcat | None = None,
-                  fps: float = REPLAY_FPS) -> dict[str, Path]:
+def write_replays(
+    results: Mapping[str, object], out_dir: str | Path, meshcat: Meshcat | None = None, fps: float = REPLAY_FPS
+) -> dict[str, Path]:
     """One HTML replay per run: ``{name: out_dir / f"replay-{name}.html"}`` (e.g. one per
     Jacobian case of ``safl reproduce``). The runs need their closed loops."""
     meshcat = meshcat or StartMeshcat()
     out_dir = Path(out_dir)
-    return {name: write_html_replay(res, out_dir / f"replay-{name}.html", meshcat, fps) for name, res in results.items()}
+    return {
+        name: write_html_replay(res, out_dir / f"replay-{name}.html", meshcat, fps) for name, res in results.items()
+    }
 
 
 def replay_links_markdown(paths: Mapping[str, Path], relative_to: str | Path) -> str:
@@ -185,8 +189,14 @@ def meshcat_builder_hook(meshcat: Meshcat, publish_period: float = 1.0 / REPLAY_
     return hook
 
 
-def simulate_live(scenario, meshcat: Meshcat | None = None, *, print_url: Callable[[str], None] | None = print,
-                  publish_period: float = 1.0 / REPLAY_FPS, **simulate_kwargs):
+def simulate_live(
+    scenario,
+    meshcat: Meshcat | None = None,
+    *,
+    print_url: Callable[[str], None] | None = print,
+    publish_period: float = 1.0 / REPLAY_FPS,
+    **simulate_kwargs,
+):
     """Simulates ``scenario`` with the arm shown live in Meshcat (prints the URL via
     ``print_url``); when the run ends, publishes its recording and draws both paths.
     Returns ``(result, meshcat)``."""

@@ -51,11 +51,15 @@ def chain_urdf(n: int) -> str:
     links = ['<link name="l0"/>']
     joints = []
     for k in range(1, n + 1):
-        links.append(f'<link name="l{k}"><inertial><origin xyz="0 0 0.1"/><mass value="1"/>'
-                     f'<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>')
-        joints.append(f'<joint name="j{k}" type="revolute"><parent link="l{k - 1}"/><child link="l{k}"/>'
-                      f'<origin xyz="0 0 {0.0 if k == 1 else 0.25}"/><axis xyz="{AXES[(k - 1) % len(AXES)]}"/>'
-                      f'<limit lower="-3" upper="3" effort="100" velocity="10"/></joint>')
+        links.append(
+            f'<link name="l{k}"><inertial><origin xyz="0 0 0.1"/><mass value="1"/>'
+            f'<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+        )
+        joints.append(
+            f'<joint name="j{k}" type="revolute"><parent link="l{k - 1}"/><child link="l{k}"/>'
+            f'<origin xyz="0 0 {0.0 if k == 1 else 0.25}"/><axis xyz="{AXES[(k - 1) % len(AXES)]}"/>'
+            f'<limit lower="-3" upper="3" effort="100" velocity="10"/></joint>'
+        )
     return f'<?xml version="1.0"?><robot name="chain{n}">{"".join(links)}{"".join(joints)}</robot>'
 
 
@@ -77,8 +81,7 @@ def eval_cost(n: int, m: int, calls: int, rng) -> tuple[int, float, float]:
     ctrl = make_controller(n, m)
     ctx = ctrl.CreateDefaultContext()
     q0 = np.full(n, 0.4) + 0.3 * np.arange(n) / n
-    states = [np.concatenate([q0 + rng.normal(scale=0.05, size=n), rng.normal(scale=0.1, size=n)])
-              for _ in range(64)]
+    states = [np.concatenate([q0 + rng.normal(scale=0.05, size=n), rng.normal(scale=0.1, size=n)]) for _ in range(64)]
     desired = np.concatenate([ctrl.kinematics.measure(states[0]).x + 0.01, np.zeros(2 * m)])
     sp, dp = ctrl.get_input_port_estimated_state(), ctrl.get_input_port_desired_trajectory()
     dp.FixValue(ctx, desired)
@@ -122,8 +125,15 @@ def jacobian_costs(duration: float, reps: int = 3):
     _, _, loop, sim = radau_run(sc)  # to t = 1 s
     t_fd, t_ad, err, N = _jacobian_costs(loop, sim.get_context(), reps)
     cpu, stats, _, _ = radau_run(dc.replace(sc, duration_s=duration))  # the whole float run
-    return (N, t_fd, t_ad, err, int(stats["integrator_num_derivative_evaluations"]),
-            int(stats["integrator_num_steps_taken"]), cpu)
+    return (
+        N,
+        t_fd,
+        t_ad,
+        err,
+        int(stats["integrator_num_derivative_evaluations"]),
+        int(stats["integrator_num_steps_taken"]),
+        cpu,
+    )
 
 
 def main():
@@ -145,8 +155,9 @@ def main():
         print(f"  forward differences ({N + 1} float evaluations): {1e3 * t_fd:.1f} ms")
         print(f"  AutoDiffXd (one evaluation, {N} partials):        {1e3 * t_ad:.1f} ms  (ratio {t_ad / t_fd:.1f}x)")
         print(f"  max |A_ad - A_fd| / max |A_ad| = {err:.2e}")
-        print(f"Radau3 default run, {args.duration:g} s: {evals} derivative evaluations, {steps} steps, "
-              f"{cpu:.2f} s CPU")
+        print(
+            f"Radau3 default run, {args.duration:g} s: {evals} derivative evaluations, {steps} steps, {cpu:.2f} s CPU"
+        )
     print(f"load average: {os.getloadavg()}")
 
 

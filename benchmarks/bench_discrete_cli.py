@@ -35,8 +35,12 @@ SCENARIO = "known-jacobian-discrete"
 def cli_run() -> dict:
     """One ``safl simulate ... --json`` in a fresh interpreter; its metrics."""
     safl = Path(sys.executable).with_name("safl")
-    out = subprocess.run([str(safl), "simulate", "--scenario", SCENARIO, "--no-plots", "--json"],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [str(safl), "simulate", "--scenario", SCENARIO, "--no-plots", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout)
 
 
@@ -55,11 +59,15 @@ def main(argv=None):
         m = cli_run()
         floor = drake_floor(sc, 5.0) / round(5.0 / sc.robot.time_step) * 1e6
         rows.append((m, floor))
-        print(f"run {k + 1}: realtime_factor {m['realtime_factor']:.1f}, wall {m['wall_time_s']:.2f} s "
-              f"({m['wall_time_s'] / steps * 1e6:.1f} us per plant step); Drake floor {floor:.1f} us per step")
+        print(
+            f"run {k + 1}: realtime_factor {m['realtime_factor']:.1f}, wall {m['wall_time_s']:.2f} s "
+            f"({m['wall_time_s'] / steps * 1e6:.1f} us per plant step); Drake floor {floor:.1f} us per step"
+        )
     rts = [m["realtime_factor"] for m, _ in rows]
-    print(f"\n{sc.duration_s:g} s, {steps} plant steps; realtime_factor over {args.runs} CLI runs: "
-          f"min {min(rts):.1f}, median {statistics.median(rts):.1f}, max {max(rts):.1f}")
+    print(
+        f"\n{sc.duration_s:g} s, {steps} plant steps; realtime_factor over {args.runs} CLI runs: "
+        f"min {min(rts):.1f}, median {statistics.median(rts):.1f}, max {max(rts):.1f}"
+    )
     m = rows[-1][0]
     cont = simulate(load_scenario("known-jacobian"))
     print("\n| figure | discrete plant (CLI) | continuous plant | relative |")

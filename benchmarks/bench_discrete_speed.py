@@ -63,8 +63,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--log-periods", type=float, nargs="*", default=[0.01, 0.1],
-                    help="decimated logging periods [s] to compare with per-step logging")
+    ap.add_argument(
+        "--log-periods",
+        type=float,
+        nargs="*",
+        default=[0.01, 0.1],
+        help="decimated logging periods [s] to compare with per-step logging",
+    )
     args = ap.parse_args(argv)
     print(f"load average before: {load_average()}  (2 cores, shared)")
     sc = load_scenario("known-jacobian-discrete")
@@ -84,17 +89,23 @@ def main(argv=None):
     floor = min(drake_floor(sc, args.duration) for _ in range(3))
     steps = round(args.duration / sc.robot.time_step)
     print(f"\n{args.duration:g} s simulated, {steps} plant steps; medians of {args.runs} runs\n")
-    print("| logging | samples | wall s (median) | RT factor (median wall) | CPU s (min) | RT factor (min CPU) | "
-          "us per plant step (min CPU) | int_e2 | int_tau2 |")
+    print(
+        "| logging | samples | wall s (median) | RT factor (median wall) | CPU s (min) | RT factor (min CPU) | "
+        "us per plant step (min CPU) | int_e2 | int_tau2 |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for v in variants:
         w = statistics.median(walls[v])
         c = min(cpus[v])
         r = res[v]
-        print(f"| {'every step' if v is None else f'every {v:g} s'} | {len(r.t)} | {w:.3f} | {args.duration / w:.1f} | "
-              f"{c:.3f} | {args.duration / c:.1f} | {c / steps * 1e6:.1f} | {r.int_e2:.9e} | {r.int_tau2:.9e} |")
-    print(f"| Drake floor (bare plant) | | | | {floor:.3f} | {args.duration / floor:.1f} | {floor / steps * 1e6:.1f} "
-          f"| | |")
+        print(
+            f"| {'every step' if v is None else f'every {v:g} s'} | {len(r.t)} | {w:.3f} | {args.duration / w:.1f} | "
+            f"{c:.3f} | {args.duration / c:.1f} | {c / steps * 1e6:.1f} | {r.int_e2:.9e} | {r.int_tau2:.9e} |"
+        )
+    print(
+        f"| Drake floor (bare plant) | | | | {floor:.3f} | {args.duration / floor:.1f} | {floor / steps * 1e6:.1f} "
+        f"| | |"
+    )
     print(f"\nload average after: {load_average()}")
 
 

@@ -42,11 +42,19 @@ from safl.models.scenario import load_scenario  # noqa: E402
 MATCH_RTOL = 1e-3
 
 SAFL_SETTINGS = [  # (scheme, accuracy, max_step_size)
-    ("radau3", 1e-3, 0.5), ("radau3", 3e-3, 0.5), ("radau3", 1e-2, 0.5),
-    ("radau3", 1e-3, 1.0), ("radau3", 3e-3, 1.0), ("radau3", 1e-2, 1.0),
-    ("radau3", 1e-3, 2.0), ("radau3", 3e-3, 2.0), ("radau3", 1e-2, 2.0),
-    ("radau1", 1e-3, 0.5), ("radau1", 1e-4, 0.5),
-    ("implicit_euler", 1e-3, 0.5), ("implicit_euler", 1e-4, 0.5),
+    ("radau3", 1e-3, 0.5),
+    ("radau3", 3e-3, 0.5),
+    ("radau3", 1e-2, 0.5),
+    ("radau3", 1e-3, 1.0),
+    ("radau3", 3e-3, 1.0),
+    ("radau3", 1e-2, 1.0),
+    ("radau3", 1e-3, 2.0),
+    ("radau3", 3e-3, 2.0),
+    ("radau3", 1e-2, 2.0),
+    ("radau1", 1e-3, 0.5),
+    ("radau1", 1e-4, 0.5),
+    ("implicit_euler", 1e-3, 0.5),
+    ("implicit_euler", 1e-4, 0.5),
 ]
 EXPLICIT = [("runge_kutta3", 1e-3, 0.5), ("runge_kutta5", 1e-3, 0.5)]
 SCIPY_RTOLS = [1e-3, 3e-3, 1e-2]
@@ -54,11 +62,10 @@ SCIPY_RTOLS = [1e-3, 3e-3, 1e-2]
 
 _install_cpu_timing()  # AdvanceTo records its CPU time (cpu_timing.py)
 
+
 def load_average() -> str:
     with open("/proc/loadavg") as f:
         return " ".join(f.read().split()[:3])
-
-
 
 
 def safl_run(base, scheme, accuracy, max_step):
@@ -67,24 +74,43 @@ def safl_run(base, scheme, accuracy, max_step):
     sc.simulator.accuracy = accuracy
     sc.simulator.max_step_size = max_step
     r = simulate(sc)
-    return dict(int_e2=r.int_e2, int_tau2=r.int_tau2, evals=r.derivative_evaluations, steps=len(r.t) - 1,
-                cpu=_ADVANCE_CPU[-1], wall=r.wall_time_s)
+    return dict(
+        int_e2=r.int_e2,
+        int_tau2=r.int_tau2,
+        evals=r.derivative_evaluations,
+        steps=len(r.t) - 1,
+        cpu=_ADVANCE_CPU[-1],
+        wall=r.wall_time_s,
+    )
 
 
 def scipy_run(ref, T, rtol):
     c0 = time.process_time()
     r = ref.simulate(T, rtol=rtol, atol=rtol)
-    return dict(int_e2=r["int_e2"], int_tau2=r["int_tau2"], evals=r["rhs_calls"], steps=r["steps"],
-                cpu=time.process_time() - c0, wall=r["wall_s"])
+    return dict(
+        int_e2=r["int_e2"],
+        int_tau2=r["int_tau2"],
+        evals=r["rhs_calls"],
+        steps=r["steps"],
+        cpu=time.process_time() - c0,
+        wall=r["wall_s"],
+    )
 
 
 def row(label, runs, tight):
     first = runs[0]
     de = first["int_e2"] / tight["int_e2"] - 1
     dt = first["int_tau2"] / tight["int_tau2"] - 1
-    return dict(label=label, evals=first["evals"], steps=first["steps"], de=de, dt=dt,
-                cpu=statistics.median(r["cpu"] for r in runs), wall=statistics.median(r["wall"] for r in runs),
-                matched=abs(de) <= MATCH_RTOL and abs(dt) <= MATCH_RTOL)
+    return dict(
+        label=label,
+        evals=first["evals"],
+        steps=first["steps"],
+        de=de,
+        dt=dt,
+        cpu=statistics.median(r["cpu"] for r in runs),
+        wall=statistics.median(r["wall"] for r in runs),
+        matched=abs(de) <= MATCH_RTOL and abs(dt) <= MATCH_RTOL,
+    )
 
 
 def main(argv=None):
@@ -102,8 +128,10 @@ def main(argv=None):
     tight_safl = safl_run(base, "radau3", 1e-6, base.simulator.max_step_size)
     ref = ReferenceClosedLoop(base.gains, seed=base.seed, q0=base.robot.q0, v0=base.robot.v0, x0=base.trajectory.x0)
     tight_scipy = scipy_run(ref, T, 1e-6)
-    rows = [row(f"safl radau3 1e-6 max {base.simulator.max_step_size:g} (tight)", [tight_safl], tight_safl),
-            row("scipy Radau 1e-6 (tight)", [tight_scipy], tight_scipy)]
+    rows = [
+        row(f"safl radau3 1e-6 max {base.simulator.max_step_size:g} (tight)", [tight_safl], tight_safl),
+        row("scipy Radau 1e-6 (tight)", [tight_scipy], tight_scipy),
+    ]
     settings = SAFL_SETTINGS + (EXPLICIT if args.explicit else [])
     runs = {s: [] for s in settings}
     sruns = {r: [] for r in SCIPY_RTOLS}
@@ -132,8 +160,10 @@ def main(argv=None):
         if "failed" in r:
             print(f"| {r['label']} | | | | | diverged: {r['failed']} | | |")
             continue
-        print(f"| {r['label']} | {r['evals']} | {r['steps']} | {100 * r['de']:+.4f} % | {100 * r['dt']:+.4f} % | "
-              f"{'yes' if r['matched'] else 'NO'} | {r['cpu']:.3f} | {r['wall']:.3f} |")
+        print(
+            f"| {r['label']} | {r['evals']} | {r['steps']} | {100 * r['de']:+.4f} % | {100 * r['dt']:+.4f} % | "
+            f"{'yes' if r['matched'] else 'NO'} | {r['cpu']:.3f} | {r['wall']:.3f} |"
+        )
     print(f"\nload average after: {load_average()}")
     return rows
 

@@ -125,8 +125,10 @@ def main(argv=None):
     if args.reps < 1:
         ap.error(f"--reps: must be >= 1, got {args.reps}")
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}  (2 cores, shared)\n")
-    print("| case | states | sim s | Radau3 CPU s (FD, measured) | derivative evals (for Jacobians) | Jacobians | "
-          "ms per Jacobian: FD / AutoDiff (ratio) | FD vs AD | AD run CPU s (estimated) | AD run vs FD run |")
+    print(
+        "| case | states | sim s | Radau3 CPU s (FD, measured) | derivative evals (for Jacobians) | Jacobians | "
+        "ms per Jacobian: FD / AutoDiff (ratio) | FD vs AD | AD run CPU s (estimated) | AD run vs FD run |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for label, sc, duration in cases():
         cpu, stats, loop, sim = radau_run(sc)
@@ -135,8 +137,10 @@ def main(argv=None):
         nd = int(stats["integrator_num_derivative_evaluations"])
         ndj = int(stats["integrator_num_derivative_evaluations_for_jacobian"])
         cpu_ad = cpu - nj * t_fd + nj * t_ad
-        print(f"| {label} | {N} | {duration:g} | {cpu:.2f} | {nd} ({ndj}) | {nj} | {1e3 * t_fd:.1f} / "
-              f"{1e3 * t_ad:.1f} ({t_ad / t_fd:.2f}x) | {err:.1e} | {cpu_ad:.2f} | {cpu_ad / cpu - 1:+.1%} |")
+        print(
+            f"| {label} | {N} | {duration:g} | {cpu:.2f} | {nd} ({ndj}) | {nj} | {1e3 * t_fd:.1f} / "
+            f"{1e3 * t_ad:.1f} ({t_ad / t_fd:.2f}x) | {err:.1e} | {cpu_ad:.2f} | {cpu_ad / cpu - 1:+.1%} |"
+        )
     print(f"\nload average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

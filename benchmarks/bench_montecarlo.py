@@ -40,13 +40,22 @@ def main():
         t0 = time.perf_counter()
         mc.run_study(sc, args.seeds, workers=k, out=out, progress=False)
         walls[k] = time.perf_counter() - t0
-        recs[k] = {r["seed"]: {kk: v for kk, v in r.items() if kk != "wall_time_s"}
-                   for r in mc.read_runs(out / mc.RUNS_FILE)}
+        recs[k] = {
+            r["seed"]: {kk: v for kk, v in r.items() if kk != "wall_time_s"} for r in mc.read_runs(out / mc.RUNS_FILE)
+        }
     identical = recs[1] == recs[2]
-    result = {"scenario": args.scenario, "seeds": args.seeds, "duration_s": args.duration,
-              "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "speedup": walls[1] / walls[2],
-              "identical_per_seed_results": identical, "cpu_count": os.cpu_count(),
-              "loadavg_before": load0, "loadavg_after": os.getloadavg()}
+    result = {
+        "scenario": args.scenario,
+        "seeds": args.seeds,
+        "duration_s": args.duration,
+        "wall_1_worker_s": walls[1],
+        "wall_2_workers_s": walls[2],
+        "speedup": walls[1] / walls[2],
+        "identical_per_seed_results": identical,
+        "cpu_count": os.cpu_count(),
+        "loadavg_before": load0,
+        "loadavg_after": os.getloadavg(),
+    }
     print(json.dumps(result, indent=2))
     if not args.out:
         shutil.rmtree(root)

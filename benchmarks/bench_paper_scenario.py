@@ -132,9 +132,11 @@ def bench_controller(controller: str, calls: int, seed: int = 0) -> dict:
     def law_call(k):
         i = k % 64
         d = desired[i]
-        law.evaluate(meas[i], d[:m], d[m:2 * m], thetas[i][nc:], times[i])
+        law.evaluate(meas[i], d[:m], d[m : 2 * m], thetas[i][nc:], times[i])
 
-    laws_out = [law.evaluate(meas[i], desired[i][:m], desired[i][m:2 * m], thetas[i][nc:], times[i]) for i in range(64)]
+    laws_out = [
+        law.evaluate(meas[i], desired[i][:m], desired[i][m : 2 * m], thetas[i][nc:], times[i]) for i in range(64)
+    ]
     chis = [np.concatenate([meas[i].x, meas[i].xdot, desired[i]]) for i in range(64)]
 
     def comp_call(k):
@@ -144,7 +146,7 @@ def bench_controller(controller: str, calls: int, seed: int = 0) -> dict:
     def math_call(k):  # law + compensator + torque, as in the cache entry
         i = k % 64
         d = desired[i]
-        lo = law.evaluate(meas[i], d[:m], d[m:2 * m], thetas[i][nc:], times[i])
+        lo = law.evaluate(meas[i], d[:m], d[m : 2 * m], thetas[i][nc:], times[i])
         chi = np.concatenate([meas[i].x, meas[i].xdot, d])
         u, _ = comp.evaluate(thetas[i][:nc], chi, lo.r)
         return lo.J_e.T @ lo.e + ctrl.K_r * lo.r + u  # (15)
@@ -160,17 +162,24 @@ def bench_controller(controller: str, calls: int, seed: int = 0) -> dict:
     }
     if hasattr(comp, "evaluate_numpy") and getattr(comp, "backend", "numpy") != "numpy":
         out["compensator_evaluate_numpy_us"] = _per_call_us(
-            lambda k: comp.evaluate_numpy(thetas[k % 64][:nc], chis[k % 64], laws_out[k % 64].r), calls)
+            lambda k: comp.evaluate_numpy(thetas[k % 64][:nc], chis[k % 64], laws_out[k % 64].r), calls
+        )
     return out
 
 
 def _git_revision() -> str:
     root = Path(__file__).resolve().parents[1]
     try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
-                             check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
         return rev + (" (working tree modified)" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -189,32 +198,38 @@ def format_table(result: dict) -> str:
     lines = [f"safl paper scenario benchmark, revision {result['revision']}", ""]
     cl = result["closed_loop"]
     lines.append(f"{'closed loop':<38}" + "".join(f"{r['controller']:>14}" for r in cl))
-    rows = [("simulated time [s]", "sim_time_s", "{:.1f}"),
-            ("wall time, median [s]", "wall_time_s_median", "{:.3f}"),
-            ("real-time factor", "realtime_factor", "{:.1f}"),
-            ("derivative evaluations", "derivative_evaluations", "{:d}"),
-            ("wall per derivative evaluation [us]", "wall_per_derivative_us", "{:.1f}"),
-            ("max |e| after 10 s [m]", "max_e_norm_after_10s", "{:.4e}"),
-            ("int |e|^2 dt [m^2 s]", "int_e2", "{:.6e}"),
-            ("int |tau|^2 dt [N^2 m^2 s]", "int_tau2", "{:.6e}")]
+    rows = [
+        ("simulated time [s]", "sim_time_s", "{:.1f}"),
+        ("wall time, median [s]", "wall_time_s_median", "{:.3f}"),
+        ("real-time factor", "realtime_factor", "{:.1f}"),
+        ("derivative evaluations", "derivative_evaluations", "{:d}"),
+        ("wall per derivative evaluation [us]", "wall_per_derivative_us", "{:.1f}"),
+        ("max |e| after 10 s [m]", "max_e_norm_after_10s", "{:.4e}"),
+        ("int |e|^2 dt [m^2 s]", "int_e2", "{:.6e}"),
+        ("int |tau|^2 dt [N^2 m^2 s]", "int_tau2", "{:.6e}"),
+    ]
     for label, key, fmt in rows:
-        lines.append(f"  {label:<36}" + "".join(
-            f"{(fmt.format(r[key]) if r[key] is not None else '-'):>14}" for r in cl))
-    lines.append("  wall times of the repeats [s]:  " + "; ".join(
-        f"{r['controller']}: " + ", ".join(f"{w:.3f}" for w in r["wall_time_s_all"]) for r in cl))
+        lines.append(
+            f"  {label:<36}" + "".join(f"{(fmt.format(r[key]) if r[key] is not None else '-'):>14}" for r in cl)
+        )
+    lines.append(
+        "  wall times of the repeats [s]:  "
+        + "; ".join(f"{r['controller']}: " + ", ".join(f"{w:.3f}" for w in r["wall_time_s_all"]) for r in cl)
+    )
     lines.append("")
     pc = result["per_call"]
     lines.append(f"{'per call [us]':<38}" + "".join(f"{r['controller']:>14}" for r in pc))
-    rows = [("controller Eval + CalcTimeDerivatives", "system_eval_plus_derivatives_us"),
-            ("kinematics.measure (plant kinematics)", "kinematics_measure_us"),
-            ("law.evaluate (7)-(10)", "law_evaluate_us"),
-            ("compensator.evaluate (13)-(18)", "compensator_evaluate_us"),
-            ("law + compensator + torque (15)", "law_plus_compensator_us"),
-            ("compensator.evaluate_numpy", "compensator_evaluate_numpy_us")]
+    rows = [
+        ("controller Eval + CalcTimeDerivatives", "system_eval_plus_derivatives_us"),
+        ("kinematics.measure (plant kinematics)", "kinematics_measure_us"),
+        ("law.evaluate (7)-(10)", "law_evaluate_us"),
+        ("compensator.evaluate (13)-(18)", "compensator_evaluate_us"),
+        ("law + compensator + torque (15)", "law_plus_compensator_us"),
+        ("compensator.evaluate_numpy", "compensator_evaluate_numpy_us"),
+    ]
     for label, key in rows:
         if any(key in r for r in pc):
-            lines.append(f"  {label:<36}" + "".join(
-                f"{(f'{r[key]:.1f}' if key in r else '-'):>14}" for r in pc))
+            lines.append(f"  {label:<36}" + "".join(f"{(f'{r[key]:.1f}' if key in r else '-'):>14}" for r in pc))
     lines.append("  compensator backend: " + ", ".join(f"{r['controller']}: {r['compensator_backend']}" for r in pc))
     return "\n".join(lines)
 

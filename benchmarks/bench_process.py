@@ -27,7 +27,7 @@ import sys
 import tempfile
 import time
 
-PHASES = r'''
+PHASES = r"""
 import time, json, sys
 T = [("start", time.perf_counter())]
 def mark(name): T.append((name, time.perf_counter()))
@@ -58,7 +58,7 @@ out = {name: T[i + 1][1] - T[i][1] for i, (name, _) in enumerate(T[1:])}
 out["  of which integration (wall_time_s)"] = res.wall_time_s
 out["  figures written"] = len(paths)
 print(json.dumps(out))
-'''
+"""
 
 
 def _run(cmd: list[str], env: dict) -> float:
@@ -75,8 +75,23 @@ def main(argv=None) -> int:
     py = sys.executable
     with tempfile.TemporaryDirectory() as out:
         interp = [_run([py, "-c", "pass"], env) for _ in range(args.repeats)]
-        cli = [_run([py, "-c", "import sys; from safl.cli import main; sys.exit(main())", "simulate",
-                     "--scenario", "known-jacobian", "--json", "--out", out], env) for _ in range(args.repeats)]
+        cli = [
+            _run(
+                [
+                    py,
+                    "-c",
+                    "import sys; from safl.cli import main; sys.exit(main())",
+                    "simulate",
+                    "--scenario",
+                    "known-jacobian",
+                    "--json",
+                    "--out",
+                    out,
+                ],
+                env,
+            )
+            for _ in range(args.repeats)
+        ]
         phases = []
         for _ in range(args.repeats):
             r = subprocess.run([py, "-c", PHASES, out], env=env, check=True, capture_output=True, text=True)

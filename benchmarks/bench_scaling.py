@@ -91,8 +91,9 @@ def law_cost(config, n: int, m: int, repeats: int, rng) -> tuple[float, float, i
         alpha, K_r = np.asarray(config.alpha, float), np.asarray(config.K_r, float)
 
         def fused():
-            fk.known_afl_step(x, xdot, J, qdot, desired, alpha, K_r, theta, kp.iparams, kp.fparams, kp.bounds,
-                              kp.fixed, out)
+            fk.known_afl_step(
+                x, xdot, J, qdot, desired, alpha, K_r, theta, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out
+            )
 
         fused()
         t_fused = median_time(fused, repeats, 2000)
@@ -146,34 +147,48 @@ def main(argv=None):
         n = len(base.robot.q0)
         m = len(base.trajectory.x0)
         print(f"\n== scenario {name}: n = {n} joints, m = {m} task coordinates, law {base.law} ==")
-        print(f"{'Lambda':>6s} {'a':>5s} {'b':>4s} {'states':>6s} {'flops':>7s} {'kernel us':>9s} {'Gflop/s':>7s} "
-              f"{'fused us':>8s} "
-              f"{'numpy us':>9s} {'eval us':>8s} {'wall/sim-s':>10s} {'us/eval(sim)':>12s} {'evals':>7s}")
+        print(
+            f"{'Lambda':>6s} {'a':>5s} {'b':>4s} {'states':>6s} {'flops':>7s} {'kernel us':>9s} {'Gflop/s':>7s} "
+            f"{'fused us':>8s} "
+            f"{'numpy us':>9s} {'eval us':>8s} {'wall/sim-s':>10s} {'us/eval(sim)':>12s} {'evals':>7s}"
+        )
         rows = []
         for lam in args.lambdas:
             sc = copy.deepcopy(base)
             sc.gains.rules_per_input = [lam] * m
             t_fast, t_ref, flops, t_fused = law_cost(sc.gains, n, m, args.repeats, rng)
             t_eval, nstates = eval_cost(sc, args.repeats)
-            a, b = 5 * lam ** m, 5 * m * lam
-            row = dict(lam=lam, a=a, b=b, states=nstates, flops=flops, kernel=t_fast, numpy=t_ref, eval=t_eval,
-                       fused=t_fused)
+            a, b = 5 * lam**m, 5 * m * lam
+            row = dict(
+                lam=lam, a=a, b=b, states=nstates, flops=flops, kernel=t_fast, numpy=t_ref, eval=t_eval, fused=t_fused
+            )
             if not args.no_sim:
                 sc.duration_s = args.duration
                 res = simulate(sc)
-                row.update(per_sim_s=res.wall_time_s / res.sim_time_s,
-                           per_eval_sim=res.wall_time_s / res.derivative_evaluations,
-                           evals=res.derivative_evaluations)
+                row.update(
+                    per_sim_s=res.wall_time_s / res.sim_time_s,
+                    per_eval_sim=res.wall_time_s / res.derivative_evaluations,
+                    evals=res.derivative_evaluations,
+                )
             rows.append(row)
-            print(f"{lam:6d} {a:5d} {b:4d} {nstates:6d} {flops:7d} {1e6 * t_fast:9.2f} {flops / t_fast / 1e9:7.2f} "
-                  f"{1e6 * t_fused:8.2f} "
-                  f"{1e6 * t_ref:9.1f} {1e6 * t_eval:8.1f} "
-                  + (f"{row['per_sim_s']:10.3f} {1e6 * row['per_eval_sim']:12.1f} {row['evals']:7d}"
-                     if not args.no_sim else ""), flush=True)
+            print(
+                f"{lam:6d} {a:5d} {b:4d} {nstates:6d} {flops:7d} {1e6 * t_fast:9.2f} {flops / t_fast / 1e9:7.2f} "
+                f"{1e6 * t_fused:8.2f} "
+                f"{1e6 * t_ref:9.1f} {1e6 * t_eval:8.1f} "
+                + (
+                    f"{row['per_sim_s']:10.3f} {1e6 * row['per_eval_sim']:12.1f} {row['evals']:7d}"
+                    if not args.no_sim
+                    else ""
+                ),
+                flush=True,
+            )
         if len(rows) >= 3:
             A = np.array([r["a"] for r in rows], float)
-            keys = [("kernel", "control-law math (kernel)"), ("numpy", "control-law math (numpy)"),
-                    ("eval", "closed-loop derivative evaluation")]
+            keys = [
+                ("kernel", "control-law math (kernel)"),
+                ("numpy", "control-law math (numpy)"),
+                ("eval", "closed-loop derivative evaluation"),
+            ]
             if not args.no_sim:
                 keys += [("per_eval_sim", "simulation wall per evaluation"), ("per_sim_s", "wall per simulated s")]
             print(f"log-log slope vs a (Lambda {rows[1]['lam']}..{rows[-1]['lam']}; least squares over all):")

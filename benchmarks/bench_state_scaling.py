@@ -45,8 +45,13 @@ def measure(scenario, repeats: int) -> dict:
     wall = statistics.median(walls)
     ev = statistics.median(evals)
     per_eval = statistics.median([w / e for w, e in zip(walls, evals)])
-    return {"states": states, "wall_per_sim_s": wall, "evals_per_sim_s": ev, "us_per_eval": 1e6 * per_eval,
-            "walls": walls}
+    return {
+        "states": states,
+        "wall_per_sim_s": wall,
+        "evals_per_sim_s": ev,
+        "us_per_eval": 1e6 * per_eval,
+        "walls": walls,
+    }
 
 
 def loglog_slope(x, y) -> float:
@@ -75,18 +80,26 @@ def main():
     ap.add_argument("--lambdas", type=int, nargs="+", default=[2, 3, 4])
     args = ap.parse_args()
     s = load_scenario(args.scenario)
-    print(f"# {args.scenario}: {s.simulator.integration_scheme} accuracy {s.simulator.accuracy:g} max step "
-          f"{s.simulator.max_step_size:g} s; {args.duration:g} s per run, median of {args.repeats}; "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
+    print(
+        f"# {args.scenario}: {s.simulator.integration_scheme} accuracy {s.simulator.accuracy:g} max step "
+        f"{s.simulator.max_step_size:g} s; {args.duration:g} s per run, median of {args.repeats}; "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
+    )
     rows = run(args.scenario, args.duration, args.repeats, args.lambdas)
     print(f"{'Lambda':>6s} {'states':>7s} {'wall s / sim s':>15s} {'evals / sim s':>14s} {'us / eval':>10s}  runs")
     for r in rows:
-        print(f"{r['Lambda']:6d} {r['states']:7d} {r['wall_per_sim_s']:15.4f} {r['evals_per_sim_s']:14.1f} "
-              f"{r['us_per_eval']:10.1f}  {[round(w, 4) for w in r['walls']]}")
+        print(
+            f"{r['Lambda']:6d} {r['states']:7d} {r['wall_per_sim_s']:15.4f} {r['evals_per_sim_s']:14.1f} "
+            f"{r['us_per_eval']:10.1f}  {[round(w, 4) for w in r['walls']]}"
+        )
     x = [r["states"] for r in rows]
-    print(f"log-log slope, wall per simulated second vs states: {loglog_slope(x, [r['wall_per_sim_s'] for r in rows]):.3f}")
-    print(f"log-log slope, wall per derivative evaluation vs states: "
-          f"{loglog_slope(x, [r['us_per_eval'] for r in rows]):.3f}")
+    print(
+        f"log-log slope, wall per simulated second vs states: {loglog_slope(x, [r['wall_per_sim_s'] for r in rows]):.3f}"
+    )
+    print(
+        f"log-log slope, wall per derivative evaluation vs states: "
+        f"{loglog_slope(x, [r['us_per_eval'] for r in rows]):.3f}"
+    )
 
 
 if __name__ == "__main__":

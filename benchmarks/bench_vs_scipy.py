@@ -58,11 +58,14 @@ from safl.analysis.simulation import simulate  # noqa: E402
 #: "equal accuracy": int_e2 and int_tau2 within this relative distance of the run's own 1e-6 run
 MATCH_RTOL = 1e-3
 
-JIT_PROBE = ("import time; t0 = time.perf_counter(); from safl.systems import fuzzy_kernels as k; "
-             "t1 = time.perf_counter(); k.warm_up(); print(t1 - t0, time.perf_counter() - t1)")
+JIT_PROBE = (
+    "import time; t0 = time.perf_counter(); from safl.systems import fuzzy_kernels as k; "
+    "t1 = time.perf_counter(); k.warm_up(); print(t1 - t0, time.perf_counter() - t1)"
+)
 
 
 _install_cpu_timing()  # AdvanceTo records its CPU time (cpu_timing.py)
+
 
 def load_average() -> str:
     try:
@@ -78,8 +81,7 @@ def jit_times() -> dict:
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("cold_compile", "cached_load"):
-            res = subprocess.run([sys.executable, "-c", JIT_PROBE], env=env, capture_output=True, text=True,
-                                 check=True)
+            res = subprocess.run([sys.executable, "-c", JIT_PROBE], env=env, capture_output=True, text=True, check=True)
             imp, warm = (float(v) for v in res.stdout.split())
             out[label + "_s"] = warm
             out[label + "_import_s"] = imp
@@ -95,16 +97,22 @@ def safl_numpy_factory(plant, arm, scenario):
 
     g = scenario.gains
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    return TaskSpaceController(kin, KnownJacobianLaw(g, 2, 2), SelfAdjustingFuzzy(g, 2, 2, backend="numpy"),
-                               g.K_r, seed=scenario.seed)
-
-
+    return TaskSpaceController(
+        kin, KnownJacobianLaw(g, 2, 2), SelfAdjustingFuzzy(g, 2, 2, backend="numpy"), g.K_r, seed=scenario.seed
+    )
 
 
 def run_safl(scenario, factory=None) -> dict:
     r = simulate(scenario, controller_factory=factory)
-    return dict(int_e2=r.int_e2, int_tau2=r.int_tau2, wall_s=r.wall_time_s, rtf=r.sim_time_s / r.wall_time_s,
-                cpu_s=_ADVANCE_CPU[-1], evals=r.derivative_evaluations, steps=len(r.t) - 1)
+    return dict(
+        int_e2=r.int_e2,
+        int_tau2=r.int_tau2,
+        wall_s=r.wall_time_s,
+        rtf=r.sim_time_s / r.wall_time_s,
+        cpu_s=_ADVANCE_CPU[-1],
+        evals=r.derivative_evaluations,
+        steps=len(r.t) - 1,
+    )
 
 
 def run_scipy(ref, T, tol) -> dict:
@@ -133,10 +141,21 @@ def summarize(label, runs, tight) -> dict:
     de = abs(first["int_e2"] / tight["int_e2"] - 1)
     dt = abs(first["int_tau2"] / tight["int_tau2"] - 1)
     evals = first.get("evals", first.get("rhs_calls"))
-    return dict(label=label, n=len(runs), median_wall_s=med["wall_s"], median_rtf=med["rtf"],
-                median_cpu_s=med["cpu_s"], min_cpu_s=min(r["cpu_s"] for r in runs),
-                walls=[round(r["wall_s"], 3) for r in runs], evals=evals, int_e2=first["int_e2"],
-                int_tau2=first["int_tau2"], rel_dev_e2=de, rel_dev_tau2=dt, matched=bool(de <= MATCH_RTOL and dt <= MATCH_RTOL))
+    return dict(
+        label=label,
+        n=len(runs),
+        median_wall_s=med["wall_s"],
+        median_rtf=med["rtf"],
+        median_cpu_s=med["cpu_s"],
+        min_cpu_s=min(r["cpu_s"] for r in runs),
+        walls=[round(r["wall_s"], 3) for r in runs],
+        evals=evals,
+        int_e2=first["int_e2"],
+        int_tau2=first["int_tau2"],
+        rel_dev_e2=de,
+        rel_dev_tau2=dt,
+        matched=bool(de <= MATCH_RTOL and dt <= MATCH_RTOL),
+    )
 
 
 def main(argv=None):
@@ -149,34 +168,45 @@ def main(argv=None):
 
     print(f"load average before: {load_average()}  (2 cores, shared)")
     jit = jit_times()
-    print(f"numba JIT: cold compile {jit['cold_compile_s']:.2f} s (+ import {jit['cold_compile_import_s']:.2f} s); "
-          f"from the on-disk cache {jit['cached_load_s']:.3f} s (+ import {jit['cached_load_import_s']:.2f} s)")
+    print(
+        f"numba JIT: cold compile {jit['cold_compile_s']:.2f} s (+ import {jit['cold_compile_import_s']:.2f} s); "
+        f"from the on-disk cache {jit['cached_load_s']:.3f} s (+ import {jit['cached_load_import_s']:.2f} s)"
+    )
 
     base = load_scenario("known-jacobian")
     if args.duration is not None:
         base.duration_s = args.duration
     T = base.duration_s
     s = base.simulator
-    print(f"safl default: {s.integration_scheme}, accuracy {s.accuracy:g}, max step {s.max_step_size:g} s; "
-          f"{T:g} s simulated")
+    print(
+        f"safl default: {s.integration_scheme}, accuracy {s.accuracy:g}, max step {s.max_step_size:g} s; "
+        f"{T:g} s simulated"
+    )
 
     t0 = time.perf_counter()
     first = run_safl(base)
-    print(f"safl first run in this process (includes kernel load/compile): {first['wall_s']:.3f} s wall "
-          f"(process-level first call overhead {time.perf_counter() - t0 - first['wall_s']:.2f} s in build)")
+    print(
+        f"safl first run in this process (includes kernel load/compile): {first['wall_s']:.3f} s wall "
+        f"(process-level first call overhead {time.perf_counter() - t0 - first['wall_s']:.2f} s in build)"
+    )
 
     tight_safl = run_safl(with_sim(base, accuracy=1e-6))
-    ref = ReferenceClosedLoop(base.gains, seed=base.seed, q0=base.robot.q0, v0=base.robot.v0,
-                              x0=base.trajectory.x0)
+    ref = ReferenceClosedLoop(base.gains, seed=base.seed, q0=base.robot.q0, v0=base.robot.v0, x0=base.trajectory.x0)
     tight_scipy = run_scipy(ref, T, 1e-6)
 
     # every setting once per round, rounds repeated: all medians see the same load history
-    settings = [("safl default (kernel)", lambda: run_safl(base), tight_safl),
-                ("scipy Radau 1e-3 (hand-written numpy)", lambda: run_scipy(ref, T, 1e-3), tight_scipy)]
+    settings = [
+        ("safl default (kernel)", lambda: run_safl(base), tight_safl),
+        ("scipy Radau 1e-3 (hand-written numpy)", lambda: run_scipy(ref, T, 1e-3), tight_scipy),
+    ]
     if not args.quick:
         # the fastest matched settings of bench_integrator_settings.py, and a first-order one
-        for scheme, acc, ms in (("radau3", 1e-2, 0.5), ("radau3", 3e-3, 1.0), ("radau3", 3e-3, 0.5),
-                                ("implicit_euler", 1e-3, 0.5)):
+        for scheme, acc, ms in (
+            ("radau3", 1e-2, 0.5),
+            ("radau3", 3e-3, 1.0),
+            ("radau3", 3e-3, 0.5),
+            ("implicit_euler", 1e-3, 0.5),
+        ):
             sc = with_sim(base, scheme, acc, ms)
             settings.append((f"safl {scheme} {acc:g} max_step {ms:g}", lambda sc=sc: run_safl(sc), tight_safl))
         settings.append(("safl default, numpy backend", lambda: run_safl(base, safl_numpy_factory), tight_safl))
@@ -185,36 +215,63 @@ def main(argv=None):
         for k, (_, fn, _) in enumerate(settings):
             results[k].append(fn())
     rows = [summarize(label, res, tight) for (label, _, tight), res in zip(settings, results)]
-    rows[2:2] = [summarize("safl tightest (1e-6)", [tight_safl], tight_safl),
-                 summarize("scipy tightest (1e-6)", [tight_scipy], tight_scipy)]
+    rows[2:2] = [
+        summarize("safl tightest (1e-6)", [tight_safl], tight_safl),
+        summarize("scipy tightest (1e-6)", [tight_scipy], tight_scipy),
+    ]
 
     ref_rtf = rows[1]["median_rtf"]
-    print(f"\n{'setting':42s} {'RTF':>7s} {'/scipy':>6s} {'wall s':>7s} {'CPU s':>7s} {'evals':>6s} {'int_e2':>12s} "
-          f"{'dev':>8s} {'int_tau2':>10s} {'dev':>8s} matched  runs")
+    print(
+        f"\n{'setting':42s} {'RTF':>7s} {'/scipy':>6s} {'wall s':>7s} {'CPU s':>7s} {'evals':>6s} {'int_e2':>12s} "
+        f"{'dev':>8s} {'int_tau2':>10s} {'dev':>8s} matched  runs"
+    )
     for r in rows:
-        print(f"{r['label']:42s} {r['median_rtf']:7.1f} {r['median_rtf'] / ref_rtf:6.2f} {r['median_wall_s']:7.3f} "
-              f"{r['median_cpu_s']:7.3f} {r['evals']:6d} "
-              f"{r['int_e2']:12.6e} {100 * r['rel_dev_e2']:7.3f}% {r['int_tau2']:10.4f} {100 * r['rel_dev_tau2']:7.3f}% "
-              f"{'yes' if r['matched'] else 'NO ':7s} {r['walls']}")
+        print(
+            f"{r['label']:42s} {r['median_rtf']:7.1f} {r['median_rtf'] / ref_rtf:6.2f} {r['median_wall_s']:7.3f} "
+            f"{r['median_cpu_s']:7.3f} {r['evals']:6d} "
+            f"{r['int_e2']:12.6e} {100 * r['rel_dev_e2']:7.3f}% {r['int_tau2']:10.4f} {100 * r['rel_dev_tau2']:7.3f}% "
+            f"{'yes' if r['matched'] else 'NO ':7s} {r['walls']}"
+        )
     ratio = rows[0]["median_rtf"] / rows[1]["median_rtf"]
     walls = rows[0]["median_wall_s"] / rows[1]["median_wall_s"]
-    print(f"\nspeed-up of safl's default over the scipy reference (median real-time factors): {ratio:.2f}  "
-          f"({rows[0]['median_rtf']:.1f}x vs {rows[1]['median_rtf']:.1f}x real time); "
-          f"safl wall / scipy wall = {walls:.2f} ({rows[0]['median_wall_s']:.3f} s vs {rows[1]['median_wall_s']:.3f} s)")
+    print(
+        f"\nspeed-up of safl's default over the scipy reference (median real-time factors): {ratio:.2f}  "
+        f"({rows[0]['median_rtf']:.1f}x vs {rows[1]['median_rtf']:.1f}x real time); "
+        f"safl wall / scipy wall = {walls:.2f} ({rows[0]['median_wall_s']:.3f} s vs {rows[1]['median_wall_s']:.3f} s)"
+    )
     cpu = rows[0]["median_cpu_s"] / rows[1]["median_cpu_s"]
-    print(f"CPU time (AdvanceTo vs solve_ivp, medians): safl / scipy = {cpu:.2f} ({rows[0]['median_cpu_s']:.3f} s vs "
-          f"{rows[1]['median_cpu_s']:.3f} s); per safl derivative evaluation, all included: "
-          f"{1e6 * rows[0]['median_cpu_s'] / rows[0]['evals']:.1f} us")
+    print(
+        f"CPU time (AdvanceTo vs solve_ivp, medians): safl / scipy = {cpu:.2f} ({rows[0]['median_cpu_s']:.3f} s vs "
+        f"{rows[1]['median_cpu_s']:.3f} s); per safl derivative evaluation, all included: "
+        f"{1e6 * rows[0]['median_cpu_s'] / rows[0]['evals']:.1f} us"
+    )
     best = rows[0]["min_cpu_s"] / rows[1]["min_cpu_s"]
-    print(f"fastest runs (min CPU): safl / scipy = {best:.2f} ({rows[0]['min_cpu_s']:.3f} s vs "
-          f"{rows[1]['min_cpu_s']:.3f} s)")
+    print(
+        f"fastest runs (min CPU): safl / scipy = {best:.2f} ({rows[0]['min_cpu_s']:.3f} s vs "
+        f"{rows[1]['min_cpu_s']:.3f} s)"
+    )
     both = rows[0]["matched"] and rows[1]["matched"]
-    print(f"equal accuracy (both within {100 * MATCH_RTOL:g} % of their own 1e-6 runs on int_e2 and int_tau2): "
-          f"{'yes' if both else 'NO'}")
+    print(
+        f"equal accuracy (both within {100 * MATCH_RTOL:g} % of their own 1e-6 runs on int_e2 and int_tau2): "
+        f"{'yes' if both else 'NO'}"
+    )
     print(f"load average after: {load_average()}")
     if args.json:
-        Path(args.json).write_text(json.dumps(dict(jit=jit, rows=rows, ratio=ratio, wall_ratio=walls, cpu_ratio=cpu, min_cpu_ratio=best,
-                                                   matched=both, first_run=first), indent=1))
+        Path(args.json).write_text(
+            json.dumps(
+                dict(
+                    jit=jit,
+                    rows=rows,
+                    ratio=ratio,
+                    wall_ratio=walls,
+                    cpu_ratio=cpu,
+                    min_cpu_ratio=best,
+                    matched=both,
+                    first_run=first,
+                ),
+                indent=1,
+            )
+        )
     return rows, ratio, both
 
 

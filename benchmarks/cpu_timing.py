@@ -22,6 +22,7 @@ def _timed_advance(advance):
             return advance(self, t)
         finally:
             ADVANCE_CPU.append(time.process_time() - c0)
+
     timed.safl_timed = True
     return timed
 

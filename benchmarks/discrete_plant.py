@@ -38,9 +38,12 @@ def design(name: str, duration: float):
             "continuous": SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5),
             "radau3": SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5),
             "rk3": SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-3, max_step_size=0.1),
-            "rk2_fixed": SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=1e-3, use_error_control=False),
-            "euler_fixed": SimulatorConfig(integration_scheme="explicit_euler", max_step_size=1e-3,
-                                           use_error_control=False),
+            "rk2_fixed": SimulatorConfig(
+                integration_scheme="runge_kutta2", max_step_size=1e-3, use_error_control=False
+            ),
+            "euler_fixed": SimulatorConfig(
+                integration_scheme="explicit_euler", max_step_size=1e-3, use_error_control=False
+            ),
         }
         if name not in configs:
             raise ValueError(f"design: expected one of {sorted(configs) + ['sampled']}, got {name!r}")
@@ -54,7 +57,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--designs", nargs="+", default=["continuous", "sampled", "euler_fixed", "rk2_fixed", "rk3", "radau3"])
+    p.add_argument(
+        "--designs", nargs="+", default=["continuous", "sampled", "euler_fixed", "rk2_fixed", "rk3", "radau3"]
+    )
     a = p.parse_args(argv)
     rtf = {d: [] for d in a.designs}
     fom = {}
@@ -63,13 +68,19 @@ def main(argv=None) -> int:
             r = simulate(design(d, a.duration))
             rtf[d].append(a.duration / r.wall_time_s)
             fom[d] = (r.int_e2, r.int_tau2)
-            print(f"{d:>12}: int_e2 {r.int_e2:.6e}  int_tau2 {r.int_tau2:.6e}  evals {r.derivative_evaluations:7d}  "
-                  f"wall {r.wall_time_s:6.2f} s  real-time factor {rtf[d][-1]:6.2f}", flush=True)
+            print(
+                f"{d:>12}: int_e2 {r.int_e2:.6e}  int_tau2 {r.int_tau2:.6e}  evals {r.derivative_evaluations:7d}  "
+                f"wall {r.wall_time_s:6.2f} s  real-time factor {rtf[d][-1]:6.2f}",
+                flush=True,
+            )
     ref = fom.get("continuous")
     print(f"\nmedian real-time factor over {a.repeats} run(s) of {a.duration:g} s; figures vs the continuous plant")
     for d in a.designs:
-        rel = "" if ref is None else (f"  int_e2 {100 * (fom[d][0] / ref[0] - 1):+.3f} %  "
-                                      f"int_tau2 {100 * (fom[d][1] / ref[1] - 1):+.3f} %")
+        rel = (
+            ""
+            if ref is None
+            else (f"  int_e2 {100 * (fom[d][0] / ref[0] - 1):+.3f} %  int_tau2 {100 * (fom[d][1] / ref[1] - 1):+.3f} %")
+        )
         print(f"{d:>12}: {np.median(rtf[d]):6.2f}x{rel}")
     return 0
 

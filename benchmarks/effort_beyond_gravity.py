@@ -51,11 +51,18 @@ def run_one(controller: str, duration: float, seed: int = 0) -> dict:
     arm = add_planar_arm(plant, sc.robot.variant)
     plant.Finalize()
     log_value = effort_beyond_gravity_from_log(plant, arm.joints, r.t, r.q, r.tau)
-    return {"controller": controller, "duration_s": float(duration), "seed": int(seed),
-            "int_e2": r.int_e2, "int_tau2": r.int_tau2,
-            "int_effort_beyond_gravity": r.int_tau_minus_g2, "int_effort_beyond_gravity_log": log_value,
-            "share": r.int_tau_minus_g2 / r.int_tau2, "num_samples": int(len(r.t)),
-            "derivative_evaluations": r.derivative_evaluations}
+    return {
+        "controller": controller,
+        "duration_s": float(duration),
+        "seed": int(seed),
+        "int_e2": r.int_e2,
+        "int_tau2": r.int_tau2,
+        "int_effort_beyond_gravity": r.int_tau_minus_g2,
+        "int_effort_beyond_gravity_log": log_value,
+        "share": r.int_tau_minus_g2 / r.int_tau2,
+        "num_samples": int(len(r.t)),
+        "derivative_evaluations": r.derivative_evaluations,
+    }
 
 
 def main(argv=None) -> int:
@@ -66,15 +73,20 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="write the rows to this JSON file")
     args = p.parse_args(argv)
     rows = []
-    print(f"{'controller':<16} {'T [s]':>6} {'int e2':>10} {'int tau2':>10} {'int (tau-g)2':>12} "
-          f"{'(log)':>10} {'share':>8}")
+    print(
+        f"{'controller':<16} {'T [s]':>6} {'int e2':>10} {'int tau2':>10} {'int (tau-g)2':>12} "
+        f"{'(log)':>10} {'share':>8}"
+    )
     for T in args.durations:
         for c in args.controllers:
             r = run_one(c, T, args.seed)
             rows.append(r)
-            print(f"{c:<16} {T:>6g} {r['int_e2']:>10.4g} {r['int_tau2']:>10.5g} "
-                  f"{r['int_effort_beyond_gravity']:>12.5g} {r['int_effort_beyond_gravity_log']:>10.4g} "
-                  f"{100 * r['share']:>7.4f}%", flush=True)
+            print(
+                f"{c:<16} {T:>6g} {r['int_e2']:>10.4g} {r['int_tau2']:>10.5g} "
+                f"{r['int_effort_beyond_gravity']:>12.5g} {r['int_effort_beyond_gravity_log']:>10.4g} "
+                f"{100 * r['share']:>7.4f}%",
+                flush=True,
+            )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=2)

@@ -62,14 +62,14 @@ from scipy.integrate import solve_ivp  # noqa: E402
 L1, L2 = 0.30, 0.25  # [m]
 M1, M2 = 0.8, 0.5  # [kg]
 FRICTION = np.array([0.2, 0.1])  # [N m s / rad]
-ROTOR = 1e-6 * 100.0 ** 2  # reflected rotor inertia rho G^2 [kg m^2]
+ROTOR = 1e-6 * 100.0**2  # reflected rotor inertia rho G^2 [kg m^2]
 GRAVITY = 9.81  # [m / s^2]
 BASE = np.array([0.35, 0.0])  # task position of the first driven joint [m]
 
 _LC1, _LC2 = L1 / 2, L2 / 2
-_I1, _I2 = M1 * L1 ** 2 / 12, M2 * L2 ** 2 / 12
-_M22 = M2 * _LC2 ** 2 + _I2  # constant parts of M(q)
-_M11 = M1 * _LC1 ** 2 + _I1 + M2 * (L1 ** 2 + _LC2 ** 2) + _I2
+_I1, _I2 = M1 * L1**2 / 12, M2 * L2**2 / 12
+_M22 = M2 * _LC2**2 + _I2  # constant parts of M(q)
+_M11 = M1 * _LC1**2 + _I1 + M2 * (L1**2 + _LC2**2) + _I2
 _H = M2 * L1 * _LC2  # cos(q2) / sin(q2) coefficient of M and C
 _G1 = GRAVITY * (M1 * _LC1 + M2 * L1)
 _G2 = GRAVITY * M2 * _LC2
@@ -146,8 +146,7 @@ class Gains:
                 if src is not None and hasattr(src, f.name):
                     setattr(g, f.name, getattr(src, f.name))
         if list(getattr(config, "rules_per_input", [3, 3])) != [3, 3]:
-            raise ValueError(f"rules_per_input: the reference implements Lambda = (3, 3), got "
-                             f"{config.rules_per_input}")
+            raise ValueError(f"rules_per_input: the reference implements Lambda = (3, 3), got {config.rules_per_input}")
         if list(getattr(config, "input_scaling", []) or []) not in ([], [1.0] * 5):
             raise ValueError(f"input_scaling: the reference implements SI inputs, got {config.input_scaling}")
         if getattr(config, "w0_zero", False):
@@ -185,8 +184,11 @@ class ReferenceClosedLoop:
         hi = np.concatenate([np.full(NW, g.w_max), np.full(NB, g.p_max), np.full(NB, g.delta_max)])
         eps = np.concatenate([np.full(NW, g.w_layer), np.full(NB, g.p_layer), np.full(NB, g.delta_layer)])
         self._hw_eps1, self._c_eps1, self._inv_eps1 = 0.5 * (hi - lo) / eps, 0.5 * (hi + lo) / eps, 1 / eps
-        self._hw_eps, self._c_eps, self._inv_eps = (self._hw_eps1[:, None], self._c_eps1[:, None],
-                                                    self._inv_eps1[:, None])
+        self._hw_eps, self._c_eps, self._inv_eps = (
+            self._hw_eps1[:, None],
+            self._c_eps1[:, None],
+            self._inv_eps1[:, None],
+        )
         self._a0, self._a1 = (float(a) for a in g.alpha)
         self._k0, self._k1 = (float(kr) for kr in g.K_r)
         self._x0 = [float(v) for v in x0]
@@ -234,10 +236,10 @@ class ReferenceClosedLoop:
         r1 = (J11 * b1 - J21 * b0) * inv_det - v2
         r = np.array([r0, r1])
         r_norm = math.sqrt(r0 * r0 + r1 * r1)
-        th = y[4:4 + NTH]
+        th = y[4 : 4 + NTH]
         w = th[:NW].reshape(NA, 2)
-        p = th[NW:NW + NB]
-        d = th[NW + NB:]
+        p = th[NW : NW + NB]
+        d = th[NW + NB :]
         X = np.array([x0, x1, xd0, xd1, xr0, xr1, vr0, vr1, ar0, ar1])[self._rep_flat]  # (30,)
         U = p - d * X  # (68)
         a = np.minimum(np.abs(U), 1.0)  # phi(u) = phi(min(|u|, 1)): both vanish for |u| >= 1
@@ -254,10 +256,10 @@ class ReferenceClosedLoop:
         gp[:, 3:] = dmu[:, 3:] * (mu[:, None, :3] @ wr)[:, 0, :]  # input 2
         gp = gp.reshape(NB)
         out = np.empty(NY)
-        raw = out[4:4 + NTH]
+        raw = out[4 : 4 + NTH]
         raw[:NW] = (g.Gamma_w * (np.outer(phi - dth, r) - (g.k_w * r_norm) * w)).reshape(NW)  # (16)
-        raw[NW:NW + NB] = g.Gamma_p * (gp - (g.k_p * r_norm) * p)  # (18)
-        raw[NW + NB:] = g.Gamma_delta * (-X * gp - (g.k_delta * r_norm) * d)  # (17)
+        raw[NW : NW + NB] = g.Gamma_p * (gp - (g.k_p * r_norm) * p)  # (18)
+        raw[NW + NB :] = g.Gamma_delta * (-X * gp - (g.k_delta * r_norm) * d)  # (17)
         # projection: scale = clip((hi - th)/eps) for raw > 0, clip((th - lo)/eps) for raw < 0,
         # i.e. clip((hw - sign(raw) (th - c)) / eps) with c, hw the box's centre and half-width
         scale = self._hw_eps1 - np.sign(raw) * (th * self._inv_eps1 - self._c_eps1)
@@ -316,12 +318,13 @@ class ReferenceClosedLoop:
         r[0] = (J22 * b[0] - J12 * b[1]) * inv_det - v1
         r[1] = (J11 * b[1] - J21 * b[0]) * inv_det - v2
         # network (67)-(70): X (5, 6, k) inputs per MF, U = p - Delta X
-        th = Y[4:4 + NTH]
+        th = Y[4 : 4 + NTH]
         w = th[:NW].reshape(NA, 2, k)
-        p = th[NW:NW + NB].reshape(5, 6, k)
-        d = th[NW + NB:].reshape(5, 6, k)
-        chi = np.stack([x, xdot, np.broadcast_to(x_d, (2, k)), np.broadcast_to(xdot_d, (2, k)),
-                        np.broadcast_to(xddot_d, (2, k))])  # (5, 2, k)
+        p = th[NW : NW + NB].reshape(5, 6, k)
+        d = th[NW + NB :].reshape(5, 6, k)
+        chi = np.stack(
+            [x, xdot, np.broadcast_to(x_d, (2, k)), np.broadcast_to(xdot_d, (2, k)), np.broadcast_to(xddot_d, (2, k))]
+        )  # (5, 2, k)
         X = chi[:, _REP, :]
         U = p - d * X  # (68)
         a = np.minimum(np.abs(U), 1.0)
@@ -338,8 +341,8 @@ class ReferenceClosedLoop:
         r_norm = np.sqrt(r[0] * r[0] + r[1] * r[1])
         raw = np.empty((NTH, k))
         raw[:NW] = (g.Gamma_w * ((phi - dth)[:, None, :] * r[None] - g.k_w * r_norm * w)).reshape(NW, k)  # (16)
-        raw[NW:NW + NB] = (g.Gamma_p * (gp - g.k_p * r_norm * p)).reshape(NB, k)  # (18)
-        raw[NW + NB:] = (g.Gamma_delta * (-X * gp - g.k_delta * r_norm * d)).reshape(NB, k)  # (17)
+        raw[NW : NW + NB] = (g.Gamma_p * (gp - g.k_p * r_norm * p)).reshape(NB, k)  # (18)
+        raw[NW + NB :] = (g.Gamma_delta * (-X * gp - g.k_delta * r_norm * d)).reshape(NB, k)  # (17)
         scale = self._hw_eps - np.sign(raw) * (th * self._inv_eps - self._c_eps)  # projection
         np.minimum(np.maximum(scale, -1.0, out=scale), 1.0, out=scale)
         # torque (15)
@@ -359,7 +362,7 @@ class ReferenceClosedLoop:
         out[0], out[1] = v1, v2
         out[2] = (m22 * f1 - m12 * f2) * inv_m
         out[3] = (m11 * f2 - m12 * f1) * inv_m
-        np.multiply(raw, scale, out=out[4:4 + NTH])  # projected (16)-(18)
+        np.multiply(raw, scale, out=out[4 : 4 + NTH])  # projected (16)-(18)
         out[4 + NTH] = e[0] * e[0] + e[1] * e[1]
         out[5 + NTH] = tau1 * tau1 + tau2 * tau2
         return out[:, 0] if single else out
@@ -381,9 +384,18 @@ class ReferenceClosedLoop:
         if not sol.success:
             raise RuntimeError(f"scipy Radau failed: {sol.message}")
         yT = sol.y[:, -1]
-        return dict(int_e2=float(yT[-2]), int_tau2=float(yT[-1]), wall_s=wall, rtf=duration / wall,
-                    nfev=int(sol.nfev), njev=int(sol.njev), nlu=int(sol.nlu), steps=int(len(sol.t) - 1),
-                    rhs_calls=self.nfev, rhs_columns=self.ncols)
+        return dict(
+            int_e2=float(yT[-2]),
+            int_tau2=float(yT[-1]),
+            wall_s=wall,
+            rtf=duration / wall,
+            nfev=int(sol.nfev),
+            njev=int(sol.njev),
+            nlu=int(sol.nlu),
+            steps=int(len(sol.t) - 1),
+            rhs_calls=self.nfev,
+            rhs_columns=self.ncols,
+        )
 
 
 if __name__ == "__main__":

@@ -37,8 +37,11 @@ OMEGA_R = 4 * ALPHA  # [1/s] joint-space bandwidth of the r-loop for the "inerti
 K_R_UNIFORM = 20.0  # [N m s/rad]
 K_R_MIN = 2.0  # [N m s/rad], floor of the "inertia" rule (light wrist joints)
 #: arm -> list of (law, controllers)
-RUNS = {"panda": [("redundant", ("afl", "pd"))], "ur5": [("redundant", ("afl", "pd"))],
-        "ur5-wrist-locked": [("known", ("afl", "pd")), ("uncertain", ("afl", "pd"))]}
+RUNS = {
+    "panda": [("redundant", ("afl", "pd"))],
+    "ur5": [("redundant", ("afl", "pd"))],
+    "ur5-wrist-locked": [("known", ("afl", "pd")), ("uncertain", ("afl", "pd"))],
+}
 #: a-priori knowledge of the UR5's link lengths for the uncertain law (the true values are
 #: 0.136, 0.442, 0.403 m): every length in [0.1, 1.0] m, estimates start at 0.2, 0.5, 0.5 m
 UR5_KINEMATIC = KinematicAdaptationConfig(Gamma_J=[1.0, 1.0, 1.0], l_hat0=[0.2, 0.5, 0.5], l_min=0.1, l_max=1.0)
@@ -67,9 +70,20 @@ def build(variant: str, law: str, controller: str, k_r_rule: str, k_s: float):
     K_r = k_r_gains(plant, arm, k_r_rule)
     config = AflConfig(K_r=K_r.tolist(), alpha=[ALPHA] * 3, rules_per_input=[RULES] * 3)
     options = ControllerOptions(subtask=SubtaskConfig(k_s=k_s, c_s=1.0), kinematic_adaptation=UR5_KINEMATIC)
-    ctrl = builder.AddSystem(make_task_space_controller(
-        plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=(0, 1, 2), law=law,
-        controller=controller, config=config, seed=0, options=options))
+    ctrl = builder.AddSystem(
+        make_task_space_controller(
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            p_EP=arm.p_EP,
+            task_axes=(0, 1, 2),
+            law=law,
+            controller=controller,
+            config=config,
+            seed=0,
+            options=options,
+        )
+    )
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, arm.q0)
     x0 = plant.CalcPointsPositions(ctx, arm.end_effector_frame, arm.p_EP.reshape(3, 1), plant.world_frame())[:, 0]
@@ -101,14 +115,23 @@ def run(variant, law, controller, duration, scheme, accuracy, k_r_rule, k_s=0.0)
     le, lx = log_e.FindLog(root), log_x.FindLog(root)
     e = np.linalg.norm(le.data(), axis=0)
     after = le.sample_times() >= T_TRANSIENT
-    q = lx.data()[:plant.num_positions()].T
+    q = lx.data()[: plant.num_positions()].T
     idx = [j.position_start() for j in arm.joints]
     margin = np.minimum(q[:, idx] - arm.q_lower, arm.q_upper - q[:, idx]).min()
-    return {"arm": variant, "law": law, "controller": controller, "K_r": K_r, "status": status,
-            "max_e_after_mm": 1e3 * float(e[after].max()) if after.any() else float("nan"),
-            "e_final_mm": 1e3 * float(e[-1]), "min_margin_rad": float(margin),
-            "rt_factor": t_end / wall, "wall_s": wall, "states": diagram.CreateDefaultContext().num_continuous_states(),
-            "steps": sim.get_integrator().get_num_steps_taken()}
+    return {
+        "arm": variant,
+        "law": law,
+        "controller": controller,
+        "K_r": K_r,
+        "status": status,
+        "max_e_after_mm": 1e3 * float(e[after].max()) if after.any() else float("nan"),
+        "e_final_mm": 1e3 * float(e[-1]),
+        "min_margin_rad": float(margin),
+        "rt_factor": t_end / wall,
+        "wall_s": wall,
+        "states": diagram.CreateDefaultContext().num_continuous_states(),
+        "steps": sim.get_integrator().get_num_steps_taken(),
+    }
 
 
 def main():
@@ -122,10 +145,14 @@ def main():
     ap.add_argument("--k-r-rule", default="inertia", choices=["inertia", "uniform", "scaled"])
     ap.add_argument("--k-s", type=float, default=0.0, help="subtask gain of the redundant law")
     args = ap.parse_args()
-    print(f"# {args.scheme} accuracy {args.accuracy:g}, {args.duration:g} s, K_r rule {args.k_r_rule}, "
-          f"alpha {ALPHA:g}, Lambda {RULES}, k_s {args.k_s:g}; error after {T_TRANSIENT:g} s")
-    print(f"{'arm':17s} {'law':10s} {'ctrl':4s} {'states':>6s} {'max|e| mm':>9s} {'|e(T)| mm':>9s} "
-          f"{'margin rad':>10s} {'RT x':>6s} {'wall s':>6s}  K_r / status")
+    print(
+        f"# {args.scheme} accuracy {args.accuracy:g}, {args.duration:g} s, K_r rule {args.k_r_rule}, "
+        f"alpha {ALPHA:g}, Lambda {RULES}, k_s {args.k_s:g}; error after {T_TRANSIENT:g} s"
+    )
+    print(
+        f"{'arm':17s} {'law':10s} {'ctrl':4s} {'states':>6s} {'max|e| mm':>9s} {'|e(T)| mm':>9s} "
+        f"{'margin rad':>10s} {'RT x':>6s} {'wall s':>6s}  K_r / status"
+    )
     for variant in args.arms:
         for law, controllers in RUNS[variant]:
             if args.laws and law not in args.laws:
@@ -134,9 +161,12 @@ def main():
                 if args.controllers and c not in args.controllers:
                     continue
                 r = run(variant, law, c, args.duration, args.scheme, args.accuracy, args.k_r_rule, args.k_s)
-                print(f"{r['arm']:17s} {r['law']:10s} {r['controller']:4s} {r['states']:6d} {r['max_e_after_mm']:9.3f} "
-                      f"{r['e_final_mm']:9.3f} {r['min_margin_rad']:10.3f} {r['rt_factor']:6.2f} {r['wall_s']:6.1f}  "
-                      f"{np.round(r['K_r'], 2).tolist()} {'' if r['status'] == 'ok' else r['status']}", flush=True)
+                print(
+                    f"{r['arm']:17s} {r['law']:10s} {r['controller']:4s} {r['states']:6d} {r['max_e_after_mm']:9.3f} "
+                    f"{r['e_final_mm']:9.3f} {r['min_margin_rad']:10.3f} {r['rt_factor']:6.2f} {r['wall_s']:6.1f}  "
+                    f"{np.round(r['K_r'], 2).tolist()} {'' if r['status'] == 'ok' else r['status']}",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

@@ -53,8 +53,14 @@ def run_one(scenario, repeats: int) -> dict:
     for _ in range(repeats):
         res = simulate(scenario)
         walls.append(res.wall_time_s / res.sim_time_s)
-    return {"wall_per_sim_s": statistics.median(walls), "walls": walls, "int_e2": res.int_e2,
-            "int_tau2": res.int_tau2, "evals": res.derivative_evaluations, "sim_s": res.sim_time_s}
+    return {
+        "wall_per_sim_s": statistics.median(walls),
+        "walls": walls,
+        "int_e2": res.int_e2,
+        "int_tau2": res.int_tau2,
+        "evals": res.derivative_evaluations,
+        "sim_s": res.sim_time_s,
+    }
 
 
 def table(names, duration: float, repeats: int, settings=SETTINGS) -> list[dict]:
@@ -67,28 +73,40 @@ def table(names, duration: float, repeats: int, settings=SETTINGS) -> list[dict]
         print_row(rows[-1], flush=True)
         for label, scheme, acc, h, ec in settings:
             r = run_one(with_integrator(base, scheme, acc, h, ec), 1 if scheme in IMPLICIT else repeats)
-            r.update(scenario=name, label=label, de2=r["int_e2"] / ref["int_e2"] - 1.0,
-                     dtau2=r["int_tau2"] / ref["int_tau2"] - 1.0)
+            r.update(
+                scenario=name,
+                label=label,
+                de2=r["int_e2"] / ref["int_e2"] - 1.0,
+                dtau2=r["int_tau2"] / ref["int_tau2"] - 1.0,
+            )
             rows.append(r)
             print_row(r, flush=True)
     return rows
 
 
 def print_row(r: dict, flush: bool = False) -> None:
-    print(f"| {r['scenario']} | {r['label']} | {r['wall_per_sim_s']:.3f} | {1 / r['wall_per_sim_s']:.2f} | "
-          f"{r['evals'] / r['sim_s']:.0f} | {100 * r['de2']:+.4f} | {100 * r['dtau2']:+.5f} |", flush=flush)
+    print(
+        f"| {r['scenario']} | {r['label']} | {r['wall_per_sim_s']:.3f} | {1 / r['wall_per_sim_s']:.2f} | "
+        f"{r['evals'] / r['sim_s']:.0f} | {100 * r['de2']:+.4f} | {100 * r['dtau2']:+.5f} |",
+        flush=flush,
+    )
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenarios", nargs="+", default=["panda-redundant", "ur5-redundant", "ur5-known-jacobian",
-                                                        "ur5-uncertain-jacobian"])
+    ap.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=["panda-redundant", "ur5-redundant", "ur5-known-jacobian", "ur5-uncertain-jacobian"],
+    )
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     print(f"# AFL, {args.duration:g} s per run; wall time: median of {args.repeats} (implicit schemes: 1 run)")
-    print("| scenario | integrator | wall s / sim s | x real time | derivative evals / sim s | "
-          "int_e2 vs ref [%] | int_tau2 vs ref [%] |")
+    print(
+        "| scenario | integrator | wall s / sim s | x real time | derivative evals / sim s | "
+        "int_e2 vs ref [%] | int_tau2 vs ref [%] |"
+    )
     print("|---|---|---|---|---|---|---|")
     table(args.scenarios, args.duration, args.repeats)
 

@@ -95,27 +95,42 @@ def _excitation(res) -> list | None:
 def run_case(label: str, sc) -> dict:
     res = simulate(sc)
     m = compute_metrics(res)
-    row = {"case": label, "controller": sc.controller, "law": sc.law, "duration_s": sc.duration_s,
-           "max_e_norm_after_10s": m["max_e_norm_after_10s"], "int_e2": m["int_e2"], "int_tau2": m["int_tau2"],
-           "min_sigma_J": m["min_sigma_J"], "outer_set_violation": m["outer_set_violation"],
-           "max_e_norm_last_tenth": float(np.linalg.norm(res.e[res.t >= 0.9 * sc.duration_s], axis=1).max()),
-           "e_final_norm": m["e_final_norm"],
-           "wall_time_s": m["wall_time_s"]}
+    row = {
+        "case": label,
+        "controller": sc.controller,
+        "law": sc.law,
+        "duration_s": sc.duration_s,
+        "max_e_norm_after_10s": m["max_e_norm_after_10s"],
+        "int_e2": m["int_e2"],
+        "int_tau2": m["int_tau2"],
+        "min_sigma_J": m["min_sigma_J"],
+        "outer_set_violation": m["outer_set_violation"],
+        "max_e_norm_last_tenth": float(np.linalg.norm(res.e[res.t >= 0.9 * sc.duration_s], axis=1).max()),
+        "e_final_norm": m["e_final_norm"],
+        "wall_time_s": m["wall_time_s"],
+    }
     if sc.law == "uncertain":
         est = res.estimates[:, -2:]
-        row.update({"link_length_estimates_final": m["link_length_estimates_final"],
-                    "min_sigma_J_hat": m["min_sigma_J_hat"],
-                    "estimate_drift_m": float(np.linalg.norm(est[-1] - est[0])),
-                    "estimate_error_m": float(np.linalg.norm(est[-1] - TRUE)),
-                    "estimate_range_m": [[float(est[:, k].min()), float(est[:, k].max())] for k in range(2)],
-                    "mean_abs_WTe": _mean_abs_WTe(res), "excitation_eigs": _excitation(res)})
+        row.update(
+            {
+                "link_length_estimates_final": m["link_length_estimates_final"],
+                "min_sigma_J_hat": m["min_sigma_J_hat"],
+                "estimate_drift_m": float(np.linalg.norm(est[-1] - est[0])),
+                "estimate_error_m": float(np.linalg.norm(est[-1] - TRUE)),
+                "estimate_range_m": [[float(est[:, k].min()), float(est[:, k].max())] for k in range(2)],
+                "mean_abs_WTe": _mean_abs_WTe(res),
+                "excitation_eigs": _excitation(res),
+            }
+        )
     return row
 
 
 def print_table(rows: list, file=sys.stdout) -> None:
-    head = (f"{'case':<24} {'T [s]':>6} {'max|e|>10s':>11} {'int e2':>10} {'int tau2':>9} "
-            f"{'l_hat(T) [m]':>17} {'|dl| [mm]':>9} {'|l~| [m]':>8} {'min s(J)':>8} {'|W^T e|':>9} "
-            f"{'eig <W^T W>':>19}")
+    head = (
+        f"{'case':<24} {'T [s]':>6} {'max|e|>10s':>11} {'int e2':>10} {'int tau2':>9} "
+        f"{'l_hat(T) [m]':>17} {'|dl| [mm]':>9} {'|l~| [m]':>8} {'min s(J)':>8} {'|W^T e|':>9} "
+        f"{'eig <W^T W>':>19}"
+    )
     print(head, file=file)
     print("-" * len(head), file=file)
     for r in rows:
@@ -125,23 +140,31 @@ def print_table(rows: list, file=sys.stdout) -> None:
         le = f"{r['estimate_error_m']:.4f}" if unc else "-"
         wte = f"{r['mean_abs_WTe']:.2e}" if unc else "-"
         eig = "({:.1e}, {:.1e})".format(*r["excitation_eigs"]) if unc else "-"
-        print(f"{r['case']:<24} {r['duration_s']:>6g} {1e3 * r['max_e_norm_after_10s']:>8.3f} mm "
-              f"{r['int_e2']:>10.3e} {r['int_tau2']:>9.1f} {lh:>17} {dl:>9} {le:>8} {r['min_sigma_J']:>8.4f} "
-              f"{wte:>9} {eig:>19}", file=file)
+        print(
+            f"{r['case']:<24} {r['duration_s']:>6g} {1e3 * r['max_e_norm_after_10s']:>8.3f} mm "
+            f"{r['int_e2']:>10.3e} {r['int_tau2']:>9.1f} {lh:>17} {dl:>9} {le:>8} {r['min_sigma_J']:>8.4f} "
+            f"{wte:>9} {eig:>19}",
+            file=file,
+        )
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=60.0, help="simulated time of the table [s]")
-    p.add_argument("--soak", type=float, default=None,
-                   help="also run the uncertain-jacobian scenario (and Gamma_J = 100 I) for this long [s]")
+    p.add_argument(
+        "--soak",
+        type=float,
+        default=None,
+        help="also run the uncertain-jacobian scenario (and Gamma_J = 100 I) for this long [s]",
+    )
     p.add_argument("--json", help="write the rows to this JSON file")
     p.add_argument("--only", nargs="*", help="run only the cases whose label contains one of these strings")
     args = p.parse_args(argv)
     todo = cases(args.duration)
     if args.soak:
-        todo += [(f"soak {lab}", sc) for lab, sc in cases(args.soak) if lab in ("uncertain AFL G=I",
-                                                                            "uncertain AFL G=100I")]
+        todo += [
+            (f"soak {lab}", sc) for lab, sc in cases(args.soak) if lab in ("uncertain AFL G=I", "uncertain AFL G=100I")
+        ]
     if args.only:
         todo = [(lab, sc) for lab, sc in todo if any(s in lab for s in args.only)]
     rows = []

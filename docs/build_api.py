@@ -29,8 +29,7 @@ def build(out_dir: Path | str) -> list[str]:
     import pdoc.render
 
     out_dir = Path(out_dir)
-    pdoc.render.configure(docformat=DOCFORMAT, math=True, show_source=False,
-                          footer_text="safl API reference")
+    pdoc.render.configure(docformat=DOCFORMAT, math=True, show_source=False, footer_text="safl API reference")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         pdoc.pdoc(*PACKAGES, output_directory=out_dir)

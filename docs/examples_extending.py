@@ -70,7 +70,7 @@ class DampedLeastSquaresLaw(TaskLawBase):
         J = meas.J
         s = check_singularity(J, self.min_sigma, time, meas.q)
         e = x_d - meas.x
-        A = J @ J.T + self.damping ** 2 * np.eye(J.shape[0])
+        A = J @ J.T + self.damping**2 * np.eye(J.shape[0])
         r = J.T @ np.linalg.solve(A, xdot_d + self.alpha * e) - meas.v
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)
 
@@ -80,15 +80,22 @@ def example_law() -> str:
     plant, arm = make_planar_arm_plant("2dof")
     config = AflConfig()
     with registered(LAWS, "dls", lambda config, kin, options: DampedLeastSquaresLaw(config, damping=0.05)):
-        ctrl = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, task_axes=arm.task_axes,
-                                          law="dls", controller="pd", config=config)
+        ctrl = make_task_space_controller(
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            task_axes=arm.task_axes,
+            law="dls",
+            controller="pd",
+            config=config,
+        )
     q, v = np.array([0.1, 1.4]), np.array([0.2, -0.1])
     desired = np.array([0.64, 0.27, 0.01, -0.02, 0.0, 0.0])
     tau, r, _ = _eval_controller(ctrl, plant, q, v, desired)
     meas = ctrl.kinematics.measure(np.concatenate([q, v]))
     e = desired[:2] - meas.x
     J = meas.J
-    r_ref = J.T @ np.linalg.solve(J @ J.T + 0.05 ** 2 * np.eye(2), desired[2:4] + np.asarray(config.alpha) * e) - v
+    r_ref = J.T @ np.linalg.solve(J @ J.T + 0.05**2 * np.eye(2), desired[2:4] + np.asarray(config.alpha) * e) - v
     tau_ref = J.T @ e + np.asarray(config.K_r) * r_ref  # (15) with u = 0 (the PD compensator)
     np.testing.assert_allclose(r, r_ref, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(tau, tau_ref, rtol=1e-12, atol=1e-12)
@@ -129,8 +136,15 @@ def example_compensator() -> str:
     plant, arm = make_planar_arm_plant("2dof")
     config = AflConfig()
     with registered(CONTROLLERS, "integral", lambda config, kin, options: IntegralCompensator(kin.num_joints, 3.0)):
-        ctrl = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, task_axes=arm.task_axes,
-                                          law="known", controller="integral", config=config)
+        ctrl = make_task_space_controller(
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            task_axes=arm.task_axes,
+            law="known",
+            controller="integral",
+            config=config,
+        )
     q, v = np.array([0.0, 1.5]), np.array([0.1, 0.0])
     desired = np.array([0.66, 0.24, 0.0, 0.01, 0.0, 0.0])
     ctx = ctrl.CreateDefaultContext()
@@ -187,9 +201,19 @@ def example_robot() -> str:
     plant.Finalize()
     joints = [plant.GetJointByName("shoulder"), plant.GetJointByName("elbow")]
     frame_E = plant.GetBodyByName("fore").body_frame()
-    ctrl = builder.AddSystem(make_task_space_controller(
-        plant, joints, frame_E, p_EP=(0.3, 0.0, 0.0), task_axes=(0, 1), law="known", controller="afl",
-        config=AflConfig(), seed=0))
+    ctrl = builder.AddSystem(
+        make_task_space_controller(
+            plant,
+            joints,
+            frame_E,
+            p_EP=(0.3, 0.0, 0.0),
+            task_axes=(0, 1),
+            law="known",
+            controller="afl",
+            config=AflConfig(),
+            seed=0,
+        )
+    )
     q0 = np.array([0.3, 1.2])
     x0 = np.array([0.4 * np.cos(0.3) + 0.3 * np.cos(1.5), 0.4 * np.sin(0.3) + 0.3 * np.sin(1.5)])  # FK at q0
     traj = builder.AddSystem(CircleTrajectory(center=x0 - [0.03, 0.0], radius=0.03, rate=0.5))
@@ -211,8 +235,9 @@ def example_robot() -> str:
 def vertical_sine(tr) -> SinusoidalTaskTrajectory:
     """``x_d = center + [0, radius sin(rate t + phase)]``, from the fields of
     ``TrajectoryScenario`` (``center``, ``radius``, ``rate``, ``phase``)."""
-    return SinusoidalTaskTrajectory(offset=tr.center, amplitude=[0.0, tr.radius], frequency=[tr.rate, tr.rate],
-                                    phase=[0.0, tr.phase])
+    return SinusoidalTaskTrajectory(
+        offset=tr.center, amplitude=[0.0, tr.radius], frequency=[tr.rate, tr.rate], phase=[0.0, tr.phase]
+    )
 
 
 def example_trajectory() -> str:
@@ -262,8 +287,13 @@ def example_scenario() -> str:
 
 def run_all() -> dict[str, str]:
     """Runs every example; returns what each one checked."""
-    return {"law": example_law(), "compensator": example_compensator(), "robot": example_robot(),
-            "trajectory": example_trajectory(), "scenario": example_scenario()}
+    return {
+        "law": example_law(),
+        "compensator": example_compensator(),
+        "robot": example_robot(),
+        "trajectory": example_trajectory(),
+        "scenario": example_scenario(),
+    }
 
 
 if __name__ == "__main__":

@@ -21,25 +21,73 @@ DATA_FLOW_SVG = Path(__file__).resolve().parent / "data_flow.svg"
 #: boxes of the data flow: key -> (x, y, width, height, title, body, colour), in the axes' units (11 x 10)
 BOXES = {
     "yaml": (0.2, 8.2, 2.8, 1.3, "models/scenarios/NAME.yaml", "frozen scenario (+ --config FILE)", "#e8eef7"),
-    "load": (3.8, 8.2, 3.4, 1.3, "load_scenario / validate_scenario",
-             "models/scenario.py, models/validation.py\ntyped Scenario (systems/config.py)", "#e8eef7"),
+    "load": (
+        3.8,
+        8.2,
+        3.4,
+        1.3,
+        "load_scenario / validate_scenario",
+        "models/scenario.py, models/validation.py\ntyped Scenario (systems/config.py)",
+        "#e8eef7",
+    ),
     "build": (7.9, 8.2, 2.9, 1.3, "build_closed_loop", "analysis/simulation.py", "#eef7e8"),
-    "plant": (0.2, 5.0, 2.6, 2.2, "MultibodyPlant",
-              "models/robot.py: add_planar_arm\n(+ faults: PlantFaults)\nstate [q; v]", "#fdf3e3"),
-    "traj": (0.2, 2.8, 2.6, 1.6, "trajectory source",
-             "systems/trajectories.py\nmake_trajectory:\n[x_d; xdot_d; xddot_d]", "#fdf3e3"),
-    "ctrl": (4.0, 3.3, 3.2, 3.9, "TaskSpaceController",
-             "systems/controller.py\n\nlaw (LAWS):\ne, r, J_e, law state\n\ncompensator (CONTROLLERS):\n"
-             "u, compensator state\n\ntau = J_e^T e + K_r r + u  (15)\nstate [compensator; law]", "#eef7e8"),
-    "sim": (7.9, 5.2, 2.9, 2.0, "simulate",
-            "Drake Simulator (SimulatorConfig)\ndivergence guard (monitor)\nloggers, quadrature", "#eef7e8"),
-    "result": (7.9, 2.6, 2.9, 1.8, "SimulationResult",
-               "t, q, v, tau, e, r, estimates\nint_e2, int_tau2\ne on a 10 ms grid", "#f3e8f7"),
+    "plant": (
+        0.2,
+        5.0,
+        2.6,
+        2.2,
+        "MultibodyPlant",
+        "models/robot.py: add_planar_arm\n(+ faults: PlantFaults)\nstate [q; v]",
+        "#fdf3e3",
+    ),
+    "traj": (
+        0.2,
+        2.8,
+        2.6,
+        1.6,
+        "trajectory source",
+        "systems/trajectories.py\nmake_trajectory:\n[x_d; xdot_d; xddot_d]",
+        "#fdf3e3",
+    ),
+    "ctrl": (
+        4.0,
+        3.3,
+        3.2,
+        3.9,
+        "TaskSpaceController",
+        "systems/controller.py\n\nlaw (LAWS):\ne, r, J_e, law state\n\ncompensator (CONTROLLERS):\n"
+        "u, compensator state\n\ntau = J_e^T e + K_r r + u  (15)\nstate [compensator; law]",
+        "#eef7e8",
+    ),
+    "sim": (
+        7.9,
+        5.2,
+        2.9,
+        2.0,
+        "simulate",
+        "Drake Simulator (SimulatorConfig)\ndivergence guard (monitor)\nloggers, quadrature",
+        "#eef7e8",
+    ),
+    "result": (
+        7.9,
+        2.6,
+        2.9,
+        1.8,
+        "SimulationResult",
+        "t, q, v, tau, e, r, estimates\nint_e2, int_tau2\ne on a 10 ms grid",
+        "#f3e8f7",
+    ),
     "metrics": (4.2, 0.3, 2.8, 1.5, "compute_metrics", "analysis/metrics.py\nthe one metrics path", "#f3e8f7"),
-    "out": (7.9, 0.3, 2.9, 1.5, "metrics.json, log.npz, figures", "safl simulate / reproduce /\nmontecarlo",
-            "#f3e8f7"),
-    "checks": (0.2, 0.3, 3.2, 1.5, "check-lyapunov",
-               "analysis/lyapunov.py, analysis/uub.py\n(from a kept diagram)", "#f3e8f7"),
+    "out": (7.9, 0.3, 2.9, 1.5, "metrics.json, log.npz, figures", "safl simulate / reproduce /\nmontecarlo", "#f3e8f7"),
+    "checks": (
+        0.2,
+        0.3,
+        3.2,
+        1.5,
+        "check-lyapunov",
+        "analysis/lyapunov.py, analysis/uub.py\n(from a kept diagram)",
+        "#f3e8f7",
+    ),
 }
 
 #: arrows: (start, end, label), points in the axes' units
@@ -70,15 +118,26 @@ def draw_data_flow(path: Path | str = DATA_FLOW_SVG) -> Path:
         ax.set_ylim(0, 10)
         ax.axis("off")
         for key, (x, y, w, h, title, body, colour) in BOXES.items():
-            ax.add_patch(FancyBboxPatch((x, y), w, h, boxstyle="round,pad=0.05", fc=colour, ec="#333333", lw=1.0,
-                                        gid=f"box-{key}"))
+            ax.add_patch(
+                FancyBboxPatch(
+                    (x, y), w, h, boxstyle="round,pad=0.05", fc=colour, ec="#333333", lw=1.0, gid=f"box-{key}"
+                )
+            )
             ax.text(x + w / 2, y + h - 0.25, title, ha="center", va="top", fontsize=9.5, weight="bold")
             ax.text(x + w / 2, y + h - 0.6, body, ha="center", va="top", fontsize=7.5, linespacing=1.35)
         for p, q, label in ARROWS:
             ax.add_patch(FancyArrowPatch(p, q, arrowstyle="-|>", mutation_scale=12, lw=1.1, color="#333333"))
             if label:
-                ax.text((p[0] + q[0]) / 2, (p[1] + q[1]) / 2 + 0.08, label, ha="center", va="bottom", fontsize=7,
-                        style="italic", color="#1a4d80")
+                ax.text(
+                    (p[0] + q[0]) / 2,
+                    (p[1] + q[1]) / 2 + 0.08,
+                    label,
+                    ha="center",
+                    va="bottom",
+                    fontsize=7,
+                    style="italic",
+                    color="#1a4d80",
+                )
         if path.suffix == ".svg":
             fig.savefig(path, format="svg", metadata={"Date": None})
         else:  # a PNG preview

@@ -30,17 +30,28 @@ def build_diagram(q0=(0.0, np.pi / 2)):
     """Returns ``(diagram, plant, controller, loggers)``; the default context starts at ``q0``."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    arm = add_planar_arm(plant, "2dof")          # or your own model
-    for joint, q in zip(arm.joints, q0):         # q = 0 is singular for this arm
+    arm = add_planar_arm(plant, "2dof")  # or your own model
+    for joint, q in zip(arm.joints, q0):  # q = 0 is singular for this arm
         joint.set_default_angle(q)
     plant.Finalize()
-    ctrl = builder.AddSystem(make_task_space_controller(
-        plant, arm.joints, arm.end_effector_frame, task_axes=(0, 2),
-        law="known", controller="afl", config=AflConfig(), seed=0))
+    ctrl = builder.AddSystem(
+        make_task_space_controller(
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            task_axes=(0, 2),
+            law="known",
+            controller="afl",
+            config=AflConfig(),
+            seed=0,
+        )
+    )
     traj = builder.AddSystem(PaperTrajectory())
     connect_task_space_controller(builder, plant, ctrl, traj.get_output_port_desired_trajectory(), arm.joints)
-    loggers = {"tau": LogVectorOutput(ctrl.get_output_port_actuation(), builder),
-               "e": LogVectorOutput(ctrl.get_output_port_task_error(), builder)}
+    loggers = {
+        "tau": LogVectorOutput(ctrl.get_output_port_actuation(), builder),
+        "e": LogVectorOutput(ctrl.get_output_port_task_error(), builder),
+    }
     diagram = builder.Build()
     return diagram, plant, ctrl, loggers
 
@@ -61,9 +72,13 @@ def run(duration: float = 5.0) -> dict:
     e = ctrl.get_output_port_task_error().Eval(cc)
     e_log = loggers["e"].FindLog(context).data()
     tau_log = loggers["tau"].FindLog(context).data()
-    return {"t": context.get_time(), "tau": np.array(tau), "e": np.array(e),
-            "max_abs_e": float(np.max(np.linalg.norm(e_log, axis=0))),
-            "max_abs_tau": float(np.max(np.abs(tau_log)))}
+    return {
+        "t": context.get_time(),
+        "tau": np.array(tau),
+        "e": np.array(e),
+        "max_abs_e": float(np.max(np.linalg.norm(e_log, axis=0))),
+        "max_abs_tau": float(np.max(np.abs(tau_log))),
+    }
 
 
 def main(argv=None) -> int:

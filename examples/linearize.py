@@ -24,8 +24,13 @@ def linearize(t: float = 5.0) -> dict:
     (AutoDiff), ``A_fd`` (central differences), their max relative difference, the
     eigenvalues and the table of predicted modes."""
     lin = linearize_closed_loop(load_scenario("known-jacobian"), t)
-    return {"A": lin.A, "A_fd": lin.A_fd, "max_rel_diff": lin.max_rel_diff, "eigenvalues": lin.eigenvalues,
-            "table": mode_table(lin)}
+    return {
+        "A": lin.A,
+        "A_fd": lin.A_fd,
+        "max_rel_diff": lin.max_rel_diff,
+        "eigenvalues": lin.eigenvalues,
+        "table": mode_table(lin),
+    }
 
 
 def main(argv=None) -> int:

@@ -70,8 +70,10 @@ def main(argv=None) -> int:
     for seed, int_e2 in results.items():
         print(f"seed {seed}: int_e2 = {int_e2:.6e} m^2 s")
     vals = np.array(list(results.values()))
-    print(f"mean {vals.mean():.6e}, std {vals.std(ddof=1) if len(vals) > 1 else 0.0:.3e} "
-          f"({len(vals)} seeds, one diagram, {wall:.2f} s wall)")
+    print(
+        f"mean {vals.mean():.6e}, std {vals.std(ddof=1) if len(vals) > 1 else 0.0:.3e} "
+        f"({len(vals)} seeds, one diagram, {wall:.2f} s wall)"
+    )
     return 0
 
 

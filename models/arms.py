@@ -92,8 +92,14 @@ UR5_VISCOUS = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5)
 #: driven joints of the Panda, base to tip
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 #: driven joints of the UR5, base to tip
-UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-              "wrist_3_joint")
+UR5_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
 
 #: nominal initial configurations [rad]: away from the limits and the singularities
 PANDA_Q0 = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)  # Franka's "ready" pose
@@ -153,8 +159,9 @@ def package_root() -> Path:
     try:
         dist = metadata.distribution(PACKAGE)
     except metadata.PackageNotFoundError as err:
-        raise ModuleNotFoundError(f"robot models: the '{PACKAGE}' package is not installed; install it with "
-                                  f"pip install 'safl[robots]'") from err
+        raise ModuleNotFoundError(
+            f"robot models: the '{PACKAGE}' package is not installed; install it with pip install 'safl[robots]'"
+        ) from err
     root = Path(str(dist.locate_file(f"cmeel.prefix/share/{PACKAGE}")))
     if not (root / "robots").is_dir():
         raise ModuleNotFoundError(f"robot models: '{PACKAGE}' is installed but {root / 'robots'} is missing")
@@ -197,8 +204,14 @@ def _add_model(plant: MultibodyPlant, relative: str, fixed_joints: Sequence[str]
     return instance, urdf_effort_limits(text)
 
 
-def _drive(plant: MultibodyPlant, instance: ModelInstanceIndex, effort_limits: dict, names: Sequence[str],
-           viscous: Sequence[float], rotor: Sequence[float]) -> tuple[list[Joint], np.ndarray]:
+def _drive(
+    plant: MultibodyPlant,
+    instance: ModelInstanceIndex,
+    effort_limits: dict,
+    names: Sequence[str],
+    viscous: Sequence[float],
+    rotor: Sequence[float],
+) -> tuple[list[Joint], np.ndarray]:
     """Adds one actuator per joint (rotor inertia, gear ratio) and sets the joint damping;
     returns the joints and their URDF effort limits."""
     joints, efforts = [], []
@@ -231,22 +244,32 @@ def _model(variant, plant, instance, joints, efforts, frame_name, p_EP, q0, visc
     if not np.all((q0 > lower) & (q0 < upper)):
         raise AssertionError(f"{variant}: nominal q0 {q0} outside the limits")  # a bug here, not a user error
     return SpatialArmModel(
-        variant=variant, model_instance=instance, joints=joints,
-        end_effector_frame=plant.GetFrameByName(frame_name, instance), p_EP=np.asarray(p_EP, dtype=float),
-        task_axes=(0, 1, 2), q_lower=lower, q_upper=upper, q0=q0, effort_limits=efforts,
-        viscous_friction=np.asarray(viscous, dtype=float), rotor_inertia=np.asarray(rotor, dtype=float),
-        gear_ratio=np.full(len(joints), GEAR_RATIO))
+        variant=variant,
+        model_instance=instance,
+        joints=joints,
+        end_effector_frame=plant.GetFrameByName(frame_name, instance),
+        p_EP=np.asarray(p_EP, dtype=float),
+        task_axes=(0, 1, 2),
+        q_lower=lower,
+        q_upper=upper,
+        q0=q0,
+        effort_limits=efforts,
+        viscous_friction=np.asarray(viscous, dtype=float),
+        rotor_inertia=np.asarray(rotor, dtype=float),
+        gear_ratio=np.full(len(joints), GEAR_RATIO),
+    )
 
 
 def add_panda(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the Franka Panda (base ``panda_link0`` welded to the world origin, fingers welded)
     to an un-finalized ``plant``; task point = flange (origin of ``panda_link8``)."""
-    instance, efforts = _add_model(plant, "panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2"))
+    instance, efforts = _add_model(
+        plant, "panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2")
+    )
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", instance))
     rotor = [ROTOR_INERTIA_LARGE] * 4 + [ROTOR_INERTIA_WRIST] * 3
     joints, efforts = _drive(plant, instance, efforts, PANDA_JOINTS, PANDA_VISCOUS, rotor)
-    return _model("panda", plant, instance, joints, efforts, "panda_link8", np.zeros(3), PANDA_Q0, PANDA_VISCOUS,
-                  rotor)
+    return _model("panda", plant, instance, joints, efforts, "panda_link8", np.zeros(3), PANDA_Q0, PANDA_VISCOUS, rotor)
 
 
 def add_ur5(plant: MultibodyPlant) -> SpatialArmModel:
@@ -264,8 +287,18 @@ def add_ur5_wrist_locked(plant: MultibodyPlant) -> SpatialArmModel:
     instance, efforts = _add_model(plant, "ur_description/urdf/ur5_joint_limited_robot.urdf", UR5_JOINTS[3:])
     rotor = [ROTOR_INERTIA_LARGE] * 3
     joints, efforts = _drive(plant, instance, efforts, UR5_JOINTS[:3], UR5_VISCOUS[:3], rotor)
-    return _model("ur5-wrist-locked", plant, instance, joints, efforts, "wrist_2_link", np.zeros(3), UR5_Q0[:3],
-                  UR5_VISCOUS[:3], rotor)
+    return _model(
+        "ur5-wrist-locked",
+        plant,
+        instance,
+        joints,
+        efforts,
+        "wrist_2_link",
+        np.zeros(3),
+        UR5_Q0[:3],
+        UR5_VISCOUS[:3],
+        rotor,
+    )
 
 
 #: variant name -> loader(plant) for the scenario field ``robot.variant``
@@ -277,8 +310,11 @@ ARMS: dict[str, Callable[[MultibodyPlant], SpatialArmModel]] = {
 
 
 #: variant name -> (driven joints n, task coordinates m), known without loading the model
-ARM_SIZES: dict[str, tuple[int, int]] = {"panda": (len(PANDA_JOINTS), 3), "ur5": (len(UR5_JOINTS), 3),
-                                         "ur5-wrist-locked": (3, 3)}
+ARM_SIZES: dict[str, tuple[int, int]] = {
+    "panda": (len(PANDA_JOINTS), 3),
+    "ur5": (len(UR5_JOINTS), 3),
+    "ur5-wrist-locked": (3, 3),
+}
 
 
 def add_arm(plant: MultibodyPlant, variant: str) -> SpatialArmModel:

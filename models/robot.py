@@ -85,8 +85,9 @@ def scale_link_inertias(urdf: str, scale: float) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def add_planar_arm(plant: MultibodyPlant, variant: str = "2dof", gravity: float = GRAVITY,
-                   link_mass_scale: float = 1.0) -> ArmModel:
+def add_planar_arm(
+    plant: MultibodyPlant, variant: str = "2dof", gravity: float = GRAVITY, link_mass_scale: float = 1.0
+) -> ArmModel:
     """Adds the arm to an un-finalized ``plant`` (gravity ``-gravity`` along world z);
     ``link_mass_scale`` multiplies every link's mass and inertia (model-mismatch fault,
     :mod:`safl.systems.faults`) in the plant's default parameters."""
@@ -127,6 +128,7 @@ def make_planar_arm_plant(variant: str = "2dof", time_step: float = 0.0) -> tupl
 # ------------------------------------------------------------------ every robot variant
 def _spatial_arms() -> dict:
     from safl.models.arms import ARMS  # the spatial arms of example-robot-data (models/arms.py)
+
     return ARMS
 
 
@@ -145,6 +147,7 @@ def robot_sizes(variant: str) -> tuple[int, int]:
     if variant in VARIANTS:
         return len(PLANAR_Q0[variant]), len(TASK_AXES)
     from safl.models.arms import ARM_SIZES
+
     if variant in ARM_SIZES:
         return ARM_SIZES[variant]
     raise ValueError(f"robot.variant: expected one of {robot_variants()}, got {variant!r}")
@@ -167,8 +170,10 @@ def add_robot(plant: MultibodyPlant, variant: str, link_mass_scale: float = 1.0)
     if variant not in arms:
         raise ValueError(f"robot.variant: expected one of {robot_variants()}, got {variant!r}")
     if link_mass_scale != 1.0:
-        raise ValueError(f"faults.link_mass_scale: supported on the planar arms {list(VARIANTS)} only, got "
-                         f"{link_mass_scale} for robot.variant {variant!r}")
+        raise ValueError(
+            f"faults.link_mass_scale: supported on the planar arms {list(VARIANTS)} only, got "
+            f"{link_mass_scale} for robot.variant {variant!r}"
+        )
     return arms[variant](plant)
 
 

@@ -6,7 +6,6 @@ plant, gains, input scaling, projection bounds and integrator settings before an
 comparison is made (changes are logged in CHANGELOG.md).
 """
 
-
 import copy
 import functools
 from importlib import resources
@@ -23,8 +22,9 @@ from safl.systems.config import Scenario
 def scenario_path(name: str) -> Path:
     """Path of a committed scenario file."""
     if not isinstance(name, str) or not name or "/" in name or "\\" in name:
-        raise ValueError(f"scenario: expected the name of a committed scenario ({', '.join(available_scenarios())}), "
-                         f"got {name!r}")
+        raise ValueError(
+            f"scenario: expected the name of a committed scenario ({', '.join(available_scenarios())}), got {name!r}"
+        )
     path = Path(str(resources.files("safl.models").joinpath("scenarios", f"{name}.yaml")))
     if not path.exists():
         raise ValueError(f"scenario: unknown name {name!r}; available: {available_scenarios()}")
@@ -48,8 +48,9 @@ def describe_scenario(name: str) -> str:
     return text.split(": ", 1)[0] if ": " in text[:80] else text[:80]
 
 
-def load_scenario(name: str | None = None, *, filename: str | Path | None = None,
-                  overrides: str | Path | None = None) -> Scenario:
+def load_scenario(
+    name: str | None = None, *, filename: str | Path | None = None, overrides: str | Path | None = None
+) -> Scenario:
     """Loads a committed scenario by ``name`` or a YAML ``filename``; ``overrides`` (a YAML
     file) is applied on top; the result is validated (:func:`validate_scenario`).
 
@@ -137,7 +138,6 @@ def _check_sizes(s: Scenario, n: int, m: int) -> None:
         _size("trajectory.phases", tr.phases, m, task, "all 0")
     if not (np.isfinite(tr.smooth_start_s) and tr.smooth_start_s >= 0):
         raise ValueError(f"trajectory.smooth_start_s: must be a finite time >= 0 s (0 = off), got {tr.smooth_start_s}")
-
 
 
 #: the committed scenario whose ``sim_to_real`` and ``simulator`` blocks define sim-to-real mode

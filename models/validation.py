@@ -32,9 +32,22 @@ from pathlib import Path
 
 import yaml
 
-from safl.systems.config import (MAX_SEED, ConfigError, _check_bool, _fail, _fmt, check_choice, check_int,
-                                 check_real, check_vector, validate_afl_config, validate_faults, validate_kinematic_adaptation,
-                                 validate_sim_to_real, validate_subtask_config)
+from safl.systems.config import (
+    MAX_SEED,
+    ConfigError,
+    _check_bool,
+    _fail,
+    _fmt,
+    check_choice,
+    check_int,
+    check_real,
+    check_vector,
+    validate_afl_config,
+    validate_faults,
+    validate_kinematic_adaptation,
+    validate_sim_to_real,
+    validate_subtask_config,
+)
 
 
 # ----------------------------------------------------------------------------- limits
@@ -116,7 +129,7 @@ def _key_near(text: str, line: int) -> str | None:
     """Dotted path of the last ``key:`` at or above 1-based ``line`` (indentation nesting)."""
     stack: list[tuple[int, str]] = []
     found = None
-    for raw in text.splitlines()[:max(line, 1)]:
+    for raw in text.splitlines()[: max(line, 1)]:
         raw = raw.expandtabs(8)
         stripped = raw.lstrip(" ")
         if not stripped or stripped.startswith("#") or ":" not in stripped:
@@ -157,8 +170,10 @@ def read_yaml_mapping(path, label: str = "--config") -> dict:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
-        _fail(label, f"{str(p)!r} is not UTF-8 text (byte 0x{data[err.start]:02x} at offset {err.start}); "
-                     f"expected a YAML file")
+        _fail(
+            label,
+            f"{str(p)!r} is not UTF-8 text (byte 0x{data[err.start]:02x} at offset {err.start}); expected a YAML file",
+        )
     return parse_yaml_mapping(text, label=f"{label} {str(p)!r}")
 
 
@@ -170,8 +185,11 @@ def parse_yaml_mapping(text: str, label: str = "config") -> dict:
         data = yaml.load(text, Loader=_MarkedLoader)
     except _DuplicateKey as err:
         field = _key_near(text, err.line) or err.key
-        _fail(field, f"duplicated key in {label} at line {err.line}, column {err.column} (YAML would silently "
-                     f"keep only the last value)")
+        _fail(
+            field,
+            f"duplicated key in {label} at line {err.line}, column {err.column} (YAML would silently "
+            f"keep only the last value)",
+        )
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (0, 0)
@@ -219,7 +237,9 @@ def _type_name(t) -> str:
 
 def _check_scalar(field: str, t, value, key) -> None:
     where = _where(value, key)
-    bad = f"expected {_type_name(t)}, got {_fmt(value) if not isinstance(value, (dict, list)) else type(value).__name__}"
+    bad = (
+        f"expected {_type_name(t)}, got {_fmt(value) if not isinstance(value, (dict, list)) else type(value).__name__}"
+    )
     if t is bool:
         if not isinstance(value, bool):
             _fail(field, bad + where)
@@ -261,8 +281,11 @@ def check_yaml_types(data, schema, prefix: str = "") -> None:
     fields = dict(_fields_of(schema))
     if not isinstance(data, dict):
         name = prefix.rstrip(".") or "config"
-        _fail(name, f"expected a mapping of fields ({', '.join(fields)}), got "
-                    f"{_fmt(data) if not isinstance(data, list) else 'a list'}{_where(data)}")
+        _fail(
+            name,
+            f"expected a mapping of fields ({', '.join(fields)}), got "
+            f"{_fmt(data) if not isinstance(data, list) else 'a list'}{_where(data)}",
+        )
     for key, value in data.items():
         if prefix == "" and isinstance(key, str) and key.startswith("_"):
             continue  # Drake drops root-level private keys (YAML anchors/templates)
@@ -270,8 +293,11 @@ def check_yaml_types(data, schema, prefix: str = "") -> None:
         if key not in fields:
             close = difflib.get_close_matches(str(key), list(fields), n=1)
             hint = f"; did you mean {prefix}{close[0]}?" if close else ""
-            _fail(field, f"unknown key{_where(None, key)}; valid keys{' of ' + prefix.rstrip('.') if prefix else ''}: "
-                         f"{', '.join(fields)}{hint}")
+            _fail(
+                field,
+                f"unknown key{_where(None, key)}; valid keys{' of ' + prefix.rstrip('.') if prefix else ''}: "
+                f"{', '.join(fields)}{hint}",
+            )
         t = fields[key]
         origin = typing.get_origin(t)
         if _is_struct(t):
@@ -279,16 +305,22 @@ def check_yaml_types(data, schema, prefix: str = "") -> None:
         elif origin in (list, typing.List):
             (elem,) = typing.get_args(t) or (float,)
             if not isinstance(value, list):
-                _fail(field, f"expected {_type_name(t)} like [1.0, 2.0], got "
-                             f"{_fmt(value) if not isinstance(value, dict) else 'a mapping'}{_where(value, key)}")
+                _fail(
+                    field,
+                    f"expected {_type_name(t)} like [1.0, 2.0], got "
+                    f"{_fmt(value) if not isinstance(value, dict) else 'a mapping'}{_where(value, key)}",
+                )
             for i, v in enumerate(value):
                 if isinstance(v, (list, dict)):
                     _fail(field, f"expected {_type_name(t)}, entry {i} is a {type(v).__name__}{_where(value, key)}")
                 _check_scalar(f"{field}[{i}]", elem, v, key)
         else:
             if isinstance(value, (list, dict)):
-                _fail(field, f"expected {_type_name(t)}, got a {'list' if isinstance(value, list) else 'mapping'}"
-                             f"{_where(value, key)}")
+                _fail(
+                    field,
+                    f"expected {_type_name(t)}, got a {'list' if isinstance(value, list) else 'mapping'}"
+                    f"{_where(value, key)}",
+                )
             _check_scalar(field, t, value, key)
 
 
@@ -309,31 +341,57 @@ def validate_scenario(s) -> None:
     check_choice("controller", s.controller, list(CONTROLLERS))
     duration = check_real("duration_s", s.duration_s, 0.0, None, lo_open=True, unit="s")
     check_int("seed", s.seed, 0, MAX_SEED)
-    check_real("max_task_error_m", s.max_task_error_m, 0.0, MAX_TASK_ERROR_M, lo_open=True, unit="m",
-               note="divergence guard on |e|")
+    check_real(
+        "max_task_error_m",
+        s.max_task_error_m,
+        0.0,
+        MAX_TASK_ERROR_M,
+        lo_open=True,
+        unit="m",
+        note="divergence guard on |e|",
+    )
     check_real("log_period_s", s.log_period_s, 0.0, duration, unit="s", note="0 logs after every integrator step")
     # robot
     r = s.robot
     variant = check_choice("robot.variant", r.variant, robot_variants())
     n, m = robot_sizes(variant)
     if law == "redundant" and n <= m:
-        _fail("law", f"'redundant' needs more joints than task coordinates (robot.variant: 3dof, panda, ur5), got "
-                     f"robot.variant {variant!r} (n = {n}, m = {m})")
+        _fail(
+            "law",
+            f"'redundant' needs more joints than task coordinates (robot.variant: 3dof, panda, ur5), got "
+            f"robot.variant {variant!r} (n = {n}, m = {m})",
+        )
     if law != "redundant" and n != m:
-        _fail("law", f"{law!r} needs a square Jacobian (robot.variant: 2dof, ur5-wrist-locked); use law: redundant "
-                     f"with robot.variant {variant!r} (n = {n}, m = {m})")
+        _fail(
+            "law",
+            f"{law!r} needs a square Jacobian (robot.variant: 2dof, ur5-wrist-locked); use law: redundant "
+            f"with robot.variant {variant!r} (n = {n}, m = {m})",
+        )
     # empty q0 / v0: the arm's nominal configuration / rest
-    check_vector("robot.q0", r.q0, (n, 0), -2 * math.pi, 2 * math.pi, unit="rad",
-                 note=f"joint angles, one per driven joint of {variant} (or none: its nominal q0)")
-    check_vector("robot.v0", r.v0, (n, 0), -100.0, 100.0, unit="rad/s",
-                 note=f"joint rates, one per driven joint of {variant} (or none: at rest)")
+    check_vector(
+        "robot.q0",
+        r.q0,
+        (n, 0),
+        -2 * math.pi,
+        2 * math.pi,
+        unit="rad",
+        note=f"joint angles, one per driven joint of {variant} (or none: its nominal q0)",
+    )
+    check_vector(
+        "robot.v0",
+        r.v0,
+        (n, 0),
+        -100.0,
+        100.0,
+        unit="rad/s",
+        note=f"joint rates, one per driven joint of {variant} (or none: at rest)",
+    )
     check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
     # trajectory
     tr = s.trajectory
     check_choice("trajectory.kind", tr.kind, list(TRAJECTORY_KINDS))
     check_vector("trajectory.x0", tr.x0, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
-    check_vector("trajectory.center", tr.center, m, -10.0, 10.0, unit="m",
-                 note=f"task coordinates of {variant}")
+    check_vector("trajectory.center", tr.center, m, -10.0, 10.0, unit="m", note=f"task coordinates of {variant}")
     check_real("trajectory.radius", tr.radius, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.rate", tr.rate, -1e3, 1e3, unit="rad/s")
     check_real("trajectory.phase", tr.phase, -1e3, 1e3, unit="rad")
@@ -343,18 +401,36 @@ def validate_scenario(s) -> None:
         axis = getattr(tr, name)
         if isinstance(axis, (list, tuple)) and len(axis) == 0:
             continue
-        a = check_vector(f"trajectory.{name}", axis, m, -1.0, 1.0, note=f"entries of a unit vector in the task "
-                                                                       f"coordinates of {variant} (or none)")
+        a = check_vector(
+            f"trajectory.{name}",
+            axis,
+            m,
+            -1.0,
+            1.0,
+            note=f"entries of a unit vector in the task coordinates of {variant} (or none)",
+        )
         if abs(math.sqrt(sum(x * x for x in a)) - 1.0) > 1e-9:
             _fail(f"trajectory.{name}", f"must be a unit vector (norm 1 within 1e-9), got {_fmt(list(axis))}")
     if len(tr.axis_u) and len(tr.axis_v) and abs(sum(x * y for x, y in zip(tr.axis_u, tr.axis_v))) > 1e-9:
-        _fail("trajectory.axis_u, trajectory.axis_v", f"must be orthogonal (|u . v| <= 1e-9), got "
-                                                      f"{_fmt(list(tr.axis_u))}, {_fmt(list(tr.axis_v))}")
-    for name, lo, hi, unit in (("amplitude", 0.0, 10.0, "m"), ("frequency", -1e3, 1e3, "rad/s"),
-                               ("phases", -1e3, 1e3, "rad")):
+        _fail(
+            "trajectory.axis_u, trajectory.axis_v",
+            f"must be orthogonal (|u . v| <= 1e-9), got {_fmt(list(tr.axis_u))}, {_fmt(list(tr.axis_v))}",
+        )
+    for name, lo, hi, unit in (
+        ("amplitude", 0.0, 10.0, "m"),
+        ("frequency", -1e3, 1e3, "rad/s"),
+        ("phases", -1e3, 1e3, "rad"),
+    ):
         vec = getattr(tr, name)
-        check_vector(f"trajectory.{name}", vec, (m, 0), lo, hi, unit=unit,
-                     note=f"entries, one per task coordinate of {variant} (or none)")
+        check_vector(
+            f"trajectory.{name}",
+            vec,
+            (m, 0),
+            lo,
+            hi,
+            unit=unit,
+            note=f"entries, one per task coordinate of {variant} (or none)",
+        )
     check_real("trajectory.half_width", tr.half_width, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.half_height", tr.half_height, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.smooth_start_s", tr.smooth_start_s, 0.0, MAX_DURATION_S, unit="s", note="0 = off")
@@ -377,15 +453,21 @@ def _validate_simulator(c, duration: float) -> None:
     _check_bool(p + "publish_every_time_step", c.publish_every_time_step)
     check_real(p + "max_step_size", c.max_step_size, 0.0, None, lo_open=True, unit="s")
     if c.use_error_control:
-        check_real(p + "accuracy", c.accuracy, 0.0, 1.0, lo_open=True, hi_open=True,
-                   note="relative accuracy of the error-controlled integrator")
+        check_real(
+            p + "accuracy",
+            c.accuracy,
+            0.0,
+            1.0,
+            lo_open=True,
+            hi_open=True,
+            note="relative accuracy of the error-controlled integrator",
+        )
     else:
         check_real(p + "accuracy", c.accuracy, 0.0, 1.0, hi_open=True)
     start = check_real(p + "start_time", c.start_time, None, None, unit="s")
     if start != 0.0:
         _fail(p + "start_time", f"must be 0 s (trajectories, faults and metrics are timed from t = 0), got {start:g}")
-    check_real(p + "target_realtime_rate", c.target_realtime_rate, 0.0, 100.0, unit="",
-               note="0 = as fast as possible")
+    check_real(p + "target_realtime_rate", c.target_realtime_rate, 0.0, 100.0, unit="", note="0 = as fast as possible")
 
 
 # ----------------------------------------------------------------------------- cost
@@ -425,8 +507,7 @@ def estimate_cost(s) -> dict:
         steps = max(steps, T * s.sim_to_real.task_sensor_rate_hz)
     implicit = s.simulator.integration_scheme in ("radau1", "radau3", "implicit_euler", "velocity_implicit_euler")
     per_step = 4 + (states if implicit else 0)
-    return {"rules": a, "states": states, "min_steps": steps, "expected_evaluations": steps * per_step,
-            "duration_s": T}
+    return {"rules": a, "states": states, "min_steps": steps, "expected_evaluations": steps * per_step, "duration_s": T}
 
 
 def check_cost(s, force: bool = False) -> dict:
@@ -439,8 +520,11 @@ def check_cost(s, force: bool = False) -> dict:
     if c["duration_s"] > MAX_DURATION_S:
         _fail("duration_s", f"{c['duration_s']:g} s is beyond the supported {MAX_DURATION_S:g} s{hint}")
     if c["rules"] > MAX_RULES:
-        _fail("gains.rules_per_input", f"{_fmt(list(s.gains.rules_per_input))} gives {c['rules']} rules "
-                                       f"({c['states']} states), beyond the supported {MAX_RULES}{hint}")
+        _fail(
+            "gains.rules_per_input",
+            f"{_fmt(list(s.gains.rules_per_input))} gives {c['rules']} rules "
+            f"({c['states']} states), beyond the supported {MAX_RULES}{hint}",
+        )
     if c["states"] > MAX_STATES:
         _fail("gains.rules_per_input", f"{c['states']} continuous states, beyond the supported {MAX_STATES}{hint}")
     if c["min_steps"] > MAX_STEPS:
@@ -452,22 +536,33 @@ def check_cost(s, force: bool = False) -> dict:
             field = "robot.time_step"
         elif s.sim_to_real.task_sensor and T * s.sim_to_real.task_sensor_rate_hz >= c["min_steps"]:
             field = "sim_to_real.task_sensor_rate_hz"
-        _fail(field, f"forces at least {c['min_steps']:.3g} integrator steps over duration_s = {T:g} s, beyond the "
-                     f"supported {MAX_STEPS:.0e}{hint}")
+        _fail(
+            field,
+            f"forces at least {c['min_steps']:.3g} integrator steps over duration_s = {T:g} s, beyond the "
+            f"supported {MAX_STEPS:.0e}{hint}",
+        )
     g = s.gains
     for name in ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p"):
         if getattr(g, name) > MAX_GAIN:
-            _fail(f"gains.{name}", f"{getattr(g, name):g} is beyond the supported [0, {MAX_GAIN:g}] (the loop becomes "
-                                   f"too stiff to integrate in useful time){hint}")
+            _fail(
+                f"gains.{name}",
+                f"{getattr(g, name):g} is beyond the supported [0, {MAX_GAIN:g}] (the loop becomes "
+                f"too stiff to integrate in useful time){hint}",
+            )
     for name in ("K_r", "alpha"):
         if max(getattr(g, name)) > MAX_GAIN:
-            _fail(f"gains.{name}", f"entries beyond the supported (0, {MAX_GAIN:g}] make the loop too stiff to "
-                                   f"integrate in useful time, got {_fmt(list(getattr(g, name)))}{hint}")
+            _fail(
+                f"gains.{name}",
+                f"entries beyond the supported (0, {MAX_GAIN:g}] make the loop too stiff to "
+                f"integrate in useful time, got {_fmt(list(getattr(g, name)))}{hint}",
+            )
     if s.subtask.k_s > MAX_GAIN:
         _fail("subtask.k_s", f"{s.subtask.k_s:g} is beyond the supported [0, {MAX_GAIN:g}]{hint}")
     if max(s.kinematic_adaptation.Gamma_J, default=0.0) > MAX_GAIN:
-        _fail("kinematic_adaptation.Gamma_J", f"entries beyond the supported [0, {MAX_GAIN:g}], got "
-                                              f"{_fmt(list(s.kinematic_adaptation.Gamma_J))}{hint}")
+        _fail(
+            "kinematic_adaptation.Gamma_J",
+            f"entries beyond the supported [0, {MAX_GAIN:g}], got {_fmt(list(s.kinematic_adaptation.Gamma_J))}{hint}",
+        )
     return c
 
 
@@ -568,15 +663,22 @@ def initial_offset(s) -> float:
     ctx = plant.CreateDefaultContext()
     for k, j in enumerate(arm.joints):
         j.set_angle(ctx, float(q0[k]))
-    p = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1),
-                                  plant.world_frame())[list(arm.task_axes), 0]
+    p = plant.CalcPointsPositions(
+        ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1), plant.world_frame()
+    )[list(arm.task_axes), 0]
     tr = s.trajectory
     x_d0 = make_trajectory(tr, x_start=p).evaluate(0.0)[0]  # with a smooth start: x(q0) itself
     d = float(np.linalg.norm(x_d0 - p))
     if not d < s.max_task_error_m:
-        fields = ("trajectory.x0" if tr.kind == "paper" else
-                  " / ".join(f"trajectory.{k}" for k in ("center", "radius", "phase")))
-        _fail(fields, f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
-                            f"effector ({p[0]:.4g}, {p[1]:.4g}) m, beyond max_task_error_m = {s.max_task_error_m:g} m "
-                            f"(the guard would stop the run at t = 0); move the trajectory or robot.q0")
+        fields = (
+            "trajectory.x0"
+            if tr.kind == "paper"
+            else " / ".join(f"trajectory.{k}" for k in ("center", "radius", "phase"))
+        )
+        _fail(
+            fields,
+            f"starts at ({x_d0[0]:.4g}, {x_d0[1]:.4g}) m, {d:.3g} m from the arm's initial end "
+            f"effector ({p[0]:.4g}, {p[1]:.4g}) m, beyond max_task_error_m = {s.max_task_error_m:g} m "
+            f"(the guard would stop the run at t = 0); move the trajectory or robot.q0",
+        )
     return d

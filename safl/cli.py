@@ -50,9 +50,11 @@ def _number(field: str, lo: float = 0.0, lo_open: bool = True):
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
         if not (math.isfinite(v) and (v > lo if lo_open else v >= lo)):
-            raise argparse.ArgumentTypeError(f"expected a finite number {'>' if lo_open else '>='} {lo:g}, "
-                                             f"got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number {'>' if lo_open else '>='} {lo:g}, got {text!r}"
+            )
         return v
+
     return parse
 
 
@@ -65,6 +67,7 @@ def _integer(field: str, lo: int, hi: int = validation.MAX_SEED):
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {text!r}")
         return v
+
     return parse
 
 
@@ -97,8 +100,11 @@ def _scenario_from_args(args):
     validation.check_cost(scenario, force=getattr(args, "force", False))
     offset = validation.initial_offset(scenario)
     if offset > validation.START_OFFSET_WARN_M:
-        print(f"safl: warning: the trajectory starts {offset * 1e3:.3g} mm from the arm's initial end effector "
-              f"(robot.q0); the run begins with that error and a torque spike", file=sys.stderr)
+        print(
+            f"safl: warning: the trajectory starts {offset * 1e3:.3g} mm from the arm's initial end effector "
+            f"(robot.q0); the run begins with that error and a torque spike",
+            file=sys.stderr,
+        )
     return scenario
 
 
@@ -107,9 +113,11 @@ def _check_mode(args, scenario) -> bool:
     if not getattr(args, "check", False):
         return False
     c = validation.estimate_cost(scenario)
-    print(f"ok: scenario '{scenario.name}' ({scenario.controller}, {scenario.law}), {scenario.duration_s:g} s; "
-          f"{c['rules']} rules, {c['states']} continuous states, >= {c['min_steps']:.3g} integrator steps, "
-          f"~{c['expected_evaluations']:.3g} derivative evaluations")
+    print(
+        f"ok: scenario '{scenario.name}' ({scenario.controller}, {scenario.law}), {scenario.duration_s:g} s; "
+        f"{c['rules']} rules, {c['states']} continuous states, >= {c['min_steps']:.3g} integrator steps, "
+        f"~{c['expected_evaluations']:.3g} derivative evaluations"
+    )
     return True
 
 
@@ -120,8 +128,13 @@ def _progress_line(duration_s: float):
     def progress(t):
         elapsed = time.perf_counter() - t_wall
         left = elapsed * (duration_s - t) / t if t > 0 else float("nan")
-        print(f"\r  simulated {t:7.2f} / {duration_s:g} s, {elapsed:5.0f} s elapsed, ~{left:5.0f} s left",
-              end="", file=sys.stderr, flush=True)
+        print(
+            f"\r  simulated {t:7.2f} / {duration_s:g} s, {elapsed:5.0f} s elapsed, ~{left:5.0f} s left",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+
     return progress
 
 
@@ -168,8 +181,11 @@ def run_simulate(args) -> int:
             print(f"{k:>28}: {v}")
         print(f"wrote {', '.join(str(p) for p in paths.values())}, {out / 'metrics.json'}")
     if res.interrupted:
-        raise _Stopped(EXIT_INTERRUPTED, f"safl: interrupted at t = {res.sim_time_s:.6g} s of {scenario.duration_s:g} s; "
-                                         f"the partial run is written to {out}")
+        raise _Stopped(
+            EXIT_INTERRUPTED,
+            f"safl: interrupted at t = {res.sim_time_s:.6g} s of {scenario.duration_s:g} s; "
+            f"the partial run is written to {out}",
+        )
     return EXIT_OK
 
 
@@ -179,8 +195,10 @@ def run_reproduce(args) -> int:
 
     out = validation.check_output_dir(args.out)
     if args.duration is not None and args.duration > validation.MAX_DURATION_S and not args.force:
-        raise validation.ConfigError(f"--duration: {args.duration:g} s per run is beyond the supported "
-                                     f"{validation.MAX_DURATION_S:g} s; pass --force to run anyway")
+        raise validation.ConfigError(
+            f"--duration: {args.duration:g} s per run is beyond the supported "
+            f"{validation.MAX_DURATION_S:g} s; pass --force to run anyway"
+        )
     result = reproduce(out, duration=args.duration, seeds=args.seeds, mode=args.mode)
     print(result.table_markdown)
     print(f"wrote {Path(out) / 'index.md'} (table2.csv, table2.md, runs.csv, Figs. 2-7)")
@@ -188,8 +206,10 @@ def run_reproduce(args) -> int:
     if failed:
         for r in failed:
             print(f"safl: run stopped: row {r.row} seed {r.seed}: {_guard_line(r.status)}", file=sys.stderr)
-        raise _Stopped(EXIT_FAILED, f"safl: {len(failed)} of {len(result.runs)} runs stopped by a guard "
-                                    f"(status in {Path(out) / 'runs.csv'})")
+        raise _Stopped(
+            EXIT_FAILED,
+            f"safl: {len(failed)} of {len(result.runs)} runs stopped by a guard (status in {Path(out) / 'runs.csv'})",
+        )
     return EXIT_OK
 
 
@@ -202,8 +222,9 @@ def run_study_command(args) -> int:
     kw = {}
     if args.duration is not None:
         if args.duration > validation.MAX_DURATION_S:
-            raise validation.ConfigError(f"--duration: {args.duration:g} s per run is beyond the supported "
-                                         f"{validation.MAX_DURATION_S:g} s")
+            raise validation.ConfigError(
+                f"--duration: {args.duration:g} s per run is beyond the supported {validation.MAX_DURATION_S:g} s"
+            )
         kw["duration"] = args.duration
     if args.controllers:
         names = tuple(c.strip() for c in args.controllers.split(","))
@@ -219,8 +240,9 @@ def run_study_command(args) -> int:
         if args.delays:
             kw["delays"] = tuple(int(v) for v in args.delays.split(","))
     except ValueError:
-        raise validation.ConfigError("--periods / --delays: expected comma-separated numbers, e.g. 1e-3,2e-3 "
-                                     "and 0,1") from None
+        raise validation.ConfigError(
+            "--periods / --delays: expected comma-separated numbers, e.g. 1e-3,2e-3 and 0,1"
+        ) from None
     if any(not (0 < v <= 0.1) for v in kw.get("periods", ())):
         raise validation.ConfigError(f"--periods: each period must be in (0, 0.1] s, got {kw['periods']}")
     if any(d not in (0, 1) for d in kw.get("delays", ())):
@@ -242,16 +264,27 @@ def run_montecarlo(args) -> int:
     if _check_mode(args, scenario):
         return EXIT_OK
     try:
-        summary = run_study(scenario, seeds, workers=args.workers, out=out, vary=vary,
-                            progress=not args.no_progress, backend=args.backend, scheduler=args.scheduler)
+        summary = run_study(
+            scenario,
+            seeds,
+            workers=args.workers,
+            out=out,
+            vary=vary,
+            progress=not args.no_progress,
+            backend=args.backend,
+            scheduler=args.scheduler,
+        )
     except StudyInterrupted as err:
         raise _Stopped(EXIT_INTERRUPTED, f"safl: {err}") from None
     print(format_summary(summary))
     print(f"wrote {out / 'runs.jsonl'}, {out / 'summary.json'}")
     bad = summary["count"] - summary["count_bounded"]
     if bad:
-        raise _Stopped(EXIT_FAILED, f"safl: {bad} of {summary['count']} seeds failed "
-                                    f"(seeds {summary['unbounded_seeds']}; status and reason in {out / 'runs.jsonl'})")
+        raise _Stopped(
+            EXIT_FAILED,
+            f"safl: {bad} of {summary['count']} seeds failed "
+            f"(seeds {summary['unbounded_seeds']}; status and reason in {out / 'runs.jsonl'})",
+        )
     return EXIT_OK
 
 
@@ -263,8 +296,9 @@ def run_check_lyapunov(args) -> int:
     if args.duration is not None:
         scenario.duration_s = args.duration
     validation.check_cost(scenario)
-    report = check_lyapunov(scenario, duration_s=args.duration,
-                            progress=None if args.json else _progress_line(scenario.duration_s))
+    report = check_lyapunov(
+        scenario, duration_s=args.duration, progress=None if args.json else _progress_line(scenario.duration_s)
+    )
     if not args.json:
         print(file=sys.stderr)
     print(dumps(public_report(report)) if args.json else format_report(report))
@@ -307,12 +341,20 @@ exit codes: 0 done, 1 a run stopped by a guard (one line: time, signal, threshol
 
 
 def _add_scenario_args(p, names, with_overrides: bool = True):
-    p.add_argument("--scenario", default="known-jacobian", choices=names, metavar="NAME",
-                   help=f"frozen scenario to run: {', '.join(names)} (default: %(default)s)")
+    p.add_argument(
+        "--scenario",
+        default="known-jacobian",
+        choices=names,
+        metavar="NAME",
+        help=f"frozen scenario to run: {', '.join(names)} (default: %(default)s)",
+    )
     if with_overrides:
-        p.add_argument("--config", metavar="FILE.yaml",
-                       help="YAML file whose keys replace the scenario's (e.g. 'duration_s: 5' or "
-                            "'gains: {K_r: [40, 10]}'); unknown keys are an error")
+        p.add_argument(
+            "--config",
+            metavar="FILE.yaml",
+            help="YAML file whose keys replace the scenario's (e.g. 'duration_s: 5' or "
+            "'gains: {K_r: [40, 10]}'); unknown keys are an error",
+        )
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -322,91 +364,160 @@ def make_parser() -> argparse.ArgumentParser:
 
     names = available_scenarios()
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = _Parser(prog="safl", description=DESCRIPTION, formatter_class=fmt,
-                     epilog=EPILOG_TEMPLATE.format(scenarios=_scenario_list()))
+    parser = _Parser(
+        prog="safl",
+        description=DESCRIPTION,
+        formatter_class=fmt,
+        epilog=EPILOG_TEMPLATE.format(scenarios=_scenario_list()),
+    )
     parser.add_argument("--version", action="version", version=f"safl {safl.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     controllers = sorted(CONTROLLERS)
-    force_help = ("run even when the work estimate is beyond the supported limits (e.g. > 2000 rules, "
-                  "> 1e4 s simulated, > 2e7 integrator steps, adaptation gains > 1e4)")
+    force_help = (
+        "run even when the work estimate is beyond the supported limits (e.g. > 2000 rules, "
+        "> 1e4 s simulated, > 2e7 integrator steps, adaptation gains > 1e4)"
+    )
 
     p = sub.add_parser(
-        "simulate", help="run one scenario; write the log, figures and metrics", formatter_class=fmt,
+        "simulate",
+        help="run one scenario; write the log, figures and metrics",
+        formatter_class=fmt,
         description="Simulate one scenario and write its time series (log.npz), figures and metrics.json "
-                    "to --out. Prints the metrics (or one JSON object with --json).",
-        epilog="scenarios:\n" + _scenario_list())
+        "to --out. Prints the metrics (or one JSON object with --json).",
+        epilog="scenarios:\n" + _scenario_list(),
+    )
     _add_scenario_args(p, names)
-    p.add_argument("--controller", choices=controllers, metavar="NAME",
-                   help=f"replace the scenario's compensator: {', '.join(controllers)}")
+    p.add_argument(
+        "--controller",
+        choices=controllers,
+        metavar="NAME",
+        help=f"replace the scenario's compensator: {', '.join(controllers)}",
+    )
     p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time [s], > 0")
-    p.add_argument("--seed", type=_integer("--seed", 0), metavar="N",
-                   help="seed of the random initial estimates (integer >= 0)")
+    p.add_argument(
+        "--seed", type=_integer("--seed", 0), metavar="N", help="seed of the random initial estimates (integer >= 0)"
+    )
     p.add_argument("--out", default="safl-out", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics (null = undefined)")
-    p.add_argument("--no-plots", action="store_true",
-                   help="write the log and metrics only, no figures (faster: matplotlib is not imported)")
-    p.add_argument("--meshcat", action="store_true",
-                   help="show the run live in Meshcat (prints the URL; the viewer's publish events cap the "
-                        "integrator step, so figures may differ from a plain run at the integrator tolerance)")
-    p.add_argument("--html", metavar="FILE",
-                   help="also write a self-contained HTML replay of the run (arm, desired and actual path)")
-    p.add_argument("--check", action="store_true",
-                   help="only validate the input and print the work estimate; simulate nothing")
+    p.add_argument(
+        "--no-plots",
+        action="store_true",
+        help="write the log and metrics only, no figures (faster: matplotlib is not imported)",
+    )
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="show the run live in Meshcat (prints the URL; the viewer's publish events cap the "
+        "integrator step, so figures may differ from a plain run at the integrator tolerance)",
+    )
+    p.add_argument(
+        "--html",
+        metavar="FILE",
+        help="also write a self-contained HTML replay of the run (arm, desired and actual path)",
+    )
+    p.add_argument(
+        "--check", action="store_true", help="only validate the input and print the work estimate; simulate nothing"
+    )
     p.add_argument("--force", action="store_true", help=force_help)
     p.set_defaults(func=run_simulate)
 
     p = sub.add_parser(
-        "reproduce", help="Section VI: Table II and Figs. 2-7 in one folder", formatter_class=fmt,
+        "reproduce",
+        help="Section VI: Table II and Figs. 2-7 in one folder",
+        formatter_class=fmt,
         description="Run the paper's Table II rows (and extra rows: effort-matched NN, PD, computed torque) "
-                    "on the known-jacobian and uncertain-jacobian scenarios; write table2.csv/.md, runs.csv, "
-                    "Figs. 2-7 and index.md to --out.")
+        "on the known-jacobian and uncertain-jacobian scenarios; write table2.csv/.md, runs.csv, "
+        "Figs. 2-7 and index.md to --out.",
+    )
     p.add_argument("--out", default="safl-reproduce", metavar="DIR", help="output folder (default: %(default)s)")
-    p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS",
-                   help="simulated time per run [s] (default: the scenarios' 60 s)")
-    p.add_argument("--seeds", type=_integer("--seeds", 1, 10**6), default=1, metavar="N",
-                   help="number of initial-estimate seeds 0..N-1; the table shows mean and std (default: 1)")
-    p.add_argument("--mode", choices=["ideal", "sim-to-real"], default="ideal",
-                   help="sim-to-real: 1 kHz sampled controller, 12-bit encoders, estimated velocity, torque limit")
+    p.add_argument(
+        "--duration",
+        type=_number("--duration"),
+        metavar="SECONDS",
+        help="simulated time per run [s] (default: the scenarios' 60 s)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=_integer("--seeds", 1, 10**6),
+        default=1,
+        metavar="N",
+        help="number of initial-estimate seeds 0..N-1; the table shows mean and std (default: 1)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=["ideal", "sim-to-real"],
+        default="ideal",
+        help="sim-to-real: 1 kHz sampled controller, 12-bit encoders, estimated velocity, torque limit",
+    )
     p.add_argument("--force", action="store_true", help="allow a --duration beyond the supported 1e4 s")
     p.set_defaults(func=run_reproduce)
 
     p = sub.add_parser(
-        "montecarlo", help="many seeds in parallel worker processes; resumable; summary", formatter_class=fmt,
+        "montecarlo",
+        help="many seeds in parallel worker processes; resumable; summary",
+        formatter_class=fmt,
         description="Run one scenario for many initial-estimate seeds (optionally drawing plant faults per "
-                    "seed) in worker processes. Each finished seed is appended to DIR/runs.jsonl (a failed "
-                    "seed with its status and reason); rerunning the same command resumes. The summary "
-                    "(mean, std, worst) goes to DIR/summary.json.",
-        epilog="scenarios:\n" + _scenario_list())
+        "seed) in worker processes. Each finished seed is appended to DIR/runs.jsonl (a failed "
+        "seed with its status and reason); rerunning the same command resumes. The summary "
+        "(mean, std, worst) goes to DIR/summary.json.",
+        epilog="scenarios:\n" + _scenario_list(),
+    )
     _add_scenario_args(p, names)
-    p.add_argument("--seeds", required=True, metavar="SPEC",
-                   help="N (seeds 0..N-1), A:B (seeds A..B-1, e.g. 100:120) or a list a,b,c (e.g. 3,7,11)")
-    p.add_argument("--workers", type=_integer("--workers", 1, 1024), default=1, metavar="K",
-                   help="worker processes (default: 1)")
-    p.add_argument("--out", default="safl-montecarlo", metavar="DIR",
-                   help="output folder; rerun the same command to resume (default: %(default)s)")
-    p.add_argument("--controller", choices=controllers, metavar="NAME",
-                   help=f"replace the scenario's compensator: {', '.join(controllers)}")
+    p.add_argument(
+        "--seeds",
+        required=True,
+        metavar="SPEC",
+        help="N (seeds 0..N-1), A:B (seeds A..B-1, e.g. 100:120) or a list a,b,c (e.g. 3,7,11)",
+    )
+    p.add_argument(
+        "--workers", type=_integer("--workers", 1, 1024), default=1, metavar="K", help="worker processes (default: 1)"
+    )
+    p.add_argument(
+        "--out",
+        default="safl-montecarlo",
+        metavar="DIR",
+        help="output folder; rerun the same command to resume (default: %(default)s)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=controllers,
+        metavar="NAME",
+        help=f"replace the scenario's compensator: {', '.join(controllers)}",
+    )
     p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
-    p.add_argument("--vary", action="append", metavar="FIELD=LO:HI",
-                   help="draw the fault field FIELD uniformly in [LO, HI] per seed (e.g. link_mass_scale=0.7:1.3); "
-                        "repeatable")
+    p.add_argument(
+        "--vary",
+        action="append",
+        metavar="FIELD=LO:HI",
+        help="draw the fault field FIELD uniformly in [LO, HI] per seed (e.g. link_mass_scale=0.7:1.3); repeatable",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--backend", choices=["local", "dask"], default="local",
-                   help="local process pool (default), or Dask (needs the optional extra safl[dask])")
+    p.add_argument(
+        "--backend",
+        choices=["local", "dask"],
+        default="local",
+        help="local process pool (default), or Dask (needs the optional extra safl[dask])",
+    )
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask: scheduler address (default: a local cluster)")
     p.add_argument("--check", action="store_true", help="only validate the input and print the work estimate")
     p.add_argument("--force", action="store_true", help=force_help)
     p.set_defaults(func=run_montecarlo)
 
     p = sub.add_parser(
-        "study", help="named studies: sampling stability, sim-to-real effects, robustness to plant faults",
+        "study",
+        help="named studies: sampling stability, sim-to-real effects, robustness to plant faults",
         formatter_class=fmt,
         description="Run one named study (analysis/studies.py): 'stability' sweeps the sampled controller's "
-                    "period and delay; 'sim-to-real' switches each sim-to-real effect on alone, then all; "
-                    "'robustness' adds plant faults (payload, link masses, friction). Rows go to DIR/rows.jsonl "
-                    "as they finish, the table to DIR/table.md.")
-    p.add_argument("name", choices=["stability", "sim-to-real", "robustness"], metavar="STUDY",
-                   help="stability, sim-to-real or robustness")
+        "period and delay; 'sim-to-real' switches each sim-to-real effect on alone, then all; "
+        "'robustness' adds plant faults (payload, link masses, friction). Rows go to DIR/rows.jsonl "
+        "as they finish, the table to DIR/table.md.",
+    )
+    p.add_argument(
+        "name",
+        choices=["stability", "sim-to-real", "robustness"],
+        metavar="STUDY",
+        help="stability, sim-to-real or robustness",
+    )
     p.add_argument("--out", default="safl-study", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
     p.add_argument("--controllers", metavar="A,B", help=f"comma-separated, of: {', '.join(controllers)}")
@@ -415,20 +526,33 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=run_study_command)
 
     lyap = ["known-jacobian", "uncertain-jacobian", "redundant"]
-    p = sub.add_parser("check-lyapunov", help="Lyapunov/UUB analysis of a run: the proofs' bounds vs simulation",
-                       description="Simulate a scenario and check the Lyapunov functions V1, V2, V_s and the "
-                                   "ultimate bounds of the proofs against the run (exit code 1 if a check fails).")
-    p.add_argument("--scenario", default="known-jacobian", choices=lyap, metavar="NAME",
-                   help=f"one of {', '.join(lyap)} (default: %(default)s)")
-    p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS",
-                   help="simulated time [s] (default: the scenario's)")
+    p = sub.add_parser(
+        "check-lyapunov",
+        help="Lyapunov/UUB analysis of a run: the proofs' bounds vs simulation",
+        description="Simulate a scenario and check the Lyapunov functions V1, V2, V_s and the "
+        "ultimate bounds of the proofs against the run (exit code 1 if a check fails).",
+    )
+    p.add_argument(
+        "--scenario",
+        default="known-jacobian",
+        choices=lyap,
+        metavar="NAME",
+        help=f"one of {', '.join(lyap)} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time [s] (default: the scenario's)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_check_lyapunov)
 
-    p = sub.add_parser("show-config", help="print a scenario's full YAML (every field)",
-                       description="Print the full YAML of a scenario (with --config applied): a starting "
-                                   "point for your own --config file.", formatter_class=fmt,
-                       epilog="scenarios:\n" + _scenario_list())
+    p = sub.add_parser(
+        "show-config",
+        help="print a scenario's full YAML (every field)",
+        description="Print the full YAML of a scenario (with --config applied): a starting "
+        "point for your own --config file.",
+        formatter_class=fmt,
+        epilog="scenarios:\n" + _scenario_list(),
+    )
     _add_scenario_args(p, names)
     p.set_defaults(func=run_show_config)
     return parser

@@ -41,8 +41,13 @@ def actuation_selector(plant: MultibodyPlant, joints: Sequence[Joint]) -> np.nda
     return B
 
 
-def connect_task_space_controller(builder: DiagramBuilder, plant: MultibodyPlant, controller: TaskSpaceController,
-                                  trajectory_port, joints: Sequence[Joint]):
+def connect_task_space_controller(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    controller: TaskSpaceController,
+    trajectory_port,
+    joints: Sequence[Joint],
+):
     """Connects plant state -> controller -> plant actuation, and ``trajectory_port`` ->
     ``desired_trajectory``. Returns the actuation selector system."""
     B = builder.AddNamedSystem("actuation_selector", MatrixGain(actuation_selector(plant, joints)))
@@ -62,10 +67,18 @@ def with_measured_task_input(controller):
         ValueError: ``controller`` has no law/compensator (e.g. ``computed-torque``).
     """
     if type(controller) is not TaskSpaceController:
-        raise ValueError(f"sim_to_real.task_sensor: needs a TaskSpaceController (law + compensator); "
-                         f"controller '{controller.get_name()}' is a {type(controller).__name__}")
-    c = TaskSpaceController(controller.kinematics, controller.law, controller.compensator, controller.K_r,
-                            initial_estimates=controller.initial_estimates(), measured_task_input=True)
+        raise ValueError(
+            f"sim_to_real.task_sensor: needs a TaskSpaceController (law + compensator); "
+            f"controller '{controller.get_name()}' is a {type(controller).__name__}"
+        )
+    c = TaskSpaceController(
+        controller.kinematics,
+        controller.law,
+        controller.compensator,
+        controller.K_r,
+        initial_estimates=controller.initial_estimates(),
+        measured_task_input=True,
+    )
     c.set_name(controller.get_name())
     return c
 
@@ -74,11 +87,21 @@ def connect_task_sensor(builder, plant, arm, controller, config: SimToRealConfig
     """Adds a :class:`TaskSpaceSensor` on the plant's true state (configured by the
     ``task_sensor_*`` fields, noise seeded by ``(seed, task_sensor_seed)``) and connects it
     to the controller's ``measured_task_state`` input."""
-    sensor = builder.AddNamedSystem("task_sensor", TaskSpaceSensor(
-        plant, arm.end_effector_frame, arm.p_EP, arm.task_axes, rate_hz=config.task_sensor_rate_hz,
-        noise_std_x=config.task_sensor_noise_x_m, noise_std_xdot=config.task_sensor_noise_xdot_mps,
-        bias_x=config.task_sensor_bias_m, seed=(int(seed), int(config.task_sensor_seed)),
-        continuous=config.task_sensor_continuous))
+    sensor = builder.AddNamedSystem(
+        "task_sensor",
+        TaskSpaceSensor(
+            plant,
+            arm.end_effector_frame,
+            arm.p_EP,
+            arm.task_axes,
+            rate_hz=config.task_sensor_rate_hz,
+            noise_std_x=config.task_sensor_noise_x_m,
+            noise_std_xdot=config.task_sensor_noise_xdot_mps,
+            bias_x=config.task_sensor_bias_m,
+            seed=(int(seed), int(config.task_sensor_seed)),
+            continuous=config.task_sensor_continuous,
+        ),
+    )
     builder.Connect(plant.get_state_output_port(), sensor.get_input_port_plant_state())
     builder.Connect(sensor.get_output_port_measured_task_state(), controller.get_input_port_measured_task_state())
     return sensor
@@ -97,12 +120,17 @@ def make_sampled(controller, config: SimToRealConfig, *, quadrature: bool = Fals
         return SampledStatelessController(controller, period_s=config.period_s, delay_samples=config.delay_samples)
 
     return SampledTaskSpaceController.from_continuous(
-        controller, period_s=config.period_s, delay_samples=config.delay_samples,
-        scheme=config.adaptation_scheme, quadrature=quadrature)
+        controller,
+        period_s=config.period_s,
+        delay_samples=config.delay_samples,
+        scheme=config.adaptation_scheme,
+        quadrature=quadrature,
+    )
 
 
-def connect_with_sensors(builder, plant, controller, trajectory_port, actuation_selector_matrix,
-                         config: SimToRealConfig) -> dict:
+def connect_with_sensors(
+    builder, plant, controller, trajectory_port, actuation_selector_matrix, config: SimToRealConfig
+) -> dict:
     """Wires plant -> [quantizer] -> [velocity estimator] -> controller -> [saturation] ->
     actuation selector -> plant. Returns the inserted systems by name."""
     nq, nv = plant.num_positions(), plant.num_velocities()
@@ -116,8 +144,9 @@ def connect_with_sensors(builder, plant, controller, trajectory_port, actuation_
         state_port = enc.get_output_port_measured_state()
         added["encoder"] = enc
     if config.velocity_estimator:
-        est = builder.AddNamedSystem("velocity_estimator",
-                                     VelocityEstimator(nq, config.period_s, config.velocity_cutoff_hz))
+        est = builder.AddNamedSystem(
+            "velocity_estimator", VelocityEstimator(nq, config.period_s, config.velocity_cutoff_hz)
+        )
         builder.Connect(state_port, est.get_input_port_measured_state())
         state_port = est.get_output_port_estimated_state()
         added["velocity_estimator"] = est
@@ -125,8 +154,9 @@ def connect_with_sensors(builder, plant, controller, trajectory_port, actuation_
     builder.Connect(trajectory_port, controller.get_input_port_desired_trajectory())
     tau_port = controller.get_output_port_actuation()
     if config.torque_saturation:
-        sat = builder.AddNamedSystem("torque_saturation",
-                                     TorqueSaturation(controller.num_joints, config.torque_limit()))
+        sat = builder.AddNamedSystem(
+            "torque_saturation", TorqueSaturation(controller.num_joints, config.torque_limit())
+        )
         builder.Connect(tau_port, sat.get_input_port_commanded_torque())
         tau_port = sat.get_output_port_applied_torque()
         added["torque_saturation"] = sat

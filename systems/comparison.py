@@ -88,8 +88,9 @@ def trajectory_period(trajectory) -> float:
     raise TypeError(f"trajectory: no known period for {type(trajectory).__name__}; pass the chi ranges explicitly")
 
 
-def reference_chi_ranges(trajectory, horizon_s: float | None = None,
-                         num_samples: int = REFERENCE_SAMPLES) -> np.ndarray:
+def reference_chi_ranges(
+    trajectory, horizon_s: float | None = None, num_samples: int = REFERENCE_SAMPLES
+) -> np.ndarray:
     """Range of each signal of ``chi`` on the reference trajectory, shape ``(5, m, 2)``.
 
     The reference is the desired trajectory itself: ``x = x_d``, ``xdot = xdot_d`` (perfect
@@ -123,8 +124,11 @@ def fair_mf_parameters(ranges: np.ndarray, rules_per_input, input_scaling=None) 
         raise ValueError(f"ranges: expected shape ({NUM_SIGNALS}, {m}, 2), got {ranges.shape}")
     if not np.all(np.isfinite(ranges)) or np.any(ranges[..., 1] < ranges[..., 0]):
         raise ValueError("ranges: need finite [low, high] pairs with low <= high")
-    scale = np.ones(NUM_SIGNALS) if input_scaling is None or len(input_scaling) == 0 else \
-        np.asarray(input_scaling, dtype=float)
+    scale = (
+        np.ones(NUM_SIGNALS)
+        if input_scaling is None or len(input_scaling) == 0
+        else np.asarray(input_scaling, dtype=float)
+    )
     p, d = [], []
     for s in range(NUM_SIGNALS):
         for i in range(m):
@@ -162,8 +166,9 @@ class NeuralNetworkCompensator(CompensatorBase):
         bias: append the constant entry 1 to ``psi``.
     """
 
-    def __init__(self, config: AflConfig, num_joints: int, num_task: int, *, gamma_nn: float = GAMMA_NN,
-                 bias: bool = True):
+    def __init__(
+        self, config: AflConfig, num_joints: int, num_task: int, *, gamma_nn: float = GAMMA_NN, bias: bool = True
+    ):
         gamma_nn = float(gamma_nn)
         if not (np.isfinite(gamma_nn) and gamma_nn >= 0):
             raise ValueError(f"Gamma_nn: must be finite and >= 0, got {gamma_nn}")
@@ -199,8 +204,9 @@ class NeuralNetworkCompensator(CompensatorBase):
             return np.zeros(self.num_states)
         return rng.uniform(c.w0_range[0], c.w0_range[1], self.num_states)
 
-    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
-                 params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(
+        self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray, params: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(w_nn^T psi, vec(Gamma_nn psi r^T))``; ``params = [Gamma_nn]`` (context)."""
         gamma_nn = self.gamma_nn if params is None else params[0]
         W = np.asarray(theta).reshape(self.num_features, self.n)
@@ -267,11 +273,15 @@ def ComputedTorqueController_(T):
             plant = kinematics.plant
             n, m = kinematics.num_joints, kinematics.num_task
             if n < m:
-                raise ValueError(f"computed-torque: needs at least as many driven joints as task coordinates, "
-                                 f"got {m} task coordinates and {n} driven joints")
+                raise ValueError(
+                    f"computed-torque: needs at least as many driven joints as task coordinates, "
+                    f"got {m} task coordinates and {n} driven joints"
+                )
             if n != plant.num_velocities():
-                raise ValueError(f"computed-torque: the driven joints ({n}) must be all of the plant's "
-                                 f"{plant.num_velocities()} velocities")
+                raise ValueError(
+                    f"computed-torque: the driven joints ({n}) must be all of the plant's "
+                    f"{plant.num_velocities()} velocities"
+                )
             alpha = np.asarray(alpha, dtype=float)
             if alpha.shape != (m,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
                 raise ValueError(f"alpha: need {m} positive entries, got {alpha}")
@@ -293,20 +303,29 @@ def ComputedTorqueController_(T):
             self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
             self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
             self._cache = self.DeclareCacheEntry(
-                "control_solution", ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc),
-                {self.all_sources_ticket()})
+                "control_solution",
+                ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc),
+                {self.all_sources_ticket()},
+            )
             self._actuation_port = self.DeclareVectorOutputPort(
-                "actuation", n, lambda c, o: o.SetFromVector(self._sol(c).tau))
-            self._error_port = self.DeclareVectorOutputPort("task_error", m, lambda c, o: o.SetFromVector(self._sol(c).e))
+                "actuation", n, lambda c, o: o.SetFromVector(self._sol(c).tau)
+            )
+            self._error_port = self.DeclareVectorOutputPort(
+                "task_error", m, lambda c, o: o.SetFromVector(self._sol(c).e)
+            )
             self._r_port = self.DeclareVectorOutputPort("r", n, lambda c, o: o.SetFromVector(self._sol(c).r))
-            self._x_port = self.DeclareVectorOutputPort("task_position", m, lambda c, o: o.SetFromVector(self._sol(c).x))
+            self._x_port = self.DeclareVectorOutputPort(
+                "task_position", m, lambda c, o: o.SetFromVector(self._sol(c).x)
+            )
             self._estimates_port = self.DeclareVectorOutputPort("estimates", 0, lambda c, o: None)
             self._norms_port = self.DeclareVectorOutputPort(
-                "squared_norms", 2, lambda c, o: o.SetFromVector([self._sol(c).e @ self._sol(c).e,
-                                                                  self._sol(c).tau @ self._sol(c).tau]))
+                "squared_norms",
+                2,
+                lambda c, o: o.SetFromVector([self._sol(c).e @ self._sol(c).e, self._sol(c).tau @ self._sol(c).tau]),
+            )
             self._sigma_port = self.DeclareVectorOutputPort(
-                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._sol(c).sigma_min))
-
+                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._sol(c).sigma_min)
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, converter=converter)
@@ -328,8 +347,9 @@ def ComputedTorqueController_(T):
             meas = kin.measure(plant_state)
             s = check_singularity(meas.J, self.min_sigma, time, meas.q)
             plant.SetPositionsAndVelocities(ctx, plant_state)
-            Jdot_v = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, kin.frame_E, kin.p_EP,
-                                                             self._world, self._world)[kin.task_axes, 0]
+            Jdot_v = plant.CalcBiasTranslationalAcceleration(
+                ctx, JacobianWrtVariable.kV, kin.frame_E, kin.p_EP, self._world, self._world
+            )[kin.task_axes, 0]
             e = np.asarray(x_d) - meas.x
             edot = np.asarray(xdot_d) - meas.xdot
             xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
@@ -354,8 +374,13 @@ def ComputedTorqueController_(T):
             m = self.num_task
             desired = self._desired_port.Eval(context)
             t = context.get_time()
-            sol = self.torque(self._state_port.Eval(context), desired[:m], desired[m:2 * m], desired[2 * m:],
-                              t if T is float else scalar_value(t))
+            sol = self.torque(
+                self._state_port.Eval(context),
+                desired[:m],
+                desired[m : 2 * m],
+                desired[2 * m :],
+                t if T is float else scalar_value(t),
+            )
             abstract_value.set_value(sol)
 
     return Impl
@@ -371,8 +396,10 @@ def _fair_ranges(options) -> np.ndarray:
     if options.chi_ranges is not None:
         return np.asarray(options.chi_ranges, dtype=float)
     if options.reference_trajectory is None:
-        raise ValueError("afl-fixed-fair: needs the reference trajectory: pass reference_trajectory (a "
-                         "trajectory system with evaluate(t)) or chi_ranges of shape (5, m, 2)")
+        raise ValueError(
+            "afl-fixed-fair: needs the reference trajectory: pass reference_trajectory (a "
+            "trajectory system with evaluate(t)) or chi_ranges of shape (5, m, 2)"
+        )
     return reference_chi_ranges(options.reference_trajectory)
 
 
@@ -391,12 +418,10 @@ def build_afl_fixed_fair(config: AflConfig, kin, options):
 def build_nn(config: AflConfig, kin, options):
     """``CONTROLLERS["nn"]``: ``Gamma_nn`` from ``options.gamma_nn`` (default 20)."""
     validate_afl_config(config, kin.num_joints, kin.num_task)
-    return NeuralNetworkCompensator(config, kin.num_joints, kin.num_task,
-                                    gamma_nn=options.gamma_nn)
+    return NeuralNetworkCompensator(config, kin.num_joints, kin.num_task, gamma_nn=options.gamma_nn)
 
 
 def build_computed_torque(config: AflConfig, kin, options) -> ComputedTorqueController:
     """``CONTROLLERS["computed-torque"]``: returns a whole controller system (not a compensator)."""
     validate_gains(config, kin.num_joints, kin.num_task)
     return ComputedTorqueController(kin, config.alpha, config.min_sigma_J)
-

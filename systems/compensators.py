@@ -54,16 +54,18 @@ class Compensator(Protocol):
         draw), shape ``(num_states,)``."""
         ...
 
-    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
-                 params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(
+        self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray, params: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(u, d theta / dt)``: its torque term ``(n,)`` and the state derivative, for
         ``chi = [x, xdot, x_d, xdot_d, xddot_d]`` ``(5 m,)`` and ``r`` ``(n,)``. Works for
         every scalar type of the controller (object arrays of ``AutoDiffXd``).
         ``params`` (``None``: :meth:`default_parameters`) are the context's gains."""
         ...
 
-    def torque_float(self, theta: np.ndarray, meas, desired: np.ndarray, law: LawOutput, K_r: np.ndarray,
-                     params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    def torque_float(
+        self, theta: np.ndarray, meas, desired: np.ndarray, law: LawOutput, K_r: np.ndarray, params: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """The ``float`` fast path: ``(tau, d theta / dt, [|e|^2, |tau|^2], all_finite)``
         with ``tau = J_e^T e + K_r r + u`` (15), by the compensator's fastest path."""
         ...
@@ -148,9 +150,17 @@ class NoCompensator(CompensatorBase):
 AFL_GAIN_NAMES = ("Gamma_w", "Gamma_delta", "Gamma_p", "k_w", "k_delta", "k_p")
 
 
-def afl_adaptation_rates(network: FuzzyNetwork, w: np.ndarray, p: np.ndarray, delta: np.ndarray,
-                         chi: np.ndarray, r: np.ndarray, gains: np.ndarray, bounds: BoxBounds,
-                         adapt_mfs: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def afl_adaptation_rates(
+    network: FuzzyNetwork,
+    w: np.ndarray,
+    p: np.ndarray,
+    delta: np.ndarray,
+    chi: np.ndarray,
+    r: np.ndarray,
+    gains: np.ndarray,
+    bounds: BoxBounds,
+    adapt_mfs: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
     """The AFL term ``w_hat^T phi_hat`` and the projected update laws (16)-(18), numpy.
 
     Any scalar type (object arrays of ``AutoDiffXd`` included): the ``float`` controller
@@ -218,14 +228,23 @@ class SelfAdjustingFuzzy(CompensatorBase):
             for ``float`` when numba imports, else numpy), ``"numba"`` or ``"numpy"``.
     """
 
-    def __init__(self, config: AflConfig, num_joints: int, num_task: int, *, adapt_mfs: bool = True,
-                 fixed_p: np.ndarray | None = None, fixed_delta: np.ndarray | None = None,
-                 backend: str = "auto"):
+    def __init__(
+        self,
+        config: AflConfig,
+        num_joints: int,
+        num_task: int,
+        *,
+        adapt_mfs: bool = True,
+        fixed_p: np.ndarray | None = None,
+        fixed_delta: np.ndarray | None = None,
+        backend: str = "auto",
+    ):
         self.config = config
         self.network = FuzzyNetwork(config.rules_per_input, config.input_scaling or None)
         if self.network.m != num_task:
-            raise ValueError(f"rules_per_input: need {num_task} entries (one per task coordinate), "
-                             f"got {config.rules_per_input}")
+            raise ValueError(
+                f"rules_per_input: need {num_task} entries (one per task coordinate), got {config.rules_per_input}"
+            )
         self.n = num_joints
         self.a = self.network.a
         self.b = self.network.b
@@ -239,9 +258,11 @@ class SelfAdjustingFuzzy(CompensatorBase):
         if not adapt_mfs:
             self.fixed_p = np.broadcast_to(np.asarray(fixed_p if fixed_p is not None else 1.0, float), (self.b,)).copy()
             self.fixed_delta = np.broadcast_to(
-                np.asarray(fixed_delta if fixed_delta is not None else 1.0, float), (self.b,)).copy()
-        self._gains = np.array([config.Gamma_w, config.Gamma_delta, config.Gamma_p,
-                                config.k_w, config.k_delta, config.k_p], dtype=float)
+                np.asarray(fixed_delta if fixed_delta is not None else 1.0, float), (self.b,)
+            ).copy()
+        self._gains = np.array(
+            [config.Gamma_w, config.Gamma_delta, config.Gamma_p, config.k_w, config.k_delta, config.k_p], dtype=float
+        )
         self.parameter_names = AFL_GAIN_NAMES if adapt_mfs else ("Gamma_w", "k_w")
         self._bounds = self._all_bounds()
         self.backend = resolve_backend(backend)
@@ -251,9 +272,17 @@ class SelfAdjustingFuzzy(CompensatorBase):
 
             full = self._bounds
             self.kernel_params = fuzzy_kernels.AflKernelParams.make(
-                self.network.rules_per_input, self.n, adapt_mfs, self._gains,
-                self.network.input_scaling, full.lower, full.upper, full.layer,
-                None if adapt_mfs else self.fixed_p, None if adapt_mfs else self.fixed_delta)
+                self.network.rules_per_input,
+                self.n,
+                adapt_mfs,
+                self._gains,
+                self.network.input_scaling,
+                full.lower,
+                full.upper,
+                full.layer,
+                None if adapt_mfs else self.fixed_p,
+                None if adapt_mfs else self.fixed_delta,
+            )
             self._afl_evaluate = fuzzy_kernels.afl_evaluate
             self._afl_torque_step = fuzzy_kernels.afl_torque_step
 
@@ -263,8 +292,8 @@ class SelfAdjustingFuzzy(CompensatorBase):
         w = theta[: self.num_w].reshape(self.a, self.n)
         if not self.adapt_mfs:
             return w, self.fixed_p, self.fixed_delta
-        p = theta[self.num_w: self.num_w + self.b]
-        d = theta[self.num_w + self.b:]
+        p = theta[self.num_w : self.num_w + self.b]
+        d = theta[self.num_w + self.b :]
         return w, p, d
 
     def _all_bounds(self) -> BoxBounds:
@@ -273,7 +302,8 @@ class SelfAdjustingFuzzy(CompensatorBase):
         return BoxBounds(
             np.concatenate([self.w_bounds.lower, self.p_bounds.lower, self.delta_bounds.lower]),
             np.concatenate([self.w_bounds.upper, self.p_bounds.upper, self.delta_bounds.upper]),
-            np.concatenate([self.w_bounds.layer, self.p_bounds.layer, self.delta_bounds.layer]))
+            np.concatenate([self.w_bounds.layer, self.p_bounds.layer, self.delta_bounds.layer]),
+        )
 
     def bounds(self) -> BoxBounds:
         """Projection box of ``[vec(w), p, Delta]`` (``vec(w)`` only with fixed MFs)."""
@@ -317,8 +347,9 @@ class SelfAdjustingFuzzy(CompensatorBase):
         return not bool(np.all(self._bounds.in_inner_set(theta)))
 
     # -------------------------------------------------------------- the law
-    def evaluate(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
-                 params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(
+        self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray, params: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Returns ``(w_hat^T phi_hat, d theta / dt)`` for the measured ``chi`` and ``r``.
 
         ``float`` inputs with ``backend == "numba"``: the compiled kernel
@@ -332,17 +363,26 @@ class SelfAdjustingFuzzy(CompensatorBase):
             if params is not None:
                 fp = fp.copy()
                 fp[:6] = self._full_gains(params)
-            return self._afl_evaluate(np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(chi, dtype=float),
-                                      np.ascontiguousarray(r, dtype=float), kp.iparams, fp, kp.bounds, kp.fixed)
+            return self._afl_evaluate(
+                np.ascontiguousarray(theta, dtype=float),
+                np.ascontiguousarray(chi, dtype=float),
+                np.ascontiguousarray(r, dtype=float),
+                kp.iparams,
+                fp,
+                kp.bounds,
+                kp.fixed,
+            )
         return self.evaluate_numpy(theta, chi, r, params)
 
-    def evaluate_numpy(self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray,
-                       params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate_numpy(
+        self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray, params: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Plain numpy (16)-(18) (:func:`afl_adaptation_rates`): any scalar type; the
         test oracle of the kernels."""
         w, p, d = self.split(theta)
-        return afl_adaptation_rates(self.network, w, p, d, chi, r, self._full_gains(params), self._bounds,
-                                    self.adapt_mfs)
+        return afl_adaptation_rates(
+            self.network, w, p, d, chi, r, self._full_gains(params), self._bounds, self.adapt_mfs
+        )
 
     def torque_float(self, theta, meas, desired, law: LawOutput, K_r, params):
         """``(tau, theta_dot, [|e|^2, |tau|^2], all_finite)`` in one compiled call
@@ -352,6 +392,20 @@ class SelfAdjustingFuzzy(CompensatorBase):
             return CompensatorBase.torque_float(self, theta, meas, desired, law, K_r, params)
         n = self.n
         out = np.empty(n + 3 + self.num_states)
-        self._afl_torque_step(theta, meas.x, meas.xdot, desired, law.e, law.r, law.J_e, K_r, self._full_gains(params),
-                              kp.iparams, kp.fparams, kp.bounds, kp.fixed, out)
-        return out[:n], out[n + 3:], out[n:n + 2], out[n + 2] == 1.0
+        self._afl_torque_step(
+            theta,
+            meas.x,
+            meas.xdot,
+            desired,
+            law.e,
+            law.r,
+            law.J_e,
+            K_r,
+            self._full_gains(params),
+            kp.iparams,
+            kp.fparams,
+            kp.bounds,
+            kp.fixed,
+            out,
+        )
+        return out[:n], out[n + 3 :], out[n : n + 2], out[n + 2] == 1.0

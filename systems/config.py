@@ -13,7 +13,6 @@ NOTE: no ``from __future__ import annotations`` here: ``yaml_load_typed`` reads 
 types of these dataclasses at run time.
 """
 
-
 import dataclasses as dc
 import math
 import typing
@@ -24,6 +23,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 #: Table I: gear ratio of the paper's Maxon drives (also the model files' ``drake:gear_ratio``).
 GEAR_RATIO = 100.0
+
 
 @dc.dataclass
 class ProjectionConfig:
@@ -228,12 +228,13 @@ class FaultConfig:
 
     def any(self) -> bool:
         """Whether any fault is switched on."""
-        return (self.payload_kg > 0 or self.link_mass_scale != 1.0 or self.has_friction())
+        return self.payload_kg > 0 or self.link_mass_scale != 1.0 or self.has_friction()
 
     def has_friction(self) -> bool:
         """Whether Coulomb friction or a friction step is switched on."""
-        return self.coulomb_Nm > 0 or (self.friction_step_time_s > 0 and (
-            self.friction_step_coulomb_Nm > 0 or self.friction_step_viscous > 0))
+        return self.coulomb_Nm > 0 or (
+            self.friction_step_time_s > 0 and (self.friction_step_coulomb_Nm > 0 or self.friction_step_viscous > 0)
+        )
 
 
 # ---------------------------------------------------------------- the scenario
@@ -295,8 +296,7 @@ class TrajectoryScenario:
 
 def default_simulator_config() -> SimulatorConfig:
     """The default integrator: Radau3, accuracy 1e-3, error control, step cap 0.5 s."""
-    return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5,
-                           use_error_control=True)
+    return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5, use_error_control=True)
 
 
 @dc.dataclass
@@ -346,7 +346,8 @@ class Scenario:
     sim_to_real: SimToRealConfig = dc.field(default_factory=SimToRealConfig)  # Sec. VI hardware
     faults: FaultConfig = dc.field(default_factory=FaultConfig)  # plant-only mismatch
     kinematic_adaptation: KinematicAdaptationConfig = dc.field(  # Sec. V (43); law uncertain
-        default_factory=KinematicAdaptationConfig)
+        default_factory=KinematicAdaptationConfig
+    )
     effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)
     log_period_s: float = 0.0  # 0: log after every integrator step
 
@@ -381,8 +382,17 @@ def _num(field: str, value) -> float:
     return float(value)
 
 
-def check_real(field: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-               hi_open: bool = False, unit: str = "", note: str = "") -> float:
+def check_real(
+    field: str,
+    value,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    unit: str = "",
+    note: str = "",
+) -> float:
     """A finite number in the interval ``lo .. hi`` (open or closed ends); returns it."""
     v = _num(field, value)
     lo_s = "-inf" if lo is None else f"{lo:g}"
@@ -414,8 +424,18 @@ def check_choice(field: str, value, choices) -> str:
     return value
 
 
-def check_vector(field: str, value, size: int | tuple, lo=None, hi=None, *, lo_open=False, hi_open=False,
-                 unit: str = "", note: str = "") -> list[float]:
+def check_vector(
+    field: str,
+    value,
+    size: int | tuple,
+    lo=None,
+    hi=None,
+    *,
+    lo_open=False,
+    hi_open=False,
+    unit: str = "",
+    note: str = "",
+) -> list[float]:
     """A list of ``size`` (or one of the sizes in a tuple) finite numbers in the interval."""
     sizes = size if isinstance(size, tuple) else (size,)
     if not isinstance(value, (list, tuple)):
@@ -448,10 +468,10 @@ def validate_gains(config: AflConfig, num_joints: int, num_task: int, prefix: st
     naming the field (``prefix`` + name) and its valid range."""
     g, n, m, p = config, num_joints, num_task, prefix
     check_vector(p + "K_r", g.K_r, n, 0.0, None, lo_open=True, note="diagonal entries, one per driven joint")
-    check_vector(p + "alpha", g.alpha, m, 0.0, None, lo_open=True, note="diagonal entries, one per task "
-                                                                        "coordinate")
-    check_real(p + "min_sigma_J", g.min_sigma_J, 0.0, 1.0, lo_open=True, unit="m/rad",
-               note="singularity guard on sigma_min(J)")
+    check_vector(p + "alpha", g.alpha, m, 0.0, None, lo_open=True, note="diagonal entries, one per task coordinate")
+    check_real(
+        p + "min_sigma_J", g.min_sigma_J, 0.0, 1.0, lo_open=True, unit="m/rad", note="singularity guard on sigma_min(J)"
+    )
 
 
 def validate_afl_config(config: AflConfig, num_joints: int, num_task: int, prefix: str = "gains.") -> None:
@@ -470,8 +490,15 @@ def validate_afl_config(config: AflConfig, num_joints: int, num_task: int, prefi
     for i, k in enumerate(rules):
         check_int(f"{p}rules_per_input[{i}]", k, 2, 10**6, note="membership functions per input")
     if len(g.input_scaling):
-        check_vector(p + "input_scaling", g.input_scaling, 5, 0.0, None, lo_open=True,
-                     note="factors for [x, xdot, x_d, xdot_d, xddot_d] (or [] for none)")
+        check_vector(
+            p + "input_scaling",
+            g.input_scaling,
+            5,
+            0.0,
+            None,
+            lo_open=True,
+            note="factors for [x, xdot, x_d, xdot_d, xddot_d] (or [] for none)",
+        )
     pc = g.projection
     for name in ("w_max", "w_layer", "p_max", "p_layer", "delta_min", "delta_max", "delta_layer"):
         check_real(f"{p}projection.{name}", getattr(pc, name), 0.0, None, lo_open=True)
@@ -480,9 +507,11 @@ def validate_afl_config(config: AflConfig, num_joints: int, num_task: int, prefi
     if not pc.p_max > pc.p_layer:
         _fail(p + "projection.p_layer", f"must be < p_max = {pc.p_max:g}, got {pc.p_layer:g}")
     if not pc.delta_max - pc.delta_min > 2 * pc.delta_layer:
-        _fail(f"{p}projection.delta_min, {p}projection.delta_max, {p}projection.delta_layer",
-              f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
-                                          f"[{pc.delta_min:g}, {pc.delta_max:g}] with layer {pc.delta_layer:g}")
+        _fail(
+            f"{p}projection.delta_min, {p}projection.delta_max, {p}projection.delta_layer",
+            f"need delta_max - delta_min > 2 * delta_layer (a non-empty inner set), got "
+            f"[{pc.delta_min:g}, {pc.delta_max:g}] with layer {pc.delta_layer:g}",
+        )
     _interval(p + "w0_range", g.w0_range, -pc.w_max + pc.w_layer, pc.w_max - pc.w_layer)
     _interval(p + "p0_range", g.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
     _interval(p + "delta0_range", g.delta0_range, pc.delta_min + pc.delta_layer, pc.delta_max - pc.delta_layer)
@@ -507,21 +536,30 @@ def validate_sim_to_real(c: SimToRealConfig, duration: float | None = None, num_
         _fail(p + "velocity_estimator", "needs a sampled controller (sim_to_real.period_s > 0)")
     fc = check_real(p + "velocity_cutoff_hz", c.velocity_cutoff_hz, 0.0, None, lo_open=True, unit="Hz")
     if c.velocity_estimator and not fc < 0.5 / T:
-        _fail(p + "velocity_cutoff_hz", f"must be in (0, {0.5 / T:g}) Hz (below the Nyquist rate of period_s), "
-                                        f"got {fc:g}")
+        _fail(
+            p + "velocity_cutoff_hz", f"must be in (0, {0.5 / T:g}) Hz (below the Nyquist rate of period_s), got {fc:g}"
+        )
     check_real(p + "motor_nominal_torque_Nm", c.motor_nominal_torque_Nm, 0.0, None, lo_open=True, unit="N m")
     check_real(p + "gear_ratio", c.gear_ratio, 0.0, None, lo_open=True)
     check_real(p + "task_sensor_rate_hz", c.task_sensor_rate_hz, 0.0, None, lo_open=True, unit="Hz")
     check_real(p + "task_sensor_noise_x_m", c.task_sensor_noise_x_m, 0.0, 1.0, unit="m", note="noise std")
-    check_real(p + "task_sensor_noise_xdot_mps", c.task_sensor_noise_xdot_mps, 0.0, 10.0, unit="m/s",
-               note="noise std")
+    check_real(p + "task_sensor_noise_xdot_mps", c.task_sensor_noise_xdot_mps, 0.0, 10.0, unit="m/s", note="noise std")
     if len(c.task_sensor_bias_m):
-        check_vector(p + "task_sensor_bias_m", c.task_sensor_bias_m, num_task, -1.0, 1.0, unit="m",
-                     note="offsets (one per task coordinate, or [] for none)")
+        check_vector(
+            p + "task_sensor_bias_m",
+            c.task_sensor_bias_m,
+            num_task,
+            -1.0,
+            1.0,
+            unit="m",
+            note="offsets (one per task coordinate, or [] for none)",
+        )
     check_int(p + "task_sensor_seed", c.task_sensor_seed, 0, MAX_SEED)
     if c.task_sensor and c.task_sensor_continuous and (c.task_sensor_noise_x_m or c.task_sensor_noise_xdot_mps):
-        _fail(p + "task_sensor_noise_x_m", "must be 0 (and task_sensor_noise_xdot_mps too) with "
-                                           "task_sensor_continuous (no samples to draw noise for)")
+        _fail(
+            p + "task_sensor_noise_x_m",
+            "must be 0 (and task_sensor_noise_xdot_mps too) with task_sensor_continuous (no samples to draw noise for)",
+        )
 
 
 def validate_faults(f: FaultConfig, duration: float | None = None) -> None:
@@ -538,8 +576,15 @@ def validate_faults(f: FaultConfig, duration: float | None = None) -> None:
         if duration is None:
             check_real(p + name, getattr(f, name), 0.0, None, unit="s", note="0 = from the start")
         else:
-            check_real(p + name, getattr(f, name), 0.0, duration, hi_open=True, unit="s",
-                       note=f"inside the run: duration_s = {duration:g} s; 0 = from the start")
+            check_real(
+                p + name,
+                getattr(f, name),
+                0.0,
+                duration,
+                hi_open=True,
+                unit="s",
+                note=f"inside the run: duration_s = {duration:g} s; 0 = from the start",
+            )
 
 
 def validate_subtask_config(c: SubtaskConfig) -> None:
@@ -561,16 +606,28 @@ def validate_kinematic_adaptation(c: KinematicAdaptationConfig, num_links: int) 
     p = "kinematic_adaptation."
     G = check_vector(p + "Gamma_J", c.Gamma_J, n, 0.0, None, note="diagonal entries, one per link")
     if not (all(x > 0 for x in G) or all(x == 0 for x in G)):
-        _fail(p + "Gamma_J", f"every entry must be > 0 (positive definite), or all exactly 0 (adaptation off), "
-                             f"got {_fmt(list(c.Gamma_J))}")
+        _fail(
+            p + "Gamma_J",
+            f"every entry must be > 0 (positive definite), or all exactly 0 (adaptation off), "
+            f"got {_fmt(list(c.Gamma_J))}",
+        )
     lmin = check_real(p + "l_min", c.l_min, 0.0, 10.0, lo_open=True, unit="m")
     lmax = check_real(p + "l_max", c.l_max, 0.0, 10.0, lo_open=True, unit="m")
     layer = check_real(p + "layer", c.layer, 0.0, None, lo_open=True, unit="m")
     check_real(p + "min_sigma_J_hat", c.min_sigma_J_hat, 0.0, 1.0, lo_open=True, unit="m/rad")
     if not lmax - lmin > 2 * layer:
-        _fail(f"{p}l_min, {p}l_max, {p}layer", f"need l_max - l_min > 2 * layer (a non-empty inner set), got "
-                                               f"[{lmin:g}, {lmax:g}] with layer {layer:g}")
+        _fail(
+            f"{p}l_min, {p}l_max, {p}layer",
+            f"need l_max - l_min > 2 * layer (a non-empty inner set), got [{lmin:g}, {lmax:g}] with layer {layer:g}",
+        )
     if len(c.l_hat0) != len(G):
         _fail(f"{p}Gamma_J, {p}l_hat0", f"need one entry per link in both, got {len(G)} and {len(c.l_hat0)}")
-    check_vector(p + "l_hat0", c.l_hat0, n, lmin + layer, lmax - layer, unit="m",
-                 note="initial link lengths inside [l_min + layer, l_max - layer]")
+    check_vector(
+        p + "l_hat0",
+        c.l_hat0,
+        n,
+        lmin + layer,
+        lmax - layer,
+        unit="m",
+        note="initial link lengths inside [l_min + layer, l_max - layer]",
+    )

@@ -88,28 +88,28 @@ class FusedSolution:
     @property
     def tau(self) -> np.ndarray:
         """Torque ``(n,)`` [N m]."""
-        return self.out[:self.n]
+        return self.out[: self.n]
 
     @property
     def e(self) -> np.ndarray:
         """Task error ``(m,)`` [m]."""
-        return self.out[self.n:self.n + self.m]
+        return self.out[self.n : self.n + self.m]
 
     @property
     def r(self) -> np.ndarray:
         """Auxiliary error ``(n,)`` [rad/s]."""
-        return self.out[self.n + self.m:2 * self.n + self.m]
+        return self.out[self.n + self.m : 2 * self.n + self.m]
 
     @property
     def x(self) -> np.ndarray:
         """Measured task position ``(m,)`` [m]."""
-        return self.out[2 * self.n + self.m:2 * self.n + 2 * self.m]
+        return self.out[2 * self.n + self.m : 2 * self.n + 2 * self.m]
 
     @property
     def squared_norms(self) -> np.ndarray:
         """``[|e|^2, |tau|^2]``."""
         o = 2 * (self.n + self.m)
-        return self.out[o:o + 2]
+        return self.out[o : o + 2]
 
     @property
     def sigma_min(self) -> float:
@@ -119,7 +119,7 @@ class FusedSolution:
     @property
     def state_dot(self) -> np.ndarray:
         """Derivative of the compensator state."""
-        return self.out[2 * (self.n + self.m) + 4:]
+        return self.out[2 * (self.n + self.m) + 4 :]
 
 
 def fused_arguments(controller) -> tuple | None:
@@ -134,8 +134,13 @@ def fused_arguments(controller) -> tuple | None:
     from safl.systems.laws import KnownJacobianLaw
 
     law, comp = controller.law, controller.compensator
-    if controller._task_port is not None or type(law) is not KnownJacobianLaw or law._kernel is None \
-            or type(comp) is not SelfAdjustingFuzzy or comp.kernel_params is None:
+    if (
+        controller._task_port is not None
+        or type(law) is not KnownJacobianLaw
+        or law._kernel is None
+        or type(comp) is not SelfAdjustingFuzzy
+        or comp.kernel_params is None
+    ):
         return None
     chain = controller.kinematics.chain_arrays()
     if chain is None:
@@ -143,8 +148,17 @@ def fused_arguments(controller) -> tuple | None:
     n, m = controller.num_joints, controller.num_task
     kp = comp.kernel_params
     controller._status_index = 2 * (n + m) + 3
-    return (fk.known_afl_controller, chain[0], chain[1], kp.iparams, kp.fparams, kp.bounds, kp.fixed,
-            float(law.min_sigma), 2 * (n + m) + 4 + comp.num_states)
+    return (
+        fk.known_afl_controller,
+        chain[0],
+        chain[1],
+        kp.iparams,
+        kp.fparams,
+        kp.bounds,
+        kp.fixed,
+        float(law.min_sigma),
+        2 * (n + m) + 4 + comp.num_states,
+    )
 
 
 def with_task_state(meas: TaskMeasurement, task_state: np.ndarray, m: int) -> TaskMeasurement:
@@ -153,7 +167,7 @@ def with_task_state(meas: TaskMeasurement, task_state: np.ndarray, m: int) -> Ta
     y = np.asarray(task_state)
     if y.dtype != object:
         y = y.astype(float)
-    return replace(meas, x=y[:m].copy(), xdot=y[m:2 * m].copy())
+    return replace(meas, x=y[:m].copy(), xdot=y[m : 2 * m].copy())
 
 
 def no_symbolic(system) -> None:
@@ -162,7 +176,8 @@ def no_symbolic(system) -> None:
         f"{system.get_name()}: scalar conversion to symbolic::Expression is not supported: the fuzzy "
         f"membership functions (67) and the projection are piecewise (branches on |u| < 1 and on the "
         f"sign of the update), and the singularity guard needs the numeric sigma_min(J); a symbolic "
-        f"value cannot decide those branches. Use ToAutoDiffXd() for derivatives.")
+        f"value cannot decide those branches. Use ToAutoDiffXd() for derivatives."
+    )
 
 
 def refuse_symbolic(template) -> None:
@@ -193,16 +208,26 @@ def TaskSpaceController_(T):
                 docstring); off by default.
         """
 
-        def _construct(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator,
-                       K_r, seed: int = 0, *, initial_estimates: np.ndarray | None = None,
-                       measured_task_input: bool = False, converter=None):
+        def _construct(
+            self,
+            kinematics: EndEffectorKinematics,
+            law: TaskLaw,
+            compensator: Compensator,
+            K_r,
+            seed: int = 0,
+            *,
+            initial_estimates: np.ndarray | None = None,
+            measured_task_input: bool = False,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             for part in (law, compensator):
                 if T not in part.scalar_types:
                     raise RuntimeError(
                         f"TaskSpaceController: {type(part).__name__} supports the scalar types "
                         f"{[t.__name__ for t in part.scalar_types]}, not {T.__name__} (its numpy path is "
-                        f"float-only), so this controller cannot be converted to {T.__name__}")
+                        f"float-only), so this controller cannot be converted to {T.__name__}"
+                    )
             self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
             n, m = self.num_joints, self.num_task
             self.has_measured_task_input = bool(measured_task_input)
@@ -211,41 +236,57 @@ def TaskSpaceController_(T):
 
             self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
             self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
-            self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input \
-                else None
+            self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
             self._declare_gain_parameters(BasicVector_[T])
             if self.num_estimates > 0:
                 self.DeclareContinuousState(BasicVector_[T](self._x0))
             self._fused = fused_arguments(self) if self._is_float else None
             if self._fused is not None:  # the gains packed for the kernel, once per parameter change
                 self._gains_cache = self.DeclareCacheEntry(
-                    "kernel_gains", ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_gains),
-                    {self.all_parameters_ticket()})
+                    "kernel_gains",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_gains),
+                    {self.all_parameters_ticket()},
+                )
             self._cache = cache = self.DeclareCacheEntry(
                 "control_solution",
-                ValueProducer(allocate=lambda: AbstractValue.Make(None),
-                              calc=self._calc_fused if self._fused is not None else self._calc_solution),
-                {self.all_sources_ticket()})
+                ValueProducer(
+                    allocate=lambda: AbstractValue.Make(None),
+                    calc=self._calc_fused if self._fused is not None else self._calc_solution,
+                ),
+                {self.all_sources_ticket()},
+            )
             # (the port calcs read the cache entry directly: they run at every evaluation)
             self._actuation_port = self.DeclareVectorOutputPort(
-                "actuation", n, lambda c, o: o.SetFromVector(cache.Eval(c).tau))
+                "actuation", n, lambda c, o: o.SetFromVector(cache.Eval(c).tau)
+            )
             self._error_port = self.DeclareVectorOutputPort(
-                "task_error", m, lambda c, o: o.SetFromVector(cache.Eval(c).e))
-            self._r_port = self.DeclareVectorOutputPort(
-                "r", n, lambda c, o: o.SetFromVector(cache.Eval(c).r))
+                "task_error", m, lambda c, o: o.SetFromVector(cache.Eval(c).e)
+            )
+            self._r_port = self.DeclareVectorOutputPort("r", n, lambda c, o: o.SetFromVector(cache.Eval(c).r))
             self._x_port = self.DeclareVectorOutputPort(
-                "task_position", m, lambda c, o: o.SetFromVector(cache.Eval(c).x))
+                "task_position", m, lambda c, o: o.SetFromVector(cache.Eval(c).x)
+            )
             self._estimates_port = self.DeclareVectorOutputPort(
-                "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()})
+                "estimates", max(self.num_estimates, 0), self._calc_estimates, {self.all_state_ticket()}
+            )
             self._norms_port = self.DeclareVectorOutputPort(
-                "squared_norms", 2, lambda c, o: o.SetFromVector(cache.Eval(c).squared_norms))
+                "squared_norms", 2, lambda c, o: o.SetFromVector(cache.Eval(c).squared_norms)
+            )
             self._sigma_port = self.DeclareVectorOutputPort(
-                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, cache.Eval(c).sigma_min))
+                "sigma_min", 1, lambda c, o: o.SetAtIndex(0, cache.Eval(c).sigma_min)
+            )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.kinematics, other.law, other.compensator, other.K_r,
-                            initial_estimates=other.initial_estimates(),
-                            measured_task_input=other.has_measured_task_input, converter=converter)
+            Impl._construct(
+                self,
+                other.kinematics,
+                other.law,
+                other.compensator,
+                other.K_r,
+                initial_estimates=other.initial_estimates(),
+                measured_task_input=other.has_measured_task_input,
+                converter=converter,
+            )
 
         # -------------------------------------------------------------- calc
         def _solution(self, context) -> ControlSolution:
@@ -257,8 +298,13 @@ def TaskSpaceController_(T):
 
         def _calc_gains(self, context, abstract_value):
             K_r, law_params, comp_params = self._gain_parameters(context)
-            abstract_value.set_value((np.array(K_r, dtype=float), np.array(law_params, dtype=float),
-                                      np.array(self.compensator.kernel_gains(comp_params), dtype=float)))
+            abstract_value.set_value(
+                (
+                    np.array(K_r, dtype=float),
+                    np.array(law_params, dtype=float),
+                    np.array(self.compensator.kernel_gains(comp_params), dtype=float),
+                )
+            )
 
         def _calc_fused(self, context, abstract_value):
             """The whole evaluation in one compiled call
@@ -268,9 +314,22 @@ def TaskSpaceController_(T):
             kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, size = self._fused
             K_r, alpha, gains = self._gains_cache.Eval(context)
             out = np.empty(size)
-            kernel(self._state_port.Eval(context), self._desired_port.Eval(context),
-                   context.get_continuous_state_vector().get_value(), K_r, alpha, gains, ci, cf, iparams, fparams,
-                   bounds, fixed, min_sigma, out)
+            kernel(
+                self._state_port.Eval(context),
+                self._desired_port.Eval(context),
+                context.get_continuous_state_vector().get_value(),
+                K_r,
+                alpha,
+                gains,
+                ci,
+                cf,
+                iparams,
+                fparams,
+                bounds,
+                fixed,
+                min_sigma,
+                out,
+            )
             if out[self._status_index] != STATUS_OK:
                 return self._calc_solution(context, abstract_value)
             abstract_value.set_value(FusedSolution(out, self.num_joints, self.num_task))
@@ -289,13 +348,14 @@ def TaskSpaceController_(T):
             if self._is_float:
                 law = self.law.evaluate_float(meas, desired, theta_l, t, law_params)
                 if law is None:  # the law's numpy path (raises the informative errors)
-                    law = self.law.evaluate(meas, desired[:m], desired[m:2 * m], theta_l, t, law_params)
-                tau, comp_dot, norms, finite = self.compensator.torque_float(theta_c, meas, desired, law, K_r,
-                                                                              comp_params)
+                    law = self.law.evaluate(meas, desired[:m], desired[m : 2 * m], theta_l, t, law_params)
+                tau, comp_dot, norms, finite = self.compensator.torque_float(
+                    theta_c, meas, desired, law, K_r, comp_params
+                )
                 state_dot = comp_dot if self._nl == 0 else np.concatenate([comp_dot, law.theta_dot])
                 finite = finite and (self._nl == 0 or bool(np.all(np.isfinite(law.theta_dot))))
             else:
-                law = self.law.evaluate(meas, desired[:m], desired[m:2 * m], theta_l, t, law_params)
+                law = self.law.evaluate(meas, desired[:m], desired[m : 2 * m], theta_l, t, law_params)
                 chi = np.concatenate([meas.x, meas.xdot, desired])
                 u, comp_dot = self.compensator.evaluate(theta_c, chi, law.r, comp_params)
                 tau = task_space_torque(law.J_e, law.e, K_r, law.r, u)  # (15), (42), (58)
@@ -306,9 +366,19 @@ def TaskSpaceController_(T):
                 bad = "torque" if not np.all(np.isfinite(values(tau))) else "estimate derivative"
                 raise RuntimeError(
                     f"controller diverged at t = {t:.6g} s: non-finite {bad} "
-                    f"(q = {values(meas.q)}, |e| = {np.linalg.norm(values(law.e)):.3g} m)")
-            abstract_value.set_value(ControlSolution(tau=tau, e=law.e, r=law.r, x=meas.x, state_dot=state_dot,
-                                                     sigma_min=law.sigma_min, squared_norms=norms))
+                    f"(q = {values(meas.q)}, |e| = {np.linalg.norm(values(law.e)):.3g} m)"
+                )
+            abstract_value.set_value(
+                ControlSolution(
+                    tau=tau,
+                    e=law.e,
+                    r=law.r,
+                    x=meas.x,
+                    state_dot=state_dot,
+                    sigma_min=law.sigma_min,
+                    squared_norms=norms,
+                )
+            )
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             """Writes the estimates' derivative (the compensator's and the law's) from the cache entry."""

@@ -91,16 +91,21 @@ class EffortBeyondGravity(LeafSystem):
 
     def _calc_gravity(self, context: Context, output: BasicVector) -> None:
         x = self._state_port.Eval(context)
-        output.SetFromVector(self.gravity_torque(x[:self._nq]))
+        output.SetFromVector(self.gravity_torque(x[: self._nq]))
 
     def _calc_squared(self, context: Context, output: BasicVector) -> None:
         x = self._state_port.Eval(context)
-        d = self._tau_port.Eval(context) - self.gravity_torque(x[:self._nq])
+        d = self._tau_port.Eval(context) - self.gravity_torque(x[: self._nq])
         output.SetAtIndex(0, float(d @ d))
 
 
-def connect_effort_beyond_gravity(builder: DiagramBuilder, plant: MultibodyPlant, joints: Sequence[Joint],
-                                  torque_port, name: str = "effort_beyond_gravity") -> EffortBeyondGravity:
+def connect_effort_beyond_gravity(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    joints: Sequence[Joint],
+    torque_port,
+    name: str = "effort_beyond_gravity",
+) -> EffortBeyondGravity:
     """Adds an :class:`EffortBeyondGravity` to ``builder`` fed by ``plant``'s state and by
     ``torque_port`` (the controller's torque on ``joints``), and returns it. Connect its
     ``squared_effort_beyond_gravity`` output to an ``Integrator`` (e.g. one more entry of the
@@ -111,8 +116,9 @@ def connect_effort_beyond_gravity(builder: DiagramBuilder, plant: MultibodyPlant
     return system
 
 
-def effort_beyond_gravity_from_log(plant: MultibodyPlant, joints: Sequence[Joint], t: np.ndarray,
-                                   q_full: np.ndarray, tau: np.ndarray) -> float:
+def effort_beyond_gravity_from_log(
+    plant: MultibodyPlant, joints: Sequence[Joint], t: np.ndarray, q_full: np.ndarray, tau: np.ndarray
+) -> float:
     """``int ||tau - g(q)||^2 dt`` by the trapezoid rule over logged samples (a post-hoc
     alternative to the in-diagram quadrature; less accurate between large integrator steps).
 
@@ -127,8 +133,10 @@ def effort_beyond_gravity_from_log(plant: MultibodyPlant, joints: Sequence[Joint
     q_full = np.asarray(q_full, dtype=float)
     tau = np.asarray(tau, dtype=float)
     if q_full.shape != (t.size, plant.num_positions()) or tau.shape != (t.size, len(list(joints))):
-        raise ValueError(f"q_full, tau: expected shapes ({t.size}, {plant.num_positions()}) and "
-                         f"({t.size}, {len(list(joints))}), got {q_full.shape} and {tau.shape}")
+        raise ValueError(
+            f"q_full, tau: expected shapes ({t.size}, {plant.num_positions()}) and "
+            f"({t.size}, {len(list(joints))}), got {q_full.shape} and {tau.shape}"
+        )
     d = tau - np.array([system.gravity_torque(q) for q in q_full])
     f = np.einsum("ni,ni->n", d, d)
     return float(np.sum(np.diff(t) * 0.5 * (f[1:] + f[:-1])))

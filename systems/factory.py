@@ -15,11 +15,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 from pydrake.systems.framework import LeafSystem
 
-from safl.systems.comparison import (GAMMA_NN, build_afl_fixed, build_afl_fixed_fair, build_computed_torque,
-                                     build_nn)
+from safl.systems.comparison import GAMMA_NN, build_afl_fixed, build_afl_fixed_fair, build_computed_torque, build_nn
 from safl.systems.compensators import NoCompensator, SelfAdjustingFuzzy
-from safl.systems.config import (AflConfig, KinematicAdaptationConfig, SubtaskConfig, validate_afl_config,
-                                 validate_gains)
+from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig, validate_afl_config, validate_gains
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import KnownJacobianLaw
@@ -78,10 +76,19 @@ CONTROLLERS: dict[str, Callable] = {
 }
 
 
-def make_task_space_controller(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame, *,
-                               p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
-                               law: str = "known", controller: str = "afl", config: AflConfig | None = None,
-                               seed: int = 0, options: ControllerOptions | None = None) -> TaskSpaceController:
+def make_task_space_controller(
+    plant: MultibodyPlant,
+    joints: Sequence[Joint],
+    frame_E: Frame,
+    *,
+    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+    task_axes: Sequence[int] = (0, 2),
+    law: str = "known",
+    controller: str = "afl",
+    config: AflConfig | None = None,
+    seed: int = 0,
+    options: ControllerOptions | None = None,
+) -> TaskSpaceController:
     """A :class:`TaskSpaceController` for ``plant`` driving ``joints``, tracking point ``P``
     (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes``; ``options`` carries
     the settings of the redundant/uncertain laws and the comparison controllers.

@@ -56,7 +56,6 @@ so there is no algebraic loop. It needs a continuous plant (``time_step = 0``): 
 discrete plant's step is not an acceleration solve.
 """
 
-
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import MultibodyForces, SpatialInertia, UnitInertia
@@ -69,8 +68,14 @@ from safl.systems.config import FaultConfig, validate_faults
 
 #: the FaultConfig fields that are context values of a built loop (:meth:`PlantFaults.write`);
 #: the others (the switch times) are the offsets of its timed events
-CONTEXT_FIELDS = ("payload_kg", "link_mass_scale", "coulomb_Nm", "coulomb_smoothing_rad_s",
-                  "friction_step_coulomb_Nm", "friction_step_viscous")
+CONTEXT_FIELDS = (
+    "payload_kg",
+    "link_mass_scale",
+    "coulomb_Nm",
+    "coulomb_smoothing_rad_s",
+    "friction_step_coulomb_Nm",
+    "friction_step_viscous",
+)
 
 #: order of JointFriction's numeric parameter
 _FRICTION_FIELDS = ("coulomb_Nm", "coulomb_smoothing_rad_s", "friction_step_coulomb_Nm", "friction_step_viscous")
@@ -82,11 +87,15 @@ def fault_structure(config: FaultConfig) -> FaultConfig:
     (payload present or not, friction present or not, a mass scale or not) and the switch
     times kept. Two configs with equal structures can share one diagram."""
     return dataclasses.replace(
-        config, payload_kg=1.0 if config.payload_kg > 0 else 0.0,
+        config,
+        payload_kg=1.0 if config.payload_kg > 0 else 0.0,
         link_mass_scale=1.0 if config.link_mass_scale == 1.0 else 2.0,
-        coulomb_Nm=1.0 if config.coulomb_Nm > 0 else 0.0, coulomb_smoothing_rad_s=0.01,
+        coulomb_Nm=1.0 if config.coulomb_Nm > 0 else 0.0,
+        coulomb_smoothing_rad_s=0.01,
         friction_step_coulomb_Nm=1.0 if config.friction_step_coulomb_Nm > 0 else 0.0,
-        friction_step_viscous=1.0 if config.friction_step_viscous > 0 else 0.0)
+        friction_step_viscous=1.0 if config.friction_step_viscous > 0 else 0.0,
+    )
+
 
 #: radius of the payload sphere [m] (its inertia; the mass is payload_kg)
 PAYLOAD_RADIUS_M = 0.02
@@ -148,7 +157,8 @@ class JointFriction(LeafSystem):
         """Sets the friction values of ``config`` in this system's ``context``."""
         validate_faults(config)
         context.get_mutable_numeric_parameter(self._values).SetFromVector(
-            [float(getattr(config, f)) for f in _FRICTION_FIELDS])
+            [float(getattr(config, f)) for f in _FRICTION_FIELDS]
+        )
 
     def friction(self, v: np.ndarray, stepped: bool, values=None) -> np.ndarray:
         """Friction torque on the driven joints at joint rates ``v`` [rad/s], before
@@ -169,9 +179,11 @@ class JointFriction(LeafSystem):
 
     def _calc(self, context, output):
         x = self._in.Eval(context)
-        v = x[self.nq:][self.v_index]
+        v = x[self.nq :][self.v_index]
         out = np.zeros(self.nv)
-        out[self.v_index] = self.friction(v, self.is_stepped(context), context.get_numeric_parameter(self._values).get_value())
+        out[self.v_index] = self.friction(
+            v, self.is_stepped(context), context.get_numeric_parameter(self._values).get_value()
+        )
         output.SetFromVector(out)
 
 
@@ -195,8 +207,10 @@ class PayloadPickup(LeafSystem):
     def __init__(self, plant, payload, t_pick: float):
         LeafSystem.__init__(self)
         if plant.time_step() > 0:
-            raise ValueError(f"faults.payload_time_s: a pick-up needs a continuous plant (robot.time_step = 0), "
-                             f"got time_step = {plant.time_step()}")
+            raise ValueError(
+                f"faults.payload_time_s: a pick-up needs a continuous plant (robot.time_step = 0), "
+                f"got time_step = {plant.time_step()}"
+            )
         if not (np.isfinite(t_pick) and t_pick > 0):
             raise ValueError(f"faults.payload_time_s: must be a finite value > 0 for a pick-up, got {t_pick}")
         self.plant = plant
@@ -241,7 +255,9 @@ class PayloadPickup(LeafSystem):
             raise ValueError(f"faults.payload_kg: must be a finite value > 0 for a pick-up, got {payload_kg}")
         context.get_mutable_numeric_parameter(self._mass).SetAtIndex(0, float(payload_kg))
 
-    def cancelling_force(self, x: np.ndarray, u: np.ndarray, f: np.ndarray, payload_kg: float | None = None) -> np.ndarray:
+    def cancelling_force(
+        self, x: np.ndarray, u: np.ndarray, f: np.ndarray, payload_kg: float | None = None
+    ) -> np.ndarray:
         """``tau_cancel`` (nv,) [N m] at plant state ``x``, actuation ``u`` and applied
         generalized force ``f``, for a payload of ``payload_kg`` (default: its default mass)."""
         plant, free, held = self.plant, self._ctx_free, self._ctx_held
@@ -258,16 +274,23 @@ class PayloadPickup(LeafSystem):
         # pass them in, or the payload's weight would not be cancelled
         plant.CalcForceElementsContribution(held, self._forces_held)
         plant.CalcForceElementsContribution(free, self._forces_free)
-        return (plant.CalcInverseDynamics(held, a0, self._forces_held)
-                - plant.CalcInverseDynamics(free, a0, self._forces_free))
+        return plant.CalcInverseDynamics(held, a0, self._forces_held) - plant.CalcInverseDynamics(
+            free, a0, self._forces_free
+        )
 
     def _calc(self, context, output):
         if self.is_picked(context):
             output.SetFromVector(np.zeros(self.plant.num_velocities()))
             return
         f = self._in_f.Eval(context) if self._in_f.HasValue(context) else np.zeros(self.plant.num_velocities())
-        output.SetFromVector(self.cancelling_force(self._in_state.Eval(context), self._in_u.Eval(context), f,
-                                                   context.get_numeric_parameter(self._mass).GetAtIndex(0)))
+        output.SetFromVector(
+            self.cancelling_force(
+                self._in_state.Eval(context),
+                self._in_u.Eval(context),
+                f,
+                context.get_numeric_parameter(self._mass).GetAtIndex(0),
+            )
+        )
 
 
 def _source_of(builder, input_port):
@@ -312,21 +335,27 @@ class PlantFaults:
         forces = []
         if c.has_friction():
             self.friction = builder.AddNamedSystem(
-                "joint_friction", JointFriction(plant.num_positions(), plant.num_velocities(),
-                                                [j.velocity_start() for j in arm.joints], c))
+                "joint_friction",
+                JointFriction(
+                    plant.num_positions(), plant.num_velocities(), [j.velocity_start() for j in arm.joints], c
+                ),
+            )
             builder.Connect(plant.get_state_output_port(), self.friction.get_input_port_state())
             forces.append(self.friction.get_output_port_generalized_force())
         if self.payload is not None and c.payload_time_s > 0:
             u_source = _source_of(builder, plant.get_actuation_input_port())
             if u_source is None:
-                raise ValueError("faults.payload_time_s: the plant's actuation input must be connected "
-                                 "before PlantFaults.connect")
+                raise ValueError(
+                    "faults.payload_time_s: the plant's actuation input must be connected before PlantFaults.connect"
+                )
             self.pickup = builder.AddNamedSystem("payload_pickup", PayloadPickup(plant, self.payload, c.payload_time_s))
             builder.Connect(plant.get_state_output_port(), self.pickup.get_input_port_state())
             builder.Connect(u_source, self.pickup.get_input_port_actuation())
             if self.friction is not None:
-                builder.Connect(self.friction.get_output_port_generalized_force(),
-                                self.pickup.get_input_port_applied_generalized_force())
+                builder.Connect(
+                    self.friction.get_output_port_generalized_force(),
+                    self.pickup.get_input_port_applied_generalized_force(),
+                )
             forces.append(self.pickup.get_output_port_generalized_force())
         if len(forces) == 1:
             builder.Connect(forces[0], plant.get_applied_generalized_force_input_port())
@@ -349,10 +378,14 @@ class PlantFaults:
         validate_faults(config)
         built, wanted = fault_structure(self.config), fault_structure(config)
         if built != wanted:
-            field = next(f.name for f in dataclasses.fields(FaultConfig) if getattr(built, f.name) != getattr(wanted, f.name))
-            raise ValueError(f"faults.{field}: this closed loop was built with {field} = "
-                             f"{getattr(self.config, field)!r}, which fixes its structure; got {getattr(config, field)!r} "
-                             f"(build a new closed loop)")
+            field = next(
+                f.name for f in dataclasses.fields(FaultConfig) if getattr(built, f.name) != getattr(wanted, f.name)
+            )
+            raise ValueError(
+                f"faults.{field}: this closed loop was built with {field} = "
+                f"{getattr(self.config, field)!r}, which fixes its structure; got {getattr(config, field)!r} "
+                f"(build a new closed loop)"
+            )
         pc = plant.GetMyMutableContextFromRoot(root_context)
         factor = config.link_mass_scale / self.config.link_mass_scale
         for body in self._links:  # every arm link: a denser link of the same shape

@@ -121,8 +121,11 @@ class FuzzyNetwork:
         self._contract = []
         for i in range(self.m):
             others = [f"z{letters[l]}" for l in range(self.m) if l != i]
-            self._contract.append(f"{self._group_subscripts}," + ",".join(others) + f"->z{letters[i]}" if others
-                                  else f"{self._group_subscripts}->z{letters[i]}")
+            self._contract.append(
+                f"{self._group_subscripts}," + ",".join(others) + f"->z{letters[i]}"
+                if others
+                else f"{self._group_subscripts}->z{letters[i]}"
+            )
 
     # ------------------------------------------------------------------ helpers
     def scaled_inputs(self, chi: np.ndarray) -> np.ndarray:
@@ -138,7 +141,7 @@ class FuzzyNetwork:
         P = _as_array(p).reshape(NUM_SIGNALS, self.params_per_group)
         D = _as_array(delta).reshape(NUM_SIGNALS, self.params_per_group)
         U = P - D * np.repeat(X, self.rules_per_input, axis=1)  # (68)
-        return X, [U[:, self._offsets[i]:self._offsets[i + 1]] for i in range(self.m)]
+        return X, [U[:, self._offsets[i] : self._offsets[i + 1]] for i in range(self.m)]
 
     def _outer(self, factors: list[np.ndarray]) -> np.ndarray:
         """Group-wise outer product of per-input (5, Lambda_i) arrays -> (5, Lambda_1, ...)."""
@@ -180,8 +183,7 @@ class FuzzyNetwork:
                 DD[groups, :, groups, self._offsets[i] + j] = -X[:, i][:, None] * col
         return Dp.reshape(self.a, self.b), DD.reshape(self.a, self.b)
 
-    def afl_terms(self, w: np.ndarray, p: np.ndarray, delta: np.ndarray, chi: np.ndarray,
-                  r: np.ndarray) -> AflTerms:
+    def afl_terms(self, w: np.ndarray, p: np.ndarray, delta: np.ndarray, chi: np.ndarray, r: np.ndarray) -> AflTerms:
         """Everything (15)-(18) need, without forming the ``a x b`` Jacobians.
 
         Uses ``(dphi/dp) p + (dphi/dDelta) Delta = sum_i (u_i phi'(u_i)) prod_{l != i} mu_l``
@@ -220,7 +222,7 @@ class FuzzyNetwork:
         multi = np.array(np.unravel_index(np.arange(P), self.rules_per_input)).T  # (P, m), C order
         param = np.zeros((self.a, self.m), dtype=int)
         for s in range(NUM_SIGNALS):
-            param[s * P:(s + 1) * P] = s * S + self._offsets[:-1][None, :] + multi
+            param[s * P : (s + 1) * P] = s * S + self._offsets[:-1][None, :] + multi
         return param
 
     def parameter_input_index(self) -> np.ndarray:
@@ -229,11 +231,12 @@ class FuzzyNetwork:
         for s in range(NUM_SIGNALS):
             for l in range(self.m):
                 lo = s * self.params_per_group + self._offsets[l]
-                idx[lo:lo + self.rules_per_input[l]] = s * self.m + l
+                idx[lo : lo + self.rules_per_input[l]] = s * self.m + l
         return idx
 
-    def evaluate_batch(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate_batch(
+        self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``phi`` (69) at ``N`` inputs ``chi`` ``(N, 5 m)`` and its local partials: returns
         ``phi (N, a)``, ``dphi_i / dp_{param[i, l]}`` ``(N, a, m)`` and
         ``dphi_i / dDelta_{param[i, l]}`` ``(N, a, m)`` (``param`` of

@@ -84,8 +84,18 @@ class AflKernelParams:
     fixed: np.ndarray
 
     @staticmethod
-    def make(rules_per_input, num_joints: int, adapt_mfs: bool, gains, input_scaling, lower, upper, layer,
-             fixed_p=None, fixed_delta=None) -> "AflKernelParams":
+    def make(
+        rules_per_input,
+        num_joints: int,
+        adapt_mfs: bool,
+        gains,
+        input_scaling,
+        lower,
+        upper,
+        layer,
+        fixed_p=None,
+        fixed_delta=None,
+    ) -> "AflKernelParams":
         """Packs the constants; ``gains = (Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p)``."""
         rules = [int(k) for k in rules_per_input]
         ip = np.array([len(rules), int(num_joints), 1 if adapt_mfs else 0] + rules, dtype=np.int64)
@@ -377,7 +387,7 @@ def afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, iparams, fpa
     for k in range(3 * m):
         chi[2 * m + k] = desired[k]
     u = np.empty(n)
-    _afl_core(theta, chi, r, iparams, fp, bounds, fixed, u, out[n + 3:])
+    _afl_core(theta, chi, r, iparams, fp, bounds, fixed, u, out[n + 3 :])
     ee = 0.0
     for i in range(m):
         ee += e[i] * e[i]
@@ -447,8 +457,11 @@ def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
         if k > 0:  # R_WF_k = R_WM_{k-1} R_c[k-1]
             for i in range(3):
                 for j in range(3):
-                    T[i, j] = R[i, 0] * cf[orc + 9 * (k - 1) + j] + R[i, 1] * cf[orc + 9 * (k - 1) + 3 + j] \
+                    T[i, j] = (
+                        R[i, 0] * cf[orc + 9 * (k - 1) + j]
+                        + R[i, 1] * cf[orc + 9 * (k - 1) + 3 + j]
                         + R[i, 2] * cf[orc + 9 * (k - 1) + 6 + j]
+                    )
             for i in range(3):
                 for j in range(3):
                     R[i, j] = T[i, j]
@@ -553,8 +566,9 @@ STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR = 1.0, 0.0, -1.0
 
 
 @_jit
-def known_afl_controller(plant_state, desired, theta, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed,
-                         min_sigma, out):
+def known_afl_controller(
+    plant_state, desired, theta, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma, out
+):
     """The whole ``float`` known-Jacobian AFL controller in one call: the chain kinematics
     (:func:`chain_kinematics`), the law (7), (9) (:func:`known_jacobian_law`), the torque
     (15) with the AFL term and the projected (16)-(18) (:func:`afl_torque_step`).
@@ -593,8 +607,9 @@ def known_afl_controller(plant_state, desired, theta, K_r, alpha, gains, ci, cf,
         return
     ns = theta.shape[0]
     tmp = np.empty(n + 3 + ns)
-    afl_torque_step(theta, x, xdot, desired, law[:m], law[m:2 * m], J, K_r, gains, iparams, fparams, bounds, fixed,
-                    tmp)
+    afl_torque_step(
+        theta, x, xdot, desired, law[:m], law[m : 2 * m], J, K_r, gains, iparams, fparams, bounds, fixed, tmp
+    )
     for c in range(n):
         out[c] = tmp[c]
     out[o] = tmp[n]
@@ -605,8 +620,25 @@ def known_afl_controller(plant_state, desired, theta, K_r, alpha, gains, ci, cf,
 
 
 @_jit
-def sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed,
-                      min_sigma, period, delay, quadrature, out_state):
+def sampled_afl_euler(
+    state,
+    plant_state,
+    desired,
+    K_r,
+    alpha,
+    gains,
+    ci,
+    cf,
+    iparams,
+    fparams,
+    bounds,
+    fixed,
+    min_sigma,
+    period,
+    delay,
+    quadrature,
+    out_state,
+):
     """One sample of the sampled known-Jacobian AFL controller with the explicit Euler
     adaptation step, in one call: :func:`known_afl_controller` at the held sample, then
     ``theta_{k+1} = theta_k + T theta_dot`` and the held torque, ``r`` and ``sigma_min``
@@ -633,8 +665,9 @@ def sampled_afl_euler(state, plant_state, desired, K_r, alpha, gains, ci, cf, ip
     ne = state.shape[0] - 3 * n - 1 - 2 * quadrature
     o = 2 * (n + m)
     buf = np.empty(o + 4 + ne)
-    known_afl_controller(plant_state, desired, state[:ne], K_r, alpha, gains, ci, cf, iparams, fparams, bounds,
-                         fixed, min_sigma, buf)
+    known_afl_controller(
+        plant_state, desired, state[:ne], K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma, buf
+    )
     status = buf[o + 3]
     if status != STATUS_OK:
         return status
@@ -685,12 +718,20 @@ def warm_up() -> float:
                 arr.flags.writeable = writeable
             known_jacobian_law(xm, Jm, xm, np.zeros(3 * m), np.ones(m), np.empty(2 * m + 1))
         out = np.empty(2 + 3 + ns)
-        afl_torque_step(theta, x, xdot, np.zeros(6), np.zeros(2), np.zeros(2), J, np.ones(2), np.ones(6), ip, fp,
-                        bounds, fixed, out)
+        afl_torque_step(
+            theta, x, xdot, np.zeros(6), np.zeros(2), np.zeros(2), J, np.ones(2), np.ones(6), ip, fp, bounds, fixed, out
+        )
     # the one-call controller path (a 2-link revolute chain in the x-z plane)
     ci = np.array([2, 2, 2, 0, 1, 0, 1, 0, 0, 0, 2], dtype=np.int64)
-    cf = np.concatenate([np.eye(3).reshape(-1), np.zeros(3), np.tile([0.0, 1.0, 0.0], 2), np.eye(3).reshape(-1),
-                         [0.0, 0.0, -0.3, 0.0, 0.0, -0.25]])
+    cf = np.concatenate(
+        [
+            np.eye(3).reshape(-1),
+            np.zeros(3),
+            np.tile([0.0, 1.0, 0.0], 2),
+            np.eye(3).reshape(-1),
+            [0.0, 0.0, -0.3, 0.0, 0.0, -0.25],
+        ]
+    )
     x, xdot, J, q, v = np.empty(2), np.empty(2), np.empty((2, 2)), np.empty(2), np.empty(2)
     chain_kinematics(np.array([0.0, 1.5, 0.0, 0.0]), ci, cf, x, xdot, J, q, v)
     chain_task_error(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), ci, cf, np.empty(4))
@@ -699,11 +740,42 @@ def warm_up() -> float:
     for quadrature in (0, 1):
         size = ns + 7 + 2 * quadrature
         for st in (np.zeros(size), theta_state_view(size)):
-            sampled_afl_euler(st, np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), np.ones(2), np.ones(2), np.ones(6),
-                              ci, cf, ip, fp, bounds, fixed, 0.01, 1e-3, 0, quadrature, np.empty(size))
+            sampled_afl_euler(
+                st,
+                np.array([0.0, 1.5, 0.0, 0.0]),
+                np.zeros(6),
+                np.ones(2),
+                np.ones(2),
+                np.ones(6),
+                ci,
+                cf,
+                ip,
+                fp,
+                bounds,
+                fixed,
+                0.01,
+                1e-3,
+                0,
+                quadrature,
+                np.empty(size),
+            )
     theta_view = theta.copy()
     theta_view.flags.writeable = False  # the controller passes a read-only view of its context's state
     for th in (theta, theta_view):
-        known_afl_controller(np.array([0.0, 1.5, 0.0, 0.0]), np.zeros(6), th, np.ones(2), np.ones(2), np.ones(6), ci,
-                             cf, ip, fp, bounds, fixed, 0.01, np.empty(2 * 4 + 4 + ns))
+        known_afl_controller(
+            np.array([0.0, 1.5, 0.0, 0.0]),
+            np.zeros(6),
+            th,
+            np.ones(2),
+            np.ones(2),
+            np.ones(6),
+            ci,
+            cf,
+            ip,
+            fp,
+            bounds,
+            fixed,
+            0.01,
+            np.empty(2 * 4 + 4 + ns),
+        )
     return time.perf_counter() - t0

@@ -55,8 +55,14 @@ class EndEffectorKinematics:
             an arm moving in the world x-z plane).
     """
 
-    def __init__(self, plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
-                 p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2)):
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        joints: Sequence[Joint],
+        frame_E: Frame,
+        p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+        task_axes: Sequence[int] = (0, 2),
+    ):
         if not isinstance(plant, tuple(MultibodyPlant_[T] for (T,) in MultibodyPlant_.param_list)):
             raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
         if not plant.is_finalized():
@@ -117,8 +123,9 @@ class EndEffectorKinematics:
         if self._autodiff is None:
             plant_ad = self.plant.ToAutoDiffXd()
             joints = [plant_ad.get_joint(j.index()) for j in self.joints]
-            self._autodiff = EndEffectorKinematics(plant_ad, joints, plant_ad.get_frame(self.frame_E.index()),
-                                                   self.p_EP.reshape(3), self.task_axes)
+            self._autodiff = EndEffectorKinematics(
+                plant_ad, joints, plant_ad.get_frame(self.frame_E.index()), self.p_EP.reshape(3), self.task_axes
+            )
         return self._autodiff
 
     def chain_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -154,8 +161,9 @@ class EndEffectorKinematics:
         q_all = plant_state[:nq]
         v_all = plant_state[nq:]
         p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
-        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
-                                                    self._world, self._world)
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP, self._world, self._world
+        )
         J_task = Jv[self._axes_sel]
         meas = TaskMeasurement(
             q=q_all[self._q_sel].copy(),
@@ -170,18 +178,23 @@ class EndEffectorKinematics:
         self._last_measurement = meas
         return meas
 
-
     def _measure_any(self, plant_state: np.ndarray) -> TaskMeasurement:
         """:meth:`measure` for a non-``float`` plant (no memo, no read-only flags)."""
         plant, ctx = self.plant, self._context
         plant.SetPositionsAndVelocities(ctx, plant_state)
-        v_all = plant_state[self._nq:]
+        v_all = plant_state[self._nq :]
         p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
-        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
-                                                    self._world, self._world)
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP, self._world, self._world
+        )
         J_task = Jv[self.task_axes]
-        return TaskMeasurement(q=plant_state[self.q_index], v=v_all[self.v_index], x=p_WP[self.task_axes],
-                               xdot=J_task @ v_all, J=J_task[:, self.v_index])
+        return TaskMeasurement(
+            q=plant_state[self.q_index],
+            v=v_all[self.v_index],
+            x=p_WP[self.task_axes],
+            xdot=J_task @ v_all,
+            J=J_task[:, self.v_index],
+        )
 
 
 def _pack_chain(kin: EndEffectorKinematics):
@@ -192,18 +205,33 @@ def _pack_chain(kin: EndEffectorKinematics):
 
     try:
         joints, axes, prismatic, R_WF1, p_WF1, R_c, offsets, rows = _serial_structure(
-            kin.plant, kin.joints, kin.frame_E, kin.p_EP.reshape(3), kin.task_axes)
+            kin.plant, kin.joints, kin.frame_E, kin.p_EP.reshape(3), kin.task_axes
+        )
     except ValueError:
         return None
     path = [j for j in _path_joints(kin.plant, kin.frame_E) if j.num_velocities() > 0]
     if any(j.type_name() not in ("revolute", "prismatic") for j in path) or any(
-            j.type_name() not in ("revolute", "prismatic", "weld") for j in _path_joints(kin.plant, kin.frame_E)):
+        j.type_name() not in ("revolute", "prismatic", "weld") for j in _path_joints(kin.plant, kin.frame_E)
+    ):
         return None
     n, m = len(joints), len(rows)
-    ci = np.array([n, m, kin._nq] + [j.position_start() for j in joints] + [j.velocity_start() for j in joints]
-                  + [int(b) for b in prismatic] + list(rows), dtype=np.int64)
-    cf = np.concatenate([np.asarray(R_WF1, float).reshape(-1), np.asarray(p_WF1, float), axes.reshape(-1),
-                         np.asarray(R_c, float).reshape(-1), np.asarray(offsets, float).reshape(-1)])
+    ci = np.array(
+        [n, m, kin._nq]
+        + [j.position_start() for j in joints]
+        + [j.velocity_start() for j in joints]
+        + [int(b) for b in prismatic]
+        + list(rows),
+        dtype=np.int64,
+    )
+    cf = np.concatenate(
+        [
+            np.asarray(R_WF1, float).reshape(-1),
+            np.asarray(p_WF1, float),
+            axes.reshape(-1),
+            np.asarray(R_c, float).reshape(-1),
+            np.asarray(offsets, float).reshape(-1),
+        ]
+    )
     return ci, np.ascontiguousarray(cf)
 
 
@@ -241,6 +269,8 @@ def check_serial_path(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: F
     path = _path_joints(plant, frame_E)
     movable = [j for j in path if j.num_velocities() > 0]
     if [int(j.index()) for j in movable] != [int(j.index()) for j in joints]:
-        raise ValueError(f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
-                         f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
-                         f"{[j.name() for j in movable]}")
+        raise ValueError(
+            f"joints: the driven joints {[j.name() for j in joints]} must be exactly the movable "
+            f"joints on the serial path world -> '{frame_E.name()}', base to tip: "
+            f"{[j.name() for j in movable]}"
+        )

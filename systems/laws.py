@@ -82,8 +82,15 @@ class TaskLaw(Protocol):
         """Projection box of the law's state (``None``: no bounded state)."""
         ...
 
-    def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float, params: np.ndarray | None = None) -> LawOutput:
+    def evaluate(
+        self,
+        meas: TaskMeasurement,
+        x_d: np.ndarray,
+        xdot_d: np.ndarray,
+        theta: np.ndarray,
+        time: float,
+        params: np.ndarray | None = None,
+    ) -> LawOutput:
         """``e``, ``r``, ``J_e`` and the law-state derivative at one evaluation.
 
         Written in numpy operations that work for every scalar type the controller is
@@ -94,8 +101,9 @@ class TaskLaw(Protocol):
         """
         ...
 
-    def evaluate_float(self, meas: TaskMeasurement, desired: np.ndarray, theta: np.ndarray, time: float,
-                       params: np.ndarray) -> LawOutput:
+    def evaluate_float(
+        self, meas: TaskMeasurement, desired: np.ndarray, theta: np.ndarray, time: float, params: np.ndarray
+    ) -> LawOutput:
         """The same numbers as :meth:`evaluate` for ``float`` inputs, by the law's fastest
         path (``desired = [x_d; xdot_d; xddot_d]``). May return ``None`` to hand the
         evaluation to :meth:`evaluate` (which raises the informative errors)."""
@@ -125,7 +133,7 @@ class TaskLawBase:
     def evaluate_float(self, meas, desired, theta, time, params=None) -> LawOutput:
         """:meth:`evaluate` on the split ``desired`` with the context's ``params`` (no compiled path)."""
         m = len(desired) // 3
-        return self.evaluate(meas, desired[:m], desired[m:2 * m], theta, time, params)
+        return self.evaluate(meas, desired[:m], desired[m : 2 * m], theta, time, params)
 
 
 def task_space_torque(J_e: np.ndarray, e: np.ndarray, K_r: np.ndarray, r: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -180,7 +188,7 @@ def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
             y[i] = y[i] - f * y[k]
     x = np.empty(n, dtype=object)
     for k in range(n - 1, -1, -1):
-        x[k] = (y[k] - M[k, k + 1:] @ x[k + 1:]) / M[k, k] if k < n - 1 else y[k] / M[k, k]
+        x[k] = (y[k] - M[k, k + 1 :] @ x[k + 1 :]) / M[k, k] if k < n - 1 else y[k] / M[k, k]
     return x
 
 
@@ -224,7 +232,8 @@ def check_singularity(J: np.ndarray, threshold: float, time: float, q: np.ndarra
     if not s >= threshold:
         raise SingularConfigurationError(
             f"sigma_min({name}) = {s:.3g} fell below min_sigma_J = {threshold:g} at t = {time:.6g} s, "
-            f"q = {np.array2string(values(q), precision=4)} rad (configuration near a kinematic singularity)")
+            f"q = {np.array2string(values(q), precision=4)} rad (configuration near a kinematic singularity)"
+        )
     return s
 
 
@@ -241,8 +250,10 @@ class KnownJacobianLaw(TaskLawBase):
 
     def __init__(self, config: AflConfig, num_joints: int, num_task: int):
         if num_joints != num_task:
-            raise ValueError(f"task Jacobian must be square for the known-Jacobian controller: {num_task} task "
-                             f"coordinates but {num_joints} driven joints (use the redundant controller)")
+            raise ValueError(
+                f"task Jacobian must be square for the known-Jacobian controller: {num_task} task "
+                f"coordinates but {num_joints} driven joints (use the redundant controller)"
+            )
         self.alpha = np.asarray(config.alpha, dtype=float)
         self.min_sigma = float(config.min_sigma_J)
         self.parameter_names = tuple(f"alpha[{i}]" for i in range(num_task))
@@ -254,8 +265,15 @@ class KnownJacobianLaw(TaskLawBase):
         """``alpha``, shape ``(m,)``."""
         return self.alpha.copy()
 
-    def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float, params: np.ndarray | None = None) -> LawOutput:
+    def evaluate(
+        self,
+        meas: TaskMeasurement,
+        x_d: np.ndarray,
+        xdot_d: np.ndarray,
+        theta: np.ndarray,
+        time: float,
+        params: np.ndarray | None = None,
+    ) -> LawOutput:
         """(7), (9) in numpy, any scalar type (see :class:`TaskLaw`)."""
         alpha = self.alpha if params is None else params
         J = meas.J
@@ -265,8 +283,14 @@ class KnownJacobianLaw(TaskLawBase):
         r = solve_small(J, rhs) - meas.v  # (9); Cramer's rule for 2 x 2
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)
 
-    def evaluate_float(self, meas: TaskMeasurement, desired: np.ndarray, theta: np.ndarray, time: float,
-                       params: np.ndarray | None = None) -> LawOutput | None:
+    def evaluate_float(
+        self,
+        meas: TaskMeasurement,
+        desired: np.ndarray,
+        theta: np.ndarray,
+        time: float,
+        params: np.ndarray | None = None,
+    ) -> LawOutput | None:
         """(7), (9) by :func:`safl.systems.fuzzy_kernels.known_jacobian_law` (any ``n = m``);
         ``None`` (use :meth:`evaluate`) near a singularity or without numba."""
         if self._kernel is None:
@@ -277,7 +301,7 @@ class KnownJacobianLaw(TaskLawBase):
         s = out[2 * m]
         if not s >= self.min_sigma:
             return None
-        return LawOutput(e=out[:m], r=out[m:2 * m], J_e=meas.J, theta_dot=_EMPTY, sigma_min=float(s))
+        return LawOutput(e=out[:m], r=out[m : 2 * m], J_e=meas.J, theta_dot=_EMPTY, sigma_min=float(s))
 
 
 _EMPTY = np.zeros(0)

@@ -38,11 +38,17 @@ from safl.systems.projection import BoxBounds
 
 
 #: (attribute, port name, is input) of the shared interface.
-PORTS = (("_state_port", "estimated_state", True), ("_desired_port", "desired_trajectory", True),
-         ("_actuation_port", "actuation", False), ("_error_port", "task_error", False),
-         ("_r_port", "r", False), ("_x_port", "task_position", False),
-         ("_estimates_port", "estimates", False), ("_norms_port", "squared_norms", False),
-         ("_sigma_port", "sigma_min", False))
+PORTS = (
+    ("_state_port", "estimated_state", True),
+    ("_desired_port", "desired_trajectory", True),
+    ("_actuation_port", "actuation", False),
+    ("_error_port", "task_error", False),
+    ("_r_port", "r", False),
+    ("_x_port", "task_position", False),
+    ("_estimates_port", "estimates", False),
+    ("_norms_port", "squared_norms", False),
+    ("_sigma_port", "sigma_min", False),
+)
 
 
 class TaskSpacePorts:
@@ -97,8 +103,11 @@ def combined_bounds(*parts: BoxBounds | None) -> BoxBounds | None:
     parts = [b for b in parts if b is not None]
     if not parts:
         return None
-    return BoxBounds(np.concatenate([b.lower for b in parts]), np.concatenate([b.upper for b in parts]),
-                     np.concatenate([b.layer for b in parts]))
+    return BoxBounds(
+        np.concatenate([b.lower for b in parts]),
+        np.concatenate([b.upper for b in parts]),
+        np.concatenate([b.layer for b in parts]),
+    )
 
 
 class LawCompensatorPorts(TaskSpacePorts):
@@ -106,8 +115,7 @@ class LawCompensatorPorts(TaskSpacePorts):
     ``TaskSpaceController`` and the ``SampledTaskSpaceController``): the optional
     ``measured_task_state`` input and the estimate vector ``[compensator; law]``."""
 
-    def _set_up_parts(self, kinematics, law, compensator, K_r, seed: int,
-                      initial_estimates: np.ndarray | None) -> None:
+    def _set_up_parts(self, kinematics, law, compensator, K_r, seed: int, initial_estimates: np.ndarray | None) -> None:
         """Stores the parts, checks ``K_r`` (shape ``(n,)``, positive) and sets the default
         estimates ``_x0``: ``initial_estimates`` if given, else drawn from ``seed``."""
         self.kinematics = kinematics
@@ -139,11 +147,16 @@ class LawCompensatorPorts(TaskSpacePorts):
         self._law_param_names = tuple(self.law.parameter_names)
         self._comp_param_names = tuple(self.compensator.parameter_names)
         self.K_r_parameter_index = self.DeclareNumericParameter(vector_type(self.K_r))
-        self.law_parameter_index = self.DeclareNumericParameter(
-            vector_type(np.asarray(self.law.default_parameters(), float))) if self._law_param_names else None
-        self.compensator_parameter_index = self.DeclareNumericParameter(
-            vector_type(np.asarray(self.compensator.default_parameters(), float))) if self._comp_param_names \
+        self.law_parameter_index = (
+            self.DeclareNumericParameter(vector_type(np.asarray(self.law.default_parameters(), float)))
+            if self._law_param_names
             else None
+        )
+        self.compensator_parameter_index = (
+            self.DeclareNumericParameter(vector_type(np.asarray(self.compensator.default_parameters(), float)))
+            if self._comp_param_names
+            else None
+        )
 
     def _gain_parameters(self, context):
         """``(K_r, law parameters or None, compensator parameters or None)`` from ``context``
@@ -207,8 +220,9 @@ class LawCompensatorPorts(TaskSpacePorts):
     def get_input_port_measured_task_state(self):
         """The optional ``measured_task_state`` input (``measured_task_input=True`` only)."""
         if self._task_port is None:
-            raise ValueError(f"measured_task_state: controller '{self.get_name()}' was built without "
-                             f"measured_task_input=True")
+            raise ValueError(
+                f"measured_task_state: controller '{self.get_name()}' was built without measured_task_input=True"
+            )
         return self._task_port
 
     def initial_estimates(self) -> np.ndarray:

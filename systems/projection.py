@@ -56,8 +56,10 @@ class BoxBounds:
         if np.any(eps <= 0):
             raise ValueError(f"{name}: boundary layer width must be > 0, got {layer}")
         if np.any(hi - lo <= 2 * eps):
-            raise ValueError(f"{name}: need upper - lower > 2 * layer (a non-empty inner set), "
-                             f"got lower={lower}, upper={upper}, layer={layer}")
+            raise ValueError(
+                f"{name}: need upper - lower > 2 * layer (a non-empty inner set), "
+                f"got lower={lower}, upper={upper}, layer={layer}"
+            )
         return BoxBounds(lo, hi, eps)
 
     def contains(self, theta: np.ndarray, tol: float = 0.0) -> bool:

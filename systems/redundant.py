@@ -102,8 +102,10 @@ class RedundantLaw(TaskLawBase):
     def __init__(self, config: AflConfig, kinematics, subtask: SubtaskConfig | None = None):
         n, m = kinematics.num_joints, kinematics.num_task
         if not n > m:
-            raise ValueError(f"law 'redundant': needs more driven joints than task coordinates (n > m, Appendix A), "
-                             f"got n = {n} joints and m = {m} task coordinates (use law 'known' for n == m)")
+            raise ValueError(
+                f"law 'redundant': needs more driven joints than task coordinates (n > m, Appendix A), "
+                f"got n = {n} joints and m = {m} task coordinates (use law 'known' for n == m)"
+            )
         subtask = SubtaskConfig() if subtask is None else subtask
         validate_subtask_config(subtask)
         alpha = np.asarray(config.alpha, dtype=float)
@@ -130,9 +132,11 @@ class RedundantLaw(TaskLawBase):
             y_s, J_s, _, _ = subtask_function(self.objective, self.c_s, q, J)  # (61), (62)
             return y_s, J_s
         if not isinstance(self.objective, JointLimitObjective):
-            raise ValueError(f"law 'redundant': the subtask objective '{self.objective.name}' supports only float "
-                             f"(its gradient needs second derivatives of the kinematics); use 'joint_limits' or "
-                             f"k_s = 0 for AutoDiffXd")
+            raise ValueError(
+                f"law 'redundant': the subtask objective '{self.objective.name}' supports only float "
+                f"(its gradient needs second derivatives of the kinematics); use 'joint_limits' or "
+                f"k_s = 0 for AutoDiffXd"
+            )
         lo, hi = self.objective.lower, self.objective.upper
         scale = 4.0 / ((hi - lo) ** 2 * lo.size)
         psi = np.sum(scale * (q - lo) * (hi - q))
@@ -154,16 +158,24 @@ class RedundantLaw(TaskLawBase):
             g = np.zeros(self.n)
         return RedundantTerms(J_pinv=J_pinv, N=N, g=g, y_s=y_s, J_s=J_s, psi=psi)
 
-    def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float, params: np.ndarray | None = None) -> LawOutput:
+    def evaluate(
+        self,
+        meas: TaskMeasurement,
+        x_d: np.ndarray,
+        xdot_d: np.ndarray,
+        theta: np.ndarray,
+        time: float,
+        params: np.ndarray | None = None,
+    ) -> LawOutput:
         """(54), (56), (60)-(62) in numpy (any scalar type; see the class docstring)."""
-        alpha, k_s = (self.alpha, self.k_s) if params is None else (params[:self.m], params[self.m])
+        alpha, k_s = (self.alpha, self.k_s) if params is None else (params[: self.m], params[self.m])
         J = meas.J
         J_pinv, s = pseudoinverse(J)  # (54)
         if not s >= self.min_sigma:
             raise SingularConfigurationError(
                 f"sigma_min(J) = {s:.3g} fell below min_sigma_J = {self.min_sigma:g} at t = {time:.6g} s, "
-                f"q = {np.array2string(values(meas.q), precision=4)} rad (near a kinematic singularity)")
+                f"q = {np.array2string(values(meas.q), precision=4)} rad (near a kinematic singularity)"
+            )
         e = x_d - meas.x  # (7)
         N = self._I - J_pinv @ J
         if self.k_s > 0.0:  # k_s > 0 at construction declares the subtask on (its value may change)

@@ -110,10 +110,21 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             unknown ``scheme``, wrong ``K_r`` or ``initial_estimates`` shape.
     """
 
-    def __init__(self, kinematics: EndEffectorKinematics, law: TaskLaw, compensator: Compensator, K_r, *,
-                 period_s: float = 1e-3, delay_samples: int = 0, scheme: str = "euler",
-                 initial_estimates: np.ndarray | None = None, seed: int = 0, measured_task_input: bool = False,
-                 quadrature: bool = False):
+    def __init__(
+        self,
+        kinematics: EndEffectorKinematics,
+        law: TaskLaw,
+        compensator: Compensator,
+        K_r,
+        *,
+        period_s: float = 1e-3,
+        delay_samples: int = 0,
+        scheme: str = "euler",
+        initial_estimates: np.ndarray | None = None,
+        seed: int = 0,
+        measured_task_input: bool = False,
+        quadrature: bool = False,
+    ):
         LeafSystem.__init__(self)
         _check_sampling(period_s, delay_samples)
         if scheme not in SCHEMES:
@@ -136,8 +147,11 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         # with the gains the parts were built with (this controller declares no parameters)
         self._fused = fused_arguments(self)
         if self._fused is not None:
-            self._fused_gains = (np.array(self.K_r, dtype=float), np.array(law.default_parameters(), dtype=float),
-                                 np.array(compensator.kernel_gains(None), dtype=float))
+            self._fused_gains = (
+                np.array(self.K_r, dtype=float),
+                np.array(law.default_parameters(), dtype=float),
+                np.array(compensator.kernel_gains(None), dtype=float),
+            )
             self._o_dot = 2 * (n + m) + 4  # start of theta_dot in the kernel's output
         # the arguments of sampled_afl_euler after (state, plant_state, desired), when an Euler
         # update is that one compiled call (the fused path; the periodic update also needs no
@@ -145,8 +159,19 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._euler_args = None
         if self._fused is not None and scheme == "euler":
             _, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
-            self._euler_args = (*self._fused_gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma,
-                                self.period_s, self.delay_samples, int(quadrature))
+            self._euler_args = (
+                *self._fused_gains,
+                ci,
+                cf,
+                iparams,
+                fparams,
+                bounds,
+                fixed,
+                min_sigma,
+                self.period_s,
+                self.delay_samples,
+                int(quadrature),
+            )
         self._chain = None if measured_task_input else kinematics.chain_arrays()  # for task_error
         xd0 = np.concatenate([x0, np.zeros(3 * n), [np.nan], np.zeros(2 if quadrature else 0)])
         self._xd = self.DeclareDiscreteState(BasicVector(xd0))
@@ -160,37 +185,61 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._meas_cache = self.DeclareCacheEntry(
             "measured_error",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_meas),
-            {self.all_input_ports_ticket()})
+            {self.all_input_ports_ticket()},
+        )
         held = {self.xd_ticket()}
         self._actuation_port = self.DeclareStateOutputPort("actuation", self._tau_group)
         self._error_port = self.DeclareVectorOutputPort(
-            "task_error", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).e),
-            {self.all_input_ports_ticket()})
+            "task_error", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).e), {self.all_input_ports_ticket()}
+        )
         self._r_port = self.DeclareVectorOutputPort(
-            "r", n, lambda c, o: o.SetFromVector(self._held(c)[self._i_r:self._i_sigma]), held)
+            "r", n, lambda c, o: o.SetFromVector(self._held(c)[self._i_r : self._i_sigma]), held
+        )
         self._x_port = self.DeclareVectorOutputPort(
-            "task_position", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).x),
-            {self.all_input_ports_ticket()})
+            "task_position",
+            m,
+            lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).x),
+            {self.all_input_ports_ticket()},
+        )
         self._estimates_port = self.DeclareVectorOutputPort(
-            "estimates", ne, lambda c, o: o.SetFromVector(self._held(c)[:ne]), held)
+            "estimates", ne, lambda c, o: o.SetFromVector(self._held(c)[:ne]), held
+        )
         self._norms_port = self.DeclareVectorOutputPort(
-            "squared_norms", 2, self._calc_norms, {self.all_input_ports_ticket(), self.xd_ticket()})
+            "squared_norms", 2, self._calc_norms, {self.all_input_ports_ticket(), self.xd_ticket()}
+        )
         self._sigma_port = self.DeclareVectorOutputPort(
-            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[self._i_sigma]), held)
+            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[self._i_sigma]), held
+        )
         self._quadrature_port = None
         if quadrature:
             self._quadrature_port = self.DeclareVectorOutputPort(
-                "quadrature", 2, lambda c, o: o.SetFromVector(self._held(c)[self._i_quad:self._i_quad + 2]), held)
+                "quadrature", 2, lambda c, o: o.SetFromVector(self._held(c)[self._i_quad : self._i_quad + 2]), held
+            )
 
     @classmethod
-    def from_continuous(cls, controller, *, period_s: float = 1e-3, delay_samples: int = 0,
-                        scheme: str = "euler", quadrature: bool = False) -> "SampledTaskSpaceController":
+    def from_continuous(
+        cls,
+        controller,
+        *,
+        period_s: float = 1e-3,
+        delay_samples: int = 0,
+        scheme: str = "euler",
+        quadrature: bool = False,
+    ) -> "SampledTaskSpaceController":
         """The sampled twin of a ``TaskSpaceController``: same law, compensator, gains and
         initial estimates."""
-        s = cls(controller.kinematics, controller.law, controller.compensator, controller.K_r,
-                period_s=period_s, delay_samples=delay_samples, scheme=scheme,
-                initial_estimates=controller.initial_estimates(),
-                measured_task_input=getattr(controller, "has_measured_task_input", False), quadrature=quadrature)
+        s = cls(
+            controller.kinematics,
+            controller.law,
+            controller.compensator,
+            controller.K_r,
+            period_s=period_s,
+            delay_samples=delay_samples,
+            scheme=scheme,
+            initial_estimates=controller.initial_estimates(),
+            measured_task_input=getattr(controller, "has_measured_task_input", False),
+            quadrature=quadrature,
+        )
         s.set_name(f"sampled_{controller.get_name()}")
         return s
 
@@ -211,13 +260,13 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         if state.shape != (size,):
             raise ValueError(f"state: expected shape ({size},) (the layout of systems/sampled.py), got {state.shape}")
         context.get_mutable_discrete_state(self._xd).SetFromVector(state)
-        context.get_mutable_discrete_state(self._tau_group).SetFromVector(state[self._i_tau:self._i_pend])
+        context.get_mutable_discrete_state(self._tau_group).SetFromVector(state[self._i_tau : self._i_pend])
 
     def write_estimates(self, context, theta: np.ndarray) -> None:
         """Sets the estimates (the first ``num_estimates`` entries of the discrete state) in
         this controller's ``context``; the held torques and the rest are kept."""
         xd = context.get_discrete_state(self._xd).CopyToVector()
-        xd[:self.num_estimates] = theta
+        xd[: self.num_estimates] = theta
         context.get_mutable_discrete_state(self._xd).SetFromVector(xd)
 
     def _held(self, context) -> np.ndarray:
@@ -227,8 +276,9 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         if self._chain is not None:  # compiled kinematics (no external sensor)
             m = self.num_task
             out = np.empty(2 * m)
-            chain_task_error(self._state_port.Eval(context), self._desired_port.Eval(context), self._chain[0],
-                             self._chain[1], out)
+            chain_task_error(
+                self._state_port.Eval(context), self._desired_port.Eval(context), self._chain[0], self._chain[1], out
+            )
             abstract_value.set_value(_Meas(e=out[:m], x=out[m:]))
             return
         meas = self.kinematics.measure(self._state_port.Eval(context))
@@ -239,16 +289,23 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     def _calc_norms(self, context, output):
         if self._chain is not None:  # one compiled call, written into the output (no measurement cache entry)
-            chain_squared_norms(self._state_port.Eval(context), self._desired_port.Eval(context), self._held(context),
-                                self._i_tau, self._chain[0], self._chain[1], output.get_mutable_value())
+            chain_squared_norms(
+                self._state_port.Eval(context),
+                self._desired_port.Eval(context),
+                self._held(context),
+                self._i_tau,
+                self._chain[0],
+                self._chain[1],
+                output.get_mutable_value(),
+            )
             return
         e = self._meas_cache.Eval(context).e
-        tau = self._held(context)[self._i_tau:self._i_pend]
+        tau = self._held(context)[self._i_tau : self._i_pend]
         output.SetFromVector(np.array([e @ e, tau @ tau]))
 
     def _rhs(self, theta, meas, x_d, xdot_d, xddot_d, t):
         """Torque, ``d theta / dt`` and the law output at the held sample."""
-        law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc:], t)
+        law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc :], t)
         chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
         u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
         tau = task_space_torque(law.J_e, law.e, self.K_r, law.r, u)  # (15), (42), (58)
@@ -285,10 +342,10 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         new = np.empty_like(state)
         new[:ne] = theta_next
-        new[self._i_tau:self._i_pend] = out[:n] if self.delay_samples == 0 else state[self._i_pend:self._i_pend + n]
-        new[self._i_pend:self._i_pend + n] = out[:n]
+        new[self._i_tau : self._i_pend] = out[:n] if self.delay_samples == 0 else state[self._i_pend : self._i_pend + n]
+        new[self._i_pend : self._i_pend + n] = out[:n]
         m = self.num_task
-        new[self._i_r:self._i_sigma] = out[n + m:2 * n + m]
+        new[self._i_r : self._i_sigma] = out[n + m : 2 * n + m]
         new[self._i_sigma] = out[2 * (n + m) + 2]
         if self.has_quadrature:
             self._advance_quadrature(state, out[2 * (n + m)], new)
@@ -298,12 +355,18 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         """``new``'s running integrals: ``state``'s plus the sample ``[t_k, t_k + T]``
         (the sampled ``|e_k|^2`` and the torque ``state`` holds over it)."""
         i, T = self._i_quad, self.period_s
-        tau = state[self._i_tau:self._i_pend]
+        tau = state[self._i_tau : self._i_pend]
         new[i] = state[i] + T * e_squared
         new[i + 1] = state[i + 1] + T * float(tau @ tau)
 
-    def step(self, state: np.ndarray, plant_state: np.ndarray, desired: np.ndarray, t: float,
-             measured_task_state: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self,
+        state: np.ndarray,
+        plant_state: np.ndarray,
+        desired: np.ndarray,
+        t: float,
+        measured_task_state: np.ndarray | None = None,
+    ) -> np.ndarray:
         """One sample: the discrete state after the update at ``t`` (pure function; used by
         the periodic event and by tests). ``measured_task_state`` (``[x; xdot]``), if given,
         replaces the kinematics' ``x`` and ``xdot``. The ``float`` controller takes the
@@ -315,7 +378,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
                 return new
         m, T = self.num_task, self.period_s
         ne = self.num_estimates
-        x_d, xdot_d, xddot_d = desired[:m], desired[m:2 * m], desired[2 * m:]
+        x_d, xdot_d, xddot_d = desired[:m], desired[m : 2 * m], desired[2 * m :]
         meas = self.kinematics.measure(plant_state)
         if measured_task_state is not None:
             meas = with_task_state(meas, measured_task_state, m)
@@ -331,17 +394,19 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             k4 = self._rhs(theta + T * k3, meas, x_d, xdot_d, xddot_d, t)[1]
             theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(theta_next))):
-            raise RuntimeError(f"sampled controller diverged at t = {t:.6g} s: non-finite "
-                               f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate'} (q = {meas.q})")
+            raise RuntimeError(
+                f"sampled controller diverged at t = {t:.6g} s: non-finite "
+                f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate'} (q = {meas.q})"
+            )
         n = self.num_joints
         out = np.empty_like(state)
         out[:ne] = theta_next
         if self.delay_samples == 0:
-            out[self._i_tau:self._i_pend] = tau
+            out[self._i_tau : self._i_pend] = tau
         else:
-            out[self._i_tau:self._i_pend] = state[self._i_pend:self._i_pend + n]
-        out[self._i_pend:self._i_pend + n] = tau
-        out[self._i_r:self._i_sigma] = law.r
+            out[self._i_tau : self._i_pend] = state[self._i_pend : self._i_pend + n]
+        out[self._i_pend : self._i_pend + n] = tau
+        out[self._i_r : self._i_sigma] = law.r
         out[self._i_sigma] = law.sigma_min
         if self.has_quadrature:
             self._advance_quadrature(state, float(law.e @ law.e), out)
@@ -352,16 +417,22 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         args = self._euler_args
         if args is not None and self._task_port is None:  # the whole update compiled, into the next state
             new = discrete_state.get_mutable_value(self._i_xd)
-            status = sampled_afl_euler(context.get_discrete_state(self._xd).get_value(), self._state_port.Eval(context),
-                                       self._desired_port.Eval(context), *args, new)
+            status = sampled_afl_euler(
+                context.get_discrete_state(self._xd).get_value(),
+                self._state_port.Eval(context),
+                self._desired_port.Eval(context),
+                *args,
+                new,
+            )
             if status == STATUS_OK:
-                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self._i_tau:self._i_pend]
+                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self._i_tau : self._i_pend]
                 return _SUCCEEDED
         y = None if self._task_port is None else self._task_port.Eval(context)
-        new = self.step(self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context),
-                        context.get_time(), y)
+        new = self.step(
+            self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context), context.get_time(), y
+        )
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
-        discrete_state.get_mutable_vector(self._tau_group).SetFromVector(new[self._i_tau:self._i_pend])
+        discrete_state.get_mutable_vector(self._tau_group).SetFromVector(new[self._i_tau : self._i_pend])
         return EventStatus.Succeeded()
 
 
@@ -389,13 +460,14 @@ class SampleHold(LeafSystem):
         elif self.delay_samples == 0 or count < 2:
             output.SetFromVector(x[:n])
         else:
-            output.SetFromVector(x[n:2 * n])
+            output.SetFromVector(x[n : 2 * n])
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._xd).get_value()
         n = self.size
         discrete_state.get_mutable_vector(self._xd).SetFromVector(
-            np.concatenate([self._u.Eval(context), x[:n], [x[-1] + 1]]))
+            np.concatenate([self._u.Eval(context), x[:n], [x[-1] + 1]])
+        )
         return EventStatus.Succeeded()
 
 
@@ -414,8 +486,10 @@ class SampledStatelessController(TaskSpacePorts, Diagram):
     def __init__(self, controller, *, period_s: float = 1e-3, delay_samples: int = 0):
         Diagram.__init__(self)
         if getattr(controller, "num_estimates", 0):
-            raise ValueError(f"controller '{controller.get_name()}': has {controller.num_estimates} adaptive "
-                             f"states; use SampledTaskSpaceController")
+            raise ValueError(
+                f"controller '{controller.get_name()}': has {controller.num_estimates} adaptive "
+                f"states; use SampledTaskSpaceController"
+            )
         _check_sampling(period_s, delay_samples)
         self.inner = controller
         self.period_s, self.delay_samples = float(period_s), int(delay_samples)

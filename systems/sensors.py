@@ -47,16 +47,16 @@ switchable system (``SimToRealConfig``), inserted by
   is the ideal read-out that reproduces the default run.
 """
 
-
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from safl.systems.config import TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ
 
+
 def quantize(q: np.ndarray, bits: int) -> np.ndarray:
     """Mid-tread quantization of angles [rad] to ``2 pi / 2^bits``."""
-    res = 2.0 * np.pi / (2 ** bits)
+    res = 2.0 * np.pi / (2**bits)
     return res * np.round(np.asarray(q, dtype=float) / res)
 
 
@@ -71,7 +71,7 @@ class EncoderQuantizer(LeafSystem):
         if not (isinstance(bits, (int, np.integer)) and 1 <= bits <= 32):
             raise ValueError(f"bits: expected an integer in [1, 32], got {bits!r}")
         self.bits = int(bits)
-        self.resolution = 2.0 * np.pi / (2 ** self.bits)
+        self.resolution = 2.0 * np.pi / (2**self.bits)
         self.nq = int(num_positions)
         size = self.nq + int(num_velocities)
         self._in = self.DeclareVectorInputPort("state", size)
@@ -116,8 +116,9 @@ class VelocityEstimator(LeafSystem):
         nq = self.nq
         self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(2 * nq + 1)))
         self._in = self.DeclareVectorInputPort("measured_state", 2 * nq)
-        self._out = self.DeclareVectorOutputPort("estimated_state", 2 * nq, self._calc,
-                                                 {self.all_input_ports_ticket(), self.xd_ticket()})
+        self._out = self.DeclareVectorOutputPort(
+            "estimated_state", 2 * nq, self._calc, {self.all_input_ports_ticket(), self.xd_ticket()}
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._update)
 
     def get_input_port_measured_state(self):
@@ -138,7 +139,7 @@ class VelocityEstimator(LeafSystem):
     def _v(self, context):
         s = context.get_discrete_state(self._xd).get_value()
         q = self._in.Eval(context)[: self.nq]
-        return q, self.filter_step(s[: self.nq], s[self.nq:2 * self.nq], s[-1] > 0.5, q)
+        return q, self.filter_step(s[: self.nq], s[self.nq : 2 * self.nq], s[-1] > 0.5, q)
 
     def _calc(self, context, output):
         q, v = self._v(context)
@@ -209,10 +210,20 @@ class TaskSpaceSensor(LeafSystem):
 
     _BLOCK = 1024  # noise samples drawn per generator call
 
-    def __init__(self, plant, frame_E, p_EP=(0.0, 0.0, 0.0), task_axes=(0, 2), *,
-                 rate_hz: float = TASK_SENSOR_RATE_HZ, noise_std_x: float = TASK_SENSOR_NOISE_X_M,
-                 noise_std_xdot: float = TASK_SENSOR_NOISE_XDOT_MPS, bias_x=None, seed=0,
-                 continuous: bool = False):
+    def __init__(
+        self,
+        plant,
+        frame_E,
+        p_EP=(0.0, 0.0, 0.0),
+        task_axes=(0, 2),
+        *,
+        rate_hz: float = TASK_SENSOR_RATE_HZ,
+        noise_std_x: float = TASK_SENSOR_NOISE_X_M,
+        noise_std_xdot: float = TASK_SENSOR_NOISE_XDOT_MPS,
+        bias_x=None,
+        seed=0,
+        continuous: bool = False,
+    ):
         LeafSystem.__init__(self)
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz: must be a finite rate > 0 Hz, got {rate_hz}")
@@ -220,8 +231,9 @@ class TaskSpaceSensor(LeafSystem):
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: noise std must be finite and >= 0, got {v}")
         if continuous and (noise_std_x or noise_std_xdot):
-            raise ValueError(f"noise_std_x / noise_std_xdot: must be 0 in continuous mode, got "
-                             f"{noise_std_x}, {noise_std_xdot}")
+            raise ValueError(
+                f"noise_std_x / noise_std_xdot: must be 0 in continuous mode, got {noise_std_x}, {noise_std_xdot}"
+            )
         axes = [int(a) for a in task_axes]
         if len(axes) < 1 or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
             raise ValueError(f"task_axes: distinct world axes among 0, 1, 2, got {list(task_axes)}")
@@ -250,11 +262,13 @@ class TaskSpaceSensor(LeafSystem):
         self._in = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
         if self.continuous:
             self._out = self.DeclareVectorOutputPort(
-                "measured_task_state", 2 * m, lambda c, o: o.SetFromVector(self._biased_truth(self._in.Eval(c))))
+                "measured_task_state", 2 * m, lambda c, o: o.SetFromVector(self._biased_truth(self._in.Eval(c)))
+            )
             return
         self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(2 * m + 1)))
-        self._out = self.DeclareVectorOutputPort("measured_task_state", 2 * m, self._calc,
-                                                 {self.all_input_ports_ticket(), self.xd_ticket()})
+        self._out = self.DeclareVectorOutputPort(
+            "measured_task_state", 2 * m, self._calc, {self.all_input_ports_ticket(), self.xd_ticket()}
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._update)
 
     def get_input_port_plant_state(self):
@@ -272,9 +286,10 @@ class TaskSpaceSensor(LeafSystem):
         plant_state = np.asarray(plant_state, dtype=float)
         plant.SetPositionsAndVelocities(ctx, plant_state)
         p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]
-        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP,
-                                                    self._world, self._world)
-        return np.concatenate([p_WP[self.task_axes], Jv[self.task_axes] @ plant_state[self._nq:]])
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, self.frame_E, self.p_EP, self._world, self._world
+        )
+        return np.concatenate([p_WP[self.task_axes], Jv[self.task_axes] @ plant_state[self._nq :]])
 
     def noise(self, k: int) -> np.ndarray:
         """The noise added to sample ``k``, shape ``(2 m,)`` (a function of ``(seed, k)``)."""
@@ -308,5 +323,6 @@ class TaskSpaceSensor(LeafSystem):
         s = context.get_discrete_state(self._xd).get_value()
         k = int(s[-1])
         discrete_state.get_mutable_vector(self._xd).SetFromVector(
-            np.concatenate([self.sample(self._in.Eval(context), k), [k + 1]]))
+            np.concatenate([self.sample(self._in.Eval(context), k), [k + 1]])
+        )
         return EventStatus.Succeeded()

@@ -93,7 +93,7 @@ class SerialChain:
         B = np.zeros((3 * self.num_joints, self.num_links))
         col = 0
         for k, Bk in enumerate(self.bases):
-            B[3 * k:3 * k + 3, col:col + Bk.shape[1]] = Bk
+            B[3 * k : 3 * k + 3, col : col + Bk.shape[1]] = Bk
             col += Bk.shape[1]
         object.__setattr__(self, "_B", B)  # block-diagonal stack of the B_k, (3 n, p)
         object.__setattr__(self, "_rows", list(self.task_axes))
@@ -197,12 +197,17 @@ def _serial_structure(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: F
         raise ValueError("joints: need at least one driven joint")
     for j in joints:
         if j.type_name() not in ("revolute", "prismatic"):
-            raise ValueError(f"joints: '{j.name()}' is a {j.type_name()} joint; a serial chain needs revolute or "
-                             f"prismatic joints")
+            raise ValueError(
+                f"joints: '{j.name()}' is a {j.type_name()} joint; a serial chain needs revolute or prismatic joints"
+            )
     check_serial_path(plant, joints, frame_E)
     ctx = plant.CreateDefaultContext()  # the constant poses below do not depend on q
-    axes = np.array([np.asarray(j.revolute_axis() if j.type_name() == "revolute" else j.translation_axis(),
-                                dtype=float) for j in joints])
+    axes = np.array(
+        [
+            np.asarray(j.revolute_axis() if j.type_name() == "revolute" else j.translation_axis(), dtype=float)
+            for j in joints
+        ]
+    )
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     prismatic = np.array([j.type_name() == "prismatic" for j in joints])
     X_WF1 = joints[0].frame_on_parent().CalcPoseInWorld(ctx)
@@ -216,13 +221,19 @@ def _serial_structure(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: F
         else:
             offsets.append(frame_E.CalcPose(ctx, M).multiply(p_EP))
     R_c = np.array(R_c).reshape(len(joints) - 1, 3, 3)
-    return (joints, axes, prismatic, X_WF1.rotation().matrix(), X_WF1.translation(), R_c, np.array(offsets),
-            axes_t)
+    return (joints, axes, prismatic, X_WF1.rotation().matrix(), X_WF1.translation(), R_c, np.array(offsets), axes_t)
 
 
-def serial_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
-                            p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 1, 2), *,
-                            parameterization: str = "vectors", min_link: float = 1e-9) -> SerialChain:
+def serial_chain_from_plant(
+    plant: MultibodyPlant,
+    joints: Sequence[Joint],
+    frame_E: Frame,
+    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+    task_axes: Sequence[int] = (0, 1, 2),
+    *,
+    parameterization: str = "vectors",
+    min_link: float = 1e-9,
+) -> SerialChain:
     """Reads the structure (:class:`SerialChain`) of the chain ``joints`` from ``plant``.
 
     The offsets themselves (the unknown ``Phi_J``) are not kept; in the ``"lengths"``
@@ -236,22 +247,38 @@ def serial_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
     """
     if parameterization not in PARAMETERIZATIONS:
         raise ValueError(f"parameterization: expected one of {list(PARAMETERIZATIONS)}, got {parameterization!r}")
-    joints, axes, prismatic, R_WF1, p_WF1, R_c, offsets, axes_t = _serial_structure(plant, joints, frame_E, p_EP,
-                                                                                    task_axes)
+    joints, axes, prismatic, R_WF1, p_WF1, R_c, offsets, axes_t = _serial_structure(
+        plant, joints, frame_E, p_EP, task_axes
+    )
     if parameterization == "vectors":
         bases = tuple(np.eye(3) for _ in joints)
     else:
         norms = np.linalg.norm(offsets, axis=1)
-        bases = tuple((off / nrm).reshape(3, 1) if nrm >= min_link else np.zeros((3, 0))
-                      for off, nrm in zip(offsets, norms))
-    return SerialChain(prismatic=prismatic, axes=axes, R_WF1=R_WF1, R_c=R_c, bases=bases,
-                       base=p_WF1[list(axes_t)].copy(), base_W=p_WF1.copy(), task_axes=axes_t,
-                       parameterization=parameterization)
+        bases = tuple(
+            (off / nrm).reshape(3, 1) if nrm >= min_link else np.zeros((3, 0)) for off, nrm in zip(offsets, norms)
+        )
+    return SerialChain(
+        prismatic=prismatic,
+        axes=axes,
+        R_WF1=R_WF1,
+        R_c=R_c,
+        bases=bases,
+        base=p_WF1[list(axes_t)].copy(),
+        base_W=p_WF1.copy(),
+        task_axes=axes_t,
+        parameterization=parameterization,
+    )
 
 
-def true_offset_parameters(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
-                           p_EP: Sequence[float] = (0.0, 0.0, 0.0), *, parameterization: str = "vectors",
-                           min_link: float = 1e-9) -> np.ndarray:
+def true_offset_parameters(
+    plant: MultibodyPlant,
+    joints: Sequence[Joint],
+    frame_E: Frame,
+    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+    *,
+    parameterization: str = "vectors",
+    min_link: float = 1e-9,
+) -> np.ndarray:
     """The true ``Phi_J`` of the chain in ``plant`` (for tests and analysis; the controller
     never calls this), shape ``(p,)`` [m], in the order of :class:`SerialChain`."""
     if parameterization not in PARAMETERIZATIONS:

@@ -32,6 +32,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from safl.systems.config import OBJECTIVES
 
+
 class JointLimitObjective:
     """Joint-limit avoidance ``psi(q)`` (module docstring), limits per driven joint [rad].
 
@@ -47,8 +48,10 @@ class JointLimitObjective:
         if lo.shape != hi.shape or lo.size == 0:
             raise ValueError(f"joint limits: lower and upper need the same non-zero size, got {lo} / {hi}")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise ValueError(f"joint limits: the joint_limits objective needs finite position limits in the "
-                             f"model file, got lower={lo}, upper={hi}")
+            raise ValueError(
+                f"joint limits: the joint_limits objective needs finite position limits in the "
+                f"model file, got lower={lo}, upper={hi}"
+            )
         if np.any(hi <= lo):
             raise ValueError(f"joint limits: need upper > lower, got lower={lo}, upper={hi}")
         self.lower, self.upper = lo, hi
@@ -104,8 +107,14 @@ class ManipulabilityObjective:
         q_all = self.q_default.copy()
         q_all[self.kin.q_index] = q
         plant.SetPositions(self._context, q_all)
-        Jv = plant.CalcJacobianTranslationalVelocity(self._context, JacobianWrtVariable.kV, self.kin.frame_E,
-                                                     self.kin.p_EP, plant.world_frame(), plant.world_frame())
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            self._context,
+            JacobianWrtVariable.kV,
+            self.kin.frame_E,
+            self.kin.p_EP,
+            plant.world_frame(),
+            plant.world_frame(),
+        )
         return Jv[self.kin.task_axes][:, self.kin.v_index]
 
     def jacobian_and_derivative(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -121,8 +130,9 @@ class ManipulabilityObjective:
                 q_all[idx] = AutoDiffXd(q_all[idx].value(), np.zeros(self.n))
         self.plant_ad.SetPositions(self.context_ad, q_all)
         p_EP = np.array([AutoDiffXd(float(v), np.zeros(self.n)) for v in self.p_EP.reshape(-1)]).reshape(3, 1)
-        Jv = self.plant_ad.CalcJacobianTranslationalVelocity(self.context_ad, JacobianWrtVariable.kV, self.frame_ad,
-                                                             p_EP, self.world_ad, self.world_ad)
+        Jv = self.plant_ad.CalcJacobianTranslationalVelocity(
+            self.context_ad, JacobianWrtVariable.kV, self.frame_ad, p_EP, self.world_ad, self.world_ad
+        )
         J_ad = Jv[self.kin.task_axes][:, self.kin.v_index]
         J = ExtractValue(J_ad)
         m, n = J.shape
@@ -155,8 +165,9 @@ def make_objective(name: str, kin):
     raise ValueError(f"subtask.objective: expected one of {list(OBJECTIVES)}, got {name!r}")
 
 
-def subtask_function(objective, c_s: float, q: np.ndarray, J: Optional[np.ndarray] = None
-                     ) -> Tuple[float, np.ndarray, float, np.ndarray]:
+def subtask_function(
+    objective, c_s: float, q: np.ndarray, J: Optional[np.ndarray] = None
+) -> Tuple[float, np.ndarray, float, np.ndarray]:
     """``(y_s, J_s, psi, grad psi)`` at ``q``: ``y_s = exp(-c_s psi)`` (61) and
     ``J_s = d y_s / d q = -c_s y_s grad psi`` (62), ``J_s`` of shape ``(n,)`` (the row)."""
     psi, grad = objective.value_and_gradient(q, J)

@@ -70,8 +70,10 @@ def _plane_axes(u, v, m: int, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray
     u, v = _vector("axis_u", u, m), _vector("axis_v", v, m)
     for name, a in (("axis_u", u), ("axis_v", v)):
         if abs(np.linalg.norm(a) - 1.0) > tol:
-            raise ValueError(f"trajectory.{name}: must be a unit vector (|{name}| = 1 within {tol:g}), got norm "
-                             f"{np.linalg.norm(a):.6g}")
+            raise ValueError(
+                f"trajectory.{name}: must be a unit vector (|{name}| = 1 within {tol:g}), got norm "
+                f"{np.linalg.norm(a):.6g}"
+            )
     if abs(u @ v) > tol:
         raise ValueError(f"trajectory.axis_u, axis_v: must be orthogonal (|u . v| <= {tol:g}), got u . v = {u @ v:.6g}")
     return u, v
@@ -99,8 +101,10 @@ class HarmonicTaskTrajectory(Diagram):
             arrays[name] = a
         K = arrays["amplitude"].shape[0]
         if any(a.shape[0] != K for a in arrays.values()):
-            raise ValueError(f"trajectory: amplitude, frequency and phase need the same number of harmonics, got "
-                             f"{[a.shape[0] for a in arrays.values()]}")
+            raise ValueError(
+                f"trajectory: amplitude, frequency and phase need the same number of harmonics, got "
+                f"{[a.shape[0] for a in arrays.values()]}"
+            )
         self._A, self._w, self._phi = arrays["amplitude"], arrays["frequency"], arrays["phase"]
         self.num_task = m
         builder = DiagramBuilder()
@@ -125,8 +129,11 @@ class HarmonicTaskTrajectory(Diagram):
         """``(x_d, xdot_d, xddot_d)`` at time ``t`` [s], in numpy."""
         a = self._w * t + self._phi
         s, c = np.sin(a), np.cos(a)
-        return (self._offset + (self._A * s).sum(axis=0), (self._A * self._w * c).sum(axis=0),
-                -(self._A * self._w**2 * s).sum(axis=0))
+        return (
+            self._offset + (self._A * s).sum(axis=0),
+            (self._A * self._w * c).sum(axis=0),
+            -(self._A * self._w**2 * s).sum(axis=0),
+        )
 
 
 class SinusoidalTaskTrajectory(HarmonicTaskTrajectory):
@@ -137,8 +144,9 @@ class SinusoidalTaskTrajectory(HarmonicTaskTrajectory):
         offset, amplitude, frequency, phase: shape ``(m,)`` each; [m], [m], [rad/s], [rad].
     """
 
-    def __init__(self, offset: Sequence[float], amplitude: Sequence[float], frequency: Sequence[float],
-                 phase: Sequence[float]):
+    def __init__(
+        self, offset: Sequence[float], amplitude: Sequence[float], frequency: Sequence[float], phase: Sequence[float]
+    ):
         super().__init__(offset, [amplitude], [frequency], [phase])
 
 
@@ -151,8 +159,7 @@ class PaperTrajectory(SinusoidalTaskTrajectory):
             raise ValueError(f"trajectory.x0: expected 2 finite coordinates [m], got {x0}")
         self.x0 = x0
         # x_d = x0 + [0.15 (cos(0.1 t) - 1), 0.05 sin(0.2 t)], cos(a) = sin(a + pi/2)  (50)
-        super().__init__(offset=x0 - [0.15, 0.0], amplitude=[0.15, 0.05], frequency=[0.1, 0.2],
-                         phase=[np.pi / 2, 0.0])
+        super().__init__(offset=x0 - [0.15, 0.0], amplitude=[0.15, 0.05], frequency=[0.1, 0.2], phase=[np.pi / 2, 0.0])
 
 
 class CircleTrajectory(SinusoidalTaskTrajectory):
@@ -167,8 +174,7 @@ class CircleTrajectory(SinusoidalTaskTrajectory):
         if not np.isfinite(rate):
             raise ValueError(f"trajectory.rate: must be finite [rad/s], got {rate}")
         self.center, self.radius, self.rate, self.phase = c, float(radius), float(rate), float(phase)
-        super().__init__(offset=c, amplitude=[radius, radius], frequency=[rate, rate],
-                         phase=[phase + np.pi / 2, phase])
+        super().__init__(offset=c, amplitude=[radius, radius], frequency=[rate, rate], phase=[phase + np.pi / 2, phase])
 
 
 # --------------------------------------------------------------------------- m-D trajectories
@@ -185,15 +191,26 @@ class PlaneCircleTrajectory(HarmonicTaskTrajectory):
             non-finite entries.
     """
 
-    def __init__(self, center: Sequence[float], axis_u: Sequence[float], axis_v: Sequence[float], radius: float,
-                 rate: float, phase: float = 0.0):
+    def __init__(
+        self,
+        center: Sequence[float],
+        axis_u: Sequence[float],
+        axis_v: Sequence[float],
+        radius: float,
+        rate: float,
+        phase: float = 0.0,
+    ):
         c = _vector("center", center, min_size=2)
         u, v = _plane_axes(axis_u, axis_v, c.size)
         R, w, ph = _scalar("radius", radius, positive=True), _scalar("rate", rate), _scalar("phase", phase)
         self.center, self.axis_u, self.axis_v, self.radius, self.rate, self.phase = c, u, v, R, w, ph
         # R (u cos a + v sin a) = R [u, v] . [sin(a + pi/2), sin(a)]: two harmonics of the same rate
-        super().__init__(offset=c, amplitude=[R * u, R * v], frequency=np.full((2, c.size), w),
-                         phase=[np.full(c.size, ph + np.pi / 2), np.full(c.size, ph)])
+        super().__init__(
+            offset=c,
+            amplitude=[R * u, R * v],
+            frequency=np.full((2, c.size), w),
+            phase=[np.full(c.size, ph + np.pi / 2), np.full(c.size, ph)],
+        )
 
 
 class LissajousTrajectory(HarmonicTaskTrajectory):
@@ -204,8 +221,13 @@ class LissajousTrajectory(HarmonicTaskTrajectory):
         ValueError: sizes differ, a negative amplitude, non-finite entries.
     """
 
-    def __init__(self, center: Sequence[float], amplitude: Sequence[float], frequency: Sequence[float],
-                 phase: Sequence[float] | None = None):
+    def __init__(
+        self,
+        center: Sequence[float],
+        amplitude: Sequence[float],
+        frequency: Sequence[float],
+        phase: Sequence[float] | None = None,
+    ):
         c = _vector("center", center)
         A = _vector("amplitude", amplitude, c.size)
         if np.any(A < 0):
@@ -226,8 +248,16 @@ class FigureEightTrajectory(HarmonicTaskTrajectory):
         rate: ``w`` [rad/s] (one figure per ``2 pi / |w|`` s). phase [rad].
     """
 
-    def __init__(self, center: Sequence[float], axis_u: Sequence[float], axis_v: Sequence[float],
-                 half_width: float, half_height: float, rate: float, phase: float = 0.0):
+    def __init__(
+        self,
+        center: Sequence[float],
+        axis_u: Sequence[float],
+        axis_v: Sequence[float],
+        half_width: float,
+        half_height: float,
+        rate: float,
+        phase: float = 0.0,
+    ):
         c = _vector("center", center, min_size=2)
         u, v = _plane_axes(axis_u, axis_v, c.size)
         a = _scalar("half_width", half_width, positive=True)
@@ -235,16 +265,23 @@ class FigureEightTrajectory(HarmonicTaskTrajectory):
         w, ph = _scalar("rate", rate), _scalar("phase", phase)
         self.center, self.axis_u, self.axis_v, self.rate, self.phase = c, u, v, w, ph
         self.half_width, self.half_height = a, b
-        super().__init__(offset=c, amplitude=[a * u, b * v], frequency=[np.full(c.size, w), np.full(c.size, 2 * w)],
-                         phase=[np.full(c.size, ph), np.full(c.size, 2 * ph)])
+        super().__init__(
+            offset=c,
+            amplitude=[a * u, b * v],
+            frequency=[np.full(c.size, w), np.full(c.size, 2 * w)],
+            phase=[np.full(c.size, ph), np.full(c.size, 2 * ph)],
+        )
 
 
 def quintic_blend(tau):
     """``(s, s', s'')`` of ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]`` (clamped outside)."""
     tau = np.clip(tau, 0.0, 1.0)
     t2 = tau * tau
-    return (t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - tau) ** 2,
-            60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau))
+    return (
+        t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2),
+        30.0 * t2 * (1.0 - tau) ** 2,
+        60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau),
+    )
 
 
 def _blend(t, T, x_s, xr, vr, ar):
@@ -272,7 +309,7 @@ class _BlendSystem(LeafSystem):
             output.SetFromVector(y)
             return
         m = self._m
-        output.SetFromVector(np.concatenate(_blend(t, self._T, self._x_s, y[:m], y[m:2 * m], y[2 * m:])))
+        output.SetFromVector(np.concatenate(_blend(t, self._T, self._x_s, y[:m], y[m : 2 * m], y[2 * m :])))
 
 
 class SmoothStart(Diagram):
@@ -294,8 +331,10 @@ class SmoothStart(Diagram):
     def __init__(self, trajectory, x_start: Sequence[float], T_blend: float):
         Diagram.__init__(self)
         if not all(hasattr(trajectory, a) for a in ("num_task", "evaluate", "get_output_port_desired_trajectory")):
-            raise ValueError(f"trajectory: expected a task-trajectory diagram of safl.systems.trajectories, got "
-                             f"{type(trajectory).__name__}")
+            raise ValueError(
+                f"trajectory: expected a task-trajectory diagram of safl.systems.trajectories, got "
+                f"{type(trajectory).__name__}"
+            )
         m = int(trajectory.num_task)
         self.x_start = _vector("x_start", x_start, m)
         self.T_blend = _scalar("T_blend", T_blend, positive=True)
@@ -318,6 +357,8 @@ class SmoothStart(Diagram):
         if t >= self.T_blend:
             return xr, vr, ar
         return _blend(t, self.T_blend, self.x_start, xr, vr, ar)
+
+
 #: ``trajectory.kind`` of a scenario -> the builder of its source system.
 def _circle(tr):
     if not tr.axis_u and not tr.axis_v:  # the task plane of a planar arm
@@ -330,8 +371,9 @@ TRAJECTORY_KINDS = {
     "paper": lambda tr: PaperTrajectory(tr.x0),  # eq. (50)
     "circle": _circle,
     "lissajous": lambda tr: LissajousTrajectory(tr.center, tr.amplitude, tr.frequency, tr.phases or None),
-    "figure_eight": lambda tr: FigureEightTrajectory(tr.center, tr.axis_u, tr.axis_v, tr.half_width,
-                                                     tr.half_height, tr.rate, tr.phase),
+    "figure_eight": lambda tr: FigureEightTrajectory(
+        tr.center, tr.axis_u, tr.axis_v, tr.half_width, tr.half_height, tr.rate, tr.phase
+    ),
 }
 
 

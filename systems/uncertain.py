@@ -54,6 +54,7 @@ the guard cannot trip there whatever the estimates do. It trips only near the st
 folded arm: at ``Phi_hat_J = (0.5, 0.5)`` m for ``|sin q_2| < ~0.045``; somewhere in the box
 for ``|sin q_2| < ~0.22``.
 """
+
 from __future__ import annotations
 
 import dataclasses as dc
@@ -119,9 +120,16 @@ class PlanarChain:
         return self.base + np.array([np.sum(phi * np.cos(th)), np.sum(phi * np.sin(th))])
 
 
-def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], frame_E: Frame,
-                            p_EP: Sequence[float] = (0.0, 0.0, 0.0), task_axes: Sequence[int] = (0, 2),
-                            *, parallel_tol: float = 1e-9, min_link: float = 1e-9) -> PlanarChain:
+def planar_chain_from_plant(
+    plant: MultibodyPlant,
+    joints: Sequence[Joint],
+    frame_E: Frame,
+    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+    task_axes: Sequence[int] = (0, 2),
+    *,
+    parallel_tol: float = 1e-9,
+    min_link: float = 1e-9,
+) -> PlanarChain:
     """Reads the planar-chain structure (:class:`PlanarChain`) of ``joints`` from ``plant``.
 
     Only the signs of the joint axes, the link directions at ``q = 0`` and the base are kept;
@@ -138,13 +146,16 @@ def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
         raise ValueError("plant: need a finalized MultibodyPlant")
     axes = tuple(int(a) for a in task_axes)
     if len(axes) != 2 or len(set(axes)) != 2 or any(a not in (0, 1, 2) for a in axes):
-        raise ValueError(f"task_axes: a planar chain needs two distinct world axes spanning its plane, got "
-                         f"{list(task_axes)}")
+        raise ValueError(
+            f"task_axes: a planar chain needs two distinct world axes spanning its plane, got {list(task_axes)}"
+        )
     joints = list(joints)
     for j in joints:
         if j.type_name() != "revolute":
-            raise ValueError(f"joints: '{j.name()}' is a {j.type_name()} joint; the uncertain-Jacobian law needs "
-                             f"a planar serial chain of revolute joints")
+            raise ValueError(
+                f"joints: '{j.name()}' is a {j.type_name()} joint; the uncertain-Jacobian law needs "
+                f"a planar serial chain of revolute joints"
+            )
     check_serial_path(plant, joints, frame_E)
     ctx = plant.CreateDefaultContext()
     for j in joints:
@@ -159,9 +170,11 @@ def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
         a_W = a_W / np.linalg.norm(a_W)
         c = float(a_W @ normal)
         if abs(c) < 1.0 - parallel_tol:
-            raise ValueError(f"joints: axis of '{j.name()}' is {np.round(a_W, 6).tolist()} in world, not parallel "
-                             f"to the task-plane normal {normal.tolist()}: not a planar chain in world axes "
-                             f"{list(axes)}")
+            raise ValueError(
+                f"joints: axis of '{j.name()}' is {np.round(a_W, 6).tolist()} in world, not parallel "
+                f"to the task-plane normal {normal.tolist()}: not a planar chain in world axes "
+                f"{list(axes)}"
+            )
         signs.append(1.0 if c > 0 else -1.0)
         points.append(j.frame_on_child().CalcPoseInWorld(ctx).translation())
     X_WE = frame_E.CalcPoseInWorld(ctx)
@@ -171,8 +184,10 @@ def planar_chain_from_plant(plant: MultibodyPlant, joints: Sequence[Joint], fram
     theta0 = np.arctan2(d[:, 1], d[:, 0])
     short = np.where(np.hypot(d[:, 0], d[:, 1]) < min_link)[0]
     if short.size:
-        raise ValueError(f"joints: link {int(short[0]) + 1} of the chain has zero length in the task plane "
-                         f"(consecutive axes coincide)")
+        raise ValueError(
+            f"joints: link {int(short[0]) + 1} of the chain has zero length in the task plane "
+            f"(consecutive axes coincide)"
+        )
     return PlanarChain(signs=np.array(signs), theta0=theta0, base=P[0].copy(), task_axes=axes)
 
 
@@ -185,7 +200,7 @@ def sigma_min_lower_bound(q2_rel: float, l_min: float, l_max: float) -> float:
     + l_2^2) <= sqrt(l_max^2 (3 + 2 |cos q2_rel|))``.
     """
     s = abs(np.sin(q2_rel))
-    return float(l_min ** 2 * s / (l_max * np.sqrt(3.0 + 2.0 * abs(np.cos(q2_rel)))))
+    return float(l_min**2 * s / (l_max * np.sqrt(3.0 + 2.0 * abs(np.cos(q2_rel)))))
 
 
 # --------------------------------------------------------------------------- the law
@@ -205,13 +220,14 @@ class UncertainJacobianLaw(TaskLawBase):
         ValueError: non-square ``J_hat`` (``s != m``), bad ``alpha`` or ``kinematic`` fields.
     """
 
-    def __init__(self, config: AflConfig, chain: PlanarChain, kinematic: KinematicAdaptationConfig,
-                 num_task: int = 2):
+    def __init__(self, config: AflConfig, chain: PlanarChain, kinematic: KinematicAdaptationConfig, num_task: int = 2):
         s = chain.num_links
         n_joints = chain.num_joints
         if n_joints != num_task:
-            raise ValueError(f"uncertain-Jacobian law: J_hat must be square: {num_task} task coordinates but "
-                             f"{n_joints} driven joints (a redundant chain needs the redundant controller)")
+            raise ValueError(
+                f"uncertain-Jacobian law: J_hat must be square: {num_task} task coordinates but "
+                f"{n_joints} driven joints (a redundant chain needs the redundant controller)"
+            )
         alpha = np.asarray(config.alpha, dtype=float)
         if alpha.shape != (num_task,) or not np.all(np.isfinite(alpha)) or np.any(alpha <= 0):
             raise ValueError(f"alpha: expected {num_task} positive diagonal entries, got {config.alpha}")
@@ -224,8 +240,7 @@ class UncertainJacobianLaw(TaskLawBase):
         self.min_sigma = float(kinematic.min_sigma_J_hat)
         self._bounds = BoxBounds.make(kinematic.l_min, kinematic.l_max, kinematic.layer, s, "kinematic_adaptation")
         self._phi0 = np.asarray(kinematic.l_hat0, dtype=float).copy()
-        self.parameter_names = (tuple(f"alpha[{i}]" for i in range(num_task))
-                                + tuple(f"Gamma_J[{k}]" for k in range(s)))
+        self.parameter_names = tuple(f"alpha[{i}]" for i in range(num_task)) + tuple(f"Gamma_J[{k}]" for k in range(s))
 
     def default_parameters(self) -> np.ndarray:
         """``[alpha (m), Gamma_J (s)]`` (the context's numeric parameters of this law)."""
@@ -249,8 +264,9 @@ class UncertainJacobianLaw(TaskLawBase):
         """``J_hat(q, Phi_hat_J)``, shape ``(2, s)``."""
         return self.chain.jacobian(q, phi_hat)
 
-    def evaluate(self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray,
-                 time: float, params=None) -> LawOutput:
+    def evaluate(
+        self, meas: TaskMeasurement, x_d: np.ndarray, xdot_d: np.ndarray, theta: np.ndarray, time: float, params=None
+    ) -> LawOutput:
         """(7), (37), (42), (43) at one evaluation (class docstring). Raises
         :class:`~safl.systems.kinematics.SingularConfigurationError` when ``sigma_min(J_hat) <
         min_sigma_J_hat``."""
@@ -267,7 +283,8 @@ class UncertainJacobianLaw(TaskLawBase):
                 f"sigma_min(J_hat) = {s:.3g} fell below min_sigma_J_hat = {self.min_sigma:g} at t = {time:.6g} s, "
                 f"q = {np.array2string(np.asarray(q), precision=4)} rad, Phi_hat_J = "
                 f"{np.array2string(phi_hat, precision=4)} m (the configuration is near a kinematic singularity; "
-                f"the estimates are kept >= l_min = {self.kinematic.l_min:g} m by the projection)")
+                f"the estimates are kept >= l_min = {self.kinematic.l_min:g} m by the projection)"
+            )
         e = x_d - meas.x  # (7), x measured
         r = np.linalg.solve(J_hat, xdot_d + alpha * e) - qdot  # (37)
         W_J = self.chain.regressor(q, qdot)  # (36), (51)
@@ -283,10 +300,18 @@ def make_uncertain_law(config: AflConfig, kin, options) -> UncertainJacobianLaw:
     if cfg is None:
         cfg = KinematicAdaptationConfig()
     if kin.num_task == 2:
-        chain = planar_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
-                                        kin.task_axes)
+        chain = planar_chain_from_plant(
+            kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3), kin.task_axes
+        )
     else:  # any serial chain; positive link lengths, so the box [l_min, l_max] applies (serial_chain.py)
         from safl.systems.serial_chain import serial_chain_from_plant
-        chain = serial_chain_from_plant(kin.plant, kin.joints, kin.frame_E, np.asarray(kin.p_EP).reshape(3),
-                                        kin.task_axes, parameterization="lengths")
+
+        chain = serial_chain_from_plant(
+            kin.plant,
+            kin.joints,
+            kin.frame_E,
+            np.asarray(kin.p_EP).reshape(3),
+            kin.task_axes,
+            parameterization="lengths",
+        )
     return UncertainJacobianLaw(config, chain, cfg, kin.num_task)

@@ -28,7 +28,7 @@ def rng():
 def oracle_mf(u):
     """1-D MF of (67): 1 - 3u^2 + 2|u|^3 on |u| <= 1, else 0 (scalar)."""
     au = abs(u)
-    return 1.0 - 3.0 * u * u + 2.0 * au ** 3 if au <= 1.0 else 0.0
+    return 1.0 - 3.0 * u * u + 2.0 * au**3 if au <= 1.0 else 0.0
 
 
 def oracle_dmf(u):
@@ -77,8 +77,13 @@ def oracle_network(rules, p, delta, chi, scaling=None):
 
 @pytest.fixture
 def fuzzy_oracle():
-    return SimpleNamespace(mf=oracle_mf, dmf=oracle_dmf, network=oracle_network,
-                           param_index=oracle_param_index, rule_index=oracle_rule_index)
+    return SimpleNamespace(
+        mf=oracle_mf,
+        dmf=oracle_dmf,
+        network=oracle_network,
+        param_index=oracle_param_index,
+        rule_index=oracle_rule_index,
+    )
 
 
 # --------------------------------------------------------------------------- planar arm
@@ -109,8 +114,12 @@ def arm_jacobian_eq49(q, lengths):
     """Eq. (49) literally (two links)."""
     l1, l2 = lengths
     q1, q2 = q
-    return np.array([[-l1 * np.sin(q1) - l2 * np.sin(q1 + q2), -l2 * np.sin(q1 + q2)],
-                     [l1 * np.cos(q1) + l2 * np.cos(q1 + q2), l2 * np.cos(q1 + q2)]])
+    return np.array(
+        [
+            [-l1 * np.sin(q1) - l2 * np.sin(q1 + q2), -l2 * np.sin(q1 + q2)],
+            [l1 * np.cos(q1) + l2 * np.cos(q1 + q2), l2 * np.cos(q1 + q2)],
+        ]
+    )
 
 
 def arm_com_jacobian(q, lengths, k):
@@ -145,11 +154,11 @@ def arm_mass_matrix_2link(q, lengths, masses, reflected=0.0):
     l1, l2 = lengths
     m1, m2 = masses
     c1, c2 = l1 / 2, l2 / 2
-    I1, I2 = m1 * l1 ** 2 / 12, m2 * l2 ** 2 / 12
+    I1, I2 = m1 * l1**2 / 12, m2 * l2**2 / 12
     cq2 = np.cos(q[1])
-    M11 = m1 * c1 ** 2 + I1 + m2 * (l1 ** 2 + c2 ** 2 + 2 * l1 * c2 * cq2) + I2 + reflected
-    M12 = m2 * (c2 ** 2 + l1 * c2 * cq2) + I2
-    M22 = m2 * c2 ** 2 + I2 + reflected
+    M11 = m1 * c1**2 + I1 + m2 * (l1**2 + c2**2 + 2 * l1 * c2 * cq2) + I2 + reflected
+    M12 = m2 * (c2**2 + l1 * c2 * cq2) + I2
+    M22 = m2 * c2**2 + I2 + reflected
     return np.array([[M11, M12], [M12, M22]])
 
 
@@ -171,7 +180,13 @@ def arm_gravity(q, lengths, masses, g):
 
 @pytest.fixture
 def planar_arm():
-    return SimpleNamespace(fk=arm_fk, jacobian=arm_jacobian, jacobian_eq49=arm_jacobian_eq49,
-                           com_jacobian=arm_com_jacobian, mass_matrix=arm_mass_matrix,
-                           mass_matrix_2link=arm_mass_matrix_2link, coriolis_2link=arm_coriolis_2link,
-                           gravity=arm_gravity)
+    return SimpleNamespace(
+        fk=arm_fk,
+        jacobian=arm_jacobian,
+        jacobian_eq49=arm_jacobian_eq49,
+        com_jacobian=arm_com_jacobian,
+        mass_matrix=arm_mass_matrix,
+        mass_matrix_2link=arm_mass_matrix_2link,
+        coriolis_2link=arm_coriolis_2link,
+        gravity=arm_gravity,
+    )

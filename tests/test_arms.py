@@ -21,11 +21,25 @@ arms = pytest.importorskip("safl.models.arms")
 FK_ATOL = 1e-6  # [m]
 
 # (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) for joints 1..7 and the flange, Franka's table
-PANDA_MDH = [(0.0, 0.333, 0.0), (0.0, 0.0, -np.pi / 2), (0.0, 0.316, np.pi / 2), (0.0825, 0.0, np.pi / 2),
-             (-0.0825, 0.384, -np.pi / 2), (0.0, 0.0, np.pi / 2), (0.088, 0.0, np.pi / 2), (0.0, 0.107, 0.0)]
+PANDA_MDH = [
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -np.pi / 2),
+    (0.0, 0.316, np.pi / 2),
+    (0.0825, 0.0, np.pi / 2),
+    (-0.0825, 0.384, -np.pi / 2),
+    (0.0, 0.0, np.pi / 2),
+    (0.088, 0.0, np.pi / 2),
+    (0.0, 0.107, 0.0),
+]
 # (d_i, a_i, alpha_i) for joints 1..6, Universal Robots' table for the UR5
-UR5_DH = [(0.089159, 0.0, np.pi / 2), (0.0, -0.425, 0.0), (0.0, -0.39225, 0.0), (0.10915, 0.0, np.pi / 2),
-          (0.09465, 0.0, -np.pi / 2), (0.0823, 0.0, 0.0)]
+UR5_DH = [
+    (0.089159, 0.0, np.pi / 2),
+    (0.0, -0.425, 0.0),
+    (0.0, -0.39225, 0.0),
+    (0.10915, 0.0, np.pi / 2),
+    (0.09465, 0.0, -np.pi / 2),
+    (0.0823, 0.0, 0.0),
+]
 
 
 def rot_x(a):
@@ -127,8 +141,9 @@ def test_ur5_wrist_centre_matches_dh_frame_4(loaded, rng):
     assert np.linalg.norm(x - ur5_dh(q6, upto=3)[:3, 3]) > 0.1
 
 
-@pytest.mark.parametrize("variant, n, frame", [("panda", 7, "panda_link8"), ("ur5", 6, "tool0"),
-                                               ("ur5-wrist-locked", 3, "wrist_2_link")])
+@pytest.mark.parametrize(
+    "variant, n, frame", [("panda", 7, "panda_link8"), ("ur5", 6, "tool0"), ("ur5-wrist-locked", 3, "wrist_2_link")]
+)
 def test_loads_with_scene_graph_actuators_limits_mass_matrix(variant, n, frame, rng):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
@@ -154,11 +169,13 @@ def test_loads_with_scene_graph_actuators_limits_mass_matrix(variant, n, frame, 
         plant2.get_joint_actuator(a).SetRotorInertia(c2, 0.0)
     plant.SetPositions(ctx, arm.q0)
     plant2.SetPositions(c2, arm.q0)
-    np.testing.assert_allclose(plant.CalcMassMatrix(ctx) - plant2.CalcMassMatrix(c2), np.diag(arm.reflected_inertia()),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        plant.CalcMassMatrix(ctx) - plant2.CalcMassMatrix(c2), np.diag(arm.reflected_inertia()), atol=1e-12
+    )
     # away from singularities at q0: the 3-D position Jacobian has full rank
-    J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, arm.end_effector_frame, arm.p_EP,
-                                                plant.world_frame(), plant.world_frame())
+    J = plant.CalcJacobianTranslationalVelocity(
+        ctx, JacobianWrtVariable.kV, arm.end_effector_frame, arm.p_EP, plant.world_frame(), plant.world_frame()
+    )
     assert np.linalg.svd(J, compute_uv=False)[-1] > 0.1
 
 
@@ -176,7 +193,7 @@ def test_joint_damping_is_the_documented_friction(loaded):
     plant.SetVelocities(ctx, v)
     # the plant's forward dynamics contain -b v: M vdot + C v - tau_g = -b v with zero actuation
     plant.get_actuation_input_port().FixValue(ctx, np.zeros(arm.num_joints))
-    vdot = plant.EvalTimeDerivatives(ctx).get_vector().CopyToVector()[arm.num_joints:]
+    vdot = plant.EvalTimeDerivatives(ctx).get_vector().CopyToVector()[arm.num_joints :]
     forces = MultibodyForces(plant)
     residual = plant.CalcInverseDynamics(ctx, vdot, forces) - plant.CalcGravityGeneralizedForces(ctx)
     np.testing.assert_allclose(residual, -arm.viscous_friction * v, atol=1e-9)
@@ -184,8 +201,9 @@ def test_joint_damping_is_the_documented_friction(loaded):
 
 
 def test_welded_joints_and_edits():
-    text = arms.edited_urdf(arms.package_root() / "robots/panda_description/urdf/panda.urdf",
-                            ("panda_finger_joint1", "panda_finger_joint2"))
+    text = arms.edited_urdf(
+        arms.package_root() / "robots/panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2")
+    )
     assert "<collision" not in text and "<mimic" not in text and 'type="prismatic"' not in text
     with pytest.raises(ValueError, match="fixed_joints"):
         arms.edited_urdf(arms.package_root() / "robots/panda_description/urdf/panda.urdf", ("no_such_joint",))
@@ -195,6 +213,7 @@ def test_bad_variant_names_the_field():
     with pytest.raises(ValueError, match=r"robot\.variant.*panda"):
         arms.make_arm_plant("kuka")
     from pydrake.multibody.plant import MultibodyPlant
+
     plant = MultibodyPlant(0.0)
     with pytest.raises(ValueError, match=r"robot\.variant"):
         arms.add_arm(plant, "UR5")

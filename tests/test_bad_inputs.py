@@ -40,34 +40,77 @@ TIME_BOUND_S = 120.0
 # f = rejected unless --force (cost guard), * = either (depends on geometry).
 # "negative" is -1 in every entry; "huge" is 1e12 (integers: 10**12).
 SPEC = {
-    "duration_s": "rrf", "seed": "arr", "max_task_error_m": "rrr", "log_period_s": "arr",
-    "robot.q0": "**r", "robot.v0": "aar", "robot.time_step": "arr",
-    "trajectory.x0": "rrr", "trajectory.center": "aar", "trajectory.radius": "rrr", "trajectory.rate": "aar",
+    "duration_s": "rrf",
+    "seed": "arr",
+    "max_task_error_m": "rrr",
+    "log_period_s": "arr",
+    "robot.q0": "**r",
+    "robot.v0": "aar",
+    "robot.time_step": "arr",
+    "trajectory.x0": "rrr",
+    "trajectory.center": "aar",
+    "trajectory.radius": "rrr",
+    "trajectory.rate": "aar",
     "trajectory.phase": "aar",
-    "trajectory.axis_u": "rrr", "trajectory.axis_v": "rrr", "trajectory.amplitude": "arr",
-    "trajectory.frequency": "aar", "trajectory.phases": "aar", "trajectory.half_width": "rrr",
-    "trajectory.half_height": "rrr", "trajectory.smooth_start_s": "arr",
-    "gains.K_r": "rrf", "gains.alpha": "rrf",
-    "gains.Gamma_w": "arf", "gains.Gamma_delta": "arf", "gains.Gamma_p": "arf",
-    "gains.k_w": "arf", "gains.k_delta": "arf", "gains.k_p": "arf",
-    "gains.rules_per_input": "rrr", "gains.input_scaling": "rrr",
-    "gains.w0_range": "aar", "gains.p0_range": "aar", "gains.delta0_range": "rrr",
-    "gains.projection.w_max": "rra", "gains.projection.w_layer": "rrr", "gains.projection.p_max": "rra",
-    "gains.projection.p_layer": "rrr", "gains.projection.delta_min": "rrr", "gains.projection.delta_max": "rra",
-    "gains.projection.delta_layer": "rrr", "gains.min_sigma_J": "rrr",
-    "simulator.max_step_size": "rra", "simulator.accuracy": "rrr", "simulator.start_time": "arr",
+    "trajectory.axis_u": "rrr",
+    "trajectory.axis_v": "rrr",
+    "trajectory.amplitude": "arr",
+    "trajectory.frequency": "aar",
+    "trajectory.phases": "aar",
+    "trajectory.half_width": "rrr",
+    "trajectory.half_height": "rrr",
+    "trajectory.smooth_start_s": "arr",
+    "gains.K_r": "rrf",
+    "gains.alpha": "rrf",
+    "gains.Gamma_w": "arf",
+    "gains.Gamma_delta": "arf",
+    "gains.Gamma_p": "arf",
+    "gains.k_w": "arf",
+    "gains.k_delta": "arf",
+    "gains.k_p": "arf",
+    "gains.rules_per_input": "rrr",
+    "gains.input_scaling": "rrr",
+    "gains.w0_range": "aar",
+    "gains.p0_range": "aar",
+    "gains.delta0_range": "rrr",
+    "gains.projection.w_max": "rra",
+    "gains.projection.w_layer": "rrr",
+    "gains.projection.p_max": "rra",
+    "gains.projection.p_layer": "rrr",
+    "gains.projection.delta_min": "rrr",
+    "gains.projection.delta_max": "rra",
+    "gains.projection.delta_layer": "rrr",
+    "gains.min_sigma_J": "rrr",
+    "simulator.max_step_size": "rra",
+    "simulator.accuracy": "rrr",
+    "simulator.start_time": "arr",
     "simulator.target_realtime_rate": "arr",
-    "subtask.k_s": "arf", "subtask.c_s": "rra",
-    "sim_to_real.period_s": "arr", "sim_to_real.delay_samples": "arr", "sim_to_real.encoder_bits": "rrr",
-    "sim_to_real.velocity_cutoff_hz": "rra", "sim_to_real.motor_nominal_torque_Nm": "rra",
-    "sim_to_real.gear_ratio": "rra", "sim_to_real.task_sensor_rate_hz": "rra",
-    "sim_to_real.task_sensor_noise_x_m": "arr", "sim_to_real.task_sensor_noise_xdot_mps": "arr",
-    "sim_to_real.task_sensor_bias_m": "aar", "sim_to_real.task_sensor_seed": "arr",
-    "faults.payload_kg": "arr", "faults.payload_time_s": "arr", "faults.link_mass_scale": "rrr",
-    "faults.coulomb_Nm": "arr", "faults.coulomb_smoothing_rad_s": "rrr", "faults.friction_step_time_s": "arr",
-    "faults.friction_step_coulomb_Nm": "arr", "faults.friction_step_viscous": "arr",
-    "kinematic_adaptation.Gamma_J": "arf", "kinematic_adaptation.l_hat0": "rrr",
-    "kinematic_adaptation.l_min": "rrr", "kinematic_adaptation.l_max": "rrr", "kinematic_adaptation.layer": "rrr",
+    "subtask.k_s": "arf",
+    "subtask.c_s": "rra",
+    "sim_to_real.period_s": "arr",
+    "sim_to_real.delay_samples": "arr",
+    "sim_to_real.encoder_bits": "rrr",
+    "sim_to_real.velocity_cutoff_hz": "rra",
+    "sim_to_real.motor_nominal_torque_Nm": "rra",
+    "sim_to_real.gear_ratio": "rra",
+    "sim_to_real.task_sensor_rate_hz": "rra",
+    "sim_to_real.task_sensor_noise_x_m": "arr",
+    "sim_to_real.task_sensor_noise_xdot_mps": "arr",
+    "sim_to_real.task_sensor_bias_m": "aar",
+    "sim_to_real.task_sensor_seed": "arr",
+    "faults.payload_kg": "arr",
+    "faults.payload_time_s": "arr",
+    "faults.link_mass_scale": "rrr",
+    "faults.coulomb_Nm": "arr",
+    "faults.coulomb_smoothing_rad_s": "rrr",
+    "faults.friction_step_time_s": "arr",
+    "faults.friction_step_coulomb_Nm": "arr",
+    "faults.friction_step_viscous": "arr",
+    "kinematic_adaptation.Gamma_J": "arf",
+    "kinematic_adaptation.l_hat0": "rrr",
+    "kinematic_adaptation.l_min": "rrr",
+    "kinematic_adaptation.l_max": "rrr",
+    "kinematic_adaptation.layer": "rrr",
     "kinematic_adaptation.min_sigma_J_hat": "rrr",
 }
 #: scenario-specific verdicts (the sim-to-real scenario samples at 1 ms: a 1e12 Hz
@@ -80,8 +123,10 @@ SPEC_BY_SCENARIO = {
     # a circle centred at 0 or at -1 m starts 0.6 m / 2 m from the arm: beyond the guard at t = 0
     ("uncertain-jacobian-pe", "trajectory.center"): "rrr",
     # the spatial arms' v0 is empty (at rest): the generated 2-entry lists have the wrong length
-    **{(name, "robot.v0"): "rrr" for name in ("panda-redundant", "ur5-redundant", "ur5-known-jacobian",
-                                              "ur5-uncertain-jacobian")},
+    **{
+        (name, "robot.v0"): "rrr"
+        for name in ("panda-redundant", "ur5-redundant", "ur5-known-jacobian", "ur5-uncertain-jacobian")
+    },
 }
 #: blocks mutated for each scenario (known-jacobian: all; the others: what they add)
 BLOCKS = {
@@ -90,8 +135,17 @@ BLOCKS = {
     "redundant": ("robot", "subtask", "gains.K_r", "law"),
     "uncertain-jacobian": ("kinematic_adaptation", "law"),
 }
-STRUCTS = ("robot", "trajectory", "gains", "gains.projection", "simulator", "subtask", "sim_to_real", "faults",
-           "kinematic_adaptation")
+STRUCTS = (
+    "robot",
+    "trajectory",
+    "gains",
+    "gains.projection",
+    "simulator",
+    "subtask",
+    "sim_to_real",
+    "faults",
+    "kinematic_adaptation",
+)
 
 
 @dataclass
@@ -172,22 +226,35 @@ def scenario_cases() -> list[Case]:
                 spec = SPEC_BY_SCENARIO.get((name, path), SPEC.get(path))
                 assert spec is not None, f"no SPEC entry for {path}"
                 huge = 10**12 if is_int else 1e12
-                muts += [("zero", 0 if is_int else 0.0, spec[0]), ("negative", -1 if is_int else -1.0, spec[1]),
-                         ("huge", huge, spec[2])]
+                muts += [
+                    ("zero", 0 if is_int else 0.0, spec[0]),
+                    ("negative", -1 if is_int else -1.0, spec[1]),
+                    ("huge", huge, spec[2]),
+                ]
             elif isinstance(value, list):
                 n = len(value) or 2
                 is_int = path.endswith("rules_per_input")
                 one = 1 if is_int else 1.0
-                muts += [("type", "abc", "r"), ("scalar", 5, "r"), ("mapping", {"a": 1}, "r"),
-                         ("length", (value or [one]) + [one], "r")]
+                muts += [
+                    ("type", "abc", "r"),
+                    ("scalar", 5, "r"),
+                    ("mapping", {"a": 1}, "r"),
+                    ("length", (value or [one]) + [one], "r"),
+                ]
                 if not is_int:
-                    muts += [("nan", [float("nan")] * n, "r"), ("inf", [float("inf")] * n, "r"),
-                             ("-inf", [float("-inf")] * n, "r")]
+                    muts += [
+                        ("nan", [float("nan")] * n, "r"),
+                        ("inf", [float("inf")] * n, "r"),
+                        ("-inf", [float("-inf")] * n, "r"),
+                    ]
                 spec = SPEC_BY_SCENARIO.get((name, path), SPEC.get(path))
                 assert spec is not None, f"no SPEC entry for {path}"
                 huge = 10**12 if is_int else 1e12
-                muts += [("zero", [0 * one] * n, spec[0]), ("negative", [-one] * n, spec[1]),
-                         ("huge", [huge] * n, spec[2])]
+                muts += [
+                    ("zero", [0 * one] * n, spec[0]),
+                    ("negative", [-one] * n, spec[1]),
+                    ("huge", [huge] * n, spec[2]),
+                ]
                 if not value:  # an empty list (off): wrong length is 1 entry
                     muts[3] = ("length", [one], "r")
             for tag, v, verdict in muts:
@@ -232,18 +299,30 @@ def cli_cases() -> list[Case]:
         Case("config-tab", sim + ["--config", "{cfg}"], "gains", config="gains:\n\tK_r: [1, 2]\n"),
         Case("config-flow-unclosed", sim + ["--config", "{cfg}"], "gains", config="gains:\n  K_r: [1, 2\n  alpha: 3\n"),
         Case("config-duplicate", sim + ["--config", "{cfg}"], "duration_s", config="duration_s: 1\nduration_s: 2\n"),
-        Case("config-duplicate-nested", sim + ["--config", "{cfg}"], "gains.Gamma_w",
-             config="gains:\n  Gamma_w: 1\n  Gamma_w: 2\n"),
+        Case(
+            "config-duplicate-nested",
+            sim + ["--config", "{cfg}"],
+            "gains.Gamma_w",
+            config="gains:\n  Gamma_w: 1\n  Gamma_w: 2\n",
+        ),
         Case("config-top-list", sim + ["--config", "{cfg}"], "config", config="- 1\n- 2\n"),
         Case("config-top-scalar", sim + ["--config", "{cfg}"], "config", config="hello\n"),
         Case("config-gains-5", sim + ["--config", "{cfg}"], "gains", config="gains: 5\n"),
         Case("config-duration-sixty", sim + ["--config", "{cfg}"], "duration_s", config="duration_s: sixty\n"),
         Case("config-seed-abc", sim + ["--config", "{cfg}"], "seed", config="seed: abc\n"),
-        Case("config-circle-far", sim + ["--config", "{cfg}"], "trajectory",
-             config="trajectory:\n  kind: circle\n  center: [2.0, 2.0]\n"),
+        Case(
+            "config-circle-far",
+            sim + ["--config", "{cfg}"],
+            "trajectory",
+            config="trajectory:\n  kind: circle\n  center: [2.0, 2.0]\n",
+        ),
         Case("config-law-variant", sim + ["--config", "{cfg}"], "law", config="law: redundant\n"),
-        Case("config-payload-after-end", sim + ["--config", "{cfg}", "--duration", "2"], "faults.payload_time_s",
-             config="faults:\n  payload_kg: 0.5\n  payload_time_s: 5\n"),
+        Case(
+            "config-payload-after-end",
+            sim + ["--config", "{cfg}", "--duration", "2"],
+            "faults.payload_time_s",
+            config="faults:\n  payload_kg: 0.5\n  payload_time_s: 5\n",
+        ),
         Case("out-empty", ["simulate", "--out", ""], "--out"),
         Case("out-is-file", ["simulate", "--out", "{tmp}/afile"], "--out", files={"afile": b"x"}),
         Case("out-under-file", ["simulate", "--out", "{tmp}/afile/sub"], "--out", files={"afile": b"x"}),
@@ -303,8 +382,14 @@ class Outcome:
 
 
 def _lines(err: str) -> list[str]:
-    return [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("safl: warning:")
-            and not ln.lstrip().startswith("\r") and "simulated" not in ln]
+    return [
+        ln
+        for ln in err.splitlines()
+        if ln.strip()
+        and not ln.startswith("safl: warning:")
+        and not ln.lstrip().startswith("\r")
+        and "simulated" not in ln
+    ]
 
 
 def classify(case: Case, o: Outcome, *, checked: bool) -> str:
@@ -357,16 +442,26 @@ def run_subprocess(case: Case, tmp: Path, *, check: bool, duration: float | None
     argv, out = _materialize(case, tmp)
     if check and argv and argv[0] in ("simulate", "montecarlo"):
         argv = argv + ["--check"]
-    elif duration is not None and argv[:1] == ["simulate"] and "duration_s" not in case.id \
-            and "--duration" not in argv and "simulator.max_step_size" not in case.id:
+    elif (
+        duration is not None
+        and argv[:1] == ["simulate"]
+        and "duration_s" not in case.id
+        and "--duration" not in argv
+        and "simulator.max_step_size" not in case.id
+    ):
         argv = argv + ["--duration", str(duration)]
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", MPLBACKEND="Agg")
     try:
-        p = subprocess.run([PY, "-m", "safl.cli", *argv], capture_output=True, text=True, timeout=TIME_BOUND_S,
-                           env=env, cwd=tmp)
+        p = subprocess.run(
+            [PY, "-m", "safl.cli", *argv], capture_output=True, text=True, timeout=TIME_BOUND_S, env=env, cwd=tmp
+        )
     except subprocess.TimeoutExpired as err:
-        return Outcome(None, (err.stderr or b"").decode() if isinstance(err.stderr, bytes) else str(err.stderr),
-                       out.exists(), hung=True)
+        return Outcome(
+            None,
+            (err.stderr or b"").decode() if isinstance(err.stderr, bytes) else str(err.stderr),
+            out.exists(),
+            hung=True,
+        )
     return Outcome(p.returncode, p.stderr, out.exists() and p.returncode != 0)
 
 

@@ -66,8 +66,7 @@ def test_paper_scenario_estimates_stay_in_outer_set(paper_runs):
     lo, hi, layer = ra.estimate_lower.copy(), ra.estimate_upper.copy(), ra.estimate_layer.copy()
     nw = 45 * 2
     lo[:nw], hi[:nw], layer[:nw] = -1.25, 1.25, 0.1
-    expected = sum(ra.t[k + 1] - ra.t[k] for k in range(len(ra.t) - 1)
-                   if np.any(np.abs(ra.estimates[k, :nw]) > 1.15))
+    expected = sum(ra.t[k + 1] - ra.t[k] for k in range(len(ra.t) - 1) if np.any(np.abs(ra.estimates[k, :nw]) > 1.15))
     assert expected > 1.0  # measured: some w_hat entry is above 1.15 for part of the run
     assert boundary_layer_time(ra.t, ra.estimates, lo, hi, layer) == pytest.approx(expected, rel=1e-12)
     rp, mp = paper_runs["pd"]
@@ -137,15 +136,23 @@ def test_benchmark_script_runs_and_reports_every_field():
     spec.loader.exec_module(bench)
     result = bench.run_benchmark(repeats=1, duration=1.0, calls=10)
     table = bench.format_table(result)
-    for label in ("real-time factor", "derivative evaluations", "controller Eval + CalcTimeDerivatives",
-                  "law + compensator + torque (15)"):
+    for label in (
+        "real-time factor",
+        "derivative evaluations",
+        "controller Eval + CalcTimeDerivatives",
+        "law + compensator + torque (15)",
+    ):
         assert label in table
     afl = result["closed_loop"][0]
     assert afl["controller"] == "afl" and afl["sim_time_s"] == pytest.approx(1.0, abs=1e-9)
     assert afl["derivative_evaluations"] > 0 and afl["wall_time_s_median"] > 0
     for row in result["per_call"]:
-        for key in ("system_eval_plus_derivatives_us", "law_evaluate_us", "compensator_evaluate_us",
-                    "law_plus_compensator_us"):
+        for key in (
+            "system_eval_plus_derivatives_us",
+            "law_evaluate_us",
+            "compensator_evaluate_us",
+            "law_plus_compensator_us",
+        ):
             assert np.isfinite(row[key]) and row[key] > 0
 
 
@@ -294,6 +301,7 @@ def test_ctrl_c_keeps_the_partial_run(name):
             raise KeyboardInterrupt
 
     import safl.analysis.simulation as simulation
+
     period = simulation.PROGRESS_PERIOD_S
     simulation.PROGRESS_PERIOD_S = 0.0  # report after every step
     try:
@@ -323,9 +331,24 @@ def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path, name):
     import time
 
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-c", "import sys; from safl.cli import main; sys.exit(main())",
-                             "simulate", "--scenario", name, "--duration", "3000", "--no-plots",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from safl.cli import main; sys.exit(main())",
+            "simulate",
+            "--scenario",
+            name,
+            "--duration",
+            "3000",
+            "--no-plots",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines = []
     # the progress display rewrites one line with '\r': read characters, not lines
     reader = threading.Thread(target=lambda: lines.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)

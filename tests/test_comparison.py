@@ -18,8 +18,14 @@ from safl.cli import main as cli_main
 from safl.models.robot import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA, VISCOUS_FRICTION, make_planar_arm_plant
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop, simulate
-from safl.systems.comparison import (GAMMA_NN, ComputedTorqueController, NeuralNetworkCompensator,
-                                     fair_mf_parameters, paper_fixed_mf, reference_chi_ranges)
+from safl.systems.comparison import (
+    GAMMA_NN,
+    ComputedTorqueController,
+    NeuralNetworkCompensator,
+    fair_mf_parameters,
+    paper_fixed_mf,
+    reference_chi_ranges,
+)
 from safl.systems.compensators import SelfAdjustingFuzzy
 from safl.systems.config import AflConfig
 from safl.analysis.effort_matching import match_effort
@@ -41,8 +47,9 @@ def random_chi(rng):
     """A chi near the paper's operating point: x, x_d ~ (0.6, 0.25) m, small rates."""
     x = np.array([0.6, 0.25]) + rng.uniform(-0.05, 0.05, 2)
     xd = x + rng.uniform(-0.01, 0.01, 2)
-    return np.concatenate([x, rng.uniform(-0.02, 0.02, 2), xd, rng.uniform(-0.02, 0.02, 2),
-                           rng.uniform(-0.002, 0.002, 2)])
+    return np.concatenate(
+        [x, rng.uniform(-0.02, 0.02, 2), xd, rng.uniform(-0.02, 0.02, 2), rng.uniform(-0.002, 0.002, 2)]
+    )
 
 
 # ------------------------------------------------------------------ fixed-MF, paper setting
@@ -108,7 +115,8 @@ def test_fair_fixed_mf_update_law_matches_oracle(rng, fuzzy_oracle):
     plant, arm = make_planar_arm_plant("2dof")
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
     comp = CONTROLLERS["afl-fixed-fair"](
-        cfg, kin, ControllerOptions(reference_trajectory=make_trajectory(sc.trajectory)))
+        cfg, kin, ControllerOptions(reference_trajectory=make_trajectory(sc.trajectory))
+    )
     p, d = fair_mf_parameters(reference_chi_ranges(PaperTrajectory(sc.trajectory.x0)), [3, 3])
     np.testing.assert_allclose(comp.fixed_p, p, rtol=1e-14)
     np.testing.assert_allclose(comp.fixed_delta, d, rtol=1e-14)
@@ -118,8 +126,9 @@ def test_fair_fixed_mf_update_law_matches_oracle(rng, fuzzy_oracle):
     u, w_dot = comp.evaluate(w.reshape(-1), chi, r)
     phi, _, _ = fuzzy_oracle.network([3, 3], p, d, chi)
     np.testing.assert_allclose(u, w.T @ phi, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(w_dot, (np.outer(phi, r) - cfg.k_w * np.linalg.norm(r) * w).reshape(-1),
-                               rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        w_dot, (np.outer(phi, r) - cfg.k_w * np.linalg.norm(r) * w).reshape(-1), rtol=1e-12, atol=1e-15
+    )
     # inside the reference ranges each signal's grid sums to one
     chi_in = np.array([0.5, 0.25, 0.0, 0.0, 0.5, 0.25, 0.0, 0.0, 0.0, 0.0])
     phi_in, _, _ = fuzzy_oracle.network([3, 3], p, d, chi_in)
@@ -190,8 +199,7 @@ def test_nn_in_diagram_torque_and_state_derivative(rng, planar_arm):
     np.testing.assert_allclose(loop.controller.get_output_port_actuation().Eval(cc), tau, rtol=1e-9, atol=1e-12)
     deriv = loop.controller.AllocateTimeDerivatives()
     loop.controller.CalcTimeDerivatives(cc, deriv)
-    np.testing.assert_allclose(deriv.CopyToVector(), (GAMMA_NN * np.outer(psi, r)).reshape(-1), rtol=1e-9,
-                               atol=1e-13)
+    np.testing.assert_allclose(deriv.CopyToVector(), (GAMMA_NN * np.outer(psi, r)).reshape(-1), rtol=1e-9, atol=1e-13)
     # negative control: the law with the AFL's K_r instead of K_a
     tau_kr = J.T @ e + np.array([50.0, 20.0]) * r + W.T @ psi
     assert not np.allclose(loop.controller.get_output_port_actuation().Eval(cc), tau_kr, rtol=1e-6, atol=1e-9)
@@ -219,7 +227,7 @@ def test_computed_torque_matches_analytic_model(rng, planar_arm):
         J = planar_arm.jacobian_eq49(q, LENGTHS)
         e = x_d - planar_arm.fk(q, LENGTHS, BASE)
         edot = xd_d - J @ v
-        xdd_ref = xdd_d + 2 * alpha * edot + alpha ** 2 * e
+        xdd_ref = xdd_d + 2 * alpha * edot + alpha**2 * e
         qdd = np.linalg.solve(J, xdd_ref - _numeric_jdot_qdot(planar_arm, q, v))
         Mq = planar_arm.mass_matrix_2link(q, LENGTHS, MASSES, REFLECTED_INERTIA)
         Cv = planar_arm.coriolis_2link(q, v, LENGTHS, MASSES)
@@ -254,10 +262,13 @@ def test_computed_torque_closed_loop_is_linear_error_dynamics():
 
 # ------------------------------------------------------------------ ports and names
 def _port_signature(system):
-    ins = [(system.get_input_port(i).get_name(), system.get_input_port(i).size())
-           for i in range(system.num_input_ports())]
-    outs = [(system.get_output_port(i).get_name(), system.get_output_port(i).size())
-            for i in range(system.num_output_ports())]
+    ins = [
+        (system.get_input_port(i).get_name(), system.get_input_port(i).size()) for i in range(system.num_input_ports())
+    ]
+    outs = [
+        (system.get_output_port(i).get_name(), system.get_output_port(i).size())
+        for i in range(system.num_output_ports())
+    ]
     return sorted(ins), sorted(o for o in outs if o[0] != "estimates"), {o[0] for o in outs}
 
 
@@ -268,8 +279,9 @@ def test_every_controller_drops_into_the_same_diagram(law):
     ref = build_closed_loop(sc).controller
     ref_in, ref_out, ref_names = _port_signature(ref)
     accessors = ["get_input_port_estimated_state", "get_input_port_desired_trajectory"] + [
-        f"get_output_port_{p}" for p in ("actuation", "task_error", "r", "task_position", "estimates",
-                                         "squared_norms", "sigma_min")]
+        f"get_output_port_{p}"
+        for p in ("actuation", "task_error", "r", "task_position", "estimates", "squared_norms", "sigma_min")
+    ]
     for name in COMPARISON + ("pd",):
         s = copy.deepcopy(sc)
         s.controller = name
@@ -326,6 +338,7 @@ def test_bad_controller_names_are_rejected_with_the_valid_list(capsys):
 def _fake_run(fn):
     def run(sc):
         return types.SimpleNamespace(int_tau2=fn(sc.gains.K_r[0] / 50.0), int_e2=1.0 / sc.gains.K_r[0])
+
     return run
 
 
@@ -334,7 +347,7 @@ def test_effort_search_logic_on_a_known_function():
 
     def f(s):
         calls.append(s)
-        return 100.0 * s ** 2  # int_tau2 = 100 s^2: the match of 300 is s = sqrt(3)
+        return 100.0 * s**2  # int_tau2 = 100 s^2: the match of 300 is s = sqrt(3)
 
     m = match_effort(load_scenario("known-jacobian"), 300.0, run=_fake_run(f))
     assert m.matched and abs(m.int_tau2 / 300.0 - 1) <= 0.02
@@ -343,7 +356,7 @@ def test_effort_search_logic_on_a_known_function():
     assert m.achieved_range == (pytest.approx(6.25), pytest.approx(1600.0))
     np.testing.assert_allclose(m.K_r, m.scale * np.array([50.0, 20.0]))
     # s = 1 already within 2 %: kept, no search
-    m1 = match_effort(load_scenario("known-jacobian"), 101.0, run=_fake_run(lambda s: 100.0 * s ** 2))
+    m1 = match_effort(load_scenario("known-jacobian"), 101.0, run=_fake_run(lambda s: 100.0 * s**2))
     assert m1.matched and m1.scale == 1.0 and len(m1.evaluations) == 3
     # negative control: a flat function (effort independent of K) outside the tolerance
     m2 = match_effort(load_scenario("known-jacobian"), 150.0, run=_fake_run(lambda s: 100.0))

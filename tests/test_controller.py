@@ -27,9 +27,9 @@ from safl.systems.kinematics import SingularConfigurationError
 from safl.systems.trajectories import CircleTrajectory
 
 # ------------------------------------------------------------------ the second test plant
-L1, L2 = 0.40, 0.32          # link lengths [m]; the task point sits at L2 along link2's x axis
-M1, M2 = 1.3, 0.45           # [kg]
-DAMP = (0.35, 0.05)          # [N m s / rad]
+L1, L2 = 0.40, 0.32  # link lengths [m]; the task point sits at L2 along link2's x axis
+M1, M2 = 1.3, 0.45  # [kg]
+DAMP = (0.35, 0.05)  # [N m s / rad]
 G_Y = 9.81
 
 TEST_URDF = f"""<?xml version="1.0"?>
@@ -37,7 +37,7 @@ TEST_URDF = f"""<?xml version="1.0"?>
   <link name="world"/>
   <link name="a1">
     <inertial><origin xyz="{L1 / 2} 0 0"/><mass value="{M1}"/>
-      <inertia ixx="1e-5" ixy="0" ixz="0" iyy="{M1 * L1 ** 2 / 12}" iyz="0" izz="{M1 * L1 ** 2 / 12}"/></inertial>
+      <inertia ixx="1e-5" ixy="0" ixz="0" iyy="{M1 * L1**2 / 12}" iyz="0" izz="{M1 * L1**2 / 12}"/></inertial>
   </link>
   <joint name="shoulder" type="revolute">
     <parent link="world"/><child link="a1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
@@ -45,7 +45,7 @@ TEST_URDF = f"""<?xml version="1.0"?>
   </joint>
   <link name="a2">
     <inertial><origin xyz="{L2 / 2} 0 0"/><mass value="{M2}"/>
-      <inertia ixx="1e-5" ixy="0" ixz="0" iyy="{M2 * L2 ** 2 / 12}" iyz="0" izz="{M2 * L2 ** 2 / 12}"/></inertial>
+      <inertia ixx="1e-5" ixy="0" ixz="0" iyy="{M2 * L2**2 / 12}" iyz="0" izz="{M2 * L2**2 / 12}"/></inertial>
   </link>
   <joint name="elbow" type="revolute">
     <parent link="a1"/><child link="a2"/><origin xyz="{L1} 0 0"/><axis xyz="0 0 1"/>
@@ -81,13 +81,17 @@ def fk(q):
 
 def jac49(q):
     q1, q2 = q
-    return np.array([[-L1 * np.sin(q1) - L2 * np.sin(q1 + q2), -L2 * np.sin(q1 + q2)],
-                     [L1 * np.cos(q1) + L2 * np.cos(q1 + q2), L2 * np.cos(q1 + q2)]])
+    return np.array(
+        [
+            [-L1 * np.sin(q1) - L2 * np.sin(q1 + q2), -L2 * np.sin(q1 + q2)],
+            [L1 * np.cos(q1) + L2 * np.cos(q1 + q2), L2 * np.cos(q1 + q2)],
+        ]
+    )
 
 
 def ik(x):
     """Elbow-up (q2 > 0) inverse kinematics of the test arm."""
-    c2 = (x @ x - L1 ** 2 - L2 ** 2) / (2 * L1 * L2)
+    c2 = (x @ x - L1**2 - L2**2) / (2 * L1 * L2)
     q2 = np.arccos(np.clip(c2, -1, 1))
     q1 = np.arctan2(x[1], x[0]) - np.arctan2(L2 * np.sin(q2), L1 + L2 * np.cos(q2))
     return np.array([q1, q2])
@@ -135,14 +139,15 @@ def oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, bounds=None, taylor_
     chi = np.concatenate([x, J @ v, x_d, xdot_d, xddot_d])
     rules = cfg.rules_per_input
     a, b = 5 * int(np.prod(rules)), 5 * sum(rules)
-    w = theta[:a * n].reshape(a, n)
-    p = theta[a * n:a * n + b]
-    D = theta[a * n + b:]
+    w = theta[: a * n].reshape(a, n)
+    p = theta[a * n : a * n + b]
+    D = theta[a * n + b :]
     phi, Dp, DD = fuzzy_oracle.network(rules, p, D, chi)
     tau = J.T @ e + np.asarray(cfg.K_r) * r + w.T @ phi  # (15)
     nr = np.linalg.norm(r)
-    w_dot = cfg.Gamma_w * (np.outer(phi, r) + taylor_sign * (np.outer(DD @ D, r) + np.outer(Dp @ p, r))
-                           - cfg.k_w * nr * w)  # (16)
+    w_dot = cfg.Gamma_w * (
+        np.outer(phi, r) + taylor_sign * (np.outer(DD @ D, r) + np.outer(Dp @ p, r)) - cfg.k_w * nr * w
+    )  # (16)
     D_dot = cfg.Gamma_delta * (DD.T @ (w @ r) - cfg.k_delta * nr * D)  # (17)
     p_dot = cfg.Gamma_p * (Dp.T @ (w @ r) - cfg.k_p * nr * p)  # (18)
     dot = np.concatenate([w_dot.reshape(-1), p_dot, D_dot])
@@ -155,8 +160,17 @@ def oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, bounds=None, taylor_
 
 def test_torque_and_derivative_match_oracle_on_second_plant(rng, fuzzy_oracle):
     plant, joints, frame = make_test_plant()
-    cfg = AflConfig(K_r=[7.0, 3.0], alpha=[5.0, 9.0], Gamma_w=0.8, Gamma_delta=0.05, Gamma_p=0.1,
-                    k_w=0.01, k_delta=0.3, k_p=0.2, rules_per_input=[3, 2])
+    cfg = AflConfig(
+        K_r=[7.0, 3.0],
+        alpha=[5.0, 9.0],
+        Gamma_w=0.8,
+        Gamma_delta=0.05,
+        Gamma_p=0.1,
+        k_w=0.01,
+        k_delta=0.3,
+        k_p=0.2,
+        rules_per_input=[3, 2],
+    )
     ctrl = make_controller(plant, joints, frame, config=cfg, seed=5)
     assert ctrl.num_estimates == 30 * 2 + 2 * 25
     derivs = ctrl.AllocateTimeDerivatives()
@@ -169,10 +183,12 @@ def test_torque_and_derivative_match_oracle_on_second_plant(rng, fuzzy_oracle):
         np.testing.assert_allclose(ctrl.get_output_port_r().Eval(ctx), r, rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(ctrl.get_output_port_task_position().Eval(ctx), x, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(ctrl.get_output_port_estimates().Eval(ctx), theta, rtol=0, atol=0)
-        np.testing.assert_allclose(ctrl.get_output_port_squared_norms().Eval(ctx), [e @ e, tau @ tau],
-                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            ctrl.get_output_port_squared_norms().Eval(ctx), [e @ e, tau @ tau], rtol=1e-10, atol=1e-12
+        )
         assert ctrl.get_output_port_sigma_min().Eval(ctx)[0] == pytest.approx(
-            np.linalg.svd(jac49(q), compute_uv=False)[-1], rel=1e-10)
+            np.linalg.svd(jac49(q), compute_uv=False)[-1], rel=1e-10
+        )
         ctrl.CalcTimeDerivatives(ctx, derivs)
         np.testing.assert_allclose(derivs.CopyToVector(), dot, rtol=1e-9, atol=1e-11)
         # negative control: flipping the sign of the dphi terms of (16) is detected
@@ -182,9 +198,14 @@ def test_torque_and_derivative_match_oracle_on_second_plant(rng, fuzzy_oracle):
 
 def test_derivative_matches_projected_oracle_in_boundary_layer(rng, fuzzy_oracle):
     plant, joints, frame = make_test_plant()
-    cfg = AflConfig(projection=ProjectionConfig(w_max=3.0, w_layer=1.0, p_max=1.2, p_layer=0.4,
-                                                delta_min=0.2, delta_max=2.2, delta_layer=0.3),
-                    w0_range=[-1.0, 1.0], p0_range=[-0.5, 0.5], delta0_range=[0.5, 1.0])
+    cfg = AflConfig(
+        projection=ProjectionConfig(
+            w_max=3.0, w_layer=1.0, p_max=1.2, p_layer=0.4, delta_min=0.2, delta_max=2.2, delta_layer=0.3
+        ),
+        w0_range=[-1.0, 1.0],
+        p0_range=[-0.5, 0.5],
+        delta0_range=[0.5, 1.0],
+    )
     ctrl = make_controller(plant, joints, frame, config=cfg)
     bnd = ctrl.estimate_bounds()
     derivs = ctrl.AllocateTimeDerivatives()
@@ -207,8 +228,9 @@ def test_pd_controller_matches_oracle_and_has_no_state(rng):
     J = jac49(q)
     e = desired[:2] - fk(q)
     r = np.linalg.solve(J, desired[2:4] + np.asarray(cfg.alpha) * e) - v
-    np.testing.assert_allclose(ctrl.get_output_port_actuation().Eval(ctx), J.T @ e + np.asarray(cfg.K_r) * r,
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        ctrl.get_output_port_actuation().Eval(ctx), J.T @ e + np.asarray(cfg.K_r) * r, rtol=1e-10, atol=1e-12
+    )
     derivs = ctrl.AllocateTimeDerivatives()
     ctrl.CalcTimeDerivatives(ctx, derivs)  # no continuous state: must be a no-op, not an error
     assert derivs.size() == 0
@@ -240,6 +262,7 @@ def test_controller_never_reads_dynamics():
     import inspect
 
     from safl.systems import compensators, controller, kinematics, laws
+
     for mod in (controller, laws, compensators, kinematics):
         src = inspect.getsource(mod)
         for forbidden in ("CalcMassMatrix", "CalcBiasTerm", "CalcGravityGeneralizedForces", "damping"):
@@ -418,8 +441,9 @@ def test_bad_config_raises_before_simulating(bad, field):
         build_closed_loop(s)
 
 
-@pytest.mark.parametrize("bad, field", [(dict(K_r=[1.0]), "K_r"), (dict(alpha=[1.0, 2.0, 3.0]), "alpha"),
-                                        (dict(K_r=[0.0, 1.0]), "K_r")])
+@pytest.mark.parametrize(
+    "bad, field", [(dict(K_r=[1.0]), "K_r"), (dict(alpha=[1.0, 2.0, 3.0]), "alpha"), (dict(K_r=[0.0, 1.0]), "K_r")]
+)
 def test_bad_pd_gains_raise(bad, field):
     plant, joints, frame = make_test_plant()
     with pytest.raises(ValueError, match=field):
@@ -440,8 +464,10 @@ def test_default_config_builds(rng):
     np.testing.assert_array_equal(scaled.compensator.network.input_scaling, scale)
     theta = random_estimates(rng, afl)
     seed = int(rng.integers(1 << 30))
-    tau = [c.get_output_port_actuation().Eval(fixed_context(c, np.random.default_rng(seed), theta)[0]).copy()
-           for c in (afl, scaled)]
+    tau = [
+        c.get_output_port_actuation().Eval(fixed_context(c, np.random.default_rng(seed), theta)[0]).copy()
+        for c in (afl, scaled)
+    ]
     assert np.max(np.abs(tau[0] - tau[1])) > 1e-6  # same state and estimates, other MF inputs
 
 
@@ -464,8 +490,15 @@ def test_non_square_task_jacobian_rejected_for_known_law():
     plant, arm = make_planar_arm_plant("3dof")
     for c in ("afl", "pd"):
         with pytest.raises(ValueError, match="square"):
-            make_task_space_controller(plant, arm.joints, arm.end_effector_frame, task_axes=arm.task_axes,
-                                       law="known", controller=c, config=AflConfig(K_r=[1.0, 1.0, 1.0]))
+            make_task_space_controller(
+                plant,
+                arm.joints,
+                arm.end_effector_frame,
+                task_axes=arm.task_axes,
+                law="known",
+                controller=c,
+                config=AflConfig(K_r=[1.0, 1.0, 1.0]),
+            )
 
 
 def test_unknown_names_list_valid_ones():

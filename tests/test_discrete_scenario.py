@@ -60,8 +60,13 @@ def test_plant_steps_before_the_controller_samples(monkeypatch):
     original = SampledTaskSpaceController._periodic_update
 
     def spy(self, context, discrete_state):
-        seen.append((context.get_time(), self.get_input_port_estimated_state().Eval(context).copy(),
-                     self.get_input_port_desired_trajectory().Eval(context).copy()))
+        seen.append(
+            (
+                context.get_time(),
+                self.get_input_port_estimated_state().Eval(context).copy(),
+                self.get_input_port_desired_trajectory().Eval(context).copy(),
+            )
+        )
         return original(self, context, discrete_state)
 
     monkeypatch.setattr(SampledTaskSpaceController, "_periodic_update", spy)
@@ -91,8 +96,9 @@ def test_running_integrals_match_the_logged_samples():
     def x_of(q):
         for j, joint in enumerate(loop.arm.joints):
             joint.set_angle(ctx, q[j])
-        return plant.CalcPointsPositions(ctx, loop.arm.end_effector_frame, np.reshape(loop.arm.p_EP, (3, 1)),
-                                         plant.world_frame())[list(loop.arm.task_axes), 0]
+        return plant.CalcPointsPositions(
+            ctx, loop.arm.end_effector_frame, np.reshape(loop.arm.p_EP, (3, 1)), plant.world_frame()
+        )[list(loop.arm.task_axes), 0]
 
     # the sample t_k (k = 0 ... N-1) pairs x_d(t_k) with the state after the plant's step at t_k
     e2 = T * sum(float(np.sum((r.x_d[k] - x_of(r.q[k + 1])) ** 2)) for k in range(len(r.t) - 1))

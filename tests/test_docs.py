@@ -53,8 +53,9 @@ def test_api_reference_builds_without_warnings(tmp_path):
     import subprocess
 
     script = Path(__file__).resolve().parents[1] / "docs" / "build_api.py"
-    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "api")], capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "api")], capture_output=True, text=True, timeout=300
+    )
     found = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 0 and found == [], "pdoc warnings:\n" + "\n".join(found)
     pages = {p.relative_to(tmp_path / "api").as_posix() for p in (tmp_path / "api").rglob("*.html")}
@@ -91,8 +92,11 @@ def _own_functions(cls: type, module: str):
 def _documented_by_comment(lines: list[str], node: ast.stmt, next_node: ast.stmt | None) -> bool:
     """A module-level constant is documented by a string right after it (pdoc's form), a
     ``#:`` comment on the line above, or a comment on its own line."""
-    after = (isinstance(next_node, ast.Expr) and isinstance(next_node.value, ast.Constant)
-             and isinstance(next_node.value.value, str))
+    after = (
+        isinstance(next_node, ast.Expr)
+        and isinstance(next_node.value, ast.Constant)
+        and isinstance(next_node.value.value, str)
+    )
     above = node.lineno >= 2 and lines[node.lineno - 2].strip().startswith("#:")
     trailing = "#" in lines[node.lineno - 1]
     return after or above or trailing
@@ -117,8 +121,9 @@ def undocumented_names(modules) -> list[str]:
                 if not (obj.__doc__ or "").strip():
                     missing.append(f"{name}.{attr}")
                 if inspect.isclass(obj):
-                    missing += [f"{name}.{attr}.{k}" for k, f in _own_functions(obj, name)
-                                if not (f.__doc__ or "").strip()]
+                    missing += [
+                        f"{name}.{attr}.{k}" for k, f in _own_functions(obj, name) if not (f.__doc__ or "").strip()
+                    ]
         source = inspect.getsource(mod)
         lines = source.splitlines()
         body = ast.parse(source).body
@@ -144,13 +149,13 @@ def test_docstring_check_finds_a_planted_gap(tmp_path, monkeypatch):
     synthetic module are each reported; an imported name and a private one are not."""
     (tmp_path / "planted.py").write_text(
         '"""Module doc."""\nfrom math import sqrt\n\nLIMIT = 3\n\n#: documented\nOK = 4\n\n'
-        'def bare():\n    pass\n\ndef _private():\n    pass\n\n'
+        "def bare():\n    pass\n\ndef _private():\n    pass\n\n"
         'class Thing:\n    """Doc."""\n\n    def method(self):\n        pass\n\n'
-        '    @property\n    def size(self):\n        return 1\n\n    def fine(self):\n        """Doc."""\n')
+        '    @property\n    def size(self):\n        return 1\n\n    def fine(self):\n        """Doc."""\n'
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     mod = importlib.import_module("planted")
-    assert undocumented_names([mod]) == ["planted.LIMIT", "planted.Thing.method", "planted.Thing.size",
-                                         "planted.bare"]
+    assert undocumented_names([mod]) == ["planted.LIMIT", "planted.Thing.method", "planted.Thing.size", "planted.bare"]
 
 
 # ====================================================================== cross references
@@ -184,8 +189,12 @@ def broken_docstring_references(modules) -> list[str]:
             if (inspect.isclass(obj) or inspect.isfunction(obj)) and getattr(obj, "__module__", None) == mod.__name__:
                 docs.append((f"{mod.__name__}.{attr}", obj.__doc__ or ""))
                 if inspect.isclass(obj):
-                    docs += [(f"{mod.__name__}.{attr}.{k}", f.__doc__ or "") for k, f in _own_functions(obj, mod.__name__)]
-        bad += [f"{where}: {m.group(1)}" for where, doc in docs for m in ROLE.finditer(doc) if not _resolves(m.group(1))]
+                    docs += [
+                        (f"{mod.__name__}.{attr}.{k}", f.__doc__ or "") for k, f in _own_functions(obj, mod.__name__)
+                    ]
+        bad += [
+            f"{where}: {m.group(1)}" for where, doc in docs for m in ROLE.finditer(doc) if not _resolves(m.group(1))
+        ]
     return sorted(set(bad))
 
 
@@ -195,8 +204,10 @@ def test_docstring_references_resolve():
 
 
 def test_reference_check_finds_a_moved_name():
-    mod = types.ModuleType("planted_refs", "See :func:`safl.systems.laws.task_space_torque` and "
-                                           ":func:`~safl.systems.closed_loop.simulate`.")
+    mod = types.ModuleType(
+        "planted_refs",
+        "See :func:`safl.systems.laws.task_space_torque` and :func:`~safl.systems.closed_loop.simulate`.",
+    )
     assert broken_docstring_references([mod]) == ["planted_refs: safl.systems.closed_loop.simulate"]
 
 
@@ -321,11 +332,14 @@ def test_link_and_reference_checks_find_planted_faults(tmp_path):
     (tmp_path / ".gitignore").write_text("results/\n*.pyc\n")
     (tmp_path / "docs" / "page.md").write_text(
         "[up](../README.md) `systems/laws.py` `tests/test_a.py::test_one` `tests/test_a.py::test_two` "
-        "`tests/missing.py` `log.npz` `results/index.md`\n")
+        "`tests/missing.py` `log.npz` `results/index.md`\n"
+    )
     files = markdown_files(tmp_path)
     assert broken_links(files, tmp_path) == ["README.md: docs/none.md#x"]
-    assert broken_code_references(files, tmp_path) == ["docs/page.md: `tests/test_a.py::test_two`",
-                                                       "docs/page.md: `tests/missing.py`"]
+    assert broken_code_references(files, tmp_path) == [
+        "docs/page.md: `tests/test_a.py::test_two`",
+        "docs/page.md: `tests/missing.py`",
+    ]
     # a package file is resolved by import: a name that is not in safl.systems.laws fails
     (tmp_path / "docs" / "page.md").write_text("`systems/laws.py:task_space_torque` `systems/laws.py:nothing`\n")
     (tmp_path / "systems" / "laws.py").write_text("")
@@ -340,8 +354,12 @@ FORBIDDEN = ("paper" + "-notes", "drake" + "-notes", "../" + "shared", "/work/" 
 def repository_files(root: Path = ROOT) -> list[Path]:
     """Tracked and new (not ignored) files, by git; every file outside ``.venv`` without it."""
     try:
-        out = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"], cwd=root,
-                             capture_output=True, check=True).stdout.decode()
+        out = subprocess.run(
+            ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+            cwd=root,
+            capture_output=True,
+            check=True,
+        ).stdout.decode()
         return [root / p for p in out.split("\0") if p and (root / p).is_file()]
     except (OSError, subprocess.CalledProcessError):
         return [p for p in root.rglob("*") if p.is_file() and ".venv" not in p.parts and ".git" not in p.parts]

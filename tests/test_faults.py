@@ -34,14 +34,18 @@ def _M_G(loop, pc):
 
 def _tip_jacobian(q):
     a, b = q[0], q[0] + q[1]
-    return np.array([[-L[0] * np.sin(a) - L[1] * np.sin(b), -L[1] * np.sin(b)],
-                     [L[0] * np.cos(a) + L[1] * np.cos(b), L[1] * np.cos(b)]])
+    return np.array(
+        [
+            [-L[0] * np.sin(a) - L[1] * np.sin(b), -L[1] * np.sin(b)],
+            [L[0] * np.cos(a) + L[1] * np.cos(b), L[1] * np.cos(b)],
+        ]
+    )
 
 
 def _payload_oracle(m):
     """Point mass at the tip plus a sphere turning with link 3 (absolute angle q1 + q2)."""
     J = _tip_jacobian(Q)
-    I_s = 0.4 * m * PAYLOAD_RADIUS_M ** 2
+    I_s = 0.4 * m * PAYLOAD_RADIUS_M**2
     dM = m * J.T @ J + I_s * np.ones((2, 2))
     dG = -m * G * J[1]  # force on the system from gravity along -z (Drake's sign)
     return dM, dG
@@ -119,6 +123,7 @@ def test_switch_flips_at_its_time():
 
 def test_payload_pickup_in_simulation():
     """Identical to the nominal run until t0, different after it."""
+
     def run(**faults):
         s = load_scenario("known-jacobian")
         s.duration_s = 1.0
@@ -129,6 +134,7 @@ def test_payload_pickup_in_simulation():
     nom = run()
     late = run(payload_kg=0.5, payload_time_s=0.5)
     before_n, before_l = nom.t <= 0.5, late.t <= 0.5
+
     # before t0 the runs differ only by the integrator's step sequence (accuracy 1e-3)
     def diff(mask):
         return max(np.max(np.abs(np.interp(nom.t[mask], late.t, late.q[:, j]) - nom.q[mask, j])) for j in (0, 1))
@@ -193,8 +199,10 @@ def test_faults_do_not_touch_controller():
     np.testing.assert_array_equal(loop.controller.initial_estimates(), nominal.controller.initial_estimates())
 
 
-@pytest.mark.parametrize("field, value", [("payload_kg", -1.0), ("link_mass_scale", 0.0),
-                                          ("coulomb_smoothing_rad_s", 0.0), ("coulomb_Nm", np.nan)])
+@pytest.mark.parametrize(
+    "field, value",
+    [("payload_kg", -1.0), ("link_mass_scale", 0.0), ("coulomb_smoothing_rad_s", 0.0), ("coulomb_Nm", np.nan)],
+)
 def test_validation(field, value):
     c = FaultConfig()
     setattr(c, field, value)
@@ -258,8 +266,10 @@ REUSE_FAULTS = {
     "payload_pickup": ({"payload_kg": 0.5, "payload_time_s": 1.0}, {"payload_kg": 0.2, "payload_time_s": 1.0}),
     "link_mass_scale": ({"link_mass_scale": 1.3}, {"link_mass_scale": 0.8}),
     "coulomb": ({"coulomb_Nm": 0.5}, {"coulomb_Nm": 0.15, "coulomb_smoothing_rad_s": 0.05}),
-    "friction_step": ({"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
-                      {"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.1, "friction_step_viscous": 0.6}),
+    "friction_step": (
+        {"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.3, "friction_step_viscous": 0.2},
+        {"friction_step_time_s": 1.0, "friction_step_coulomb_Nm": 0.1, "friction_step_viscous": 0.6},
+    ),
 }
 
 

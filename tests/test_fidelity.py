@@ -17,9 +17,18 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from safl.analysis.excitation import (desired_path_gramian, excitation_gramian, excitation_measure,
-                                      excitation_metrics, fig6_caption, gramian, link_length_error_final,
-                                      plot_fig6, predicted_convergence_exponent, regressor_series)
+from safl.analysis.excitation import (
+    desired_path_gramian,
+    excitation_gramian,
+    excitation_measure,
+    excitation_metrics,
+    fig6_caption,
+    gramian,
+    link_length_error_final,
+    plot_fig6,
+    predicted_convergence_exponent,
+    regressor_series,
+)
 from safl.analysis.metrics import compute_metrics
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
@@ -88,8 +97,9 @@ def test_regressor_times_true_lengths_is_plant_tip_velocity(pe_run):
     true = np.array(arm.link_lengths)
     for k in idx:
         plant.SetPositions(ctx, pe_run.q[k])
-        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, arm.end_effector_frame, np.zeros(3), plant.world_frame(),
-                                                    plant.world_frame())[list(arm.task_axes)]
+        J = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, arm.end_effector_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+        )[list(arm.task_axes)]
         xdot = J @ pe_run.v[k]
         np.testing.assert_allclose(W[k] @ true, xdot, rtol=1e-9, atol=1e-12)
         if np.linalg.norm(xdot) > 1e-3:  # negative control: the wrong (initial-estimate) lengths
@@ -121,9 +131,14 @@ def test_pe_scenario_estimates_converge_and_tracking_stays_bounded(pe_run):
     assert m["min_sigma_J"] > 0.05
     assert x["excitation_lambda_min"] > 3.0
     # the frozen Gamma_J was chosen for a predicted exponent >= 4 on the desired path
-    assert predicted_convergence_exponent(pe_run.scenario.kinematic_adaptation.Gamma_J,
-                                          pe_run.scenario.gains.alpha,
-                                          desired_path_gramian(pe_run.scenario)) >= 4.0
+    assert (
+        predicted_convergence_exponent(
+            pe_run.scenario.kinematic_adaptation.Gamma_J,
+            pe_run.scenario.gains.alpha,
+            desired_path_gramian(pe_run.scenario),
+        )
+        >= 4.0
+    )
 
 
 def test_paper_scenario_estimates_do_not_converge(paper_run):
@@ -233,7 +248,7 @@ def test_effort_quadrature_in_a_diagram_matches_dense_trapezoid():
     f = np.array([np.sum((tau0 - hand_gravity(x[:2])) ** 2) for x in X])
     oracle = float(np.sum(np.diff(t) * 0.5 * (f[1:] + f[:-1])))
     assert value == pytest.approx(oracle, rel=1e-4)
-    f_plain = np.sum(tau0 ** 2) * t[-1]  # negative control: without removing gravity
+    f_plain = np.sum(tau0**2) * t[-1]  # negative control: without removing gravity
     assert abs(value - f_plain) > 0.1 * abs(f_plain)
 
 
@@ -253,8 +268,7 @@ def test_effort_from_log_matches_hand_written_oracle(rng):
 
 # ----------------------------------------------------------------------------- paper orderings
 def _spec(row, jac, ctrl, e2, tau2):
-    return SimpleNamespace(row=row, jacobian=jac, controller=ctrl, in_paper=True, paper_int_e2=e2,
-                           paper_int_tau2=tau2)
+    return SimpleNamespace(row=row, jacobian=jac, controller=ctrl, in_paper=True, paper_int_e2=e2, paper_int_tau2=tau2)
 
 
 def _rec(row, seed, e2, tau2, status="ok"):
@@ -264,12 +278,21 @@ def _rec(row, seed, e2, tau2, status="ok"):
 def test_paper_orderings_counts_seeds():
     from safl.analysis.paper_orderings import paper_ordering_lines, paper_orderings
 
-    rows = [_spec(1, "known", "afl", 0.087, 5758.0), _spec(2, "known", "nn", 0.33, 5811.0),
-            _spec(3, "known", "afl-fixed", 0.58, 13990.0)]
+    rows = [
+        _spec(1, "known", "afl", 0.087, 5758.0),
+        _spec(2, "known", "nn", 0.33, 5811.0),
+        _spec(3, "known", "afl-fixed", 0.58, 13990.0),
+    ]
     recs = [
-        _rec(1, 0, 1.0, 100.0), _rec(2, 0, 2.0, 100.5), _rec(3, 0, 3.0, 300.0),
-        _rec(1, 1, 1.0, 100.0), _rec(2, 1, 0.5, 110.0), _rec(3, 1, 3.0, 300.0),
-        _rec(1, 2, 1.0, 100.0), _rec(2, 2, 0.9, 100.0), _rec(3, 2, float("nan"), 300.0, status="diverged: x"),
+        _rec(1, 0, 1.0, 100.0),
+        _rec(2, 0, 2.0, 100.5),
+        _rec(3, 0, 3.0, 300.0),
+        _rec(1, 1, 1.0, 100.0),
+        _rec(2, 1, 0.5, 110.0),
+        _rec(3, 1, 3.0, 300.0),
+        _rec(1, 2, 1.0, 100.0),
+        _rec(2, 2, 0.9, 100.0),
+        _rec(3, 2, float("nan"), 300.0, status="diverged: x"),
     ]
     out = {(c["metric"], c["lower_row"], c["higher_row"]): c for c in paper_orderings(recs, rows)}
     c12 = out[("int_e2", 1, 2)]
@@ -281,8 +304,9 @@ def test_paper_orderings_counts_seeds():
     lines = paper_ordering_lines(recs, rows)
     assert len(lines) == 6 and all(line.startswith("- known, ") for line in lines)
     # negative control: reversing the simulated AFL/NN values turns "partly" into the complement
-    recs_rev = [_rec(r.row, r.seed, 1.0 / r.int_e2 if r.row in (1, 2) else r.int_e2, r.int_tau2, r.status)
-                for r in recs]
+    recs_rev = [
+        _rec(r.row, r.seed, 1.0 / r.int_e2 if r.row in (1, 2) else r.int_e2, r.int_tau2, r.status) for r in recs
+    ]
     c12r = {(c["metric"], c["lower_row"], c["higher_row"]): c for c in paper_orderings(recs_rev, rows)}
     assert c12r[("int_e2", 1, 2)]["seeds_reproduced"] == 2
     with pytest.raises(ValueError, match="no values"):
@@ -306,8 +330,10 @@ def test_scipy_reference_does_not_import_safl():
     src = (ROOT / "benchmarks" / "scipy_reference.py").read_text()
     assert SAFL_IMPORT.search(src) is None
     assert SAFL_IMPORT.search("import numpy\nfrom safl.systems.fuzzy import membership\n")  # negative control
-    code = ("import sys; sys.path.insert(0, %r); import scipy_reference; "
-            "print(any(m == 'safl' or m.startswith('safl.') for m in sys.modules))" % str(ROOT / "benchmarks"))
+    code = (
+        "import sys; sys.path.insert(0, %r); import scipy_reference; "
+        "print(any(m == 'safl' or m.startswith('safl.') for m in sys.modules))" % str(ROOT / "benchmarks")
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -320,7 +346,9 @@ def test_scipy_reference_dynamics_match_drake(rng):
         q, v, tau = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3, 3, 2), rng.uniform(-5, 5, 2)
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
-        np.testing.assert_allclose(ref.mass_matrix(q), plant.CalcMassMatrix(ctx), rtol=1e-9, atol=1e-12)  # URDF: 10 digits
+        np.testing.assert_allclose(
+            ref.mass_matrix(q), plant.CalcMassMatrix(ctx), rtol=1e-9, atol=1e-12
+        )  # URDF: 10 digits
         np.testing.assert_allclose(ref.coriolis(q, v), plant.CalcBiasTerm(ctx), rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(ref.gravity(q), -plant.CalcGravityGeneralizedForces(ctx), rtol=1e-12, atol=1e-12)
         # friction and the whole forward dynamics: Drake's qdd under tau
@@ -336,13 +364,13 @@ def _random_loop_state(ref_mod, loop, rng, near_bounds: bool):
     y = loop.y0.copy()
     y[0:2] = [rng.uniform(-0.5, 0.5), rng.uniform(1.0, 2.2)]
     y[2:4] = rng.uniform(-1, 1, 2)
-    th = y[4:4 + ref_mod.NTH]
+    th = y[4 : 4 + ref_mod.NTH]
     th[:] += rng.uniform(-0.5, 0.5, th.size)
     if near_bounds:  # inside the boundary layers and beyond the outer set
         nw, nb = ref_mod.NW, ref_mod.NB
         th[:6] = [98.0, -97.0, 101.0, -100.5, 96.0, -99.9]
-        th[nw:nw + 3] = [9.8, -9.7, 10.2]
-        th[nw + nb:nw + nb + 3] = [0.06, 0.04, 9.99]
+        th[nw : nw + 3] = [9.8, -9.7, 10.2]
+        th[nw + nb : nw + nb + 3] = [0.06, 0.04, 9.99]
     return y
 
 
@@ -356,7 +384,7 @@ def test_scipy_reference_law_matches_safl(rng):
     sc = load_scenario("known-jacobian")
     loop = ref.ReferenceClosedLoop(sc.gains, seed=7)
     comp = SelfAdjustingFuzzy(sc.gains, 2, 2, backend="numpy")
-    np.testing.assert_array_equal(loop.y0[4:4 + ref.NTH], comp.initial_state(np.random.default_rng(7)))
+    np.testing.assert_array_equal(loop.y0[4 : 4 + ref.NTH], comp.initial_state(np.random.default_rng(7)))
     plant, arm = make_planar_arm_plant("2dof")
     ctx = plant.CreateDefaultContext()
     traj = PaperTrajectory(sc.trajectory.x0)
@@ -364,12 +392,13 @@ def test_scipy_reference_law_matches_safl(rng):
     for k in range(12):
         y = _random_loop_state(ref, loop, rng, near_bounds=k % 2 == 1)
         t = float(rng.uniform(0, 60))
-        q, v, th = y[0:2], y[2:4], y[4:4 + ref.NTH]
+        q, v, th = y[0:2], y[2:4], y[4 : 4 + ref.NTH]
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
         x = plant.CalcPointsPositions(ctx, arm.end_effector_frame, np.zeros(3), plant.world_frame())[[0, 2], 0]
-        J = plant.CalcJacobianTranslationalVelocity(ctx, JW.kV, arm.end_effector_frame, np.zeros(3),
-                                                    plant.world_frame(), plant.world_frame())[[0, 2]]
+        J = plant.CalcJacobianTranslationalVelocity(
+            ctx, JW.kV, arm.end_effector_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+        )[[0, 2]]
         x_d, xdot_d, xddot_d = traj.evaluate(t)
         e = x_d - x
         r = np.linalg.solve(J, xdot_d + alpha * e) - v
@@ -378,7 +407,7 @@ def test_scipy_reference_law_matches_safl(rng):
         plant.get_actuation_input_port().FixValue(ctx, tau)
         qdd = plant.EvalTimeDerivatives(ctx).CopyToVector()[2:]
         dy = loop.rhs(t, y)
-        np.testing.assert_allclose(dy[4:4 + ref.NTH], th_dot, rtol=1e-9, atol=1e-11)
+        np.testing.assert_allclose(dy[4 : 4 + ref.NTH], th_dot, rtol=1e-9, atol=1e-11)
         np.testing.assert_allclose(dy[2:4], qdd, rtol=1e-8, atol=1e-8)
         assert dy[-2] == pytest.approx(e @ e, rel=1e-10)
         assert dy[-1] == pytest.approx(tau @ tau, rel=1e-10)
@@ -386,7 +415,7 @@ def test_scipy_reference_law_matches_safl(rng):
     # negative control: another Gamma_p changes the p-rows of the law
     bad = ref.ReferenceClosedLoop(dc.replace(sc.gains, Gamma_p=0.7), seed=7)
     nw, nb = ref.NW, ref.NB
-    assert not np.allclose(bad.rhs(t, y)[4 + nw:4 + nw + nb], th_dot[nw:nw + nb], rtol=1e-6, atol=1e-9)
+    assert not np.allclose(bad.rhs(t, y)[4 + nw : 4 + nw + nb], th_dot[nw : nw + nb], rtol=1e-6, atol=1e-9)
 
 
 def test_scipy_reference_batch_equals_single(rng):
@@ -407,9 +436,14 @@ def test_scipy_reference_rejects_a_network_it_does_not_implement():
 
 def test_uncertain_metrics_json_carries_excitation_and_error(pe_run):
     m = compute_metrics(pe_run)
-    for key in ("excitation_lambda_min", "excitation_eigs", "link_length_error_final",
-                "predicted_convergence_exponent"):
+    for key in (
+        "excitation_lambda_min",
+        "excitation_eigs",
+        "link_length_error_final",
+        "predicted_convergence_exponent",
+    ):
         assert key in m
     assert m["link_length_error_final"] == pytest.approx(link_length_error_final(pe_run), rel=1e-12)
-    assert "link_length_error_final" not in compute_metrics(dc.replace(pe_run, scenario=load_scenario(
-        "known-jacobian")))  # negative control: not for the known-Jacobian law
+    assert "link_length_error_final" not in compute_metrics(
+        dc.replace(pe_run, scenario=load_scenario("known-jacobian"))
+    )  # negative control: not for the known-Jacobian law

@@ -80,7 +80,7 @@ def test_mf_values_continuity_and_zero_slopes():
         assert membership_derivative(knot) == pytest.approx(0.0, abs=1e-15)
     # closed form inside (67)
     u = np.linspace(-0.99, 0.99, 41)
-    np.testing.assert_allclose(membership(u), 1 - 3 * u ** 2 + 2 * np.abs(u) ** 3, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(membership(u), 1 - 3 * u**2 + 2 * np.abs(u) ** 3, rtol=0, atol=1e-15)
     # symmetric, monotone on [0, 1], within [0, 1]
     np.testing.assert_allclose(membership(u), membership(-u), rtol=0, atol=0)
     g = np.linspace(0, 1, 101)
@@ -221,8 +221,9 @@ def test_valid_rule_counts_build():
     assert net.phi(np.zeros(net.b), np.ones(net.b), np.zeros(10)).shape == (30,)
 
 
-@pytest.mark.parametrize("scale", [[1, 1, 1, 1], [1, 1, 1, 1, 0], [1, 1, -1, 1, 1], [1, 1, np.nan, 1, 1],
-                                   [1, 1, np.inf, 1, 1]])
+@pytest.mark.parametrize(
+    "scale", [[1, 1, 1, 1], [1, 1, 1, 1, 0], [1, 1, -1, 1, 1], [1, 1, np.nan, 1, 1], [1, 1, np.inf, 1, 1]]
+)
 def test_bad_input_scaling_raises(scale):
     with pytest.raises(ValueError, match="input_scaling"):
         FuzzyNetwork([3, 3], input_scaling=scale)

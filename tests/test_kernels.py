@@ -49,7 +49,7 @@ def _edge_state(comp: SelfAdjustingFuzzy, rng, chi):
         # some widths inside their boundary layers
         k = rng.choice(comp.b, comp.b // 3, replace=False)
         d[k[: len(k) // 2]] = pc.delta_min + rng.uniform(0, pc.delta_layer, len(k) // 2)
-        d[k[len(k) // 2:]] = pc.delta_max - rng.uniform(0, pc.delta_layer, len(k) - len(k) // 2)
+        d[k[len(k) // 2 :]] = pc.delta_max - rng.uniform(0, pc.delta_layer, len(k) - len(k) // 2)
         u = np.resize(targets, comp.b)
         rng.shuffle(u)
         p[:] = np.clip(u + d * xrep, -pc.p_max, pc.p_max)  # p - Delta x = u
@@ -164,21 +164,22 @@ def test_known_jacobian_law_kernel_matches_oracle(rng, n):
         x, qdot, desired = rng.normal(size=n), rng.normal(size=n), rng.normal(size=3 * n)
         fk.known_jacobian_law(x, J, qdot, desired, alpha, out)
         e = desired[:n] - x
-        r = np.linalg.solve(J, desired[n:2 * n] + alpha * e) - qdot
+        r = np.linalg.solve(J, desired[n : 2 * n] + alpha * e) - qdot
         cond = np.linalg.cond(J)
         np.testing.assert_array_equal(out[:n], e)
-        np.testing.assert_allclose(out[n:2 * n], r, rtol=1e-11 * cond, atol=1e-12 * cond)
+        np.testing.assert_allclose(out[n : 2 * n], r, rtol=1e-11 * cond, atol=1e-12 * cond)
         assert out[2 * n] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
     fk.known_jacobian_law(x, J.T.copy(), qdot, desired, alpha, out)  # negative control: J^T
-    assert not np.allclose(out[n:2 * n], r, rtol=1e-6)
+    assert not np.allclose(out[n : 2 * n], r, rtol=1e-6)
 
 
 @pytest.mark.parametrize("n,m", [(2, 2), (3, 2), (3, 3), (7, 3), (6, 3)])
 def test_afl_torque_step_matches_oracle(rng, n, m):
     """(15) with the AFL term and (16)-(18) in one call, any n, m, against
     ``task_space_torque`` + ``evaluate_numpy`` (numpy, the oracle)."""
-    cfg = dc.replace(AflConfig(), K_r=list(rng.uniform(5, 50, n)), alpha=list(rng.uniform(1, 9, m)),
-                     rules_per_input=[3] * m)
+    cfg = dc.replace(
+        AflConfig(), K_r=list(rng.uniform(5, 50, n)), alpha=list(rng.uniform(1, 9, m)), rules_per_input=[3] * m
+    )
     comp = SelfAdjustingFuzzy(cfg, n, m, backend="numba")
     kp = comp.kernel_params
     K_r = np.asarray(cfg.K_r)
@@ -190,22 +191,51 @@ def test_afl_torque_step_matches_oracle(rng, n, m):
         r, desired = rng.normal(size=n), rng.normal(size=3 * m) * 0.3
         chi = np.concatenate([x, xdot, desired])
         theta = _edge_state(comp, rng, chi) if n == m == 2 else comp.initial_state(rng)
-        fk.afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, kp.iparams, kp.fparams, kp.bounds,
-                           kp.fixed, out)
+        fk.afl_torque_step(
+            theta, x, xdot, desired, e, r, J_e, K_r, gains, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out
+        )
         u, th_dot = comp.evaluate_numpy(theta, chi, r)
         tau = task_space_torque(J_e, e, K_r, r, u)
         scale = max(1.0, np.abs(th_dot).max())
         np.testing.assert_allclose(out[:n], tau, rtol=1e-11, atol=1e-12 * max(1.0, np.abs(tau).max()))
         assert out[n] == pytest.approx(e @ e, rel=1e-14) and out[n + 1] == pytest.approx(tau @ tau, rel=1e-10)
         assert out[n + 2] == 1.0
-        np.testing.assert_allclose(out[n + 3:], th_dot, rtol=1e-10, atol=1e-11 * scale)
+        np.testing.assert_allclose(out[n + 3 :], th_dot, rtol=1e-10, atol=1e-11 * scale)
     # negative controls: a changed gain vector changes the rates; a NaN state is flagged
     bad = out.copy()
-    fk.afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains * np.array([1.01, 1, 1, 1, 1, 1]),
-                       kp.iparams, kp.fparams, kp.bounds, kp.fixed, bad)
-    assert not np.allclose(bad[n + 3:], th_dot, rtol=1e-6)
-    fk.afl_torque_step(np.where(np.arange(len(theta)) == 0, np.nan, theta), x, xdot, desired, e, r, J_e, K_r,
-                       gains, kp.iparams, kp.fparams, kp.bounds, kp.fixed, bad)
+    fk.afl_torque_step(
+        theta,
+        x,
+        xdot,
+        desired,
+        e,
+        r,
+        J_e,
+        K_r,
+        gains * np.array([1.01, 1, 1, 1, 1, 1]),
+        kp.iparams,
+        kp.fparams,
+        kp.bounds,
+        kp.fixed,
+        bad,
+    )
+    assert not np.allclose(bad[n + 3 :], th_dot, rtol=1e-6)
+    fk.afl_torque_step(
+        np.where(np.arange(len(theta)) == 0, np.nan, theta),
+        x,
+        xdot,
+        desired,
+        e,
+        r,
+        J_e,
+        K_r,
+        gains,
+        kp.iparams,
+        kp.fparams,
+        kp.bounds,
+        kp.fixed,
+        bad,
+    )
     assert bad[n + 2] == 0.0
 
 
@@ -213,8 +243,9 @@ def test_solve_2x2(rng):
     for _ in range(50):
         J = rng.normal(size=(2, 2))
         b = rng.normal(size=2)
-        np.testing.assert_allclose(solve_2x2(J, b), np.linalg.solve(J, b), rtol=1e-10 * np.linalg.cond(J),
-                                   atol=1e-12 * np.linalg.cond(J))
+        np.testing.assert_allclose(
+            solve_2x2(J, b), np.linalg.solve(J, b), rtol=1e-10 * np.linalg.cond(J), atol=1e-12 * np.linalg.cond(J)
+        )
     with pytest.raises(AssertionError):  # negative control: the transpose is a different solve
         np.testing.assert_allclose(solve_2x2(J.T, b), np.linalg.solve(J, b), rtol=1e-6)
 
@@ -223,8 +254,13 @@ def test_solve_2x2(rng):
 def test_measure_memo_is_never_stale(rng):
     plant, arm = make_planar_arm_plant("3dof")
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    fresh = lambda s: EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP,  # noqa: E731
-                                            arm.task_axes).measure(s)
+    fresh = lambda s: EndEffectorKinematics(
+        plant,
+        arm.joints,
+        arm.end_effector_frame,
+        arm.p_EP,  # noqa: E731
+        arm.task_axes,
+    ).measure(s)
     states = [rng.normal(size=6) for _ in range(4)]
     sequence = [0, 0, 1, 0, 2, 2, 3, 1]
     for k in sequence:
@@ -249,10 +285,12 @@ def test_chain_kinematics_matches_drake(rng, variant):
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
     ci, cf = kin.chain_arrays()
     n, m = kin.num_joints, kin.num_task
+
     def compiled(state, cf=cf):
         x, xd, J, q, v = np.empty(m), np.empty(m), np.empty((m, n)), np.empty(n), np.empty(n)
         fk.chain_kinematics(state, ci, cf, x, xd, J, q, v)
         return dict(x=x, xdot=xd, J=J, q=q, v=v)
+
     for _ in range(30):
         state = rng.normal(scale=2.0, size=kin.num_plant_states)
         want, got = kin.measure(state), compiled(state)
@@ -276,8 +314,9 @@ def test_chain_arrays_refuse_what_they_cannot_model():
 # --------------------------------------------------------------------- controller fast path
 def _controller(backend, plant, arm, cfg, seed=3):
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    return TaskSpaceController(kin, KnownJacobianLaw(cfg, 2, 2), SelfAdjustingFuzzy(cfg, 2, 2, backend=backend),
-                               cfg.K_r, seed=seed)
+    return TaskSpaceController(
+        kin, KnownJacobianLaw(cfg, 2, 2), SelfAdjustingFuzzy(cfg, 2, 2, backend=backend), cfg.K_r, seed=seed
+    )
 
 
 def _outputs(ctrl, plant_state, desired, theta):
@@ -355,6 +394,7 @@ def test_short_simulation_same_on_both_backends():
 
     sc = load_scenario("known-jacobian")
     sc.duration_s = 1.0
+
     def factory(backend):
         return lambda plant, arm, s: _controller(backend, plant, arm, s.gains, s.seed)
 
@@ -382,11 +422,11 @@ def test_fixed_mf_controller_one_call_path_matches_numpy():
             kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
             comp = paper_fixed_mf(s.gains, 2, 2)
             if backend == "numpy":
-                comp = SelfAdjustingFuzzy(s.gains, 2, 2, adapt_mfs=False, fixed_p=1.0, fixed_delta=1.0,
-                                          backend="numpy")
+                comp = SelfAdjustingFuzzy(s.gains, 2, 2, adapt_mfs=False, fixed_p=1.0, fixed_delta=1.0, backend="numpy")
             c = TaskSpaceController(kin, KnownJacobianLaw(s.gains, 2, 2), comp, s.gains.K_r, seed=s.seed)
             assert (c._fused is not None) == (backend == "auto")
             return c
+
         return make
 
     fast = simulate(sc, controller_factory=factory("auto"))

@@ -65,8 +65,9 @@ def test_vdot_a_equals_b_known_jacobian(known_run):
     assert rep["samples_violated_34"] == 0 and rep["samples_checked"] == len(tr.t)
 
 
-@pytest.mark.parametrize("name, rtol", [("known-jacobian", 1e-10), ("uncertain-jacobian", 1e-10),
-                                         ("redundant", 1e-7)])  # (57): d/dt[(I - J^+J) g] is a 4th-order FD
+@pytest.mark.parametrize(
+    "name, rtol", [("known-jacobian", 1e-10), ("uncertain-jacobian", 1e-10), ("redundant", 1e-7)]
+)  # (57): d/dt[(I - J^+J) g] is a 4th-order FD
 def test_open_loop_identity_11_against_drake_accelerations(name, rtol, known_run, uncertain_run):
     """M rdot = -C r - tau + f (11) with rdot from Drake's qddot and f of (12)/(41)/(57) from
     the plant and this package's formulas (Phi_hat_dot from (43) computed here)."""
@@ -80,7 +81,7 @@ def test_open_loop_identity_11_against_drake_accelerations(name, rtol, known_run
         t = res.t[k]
         x_d, xd, xdd = loop.trajectory.evaluate(t)
         _, vdot, th_dot = probe.derivatives(t, res.q[k], res.v[k], res.estimates[k])
-        law_state = res.estimates[k][len(res.estimates[k]) - nl:] if nl else None
+        law_state = res.estimates[k][len(res.estimates[k]) - nl :] if nl else None
         st = case.state(res.q[k], res.v[k], x_d, xd, xdd, law_state)
         if nl:  # our (43) is what the controller integrates
             np.testing.assert_allclose(st.extra["phi_hat_dot"], th_dot[-nl:], rtol=0, atol=1e-14)
@@ -102,13 +103,22 @@ def test_vdot_a_equals_b_uncertain_jacobian(uncertain_run):
 
 def test_negative_control_flipped_sign_of_43(uncertain_run):
     """The controller integrates Phi_hat_dot = +Gamma_J W_J^T e; the analysis assumes (43)."""
+
     def flipped(plant, arm, scenario):
         from safl.systems.factory import ControllerOptions, make_task_space_controller
 
         ctrl = make_task_space_controller(
-            plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, law=scenario.law,
-            controller=scenario.controller, config=scenario.gains, seed=scenario.seed,
-            options=ControllerOptions(kinematic_adaptation=scenario.kinematic_adaptation))
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            p_EP=arm.p_EP,
+            task_axes=arm.task_axes,
+            law=scenario.law,
+            controller=scenario.controller,
+            config=scenario.gains,
+            seed=scenario.seed,
+            options=ControllerOptions(kinematic_adaptation=scenario.kinematic_adaptation),
+        )
         raw = ctrl.law.raw_update  # the sign of (43) flipped (Gamma_J itself is a context parameter)
         ctrl.law.raw_update = lambda W_J, e, Gamma_J=None: -raw(W_J, e, Gamma_J)
         return ctrl
@@ -121,15 +131,15 @@ def test_negative_control_flipped_sign_of_43(uncertain_run):
     # measured 7.7e-6 on this 3 s run, vs ~1e-15 when the analysis matches the controller
     assert comp["max_mismatch_over_term_scale"] > 3 * VDOT_TOL
     # ... and an analysis that assumes the flipped law agrees again (the mismatch is the sign)
-    tr2, _, _ = _trace(bad, AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.kinematic_adaptation,
-                                          phi_update_sign=-1.0))
+    tr2, _, _ = _trace(
+        bad, AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.kinematic_adaptation, phi_update_sign=-1.0)
+    )
     assert tr2.comparison(VDOT_TOL)["passed"]
 
 
 def test_negative_control_misprinted_minus_J_hat_r_of_40(uncertain_run):
     sc = uncertain_run.scenario
-    tr, _, _ = _trace(uncertain_run, AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation,
-                                                   e_dot_sign=-1.0))
+    tr, _, _ = _trace(uncertain_run, AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation, e_dot_sign=-1.0))
     comp = tr.comparison(VDOT_TOL)
     assert not comp["passed"], comp
     assert comp["max_mismatch_over_term_scale"] > 10 * VDOT_TOL
@@ -211,7 +221,7 @@ def test_redundant_vdot_and_vs():
     comp = tr.comparison(VDOT_TOL)
     assert comp["passed"], comp
     assert comp["Vs_passed"], comp
-    np.testing.assert_allclose(tr.Vs, 0.5 * tr.ys ** 2)
+    np.testing.assert_allclose(tr.Vs, 0.5 * tr.ys**2)
 
 
 def test_redundant_report_65_66_and_wrong_subtask_gain_is_caught():
@@ -224,7 +234,7 @@ def test_redundant_report_65_66_and_wrong_subtask_gain_is_caught():
     tr = rep["_trace"]
     c, kappa = sub["c"], sub["kappa"]
     assert c > 0 and kappa > 0
-    margin_65 = -c * tr.ys ** 2 + kappa - tr.Vsdot_a  # (65)
+    margin_65 = -c * tr.ys**2 + kappa - tr.Vsdot_a  # (65)
     bound_66 = np.sqrt(tr.ys[0] ** 2 * np.exp(-2 * c * (tr.t - tr.t[0])) + kappa / c)  # (66)
     assert sub["samples_violated_65"] == np.sum(margin_65 < 0) == 0
     assert sub["worst_margin_65"] == pytest.approx(margin_65.min(), rel=1e-9)

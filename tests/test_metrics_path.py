@@ -24,8 +24,20 @@ def three_paths(tmp_path_factory):
     config.write_text("effort_beyond_gravity: true\n")
     buf = io.StringIO()
     with redirect_stdout(buf):
-        code = cli.main(["simulate", "--scenario", "known-jacobian", "--duration", str(DURATION_S), "--json",
-                         "--config", str(config), "--out", str(out)])
+        code = cli.main(
+            [
+                "simulate",
+                "--scenario",
+                "known-jacobian",
+                "--duration",
+                str(DURATION_S),
+                "--json",
+                "--config",
+                str(config),
+                "--out",
+                str(out),
+            ]
+        )
     assert code == 0
     simulated = json.loads(buf.getvalue().strip().splitlines()[-1])
     records, _ = reproduce.run_rows([0], duration=DURATION_S, rows=[reproduce.ROWS[0]])
@@ -42,7 +54,10 @@ def test_the_three_commands_agree(three_paths):
         assert simulated[name] == pytest.approx(mc_record[name], rel=1e-12, abs=0), name
     # Table II's columns are the same numbers
     assert (rec.int_e2, rec.int_tau2, rec.max_e_after_10s) == (
-        simulated["int_e2"], simulated["int_tau2"], simulated["max_e_norm_after_10s"])
+        simulated["int_e2"],
+        simulated["int_tau2"],
+        simulated["max_e_norm_after_10s"],
+    )
     # every figure that does not measure the machine agrees, not only the ones above
     same = {k for k in simulated if k not in set(TIMING_FIELDS) | {"scenario"}}
     assert {k: simulated[k] for k in same} == {k: mc_record[k] for k in same}

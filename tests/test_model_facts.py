@@ -38,11 +38,13 @@ def test_coriolis_2link_matches_analytic_oracle(model2, planar_arm, rng):
         q = rng.uniform(-2.5, 2.5, 2)
         v = rng.uniform(-3, 3, 2)
         C = model2.coriolis_matrix(q, v)
-        np.testing.assert_allclose(C @ v, planar_arm.coriolis_2link(q, v, lengths, masses), rtol=1e-10,
-                                   atol=1e-13)
-        np.testing.assert_allclose(model2.mass_matrix(q),
-                                   planar_arm.mass_matrix_2link(q, lengths, masses, REFLECTED_INERTIA),
-                                   rtol=1e-9, atol=1e-11)  # the URDF's inertias are rounded to 1e-11
+        np.testing.assert_allclose(C @ v, planar_arm.coriolis_2link(q, v, lengths, masses), rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(
+            model2.mass_matrix(q),
+            planar_arm.mass_matrix_2link(q, lengths, masses, REFLECTED_INERTIA),
+            rtol=1e-9,
+            atol=1e-11,
+        )  # the URDF's inertias are rounded to 1e-11
 
 
 def test_negative_control_non_christoffel_factorisation_fails_skew(model2, rng):
@@ -116,8 +118,9 @@ def test_chain_formulas_match_plant(variant, model2, model3, rng):
         v = rng.uniform(-2, 2, model.n)
         J_plant, Jdot_plant = model.jacobian_and_dot(q, v)
         np.testing.assert_allclose(chain.jacobian(q, L), J_plant, rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(estimated_jacobian_dot(chain, q, v, L, np.zeros_like(L)), Jdot_plant,
-                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(
+            estimated_jacobian_dot(chain, q, v, L, np.zeros_like(L)), Jdot_plant, rtol=1e-12, atol=1e-14
+        )
         np.testing.assert_allclose(chain.regressor(q, v) @ L, J_plant @ v, rtol=1e-12, atol=1e-14)  # (36)
         ldot = rng.uniform(-1, 1, model.n)
         h = 1e-6
@@ -151,8 +154,7 @@ def test_batch_network_matches_single_sample_network_and_finite_differences(rule
         for j in rng.choice(net.b, 6, replace=False):
             e = np.zeros(net.b)
             e[j] = h
-            np.testing.assert_allclose(Jp[:, j], (net.phi(p + e, d, chi) - net.phi(p - e, d, chi)) / (2 * h),
-                                       atol=1e-7)
+            np.testing.assert_allclose(Jp[:, j], (net.phi(p + e, d, chi) - net.phi(p - e, d, chi)) / (2 * h), atol=1e-7)
     # negative control: the batch at another parameter vector differs
     assert not np.allclose(net.evaluate_batch(p + 0.1, d, chis)[0], phi_b)
 

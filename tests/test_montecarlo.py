@@ -56,8 +56,12 @@ def test_vary_draws_are_per_seed_and_in_range():
 
 
 def test_summary_oracle():
-    recs = [{"seed": 0, "bounded": True, "int_e2": 1.0}, {"seed": 1, "bounded": True, "int_e2": 3.0},
-            {"seed": 2, "bounded": False, "error": "x"}, {"seed": 3, "bounded": True, "int_e2": 8.0}]
+    recs = [
+        {"seed": 0, "bounded": True, "int_e2": 1.0},
+        {"seed": 1, "bounded": True, "int_e2": 3.0},
+        {"seed": 2, "bounded": False, "error": "x"},
+        {"seed": 3, "bounded": True, "int_e2": 8.0},
+    ]
     s = mc.summarize(recs, 5)
     assert (s["num_seeds"], s["count"], s["count_bounded"], s["unbounded_seeds"]) == (5, 4, 3, [2])
     st = s["metrics"]["int_e2"]
@@ -84,8 +88,21 @@ def test_resume_after_kill(tmp_path, monkeypatch):
     out = tmp_path / "study"
     runs = out / mc.RUNS_FILE
     n = 6
-    cmd = [sys.executable, "-m", "safl.cli", "montecarlo", "--seeds", str(n), "--duration", str(DURATION),
-           "--workers", "1", "--out", str(out), "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "safl.cli",
+        "montecarlo",
+        "--seeds",
+        str(n),
+        "--duration",
+        str(DURATION),
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + 300

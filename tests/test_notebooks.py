@@ -25,8 +25,10 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 LYAPUNOV = [p for p in NOTEBOOKS if p.stem.startswith("lyapunov_")]
 KERNEL = "safl-test-python"
 #: appended to each notebook by the test: prints the live report of the run as JSON
-PROBE = ('import json\nprint("SAFL_REPORT " + json.dumps({"passed": bool(report["passed"]), '
-         '"num_samples": report["vdot_comparison"]["num_samples"]}))')
+PROBE = (
+    'import json\nprint("SAFL_REPORT " + json.dumps({"passed": bool(report["passed"]), '
+    '"num_samples": report["vdot_comparison"]["num_samples"]}))'
+)
 #: a measured number in markdown: a decimal, a power of ten, or an integer of 3+ digits
 NUMBER_IN_PROSE = re.compile(r"\d+\.\d+|\\times\s*10\^|10\^\{|\d[eE][-+]?\d|\b\d{3,}\b")
 
@@ -36,9 +38,15 @@ def kernel_env(tmp_path_factory):
     root = tmp_path_factory.mktemp("jupyter")
     spec = root / "kernels" / KERNEL
     spec.mkdir(parents=True)
-    (spec / "kernel.json").write_text(json.dumps({
-        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-        "display_name": "safl test (current interpreter)", "language": "python"}))
+    (spec / "kernel.json").write_text(
+        json.dumps(
+            {
+                "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+                "display_name": "safl test (current interpreter)",
+                "language": "python",
+            }
+        )
+    )
     return root
 
 
@@ -54,7 +62,7 @@ def test_notebook_saved_without_outputs_and_thin(path):
         if cell.cell_type == "code":
             assert cell.outputs == [] and cell.execution_count is None, f"{path.name}: saved with outputs"
             assert "class " not in cell.source, f"{path.name}: notebooks must not define classes"
-        for ref in ("paper-" "notes", "drake-" "notes", "/work/"):  # split: a repository-wide grep finds no such reference
+        for ref in ("paper-notes", "drake-notes", "/work/"):  # split: a repository-wide grep finds no such reference
             assert ref not in cell.source, f"{path.name}: refers to {ref!r}, which is not in the repository"
         if cell.cell_type == "markdown":
             found = NUMBER_IN_PROSE.findall(cell.source)
@@ -63,8 +71,13 @@ def test_notebook_saved_without_outputs_and_thin(path):
 
 def test_number_in_prose_pattern_catches_measured_numbers():
     """Negative control of the prose check: the sentences that used to be in the notebooks."""
-    for old in ("agree to $7.6\\times10^{-15}$ of the summed term magnitudes", "over 607 samples",
-                "max $\\|\\epsilon\\| = 0.72$ N m", "$\\kappa = 4.6\\times10^{21}$", "gamma 3.5e7"):
+    for old in (
+        "agree to $7.6\\times10^{-15}$ of the summed term magnitudes",
+        "over 607 samples",
+        "max $\\|\\epsilon\\| = 0.72$ N m",
+        "$\\kappa = 4.6\\times10^{21}$",
+        "gamma 3.5e7",
+    ):
         assert NUMBER_IN_PROSE.search(old), old
     assert not NUMBER_IN_PROSE.search("the torque (42) and the update (43); the 60 s run; (26)-(28)")
 
@@ -72,7 +85,7 @@ def test_number_in_prose_pattern_catches_measured_numbers():
 def _report_of(outputs) -> dict:
     lines = [ln for o in outputs for ln in o.get("text", "").splitlines() if ln.startswith("SAFL_REPORT ")]
     assert len(lines) == 1, f"probe printed {lines}"
-    return json.loads(lines[0][len("SAFL_REPORT "):])
+    return json.loads(lines[0][len("SAFL_REPORT ") :])
 
 
 def _check_report(rep: dict, text: str) -> None:
@@ -94,23 +107,30 @@ def test_notebook_runs(path, kernel_env, monkeypatch):
     # negative control, in the same kernel: a failed report must be seen as failed
     nb.cells.append(nbformat.v4.new_code_cell('report["passed"] = False'))
     nb.cells.append(nbformat.v4.new_code_cell(PROBE))
-    client = nbclient.NotebookClient(nb, timeout=600, kernel_name=KERNEL,
-                                     resources={"metadata": {"path": str(path.parent)}})
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name=KERNEL, resources={"metadata": {"path": str(path.parent)}}
+    )
     client.execute()  # raises CellExecutionError on any failing cell
     text = "".join(o.get("text", "") for c in nb.cells[:-3] if c.cell_type == "code" for o in c.get("outputs", []))
     assert "Vdot (a) vs (b)" in text
-    assert any(o.get("output_type") == "display_data" and "image/png" in o.get("data", {})
-               for c in nb.cells for o in c.get("outputs", [])), "no figure was drawn"
+    assert any(
+        o.get("output_type") == "display_data" and "image/png" in o.get("data", {})
+        for c in nb.cells
+        for o in c.get("outputs", [])
+    ), "no figure was drawn"
     if os.environ.get("SAFL_NOTEBOOK_SAVE_FIGURES"):  # for looking at the figures
         for k, o in enumerate(o for c in nb.cells for o in c.get("outputs", []) if "image/png" in o.get("data", {})):
             Path(os.environ["SAFL_NOTEBOOK_SAVE_FIGURES"], f"{path.stem}_{k}.png").write_bytes(
-                base64.b64decode(o["data"]["image/png"]))
+                base64.b64decode(o["data"]["image/png"])
+            )
     _check_report(_report_of(nb.cells[-3].outputs), text)
     with pytest.raises(AssertionError, match="checks failed"):
         _check_report(_report_of(nb.cells[-1].outputs), text)
 
 
-LINEARIZATION_PROBE = 'import json\nprint("SAFL_REPORT " + json.dumps({"passed": bool(report["passed"]), "num_samples": 0}))'
+LINEARIZATION_PROBE = (
+    'import json\nprint("SAFL_REPORT " + json.dumps({"passed": bool(report["passed"]), "num_samples": 0}))'
+)
 
 
 def test_linearization_notebook_runs(kernel_env, monkeypatch):
@@ -122,10 +142,14 @@ def test_linearization_notebook_runs(kernel_env, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     monkeypatch.setenv("SAFL_NOTEBOOK_LINEARIZE_T", "1.0")
     nb = nbformat.read(path, as_version=4)
-    nb.cells += [nbformat.v4.new_code_cell(LINEARIZATION_PROBE), nbformat.v4.new_code_cell('report["passed"] = False'),
-                 nbformat.v4.new_code_cell(LINEARIZATION_PROBE)]
-    client = nbclient.NotebookClient(nb, timeout=600, kernel_name=KERNEL,
-                                     resources={"metadata": {"path": str(path.parent)}})
+    nb.cells += [
+        nbformat.v4.new_code_cell(LINEARIZATION_PROBE),
+        nbformat.v4.new_code_cell('report["passed"] = False'),
+        nbformat.v4.new_code_cell(LINEARIZATION_PROBE),
+    ]
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name=KERNEL, resources={"metadata": {"path": str(path.parent)}}
+    )
     client.execute()
     text = "".join(o.get("text", "") for c in nb.cells[:-3] if c.cell_type == "code" for o in c.get("outputs", []))
     assert "AutoDiff vs central differences" in text and "| joint-space PD 1 |" in text and "t = 1 s" in text

@@ -116,8 +116,8 @@ def test_compensator_never_pushes_outward_at_the_outer_boundary(rng):
     theta = comp.initial_state(rng)
     nw, b = comp.num_w, comp.b
     theta[:nw] = np.where(rng.random(nw) < 0.5, pc.w_max, -pc.w_max)
-    theta[nw:nw + b] = np.where(rng.random(b) < 0.5, pc.p_max, -pc.p_max)
-    theta[nw + b:] = np.where(rng.random(b) < 0.5, pc.delta_max, pc.delta_min)
+    theta[nw : nw + b] = np.where(rng.random(b) < 0.5, pc.p_max, -pc.p_max)
+    theta[nw + b :] = np.where(rng.random(b) < 0.5, pc.delta_max, pc.delta_min)
     lo, hi = comp.bounds().lower, comp.bounds().upper
     checked = 0
     for _ in range(20):
@@ -131,14 +131,17 @@ def test_compensator_never_pushes_outward_at_the_outer_boundary(rng):
     assert checked > 0  # inward motion is allowed and happens
 
 
-@pytest.mark.parametrize("lower, upper, layer, match", [
-    (0.0, 1.0, 0.0, "layer"),
-    (0.0, 1.0, -0.1, "layer"),
-    (0.0, 1.0, 0.5, "inner set"),
-    (1.0, 0.0, 0.1, "inner set"),
-    (0.0, np.inf, 0.1, "finite"),
-    (np.nan, 1.0, 0.1, "finite"),
-])
+@pytest.mark.parametrize(
+    "lower, upper, layer, match",
+    [
+        (0.0, 1.0, 0.0, "layer"),
+        (0.0, 1.0, -0.1, "layer"),
+        (0.0, 1.0, 0.5, "inner set"),
+        (1.0, 0.0, 0.1, "inner set"),
+        (0.0, np.inf, 0.1, "finite"),
+        (np.nan, 1.0, 0.1, "finite"),
+    ],
+)
 def test_bad_bounds_are_rejected(lower, upper, layer, match):
     with pytest.raises(ValueError, match=match):
         BoxBounds.make(lower, upper, layer, 3, "test")

@@ -53,8 +53,12 @@ def measure(kin, q, v=None):
 
 def mp_residuals(J, X):
     """The four Moore-Penrose conditions of X for J (max-abs residuals)."""
-    return (np.abs(J @ X @ J - J).max(), np.abs(X @ J @ X - X).max(),
-            np.abs((J @ X).T - J @ X).max(), np.abs((X @ J).T - X @ J).max())
+    return (
+        np.abs(J @ X @ J - J).max(),
+        np.abs(X @ J @ X - X).max(),
+        np.abs((J @ X).T - J @ X).max(),
+        np.abs((X @ J).T - X @ J).max(),
+    )
 
 
 # ----------------------------------------------------------------------------- (54)-(55)
@@ -193,21 +197,26 @@ def test_identity_63(kin3, rng):
 def test_non_redundant_robot_rejected():
     plant, arm = make_planar_arm_plant("2dof")
     with pytest.raises(ValueError, match=r"n > m"):
-        make_task_space_controller(plant, arm.joints, arm.end_effector_frame, law="redundant",
-                                   config=AflConfig())
+        make_task_space_controller(plant, arm.joints, arm.end_effector_frame, law="redundant", config=AflConfig())
     # the known law still rejects the non-square 3-DOF Jacobian, and accepts 2-DOF
     plant3, arm3 = make_planar_arm_plant("3dof")
     with pytest.raises(ValueError, match="square"):
-        make_task_space_controller(plant3, arm3.joints, arm3.end_effector_frame, law="known",
-                                   config=AflConfig(K_r=[50.0, 50.0, 20.0]))
+        make_task_space_controller(
+            plant3, arm3.joints, arm3.end_effector_frame, law="known", config=AflConfig(K_r=[50.0, 50.0, 20.0])
+        )
     make_task_space_controller(plant, arm.joints, arm.end_effector_frame, law="known", config=AflConfig())
 
 
-@pytest.mark.parametrize("field,value,match", [
-    ("k_s", -1.0, r"subtask\.k_s.*(>= 0|\[0, inf\))"), ("k_s", float("nan"), r"subtask\.k_s"),
-    ("c_s", 0.0, r"subtask\.c_s.*(> 0|\(0, inf\))"), ("c_s", -2.0, r"subtask\.c_s"),
-    ("objective", "potential_energy", r"subtask\.objective"),
-])
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("k_s", -1.0, r"subtask\.k_s.*(>= 0|\[0, inf\))"),
+        ("k_s", float("nan"), r"subtask\.k_s"),
+        ("c_s", 0.0, r"subtask\.c_s.*(> 0|\(0, inf\))"),
+        ("c_s", -2.0, r"subtask\.c_s"),
+        ("objective", "potential_energy", r"subtask\.objective"),
+    ],
+)
 def test_invalid_subtask_rejected(field, value, match):
     bad = dataclasses.replace(SubtaskConfig(), **{field: value})
     with pytest.raises(ValueError, match=match):

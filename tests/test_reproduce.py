@@ -17,10 +17,23 @@ from safl.cli import main as cli_main
 from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate
 
-PAPER = {1: (0.0870, 5.758e3), 2: (0.3315, 5.811e3), 3: (0.5828, 1.399e4),
-         4: (0.5423, 4.183e3), 5: (1.2020, 4.250e3), 6: (0.6859, 7.285e3)}
-FIGURES = ["fig2_known_error.png", "fig3_known_torque.png", "fig4_uncertain_error.png",
-           "fig5_uncertain_torque.png", "fig6_link_lengths.png", "fig6_link_lengths_pe.png", "fig7_membership.png"]
+PAPER = {
+    1: (0.0870, 5.758e3),
+    2: (0.3315, 5.811e3),
+    3: (0.5828, 1.399e4),
+    4: (0.5423, 4.183e3),
+    5: (1.2020, 4.250e3),
+    6: (0.6859, 7.285e3),
+}
+FIGURES = [
+    "fig2_known_error.png",
+    "fig3_known_torque.png",
+    "fig4_uncertain_error.png",
+    "fig5_uncertain_torque.png",
+    "fig6_link_lengths.png",
+    "fig6_link_lengths_pe.png",
+    "fig7_membership.png",
+]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -69,8 +82,14 @@ def test_table_has_the_rows_columns_and_paper_values(short_run):
     assert {"row", "jacobian", "controller", "int_e2", "int_tau2", "paper_int_e2", "paper_int_tau2"} <= set(rows[0])
     assert [int(r["row"]) for r in rows] == [s.row for s in ROWS]
     by_row = {int(r["row"]): r for r in rows}
-    expected = {1: ("known", "afl"), 2: ("known", "nn"), 3: ("known", "afl-fixed"),
-                4: ("uncertain", "afl"), 5: ("uncertain", "nn"), 6: ("uncertain", "afl-fixed")}
+    expected = {
+        1: ("known", "afl"),
+        2: ("known", "nn"),
+        3: ("known", "afl-fixed"),
+        4: ("uncertain", "afl"),
+        5: ("uncertain", "nn"),
+        6: ("uncertain", "afl-fixed"),
+    }
     for k, (jac, ctrl) in expected.items():
         assert (by_row[k]["jacobian"], by_row[k]["controller"]) == (jac, ctrl)
         assert float(by_row[k]["paper_int_e2"]) == PAPER[k][0]
@@ -120,10 +139,32 @@ def test_table_reports_what_a_single_run_gives(short_run):
 
 
 def test_seed_statistics_are_mean_and_sample_std():
-    recs = [RunRecord(row=1, seed=s, K_r=[50, 20], int_e2=v, int_tau2=10.0 + s, e_final_norm=0.0,
-                      max_e_after_10s=0.0, wall_time_s=0.0) for s, v in enumerate([1.0, 2.0, 4.0])]
-    recs.append(RunRecord(row=1, seed=3, K_r=[50, 20], int_e2=math.nan, int_tau2=math.nan, e_final_norm=math.nan,
-                          max_e_after_10s=math.nan, wall_time_s=0.0, status="diverged: test"))
+    recs = [
+        RunRecord(
+            row=1,
+            seed=s,
+            K_r=[50, 20],
+            int_e2=v,
+            int_tau2=10.0 + s,
+            e_final_norm=0.0,
+            max_e_after_10s=0.0,
+            wall_time_s=0.0,
+        )
+        for s, v in enumerate([1.0, 2.0, 4.0])
+    ]
+    recs.append(
+        RunRecord(
+            row=1,
+            seed=3,
+            K_r=[50, 20],
+            int_e2=math.nan,
+            int_tau2=math.nan,
+            e_final_norm=math.nan,
+            max_e_after_10s=math.nan,
+            wall_time_s=0.0,
+            status="diverged: test",
+        )
+    )
     row = summarize(recs, ROWS[:1])[0]
     assert row["int_e2"] == pytest.approx(7.0 / 3.0)
     assert row["int_e2_std"] == pytest.approx(np.std([1.0, 2.0, 4.0], ddof=1))

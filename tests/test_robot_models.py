@@ -10,15 +10,25 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from safl.models.robot import (GEAR_RATIO, GRAVITY, LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA, ROTOR_INERTIA,
-                               VISCOUS_FRICTION, add_planar_arm, make_planar_arm_plant, model_path)
+from safl.models.robot import (
+    GEAR_RATIO,
+    GRAVITY,
+    LINK_LENGTHS,
+    LINK_MASSES,
+    REFLECTED_INERTIA,
+    ROTOR_INERTIA,
+    VISCOUS_FRICTION,
+    add_planar_arm,
+    make_planar_arm_plant,
+    model_path,
+)
 from safl.systems.kinematics import EndEffectorKinematics
 
 # reference parameters written out here (not imported) so a change in the model is caught
 L3 = (0.35, 0.30, 0.25)
 M3 = (1.0, 0.8, 0.5)
 F3 = (0.2, 0.2, 0.1)
-RHO = 1e-6 * 100.0 ** 2  # reflected rotor inertia 0.01 kg m^2
+RHO = 1e-6 * 100.0**2  # reflected rotor inertia 0.01 kg m^2
 G0 = 9.81
 
 VARIANTS = {
@@ -49,7 +59,7 @@ def test_reference_parameters_and_loader(arm):
     variant, plant, model, ctx = arm
     lengths, masses, friction, base, names = VARIANTS[variant]
     assert (LINK_LENGTHS, LINK_MASSES, VISCOUS_FRICTION) == (L3, M3, F3)
-    assert ROTOR_INERTIA * GEAR_RATIO ** 2 == pytest.approx(RHO, rel=1e-15) == REFLECTED_INERTIA
+    assert ROTOR_INERTIA * GEAR_RATIO**2 == pytest.approx(RHO, rel=1e-15) == REFLECTED_INERTIA
     assert GRAVITY == G0
     assert [j.name() for j in model.joints] == names
     assert plant.num_positions() == len(names) == plant.num_velocities() == plant.num_actuated_dofs()
@@ -82,8 +92,9 @@ def test_forward_kinematics_and_translational_jacobian(arm, rng, planar_arm):
         set_state(plant, model, ctx, q, v)
         p = plant.CalcPointsPositions(ctx, model.end_effector_frame, np.zeros(3), plant.world_frame())[:, 0]
         np.testing.assert_allclose(p[[0, 2]], planar_arm.fk(q, lengths, base), rtol=0, atol=1e-12)
-        Jv = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, model.end_effector_frame,
-                                                     np.zeros(3), plant.world_frame(), plant.world_frame())
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, model.end_effector_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+        )
         assert Jv.shape == (3, n)
         J = planar_arm.jacobian(q, lengths)
         np.testing.assert_allclose(Jv[[0, 2]], J, rtol=0, atol=1e-12)
@@ -176,5 +187,6 @@ def test_discrete_plant_loads_with_same_mass_matrix(rng, planar_arm):
     ctx = plant.CreateDefaultContext()
     q = rng.uniform(-1, 1, 2)
     set_state(plant, model, ctx, q)
-    np.testing.assert_allclose(plant.CalcMassMatrix(ctx), planar_arm.mass_matrix(q, L3[1:], M3[1:], RHO),
-                               rtol=1e-10, atol=1e-11)
+    np.testing.assert_allclose(
+        plant.CalcMassMatrix(ctx), planar_arm.mass_matrix(q, L3[1:], M3[1:], RHO), rtol=1e-10, atol=1e-11
+    )

@@ -21,8 +21,9 @@ BASE = np.array([0.35, 0.0])
 
 def _controller(**kw):
     plant, arm = make_planar_arm_plant("2dof")
-    cont = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
-                                      task_axes=arm.task_axes, seed=3)
+    cont = make_task_space_controller(
+        plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, seed=3
+    )
     return plant, cont, SampledTaskSpaceController.from_continuous(cont, **kw)
 
 
@@ -31,8 +32,12 @@ def _oracle_rhs(cont, theta, q, v, desired):
     a = q[0]
     b = q[0] + q[1]
     x = BASE + np.array([L[0] * np.cos(a) + L[1] * np.cos(b), L[0] * np.sin(a) + L[1] * np.sin(b)])
-    J = np.array([[-L[0] * np.sin(a) - L[1] * np.sin(b), -L[1] * np.sin(b)],
-                  [L[0] * np.cos(a) + L[1] * np.cos(b), L[1] * np.cos(b)]])
+    J = np.array(
+        [
+            [-L[0] * np.sin(a) - L[1] * np.sin(b), -L[1] * np.sin(b)],
+            [L[0] * np.cos(a) + L[1] * np.cos(b), L[1] * np.cos(b)],
+        ]
+    )
     x_d, xd_d, xdd_d = desired[:2], desired[2:4], desired[4:]
     e = x_d - x
     alpha = np.asarray(cont.law.alpha)
@@ -60,8 +65,8 @@ def test_euler_update_matches_oracle(sample_point):
     tau, dtheta = _oracle_rhs(cont, theta0, q, v, desired)
     ne = samp.num_estimates
     np.testing.assert_allclose(new[:ne], theta0 + T * dtheta, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(new[ne:ne + 2], tau, rtol=1e-10, atol=1e-10)  # applied now (no delay)
-    np.testing.assert_allclose(new[ne + 2:ne + 4], tau, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(new[ne : ne + 2], tau, rtol=1e-10, atol=1e-10)  # applied now (no delay)
+    np.testing.assert_allclose(new[ne + 2 : ne + 4], tau, rtol=1e-10, atol=1e-10)
     # negative control: a wrong period is detected by the same comparison
     assert not np.allclose(new[:ne], theta0 + 2 * T * dtheta, rtol=0, atol=1e-12)
 
@@ -90,7 +95,7 @@ def test_running_integrals_of_one_update(sample_point, fused):
         plain._fused = plain._euler_args = None
     np.testing.assert_array_equal(new[:-2], plain.step(state[:-2], np.concatenate([q, v]), desired, 0.0))
     # negative control: the new torque in place of the held one is another sum
-    tau_new = new[ne:ne + 2]
+    tau_new = new[ne : ne + 2]
     assert abs((2.0 + T * float(tau_new @ tau_new)) - new[-1]) > 1e-6
     # the output ports: `quadrature` and `actuation` (a state output port) from write_state
     ctx = samp.CreateDefaultContext()
@@ -119,8 +124,8 @@ def test_actuation_follows_the_update(sample_point):
     samp._periodic_update(ctx, values)
     ctx.SetDiscreteState(values)
     ne = samp.num_estimates
-    np.testing.assert_allclose(samp.get_output_port_actuation().Eval(ctx), expected[ne:ne + 2], rtol=1e-14)
-    assert np.linalg.norm(expected[ne:ne + 2]) > 1e-3  # (a torque that a stale copy would miss)
+    np.testing.assert_allclose(samp.get_output_port_actuation().Eval(ctx), expected[ne : ne + 2], rtol=1e-14)
+    assert np.linalg.norm(expected[ne : ne + 2]) > 1e-3  # (a torque that a stale copy would miss)
 
 
 @pytest.mark.parametrize("scheme, delay", [("euler", 0), ("rk4", 0), ("euler", 1)])
@@ -130,12 +135,17 @@ def test_one_call_path_matches_numpy_path(rng, scheme, delay):
     the discrete state, at random states; and the continuously evaluated ports
     (task_error, task_position, squared_norms) of the compiled chain against Drake's."""
     plant, arm = make_planar_arm_plant("2dof")
-    cont = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
-                                      task_axes=arm.task_axes, seed=3)
+    cont = make_task_space_controller(
+        plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes, seed=3
+    )
     cfg = AflConfig()
-    ref_cont = TaskSpaceController(cont.kinematics, KnownJacobianLaw(cfg, 2, 2),
-                                   SelfAdjustingFuzzy(cfg, 2, 2, backend="numpy"), cont.K_r,
-                                   initial_estimates=cont.initial_estimates())
+    ref_cont = TaskSpaceController(
+        cont.kinematics,
+        KnownJacobianLaw(cfg, 2, 2),
+        SelfAdjustingFuzzy(cfg, 2, 2, backend="numpy"),
+        cont.K_r,
+        initial_estimates=cont.initial_estimates(),
+    )
     fast = SampledTaskSpaceController.from_continuous(cont, period_s=1e-3, scheme=scheme, delay_samples=delay)
     ref = SampledTaskSpaceController.from_continuous(ref_cont, period_s=1e-3, scheme=scheme, delay_samples=delay)
     ref._chain = None  # its ports from Drake's kinematics
@@ -154,8 +164,9 @@ def test_one_call_path_matches_numpy_path(rng, scheme, delay):
             c.get_input_port_estimated_state().FixValue(ctx, plant_state)
             c.get_input_port_desired_trajectory().FixValue(ctx, desired)
             c.write_state(ctx, a)
-            ports[name] = [c.GetOutputPort(p).Eval(ctx).copy() for p in ("task_error", "task_position",
-                                                                           "squared_norms")]
+            ports[name] = [
+                c.GetOutputPort(p).Eval(ctx).copy() for p in ("task_error", "task_position", "squared_norms")
+            ]
         for u, w in zip(ports["fast"], ports["ref"]):
             np.testing.assert_allclose(u, w, rtol=1e-13, atol=1e-14)
     # negative control: another state gives another update
@@ -171,8 +182,9 @@ def test_rk4_update_matches_held_input_ode(sample_point):
     theta0 = rk.initial_estimates()
     state = np.concatenate([theta0, np.zeros(6), [np.nan]])
     ne = rk.num_estimates
-    sol = solve_ivp(lambda t, th: _oracle_rhs(cont, th, q, v, desired)[1], (0.0, T), theta0,
-                    method="DOP853", rtol=1e-12, atol=1e-14)
+    sol = solve_ivp(
+        lambda t, th: _oracle_rhs(cont, th, q, v, desired)[1], (0.0, T), theta0, method="DOP853", rtol=1e-12, atol=1e-14
+    )
     exact = sol.y[:, -1]
     err_rk = np.max(np.abs(rk.step(state, np.concatenate([q, v]), desired, 0.0)[:ne] - exact))
     err_eu = np.max(np.abs(eu.step(state, np.concatenate([q, v]), desired, 0.0)[:ne] - exact))
@@ -187,11 +199,11 @@ def test_delay_applies_previous_torque(sample_point):
     state = np.concatenate([samp.initial_estimates(), np.zeros(6), [np.nan]])
     s1 = samp.step(state, np.concatenate([q, v]), desired, 0.0)
     tau0, _ = _oracle_rhs(cont, samp.initial_estimates(), q, v, desired)
-    np.testing.assert_array_equal(s1[ne:ne + 2], 0.0)  # nothing computed before the first sample
-    np.testing.assert_allclose(s1[ne + 2:ne + 4], tau0, rtol=1e-10)
+    np.testing.assert_array_equal(s1[ne : ne + 2], 0.0)  # nothing computed before the first sample
+    np.testing.assert_allclose(s1[ne + 2 : ne + 4], tau0, rtol=1e-10)
     s2 = samp.step(s1, np.concatenate([q + 0.01, v]), desired, 1e-3)
-    np.testing.assert_allclose(s2[ne:ne + 2], tau0, rtol=1e-10)  # applied one sample late
-    assert not np.allclose(s2[ne + 2:ne + 4], tau0, rtol=1e-6)  # the new one differs
+    np.testing.assert_allclose(s2[ne : ne + 2], tau0, rtol=1e-10)  # applied one sample late
+    assert not np.allclose(s2[ne + 2 : ne + 4], tau0, rtol=1e-6)  # the new one differs
 
 
 def test_torque_held_between_samples_in_diagram():
@@ -236,7 +248,9 @@ def test_1khz_matches_continuous():
     np.testing.assert_allclose(samp.int_tau2, cont.int_tau2, rtol=1e-2)
     # negative control: a 1 ms computation delay on top is measurably different
     late = _run(1e-3, delay=1)
-    assert abs(late.int_e2 - cont.int_e2) > 2e-2 * cont.int_e2 or abs(late.int_tau2 - cont.int_tau2) > 1e-2 * cont.int_tau2
+    assert (
+        abs(late.int_e2 - cont.int_e2) > 2e-2 * cont.int_e2 or abs(late.int_tau2 - cont.int_tau2) > 1e-2 * cont.int_tau2
+    )
 
 
 # The 3-DOF redundant arm is unstable under a 1 ms zero-order hold (measured: |tau| grows to
@@ -273,8 +287,15 @@ def test_same_ports_as_continuous():
     np.testing.assert_array_equal(samp.initial_estimates(), cont.initial_estimates())
 
 
-@pytest.mark.parametrize("kw, field", [({"period_s": 0.0}, "period_s"), ({"period_s": -1e-3}, "period_s"),
-                                       ({"delay_samples": 2}, "delay_samples"), ({"scheme": "rk2"}, "scheme")])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"period_s": 0.0}, "period_s"),
+        ({"period_s": -1e-3}, "period_s"),
+        ({"delay_samples": 2}, "delay_samples"),
+        ({"scheme": "rk2"}, "scheme"),
+    ],
+)
 def test_bad_arguments(kw, field):
     args = {"period_s": 1e-3, **kw}
     with pytest.raises(ValueError, match=field):
@@ -309,6 +330,11 @@ def test_apply_sim_to_real_keeps_the_rest():
     apply_sim_to_real(s)
     c = s.sim_to_real
     assert (c.period_s, c.encoder, c.encoder_bits, c.velocity_estimator, c.torque_saturation) == (
-        1e-3, True, 12, True, True)
+        1e-3,
+        True,
+        12,
+        True,
+        True,
+    )
     assert c.torque_limit() == pytest.approx(7.82)
     assert (s.law, s.gains.K_r, s.seed, s.duration_s) == before

@@ -35,8 +35,9 @@ def _set_q0(loop, sc, context):
         j.set_angle(pc, sc.robot.q0[k])
 
 
-COMBOS = [(law, c) for law, c in itertools.product(LAWS, CONTROLLERS)
-          if not (law == "redundant" and c == "computed-torque")]  # n != m: rejected at build
+COMBOS = [
+    (law, c) for law, c in itertools.product(LAWS, CONTROLLERS) if not (law == "redundant" and c == "computed-torque")
+]  # n != m: rejected at build
 
 
 @pytest.mark.parametrize("law,controller", COMBOS)
@@ -47,8 +48,9 @@ def test_to_autodiff_for_every_cli_combination(law, controller):
     sc, loop = _loop(law, controller)
     ctx = loop.diagram.CreateDefaultContext()
     _set_q0(loop, sc, ctx)
-    ctx.SetContinuousState(ctx.get_continuous_state_vector().CopyToVector() +
-                           0.01 * np.sin(np.arange(ctx.num_continuous_states())))  # off the default
+    ctx.SetContinuousState(
+        ctx.get_continuous_state_vector().CopyToVector() + 0.01 * np.sin(np.arange(ctx.num_continuous_states()))
+    )  # off the default
     if law == "uncertain" and controller != "computed-torque":
         with pytest.raises(RuntimeError, match="UncertainJacobianLaw supports the scalar types.*not AutoDiffXd"):
             loop.diagram.ToAutoDiffXd()
@@ -126,8 +128,9 @@ def test_gain_parameters_change_the_torque_as_the_formulas_say():
     c.set_gain(ctx, "alpha[0]", 3.0)
     r2 = c.get_output_port_r().Eval(ctx)
     J = c.kinematics.measure(np.array([0.1, 1.4, 0.2, -0.1])).J
-    np.testing.assert_allclose(r2 - r0, np.linalg.solve(J, [(3.0 - sc.gains.alpha[0]) * e0[0], 0.0]), rtol=1e-10,
-                               atol=1e-13)
+    np.testing.assert_allclose(
+        r2 - r0, np.linalg.solve(J, [(3.0 - sc.gains.alpha[0]) * e0[0], 0.0]), rtol=1e-10, atol=1e-13
+    )
     c.set_gain(ctx, "alpha[0]", sc.gains.alpha[0])
     c.set_gain(ctx, "K_r[1]", sc.gains.K_r[1])
     c.set_gain(ctx, "Gamma_w", 2.0 * sc.gains.Gamma_w)
@@ -166,13 +169,13 @@ def test_law_parameters_reach_the_float_controller(law):
         J = c.kinematics.measure(state).J
         expected = J.T @ np.linalg.solve(J @ J.T, [5.0 * e0[0], 0.0])  # J^+ (alpha' - alpha) e
     else:
-        phi_hat = ctx.get_continuous_state_vector().CopyToVector()[-c.law.num_states:]
+        phi_hat = ctx.get_continuous_state_vector().CopyToVector()[-c.law.num_states :]
         J_hat = c.law.estimated_jacobian(c.kinematics.measure(state).q, phi_hat)
         expected = np.linalg.solve(J_hat, [5.0 * e0[0], 0.0])  # J_hat^{-1} (alpha' - alpha) e
         # Gamma_J from the context scales (43) in the projection's inner set
-        d0 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states:]
+        d0 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states :]
         c.set_gain(ctx, "Gamma_J[0]", 3.0 * sc.kinematic_adaptation.Gamma_J[0])
-        d1 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states:]
+        d1 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states :]
         assert c.law.bounds().in_inner_set(phi_hat).all()
         np.testing.assert_allclose(d1, [3.0 * d0[0], d0[1]], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(dr, expected, rtol=1e-9, atol=1e-12)
@@ -194,7 +197,8 @@ def test_random_context_reproduces_estimates_for_a_seed():
     # the default context keeps today's default (drawn from the scenario seed)
     np.testing.assert_array_equal(
         loop.controller.GetMyContextFromRoot(d.CreateDefaultContext()).get_continuous_state_vector().CopyToVector(),
-        default)
+        default,
+    )
 
 
 @pytest.mark.parametrize("name", ["known-jacobian-sim-to-real", "known-jacobian-discrete"])

@@ -13,8 +13,18 @@ from safl.systems.config import Scenario
 from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
 from safl.systems.config import AflConfig
 
-REQUIRED_KEYS = ("int_e2", "int_tau2", "e_final_norm", "max_e_norm_after_10s", "max_estimate_abs",
-                 "boundary_layer_time_s", "sim_time_s", "wall_time_s", "realtime_factor", "derivative_evaluations")
+REQUIRED_KEYS = (
+    "int_e2",
+    "int_tau2",
+    "e_final_norm",
+    "max_e_norm_after_10s",
+    "max_estimate_abs",
+    "boundary_layer_time_s",
+    "sim_time_s",
+    "wall_time_s",
+    "realtime_factor",
+    "derivative_evaluations",
+)
 
 
 def test_committed_scenario_is_the_paper_setup():
@@ -41,12 +51,15 @@ def write(tmp_path, name, text):
     return p
 
 
-@pytest.mark.parametrize("text, key", [
-    ("bogus_key: 1\n", "bogus_key"),
-    ("gains:\n  K_rr: [1.0, 2.0]\n", "K_rr"),
-    ("gains:\n  projection:\n    wmax: 3.0\n", "wmax"),
-    ("robot:\n  q_0: [0.0, 0.0]\n", "q_0"),
-])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("bogus_key: 1\n", "bogus_key"),
+        ("gains:\n  K_rr: [1.0, 2.0]\n", "K_rr"),
+        ("gains:\n  projection:\n    wmax: 3.0\n", "wmax"),
+        ("robot:\n  q_0: [0.0, 0.0]\n", "q_0"),
+    ],
+)
 def test_unknown_yaml_key_rejected(tmp_path, text, key):
     path = write(tmp_path, "bad.yaml", text)
     with pytest.raises(ValueError, match=key):
@@ -56,8 +69,12 @@ def test_unknown_yaml_key_rejected(tmp_path, text, key):
 
 
 def test_overrides_file_changes_only_its_keys(tmp_path):
-    path = write(tmp_path, "over.yaml", "duration_s: 5.0\ngains:\n  K_r: [40.0, 10.0]\n  projection:\n"
-                                        "    w_max: 50.0\nsimulator:\n  accuracy: 1.0e-4\n")
+    path = write(
+        tmp_path,
+        "over.yaml",
+        "duration_s: 5.0\ngains:\n  K_r: [40.0, 10.0]\n  projection:\n"
+        "    w_max: 50.0\nsimulator:\n  accuracy: 1.0e-4\n",
+    )
     base = load_scenario("known-jacobian")
     s = load_scenario("known-jacobian", overrides=path)
     assert s.duration_s == 5.0 and s.gains.K_r == [40.0, 10.0] and s.gains.projection.w_max == 50.0
@@ -126,19 +143,39 @@ def test_simulate_json_and_outputs(tmp_path, capsys):
 
 def test_simulate_pd_with_overrides(tmp_path, capsys):
     cfg = write(tmp_path, "o.yaml", "seed: 3\n")
-    assert main(["simulate", "--controller", "pd", "--config", str(cfg), "--duration", "1", "--seed", "4",
-                 "--json", "--out", str(tmp_path / "pd")]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--controller",
+                "pd",
+                "--config",
+                str(cfg),
+                "--duration",
+                "1",
+                "--seed",
+                "4",
+                "--json",
+                "--out",
+                str(tmp_path / "pd"),
+            ]
+        )
+        == 0
+    )
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["controller"] == "pd" and metrics["seed"] == 4  # the command line wins over the file
     assert metrics["max_estimate_abs"] == 0.0 and metrics["boundary_layer_time_s"] == 0.0
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["simulate", "--duration", "-1"], "--duration"),
-    (["simulate", "--duration", "0"], "--duration"),
-    (["simulate", "--seed", "-2", "--duration", "0.1"], "--seed"),
-    (["simulate", "--config", "/nonexistent/over.yaml"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["simulate", "--duration", "-1"], "--duration"),
+        (["simulate", "--duration", "0"], "--duration"),
+        (["simulate", "--seed", "-2", "--duration", "0.1"], "--seed"),
+        (["simulate", "--config", "/nonexistent/over.yaml"], "does not exist"),
+    ],
+)
 def test_bad_cli_input_returns_nonzero_with_message(tmp_path, capsys, argv, message):
     code = main(argv + ["--out", str(tmp_path / "x"), "--json"])
     err = capsys.readouterr().err
@@ -160,8 +197,16 @@ def test_cli_bad_gain_in_config_is_rejected_before_simulating(tmp_path, capsys):
     assert not (tmp_path / "x" / "log.npz").exists()
 
 
-@pytest.mark.parametrize("argv", [["simulate", "--controller", "nonsense"], ["simulate", "--scenario", "nope"],
-                                  ["simulate", "--duration", "abc"], ["frobnicate"], []])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--controller", "nonsense"],
+        ["simulate", "--scenario", "nope"],
+        ["simulate", "--duration", "abc"],
+        ["frobnicate"],
+        [],
+    ],
+)
 def test_argparse_errors_exit_nonzero(capsys, argv):
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -189,6 +234,7 @@ def test_help_lists_scenarios_and_documents_flags(capsys):
 
 def test_version(capsys):
     import safl
+
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"safl {safl.__version__}"
 
@@ -215,13 +261,16 @@ def test_state_estimate_matches_the_built_diagram(name, controller):
     assert estimate_cost(s)["states"] != ctx.num_continuous_states() or controller == "pd"
 
 
-@pytest.mark.parametrize("text, field", [
-    ("gains:\n  rules_per_input: [50, 50]\n", "gains.rules_per_input"),
-    ("gains:\n  Gamma_w: 1.0e12\n", "gains.Gamma_w"),
-    ("simulator:\n  max_step_size: 1.0e-9\n", "simulator.max_step_size"),
-    ("duration_s: 1.0e9\n", "duration_s"),
-    ("sim_to_real:\n  period_s: 1.0e-9\n", "sim_to_real.period_s"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("gains:\n  rules_per_input: [50, 50]\n", "gains.rules_per_input"),
+        ("gains:\n  Gamma_w: 1.0e12\n", "gains.Gamma_w"),
+        ("simulator:\n  max_step_size: 1.0e-9\n", "simulator.max_step_size"),
+        ("duration_s: 1.0e9\n", "duration_s"),
+        ("sim_to_real:\n  period_s: 1.0e-9\n", "sim_to_real.period_s"),
+    ],
+)
 def test_cost_guard_refuses_absurd_work_unless_forced(tmp_path, capsys, text, field):
     cfg = write(tmp_path, "c.yaml", text)
     assert main(["simulate", "--config", str(cfg), "--check", "--out", str(tmp_path / "o")]) == 2
@@ -233,15 +282,17 @@ def test_cost_guard_refuses_absurd_work_unless_forced(tmp_path, capsys, text, fi
 def test_yaml_errors_name_field_and_position(tmp_path):
     from safl.models.validation import ConfigError
 
-    cases = [("duration_s: 1\nduration_s: 2\n", "duration_s: duplicated key", "line 2"),
-             ("gains:\n  Gamma_w: 1\n  Gamma_w: 3\n", "gains.Gamma_w: duplicated key", "line 3"),
-             ("gains:\n  K_r: [1, 2\n  alpha: 3\n", "gains.alpha: YAML syntax error", "line 3"),
-             ("gains:\n\tK_r: [1, 2]\n", "gains.K_r: YAML syntax error", "line 2"),
-             ("duration_s: sixty\n", "duration_s: expected a number", "line 1"),
-             ("gains:\n  K_r: abc\n", "gains.K_r: expected a list of numbers", "line 2"),
-             ("gains:\n  rules_per_input: [3.5, 3]\n", "gains.rules_per_input[0]: expected an integer", "line 2"),
-             ("gains: 5\n", "gains: expected a mapping", ""),
-             ("robot: ~\n", "robot: expected a mapping", "")]
+    cases = [
+        ("duration_s: 1\nduration_s: 2\n", "duration_s: duplicated key", "line 2"),
+        ("gains:\n  Gamma_w: 1\n  Gamma_w: 3\n", "gains.Gamma_w: duplicated key", "line 3"),
+        ("gains:\n  K_r: [1, 2\n  alpha: 3\n", "gains.alpha: YAML syntax error", "line 3"),
+        ("gains:\n\tK_r: [1, 2]\n", "gains.K_r: YAML syntax error", "line 2"),
+        ("duration_s: sixty\n", "duration_s: expected a number", "line 1"),
+        ("gains:\n  K_r: abc\n", "gains.K_r: expected a list of numbers", "line 2"),
+        ("gains:\n  rules_per_input: [3.5, 3]\n", "gains.rules_per_input[0]: expected an integer", "line 2"),
+        ("gains: 5\n", "gains: expected a mapping", ""),
+        ("robot: ~\n", "robot: expected a mapping", ""),
+    ]
     for text, message, where in cases:
         with pytest.raises(ConfigError) as err:
             load_scenario("known-jacobian", overrides=write(tmp_path, "e.yaml", text))
@@ -275,6 +326,7 @@ def test_seed_specs():
 def _strict_json(text):
     def no_constant(name):
         raise AssertionError(f"non-JSON constant {name}")
+
     return json.loads(text, parse_constant=no_constant)
 
 
@@ -282,11 +334,14 @@ ERROR_GUARD = r"task error \|e\| = ([0-9.e+-]+) m exceeded max_task_error_m = ([
 SINGULAR_GUARD = r"sigma_min\(J\) = ([0-9.e+-]+) fell below min_sigma_J = ([0-9.e+-]+) at t = ([0-9.e+-]+) s"
 
 
-@pytest.mark.parametrize("text, pattern, sign", [
-    ("max_task_error_m: 0.001\n", ERROR_GUARD, 1),  # continuous controller: |e| trips at t ~ 0.1 s
-    ("sim_to_real:\n  period_s: 0.4\n", ERROR_GUARD, 1),  # sampled controller: a 0.4 s hold diverges
-    ("gains:\n  min_sigma_J: 0.172\n", SINGULAR_GUARD, -1),  # sigma_min(J) starts at 0.173, falls at t ~ 1 s
-])
+@pytest.mark.parametrize(
+    "text, pattern, sign",
+    [
+        ("max_task_error_m: 0.001\n", ERROR_GUARD, 1),  # continuous controller: |e| trips at t ~ 0.1 s
+        ("sim_to_real:\n  period_s: 0.4\n", ERROR_GUARD, 1),  # sampled controller: a 0.4 s hold diverges
+        ("gains:\n  min_sigma_J: 0.172\n", SINGULAR_GUARD, -1),  # sigma_min(J) starts at 0.173, falls at t ~ 1 s
+    ],
+)
 def test_guard_tripping_mid_run_exits_1_with_one_line(tmp_path, capsys, text, pattern, sign):
     cfg = write(tmp_path, "g.yaml", text)
     code = main(["simulate", "--config", str(cfg), "--duration", "2", "--json", "--out", str(tmp_path / "o")])
@@ -304,8 +359,23 @@ def test_sim_to_real_json_is_strict_and_torque_is_applied(tmp_path, capsys):
     applied torque within the limit, the commanded one beyond it (limit lowered to 3 N m so
     it saturates within 0.5 s)."""
     cfg = write(tmp_path, "t.yaml", "sim_to_real:\n  motor_nominal_torque_Nm: 0.03\n")
-    assert main(["simulate", "--scenario", "known-jacobian-sim-to-real", "--config", str(cfg), "--duration", "0.5",
-                 "--json", "--out", str(tmp_path / "o")]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "known-jacobian-sim-to-real",
+                "--config",
+                str(cfg),
+                "--duration",
+                "0.5",
+                "--json",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 0
+    )
     m = _strict_json(capsys.readouterr().out)
     assert isinstance(m["min_sigma_J"], float) and 0 < m["min_sigma_J"] < 1
     assert m["max_tau_abs"] <= 3.0 + 1e-12
@@ -333,8 +403,20 @@ def _mc_scenario_with_failing_seed(monkeypatch, failing_seed):
 def test_montecarlo_records_a_failed_seed_and_finishes_the_others(tmp_path, capsys, monkeypatch):
     _mc_scenario_with_failing_seed(monkeypatch, 7)
     out = tmp_path / "mc"
-    code = main(["montecarlo", "--seeds", "3,7,11", "--duration", "0.5", "--controller", "pd", "--no-progress",
-                 "--out", str(out)])
+    code = main(
+        [
+            "montecarlo",
+            "--seeds",
+            "3,7,11",
+            "--duration",
+            "0.5",
+            "--controller",
+            "pd",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and "1 of 3 seeds failed" in err[0] and "[7]" in err[0]
     lines = (out / "runs.jsonl").read_text().splitlines()
@@ -359,15 +441,31 @@ def test_montecarlo_ctrl_c_keeps_the_partial_result(tmp_path, capsys, monkeypatc
 
     monkeypatch.setattr(mc, "run_one", run_one)
     out = tmp_path / "mc"
-    code = main(["montecarlo", "--seeds", "4", "--duration", "0.3", "--controller", "pd", "--no-progress",
-                 "--out", str(out)])
+    code = main(
+        ["montecarlo", "--seeds", "4", "--duration", "0.3", "--controller", "pd", "--no-progress", "--out", str(out)]
+    )
     err = capsys.readouterr().err
     assert code == 130 and "interrupted: 2 of 4 seeds finished" in err and "resume" in err
     assert sorted(r["seed"] for r in mc.read_runs(out / "runs.jsonl")) == [0, 1]
     assert _strict_json((out / "summary.json").read_text())["complete"] is False
     monkeypatch.setattr(mc, "run_one", orig)  # rerun resumes: only seeds 2, 3 are computed
-    assert main(["montecarlo", "--seeds", "4", "--duration", "0.3", "--controller", "pd", "--no-progress",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "montecarlo",
+                "--seeds",
+                "4",
+                "--duration",
+                "0.3",
+                "--controller",
+                "pd",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert sorted(r["seed"] for r in mc.read_runs(out / "runs.jsonl")) == [0, 1, 2, 3]
 
 

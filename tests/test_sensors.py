@@ -44,8 +44,9 @@ class _Ramp(LeafSystem):
 
     def __init__(self, w):
         LeafSystem.__init__(self)
-        self.DeclareVectorOutputPort("y", 4, lambda c, o: o.SetFromVector(
-            [w * c.get_time(), w * c.get_time(), 0.0, 0.0]))
+        self.DeclareVectorOutputPort(
+            "y", 4, lambda c, o: o.SetFromVector([w * c.get_time(), w * c.get_time(), 0.0, 0.0])
+        )
 
 
 class _Sampler(LeafSystem):
@@ -55,8 +56,9 @@ class _Sampler(LeafSystem):
         LeafSystem.__init__(self)
         self.u = self.DeclareVectorInputPort("u", 4)
         self.samples = []
-        self.DeclarePeriodicPublishEvent(period, 0.0, lambda c: self.samples.append(
-            (c.get_time(), self.u.Eval(c).copy())))
+        self.DeclarePeriodicPublishEvent(
+            period, 0.0, lambda c: self.samples.append((c.get_time(), self.u.Eval(c).copy()))
+        )
 
 
 @pytest.mark.parametrize("cutoff", [20.0, 100.0])
@@ -74,12 +76,12 @@ def test_velocity_estimator_ramp_response(cutoff):
     a = np.exp(-2 * np.pi * cutoff * T)
     for t, y in smp.samples:
         k = int(round(t / T))
-        np.testing.assert_allclose(y[2:], w * (1 - a ** k), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(y[2:], w * (1 - a**k), rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(y[:2], w * t, rtol=1e-12, atol=1e-15)
     assert len(smp.samples) >= 50
     # negative control: a one-sample-late estimate (w (1 - a^(k-1))) is not what it outputs
     t, y = smp.samples[3]
-    assert not np.allclose(y[2:], w * (1 - a ** 2), rtol=1e-6)
+    assert not np.allclose(y[2:], w * (1 - a**2), rtol=1e-6)
 
 
 def test_velocity_estimator_validation():

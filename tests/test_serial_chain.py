@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable, PrismaticJoint, RevoluteJoint,
-                                    SpatialInertia, WeldJoint)
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    JacobianWrtVariable,
+    PrismaticJoint,
+    RevoluteJoint,
+    SpatialInertia,
+    WeldJoint,
+)
 
 from safl.models.robot import make_planar_arm_plant
 from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
@@ -36,8 +42,9 @@ def plant_position(plant, ctx, frame, p_EP, q, idx):
 
 def plant_jacobian(plant, ctx, frame, p_EP, q, idx):
     plant_position(plant, ctx, frame, p_EP, q, idx)
-    J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, np.asarray(p_EP, float),
-                                                plant.world_frame(), plant.world_frame())
+    J = plant.CalcJacobianTranslationalVelocity(
+        ctx, JacobianWrtVariable.kV, frame, np.asarray(p_EP, float), plant.world_frame(), plant.world_frame()
+    )
     return J[:, idx]
 
 
@@ -52,8 +59,10 @@ def check_chain(plant, joints, frame, p_EP, rng, parameterization, trials=20):
     for _ in range(trials):
         q, qd = rng.uniform(-2.5, 2.5, len(joints)), rng.uniform(-1.5, 1.5, len(joints))
         x = plant_position(plant, ctx, frame, p_EP, q, idx)
-        fd = (plant_position(plant, ctx, frame, p_EP, q + FD_H * qd, idx)
-              - plant_position(plant, ctx, frame, p_EP, q - FD_H * qd, idx)) / (2 * FD_H)
+        fd = (
+            plant_position(plant, ctx, frame, p_EP, q + FD_H * qd, idx)
+            - plant_position(plant, ctx, frame, p_EP, q - FD_H * qd, idx)
+        ) / (2 * FD_H)
         J = plant_jacobian(plant, ctx, frame, p_EP, q, idx)
         W = chain.regressor(q, qd)
         J0 = chain.known_jacobian(q)
@@ -132,8 +141,9 @@ def test_mixed_revolute_prismatic_chain(parameterization, rng):
 def test_planar_regressor_51_is_a_special_case(variant, rng):
     plant, arm = make_planar_arm_plant(variant)
     planar = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    chain = serial_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes,
-                                    parameterization="lengths")
+    chain = serial_chain_from_plant(
+        plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes, parameterization="lengths"
+    )
     phi = true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
     np.testing.assert_allclose(phi, arm.link_lengths, atol=1e-12)
     np.testing.assert_allclose(chain.base, planar.base, atol=1e-15)
@@ -149,12 +159,21 @@ def test_planar_regressor_51_is_a_special_case(variant, rng):
 def test_uncertain_law_runs_on_ur5_wrist_locked(loaded):
     from safl.systems.config import AflConfig
     from safl.systems.factory import ControllerOptions, make_task_space_controller
+
     plant, arm = loaded["ur5-wrist-locked"]
     kin_cfg = KinematicAdaptationConfig(Gamma_J=[1.0] * 3, l_hat0=[0.2, 0.5, 0.5])
     cfg = AflConfig(K_r=[20.0] * 3, alpha=[8.0] * 3, rules_per_input=[3] * 3)
-    ctrl = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=(0, 1, 2),
-                                      law="uncertain", controller="pd", config=cfg,
-                                      options=ControllerOptions(kinematic_adaptation=kin_cfg))
+    ctrl = make_task_space_controller(
+        plant,
+        arm.joints,
+        arm.end_effector_frame,
+        p_EP=arm.p_EP,
+        task_axes=(0, 1, 2),
+        law="uncertain",
+        controller="pd",
+        config=cfg,
+        options=ControllerOptions(kinematic_adaptation=kin_cfg),
+    )
     law = ctrl.law if hasattr(ctrl, "law") else ctrl._law
     phi = true_offset_parameters(plant, arm.joints, arm.end_effector_frame, arm.p_EP, parameterization="lengths")
     ctx = plant.CreateDefaultContext()
@@ -162,9 +181,17 @@ def test_uncertain_law_runs_on_ur5_wrist_locked(loaded):
     np.testing.assert_allclose(law.estimated_jacobian(arm.q0, phi), J, atol=J_ATOL)
     assert law.num_states == 3
     with pytest.raises(ValueError, match="Gamma_J"):
-        make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=(0, 1, 2),
-                                   law="uncertain", controller="pd", config=cfg,
-                                   options=ControllerOptions(kinematic_adaptation=KinematicAdaptationConfig()))
+        make_task_space_controller(
+            plant,
+            arm.joints,
+            arm.end_effector_frame,
+            p_EP=arm.p_EP,
+            task_axes=(0, 1, 2),
+            law="uncertain",
+            controller="pd",
+            config=cfg,
+            options=ControllerOptions(kinematic_adaptation=KinematicAdaptationConfig()),
+        )
 
 
 def test_bad_inputs(loaded):

@@ -15,9 +15,12 @@ from safl.models.scenario import available_scenarios, load_scenario, validate_sc
 from safl.systems.config import TrajectoryScenario
 from safl.systems.trajectories import SmoothStart, make_trajectory
 
-SPATIAL = {"panda-redundant": ("panda", "redundant", 7), "ur5-redundant": ("ur5", "redundant", 6),
-           "ur5-known-jacobian": ("ur5-wrist-locked", "known", 3),
-           "ur5-uncertain-jacobian": ("ur5-wrist-locked", "uncertain", 3)}
+SPATIAL = {
+    "panda-redundant": ("panda", "redundant", 7),
+    "ur5-redundant": ("ur5", "redundant", 6),
+    "ur5-known-jacobian": ("ur5-wrist-locked", "known", 3),
+    "ur5-uncertain-jacobian": ("ur5-wrist-locked", "uncertain", 3),
+}
 
 
 def test_registry_holds_planar_and_spatial_variants():
@@ -45,15 +48,18 @@ def _messages(s):
     return str(err.value)
 
 
-@pytest.mark.parametrize("field, value, expected", [
-    ("robot.q0", [0.0] * 6, "robot.q0: expected 7"),
-    ("robot.v0", [0.0] * 3, "robot.v0: expected 7"),
-    ("gains.K_r", [20.0] * 6, "gains.K_r: expected 7"),
-    ("gains.alpha", [8.0, 8.0], "gains.alpha: expected 3"),
-    ("gains.rules_per_input", [3, 3], "gains.rules_per_input: expected 3"),
-    ("trajectory.center", [0.3, 0.5], "trajectory.center: expected 3"),
-    ("trajectory.axis_u", [0.0, 1.0], "trajectory.axis_u: expected 3"),
-])
+@pytest.mark.parametrize(
+    "field, value, expected",
+    [
+        ("robot.q0", [0.0] * 6, "robot.q0: expected 7"),
+        ("robot.v0", [0.0] * 3, "robot.v0: expected 7"),
+        ("gains.K_r", [20.0] * 6, "gains.K_r: expected 7"),
+        ("gains.alpha", [8.0, 8.0], "gains.alpha: expected 3"),
+        ("gains.rules_per_input", [3, 3], "gains.rules_per_input: expected 3"),
+        ("trajectory.center", [0.3, 0.5], "trajectory.center: expected 3"),
+        ("trajectory.axis_u", [0.0, 1.0], "trajectory.axis_u: expected 3"),
+    ],
+)
 def test_wrong_sizes_name_the_field_and_the_expected_size(field, value, expected):
     s = load_scenario("panda-redundant")
     validate_scenario(s)  # control: the committed file passes
@@ -63,11 +69,17 @@ def test_wrong_sizes_name_the_field_and_the_expected_size(field, value, expected
     assert msg.startswith(expected) and not msg[len(expected)].isdigit() and "\n" not in msg
 
 
-@pytest.mark.parametrize("field, value, expected", [
-    ("Gamma_J", [1.0, 1.0], "kinematic_adaptation.Gamma_J: expected 3"),
-    ("l_hat0", [0.5] * 4, "kinematic_adaptation.Gamma_J, kinematic_adaptation.l_hat0: need one entry per link in "
-                          "both, got 3 and 4"),
-])
+@pytest.mark.parametrize(
+    "field, value, expected",
+    [
+        ("Gamma_J", [1.0, 1.0], "kinematic_adaptation.Gamma_J: expected 3"),
+        (
+            "l_hat0",
+            [0.5] * 4,
+            "kinematic_adaptation.Gamma_J, kinematic_adaptation.l_hat0: need one entry per link in both, got 3 and 4",
+        ),
+    ],
+)
 def test_wrong_kinematic_adaptation_size(field, value, expected):
     s = load_scenario("ur5-uncertain-jacobian")
     validate_scenario(s)
@@ -99,21 +111,45 @@ def test_empty_q0_is_the_arms_nominal_configuration_and_planar_files_unchanged()
 # ---------------------------------------------------------------- trajectory kinds from the scenario block
 def test_trajectory_kinds_from_the_scenario_block():
     t = np.array([0.0, 0.7, 3.1])
-    tr = TrajectoryScenario(kind="lissajous", center=[0.1, 0.2, 0.3], amplitude=[0.05, 0.04, 0.03],
-                            frequency=[0.5, 1.0, 1.5], phases=[0.0, 0.3, 0.6])
+    tr = TrajectoryScenario(
+        kind="lissajous",
+        center=[0.1, 0.2, 0.3],
+        amplitude=[0.05, 0.04, 0.03],
+        frequency=[0.5, 1.0, 1.5],
+        phases=[0.0, 0.3, 0.6],
+    )
     src = make_trajectory(tr)
     for ti in t:  # closed form written out
-        x = np.array([0.1 + 0.05 * np.sin(0.5 * ti), 0.2 + 0.04 * np.sin(ti + 0.3), 0.3 + 0.03 * np.sin(1.5 * ti + 0.6)])
+        x = np.array(
+            [0.1 + 0.05 * np.sin(0.5 * ti), 0.2 + 0.04 * np.sin(ti + 0.3), 0.3 + 0.03 * np.sin(1.5 * ti + 0.6)]
+        )
         np.testing.assert_allclose(src.evaluate(ti)[0], x, rtol=0, atol=1e-15)
-    tr = TrajectoryScenario(kind="figure_eight", center=[0.0, 0.0, 0.5], axis_u=[1.0, 0.0, 0.0],
-                            axis_v=[0.0, 0.0, 1.0], half_width=0.1, half_height=0.05, rate=0.4, phase=0.0)
+    tr = TrajectoryScenario(
+        kind="figure_eight",
+        center=[0.0, 0.0, 0.5],
+        axis_u=[1.0, 0.0, 0.0],
+        axis_v=[0.0, 0.0, 1.0],
+        half_width=0.1,
+        half_height=0.05,
+        rate=0.4,
+        phase=0.0,
+    )
     src = make_trajectory(tr)
     for ti in t:
         th = 0.4 * ti
-        np.testing.assert_allclose(src.evaluate(ti)[0], [0.1 * np.sin(th), 0.0, 0.5 + 0.05 * np.sin(2 * th)],
-                                   rtol=0, atol=1e-15)
-    tr = TrajectoryScenario(kind="circle", center=[0.3, 0.0, 0.6], axis_u=[0.0, 1.0, 0.0], axis_v=[0.0, 0.0, 1.0],
-                            radius=0.05, rate=0.5, phase=0.0, smooth_start_s=1.0)
+        np.testing.assert_allclose(
+            src.evaluate(ti)[0], [0.1 * np.sin(th), 0.0, 0.5 + 0.05 * np.sin(2 * th)], rtol=0, atol=1e-15
+        )
+    tr = TrajectoryScenario(
+        kind="circle",
+        center=[0.3, 0.0, 0.6],
+        axis_u=[0.0, 1.0, 0.0],
+        axis_v=[0.0, 0.0, 1.0],
+        radius=0.05,
+        rate=0.5,
+        phase=0.0,
+        smooth_start_s=1.0,
+    )
     with pytest.raises(ValueError, match="smooth_start_s: the smooth start needs"):
         make_trajectory(tr)
     src = make_trajectory(tr, x_start=[0.3, 0.0, 0.6])
@@ -137,9 +173,13 @@ def test_smooth_start_begins_at_the_arms_actual_position(smooth, e0):
 # ---------------------------------------------------------------- joint-limit margin
 def test_joint_limit_margin_hand_computation():
     lower, upper = np.array([-1.0, 0.0, -np.inf]), np.array([1.0, 2.0, np.inf])
-    q = np.array([[0.0, 1.0, 5.0],    # margins 1.0, 1.0 (third joint: no limit)
-                  [0.9, 0.3, -7.0],   # 0.1, 0.3
-                  [-0.5, 1.95, 0.0]])  # 0.5, 0.05
+    q = np.array(
+        [
+            [0.0, 1.0, 5.0],  # margins 1.0, 1.0 (third joint: no limit)
+            [0.9, 0.3, -7.0],  # 0.1, 0.3
+            [-0.5, 1.95, 0.0],
+        ]
+    )  # 0.5, 0.05
     assert joint_limit_margin(q, lower, upper) == pytest.approx(0.05, abs=1e-15)
     q[1, 0] = 1.2  # crosses the upper limit of joint 1 by 0.2
     assert joint_limit_margin(q, lower, upper) == pytest.approx(-0.2, abs=1e-15)

@@ -10,8 +10,9 @@ from safl.analysis.studies import STUDIES, run_named_study
 
 
 def test_stability_study_rows_and_files(tmp_path, capsys):
-    rows, table = run_named_study("stability", tmp_path, duration=1.0, controllers=("pd",),
-                                  periods=(1e-3, 0.03), delays=(0,))
+    rows, table = run_named_study(
+        "stability", tmp_path, duration=1.0, controllers=("pd",), periods=(1e-3, 0.03), delays=(0,)
+    )
     progress = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("[")]
     assert [ln.split(",")[0] for ln in progress] == ["[1/3", "[2/3", "[3/3"] and "s left]" in progress[0]
     assert [(r["period_s"], r["delay_samples"]) for r in rows] == [(0.0, 0), (1e-3, 0), (0.03, 0)]

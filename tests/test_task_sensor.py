@@ -17,7 +17,13 @@ from safl.analysis.simulation import build_closed_loop, simulate
 from safl.systems.controller import TaskSpaceController
 from safl.systems.factory import make_task_space_controller
 from safl.systems.sampled import SampledTaskSpaceController
-from safl.systems.config import (TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ, SimToRealConfig, validate_sim_to_real)
+from safl.systems.config import (
+    TASK_SENSOR_NOISE_X_M,
+    TASK_SENSOR_NOISE_XDOT_MPS,
+    TASK_SENSOR_RATE_HZ,
+    SimToRealConfig,
+    validate_sim_to_real,
+)
 from safl.systems.sensors import TaskSpaceSensor
 
 IDEAL = dict(task_sensor=True, task_sensor_continuous=True, task_sensor_noise_x_m=0.0, task_sensor_noise_xdot_mps=0.0)
@@ -37,8 +43,9 @@ class _StateSource(LeafSystem):
     def __init__(self, q0, w):
         LeafSystem.__init__(self)
         q0, w = np.asarray(q0, float), np.asarray(w, float)
-        self.DeclareVectorOutputPort("y", 2 * len(q0), lambda c, o: o.SetFromVector(
-            np.concatenate([q0 + w * c.get_time(), w])))
+        self.DeclareVectorOutputPort(
+            "y", 2 * len(q0), lambda c, o: o.SetFromVector(np.concatenate([q0 + w * c.get_time(), w]))
+        )
 
 
 class _Recorder(LeafSystem):
@@ -48,8 +55,9 @@ class _Recorder(LeafSystem):
         LeafSystem.__init__(self)
         self.u = self.DeclareVectorInputPort("u", size)
         self.samples = []
-        self.DeclarePeriodicPublishEvent(period, offset, lambda c: self.samples.append(
-            (c.get_time(), self.u.Eval(c).copy())))
+        self.DeclarePeriodicPublishEvent(
+            period, offset, lambda c: self.samples.append((c.get_time(), self.u.Eval(c).copy()))
+        )
 
 
 def _record(q0, w, duration, record_period, record_offset, **sensor_kw):
@@ -85,8 +93,9 @@ def test_truth_is_the_plant_kinematics(rng, planar_arm):
     sensor = TaskSpaceSensor(plant, arm.end_effector_frame, arm.p_EP, arm.task_axes)
     for _ in range(20):
         q, v = rng.uniform(-2.5, 2.5, 2), rng.normal(size=2)
-        np.testing.assert_allclose(sensor.truth(np.concatenate([q, v])), _oracle(planar_arm, arm, q, v),
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            sensor.truth(np.concatenate([q, v])), _oracle(planar_arm, arm, q, v), rtol=0, atol=1e-12
+        )
     # negative control: the controller's initial model (0.5 m links) is not what the sensor sees
     q, v = np.array([0.3, 1.6]), np.array([0.4, -0.2])
     wrong = np.concatenate([planar_arm.fk(q, [0.5, 0.5], arm.base_position), planar_arm.jacobian(q, [0.5, 0.5]) @ v])
@@ -101,8 +110,7 @@ def test_noise_statistics_and_seeded_reproducibility():
     N = len(t)
     assert N == 2000
     plant, arm = make_planar_arm_plant("2dof")
-    truth = TaskSpaceSensor(plant, arm.end_effector_frame, arm.p_EP, arm.task_axes).truth(
-        np.concatenate([q0, w]))
+    truth = TaskSpaceSensor(plant, arm.end_effector_frame, arm.p_EP, arm.task_axes).truth(np.concatenate([q0, w]))
     n = y - truth
     for cols, s in ((slice(0, 2), sx), (slice(2, 4), sv)):
         block = n[:, cols]
@@ -135,19 +143,27 @@ def test_sample_and_hold_rate(planar_arm):
 def test_bad_inputs_raise_naming_the_field():
     plant, arm = make_planar_arm_plant("2dof")
     args = (plant, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    for kw, field in (({"rate_hz": 0.0}, "rate_hz"), ({"rate_hz": -10.0}, "rate_hz"),
-                      ({"rate_hz": np.inf}, "rate_hz"), ({"noise_std_x": -1e-4}, "noise_std_x"),
-                      ({"noise_std_xdot": -1e-3}, "noise_std_xdot"), ({"noise_std_x": np.nan}, "noise_std_x"),
-                      ({"bias_x": [1e-3]}, "bias_x"), ({"seed": -1}, "seed"),
-                      ({"continuous": True}, "noise_std_x")):
+    for kw, field in (
+        ({"rate_hz": 0.0}, "rate_hz"),
+        ({"rate_hz": -10.0}, "rate_hz"),
+        ({"rate_hz": np.inf}, "rate_hz"),
+        ({"noise_std_x": -1e-4}, "noise_std_x"),
+        ({"noise_std_xdot": -1e-3}, "noise_std_xdot"),
+        ({"noise_std_x": np.nan}, "noise_std_x"),
+        ({"bias_x": [1e-3]}, "bias_x"),
+        ({"seed": -1}, "seed"),
+        ({"continuous": True}, "noise_std_x"),
+    ):
         with pytest.raises(ValueError, match=field):
             TaskSpaceSensor(*args, **kw)
-    for kw, field in (({"task_sensor_rate_hz": 0.0}, "sim_to_real.task_sensor_rate_hz"),
-                      ({"task_sensor_rate_hz": -1.0}, "sim_to_real.task_sensor_rate_hz"),
-                      ({"task_sensor_noise_x_m": -1e-4}, "sim_to_real.task_sensor_noise_x_m"),
-                      ({"task_sensor_noise_xdot_mps": -1e-3}, "sim_to_real.task_sensor_noise_xdot_mps"),
-                      ({"task_sensor_seed": -1}, "sim_to_real.task_sensor_seed"),
-                      ({"task_sensor": True, "task_sensor_continuous": True}, "task_sensor_noise_x_m")):
+    for kw, field in (
+        ({"task_sensor_rate_hz": 0.0}, "sim_to_real.task_sensor_rate_hz"),
+        ({"task_sensor_rate_hz": -1.0}, "sim_to_real.task_sensor_rate_hz"),
+        ({"task_sensor_noise_x_m": -1e-4}, "sim_to_real.task_sensor_noise_x_m"),
+        ({"task_sensor_noise_xdot_mps": -1e-3}, "sim_to_real.task_sensor_noise_xdot_mps"),
+        ({"task_sensor_seed": -1}, "sim_to_real.task_sensor_seed"),
+        ({"task_sensor": True, "task_sensor_continuous": True}, "task_sensor_noise_x_m"),
+    ):
         with pytest.raises(ValueError, match=field):
             validate_sim_to_real(SimToRealConfig(**kw))
     validate_sim_to_real(SimToRealConfig(**IDEAL))  # control: a valid configuration passes
@@ -165,14 +181,14 @@ def _ct_with_sensor():
 # ----------------------------------------------------------------------------- controllers
 def test_port_declared_only_when_asked_for():
     plant, arm = make_planar_arm_plant("2dof")
-    c = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
-                                   task_axes=arm.task_axes)
+    c = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes)
     assert c.num_input_ports() == 2 and not c.HasInputPort("measured_task_state")
     assert c.compensator.kernel_params is not None  # the default keeps the compiled fast path
     with pytest.raises(ValueError, match="measured_task_state"):
         c.get_input_port_measured_task_state()
-    c2 = TaskSpaceController(c.kinematics, c.law, c.compensator, c.K_r, initial_estimates=c.initial_estimates(),
-                             measured_task_input=True)
+    c2 = TaskSpaceController(
+        c.kinematics, c.law, c.compensator, c.K_r, initial_estimates=c.initial_estimates(), measured_task_input=True
+    )
     assert c2.get_input_port_measured_task_state().size() == 4
     s = SampledTaskSpaceController.from_continuous(c2)
     assert s.get_input_port_measured_task_state().size() == 4
@@ -186,11 +202,12 @@ def test_sampled_step_uses_the_measured_task_state(rng):
     """r = J^{-1}(xdot_d + alpha e) - qdot (9): a measured x offset by d changes r by
     -J^{-1}(alpha d) (known law, so J is the plant's)."""
     plant, arm = make_planar_arm_plant("2dof")
-    c = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP,
-                                   task_axes=arm.task_axes)
+    c = make_task_space_controller(plant, arm.joints, arm.end_effector_frame, p_EP=arm.p_EP, task_axes=arm.task_axes)
     s = SampledTaskSpaceController.from_continuous(
-        TaskSpaceController(c.kinematics, c.law, c.compensator, c.K_r, initial_estimates=c.initial_estimates(),
-                            measured_task_input=True))
+        TaskSpaceController(
+            c.kinematics, c.law, c.compensator, c.K_r, initial_estimates=c.initial_estimates(), measured_task_input=True
+        )
+    )
     state = np.concatenate([s.initial_estimates(), np.zeros(7)])
     xs = np.array([0.2, 1.7, 0.3, -0.4])
     desired = np.array([0.6, 0.3, 0.01, -0.02, 0.0, 0.0])
@@ -200,7 +217,7 @@ def test_sampled_step_uses_the_measured_task_state(rng):
     np.testing.assert_array_equal(s.step(state, xs, desired, 0.0, y), base)
     d = rng.normal(scale=1e-3, size=2)
     moved = s.step(state, xs, desired, 0.0, np.concatenate([meas.x + d, meas.xdot]))
-    dr = moved[s._i_r:s._i_sigma] - base[s._i_r:s._i_sigma]
+    dr = moved[s._i_r : s._i_sigma] - base[s._i_r : s._i_sigma]
     np.testing.assert_allclose(dr, -np.linalg.solve(meas.J, c.law.alpha * d), rtol=1e-9, atol=1e-15)
     assert np.max(np.abs(dr)) > 1e-4  # negative control: the offset is seen
 
@@ -265,8 +282,9 @@ def test_biased_sensor_shifts_the_steady_error():
 
 def test_scenario_yaml_switch(tmp_path):
     f = tmp_path / "o.yaml"
-    f.write_text("sim_to_real:\n  task_sensor: true\n  task_sensor_rate_hz: 200.0\n"
-                 "  task_sensor_bias_m: [0.001, 0.0]\n")
+    f.write_text(
+        "sim_to_real:\n  task_sensor: true\n  task_sensor_rate_hz: 200.0\n  task_sensor_bias_m: [0.001, 0.0]\n"
+    )
     s = load_scenario("uncertain-jacobian", overrides=f)
     c = s.sim_to_real
     assert c.task_sensor and c.task_sensor_rate_hz == 200.0 and c.task_sensor_bias_m == [0.001, 0.0]

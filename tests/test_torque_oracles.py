@@ -40,8 +40,9 @@ URDF_LIMIT_3DOF = np.array([1.5708, 2.618, 2.618])  # planar_3dof.urdf <limit> [
 def _cubic(u0, u1, y0, y1):
     """Coefficients (a, b, c, d) of a u^3 + b u^2 + c u + d with y(u0) = y0, y(u1) = y1 and
     zero slope at both ends: the left and right pieces of (67)."""
-    A = np.array([[u0 ** 3, u0 ** 2, u0, 1.0], [u1 ** 3, u1 ** 2, u1, 1.0],
-                  [3 * u0 ** 2, 2 * u0, 1.0, 0.0], [3 * u1 ** 2, 2 * u1, 1.0, 0.0]])
+    A = np.array(
+        [[u0**3, u0**2, u0, 1.0], [u1**3, u1**2, u1, 1.0], [3 * u0**2, 2 * u0, 1.0, 0.0], [3 * u1**2, 2 * u1, 1.0, 0.0]]
+    )
     return np.linalg.solve(A, [y0, y1, 0.0, 0.0])
 
 
@@ -63,7 +64,7 @@ def fuzzy_term(theta, chi, rules, n, scaling=None):
     per_group, params = int(np.prod(rules)), int(np.sum(rules))
     a, b = S * per_group, S * params
     w = np.asarray(theta[: a * n]).reshape(a, n)
-    p, d = theta[a * n: a * n + b], theta[a * n + b: a * n + 2 * b]
+    p, d = theta[a * n : a * n + b], theta[a * n + b : a * n + 2 * b]
     scale = np.ones(S) if not scaling else np.asarray(scaling, float)
     phi = np.zeros(a)
     for s in range(S):
@@ -80,8 +81,12 @@ def chain_fk_jacobian(q, lengths, base=(0.0, 0.0)):
     """Tip position and Jacobian of a planar chain (absolute angles q_1 + ... + q_k)."""
     th = np.cumsum(q)
     x = np.asarray(base, float) + np.array([lengths @ np.cos(th), lengths @ np.sin(th)])
-    J = np.array([[-np.sum(lengths[j:] * np.sin(th[j:])) for j in range(len(q))],
-                  [np.sum(lengths[j:] * np.cos(th[j:])) for j in range(len(q))]])
+    J = np.array(
+        [
+            [-np.sum(lengths[j:] * np.sin(th[j:])) for j in range(len(q))],
+            [np.sum(lengths[j:] * np.cos(th[j:])) for j in range(len(q))],
+        ]
+    )
     return x, J
 
 
@@ -95,13 +100,13 @@ def uncertain_oracle(sc, q, v, desired, theta, broken=None):
         J_hat = J
     e = x_d - x  # (7)
     r = np.linalg.solve(J_hat, xdot_d + np.asarray(g.alpha) * e) - v  # (37)
-    u, _ = fuzzy_term(theta, np.concatenate([x, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 2,
-                      g.input_scaling)
+    u, _ = fuzzy_term(theta, np.concatenate([x, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 2, g.input_scaling)
     if broken == "no fuzzy term":
         u = 0 * u
     if broken == "x_d for x in chi":
-        u, _ = fuzzy_term(theta, np.concatenate([x_d, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 2,
-                          g.input_scaling)
+        u, _ = fuzzy_term(
+            theta, np.concatenate([x_d, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 2, g.input_scaling
+        )
     return J_hat.T @ e + np.asarray(g.K_r) * r + u  # (42)
 
 
@@ -126,15 +131,16 @@ def redundant_oracle(sc, q, v, desired, theta, broken=None):
         g_sub = -g_sub
     e = x_d - x
     r = J_pinv @ (xdot_d + np.asarray(g.alpha) * e) + N @ g_sub - v  # (56)
-    u, _ = fuzzy_term(theta, np.concatenate([x, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 3,
-                      g.input_scaling)
+    u, _ = fuzzy_term(theta, np.concatenate([x, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 3, g.input_scaling)
     if broken == "no fuzzy term":
         u = 0 * u
     return J.T @ e + np.asarray(g.K_r) * r + u  # (58)
 
 
-CASES = {"uncertain-jacobian": (uncertain_oracle, ["true J for J_hat", "no fuzzy term", "x_d for x in chi"]),
-         "redundant": (redundant_oracle, ["J^T for J^+", "no subtask", "subtask sign flipped", "no fuzzy term"])}
+CASES = {
+    "uncertain-jacobian": (uncertain_oracle, ["true J for J_hat", "no fuzzy term", "x_d for x in chi"]),
+    "redundant": (redundant_oracle, ["J^T for J^+", "no subtask", "subtask sign flipped", "no fuzzy term"]),
+}
 
 
 @functools.lru_cache(maxsize=None)

@@ -23,8 +23,9 @@ def test_paper_trajectory_integrates_eq_50(t):
     traj = PaperTrajectory(x0)
     y = output(traj, t)
     # x_d(t) = x_d(0) + integral of (50), by quadrature (independent of the closed form)
-    x_quad = x0 + np.array([quad(lambda s: paper_xdot(s)[k], 0.0, t, epsabs=1e-13, epsrel=1e-11, limit=500)[0]
-                            for k in range(2)])
+    x_quad = x0 + np.array(
+        [quad(lambda s: paper_xdot(s)[k], 0.0, t, epsabs=1e-13, epsrel=1e-11, limit=500)[0] for k in range(2)]
+    )
     np.testing.assert_allclose(y[:2], x_quad, rtol=0, atol=1e-12)
     np.testing.assert_allclose(y[2:4], paper_xdot(t), rtol=0, atol=1e-15)
     h = 1e-4
@@ -46,7 +47,7 @@ def test_circle_trajectory(t):
     np.testing.assert_allclose(y[:2], c + R * np.array([np.cos(a), np.sin(a)]), atol=1e-15)
     assert np.linalg.norm(y[:2] - c) == pytest.approx(R, abs=1e-15)
     np.testing.assert_allclose(y[2:4] @ (y[:2] - c), 0.0, atol=1e-15)  # tangent
-    np.testing.assert_allclose(y[4:], -w**2 * (y[:2] - c), atol=1e-15)  # centripetal
+    np.testing.assert_allclose(y[4:], -(w**2) * (y[:2] - c), atol=1e-15)  # centripetal
 
 
 def test_negative_control_wrong_phase_is_detected():

@@ -4,8 +4,14 @@ Drake output port against ``evaluate``, and the smooth start's C2 joins."""
 import numpy as np
 import pytest
 
-from safl.systems.trajectories import (CircleTrajectory, FigureEightTrajectory, LissajousTrajectory,
-                                       PlaneCircleTrajectory, SmoothStart, quintic_blend)
+from safl.systems.trajectories import (
+    CircleTrajectory,
+    FigureEightTrajectory,
+    LissajousTrajectory,
+    PlaneCircleTrajectory,
+    SmoothStart,
+    quintic_blend,
+)
 
 H = 1e-5
 FD_ATOL = 1e-8
@@ -44,16 +50,22 @@ def test_plane_circle_3d(rng):
         assert np.linalg.norm(x - c) == pytest.approx(R, abs=1e-15)
         assert abs((x - c) @ n) < 1e-15 and abs(xd @ n) < 1e-15  # stays in its plane
         np.testing.assert_allclose(xd @ (x - c), 0.0, atol=1e-15)  # tangent
-        np.testing.assert_allclose(xdd, -w**2 * (x - c), atol=1e-15)  # centripetal
+        np.testing.assert_allclose(xdd, -(w**2) * (x - c), atol=1e-15)  # centripetal
     check_derivatives(traj, rng.uniform(0, 20, 5))
     # in the x-y plane it is the planar CircleTrajectory in its first two coordinates
     flat = PlaneCircleTrajectory([0.6, 0.2, 0.0], [1, 0, 0], [0, 1, 0], R, w, ph)
-    np.testing.assert_allclose(port(flat, 1.7)[[0, 1, 3, 4, 6, 7]], port(CircleTrajectory([0.6, 0.2], R, w, ph), 1.7),
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        port(flat, 1.7)[[0, 1, 3, 4, 6, 7]], port(CircleTrajectory([0.6, 0.2], R, w, ph), 1.7), atol=1e-15
+    )
 
 
 def test_lissajous_and_figure_eight(rng):
-    c, A, w, ph = np.array([0.5, 0.0, 0.4]), np.array([0.05, 0.04, 0.02]), np.array([0.5, 1.0, 1.5]), np.array([0, 1, 2.])
+    c, A, w, ph = (
+        np.array([0.5, 0.0, 0.4]),
+        np.array([0.05, 0.04, 0.02]),
+        np.array([0.5, 1.0, 1.5]),
+        np.array([0, 1, 2.0]),
+    )
     lis = LissajousTrajectory(c, A, w, ph)
     for t in rng.uniform(0, 30, 5):
         np.testing.assert_allclose(lis.evaluate(t)[0], c + A * np.sin(w * t + ph), atol=1e-15)
@@ -63,8 +75,9 @@ def test_lissajous_and_figure_eight(rng):
     fig = FigureEightTrajectory(c, u, v, 0.06, 0.03, 0.4, 0.2)
     for t in rng.uniform(0, 30, 5):
         th = 0.4 * t + 0.2
-        np.testing.assert_allclose(fig.evaluate(t)[0], c + 0.06 * np.sin(th) * u + 0.03 * np.sin(2 * th) * v,
-                                   atol=1e-15)
+        np.testing.assert_allclose(
+            fig.evaluate(t)[0], c + 0.06 * np.sin(th) * u + 0.03 * np.sin(2 * th) * v, atol=1e-15
+        )
     # it passes through its centre twice per period (theta = 0 and pi), in opposite directions along v
     t0, t1 = -0.2 / 0.4, (np.pi - 0.2) / 0.4
     np.testing.assert_allclose(fig.evaluate(t0)[0], c, atol=1e-15)
@@ -111,8 +124,12 @@ def test_smooth_start_is_c2_and_starts_at_rest(rng):
 def test_negative_control_cubic_blend_is_not_c2(monkeypatch, rng):
     """The same checks catch a cubic smoothstep (s'' != 0 at the ends): an acceleration jump."""
     import safl.systems.trajectories as tr
-    monkeypatch.setattr(tr, "quintic_blend", lambda tau: (3 * np.clip(tau, 0, 1)**2 - 2 * np.clip(tau, 0, 1)**3,
-                                                          6 * tau * (1 - tau), 6 - 12 * tau))
+
+    monkeypatch.setattr(
+        tr,
+        "quintic_blend",
+        lambda tau: (3 * np.clip(tau, 0, 1) ** 2 - 2 * np.clip(tau, 0, 1) ** 3, 6 * tau * (1 - tau), 6 - 12 * tau),
+    )
     ref = PlaneCircleTrajectory([0.4, 0.0, 0.5], [1, 0, 0], [0, 0, 1], 0.05, 0.5)
     traj = SmoothStart(ref, [0.45, 0.03, 0.47], 1.5)
     assert np.linalg.norm(traj.evaluate(0.0)[2]) > 1e-2

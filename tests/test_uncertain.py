@@ -32,8 +32,7 @@ def eq51(q, v):
     """Eq. (51) literally."""
     q1, q2 = q
     v1, v2 = v
-    return np.array([[-np.sin(q1) * v1, -np.sin(q1 + q2) * (v1 + v2)],
-                     [np.cos(q1) * v1, np.cos(q1 + q2) * (v1 + v2)]])
+    return np.array([[-np.sin(q1) * v1, -np.sin(q1 + q2) * (v1 + v2)], [np.cos(q1) * v1, np.cos(q1 + q2) * (v1 + v2)]])
 
 
 def arm_chain(variant="2dof"):
@@ -126,8 +125,9 @@ def test_estimated_jacobian_is_eq49_with_estimates_and_satisfies_eq38(rng, plana
 def test_regressor_of_a_general_planar_chain_against_drake(rng):
     """Non-trivial base pose, bent links (theta0 != 0), a flipped joint axis (s = -1),
     an offset task point: still J qdot = W_J Phi_J with the in-plane lengths."""
-    plant, joints, E, p_EP = custom_chain_plant([0.4, 0.2, 0.3], bends=[0.5, -0.7], axis_signs=[1, -1, 1],
-                                                p_EP=(0.05, 0.03, 0.02))
+    plant, joints, E, p_EP = custom_chain_plant(
+        [0.4, 0.2, 0.3], bends=[0.5, -0.7], axis_signs=[1, -1, 1], p_EP=(0.05, 0.03, 0.02)
+    )
     lengths = [0.4, 0.2, np.hypot(0.3 + 0.05, 0.02)]  # the task point's in-plane offset from the last axis
     chain = planar_chain_from_plant(plant, joints, E, p_EP, (0, 2))
     np.testing.assert_array_equal(chain.signs, [-1.0, 1.0, -1.0])  # n = x cross z = -y
@@ -166,8 +166,7 @@ def test_law_against_hand_computed_37_42_43(rng, planar_arm):
         np.testing.assert_allclose(out.e, e, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(out.r, np.linalg.inv(J49) @ (xdot_d + alpha * e) - v, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(out.J_e, J49, rtol=RTOL, atol=ATOL)
-        np.testing.assert_allclose(out.theta_dot, -np.array([0.7, 1.3]) * (eq51(q, v).T @ e), rtol=1e-12,
-                                   atol=1e-15)
+        np.testing.assert_allclose(out.theta_dot, -np.array([0.7, 1.3]) * (eq51(q, v).T @ e), rtol=1e-12, atol=1e-15)
         assert out.sigma_min == pytest.approx(np.linalg.svd(J49, compute_uv=False)[-1], rel=1e-9)
 
 
@@ -193,16 +192,20 @@ def test_sigma_min_lower_bound_holds_over_the_box():
     ls = np.linspace(0.1, 1.0, 10)
     for q2 in np.linspace(0.05, np.pi - 0.05, 15):
         bound = sigma_min_lower_bound(q2, 0.1, 1.0)
-        smin = min(np.linalg.svd(chain.jacobian(np.array([0.3, q2]), np.array([a, c])), compute_uv=False)[-1]
-                   for a in ls for c in ls)
+        smin = min(
+            np.linalg.svd(chain.jacobian(np.array([0.3, q2]), np.array([a, c])), compute_uv=False)[-1]
+            for a in ls
+            for c in ls
+        )
         assert smin >= bound * (1 - 1e-12)
         assert bound > 0
 
 
 def test_singular_configuration_raises_clear_error_not_nan():
     law = make_law()
-    meas = TaskMeasurement(q=np.array([0.2, 0.0]), v=np.zeros(2), x=np.array([0.9, 0.0]), xdot=np.zeros(2),
-                           J=np.full((2, 2), np.nan))
+    meas = TaskMeasurement(
+        q=np.array([0.2, 0.0]), v=np.zeros(2), x=np.array([0.9, 0.0]), xdot=np.zeros(2), J=np.full((2, 2), np.nan)
+    )
     with pytest.raises(SingularConfigurationError, match=r"sigma_min\(J_hat\).*min_sigma_J_hat"):
         law.evaluate(meas, np.array([0.9, 0.0]), np.zeros(2), np.array([0.5, 0.5]), 1.0)
     # negative control: away from the singularity the same call is fine
@@ -223,21 +226,24 @@ def test_closed_loop_reaching_a_singularity_stops_with_singular_configuration_er
 
 
 # --------------------------------------------------------------------------- bad inputs
-@pytest.mark.parametrize("field,value,match", [
-    ("Gamma_J", [-1.0, 1.0], "Gamma_J"),
-    ("Gamma_J", [1.0, 0.0], "Gamma_J"),
-    ("Gamma_J", [1.0], "Gamma_J"),
-    ("Gamma_J", [np.inf, 1.0], "Gamma_J"),
-    ("l_hat0", [0.05, 0.5], "l_hat0"),
-    ("l_hat0", [0.5, 1.5], "l_hat0"),
-    ("l_hat0", [0.11, 0.5], "l_hat0"),  # in the outer set but inside the boundary layer
-    ("l_hat0", [0.5], "l_hat0"),
-    ("l_min", 0.0, "l_min"),
-    ("l_min", -0.1, "l_min"),
-    ("layer", 0.0, "layer"),
-    ("min_sigma_J_hat", 0.0, "min_sigma_J_hat"),
-    ("l_max", 0.12, "l_max - l_min"),
-])
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("Gamma_J", [-1.0, 1.0], "Gamma_J"),
+        ("Gamma_J", [1.0, 0.0], "Gamma_J"),
+        ("Gamma_J", [1.0], "Gamma_J"),
+        ("Gamma_J", [np.inf, 1.0], "Gamma_J"),
+        ("l_hat0", [0.05, 0.5], "l_hat0"),
+        ("l_hat0", [0.5, 1.5], "l_hat0"),
+        ("l_hat0", [0.11, 0.5], "l_hat0"),  # in the outer set but inside the boundary layer
+        ("l_hat0", [0.5], "l_hat0"),
+        ("l_min", 0.0, "l_min"),
+        ("l_min", -0.1, "l_min"),
+        ("layer", 0.0, "layer"),
+        ("min_sigma_J_hat", 0.0, "min_sigma_J_hat"),
+        ("l_max", 0.12, "l_max - l_min"),
+    ],
+)
 def test_bad_kinematic_adaptation_config_raises(field, value, match):
     cfg = KinematicAdaptationConfig()
     setattr(cfg, field, value)
@@ -278,12 +284,17 @@ def test_non_planar_prismatic_and_non_serial_robots_are_rejected():
     # an undriven joint inside the chain (3-DOF arm, only joints 2 and 3 driven)
     plant3, arm3 = make_planar_arm_plant("3dof")
     with pytest.raises(ValueError, match="movable joints on the serial path"):
-        make_task_space_controller(plant3, arm3.joints[1:], arm3.end_effector_frame, law="uncertain",
-                                   controller="pd")
+        make_task_space_controller(plant3, arm3.joints[1:], arm3.end_effector_frame, law="uncertain", controller="pd")
     # the whole 3-DOF chain is planar but J_hat is 2 x 3
     with pytest.raises(ValueError, match="square"):
-        make_task_space_controller(plant3, arm3.joints, arm3.end_effector_frame, law="uncertain",
-                                   controller="pd", config=AflConfig(K_r=[50.0, 50.0, 20.0]))
+        make_task_space_controller(
+            plant3,
+            arm3.joints,
+            arm3.end_effector_frame,
+            law="uncertain",
+            controller="pd",
+            config=AflConfig(K_r=[50.0, 50.0, 20.0]),
+        )
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -299,8 +310,10 @@ def _factory(law_class):
         kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         law = law_class(sc.gains, chain, sc.kinematic_adaptation, kin.num_task)
-        return TaskSpaceController(kin, law, CONTROLLERS[sc.controller](sc.gains, kin, ControllerOptions()), sc.gains.K_r,
-                                   seed=sc.seed)
+        return TaskSpaceController(
+            kin, law, CONTROLLERS[sc.controller](sc.gains, kin, ControllerOptions()), sc.gains.K_r, seed=sc.seed
+        )
+
     return factory
 
 
@@ -344,8 +357,9 @@ def test_closed_loop_tracking_error_decreases_and_outputs(tmp_path):
     lo, hi = ka.l_min + ka.layer, ka.l_max - ka.layer
     assert np.all((est >= lo) & (est <= hi))
     th, om = np.cumsum(res.q, axis=1), np.cumsum(res.v, axis=1)
-    WJ_T_e = np.stack([(-np.sin(th[:, k]) * res.e[:, 0] + np.cos(th[:, k]) * res.e[:, 1]) * om[:, k]
-                       for k in range(2)], axis=1)
+    WJ_T_e = np.stack(
+        [(-np.sin(th[:, k]) * res.e[:, 0] + np.cos(th[:, k]) * res.e[:, 1]) * om[:, k] for k in range(2)], axis=1
+    )
     gamma_J = np.asarray(ka.Gamma_J)
     change = gamma_J * np.trapezoid(WJ_T_e, res.t, axis=0)
     final = np.asarray(m["link_length_estimates_final"])

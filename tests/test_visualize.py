@@ -121,9 +121,22 @@ def _load_in_browser(html: str, tmp_path) -> dict:
     i = html.find("<script")
     page = tmp_path / "probe.html"
     page.write_text(html[:i] + PROBE + html[i:])
-    out = subprocess.run([_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-                          "--use-angle=swiftshader", "--virtual-time-budget=10000", "--dump-dom", page.as_uri()],
-                         capture_output=True, text=True, timeout=180)
+    out = subprocess.run(
+        [
+            _chromium(),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader",
+            "--virtual-time-budget=10000",
+            "--dump-dom",
+            page.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     m = re.search(r'<pre id="probe">(.*?)</pre>', out.stdout, re.S)
     assert m, f"probe did not run: {out.stderr[-2000:]}"
     import html as html_mod
