@@ -33,9 +33,8 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-
-from safl.systems.config import Scenario
 from safl.analysis.simulation import SimulationDivergedError, SimulationResult, simulate
+from safl.systems.config import Scenario
 
 #: the figures that can be matched (module docstring).
 METRICS = ("int_tau2", "int_tau_minus_g2")

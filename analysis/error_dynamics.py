@@ -35,7 +35,6 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-
 from safl.analysis.model_facts import PlantModel, christoffel_coriolis
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.projection import BoxBounds, project

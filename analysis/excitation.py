@@ -45,7 +45,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-
 from safl.analysis.simulation import SimulationResult
 from safl.models.robot import VARIANTS, make_robot_plant
 from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
@@ -235,7 +234,8 @@ def fig6_caption(res: SimulationResult) -> str:
     )
     return (
         f"Fig. 6 ({s.name}, {s.controller}, seed {s.seed}): link-length estimates l_hat_k(t) (solid) against "
-        f"the true lengths (dashed) over {res.t[-1]:g} s of {path}, Gamma_J = diag{tuple(s.kinematic_adaptation.Gamma_J)}. "
+        f"the true lengths (dashed) over {res.t[-1]:g} s of {path}, "
+        f"Gamma_J = diag{tuple(s.kinematic_adaptation.Gamma_J)}. "
         f"Measured excitation lambda_min(int W_J^T W_J dt) = {m['excitation_lambda_min']:.3g} rad^2/s, "
         f"predicted contraction exponent min(Gamma_J) lambda_min / max(alpha) = "
         f"{m['predicted_convergence_exponent']:.3g}; at the end l_hat = ({', '.join(f'{v:.4f}' for v in est)}) m "

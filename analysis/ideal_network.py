@@ -36,14 +36,13 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import least_squares, lsq_linear
-
 from safl.analysis.error_dynamics import Case, case_for_scenario, chi_vector
 from safl.analysis.model_facts import PlantModel
 from safl.models.scenario import dump_scenario
 from safl.systems.comparison import trajectory_period
 from safl.systems.fuzzy import NUM_SIGNALS, FuzzyNetwork
 from safl.systems.trajectories import make_trajectory
+from scipy.optimize import least_squares, lsq_linear
 
 #: ``max |phi'(u)|`` of the MF (67): ``|6 u (|u| - 1)|`` peaks at ``|u| = 1/2`` with 1.5.
 MF_PRIME_MAX = 1.5

@@ -27,7 +27,6 @@ import scipy.linalg
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, PassThrough
-
 from safl.analysis.simulation import simulate
 from safl.models.robot import add_planar_arm
 from safl.systems.closed_loop import connect_task_space_controller

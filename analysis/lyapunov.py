@@ -50,10 +50,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-
-from safl.analysis.model_facts import PlantModel
 from safl.analysis.error_dynamics import Case, case_for_scenario, chi_vector, subtask_pieces
 from safl.analysis.ideal_network import IdealParameters, ideal_parameters
+from safl.analysis.model_facts import PlantModel
 from safl.systems.fuzzy import FuzzyNetwork
 from safl.systems.projection import BoxBounds, project
 

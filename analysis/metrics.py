@@ -30,12 +30,12 @@ in Table II and that ``safl montecarlo`` writes per seed; nothing else computes 
 from __future__ import annotations
 
 import numpy as np
-
 from safl.analysis.excitation import excitation_metrics, link_length_estimates
 from safl.analysis.simulation import SimulationResult
 from safl.models.robot import make_robot_plant
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.subtasks import make_objective
+
 from safl.jsonio import json_safe
 
 #: The metrics that measure the machine, not the run (they differ between repeated runs).

@@ -33,7 +33,6 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-
 from safl.models.robot import ArmModel, make_planar_arm_plant
 from safl.systems.kinematics import EndEffectorKinematics
 
@@ -398,7 +397,7 @@ def check_property_2(model: PlantModel, num_samples: int = 50, seed: int = 0, v_
     return Property2Check(num_samples, bias_rel, bias_abs, skew, sym)
 
 
-# ----------------------------------------------------------------------------- f depends on q, not only on chi (Appendix A)
+# ------------------------------------------------------ f depends on q, not only on chi (Appendix A)
 def gravity_torque(kin: EndEffectorKinematics, q: np.ndarray) -> np.ndarray:
     """``G(q)`` of the paper's convention (``M qdd + C qd + G + F qd = tau``) for the driven
     joints [N m]; Drake's ``CalcGravityGeneralizedForces`` is the force *on* the system, ``-G``."""

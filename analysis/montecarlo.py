@@ -38,7 +38,6 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
-
 from safl.analysis.metrics import TRANSIENT_S, compute_metrics
 from safl.analysis.simulation import (
     SimulationDivergedError,
@@ -49,6 +48,7 @@ from safl.analysis.simulation import (
 )
 from safl.models.scenario import dump_scenario, validate_scenario
 from safl.systems.config import FaultConfig, Scenario
+
 from safl.versions import drake_version
 
 #: file names in a study's output folder: one JSON record per finished seed (appended: resumable)

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-
 from safl.systems.fuzzy import membership
 
 #: Resolution of the written PNG files [dots per inch].

@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-
 from safl.analysis.excitation import link_length_estimates, true_link_lengths
 from safl.analysis.metrics import compute_metrics, subtask_series
 from safl.analysis.simulation import SimulationResult
 from safl.models.scenario import dump_scenario
+
 from safl.versions import versions
 
 

@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
-
 from safl.analysis import plots
 from safl.analysis.effort_matching import match_effort
 from safl.analysis.excitation import fig6_caption, link_length_estimates, true_link_lengths
@@ -44,6 +43,7 @@ from safl.analysis.paper_orderings import paper_ordering_lines
 from safl.analysis.simulation import SimulationDivergedError, simulate
 from safl.analysis.visualize import replay_links_markdown, write_replays
 from safl.models.scenario import apply_sim_to_real, load_scenario, validate_scenario
+
 from safl.versions import drake_version
 
 #: the paper's K_a (known J) and K_b (uncertain J) of the NN rows, Section VI.
@@ -560,7 +560,8 @@ def table_markdown(
         "",
         "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
         "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
-        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); row 13 uses its own "
+        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); "
+        "row 13 uses its own "
         "task-space PD gains on the true model. The uncertain-Jacobian case has no separate "
         "computed-torque row: that controller uses the true kinematics, so its row would be identical.",
         "",

@@ -20,7 +20,6 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
-
 from safl.models.robot import ArmModel, add_robot
 from safl.models.scenario import validate_scenario
 from safl.systems.closed_loop import (

@@ -23,8 +23,9 @@ import time
 from pathlib import Path
 
 from safl.analysis.montecarlo import run_metrics
-from safl.jsonio import dumps
 from safl.models.scenario import load_scenario
+
+from safl.jsonio import dumps
 from safl.versions import drake_version
 
 #: ``safl study NAME``: the studies by name.

@@ -48,11 +48,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-
 from safl.analysis.metrics import scenario_kinematics
-from safl.systems.trajectories import make_trajectory
 from safl.systems.redundant import pseudoinverse
 from safl.systems.subtasks import make_objective, subtask_function
+from safl.systems.trajectories import make_trajectory
 
 
 @dataclass

@@ -42,7 +42,6 @@ import copy
 from dataclasses import asdict, dataclass
 
 import numpy as np
-
 from safl.analysis.ideal_network import MF_PRIME_MAX, IdealParameters, ideal_parameters
 from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, analyse_run
 from safl.analysis.metrics import TRANSIENT_S
@@ -433,7 +432,8 @@ def format_report(report: dict) -> str:
                 f"{key}: e_bar = {s['e_bar']:.4g}, r_bar = {s['r_bar']:.4g}: c = {s['c']:.4g}, "
                 f"kappa = {s['kappa']:.4g}; (65) {s['samples_checked']} samples, "
                 f"{s['samples_violated_65']} violated, worst margin {s['worst_margin_65']:.4g}; (66) "
-                f"violated at {s['samples_violated_66']}, worst margin {s['worst_margin_66']:.4g}; ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
+                f"violated at {s['samples_violated_66']}, worst margin {s['worst_margin_66']:.4g}; "
+                f"ultimate |y_s| <= {s['ultimate_bound_y_s']:.4g} "
                 f"vs observed max {s['observed_max_y_s_after_transient']:.4g}"
             )
     lines.append("PASSED" if r["passed"] else "FAILED")

@@ -35,10 +35,9 @@ import numpy as np  # noqa: E402
 from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
 from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
-
 from safl.systems.compensators import SelfAdjustingFuzzy  # noqa: E402
 from safl.systems.config import AflConfig  # noqa: E402
-from safl.systems.controller import TaskSpaceController, TaskSpaceController_  # noqa: E402
+from safl.systems.controller import TaskSpaceController  # noqa: E402
 from safl.systems.kinematics import EndEffectorKinematics  # noqa: E402
 from safl.systems.laws import KnownJacobianLaw  # noqa: E402
 from safl.systems.redundant import RedundantLaw  # noqa: E402

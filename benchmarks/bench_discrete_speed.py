@@ -28,7 +28,6 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph  # noqa: E402
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
-
 from safl.analysis.simulation import simulate  # noqa: E402
 from safl.models.robot import add_planar_arm  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402

@@ -32,12 +32,11 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scipy_reference import ReferenceClosedLoop  # noqa: E402
 from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
 from cpu_timing import install as _install_cpu_timing  # noqa: E402
-
 from safl.analysis.simulation import SimulationDivergedError, simulate  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
+from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 MATCH_RTOL = 1e-3
 
@@ -154,7 +153,7 @@ def main(argv=None):
     for rt in SCIPY_RTOLS:
         rows.append(row(f"scipy Radau {rt:g}", sruns[rt], tight_scipy))
     print(f"\n{T:g} s simulated; deviations from the same side's 1e-6 run; medians of {args.runs} runs\n")
-    print(f"| setting | evals | steps | dev int_e2 | dev int_tau2 | matched (0.1 %) | CPU s | wall s |")
+    print("| setting | evals | steps | dev int_e2 | dev int_tau2 | matched (0.1 %) | CPU s | wall s |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "failed" in r:

@@ -33,11 +33,13 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 from pydrake.autodiffutils import InitializeAutoDiff  # noqa: E402
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator  # noqa: E402
-
+from pydrake.systems.analysis import (  # noqa: E402
+    ApplySimulatorConfig,
+    Simulator,
+    SimulatorConfig,  # noqa: E402
+)
 from safl.analysis.simulation import build_closed_loop, initial_state  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
-from pydrake.systems.analysis import SimulatorConfig  # noqa: E402
 
 RADAU3 = SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5, use_error_control=True)
 

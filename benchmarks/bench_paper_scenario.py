@@ -28,10 +28,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from safl.analysis.metrics import compute_metrics
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop, simulate
+from safl.models.scenario import load_scenario
 
 
 def _per_call_us(fn, calls: int) -> float:

@@ -37,9 +37,8 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-
-from safl.models.scenario import load_scenario  # noqa: E402
 from safl.analysis.simulation import build_closed_loop, simulate  # noqa: E402
+from safl.models.scenario import load_scenario  # noqa: E402
 from safl.systems.compensators import SelfAdjustingFuzzy  # noqa: E402
 from safl.systems.fuzzy_kernels import warm_up  # noqa: E402
 

@@ -29,7 +29,6 @@ import copy  # noqa: E402
 import statistics  # noqa: E402
 
 import numpy as np  # noqa: E402
-
 from safl.analysis.simulation import build_closed_loop, simulate  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
 
@@ -94,7 +93,8 @@ def main():
         )
     x = [r["states"] for r in rows]
     print(
-        f"log-log slope, wall per simulated second vs states: {loglog_slope(x, [r['wall_per_sim_s'] for r in rows]):.3f}"
+        "log-log slope, wall per simulated second vs states: "
+        f"{loglog_slope(x, [r['wall_per_sim_s'] for r in rows]):.3f}"
     )
     print(
         f"log-log slope, wall per derivative evaluation vs states: "

@@ -48,12 +48,11 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scipy_reference import ReferenceClosedLoop  # noqa: E402
 from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
 from cpu_timing import install as _install_cpu_timing  # noqa: E402
-
-from safl.models.scenario import load_scenario  # noqa: E402
 from safl.analysis.simulation import simulate  # noqa: E402
+from safl.models.scenario import load_scenario  # noqa: E402
+from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 #: "equal accuracy": int_e2 and int_tau2 within this relative distance of the run's own 1e-6 run
 MATCH_RTOL = 1e-3

@@ -21,9 +21,8 @@ import copy
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
-
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate
+from safl.models.scenario import load_scenario
 
 
 def design(name: str, duration: float):

@@ -33,7 +33,6 @@ K_A = (55.0, 22.0)  # the paper's NN gains, known Jacobian (Section VI)
 def run_one(controller: str, duration: float, seed: int = 0) -> dict:
     """One known-Jacobian run; returns the effort figures (see the module docstring)."""
     from pydrake.multibody.plant import MultibodyPlant
-
     from safl.analysis.simulation import simulate
     from safl.models.robot import add_planar_arm
     from safl.models.scenario import load_scenario

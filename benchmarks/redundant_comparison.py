@@ -17,13 +17,11 @@ import dataclasses
 import json
 
 import numpy as np
-
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.metrics import scenario_kinematics
+from safl.analysis.metrics import compute_metrics, scenario_kinematics
 from safl.analysis.model_facts import gravity_torque, self_motion_manifold
+from safl.analysis.simulation import simulate
 from safl.analysis.subtask_bound import a_priori_constants, evaluate_bound
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
 
 ROWS = (
     "max_e_norm_after_10s",
@@ -140,14 +138,16 @@ def print_note7(n7: dict) -> None:
     fmt = lambda v: "[" + ", ".join(f"{x:.3g}" for x in v) + "]"  # noqa: E731
     print(
         "docs/paper-corrections.md §7 (f of (57) at fixed chi): on the self-motion manifold of x_d(0) "
-        f"({n7['manifold_points']} points, q1 in [{n7['manifold_q1_range'][0]:.3f}, {n7['manifold_q1_range'][1]:.3f}] rad)"
+        f"({n7['manifold_points']} points, "
+        f"q1 in [{n7['manifold_q1_range'][0]:.3f}, {n7['manifold_q1_range'][1]:.3f}] rad)"
     )
     print(
         f"  gravity part of f at rest spreads by {fmt(n7['G_spread_on_manifold'])} N m per joint, so any function "
         f"of chi misses it by at least {fmt(n7['eps_bar_lower_bound'])} N m (a lower bound on eps_bar)"
     )
     print(
-        f"  between the two runs (same chi to within |e|): max |q_on - q_off| = {fmt(n7['max_abs_dq_between_runs'])} rad, "
+        "  between the two runs (same chi to within |e|): "
+        f"max |q_on - q_off| = {fmt(n7['max_abs_dq_between_runs'])} rad, "
         f"max |G(q_on) - G(q_off)| = {fmt(n7['max_abs_dG_between_runs'])} N m"
     )
 

@@ -23,7 +23,6 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-
 from safl.models.arms import ARMS
 from safl.systems.closed_loop import connect_task_space_controller
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig

@@ -30,11 +30,10 @@ import json
 import sys
 
 import numpy as np
-
 from safl.analysis.metrics import compute_metrics
+from safl.analysis.simulation import simulate
 from safl.models.robot import LINK_LENGTHS
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
 
 TRUE = np.array(LINK_LENGTHS[1:])  # the 2-DOF arm's links (analysis only)
 

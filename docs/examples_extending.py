@@ -18,7 +18,6 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-
 from safl.analysis.metrics import compute_metrics
 from safl.analysis.simulation import build_closed_loop, simulate
 from safl.models.robot import make_planar_arm_plant
@@ -161,7 +160,7 @@ def example_compensator() -> str:
     ctrl.set_gain(ctx, "gamma", 7.0)  # a numeric parameter: changed in the context, no rebuild
     np.testing.assert_allclose(ctrl.EvalTimeDerivatives(ctx).CopyToVector(), 7.0 * r, rtol=1e-12)
     assert ctrl.num_estimates == 2 and "integral" not in CONTROLLERS
-    return f"compensator 'integral': tau = J^T e + K_r r + z, zdot = gamma r (gamma 3 -> 7 via set_gain)"
+    return "compensator 'integral': tau = J^T e + K_r r + z, zdot = gamma r (gamma 3 -> 7 via set_gain)"
 
 
 # ====================================================================== 3. a robot

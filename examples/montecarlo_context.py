@@ -1,10 +1,11 @@
 """A Monte Carlo over seeds that builds the closed-loop diagram once and reuses it.
 
 Each run resets the same context instead of rebuilding: time back to 0 and
-``SetDefaultContext``, which puts the plant state, the quadrature and every fault switch back to their defaults (the initial joint
-angles are the plant's default positions; the rates ``v0`` are set after it), then the controller's initial estimates for
-the seed are written into its state. They are drawn exactly as a diagram built with that
-seed draws them (``numpy.random.default_rng(seed)`` through the compensator), so seed
+``SetDefaultContext``, which puts the plant state, the quadrature and every fault switch
+back to their defaults (the initial joint angles are the plant's default positions; the
+rates ``v0`` are set after it), then the controller's initial estimates for the seed
+are written into its state. They are drawn exactly as a diagram built with that seed
+draws them (``numpy.random.default_rng(seed)`` through the compensator), so seed
 ``k`` here gives the run ``safl simulate --seed k`` gives.
 
 Run: ``python examples/montecarlo_context.py [--seeds 4] [--duration 10]``.
@@ -17,9 +18,8 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop
+from safl.models.scenario import load_scenario
 
 
 def initial_estimates_for_seed(controller, seed: int) -> np.ndarray:

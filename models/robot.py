@@ -19,7 +19,6 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint, ModelInstanceIndex
-
 from safl.systems.config import GEAR_RATIO  # Table I; the model files' drake:gear_ratio
 
 #: Reference parameters of the model files (also the hand-written test oracles' inputs).

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-
 from safl.models import validation
 from safl.models.robot import robot_sizes
 from safl.systems.config import Scenario

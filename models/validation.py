@@ -31,7 +31,6 @@ import typing
 from pathlib import Path
 
 import yaml
-
 from safl.systems.config import (
     MAX_SEED,
     ConfigError,
@@ -48,7 +47,6 @@ from safl.systems.config import (
     validate_sim_to_real,
     validate_subtask_config,
 )
-
 
 # ----------------------------------------------------------------------------- limits
 #: soft limits (refused unless ``force``): beyond them a run does not finish in useful time
@@ -654,7 +652,6 @@ def initial_offset(s) -> float:
             guard would stop the run at t = 0).
     """
     import numpy as np
-
     from safl.models.robot import make_robot_plant
     from safl.systems.trajectories import make_trajectory
 

@@ -17,7 +17,6 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Joint
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
-
 from safl.systems.config import SimToRealConfig
 from safl.systems.controller import TaskSpaceController
 from safl.systems.sampled import SampledStatelessController, SampledTaskSpaceController

@@ -50,13 +50,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces_
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
-
 from safl.systems.compensators import CompensatorBase, SelfAdjustingFuzzy
 from safl.systems.config import AflConfig, validate_afl_config, validate_gains
+from safl.systems.controller import SCALAR_TYPES, refuse_symbolic
 from safl.systems.fuzzy import NUM_SIGNALS
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import check_singularity, scalar_value, solve_small
-from safl.systems.controller import SCALAR_TYPES, refuse_symbolic
 from safl.systems.ports import TaskSpacePorts
 from safl.systems.projection import BoxBounds
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory

@@ -22,7 +22,6 @@ from typing import Protocol
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-
 from safl.systems.config import AflConfig
 from safl.systems.fuzzy import FuzzyNetwork
 from safl.systems.laws import LawOutput, task_space_torque
@@ -210,10 +209,14 @@ class SelfAdjustingFuzzy(CompensatorBase):
 
     .. math::
 
-        \\dot{\\hat w} &= \\Gamma_w \\hat\\phi r^T - \\Gamma_w \\tfrac{\\partial\\hat\\phi}{\\partial\\hat\\Delta}\\hat\\Delta r^T
-                       - \\Gamma_w \\tfrac{\\partial\\hat\\phi}{\\partial\\hat p}\\hat p r^T - k_w\\|r\\|\\Gamma_w\\hat w  \\quad (16) \\\\
-        \\dot{\\hat\\Delta} &= \\Gamma_\\Delta (\\tfrac{\\partial\\hat\\phi}{\\partial\\hat\\Delta})^T\\hat w r - k_\\Delta\\|r\\|\\Gamma_\\Delta\\hat\\Delta \\quad (17) \\\\
-        \\dot{\\hat p} &= \\Gamma_p (\\tfrac{\\partial\\hat\\phi}{\\partial\\hat p})^T\\hat w r - k_p\\|r\\|\\Gamma_p\\hat p \\quad (18)
+        \\dot{\\hat w} &= \\Gamma_w \\hat\\phi r^T
+            - \\Gamma_w \\tfrac{\\partial\\hat\\phi}{\\partial\\hat\\Delta}\\hat\\Delta r^T
+            - \\Gamma_w \\tfrac{\\partial\\hat\\phi}{\\partial\\hat p}\\hat p r^T
+            - k_w\\|r\\|\\Gamma_w\\hat w  \\quad (16) \\\\
+        \\dot{\\hat\\Delta} &= \\Gamma_\\Delta (\\tfrac{\\partial\\hat\\phi}{\\partial\\hat\\Delta})^T\\hat w r
+            - k_\\Delta\\|r\\|\\Gamma_\\Delta\\hat\\Delta \\quad (17) \\\\
+        \\dot{\\hat p} &= \\Gamma_p (\\tfrac{\\partial\\hat\\phi}{\\partial\\hat p})^T\\hat w r
+            - k_p\\|r\\|\\Gamma_p\\hat p \\quad (18)
 
     each passed through the smooth box projection (:func:`afl_adaptation_rates`).
 

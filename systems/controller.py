@@ -51,7 +51,6 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
-
 from safl.systems.compensators import Compensator
 from safl.systems.fuzzy_kernels import STATUS_OK
 from safl.systems.kinematics import EndEffectorKinematics, TaskMeasurement

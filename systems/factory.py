@@ -14,7 +14,6 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
 from pydrake.systems.framework import LeafSystem
-
 from safl.systems.comparison import GAMMA_NN, build_afl_fixed, build_afl_fixed_fair, build_computed_torque, build_nn
 from safl.systems.compensators import NoCompensator, SelfAdjustingFuzzy
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig, validate_afl_config, validate_gains

@@ -48,22 +48,21 @@ mass is 0),
     \tau_{cancel} = ID_m(q, v, a_0) - ID_0(q, v, a_0),
 
 where ``ID_m``/``ID_0`` are the plant's inverse dynamics with payload mass ``m``/``0``,
-force elements (gravity, joint damping) included. Every term that does not involve the payload (joint damping, rotor inertia, the links)
-cancels in the difference, so the plant's acceleration with the payload plus
-``tau_cancel`` is ``a_0`` to round-off. The force depends on the actuation (direct
-feedthrough from the plant's actuation input source) but not on the plant's acceleration,
-so there is no algebraic loop. It needs a continuous plant (``time_step = 0``): the
-discrete plant's step is not an acceleration solve.
+force elements (gravity, joint damping) included. Every term that does not involve the
+payload (joint damping, rotor inertia, the links) cancels in the difference, so the
+plant's acceleration with the payload plus ``tau_cancel`` is ``a_0`` to round-off. The
+force depends on the actuation (direct feedthrough from the plant's actuation input
+source) but not on the plant's acceleration, so there is no algebraic loop. It needs a
+continuous plant (``time_step = 0``): the discrete plant's step is not an acceleration solve.
 """
+
+import dataclasses
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import MultibodyForces, SpatialInertia, UnitInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Adder
-
-import dataclasses
-
 from safl.systems.config import FaultConfig, validate_faults
 
 #: the FaultConfig fields that are context values of a built loop (:meth:`PlantFaults.write`);

@@ -10,9 +10,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from pydrake.multibody.tree import Frame, Frame_, JacobianWrtVariable, Joint, Joint_
 from pydrake.multibody.plant import MultibodyPlant, MultibodyPlant_
-
+from pydrake.multibody.tree import Frame, Frame_, JacobianWrtVariable, Joint, Joint_
 
 _ANY_JOINT = tuple(Joint_[T] for (T,) in Joint_.param_list)
 _ANY_FRAME = tuple(Frame_[T] for (T,) in Frame_.param_list)

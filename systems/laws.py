@@ -26,7 +26,6 @@ from typing import Protocol
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-
 from safl.systems.config import AflConfig
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
 from safl.systems.projection import BoxBounds

@@ -33,9 +33,7 @@ controllers' random draw is this explicit step.)
 from __future__ import annotations
 
 import numpy as np
-
 from safl.systems.projection import BoxBounds
-
 
 #: (attribute, port name, is input) of the shared interface.
 PORTS = (

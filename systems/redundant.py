@@ -23,11 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-
-from safl.systems.config import AflConfig
+from safl.systems.config import AflConfig, SubtaskConfig, validate_subtask_config
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
 from safl.systems.laws import LawOutput, TaskLawBase, solve_small, values
-from safl.systems.config import SubtaskConfig, validate_subtask_config
 from safl.systems.subtasks import JointLimitObjective, make_objective, subtask_function
 
 

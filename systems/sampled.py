@@ -59,7 +59,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem, ValueProducer
-
 from safl.systems.compensators import Compensator
 from safl.systems.controller import fused_arguments, with_task_state
 from safl.systems.fuzzy_kernels import STATUS_OK, chain_squared_norms, chain_task_error, sampled_afl_euler

@@ -50,7 +50,6 @@ switchable system (``SimToRealConfig``), inserted by
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
-
 from safl.systems.config import TASK_SENSOR_NOISE_X_M, TASK_SENSOR_NOISE_XDOT_MPS, TASK_SENSOR_RATE_HZ
 
 

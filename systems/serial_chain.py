@@ -33,8 +33,9 @@ qdot_i R_{W F_i} a_i``:
            W_J[:, (k, j)] = \\omega_k \\times (R_k B_k[:, j]) \\quad (36)
 
 where ``J_0(q) = J(q; 0)`` is the Jacobian of the prismatic displacements ``q_k R_{W F_k} a_k``
-(known: no offsets in them; zero for an all-revolute chain). ``J(q; phi)`` column ``j`` is ``(R_{W F_j} a_j) x (x_P - o_j)``
-(revolute; ``x_P - o_j = sum_{k >= j} R_k p_k + sum_{i > j, prismatic} q_i R_{W F_i} a_i``) or
+(known: no offsets in them; zero for an all-revolute chain). ``J(q; phi)`` column ``j`` is
+``(R_{W F_j} a_j) x (x_P - o_j)`` (revolute;
+``x_P - o_j = sum_{k >= j} R_k p_k + sum_{i > j, prismatic} q_i R_{W F_i} a_i``) or
 ``R_{W F_j} a_j`` (prismatic), so ``(J(q; Phi_J) - J(q; Phi_hat_J)) qdot = W_J (Phi_J -
 Phi_hat_J)``, which is all the adaptation (43) and its Lyapunov argument (39), (45) use.
 
@@ -51,7 +52,6 @@ from typing import Sequence
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
-
 from safl.systems.kinematics import check_serial_path
 
 #: unknowns of a serial chain: offset vectors (3 per link) or link lengths (1 per link)

@@ -29,7 +29,6 @@ from typing import Optional, Tuple
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.multibody.tree import JacobianWrtVariable
-
 from safl.systems.config import OBJECTIVES
 
 

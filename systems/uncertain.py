@@ -63,7 +63,6 @@ from typing import Optional, Sequence
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint
-
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement, check_serial_path
 from safl.systems.laws import LawOutput, TaskLawBase, smallest_singular_value

@@ -19,7 +19,6 @@ bound and without ``--check`` (accepted values simulate 1 s).
 
 from __future__ import annotations
 
-import copy
 import os
 import signal
 import subprocess
@@ -29,9 +28,9 @@ from pathlib import Path
 
 import pytest
 import yaml
+from safl.models.scenario import available_scenarios, dump_scenario, load_scenario
 
 from safl.cli import main
-from safl.models.scenario import available_scenarios, dump_scenario, load_scenario
 
 PY = sys.executable
 TIME_BOUND_S = 120.0

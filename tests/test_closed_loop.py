@@ -3,10 +3,9 @@ accuracy convergence of the figures of merit, and (slow) 600 s soaks."""
 
 import numpy as np
 import pytest
-
 from safl.analysis.metrics import boundary_layer_time, compute_metrics, outer_set_violation
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import SimulationDivergedError, simulate
+from safl.models.scenario import load_scenario
 
 
 def run(controller="afl", duration=None, accuracy=None, scheme=None):
@@ -36,7 +35,7 @@ def check_estimates_in_outer_set(res):
 
 
 def test_paper_scenario_afl_tracks_below_1mm_and_quarter_of_pd(paper_runs):
-    (ra, ma), (rp, mp) = paper_runs["afl"], paper_runs["pd"]
+    (ra, ma), (_, mp) = paper_runs["afl"], paper_runs["pd"]
     assert ma["sim_time_s"] == pytest.approx(60.0, abs=1e-9) and mp["sim_time_s"] == pytest.approx(60.0, abs=1e-9)
     assert ma["max_e_norm_after_10s"] < 1e-3
     assert ma["max_e_norm_after_10s"] <= 0.25 * mp["max_e_norm_after_10s"]
@@ -115,7 +114,7 @@ def test_metrics_converge_to_tightest_accuracy_slow(key):
 
 @pytest.mark.slow
 def test_600s_soak_is_stable():
-    (ra, ma), (rp, mp) = run("afl", duration=600.0), run("pd", duration=600.0)
+    (ra, ma), (_, mp) = run("afl", duration=600.0), run("pd", duration=600.0)
     assert ma["sim_time_s"] == pytest.approx(600.0, abs=1e-9)
     assert ma["max_e_norm_after_10s"] < 1e-3
     assert ma["max_e_norm_after_10s"] <= 0.25 * mp["max_e_norm_after_10s"]
@@ -236,10 +235,9 @@ def test_discrete_loop_carries_its_guard():
     diagram and run by a plain Simulator (no monitor, no runner code) it still stops with
     the guard's one-line message; the guard reports progress every 10 ms of simulated time
     (throttled by wall time); a continuous loop has no guard system (its monitor guards)."""
+    import safl.analysis.simulation as simulation
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
-
-    import safl.analysis.simulation as simulation
 
     sc = load_scenario("known-jacobian-discrete")
     sc.duration_s, sc.max_task_error_m = 1.0, 1e-3

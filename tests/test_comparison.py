@@ -13,11 +13,10 @@ import types
 import numpy as np
 import pytest
 from pydrake.systems.framework import LeafSystem
-
-from safl.cli import main as cli_main
+from safl.analysis.effort_matching import match_effort
+from safl.analysis.simulation import build_closed_loop, simulate
 from safl.models.robot import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA, VISCOUS_FRICTION, make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import build_closed_loop, simulate
 from safl.systems.comparison import (
     GAMMA_NN,
     ComputedTorqueController,
@@ -28,11 +27,12 @@ from safl.systems.comparison import (
 )
 from safl.systems.compensators import SelfAdjustingFuzzy
 from safl.systems.config import AflConfig
-from safl.analysis.effort_matching import match_effort
 from safl.systems.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
 from safl.systems.fuzzy import FuzzyNetwork
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.trajectories import PaperTrajectory, make_trajectory
+
+from safl.cli import main as cli_main
 
 N, M = 2, 2
 LENGTHS = LINK_LENGTHS[1:]  # driven links of the 2-DOF variant

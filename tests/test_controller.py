@@ -15,13 +15,11 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-
-from safl.models.robot import make_planar_arm_plant
-from safl.systems.config import default_simulator_config
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import SimulationDivergedError, build_closed_loop, simulate
+from safl.models.robot import make_planar_arm_plant
+from safl.models.scenario import load_scenario
 from safl.systems.closed_loop import connect_task_space_controller
-from safl.systems.config import AflConfig, ProjectionConfig
+from safl.systems.config import AflConfig, ProjectionConfig, default_simulator_config
 from safl.systems.factory import make_task_space_controller
 from safl.systems.kinematics import SingularConfigurationError
 from safl.systems.trajectories import CircleTrajectory
@@ -130,7 +128,7 @@ def oracle_control(cfg, q, v, desired, theta, fuzzy_oracle, bounds=None, taylor_
     """tau (15) and the state derivative (16)-(18) computed here from analytic J and the
     brute-force network; with ``bounds`` the projection formula is applied.
     ``taylor_sign=+1`` flips the sign of the dphi terms of (16) (a negative control)."""
-    n = m = 2
+    n = 2
     x_d, xdot_d, xddot_d = desired[:2], desired[2:4], desired[4:]
     J = jac49(q)
     x = fk(q)

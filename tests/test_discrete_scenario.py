@@ -4,9 +4,8 @@ and the continuous plant's figures of merit."""
 
 import numpy as np
 import pytest
-
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import simulate
+from safl.models.scenario import load_scenario
 from safl.systems.sampled import SampledTaskSpaceController
 
 DURATION = 2.0

@@ -2,15 +2,13 @@
 
 import numpy as np
 import pytest
-
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-
+from safl.analysis.simulation import build_closed_loop, simulate
 from safl.models.robot import REFLECTED_INERTIA
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.systems.faults import PAYLOAD_RADIUS_M, JointFriction
 from safl.systems.config import FaultConfig, validate_faults
+from safl.systems.faults import PAYLOAD_RADIUS_M, JointFriction
 
 Q = np.array([0.3, 1.1])
 L = (0.30, 0.25)

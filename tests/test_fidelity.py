@@ -16,7 +16,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
-
 from safl.analysis.excitation import (
     desired_path_gramian,
     excitation_gramian,
@@ -30,9 +29,9 @@ from safl.analysis.excitation import (
     regressor_series,
 )
 from safl.analysis.metrics import compute_metrics
+from safl.analysis.simulation import simulate
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 G0 = 9.81
@@ -202,7 +201,6 @@ def test_effort_system_gravity_matches_hand_written_oracle(rng):
 
 def test_effort_system_rejects_bad_input():
     from pydrake.multibody.plant import MultibodyPlant
-
     from safl.systems.effort import EffortBeyondGravity
 
     plant, arm = make_planar_arm_plant("2dof")
@@ -219,7 +217,6 @@ def test_effort_quadrature_in_a_diagram_matches_dense_trapezoid():
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Integrator, LogVectorOutput
-
     from safl.models.robot import add_planar_arm
     from safl.systems.effort import connect_effort_beyond_gravity
 
@@ -376,7 +373,6 @@ def _random_loop_state(ref_mod, loop, rng, near_bounds: bool):
 
 def test_scipy_reference_law_matches_safl(rng):
     from pydrake.multibody.tree import JacobianWrtVariable as JW
-
     from safl.systems.compensators import SelfAdjustingFuzzy
     from safl.systems.trajectories import PaperTrajectory
 

@@ -7,7 +7,6 @@ layout, not from the vectorized code).
 
 import numpy as np
 import pytest
-
 from safl.systems.fuzzy import NUM_SIGNALS, FuzzyNetwork, membership, membership_derivative
 
 # Central differences of a C^1 function whose derivative is Lipschitz with constant L

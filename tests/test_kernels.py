@@ -16,7 +16,6 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
-
 from safl.models.robot import make_planar_arm_plant
 from safl.systems import fuzzy_kernels as fk
 from safl.systems.compensators import SelfAdjustingFuzzy, resolve_backend
@@ -254,13 +253,10 @@ def test_solve_2x2(rng):
 def test_measure_memo_is_never_stale(rng):
     plant, arm = make_planar_arm_plant("3dof")
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    fresh = lambda s: EndEffectorKinematics(
-        plant,
-        arm.joints,
-        arm.end_effector_frame,
-        arm.p_EP,  # noqa: E731
-        arm.task_axes,
-    ).measure(s)
+
+    def fresh(s):
+        return EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes).measure(s)
+
     states = [rng.normal(size=6) for _ in range(4)]
     sequence = [0, 0, 1, 0, 2, 2, 3, 1]
     for k in sequence:
@@ -389,8 +385,8 @@ def test_controller_fused_path_raises_the_singularity_error():
 def test_short_simulation_same_on_both_backends():
     """1 s of the paper scenario: the figures of merit agree between the fused kernel and
     numpy backends far inside the 1 % matched-accuracy band (round-off only)."""
-    from safl.models.scenario import load_scenario
     from safl.analysis.simulation import simulate
+    from safl.models.scenario import load_scenario
 
     sc = load_scenario("known-jacobian")
     sc.duration_s = 1.0

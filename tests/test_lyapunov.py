@@ -11,14 +11,13 @@ import copy
 
 import numpy as np
 import pytest
-
-from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
-from safl.analysis.model_facts import PlantModel
 from safl.analysis.error_dynamics import case_for_scenario
 from safl.analysis.ideal_network import SampleSpec, ideal_parameters
+from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
+from safl.analysis.model_facts import PlantModel
+from safl.analysis.simulation import simulate
 from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report, subtask_check
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
 
 SMALL = SampleSpec(num_fit=150, num_validation=60, max_nfev=8)
 DURATION = 3.0
@@ -201,6 +200,7 @@ def test_check_lyapunov_report_and_cli_exit_status(monkeypatch, known_run, capsy
     assert "_trace" not in pub and pub["bounds"]["samples_checked"] == len(known_run.t)
 
     import safl.analysis.uub as uub
+
     from safl.cli import main
 
     def failing(scenario, duration_s=None, progress=None):

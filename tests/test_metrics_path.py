@@ -8,11 +8,11 @@ import json
 from contextlib import redirect_stdout
 
 import pytest
-
-from safl import cli
 from safl.analysis import montecarlo, reproduce
 from safl.analysis.metrics import TIMING_FIELDS
 from safl.models.scenario import dump_scenario, load_scenario
+
+from safl import cli
 
 DURATION_S = 12.0  # > 10 s, so that the after-10-s peak is defined
 
@@ -78,7 +78,6 @@ def test_effort_beyond_gravity_is_integrated_in_the_diagram():
     of the plant at the logged q (Drake's convention: the force on the system is -G)."""
     import numpy as np
     from pydrake.multibody.plant import MultibodyPlant
-
     from safl.analysis.simulation import simulate
     from safl.models.robot import add_planar_arm
 

@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 import pytest
-
 import safl.analysis.montecarlo as mc
 from safl.analysis.metrics import TIMING_FIELDS
 from safl.models.scenario import dump_scenario, load_scenario

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from safl.systems.compensators import SelfAdjustingFuzzy
 from safl.systems.config import AflConfig
 from safl.systems.projection import BoxBounds, project

@@ -11,19 +11,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.metrics import scenario_kinematics, subtask_series
+from safl.analysis.metrics import compute_metrics, scenario_kinematics, subtask_series
+from safl.analysis.simulation import simulate
 from safl.analysis.subtask_bound import a_priori_constants, bound_66, evaluate_bound
 from safl.models.robot import LINK_LENGTHS, make_planar_arm_plant
-from safl.systems.config import Scenario
 from safl.models.scenario import load_scenario, validate_scenario
-from safl.analysis.simulation import simulate
-from safl.systems.config import AflConfig
+from safl.systems.config import OBJECTIVES, AflConfig, Scenario, SubtaskConfig, validate_subtask_config
 from safl.systems.factory import make_task_space_controller
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.redundant import RedundantLaw, pseudoinverse
-from safl.systems.config import OBJECTIVES, SubtaskConfig, validate_subtask_config
 from safl.systems.subtasks import JointLimitObjective, make_objective, subtask_function
 
 URDF_LOWER = np.array([-1.5708, -2.618, -2.618])  # planar_3dof.urdf <limit> entries [rad]

@@ -6,16 +6,16 @@ typed in here from the paper.
 """
 
 import csv
-import re
 import math
+import re
 
 import numpy as np
 import pytest
-
-from safl.analysis.reproduce import ROWS, reproduce, summarize, RunRecord
-from safl.cli import main as cli_main
-from safl.models.scenario import load_scenario
+from safl.analysis.reproduce import ROWS, RunRecord, reproduce, summarize
 from safl.analysis.simulation import simulate
+from safl.models.scenario import load_scenario
+
+from safl.cli import main as cli_main
 
 PAPER = {
     1: (0.0870, 5.758e3),

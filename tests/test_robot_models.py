@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-
 from safl.models.robot import (
     GEAR_RATIO,
     GRAVITY,
@@ -120,7 +119,8 @@ def test_mass_matrix_with_reflected_rotor_inertia(arm, rng, planar_arm):
         set_state(plant, model, ctx, q)
         M = plant.CalcMassMatrix(ctx)
         M_ref = planar_arm.mass_matrix(q, lengths, masses, reflected=RHO)
-        # the URDF writes the rod inertias with 10 significant digits (0.002604166667, 0.01020833333): up to 3.3e-12 per link
+        # the URDF writes the rod inertias with 10 significant digits (0.002604166667, 0.01020833333):
+        # up to 3.3e-12 per link
         np.testing.assert_allclose(M, M_ref, rtol=1e-10, atol=1e-11)
         if n == 2:
             np.testing.assert_allclose(M, planar_arm.mass_matrix_2link(q, lengths, masses, RHO), rtol=1e-10, atol=1e-11)

@@ -3,17 +3,16 @@ delay, agreement with the continuous controller, and the other laws."""
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
+from safl.analysis.simulation import build_closed_loop, simulate
 from safl.models.robot import make_planar_arm_plant
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.systems.factory import make_task_space_controller
 from safl.systems.compensators import SelfAdjustingFuzzy
 from safl.systems.config import AflConfig
 from safl.systems.controller import TaskSpaceController
+from safl.systems.factory import make_task_space_controller
 from safl.systems.laws import KnownJacobianLaw
 from safl.systems.sampled import SampledTaskSpaceController
+from scipy.integrate import solve_ivp
 
 L = (0.30, 0.25)
 BASE = np.array([0.35, 0.0])

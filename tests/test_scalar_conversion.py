@@ -11,13 +11,11 @@ import itertools
 
 import numpy as np
 import pytest
-from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.primitives import FirstOrderTaylorApproximation
-
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop
+from safl.models.scenario import load_scenario
 from safl.systems.factory import CONTROLLERS, LAWS
 from safl.systems.ports import set_random_context
 

@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
+from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
+from safl.systems.config import AflConfig, Scenario
 
 from safl.cli import main
-from safl.systems.config import Scenario
-from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
-from safl.systems.config import AflConfig
 
 REQUIRED_KEYS = (
     "int_e2",
@@ -250,8 +249,8 @@ def test_check_prints_the_work_estimate_and_writes_nothing(tmp_path, capsys):
 @pytest.mark.parametrize("controller", ["afl", "pd"])
 def test_state_estimate_matches_the_built_diagram(name, controller):
     """Oracle: Drake's own count of the diagram's continuous states."""
-    from safl.models.validation import estimate_cost
     from safl.analysis.simulation import build_closed_loop
+    from safl.models.validation import estimate_cost
 
     s = load_scenario(name)
     s.controller = controller

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop
-from safl.systems.sensors import EncoderQuantizer, TorqueSaturation, VelocityEstimator, quantize
+from safl.models.scenario import load_scenario
 from safl.systems.config import SimToRealConfig, validate_sim_to_real
+from safl.systems.sensors import EncoderQuantizer, TorqueSaturation, VelocityEstimator, quantize
+
 from safl.versions import drake_version
 
 RES12 = 2 * np.pi / 4096

@@ -14,10 +14,9 @@ from pydrake.multibody.tree import (
     SpatialInertia,
     WeldJoint,
 )
-
 from safl.models.robot import make_planar_arm_plant
-from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
 from safl.systems.config import KinematicAdaptationConfig
+from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
 from safl.systems.uncertain import planar_chain_from_plant
 
 arms = pytest.importorskip("safl.models.arms")

@@ -3,11 +3,8 @@ the expected size, the trajectory block's new kinds and smooth start, the joint-
 margin metric against a hand computation, and a short closed-loop run per robot whose
 error decreases (PD-only on the same run as the negative control)."""
 
-import copy
-
 import numpy as np
 import pytest
-
 from safl.analysis.metrics import compute_metrics, joint_limit_margin
 from safl.analysis.simulation import build_closed_loop, initial_task_position, simulate
 from safl.models.robot import robot_sizes, robot_variants
@@ -240,7 +237,6 @@ def test_redundant_computed_torque_against_the_plants_forward_dynamics(rng, pert
     ``N qddot = -K_N N qdot`` (``N = I - J^+ J``). Negative control: a torque 1 N m off on
     one joint breaks them."""
     from pydrake.multibody.tree import JacobianWrtVariable
-
     from safl.models.robot import make_robot_plant
     from safl.systems.comparison import ComputedTorqueController
     from safl.systems.kinematics import EndEffectorKinematics
@@ -291,7 +287,6 @@ def test_html_replay_shows_the_arms_meshes(tmp_path):
     """The UR5 replay carries one visual mesh per link (the package's .dae files); the planar
     arm's replay (negative control) has none of them."""
     from pydrake.geometry import StartMeshcat
-
     from safl.analysis.visualize import write_html_replay
 
     meshcat = StartMeshcat()

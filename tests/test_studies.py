@@ -4,9 +4,9 @@ stability criterion able to say 'unstable'."""
 import json
 
 import pytest
+from safl.analysis.studies import STUDIES, run_named_study
 
 from safl import cli
-from safl.analysis.studies import STUDIES, run_named_study
 
 
 def test_stability_study_rows_and_files(tmp_path, capsys):

@@ -25,9 +25,8 @@ import itertools
 
 import numpy as np
 import pytest
-
-from safl.models.scenario import load_scenario
 from safl.analysis.simulation import build_closed_loop
+from safl.models.scenario import load_scenario
 
 RTOL, ATOL = 1e-10, 1e-10  # round-off of a ~100 N m torque
 NUM_STATES = 4

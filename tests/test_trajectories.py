@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
-
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+from scipy.integrate import quad
 
 
 def output(system, t):

@@ -3,7 +3,6 @@ Drake output port against ``evaluate``, and the smooth start's C2 joins."""
 
 import numpy as np
 import pytest
-
 from safl.systems.trajectories import (
     CircleTrajectory,
     FigureEightTrajectory,

@@ -12,11 +12,10 @@ import subprocess
 import msgpack
 import numpy as np
 import pytest
-
+from safl.analysis.simulation import simulate
 from safl.analysis.visualize import ACTUAL_PATH, DESIRED_PATH, REPLAY_FPS, write_html_replay
 from safl.models.robot import LINK_LENGTHS
 from safl.models.scenario import load_scenario
-from safl.analysis.simulation import simulate
 
 DURATION = 2.0
 BASE = (LINK_LENGTHS[0], 0.0)  # the 2-DOF arm's first driven joint (link 1 locked along x)
