@@ -1,9 +1,10 @@
 """The loaded dynamics against an independent engine: Drake's ``MultibodyPlant`` against
 Pinocchio (PyPI ``pin``), which parses the same URDF files itself.
 
-For every shipped arm and for a user's arm that is not a preset (the UFactory xArm7 of
-``example-robot-data``, parsed by Drake as shipped), at 1 000 random configurations inside
-the joint limits:
+For every shipped arm and for two users' arms that are not presets (the UFactory xArm7 and
+the Unitree Z1 of ``example-robot-data``, loaded as shipped by
+:func:`safl.models.urdf_arm.load_arm`), at 1 000 random configurations inside the joint
+limits:
 
 - the mass matrix: ``|M_drake - M_pin|_F <= 1e-9 |M_drake|_F``;
 - the gravity torques: ``|g_drake - g_pin| <= 1e-9 max(|g_drake|, 1 N m)``.
@@ -12,7 +13,7 @@ Pinocchio ignores ``<transmission>`` and Drake's rotor-inertia extension, so its
 ``model.armature`` is set to the reflected rotor inertia ``rho G^2`` that safl gives each
 driven joint (the planar files' ``drake:rotor_inertia`` x ``drake:gear_ratio``; the spatial
 arms' assumption of ``models/arms.py``). Joints that safl's loaders weld (the Panda's
-fingers, the UR5's wrist in the locked variant) are locked at 0 in Pinocchio with
+fingers, the UR5's wrist in the locked variant, the Z1's gripper) are locked at 0 in Pinocchio with
 ``buildReducedModel`` on the unedited package file, not by the loaders' text edits.
 Pinocchio's ``crba`` fills the upper triangle only; the lower is mirrored here. Drake's
 ``CalcGravityGeneralizedForces`` is the force *on* the system (``-g``); Pinocchio's
@@ -29,10 +30,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin  # the test extra installs it (PyPI `pin`)
 import pytest
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from safl.models.arms import PACKAGE, package_root
+from safl.models.arms import package_root
 from safl.models.robot import REFLECTED_INERTIA, make_robot_plant, model_path
+from safl.models.urdf_arm import load_arm, resolve_urdf
 
 SAMPLES = 1000
 RTOL = 1e-9
@@ -57,7 +58,11 @@ PIN_SOURCES = {
     ),
 }
 
-XARM7 = "xarm_description/urdf/xarm7.urdf"
+#: users' arms (not presets): URDF URL, end-effector link, joints off the chain
+USER_ARMS = {
+    "xarm7": ("package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf", "link7", ()),
+    "z1": ("package://example-robot-data/robots/z1_description/urdf/z1.urdf", "link06", ("jointGripper",)),
+}
 
 
 def _pin_model(urdf: Path, locked: tuple[str, ...]):
@@ -70,15 +75,12 @@ def _pin_model(urdf: Path, locked: tuple[str, ...]):
 
 
 def _drake_arm(name: str):
-    """``(plant, driven joint names, reflected inertia per joint)`` for a shipped arm or the xArm7."""
-    if name == "xarm7":
+    """``(plant, driven joint names, reflected inertia per joint)`` for a shipped arm or a user's arm."""
+    if name in USER_ARMS:
         plant = MultibodyPlant(0.0)
-        parser = Parser(plant)
-        parser.package_map().Add(PACKAGE, str(package_root()))
-        parser.AddModels(str(_robots_dir() / XARM7))  # as shipped: no rotor inertia, transmissions declared
+        arm = load_arm(plant, USER_ARMS[name][0], USER_ARMS[name][1])  # as shipped: no rotor inertia
         plant.Finalize()
-        names = [plant.get_joint(j).name() for j in plant.GetJointIndices() if plant.get_joint(j).num_velocities()]
-        return plant, names, np.zeros(len(names))
+        return plant, [j.name() for j in arm.joints], arm.rotor_inertia
     plant, arm = make_robot_plant(name)
     names = [j.name() for j in arm.joints]
     if hasattr(arm, "reflected_inertia"):
@@ -91,8 +93,8 @@ def _drake_arm(name: str):
 def _compare(name: str, rng: np.random.Generator, *, armature: bool = True, swap: bool = False):
     """Worst relative differences ``(max |dM|_F / |M|_F, max |dg| / max(|g|, 1))`` over the samples."""
     plant, names, rho = _drake_arm(name)
-    if name == "xarm7":
-        model = pin.buildModelFromUrdf(str(_robots_dir() / XARM7))
+    if name in USER_ARMS:
+        model = _pin_model(resolve_urdf(USER_ARMS[name][0]), USER_ARMS[name][2])
     else:
         urdf, locked = PIN_SOURCES[name]
         model = _pin_model(urdf(), locked)
@@ -128,7 +130,7 @@ def _compare(name: str, rng: np.random.Generator, *, armature: bool = True, swap
     return worst_M, worst_g
 
 
-@pytest.mark.parametrize("name", [*PIN_SOURCES, "xarm7"])
+@pytest.mark.parametrize("name", [*PIN_SOURCES, *USER_ARMS])
 def test_mass_matrix_and_gravity_agree_with_pinocchio(name, rng):
     worst_M, worst_g = _compare(name, rng)
     assert worst_M <= RTOL, f"{name}: |dM|_F / |M|_F = {worst_M:.3g}"

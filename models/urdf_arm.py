@@ -1,0 +1,397 @@
+"""A user's arm from its URDF: one loader for any fixed-base serial arm.
+
+:func:`load_arm` adds the arm described by a URDF file (a path, or a ``package://`` URL
+resolved through the package maps Drake knows plus ``example-robot-data``'s) to an
+un-finalized ``MultibodyPlant`` and returns the same model object as the presets
+(:class:`~safl.models.arms.SpatialArmModel`). What it does to the file's text before
+parsing (the file itself is not modified), and why:
+
+- ``<collision>`` elements are removed: Drake 1.51 with a ``SceneGraph`` refuses ``.stl``
+  collision meshes (its convex hulls need ``.obj``/``.vtk``/``.gltf``), and safl's
+  controllers and simulations use no contact. Visual geometry is kept.
+- ``<transmission>``, ``<ros2_control>``, ``<gazebo>`` and ``<safety_controller>`` blocks
+  are removed: whether the file declares transmissions or not, the loader adds exactly one
+  actuator per driven joint (Drake would otherwise warn about non-unit
+  ``mechanicalReduction`` values it does not model, and a file without transmissions would
+  have no actuators).
+- The ``friction=`` attribute of ``<dynamics>`` is removed and reported once per load (one
+  log line naming the joints): Drake's ``MultibodyPlant`` does not model it and warns on
+  every parse. Coulomb friction stays an opt-in fault of the scenario. ``damping=`` is kept
+  (viscous friction ``F qdot`` of the plant).
+- Joints that are not driven are welded at position 0 (made ``fixed``): mimic joints, and
+  every movable joint that is not on the path from the base to the end-effector frame
+  (fingers, grippers).
+- Relative mesh file names are made absolute (the text is parsed from a string, which has
+  no folder of its own).
+- A base link that the file does not attach to ``world`` is welded to the world origin
+  (a fixed base).
+
+The driven joints are the movable joints on the path from the base to
+``end_effector_frame`` (base to tip); a floating or planar joint on that path is an error.
+Joint limits come from the file. Rotor inertia: the file's (none in most URDFs) unless
+``rotor_inertia`` is given: it is the *reflected* inertia ``rho G^2`` per joint [kg m^2],
+added to the diagonal of ``M`` (the actuators are given gear ratio 1). The default is 0: a
+URDF as shipped.
+
+The initial configuration: ``q0`` if given; else the first named state of the package's
+SRDF (``<group_state>``, in file order) whose ``sigma_min(J(q))`` is at least ten times the
+singularity guard ``min_sigma_J``; else the middle of the joint limits under the same test;
+else a one-line error asking for ``q0`` (the middle of ``+-2 pi`` limits is the stretched,
+singular pose of many arms).
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from pydrake.multibody.parsing import PackageMap, Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from safl.models.arms import PACKAGE, SpatialArmModel, package_root, urdf_effort_limits
+
+LOG = logging.getLogger("safl")
+
+#: joint types of a URDF that have one degree of freedom
+MOVABLE = ("revolute", "continuous", "prismatic")
+#: joint types a fixed-base serial chain cannot hold
+UNSUPPORTED = ("floating", "planar")
+#: the singularity margin a derived q0 must have: sigma_min(J(q0)) >= Q0_SIGMA_FACTOR * min_sigma_J
+Q0_SIGMA_FACTOR = 10.0
+
+
+class RobotConfigError(ValueError):
+    """A bad robot description: one line naming the field and what is expected."""
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One ``<joint>`` of a URDF: its name, type, parent and child link."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    mimic: bool
+
+
+@dataclass(frozen=True)
+class UrdfTree:
+    """The kinematic tree of a URDF text: links, joints and the root link."""
+
+    links: tuple[str, ...]
+    joints: tuple[UrdfJoint, ...]
+    root: str
+
+    def path_to(self, link: str) -> list[UrdfJoint]:
+        """Joints from the root to ``link``, base to tip."""
+        inbound = {j.child: j for j in self.joints}
+        path = []
+        while link != self.root:
+            if link not in inbound:
+                raise RobotConfigError(f"robot.end_effector_frame: link '{link}' is not connected to the base")
+            path.append(inbound[link])
+            link = inbound[link].parent
+        return path[::-1]
+
+
+# ------------------------------------------------------------------ locating the file
+def package_map() -> PackageMap:
+    """Drake's default package map plus ``example-robot-data`` (when installed) and the
+    packages of ``ROS_PACKAGE_PATH``."""
+    pm = PackageMap()
+    try:
+        root = package_root()
+    except ModuleNotFoundError:
+        root = None
+    if root is not None and not pm.Contains(PACKAGE):
+        pm.Add(PACKAGE, str(root))
+    pm.PopulateFromRosPackagePath()
+    return pm
+
+
+def resolve_urdf(urdf: str | Path, field: str = "robot.urdf") -> Path:
+    """The file of ``urdf``: a path, or a ``package://NAME/...`` URL resolved through
+    :func:`package_map`.
+
+    Raises:
+        RobotConfigError: an unknown package, a missing file, not a ``.urdf`` file.
+    """
+    text = str(urdf)
+    if text.startswith("package://"):
+        name = text[len("package://") :].split("/", 1)[0]
+        pm = package_map()
+        if not pm.Contains(name):
+            raise RobotConfigError(
+                f"{field}: package '{name}' is not known (known: {sorted(pm.GetPackageNames())}; "
+                f"'{PACKAGE}' needs pip install 'safl[robots]')"
+            )
+        path = Path(pm.GetPath(name)) / text[len("package://") + len(name) + 1 :]
+    elif "://" in text:
+        raise RobotConfigError(f"{field}: expected a file path or a package:// URL, got {text!r}")
+    else:
+        path = Path(text).expanduser()
+    if not path.is_file():
+        raise RobotConfigError(f"{field}: no file at {str(path)!r}")
+    if path.suffix.lower() != ".urdf":
+        raise RobotConfigError(f"{field}: expected a .urdf file, got {path.name!r}")
+    return path
+
+
+# ------------------------------------------------------------------ reading the tree
+def urdf_tree(text: str, label: str = "robot.urdf") -> UrdfTree:
+    """The kinematic tree of the URDF ``text``.
+
+    Raises:
+        RobotConfigError: not XML, no ``<robot>``, a joint without parent or child, more
+            than one root link (other than ``world``).
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as err:
+        raise RobotConfigError(f"{label}: not a valid URDF (XML error: {err})") from None
+    if root.tag != "robot":
+        raise RobotConfigError(f"{label}: not a URDF (root element <{root.tag}>, expected <robot>)")
+    links = tuple(el.get("name") for el in root.findall("link"))
+    joints = []
+    for el in root.findall("joint"):
+        parent, child = el.find("parent"), el.find("child")
+        if parent is None or child is None:
+            raise RobotConfigError(f"{label}: joint '{el.get('name')}' needs a <parent> and a <child> link")
+        joints.append(
+            UrdfJoint(
+                el.get("name"), el.get("type"), parent.get("link"), child.get("link"), el.find("mimic") is not None
+            )
+        )
+    children = {j.child for j in joints}
+    roots = [name for name in links if name not in children]
+    if len(roots) != 1:
+        raise RobotConfigError(f"{label}: expected one base link (a tree), found the roots {roots}")
+    return UrdfTree(links, tuple(joints), roots[0])
+
+
+# ------------------------------------------------------------------ editing the text
+def _set_joint_type(text: str, name: str, new_type: str) -> str:
+    pattern = re.compile(r'(<joint\b[^>]*\bname="' + re.escape(name) + r'"[^>]*\btype=")(\w+)(")')
+    text, count = pattern.subn(r"\g<1>" + new_type + r"\g<3>", text)
+    if count == 0:  # type= before name=
+        pattern = re.compile(r'(<joint\b[^>]*\btype=")(\w+)("[^>]*\bname="' + re.escape(name) + r'")')
+        text, count = pattern.subn(r"\g<1>" + new_type + r"\g<3>", text)
+    if count != 1:
+        raise RobotConfigError(f"robot.urdf: joint '{name}' found {count} times")
+    return text
+
+
+def _absolute_meshes(text: str, folder: Path) -> str:
+    def repl(m):
+        name = m.group(2)
+        if "://" in name or Path(name).is_absolute():
+            return m.group(0)
+        return f"{m.group(1)}{(folder / name).resolve()}{m.group(3)}"
+
+    return re.sub(r'(<mesh\b[^>]*\bfilename=")([^"]+)(")', repl, text)
+
+
+def edited_text(text: str, folder: Path, weld: Sequence[str]) -> tuple[str, list[str]]:
+    """``text`` with the edits of the module docstring; ``weld``: joints made fixed.
+    Returns the text and the names of the joints whose ``friction=`` was removed."""
+    text = re.sub(r"<!--.*?-->", "", text, flags=re.S)
+    for tag in ("collision", "transmission", "ros2_control", "gazebo"):
+        text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
+    text = re.sub(r"<safety_controller\b[^>]*/>", "", text)
+    text = re.sub(r"<mimic\b[^>]*/>", "", text)
+    with_friction = []
+    for m in re.finditer(r'<joint\b[^>]*\bname="([^"]+)"[^>]*>(.*?)</joint>', text, flags=re.S):
+        if re.search(r'<dynamics\b[^>]*\bfriction="([^"]+)"', m.group(2)):
+            value = float(re.search(r'<dynamics\b[^>]*\bfriction="([^"]+)"', m.group(2)).group(1))
+            if value != 0.0:
+                with_friction.append(m.group(1))
+    text = re.sub(r'(<dynamics\b[^>]*?)\s+friction="[^"]*"', r"\1", text)
+    for name in weld:
+        text = _set_joint_type(text, name, "fixed")
+    return _absolute_meshes(text, folder), with_friction
+
+
+# ------------------------------------------------------------------ named states
+def srdf_states(urdf_path: Path) -> list[tuple[str, dict[str, float]]]:
+    """``(name, {joint: value})`` of every ``<group_state>`` of the package's SRDF (the
+    file ``../srdf/STEM.srdf`` or ``STEM.srdf`` beside the URDF), in file order; ``[]``
+    when there is none."""
+    for cand in (urdf_path.parent.parent / "srdf" / f"{urdf_path.stem}.srdf", urdf_path.with_suffix(".srdf")):
+        if cand.is_file():
+            try:
+                root = ET.parse(cand).getroot()
+            except ET.ParseError:
+                return []
+            return [
+                (gs.get("name"), {j.get("name"): float(j.get("value")) for j in gs.findall("joint")})
+                for gs in root.findall("group_state")
+            ]
+    return []
+
+
+# ------------------------------------------------------------------ the loader
+def _check_chain(tree: UrdfTree, frame: str, label: str) -> list[UrdfJoint]:
+    if frame not in tree.links:
+        shown = ", ".join(tree.links[:12]) + (", ..." if len(tree.links) > 12 else "")
+        raise RobotConfigError(f"robot.end_effector_frame: no link '{frame}' in {label} (links: {shown})")
+    path = tree.path_to(frame)
+    for j in path:
+        if j.type in UNSUPPORTED:
+            raise RobotConfigError(
+                f"robot.end_effector_frame: joint '{j.name}' on the path from the base to '{frame}' is {j.type}; "
+                f"a fixed-base serial chain is needed"
+            )
+        if j.type not in MOVABLE + ("fixed",):
+            raise RobotConfigError(f"robot.urdf: joint '{j.name}' has the unknown type {j.type!r}")
+    driven = [j for j in path if j.type in MOVABLE and not j.mimic]
+    if not driven:
+        raise RobotConfigError(
+            f"robot.end_effector_frame: link '{frame}' has no movable joint between it and the base '{tree.root}'"
+        )
+    return driven
+
+
+def _sigma_min(plant, ctx, joints, frame, p_EP, task_axes, q) -> float:
+    for j, qj in zip(joints, q):
+        j.set_angle(ctx, qj) if j.type_name() == "revolute" else j.set_translation(ctx, qj)
+    Jv = plant.CalcJacobianTranslationalVelocity(
+        ctx, JacobianWrtVariable.kV, frame, np.asarray(p_EP, float), plant.world_frame(), plant.world_frame()
+    )
+    cols = [j.velocity_start() for j in joints]
+    return float(np.linalg.svd(Jv[list(task_axes)][:, cols], compute_uv=False)[-1])
+
+
+def choose_q0(plant, arm: SpatialArmModel, candidates, min_sigma_J: float) -> tuple[np.ndarray, str]:
+    """The first ``(q, source)`` of ``candidates`` inside the joint limits with
+    ``sigma_min(J(q)) >= Q0_SIGMA_FACTOR * min_sigma_J`` on the finalized ``plant``.
+
+    Raises:
+        RobotConfigError: none qualifies (the message lists what was tried).
+    """
+    ctx = plant.CreateDefaultContext()
+    need = Q0_SIGMA_FACTOR * min_sigma_J
+    tried = []
+    for q, source in candidates:
+        q = np.asarray(q, dtype=float)
+        if not np.all((q >= arm.q_lower) & (q <= arm.q_upper)):
+            tried.append(f"{source}: outside the joint limits")
+            continue
+        s = _sigma_min(plant, ctx, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes, q)
+        if s >= need:
+            return q, source
+        tried.append(f"{source}: sigma_min(J) = {s:.3g}")
+    raise RobotConfigError(
+        f"robot.q0: no initial configuration given and none found with sigma_min(J) >= {need:g} "
+        f"(10 x min_sigma_J; tried {'; '.join(tried)}); give robot.q0 ({arm.num_joints} joint values)"
+    )
+
+
+def load_arm(
+    plant: MultibodyPlant,
+    urdf: str | Path,
+    end_effector_frame: str,
+    *,
+    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+    task_axes: Sequence[int] = (0, 1, 2),
+    rotor_inertia: float | Sequence[float] = 0.0,
+    name: str | None = None,
+) -> SpatialArmModel:
+    """Adds the arm of ``urdf`` to the un-finalized ``plant`` (module docstring).
+
+    Args:
+        plant: an un-finalized ``MultibodyPlant``.
+        urdf: a file path or a ``package://`` URL.
+        end_effector_frame: the link carrying the task point ``P``.
+        p_EP: ``P`` in that link's frame [m], shape ``(3,)``.
+        task_axes: world axes of the task coordinates.
+        rotor_inertia: reflected rotor inertia ``rho G^2`` per driven joint [kg m^2]
+            (a scalar for every joint, or ``(n,)``); 0: the file's dynamics as shipped.
+        name: the model's name (default: the file's stem).
+
+    Returns:
+        The model (``q0`` is left empty: :func:`choose_q0` picks one once the plant is
+        finalized).
+
+    Raises:
+        RobotConfigError: one line naming the field (module docstring).
+    """
+    if not isinstance(plant, MultibodyPlant):
+        raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
+    if plant.is_finalized():
+        raise ValueError("plant: must not be finalized yet (call before plant.Finalize())")
+    path = resolve_urdf(urdf)
+    raw = path.read_text(encoding="utf-8", errors="replace")
+    tree = urdf_tree(raw, f"robot.urdf ({path.name})")
+    driven = _check_chain(tree, end_effector_frame, path.name)
+    driven_names = {j.name for j in driven}
+    weld = [j.name for j in tree.joints if j.type in MOVABLE and j.name not in driven_names]
+    text, with_friction = edited_text(raw, path.parent, weld)
+    if with_friction:
+        LOG.warning(
+            "%s: Drake does not model the friction= attribute of %d joints (%s); ignored (Coulomb friction is "
+            "the opt-in fault faults.coulomb_Nm)",
+            path.name,
+            len(with_friction),
+            ", ".join(with_friction),
+        )
+    n = len(driven)
+    rho = np.asarray(rotor_inertia, dtype=float)
+    rho = np.full(n, float(rho)) if rho.ndim == 0 else rho
+    if rho.shape != (n,) or not np.all(np.isfinite(rho)) or np.any(rho < 0):
+        raise RobotConfigError(
+            f"robot.rotor_inertia: expected one value >= 0 kg m^2 or {n} (one per driven joint), got {rotor_inertia!r}"
+        )
+    parser = Parser(plant)
+    pm = package_map()
+    for pkg in pm.GetPackageNames():
+        if not parser.package_map().Contains(pkg):
+            parser.package_map().Add(pkg, pm.GetPath(pkg))
+    parser.SetAutoRenaming(True)
+    (instance,) = parser.AddModelsFromString(text, "urdf")
+    if tree.root != "world":
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(tree.root, instance))
+    efforts = urdf_effort_limits(text)
+    joints = []
+    for j, r in zip(driven, rho):
+        joint = plant.GetJointByName(j.name, instance)
+        act = plant.AddJointActuator(f"{j.name}_actuator", joint)
+        act.set_default_rotor_inertia(float(r))
+        act.set_default_gear_ratio(1.0)
+        joints.append(joint)
+    lower = np.array([j.position_lower_limits()[0] for j in joints])
+    upper = np.array([j.position_upper_limits()[0] for j in joints])
+    return SpatialArmModel(
+        variant=name or path.stem,
+        model_instance=instance,
+        joints=joints,
+        end_effector_frame=plant.GetFrameByName(end_effector_frame, instance),
+        p_EP=np.asarray(p_EP, dtype=float).reshape(3),
+        task_axes=tuple(int(a) for a in task_axes),
+        q_lower=lower,
+        q_upper=upper,
+        q0=np.zeros(0),
+        effort_limits=np.array([efforts.get(j.name(), np.inf) for j in joints]),
+        viscous_friction=np.array([j.default_damping() for j in joints]),
+        rotor_inertia=rho,
+        gear_ratio=np.ones(n),
+    )
+
+
+def q0_candidates(urdf: str | Path, arm: SpatialArmModel) -> list[tuple[np.ndarray, str]]:
+    """The SRDF's named states (complete for the driven joints) then the middle of the
+    joint limits (infinite limits count as +-pi), as ``(q, source)``."""
+    names = [j.name() for j in arm.joints]
+    out = []
+    for state, values in srdf_states(resolve_urdf(urdf)):
+        if all(nm in values for nm in names):
+            out.append((np.array([values[nm] for nm in names]), f"SRDF state '{state}'"))
+    lo = np.where(np.isfinite(arm.q_lower), arm.q_lower, -np.pi)
+    hi = np.where(np.isfinite(arm.q_upper), arm.q_upper, np.pi)
+    out.append((0.5 * (lo + hi), "the middle of the joint limits"))
+    return out
