@@ -23,6 +23,10 @@ parsing (the file itself is not modified), and why:
   (fingers, grippers).
 - Relative mesh file names are made absolute (the text is parsed from a string, which has
   no folder of its own).
+- ``.stl`` visual meshes, which Drake's Meshcat does not show (it takes ``.obj``, ``.gltf``
+  and ``.dae``), are converted once to ``.obj`` with ``trimesh`` into a cache folder
+  (:func:`mesh_cache_dir`) and the visual refers to the converted file; without ``trimesh``
+  they are kept (the arm then has no visual in Meshcat, which Drake reports).
 - A base link that the file does not attach to ``world`` is welded to the world origin
   (a fixed base).
 
@@ -43,6 +47,7 @@ singular pose of many arms).
 from __future__ import annotations
 
 import logging
+import os
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -190,9 +195,63 @@ def _set_joint_type(text: str, name: str, new_type: str) -> str:
 def _absolute_meshes(text: str, folder: Path) -> str:
     def repl(m):
         name = m.group(2)
-        if "://" in name or Path(name).is_absolute():
+        if "://" in name:
             return m.group(0)
-        return f"{m.group(1)}{(folder / name).resolve()}{m.group(3)}"
+        return f"{m.group(1)}file://{(folder / name).resolve()}{m.group(3)}"  # a string has no folder
+
+    return re.sub(r'(<mesh\b[^>]*\bfilename=")([^"]+)(")', repl, text)
+
+
+def mesh_cache_dir() -> Path:
+    """Where converted meshes are kept: ``$SAFL_CACHE_DIR/meshes``, else
+    ``$XDG_CACHE_HOME/safl/meshes``, else ``~/.cache/safl/meshes``."""
+
+    base = os.environ.get("SAFL_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "safl"
+    )
+    return Path(base) / "meshes"
+
+
+def stl_as_obj(stl: Path) -> Path | None:
+    """``stl`` converted to Wavefront ``.obj`` (cached by the file's path, size and time);
+    ``None`` without ``trimesh`` or when the file cannot be read."""
+    try:
+        import trimesh
+    except ImportError:
+        return None
+    import hashlib
+
+    st = stl.stat()
+    key = hashlib.sha1(f"{stl.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode()).hexdigest()[:16]
+    out = mesh_cache_dir() / f"{stl.stem}-{key}.obj"
+    if not out.is_file():
+        try:
+            mesh = trimesh.load(str(stl), force="mesh")
+        except Exception:  # noqa: BLE001 - an unreadable mesh only costs the picture
+            return None
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f"{out.name}.{os.getpid()}.part")
+        mesh.export(str(tmp), file_type="obj")
+        tmp.replace(out)  # atomic: parallel loads never read a half-written file
+    return out
+
+
+def _visual_stl_to_obj(text: str, pm: PackageMap) -> str:
+    def repl(m):
+        name = m.group(2)
+        if not name.lower().endswith(".stl"):
+            return m.group(0)
+        if name.startswith("package://"):
+            pkg, _, rel = name[len("package://") :].partition("/")
+            if not pm.Contains(pkg):
+                return m.group(0)
+            path = Path(pm.GetPath(pkg)) / rel
+        elif name.startswith("file://"):
+            path = Path(name[len("file://") :])
+        else:
+            return m.group(0)
+        obj = stl_as_obj(path) if path.is_file() else None
+        return m.group(0) if obj is None else f"{m.group(1)}file://{obj}{m.group(3)}"
 
     return re.sub(r'(<mesh\b[^>]*\bfilename=")([^"]+)(")', repl, text)
 
@@ -214,7 +273,7 @@ def edited_text(text: str, folder: Path, weld: Sequence[str]) -> tuple[str, list
     text = re.sub(r'(<dynamics\b[^>]*?)\s+friction="[^"]*"', r"\1", text)
     for name in weld:
         text = _set_joint_type(text, name, "fixed")
-    return _absolute_meshes(text, folder), with_friction
+    return _visual_stl_to_obj(_absolute_meshes(text, folder), package_map()), with_friction
 
 
 # ------------------------------------------------------------------ named states

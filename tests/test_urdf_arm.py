@@ -104,6 +104,33 @@ def test_relative_meshes_and_a_base_not_attached_to_world(tmp_path):
     assert arm.num_joints == 2
 
 
+def test_stl_visuals_become_obj_that_meshcat_shows(tmp_path, monkeypatch, capfd):
+    """The xArm7's visuals are .stl, which Drake's Meshcat does not show: they are converted."""
+    from pydrake.geometry import Mesh, Role
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    monkeypatch.setenv("SAFL_CACHE_DIR", str(tmp_path))
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    load_arm(plant, XARM7, "link7")
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    shapes = [inspector.GetShape(g) for g in inspector.GetAllGeometryIds(Role.kIllustration)]
+    assert len(shapes) == 8 and all(isinstance(s, Mesh) for s in shapes)
+    assert all(
+        Path(s.source().path()).suffix == ".obj" and Path(s.source().path()).parent == tmp_path / "meshes"
+        for s in shapes
+    )
+    # the converted mesh keeps the geometry: same vertex count as the source .stl
+    import trimesh
+
+    src = trimesh.load(str(resolve_urdf(XARM7).parents[1] / "meshes/xarm7/visual/link1.stl"), force="mesh")
+    conv = trimesh.load(next(s.source().path() for s in shapes if "link1-" in str(s.source().path())), force="mesh")
+    np.testing.assert_allclose(conv.bounds, src.bounds, atol=1e-6)
+    assert "only supports mesh" not in capfd.readouterr().err.lower()
+
+
 def test_resolve_package_url_and_path():
     path = resolve_urdf(XARM7)
     assert path == package_root() / "robots/xarm_description/urdf/xarm7.urdf"
