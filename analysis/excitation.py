@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 from safl.analysis.simulation import SimulationResult
-from safl.models.robot import VARIANTS, make_robot_plant
+from safl.models.robot import PlanarArmModel, make_robot_plant
 from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
 from safl.systems.uncertain import planar_chain_from_plant
 
@@ -61,7 +61,7 @@ def _chain_and_lengths(variant: str):
     :func:`safl.systems.uncertain.make_uncertain_law` builds it) and the model's true
     ``Phi_J`` (analysis only: the controller never sees it)."""
     plant, arm = make_robot_plant(variant)
-    if variant in VARIANTS:
+    if isinstance(arm, PlanarArmModel):
         chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         return chain, np.asarray(arm.link_lengths, dtype=float)
     chain = serial_chain_from_plant(

@@ -23,7 +23,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-from safl.models.arms import ARMS
+from safl.models.robot import add_robot
 from safl.systems.closed_loop import connect_task_space_controller
 from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig
 from safl.systems.factory import ControllerOptions, make_task_space_controller
@@ -64,7 +64,7 @@ def k_r_gains(plant, arm, rule: str) -> np.ndarray:
 def build(variant: str, law: str, controller: str, k_r_rule: str, k_s: float):
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
-    arm = ARMS[variant](plant)
+    arm = add_robot(plant, variant)
     plant.Finalize()
     K_r = k_r_gains(plant, arm, k_r_rule)
     config = AflConfig(K_r=K_r.tolist(), alpha=[ALPHA] * 3, rules_per_input=[RULES] * 3)

@@ -1,6 +1,8 @@
 """Spatial robot arms from the ``example-robot-data`` package as Drake ``MultibodyPlant`` models.
 
-Three variants (the registry :data:`ARMS`, keyed by the scenario's ``robot.variant``):
+Three entries of the robot registry (:mod:`safl.models.robot`, keyed by the scenario's
+``robot.variant``), each added by :func:`add_urdf_arm`, the helper a user's URDF arm can
+use too (docs/extending.md):
 
 - ``"panda"``: Franka Emika Panda, 7 revolute arm joints, fingers welded (closed); task
   point = the flange (origin of ``panda_link8``, 0.107 m beyond joint 7 along its axis).
@@ -56,12 +58,13 @@ import re
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import Frame, Joint, ModelInstanceIndex
+from pydrake.multibody.tree import Joint, ModelInstanceIndex
+from safl.models.robot import ArmModel, RobotSpec, add_robot, make_robot_plant, register_robot
 
 #: package name used in the URDFs' ``package://`` URIs
 PACKAGE = "example-robot-data"
@@ -106,43 +109,23 @@ PANDA_Q0 = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)  # 
 UR5_Q0 = (0.0, -1.2, 1.6, -1.97, -np.pi / 2, 0.0)  # elbow bent, tool pointing down
 
 
-@dataclass
-class SpatialArmModel:
-    """What a spatial-arm loader returns.
+@dataclass(kw_only=True)
+class SpatialArmModel(ArmModel):
+    """What a spatial-arm builder returns: an :class:`~safl.models.robot.ArmModel` (``variant``,
+    ``model_instance``, ``joints``, ``end_effector_frame``, ``p_EP``, ``task_axes``, ``q0``,
+    ``q_lower``, ``q_upper``) with its drive data.
 
     Attributes:
-        variant: registry name (``"panda"``, ``"ur5"``, ``"ur5-wrist-locked"``).
-        model_instance: the arm's model instance in the plant.
-        joints: the driven revolute joints, base to tip (torque order), ``n`` of them.
-        end_effector_frame: frame ``E`` carrying the task point.
-        p_EP: the task point in ``E`` [m], shape ``(3,)``.
-        task_axes: world axes of the task coordinates (``(0, 1, 2)``: 3-D position).
-        q_lower, q_upper: joint position limits from the URDF [rad], shape ``(n,)``.
-        q0: nominal initial configuration [rad], shape ``(n,)``.
         effort_limits: URDF effort limits [N m], shape ``(n,)`` (not enforced by the plant).
         viscous_friction: joint damping set on the plant [N m s/rad], shape ``(n,)``.
         rotor_inertia: actuator rotor inertias [kg m^2], shape ``(n,)``.
         gear_ratio: actuator gear ratios, shape ``(n,)``.
     """
 
-    variant: str
-    model_instance: ModelInstanceIndex
-    joints: list[Joint]
-    end_effector_frame: Frame
-    p_EP: np.ndarray
-    task_axes: tuple[int, ...]
-    q_lower: np.ndarray
-    q_upper: np.ndarray
-    q0: np.ndarray
-    effort_limits: np.ndarray
-    viscous_friction: np.ndarray
-    rotor_inertia: np.ndarray
+    effort_limits: np.ndarray = field(default_factory=lambda: np.array([]))
+    viscous_friction: np.ndarray = field(default_factory=lambda: np.array([]))
+    rotor_inertia: np.ndarray = field(default_factory=lambda: np.array([]))
     gear_ratio: np.ndarray = field(default_factory=lambda: np.array([]))
-
-    @property
-    def num_joints(self) -> int:
-        """Number of driven joints ``n``."""
-        return len(self.joints)
 
     def reflected_inertia(self) -> np.ndarray:
         """``rho G^2`` per driven joint [kg m^2] (added to the diagonal of ``M``)."""
@@ -190,7 +173,7 @@ def edited_urdf(path: Path, fixed_joints: Sequence[str] = ()) -> str:
     return text
 
 
-def _add_model(plant: MultibodyPlant, relative: str, fixed_joints: Sequence[str]) -> tuple[ModelInstanceIndex, dict]:
+def _add_model(plant: MultibodyPlant, urdf: str, fixed_joints: Sequence[str]) -> tuple[ModelInstanceIndex, dict]:
     if not isinstance(plant, MultibodyPlant):
         raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
     if plant.is_finalized():
@@ -199,7 +182,8 @@ def _add_model(plant: MultibodyPlant, relative: str, fixed_joints: Sequence[str]
     parser = Parser(plant)
     if not parser.package_map().Contains(PACKAGE):
         parser.package_map().Add(PACKAGE, str(root))
-    text = edited_urdf(root / "robots" / relative, fixed_joints)
+    path = Path(urdf) if Path(urdf).is_absolute() else root / "robots" / urdf
+    text = edited_urdf(path, fixed_joints)
     (instance,) = parser.AddModelsFromString(text, "urdf")
     return instance, urdf_effort_limits(text)
 
@@ -211,17 +195,18 @@ def _drive(
     names: Sequence[str],
     viscous: Sequence[float],
     rotor: Sequence[float],
+    gear_ratio: float = GEAR_RATIO,
 ) -> tuple[list[Joint], np.ndarray]:
     """Adds one actuator per joint (rotor inertia, gear ratio) and sets the joint damping;
     returns the joints and their URDF effort limits."""
     joints, efforts = [], []
     for name, b, rho in zip(names, viscous, rotor):
         j = plant.GetJointByName(name, instance)
-        efforts.append(effort_limits[name])
+        efforts.append(effort_limits.get(name, np.inf))
         j.set_default_damping(float(b))
         act = plant.AddJointActuator(f"{name}_actuator", j)
         act.set_default_rotor_inertia(float(rho))
-        act.set_default_gear_ratio(GEAR_RATIO)
+        act.set_default_gear_ratio(gear_ratio)
         joints.append(j)
     return joints, np.array(efforts)
 
@@ -237,102 +222,160 @@ def urdf_effort_limits(text: str) -> dict[str, float]:
     return out
 
 
-def _model(variant, plant, instance, joints, efforts, frame_name, p_EP, q0, viscous, rotor) -> SpatialArmModel:
-    lower = np.array([j.position_lower_limits()[0] for j in joints])
-    upper = np.array([j.position_upper_limits()[0] for j in joints])
-    q0 = np.asarray(q0, dtype=float)
-    if not np.all((q0 > lower) & (q0 < upper)):
-        raise AssertionError(f"{variant}: nominal q0 {q0} outside the limits")  # a bug here, not a user error
+def add_urdf_arm(
+    plant: MultibodyPlant,
+    *,
+    urdf: str,
+    joints: Sequence[str],
+    end_effector_frame: str,
+    q0: Sequence[float],
+    viscous_friction: Sequence[float],
+    rotor_inertia: Sequence[float],
+    gear_ratio: float = GEAR_RATIO,
+    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
+    fixed_joints: Sequence[str] = (),
+    base_frame: str | None = None,
+    variant: str = "",
+) -> SpatialArmModel:
+    """Adds a serial arm from a URDF to an un-finalized ``plant`` the way the built-in spatial
+    arms are added (the edits of :func:`edited_urdf`, one actuator per driven joint with
+    rotor inertia and gear ratio, joint damping) and returns its :class:`SpatialArmModel`
+    (task: the 3-D position of ``p_EP`` in ``end_effector_frame``).
+
+    Args:
+        urdf: path of the URDF relative to ``example-robot-data``'s ``robots/`` folder (e.g.
+            ``"ur_description/urdf/ur5_joint_limited_robot.urdf"``), or an absolute path;
+            ``package://example-robot-data/`` URIs inside it resolve either way.
+        joints: names of the driven revolute joints, base to tip.
+        end_effector_frame: name of the frame ``E`` carrying the task point.
+        q0: nominal configuration [rad], one entry per driven joint.
+        viscous_friction: joint damping [N m s/rad], one entry per driven joint.
+        rotor_inertia: rotor inertias [kg m^2], one entry per driven joint (reflected
+            ``rho G^2`` on the diagonal of ``M``; a continuous plant without it is stiff).
+        gear_ratio: gear ratio of every drive.
+        p_EP: the task point in ``E`` [m].
+        fixed_joints: joints welded at position 0 (e.g. fingers, a locked wrist).
+        base_frame: a frame welded to the world origin (``None``: the URDF's own root, e.g. a
+            ``world`` link).
+        variant: registry name recorded in the model.
+
+    Raises:
+        ValueError: lengths that do not match ``joints``; a joint or frame not in the file.
+    """
+    n = len(joints)
+    for name, v in (("q0", q0), ("viscous_friction", viscous_friction), ("rotor_inertia", rotor_inertia)):
+        if len(v) != n:
+            raise ValueError(f"{name}: expected {n} entries (one per driven joint), got {len(v)}")
+    instance, efforts = _add_model(plant, urdf, tuple(fixed_joints))
+    if base_frame is not None:
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base_frame, instance))
+    driven, efforts = _drive(plant, instance, efforts, joints, viscous_friction, rotor_inertia, gear_ratio)
     return SpatialArmModel(
         variant=variant,
         model_instance=instance,
-        joints=joints,
-        end_effector_frame=plant.GetFrameByName(frame_name, instance),
+        joints=driven,
+        end_effector_frame=plant.GetFrameByName(end_effector_frame, instance),
         p_EP=np.asarray(p_EP, dtype=float),
         task_axes=(0, 1, 2),
-        q_lower=lower,
-        q_upper=upper,
-        q0=q0,
+        q_lower=np.array([j.position_lower_limits()[0] for j in driven]),
+        q_upper=np.array([j.position_upper_limits()[0] for j in driven]),
+        q0=np.asarray(q0, dtype=float),
         effort_limits=efforts,
-        viscous_friction=np.asarray(viscous, dtype=float),
-        rotor_inertia=np.asarray(rotor, dtype=float),
-        gear_ratio=np.full(len(joints), GEAR_RATIO),
+        viscous_friction=np.asarray(viscous_friction, dtype=float),
+        rotor_inertia=np.asarray(rotor_inertia, dtype=float),
+        gear_ratio=np.full(n, float(gear_ratio)),
     )
+
+
+_UR5_URDF = "ur_description/urdf/ur5_joint_limited_robot.urdf"
+_LARGE, _WRIST = ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST
 
 
 def add_panda(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the Franka Panda (base ``panda_link0`` welded to the world origin, fingers welded)
     to an un-finalized ``plant``; task point = flange (origin of ``panda_link8``)."""
-    instance, efforts = _add_model(
-        plant, "panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2")
+    return add_urdf_arm(
+        plant,
+        urdf="panda_description/urdf/panda.urdf",
+        joints=PANDA_JOINTS,
+        end_effector_frame="panda_link8",
+        q0=PANDA_Q0,
+        viscous_friction=PANDA_VISCOUS,
+        rotor_inertia=[_LARGE] * 4 + [_WRIST] * 3,
+        fixed_joints=("panda_finger_joint1", "panda_finger_joint2"),
+        base_frame="panda_link0",
+        variant="panda",
     )
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", instance))
-    rotor = [ROTOR_INERTIA_LARGE] * 4 + [ROTOR_INERTIA_WRIST] * 3
-    joints, efforts = _drive(plant, instance, efforts, PANDA_JOINTS, PANDA_VISCOUS, rotor)
-    return _model("panda", plant, instance, joints, efforts, "panda_link8", np.zeros(3), PANDA_Q0, PANDA_VISCOUS, rotor)
 
 
 def add_ur5(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the UR5 (``ur5_joint_limited_robot.urdf``: limits +-pi; ``base_link`` at the world
     origin) to an un-finalized ``plant``; task point = origin of ``tool0``."""
-    instance, efforts = _add_model(plant, "ur_description/urdf/ur5_joint_limited_robot.urdf", ())
-    rotor = [ROTOR_INERTIA_LARGE] * 3 + [ROTOR_INERTIA_WRIST] * 3
-    joints, efforts = _drive(plant, instance, efforts, UR5_JOINTS, UR5_VISCOUS, rotor)
-    return _model("ur5", plant, instance, joints, efforts, "tool0", np.zeros(3), UR5_Q0, UR5_VISCOUS, rotor)
+    return add_urdf_arm(
+        plant,
+        urdf=_UR5_URDF,
+        joints=UR5_JOINTS,
+        end_effector_frame="tool0",
+        q0=UR5_Q0,
+        viscous_friction=UR5_VISCOUS,
+        rotor_inertia=[_LARGE] * 3 + [_WRIST] * 3,
+        variant="ur5",
+    )
 
 
 def add_ur5_wrist_locked(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the UR5 with wrist joints 1-3 welded at 0 rad; 3 driven joints; task point = the
     wrist centre (origin of ``wrist_2_link``, on the wrist-1 and wrist-2 axes)."""
-    instance, efforts = _add_model(plant, "ur_description/urdf/ur5_joint_limited_robot.urdf", UR5_JOINTS[3:])
-    rotor = [ROTOR_INERTIA_LARGE] * 3
-    joints, efforts = _drive(plant, instance, efforts, UR5_JOINTS[:3], UR5_VISCOUS[:3], rotor)
-    return _model(
-        "ur5-wrist-locked",
+    return add_urdf_arm(
         plant,
-        instance,
-        joints,
-        efforts,
-        "wrist_2_link",
-        np.zeros(3),
-        UR5_Q0[:3],
-        UR5_VISCOUS[:3],
-        rotor,
+        urdf=_UR5_URDF,
+        joints=UR5_JOINTS[:3],
+        end_effector_frame="wrist_2_link",
+        q0=UR5_Q0[:3],
+        viscous_friction=UR5_VISCOUS[:3],
+        rotor_inertia=[_LARGE] * 3,
+        fixed_joints=UR5_JOINTS[3:],
+        variant="ur5-wrist-locked",
     )
 
 
-#: variant name -> loader(plant) for the scenario field ``robot.variant``
-ARMS: dict[str, Callable[[MultibodyPlant], SpatialArmModel]] = {
-    "panda": add_panda,
-    "ur5": add_ur5,
-    "ur5-wrist-locked": add_ur5_wrist_locked,
-}
-
-
-#: variant name -> (driven joints n, task coordinates m), known without loading the model
-ARM_SIZES: dict[str, tuple[int, int]] = {
-    "panda": (len(PANDA_JOINTS), 3),
-    "ur5": (len(UR5_JOINTS), 3),
-    "ur5-wrist-locked": (3, 3),
-}
-
-
 def add_arm(plant: MultibodyPlant, variant: str) -> SpatialArmModel:
-    """Adds the arm ``variant`` (a key of :data:`ARMS`) to an un-finalized ``plant``.
+    """Adds the registered robot ``variant`` to an un-finalized ``plant``
+    (:func:`safl.models.robot.add_robot`).
 
     Raises:
-        ValueError: unknown ``variant`` (the message lists the valid names).
+        ValueError: unknown ``variant`` (the message lists the registered names).
     """
-    if variant not in ARMS:
-        raise ValueError(f"robot.variant: expected one of {sorted(ARMS)}, got {variant!r}")
-    return ARMS[variant](plant)
+    return add_robot(plant, variant)
 
 
 def make_arm_plant(variant: str, time_step: float = 0.0) -> tuple[MultibodyPlant, SpatialArmModel]:
     """A finalized stand-alone plant holding only the arm (for analysis and tests)."""
-    if variant not in ARMS:
-        raise ValueError(f"robot.variant: expected one of {sorted(ARMS)}, got {variant!r}")
-    plant = MultibodyPlant(time_step)
-    arm = ARMS[variant](plant)
-    plant.Finalize()
-    return plant, arm
+    return make_robot_plant(variant, time_step)
+
+
+# ------------------------------------------------------------------ registry entries
+register_robot(
+    RobotSpec(
+        name="panda",
+        build=add_panda,
+        q0=PANDA_Q0,
+        description="Franka Emika Panda (example-robot-data), 7 joints, task: 3-D position of the flange",
+    )
+)
+register_robot(
+    RobotSpec(
+        name="ur5",
+        build=add_ur5,
+        q0=UR5_Q0,
+        description="Universal Robots UR5 (example-robot-data), 6 joints, task: 3-D position of tool0",
+    )
+)
+register_robot(
+    RobotSpec(
+        name="ur5-wrist-locked",
+        build=add_ur5_wrist_locked,
+        q0=UR5_Q0[:3],
+        description="the UR5 with its wrist welded, 3 joints, task: 3-D position of the wrist centre",
+    )
+)

@@ -58,10 +58,9 @@ MAX_GAIN = 1.0e4  # K_r, alpha, adaptation gains, leakages, k_s, Gamma_J
 #: hard limits
 #: largest accepted divergence guard max_task_error_m [m]
 MAX_TASK_ERROR_M = 10.0
-#: driven joints of each planar robot variant (every variant, spatial arms included:
-#: :func:`safl.models.robot.robot_sizes`)
-NUM_JOINTS = {"2dof": 2, "3dof": 3}
-NUM_TASK = 2  # the planar arms' task coordinates (x, z); eq. (50) is 2-D
+#: coordinates of the paper's trajectory (50) ``trajectory.x0`` (the sizes of every robot
+#: come from the registry, :func:`safl.models.robot.robot_sizes`)
+NUM_TASK = 2
 NUM_SIGNALS = 5  # chi = [x, xdot, x_d, xdot_d, xddot_d]
 
 

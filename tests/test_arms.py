@@ -87,7 +87,7 @@ def position_in(plant, ctx, frame, p, base):
 
 @pytest.fixture(scope="module")
 def loaded():
-    return {v: arms.make_arm_plant(v) for v in arms.ARMS}
+    return {v: arms.make_arm_plant(v) for v in ("panda", "ur5", "ur5-wrist-locked")}
 
 
 def test_panda_flange_matches_franka_modified_dh(loaded, rng):

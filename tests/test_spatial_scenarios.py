@@ -23,7 +23,9 @@ SPATIAL = {
 def test_registry_holds_planar_and_spatial_variants():
     assert robot_variants() == ["2dof", "3dof", "panda", "ur5", "ur5-wrist-locked"]
     assert [robot_sizes(v) for v in robot_variants()] == [(2, 2), (3, 2), (7, 3), (6, 3), (3, 3)]
-    with pytest.raises(ValueError, match=r"robot.variant: expected one of .*'panda'"):
+    with pytest.raises(
+        ValueError, match=r"^robot.variant: expected one of 2dof, 3dof, panda, ur5, ur5-wrist-locked, got 'kuka'$"
+    ):
         robot_sizes("kuka")
 
 
