@@ -208,14 +208,15 @@ def case_for_scenario(
     ``gains``, ``kinematic`` and ``subtask`` override the scenario's (the analysis' *assumed*
     design); ``phi_update_sign = -1`` assumes the flipped (43)."""
     gains = scenario.gains if gains is None else gains
-    kinematic = scenario.kinematic_adaptation if kinematic is None else kinematic
-    subtask = scenario.subtask if subtask is None else subtask
-    g = subtask_function(subtask, model) if scenario.law == "redundant" else None
+    law = scenario.law
+    kinematic = getattr(law, "kinematic_adaptation", None) if kinematic is None else kinematic
+    subtask = getattr(law, "subtask", None) if subtask is None else subtask
+    g = subtask_function(subtask, model) if law.name == "redundant" else None
     return Case(
         model,
         gains.alpha,
-        scenario.law,
-        kinematic=kinematic if scenario.law == "uncertain" else None,
+        law.name,
+        kinematic=kinematic if law.name == "uncertain" else None,
         subtask_g=g,
         true_lengths=model.arm.link_lengths,
         phi_update_sign=phi_update_sign,

@@ -115,8 +115,8 @@ def excitation_measure(res: SimulationResult) -> float:
 def link_length_estimates(res: SimulationResult) -> np.ndarray:
     """``Phi_hat_J(t)`` [m], shape ``(num_samples, s)``: the last ``s`` columns of the
     controller's estimate vector (``[compensator state; law state]``)."""
-    if res.scenario.law != "uncertain":
-        raise ValueError(f"res: link-length estimates exist only for law 'uncertain', got {res.scenario.law!r}")
+    if res.scenario.law.name != "uncertain":
+        raise ValueError(f"res: link-length estimates exist only for law 'uncertain', got {res.scenario.law.name!r}")
     s = res.q.shape[1]
     if res.estimates.shape[1] < s:
         raise ValueError(f"res.estimates: expected at least {s} columns (Phi_hat_J), got {res.estimates.shape[1]}")
@@ -197,8 +197,8 @@ def excitation_metrics(res: SimulationResult) -> dict:
     - ``predicted_convergence_exponent``: ``min(Gamma_J) lambda_min / max(alpha)`` (``None``
       without link-length state).
     """
-    if res.scenario.law != "uncertain":
-        raise ValueError(f"res: excitation metrics are for law 'uncertain', got {res.scenario.law!r}")
+    if res.scenario.law.name != "uncertain":
+        raise ValueError(f"res: excitation metrics are for law 'uncertain', got {res.scenario.law.name!r}")
     if len(res.t) < 2:  # e.g. a run interrupted at its first step: nothing to integrate
         return {key: None for key in METRIC_KEYS}
     G = excitation_gramian(res)
@@ -209,7 +209,7 @@ def excitation_metrics(res: SimulationResult) -> dict:
         "excitation_eigs": [float(v) for v in eig],
         "link_length_error_final": link_length_error_final(res) if has_state else None,
         "predicted_convergence_exponent": (
-            predicted_convergence_exponent(res.scenario.kinematic_adaptation.Gamma_J, res.scenario.gains.alpha, G)
+            predicted_convergence_exponent(res.scenario.law.kinematic_adaptation.Gamma_J, res.scenario.gains.alpha, G)
             if has_state
             else None
         ),
@@ -235,7 +235,7 @@ def fig6_caption(res: SimulationResult) -> str:
     return (
         f"Fig. 6 ({s.name}, {s.controller}, seed {s.seed}): link-length estimates l_hat_k(t) (solid) against "
         f"the true lengths (dashed) over {res.t[-1]:g} s of {path}, "
-        f"Gamma_J = diag{tuple(s.kinematic_adaptation.Gamma_J)}. "
+        f"Gamma_J = diag{tuple(s.law.kinematic_adaptation.Gamma_J)}. "
         f"Measured excitation lambda_min(int W_J^T W_J dt) = {m['excitation_lambda_min']:.3g} rad^2/s, "
         f"predicted contraction exponent min(Gamma_J) lambda_min / max(alpha) = "
         f"{m['predicted_convergence_exponent']:.3g}; at the end l_hat = ({', '.join(f'{v:.4f}' for v in est)}) m "

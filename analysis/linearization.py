@@ -65,11 +65,7 @@ def linearization_diagram(scenario: Scenario):
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     arm = add_planar_arm(plant, scenario.robot.variant)
     plant.Finalize()
-    options = ControllerOptions(
-        subtask=scenario.subtask,
-        kinematic_adaptation=scenario.kinematic_adaptation,
-        reference_trajectory=make_trajectory(scenario.trajectory),
-    )
+    options = ControllerOptions(reference_trajectory=make_trajectory(scenario.trajectory))  # law options: scenario.law
     ctrl = builder.AddSystem(
         make_task_space_controller(
             plant,

@@ -197,7 +197,7 @@ def analyse_run(
     _require_ideal_simulation(sc)
     loop = result.closed_loop
     model = model or PlantModel(loop.plant, loop.arm)
-    design = design or AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation)
+    design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc.law, "kinematic_adaptation", None))
     g = design.gains
     for name in ("Gamma_w", "Gamma_delta", "Gamma_p"):
         if not getattr(g, name) > 0:
@@ -208,7 +208,7 @@ def analyse_run(
         fit, net, _ = ideal_parameters(sc, model, gains=g)
     else:
         net = FuzzyNetwork(g.rules_per_input, g.input_scaling or None)
-    law = sc.law
+    law = sc.law.name
     scen = copy.copy(sc)
     case = _case(scen, model, design)
     probe = _DiagramProbe(loop)

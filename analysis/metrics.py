@@ -105,9 +105,9 @@ def subtask_series(scenario, q: np.ndarray, kin: EndEffectorKinematics | None = 
     """``(y_s (N,), psi (N,))`` of the redundant law's subtask along logged joint positions
     ``q (N, n)`` [rad], with the controller's objective and ``c_s`` (61)."""
     kin = scenario_kinematics(scenario) if kin is None else kin
-    objective = make_objective(scenario.subtask.objective, kin)
+    objective = make_objective(scenario.law.subtask.objective, kin)
     psi = np.array([objective.value(qk) for qk in np.asarray(q, float)])
-    y_s = np.exp(-float(scenario.subtask.c_s) * psi)  # (61)
+    y_s = np.exp(-float(scenario.law.subtask.c_s) * psi)  # (61)
     return y_s, psi
 
 
@@ -130,7 +130,7 @@ def _min_joint_limit_margin(res: SimulationResult) -> float | None:
 
 def _redundant_metrics(res: SimulationResult) -> dict:
     y_s, psi = subtask_series(res.scenario, res.q)
-    st = res.scenario.subtask
+    st = res.scenario.law.subtask
     return {
         "subtask_objective": st.objective,
         "k_s": float(st.k_s),
@@ -159,7 +159,7 @@ def compute_metrics(res: SimulationResult) -> dict:
     out = {
         "scenario": sc.name,
         "controller": sc.controller,
-        "law": sc.law,
+        "law": sc.law.name,
         "seed": int(sc.seed),
         "int_e2": float(res.int_e2),
         "int_tau2": float(res.int_tau2),
@@ -186,10 +186,10 @@ def compute_metrics(res: SimulationResult) -> dict:
         "derivative_evaluations": int(res.derivative_evaluations),
         "num_samples": int(len(res.t)),
     }
-    if sc.law == "redundant":  # Appendix A subtask signals, from the logged q
+    if sc.law.name == "redundant":  # Appendix A subtask signals, from the logged q
         out.update(_redundant_metrics(res))
-    if sc.law == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
+    if sc.law.name == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)
         out.update(_uncertain_metrics(res))
-    if sc.law == "uncertain":  # excitation lambda_min(int W_J^T W_J dt), link_length_error_final
+    if sc.law.name == "uncertain":  # excitation lambda_min(int W_J^T W_J dt), link_length_error_final
         out.update(excitation_metrics(res))
     return json_safe(out)

@@ -345,7 +345,7 @@ def run_study(
     summary.update(
         scenario=scenario.name,
         controller=scenario.controller,
-        law=scenario.law,
+        law=scenario.law.name,
         duration_s=scenario.duration_s,
         vary=study["vary"],
         drake_version=drake_version(),

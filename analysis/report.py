@@ -59,13 +59,13 @@ def write_run_outputs(
         plots.torque_figure(res.t, res.tau, f"Control input torque, {tag}"), out_dir / f"{prefix}torque.png"
     )
     paths["membership"] = plots.save(plots.membership_figure(), out_dir / f"{prefix}membership_function.png")
-    if s.law == "redundant":  # y_s(t), psi(q(t)) of Appendix A
+    if s.law.name == "redundant":  # y_s(t), psi(q(t)) of Appendix A
         y_s, psi = subtask_series(s, res.q)
-        st = s.subtask
+        st = s.law.subtask
         fy, fp = plots.subtask_figures(res.t, y_s, psi, f"{s.name}: {st.objective}, k_s = {st.k_s:g}, c_s = {st.c_s:g}")
         paths["subtask_y_s"] = plots.save(fy, out_dir / f"{prefix}subtask_y_s.png")
         paths["subtask_psi"] = plots.save(fp, out_dir / f"{prefix}subtask_psi.png")
-    if s.law == "uncertain" and res.estimates.shape[1]:  # Fig. 6 (computed-torque has no estimates)
+    if s.law.name == "uncertain" and res.estimates.shape[1]:  # Fig. 6 (computed-torque has no estimates)
         fig = plots.link_lengths_figure(
             res.t, link_length_estimates(res), true_link_lengths(res), f"Estimates of link lengths, {tag}"
         )

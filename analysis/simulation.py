@@ -125,11 +125,7 @@ def build_closed_loop(
     q0, _ = initial_state(scenario, arm)
     trajectory = make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
     if controller_factory is None:
-        options = ControllerOptions(
-            subtask=scenario.subtask,
-            kinematic_adaptation=scenario.kinematic_adaptation,
-            reference_trajectory=trajectory,
-        )
+        options = ControllerOptions(reference_trajectory=trajectory)  # the law's own options: scenario.law
         controller = make_task_space_controller(
             plant,
             arm.joints,
@@ -557,7 +553,7 @@ def simulate(
         interrupted = True
     except RuntimeError as err:
         raise SimulationDivergedError(
-            f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): {err}"
+            f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law.name}): {err}"
         ) from err
     finally:
         if guard is not None:

@@ -118,7 +118,7 @@ def a_priori_constants(
             point of the ``e_bar``-tube around the path (kept if it converged inside the
             box with ``sigma_min(J) >= min_sigma_J``).
         seed: seed of the sample.
-        k_s: overrides ``scenario.subtask.k_s`` (e.g. for a gain sweep).
+        k_s: overrides ``scenario.law.subtask.k_s`` (e.g. for a gain sweep).
     """
     if not (np.isfinite(e_bar) and e_bar > 0):
         raise ValueError(f"e_bar: must be a finite bound > 0 [m], got {e_bar}")
@@ -126,7 +126,7 @@ def a_priori_constants(
         raise ValueError(f"r_bar: must be a finite bound >= 0 [rad/s], got {r_bar}")
     if int(num_samples) < 1:
         raise ValueError(f"num_samples: must be >= 1, got {num_samples}")
-    sub = scenario.subtask
+    sub = scenario.law.subtask
     k_s = float(sub.k_s if k_s is None else k_s)
     c_s = float(sub.c_s)
     kin = scenario_kinematics(scenario)
@@ -204,7 +204,7 @@ def run_signals(res) -> dict:
     """Along a logged run: ``y_s``, ``|J_s N|^2`` and the forcing ``|J_s J^+ v - J_s r|`` of (63)."""
     s = res.scenario
     kin = scenario_kinematics(s)
-    objective = make_objective(s.subtask.objective, kin)
+    objective = make_objective(s.law.subtask.objective, kin)
     traj = make_trajectory(s.trajectory)
     alpha = np.asarray(s.gains.alpha, float)
     y, b2, forcing = [], [], []
@@ -212,7 +212,7 @@ def run_signals(res) -> dict:
         meas = kin.measure(np.concatenate([res.q[k], res.v[k]]))
         J_pinv, _ = pseudoinverse(meas.J)
         N = np.eye(kin.num_joints) - J_pinv @ meas.J
-        y_s, J_s, _, _ = subtask_function(objective, float(s.subtask.c_s), res.q[k], meas.J)
+        y_s, J_s, _, _ = subtask_function(objective, float(s.law.subtask.c_s), res.q[k], meas.J)
         _, xdot_d, _ = traj.evaluate(float(tk))
         v = xdot_d + alpha * res.e[k]
         y.append(y_s)

@@ -124,8 +124,8 @@ def a_priori_constants(
     p_bar = float(np.sqrt(np.sum((np.abs(p) + pc.p_max) ** 2)))
     c = 0.5 * (w_bar_F**2 / g.Gamma_w + Delta_bar**2 / g.Gamma_delta + p_bar**2 / g.Gamma_p)  # (23)
     Phi_bar = 0.0
-    if scenario.law == "uncertain":
-        kin = kinematic or scenario.kinematic_adaptation
+    if scenario.law.name == "uncertain":
+        kin = kinematic or scenario.law.kinematic_adaptation
         l_true = np.asarray(model.arm.link_lengths, float)
         Phi_bar = float(np.sqrt(np.sum(np.maximum(l_true - kin.l_min, kin.l_max - l_true) ** 2)))
         c += 0.5 * Phi_bar**2 / float(np.min(kin.Gamma_J))  # (47)
@@ -162,7 +162,7 @@ def a_priori_constants(
     mu = float(np.sqrt(gamma**2 / (4 * delta * beta)))
     ult = float(np.sqrt((lam2 * mu**2 + 2 * c) / lam1))
     return UubConstants(
-        law=scenario.law,
+        law=scenario.law.name,
         m1=inertia.m1,
         m2=inertia.m2,
         lambda1=lam1,
@@ -337,7 +337,7 @@ def check_lyapunov(
     sc = result.scenario
     loop = result.closed_loop
     model = PlantModel(loop.plant, loop.arm)
-    design = design or AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation)
+    design = design or AssumedDesign(gains=sc.gains, kinematic=getattr(sc.law, "kinematic_adaptation", None))
     # ---- a priori: model facts, fit, constants (nothing here reads the run)
     p2 = check_property_2(model)
     inertia = cached_inertia_bounds(model)
@@ -349,7 +349,7 @@ def check_lyapunov(
     bounds = check_bounds(trace, const, fit)
     report = {
         "scenario": sc.name,
-        "law": sc.law,
+        "law": sc.law.name,
         "duration_s": float(result.t[-1]),
         "property_1": inertia.as_dict(),
         "property_2": p2.as_dict(),
@@ -359,10 +359,10 @@ def check_lyapunov(
         "vdot_comparison": comp,
         "bounds": bounds,
         "lyapunov_function": {"known": "V1 (20)", "uncertain": "V2 (45)", "redundant": "V1 (20) with f of (57)"}[
-            sc.law
+            sc.law.name
         ],
     }
-    if sc.law == "redundant":
+    if sc.law.name == "redundant":
         # a priori: |e| <= min(ultimate bound, max_task_error_m) (a run that exceeds the guard aborts),
         # |r| <= the ultimate bound on |z|
         e_bar = float(min(const.ultimate_bound_z, sc.max_task_error_m))
@@ -374,7 +374,7 @@ def check_lyapunov(
             trace, sc, e_bar=e_obs, r_bar=r_obs, num_samples=subtask_samples
         )
     passed = report["property_2_passed"] and comp["passed"] and bounds["passed"]
-    if sc.law == "redundant":
+    if sc.law.name == "redundant":
         passed = passed and report["subtask_a_priori"]["passed"]
     report["passed"] = bool(passed)
     report["_trace"] = trace

@@ -145,7 +145,7 @@ def main(argv=None):
         base = load_scenario(name)
         n = len(base.robot.q0)
         m = len(base.trajectory.x0)
-        print(f"\n== scenario {name}: n = {n} joints, m = {m} task coordinates, law {base.law} ==")
+        print(f"\n== scenario {name}: n = {n} joints, m = {m} task coordinates, law {base.law.name} ==")
         print(
             f"{'Lambda':>6s} {'a':>5s} {'b':>4s} {'states':>6s} {'flops':>7s} {'kernel us':>9s} {'Gflop/s':>7s} "
             f"{'fused us':>8s} "

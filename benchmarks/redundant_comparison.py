@@ -42,7 +42,7 @@ def run(duration: float, num_samples: int) -> dict:
     base = load_scenario("redundant")
     base.duration_s = duration
     off = copy.deepcopy(base)
-    off.subtask = dataclasses.replace(base.subtask, k_s=0.0)
+    off.law = dataclasses.replace(base.law, subtask=dataclasses.replace(base.law.subtask, k_s=0.0))
     res_on, res_off = simulate(base), simulate(off)
     m_on, m_off = compute_metrics(res_on), compute_metrics(res_off)
     e_bar = float(np.linalg.norm(res_off.e, axis=1).max())

@@ -42,7 +42,7 @@ def _uncertain(controller: str, gamma: float, duration: float):
     sc = load_scenario("uncertain-jacobian")
     sc.controller = controller
     sc.duration_s = duration
-    sc.kinematic_adaptation.Gamma_J = [gamma, gamma]
+    sc.law.kinematic_adaptation.Gamma_J = [gamma, gamma]
     sc.name = f"uncertain-jacobian ({controller}, Gamma_J={gamma:g})"
     return sc
 
@@ -62,7 +62,7 @@ def cases(duration: float) -> list:
 
 def _mean_abs_WTe(res) -> float | None:
     """Time average of |W_J^T e| (eq. (51) regressor, from the logged q, qdot, e)."""
-    if res.scenario.law != "uncertain" or len(res.t) < 2:
+    if res.scenario.law.name != "uncertain" or len(res.t) < 2:
         return None
     q, v, e = res.q, res.v, res.e
     th1, th2 = q[:, 0], q[:, 0] + q[:, 1]
@@ -79,7 +79,7 @@ def _excitation(res) -> list | None:
     the logged q, qdot): how strongly the motion excites each direction of Phi_tilde_J.
     With e ~ -alpha^{-1} W_J Phi_tilde_J (quasi-static (40), r ~ 0), (43) gives
     Phi_tilde_J_dot ~ -Gamma_J W_J^T alpha^{-1} W_J Phi_tilde_J: time constants ~ alpha / (Gamma_J eig)."""
-    if res.scenario.law != "uncertain" or len(res.t) < 2:
+    if res.scenario.law.name != "uncertain" or len(res.t) < 2:
         return None
     q, v = res.q, res.v
     th1, th2 = q[:, 0], q[:, 0] + q[:, 1]
@@ -97,7 +97,7 @@ def run_case(label: str, sc) -> dict:
     row = {
         "case": label,
         "controller": sc.controller,
-        "law": sc.law,
+        "law": sc.law.name,
         "duration_s": sc.duration_s,
         "max_e_norm_after_10s": m["max_e_norm_after_10s"],
         "int_e2": m["int_e2"],
@@ -108,7 +108,7 @@ def run_case(label: str, sc) -> dict:
         "e_final_norm": m["e_final_norm"],
         "wall_time_s": m["wall_time_s"],
     }
-    if sc.law == "uncertain":
+    if sc.law.name == "uncertain":
         est = res.estimates[:, -2:]
         row.update(
             {

@@ -63,7 +63,7 @@ from typing import Sequence
 import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import Joint, ModelInstanceIndex
+from pydrake.multibody.tree import Frame, Joint, ModelInstanceIndex  # noqa: F401 (Frame: the inherited annotations)
 from safl.models.robot import ArmModel, RobotSpec, add_robot, make_robot_plant, register_robot
 
 #: package name used in the URDFs' ``package://`` URIs

@@ -8,14 +8,28 @@ comparison is made (changes are logged in CHANGELOG.md).
 
 import copy
 import functools
+import re
+import typing
+import warnings
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from safl.models import validation
-from safl.models.robot import robot_sizes
-from safl.systems.config import Scenario
+from safl.models.validation import validate_scenario
+from safl.systems.config import LAW_CONFIGS, LawConfig, Scenario
+
+__all__ = [
+    "apply_sim_to_real",
+    "available_scenarios",
+    "convert_old_law_format",
+    "describe_scenario",
+    "dump_scenario",
+    "load_scenario",
+    "scenario_path",
+    "validate_scenario",
+]
 
 
 def scenario_path(name: str) -> Path:
@@ -81,62 +95,132 @@ def _committed(name: str, mtime_ns: int) -> Scenario:
 
 def _load(path: Path, defaults: Scenario, label: str = "scenario file") -> Scenario:
     """``defaults`` updated by the YAML file ``path``, after the file checks of
-    :func:`~safl.models.validation.read_yaml_mapping` and the type checks of
+    :func:`~safl.models.validation.read_yaml_mapping`, the conversion of the old law format
+    (:func:`convert_old_law_format`) and the type checks of
     :func:`~safl.models.validation.check_yaml_types` (Drake's loader reports neither the
-    field nor the line of a wrong type, and keeps the last of duplicated keys)."""
+    field nor the line of a wrong type, and keeps the last of duplicated keys). An override
+    file (``label`` ``--config``) may write the law's block without its tag
+    (``law: {subtask: {k_s: 3.0}}``): it then updates the scenario's law."""
     data = validation.read_yaml_mapping(path, label=label)
+    text = None
+    converted = convert_old_law_format(data, defaults, label=f"{label} {str(path)!r}", override=label == "--config")
+    if converted is not data:
+        data, text = converted, _yaml_text(converted)
+    law = data.get("law")
+    if label == "--config" and isinstance(law, dict) and "_tag" not in law:
+        data = {**data, "law": {"_tag": _tag(type(defaults.law)), **law}}  # the scenario's law, updated
+        text = _yaml_text(data)
     validation.check_yaml_types(data, Scenario)
     try:
-        return yaml_load_typed(schema=Scenario, data=path.read_text(encoding="utf-8"), defaults=defaults)
+        text = path.read_text(encoding="utf-8") if text is None else text
+        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
     except (RuntimeError, ValueError, TypeError, AssertionError) as err:  # not expected after the checks above
         raise validation.ConfigError(f"{label} {str(path)!r}: {' '.join(str(err).split())}") from None
 
 
-def dump_scenario(scenario: Scenario) -> str:
-    """The full scenario as YAML (every field, defaults included)."""
-    return yaml_dump_typed(scenario)
+# ----------------------------------------------------------------------------- the old law format
+#: top-level blocks of the old format -> the law that reads each (now inside that law's block)
+OLD_LAW_BLOCKS = {"subtask": "redundant", "kinematic_adaptation": "uncertain"}
 
 
-def validate_scenario(s: Scenario) -> None:
-    """Every field of ``s`` (type, finiteness, range, length, cross-field checks; see
-    :func:`safl.models.validation.validate_scenario`), the trajectory fields that depend on
-    the robot's size.
+def _tag(cls) -> str:
+    return "!" + cls.__name__
+
+
+def _new_form(cls) -> str:
+    """How the law ``cls`` is written, for messages: ``law: !Redundant {subtask: {...}}``."""
+    blocks = [k for k, law in OLD_LAW_BLOCKS.items() if LAW_CONFIGS[law] is cls]
+    return f"law: {_tag(cls)} {{{', '.join(f'{k}: {{...}}' for k in blocks)}}}"
+
+
+def convert_old_law_format(data: dict, defaults: Scenario, label: str = "scenario file", override: bool = False):
+    """The raw YAML mapping ``data`` in the current law format: the old form (``law:`` a
+    name, ``known``/``redundant``/``uncertain``, with the laws' options in the top-level
+    blocks ``subtask:`` and ``kinematic_adaptation:``) becomes ``law: !Redundant {subtask:
+    ...}`` etc.; the result loads to the same scenario as before (a block the chosen law does
+    not read is dropped: the old format ignored it). In an ``override`` file without ``law:``
+    a top-level block updates the scenario's own law (``defaults.law``) if that law reads it.
+    Returns ``data`` itself when it is already in the current format; warns
+    (``FutureWarning``, one line saying how to write the file) when it converts.
 
     Raises:
-        ValueError: one line naming the first bad field and its valid range.
+        ConfigError: one line: an unknown law name; an old top-level block beside a tagged
+            ``law:``; in an override, a block the scenario's law does not read.
     """
-    validation.validate_scenario(s)  # every field, once (the rules live in systems/config.py)
-    _check_sizes(s, *robot_sizes(s.robot.variant))
+    law = data.get("law")
+    blocks = [k for k in OLD_LAW_BLOCKS if k in data]
+    if not isinstance(law, str) and not blocks:
+        return data
+    forms = ", ".join(_new_form(c) for c in LAW_CONFIGS.values())
+    if isinstance(law, str):
+        if law not in LAW_CONFIGS:
+            raise validation.ConfigError(f"law: expected one of {forms}, got {law!r}")
+        cls = LAW_CONFIGS[law]
+    elif law is None and override:
+        cls = type(defaults.law)
+        for k in blocks:
+            if LAW_CONFIGS[OLD_LAW_BLOCKS[k]] is not cls:
+                raise validation.ConfigError(
+                    f"{k}: the scenario's law is {_tag(cls)}, which has no {k}; choose the law that reads it "
+                    f"({_new_form(LAW_CONFIGS[OLD_LAW_BLOCKS[k]])})"
+                )
+    else:
+        k = blocks[0]
+        raise validation.ConfigError(
+            f"{k}: a top-level {k} block is the old format; write it inside the law's block "
+            f"({_new_form(LAW_CONFIGS[OLD_LAW_BLOCKS[k]])})"
+        )
+    new_law = {"_tag": _tag(cls)}
+    for k in blocks:
+        if LAW_CONFIGS[OLD_LAW_BLOCKS[k]] is cls:
+            new_law[k] = data[k]
+    out = {k: v for k, v in data.items() if k not in OLD_LAW_BLOCKS and k != "law"}
+    out["law"] = new_law
+    old = f"law: {law}" if isinstance(law, str) else f"law: {_tag(cls)} of the scenario"
+    old += f" with a top-level {' and '.join(blocks)} block" if blocks else ", a name"
+    warnings.warn(
+        f"{label}: the old law format ({old}) was converted; write {_new_form(cls)}",
+        FutureWarning,
+        stacklevel=3,
+    )
+    return out
 
 
-def _size(field: str, value, size: int, what: str, allow_empty: str = "") -> None:
-    """One-line size check: ``field`` must have ``size`` entries (or none, if ``allow_empty``
-    says what empty means)."""
-    k = len(value)
-    if k == size or (allow_empty and k == 0):
-        return
-    empty = f" or none ({allow_empty})" if allow_empty else ""
-    raise ValueError(f"{field}: expected {size} entries ({what}){empty}, got {k}: {list(value)}")
+class _TaggedDumper(yaml.SafeDumper):
+    """Writes a mapping with a ``"_tag"`` entry as a tagged YAML mapping (``!Redundant {...}``)."""
 
 
-def _check_sizes(s: Scenario, n: int, m: int) -> None:
-    """The trajectory fields against the robot's ``m`` task coordinates (before any model is
-    loaded); the gains, ``q0``, ``v0``, ``center`` and the kinematic adaptation are checked
-    against ``n`` and ``m`` by :func:`safl.models.validation.validate_scenario`."""
-    arm = f"robot.variant {s.robot.variant!r}"
-    task = f"one per task coordinate of {arm}"
-    tr = s.trajectory
-    if tr.kind == "paper" and m != 2:
-        raise ValueError(f"trajectory.kind: 'paper' (eq. (50)) is 2-D, {arm} has m = {m} task coordinates")
-    if tr.kind == "figure_eight" or (tr.kind == "circle" and (tr.axis_u or tr.axis_v or m != 2)):
-        _size("trajectory.axis_u", tr.axis_u, m, task)
-        _size("trajectory.axis_v", tr.axis_v, m, task)
-    if tr.kind == "lissajous":
-        _size("trajectory.amplitude", tr.amplitude, m, task)
-        _size("trajectory.frequency", tr.frequency, m, task)
-        _size("trajectory.phases", tr.phases, m, task, "all 0")
-    if not (np.isfinite(tr.smooth_start_s) and tr.smooth_start_s >= 0):
-        raise ValueError(f"trajectory.smooth_start_s: must be a finite time >= 0 s (0 = off), got {tr.smooth_start_s}")
+def _represent_mapping(dumper, data):
+    plain = {str(k): v for k, v in data.items() if k != "_tag"}
+    if "_tag" in data:
+        return dumper.represent_mapping(data["_tag"], plain)
+    return dumper.represent_dict(plain)
+
+
+_TaggedDumper.add_representer(dict, _represent_mapping)
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _yaml_text(data: dict) -> str:
+    """YAML text of the raw mapping ``data`` (tags kept; floats written exactly)."""
+    return yaml.dump(_plain(data), Dumper=_TaggedDumper, sort_keys=False)
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The full scenario as YAML (every field, defaults included; the law with its tag),
+    loadable by :func:`load_scenario` and ``yaml_load_typed``."""
+    text = yaml_dump_typed(scenario)
+    first = typing.get_args(LawConfig)[0]
+    if type(scenario.law) is first:  # Drake writes the first alternative of a union untagged
+        text = re.sub(r"^law:( |$)", lambda m: f"law: {_tag(first)}{m.group(1)}", text, count=1, flags=re.M)
+    return text
 
 
 #: the committed scenario whose ``sim_to_real`` and ``simulator`` blocks define sim-to-real mode

@@ -9,9 +9,12 @@ the field and its valid range:
    value must have the type of its field (a number for a float, a list of numbers for a
    vector, a mapping for a nested block), and unknown keys are named with the closest
    valid spelling.
-2. :func:`validate_scenario`: finiteness, ranges, list lengths for the robot variant,
-   cross-field checks (step sizes, event times inside the run, bounds ordered, initial
-   estimates inside their sets, law and robot variant compatible).
+2. :func:`validate_scenario` (the one scenario-level check; the field rules it calls live
+   in :mod:`safl.systems.config`, where the systems built from Python use them too):
+   finiteness, ranges, list lengths for the robot (sizes from the robot registry,
+   :mod:`safl.models.robot`), cross-field checks (step sizes, event times inside the run,
+   bounds ordered, initial estimates inside their sets, law and robot compatible), the
+   chosen law's own options (``law.validate``).
 3. :func:`check_cost`: an estimate of the work (:func:`estimate_cost`: continuous states,
    rules, integrator steps, controller samples) that refuses settings that cannot finish
    in reasonable time (a 12 500-rule network, a 1e9 s run, a 1e-9 s step cap, an
@@ -32,8 +35,10 @@ from pathlib import Path
 
 import yaml
 from safl.systems.config import (
+    LAW_CONFIGS,
     MAX_SEED,
     ConfigError,
+    LawConfig,
     _check_bool,
     _fail,
     _fmt,
@@ -43,9 +48,7 @@ from safl.systems.config import (
     check_vector,
     validate_afl_config,
     validate_faults,
-    validate_kinematic_adaptation,
     validate_sim_to_real,
-    validate_subtask_config,
 )
 
 # ----------------------------------------------------------------------------- limits
@@ -110,9 +113,26 @@ class _Marked:
         return value
 
 
+class _ScalarTag(Exception):
+    def __init__(self, tag: str, line: int, column: int):
+        super().__init__(tag)
+        self.tag, self.line, self.column = tag, line, column
+
+
+def _construct_tagged(loader, suffix, node):
+    """A ``!Tag`` mapping (a choice of a union, e.g. ``law: !Redundant {...}``): the mapping
+    with the tag under ``"_tag"``, as Drake's loader reads it."""
+    if not isinstance(node, yaml.MappingNode):
+        raise _ScalarTag("!" + suffix, node.start_mark.line + 1, node.start_mark.column + 1)
+    out = _construct_mapping(loader, node)
+    out["_tag"] = "!" + suffix
+    return out
+
+
 _POSITIONS: dict[int, tuple[int, int]] = {}
 _KEEP: list = []
 _MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_MarkedLoader.add_multi_constructor("!", _construct_tagged)
 
 
 def _where(value, key=None) -> str:
@@ -187,6 +207,13 @@ def parse_yaml_mapping(text: str, label: str = "config") -> dict:
             f"duplicated key in {label} at line {err.line}, column {err.column} (YAML would silently "
             f"keep only the last value)",
         )
+    except _ScalarTag as err:
+        field = _key_near(text, err.line) or "config"
+        _fail(
+            field,
+            f"the tag {err.tag} at line {err.line}, column {err.column} of {label} needs a mapping of its options "
+            f"(write {err.tag} {{}} for none)",
+        )
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (0, 0)
@@ -214,6 +241,37 @@ def _fields_of(schema) -> list[tuple[str, object]]:
 
 def _is_struct(t) -> bool:
     return isinstance(t, type) and bool(_fields_of(t))
+
+
+def _is_union(t) -> bool:
+    return typing.get_origin(t) is typing.Union
+
+
+def union_tags(t) -> list[str]:
+    """The YAML tags of the alternatives of the union type ``t`` (``!ClassName``, as Drake's
+    ``yaml_load_typed`` matches them)."""
+    return ["!" + a.__name__ for a in typing.get_args(t)]
+
+
+def _check_union(field: str, t, value, key) -> None:
+    """A tagged mapping choosing one alternative of the union ``t``; then that alternative's keys and types."""
+    tags = union_tags(t)
+    choices = ", ".join(f"{tag} {{...}}" for tag in tags)
+    if not isinstance(value, dict) or "_tag" not in value:
+        got = "an untagged mapping" if isinstance(value, dict) else _fmt(value)
+        _fail(field, f"expected one of {choices} (a tag and its options), got {got}{_where(value, key)}")
+    tag = value["_tag"]
+    if tag not in tags:
+        close = difflib.get_close_matches(tag, tags, n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        _fail(field, f"unknown tag {tag}{_where(value, key)}; expected one of {', '.join(tags)}{hint}")
+    schema = typing.get_args(t)[tags.index(tag)]
+    options = {k: v for k, v in value.items() if k != "_tag"}
+    if not _fields_of(schema) and options:
+        k = next(iter(options))
+        _fail(f"{field}.{k}", f"unknown key{_where(None, k)}; {tag} takes no options (write {tag} {{}})")
+    if options or _fields_of(schema):
+        check_yaml_types(options, schema, prefix=f"{field}.")
 
 
 def _type_name(t) -> str:
@@ -297,7 +355,9 @@ def check_yaml_types(data, schema, prefix: str = "") -> None:
             )
         t = fields[key]
         origin = typing.get_origin(t)
-        if _is_struct(t):
+        if _is_union(t):
+            _check_union(field, t, value, key)
+        elif _is_struct(t):
             check_yaml_types(value, t, prefix=f"{field}.")
         elif origin in (list, typing.List):
             (elem,) = typing.get_args(t) or (float,)
@@ -330,11 +390,14 @@ def validate_scenario(s) -> None:
     """
     if not isinstance(s.name, str):
         _fail("name", f"expected a string, got {_fmt(s.name)}")
-    from safl.models.robot import robot_sizes, robot_variants  # the registries (imported here: heavy modules)
-    from safl.systems.factory import CONTROLLERS, LAWS
+    from safl.models.robot import robot_names, robot_sizes  # the registries (imported here: heavy modules)
+    from safl.systems.factory import CONTROLLERS
     from safl.systems.trajectories import TRAJECTORY_KINDS
 
-    law = check_choice("law", s.law, list(LAWS))
+    law = s.law
+    if not isinstance(law, tuple(LAW_CONFIGS.values())):
+        tags = ", ".join(f"{tag} {{...}}" for tag in union_tags(LawConfig))
+        _fail("law", f"expected one of {tags} (a law configuration of safl.systems.config), got {_fmt(law)}")
     check_choice("controller", s.controller, list(CONTROLLERS))
     duration = check_real("duration_s", s.duration_s, 0.0, None, lo_open=True, unit="s")
     check_int("seed", s.seed, 0, MAX_SEED)
@@ -350,19 +413,17 @@ def validate_scenario(s) -> None:
     check_real("log_period_s", s.log_period_s, 0.0, duration, unit="s", note="0 logs after every integrator step")
     # robot
     r = s.robot
-    variant = check_choice("robot.variant", r.variant, robot_variants())
+    variant = check_choice("robot.variant", r.variant, robot_names())
     n, m = robot_sizes(variant)
-    if law == "redundant" and n <= m:
+    if not law.fits(n, m):
+        tag = f"!{type(law).__name__}"
+        fit = [v for v in robot_names() if law.fits(*robot_sizes(v))]
+        other = [f"!{c.__name__}" for c in LAW_CONFIGS.values() if c.fits(n, m)]
         _fail(
             "law",
-            f"'redundant' needs more joints than task coordinates (robot.variant: 3dof, panda, ur5), got "
-            f"robot.variant {variant!r} (n = {n}, m = {m})",
-        )
-    if law != "redundant" and n != m:
-        _fail(
-            "law",
-            f"{law!r} needs a square Jacobian (robot.variant: 2dof, ur5-wrist-locked); use law: redundant "
-            f"with robot.variant {variant!r} (n = {n}, m = {m})",
+            f"{tag} needs {law.needs}, robot.variant {variant!r} has n = {n} joints, m = {m} task coordinates; "
+            f"robots that fit: {', '.join(fit) or 'none registered'}; laws that fit {variant!r}: "
+            f"{', '.join(other) or 'none'}",
         )
     # empty q0 / v0: the arm's nominal configuration / rest
     check_vector(
@@ -393,7 +454,7 @@ def validate_scenario(s) -> None:
     check_real("trajectory.rate", tr.rate, -1e3, 1e3, unit="rad/s")
     check_real("trajectory.phase", tr.phase, -1e3, 1e3, unit="rad")
     # the m-D kinds (empty lists: unused / default); which kind needs which is checked in
-    # safl.models.scenario._check_sizes
+    # _check_sizes
     for name in ("axis_u", "axis_v"):
         axis = getattr(tr, name)
         if isinstance(axis, (list, tuple)) and len(axis) == 0:
@@ -435,10 +496,34 @@ def validate_scenario(s) -> None:
     _validate_simulator(s.simulator, duration)
     validate_sim_to_real(s.sim_to_real, duration, m)
     validate_faults(s.faults, duration)
-    validate_subtask_config(s.subtask)
-    # the block is used (and sized: one entry per link) only by the uncertain-Jacobian law
-    ka = s.kinematic_adaptation
-    validate_kinematic_adaptation(ka, n if law == "uncertain" else max(len(ka.Gamma_J), 1))
+    law.validate(n, m, prefix="law.")  # the chosen law's own options
+    _check_sizes(s, n, m)
+
+
+def _size(field: str, value, size: int, what: str, allow_empty: str = "") -> None:
+    """One-line size check: ``field`` must have ``size`` entries (or none, if ``allow_empty``
+    says what empty means)."""
+    k = len(value)
+    if k == size or (allow_empty and k == 0):
+        return
+    empty = f" or none ({allow_empty})" if allow_empty else ""
+    _fail(field, f"expected {size} entries ({what}){empty}, got {k}: {list(value)}")
+
+
+def _check_sizes(s, n: int, m: int) -> None:
+    """The trajectory fields that each kind needs, against the robot's ``m`` task coordinates."""
+    arm = f"robot.variant {s.robot.variant!r}"
+    task = f"one per task coordinate of {arm}"
+    tr = s.trajectory
+    if tr.kind == "paper" and m != NUM_TASK:
+        _fail("trajectory.kind", f"'paper' (eq. (50)) is 2-D, {arm} has m = {m} task coordinates")
+    if tr.kind == "figure_eight" or (tr.kind == "circle" and (tr.axis_u or tr.axis_v or m != 2)):
+        _size("trajectory.axis_u", tr.axis_u, m, task)
+        _size("trajectory.axis_v", tr.axis_v, m, task)
+    if tr.kind == "lissajous":
+        _size("trajectory.amplitude", tr.amplitude, m, task)
+        _size("trajectory.frequency", tr.frequency, m, task)
+        _size("trajectory.phases", tr.phases, m, task, "all 0")
 
 
 def _validate_simulator(c, duration: float) -> None:
@@ -491,7 +576,7 @@ def estimate_cost(s) -> dict:
     estimates = a * n + 2 * b
     if s.controller in ("pd", "computed-torque"):
         estimates = 0
-    if s.law == "uncertain":
+    if s.law.name == "uncertain":
         estimates += n
     states = 2 * n + estimates + 2
     T = float(s.duration_s)
@@ -553,12 +638,14 @@ def check_cost(s, force: bool = False) -> dict:
                 f"entries beyond the supported (0, {MAX_GAIN:g}] make the loop too stiff to "
                 f"integrate in useful time, got {_fmt(list(getattr(g, name)))}{hint}",
             )
-    if s.subtask.k_s > MAX_GAIN:
-        _fail("subtask.k_s", f"{s.subtask.k_s:g} is beyond the supported [0, {MAX_GAIN:g}]{hint}")
-    if max(s.kinematic_adaptation.Gamma_J, default=0.0) > MAX_GAIN:
+    sub = getattr(s.law, "subtask", None)
+    if sub is not None and sub.k_s > MAX_GAIN:
+        _fail("law.subtask.k_s", f"{sub.k_s:g} is beyond the supported [0, {MAX_GAIN:g}]{hint}")
+    ka = getattr(s.law, "kinematic_adaptation", None)
+    if ka is not None and max(ka.Gamma_J, default=0.0) > MAX_GAIN:
         _fail(
-            "kinematic_adaptation.Gamma_J",
-            f"entries beyond the supported [0, {MAX_GAIN:g}], got {_fmt(list(s.kinematic_adaptation.Gamma_J))}{hint}",
+            "law.kinematic_adaptation.Gamma_J",
+            f"entries beyond the supported [0, {MAX_GAIN:g}], got {_fmt(list(ka.Gamma_J))}{hint}",
         )
     return c
 

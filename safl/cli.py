@@ -17,6 +17,7 @@ import math
 import re
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from safl.jsonio import dumps
@@ -114,7 +115,7 @@ def _check_mode(args, scenario) -> bool:
         return False
     c = validation.estimate_cost(scenario)
     print(
-        f"ok: scenario '{scenario.name}' ({scenario.controller}, {scenario.law}), {scenario.duration_s:g} s; "
+        f"ok: scenario '{scenario.name}' ({scenario.controller}, {scenario.law.name}), {scenario.duration_s:g} s; "
         f"{c['rules']} rules, {c['states']} continuous states, >= {c['min_steps']:.3g} integrator steps, "
         f"~{c['expected_evaluations']:.3g} derivative evaluations"
     )
@@ -558,6 +559,11 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _warning_line(message, category, filename, lineno, line=None) -> str:
+    """Python warnings (e.g. an old scenario format converted on load) as one line on stderr."""
+    return f"safl: warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Runs ``safl ARGV``; returns the exit code (0 done, 1 stopped by a guard or failed,
     2 bad input, 130 interrupted). Every error is one line on stderr."""
@@ -568,6 +574,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_BAD_INPUT
     from safl.analysis.simulation import SimulationDivergedError
 
+    warnings.formatwarning = _warning_line
     try:
         return args.func(args)
     except _Stopped as stop:

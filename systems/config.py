@@ -103,7 +103,7 @@ class SubtaskConfig:
 # ---------------------------------------------------------------- kinematic adaptation (Section V)
 @dc.dataclass
 class KinematicAdaptationConfig:
-    """Kinematic adaptation of Section V (used only when ``law == "uncertain"``).
+    """Kinematic adaptation of Section V (the options of the uncertain law, :class:`Uncertain`).
 
     Attributes:
         Gamma_J: diagonal of ``Gamma_J`` (``s x s``, one entry per link), eq. (43)
@@ -128,6 +128,89 @@ class KinematicAdaptationConfig:
     l_max: float = 1.0
     layer: float = 0.02
     min_sigma_J_hat: float = 0.01
+
+
+# ---------------------------------------------------------------- the law: a tagged union in YAML
+@dc.dataclass
+class Known:
+    """The known-Jacobian law of Sections III-IV (``law: !Known {}``); no options.
+
+    Needs a square Jacobian (``n = m``)."""
+
+    #: the law's name for :func:`safl.systems.factory.make_task_space_controller` (not a YAML field)
+    name: typing.ClassVar[str] = "known"
+    #: what the robot must satisfy, for messages
+    needs: typing.ClassVar[str] = "a square Jacobian (n = m)"
+
+    @staticmethod
+    def fits(num_joints: int, num_task: int) -> bool:
+        """Whether a robot with ``num_joints`` driven joints and ``num_task`` task coordinates suits the law."""
+        return num_joints == num_task
+
+    def validate(self, num_joints: int, num_task: int, prefix: str = "law.") -> None:
+        """Checks the law's options (none here); raises :class:`ConfigError` naming the field."""
+
+    def controller_options(self) -> dict:
+        """The :class:`~safl.systems.factory.ControllerOptions` fields the law's builder reads."""
+        return {}
+
+
+@dc.dataclass
+class Redundant:
+    """The redundant known-Jacobian law of Appendix A, (54)-(62), with its subtask
+    (``law: !Redundant {subtask: {k_s: 10.0, c_s: 1.0, objective: joint_limits}}``).
+
+    Needs more driven joints than task coordinates (``n > m``)."""
+
+    name: typing.ClassVar[str] = "redundant"
+    needs: typing.ClassVar[str] = "more driven joints than task coordinates (n > m)"
+    subtask: SubtaskConfig = dc.field(default_factory=SubtaskConfig)
+
+    @staticmethod
+    def fits(num_joints: int, num_task: int) -> bool:
+        """Whether a robot with ``num_joints`` driven joints and ``num_task`` task coordinates suits the law."""
+        return num_joints > num_task
+
+    def validate(self, num_joints: int, num_task: int, prefix: str = "law.") -> None:
+        """Checks ``subtask`` (:func:`validate_subtask_config`); raises :class:`ConfigError` naming the field."""
+        validate_subtask_config(self.subtask, prefix=prefix + "subtask.")
+
+    def controller_options(self) -> dict:
+        """The :class:`~safl.systems.factory.ControllerOptions` fields the law's builder reads."""
+        return {"subtask": self.subtask}
+
+
+@dc.dataclass
+class Uncertain:
+    """The uncertain-Jacobian law of Section V, (37), (42), (43), with its kinematic
+    adaptation (``law: !Uncertain {kinematic_adaptation: {Gamma_J: [1.0, 1.0], ...}}``).
+
+    Needs a square Jacobian (``n = m``); ``kinematic_adaptation`` has one entry per link."""
+
+    name: typing.ClassVar[str] = "uncertain"
+    needs: typing.ClassVar[str] = "a square Jacobian (n = m)"
+    kinematic_adaptation: KinematicAdaptationConfig = dc.field(default_factory=KinematicAdaptationConfig)
+
+    @staticmethod
+    def fits(num_joints: int, num_task: int) -> bool:
+        """Whether a robot with ``num_joints`` driven joints and ``num_task`` task coordinates suits the law."""
+        return num_joints == num_task
+
+    def validate(self, num_joints: int, num_task: int, prefix: str = "law.") -> None:
+        """Checks ``kinematic_adaptation`` for ``num_joints`` links (:func:`validate_kinematic_adaptation`);
+        raises :class:`ConfigError` naming the field."""
+        validate_kinematic_adaptation(self.kinematic_adaptation, num_joints, prefix=prefix + "kinematic_adaptation.")
+
+    def controller_options(self) -> dict:
+        """The :class:`~safl.systems.factory.ControllerOptions` fields the law's builder reads."""
+        return {"kinematic_adaptation": self.kinematic_adaptation}
+
+
+#: A scenario's ``law``: one of the law configurations (YAML: ``!Known``, ``!Redundant``,
+#: ``!Uncertain``, the class names). Only the chosen law's block is in a scenario.
+LawConfig = typing.Union[Known, Redundant, Uncertain]
+#: law name (``make_task_space_controller(law=...)``, metrics, messages) -> its configuration class
+LAW_CONFIGS: dict = {cls.name: cls for cls in typing.get_args(LawConfig)}
 
 
 # ---------------------------------------------------------------- sim-to-real (Section VI hardware)
@@ -305,7 +388,9 @@ class Scenario:
 
     Attributes:
         name: scenario name (informational).
-        law: ``known`` (Sections III-IV), ``uncertain`` (Section V), ``redundant`` (App. A).
+        law: the task-space law and its options, one of :data:`LawConfig`: ``!Known {}``
+            (Sections III-IV), ``!Uncertain {kinematic_adaptation: ...}`` (Section V),
+            ``!Redundant {subtask: ...}`` (Appendix A); ``law.name`` is its name.
         controller: compensator choice (see :data:`safl.systems.factory.CONTROLLERS`).
         duration_s: simulated time [s].
         seed: seed of the initial estimates.
@@ -314,12 +399,9 @@ class Scenario:
         simulator: Drake ``SimulatorConfig`` (integration scheme, accuracy, max step).
         max_task_error_m: divergence guard: the run stops with an error when ``|e|``
             exceeds it or any signal becomes non-finite.
-        subtask: ``k_s``, ``c_s``, objective of the redundant law's subtask (60)-(61).
         sim_to_real: controller sampling/delay, encoder, velocity estimator, torque limit
             (:mod:`safl.systems.sensors`); all off by default (the ideal simulation).
         faults: plant-only model mismatch (:mod:`safl.systems.faults`); off by default.
-        kinematic_adaptation: ``Gamma_J``, ``l_hat(0)``, box and ``sigma_min(J_hat)`` margin of
-            the uncertain-Jacobian law (43) (see :mod:`safl.systems.uncertain`).
         effort_beyond_gravity: also integrate ``int |tau - g(q)|^2 dt`` inside the diagram
             (the effort beyond gravity compensation, ``g`` from the plant at the true ``q``;
             an analysis signal, never seen by the controller), reported as
@@ -333,7 +415,7 @@ class Scenario:
     """
 
     name: str = "known-jacobian"
-    law: str = "known"
+    law: LawConfig = dc.field(default_factory=Known)
     controller: str = "afl"
     duration_s: float = 60.0
     seed: int = 0
@@ -342,12 +424,8 @@ class Scenario:
     gains: AflConfig = dc.field(default_factory=AflConfig)
     simulator: SimulatorConfig = dc.field(default_factory=default_simulator_config)
     max_task_error_m: float = 0.5
-    subtask: SubtaskConfig = dc.field(default_factory=SubtaskConfig)  # App. A (60)-(61); law redundant
     sim_to_real: SimToRealConfig = dc.field(default_factory=SimToRealConfig)  # Sec. VI hardware
     faults: FaultConfig = dc.field(default_factory=FaultConfig)  # plant-only mismatch
-    kinematic_adaptation: KinematicAdaptationConfig = dc.field(  # Sec. V (43); law uncertain
-        default_factory=KinematicAdaptationConfig
-    )
     effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)
     log_period_s: float = 0.0  # 0: log after every integrator step
 
@@ -587,23 +665,25 @@ def validate_faults(f: FaultConfig, duration: float | None = None) -> None:
             )
 
 
-def validate_subtask_config(c: SubtaskConfig) -> None:
+def validate_subtask_config(c: SubtaskConfig, prefix: str = "subtask.") -> None:
     """Checks ``c`` (``k_s``, ``c_s`` of (60)-(61), the objective's name); raises
-    :class:`ConfigError` naming the field and its valid range."""
+    :class:`ConfigError` naming the field (``prefix`` + name) and its valid range."""
     if not isinstance(c, SubtaskConfig):
-        raise TypeError(f"subtask: expected SubtaskConfig, got {type(c).__name__}")
-    check_real("subtask.k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
-    check_real("subtask.c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
-    check_choice("subtask.objective", c.objective, OBJECTIVES)
+        raise TypeError(f"{prefix.rstrip('.')}: expected SubtaskConfig, got {type(c).__name__}")
+    check_real(prefix + "k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
+    check_real(prefix + "c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
+    check_choice(prefix + "objective", c.objective, OBJECTIVES)
 
 
-def validate_kinematic_adaptation(c: KinematicAdaptationConfig, num_links: int) -> None:
+def validate_kinematic_adaptation(
+    c: KinematicAdaptationConfig, num_links: int, prefix: str = "kinematic_adaptation."
+) -> None:
     """Checks ``c`` for a chain of ``num_links`` kinematic parameters; raises
-    :class:`ConfigError` naming the field and its valid range."""
+    :class:`ConfigError` naming the field (``prefix`` + name) and its valid range."""
     if not isinstance(c, KinematicAdaptationConfig):
-        raise TypeError(f"kinematic_adaptation: expected KinematicAdaptationConfig, got {type(c).__name__}")
+        raise TypeError(f"{prefix.rstrip('.')}: expected KinematicAdaptationConfig, got {type(c).__name__}")
     n = num_links
-    p = "kinematic_adaptation."
+    p = prefix
     G = check_vector(p + "Gamma_J", c.Gamma_J, n, 0.0, None, note="diagonal entries, one per link")
     if not (all(x > 0 for x in G) or all(x == 0 for x in G)):
         _fail(

@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -16,7 +16,15 @@ from pydrake.multibody.tree import Frame, Joint
 from pydrake.systems.framework import LeafSystem
 from safl.systems.comparison import GAMMA_NN, build_afl_fixed, build_afl_fixed_fair, build_computed_torque, build_nn
 from safl.systems.compensators import NoCompensator, SelfAdjustingFuzzy
-from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig, validate_afl_config, validate_gains
+from safl.systems.config import (
+    LAW_CONFIGS,
+    AflConfig,
+    KinematicAdaptationConfig,
+    LawConfig,
+    SubtaskConfig,
+    validate_afl_config,
+    validate_gains,
+)
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import KnownJacobianLaw
@@ -44,7 +52,9 @@ class ControllerOptions:
     gamma_nn: float = GAMMA_NN
 
 
-#: law name -> builder(config, kinematics, options) returning a TaskLaw (the one registry of law names)
+#: law name -> builder(config, kinematics, options) returning a TaskLaw (the one registry of law
+#: builders; a scenario's law configuration, :data:`~safl.systems.config.LAW_CONFIGS`, reaches its
+#: builder through its ``name`` and hands it its options, ``controller_options()``)
 LAWS: dict[str, Callable] = {
     "known": lambda config, kin, options: KnownJacobianLaw(config, kin.num_joints, kin.num_task),
     "redundant": make_redundant_law,  # Appendix A, (54)-(62)
@@ -82,7 +92,7 @@ def make_task_space_controller(
     *,
     p_EP: Sequence[float] = (0.0, 0.0, 0.0),
     task_axes: Sequence[int] = (0, 2),
-    law: str = "known",
+    law: str | LawConfig = "known",
     controller: str = "afl",
     config: AflConfig | None = None,
     seed: int = 0,
@@ -90,14 +100,19 @@ def make_task_space_controller(
 ) -> TaskSpaceController:
     """A :class:`TaskSpaceController` for ``plant`` driving ``joints``, tracking point ``P``
     (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes``; ``options`` carries
-    the settings of the redundant/uncertain laws and the comparison controllers.
+    the settings of the redundant/uncertain laws and the comparison controllers. ``law`` is
+    a name of :data:`LAWS` or a scenario's law configuration (``scenario.law``, e.g.
+    :class:`~safl.systems.config.Redundant`), whose options then replace those of ``options``.
 
     Raises:
         ValueError: unknown ``law``/``controller`` (the message lists the valid names),
             a joint or frame not in ``plant``, wrong gain shapes or ranges, a non-square
             Jacobian for the known-Jacobian law.
     """
-    if law not in LAWS:
+    law_config = law if isinstance(law, tuple(LAW_CONFIGS.values())) else None
+    if law_config is not None:
+        law = law_config.name
+    if not isinstance(law, str) or law not in LAWS:
         raise ValueError(f"law: expected one of {sorted(LAWS)}, got {law!r}")
     if controller not in CONTROLLERS:
         raise ValueError(f"controller: expected one of {sorted(CONTROLLERS)}, got {controller!r}")
@@ -110,6 +125,8 @@ def make_task_space_controller(
     options = ControllerOptions() if options is None else options
     if not isinstance(options, ControllerOptions):
         raise TypeError(f"options: expected ControllerOptions, got {type(options).__name__}")
+    if law_config is not None:
+        options = replace(options, **law_config.controller_options())
     task_law = LAWS[law](config, kin, options)
     compensator = CONTROLLERS[controller](config, kin, options)
     if isinstance(compensator, LeafSystem):  # a complete controller system (computed-torque)

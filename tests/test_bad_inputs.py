@@ -84,8 +84,8 @@ SPEC = {
     "simulator.accuracy": "rrr",
     "simulator.start_time": "arr",
     "simulator.target_realtime_rate": "arr",
-    "subtask.k_s": "arf",
-    "subtask.c_s": "rra",
+    "law.subtask.k_s": "arf",
+    "law.subtask.c_s": "rra",
     "sim_to_real.period_s": "arr",
     "sim_to_real.delay_samples": "arr",
     "sim_to_real.encoder_bits": "rrr",
@@ -105,12 +105,12 @@ SPEC = {
     "faults.friction_step_time_s": "arr",
     "faults.friction_step_coulomb_Nm": "arr",
     "faults.friction_step_viscous": "arr",
-    "kinematic_adaptation.Gamma_J": "arf",
-    "kinematic_adaptation.l_hat0": "rrr",
-    "kinematic_adaptation.l_min": "rrr",
-    "kinematic_adaptation.l_max": "rrr",
-    "kinematic_adaptation.layer": "rrr",
-    "kinematic_adaptation.min_sigma_J_hat": "rrr",
+    "law.kinematic_adaptation.Gamma_J": "arf",
+    "law.kinematic_adaptation.l_hat0": "rrr",
+    "law.kinematic_adaptation.l_min": "rrr",
+    "law.kinematic_adaptation.l_max": "rrr",
+    "law.kinematic_adaptation.layer": "rrr",
+    "law.kinematic_adaptation.min_sigma_J_hat": "rrr",
 }
 #: scenario-specific verdicts (the sim-to-real scenario samples at 1 ms: a 1e12 Hz
 #: cut-off is beyond Nyquist; period 0 with the velocity estimator on is invalid)
@@ -131,8 +131,8 @@ SPEC_BY_SCENARIO = {
 BLOCKS = {
     "known-jacobian": None,
     "known-jacobian-sim-to-real": ("sim_to_real", "simulator"),
-    "redundant": ("robot", "subtask", "gains.K_r", "law"),
-    "uncertain-jacobian": ("kinematic_adaptation", "law"),
+    "redundant": ("robot", "law", "gains.K_r"),
+    "uncertain-jacobian": ("law",),
 }
 STRUCTS = (
     "robot",
@@ -140,11 +140,22 @@ STRUCTS = (
     "gains",
     "gains.projection",
     "simulator",
-    "subtask",
+    "law",
     "sim_to_real",
     "faults",
-    "kinematic_adaptation",
 )
+
+
+class _UntaggedLoader(yaml.SafeLoader):
+    """Reads a dumped scenario as plain mappings (the law's ``!Tag`` dropped: the override
+    files of the cases write the law's block untagged, which updates the scenario's law)."""
+
+
+_UntaggedLoader.add_multi_constructor("!", lambda loader, suffix, node: loader.construct_mapping(node, deep=True))
+
+
+def _plain(text: str) -> dict:
+    return yaml.load(text, Loader=_UntaggedLoader)
 
 
 @dataclass
@@ -191,8 +202,8 @@ def _blocks(name: str):
     differs from ``known-jacobian`` (what it adds)."""
     if name in BLOCKS:
         return BLOCKS[name]
-    base = dict(_leaves(yaml.safe_load(dump_scenario(load_scenario("known-jacobian")))))
-    own = dict(_leaves(yaml.safe_load(dump_scenario(load_scenario(name)))))
+    base = dict(_leaves(_plain(dump_scenario(load_scenario("known-jacobian")))))
+    own = dict(_leaves(_plain(dump_scenario(load_scenario(name)))))
     return tuple(k for k, v in own.items() if k != "name" and base.get(k) != v)
 
 
@@ -205,7 +216,7 @@ def scenario_cases() -> list[Case]:
     """Mutations of every leaf of every committed scenario (see :data:`BLOCKS`)."""
     cases = []
     for name in available_scenarios():
-        full = yaml.safe_load(dump_scenario(load_scenario(name)))
+        full = _plain(dump_scenario(load_scenario(name)))
         base = ["simulate", "--scenario", name, "--config", "{cfg}", "--out", "{out}"]
         for path, value in _leaves(full):
             if not _selected(name, path):
@@ -315,7 +326,12 @@ def cli_cases() -> list[Case]:
             "trajectory",
             config="trajectory:\n  kind: circle\n  center: [2.0, 2.0]\n",
         ),
-        Case("config-law-variant", sim + ["--config", "{cfg}"], "law", config="law: redundant\n"),
+        Case("config-law-variant", sim + ["--config", "{cfg}"], "law", config="law: !Redundant {}\n"),
+        Case("config-law-old-form", sim + ["--config", "{cfg}"], "law", config="law: redundant\n"),
+        Case("config-law-tag-unknown", sim + ["--config", "{cfg}"], "law", config="law: !Psychic {}\n"),
+        Case("config-law-tag-scalar", sim + ["--config", "{cfg}"], "law", config="law: !Known\n"),
+        Case("config-law-key", sim + ["--config", "{cfg}"], "law.subtask", config="law: !Known {subtask: {}}\n"),
+        Case("config-old-block", sim + ["--config", "{cfg}"], "subtask", config="subtask: {k_s: 1.0}\n"),
         Case(
             "config-payload-after-end",
             sim + ["--config", "{cfg}", "--duration", "2"],

@@ -132,7 +132,7 @@ def test_pe_scenario_estimates_converge_and_tracking_stays_bounded(pe_run):
     # the frozen Gamma_J was chosen for a predicted exponent >= 4 on the desired path
     assert (
         predicted_convergence_exponent(
-            pe_run.scenario.kinematic_adaptation.Gamma_J,
+            pe_run.scenario.law.kinematic_adaptation.Gamma_J,
             pe_run.scenario.gains.alpha,
             desired_path_gramian(pe_run.scenario),
         )

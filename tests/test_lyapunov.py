@@ -116,14 +116,14 @@ def test_negative_control_flipped_sign_of_43(uncertain_run):
             controller=scenario.controller,
             config=scenario.gains,
             seed=scenario.seed,
-            options=ControllerOptions(kinematic_adaptation=scenario.kinematic_adaptation),
+            options=ControllerOptions(),
         )
         raw = ctrl.law.raw_update  # the sign of (43) flipped (Gamma_J itself is a context parameter)
         ctrl.law.raw_update = lambda W_J, e, Gamma_J=None: -raw(W_J, e, Gamma_J)
         return ctrl
 
     bad = _run("uncertain-jacobian", factory=flipped)
-    design = AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.kinematic_adaptation)
+    design = AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.law.kinematic_adaptation)
     tr, _, _ = _trace(bad, design)
     comp = tr.comparison(VDOT_TOL)
     assert not comp["passed"], comp
@@ -131,14 +131,17 @@ def test_negative_control_flipped_sign_of_43(uncertain_run):
     assert comp["max_mismatch_over_term_scale"] > 3 * VDOT_TOL
     # ... and an analysis that assumes the flipped law agrees again (the mismatch is the sign)
     tr2, _, _ = _trace(
-        bad, AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.kinematic_adaptation, phi_update_sign=-1.0)
+        bad,
+        AssumedDesign(gains=bad.scenario.gains, kinematic=bad.scenario.law.kinematic_adaptation, phi_update_sign=-1.0),
     )
     assert tr2.comparison(VDOT_TOL)["passed"]
 
 
 def test_negative_control_misprinted_minus_J_hat_r_of_40(uncertain_run):
     sc = uncertain_run.scenario
-    tr, _, _ = _trace(uncertain_run, AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation, e_dot_sign=-1.0))
+    tr, _, _ = _trace(
+        uncertain_run, AssumedDesign(gains=sc.gains, kinematic=sc.law.kinematic_adaptation, e_dot_sign=-1.0)
+    )
     comp = tr.comparison(VDOT_TOL)
     assert not comp["passed"], comp
     assert comp["max_mismatch_over_term_scale"] > 10 * VDOT_TOL
@@ -253,8 +256,8 @@ def test_redundant_report_65_66_and_wrong_subtask_gain_is_caught():
     assert bad_sub["samples_violated_65"] == 5 and bad_sub["samples_violated_66"] == 2 and not bad_sub["passed"]
     assert rep["vdot_comparison"]["Vs_passed"]
     # negative control: the analysis assumes k_s = 5 while the controller runs k_s = 10
-    wrong = copy.deepcopy(res.scenario.subtask)
-    wrong.k_s = 0.5 * res.scenario.subtask.k_s
+    wrong = copy.deepcopy(res.scenario.law.subtask)
+    wrong.k_s = 0.5 * res.scenario.law.subtask.k_s
     tr, _, _ = _trace(res, AssumedDesign(gains=res.scenario.gains, subtask=wrong), spec=spec)
     comp = tr.comparison(VDOT_TOL)
     assert not comp["Vs_passed"] and not comp["passed"], comp

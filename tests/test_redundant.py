@@ -16,7 +16,7 @@ from safl.analysis.simulation import simulate
 from safl.analysis.subtask_bound import a_priori_constants, bound_66, evaluate_bound
 from safl.models.robot import LINK_LENGTHS, make_planar_arm_plant
 from safl.models.scenario import load_scenario, validate_scenario
-from safl.systems.config import OBJECTIVES, AflConfig, Scenario, SubtaskConfig, validate_subtask_config
+from safl.systems.config import OBJECTIVES, AflConfig, SubtaskConfig, validate_subtask_config
 from safl.systems.factory import make_task_space_controller
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.redundant import RedundantLaw, pseudoinverse
@@ -217,22 +217,27 @@ def test_invalid_subtask_rejected(field, value, match):
     bad = dataclasses.replace(SubtaskConfig(), **{field: value})
     with pytest.raises(ValueError, match=match):
         validate_subtask_config(bad)
-    scenario = Scenario(subtask=bad)
-    with pytest.raises(ValueError, match=match):
+    scenario = load_scenario("redundant")
+    validate_scenario(scenario)  # control: the committed law block passes
+    scenario.law.subtask = bad
+    with pytest.raises(ValueError, match="^law." + match):
         validate_scenario(scenario)
     validate_subtask_config(SubtaskConfig(k_s=0.0, c_s=0.5))  # negative control: valid values pass
 
 
 def test_invalid_subtask_in_yaml_rejected_before_simulation(tmp_path):
     path = tmp_path / "bad.yaml"
-    path.write_text("subtask:\n  c_s: 0.0\n")
-    with pytest.raises(ValueError, match=r"subtask\.c_s"):
+    path.write_text("law: !Redundant\n  subtask:\n    c_s: 0.0\n")
+    with pytest.raises(ValueError, match=r"^law\.subtask\.c_s"):
         load_scenario("redundant", overrides=path)
-    path.write_text("subtask:\n  k_sigma: 1.0\n")
-    with pytest.raises(ValueError):
+    path.write_text("law: !Redundant\n  subtask:\n    k_sigma: 1.0\n")
+    with pytest.raises(ValueError, match=r"^law\.subtask\.k_sigma: unknown key"):
         load_scenario("redundant", overrides=path)
-    path.write_text("subtask:\n  k_s: 3.0\n")
-    assert load_scenario("redundant", overrides=path).subtask.k_s == 3.0
+    path.write_text("law: !Redundant\n  subtask:\n    k_s: 3.0\n")
+    s = load_scenario("redundant", overrides=path)
+    assert (s.law.subtask.k_s, s.law.subtask.c_s) == (3.0, 1.0)  # merged into the scenario's law block
+    path.write_text("law:\n  subtask:\n    k_s: 3.0\n")  # untagged: the scenario's own law
+    assert load_scenario("redundant", overrides=path).law == s.law
 
 
 # ----------------------------------------------------------------------------- closed loop
@@ -244,16 +249,16 @@ def short_runs():
     on = load_scenario("redundant")
     on.duration_s = SHORT_S
     off = copy.deepcopy(on)
-    off.subtask = dataclasses.replace(on.subtask, k_s=0.0)
+    off.law = dataclasses.replace(on.law, subtask=dataclasses.replace(on.law.subtask, k_s=0.0))
     return simulate(on), simulate(off)
 
 
 def test_frozen_scenario():
     s = load_scenario("redundant")
-    assert s.law == "redundant" and s.robot.variant == "3dof"
+    assert s.law.name == "redundant" and s.robot.variant == "3dof"
     assert s.robot.q0 == pytest.approx([0.0, 0.0, np.pi / 2])
     assert s.gains.alpha == [8.0, 7.6] and s.gains.rules_per_input == [3, 3] and len(s.gains.K_r) == 3
-    assert s.subtask.k_s > 0
+    assert s.law.subtask.k_s > 0
     kin = scenario_kinematics(s)
     np.testing.assert_allclose(measure(kin, np.array(s.robot.q0)).x, s.trajectory.x0, atol=1e-12)
 
@@ -267,7 +272,7 @@ def test_y_s_bounded_short_run(short_runs):
     assert y.max() <= y[0] + 1e-3  # the subtask keeps y_s from rising above y_s(0)
     # the metrics against psi written out from the URDF limits (not the objective's code)
     psi_hand = np.mean(4 * (res_on.q - URDF_LOWER) * (URDF_UPPER - res_on.q) / (URDF_UPPER - URDF_LOWER) ** 2, axis=1)
-    c_s = res_on.scenario.subtask.c_s
+    c_s = res_on.scenario.law.subtask.c_s
     m = compute_metrics(res_on)
     assert m["y_s_final"] == pytest.approx(np.exp(-c_s * psi_hand[-1]), rel=1e-9)  # (61)
     assert m["psi_min"] == pytest.approx(psi_hand.min(), rel=1e-9)

@@ -172,7 +172,7 @@ def test_law_parameters_reach_the_float_controller(law):
         expected = np.linalg.solve(J_hat, [5.0 * e0[0], 0.0])  # J_hat^{-1} (alpha' - alpha) e
         # Gamma_J from the context scales (43) in the projection's inner set
         d0 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states :]
-        c.set_gain(ctx, "Gamma_J[0]", 3.0 * sc.kinematic_adaptation.Gamma_J[0])
+        c.set_gain(ctx, "Gamma_J[0]", 3.0 * sc.law.kinematic_adaptation.Gamma_J[0])
         d1 = c.EvalTimeDerivatives(ctx).CopyToVector()[-c.law.num_states :]
         assert c.law.bounds().in_inner_set(phi_hat).all()
         np.testing.assert_allclose(d1, [3.0 * d0[0], d0[1]], rtol=1e-12, atol=1e-15)

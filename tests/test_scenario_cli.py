@@ -29,7 +29,7 @@ REQUIRED_KEYS = (
 def test_committed_scenario_is_the_paper_setup():
     assert "known-jacobian" in available_scenarios()
     s = load_scenario("known-jacobian")
-    assert (s.law, s.controller, s.duration_s, s.seed) == ("known", "afl", 60.0, 0)
+    assert (s.law.name, s.controller, s.duration_s, s.seed) == ("known", "afl", 60.0, 0)
     assert s.robot.variant == "2dof" and s.robot.time_step == 0.0
     np.testing.assert_allclose(s.robot.q0, [0.0, np.pi / 2], rtol=0, atol=1e-15)
     assert s.trajectory.kind == "paper" and s.trajectory.x0 == [0.65, 0.25]

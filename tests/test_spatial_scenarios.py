@@ -34,11 +34,11 @@ def test_spatial_scenarios_load_and_validate(name):
     assert name in available_scenarios()
     s = load_scenario(name)
     variant, law, n = SPATIAL[name]
-    assert (s.robot.variant, s.law, s.controller) == (variant, law, "afl")
+    assert (s.robot.variant, s.law.name, s.controller) == (variant, law, "afl")
     assert len(s.gains.K_r) == n and s.gains.alpha == [8.0, 8.0, 8.0] and s.gains.rules_per_input == [3, 3, 3]
     assert s.robot.q0 == [] and s.trajectory.kind == "circle" and s.trajectory.smooth_start_s == 1.0
     if law == "redundant":
-        assert s.subtask.objective == "joint_limits" and s.subtask.k_s > 0
+        assert s.law.subtask.objective == "joint_limits" and s.law.subtask.k_s > 0
 
 
 def _messages(s):
@@ -71,18 +71,19 @@ def test_wrong_sizes_name_the_field_and_the_expected_size(field, value, expected
 @pytest.mark.parametrize(
     "field, value, expected",
     [
-        ("Gamma_J", [1.0, 1.0], "kinematic_adaptation.Gamma_J: expected 3"),
+        ("Gamma_J", [1.0, 1.0], "law.kinematic_adaptation.Gamma_J: expected 3"),
         (
             "l_hat0",
             [0.5] * 4,
-            "kinematic_adaptation.Gamma_J, kinematic_adaptation.l_hat0: need one entry per link in both, got 3 and 4",
+            "law.kinematic_adaptation.Gamma_J, law.kinematic_adaptation.l_hat0: need one entry per link in both, "
+            "got 3 and 4",
         ),
     ],
 )
 def test_wrong_kinematic_adaptation_size(field, value, expected):
     s = load_scenario("ur5-uncertain-jacobian")
     validate_scenario(s)
-    setattr(s.kinematic_adaptation, field, value)
+    setattr(s.law.kinematic_adaptation, field, value)
     msg = _messages(s)
     assert msg.startswith(expected) and (len(msg) == len(expected) or not msg[len(expected)].isdigit())
     assert "\n" not in msg
@@ -92,7 +93,10 @@ def test_law_and_robot_must_fit():
     s = load_scenario("ur5-known-jacobian")
     s.robot.variant = "ur5"
     s.gains.K_r = [10.0] * 6
-    assert _messages(s).startswith("law: 'known' needs a square Jacobian")
+    assert _messages(s) == (
+        "law: !Known needs a square Jacobian (n = m), robot.variant 'ur5' has n = 6 joints, m = 3 task coordinates; "
+        "robots that fit: 2dof, ur5-wrist-locked; laws that fit 'ur5': !Redundant"
+    )  # the names come from the registries
     s = load_scenario("panda-redundant")
     s.trajectory.kind = "paper"
     assert _messages(s).startswith("trajectory.kind: 'paper'")

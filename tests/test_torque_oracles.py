@@ -111,7 +111,7 @@ def uncertain_oracle(sc, q, v, desired, theta, broken=None):
 
 def redundant_oracle(sc, q, v, desired, theta, broken=None):
     """tau of (58) with J^+ (54), r (56), the joint-limit subtask (60)-(62)."""
-    g, sub = sc.gains, sc.subtask
+    g, sub = sc.gains, sc.law.subtask
     x_d, xdot_d, xddot_d = desired[:2], desired[2:4], desired[4:]
     x, J = chain_fk_jacobian(q, LENGTHS_3DOF)
     J_pinv = J.T @ np.linalg.inv(J @ J.T)  # (54)

@@ -259,7 +259,7 @@ def test_zero_gamma_is_the_documented_switch_off():
 
 def test_bad_gamma_in_a_scenario_fails_before_simulation():
     sc = load_scenario("uncertain-jacobian")
-    sc.kinematic_adaptation.Gamma_J = [-1.0, 1.0]
+    sc.law.kinematic_adaptation.Gamma_J = [-1.0, 1.0]
     with pytest.raises(ValueError, match="Gamma_J"):
         simulate(sc)
 
@@ -307,7 +307,7 @@ def _factory(law_class):
     def factory(plant, arm, sc):
         kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
         chain = planar_chain_from_plant(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-        law = law_class(sc.gains, chain, sc.kinematic_adaptation, kin.num_task)
+        law = law_class(sc.gains, chain, sc.law.kinematic_adaptation, kin.num_task)
         return TaskSpaceController(
             kin, law, CONTROLLERS[sc.controller](sc.gains, kin, ControllerOptions()), sc.gains.K_r, seed=sc.seed
         )
@@ -320,7 +320,7 @@ def _offset_scenario(controller, duration, gamma=None):
     sc.controller, sc.duration_s = controller, duration
     sc.robot.q0 = [0.1, 1.4]  # x(0) = (0.666, 0.279) m, 33 mm from x_d(0)
     if gamma is not None:
-        sc.kinematic_adaptation.Gamma_J = [gamma, gamma]
+        sc.law.kinematic_adaptation.Gamma_J = [gamma, gamma]
     return sc
 
 
@@ -351,7 +351,7 @@ def test_closed_loop_tracking_error_decreases_and_outputs(tmp_path):
     # the final estimates are (43) integrated along the run, Phi_hat_J(T) = Phi_hat_J(0) - Gamma_J
     # int W_J^T e dt (the projection is inactive: the estimates stay in the inner set), by the
     # trapezoid rule over the logged steps (measured: within 1.5 % of the change 1.7 mm)
-    ka = res.scenario.kinematic_adaptation
+    ka = res.scenario.law.kinematic_adaptation
     lo, hi = ka.l_min + ka.layer, ka.l_max - ka.layer
     assert np.all((est >= lo) & (est <= hi))
     th, om = np.cumsum(res.q, axis=1), np.cumsum(res.v, axis=1)
@@ -403,7 +403,7 @@ def test_projection_keeps_estimates_in_box_closed_loop():
         sc = _offset_scenario("pd", 10.0, gamma=100.0)
         sc.simulator.accuracy = accuracy
         sc.simulator.max_step_size = max_step
-        ka = sc.kinematic_adaptation
+        ka = sc.law.kinematic_adaptation
         ka.l_min, ka.l_max, ka.layer = 0.4, 0.6, 0.02
         res = simulate(sc)
         m = compute_metrics(res)

@@ -7,7 +7,7 @@
 # + explicit Euler for the quadrature 3.3-6.2x, and its int_e2 / int_tau2 are closest to
 # the continuous plant's (-0.01 % / +0.01 % over 20 s).
 name: known-jacobian-discrete
-law: known
+law: !Known {}
 controller: afl
 duration_s: 60.0
 seed: 0

@@ -8,7 +8,7 @@
 # one-sample delay at 1 kHz destabilizes this loop (issue-7 note). The plant is integrated
 # by error-controlled RK3 between the 1 ms events.
 name: known-jacobian-sim-to-real
-law: known
+law: !Known {}
 controller: afl
 duration_s: 60.0
 seed: 0

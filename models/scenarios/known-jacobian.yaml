@@ -2,7 +2,7 @@
 # the paper's gains and adaptation gains. Frozen 2026-12-13 before any comparison;
 # every later change is logged in CHANGELOG.md with its reason.
 name: known-jacobian
-law: known
+law: !Known {}
 controller: afl
 duration_s: 60.0
 seed: 0

@@ -21,7 +21,11 @@
 # 0.077 rad/s there; a kinematic estimate before any closed-loop run). k_s = 0 is the
 # comparison run without the subtask.
 name: panda-redundant
-law: redundant
+law: !Redundant
+  subtask:
+    k_s: 10.0
+    c_s: 1.0
+    objective: joint_limits
 controller: afl
 duration_s: 20.0
 seed: 0
@@ -77,7 +81,3 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
-subtask:
-  k_s: 10.0
-  c_s: 1.0
-  objective: joint_limits

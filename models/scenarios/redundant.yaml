@@ -14,7 +14,11 @@
 # a kinematic estimate |N g| ~ k_s c_s y_s^2 |N grad psi| ~ 0.1 rad/s at q(0), before any
 # closed-loop run). k_s = 0 is the comparison run without the subtask.
 name: redundant
-law: redundant
+law: !Redundant
+  subtask:
+    k_s: 10.0
+    c_s: 1.0
+    objective: joint_limits
 controller: afl
 duration_s: 60.0
 seed: 0
@@ -56,7 +60,3 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
-subtask:
-  k_s: 10.0
-  c_s: 1.0
-  objective: joint_limits

@@ -11,7 +11,14 @@
 # target for what the first-order estimate leaves out. Frozen before any comparison; every
 # later change is logged in CHANGELOG.md with its reason.
 name: uncertain-jacobian-pe
-law: uncertain
+law: !Uncertain
+  kinematic_adaptation:
+    Gamma_J: [10.0, 10.0]
+    l_hat0: [0.5, 0.5]
+    l_min: 0.1
+    l_max: 1.0
+    layer: 0.02
+    min_sigma_J_hat: 0.01
 controller: afl
 duration_s: 60.0
 seed: 0
@@ -56,10 +63,3 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
-kinematic_adaptation:
-  Gamma_J: [10.0, 10.0]
-  l_hat0: [0.5, 0.5]
-  l_min: 0.1
-  l_max: 1.0
-  layer: 0.02
-  min_sigma_J_hat: 0.01

@@ -4,7 +4,14 @@
 # layer 0.02 m, sigma_min(J_hat) >= 0.01 enforced. Frozen 2026-12-13 before any comparison;
 # every later change is logged in CHANGELOG.md with its reason.
 name: uncertain-jacobian
-law: uncertain
+law: !Uncertain
+  kinematic_adaptation:
+    Gamma_J: [1.0, 1.0]
+    l_hat0: [0.5, 0.5]
+    l_min: 0.1
+    l_max: 1.0
+    layer: 0.02
+    min_sigma_J_hat: 0.01
 controller: afl
 duration_s: 60.0
 seed: 0
@@ -46,10 +53,3 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
-kinematic_adaptation:
-  Gamma_J: [1.0, 1.0]
-  l_hat0: [0.5, 0.5]
-  l_min: 0.1
-  l_max: 1.0
-  layer: 0.02
-  min_sigma_J_hat: 0.01

@@ -15,7 +15,7 @@
 # paper's (w_max = 100 N m is about 3x the largest gravity torque, 30 N m on the UR5's
 # shoulder at q0).
 name: ur5-known-jacobian
-law: known
+law: !Known {}
 controller: afl
 duration_s: 60.0
 seed: 0

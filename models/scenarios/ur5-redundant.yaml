@@ -18,7 +18,11 @@
 # scenario, |N g| ~ 0.1 rad/s at q(0) (k_s = 5 gives 0.092 rad/s there; kinematic estimate
 # before any closed-loop run).
 name: ur5-redundant
-law: redundant
+law: !Redundant
+  subtask:
+    k_s: 5.0
+    c_s: 1.0
+    objective: joint_limits
 controller: afl
 duration_s: 60.0
 seed: 0
@@ -74,7 +78,3 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
-subtask:
-  k_s: 5.0
-  c_s: 1.0
-  objective: joint_limits

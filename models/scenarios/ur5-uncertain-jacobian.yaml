@@ -20,7 +20,14 @@
 # Kinematic adaptation: the a-priori knowledge "every link offset is between 10 cm and 1 m"
 # (the planar scenario's box), estimates start at (0.2, 0.5, 0.5) m, Gamma_J = I3 (the paper's).
 name: ur5-uncertain-jacobian
-law: uncertain
+law: !Uncertain
+  kinematic_adaptation:
+    Gamma_J: [1.0, 1.0, 1.0]
+    l_hat0: [0.2, 0.5, 0.5]
+    l_min: 0.1
+    l_max: 1.0
+    layer: 0.02
+    min_sigma_J_hat: 0.01
 controller: afl
 duration_s: 60.0
 seed: 0
@@ -76,10 +83,3 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 max_task_error_m: 0.5
-kinematic_adaptation:
-  Gamma_J: [1.0, 1.0, 1.0]
-  l_hat0: [0.2, 0.5, 0.5]
-  l_min: 0.1
-  l_max: 1.0
-  layer: 0.02
-  min_sigma_J_hat: 0.01
