@@ -10,6 +10,7 @@ runs them all and prints what each checked.
 from __future__ import annotations
 
 import contextlib
+import functools
 import tempfile
 from pathlib import Path
 
@@ -19,8 +20,9 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.models.robot import make_planar_arm_plant
+from safl.analysis.simulation import build_closed_loop, initial_task_position, simulate
+from safl.models.arms import ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST, add_urdf_arm
+from safl.models.robot import RobotSpec, make_planar_arm_plant, make_robot_plant, register_robot, unregister_robot
 from safl.models.scenario import dump_scenario, load_scenario
 from safl.systems.closed_loop import connect_task_space_controller
 from safl.systems.compensators import CompensatorBase
@@ -41,6 +43,16 @@ def registered(registry: dict, name: str, entry):
         yield
     finally:
         del registry[name]
+
+
+@contextlib.contextmanager
+def registered_robot(spec: RobotSpec):
+    """``register_robot(spec)`` for the duration of the ``with`` block."""
+    register_robot(spec)
+    try:
+        yield spec
+    finally:
+        unregister_robot(spec.name)
 
 
 def _eval_controller(ctrl, plant, q, v, desired):
@@ -230,6 +242,69 @@ def example_robot() -> str:
     return f"robot from a URDF string: |e(2 s)| = {e1 * 1e3:.3f} mm on a 30 mm circle"
 
 
+# ====================================================================== 3b. an arm in the registry
+#: the xArm7's nominal configuration [rad]: elbow (joint4) and wrist (joint6) bent, inside the limits
+XARM7_Q0 = (0.0, -0.3, 0.0, 1.0, 0.0, 1.3, 0.0)
+
+#: the registry entry of a user's arm: the UFactory xArm7 of example-robot-data, added the way
+#: models/arms.py adds the Panda and the UR5 (edited URDF, one actuator per joint with the same
+#: assumed drives: gear ratio 100, rotor inertias 1e-5 / 2.5e-6 kg m^2, viscous friction
+#: 1.0 / 0.5 N m s/rad on the large / wrist drives); task: the 3-D position of link7's origin
+XARM7 = RobotSpec(
+    name="xarm7",
+    build=functools.partial(
+        add_urdf_arm,
+        urdf="xarm_description/urdf/xarm7.urdf",
+        joints=[f"joint{i}" for i in range(1, 8)],
+        end_effector_frame="link7",
+        viscous_friction=[1.0] * 4 + [0.5] * 3,
+        rotor_inertia=[ROTOR_INERTIA_LARGE] * 4 + [ROTOR_INERTIA_WRIST] * 3,
+    ),
+    q0=XARM7_Q0,
+    description="UFactory xArm7 (example-robot-data), 7 joints, task: 3-D position of link7",
+)
+
+
+def example_registered_arm() -> str:
+    """Registers the xArm7 (one :class:`RobotSpec`), selects it in a scenario override file
+    (``robot: {variant: xarm7}`` on ``panda-redundant``: the redundant law with its joint-limit
+    subtask, 7 joints, 3-D task) and runs 3 s; the AFL controller tracks the circle, PD-only
+    on the same run (negative control) does not."""
+    with registered_robot(XARM7):
+        plant, arm = make_robot_plant("xarm7")
+        x0 = initial_task_position(plant, arm, arm.q0)
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, arm.q0)
+        M_ii = np.diag(plant.CalcMassMatrix(ctx))
+        K_r = np.maximum(2.0, 20.0 * M_ii / M_ii.max())  # the spatial scenarios' rule (their header comments)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "xarm7.yaml"
+            path.write_text(
+                "robot: {variant: xarm7}\n"
+                f"gains: {{K_r: {[round(float(k), 2) for k in K_r]}}}\n"
+                f"trajectory: {{center: {[round(float(c), 4) for c in x0]}}}\n"
+                "duration_s: 3.0\n"
+            )
+            sc = load_scenario("panda-redundant", overrides=path)  # validated against the registry entry
+            pd = load_scenario("panda-redundant", overrides=path)
+        pd.controller = "pd"
+        afl_m, pd_m = compute_metrics(simulate(sc)), compute_metrics(simulate(pd))
+    assert (sc.robot.variant, sc.law.name, arm.num_joints, arm.num_task) == ("xarm7", "redundant", 7, 3)
+    np.testing.assert_allclose(arm.q0, XARM7_Q0, rtol=0, atol=0)  # the entry's q0, filled in by add_robot
+    assert afl_m["e_final_norm"] < 2e-3, afl_m["e_final_norm"]
+    assert pd_m["e_final_norm"] > 10 * afl_m["e_final_norm"] and pd_m["int_e2"] > 5 * afl_m["int_e2"], (afl_m, pd_m)
+    try:
+        make_robot_plant("xarm7")
+    except ValueError as err:
+        assert "xarm7" in str(err) and "panda" in str(err)  # the entry was removed; the message lists the names
+    else:
+        raise AssertionError("xarm7 is still registered")
+    return (
+        f"registered arm 'xarm7': 3 s of panda-redundant on it, |e(3 s)| = {afl_m['e_final_norm'] * 1e3:.3f} mm "
+        f"(PD only: {pd_m['e_final_norm'] * 1e3:.1f} mm)"
+    )
+
+
 # ====================================================================== 4. a trajectory kind
 def vertical_sine(tr) -> SinusoidalTaskTrajectory:
     """``x_d = center + [0, radius sin(rate t + phase)]``, from the fields of
@@ -290,6 +365,7 @@ def run_all() -> dict[str, str]:
         "law": example_law(),
         "compensator": example_compensator(),
         "robot": example_robot(),
+        "registered arm": example_registered_arm(),
         "trajectory": example_trajectory(),
         "scenario": example_scenario(),
     }

@@ -25,7 +25,8 @@ not modified):
   dropped; the UR5's wrist joints become ``fixed`` for the locked variant. A joint made
   fixed keeps its ``<origin>``, i.e. it is welded at position 0.
 - ``<transmission>`` (the UR5's ROS ``SimpleTransmission`` with reduction 1), ``<gazebo>``
-  and ``<safety_controller>`` blocks are dropped; Drake ignores or misreads them.
+  and ``<safety_controller>`` blocks and the ``friction`` attribute of ``<dynamics>`` are
+  dropped; Drake ignores or misreads them (joint friction: Drake ignores it with a warning).
 
 Actuators, rotor inertia, friction (none of these are in the files, except the Panda's
 negligible ``damping="0.003"``; what is used instead):
@@ -153,7 +154,7 @@ def package_root() -> Path:
 
 def edited_urdf(path: Path, fixed_joints: Sequence[str] = ()) -> str:
     """The URDF text of ``path`` with the edits of the module docstring: collision elements,
-    transmissions, gazebo and safety-controller tags and mimic tags removed; the joints
+    transmissions, gazebo and safety-controller tags, mimic tags and joint friction removed; the joints
     ``fixed_joints`` turned into fixed joints (welded at position 0).
 
     Raises:
@@ -165,6 +166,7 @@ def edited_urdf(path: Path, fixed_joints: Sequence[str] = ()) -> str:
     text = re.sub(r"<gazebo\b.*?</gazebo>", "", text, flags=re.S)
     text = re.sub(r"<safety_controller\b[^>]*/>", "", text)
     text = re.sub(r"<mimic\b[^>]*/>", "", text)
+    text = re.sub(r'(<dynamics\b[^>]*?)\s+friction="[^"]*"', r"\1", text)  # Drake ignores it (and warns)
     for name in fixed_joints:
         pattern = re.compile(r'(<joint\s+name="' + re.escape(name) + r'"\s+type=")(\w+)(")')
         text, count = pattern.subn(r"\1fixed\3", text)
@@ -228,13 +230,13 @@ def add_urdf_arm(
     urdf: str,
     joints: Sequence[str],
     end_effector_frame: str,
-    q0: Sequence[float],
     viscous_friction: Sequence[float],
     rotor_inertia: Sequence[float],
     gear_ratio: float = GEAR_RATIO,
     p_EP: Sequence[float] = (0.0, 0.0, 0.0),
     fixed_joints: Sequence[str] = (),
     base_frame: str | None = None,
+    q0: Sequence[float] | None = None,
     variant: str = "",
 ) -> SpatialArmModel:
     """Adds a serial arm from a URDF to an un-finalized ``plant`` the way the built-in spatial
@@ -248,7 +250,6 @@ def add_urdf_arm(
             ``package://example-robot-data/`` URIs inside it resolve either way.
         joints: names of the driven revolute joints, base to tip.
         end_effector_frame: name of the frame ``E`` carrying the task point.
-        q0: nominal configuration [rad], one entry per driven joint.
         viscous_friction: joint damping [N m s/rad], one entry per driven joint.
         rotor_inertia: rotor inertias [kg m^2], one entry per driven joint (reflected
             ``rho G^2`` on the diagonal of ``M``; a continuous plant without it is stiff).
@@ -257,14 +258,17 @@ def add_urdf_arm(
         fixed_joints: joints welded at position 0 (e.g. fingers, a locked wrist).
         base_frame: a frame welded to the world origin (``None``: the URDF's own root, e.g. a
             ``world`` link).
+        q0: nominal configuration [rad], one entry per driven joint (``None``: left empty,
+            :func:`~safl.models.robot.add_robot` fills in the registry entry's ``q0``).
         variant: registry name recorded in the model.
 
     Raises:
         ValueError: lengths that do not match ``joints``; a joint or frame not in the file.
     """
     n = len(joints)
+    q0 = () if q0 is None else q0
     for name, v in (("q0", q0), ("viscous_friction", viscous_friction), ("rotor_inertia", rotor_inertia)):
-        if len(v) != n:
+        if len(v) != n and not (name == "q0" and len(v) == 0):
             raise ValueError(f"{name}: expected {n} entries (one per driven joint), got {len(v)}")
     instance, efforts = _add_model(plant, urdf, tuple(fixed_joints))
     if base_frame is not None:

@@ -419,7 +419,7 @@ def test_extending_examples_run():
     """The worked examples of docs/extending.md, executed (each asserts what it shows)."""
     ns = _load_script("examples_extending.py")
     report = ns["run_all"]()
-    assert set(report) == {"law", "compensator", "robot", "trajectory", "scenario"}, report
+    assert set(report) == {"law", "compensator", "robot", "registered arm", "trajectory", "scenario"}, report
 
 
 if __name__ == "__main__":
