@@ -37,7 +37,7 @@ BOXES = {
         2.6,
         2.2,
         "MultibodyPlant",
-        "models/robot.py: add_planar_arm\n(+ faults: PlantFaults)\nstate [q; v]",
+        "models/robot.py: add_robot\n(+ faults: PlantFaults)\nstate [q; v]",
         "#fdf3e3",
     ),
     "traj": (

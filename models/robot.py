@@ -56,8 +56,8 @@ class ArmModel:
         end_effector_frame: frame ``E`` carrying the task point.
         p_EP: the task point in ``E`` [m], shape ``(3,)``.
         task_axes: world axes of the task coordinates, ``m`` of them.
-        q0: nominal initial configuration [rad], shape ``(n,)`` (empty: :func:`add_robot`
-            fills in the registry entry's ``q0``).
+        q0: nominal initial configuration [rad], shape ``(n,)`` (:func:`add_robot` sets the
+            registry entry's ``q0``).
         q_lower, q_upper: joint position limits from the model file [rad], shape ``(n,)``
             (empty: :func:`add_robot` reads them from ``joints``).
     """
@@ -217,8 +217,8 @@ def robot_sizes(variant: str) -> tuple[int, int]:
 
 def add_robot(plant: MultibodyPlant, variant: str, **options) -> ArmModel:
     """Adds the registered robot ``variant`` to an un-finalized ``plant`` and returns its
-    :class:`ArmModel` (``q0`` and the joint limits filled in where its builder left them
-    empty). ``options`` go to the builder; an option at its neutral value (``link_mass_scale
+    :class:`ArmModel` (``q0`` set to the entry's, the joint limits read from the joints where
+    its builder left them empty). ``options`` go to the builder; an option at its neutral value (``link_mass_scale
     = 1``) is dropped for builders that do not take it.
 
     Raises:
@@ -247,14 +247,14 @@ def add_robot(plant: MultibodyPlant, variant: str, **options) -> ArmModel:
             f"robot {variant!r}: the built model has {len(arm.joints)} joints and task axes {tuple(arm.task_axes)}, "
             f"its registry entry says {spec.num_joints} (len(q0)) and {tuple(spec.task_axes)}"
         )
-    if len(arm.q0) == 0:
-        arm.q0 = np.asarray(spec.q0, dtype=float)
+    arm.q0 = np.asarray(spec.q0, dtype=float)  # the entry's q0 is the robot's nominal configuration
     if len(arm.q_lower) == 0:
         arm.q_lower = np.array([j.position_lower_limits()[0] for j in arm.joints])
         arm.q_upper = np.array([j.position_upper_limits()[0] for j in arm.joints])
     if not np.all((arm.q0 >= arm.q_lower) & (arm.q0 <= arm.q_upper)):
         raise ValueError(
-            f"robot {variant!r}: q0 {list(arm.q0)} outside the joint limits [{list(arm.q_lower)}, {list(arm.q_upper)}]"
+            f"robot {variant!r}: q0 {arm.q0.tolist()} outside the joint limits "
+            f"[{arm.q_lower.tolist()}, {arm.q_upper.tolist()}] [rad]"
         )
     return arm
 

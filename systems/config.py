@@ -326,8 +326,9 @@ class RobotScenario:
     """The plant: model variant, initial state, plant time step (0 = continuous).
 
     Attributes:
-        variant: a planar arm (``2dof``, ``3dof``) or a spatial arm (``panda``, ``ur5``,
-            ``ur5-wrist-locked``; ``safl.models.robot.robot_variants()``).
+        variant: a name of the robot registry (``safl.models.robot.robot_names()``: the planar
+            ``2dof``, ``3dof``, the spatial ``panda``, ``ur5``, ``ur5-wrist-locked``, and any
+            registered arm).
         q0, v0: initial joint positions [rad] and rates [rad/s], one entry per driven joint;
             an empty ``q0`` is the arm's nominal configuration, an empty ``v0`` is rest.
         time_step: plant time step [s]; 0 = continuous plant.
