@@ -270,18 +270,36 @@ def make_robot_plant(variant: str, time_step: float = 0.0) -> tuple[MultibodyPla
 # ------------------------------------------------------------------ the planar arm
 @dataclass(frozen=True)
 class PlanarVariant:
-    """The data of one planar arm: model file, driven joints, their links, the base."""
+    """The data of one planar arm (its registry entry is made from it, at the end of the module):
+    model file, driven joints, the links they move [m], the base position [m], the nominal
+    configuration [rad] (the end effector at (0.65, 0.25) m for both) and a description."""
 
     file: str
     joint_names: tuple[str, ...]
     link_lengths: tuple[float, ...]
     base_position: tuple[float, float]
+    q0: tuple[float, ...]
+    description: str
 
 
-#: robot.variant -> data of the planar arm (the registry entries below use it)
+#: robot.variant -> the planar arm (one row per arm)
 _PLANAR = {
-    "2dof": PlanarVariant("planar_2dof_locked.urdf", ("joint2", "joint3"), LINK_LENGTHS[1:], (LINK_LENGTHS[0], 0.0)),
-    "3dof": PlanarVariant("planar_3dof.urdf", ("joint1", "joint2", "joint3"), LINK_LENGTHS, (0.0, 0.0)),
+    "2dof": PlanarVariant(
+        "planar_2dof_locked.urdf",
+        ("joint2", "joint3"),
+        LINK_LENGTHS[1:],
+        (LINK_LENGTHS[0], 0.0),
+        (0.0, np.pi / 2),
+        "the paper's planar arm (Fig. 1) with joint 1 welded: 2 joints, task (x, z)",
+    ),
+    "3dof": PlanarVariant(
+        "planar_3dof.urdf",
+        ("joint1", "joint2", "joint3"),
+        LINK_LENGTHS,
+        (0.0, 0.0),
+        (0.0, 0.0, np.pi / 2),
+        "the paper's planar arm (Fig. 1), all 3 joints free: redundant for the task (x, z)",
+    ),
 }
 
 
@@ -334,7 +352,7 @@ def add_planar_arm(
         task_axes=TASK_AXES,
         link_lengths=tuple(data.link_lengths),
         base_position=np.array(data.base_position, dtype=float),
-        q0=np.array(get_robot(variant).q0, dtype=float),
+        q0=np.array(data.q0, dtype=float),
     )
 
 
@@ -346,23 +364,15 @@ def make_planar_arm_plant(variant: str = "2dof", time_step: float = 0.0) -> tupl
     return plant, arm
 
 
-_register(
-    RobotSpec(
-        name="2dof",
-        build=functools.partial(add_planar_arm, variant="2dof"),
-        q0=(0.0, np.pi / 2),  # end effector at (0.65, 0.25) m
-        task_axes=TASK_AXES,
-        description="the paper's planar arm (Fig. 1) with joint 1 welded: 2 joints, task (x, z)",
-        options=("link_mass_scale",),
+for _name, _arm in _PLANAR.items():
+    _register(
+        RobotSpec(
+            name=_name,
+            build=functools.partial(add_planar_arm, variant=_name),
+            q0=_arm.q0,
+            task_axes=TASK_AXES,
+            description=_arm.description,
+            options=("link_mass_scale",),
+        )
     )
-)
-_register(
-    RobotSpec(
-        name="3dof",
-        build=functools.partial(add_planar_arm, variant="3dof"),
-        q0=(0.0, 0.0, np.pi / 2),  # end effector at (0.65, 0.25) m
-        task_axes=TASK_AXES,
-        description="the paper's planar arm (Fig. 1), all 3 joints free: redundant for the task (x, z)",
-        options=("link_mass_scale",),
-    )
-)
+del _name, _arm

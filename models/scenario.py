@@ -176,10 +176,17 @@ def convert_old_law_format(data: dict, defaults: Scenario, label: str = "scenari
             new_law[k] = data[k]
     out = {k: v for k, v in data.items() if k not in OLD_LAW_BLOCKS and k != "law"}
     out["law"] = new_law
-    old = f"law: {law}" if isinstance(law, str) else f"law: {_tag(cls)} of the scenario"
-    old += f" with a top-level {' and '.join(blocks)} block" if blocks else ", a name"
+    if isinstance(law, str):
+        blocks_text = f" with a top-level {' and '.join(blocks)} block" if blocks else ", a name"
+        message = f"the old law format (law: {law}{blocks_text}) was converted; write {_new_form(cls)}"
+    else:
+        inner = ", ".join(f"{k}: {{...}}" for k in blocks)
+        message = (
+            f"a top-level {' and '.join(blocks)} block is the old law format (applied to the scenario's law "
+            f"{_tag(cls)}); write law: {{{inner}}}"
+        )
     warnings.warn(
-        f"{label}: the old law format ({old}) was converted; write {_new_form(cls)}",
+        f"{label}: {message}",
         FutureWarning,
         stacklevel=3,
     )
