@@ -4,6 +4,13 @@ Loaded with ``pydrake.common.yaml.yaml_load_typed`` so that an unknown or misspe
 is an error. Committed scenarios live in ``models/scenarios/NAME.yaml``; they freeze the
 plant, gains, input scaling, projection bounds and integrator settings before any
 comparison is made (changes are logged in CHANGELOG.md).
+
+The law is a tagged union (``systems/config.py:LawConfig``): the file holds only the chosen
+law's options, ``law: !Known {}``, ``law: !Redundant {subtask: {...}}`` or
+``law: !Uncertain {kinematic_adaptation: {...}}``. Files in the old form (``law: redundant``
+with top-level ``subtask:`` / ``kinematic_adaptation:`` blocks) load converted
+(:func:`convert_old_law_format`). The one scenario-level check is
+:func:`safl.models.validation.validate_scenario` (re-exported here).
 """
 
 import copy
