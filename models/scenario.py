@@ -88,7 +88,7 @@ def load_scenario(
     else:
         scenario = _load(Path(filename), Scenario(), label="scenario file")
     if overrides is not None:
-        scenario = _load(Path(overrides), scenario, label="--config")
+        scenario = _load(Path(overrides), scenario, label="--config", override=True)
     validate_scenario(scenario)
     return scenario
 
@@ -100,21 +100,21 @@ def _committed(name: str, mtime_ns: int) -> Scenario:
     return _load(scenario_path(name), Scenario(), label="scenario")
 
 
-def _load(path: Path, defaults: Scenario, label: str = "scenario file") -> Scenario:
+def _load(path: Path, defaults: Scenario, label: str = "scenario file", override: bool = False) -> Scenario:
     """``defaults`` updated by the YAML file ``path``, after the file checks of
     :func:`~safl.models.validation.read_yaml_mapping`, the conversion of the old law format
     (:func:`convert_old_law_format`) and the type checks of
     :func:`~safl.models.validation.check_yaml_types` (Drake's loader reports neither the
-    field nor the line of a wrong type, and keeps the last of duplicated keys). An override
-    file (``label`` ``--config``) may write the law's block without its tag
+    field nor the line of a wrong type, and keeps the last of duplicated keys). An
+    ``override`` file (``--config``) may write the law's block without its tag
     (``law: {subtask: {k_s: 3.0}}``): it then updates the scenario's law."""
     data = validation.read_yaml_mapping(path, label=label)
     text = None
-    converted = convert_old_law_format(data, defaults, label=f"{label} {str(path)!r}", override=label == "--config")
+    converted = convert_old_law_format(data, defaults, label=f"{label} {str(path)!r}", override=override)
     if converted is not data:
         data, text = converted, _yaml_text(converted)
     law = data.get("law")
-    if label == "--config" and isinstance(law, dict) and "_tag" not in law:
+    if override and isinstance(law, dict) and "_tag" not in law:
         data = {**data, "law": {"_tag": _tag(type(defaults.law)), **law}}  # the scenario's law, updated
         text = _yaml_text(data)
     validation.check_yaml_types(data, Scenario)

@@ -345,6 +345,9 @@ def check_yaml_types(data, schema, prefix: str = "") -> None:
         if prefix == "" and isinstance(key, str) and key.startswith("_"):
             continue  # Drake drops root-level private keys (YAML anchors/templates)
         field = f"{prefix}{key}"
+        if key == "_tag":  # a !Tag on a block that is not a union
+            name = prefix.rstrip(".") or "config"
+            _fail(name, f"unexpected tag {value}{_where(data)}; a tag chooses a law (law: !Known {{}}, ...) only")
         if key not in fields:
             close = difflib.get_close_matches(str(key), list(fields), n=1)
             hint = f"; did you mean {prefix}{close[0]}?" if close else ""

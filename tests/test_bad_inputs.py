@@ -507,6 +507,7 @@ def _check_in_process(cases, tmp_path):
     assert not failures, "\n".join(failures[:30])
 
 
+@pytest.mark.filterwarnings("ignore:.*old law format:FutureWarning")  # the old-form cases (converted, then refused)
 def test_bad_inputs_in_process(tmp_path):
     """The default cases through ``main(argv)``: all must be classified ``ok``."""
     assert len(DEFAULT) >= 150
@@ -514,6 +515,7 @@ def test_bad_inputs_in_process(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:.*old law format:FutureWarning")
 def test_all_bad_inputs_in_process(tmp_path):
     _check_in_process(ALL, tmp_path)
 

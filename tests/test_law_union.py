@@ -162,6 +162,7 @@ def test_override_to_another_law_starts_from_that_laws_defaults(tmp_path):
         ("law: 5\n", "law: expected one of !Known {...}, !Redundant {...}, !Uncertain {...}"),
         ("law: [1, 2]\n", "law: expected one of"),
         ("law: !Uncertain {}\n", "law: !Uncertain needs a square Jacobian (n = m), robot.variant '3dof'"),
+        ("gains: !Redundant {K_r: [1, 2, 3]}\n", "gains: unexpected tag !Redundant"),
     ],
 )
 def test_bad_law_blocks_fail_with_one_line_naming_the_field(text, match, tmp_path):
