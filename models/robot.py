@@ -109,7 +109,7 @@ class RobotSpec:
             length is the number ``n`` of driven joints.
         task_axes: world axes of the task coordinates (``(0, 2)``: the x-z plane; ``(0, 1, 2)``:
             3-D position); their number is ``m``.
-        description: one line for listings (``safl list-robots``-style output, error messages).
+        description: one line saying what the robot is (for listings and documentation).
         options: keyword options ``build`` accepts beyond ``plant`` (e.g. ``link_mass_scale``,
             the model-mismatch fault); :func:`add_robot` refuses the others.
     """
@@ -218,8 +218,8 @@ def robot_sizes(variant: str) -> tuple[int, int]:
 def add_robot(plant: MultibodyPlant, variant: str, **options) -> ArmModel:
     """Adds the registered robot ``variant`` to an un-finalized ``plant`` and returns its
     :class:`ArmModel` (``q0`` set to the entry's, the joint limits read from the joints where
-    its builder left them empty). ``options`` go to the builder; an option at its neutral value (``link_mass_scale
-    = 1``) is dropped for builders that do not take it.
+    its builder left them empty). ``options`` go to the builder; an option at its neutral
+    value (``link_mass_scale = 1``) is dropped for builders that do not take it.
 
     Raises:
         ValueError: unknown ``variant``; an option the entry does not take; a model that does
