@@ -140,7 +140,9 @@ def _new_form(cls) -> str:
     return f"law: {_tag(cls)} {{{', '.join(f'{k}: {{...}}' for k in blocks)}}}"
 
 
-def convert_old_law_format(data: dict, defaults: Scenario, label: str = "scenario file", override: bool = False):
+def convert_old_law_format(
+    data: dict, defaults: Scenario, label: str = "scenario file", override: bool = False
+) -> dict:
     """The raw YAML mapping ``data`` in the current law format: the old form (``law:`` a
     name, ``known``/``redundant``/``uncertain``, with the laws' options in the top-level
     blocks ``subtask:`` and ``kinematic_adaptation:``) becomes ``law: !Redundant {subtask:
