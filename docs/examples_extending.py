@@ -21,9 +21,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from safl.analysis.metrics import compute_metrics
 from safl.analysis.simulation import build_closed_loop, initial_task_position, simulate
-from safl.models.arms import ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST, add_urdf_arm
+from safl.models.arms import GEAR_RATIO, ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST
 from safl.models.robot import RobotSpec, make_planar_arm_plant, make_robot_plant, register_robot, unregister_robot
 from safl.models.scenario import dump_scenario, load_scenario
+from safl.models.urdf_arm import load_arm
 from safl.systems.closed_loop import connect_task_space_controller
 from safl.systems.compensators import CompensatorBase
 from safl.systems.config import AflConfig
@@ -246,19 +247,19 @@ def example_robot() -> str:
 #: the xArm7's nominal configuration [rad]: elbow (joint4) and wrist (joint6) bent, inside the limits
 XARM7_Q0 = (0.0, -0.3, 0.0, 1.0, 0.0, 1.3, 0.0)
 
-#: the registry entry of a user's arm: the UFactory xArm7 of example-robot-data, added the way
-#: models/arms.py adds the Panda and the UR5 (edited URDF, one actuator per joint with the same
+#: the registry entry of a user's arm: the UFactory xArm7 of example-robot-data, loaded by the
+#: loader models/arms.py adds the Panda and the UR5 with (edited URDF, one actuator per joint, the same
 #: assumed drives: gear ratio 100, rotor inertias 1e-5 / 2.5e-6 kg m^2, viscous friction
 #: 1.0 / 0.5 N m s/rad on the large / wrist drives); task: the 3-D position of link7's origin
 XARM7 = RobotSpec(
     name="xarm7",
     build=functools.partial(
-        add_urdf_arm,
-        urdf="xarm_description/urdf/xarm7.urdf",
-        joints=[f"joint{i}" for i in range(1, 8)],
+        load_arm,
+        urdf="package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf",
         end_effector_frame="link7",
         viscous_friction=[1.0] * 4 + [0.5] * 3,
         rotor_inertia=[ROTOR_INERTIA_LARGE] * 4 + [ROTOR_INERTIA_WRIST] * 3,
+        gear_ratio=GEAR_RATIO,
     ),
     q0=XARM7_Q0,
     description="UFactory xArm7 (example-robot-data), 7 joints, task: 3-D position of link7",

@@ -1,8 +1,8 @@
 """Spatial robot arms from the ``example-robot-data`` package as Drake ``MultibodyPlant`` models.
 
 Three entries of the robot registry (:mod:`safl.models.robot`, keyed by the scenario's
-``robot.variant``), each added by :func:`add_urdf_arm`, the helper a user's URDF arm can
-use too (docs/extending.md):
+``robot.variant``), each a call of :func:`safl.models.urdf_arm.load_arm` (the loader of a
+user's URDF arm, which does the text edits below) with its drive data:
 
 - ``"panda"``: Franka Emika Panda, 7 revolute arm joints, fingers welded (closed); task
   point = the flange (origin of ``panda_link8``, 0.107 m beyond joint 7 along its axis).
@@ -59,10 +59,8 @@ import re
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, Joint, ModelInstanceIndex  # noqa: F401 (Frame: the inherited annotations)
 from safl.models.robot import ArmModel, RobotSpec, add_robot, make_robot_plant, register_robot
@@ -152,67 +150,6 @@ def package_root() -> Path:
     return root
 
 
-def edited_urdf(path: Path, fixed_joints: Sequence[str] = ()) -> str:
-    """The URDF text of ``path`` with the edits of the module docstring: collision elements,
-    transmissions, gazebo and safety-controller tags, mimic tags and joint friction removed; the joints
-    ``fixed_joints`` turned into fixed joints (welded at position 0).
-
-    Raises:
-        ValueError: a name of ``fixed_joints`` is not a joint of the file.
-    """
-    text = Path(path).read_text()
-    text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
-    text = re.sub(r"<transmission\b.*?</transmission>", "", text, flags=re.S)
-    text = re.sub(r"<gazebo\b.*?</gazebo>", "", text, flags=re.S)
-    text = re.sub(r"<safety_controller\b[^>]*/>", "", text)
-    text = re.sub(r"<mimic\b[^>]*/>", "", text)
-    text = re.sub(r'(<dynamics\b[^>]*?)\s+friction="[^"]*"', r"\1", text)  # Drake ignores it (and warns)
-    for name in fixed_joints:
-        pattern = re.compile(r'(<joint\s+name="' + re.escape(name) + r'"\s+type=")(\w+)(")')
-        text, count = pattern.subn(r"\1fixed\3", text)
-        if count != 1:
-            raise ValueError(f"fixed_joints: joint '{name}' not found once in {Path(path).name} (found {count})")
-    return text
-
-
-def _add_model(plant: MultibodyPlant, urdf: str, fixed_joints: Sequence[str]) -> tuple[ModelInstanceIndex, dict]:
-    if not isinstance(plant, MultibodyPlant):
-        raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
-    if plant.is_finalized():
-        raise ValueError("plant: must not be finalized yet (call before plant.Finalize())")
-    root = package_root()
-    parser = Parser(plant)
-    if not parser.package_map().Contains(PACKAGE):
-        parser.package_map().Add(PACKAGE, str(root))
-    path = Path(urdf) if Path(urdf).is_absolute() else root / "robots" / urdf
-    text = edited_urdf(path, fixed_joints)
-    (instance,) = parser.AddModelsFromString(text, "urdf")
-    return instance, urdf_effort_limits(text)
-
-
-def _drive(
-    plant: MultibodyPlant,
-    instance: ModelInstanceIndex,
-    effort_limits: dict,
-    names: Sequence[str],
-    viscous: Sequence[float],
-    rotor: Sequence[float],
-    gear_ratio: float = GEAR_RATIO,
-) -> tuple[list[Joint], np.ndarray]:
-    """Adds one actuator per joint (rotor inertia, gear ratio) and sets the joint damping;
-    returns the joints and their URDF effort limits."""
-    joints, efforts = [], []
-    for name, b, rho in zip(names, viscous, rotor):
-        j = plant.GetJointByName(name, instance)
-        efforts.append(effort_limits.get(name, np.inf))
-        j.set_default_damping(float(b))
-        act = plant.AddJointActuator(f"{name}_actuator", j)
-        act.set_default_rotor_inertia(float(rho))
-        act.set_default_gear_ratio(gear_ratio)
-        joints.append(j)
-    return joints, np.array(efforts)
-
-
 def urdf_effort_limits(text: str) -> dict[str, float]:
     """``<limit effort=...>`` of every joint in a URDF text [N m] (Drake keeps them only on
     actuators declared by transmissions)."""
@@ -224,90 +161,31 @@ def urdf_effort_limits(text: str) -> dict[str, float]:
     return out
 
 
-def add_urdf_arm(
-    plant: MultibodyPlant,
-    *,
-    urdf: str,
-    joints: Sequence[str],
-    end_effector_frame: str,
-    viscous_friction: Sequence[float],
-    rotor_inertia: Sequence[float],
-    gear_ratio: float = GEAR_RATIO,
-    p_EP: Sequence[float] = (0.0, 0.0, 0.0),
-    fixed_joints: Sequence[str] = (),
-    base_frame: str | None = None,
-    q0: Sequence[float] | None = None,
-    variant: str = "",
-) -> SpatialArmModel:
-    """Adds a serial arm from a URDF to an un-finalized ``plant`` the way the built-in spatial
-    arms are added (the edits of :func:`edited_urdf`, one actuator per driven joint with
-    rotor inertia and gear ratio, joint damping) and returns its :class:`SpatialArmModel`
-    (task: the 3-D position of ``p_EP`` in ``end_effector_frame``).
-
-    Args:
-        urdf: path of the URDF relative to ``example-robot-data``'s ``robots/`` folder (e.g.
-            ``"ur_description/urdf/ur5_joint_limited_robot.urdf"``), or an absolute path;
-            ``package://example-robot-data/`` URIs inside it resolve either way.
-        joints: names of the driven revolute joints, base to tip.
-        end_effector_frame: name of the frame ``E`` carrying the task point.
-        viscous_friction: joint damping [N m s/rad], one entry per driven joint.
-        rotor_inertia: rotor inertias [kg m^2], one entry per driven joint (reflected
-            ``rho G^2`` on the diagonal of ``M``; a continuous plant without it is stiff).
-        gear_ratio: gear ratio of every drive.
-        p_EP: the task point in ``E`` [m].
-        fixed_joints: joints welded at position 0 (e.g. fingers, a locked wrist).
-        base_frame: a frame welded to the world origin (``None``: the URDF's own root, e.g. a
-            ``world`` link).
-        q0: nominal configuration [rad], one entry per driven joint (``None``: left empty,
-            :func:`~safl.models.robot.add_robot` fills in the registry entry's ``q0``).
-        variant: registry name recorded in the model.
-
-    Raises:
-        ValueError: lengths that do not match ``joints``; a joint or frame not in the file.
-    """
-    n = len(joints)
-    q0 = () if q0 is None else q0
-    for name, v in (("q0", q0), ("viscous_friction", viscous_friction), ("rotor_inertia", rotor_inertia)):
-        if len(v) != n and not (name == "q0" and len(v) == 0):
-            raise ValueError(f"{name}: expected {n} entries (one per driven joint), got {len(v)}")
-    instance, efforts = _add_model(plant, urdf, tuple(fixed_joints))
-    if base_frame is not None:
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base_frame, instance))
-    driven, efforts = _drive(plant, instance, efforts, joints, viscous_friction, rotor_inertia, gear_ratio)
-    return SpatialArmModel(
-        variant=variant,
-        model_instance=instance,
-        joints=driven,
-        end_effector_frame=plant.GetFrameByName(end_effector_frame, instance),
-        p_EP=np.asarray(p_EP, dtype=float),
-        task_axes=(0, 1, 2),
-        q_lower=np.array([j.position_lower_limits()[0] for j in driven]),
-        q_upper=np.array([j.position_upper_limits()[0] for j in driven]),
-        q0=np.asarray(q0, dtype=float),
-        effort_limits=efforts,
-        viscous_friction=np.asarray(viscous_friction, dtype=float),
-        rotor_inertia=np.asarray(rotor_inertia, dtype=float),
-        gear_ratio=np.full(n, float(gear_ratio)),
-    )
-
-
 _UR5_URDF = "ur_description/urdf/ur5_joint_limited_robot.urdf"
 _LARGE, _WRIST = ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST
+
+
+def _load(plant: MultibodyPlant, urdf: str, frame: str, **options) -> SpatialArmModel:
+    from safl.models.urdf_arm import load_arm  # (imports this module)
+
+    if not isinstance(plant, MultibodyPlant):
+        raise TypeError(f"plant: expected a MultibodyPlant, got {type(plant).__name__}")
+    package_root()  # the one-line error when example-robot-data is missing
+    return load_arm(plant, f"package://{PACKAGE}/robots/{urdf}", frame, gear_ratio=GEAR_RATIO, **options)
 
 
 def add_panda(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the Franka Panda (base ``panda_link0`` welded to the world origin, fingers welded)
     to an un-finalized ``plant``; task point = flange (origin of ``panda_link8``)."""
-    return add_urdf_arm(
+    return _load(
         plant,
-        urdf="panda_description/urdf/panda.urdf",
+        "panda_description/urdf/panda.urdf",
+        "panda_link8",
         joints=PANDA_JOINTS,
-        end_effector_frame="panda_link8",
         q0=PANDA_Q0,
         viscous_friction=PANDA_VISCOUS,
         rotor_inertia=[_LARGE] * 4 + [_WRIST] * 3,
-        fixed_joints=("panda_finger_joint1", "panda_finger_joint2"),
-        base_frame="panda_link0",
+        fixed_joints=("panda_finger_joint1", "panda_finger_joint2"),  # the root panda_link0 is welded
         variant="panda",
     )
 
@@ -315,11 +193,11 @@ def add_panda(plant: MultibodyPlant) -> SpatialArmModel:
 def add_ur5(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the UR5 (``ur5_joint_limited_robot.urdf``: limits +-pi; ``base_link`` at the world
     origin) to an un-finalized ``plant``; task point = origin of ``tool0``."""
-    return add_urdf_arm(
+    return _load(
         plant,
-        urdf=_UR5_URDF,
+        _UR5_URDF,
+        "tool0",
         joints=UR5_JOINTS,
-        end_effector_frame="tool0",
         q0=UR5_Q0,
         viscous_friction=UR5_VISCOUS,
         rotor_inertia=[_LARGE] * 3 + [_WRIST] * 3,
@@ -330,11 +208,11 @@ def add_ur5(plant: MultibodyPlant) -> SpatialArmModel:
 def add_ur5_wrist_locked(plant: MultibodyPlant) -> SpatialArmModel:
     """Adds the UR5 with wrist joints 1-3 welded at 0 rad; 3 driven joints; task point = the
     wrist centre (origin of ``wrist_2_link``, on the wrist-1 and wrist-2 axes)."""
-    return add_urdf_arm(
+    return _load(
         plant,
-        urdf=_UR5_URDF,
+        _UR5_URDF,
+        "wrist_2_link",
         joints=UR5_JOINTS[:3],
-        end_effector_frame="wrist_2_link",
         q0=UR5_Q0[:3],
         viscous_friction=UR5_VISCOUS[:3],
         rotor_inertia=[_LARGE] * 3,

@@ -60,6 +60,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from safl.models.arms import PACKAGE, SpatialArmModel, package_root, urdf_effort_limits
 
+#: the logger of the one-line load notes (the ignored friction= attributes)
 LOG = logging.getLogger("safl")
 
 #: joint types of a URDF that have one degree of freedom
@@ -356,26 +357,38 @@ def load_arm(
     urdf: str | Path,
     end_effector_frame: str,
     *,
+    joints: Sequence[str] | None = None,
+    fixed_joints: Sequence[str] = (),
     p_EP: Sequence[float] = (0.0, 0.0, 0.0),
     task_axes: Sequence[int] = (0, 1, 2),
+    viscous_friction: Sequence[float] | None = None,
     rotor_inertia: float | Sequence[float] = 0.0,
-    name: str | None = None,
+    gear_ratio: float = 1.0,
+    q0: Sequence[float] | None = None,
+    variant: str | None = None,
 ) -> SpatialArmModel:
-    """Adds the arm of ``urdf`` to the un-finalized ``plant`` (module docstring).
+    """Adds the arm of ``urdf`` to the un-finalized ``plant`` (module docstring). The presets
+    of :mod:`safl.models.arms` are calls of this function with their drive data.
 
     Args:
         plant: an un-finalized ``MultibodyPlant``.
         urdf: a file path or a ``package://`` URL.
         end_effector_frame: the link carrying the task point ``P``.
+        joints: the driven joints, base to tip, as a check (``None``: the movable joints on
+            the path, which they must equal).
+        fixed_joints: joints welded at position 0 besides the off-chain and mimic ones (e.g.
+            a locked wrist: the chain then ends its movable part before them).
         p_EP: ``P`` in that link's frame [m], shape ``(3,)``.
         task_axes: world axes of the task coordinates.
-        rotor_inertia: reflected rotor inertia ``rho G^2`` per driven joint [kg m^2]
-            (a scalar for every joint, or ``(n,)``); 0: the file's dynamics as shipped.
-        name: the model's name (default: the file's stem).
-
-    Returns:
-        The model (``q0`` is left empty: :func:`choose_q0` picks one once the plant is
-        finalized).
+        viscous_friction: joint damping set on the plant [N m s/rad], one per driven joint
+            (``None``: the file's ``damping=``).
+        rotor_inertia: rotor inertia ``rho`` per driven joint [kg m^2] (a scalar for every
+            joint, or ``(n,)``); with ``gear_ratio`` G the reflected inertia ``rho G^2``
+            lands on the diagonal of ``M``; 0: the file's dynamics as shipped.
+        gear_ratio: ``G`` of every drive (1: ``rotor_inertia`` is the reflected inertia).
+        q0: nominal configuration [rad], one per driven joint (``None``: left empty;
+            :func:`choose_q0` picks one once the plant is finalized).
+        variant: the model's registry name (default: the file's stem).
 
     Raises:
         RobotConfigError: one line naming the field (module docstring).
@@ -387,7 +400,19 @@ def load_arm(
     path = resolve_urdf(urdf)
     raw = path.read_text(encoding="utf-8", errors="replace")
     tree = urdf_tree(raw, f"robot.urdf ({path.name})")
-    driven = _check_chain(tree, end_effector_frame, path.name)
+    names = {j.name for j in tree.joints}
+    for name in fixed_joints:
+        if name not in names:
+            raise RobotConfigError(f"fixed_joints: no joint '{name}' in {path.name}")
+    locked = set(fixed_joints)
+    driven = [j for j in _check_chain(tree, end_effector_frame, path.name) if j.name not in locked]
+    if not driven:
+        raise RobotConfigError(f"fixed_joints: every movable joint on the path to '{end_effector_frame}' is welded")
+    if joints is not None and list(joints) != [j.name for j in driven]:
+        raise RobotConfigError(
+            f"joints: expected the movable joints on the path to '{end_effector_frame}', base to tip: "
+            f"{[j.name for j in driven]}, got {list(joints)}"
+        )
     driven_names = {j.name for j in driven}
     weld = [j.name for j in tree.joints if j.type in MOVABLE and j.name not in driven_names]
     text, with_friction = edited_text(raw, path.parent, weld)
@@ -404,8 +429,16 @@ def load_arm(
     rho = np.full(n, float(rho)) if rho.ndim == 0 else rho
     if rho.shape != (n,) or not np.all(np.isfinite(rho)) or np.any(rho < 0):
         raise RobotConfigError(
-            f"robot.rotor_inertia: expected one value >= 0 kg m^2 or {n} (one per driven joint), got {rotor_inertia!r}"
+            f"rotor_inertia: expected one value >= 0 kg m^2 or {n} (one per driven joint), got {rotor_inertia!r}"
         )
+    if viscous_friction is not None:
+        viscous_friction = np.asarray(viscous_friction, dtype=float)
+        if viscous_friction.shape != (n,) or not np.all(np.isfinite(viscous_friction) & (viscous_friction >= 0)):
+            raise RobotConfigError(f"viscous_friction: expected {n} values >= 0 N m s/rad, got {viscous_friction}")
+    if q0 is not None and len(q0) not in (0, n):
+        raise RobotConfigError(f"q0: expected {n} entries (one per driven joint), got {len(q0)}")
+    if not (np.isfinite(gear_ratio) and gear_ratio > 0):
+        raise RobotConfigError(f"gear_ratio: expected a finite value > 0, got {gear_ratio}")
     parser = Parser(plant)
     pm = package_map()
     for pkg in pm.GetPackageNames():
@@ -417,16 +450,18 @@ def load_arm(
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(tree.root, instance))
     efforts = urdf_effort_limits(text)
     joints = []
-    for j, r in zip(driven, rho):
+    for k, (j, r) in enumerate(zip(driven, rho)):
         joint = plant.GetJointByName(j.name, instance)
+        if viscous_friction is not None:
+            joint.set_default_damping(float(viscous_friction[k]))
         act = plant.AddJointActuator(f"{j.name}_actuator", joint)
         act.set_default_rotor_inertia(float(r))
-        act.set_default_gear_ratio(1.0)
+        act.set_default_gear_ratio(float(gear_ratio))
         joints.append(joint)
     lower = np.array([j.position_lower_limits()[0] for j in joints])
     upper = np.array([j.position_upper_limits()[0] for j in joints])
     return SpatialArmModel(
-        variant=name or path.stem,
+        variant=variant or path.stem,
         model_instance=instance,
         joints=joints,
         end_effector_frame=plant.GetFrameByName(end_effector_frame, instance),
@@ -434,11 +469,11 @@ def load_arm(
         task_axes=tuple(int(a) for a in task_axes),
         q_lower=lower,
         q_upper=upper,
-        q0=np.zeros(0),
+        q0=np.asarray(q0 if q0 is not None else (), dtype=float),
         effort_limits=np.array([efforts.get(j.name(), np.inf) for j in joints]),
         viscous_friction=np.array([j.default_damping() for j in joints]),
         rotor_inertia=rho,
-        gear_ratio=np.ones(n),
+        gear_ratio=np.full(n, float(gear_ratio)),
     )
 
 

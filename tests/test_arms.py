@@ -201,12 +201,15 @@ def test_joint_damping_is_the_documented_friction(loaded):
 
 
 def test_welded_joints_and_edits():
-    text = arms.edited_urdf(
-        arms.package_root() / "robots/panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2")
-    )
+    from safl.models.urdf_arm import edited_text, load_arm
+
+    path = arms.package_root() / "robots/panda_description/urdf/panda.urdf"
+    text, _ = edited_text(path.read_text(), path.parent, ("panda_finger_joint1", "panda_finger_joint2"))
     assert "<collision" not in text and "<mimic" not in text and 'type="prismatic"' not in text
-    with pytest.raises(ValueError, match="fixed_joints"):
-        arms.edited_urdf(arms.package_root() / "robots/panda_description/urdf/panda.urdf", ("no_such_joint",))
+    from pydrake.multibody.plant import MultibodyPlant
+
+    with pytest.raises(ValueError, match="^fixed_joints: no joint 'no_such_joint'"):
+        load_arm(MultibodyPlant(0.0), path, "panda_link8", fixed_joints=("no_such_joint",))
 
 
 def test_bad_variant_names_the_field():
