@@ -185,6 +185,11 @@ def compute_metrics(res: SimulationResult) -> dict:
         "realtime_factor": res.sim_time_s / res.wall_time_s if res.wall_time_s > 0 else None,
         "derivative_evaluations": int(res.derivative_evaluations),
         "num_samples": int(len(res.t)),
+        # what the run used (derived from the plant for a URDF robot that leaves them out: models/own_arm.py)
+        "gains_K_r": [float(k) for k in sc.gains.K_r],
+        "gains_alpha": [float(a) for a in sc.gains.alpha],
+        "robot_variant": sc.robot.variant,
+        "reflected_inertia_kg_m2": [float(v) for v in sc.robot.reflected_inertia] if sc.robot.urdf else None,
     }
     if sc.law.name == "redundant":  # Appendix A subtask signals, from the logged q
         out.update(_redundant_metrics(res))

@@ -21,6 +21,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
 from safl.models.robot import ArmModel, add_robot
+from safl.models.own_arm import resolve_robot
 from safl.models.scenario import validate_scenario
 from safl.systems.closed_loop import (
     actuation_selector,
@@ -113,6 +114,7 @@ def build_closed_loop(
             return LogVectorOutput(port, builder)
         return LogVectorOutput(port, builder, publish_period=log_period_s)
 
+    resolve_robot(scenario)  # a URDF robot (models/own_arm.py): its registry entry in this process
     validate_scenario(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)

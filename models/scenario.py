@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from safl.models import validation
+from safl.models import own_arm, validation
 from safl.models.validation import validate_scenario
 from safl.systems.config import LAW_CONFIGS, LawConfig, Scenario
 
@@ -89,6 +89,7 @@ def load_scenario(
         scenario = _load(Path(filename), Scenario(), label="scenario file")
     if overrides is not None:
         scenario = _load(Path(overrides), scenario, label="--config", override=True)
+    own_arm.resolve_robot(scenario)  # a URDF robot: registered, its q0 and gains derived
     validate_scenario(scenario)
     return scenario
 
@@ -110,6 +111,9 @@ def _load(path: Path, defaults: Scenario, label: str = "scenario file", override
     (``law: {subtask: {k_s: 3.0}}``): it then updates the scenario's law."""
     data = validation.read_yaml_mapping(path, label=label)
     text = None
+    prepared = own_arm.prepare_raw_robot_block(data, label=f"{label} {str(path)!r}")
+    if prepared is not data:  # a URDF robot: the fields this file leaves out are derived (models/own_arm.py)
+        data, text = prepared, _yaml_text(prepared)
     converted = convert_old_law_format(data, defaults, label=f"{label} {str(path)!r}", override=override)
     if converted is not data:
         data, text = converted, _yaml_text(converted)

@@ -14,8 +14,8 @@ parsing (the file itself is not modified), and why:
   actuator per driven joint (Drake would otherwise warn about non-unit
   ``mechanicalReduction`` values it does not model, and a file without transmissions would
   have no actuators).
-- The ``friction=`` attribute of ``<dynamics>`` is removed and reported once per load (one
-  log line naming the joints): Drake's ``MultibodyPlant`` does not model it and warns on
+- The ``friction=`` attribute of ``<dynamics>`` is removed and reported once per file and
+  process (one log line naming the joints): Drake's ``MultibodyPlant`` does not model it and warns on
   every parse. Coulomb friction stays an opt-in fault of the scenario. ``damping=`` is kept
   (viscous friction ``F qdot`` of the plant).
 - Joints that are not driven are welded at position 0 (made ``fixed``): mimic joints, and
@@ -67,6 +67,8 @@ LOG = logging.getLogger("safl")
 MOVABLE = ("revolute", "continuous", "prismatic")
 #: joint types a fixed-base serial chain cannot hold
 UNSUPPORTED = ("floating", "planar")
+#: files whose ignored friction= attributes were reported (one line per file and process)
+_FRICTION_REPORTED: set[str] = set()
 #: the singularity margin a derived q0 must have: sigma_min(J(q0)) >= Q0_SIGMA_FACTOR * min_sigma_J
 Q0_SIGMA_FACTOR = 10.0
 
@@ -416,7 +418,8 @@ def load_arm(
     driven_names = {j.name for j in driven}
     weld = [j.name for j in tree.joints if j.type in MOVABLE and j.name not in driven_names]
     text, with_friction = edited_text(raw, path.parent, weld)
-    if with_friction:
+    if with_friction and str(path) not in _FRICTION_REPORTED:  # once per file and process
+        _FRICTION_REPORTED.add(str(path))
         LOG.warning(
             "%s: Drake does not model the friction= attribute of %d joints (%s); ignored (Coulomb friction is "
             "the opt-in fault faults.coulomb_Nm)",

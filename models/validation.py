@@ -448,6 +448,23 @@ def validate_scenario(s) -> None:
         note=f"joint rates, one per driven joint of {variant} (or none: at rest)",
     )
     check_real("robot.time_step", r.time_step, 0.0, 0.1, unit="s", note="0 = continuous plant")
+    if r.urdf:  # your arm (models/own_arm.py): resolved into a registry entry before validation
+        from safl.models.own_arm import variant_name
+
+        if variant != variant_name(r.urdf, r.end_effector_frame):
+            _fail(
+                "robot.urdf",
+                "not resolved: load the scenario with load_scenario, or call safl.models.own_arm.resolve_robot "
+                "before validating it",
+            )
+        check_vector("robot.p_EP", r.p_EP, (3, 0), -10.0, 10.0, unit="m", note="the task point in its link")
+        check_vector(
+            "robot.reflected_inertia", r.reflected_inertia, (n, 1, 0), 0.0, 100.0, unit="kg m^2", note="rho G^2"
+        )
+    else:
+        for key in ("end_effector_frame", "p_EP", "reflected_inertia"):
+            if len(getattr(r, key)):
+                _fail(f"robot.{key}", "only with robot.urdf (your arm's file); a registered variant has its own")
     # trajectory
     tr = s.trajectory
     check_choice("trajectory.kind", tr.kind, list(TRAJECTORY_KINDS))

@@ -332,12 +332,24 @@ class RobotScenario:
         q0, v0: initial joint positions [rad] and rates [rad/s], one entry per driven joint;
             an empty ``q0`` is the arm's nominal configuration, an empty ``v0`` is rest.
         time_step: plant time step [s]; 0 = continuous plant.
+        urdf: your arm's URDF (a path or a ``package://`` URL) instead of a registered
+            ``variant``; with ``end_effector_frame`` (the link carrying the task point) it
+            is all a scenario needs (``safl.models.own_arm``: the rest is derived).
+        end_effector_frame: the task link of ``urdf``.
+        p_EP: the task point in that link [m] (none: its origin); ``urdf`` only.
+        reflected_inertia: reflected rotor inertia ``rho G^2`` per driven joint [kg m^2],
+            added to ``M``'s diagonal (none: 0, the file as shipped; one value: every
+            joint); ``urdf`` only.
     """
 
     variant: str = "2dof"
     q0: List[float] = dc.field(default_factory=lambda: [0.0, float(np.pi / 2)])
     v0: List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
     time_step: float = 0.0
+    urdf: str = ""
+    end_effector_frame: str = ""
+    p_EP: List[float] = dc.field(default_factory=list)
+    reflected_inertia: List[float] = dc.field(default_factory=list)
 
 
 @dc.dataclass
