@@ -92,6 +92,14 @@ class LyapunovTrace:
     Vsdot_a: np.ndarray | None = None
     Vsdot_b: np.ndarray | None = None
     Vs_terms: dict | None = None
+    #: d/dt (e'e/2 + r'Mr/2) from Drake's derivatives (part (a) without the estimation errors)
+    Vdot_err_a: np.ndarray | None = None
+    #: the compensation w_hat^T phi_hat at each sample, (N, n) [N m]
+    u_hat: np.ndarray | None = None
+    e_vec: np.ndarray | None = None  # (N, m)
+    r_vec: np.ndarray | None = None  # (N, n)
+    vdot: np.ndarray | None = None  # Drake's joint accelerations, (N, n)
+    theta_dot: np.ndarray | None = None  # the controller's state derivative, (N, n_theta)
 
     def comparison(self, tol: float = VDOT_TOL) -> dict:
         """Worst ``mismatch / term_scale`` and whether it is within ``tol``."""
@@ -142,10 +150,23 @@ class _DiagramProbe:
         self.nq = loop.plant.num_positions()
         self.q_idx = np.array([j.position_start() for j in loop.arm.joints])
         self.v_idx = np.array([j.velocity_start() for j in loop.arm.joints])
+        # the faults' one-shot switches (payload pick-up, friction step): discrete states that the
+        # default context holds at 0; derivatives() sets them as the run had them at time t
+        self.switches = []
+        faults = getattr(loop, "faults", None)
+        if faults is not None:
+            cfg = faults.config
+            for system, t_switch in ((faults.pickup, cfg.payload_time_s), (faults.friction, cfg.friction_step_time_s)):
+                if system is not None and t_switch > 0:
+                    self.switches.append((system, float(t_switch)))
 
     def derivatives(self, t, q, v, theta):
         ctx = self.context
         ctx.SetTime(float(t))
+        for system, t_switch in self.switches:
+            sc = system.GetMyMutableContextFromRoot(ctx)
+            for i in range(sc.num_discrete_state_groups()):
+                sc.get_mutable_discrete_state(i).SetAtIndex(0, 1.0 if t >= t_switch else 0.0)
         x = ctx.get_continuous_state_vector().CopyToVector()
         plant_x = np.zeros(len(self.plant_index))
         plant_x[self.q_idx] = q
@@ -180,6 +201,7 @@ def analyse_run(
     design: AssumedDesign | None = None,
     model: PlantModel | None = None,
     stride: int = 1,
+    allow_faults: bool = False,
 ) -> LyapunovTrace:
     """V and Vdot (a), (b) along ``result`` (a :class:`~safl.analysis.simulation.SimulationResult`
     simulated with ``keep_diagram=True``).
@@ -190,11 +212,15 @@ def analyse_run(
         design: the assumed design (gains, signs); default: the scenario's.
         model: the plant model (default: the run's own plant).
         stride: analyse every ``stride``-th logged sample.
+        allow_faults: analyse a run whose plant has faults (``scenario.faults``) against
+            ``model`` (pass the nominal one): Vdot (a) is then the derivative along the faulted
+            plant and (b) the nominal proof's closed form, so they disagree where the fault acts
+            (what :mod:`safl.analysis.certificate` reports).
     """
     if result.closed_loop is None:
         raise ValueError("result: simulate(..., keep_diagram=True) is needed for Vdot (a)")
     sc = result.scenario
-    _require_ideal_simulation(sc)
+    _require_ideal_simulation(sc, allow_faults=allow_faults)
     loop = result.closed_loop
     model = model or PlantModel(loop.plant, loop.arm)
     design = design or AssumedDesign(gains=sc.gains, kinematic=sc.kinematic_adaptation)
@@ -252,6 +278,12 @@ def analyse_run(
             "Vsb",
             "f",
             "epsv",
+            "Verr_dot",
+            "u_hat",
+            "e_vec",
+            "r_vec",
+            "vdot",
+            "theta_dot",
         )
     }
     terms_all: dict = {}
@@ -360,6 +392,12 @@ def analyse_run(
         out["eps"].append(float(np.linalg.norm(eps)))
         out["f"].append(st.f)
         out["epsv"].append(eps)
+        out["Verr_dot"].append(Verr_dot)
+        out["u_hat"].append(w_hat.T @ phi_hat)
+        out["e_vec"].append(np.asarray(e, float))
+        out["r_vec"].append(np.asarray(r, float))
+        out["vdot"].append(np.asarray(vdot, float))
+        out["theta_dot"].append(np.asarray(theta_dot, float))
         out["layer"].append(inl)
         out["chi"].append(chi)
         out["wt"].append(float(np.linalg.norm(w_t)))
@@ -393,6 +431,12 @@ def analyse_run(
         },
         f=arr["f"],
         eps=arr["epsv"],
+        Vdot_err_a=arr["Verr_dot"],
+        u_hat=arr["u_hat"],
+        e_vec=arr["e_vec"],
+        r_vec=arr["r_vec"],
+        vdot=arr["vdot"],
+        theta_dot=arr["theta_dot"],
     )
     if law == "redundant":
         tr.ys, tr.Vs, tr.Vsdot_a, tr.Vsdot_b = arr["ys"], arr["Vs"], arr["Vsa"], arr["Vsb"]
@@ -400,11 +444,12 @@ def analyse_run(
     return tr
 
 
-def _require_ideal_simulation(sc) -> None:
+def _require_ideal_simulation(sc, allow_faults: bool = False) -> None:
     """The proofs are about the continuous controller on the nominal plant (4): reject
     sampled/sensor/actuator effects and plant faults (Coulomb friction, payloads are not in
-    the model the analysis reads)."""
-    for name, cfg in (("sim_to_real", sc.sim_to_real), ("faults", sc.faults)):
+    the model the analysis reads) unless ``allow_faults``."""
+    checks = [("sim_to_real", sc.sim_to_real)] + ([] if allow_faults else [("faults", sc.faults)])
+    for name, cfg in checks:
         if cfg != type(cfg)():
             raise ValueError(
                 f"scenario.{name}: the Lyapunov analysis needs the ideal continuous-time simulation "

@@ -320,6 +320,8 @@ def check_lyapunov(
     result=None,
     design=None,
     progress=None,
+    tight: bool = True,
+    check_samples: int | None = None,
 ) -> dict:
     """Simulates ``scenario`` (a :class:`~safl.models.scenario.Scenario`), then reports the
     model facts, the fit, the Vdot (a)/(b) comparison, the a-priori constants and the bound
@@ -327,7 +329,10 @@ def check_lyapunov(
     (a) and (b) not within ``tol`` of the summed term magnitudes, (22)/(34) [or (65)/(66)]
     violated. ``result`` (kept diagram) skips the simulation; ``design`` is the assumed
     design (:class:`~safl.analysis.lyapunov.AssumedDesign`); ``progress(t)`` is passed to
-    the simulation."""
+    the simulation. ``tight`` adds ``bounds.a_priori_tight``, ``bounds.a_posteriori``,
+    ``bounds.sampling_checks`` and ``bounds.observed`` (:mod:`safl.analysis.uub_tight`,
+    :mod:`safl.analysis.certificate`; docs/bounds.md), each sampling check on ``check_samples``
+    states (default :data:`~safl.analysis.uub_tight.NUM_CHECK_SAMPLES`)."""
     tol = VDOT_TOL if tol is None else tol
     if result is None:
         sc = copy.deepcopy(scenario)
@@ -347,6 +352,9 @@ def check_lyapunov(
     trace = analyse_run(result, fit=fit, design=design, model=model, stride=stride)
     comp = trace.comparison(tol)
     bounds = check_bounds(trace, const, fit)
+    tight_ok = True
+    if tight:
+        tight_ok = _add_tight_bounds(bounds, const, result, trace, sc, fit, net, model, inertia, design, check_samples)
     report = {
         "scenario": sc.name,
         "law": sc.law,
@@ -373,13 +381,48 @@ def check_lyapunov(
         report["subtask_run_bounds_diagnostic"] = subtask_check(
             trace, sc, e_bar=e_obs, r_bar=r_obs, num_samples=subtask_samples
         )
-    passed = report["property_2_passed"] and comp["passed"] and bounds["passed"]
+    passed = report["property_2_passed"] and comp["passed"] and bounds["passed"] and tight_ok
     if sc.law == "redundant":
         passed = passed and report["subtask_a_priori"]["passed"]
     report["passed"] = bool(passed)
     report["_trace"] = trace
     report["_constants"] = const
     return report
+
+
+#: seed of the sampling checks' states
+SAMPLING_SEED = 20261216
+
+
+def _add_tight_bounds(bounds, const, result, trace, sc, fit, net, model, inertia, design, check_samples) -> bool:
+    """The tightened a-priori bound, its sampling checks, the certificate and the fine-grid
+    observation, into ``bounds``; returns whether they all pass (0 violations, every negative
+    control caught, the certificate holds)."""
+    from safl.analysis import uub_tight
+    from safl.analysis.certificate import certificate
+
+    num = check_samples or uub_tight.NUM_CHECK_SAMPLES
+    tconst, sup = uub_tight.tight_constants(sc, fit, net, inertia, gains=design.gains)
+    rng = np.random.default_rng(SAMPLING_SEED)
+    checks = uub_tight.sampling_checks(net, fit, sup, tconst, design.gains, model, inertia, rng, num=num)
+    cert = certificate(result, trace, sc, model, net, gains=design.gains)
+    obs = cert.pop("observed")
+    zmax = obs["max_z_after_T"]
+    bounds["observed"] = obs
+    bounds["paper_chain"] = {
+        "ultimate_bound_z": const.ultimate_bound_z,
+        "bound_over_observed": float(const.ultimate_bound_z / zmax),
+        **uub_tight.paper_shares(const, design.gains),
+    }
+    bounds["a_priori_tight"] = {
+        **tconst.as_dict(),
+        "bound_over_observed": float(tconst.ultimate_bound_z / zmax),
+        "tighter_than_paper_chain": float(const.ultimate_bound_z / tconst.ultimate_bound_z),
+    }
+    bounds["a_posteriori"] = cert
+    bounds["sampling_checks"] = checks
+    ok = all(c["violations"] == 0 and c["negative_control_violations"] > 0 for c in checks.values())
+    return bool(ok and cert["certificate_holds"])
 
 
 def public_report(report: dict) -> dict:
@@ -425,6 +468,29 @@ def format_report(report: dict) -> str:
         f" after {b['transient_s']:g} s (ratio {b['bound_over_observed']:.3g}); gamma needed by the run "
         f"{b['gamma_needed_by_run']:.4g}; max |eps| along run {b['max_eps_along_run']:.4g}",
     ]
+    if "a_priori_tight" in b:
+        o, t, ap = b["observed"], b["a_priori_tight"], b["a_posteriori"]
+        lines.append(
+            f"observed max |z| over t >= {o['T_s']:g} s on a {o['grid_s']:g} s grid: {o['max_z_after_T']:.4g} "
+            f"(still decaying at T: {o['still_decaying_at_T']}); "
+            f"paper chain {b['paper_chain']['ultimate_bound_z']:.4g} "
+            f"(ratio {b['paper_chain']['bound_over_observed']:.3g})"
+        )
+        lines.append(
+            f"tight a-priori bound (docs/bounds.md): |z| <= {t['ultimate_bound_z']:.4g} "
+            f"(ratio {t['bound_over_observed']:.3g}"
+            f", gamma {t['gamma']:.4g}, c {t['c']:g}){'' if t['valid'] else ' not valid: ' + t['reason']}"
+        )
+        lines.append(
+            f"a-posteriori certificate: |z| <= {ap['ultimate_bound_z']:.4g} (ratio {ap['bound_over_observed']:.3g}), "
+            f"holds {ap['certificate_holds']} ({ap['reason']}); identity rel. error {ap['identity_rel_error']:.2e}"
+        )
+        for name, c in b["sampling_checks"].items():
+            lines.append(
+                f"sampling check {name}: {c['samples']} samples, {c['violations']} violations, worst margin "
+                f"{c['worst_margin']:.4g}; negative control x{c['negative_control_factor']:g}: "
+                f"{c['negative_control_violations']} violations"
+            )
     for key in ("subtask_a_priori", "subtask_run_bounds_diagnostic"):
         if key in r:
             s = r[key]
