@@ -171,3 +171,32 @@ def certificate(result, trace, scenario, model, net: FuzzyNetwork, gains=None, T
         else {"residual_d": 1.0},
         "observed": obs,
     }
+
+
+def certify_run(scenario, *, duration_s: float | None = None, T: float = TRANSIENT_S, spec=None, result=None) -> dict:
+    """Simulates ``scenario`` (faults allowed) and certifies the run against the *nominal*
+    model (the proof's): with a fault the derivative identity fails where the fault acts, and
+    the certificate says so. Returns the :func:`certificate` dict (with ``observed``)."""
+    import copy
+
+    from safl.analysis.ideal_network import ideal_parameters
+    from safl.analysis.lyapunov import analyse_run
+    from safl.analysis.model_facts import PlantModel
+    from safl.analysis.simulation import simulate
+
+    if result is None:
+        sc = copy.deepcopy(scenario)
+        if duration_s is not None:
+            sc.duration_s = float(duration_s)
+        result = simulate(sc, keep_diagram=True)
+    sc = result.scenario
+    model = PlantModel.from_variant(sc.robot.variant) if sc.faults.any() else None
+    if model is None:
+        from safl.analysis.model_facts import PlantModel as _PM
+
+        model = _PM(result.closed_loop.plant, result.closed_loop.arm)
+    nominal = copy.deepcopy(sc)
+    nominal.faults = type(sc.faults)()
+    fit, net, _ = ideal_parameters(nominal, model, spec=spec)
+    trace = analyse_run(result, fit=fit, model=model, allow_faults=True)
+    return certificate(result, trace, sc, model, net, T=T)

@@ -166,7 +166,7 @@ class _DiagramProbe:
         for system, t_switch in self.switches:
             sc = system.GetMyMutableContextFromRoot(ctx)
             for i in range(sc.num_discrete_state_groups()):
-                sc.get_mutable_discrete_state(i).SetAtIndex(0, 1.0 if t >= t_switch else 0.0)
+                sc.get_mutable_discrete_state(i).SetAtIndex(0, 1.0 if t > t_switch else 0.0)
         x = ctx.get_continuous_state_vector().CopyToVector()
         plant_x = np.zeros(len(self.plant_index))
         plant_x[self.q_idx] = q
