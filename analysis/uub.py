@@ -402,7 +402,7 @@ def _add_tight_bounds(bounds, const, result, trace, sc, fit, net, model, inertia
     from safl.analysis.certificate import certificate
 
     num = check_samples or uub_tight.NUM_CHECK_SAMPLES
-    tconst, sup = uub_tight.tight_constants(sc, fit, net, inertia, gains=design.gains)
+    tconst, sup = uub_tight.tight_constants(sc, fit, net, inertia, gains=design.gains, model=model)
     rng = np.random.default_rng(SAMPLING_SEED)
     checks = uub_tight.sampling_checks(net, fit, sup, tconst, design.gains, model, inertia, rng, num=num)
     cert = certificate(result, trace, sc, model, net, gains=design.gains)

@@ -13,7 +13,7 @@ Its constant ``c`` of (22) is 0 (no floor ``sqrt(2 c / lambda_1)``).
 
 (T1) ``sup_chi |(w' phi(p, Delta, chi))_k| <= B_k``, sub-network by sub-network (rule-wise):
 ``B_k = max(sum_s sup_x F_sk, sum_s sup_x -F_sk)``, ``F_sk(x) = sum_{i in s} w_ik prod_l mu_l(x_l)``,
-each sup by branch and bound with a Lipschitz bound (exact to 1 %; the sub-networks read
+each sup by branch and bound with interval bounds of the MFs (exact to 2 %; the sub-networks read
 disjoint inputs, so the sum of the sups is attained; the paper's ``a_0`` is ``sum_i |w_i|``).
 
 (T2) ``|(w_hat' phi_hat)_k| <= w_max sum_i phi_hat_i <= w_max a`` over the projection box,
@@ -36,7 +36,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from safl.analysis.ideal_network import MF_PRIME_MAX, IdealParameters
+from safl.analysis.ideal_network import IdealParameters
 from safl.systems.fuzzy import NUM_SIGNALS, FuzzyNetwork, membership
 
 #: samples per sampling check (uniform + adversarial + near the maximiser)
@@ -44,7 +44,7 @@ NUM_CHECK_SAMPLES = 24000
 #: the negative controls scale the checked constant by this (too small for an upper bound)
 NEGATIVE_CONTROL_FACTOR = 0.9
 #: grid points per input axis of the rule-wise sup (T1)
-SUP_GRID = {1: 2001, 2: 201, 3: 41}
+SUP_GRID = {1: 2001, 2: 201, 3: 31}
 
 
 # ====================================================================== the network, batched
@@ -90,12 +90,11 @@ def _group_output(mus: list, W: np.ndarray) -> np.ndarray:
 
 
 def ideal_output_sup(
-    net: FuzzyNetwork, fit: IdealParameters, grid: int | None = None, rtol: float = 0.01, max_cells: int = 1500000
+    net: FuzzyNetwork, fit: IdealParameters, grid: int | None = None, rtol: float = 0.02, max_cells: int = 300000
 ) -> IdealOutputSup:
     """(T1) of the module docstring, by branch and bound. ``F_sk`` over the supports' union
-    (outside it every MF of an axis is 0), cut into cells; in a cell of half-widths ``c_l``
-    around ``x``, ``|F| <= |F(x)| + sum_l L_l c_l`` with ``L_l = phi'_max sum_rules |w_ik|
-    Delta_{j_l}`` (``|d mu/dx| <= phi'_max Delta``, the other factors <= 1). Cells whose bound
+    (outside it every MF of an axis is 0), cut into cells; over a cell, ``F <= `` the interval
+    bound of ``cell_upper`` (exact ranges of each MF on the cell's interval). Cells whose bound
     is below the best value found are dropped, the others split in ``3^m``, until the largest
     bound is within ``rtol`` of the best value (or the next level would exceed ``max_cells``);
     ``B_sk`` is that largest bound."""
@@ -121,13 +120,34 @@ def ideal_output_sup(
                 out[i0 : i0 + 100000] = _group_output(mus, W)
             return out
 
-        def bnb(W, L):
+        def cell_upper(X, c, W):
+            """Interval bound of ``sup F`` over each cell: ``mu`` of a bump over an interval lies
+            in ``[phi(max |u|), phi(min |u|)]``; the products of these nonnegative ranges bound
+            each rule; ``w_i`` takes the upper end where positive, the lower where negative."""
+            out = np.empty(len(X))
+            Wp, Wn = np.maximum(W, 0).reshape(-1), np.minimum(W, 0).reshape(-1)
+            for i0 in range(0, len(X), 100000):
+                Xc = X[i0 : i0 + 100000]
+                lo_f, hi_f = [], []
+                for l in range(m):
+                    u1 = ps[l][None, :] - Ds[l][None, :] * (Xc[:, l : l + 1] + c[l])
+                    u2 = ps[l][None, :] - Ds[l][None, :] * (Xc[:, l : l + 1] - c[l])
+                    amin = np.where((u1 <= 0) & (u2 >= 0), 0.0, np.minimum(np.abs(u1), np.abs(u2)))
+                    amax = np.maximum(np.abs(u1), np.abs(u2))
+                    lo_f.append(membership(amax))
+                    hi_f.append(membership(amin))
+                out[i0 : i0 + 100000] = _group_output(hi_f, Wp.reshape(W.shape)) + _group_output(
+                    lo_f, Wn.reshape(W.shape)
+                )
+            return out
+
+        def bnb(W):
             X, c = centres0, c0.copy()
             Fx = F_at(X, W)
             i = int(np.argmax(Fx))
             best, best_x = float(Fx[i]), X[i]
             while True:
-                ub = Fx + float(L @ c)
+                ub = cell_upper(X, c, W)
                 keep = ub >= best
                 bound = float(ub[keep].max()) if np.any(keep) else best
                 if bound - best <= rtol * abs(best) + 1e-12 or keep.sum() * len(split) > max_cells:
@@ -142,13 +162,8 @@ def ideal_output_sup(
         args_s = []
         for k in range(n):
             W = _group_weights(net, fit.w, s, k)
-            L = np.zeros(m)
-            for l in range(m):
-                shape = [1] * m
-                shape[l] = len(Ds[l])
-                L[l] = MF_PRIME_MAX * float(np.sum(np.abs(W) * Ds[l].reshape(shape)))
-            hi_v, hi_b, hi_x = bnb(W, L)  # sup F_sk
-            lo_v, lo_b, lo_x = bnb(-W, L)  # sup -F_sk
+            hi_v, hi_b, hi_x = bnb(W)  # sup F_sk
+            lo_v, lo_b, lo_x = bnb(-W)  # sup -F_sk
             sup_pm[s, k] = (hi_v, hi_b, lo_v, lo_b)
             args_s.append((hi_x, lo_x))
         argmax.append(args_s)
@@ -231,7 +246,27 @@ class TightConstants:
         return asdict(self)
 
 
-def tight_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, inertia, gains=None, sup=None):
+def uncertain_obstruction(scenario, model, gains=None) -> dict:
+    """Why (T0)-(T4) give no a-priori bound for the uncertain Jacobian: ``Vdot_0`` has
+    ``-e' J~ qdot`` with ``qdot = J_hat^-1 (xdot_d + alpha e) - r``, so the ``|e|^2`` coefficient
+    becomes ``a_e - Jbar alpha_max / sigma`` (``Jbar >= |J~|``, ``sigma`` the law's floor on
+    ``sigma_min(J_hat)``). ``Jbar_lower`` is ``|J(q0; Phi~)|`` at the worst corner of the
+    kinematic box (``J`` is linear in the lengths), a lower bound of any valid ``Jbar``; if the
+    coefficient is negative with it, it is with every valid one."""
+    from safl.analysis.error_dynamics import case_for_scenario
+
+    g = gains or scenario.gains
+    kin = scenario.kinematic_adaptation
+    case = case_for_scenario(scenario, model, gains=g)
+    l_true = np.asarray(model.arm.link_lengths, float)
+    worst = np.maximum(l_true - kin.l_min, kin.l_max - l_true)
+    Jl = float(np.linalg.norm(case.chain.jacobian(np.asarray(scenario.robot.q0, float), worst), 2))
+    sigma = float(kin.min_sigma_J_hat)
+    coeff = float(np.min(g.alpha)) - Jl * float(np.max(g.alpha)) / sigma
+    return {"Jbar_lower": Jl, "sigma_floor": sigma, "e2_coefficient_upper": coeff}
+
+
+def tight_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, inertia, gains=None, sup=None, model=None):
     """(T0)-(T4) for ``scenario``'s design: nothing here reads the run. Returns
     ``(TightConstants, IdealOutputSup)``."""
     g = gains or scenario.gains
@@ -247,10 +282,18 @@ def tight_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, inertia, 
     valid, reason = True, ""
     if scenario.law == "uncertain":
         valid = False
+        ob = uncertain_obstruction(scenario, model, g) if model is not None else None
         reason = (
-            "uncertain Jacobian: Vdot_0 has the extra term -e' J~ qdot (40), whose a-priori bound "
-            "|J~| (|J_hat^-1| (|xdot_d| + alpha |e|) + |r|) |e| is not dominated by e'alpha e with this "
-            "design's kinematic box; only the a-posteriori certificate applies (docs/bounds.md)"
+            "uncertain Jacobian: Vdot_0 has the extra term -e' J~ qdot (40), bounded a priori by "
+            "|J~| (|J_hat^-1| (|xdot_d| + alpha |e|) + |r|) |e|; the |e|^2 coefficient "
+            "a_e - Jbar alpha_max / sigma"
+            + (
+                f" <= {ob['e2_coefficient_upper']:.4g} (Jbar >= {ob['Jbar_lower']:.3g} m/rad, sigma = "
+                f"{ob['sigma_floor']:g} m/rad)"
+                if ob
+                else ""
+            )
+            + " is negative: no a-priori bound; the a-posteriori certificate applies (docs/bounds.md)"
         )
     ls = last_step(gamma, k, a_e, m2)  # (T3)
     ult = float(np.sqrt(2.0 * ls.V_star / lam1))  # (T4)
