@@ -105,8 +105,11 @@ def observed(grid: dict, T: float = TRANSIENT_S, window: float = DECAY_WINDOW_S)
 
 
 def certificate(result, trace, scenario, model, net: FuzzyNetwork, gains=None, T: float = TRANSIENT_S, grid=None):
-    """The a-posteriori bound of ``result`` (module docstring), its premises and whether it holds."""
+    """The a-posteriori bound of ``result`` (module docstring), its premises and whether it holds.
+    ``T`` is capped at half the run (a short run has no 10 s transient); the grid is returned
+    under ``_grid``."""
     g = gains or scenario.gains
+    T = float(min(T, 0.5 * (result.t[-1] - result.t[0]) + result.t[0]))
     case = case_for_scenario(scenario, model, gains=g)
     rel, _ = identity_error(trace)
     grid = grid or grid_states(result, trace, case, net)
@@ -170,6 +173,7 @@ def certificate(result, trace, scenario, model, net: FuzzyNetwork, gains=None, T
         if h_T > 0
         else {"residual_d": 1.0},
         "observed": obs,
+        "_grid": grid,
     }
 
 

@@ -420,6 +420,7 @@ def _add_tight_bounds(bounds, const, result, trace, sc, fit, net, model, inertia
         "tighter_than_paper_chain": float(const.ultimate_bound_z / tconst.ultimate_bound_z),
     }
     bounds["a_posteriori"] = cert
+    bounds["_grid"] = cert.pop("_grid")
     bounds["sampling_checks"] = checks
     ok = all(c["violations"] == 0 and c["negative_control_violations"] > 0 for c in checks.values())
     return bool(ok and cert["certificate_holds"])
