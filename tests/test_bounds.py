@@ -127,3 +127,30 @@ def test_certificate_with_a_payload_step_says_why_not():
     assert not cert["certificate_holds"]
     assert "identity fails from t = 1.5" in cert["reason"] and "payload_kg=1.0" in cert["reason"]
     assert cert["identity_rel_error"] > 1e-3
+
+
+def test_check_lyapunov_reports_the_bounds(short_run):
+    """The report's keys (``safl check-lyapunov --json``), and the ratios from their parts."""
+    from safl.analysis.uub import check_lyapunov, public_report
+
+    rep = public_report(check_lyapunov(short_run.scenario, result=short_run, spec=SMALL, check_samples=NUM))
+    b = rep["bounds"]
+    obs = b["observed"]["max_z_after_T"]
+    assert b["observed"]["T_s"] == pytest.approx(2.0)  # capped at half the 4 s run
+    t, p = b["a_priori_tight"], b["a_posteriori"]
+    assert t["bound_over_observed"] == pytest.approx(t["ultimate_bound_z"] / obs)
+    assert p["bound_over_observed"] == pytest.approx(p["ultimate_bound_z"] / obs)
+    assert t["ultimate_bound_z"] * 1000 <= b["paper_chain"]["ultimate_bound_z"]
+    assert p["certificate_holds"] is True and p["identity_rel_error"] <= IDENTITY_TOL
+    assert set(b["sampling_checks"]) == {
+        "T1_ideal_network_sup",
+        "T2_estimate_box",
+        "T3_last_step_exact",
+        "T4_property_1",
+    }
+    for chk in b["sampling_checks"].values():
+        assert {"samples", "violations", "worst_margin"} <= set(chk) and chk["violations"] == 0
+    assert sum(t["gamma_shares"].values()) == pytest.approx(1.0)
+    assert sum(b["paper_chain"]["gamma_shares"].values()) == pytest.approx(1.0)
+    assert sum(b["paper_chain"]["c_shares"].values()) == pytest.approx(1.0)
+    assert "_grid" not in b and rep["passed"] is True
