@@ -20,8 +20,8 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
-from safl.models.robot import ArmModel, add_robot
 from safl.models.own_arm import resolve_robot
+from safl.models.robot import ArmModel, add_robot
 from safl.models.scenario import validate_scenario
 from safl.systems.closed_loop import (
     actuation_selector,

@@ -51,9 +51,11 @@ def prepare_raw_robot_block(data: dict, label: str) -> dict:
     from safl.models.validation import ConfigError
 
     robot = data.get("robot")
-    if not isinstance(robot, dict) or "urdf" not in robot:
+    if not isinstance(robot, dict) or not robot.get("urdf"):
         return data
-    if "variant" in robot:
+    if "variant" in robot:  # a frozen scenario (the run's own dump) names the variant its URDF resolves to
+        if robot["variant"] == variant_name(robot["urdf"], robot.get("end_effector_frame", "")):
+            return data
         raise ConfigError(
             f"robot: give either variant (a registered robot) or urdf (your arm's file), not both ({label})"
         )
