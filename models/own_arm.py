@@ -11,6 +11,8 @@ says every number it used:
   ``robot.v0``: rest;
 - ``robot.reflected_inertia``: the reflected rotor inertia per joint, 0 (as shipped)
   unless given (one value for every joint, or one per joint) [kg m^2];
+- ``robot.task_axes``: ``[0, 1, 2]`` (the 3-D position) unless given; ``robot.p_EP``: the
+  frame's origin unless given;
 - ``gains.K_r``, ``gains.alpha``: the rule of :mod:`safl.models.gain_rules` (``M(q0)``
   of the loaded plant, its joint damping, the controller's period);
   ``gains.rules_per_input``: 3 per task coordinate;
@@ -111,14 +113,19 @@ def resolve_robot(scenario) -> None:
     p_EP = np.asarray(r.p_EP, dtype=float) if len(r.p_EP) else np.zeros(3)
     if p_EP.shape != (3,) or not np.all(np.isfinite(p_EP)):
         raise ConfigError(f"robot.p_EP: expected 3 finite coordinates [m] (or none: the frame's origin), got {r.p_EP}")
+    axes = [int(a) for a in r.task_axes] if len(r.task_axes) else [0, 1, 2]
+    if not axes or len(set(axes)) != len(axes) or not set(axes) <= {0, 1, 2}:
+        raise ConfigError(
+            f"robot.task_axes: expected distinct world axes among 0, 1, 2 (or none: all three), got {axes}"
+        )
     name = variant_name(r.urdf, r.end_effector_frame)
     try:
         plant = MultibodyPlant(0.0)
-        arm = load_arm(plant, r.urdf, r.end_effector_frame, p_EP=p_EP, variant=name)
+        arm = load_arm(plant, r.urdf, r.end_effector_frame, p_EP=p_EP, task_axes=axes, variant=name)
         n = arm.num_joints
         rho = _inertia(r, n)
         plant = MultibodyPlant(0.0)  # again, with the rotor inertia the run uses
-        arm = load_arm(plant, r.urdf, r.end_effector_frame, p_EP=p_EP, rotor_inertia=rho, variant=name)
+        arm = load_arm(plant, r.urdf, r.end_effector_frame, p_EP=p_EP, task_axes=axes, rotor_inertia=rho, variant=name)
         plant.Finalize()
         if len(r.q0):
             if len(r.q0) != n:
@@ -133,13 +140,15 @@ def resolve_robot(scenario) -> None:
         urdf=r.urdf,
         end_effector_frame=r.end_effector_frame,
         p_EP=tuple(p_EP),
+        task_axes=tuple(axes),
         rotor_inertia=tuple(rho),
         variant=name,
     )
-    register_robot(
-        RobotSpec(name=name, build=build, q0=tuple(float(v) for v in q0), description=f"{r.urdf} ({n} joints)"),
-        replace=True,
+    spec = RobotSpec(
+        name=name, build=build, q0=tuple(float(v) for v in q0), task_axes=tuple(axes), description=f"{r.urdf}"
     )
+    register_robot(spec, replace=True)
+    r.task_axes = list(axes)
     r.variant = name
     r.q0 = [float(v) for v in q0]
     r.v0 = list(r.v0) if len(r.v0) else [0.0] * n

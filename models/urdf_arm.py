@@ -401,7 +401,7 @@ def load_arm(
         raise ValueError("plant: must not be finalized yet (call before plant.Finalize())")
     path = resolve_urdf(urdf)
     raw = path.read_text(encoding="utf-8", errors="replace")
-    tree = urdf_tree(raw, f"robot.urdf ({path.name})")
+    tree = urdf_tree(raw, f"robot.urdf: {path.name}")
     names = {j.name for j in tree.joints}
     for name in fixed_joints:
         if name not in names:

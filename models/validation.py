@@ -462,7 +462,7 @@ def validate_scenario(s) -> None:
             "robot.reflected_inertia", r.reflected_inertia, (n, 1, 0), 0.0, 100.0, unit="kg m^2", note="rho G^2"
         )
     else:
-        for key in ("end_effector_frame", "p_EP", "reflected_inertia"):
+        for key in ("end_effector_frame", "p_EP", "reflected_inertia", "task_axes"):
             if len(getattr(r, key)):
                 _fail(f"robot.{key}", "only with robot.urdf (your arm's file); a registered variant has its own")
     # trajectory

@@ -340,6 +340,8 @@ class RobotScenario:
         reflected_inertia: reflected rotor inertia ``rho G^2`` per driven joint [kg m^2],
             added to ``M``'s diagonal (none: 0, the file as shipped; one value: every
             joint); ``urdf`` only.
+        task_axes: the world axes of the task coordinates (none: ``[0, 1, 2]``, the 3-D
+            position); ``urdf`` only.
     """
 
     variant: str = "2dof"
@@ -350,6 +352,7 @@ class RobotScenario:
     end_effector_frame: str = ""
     p_EP: List[float] = dc.field(default_factory=list)
     reflected_inertia: List[float] = dc.field(default_factory=list)
+    task_axes: List[int] = dc.field(default_factory=list)
 
 
 @dc.dataclass

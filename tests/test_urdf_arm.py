@@ -51,9 +51,13 @@ def _two_link(tmp_path: Path, joint_type: str = "revolute", *, base_joint: str =
 
 
 # ------------------------------------------------------------------ what is derived
-def test_xarm7_as_shipped_one_actuator_per_joint_friction_reported_once(caplog, capfd):
+def test_xarm7_as_shipped_one_actuator_per_joint_friction_reported_once(caplog, capfd, monkeypatch):
+    import safl.models.urdf_arm as urdf_arm
+
+    monkeypatch.setattr(urdf_arm, "_FRICTION_REPORTED", set())  # as in a fresh process
     with caplog.at_level(logging.WARNING, logger="safl"):
         plant, arm = _load(XARM7, "link7")
+        _load(XARM7, "link7")  # a second load in the same process: no second line
     assert [j.name() for j in arm.joints] == [f"joint{i}" for i in range(1, 8)]
     assert plant.num_actuators() == 7 and plant.num_positions() == 7  # transmissions declared: still one each
     friction_lines = [r for r in caplog.records if "friction=" in r.getMessage()]
@@ -147,7 +151,7 @@ def test_resolve_package_url_and_path():
         ("unknown frame", r"^robot\.end_effector_frame: no link 'hand' in two\.urdf \(links: base, l1, l2\)"),
         ("floating joint", r"^robot\.end_effector_frame: joint 'j1' on the path .* is floating"),
         ("zero joints", r"^robot\.end_effector_frame: link 'base' has no movable joint"),
-        ("two roots", r"^robot\.urdf \(two\.urdf\): expected one base link \(a tree\), found the roots"),
+        ("two roots", r"^robot\.urdf: two\.urdf: expected one base link \(a tree\), found the roots"),
     ],
 )
 def test_bad_robot_blocks_give_one_line(tmp_path, case, pattern):

@@ -1,0 +1,160 @@
+"""A user's arm in a scenario: ``robot: {urdf, end_effector_frame}`` and nothing else
+(models/own_arm.py). What is derived, that the frozen scenario reloads to itself, that the
+loop runs, and one-line errors for bad robot blocks through the command line."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from safl.analysis.metrics import compute_metrics
+from safl.analysis.simulation import simulate
+from safl.models.robot import get_robot
+from safl.models.scenario import dump_scenario, load_scenario
+from safl.models.urdf_arm import resolve_urdf
+
+from safl.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_arm"
+XARM7 = EXAMPLES / "xarm7.yaml"
+
+
+def _scenario(path: Path = XARM7, **overrides):
+    s = load_scenario("known-jacobian", overrides=path)  # what `safl simulate --config path` loads
+    for k, v in overrides.items():
+        setattr(s, k, v)
+    return s
+
+
+def test_example_files_are_short_and_name_only_the_urdf_and_frame():
+    for path in EXAMPLES.glob("*.yaml"):
+        lines = path.read_text().splitlines()
+        assert len(lines) <= 30, path.name
+        robot = [ln.strip().split(":")[0] for ln in lines[lines.index("robot:") + 1 :] if ln.startswith("  ")]
+        assert robot[:3] == ["urdf", "end_effector_frame", "time_step"], (path.name, robot)
+
+
+def test_derived_fields_of_the_xarm7():
+    s = _scenario()
+    assert s.robot.variant == "urdf:xarm7:link7" and get_robot(s.robot.variant).num_joints == 7
+    np.testing.assert_array_equal(s.robot.q0, np.zeros(7))  # the SRDF's first state, "home", passes the test
+    np.testing.assert_array_equal(s.robot.reflected_inertia, np.zeros(7))  # as shipped
+    assert s.gains.rules_per_input == [3, 3, 3] and s.gains.alpha == [8.0, 8.0, 8.0]
+
+
+def test_derived_K_r_against_pinocchio():
+    """K_r of the rule from M(q0) computed by Pinocchio on the same file (an independent
+    engine) and the file's damping: max(2, 20 M_ii / max M_jj), capped at
+    0.5 b coth(b T / 2 M_ii) with T = 1 ms."""
+    s = _scenario()
+    model = pin.buildModelFromUrdf(str(resolve_urdf(s.robot.urdf)))
+    data = model.createData()
+    M = pin.crba(model, data, np.asarray(s.robot.q0))
+    Mii = np.diag(M)
+    b = np.array([10, 10, 5, 5, 5, 2, 2], dtype=float)  # <dynamics damping=...> of xarm7.urdf
+    K = np.maximum(2.0, 20.0 * Mii / Mii.max())
+    cap = 0.5 * b / np.tanh(b * 1e-3 / (2 * Mii))
+    np.testing.assert_allclose(s.gains.K_r, np.minimum(K, cap), rtol=1e-5)
+    assert s.gains.K_r[-1] < 2.0  # the light wrist is capped by the sampling bound, not floored
+
+
+def test_frozen_scenario_reloads_to_itself(tmp_path):
+    s = _scenario()
+    text = dump_scenario(s)
+    assert "urdf: package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf" in text
+    assert "K_r: [" in text and "reflected_inertia: [0.0" in text
+    path = tmp_path / "frozen.yaml"
+    path.write_text(text)
+    assert dump_scenario(load_scenario(filename=path)) == text
+    # a given K_r is kept: the derivation fills only what the file leaves out
+    (tmp_path / "k.yaml").write_text(XARM7.read_text() + "gains: {K_r: [5, 5, 5, 5, 1, 1, 1]}\n")
+    assert _scenario(tmp_path / "k.yaml").gains.K_r == [5, 5, 5, 5, 1, 1, 1]
+
+
+def test_the_loop_runs_and_afl_beats_pd():
+    out = {}
+    for c in ("afl", "pd"):
+        res = simulate(_scenario(controller=c, duration_s=3.0))
+        out[c] = compute_metrics(res)
+    assert out["afl"]["derivative_evaluations"] == 0  # discrete plant + 1 kHz controller: no continuous state
+    assert out["afl"]["e_final_norm"] < 0.25 * out["pd"]["e_final_norm"], out
+    assert out["afl"]["gains_K_r"] == out["pd"]["gains_K_r"] and len(out["afl"]["reflected_inertia_kg_m2"]) == 7
+
+
+def _cli(argv) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(argv)
+    return code, err.getvalue()
+
+
+def _two_link(tmp_path: Path, joint1: str = "revolute", extra: str = "") -> Path:
+    link = '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01"/></inertial></link>'
+    text = (
+        '<robot name="two">'
+        + "".join(link.format(n) for n in ("base", "l1", "l2"))
+        + f'<joint name="j1" type="{joint1}"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="5" velocity="1"/></joint>'
+        '<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.5 0 0"/>'
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="5" velocity="1"/></joint>' + extra + "</robot>"
+    )
+    path = tmp_path / "two.urdf"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "case, field",
+    [
+        ("missing file", "robot.urdf"),
+        ("unknown frame", "robot.end_effector_frame"),
+        ("floating joint", "robot.end_effector_frame"),
+        ("zero joints", "robot.end_effector_frame"),
+        ("not a tree", "robot.urdf"),
+        ("variant and urdf", "robot"),
+        ("no frame", "robot.end_effector_frame"),
+        ("short q0", "robot.q0"),
+        ("bad inertia", "robot.reflected_inertia"),
+    ],
+)
+def test_bad_robot_blocks_exit_2_with_one_line(tmp_path, case, field):
+    urdf, frame, extra = str(_two_link(tmp_path)), "l2", ""
+    if case == "missing file":
+        urdf = str(tmp_path / "none.urdf")
+    elif case == "unknown frame":
+        frame = "hand"
+    elif case == "floating joint":
+        urdf = str(_two_link(tmp_path, "floating"))
+    elif case == "zero joints":
+        frame = "base"
+    elif case == "not a tree":
+        urdf = str(_two_link(tmp_path, extra='<link name="loose"/>'))
+    elif case == "variant and urdf":
+        extra = "  variant: panda\n"
+    elif case == "no frame":
+        frame = ""
+    elif case == "short q0":
+        extra = "  q0: [0.1]\n"
+    elif case == "bad inertia":
+        extra = "  reflected_inertia: [0.1, 0.1, 0.1]\n"
+    cfg = tmp_path / "arm.yaml"
+    cfg.write_text(
+        f"law: !Known {{}}\nrobot:\n  urdf: {urdf}\n  end_effector_frame: '{frame}'\n{extra}"
+        "trajectory: {kind: circle, radius: 0.01, rate: 0.5, smooth_start_s: 1.0}\n"
+    )
+    code, err = _cli(["simulate", "--config", str(cfg), "--check"])
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and f"{field}:" in lines[0], err
+    # negative control: the same file with a good robot block passes the check
+    cfg.write_text(
+        f"law: !Known {{}}\nrobot:\n  urdf: {_two_link(tmp_path)}\n  end_effector_frame: l2\n"
+        "  q0: [0.0, 0.8]\n  task_axes: [0, 1]\n  p_EP: [0.5, 0, 0]\n"
+        "trajectory: {kind: circle, radius: 0.01, rate: 0.5, smooth_start_s: 1.0}\n"
+    )
+    code, err = _cli(["simulate", "--config", str(cfg), "--check"])
+    assert code == 0, err
