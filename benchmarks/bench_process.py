@@ -42,7 +42,7 @@ mark("import report (matplotlib)")
 from safl.models.scenario import load_scenario
 sc = load_scenario("known-jacobian")
 mark("load scenario")
-import safl.systems.fuzzy_kernels as k
+import safl.systems.plans as k
 k.warm_up()
 mark("numba kernels: import + load from the on-disk cache")
 res = simulate(sc, progress=lambda t: None)

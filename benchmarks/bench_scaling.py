@@ -40,7 +40,8 @@ import numpy as np  # noqa: E402
 from safl.analysis.simulation import build_closed_loop, simulate  # noqa: E402
 from safl.models.scenario import load_scenario  # noqa: E402
 from safl.systems.compensators import SelfAdjustingFuzzy  # noqa: E402
-from safl.systems.fuzzy_kernels import warm_up  # noqa: E402
+from safl.systems.kernels.fuzzy import afl_evaluate  # noqa: E402
+from safl.systems.plans import warm_up  # noqa: E402
 
 LAMBDAS = (3, 5, 7, 9)
 
@@ -76,26 +77,15 @@ def law_cost(config, n: int, m: int, repeats: int, rng) -> tuple[float, float, i
     theta = fast.initial_state(rng)
     chi = rng.normal(scale=0.3, size=5 * m)
     r = rng.normal(size=n)
-    fast.evaluate(theta, chi, r)
-    t_fast = median_time(lambda: fast.evaluate(theta, chi, r), repeats, 2000)
+    packed = fast.kernel_params  # the compiled AFL core (the plans run it inside one controller call)
+
+    def compiled():
+        return afl_evaluate(theta, chi, r, packed.iparams, packed.fparams, packed.bounds, packed.fixed)
+
+    compiled()
+    t_fast = median_time(compiled, repeats, 2000)
     t_ref = median_time(lambda: ref.evaluate(theta, chi, r), repeats, 100)
-    t_fused = float("nan")
-    if n == 2 and m == 2:  # known-Jacobian law (7)-(10) + AFL + (15) in one call
-        from safl.systems import fuzzy_kernels as fk
-
-        kp = fast._kernel_params
-        out = np.empty(fk.KNOWN_HEADER + fast.num_states)
-        J = np.array([[-0.25, -0.25], [0.3, 0.0]])
-        x, xdot, qdot, desired = chi[:2].copy(), chi[2:4].copy(), r.copy(), chi[4:].copy()
-        alpha, K_r = np.asarray(config.alpha, float), np.asarray(config.K_r, float)
-
-        def fused():
-            fk.known_afl_step(
-                x, xdot, J, qdot, desired, alpha, K_r, theta, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out
-            )
-
-        fused()
-        t_fused = median_time(fused, repeats, 2000)
+    t_fused = float("nan")  # (the one-call controller kernels: benchmarks/bench_controller_core.py)
     return t_fast, t_ref, kernel_flops(fast.a, fast.b, n, m), t_fused
 
 

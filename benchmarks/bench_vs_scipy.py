@@ -58,7 +58,7 @@ from scipy_reference import ReferenceClosedLoop  # noqa: E402
 MATCH_RTOL = 1e-3
 
 JIT_PROBE = (
-    "import time; t0 = time.perf_counter(); from safl.systems import fuzzy_kernels as k; "
+    "import time; t0 = time.perf_counter(); from safl.systems import plans as k; "
     "t1 = time.perf_counter(); k.warm_up(); print(t1 - t0, time.perf_counter() - t1)"
 )
 

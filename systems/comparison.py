@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces_
-from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 from safl.systems.compensators import CompensatorBase, SelfAdjustingFuzzy
 from safl.systems.config import AflConfig, validate_afl_config, validate_gains
@@ -56,7 +56,7 @@ from safl.systems.controller import SCALAR_TYPES, refuse_symbolic
 from safl.systems.fuzzy import NUM_SIGNALS
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import check_singularity, scalar_value, solve_small
-from safl.systems.ports import TaskSpacePorts
+from safl.systems.ports import GainParameters, TaskSpacePorts
 from safl.systems.projection import BoxBounds
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
 
@@ -235,7 +235,7 @@ class _CtSolution:
 def ComputedTorqueController_(T):
     """``ComputedTorqueController_[T]`` for ``T`` in ``float``, ``AutoDiffXd``."""
 
-    class Impl(TaskSpacePorts, LeafSystem_[T]):
+    class Impl(GainParameters, TaskSpacePorts, LeafSystem_[T]):
         """Task-space computed torque with the true model: the ideal reference (not adaptive).
 
         .. math::
@@ -290,12 +290,9 @@ def ComputedTorqueController_(T):
             self.plant = plant
             self.num_joints, self.num_task = n, m
             self.num_estimates = 0
-            self.K_p = alpha * alpha
-            self.K_v = 2.0 * alpha
             self.alpha = alpha
-            self.K_N = 2.0 * float(np.mean(alpha))  # self-motion damping (n > m) [1/s]
             self.min_sigma = float(min_sigma_J)
-            self._ctx = plant.CreateDefaultContext()
+            self.alpha_parameter_index = self.DeclareNumericParameter(BasicVector_[T](alpha))
             self._forces = MultibodyForces_[T](plant)
             self._world = plant.world_frame()
 
@@ -329,6 +326,11 @@ def ComputedTorqueController_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, converter=converter)
 
+        def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
+            """Numeric parameter index -> names: ``alpha[i]`` (the gains ``K_p = alpha^2``,
+            ``K_v = 2 alpha``, ``K_N = 2 mean(alpha)`` follow it)."""
+            return {self.alpha_parameter_index: tuple(f"alpha[{i}]" for i in range(self.num_task))}
+
         def initial_estimates(self) -> np.ndarray:
             """No estimates: an empty vector (the interface of the adaptive controllers)."""
             return np.zeros(0)
@@ -340,10 +342,17 @@ def ComputedTorqueController_(T):
         def _sol(self, context) -> _CtSolution:
             return self._cache.Eval(context)
 
-        def torque(self, plant_state: np.ndarray, x_d, xdot_d, xddot_d, time: float = 0.0) -> _CtSolution:
-            """The control law at one plant state (also used by the tests)."""
-            kin, plant, ctx = self._kin, self.plant, self._ctx
+        def torque(
+            self, plant_state: np.ndarray, x_d, xdot_d, xddot_d, time: float = 0.0, alpha: np.ndarray | None = None
+        ) -> _CtSolution:
+            """The control law at one plant state (also used by the tests); ``alpha`` (the
+            context's parameter; ``None``: the constructor's) sets ``K_p = alpha^2``,
+            ``K_v = 2 alpha``, ``K_N = 2 mean(alpha)``."""
+            alpha = self.alpha if alpha is None else alpha
+            K_p, K_v, K_N = alpha * alpha, 2.0 * alpha, 2.0 * np.mean(alpha)
+            kin, plant = self._kin, self.plant
             meas = kin.measure(plant_state)
+            ctx = kin.scratch_context()  # (after measure: both set the whole state first)
             s = check_singularity(meas.J, self.min_sigma, time, meas.q)
             plant.SetPositionsAndVelocities(ctx, plant_state)
             Jdot_v = plant.CalcBiasTranslationalAcceleration(
@@ -351,7 +360,7 @@ def ComputedTorqueController_(T):
             )[kin.task_axes, 0]
             e = np.asarray(x_d) - meas.x
             edot = np.asarray(xdot_d) - meas.xdot
-            xdd_ref = np.asarray(xddot_d) + self.K_v * edot + self.K_p * e
+            xdd_ref = np.asarray(xddot_d) + K_v * edot + K_p * e
             vdot = np.zeros(plant.num_velocities(), dtype=meas.J.dtype)
             J = meas.J
             if self.num_joints == self.num_task:
@@ -361,11 +370,11 @@ def ComputedTorqueController_(T):
                 pinv = lambda b: J.T @ solve_small(JJt, b)  # noqa: E731  J^+ b
                 v = np.asarray(meas.v)
                 Nv = v - pinv(J @ v)
-                vdot[kin.v_index] = pinv(xdd_ref - Jdot_v) - self.K_N * Nv
+                vdot[kin.v_index] = pinv(xdd_ref - Jdot_v) - K_N * Nv
             plant.CalcForceElementsContribution(ctx, self._forces)
             tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
             tau = tau_all[kin.v_index]
-            xr = np.asarray(xdot_d) + self.alpha * e
+            xr = np.asarray(xdot_d) + alpha * e
             r = (solve_small(J, xr) if self.num_joints == self.num_task else pinv(xr)) - meas.v  # (9)/(56), reported
             return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
 
@@ -379,6 +388,7 @@ def ComputedTorqueController_(T):
                 desired[m : 2 * m],
                 desired[2 * m :],
                 t if T is float else scalar_value(t),
+                context.get_numeric_parameter(self.alpha_parameter_index).CopyToVector(),
             )
             abstract_value.set_value(sol)
 

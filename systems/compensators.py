@@ -8,12 +8,13 @@ gives the defaults of its optional members.
 Equations in this module:
 
 - (16)-(18) with the projection: :func:`afl_adaptation_rates` (numpy, any scalar type),
-  run by :meth:`SelfAdjustingFuzzy.evaluate_numpy`; its compiled ``float`` twins are
-  :func:`safl.systems.fuzzy_kernels.afl_evaluate` (``u`` and the rates) and
-  :func:`safl.systems.fuzzy_kernels.afl_torque_step` (the same plus the torque (15)).
+  run by :meth:`SelfAdjustingFuzzy.evaluate`; its compiled ``float`` twin is
+  :func:`safl.systems.kernels.fuzzy.afl_torque_step` (the rates plus the torque (15);
+  :func:`~safl.systems.kernels.fuzzy.afl_evaluate` is the same core without the torque),
+  run by the plans of :mod:`safl.systems.plans` (:meth:`SelfAdjustingFuzzy.compiled`).
   The numpy path has a runtime role: it runs in the controller's non-``float``
   instances (``AutoDiffXd``: linearization, automatic Jacobians of the implicit
-  integrators) and is the tests' oracle of the kernels.
+  integrators) and without a plan, and is the tests' oracle of the kernels.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from safl.systems.config import AflConfig
 from safl.systems.fuzzy import FuzzyNetwork
-from safl.systems.laws import LawOutput, task_space_torque
+from safl.systems.kernels.fuzzy import AflKernelParams
+from safl.systems.plans import CompiledSpec
 from safl.systems.projection import BoxBounds, project
 
 
@@ -62,11 +64,9 @@ class Compensator(Protocol):
         ``params`` (``None``: :meth:`default_parameters`) are the context's gains."""
         ...
 
-    def torque_float(
-        self, theta: np.ndarray, meas, desired: np.ndarray, law: LawOutput, K_r: np.ndarray, params: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """The ``float`` fast path: ``(tau, d theta / dt, [|e|^2, |tau|^2], all_finite)``
-        with ``tau = J_e^T e + K_r r + u`` (15), by the compensator's fastest path."""
+    def compiled(self):
+        """Its compiled part for :func:`safl.systems.plans.plan_for` (a
+        :class:`~safl.systems.plans.CompiledSpec`), or ``None``."""
         ...
 
     def in_boundary_layer(self, theta: np.ndarray) -> bool:
@@ -80,8 +80,7 @@ class Compensator(Protocol):
 
 class CompensatorBase:
     """Defaults of the optional :class:`Compensator` members: no parameters, no bounds,
-    the ``float`` fast path through :meth:`evaluate` and
-    :func:`~safl.systems.laws.task_space_torque`."""
+    no compiled part."""
 
     parameter_names: tuple[str, ...] = ()
     #: the compensators of this module and of comparison.py are written in generic numpy.
@@ -99,13 +98,9 @@ class CompensatorBase:
         """No bounded state."""
         return None
 
-    def torque_float(self, theta, meas, desired, law: LawOutput, K_r, params):
-        """``evaluate`` + :func:`~safl.systems.laws.task_space_torque` (see :class:`Compensator`)."""
-        chi = np.concatenate([meas.x, meas.xdot, desired])
-        u, theta_dot = self.evaluate(theta, chi, law.r, params)
-        tau = task_space_torque(law.J_e, law.e, K_r, law.r, u)
-        finite = bool(np.all(np.isfinite(tau)) and np.all(np.isfinite(theta_dot)))
-        return tau, theta_dot, np.array([law.e @ law.e, tau @ tau]), finite
+    def compiled(self):
+        """No compiled part (the numpy :meth:`evaluate` runs)."""
+        return None
 
 
 #: implementations of the AFL compensator: auto (numba when importable), numba, numpy
@@ -118,15 +113,11 @@ def resolve_backend(backend: str) -> str:
         raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
     if backend == "numpy":
         return "numpy"
-    from safl.systems.fuzzy_kernels import HAVE_NUMBA
+    from safl.systems.kernels import HAVE_NUMBA
 
     if backend == "numba" and not HAVE_NUMBA:
         raise ValueError("backend: 'numba' requested but numba is not importable (pip install numba)")
     return "numba" if HAVE_NUMBA else "numpy"
-
-
-def _is_float(*arrays) -> bool:
-    return all(np.asarray(a).dtype != object for a in arrays)
 
 
 class NoCompensator(CompensatorBase):
@@ -162,8 +153,8 @@ def afl_adaptation_rates(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The AFL term ``w_hat^T phi_hat`` and the projected update laws (16)-(18), numpy.
 
-    Any scalar type (object arrays of ``AutoDiffXd`` included): the ``float`` controller
-    runs the compiled twin :func:`safl.systems.fuzzy_kernels.afl_evaluate` instead.
+    Any scalar type (object arrays of ``AutoDiffXd`` included); the compiled twin is
+    :func:`safl.systems.kernels.fuzzy.afl_torque_step`.
 
     Args:
         network: the fuzzy network (rules, scaling).
@@ -227,8 +218,9 @@ class SelfAdjustingFuzzy(CompensatorBase):
         adapt_mfs: ``False`` freezes ``p`` and ``Delta`` at ``fixed_p``/``fixed_delta`` (the
             fixed-MF comparison controller of Section VI: only (16) with the p/Delta terms
             absent, since constant MFs have no estimation error).
-        backend: ``"auto"`` (default: the compiled kernels of :mod:`safl.systems.fuzzy_kernels`
-            for ``float`` when numba imports, else numpy), ``"numba"`` or ``"numpy"``.
+        backend: ``"auto"`` (default: a compiled part (:meth:`compiled`) for the plans of
+            :mod:`safl.systems.plans` when numba imports, else none), ``"numba"`` or
+            ``"numpy"`` (no compiled part: the controllers run the numpy path).
     """
 
     def __init__(
@@ -271,10 +263,8 @@ class SelfAdjustingFuzzy(CompensatorBase):
         self.backend = resolve_backend(backend)
         self.kernel_params = None
         if self.backend == "numba":
-            from safl.systems import fuzzy_kernels
-
             full = self._bounds
-            self.kernel_params = fuzzy_kernels.AflKernelParams.make(
+            self.kernel_params = AflKernelParams.make(
                 self.network.rules_per_input,
                 self.n,
                 adapt_mfs,
@@ -286,8 +276,6 @@ class SelfAdjustingFuzzy(CompensatorBase):
                 None if adapt_mfs else self.fixed_p,
                 None if adapt_mfs else self.fixed_delta,
             )
-            self._afl_evaluate = fuzzy_kernels.afl_evaluate
-            self._afl_torque_step = fuzzy_kernels.afl_torque_step
 
     # -------------------------------------------------------------- state layout
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -350,31 +338,24 @@ class SelfAdjustingFuzzy(CompensatorBase):
         return not bool(np.all(self._bounds.in_inner_set(theta)))
 
     # -------------------------------------------------------------- the law
+    def compiled(self):
+        """Kind ``"afl"``: the packed :class:`~safl.systems.kernels.fuzzy.AflKernelParams`
+        ``(iparams, fparams, bounds, fixed)``, parameters -> the 6 gains of (16)-(18)
+        (:meth:`kernel_gains`); ``None`` with ``backend="numpy"``."""
+        packed = self.kernel_params
+        if packed is None:
+            return None
+        return CompiledSpec(
+            "afl",
+            (packed.iparams, packed.fparams, packed.bounds, packed.fixed),
+            lambda params: np.array(self.kernel_gains(params), dtype=float),
+        )
+
     def evaluate(
         self, theta: np.ndarray, chi: np.ndarray, r: np.ndarray, params: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Returns ``(w_hat^T phi_hat, d theta / dt)`` for the measured ``chi`` and ``r``.
-
-        ``float`` inputs with ``backend == "numba"``: the compiled kernel
-        (:func:`safl.systems.fuzzy_kernels.afl_evaluate`); otherwise (another scalar type,
-        or the numpy backend) :meth:`evaluate_numpy`. Both give the same numbers to
-        round-off (tests/test_kernels.py).
-        """
-        if self.kernel_params is not None and _is_float(theta, chi, r) and (params is None or _is_float(params)):
-            kp = self.kernel_params
-            fp = kp.fparams
-            if params is not None:
-                fp = fp.copy()
-                fp[:6] = self._full_gains(params)
-            return self._afl_evaluate(
-                np.ascontiguousarray(theta, dtype=float),
-                np.ascontiguousarray(chi, dtype=float),
-                np.ascontiguousarray(r, dtype=float),
-                kp.iparams,
-                fp,
-                kp.bounds,
-                kp.fixed,
-            )
+        """Returns ``(w_hat^T phi_hat, d theta / dt)`` for the measured ``chi`` and ``r``:
+        :meth:`evaluate_numpy` (the compiled twin runs inside the plans)."""
         return self.evaluate_numpy(theta, chi, r, params)
 
     def evaluate_numpy(
@@ -386,29 +367,3 @@ class SelfAdjustingFuzzy(CompensatorBase):
         return afl_adaptation_rates(
             self.network, w, p, d, chi, r, self._full_gains(params), self._bounds, self.adapt_mfs
         )
-
-    def torque_float(self, theta, meas, desired, law: LawOutput, K_r, params):
-        """``(tau, theta_dot, [|e|^2, |tau|^2], all_finite)`` in one compiled call
-        (:func:`safl.systems.fuzzy_kernels.afl_torque_step`, any ``n``, ``m``)."""
-        kp = self.kernel_params
-        if kp is None:
-            return CompensatorBase.torque_float(self, theta, meas, desired, law, K_r, params)
-        n = self.n
-        out = np.empty(n + 3 + self.num_states)
-        self._afl_torque_step(
-            theta,
-            meas.x,
-            meas.xdot,
-            desired,
-            law.e,
-            law.r,
-            law.J_e,
-            K_r,
-            self._full_gains(params),
-            kp.iparams,
-            kp.fparams,
-            kp.bounds,
-            kp.fixed,
-            out,
-        )
-        return out[:n], out[n + 3 :], out[n : n + 2], out[n + 2] == 1.0

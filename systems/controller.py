@@ -12,10 +12,12 @@ Scalar types: ``TaskSpaceController_[T]`` for ``T`` in ``float``, ``AutoDiffXd``
 (pydrake's ``TemplateSystem``; ``TaskSpaceController`` is the ``float`` one), so
 ``diagram.ToAutoDiffXd()``, ``Linearize`` and ``FirstOrderTaylorApproximation`` of a closed
 loop work, and an implicit integrator can use the automatic Jacobian. The ``float``
-instance runs the laws' and compensators' compiled fast paths
-(:meth:`TaskLaw.evaluate_float`, :meth:`Compensator.torque_float`); the ``AutoDiffXd``
-instance their numpy paths, with the kinematics of ``plant.ToAutoDiffXd()``
-(:meth:`EndEffectorKinematics.to_autodiff`). ``symbolic::Expression`` is not offered: the
+instance runs the compiled plan that :func:`safl.systems.plans.plan_for` chooses for its
+law and compensator (one kernel call per evaluation), or, without one or with
+``compiled=False``, the numpy path (:func:`numpy_evaluation`); the ``AutoDiffXd``
+instance always runs the numpy path, with the kinematics of ``plant.ToAutoDiffXd()``
+(:meth:`EndEffectorKinematics.to_autodiff`). Both fill the same named buffer
+(:class:`~safl.systems.plans.Layout`). ``symbolic::Expression`` is not offered: the
 fuzzy MFs (67) are piecewise polynomials whose branch ``|u| < 1`` a symbolic value cannot
 decide, and the singularity guard needs the numeric ``sigma_min(J)``
 (:meth:`ToSymbolic` raises saying so).
@@ -44,7 +46,7 @@ Ports (all vector-valued; the interface of :mod:`safl.systems.ports`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -52,112 +54,102 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 from safl.systems.compensators import Compensator
-from safl.systems.fuzzy_kernels import STATUS_OK
 from safl.systems.kinematics import EndEffectorKinematics, TaskMeasurement
 from safl.systems.laws import TaskLaw, scalar_value, task_space_torque, values
+from safl.systems.plans import NO_TASK_STATE, STATUS_NONFINITE, STATUS_OK, Layout, plan_for
 from safl.systems.ports import LawCompensatorPorts
 
 #: the scalar types of the controllers (see the module docstring for why not Expression).
 SCALAR_TYPES = [float, AutoDiffXd]
 
 
-@dataclass
-class ControlSolution:
-    """Everything computed once per evaluation (the cache entry's value)."""
+class Solution:
+    """One evaluation (the cache entry's value): named views of a buffer with the layout
+    :class:`~safl.systems.plans.Layout` (filled by a plan's kernel or by
+    :func:`numpy_evaluation`; an object array for ``AutoDiffXd``)."""
 
-    tau: np.ndarray
-    e: np.ndarray
-    r: np.ndarray
-    x: np.ndarray
-    state_dot: np.ndarray
-    sigma_min: float
-    squared_norms: np.ndarray
+    __slots__ = ("out", "layout")
 
-
-class FusedSolution:
-    """:class:`ControlSolution`'s fields as views of the buffer filled by
-    :func:`safl.systems.fuzzy_kernels.known_afl_controller` (layout there): no copies,
-    no per-field allocation at construction."""
-
-    __slots__ = ("out", "n", "m")
-
-    def __init__(self, out: np.ndarray, n: int, m: int):
-        self.out, self.n, self.m = out, n, m
+    def __init__(self, out: np.ndarray, layout: Layout):
+        self.out, self.layout = out, layout
 
     @property
     def tau(self) -> np.ndarray:
         """Torque ``(n,)`` [N m]."""
-        return self.out[: self.n]
+        return self.out[self.layout.tau]
 
     @property
     def e(self) -> np.ndarray:
         """Task error ``(m,)`` [m]."""
-        return self.out[self.n : self.n + self.m]
+        return self.out[self.layout.e]
 
     @property
     def r(self) -> np.ndarray:
         """Auxiliary error ``(n,)`` [rad/s]."""
-        return self.out[self.n + self.m : 2 * self.n + self.m]
+        return self.out[self.layout.r]
 
     @property
     def x(self) -> np.ndarray:
         """Measured task position ``(m,)`` [m]."""
-        return self.out[2 * self.n + self.m : 2 * self.n + 2 * self.m]
+        return self.out[self.layout.x]
 
     @property
     def squared_norms(self) -> np.ndarray:
         """``[|e|^2, |tau|^2]``."""
-        o = 2 * (self.n + self.m)
-        return self.out[o : o + 2]
+        return self.out[self.layout.norms]
 
     @property
     def sigma_min(self) -> float:
         """``sigma_min(J)``."""
-        return float(self.out[2 * (self.n + self.m) + 2])
+        return float(scalar_value(self.out[self.layout.sigma]))
 
     @property
     def state_dot(self) -> np.ndarray:
-        """Derivative of the compensator state."""
-        return self.out[2 * (self.n + self.m) + 4 :]
+        """Derivative of the estimates ``[compensator; law]``."""
+        return self.out[self.layout.state_dot]
 
 
-def fused_arguments(controller) -> tuple | None:
-    """The constant arguments of the one-call ``float`` path
-    (:func:`safl.systems.fuzzy_kernels.known_afl_controller`) of ``controller``, or ``None``
-    when it does not apply: it needs the known-Jacobian law and the AFL compensator on their
-    compiled kernels, a serial chain of revolute / prismatic joints
-    (:meth:`EndEffectorKinematics.chain_arrays`) and no ``measured_task_state`` input.
-    The parts then run their own fast paths (``evaluate_float``, ``torque_float``)."""
-    from safl.systems import fuzzy_kernels as fk
-    from safl.systems.compensators import SelfAdjustingFuzzy
-    from safl.systems.laws import KnownJacobianLaw
+def numpy_evaluation(
+    law: TaskLaw,
+    compensator: Compensator,
+    meas: TaskMeasurement,
+    desired: np.ndarray,
+    theta: np.ndarray,
+    time,
+    K_r: np.ndarray,
+    law_params: np.ndarray | None,
+    comp_params: np.ndarray | None,
+    layout: Layout,
+) -> np.ndarray:
+    """The numpy path of one evaluation, any scalar type: the law's :meth:`evaluate`, the
+    compensator's :meth:`evaluate` and the torque (15) / (42) / (58)
+    (:func:`~safl.systems.laws.task_space_torque`), written into a buffer with ``layout``
+    (``status``: :data:`~safl.systems.plans.STATUS_OK` or
+    :data:`~safl.systems.plans.STATUS_NONFINITE`). The law raises near a singularity.
 
-    law, comp = controller.law, controller.compensator
-    if (
-        controller._task_port is not None
-        or type(law) is not KnownJacobianLaw
-        or law._kernel is None
-        or type(comp) is not SelfAdjustingFuzzy
-        or comp.kernel_params is None
-    ):
-        return None
-    chain = controller.kinematics.chain_arrays()
-    if chain is None:
-        return None
-    n, m = controller.num_joints, controller.num_task
-    kp = comp.kernel_params
-    controller._status_index = 2 * (n + m) + 3
-    return (
-        fk.known_afl_controller,
-        chain[0],
-        chain[1],
-        kp.iparams,
-        kp.fparams,
-        kp.bounds,
-        kp.fixed,
-        float(law.min_sigma),
-        2 * (n + m) + 4 + comp.num_states,
-    )
+    Args:
+        meas: the measurement (``x``, ``xdot`` already those of a task sensor, if any);
+        desired: ``[x_d; xdot_d; xddot_d]`` ``(3 m,)``; theta: ``[compensator; law]``
+        estimates; time [s]; K_r, law_params, comp_params: the context's parameters.
+    """
+    m, nc = layout.m, compensator.num_states
+    res = law.evaluate(meas, desired[:m], desired[m : 2 * m], theta[nc:], time, law_params)
+    chi = np.concatenate([meas.x, meas.xdot, desired])
+    u, comp_dot = compensator.evaluate(theta[:nc], chi, res.r, comp_params)
+    tau = task_space_torque(res.J_e, res.e, K_r, res.r, u)  # (15), (42), (58)
+    state_dot = comp_dot if law.num_states == 0 else np.concatenate([comp_dot, res.theta_dot])
+    generic = any(np.asarray(a).dtype == object for a in (tau, state_dot, meas.x))
+    out = np.empty(layout.size, dtype=object if generic else float)
+    out[layout.tau] = tau
+    out[layout.e] = res.e
+    out[layout.r] = res.r
+    out[layout.x] = meas.x
+    out[layout.norms] = [res.e @ res.e, tau @ tau]
+    out[layout.sigma] = res.sigma_min
+    out[layout.state_dot] = state_dot
+    finite = bool(np.all(np.isfinite(values(tau))) and np.all(np.isfinite(values(state_dot))))
+    out[layout.status] = STATUS_OK if finite else STATUS_NONFINITE
+    return out
 
 
 def with_task_state(meas: TaskMeasurement, task_state: np.ndarray, m: int) -> TaskMeasurement:
@@ -205,6 +197,9 @@ def TaskSpaceController_(T):
             initial_estimates: ``theta_0`` (``(num_estimates,)``); if given, ``seed`` is not used.
             measured_task_input: declare the input port ``measured_task_state`` (module
                 docstring); off by default.
+            compiled: ``True`` (default): the ``float`` instance runs the compiled plan of
+                :func:`safl.systems.plans.plan_for` when there is one; ``False`` forces
+                the numpy path (the same numbers to round-off; the tests' oracle).
         """
 
         def _construct(
@@ -217,6 +212,7 @@ def TaskSpaceController_(T):
             *,
             initial_estimates: np.ndarray | None = None,
             measured_task_input: bool = False,
+            compiled: bool = True,
             converter=None,
         ):
             LeafSystem_[T].__init__(self, converter)
@@ -230,8 +226,10 @@ def TaskSpaceController_(T):
             self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
             n, m = self.num_joints, self.num_task
             self.has_measured_task_input = bool(measured_task_input)
+            self.compiled = bool(compiled)
             self._is_float = T is float
             self._kin = kinematics if self._is_float else kinematics.to_autodiff()
+            self._layout = Layout(n, m, self.num_estimates)
 
             self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
             self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
@@ -239,18 +237,24 @@ def TaskSpaceController_(T):
             self._declare_gain_parameters(BasicVector_[T])
             if self.num_estimates > 0:
                 self.DeclareContinuousState(BasicVector_[T](self._x0))
-            self._fused = fused_arguments(self) if self._is_float else None
-            if self._fused is not None:  # the gains packed for the kernel, once per parameter change
-                self._gains_cache = self.DeclareCacheEntry(
-                    "kernel_gains",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_gains),
-                    {self.all_parameters_ticket()},
-                )
+            self._plan = plan_for(law, compensator, kinematics, compiled=compiled) if self._is_float else None
+            if self._plan is not None:  # the parameters packed for the kernel, once per parameter change
+                self._declare_packed_parameters(self._plan)
+            # the measurement of the numpy path, per context (unchanged while only the estimates change,
+            # e.g. in an implicit integrator's finite-difference Jacobian)
+            self._meas_cache = self.DeclareCacheEntry(
+                "measurement",
+                ValueProducer(
+                    allocate=lambda: AbstractValue.Make(None),
+                    calc=lambda c, v: v.set_value(self._kin.measure(self._state_port.Eval(c))),
+                ),
+                {self._state_port.ticket()},
+            )
             self._cache = cache = self.DeclareCacheEntry(
                 "control_solution",
                 ValueProducer(
                     allocate=lambda: AbstractValue.Make(None),
-                    calc=self._calc_fused if self._fused is not None else self._calc_solution,
+                    calc=self._calc_planned if self._plan is not None else self._calc_solution,
                 ),
                 {self.all_sources_ticket()},
             )
@@ -284,100 +288,66 @@ def TaskSpaceController_(T):
                 other.K_r,
                 initial_estimates=other.initial_estimates(),
                 measured_task_input=other.has_measured_task_input,
+                compiled=other.compiled,
                 converter=converter,
             )
 
         # -------------------------------------------------------------- calc
-        def _solution(self, context) -> ControlSolution:
+        def _solution(self, context) -> Solution:
             return self._cache.Eval(context)
 
         def _calc_estimates(self, context, output):
             if self.num_estimates:
                 output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
-        def _calc_gains(self, context, abstract_value):
-            K_r, law_params, comp_params = self._gain_parameters(context)
-            abstract_value.set_value(
-                (
-                    np.array(K_r, dtype=float),
-                    np.array(law_params, dtype=float),
-                    np.array(self.compensator.kernel_gains(comp_params), dtype=float),
-                )
-            )
+        def _theta(self, context):
+            return context.get_continuous_state_vector().get_value() if self.num_estimates else self._x0
 
-        def _calc_fused(self, context, abstract_value):
-            """The whole evaluation in one compiled call
-            (:func:`~safl.systems.fuzzy_kernels.known_afl_controller`); near a singularity,
-            or with a non-finite result, :meth:`_calc_solution` (which raises the
-            informative error)."""
-            kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, size = self._fused
-            K_r, alpha, gains = self._gains_cache.Eval(context)
-            out = np.empty(size)
-            kernel(
+        def _calc_planned(self, context, abstract_value):
+            """The whole evaluation by the plan's kernel (one compiled call for the shipped
+            plans); near a singularity, or with a non-finite result, :meth:`_calc_solution`
+            (which raises the informative error)."""
+            plan = self._plan
+            K_r, law_args, comp_args = self._packed_parameters(context)
+            out = np.empty(plan.layout.size)
+            plan.kernel(
+                context.get_time(),
                 self._state_port.Eval(context),
                 self._desired_port.Eval(context),
-                context.get_continuous_state_vector().get_value(),
+                NO_TASK_STATE if self._task_port is None else self._task_port.Eval(context),
+                self._theta(context),
                 K_r,
-                alpha,
-                gains,
-                ci,
-                cf,
-                iparams,
-                fparams,
-                bounds,
-                fixed,
-                min_sigma,
+                law_args,
+                comp_args,
+                *plan.constants,
                 out,
             )
-            if out[self._status_index] != STATUS_OK:
+            if out[plan.layout.status] != STATUS_OK:
                 return self._calc_solution(context, abstract_value)
-            abstract_value.set_value(FusedSolution(out, self.num_joints, self.num_task))
+            abstract_value.set_value(Solution(out, plan.layout))
 
         def _calc_solution(self, context, abstract_value):
+            """The numpy path (:func:`numpy_evaluation`): every scalar type; raises on a
+            singular Jacobian or a non-finite result."""
             t = context.get_time() if self._is_float else scalar_value(context.get_time())
-            plant_state = self._state_port.Eval(context)
             desired = self._desired_port.Eval(context)
-            m, nc = self.num_task, self._nc
             theta = context.get_continuous_state_vector().CopyToVector() if self.num_estimates else self._x0
-            meas = self._kin.measure(plant_state)
+            meas = self._meas_cache.Eval(context)
             if self._task_port is not None:  # x, xdot from the external sensor
-                meas = with_task_state(meas, self._task_port.Eval(context), m)
+                meas = with_task_state(meas, self._task_port.Eval(context), self.num_task)
             K_r, law_params, comp_params = self._gain_parameters(context)
-            theta_c, theta_l = theta[:nc], theta[nc:]
-            if self._is_float:
-                law = self.law.evaluate_float(meas, desired, theta_l, t, law_params)
-                if law is None:  # the law's numpy path (raises the informative errors)
-                    law = self.law.evaluate(meas, desired[:m], desired[m : 2 * m], theta_l, t, law_params)
-                tau, comp_dot, norms, finite = self.compensator.torque_float(
-                    theta_c, meas, desired, law, K_r, comp_params
-                )
-                state_dot = comp_dot if self._nl == 0 else np.concatenate([comp_dot, law.theta_dot])
-                finite = finite and (self._nl == 0 or bool(np.all(np.isfinite(law.theta_dot))))
-            else:
-                law = self.law.evaluate(meas, desired[:m], desired[m : 2 * m], theta_l, t, law_params)
-                chi = np.concatenate([meas.x, meas.xdot, desired])
-                u, comp_dot = self.compensator.evaluate(theta_c, chi, law.r, comp_params)
-                tau = task_space_torque(law.J_e, law.e, K_r, law.r, u)  # (15), (42), (58)
-                state_dot = np.concatenate([comp_dot, law.theta_dot])
-                norms = np.array([law.e @ law.e, tau @ tau])
-                finite = bool(np.all(np.isfinite(values(tau))) and np.all(np.isfinite(values(state_dot))))
-            if not finite:
-                bad = "torque" if not np.all(np.isfinite(values(tau))) else "estimate derivative"
+            out = numpy_evaluation(
+                self.law, self.compensator, meas, desired, theta, t, K_r, law_params, comp_params, self._layout
+            )
+            if out[self._layout.status] != STATUS_OK:
+                tau = values(out[self._layout.tau])
+                bad = "torque" if not np.all(np.isfinite(tau)) else "estimate derivative"
+                e = values(out[self._layout.e])
                 raise RuntimeError(
                     f"controller diverged at t = {t:.6g} s: non-finite {bad} "
-                    f"(q = {values(meas.q)}, |e| = {np.linalg.norm(values(law.e)):.3g} m)"
+                    f"(q = {values(meas.q)}, |e| = {np.linalg.norm(e):.3g} m)"
                 )
-            abstract_value.set_value(
-                ControlSolution(
-                    tau=tau,
-                    e=law.e,
-                    r=law.r,
-                    x=meas.x,
-                    state_dot=state_dot,
-                    sigma_min=law.sigma_min,
-                    squared_norms=norms,
-                )
-            )
+            abstract_value.set_value(Solution(out, self._layout))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             """Writes the estimates' derivative (the compensator's and the law's) from the cache entry."""

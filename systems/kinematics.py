@@ -6,6 +6,7 @@ plant at the measured state, never the dynamics (M, C, G, F).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -96,17 +97,15 @@ class EndEffectorKinematics:
         self.num_joints = len(joints)
         self.num_task = len(axes)
         self.num_plant_states = plant.num_multibody_states()
-        self._context = plant.CreateDefaultContext()
+        self._scratch = threading.local()  # a plant context per thread (see scratch_context)
         self._world = plant.world_frame()
         # Fast path: index arrays that are arithmetic progressions become slices (views, no
-        # fancy-index copies); the last measurement is memoised (see measure()).
+        # fancy-index copies).
         nq = plant.num_positions()
         self._nq = nq
         self._axes_sel = _as_slice(self.task_axes)
         self._q_sel = _as_slice(self.q_index)
         self._v_sel = _as_slice(self.v_index)
-        self._last_state: bytes | None = None
-        self._last_measurement: TaskMeasurement | None = None
         self._is_float = isinstance(plant, MultibodyPlant)
         self._autodiff: EndEffectorKinematics | None = None
         self._chain: tuple | None = None
@@ -129,7 +128,7 @@ class EndEffectorKinematics:
 
     def chain_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The packed serial chain ``(ci, cf)`` of
-        :func:`safl.systems.fuzzy_kernels.chain_kinematics` (the compiled twin of
+        :func:`safl.systems.kernels.kinematics.chain_kinematics` (the compiled twin of
         :meth:`measure`), or ``None`` when it does not apply: a non-``float`` plant, a
         joint on the path that is neither revolute, prismatic nor a weld, or driven
         joints that are not exactly the movable joints of the path world -> ``frame_E``.
@@ -138,23 +137,27 @@ class EndEffectorKinematics:
             self._chain = (_pack_chain(self),)
         return self._chain[0]
 
-    def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
-        """``TaskMeasurement`` at the plant state ``[q_all; v_all]``.
+    def scratch_context(self):
+        """The scratch plant context of the calling thread (made on first use), for
+        kinematic queries at a given state. Each use sets the whole state before reading it, so successive calls for
+        different controller contexts cannot see each other's values; a thread of its own
+        gets its own scratch context."""
+        ctx = getattr(self._scratch, "context", None)
+        if ctx is None:
+            ctx = self._scratch.context = self.plant.CreateDefaultContext()
+        return ctx
 
-        The last result is memoised: called again with an equal ``plant_state`` (as happens
-        for most evaluations of an implicit integrator's finite-difference Jacobian, which
-        perturbs the controller's states one at a time) it returns the same object. Its
-        arrays are therefore read-only; copy them before modifying. On an ``AutoDiffXd``
-        plant (:meth:`to_autodiff`) it is not memoised.
-        """
+    def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
+        """``TaskMeasurement`` at the plant state ``[q_all; v_all]`` (a pure function of
+        ``plant_state``: nothing is remembered between calls; the controllers keep the
+        measurement of a context in a cache entry of that context). On a ``float`` plant
+        the arrays are read-only (they may be shared by the evaluations that read the cache
+        entry); copy them before modifying."""
         if not self._is_float:
             return self._measure_any(np.asarray(plant_state))
         plant_state = np.asarray(plant_state, dtype=float)
-        key = plant_state.tobytes()
-        if key == self._last_state:
-            return self._last_measurement
         plant = self.plant
-        ctx = self._context
+        ctx = self.scratch_context()
         plant.SetPositionsAndVelocities(ctx, plant_state)
         nq = self._nq
         q_all = plant_state[:nq]
@@ -173,13 +176,11 @@ class EndEffectorKinematics:
         )
         for arr in (meas.q, meas.v, meas.x, meas.xdot, meas.J):
             arr.setflags(write=False)
-        self._last_state = key
-        self._last_measurement = meas
         return meas
 
     def _measure_any(self, plant_state: np.ndarray) -> TaskMeasurement:
         """:meth:`measure` for a non-``float`` plant (no memo, no read-only flags)."""
-        plant, ctx = self.plant, self._context
+        plant, ctx = self.plant, self.scratch_context()
         plant.SetPositionsAndVelocities(ctx, plant_state)
         v_all = plant_state[self._nq :]
         p_WP = plant.CalcPointsPositions(ctx, self.frame_E, self.p_EP, self._world)[:, 0]

@@ -7,16 +7,20 @@ known-Jacobian law of Section III owns none. The protocol every law follows is
 Equations in this module:
 
 - (7) ``e = x_d - x`` and (9) ``r = J^{-1}(xdot_d + alpha e) - qdot``:
-  :meth:`KnownJacobianLaw.evaluate` (any scalar type: ``float``, ``AutoDiffXd``,
-  ``Expression``) and its compiled ``float`` twin
-  :func:`safl.systems.fuzzy_kernels.known_jacobian_law` (used by
-  :meth:`KnownJacobianLaw.evaluate_float`). Both exist because the numpy one has a
-  runtime role: it is the path of the controller's non-``float`` instances (scalar
-  conversion, linearization), and the oracle of the compiled one in the tests.
+  :meth:`KnownJacobianLaw.evaluate` (any scalar type: ``float``, ``AutoDiffXd``) and its
+  compiled ``float`` twin :func:`safl.systems.kernels.laws.known_jacobian_law` (run by the
+  plan ``("known", "afl")`` of :mod:`safl.systems.plans`). Both exist because the numpy
+  one has a runtime role: it is the path of the controller's non-``float`` instances
+  (scalar conversion, linearization) and of every combination without a plan, and the
+  oracle of the compiled one in the tests.
 - the PD part and the torque (15), (42), (58) ``tau = J_e^T e + K_r r + u``:
   :func:`task_space_torque` (any scalar type; its compiled ``float`` twin is
-  :func:`safl.systems.fuzzy_kernels.afl_torque_step`, which adds the AFL term in the
+  :func:`safl.systems.kernels.fuzzy.afl_torque_step`, which adds the AFL term in the
   same call).
+
+A law's compiled part is declared by :meth:`TaskLaw.compiled` (a
+:class:`~safl.systems.plans.CompiledSpec` or ``None``); :mod:`safl.systems.plans` chooses
+the route.
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ from typing import Protocol
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from safl.systems.config import AflConfig
+from safl.systems.kernels.laws import python_form, sigma_min_2x2, solve_in_place
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
+from safl.systems.plans import CompiledSpec
 from safl.systems.projection import BoxBounds
 
 
@@ -100,18 +106,14 @@ class TaskLaw(Protocol):
         """
         ...
 
-    def evaluate_float(
-        self, meas: TaskMeasurement, desired: np.ndarray, theta: np.ndarray, time: float, params: np.ndarray
-    ) -> LawOutput:
-        """The same numbers as :meth:`evaluate` for ``float`` inputs, by the law's fastest
-        path (``desired = [x_d; xdot_d; xddot_d]``). May return ``None`` to hand the
-        evaluation to :meth:`evaluate` (which raises the informative errors)."""
+    def compiled(self):
+        """The law's compiled part for :func:`safl.systems.plans.plan_for` (a
+        :class:`~safl.systems.plans.CompiledSpec`), or ``None``: no compiled part."""
         ...
 
 
 class TaskLawBase:
-    """Defaults of the optional :class:`TaskLaw` members: no parameters, no compiled path
-    (``evaluate_float`` is ``evaluate``)."""
+    """Defaults of the optional :class:`TaskLaw` members: no parameters, no compiled part."""
 
     num_states = 0
     parameter_names: tuple[str, ...] = ()
@@ -129,10 +131,10 @@ class TaskLawBase:
         """No bounded state."""
         return None
 
-    def evaluate_float(self, meas, desired, theta, time, params=None) -> LawOutput:
-        """:meth:`evaluate` on the split ``desired`` with the context's ``params`` (no compiled path)."""
-        m = len(desired) // 3
-        return self.evaluate(meas, desired[:m], desired[m : 2 * m], theta, time, params)
+    def compiled(self):
+        """No compiled part (the numpy :meth:`evaluate` runs, with a compiled compensator
+        if it has one)."""
+        return None
 
 
 def task_space_torque(J_e: np.ndarray, e: np.ndarray, K_r: np.ndarray, r: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -145,8 +147,8 @@ def task_space_torque(J_e: np.ndarray, e: np.ndarray, K_r: np.ndarray, r: np.nda
         u: the compensator's term, ``(n,)``.
 
     Returns:
-        ``tau``, shape ``(n,)`` [N m]. The ``float`` controller computes the same in
-        :func:`safl.systems.fuzzy_kernels.afl_torque_step` (with the AFL term) or here.
+        ``tau``, shape ``(n,)`` [N m]. Its compiled twin (with the AFL term) is
+        :func:`safl.systems.kernels.fuzzy.afl_torque_step`.
     """
     return J_e.T @ e + K_r * r + u  # (15), (42), (58)
 
@@ -168,7 +170,8 @@ def solve_2x2(J: np.ndarray, b: np.ndarray) -> np.ndarray:
 def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``A^{-1} b`` for a small square ``A`` of any scalar type (``np.linalg.solve`` does
     not take object arrays): Cramer's rule for 2 x 2, else Gaussian elimination with
-    partial pivoting on the values. ``float`` arrays go to ``np.linalg.solve``."""
+    partial pivoting (:func:`safl.systems.kernels.laws.solve_in_place`, its plain-Python
+    form). ``float`` arrays go to ``np.linalg.solve``."""
     n = A.shape[0]
     if n == 2:
         return solve_2x2(A, b)
@@ -176,19 +179,8 @@ def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.solve(A, b)
     M = np.array(A, dtype=object)
     y = np.array(b, dtype=object)
-    for k in range(n):
-        p = k + int(np.argmax([abs(scalar_value(M[i, k])) for i in range(k, n)]))
-        if p != k:
-            M[[k, p]] = M[[p, k]]
-            y[[k, p]] = y[[p, k]]
-        for i in range(k + 1, n):
-            f = M[i, k] / M[k, k]
-            M[i, k:] = M[i, k:] - f * M[k, k:]
-            y[i] = y[i] - f * y[k]
-    x = np.empty(n, dtype=object)
-    for k in range(n - 1, -1, -1):
-        x[k] = (y[k] - M[k, k + 1 :] @ x[k + 1 :]) / M[k, k] if k < n - 1 else y[k] / M[k, k]
-    return x
+    python_form(solve_in_place)(M, y)  # the one Gaussian elimination, here on object arrays
+    return y
 
 
 def scalar_value(s) -> float:
@@ -208,20 +200,11 @@ def values(a: np.ndarray) -> np.ndarray:
     return np.vectorize(scalar_value, otypes=[float])(a) if a.size else np.zeros(a.shape)
 
 
-def sigma_min_2x2(J: np.ndarray) -> float:
-    """Smallest singular value of a 2 x 2 matrix in closed form."""
-    a, b, c, d = J[0, 0], J[0, 1], J[1, 0], J[1, 1]
-    s = a * a + b * b + c * c + d * d
-    det = abs(a * d - b * c)
-    disc = max(s * s - 4.0 * det * det, 0.0)
-    return float(np.sqrt(max(0.5 * (s - np.sqrt(disc)), 0.0)))
-
-
 def smallest_singular_value(J: np.ndarray) -> float:
     """``sigma_min(J)`` of the values of ``J`` (any scalar type; a ``float``)."""
     J = values(J)
     if J.shape == (2, 2):
-        return sigma_min_2x2(J)
+        return float(sigma_min_2x2(J[0, 0], J[0, 1], J[1, 0], J[1, 1]))  # closed form
     return float(np.linalg.svd(J, compute_uv=False)[-1])
 
 
@@ -256,9 +239,6 @@ class KnownJacobianLaw(TaskLawBase):
         self.alpha = np.asarray(config.alpha, dtype=float)
         self.min_sigma = float(config.min_sigma_J)
         self.parameter_names = tuple(f"alpha[{i}]" for i in range(num_task))
-        from safl.systems import fuzzy_kernels
-
-        self._kernel = fuzzy_kernels.known_jacobian_law if fuzzy_kernels.HAVE_NUMBA else None
 
     def default_parameters(self) -> np.ndarray:
         """``alpha``, shape ``(m,)``."""
@@ -282,25 +262,12 @@ class KnownJacobianLaw(TaskLawBase):
         r = solve_small(J, rhs) - meas.v  # (9); Cramer's rule for 2 x 2
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)
 
-    def evaluate_float(
-        self,
-        meas: TaskMeasurement,
-        desired: np.ndarray,
-        theta: np.ndarray,
-        time: float,
-        params: np.ndarray | None = None,
-    ) -> LawOutput | None:
-        """(7), (9) by :func:`safl.systems.fuzzy_kernels.known_jacobian_law` (any ``n = m``);
-        ``None`` (use :meth:`evaluate`) near a singularity or without numba."""
-        if self._kernel is None:
-            return None
-        m = self.alpha.shape[0]
-        out = np.empty(2 * m + 1)
-        self._kernel(meas.x, meas.J, meas.v, desired, self.alpha if params is None else params, out)
-        s = out[2 * m]
-        if not s >= self.min_sigma:
-            return None
-        return LawOutput(e=out[:m], r=out[m : 2 * m], J_e=meas.J, theta_dot=_EMPTY, sigma_min=float(s))
+    def compiled(self):
+        """Kind ``"known"`` (the plan ``("known", "afl")``): constants ``(min_sigma_J,)``,
+        parameters ``alpha``."""
+        return CompiledSpec("known", (self.min_sigma,), float_copy)
 
 
-_EMPTY = np.zeros(0)
+def float_copy(params) -> np.ndarray:
+    """``params`` as a new float64 array (the ``pack_params`` of the laws' specs)."""
+    return np.array(params, dtype=float)

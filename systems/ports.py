@@ -108,7 +108,26 @@ def combined_bounds(*parts: BoxBounds | None) -> BoxBounds | None:
     )
 
 
-class LawCompensatorPorts(TaskSpacePorts):
+class GainParameters:
+    """:meth:`set_gain` by name for a system whose :meth:`get_parameter_names` maps its
+    numeric parameter indices to the names of their entries."""
+
+    def get_parameter_names(self) -> dict[int, tuple[str, ...]]:  # pragma: no cover - overridden
+        """Numeric parameter index -> names of its entries."""
+        raise NotImplementedError
+
+    def set_gain(self, context, name: str, value: float) -> None:
+        """Sets the parameter entry ``name`` (one of :meth:`get_parameter_names`) in
+        ``context`` (the system's own context)."""
+        for index, names in self.get_parameter_names().items():
+            if name in names:
+                context.get_mutable_numeric_parameter(index).SetAtIndex(names.index(name), value)
+                return
+        valid = [n for names in self.get_parameter_names().values() for n in names]
+        raise ValueError(f"name: expected one of {valid}, got {name!r}")
+
+
+class LawCompensatorPorts(GainParameters, TaskSpacePorts):
     """Shared parts of the controllers composed of a law and a compensator (the continuous
     ``TaskSpaceController`` and the ``SampledTaskSpaceController``): the optional
     ``measured_task_state`` input and the estimate vector ``[compensator; law]``."""
@@ -138,22 +157,37 @@ class LawCompensatorPorts(TaskSpacePorts):
         self._x0 = x0.copy()
 
     # ------------------------------------------------------------ parameters
-    def _declare_gain_parameters(self, vector_type) -> None:
+    def _declare_gain_parameters(self, vector_type, defaults: tuple | None = None) -> None:
         """Declares the numeric parameters ``K_r``, the law's and the compensator's gains
-        (``vector_type`` is ``BasicVector_[T]``)."""
+        (``vector_type`` is ``BasicVector_[T]``); ``defaults = (law parameters, compensator
+        parameters)`` replaces the parts' own defaults (``None`` entries: the part's)."""
         self._params_are_views = vector_type.__name__ == "BasicVector"  # the float instantiation
         self._law_param_names = tuple(self.law.parameter_names)
         self._comp_param_names = tuple(self.compensator.parameter_names)
+        law_default, comp_default = (None, None) if defaults is None else defaults
+        law_default = self.law.default_parameters() if law_default is None else law_default
+        comp_default = self.compensator.default_parameters() if comp_default is None else comp_default
+        for name, names, value in (
+            ("law", self._law_param_names, law_default),
+            ("compensator", self._comp_param_names, comp_default),
+        ):
+            if names and np.shape(value) != (len(names),):
+                raise ValueError(
+                    f"parameter_defaults: the {name} parameters need shape ({len(names)},), got {np.shape(value)}"
+                )
         self.K_r_parameter_index = self.DeclareNumericParameter(vector_type(self.K_r))
         self.law_parameter_index = (
-            self.DeclareNumericParameter(vector_type(np.asarray(self.law.default_parameters(), float)))
-            if self._law_param_names
-            else None
+            self.DeclareNumericParameter(vector_type(np.asarray(law_default, float))) if self._law_param_names else None
         )
         self.compensator_parameter_index = (
-            self.DeclareNumericParameter(vector_type(np.asarray(self.compensator.default_parameters(), float)))
+            self.DeclareNumericParameter(vector_type(np.asarray(comp_default, float)))
             if self._comp_param_names
             else None
+        )
+        self._gain_defaults = (
+            self.K_r.copy(),
+            np.array(law_default, dtype=float) if self._law_param_names else None,
+            np.array(comp_default, dtype=float) if self._comp_param_names else None,
         )
 
     def _gain_parameters(self, context):
@@ -169,6 +203,26 @@ class LawCompensatorPorts(TaskSpacePorts):
         cp = None if self.compensator_parameter_index is None else get(self.compensator_parameter_index)
         return K_r, lp, cp
 
+    def _declare_packed_parameters(self, plan) -> None:
+        """Declares the cache entry ``packed_parameters``: ``plan.pack`` of the context's
+        parameters (recomputed only when a parameter changes); read by
+        :meth:`_packed_parameters`."""
+        from pydrake.common.value import AbstractValue
+        from pydrake.systems.framework import ValueProducer
+
+        self._packed_cache = self.DeclareCacheEntry(
+            "packed_parameters",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=lambda context, value: value.set_value(plan.pack(*self._gain_parameters(context))),
+            ),
+            {self.all_parameters_ticket()},
+        )
+
+    def _packed_parameters(self, context) -> tuple:
+        """``(K_r, law_args, comp_args)`` for the plan's kernels, from ``context``."""
+        return self._packed_cache.Eval(context)
+
     def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
         """Numeric parameter index -> names of its entries (``K_r[i]``, the law's, the
         compensator's)."""
@@ -178,16 +232,6 @@ class LawCompensatorPorts(TaskSpacePorts):
         if self.compensator_parameter_index is not None:
             names[self.compensator_parameter_index] = self._comp_param_names
         return names
-
-    def set_gain(self, context, name: str, value: float) -> None:
-        """Sets the parameter entry ``name`` (one of :meth:`get_parameter_names`) in
-        ``context`` (the controller's own context)."""
-        for index, names in self.get_parameter_names().items():
-            if name in names:
-                context.get_mutable_numeric_parameter(index).SetAtIndex(names.index(name), value)
-                return
-        valid = [n for names in self.get_parameter_names().values() for n in names]
-        raise ValueError(f"name: expected one of {valid}, got {name!r}")
 
     # ------------------------------------------------------------ random estimates
     def draw_initial_estimates(self, generator) -> np.ndarray:

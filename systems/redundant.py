@@ -15,6 +15,10 @@ with the subtask controller (60)-(62)
 The torque is (58), ``tau = J^T e + K_r r + w_hat^T phi_hat``: the law returns
 ``J_e = J``; the compensator (``SelfAdjustingFuzzy`` with ``n`` outputs and the 5 m
 task-space inputs of ``chi``) is the core's, unchanged.
+
+The compiled ``float`` twin of :meth:`RedundantLaw.evaluate` (joint-limit objective, or the
+subtask off) is :func:`safl.systems.kernels.laws.redundant_law`, run by the plan
+``("redundant", "afl")`` of :mod:`safl.systems.plans` (:meth:`RedundantLaw.compiled`).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from safl.systems.config import AflConfig, SubtaskConfig, validate_subtask_config
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
-from safl.systems.laws import LawOutput, TaskLawBase, solve_small, values
+from safl.systems.laws import LawOutput, TaskLawBase, float_copy, solve_small, values
+from safl.systems.plans import CompiledSpec
 from safl.systems.subtasks import JointLimitObjective, make_objective, subtask_function
 
 
@@ -122,6 +127,21 @@ class RedundantLaw(TaskLawBase):
     def default_parameters(self) -> np.ndarray:
         """``[alpha (m), k_s]``."""
         return np.concatenate([self.alpha, [self.k_s]])
+
+    def compiled(self) -> CompiledSpec | None:
+        """Kind ``"redundant"`` with the constants ``(min_sigma_J, subtask on, c_s, limits)``
+        of :func:`~safl.systems.kernels.laws.redundant_law` (``limits``: rows lower, upper,
+        scale of the joint-limit objective), parameters ``[alpha, k_s]``; ``None`` with the
+        subtask on and an objective other than ``joint_limits`` (no compiled gradient)."""
+        on = self.k_s > 0.0
+        if on and not isinstance(self.objective, JointLimitObjective):
+            return None
+        limits = np.zeros((3, self.n))
+        if isinstance(self.objective, JointLimitObjective):
+            limits = np.ascontiguousarray(
+                np.vstack([self.objective.lower, self.objective.upper, self.objective._scale])
+            )
+        return CompiledSpec("redundant", (self.min_sigma, int(on), self.c_s, limits), float_copy)
 
     def _subtask_terms(self, q, J):
         """``(y_s, J_s)`` of (61), (62): the objective's own ``float`` code, or for other

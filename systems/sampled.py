@@ -60,10 +60,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem, ValueProducer
 from safl.systems.compensators import Compensator
-from safl.systems.controller import fused_arguments, with_task_state
-from safl.systems.fuzzy_kernels import STATUS_OK, chain_squared_norms, chain_task_error, sampled_afl_euler
+from safl.systems.controller import numpy_evaluation, with_task_state
+from safl.systems.kernels.kinematics import chain_squared_norms, chain_task_error
+from safl.systems.kernels.steps import euler_update
 from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.laws import TaskLaw, task_space_torque
+from safl.systems.laws import TaskLaw
+from safl.systems.plans import NO_TASK_STATE, STATUS_OK, Layout, SampledLayout, plan_for, task_error_chain
 from safl.systems.ports import PORTS, LawCompensatorPorts, TaskSpacePorts
 
 #: integration schemes of the adaptation over one sample
@@ -85,6 +87,15 @@ class _Meas:
     x: np.ndarray
 
 
+def rk4_step(theta: np.ndarray, k1: np.ndarray, rate, T: float) -> np.ndarray:
+    """The classical Runge-Kutta 4 step of ``theta' = rate(theta)`` over ``T`` with the
+    input held (``k1 = rate(theta)`` already known)."""
+    k2 = rate(theta + 0.5 * T * k1)
+    k3 = rate(theta + 0.5 * T * k2)
+    k4 = rate(theta + T * k3)
+    return theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
     """Sampled ``tau = J_e^T e + K_r r + u_comp`` (see the module docstring).
 
@@ -103,6 +114,13 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         quadrature: keep the running integrals ``[int |e|^2, int |tau|^2]`` in the
             discrete state and declare the output ``quadrature`` (module docstring); off
             by default.
+        parameter_defaults: ``(law parameters, compensator parameters)``: the defaults of
+            those numeric parameters instead of the parts' own (``None`` entries: the
+            part's); :meth:`from_continuous` passes a context's values.
+        compiled: ``False`` forces the numpy path (as for ``TaskSpaceController``).
+
+    Gains are Drake numeric parameters (``K_r``, the law's, the compensator's; see
+    :meth:`get_parameter_names`, :meth:`set_gain`), read from the context at every sample.
 
     Raises:
         ValueError: non-positive or non-finite ``period_s``, ``delay_samples`` not 0/1,
@@ -123,6 +141,8 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         seed: int = 0,
         measured_task_input: bool = False,
         quadrature: bool = False,
+        parameter_defaults: tuple | None = None,
+        compiled: bool = True,
     ):
         LeafSystem.__init__(self)
         _check_sampling(period_s, delay_samples)
@@ -130,55 +150,30 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             raise ValueError(f"scheme: expected one of {list(SCHEMES)}, got {scheme!r}")
         self._set_up_parts(kinematics, law, compensator, K_r, seed, initial_estimates)
         n, m = self.num_joints, self.num_task
-        x0 = self._x0
-        self._task_port = True if measured_task_input else None  # (the port itself is declared below)
         self.period_s = float(period_s)
         self.delay_samples = int(delay_samples)
         self.scheme = scheme
-        ne = self.num_estimates
-        self._i_tau = ne
-        self._i_pend = ne + n
-        self._i_r = ne + 2 * n
-        self._i_sigma = ne + 3 * n
+        self.compiled = bool(compiled)
         self.has_quadrature = bool(quadrature)
-        self._i_quad = ne + 3 * n + 1
-        # the one-call float path (known-Jacobian law + AFL on their kernels, a serial chain),
-        # with the gains the parts were built with (this controller declares no parameters)
-        self._fused = fused_arguments(self)
-        if self._fused is not None:
-            self._fused_gains = (
-                np.array(self.K_r, dtype=float),
-                np.array(law.default_parameters(), dtype=float),
-                np.array(compensator.kernel_gains(None), dtype=float),
-            )
-            self._o_dot = 2 * (n + m) + 4  # start of theta_dot in the kernel's output
-        # the arguments of sampled_afl_euler after (state, plant_state, desired), when an Euler
-        # update is that one compiled call (the fused path; the periodic update also needs no
-        # external task sensor)
-        self._euler_args = None
-        if self._fused is not None and scheme == "euler":
-            _, ci, cf, iparams, fparams, bounds, fixed, min_sigma, _ = self._fused
-            self._euler_args = (
-                *self._fused_gains,
-                ci,
-                cf,
-                iparams,
-                fparams,
-                bounds,
-                fixed,
-                min_sigma,
-                self.period_s,
-                self.delay_samples,
-                int(quadrature),
-            )
-        self._chain = None if measured_task_input else kinematics.chain_arrays()  # for task_error
-        xd0 = np.concatenate([x0, np.zeros(3 * n), [np.nan], np.zeros(2 if quadrature else 0)])
+        self.has_measured_task_input = bool(measured_task_input)
+        self._layout = Layout(n, m, self.num_estimates)  # of one evaluation
+        self.state_layout = L = SampledLayout(self.num_estimates, n, self.has_quadrature)  # of the discrete state
+        self._declare_gain_parameters(BasicVector, parameter_defaults)
+        self._plan = plan_for(law, compensator, kinematics, compiled=compiled)
+        if self._plan is not None:
+            self._declare_packed_parameters(self._plan)
+        # the whole Euler sample as one kernel call when the plan has one
+        self._euler = self._plan.euler if self._plan is not None and scheme == "euler" else None
+        self._euler_tail = (self.period_s, self.delay_samples, int(self.has_quadrature))
+        self._chain = task_error_chain(kinematics, compiled=compiled, task_sensor=measured_task_input)
+        xd0 = np.zeros(L.size)
+        xd0[L.theta] = self._x0
+        xd0[L.sigma] = np.nan
         self._xd = self.DeclareDiscreteState(BasicVector(xd0))
         self._tau_group = self.DeclareDiscreteState(BasicVector(np.zeros(n)))  # = tau_applied, for `actuation`
         self._i_xd, self._i_tau_group = int(self._xd), int(self._tau_group)
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
         self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
-        self.has_measured_task_input = bool(measured_task_input)
         self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._periodic_update)
         self._meas_cache = self.DeclareCacheEntry(
@@ -187,13 +182,12 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             {self.all_input_ports_ticket()},
         )
         held = {self.xd_ticket()}
+        ne = self.num_estimates
         self._actuation_port = self.DeclareStateOutputPort("actuation", self._tau_group)
         self._error_port = self.DeclareVectorOutputPort(
             "task_error", m, lambda c, o: o.SetFromVector(self._meas_cache.Eval(c).e), {self.all_input_ports_ticket()}
         )
-        self._r_port = self.DeclareVectorOutputPort(
-            "r", n, lambda c, o: o.SetFromVector(self._held(c)[self._i_r : self._i_sigma]), held
-        )
+        self._r_port = self.DeclareVectorOutputPort("r", n, lambda c, o: o.SetFromVector(self._held(c)[L.r]), held)
         self._x_port = self.DeclareVectorOutputPort(
             "task_position",
             m,
@@ -201,18 +195,18 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
             {self.all_input_ports_ticket()},
         )
         self._estimates_port = self.DeclareVectorOutputPort(
-            "estimates", ne, lambda c, o: o.SetFromVector(self._held(c)[:ne]), held
+            "estimates", ne, lambda c, o: o.SetFromVector(self._held(c)[L.theta]), held
         )
         self._norms_port = self.DeclareVectorOutputPort(
             "squared_norms", 2, self._calc_norms, {self.all_input_ports_ticket(), self.xd_ticket()}
         )
         self._sigma_port = self.DeclareVectorOutputPort(
-            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[self._i_sigma]), held
+            "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[L.sigma]), held
         )
         self._quadrature_port = None
         if quadrature:
             self._quadrature_port = self.DeclareVectorOutputPort(
-                "quadrature", 2, lambda c, o: o.SetFromVector(self._held(c)[self._i_quad : self._i_quad + 2]), held
+                "quadrature", 2, lambda c, o: o.SetFromVector(self._held(c)[L.integrals]), held
             )
 
     @classmethod
@@ -220,24 +214,36 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         cls,
         controller,
         *,
+        context=None,
         period_s: float = 1e-3,
         delay_samples: int = 0,
         scheme: str = "euler",
         quadrature: bool = False,
     ) -> "SampledTaskSpaceController":
-        """The sampled twin of a ``TaskSpaceController``: same law, compensator, gains and
-        initial estimates."""
+        """The sampled twin of a ``TaskSpaceController``: same law, compensator, initial
+        estimates and compiled/numpy choice. Its gains (the defaults of its numeric
+        parameters) are those of ``context`` (the continuous controller's own context:
+        gains changed there with :meth:`set_gain` are kept) or, with ``context=None``, the
+        continuous controller's defaults."""
+        if context is None:
+            K_r, law_params, comp_params = controller.K_r, None, None
+        else:
+            K_r, law_params, comp_params = (
+                None if p is None else np.array(p, dtype=float) for p in controller._gain_parameters(context)
+            )
         s = cls(
             controller.kinematics,
             controller.law,
             controller.compensator,
-            controller.K_r,
+            K_r,
             period_s=period_s,
             delay_samples=delay_samples,
             scheme=scheme,
             initial_estimates=controller.initial_estimates(),
             measured_task_input=getattr(controller, "has_measured_task_input", False),
             quadrature=quadrature,
+            parameter_defaults=(law_params, comp_params),
+            compiled=getattr(controller, "compiled", True),
         )
         s.set_name(f"sampled_{controller.get_name()}")
         return s
@@ -251,21 +257,21 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     # ------------------------------------------------------------------ calc
     def write_state(self, context, state: np.ndarray) -> None:
-        """Sets this controller's discrete state in ``context`` to ``state`` (the layout of
-        the module docstring, as :meth:`step` returns it), the copy of ``tau_applied``
+        """Sets this controller's discrete state in ``context`` to ``state`` (the layout
+        :attr:`state_layout`, as :meth:`step` returns it), the copy of ``tau_applied``
         behind ``actuation`` with it."""
         state = np.asarray(state, dtype=float)
-        size = context.get_discrete_state(self._xd).size()
+        size = self.state_layout.size
         if state.shape != (size,):
             raise ValueError(f"state: expected shape ({size},) (the layout of systems/sampled.py), got {state.shape}")
         context.get_mutable_discrete_state(self._xd).SetFromVector(state)
-        context.get_mutable_discrete_state(self._tau_group).SetFromVector(state[self._i_tau : self._i_pend])
+        context.get_mutable_discrete_state(self._tau_group).SetFromVector(state[self.state_layout.tau_applied])
 
     def write_estimates(self, context, theta: np.ndarray) -> None:
         """Sets the estimates (the first ``num_estimates`` entries of the discrete state) in
         this controller's ``context``; the held torques and the rest are kept."""
         xd = context.get_discrete_state(self._xd).CopyToVector()
-        xd[: self.num_estimates] = theta
+        xd[self.state_layout.theta] = theta
         context.get_mutable_discrete_state(self._xd).SetFromVector(xd)
 
     def _held(self, context) -> np.ndarray:
@@ -292,71 +298,37 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
                 self._state_port.Eval(context),
                 self._desired_port.Eval(context),
                 self._held(context),
-                self._i_tau,
+                self.state_layout.tau_applied.start,
                 self._chain[0],
                 self._chain[1],
                 output.get_mutable_value(),
             )
             return
         e = self._meas_cache.Eval(context).e
-        tau = self._held(context)[self._i_tau : self._i_pend]
+        tau = self._held(context)[self.state_layout.tau_applied]
         output.SetFromVector(np.array([e @ e, tau @ tau]))
 
-    def _rhs(self, theta, meas, x_d, xdot_d, xddot_d, t):
-        """Torque, ``d theta / dt`` and the law output at the held sample."""
-        law = self.law.evaluate(meas, x_d, xdot_d, theta[self._nc :], t)
-        chi = np.concatenate([meas.x, meas.xdot, x_d, xdot_d, xddot_d])
-        u, comp_dot = self.compensator.evaluate(theta[: self._nc], chi, law.r)
-        tau = task_space_torque(law.J_e, law.e, self.K_r, law.r, u)  # (15), (42), (58)
-        return tau, np.concatenate([comp_dot, law.theta_dot]), law
+    def default_gains(self) -> tuple:
+        """``(K_r, law parameters or None, compensator parameters or None)``: the defaults of
+        the numeric parameters (what :meth:`step` uses without ``gains``)."""
+        return self._gain_defaults
 
-    def _rhs_fused(self, theta, plant_state, desired):
-        """The kernel's output buffer at the held sample (``None`` when the numpy path must
-        run instead: near a singularity, or a non-finite result, to raise its error)."""
-        kernel, ci, cf, iparams, fparams, bounds, fixed, min_sigma, size = self._fused
-        K_r, alpha, gains = self._fused_gains
-        out = np.empty(size)
-        kernel(plant_state, desired, theta, K_r, alpha, gains, ci, cf, iparams, fparams, bounds, fixed, min_sigma, out)
-        return out if out[self._status_index] == STATUS_OK else None
-
-    def _step_fused(self, state, plant_state, desired):
-        """:meth:`step` by the one-call kernel; ``None`` to fall back to the numpy path."""
-        ne, n, T = self.num_estimates, self.num_joints, self.period_s
-        if self._euler_args is not None:  # the whole update in one compiled call
-            new = np.empty_like(state)
-            status = sampled_afl_euler(state, plant_state, desired, *self._euler_args, new)
-            return new if status == STATUS_OK else None
-        theta = np.ascontiguousarray(state[:ne])
-        out = self._rhs_fused(theta, plant_state, desired)
-        if out is None:
-            return None
-        o = self._o_dot
-        stages = [out[o:]]  # classical RK4 with the sampled input held
-        for c in (0.5, 0.5, 1.0):
-            o_k = self._rhs_fused(theta + c * T * stages[-1], plant_state, desired)
-            if o_k is None:
-                return None
-            stages.append(o_k[o:])
-        k1, k2, k3, k4 = stages
-        theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        new = np.empty_like(state)
-        new[:ne] = theta_next
-        new[self._i_tau : self._i_pend] = out[:n] if self.delay_samples == 0 else state[self._i_pend : self._i_pend + n]
-        new[self._i_pend : self._i_pend + n] = out[:n]
-        m = self.num_task
-        new[self._i_r : self._i_sigma] = out[n + m : 2 * n + m]
-        new[self._i_sigma] = out[2 * (n + m) + 2]
-        if self.has_quadrature:
-            self._advance_quadrature(state, out[2 * (n + m)], new)
-        return new
-
-    def _advance_quadrature(self, state, e_squared, new) -> None:
-        """``new``'s running integrals: ``state``'s plus the sample ``[t_k, t_k + T]``
-        (the sampled ``|e_k|^2`` and the torque ``state`` holds over it)."""
-        i, T = self._i_quad, self.period_s
-        tau = state[self._i_tau : self._i_pend]
-        new[i] = state[i] + T * e_squared
-        new[i + 1] = state[i + 1] + T * float(tau @ tau)
+    def _evaluate(self, theta, plant_state, desired, t, task_state, gains, packed) -> np.ndarray:
+        """One evaluation at the held sample (the buffer of :class:`~safl.systems.plans.Layout`):
+        the plan's kernel, or (without a plan, or when the kernel reports a singular
+        Jacobian or a non-finite result) :func:`~safl.systems.controller.numpy_evaluation`,
+        which raises near a singularity."""
+        plan = self._plan
+        if plan is not None:
+            out = np.empty(plan.layout.size)
+            task = NO_TASK_STATE if task_state is None else np.asarray(task_state, dtype=float)
+            plan.kernel(t, plant_state, desired, task, theta, *packed, *plan.constants, out)
+            if out[plan.layout.status] == STATUS_OK:
+                return out
+        meas = self.kinematics.measure(plant_state)
+        if task_state is not None:
+            meas = with_task_state(meas, task_state, self.num_task)
+        return numpy_evaluation(self.law, self.compensator, meas, desired, theta, t, *gains, self._layout)
 
     def step(
         self,
@@ -365,74 +337,83 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         desired: np.ndarray,
         t: float,
         measured_task_state: np.ndarray | None = None,
+        gains: tuple | None = None,
     ) -> np.ndarray:
         """One sample: the discrete state after the update at ``t`` (pure function; used by
         the periodic event and by tests). ``measured_task_state`` (``[x; xdot]``), if given,
-        replaces the kinematics' ``x`` and ``xdot``. The ``float`` controller takes the
-        one-call path (:func:`~safl.systems.fuzzy_kernels.known_afl_controller`) when it
-        applies (the same numbers to round-off; the numpy path raises the errors)."""
-        if self._fused is not None and measured_task_state is None:
-            new = self._step_fused(state, plant_state, desired)
-            if new is not None:
-                return new
-        m, T = self.num_task, self.period_s
-        ne = self.num_estimates
-        x_d, xdot_d, xddot_d = desired[:m], desired[m : 2 * m], desired[2 * m :]
-        meas = self.kinematics.measure(plant_state)
-        if measured_task_state is not None:
-            meas = with_task_state(meas, measured_task_state, m)
-        theta = state[:ne]
-        tau, k1, law = self._rhs(theta, meas, x_d, xdot_d, xddot_d, t)
-        if ne == 0:
-            theta_next = theta
-        elif self.scheme == "euler":
-            theta_next = theta + T * k1  # explicit Euler over the sample
-        else:  # classical RK4 with the sampled input held
-            k2 = self._rhs(theta + 0.5 * T * k1, meas, x_d, xdot_d, xddot_d, t)[1]
-            k3 = self._rhs(theta + 0.5 * T * k2, meas, x_d, xdot_d, xddot_d, t)[1]
-            k4 = self._rhs(theta + T * k3, meas, x_d, xdot_d, xddot_d, t)[1]
-            theta_next = theta + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        replaces the kinematics' ``x`` and ``xdot``; ``gains = (K_r, law parameters,
+        compensator parameters)`` (``None``: :meth:`default_gains`). The plan's kernel runs
+        when there is one (the same numbers to round-off; the numpy path raises the
+        errors)."""
+        gains = self.default_gains() if gains is None else gains
+        packed = None if self._plan is None else self._plan.pack(*gains)
+        L, lay, T = self.state_layout, self._layout, self.period_s
+        state = np.asarray(state, dtype=float)
+        theta = np.ascontiguousarray(state[L.theta])
+        y = measured_task_state
+        buf = self._evaluate(theta, plant_state, desired, t, y, gains, packed)
+        new = np.empty_like(state)
+        if buf[lay.status] == STATUS_OK and (self.scheme == "euler" or self.num_estimates == 0):
+            euler_update(state, buf, self.num_joints, self.num_task, *self._euler_tail, new)
+            return new
+        if buf[lay.status] == STATUS_OK:  # rk4
+            theta_next = rk4_step(
+                theta,
+                buf[lay.state_dot],
+                lambda th: self._evaluate(th, plant_state, desired, t, y, gains, packed)[lay.state_dot],
+                T,
+            )
+        else:  # a non-finite evaluation: raised below
+            theta_next = theta + T * buf[lay.state_dot]
+        tau = buf[lay.tau]
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(theta_next))):
             raise RuntimeError(
                 f"sampled controller diverged at t = {t:.6g} s: non-finite "
-                f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate'} (q = {meas.q})"
+                f"{'torque' if not np.all(np.isfinite(tau)) else 'estimate'} "
+                f"(q = {self.kinematics.measure(plant_state).q})"
             )
-        n = self.num_joints
-        out = np.empty_like(state)
-        out[:ne] = theta_next
-        if self.delay_samples == 0:
-            out[self._i_tau : self._i_pend] = tau
-        else:
-            out[self._i_tau : self._i_pend] = state[self._i_pend : self._i_pend + n]
-        out[self._i_pend : self._i_pend + n] = tau
-        out[self._i_r : self._i_sigma] = law.r
-        out[self._i_sigma] = law.sigma_min
-        if self.has_quadrature:
-            self._advance_quadrature(state, float(law.e @ law.e), out)
-        return out
+        new[L.theta] = theta_next
+        new[L.tau_applied] = tau if self.delay_samples == 0 else state[L.tau_pending]
+        new[L.tau_pending] = tau
+        new[L.r] = buf[lay.r]
+        new[L.sigma] = buf[lay.sigma]
+        if self.has_quadrature:  # the sample [t_k, t_k + T]: the sampled |e_k|^2, the torque held over it
+            i = L.integrals.start
+            held = state[L.tau_applied]
+            new[i] = state[i] + T * buf[lay.norms.start]
+            new[i + 1] = state[i + 1] + T * float(held @ held)
+        return new
 
     def _periodic_update(self, context, discrete_state):
         # (called at every sample: the fast path keeps its Python work to a few calls)
-        args = self._euler_args
-        if args is not None and self._task_port is None:  # the whole update compiled, into the next state
+        y = None if self._task_port is None else self._task_port.Eval(context)
+        if self._euler is not None:  # the whole update compiled, into the next state
             new = discrete_state.get_mutable_value(self._i_xd)
-            status = sampled_afl_euler(
+            status = self._euler(
                 context.get_discrete_state(self._xd).get_value(),
+                context.get_time(),
                 self._state_port.Eval(context),
                 self._desired_port.Eval(context),
-                *args,
+                NO_TASK_STATE if y is None else y,
+                *self._packed_parameters(context),
+                *self._plan.constants,
+                *self._euler_tail,
                 new,
             )
             if status == STATUS_OK:
-                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self._i_tau : self._i_pend]
+                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self.state_layout.tau_applied]
                 return _SUCCEEDED
-        y = None if self._task_port is None else self._task_port.Eval(context)
         new = self.step(
-            self._held(context), self._state_port.Eval(context), self._desired_port.Eval(context), context.get_time(), y
+            self._held(context),
+            self._state_port.Eval(context),
+            self._desired_port.Eval(context),
+            context.get_time(),
+            y,
+            self._gain_parameters(context),
         )
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
-        discrete_state.get_mutable_vector(self._tau_group).SetFromVector(new[self._i_tau : self._i_pend])
-        return EventStatus.Succeeded()
+        discrete_state.get_mutable_vector(self._tau_group).SetFromVector(new[self.state_layout.tau_applied])
+        return _SUCCEEDED
 
 
 class SampleHold(LeafSystem):
@@ -507,6 +488,14 @@ class SampledStatelessController(TaskSpacePorts, Diagram):
         b.BuildInto(self)
         self._keep_port_handles_by_name()
         self.set_name(f"sampled_{controller.get_name()}")
+
+    def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
+        """The inner controller's numeric parameters (index in the inner's context)."""
+        return self.inner.get_parameter_names()
+
+    def set_gain(self, context, name: str, value: float) -> None:
+        """Sets the inner controller's parameter ``name`` in this diagram's ``context``."""
+        self.inner.set_gain(self.GetMutableSubsystemContext(self.inner, context), name, value)
 
     def initial_estimates(self) -> np.ndarray:
         """The inner controller's estimates (none for a stateless controller)."""

@@ -6,6 +6,7 @@ the last link's frame), with oracles written in the test: the analytic Jacobian 
 brute-force fuzzy network of conftest (phi and the dense Jacobians) and (16)-(18).
 """
 
+import dataclasses
 import dataclasses as dc
 
 import numpy as np
@@ -240,9 +241,9 @@ def test_control_math_runs_once_per_evaluation(rng):
     calls = []  # every path through the controller math starts with one plant measurement
     orig = ctrl.kinematics.measure  # (or, on the one-call float path, with one kernel call)
     ctrl.kinematics.measure = lambda *a: (calls.append(1), orig(*a))[1]
-    if ctrl._fused is not None:
-        kernel = ctrl._fused[0]
-        ctrl._fused = ((lambda *a: (calls.append(1), kernel(*a))[1]),) + ctrl._fused[1:]
+    if ctrl._plan is not None:
+        kernel = ctrl._plan.kernel
+        ctrl._plan = dataclasses.replace(ctrl._plan, kernel=lambda *a: (calls.append(1), kernel(*a))[1])
     ctx, *_ = fixed_context(ctrl, rng, random_estimates(rng, ctrl))
     derivs = ctrl.AllocateTimeDerivatives()
     ctrl.get_output_port_actuation().Eval(ctx)

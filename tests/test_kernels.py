@@ -1,4 +1,4 @@
-"""The compiled AFL kernels (systems/fuzzy_kernels.py) against the plain numpy oracle.
+"""The compiled kernels (systems/kernels/) against the plain numpy oracle.
 
 The oracle is ``SelfAdjustingFuzzy.evaluate_numpy`` (FuzzyNetwork.afl_terms + (16)-(18) +
 projection.project, itself tested against the brute-force network of conftest in
@@ -17,14 +17,17 @@ import dataclasses as dc
 import numpy as np
 import pytest
 from safl.models.robot import make_planar_arm_plant
-from safl.systems import fuzzy_kernels as fk
 from safl.systems.compensators import SelfAdjustingFuzzy, resolve_backend
 from safl.systems.config import AflConfig
 from safl.systems.controller import TaskSpaceController
+from safl.systems.kernels import HAVE_NUMBA
+from safl.systems.kernels.fuzzy import F_GAMMA_DELTA, F_GAMMA_P, F_GAMMA_W, F_K_W, afl_evaluate, afl_torque_step
+from safl.systems.kernels.kinematics import chain_kinematics
+from safl.systems.kernels.laws import known_jacobian_law
 from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError
 from safl.systems.laws import KnownJacobianLaw, solve_2x2, task_space_torque
 
-pytestmark = pytest.mark.skipif(not fk.HAVE_NUMBA, reason="numba not installed: the compiled path is off")
+pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed: the compiled path is off")
 
 RTOL, ATOL = 1e-12, 1e-13
 
@@ -60,6 +63,12 @@ def _edge_state(comp: SelfAdjustingFuzzy, rng, chi):
     return theta
 
 
+def _compiled(comp: SelfAdjustingFuzzy, theta, chi, r):
+    """``(u, theta_dot)`` of the compiled AFL core with the compensator's packed constants."""
+    packed = comp.kernel_params
+    return afl_evaluate(theta, chi, r, packed.iparams, packed.fparams, packed.bounds, packed.fixed)
+
+
 CASES = [
     # (rules_per_input, n outputs, adapt_mfs, input_scaling)
     ((3, 3), 2, True, []),
@@ -88,7 +97,7 @@ def test_kernel_matches_numpy_oracle(rng, rules, n, adapt, scaling):
         r = rng.normal(size=n) * (0.0 if trial == 0 else 1.0)  # r = 0 (no adaptation) included
         theta = _edge_state(ref, rng, chi) if trial % 2 else ref.initial_state(rng)
         in_layer += ref.in_boundary_layer(theta)
-        u_f, d_f = fast.evaluate(theta, chi, r)
+        u_f, d_f = _compiled(fast, theta, chi, r)
         u_r, d_r = ref.evaluate(theta, chi, r)
         assert u_f.shape == u_r.shape == (n,) and d_f.shape == d_r.shape == (ref.num_states,)
         np.testing.assert_allclose(u_f, u_r, rtol=RTOL, atol=ATOL)
@@ -119,19 +128,19 @@ def test_kernel_negative_controls(rng):
     r = rng.normal(size=2)
     theta = _edge_state(ref, rng, chi)
     u_r, d_r = ref.evaluate(theta, chi, r)
-    kp = fast.kernel_params
-    for k in (fk.F_GAMMA_W, fk.F_GAMMA_P, fk.F_GAMMA_DELTA, fk.F_K_W):
-        fp = kp.fparams.copy()
+    packed = fast.kernel_params
+    for k in (F_GAMMA_W, F_GAMMA_P, F_GAMMA_DELTA, F_K_W):
+        fp = packed.fparams.copy()
         fp[k] *= 1 + 1e-6
-        _, d_bad = fk.afl_evaluate(theta, chi, r, kp.iparams, fp, kp.bounds, kp.fixed)
+        _, d_bad = afl_evaluate(theta, chi, r, packed.iparams, fp, packed.bounds, packed.fixed)
         with pytest.raises(AssertionError):
             np.testing.assert_allclose(d_bad, d_r, rtol=RTOL, atol=ATOL)
-    _, d_bad = fast.evaluate(theta, chi, r[::-1].copy())
+    _, d_bad = _compiled(fast, theta, chi, r[::-1].copy())
     with pytest.raises(AssertionError):
         np.testing.assert_allclose(d_bad, d_r, rtol=RTOL, atol=ATOL)
     theta_bad = theta.copy()
     theta_bad[ref.num_w + 3] += 1e-7  # one MF centre
-    u_bad, d_bad = fast.evaluate(theta_bad, chi, r)
+    u_bad, d_bad = _compiled(fast, theta_bad, chi, r)
     with pytest.raises(AssertionError):
         np.testing.assert_allclose(np.concatenate([u_bad, d_bad]), np.concatenate([u_r, d_r]), rtol=RTOL, atol=ATOL)
 
@@ -161,14 +170,14 @@ def test_known_jacobian_law_kernel_matches_oracle(rng, n):
     for _ in range(20):
         J = rng.normal(size=(n, n)) * 0.3
         x, qdot, desired = rng.normal(size=n), rng.normal(size=n), rng.normal(size=3 * n)
-        fk.known_jacobian_law(x, J, qdot, desired, alpha, out)
+        known_jacobian_law(x, J, qdot, desired, alpha, out)
         e = desired[:n] - x
         r = np.linalg.solve(J, desired[n : 2 * n] + alpha * e) - qdot
         cond = np.linalg.cond(J)
         np.testing.assert_array_equal(out[:n], e)
         np.testing.assert_allclose(out[n : 2 * n], r, rtol=1e-11 * cond, atol=1e-12 * cond)
         assert out[2 * n] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
-    fk.known_jacobian_law(x, J.T.copy(), qdot, desired, alpha, out)  # negative control: J^T
+    known_jacobian_law(x, J.T.copy(), qdot, desired, alpha, out)  # negative control: J^T
     assert not np.allclose(out[n : 2 * n], r, rtol=1e-6)
 
 
@@ -180,7 +189,7 @@ def test_afl_torque_step_matches_oracle(rng, n, m):
         AflConfig(), K_r=list(rng.uniform(5, 50, n)), alpha=list(rng.uniform(1, 9, m)), rules_per_input=[3] * m
     )
     comp = SelfAdjustingFuzzy(cfg, n, m, backend="numba")
-    kp = comp.kernel_params
+    packed = comp.kernel_params
     K_r = np.asarray(cfg.K_r)
     gains = comp.default_parameters()
     out = np.empty(n + 3 + comp.num_states)
@@ -190,8 +199,21 @@ def test_afl_torque_step_matches_oracle(rng, n, m):
         r, desired = rng.normal(size=n), rng.normal(size=3 * m) * 0.3
         chi = np.concatenate([x, xdot, desired])
         theta = _edge_state(comp, rng, chi) if n == m == 2 else comp.initial_state(rng)
-        fk.afl_torque_step(
-            theta, x, xdot, desired, e, r, J_e, K_r, gains, kp.iparams, kp.fparams, kp.bounds, kp.fixed, out
+        afl_torque_step(
+            theta,
+            x,
+            xdot,
+            desired,
+            e,
+            r,
+            J_e,
+            K_r,
+            gains,
+            packed.iparams,
+            packed.fparams,
+            packed.bounds,
+            packed.fixed,
+            out,
         )
         u, th_dot = comp.evaluate_numpy(theta, chi, r)
         tau = task_space_torque(J_e, e, K_r, r, u)
@@ -202,7 +224,7 @@ def test_afl_torque_step_matches_oracle(rng, n, m):
         np.testing.assert_allclose(out[n + 3 :], th_dot, rtol=1e-10, atol=1e-11 * scale)
     # negative controls: a changed gain vector changes the rates; a NaN state is flagged
     bad = out.copy()
-    fk.afl_torque_step(
+    afl_torque_step(
         theta,
         x,
         xdot,
@@ -212,14 +234,14 @@ def test_afl_torque_step_matches_oracle(rng, n, m):
         J_e,
         K_r,
         gains * np.array([1.01, 1, 1, 1, 1, 1]),
-        kp.iparams,
-        kp.fparams,
-        kp.bounds,
-        kp.fixed,
+        packed.iparams,
+        packed.fparams,
+        packed.bounds,
+        packed.fixed,
         bad,
     )
     assert not np.allclose(bad[n + 3 :], th_dot, rtol=1e-6)
-    fk.afl_torque_step(
+    afl_torque_step(
         np.where(np.arange(len(theta)) == 0, np.nan, theta),
         x,
         xdot,
@@ -229,10 +251,10 @@ def test_afl_torque_step_matches_oracle(rng, n, m):
         J_e,
         K_r,
         gains,
-        kp.iparams,
-        kp.fparams,
-        kp.bounds,
-        kp.fixed,
+        packed.iparams,
+        packed.fparams,
+        packed.bounds,
+        packed.fixed,
         bad,
     )
     assert bad[n + 2] == 0.0
@@ -249,8 +271,10 @@ def test_solve_2x2(rng):
         np.testing.assert_allclose(solve_2x2(J.T, b), np.linalg.solve(J, b), rtol=1e-6)
 
 
-# --------------------------------------------------------------------- kinematics memo
-def test_measure_memo_is_never_stale(rng):
+# --------------------------------------------------------------------- kinematics: a pure function
+def test_measure_is_a_pure_function_of_the_state(rng):
+    """Interleaved states give what a fresh kinematics gives (nothing is remembered between
+    calls); another thread measures with its own scratch plant context."""
     plant, arm = make_planar_arm_plant("3dof")
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
 
@@ -264,9 +288,16 @@ def test_measure_memo_is_never_stale(rng):
         for f in ("q", "v", "x", "xdot", "J"):
             np.testing.assert_array_equal(getattr(got, f), getattr(want, f))
     m = kin.measure(states[1])
-    assert kin.measure(states[1].copy()) is m  # memo hit on an equal state
-    with pytest.raises(ValueError):  # cached arrays are read-only, so they cannot be corrupted
+    with pytest.raises(ValueError):  # the arrays are read-only (a cache entry may share them)
         m.x[0] = 1.0
+    import threading
+
+    seen = []
+    worker = threading.Thread(target=lambda: seen.append((kin.scratch_context(), kin.measure(states[3]).x.copy())))
+    worker.start()
+    worker.join()
+    assert seen[0][0] is not kin.scratch_context()
+    np.testing.assert_array_equal(seen[0][1], fresh(states[3]).x)
     # negative control: a different state gives a different measurement
     assert not np.allclose(kin.measure(states[2]).x, m.x)
 
@@ -284,7 +315,7 @@ def test_chain_kinematics_matches_drake(rng, variant):
 
     def compiled(state, cf=cf):
         x, xd, J, q, v = np.empty(m), np.empty(m), np.empty((m, n)), np.empty(n), np.empty(n)
-        fk.chain_kinematics(state, ci, cf, x, xd, J, q, v)
+        chain_kinematics(state, ci, cf, x, xd, J, q, v)
         return dict(x=x, xdot=xd, J=J, q=q, v=v)
 
     for _ in range(30):
@@ -349,7 +380,7 @@ def test_controller_fused_path_matches_numpy_backend(rng, planar_arm):
     cfg = AflConfig()
     fast, ref = _controller("auto", plant, arm, cfg), _controller("numpy", plant, arm, cfg)
     assert fast.compensator.kernel_params is not None and ref.compensator.kernel_params is None
-    assert fast._fused is not None and ref._fused is None  # the one-call path against the numpy one
+    assert fast._plan is not None and ref._plan is None  # the one-call path against the numpy one
     np.testing.assert_array_equal(fast.initial_estimates(), ref.initial_estimates())
     for _ in range(10):
         plant_state = np.concatenate([[0.0, np.pi / 2] + rng.normal(scale=0.3, size=2), rng.normal(size=2)])
@@ -420,7 +451,7 @@ def test_fixed_mf_controller_one_call_path_matches_numpy():
             if backend == "numpy":
                 comp = SelfAdjustingFuzzy(s.gains, 2, 2, adapt_mfs=False, fixed_p=1.0, fixed_delta=1.0, backend="numpy")
             c = TaskSpaceController(kin, KnownJacobianLaw(s.gains, 2, 2), comp, s.gains.K_r, seed=s.seed)
-            assert (c._fused is not None) == (backend == "auto")
+            assert (c._plan is not None) == (backend == "auto")
             return c
 
         return make

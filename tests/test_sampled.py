@@ -80,7 +80,7 @@ def test_running_integrals_of_one_update(sample_point, fused):
     _, cont, plain = _controller(period_s=T)
     samp = SampledTaskSpaceController.from_continuous(cont, period_s=T, quadrature=True)
     if not fused:
-        samp._fused = samp._euler_args = None
+        samp._plan = samp._euler = None  # the numpy path
     assert samp.has_quadrature and not plain.has_quadrature
     ne = samp.num_estimates
     held_tau = np.array([1.5, -0.25])
@@ -91,7 +91,7 @@ def test_running_integrals_of_one_update(sample_point, fused):
     e2 = float(np.sum((desired[:2] - x) ** 2))
     np.testing.assert_allclose(new[-2:], [0.125 + T * e2, 2.0 + T * float(held_tau @ held_tau)], rtol=1e-13)
     if not fused:
-        plain._fused = plain._euler_args = None
+        plain._plan = plain._euler = None
     np.testing.assert_array_equal(new[:-2], plain.step(state[:-2], np.concatenate([q, v]), desired, 0.0))
     # negative control: the new torque in place of the held one is another sum
     tau_new = new[ne : ne + 2]
@@ -148,7 +148,7 @@ def test_one_call_path_matches_numpy_path(rng, scheme, delay):
     fast = SampledTaskSpaceController.from_continuous(cont, period_s=1e-3, scheme=scheme, delay_samples=delay)
     ref = SampledTaskSpaceController.from_continuous(ref_cont, period_s=1e-3, scheme=scheme, delay_samples=delay)
     ref._chain = None  # its ports from Drake's kinematics
-    assert fast._fused is not None and ref._fused is None and fast._chain is not None
+    assert fast._plan is not None and ref._plan is None and fast._chain is not None
     ne = fast.num_estimates
     for _ in range(5):
         theta = fast.initial_estimates() + rng.normal(scale=0.1, size=ne)

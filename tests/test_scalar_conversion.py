@@ -111,7 +111,7 @@ def test_gain_parameters_change_the_torque_as_the_formulas_say():
     r(alpha') - r(alpha) = J^{-1} (alpha' - alpha) e; Gamma_w scales w_hat_dot."""
     sc, loop = _loop("known", "afl")
     c = loop.controller
-    assert c._fused is not None  # the gains reach the one-call float path
+    assert c._plan is not None  # the gains reach the one-call float path
     ctx = c.CreateDefaultContext()
     rng = np.random.default_rng(5)
     c.get_input_port_estimated_state().FixValue(ctx, [0.1, 1.4, 0.2, -0.1])

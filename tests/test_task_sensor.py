@@ -213,10 +213,11 @@ def test_sampled_step_uses_the_measured_task_state(rng):
     meas = s.kinematics.measure(xs)
     y = np.concatenate([meas.x, meas.xdot])
     base = s.step(state, xs, desired, 0.0)
-    np.testing.assert_array_equal(s.step(state, xs, desired, 0.0, y), base)
+    # (the plan's compiled chain kinematics and Drake's, which gave y, agree to round-off)
+    np.testing.assert_allclose(s.step(state, xs, desired, 0.0, y), base, rtol=1e-12, atol=1e-12)
     d = rng.normal(scale=1e-3, size=2)
     moved = s.step(state, xs, desired, 0.0, np.concatenate([meas.x + d, meas.xdot]))
-    dr = moved[s._i_r : s._i_sigma] - base[s._i_r : s._i_sigma]
+    dr = moved[s.state_layout.r] - base[s.state_layout.r]
     np.testing.assert_allclose(dr, -np.linalg.solve(meas.J, c.law.alpha * d), rtol=1e-9, atol=1e-15)
     assert np.max(np.abs(dr)) > 1e-4  # negative control: the offset is seen
 
