@@ -234,6 +234,7 @@ def TaskSpaceController_(T):
             self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
             self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
             self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
+            self._has_task_port = self._task_port is not None
             self._declare_gain_parameters(BasicVector_[T])
             if self.num_estimates > 0:
                 self.DeclareContinuousState(BasicVector_[T](self._x0))
@@ -300,22 +301,19 @@ def TaskSpaceController_(T):
             if self.num_estimates:
                 output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
-        def _theta(self, context):
-            return context.get_continuous_state_vector().get_value() if self.num_estimates else self._x0
-
         def _calc_planned(self, context, abstract_value):
             """The whole evaluation by the plan's kernel (one compiled call for the shipped
             plans); near a singularity, or with a non-finite result, :meth:`_calc_solution`
             (which raises the informative error)."""
             plan = self._plan
-            K_r, law_args, comp_args = self._packed_parameters(context)
+            K_r, law_args, comp_args = self._packed_cache.Eval(context)
             out = np.empty(plan.layout.size)
             plan.kernel(
                 context.get_time(),
                 self._state_port.Eval(context),
                 self._desired_port.Eval(context),
-                NO_TASK_STATE if self._task_port is None else self._task_port.Eval(context),
-                self._theta(context),
+                self._task_port.Eval(context) if self._has_task_port else NO_TASK_STATE,
+                context.get_continuous_state_vector().get_value() if self.num_estimates else self._x0,
                 K_r,
                 law_args,
                 comp_args,
