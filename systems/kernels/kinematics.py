@@ -128,9 +128,10 @@ def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
 
 
 @jit
-def chain_task_error(plant_state, desired, ci, cf, out):
-    """``out = [e (m), x (m)]`` with ``e = x_d - x`` (7) and ``x`` from
-    :func:`chain_kinematics` (the sampled controller's continuously evaluated error)."""
+def chain_measurement(plant_state, task_state, ci, cf):
+    """``(x, xdot, J, q, v)`` of :func:`chain_kinematics`,
+    with ``x``, ``xdot`` replaced by ``task_state = [x; xdot]`` when it is not empty (an
+    external sensor)."""
     n = ci[C_N]
     m = ci[C_M]
     x = np.empty(m)
@@ -139,6 +140,19 @@ def chain_task_error(plant_state, desired, ci, cf, out):
     q = np.empty(n)
     v = np.empty(n)
     chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v)
+    if task_state.shape[0] > 0:
+        for i in range(m):
+            x[i] = task_state[i]
+            xdot[i] = task_state[m + i]
+    return x, xdot, J, q, v
+
+
+@jit
+def chain_task_error(plant_state, desired, ci, cf, out):
+    """``out = [e (m), x (m)]`` with ``e = x_d - x`` (7) and ``x`` from
+    :func:`chain_kinematics` (the sampled controller's continuously evaluated error)."""
+    x = chain_measurement(plant_state, plant_state[:0], ci, cf)[0]
+    m = x.shape[0]
     for i in range(m):
         out[i] = desired[i] - x[i]  # (7)
         out[m + i] = x[i]

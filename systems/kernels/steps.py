@@ -19,23 +19,11 @@ from __future__ import annotations
 import numpy as np
 from safl.systems.kernels import jit
 from safl.systems.kernels.fuzzy import afl_torque_step
-from safl.systems.kernels.kinematics import C_M, C_N, chain_kinematics
+from safl.systems.kernels.kinematics import C_M, C_N, chain_measurement
 from safl.systems.kernels.laws import known_jacobian_law, redundant_law
 
 #: status codes of the evaluation kernels (the ``status`` slot of the layout)
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR = 1.0, 0.0, -1.0
-
-
-@jit
-def measure_chain(plant_state, task_state, ci, cf, x, xdot, J, q, v):
-    """:func:`~safl.systems.kernels.kinematics.chain_kinematics`, with ``x``, ``xdot``
-    replaced by ``task_state = [x; xdot]`` when it is not empty (an external sensor)."""
-    chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v)
-    m = x.shape[0]
-    if task_state.shape[0] > 0:
-        for i in range(m):
-            x[i] = task_state[i]
-            xdot[i] = task_state[m + i]
 
 
 @jit
@@ -98,14 +86,8 @@ def known_afl_controller(
         packed chain; iparams ... fixed: the packed
         :class:`~safl.systems.kernels.fuzzy.AflKernelParams`; min_sigma: ``min_sigma_J``.
     """
-    n = ci[C_N]
-    m = ci[C_M]
-    x = np.empty(m)
-    xdot = np.empty(m)
-    J = np.empty((m, n))
-    q = np.empty(n)
-    v = np.empty(n)
-    measure_chain(plant_state, task_state, ci, cf, x, xdot, J, q, v)
+    x, xdot, J, q, v = chain_measurement(plant_state, task_state, ci, cf)
+    m = x.shape[0]
     law = np.empty(2 * m + 1)
     known_jacobian_law(x, J, v, desired, alpha, law)
     afl_after_law(theta, x, xdot, desired, law, J, K_r, gains, iparams, fparams, bounds, fixed, min_sigma, out)
@@ -142,14 +124,8 @@ def redundant_afl_controller(
         :func:`~safl.systems.kernels.laws.redundant_law`; the rest as for
         :func:`known_afl_controller`.
     """
-    n = ci[C_N]
-    m = ci[C_M]
-    x = np.empty(m)
-    xdot = np.empty(m)
-    J = np.empty((m, n))
-    q = np.empty(n)
-    v = np.empty(n)
-    measure_chain(plant_state, task_state, ci, cf, x, xdot, J, q, v)
+    x, xdot, J, q, v = chain_measurement(plant_state, task_state, ci, cf)
+    m, n = J.shape
     law = np.empty(m + n + 1)
     redundant_law(x, J, q, v, desired, law_params, subtask_on, c_s, limits, law)
     afl_after_law(theta, x, xdot, desired, law, J, K_r, gains, iparams, fparams, bounds, fixed, min_sigma, out)
