@@ -39,6 +39,7 @@ from safl.systems.kernels.fuzzy import afl_torque_step
 from safl.systems.kernels.steps import (
     STATUS_NONFINITE,
     STATUS_OK,
+    afl_after_law,
     known_afl_controller,
     known_afl_euler,
     redundant_afl_controller,
@@ -259,6 +260,7 @@ def numpy_law_afl(
     gains,
     law,
     kinematics,
+    layout,
     iparams,
     fparams,
     bounds,
@@ -267,39 +269,32 @@ def numpy_law_afl(
 ):
     """The kernel of the ``(None, "afl")`` plan: the law's numpy :meth:`evaluate` on the
     plant's kinematics (``x``, ``xdot`` from ``task_state`` when it is not empty), then the
-    compiled torque (15) and (16)-(18)
-    (:func:`~safl.systems.kernels.fuzzy.afl_torque_step`); the layout of :class:`Layout`.
-    The law raises its own errors (e.g. near a singularity)."""
+    compiled torque (15) and (16)-(18) (:func:`~safl.systems.kernels.steps.afl_after_law`)
+    into ``out`` (``layout``). The law raises its own errors (e.g. near a singularity)."""
     from safl.systems.controller import with_task_state  # (controller imports this module)
 
-    n, m = kinematics.num_joints, kinematics.num_task
-    nc = theta.shape[0] - law.num_states
+    m = layout.m
+    nc = layout.num_states - law.num_states
     meas = kinematics.measure(plant_state)
     if task_state.shape[0]:
         meas = with_task_state(meas, task_state, m)
     res = law.evaluate(meas, desired[:m], desired[m : 2 * m], theta[nc:], t, law_params)
-    tmp = np.empty(n + 3 + nc)
-    afl_torque_step(
-        theta[:nc], meas.x, meas.xdot, desired, res.e, res.r, res.J_e, K_r, gains, iparams, fparams, bounds, fixed, tmp
-    )
-    o = 2 * (n + m)
-    out[:n] = tmp[:n]
-    out[n : n + m] = res.e
-    out[n + m : 2 * n + m] = res.r
-    out[2 * n + m : o] = meas.x
-    out[o : o + 2] = tmp[n : n + 2]
-    out[o + 2] = res.sigma_min
-    out[o + 4 : o + 4 + nc] = tmp[n + 3 :]
-    out[o + 4 + nc :] = res.theta_dot
-    finite = tmp[n + 2] == 1.0 and bool(np.all(np.isfinite(res.theta_dot)))
-    out[o + 3] = STATUS_OK if finite else STATUS_NONFINITE
+    law_out = np.concatenate([res.e, res.r, [res.sigma_min]])
+    # the torque and the compensator's rates (the law has checked its singularity: no threshold)
+    afl_after_law(
+        theta[:nc], meas.x, meas.xdot, desired, law_out, res.J_e, K_r, gains, iparams, fparams, bounds, fixed, -np.inf,
+        out,
+    )  # fmt: skip
+    out[layout.state_dot][nc:] = res.theta_dot
+    if out[layout.status] == STATUS_OK and not np.all(np.isfinite(res.theta_dot)):
+        out[layout.status] = STATUS_NONFINITE
 
 
 def _numpy_law_plan(law, compensator, kinematics, law_spec, comp_spec, layout):
     return Plan(
         name="numpy-law+afl",
         kernel=numpy_law_afl,
-        constants=(law, kinematics, *comp_spec.constants),
+        constants=(law, kinematics, layout, *comp_spec.constants),
         layout=layout,
         pack_compensator=comp_spec.pack_params,
     )
@@ -345,6 +340,11 @@ def warm_up() -> float:
             theta, x, xdot, np.zeros(6), np.zeros(2), np.zeros(2), J, np.ones(2), np.ones(6), ip, fp, bounds, fixed,
             np.empty(2 + 3 + ns),
         )  # fmt: skip
+        for th in (theta, _read_only(theta)):
+            afl_after_law(
+                th, x, xdot, np.zeros(6), np.zeros(5), J, np.ones(2), np.ones(6), ip, fp, bounds, fixed, -np.inf,
+                np.empty(Layout(2, 2, ns).size),
+            )  # fmt: skip
     # a 2-link and a 3-link revolute chain in the x-z plane (the known and the redundant plan)
     chains = {}
     for n in (2, 3):
