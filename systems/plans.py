@@ -21,11 +21,13 @@ Plans shipped (:data:`PLANS`, keyed by ``(law kind, compensator kind)``; ``law k
   :func:`~safl.systems.kernels.steps.redundant_afl_euler`.
 - ``(None, "afl")``: any law in numpy (its :meth:`evaluate`, the kinematics from the
   plant), the AFL term and torque (15)-(18) compiled
-  (:func:`~safl.systems.kernels.fuzzy.afl_torque_step`); sampled Euler through
+  (:func:`~safl.systems.kernels.steps.afl_after_law`); sampled Euler through
   :func:`~safl.systems.kernels.steps.euler_update`.
 
 A new law or compensator gets a compiled route by returning a spec from ``compiled()``
-and calling :func:`register_plan` once; the controllers need no edit.
+and calling :func:`register_plan` once; the controllers need no edit. To force the numpy
+path: ``compiled=False`` on ``TaskSpaceController`` / ``SampledTaskSpaceController``.
+:func:`warm_up` compiles (or loads from the disk cache) the shipped plans' kernels.
 """
 
 from __future__ import annotations
