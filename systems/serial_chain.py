@@ -97,7 +97,7 @@ class SerialChain:
             col += Bk.shape[1]
         object.__setattr__(self, "_B", B)  # block-diagonal stack of the B_k, (3 n, p)
         object.__setattr__(self, "_rows", list(self.task_axes))
-        object.__setattr__(self, "_memo", [None, None])
+        object.__setattr__(self, "_memo", [(None, None)])  # [(key, frames)]: replaced whole, never in parts
 
     @property
     def num_joints(self) -> int:
@@ -117,11 +117,14 @@ class SerialChain:
 
     def _frames(self, q: np.ndarray):
         """``(R_k, R_{W F_k}, a_k^W)`` for all joints, shapes ``(n, 3, 3)``, ``(n, 3, 3)``, ``(n, 3)``
-        (memoised on ``q``: the law evaluates the regressor and the Jacobian at the same ``q``)."""
+        (memoised on ``q``: the law evaluates the regressor and the Jacobian at the same ``q``;
+        keyed by the value of ``q`` and replaced as one tuple, so two contexts or two threads
+        can only miss, never read another ``q``'s frames)."""
         q = np.asarray(q, dtype=float)
         key = q.tobytes()
-        if self._memo[0] == key:
-            return self._memo[1]
+        memo_key, memo_frames = self._memo[0]
+        if memo_key == key:
+            return memo_frames
         n = self.num_joints
         R_M = np.empty((n, 3, 3))
         R_F = np.empty((n, 3, 3))
@@ -136,7 +139,7 @@ class SerialChain:
             R_M[k] = R
         a_W = np.einsum("kij,kj->ki", R_F, self.axes)
         out = (R_M, R_F, a_W)
-        self._memo[0], self._memo[1] = key, out
+        self._memo[0] = (key, out)
         return out
 
     def position_W(self, q: np.ndarray, phi: np.ndarray) -> np.ndarray:
