@@ -160,7 +160,7 @@ class Plan:
     ``kernel(t, plant_state, desired, task_state, theta, K_r, law_args, comp_args,
     *constants, out)`` fills ``out`` (:attr:`layout`); ``euler`` (or ``None``: the
     sampled controller calls ``kernel`` and :func:`~safl.systems.kernels.steps.euler_update`)
-    is one explicit-Euler sample ``euler(state, t, plant_state, desired, task_state, K_r,
+    is one explicit-Euler sample ``euler(state, plant_state, desired, task_state, K_r,
     law_args, comp_args, *constants, period, delay, quadrature, out_state) -> status``.
     ``law_args = pack_law(law parameters)``, ``comp_args = pack_compensator(compensator
     parameters)``.
@@ -377,13 +377,13 @@ def warm_up() -> float:
             euler_update(st, np.zeros(layout.size), 2, 2, 1e-3, 0, quadrature, np.empty(size))
             for task in (NO_TASK_STATE, np.zeros(4)):
                 known_afl_euler(
-                    st, 0.0, state2, np.zeros(6), task, np.ones(2), np.ones(2), np.ones(6), *chains[2],
+                    st, state2, np.zeros(6), task, np.ones(2), np.ones(2), np.ones(6), *chains[2],
                     ip, fp, bounds, fixed, 0.01, 1e-3, 0, quadrature, np.empty(size),
                 )  # fmt: skip
         size = SampledLayout(ns, 3, bool(quadrature)).size
         for st in (np.zeros(size), _read_only(np.zeros(size))):
             redundant_afl_euler(
-                st, 0.0, np.array([0.1, 1.5, -1.0, 0, 0, 0]), np.zeros(6), NO_TASK_STATE, np.ones(3), np.ones(3),
+                st, np.array([0.1, 1.5, -1.0, 0, 0, 0]), np.zeros(6), NO_TASK_STATE, np.ones(3), np.ones(3),
                 np.ones(6), *chains[3], ip, fp, bounds, fixed, 0.01, 1, 1.0, limits, 1e-3, 0, quadrature,
                 np.empty(size),
             )  # fmt: skip

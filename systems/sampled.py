@@ -165,6 +165,9 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         # the whole Euler sample as one kernel call when the plan has one
         self._euler = self._plan.euler if self._plan is not None and scheme == "euler" else None
         self._euler_tail = (self.period_s, self.delay_samples, int(self.has_quadrature))
+        if self._euler is not None:  # the kernel's constants, then the sampling's
+            self._euler_constants = (*self._plan.constants, *self._euler_tail)
+        self._tau_slice = L.tau_applied
         self._chain = task_error_chain(kinematics, compiled=compiled, task_sensor=measured_task_input)
         xd0 = np.zeros(L.size)
         xd0[L.theta] = self._x0
@@ -386,29 +389,26 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     def _periodic_update(self, context, discrete_state):
         # (called at every sample: the fast path keeps its Python work to a few calls)
-        y = None if self._task_port is None else self._task_port.Eval(context)
         if self._euler is not None:  # the whole update compiled, into the next state
             new = discrete_state.get_mutable_value(self._i_xd)
             status = self._euler(
                 context.get_discrete_state(self._xd).get_value(),
-                context.get_time(),
                 self._state_port.Eval(context),
                 self._desired_port.Eval(context),
-                NO_TASK_STATE if y is None else y,
-                *self._packed_parameters(context),
-                *self._plan.constants,
-                *self._euler_tail,
+                NO_TASK_STATE if self._task_port is None else self._task_port.Eval(context),
+                *self._packed_cache.Eval(context),
+                *self._euler_constants,
                 new,
             )
             if status == STATUS_OK:
-                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self.state_layout.tau_applied]
+                discrete_state.get_mutable_value(self._i_tau_group)[:] = new[self._tau_slice]
                 return _SUCCEEDED
         new = self.step(
             self._held(context),
             self._state_port.Eval(context),
             self._desired_port.Eval(context),
             context.get_time(),
-            y,
+            None if self._task_port is None else self._task_port.Eval(context),
             self._gain_parameters(context),
         )
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)

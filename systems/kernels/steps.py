@@ -159,7 +159,6 @@ def euler_update(state, buf, n, m, period, delay, quadrature, out_state):
 @jit
 def known_afl_euler(
     state,
-    t,
     plant_state,
     desired,
     task_state,
@@ -186,7 +185,7 @@ def known_afl_euler(
     ne = state.shape[0] - 3 * n - 1 - 2 * quadrature
     buf = np.empty(2 * (n + m) + 4 + ne)
     known_afl_controller(
-        t,
+        0.0,
         plant_state,
         desired,
         task_state,
@@ -212,7 +211,6 @@ def known_afl_euler(
 @jit
 def redundant_afl_euler(
     state,
-    t,
     plant_state,
     desired,
     task_state,
@@ -241,7 +239,7 @@ def redundant_afl_euler(
     ne = state.shape[0] - 3 * n - 1 - 2 * quadrature
     buf = np.empty(2 * (n + m) + 4 + ne)
     redundant_afl_controller(
-        t,
+        0.0,
         plant_state,
         desired,
         task_state,
