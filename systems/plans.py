@@ -10,8 +10,8 @@ construction; without one (or with ``compiled=False``) they run the numpy path, 
 gives the same numbers to round-off (tests/test_plans.py runs every combination both
 ways). No other module tests the types of laws or compensators.
 
-Plans shipped (:data:`PLANS`, keyed by ``(law kind, compensator kind)``; ``law kind``
-``None`` matches every law, compiled or not):
+Plans shipped (:data:`PLANS`, keyed by ``(law kind, compensator kind)``; ``None`` in
+either place matches every law / compensator, with a compiled part or not):
 
 - ``("known", "afl")``: :func:`~safl.systems.kernels.steps.known_afl_controller`, the
   whole evaluation (chain kinematics, (7), (9), (15)-(18)) in one call; sampled Euler:
@@ -180,14 +180,17 @@ class Plan:
         return np.array(K_r, dtype=float), self.pack_law(law_params), self.pack_compensator(comp_params)
 
 
-#: ``(law kind or None, compensator kind)`` -> builder ``(law, compensator, kinematics,
+#: ``(law kind or None, compensator kind or None)`` -> builder ``(law, compensator, kinematics,
 #: law_spec, comp_spec, layout) -> Plan or None``
 PLANS: dict[tuple[str | None, str], Callable] = {}
 
 
-def register_plan(law_kind: str | None, compensator_kind: str, builder: Callable) -> None:
-    """Registers ``builder`` for the pair of kinds (``law_kind = None``: any law, also one
-    without a compiled part). A later registration of the same pair replaces it."""
+def register_plan(law_kind: str | None, compensator_kind: str | None, builder: Callable) -> None:
+    """Registers ``builder`` for the pair of kinds (``None``: any law / any compensator,
+    also one without a compiled part; not both). A later registration of the same pair
+    replaces it."""
+    if law_kind is None and compensator_kind is None:
+        raise ValueError("register_plan: law_kind and compensator_kind cannot both be None (that is the numpy path)")
     PLANS[(law_kind, compensator_kind)] = builder
 
 
@@ -198,19 +201,18 @@ def _spec(part) -> CompiledSpec | None:
 
 def plan_for(law, compensator, kinematics, *, compiled: bool = True) -> Plan | None:
     """The compiled route of a controller made of ``law``, ``compensator`` on
-    ``kinematics``, or ``None`` (the numpy path): ``compiled=False``, numba missing, or no
-    registered plan for the pair of specs. A fully compiled plan (both kinds registered)
-    comes first, else one for any law."""
+    ``kinematics``, or ``None`` (the numpy path): ``compiled=False``, numba missing, no
+    compiled part, or no registered plan that builds. Tried in order: the pair of kinds,
+    then ``(None, compensator kind)`` (any law), then ``(law kind, None)`` (any
+    compensator); a builder may decline (return ``None``, e.g. without a packed chain)."""
     if not compiled or not HAVE_NUMBA:
         return None
-    comp_spec = _spec(compensator)
-    if comp_spec is None:
-        return None
-    law_spec = _spec(law)
+    law_spec, comp_spec = _spec(law), _spec(compensator)
+    law_kind = None if law_spec is None else law_spec.kind
+    comp_kind = None if comp_spec is None else comp_spec.kind
     layout = Layout(kinematics.num_joints, kinematics.num_task, compensator.num_states + law.num_states)
-    keys = ([(law_spec.kind, comp_spec.kind)] if law_spec is not None else []) + [(None, comp_spec.kind)]
-    for key in keys:
-        builder = PLANS.get(key)
+    for key in dict.fromkeys([(law_kind, comp_kind), (None, comp_kind), (law_kind, None)]):
+        builder = PLANS.get(key) if key != (None, None) else None
         plan = None if builder is None else builder(law, compensator, kinematics, law_spec, comp_spec, layout)
         if plan is not None:
             return plan
