@@ -23,7 +23,7 @@ from safl.systems.controller import TaskSpaceController
 from safl.systems.kernels import HAVE_NUMBA
 from safl.systems.kernels.fuzzy import F_GAMMA_DELTA, F_GAMMA_P, F_GAMMA_W, F_K_W, afl_evaluate, afl_torque_step
 from safl.systems.kernels.kinematics import chain_kinematics
-from safl.systems.kernels.laws import known_jacobian_law
+from safl.systems.kernels.laws import known_jacobian_law, redundant_law
 from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError
 from safl.systems.laws import KnownJacobianLaw, solve_2x2, task_space_torque
 
@@ -179,6 +179,42 @@ def test_known_jacobian_law_kernel_matches_oracle(rng, n):
         assert out[2 * n] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
     known_jacobian_law(x, J.T.copy(), qdot, desired, alpha, out)  # negative control: J^T
     assert not np.allclose(out[n : 2 * n], r, rtol=1e-6)
+
+
+@pytest.mark.parametrize("n,m", [(3, 2), (6, 3), (7, 3)])
+def test_redundant_law_kernel_matches_oracle(rng, n, m):
+    """The compiled (54), (56), (60)-(62) (joint-limit objective) against numpy's
+    Moore-Penrose pseudoinverse and the formulas written out here, subtask on and off;
+    negative control: another c_s changes r."""
+    lo, hi = -rng.uniform(1, 3, n), rng.uniform(1, 3, n)
+    scale = 4.0 / ((hi - lo) ** 2 * n)
+    limits = np.ascontiguousarray(np.vstack([lo, hi, scale]))
+    out = np.empty(m + n + 1)
+    for trial in range(20):
+        J = rng.normal(size=(m, n)) * 0.4
+        x, q, v = rng.normal(size=m), rng.uniform(lo, hi), rng.normal(size=n)
+        desired = rng.normal(size=3 * m)
+        alpha, k_s, c_s = rng.uniform(1, 10, m), rng.uniform(0.5, 10), rng.uniform(0.5, 2)
+        on = trial % 2
+        redundant_law(x, J, q, v, desired, np.concatenate([alpha, [k_s]]), on, c_s, limits, out)
+        e = desired[:m] - x
+        J_pinv = np.linalg.pinv(J)
+        N = np.eye(n) - J_pinv @ J
+        psi = np.mean(4.0 * (q - lo) * (hi - q) / (hi - lo) ** 2)
+        y_s = np.exp(-c_s * psi)
+        J_s = -c_s * y_s * (4.0 * (hi + lo - 2.0 * q) / ((hi - lo) ** 2 * n))
+        g = -k_s * (N @ J_s) * y_s if on else np.zeros(n)
+        r = J_pinv @ (desired[m : 2 * m] + alpha * e) + N @ g - v
+        cond = np.linalg.cond(J)
+        np.testing.assert_array_equal(out[:m], e)
+        np.testing.assert_allclose(out[m : m + n], r, rtol=1e-11 * cond, atol=1e-12 * cond * np.abs(r).max())
+        assert out[m + n] == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-9)
+    redundant_law(x, J, q, v, desired, np.concatenate([alpha, [k_s]]), 1, 2.0 * c_s, limits, out)
+    g_other = -k_s * (N @ (-2 * c_s * np.exp(-2 * c_s * psi) * J_s / (-c_s * y_s))) * np.exp(-2 * c_s * psi)
+    assert not np.allclose(out[m : m + n], J_pinv @ (desired[m : 2 * m] + alpha * e) + N @ g - v, rtol=1e-6)
+    np.testing.assert_allclose(
+        out[m : m + n], J_pinv @ (desired[m : 2 * m] + alpha * e) + N @ g_other - v, rtol=1e-9, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("n,m", [(2, 2), (3, 2), (3, 3), (7, 3), (6, 3)])
