@@ -105,9 +105,13 @@ def resolve_robot(scenario) -> None:
     from pydrake.multibody.plant import MultibodyPlant
     from safl.models.gain_rules import derive_gains
     from safl.models.robot import RobotSpec, register_robot
-    from safl.models.urdf_arm import RobotConfigError, choose_q0, load_arm, q0_candidates
+    from safl.models.urdf_arm import RobotConfigError, choose_q0, load_arm, q0_candidates, resolve_urdf
     from safl.models.validation import ConfigError
 
+    try:
+        resolve_urdf(r.urdf)  # the file first: its field is named before the frame's
+    except RobotConfigError as err:
+        raise ConfigError(str(err)) from None
     if not r.end_effector_frame:
         raise ConfigError("robot.end_effector_frame: the link of your URDF that carries the task point is needed")
     p_EP = np.asarray(r.p_EP, dtype=float) if len(r.p_EP) else np.zeros(3)

@@ -46,6 +46,9 @@ SPEC = {
     "robot.q0": "**r",
     "robot.v0": "aar",
     "robot.time_step": "arr",
+    "robot.p_EP": "rrr",  # only with robot.urdf: rejected on every registered variant
+    "robot.reflected_inertia": "rrr",
+    "robot.task_axes": "rrr",
     "trajectory.x0": "rrr",
     "trajectory.center": "aar",
     "trajectory.radius": "rrr",
