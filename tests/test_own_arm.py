@@ -20,6 +20,17 @@ from safl.models.urdf_arm import resolve_urdf
 from safl.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_arm"
+
+
+@pytest.fixture(autouse=True)
+def _registry_as_found():
+    """Each test leaves the robot registry as it found it (a URDF scenario registers its arm)."""
+    from safl.models.robot import robot_names, unregister_robot
+
+    before = set(robot_names())
+    yield
+    for name in set(robot_names()) - before:
+        unregister_robot(name)
 XARM7 = EXAMPLES / "xarm7.yaml"
 
 

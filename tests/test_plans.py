@@ -43,7 +43,9 @@ def _build(arm_name, law, controller):
     plant, arm = make()
     sc = load_scenario(scenario)
     m = len(arm.task_axes)
-    options = factory.ControllerOptions(subtask=sc.subtask, chi_ranges=np.tile([-1.0, 1.0], (5, m, 1)))
+    options = factory.ControllerOptions(
+        subtask=getattr(sc.law, "subtask", None), chi_ranges=np.tile([-1.0, 1.0], (5, m, 1))
+    )
     c = factory.make_task_space_controller(
         plant,
         arm.joints,
@@ -340,7 +342,7 @@ def _loop(compiled: bool):
             controller=s.controller,
             config=s.gains,
             seed=s.seed,
-            options=factory.ControllerOptions(subtask=s.subtask),
+            options=factory.ControllerOptions(),
         )
         return _twin(c, compiled=compiled, sensor=False)
 
