@@ -31,6 +31,8 @@ def _registry_as_found():
     yield
     for name in set(robot_names()) - before:
         unregister_robot(name)
+
+
 XARM7 = EXAMPLES / "xarm7.yaml"
 
 
