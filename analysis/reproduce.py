@@ -6,9 +6,17 @@ Jacobian: AFL, NN with ``K_b``, fixed-MF) on the frozen scenarios ``known-jacobi
 with its ``K`` effort-matched automatically to the AFL run of the same seed
 (:func:`safl.analysis.effort_matching.match_effort`), the PD-only baseline, and the
 computed-torque controller that knows the true model (the ideal reference). The scenarios
-are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed``,
-``effort_beyond_gravity: true`` (the ``int |tau - g(q)|^2`` column) and, with ``--duration``,
-``duration_s`` are set per run.
+are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed`` and, with
+``--duration``, ``duration_s`` are set per run, so every row's ``int_e2``, ``int_tau2`` and
+``e_final_norm`` are bit for bit what ``safl simulate`` prints for the same scenario, controller,
+gains, seed and duration.
+
+The ``int_tau_minus_g2`` column (``int |tau - g(q)|^2 dt``, the figure the effort-matched NN
+rows match) comes from a second run of the row with ``effort_beyond_gravity: true``: the
+meter's integrator state enters the simulator's error control and changes its steps (by
+6.5e-5 relative in row 1's int_e2 over 60 s), so it is kept out of the run whose figures the
+table shows. That second run is ``safl simulate`` with ``--config`` ``effort_beyond_gravity:
+true`` (the same ``int_tau_minus_g2``, bit for bit).
 
 Outputs in ``out_dir``:
 
@@ -30,7 +38,7 @@ import csv
 import math
 import sys
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -222,7 +230,6 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
         apply_sim_to_real(sc)
     sc.controller = spec.controller
     sc.seed = int(seed)
-    sc.effort_beyond_gravity = True  # the int |tau - g(q)|^2 column and the figure the NN rows match
     if duration is not None:
         sc.duration_s = float(duration)
     if spec.gains == "K_a":
@@ -234,11 +241,30 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
     return sc
 
 
-def _record(spec: RowSpec, seed: int, res, K_r, wall: float) -> RunRecord:
+def _metered(sc):
+    """``sc`` with the effort-beyond-gravity meter on (``effort_beyond_gravity: true``): the
+    run that gives a row's ``int_tau_minus_g2`` (module docstring); ``sc`` is not modified."""
+    return replace(sc, effort_beyond_gravity=True)
+
+
+def _effort_beyond_gravity(sc) -> float:
+    """``int |tau - g(q)|^2 dt`` [N^2 m^2 s] of ``sc``'s metered run (NaN if it stopped)."""
+    try:
+        value = simulate(_metered(sc)).int_tau_minus_g2
+    except SimulationDivergedError:
+        return math.nan
+    return math.nan if value is None else float(value)
+
+
+def _record(spec: RowSpec, seed: int, res, K_r, wall: float, effort: float | None = None) -> RunRecord:
     """The record of a finished run; its figures are those of :func:`compute_metrics` (the
-    same numbers ``safl simulate`` prints for the same run)."""
+    same numbers ``safl simulate`` prints for the same run). ``effort``: the row's
+    ``int_tau_minus_g2`` from its metered run (:func:`_effort_beyond_gravity`), put into the
+    record and its metrics."""
     m = compute_metrics(res)
     peak = m["max_e_norm_after_10s"]
+    if effort is not None:
+        m["int_tau_minus_g2"] = None if not math.isfinite(effort) else float(effort)
     effort = m["int_tau_minus_g2"]
     return RunRecord(
         row=spec.row,
@@ -293,7 +319,7 @@ def run_rows(
             res = None
             if spec.gains == "matched":
                 target_rec = by_key.get((AFL_ROW[spec.jacobian], seed))
-                metric = "int_tau_minus_g2" if sc.effort_beyond_gravity else "int_tau2"
+                metric = "int_tau_minus_g2"
                 target = None if target_rec is None else getattr(target_rec, metric)
                 if target is None or not math.isfinite(target):
                     rec = _failed(spec, seed, sc.gains.K_r, 0.0, RuntimeError("no AFL run to match"))
@@ -303,20 +329,25 @@ def run_rows(
                         val = "diverged" if ev.value is None else f"{metric} = {ev.value:.6g}"
                         log(f"{prefix}   effort search: K = {ev.scale:.4g} K_r -> {val}")
 
-                    m = match_effort(sc, target, progress=prog, metric=metric)
-                    wall = _time.perf_counter() - t0
+                    # the search runs metered; the row's own figures come from the plain run at the found K
+                    m = match_effort(_metered(sc), target, progress=prog, metric=metric)
                     if m.result is not None:
-                        res = m.result
-                        rec = _record(spec, seed, res, m.K_r, wall)
+                        sc.gains.K_r = [float(k) for k in m.K_r]
+                        try:
+                            res = simulate(sc)
+                            rec = _record(spec, seed, res, m.K_r, _time.perf_counter() - t0, effort=m.value)
+                        except SimulationDivergedError as err:
+                            rec = _failed(spec, seed, m.K_r, _time.perf_counter() - t0, err)
                     else:
-                        rec = _failed(spec, seed, m.K_r, wall, RuntimeError(m.message))
+                        rec = _failed(spec, seed, m.K_r, _time.perf_counter() - t0, RuntimeError(m.message))
                     rec.match = m.message
                     rec.match_scale = float(m.scale)
                     rec.match_range = tuple(float(v) for v in m.achieved_range)
             else:
                 try:
                     res = simulate(sc, keep_diagram=seed == seeds[0] and spec.row in REPLAY_ROWS.values())
-                    rec = _record(spec, seed, res, sc.gains.K_r, _time.perf_counter() - t0)
+                    effort = _effort_beyond_gravity(sc)
+                    rec = _record(spec, seed, res, sc.gains.K_r, _time.perf_counter() - t0, effort=effort)
                 except SimulationDivergedError as err:
                     rec = _failed(spec, seed, sc.gains.K_r, _time.perf_counter() - t0, err)
             records.append(rec)

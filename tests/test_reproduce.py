@@ -107,17 +107,22 @@ def test_table_has_the_rows_columns_and_paper_values(short_run):
 
 
 def test_table_reports_what_a_single_run_gives(short_run):
-    """Row 1 against an independent simulate() of the same scenario and seed."""
+    """Row 1 against an independent simulate() of the same scenario and seed: the same
+    numbers, bit for bit (the csv holds them as repr)."""
     out, _ = short_run
     with open(out / "table2.csv") as f:
         row1 = next(csv.DictReader(f))
     sc = load_scenario("known-jacobian")
-    sc.duration_s, sc.effort_beyond_gravity = 2.0, True  # reproduce's runs integrate int |tau - g|^2 too
+    sc.duration_s = 2.0
     res = simulate(sc)
-    assert float(row1["int_e2"]) == pytest.approx(res.int_e2, rel=1e-12)
-    assert float(row1["int_tau2"]) == pytest.approx(res.int_tau2, rel=1e-12)
+    assert (float(row1["int_e2"]), float(row1["int_tau2"])) == (res.int_e2, res.int_tau2)
+    # its int_tau_minus_g2 is the metered run's (effort_beyond_gravity: true), whose steps differ
+    sc.effort_beyond_gravity = True
+    metered = simulate(sc)
+    assert float(row1["int_tau_minus_g2"]) == metered.int_tau_minus_g2
+    assert metered.int_e2 != res.int_e2  # negative control: the metered run is not row 1's
     # negative control: a different seed changes the AFL's int_e2
-    sc.seed = 1
+    sc.seed, sc.effort_beyond_gravity = 1, False
     assert simulate(sc).int_e2 != pytest.approx(float(row1["int_e2"]), rel=1e-6)
     # the effort-matched rows are matched on the effort beyond gravity of their AFL rows: either
     # within 2 % of it, or -- when no scale in the bracket reaches it (measured over 60 s for row 8:
@@ -136,6 +141,32 @@ def test_table_reports_what_a_single_run_gives(short_run):
             lo, hi = (float(v) for v in re.search(r"in \[([^,]+), ([^\]]+)\], target", m).groups())
             assert m.startswith("no match") and not lo <= target <= hi, m
             assert lo <= value <= hi
+
+
+def test_rows_of_committed_scenarios_are_what_simulate_gives(short_run):
+    """Every row that runs a committed scenario with only its controller changed (gains K_r or
+    alpha: ``safl simulate --scenario S --controller C``) reports that run's int_e2, int_tau2
+    and e_final_norm, bit for bit (runs.csv holds them as repr)."""
+    out, _ = short_run
+    with open(out / "runs.csv") as f:
+        runs = {int(r["row"]): r for r in csv.DictReader(f)}
+    checked = 0
+    for spec in ROWS:
+        if spec.gains not in ("K_r", "alpha"):
+            continue
+        sc = load_scenario(spec.scenario_name)
+        sc.controller, sc.duration_s = spec.controller, 2.0
+        res = simulate(sc)
+        row = runs[spec.row]
+        got = tuple(float(row[k]) for k in ("int_e2", "int_tau2", "e_final_norm"))
+        assert got == (res.int_e2, res.int_tau2, float(np.linalg.norm(res.e_final))), spec.row
+        checked += 1
+    assert checked == 9
+    # negative control: the paper's K_a (row 2) is not the scenario's K_r, so a simulate with
+    # the scenario's gains does not give row 2
+    sc = load_scenario("known-jacobian")
+    sc.controller, sc.duration_s = "nn", 2.0
+    assert simulate(sc).int_e2 != float(runs[2]["int_e2"])
 
 
 def test_seed_statistics_are_mean_and_sample_std():
