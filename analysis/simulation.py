@@ -37,6 +37,8 @@ from safl.systems.factory import ControllerOptions, make_task_space_controller
 from safl.systems.faults import PlantFaults, fault_structure
 from safl.systems.trajectories import make_trajectory
 
+from safl import interrupts
+
 
 class SimulationDivergedError(RuntimeError):
     """A closed-loop run left the region where its results mean anything."""
@@ -386,6 +388,7 @@ class DivergenceGuard(LeafSystem):
         return self._e
 
     def _check(self, context):
+        interrupts.check()  # a Ctrl-C that a callback swallowed (safl.interrupts)
         t = context.get_time()
         message = _task_error_message(self._e.Eval(context), self.max_task_error_m, t)
         if message is not None:
@@ -421,6 +424,7 @@ def _monitor(loop: ClosedLoop, scenario: Scenario, progress: Callable[[float], N
         return _task_error_message(error_port.Eval(ctrl.GetMyContextFromRoot(root_context)), limit, t)
 
     def monitor(root_context):
+        interrupts.check()  # a Ctrl-C that a callback swallowed (safl.interrupts) stops the run here
         t = root_context.get_time()
         if t < next_check[0]:
             return succeeded
@@ -499,7 +503,10 @@ def simulate(
 
     A ``KeyboardInterrupt`` (Ctrl-C) stops the run early without losing it: the result then
     holds the logs up to the last completed step and ``interrupted`` is True (the quadratures
-    are their values at the interruption).
+    are their values at the interruption). With the latching handler of
+    :mod:`safl.interrupts` (``safl`` installs it), a Ctrl-C that a callback swallowed (numba
+    loading a kernel) stops the run after the next step; one latched before the
+    integration starts raises ``KeyboardInterrupt`` out of this function.
 
     Raises:
         SimulationDivergedError: non-finite state, ``|e| > max_task_error_m``, or a
@@ -548,6 +555,7 @@ def simulate(
     interrupted = False
     try:
         simulator.AdvanceTo(scenario.duration_s)
+        interrupts.check()  # one swallowed after the last monitor call
         message = monitor.check(context)  # the last step, whether or not the monitor checked it
         if message is not None:
             raise RuntimeError(message)
@@ -555,6 +563,7 @@ def simulate(
             progress(float(context.get_time()))
     except KeyboardInterrupt:
         interrupted = True
+        interrupts.clear()
     except RuntimeError as err:
         raise SimulationDivergedError(
             f"scenario '{scenario.name}' ({scenario.controller}, {scenario.law}): {err}"

@@ -19,9 +19,22 @@ import sys
 import time
 from pathlib import Path
 
-from safl.jsonio import dumps
-from safl.models import validation
-from safl.models.scenario import available_scenarios, describe_scenario, dump_scenario, load_scenario, validate_scenario
+from safl import interrupts
+
+# Ctrl-C while the imports below load pydrake is latched, not raised inside an extension
+# module's initialization (an ImportError, or lost): main() honours it (safl.interrupts)
+interrupts.install(defer=True)
+from safl.jsonio import dumps  # noqa: E402
+from safl.models import validation  # noqa: E402
+from safl.models.scenario import (  # noqa: E402
+    available_scenarios,
+    describe_scenario,
+    dump_scenario,
+    load_scenario,
+    validate_scenario,
+)
+
+interrupts.arm(raise_pending=False)  # raising again (a latched one stays pending for main())
 
 #: exit codes: success, a run stopped by a guard or a failed check, bad input, Ctrl-C
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -163,6 +176,7 @@ def run_simulate(args) -> int:
             print(file=sys.stderr)
         raise _Stopped(EXIT_FAILED, f"safl: run stopped: {_guard_line(err)}; nothing written") from None
     except KeyboardInterrupt:  # outside the integration (building, writing): nothing to keep
+        interrupts.clear()
         raise _Stopped(EXIT_INTERRUPTED, "safl: interrupted; nothing written") from None
     if not args.json:
         print(file=sys.stderr)
@@ -561,12 +575,23 @@ def make_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Runs ``safl ARGV``; returns the exit code (0 done, 1 stopped by a guard or failed,
     2 bad input, 130 interrupted). Every error is one line on stderr."""
+    # Ctrl-C from here to the start of the work (importing pydrake, numba) is latched and
+    # honoured by arm() in one line; from then on it raises at once, and one that a callback
+    # swallows (numba loading a kernel) stops a simulation after its next step (safl.interrupts)
+    interrupts.install(defer=True)
     try:
         parser = make_parser()
         args = parser.parse_args(argv)
+        from safl.analysis.simulation import SimulationDivergedError
+
+        interrupts.arm()
     except SystemExit as stop:  # --help, --version, or a usage error (already printed)
+        interrupts.arm(raise_pending=False)
         return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_BAD_INPUT
-    from safl.analysis.simulation import SimulationDivergedError
+    except KeyboardInterrupt:
+        interrupts.clear()
+        print("safl: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
     try:
         return args.func(args)
@@ -587,6 +612,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"safl: error: cannot write{name}: {err.strerror or _one_line(err)}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
+        interrupts.clear()
         print("safl: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 

@@ -316,17 +316,80 @@ def test_ctrl_c_keeps_the_partial_run(name):
     assert not full.interrupted and full.sim_time_s == pytest.approx(5.0)
 
 
+def _swallowing_ctypes_callback():
+    """A ctypes callback that sends this process SIGINT and returns: the KeyboardInterrupt the
+    handler raises inside it is printed as 'Exception ignored' and dropped, as in llvmlite's
+    object-cache callback while numba loads a kernel (safl.interrupts)."""
+    import ctypes
+    import signal
+
+    callback = ctypes.CFUNCTYPE(None)(lambda: signal.raise_signal(signal.SIGINT))
+    return callback
+
+
+@pytest.mark.parametrize("name", ["known-jacobian", "known-jacobian-discrete"])
+def test_a_ctrl_c_swallowed_by_a_callback_still_stops_the_run(name, monkeypatch):
+    """SIGINT delivered inside a ctypes callback (which drops the KeyboardInterrupt) at
+    t >= 1 s: with the latching handler of safl.interrupts the run stops at the next step
+    (the monitor's, or the discrete guard's, check); with Python's default handler the
+    same Ctrl-C is lost and the run goes to its end (the bug)."""
+    import signal
+    import sys
+
+    import safl.analysis.simulation as simulation
+
+    from safl import interrupts
+
+    dropped = []  # what the ctypes callbacks dropped ("Exception ignored ...")
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: dropped.append(u.exc_type))
+    sc = load_scenario(name)
+    sc.duration_s = 3.0
+    callback = _swallowing_ctypes_callback()
+
+    def run(handler):
+        sent = []
+
+        def progress(t):
+            if t >= 1.0 and not sent:
+                sent.append(t)
+                callback()  # the KeyboardInterrupt dies inside the callback
+
+        previous = signal.getsignal(signal.SIGINT)
+        period = simulation.PROGRESS_PERIOD_S
+        simulation.PROGRESS_PERIOD_S = 0.0
+        signal.signal(signal.SIGINT, handler)
+        try:
+            return simulate(sc, progress=progress), sent
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            simulation.PROGRESS_PERIOD_S = period
+            interrupts.clear()
+
+    res, sent = run(interrupts._handler)
+    assert sent and dropped == [KeyboardInterrupt]  # the callback did drop it
+    # stopped at the end of the next step (at most max_step_size = 0.5 s on), far before 3 s
+    assert res.interrupted and sent[0] <= res.sim_time_s <= sent[0] + 0.5 + 1e-9
+    assert not interrupts.pending()  # consumed by the run
+    # negative control: Python's default handler loses the same Ctrl-C
+    res, sent = run(signal.default_int_handler)
+    assert sent and dropped == [KeyboardInterrupt, KeyboardInterrupt]
+    assert not res.interrupted and res.sim_time_s == pytest.approx(3.0)
+
+
 @pytest.mark.parametrize("name", ["uncertain-jacobian", "known-jacobian-discrete"])
 def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path, name):
     """SIGINT to a running ``safl simulate``: exit code 130, one line saying so, and the
     partial log and metrics written (the discrete loop: the signal lands in a Python
-    callback of the diagram, there being no monitor)."""
+    callback of the diagram, there being no monitor). The signal is sent once the progress
+    line shows simulated time > 0 (read from the child's stderr as it comes); a child that
+    never shows it fails the test after a bounded wait instead of receiving the signal at an
+    arbitrary point."""
     import json
+    import re
     import signal
     import subprocess
     import sys
     import threading
-    import time
 
     out = tmp_path / "run"
     proc = subprocess.Popen(
@@ -347,19 +410,31 @@ def test_ctrl_c_in_safl_simulate_writes_the_partial_run(tmp_path, name):
         stderr=subprocess.PIPE,
         text=True,
     )
-    lines = []
-    # the progress display rewrites one line with '\r': read characters, not lines
-    reader = threading.Thread(target=lambda: lines.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
-    reader.start()
-    deadline = time.time() + 60  # wait until the integration runs (the progress line appears)
+    chunks = []
+    started = threading.Event()
     # the progress line shows simulated time > 0 (the integration has taken steps)
-    started = __import__("re").compile(r"simulated\s+(?!0\.00\b)\d+\.\d\d")
-    while time.time() < deadline and not started.search("".join(lines)):
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=120)
+    progress = re.compile(r"simulated\s+(?!0\.00\b)\d+\.\d\d")
+
+    def read():  # one character at a time ('\r' ends a progress line; text mode reads it as '\n')
+        for ch in iter(lambda: proc.stderr.read(1), ""):
+            chunks.append(ch)
+            if ch == "\n" and progress.search("".join(chunks[-200:])):
+                started.set()
+        started.set()  # end of stream: stop waiting
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert started.wait(timeout=300), "no progress line within 300 s"
+        assert proc.poll() is None, "".join(chunks)  # still running: the signal lands in the integration
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     reader.join(timeout=10)
-    stderr = "".join(lines)
+    stderr = "".join(chunks)
     assert proc.returncode == 130, stderr
     last = stderr.strip().replace("\r", "\n").splitlines()[-1]
     assert last.startswith("safl: interrupted at t = ") and "partial run is written" in last
