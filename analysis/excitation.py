@@ -247,8 +247,6 @@ def plot_fig6(res: SimulationResult, path: str | Path) -> tuple[Path, str]:
     """Draws Fig. 6 (``l_hat_k(t)`` and the true ``l_k``) for ``res`` into ``path`` (PNG);
     returns ``(path, caption)`` (the caption, with the measured excitation and outcome, is
     also written under the axes)."""
-    import textwrap
-
     from safl.analysis import plots  # matplotlib only when a figure is drawn
 
     caption = fig6_caption(res)
@@ -257,6 +255,6 @@ def plot_fig6(res: SimulationResult, path: str | Path) -> tuple[Path, str]:
         link_length_estimates(res),
         true_link_lengths(res),
         f"Estimates of link lengths, {res.scenario.name}",
-        caption="\n".join(textwrap.wrap(caption, 120)),
+        caption=caption,
     )
     return plots.save(fig, Path(path)), caption

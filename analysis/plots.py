@@ -70,9 +70,14 @@ def link_lengths_figure(
     t: np.ndarray, estimates: np.ndarray, true: np.ndarray, title: str, caption: str | None = None
 ) -> Figure:
     """Fig. 6: link-length estimates ``l_hat_k(t)`` [m] against the true ``l_k`` (dashed, top)
-    and the drift ``l_hat_k(t) - l_hat_k(0)`` [mm] (bottom)."""
-    fig = Figure(figsize=(6.4, 6.2 if caption else 5.2))
-    fig.set_layout_engine("tight", rect=(0, 0.16 if caption else 0, 1, 1))
+    and the drift ``l_hat_k(t) - l_hat_k(0)`` [mm] (bottom). ``caption``: a paragraph set
+    under the axes, wrapped to the figure's width (:func:`wrap_to_width`; the figure grows
+    by its height)."""
+    fig = Figure(figsize=(6.4, 5.2))
+    lines = wrap_to_width(fig, caption, CAPTION_FONTSIZE) if caption else []
+    caption_in = (len(lines) * 1.25 * CAPTION_FONTSIZE + 2 * CAPTION_MARGIN_PT) / 72.0 if lines else 0.0
+    fig.set_size_inches(6.4, 5.2 + caption_in)
+    fig.set_layout_engine("tight", rect=(0, caption_in / (5.2 + caption_in), 1, 1))
     ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     for k in range(estimates.shape[1]):
         (line,) = ax.plot(t, estimates[:, k], label=f"$\\hat l_{k + 1}$")
@@ -86,9 +91,40 @@ def link_lengths_figure(
     ax2.set_ylabel("$\\hat l(t) - \\hat l(0)$ [mm]")
     ax2.grid(True, alpha=0.3)
     ax2.ticklabel_format(axis="y", useOffset=False)
-    if caption:
-        fig.text(0.01, 0.01, caption, fontsize=7, va="bottom", ha="left")
+    if lines:
+        margin = CAPTION_MARGIN_PT / 72.0 / fig.get_figheight()
+        fig.text(0.01, margin, "\n".join(lines), fontsize=CAPTION_FONTSIZE, va="bottom", ha="left", linespacing=1.25)
     return fig
+
+
+#: font size [pt] of a caption set under a figure's axes
+CAPTION_FONTSIZE = 7.0
+#: margin [pt] above and below such a caption
+CAPTION_MARGIN_PT = 4.0
+
+
+def wrap_to_width(fig: Figure, text: str, fontsize: float, width_fraction: float = 0.95) -> list[str]:
+    """``text`` (one paragraph; its line breaks are spaces) broken into lines at word
+    boundaries, each at most ``width_fraction`` of ``fig``'s width when drawn at
+    ``fontsize`` [pt] (measured with the Agg renderer at the PNG resolution :data:`DPI`,
+    not estimated per character; the margin covers font hinting at other resolutions)."""
+    from matplotlib.backends.backend_agg import RendererAgg
+    from matplotlib.font_manager import FontProperties
+
+    renderer = RendererAgg(int(fig.get_figwidth() * DPI), 100, DPI)
+    prop = FontProperties(size=fontsize)
+    limit = width_fraction * fig.get_figwidth() * DPI
+
+    def width(s: str) -> float:
+        return renderer.get_text_width_height_descent(s, prop, ismath=False)[0]
+
+    lines: list[str] = []
+    for word in text.split():
+        if lines and width(f"{lines[-1]} {word}") <= limit:
+            lines[-1] = f"{lines[-1]} {word}"
+        else:
+            lines.append(word)
+    return lines
 
 
 def subtask_figures(t: np.ndarray, y_s: np.ndarray, psi: np.ndarray, title: str) -> tuple[Figure, Figure]:

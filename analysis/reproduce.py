@@ -44,7 +44,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 from safl.analysis import plots
-from safl.analysis.effort_matching import match_effort
+from safl.analysis.effort_matching import DEFAULT_BRACKET, EFFORT_RTOL, match_effort
 from safl.analysis.excitation import fig6_caption, link_length_estimates, true_link_lengths
 from safl.analysis.metrics import compute_metrics, task_error_series
 from safl.analysis.paper_orderings import paper_ordering_lines
@@ -121,7 +121,7 @@ ROWS: tuple[RowSpec, ...] = (
         "nn",
         "matched",
         "J^T e + K r + w_nn^T psi(chi), K effort-matched to row 1",
-        note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 1",
+        note="beyond the paper: K = s K_r effort-matched to row 1 on int_tau_minus_g2",
     ),
     RowSpec(9, "known", "pd", "K_r", "J^T e + K_r r", note="baseline: no adaptive term"),
     RowSpec(
@@ -138,7 +138,7 @@ ROWS: tuple[RowSpec, ...] = (
         "nn",
         "matched",
         "J_hat^T e + K r + w_nn^T psi(chi), K effort-matched to row 4",
-        note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 4",
+        note="beyond the paper: K = s K_r effort-matched to row 4 on int_tau_minus_g2",
     ),
     RowSpec(12, "uncertain", "pd", "K_r", "J_hat^T e + K_r r", note="baseline: no adaptive term"),
     RowSpec(
@@ -190,6 +190,8 @@ class ReproduceResult:
     rankings: list
     paths: dict = field(default_factory=dict)
     table_markdown: str = ""
+    #: one line per paper comparison: is the paper's ordering reproduced (as in ``index.md``)
+    orderings: list = field(default_factory=list)
 
 
 def _fmt(v: float, digits: int = 4) -> str:
@@ -217,11 +219,26 @@ def _gains_text(spec: RowSpec, K_r: Sequence[float], runs: list[RunRecord]) -> s
         if not scales:
             return "matched: no run"
         return (
-            f"matched (auto): s K_r, s in [{min(scales):.3g}, {max(scales):.3g}], {n_ok}/{len(runs)} seeds within 2 %"
+            f"matched (auto): s K_r, s in [{min(scales):.3g}, {max(scales):.3g}], {n_ok}/{len(runs)} seeds "
+            f"within {100 * EFFORT_RTOL:g} %"
         )
     if spec.gains == "alpha":
         return "K_p = alpha^2, K_v = 2 alpha (true model)"
     return f"K_r = diag{{{K_r[0]:g}, {K_r[1]:g}}}"
+
+
+def _match_note(spec: RowSpec, runs: list[RunRecord]) -> str:
+    """The note of an effort-matched row: what the search found, from its runs (``spec.note``
+    and whether each seed's int_tau_minus_g2 came within the tolerance of the AFL row's, or
+    no scale of the bracket reached it)."""
+    n_ok = sum(1 for r in runs if r.match.startswith("matched"))
+    a, b = DEFAULT_BRACKET
+    if runs and n_ok == len(runs):
+        return f"{spec.note}: within {100 * EFFORT_RTOL:g} % in {n_ok}/{len(runs)} seeds"
+    return (
+        f"{spec.note}: within {100 * EFFORT_RTOL:g} % in {n_ok}/{len(runs)} seeds; in the others no s in "
+        f"[{a:g}, {b:g}] reaches it and the closest s is shown (table 'Effort matching')"
+    )
 
 
 def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = "ideal"):
@@ -396,7 +413,7 @@ def summarize(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[
                 "paper_int_tau2": spec.paper_int_tau2,
                 "n_seeds": len(runs),
                 "n_ok": n_ok,
-                "note": spec.note,
+                "note": _match_note(spec, runs) if spec.gains == "matched" else spec.note,
                 "max_e_after_10s": _mean_std([r.max_e_after_10s for r in runs])[0],
             }
         )
@@ -591,7 +608,8 @@ def table_markdown(
         "",
         "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
         "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
-        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); "
+        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket "
+        f"[{DEFAULT_BRACKET[0]:g}, {DEFAULT_BRACKET[1]:g}], {100 * EFFORT_RTOL:g} %); "
         "row 13 uses its own "
         "task-space PD gains on the true model. The uncertain-Jacobian case has no separate "
         "computed-torque row: that controller uses the true kinematics, so its row would be identical.",
@@ -602,14 +620,8 @@ def table_markdown(
 
 def _fig6(res, title: str, path: Path) -> Path:
     """Fig. 6 of ``res`` with its caption (the measured excitation and outcome) under the axes."""
-    import textwrap
-
     fig = plots.link_lengths_figure(
-        res.t,
-        link_length_estimates(res),
-        true_link_lengths(res),
-        title,
-        caption="\n".join(textwrap.wrap(fig6_caption(res), 120)),
+        res.t, link_length_estimates(res), true_link_lengths(res), title, caption=fig6_caption(res)
     )
     return plots.save(fig, path)
 
@@ -791,7 +803,14 @@ def reproduce(
         f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
         f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`)."
     )
-    paths["index"] = write_index(out, table_md, figs, header, paper_ordering_lines(records, rows), captions, replay_md)
+    orderings = paper_ordering_lines(records, rows)
+    paths["index"] = write_index(out, table_md, figs, header, orderings, captions, replay_md)
     return ReproduceResult(
-        rows=tuple(rows), runs=records, summary=summary, rankings=ranks, paths=paths, table_markdown=table_md
+        rows=tuple(rows),
+        runs=records,
+        summary=summary,
+        rankings=ranks,
+        paths=paths,
+        table_markdown=table_md,
+        orderings=orderings,
     )

@@ -47,6 +47,50 @@ DESIRED_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
 ACTUAL_RGBA = Rgba(0.1, 0.3, 0.9, 1.0)
 
 
+#: Meshcat's default perspective camera: vertical field of view [deg]
+CAMERA_FOV_DEG = 75.0
+#: the framed sphere fills this fraction of the view (a margin around the robot and its path)
+CAMERA_FILL = 0.8
+#: viewing direction of a spatial arm (from the target towards the camera, world frame):
+#: in front (+x), to the right (-y) and above (+z)
+SPATIAL_VIEW = (1.0, -1.4, 0.9)
+#: viewing direction of a planar arm moving in the x-z plane: from -y, square to its plane
+PLANAR_VIEW = (0.0, -1.0, 0.0)
+
+
+def quiet_meshcat() -> Meshcat:
+    """A Meshcat server for writing HTML files only: started without its "Meshcat listening
+    for connections at ..." log line (nobody is meant to connect to it)."""
+    import logging
+
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(max(level, logging.WARNING))
+    try:
+        return Meshcat()
+    finally:
+        logger.setLevel(level)
+
+
+def camera_pose(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(camera_position, target)`` [m], world frame, shapes ``(3,)``: a view that frames
+    every point of ``points`` (``(3, N)``: the robot's body origins over the run and its
+    paths). The target is the centre of their bounding box; the camera looks at it from
+    :data:`PLANAR_VIEW` when the points lie in an ``x-z`` plane (the planar arms), else
+    from :data:`SPATIAL_VIEW`, at the distance where the box's bounding sphere fills
+    :data:`CAMERA_FILL` of the vertical field of view :data:`CAMERA_FOV_DEG`."""
+    points = np.asarray(points, float)
+    if points.ndim != 2 or points.shape[0] != 3 or points.shape[1] == 0 or not np.all(np.isfinite(points)):
+        raise ValueError(f"points: expected a finite (3, N) array with N >= 1, got shape {points.shape}")
+    lo, hi = points.min(axis=1), points.max(axis=1)
+    target = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.05)
+    planar = (hi[1] - lo[1]) <= 1e-6 * max(radius, 1.0)
+    view = np.asarray(PLANAR_VIEW if planar else SPATIAL_VIEW, float)
+    distance = radius / (CAMERA_FILL * np.sin(np.radians(CAMERA_FOV_DEG) / 2))
+    return target + distance * view / np.linalg.norm(view), target
+
+
 def add_meshcat_visualizer(
     builder: DiagramBuilder, scene_graph, meshcat: Meshcat, publish_period: float = 1.0 / REPLAY_FPS
 ) -> MeshcatVisualizer:
@@ -140,15 +184,36 @@ def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatV
     visualizer.StopRecording()
     visualizer.PublishRecording()
     draw_paths(meshcat, result)
+    position, target = camera_pose(_framed_points(result, plant, arm, pc, Q))
+    meshcat.SetCameraPose(position, target)
     return visualizer
+
+
+def _framed_points(result, plant, arm, plant_context, Q: np.ndarray, max_frames: int = 200) -> np.ndarray:
+    """What the replay's camera frames, ``(3, N)`` [m]: the world origin (the robot's base),
+    the origins of every body of ``arm`` (in the replay's ``plant``) at up to ``max_frames``
+    of the replay's joint positions ``Q`` (``(K, n)``), and the desired and actual paths."""
+    from pydrake.multibody.tree import BodyIndex
+
+    bodies = [plant.get_body(BodyIndex(i)) for i in range(1, plant.num_bodies())]
+    points = [np.zeros((3, 1))]
+    for q in Q[:: max(1, len(Q) // max_frames)]:
+        for k, joint in enumerate(arm.joints):
+            joint.set_angle(plant_context, float(q[k]))
+        points.append(np.column_stack([plant.EvalBodyPoseInWorld(plant_context, b).translation() for b in bodies]))
+    axes = result.closed_loop.arm.task_axes
+    points += [task_to_world(desired_path(result)[1], axes), task_to_world(actual_path(result)[1], axes)]
+    return np.hstack(points)
 
 
 def write_html_replay(result, path: str | Path, meshcat: Meshcat | None = None, fps: float = REPLAY_FPS) -> Path:
     """Writes the self-contained HTML replay of ``result`` (needs the closed loop:
     ``simulate(..., keep_diagram=True)``) to ``path``; returns the path. ``meshcat``:
-    a server to reuse (one is started on a free port if ``None``)."""
+    a server to reuse (if ``None``, one is started on a free port without its "listening"
+    log line: :func:`quiet_meshcat`). The camera frames the robot and its paths
+    (:func:`camera_pose`)."""
     _check_result(result)
-    meshcat = meshcat or StartMeshcat()
+    meshcat = meshcat or quiet_meshcat()
     record_replay(result, meshcat, fps=fps)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -161,7 +226,7 @@ def write_replays(
 ) -> dict[str, Path]:
     """One HTML replay per run: ``{name: out_dir / f"replay-{name}.html"}`` (e.g. one per
     Jacobian case of ``safl reproduce``). The runs need their closed loops."""
-    meshcat = meshcat or StartMeshcat()
+    meshcat = meshcat or quiet_meshcat()
     out_dir = Path(out_dir)
     return {
         name: write_html_replay(res, out_dir / f"replay-{name}.html", meshcat, fps) for name, res in results.items()

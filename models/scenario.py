@@ -36,15 +36,39 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in folder.glob("*.yaml"))
 
 
+#: longest summary :func:`describe_scenario` returns [characters]
+SUMMARY_MAX_CHARS = 80
+#: how :func:`describe_scenario` names a law the summary does not mention
+_LAW_NAMES = {"known": "known-Jacobian law", "uncertain": "uncertain-Jacobian law", "redundant": "redundant law"}
+
+
 def describe_scenario(name: str) -> str:
-    """The first sentence of the committed scenario's header comment (its summary)."""
+    """One complete short summary of a committed scenario, from its header comment: the
+    first paragraph without its parenthetical remarks, up to the first ``": "`` or ``". "``
+    (at most :data:`SUMMARY_MAX_CHARS` characters, cut after a whole clause), followed by
+    ``"; <law> law"`` when it does not name the scenario's law (two UR5 headers begin alike)."""
     words = []
     for line in scenario_path(name).read_text(encoding="utf-8").splitlines():
-        if not line.startswith("#"):
-            break
+        if not line.startswith("#") or not line.lstrip("#").strip():
+            break  # the first paragraph of the header
         words += line.lstrip("#").split()
-    text = " ".join(words)
-    return text.split(": ", 1)[0] if ": " in text[:80] else text[:80]
+    text, depth = "", 0
+    for ch in " ".join(words):  # drop (possibly nested) parentheses with their content
+        depth += ch == "("
+        if depth == 0:
+            text += ch
+        depth -= ch == ")" and depth > 0
+    text = " ".join(text.split())
+    for mark in ",:.;":
+        text = text.replace(f" {mark}", mark)
+    ends = [i for i in (text.find(": "), text.find(". ")) if i >= 0]
+    summary = text[: min(ends)] if ends else text.rstrip(".")
+    while len(summary) > SUMMARY_MAX_CHARS and ", " in summary:
+        summary = summary.rsplit(", ", 1)[0]
+    law = _committed(name, scenario_path(name).stat().st_mtime_ns).law
+    if law in _LAW_NAMES and law not in summary.lower():
+        summary += f"; {_LAW_NAMES[law]}"
+    return summary
 
 
 def load_scenario(

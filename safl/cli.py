@@ -214,8 +214,13 @@ def run_reproduce(args) -> int:
             f"{validation.MAX_DURATION_S:g} s; pass --force to run anyway"
         )
     result = reproduce(out, duration=args.duration, seeds=args.seeds, mode=args.mode)
-    print(result.table_markdown)
-    print(f"wrote {Path(out) / 'index.md'} (table2.csv, table2.md, runs.csv, Figs. 2-7)")
+    per_run = f"{args.duration if args.duration is not None else load_scenario('known-jacobian').duration_s:g} s"
+    print(f"Table II: {len(result.rows)} rows x {args.seeds} seed(s), {per_run} per run; the paper's orderings:")
+    print("\n".join(result.orderings))
+    print(
+        f"wrote {Path(out) / 'index.md'} (the table, these lines, Figs. 2-7 and the replays); "
+        f"table2.md, table2.csv, runs.csv in {Path(out)}"
+    )
     failed = [r for r in result.runs if r.status != "ok"]
     if failed:
         for r in failed:

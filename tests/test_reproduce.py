@@ -6,8 +6,10 @@ typed in here from the paper.
 """
 
 import csv
+import io
 import math
 import re
+from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
@@ -39,13 +41,16 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
+    """``safl reproduce --duration 2``: the output folder, the exit code and what it printed."""
     out = tmp_path_factory.mktemp("repro")
-    rc = cli_main(["reproduce", "--out", str(out), "--duration", "2", "--seeds", "1"])
-    return out, rc
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        rc = cli_main(["reproduce", "--out", str(out), "--duration", "2", "--seeds", "1"])
+    return out, rc, buf.getvalue()
 
 
 def test_reproduce_writes_every_output(short_run, capsys):
-    out, rc = short_run
+    out, rc, _ = short_run
     assert rc == 0
     for name in ["table2.csv", "table2.md", "runs.csv", "index.md"] + FIGURES:
         path = out / name
@@ -62,7 +67,7 @@ def test_reproduce_writes_every_output(short_run, capsys):
 def test_index_has_orderings_fig6_captions_and_replays(short_run):
     """The paper-ordering lines (12: 3 pairs x 2 figures x 2 cases), Fig. 6 captions stating the
     measured excitation, and one Meshcat replay per Jacobian case, linked."""
-    out, _ = short_run
+    out, _, _ = short_run
     index = (out / "index.md").read_text()
     orderings = [ln for ln in index.splitlines() if ln.startswith("- ") and "reproduced:" in ln]
     assert len(orderings) == 12 and all(" of 1 seeds" in ln for ln in orderings)
@@ -76,7 +81,7 @@ def test_index_has_orderings_fig6_captions_and_replays(short_run):
 
 
 def test_table_has_the_rows_columns_and_paper_values(short_run):
-    out, _ = short_run
+    out, _, _ = short_run
     with open(out / "table2.csv") as f:
         rows = list(csv.DictReader(f))
     assert {"row", "jacobian", "controller", "int_e2", "int_tau2", "paper_int_e2", "paper_int_tau2"} <= set(rows[0])
@@ -109,7 +114,7 @@ def test_table_has_the_rows_columns_and_paper_values(short_run):
 def test_table_reports_what_a_single_run_gives(short_run):
     """Row 1 against an independent simulate() of the same scenario and seed: the same
     numbers, bit for bit (the csv holds them as repr)."""
-    out, _ = short_run
+    out, _, _ = short_run
     with open(out / "table2.csv") as f:
         row1 = next(csv.DictReader(f))
     sc = load_scenario("known-jacobian")
@@ -147,7 +152,7 @@ def test_rows_of_committed_scenarios_are_what_simulate_gives(short_run):
     """Every row that runs a committed scenario with only its controller changed (gains K_r or
     alpha: ``safl simulate --scenario S --controller C``) reports that run's int_e2, int_tau2
     and e_final_norm, bit for bit (runs.csv holds them as repr)."""
-    out, _ = short_run
+    out, _, _ = short_run
     with open(out / "runs.csv") as f:
         runs = {int(r["row"]): r for r in csv.DictReader(f)}
     checked = 0
@@ -167,6 +172,40 @@ def test_rows_of_committed_scenarios_are_what_simulate_gives(short_run):
     sc = load_scenario("known-jacobian")
     sc.controller, sc.duration_s = "nn", 2.0
     assert simulate(sc).int_e2 != float(runs[2]["int_e2"])
+
+
+def test_reproduce_prints_the_orderings_and_where_the_files_are(short_run):
+    """The terminal gets the summary lines (one per paper comparison, as in index.md) and
+    where the files are; the table itself is in the files, not on the terminal."""
+    out, _, printed = short_run
+    lines = printed.strip().splitlines()
+    assert lines[0] == f"Table II: {len(ROWS)} rows x 1 seed(s), 2 s per run; the paper's orderings:"
+    index = (out / "index.md").read_text().splitlines()
+    orderings = [ln for ln in index if ln.startswith("- ") and "reproduced:" in ln]
+    assert len(orderings) == 12 and lines[1:-1] == orderings
+    assert lines[-1].startswith(f"wrote {out / 'index.md'} ") and str(out) in lines[-1]
+    # negative control: the table's header row is in table2.md, and not printed
+    header = next(ln for ln in (out / "table2.md").read_text().splitlines() if ln.startswith("| row |"))
+    assert header not in printed
+
+
+def test_effort_matched_rows_say_what_the_search_found(short_run):
+    """The note of rows 8 and 11 in table2.csv agrees with the effort-matching result of
+    runs.csv: 'within 2 % in k/N seeds' with k the seeds whose search matched, and the
+    'no s in [0.25, 4]' clause exactly when some seed did not match."""
+    out, _, _ = short_run
+    with open(out / "table2.csv") as f:
+        notes = {int(r["row"]): r["note"] for r in csv.DictReader(f)}
+    with open(out / "runs.csv") as f:
+        runs = list(csv.DictReader(f))
+    for row, afl_row in ((8, 1), (11, 4)):
+        matches = [r["match"] for r in runs if int(r["row"]) == row]
+        k = sum(m.startswith("matched at K") for m in matches)
+        note = notes[row]
+        assert f"effort-matched to row {afl_row}" in note and f"within 2 % in {k}/{len(matches)} seeds" in note
+        assert ("no s in [0.25, 4] reaches it" in note) == (k < len(matches)), (note, matches)
+        # negative control: the note typed in before claimed a match whatever the search found
+        assert note != f"beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row {afl_row}"
 
 
 def test_seed_statistics_are_mean_and_sample_std():

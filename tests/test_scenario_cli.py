@@ -231,6 +231,30 @@ def test_help_lists_scenarios_and_documents_flags(capsys):
     assert "100:120" in capsys.readouterr().out
 
 
+def test_help_summaries_are_whole_clauses(capsys):
+    """Each scenario's summary in ``safl --help`` is one whole clause of its header (balanced
+    parentheses, no dangling ':' or ',', at most SUMMARY_MAX_CHARS plus the law), the
+    summaries tell the scenarios apart, and each is printed on its scenario's line."""
+    from safl.models.scenario import SUMMARY_MAX_CHARS, describe_scenario
+
+    names = available_scenarios()
+    summaries = {n: describe_scenario(n) for n in names}
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    for name, text in summaries.items():
+        assert text.count("(") == text.count(")") == 0, (name, text)
+        assert text and text[-1] not in ":,;(" and "  " not in text, (name, text)
+        assert len(text.split("; ")[0]) <= SUMMARY_MAX_CHARS, (name, text)
+        assert re.search(rf"^  {re.escape(name)} +{re.escape(text)}$", top, re.M), name
+    assert len(set(summaries.values())) == len(names)
+    assert summaries["known-jacobian-discrete"] == "The known-Jacobian case with a discrete plant"
+    # negative control: the old rule (the header up to its first ': ', else its first 80
+    # characters) cut this header inside a parenthesis
+    header = " ".join(scenario_path("known-jacobian-discrete").read_text().split("\n")[0].lstrip("#").split())
+    old = header.split(": ", 1)[0]
+    assert old.count("(") != old.count(")")
+
+
 def test_version(capsys):
     import safl
 

@@ -156,3 +156,130 @@ def test_replay_loads_in_headless_browser(replay, tmp_path):
     blobs = re.findall(r"base64,([A-Za-z0-9+/=]+)", html)
     broken = html.replace(blobs[-1], "AAAA" + blobs[-1][4:], 1)
     assert _load_in_browser(broken, tmp_path)["errors"] != []
+
+
+def camera_of(cmds) -> tuple[np.ndarray, np.ndarray]:
+    """``(position, target)`` of the replay's camera in Drake's world frame (z up), from the
+    file's commands (Meshcat's three.js frame is y up: (x, y, z)_three = (x, z, -y)_drake)."""
+    (pos,) = [
+        c["value"]
+        for c in cmds
+        if c.get("type") == "set_property"
+        and c.get("path") == "/Cameras/default/rotated/<object>"
+        and c.get("property") == "position"
+    ]
+    (target,) = [c["value"] for c in cmds if c.get("type") == "set_target"]
+
+    def to_drake(v):
+        return np.array([v[0], -v[2], v[1]], float)
+
+    return to_drake(pos), to_drake(target)
+
+
+def _world_points(res) -> np.ndarray:
+    """Independently of the replay: every body origin of the arm at every logged step (the
+    simulated plant's forward kinematics) and the logged task positions, ``(3, N)`` [m]."""
+    from pydrake.multibody.tree import BodyIndex
+
+    plant, arm = res.closed_loop.plant, res.closed_loop.arm
+    ctx = plant.CreateDefaultContext()
+    pts = []
+    for q in res.q:
+        for k, j in enumerate(arm.joints):
+            j.set_angle(ctx, float(q[k]))
+        for i in range(1, plant.num_bodies()):
+            pts.append(plant.EvalBodyPoseInWorld(ctx, plant.get_body(BodyIndex(i))).translation())
+    x = np.zeros((len(res.x), 3))
+    x[:, list(arm.task_axes)] = res.x
+    return np.column_stack(pts + list(x))
+
+
+def _view_angles(points, position, target) -> np.ndarray:
+    """Angle [deg] of each point off the camera's line of sight."""
+    axis = (target - position) / np.linalg.norm(target - position)
+    d = points - position[:, None]
+    return np.degrees(np.arccos(np.clip(axis @ d / np.linalg.norm(d, axis=0), -1, 1)))
+
+
+def _angular_size(points, position) -> float:
+    """Largest angle [deg] between two of the points seen from the camera."""
+    d = points[:, :: max(1, points.shape[1] // 300)] - position[:, None]
+    d /= np.linalg.norm(d, axis=0)
+    return float(np.degrees(np.arccos(np.clip(d.T @ d, -1, 1)).max()))
+
+
+@pytest.mark.parametrize("name", ["known-jacobian", "redundant", "ur5-known-jacobian"])
+def test_replay_camera_frames_the_robot_and_its_path(name, tmp_path, caplog):
+    """The replay's camera looks at the robot: every body origin over the run and the path
+    lie inside Meshcat's 75 deg field of view (within 0.9 of its half-angle), and they span
+    more than half of it (the robot is not tiny); the planar arms are seen square to their
+    x-z plane. Writing the file starts no "Meshcat listening" log line. Negative control:
+    Meshcat's default camera (three.js position (0, 1, 3) at the origin) shows the planar
+    arm across less than a fifth of the field of view."""
+    import logging
+
+    caplog.set_level(logging.INFO, logger="drake")
+    s = load_scenario(name)
+    s.duration_s = 1.0
+    res = simulate(s, keep_diagram=True)
+    html = write_html_replay(res, tmp_path / "run.html").read_text()
+    assert not [r for r in caplog.records if "listening" in r.getMessage()]
+    position, target = camera_of(meshcat_commands(html))
+    points = _world_points(res)
+    angles = _view_angles(points, position, target)
+    assert angles.max() <= 0.9 * 37.5 and _angular_size(points, position) > 0.5 * 75.0
+    if name != "ur5-known-jacobian":  # planar: the line of sight is the y axis
+        np.testing.assert_allclose((target - position)[[0, 2]], 0.0, atol=1e-12)
+    else:
+        assert min(abs(target - position)) > 0.1  # an oblique view of the spatial arm
+    if name == "known-jacobian":
+        assert _angular_size(points, np.array([0.0, -3.0, 1.0])) < 75.0 / 5
+
+
+def test_writing_html_without_a_server_logs_no_listening_line(caplog):
+    """quiet_meshcat starts its server without the INFO line; negative control: a plain
+    Meshcat() logs it."""
+    import logging
+
+    from pydrake.geometry import Meshcat
+    from safl.analysis.visualize import quiet_meshcat
+
+    caplog.set_level(logging.INFO, logger="drake")
+    quiet_meshcat()
+    assert not [r for r in caplog.records if "listening" in r.getMessage()]
+    Meshcat()
+    assert [r for r in caplog.records if "listening" in r.getMessage()]
+
+
+def test_fig6_caption_fits_the_figure():
+    """A long Fig. 6 caption is wrapped to the figure's width: drawn at the PNG resolution,
+    its box lies inside the figure and below the axes. Negative control: the caption broken
+    every 120 characters (as before) runs past the right edge."""
+    import textwrap
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from safl.analysis import plots
+
+    caption = (
+        "Fig. 6 (uncertain-jacobian-pe, afl, seed 0): link-length estimates l_hat_k(t) (solid) against the "
+        "true lengths (dashed) over 60 s of a circle of radius 0.1 m about (0.55, 0.25) m at 1 rad/s, "
+        "Gamma_J = diag(10.0, 10.0). Measured excitation lambda_min(int W_J^T W_J dt) = 3.67 rad^2/s, "
+        "predicted contraction exponent min(Gamma_J) lambda_min / max(alpha) = 4.59; at the end l_hat = "
+        "(0.3017, 0.2523) m against (0.30, 0.25) m, link_length_error_final = 0.00925: the estimates converge."
+    )
+    t = np.linspace(0, 1, 5)
+    est = np.column_stack([0.5 - 0.2 * t, 0.5 - 0.25 * t])
+
+    def caption_box(fig):
+        fig.set_dpi(plots.DPI)
+        renderer = FigureCanvasAgg(fig).get_renderer()
+        fig.draw(renderer)
+        (text,) = fig.texts
+        return text.get_window_extent(renderer), min(ax.get_tightbbox(renderer).y0 for ax in fig.axes)
+
+    fig = plots.link_lengths_figure(t, est, np.array([0.3, 0.25]), "Fig. 6", caption=caption)
+    box, axes_bottom = caption_box(fig)
+    assert 0 <= box.x0 and box.x1 <= fig.bbox.x1 and 0 <= box.y0 and box.y1 <= axes_bottom
+    old = plots.link_lengths_figure(t, est, np.array([0.3, 0.25]), "Fig. 6", caption="x")
+    old.texts[0].set_text("\n".join(textwrap.wrap(caption, 120)))
+    assert caption_box(old)[0].x1 > old.bbox.x1
