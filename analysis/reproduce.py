@@ -233,11 +233,17 @@ def _match_note(spec: RowSpec, runs: list[RunRecord]) -> str:
     no scale of the bracket reached it)."""
     n_ok = sum(1 for r in runs if r.match.startswith("matched"))
     a, b = DEFAULT_BRACKET
-    if runs and n_ok == len(runs):
-        return f"{spec.note}: within {100 * EFFORT_RTOL:g} % in {n_ok}/{len(runs)} seeds"
+    tol, n = f"{100 * EFFORT_RTOL:g} %", len(runs)
+    if runs and n_ok == n:
+        return f"{spec.note}: within {tol} in {n_ok}/{n} seeds"
+    if n_ok == 0:
+        return (
+            f"{spec.note}: no s in [{a:g}, {b:g}] brings it within {tol} (0/{n} seeds; the closest s is shown, "
+            f"table 'Effort matching')"
+        )
     return (
-        f"{spec.note}: within {100 * EFFORT_RTOL:g} % in {n_ok}/{len(runs)} seeds; in the others no s in "
-        f"[{a:g}, {b:g}] reaches it and the closest s is shown (table 'Effort matching')"
+        f"{spec.note}: within {tol} in {n_ok}/{n} seeds; in the other {n - n_ok} no s in [{a:g}, {b:g}] "
+        f"reaches it (the closest s is shown, table 'Effort matching')"
     )
 
 

@@ -191,7 +191,7 @@ def test_reproduce_prints_the_orderings_and_where_the_files_are(short_run):
 
 def test_effort_matched_rows_say_what_the_search_found(short_run):
     """The note of rows 8 and 11 in table2.csv agrees with the effort-matching result of
-    runs.csv: 'within 2 % in k/N seeds' with k the seeds whose search matched, and the
+    runs.csv: 'k/N seeds' with k the seeds whose search matched, 'within 2 %', and the
     'no s in [0.25, 4]' clause exactly when some seed did not match."""
     out, _, _ = short_run
     with open(out / "table2.csv") as f:
@@ -202,8 +202,8 @@ def test_effort_matched_rows_say_what_the_search_found(short_run):
         matches = [r["match"] for r in runs if int(r["row"]) == row]
         k = sum(m.startswith("matched at K") for m in matches)
         note = notes[row]
-        assert f"effort-matched to row {afl_row}" in note and f"within 2 % in {k}/{len(matches)} seeds" in note
-        assert ("no s in [0.25, 4] reaches it" in note) == (k < len(matches)), (note, matches)
+        assert f"effort-matched to row {afl_row}" in note and f"{k}/{len(matches)} seeds" in note
+        assert "within 2 %" in note and ("no s in [0.25, 4]" in note) == (k < len(matches)), (note, matches)
         # negative control: the note typed in before claimed a match whatever the search found
         assert note != f"beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row {afl_row}"
 
