@@ -5,8 +5,9 @@ duration, one run of the frozen ``known-jacobian`` scenario (seed 0); printed pe
 
 - ``int tau2``: int ||tau||^2 dt integrated inside the diagram (the paper's figure);
 - ``int (tau-g)2``: int ||tau - g(q)||^2 dt integrated inside the diagram (the scenario
-  field ``effort_beyond_gravity``, as every ``safl reproduce`` run does), under the same
-  error control as the closed loop;
+  field ``effort_beyond_gravity``, as the second, metered run of every ``safl reproduce``
+  row does), under the same error control as the closed loop (so its steps, and its int e2,
+  differ slightly from a run without the meter);
 - ``(log)``: the same integral by the trapezoid rule over the logged integrator steps
   (:func:`safl.systems.effort.effort_beyond_gravity_from_log`). It is *not* accurate enough:
   most of the effort beyond gravity is spent in the first second, where the steps are
