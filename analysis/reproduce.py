@@ -6,9 +6,17 @@ Jacobian: AFL, NN with ``K_b``, fixed-MF) on the frozen scenarios ``known-jacobi
 with its ``K`` effort-matched automatically to the AFL run of the same seed
 (:func:`safl.analysis.effort_matching.match_effort`), the PD-only baseline, and the
 computed-torque controller that knows the true model (the ideal reference). The scenarios
-are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed``,
-``effort_beyond_gravity: true`` (the ``int |tau - g(q)|^2`` column) and, with ``--duration``,
-``duration_s`` are set per run.
+are used as committed; only ``controller``, ``gains.K_r`` (NN rows), ``seed`` and, with
+``--duration``, ``duration_s`` are set per run, so every row's ``int_e2``, ``int_tau2`` and
+``e_final_norm`` are bit for bit what ``safl simulate`` prints for the same scenario, controller,
+gains, seed and duration.
+
+The ``int_tau_minus_g2`` column (``int |tau - g(q)|^2 dt``, the figure the effort-matched NN
+rows match) comes from a second run of the row with ``effort_beyond_gravity: true``: the
+meter's integrator state enters the simulator's error control and changes its steps (by
+6.5e-5 relative in row 1's int_e2 over 60 s), so it is kept out of the run whose figures the
+table shows. That second run is ``safl simulate`` with ``--config`` ``effort_beyond_gravity:
+true`` (the same ``int_tau_minus_g2``, bit for bit).
 
 Outputs in ``out_dir``:
 
@@ -30,13 +38,13 @@ import csv
 import math
 import sys
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 from safl.analysis import plots
-from safl.analysis.effort_matching import match_effort
+from safl.analysis.effort_matching import DEFAULT_BRACKET, EFFORT_RTOL, match_effort
 from safl.analysis.excitation import fig6_caption, link_length_estimates, true_link_lengths
 from safl.analysis.metrics import compute_metrics, task_error_series
 from safl.analysis.paper_orderings import paper_ordering_lines
@@ -113,7 +121,7 @@ ROWS: tuple[RowSpec, ...] = (
         "nn",
         "matched",
         "J^T e + K r + w_nn^T psi(chi), K effort-matched to row 1",
-        note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 1",
+        note="beyond the paper: K = s K_r effort-matched to row 1 on int_tau_minus_g2",
     ),
     RowSpec(9, "known", "pd", "K_r", "J^T e + K_r r", note="baseline: no adaptive term"),
     RowSpec(
@@ -130,7 +138,7 @@ ROWS: tuple[RowSpec, ...] = (
         "nn",
         "matched",
         "J_hat^T e + K r + w_nn^T psi(chi), K effort-matched to row 4",
-        note="beyond the paper: K = s K_r with int_tau_minus_g2 within 2 % of row 4",
+        note="beyond the paper: K = s K_r effort-matched to row 4 on int_tau_minus_g2",
     ),
     RowSpec(12, "uncertain", "pd", "K_r", "J_hat^T e + K_r r", note="baseline: no adaptive term"),
     RowSpec(
@@ -182,6 +190,8 @@ class ReproduceResult:
     rankings: list
     paths: dict = field(default_factory=dict)
     table_markdown: str = ""
+    #: one line per paper comparison: is the paper's ordering reproduced (as in ``index.md``)
+    orderings: list = field(default_factory=list)
 
 
 def _fmt(v: float, digits: int = 4) -> str:
@@ -209,11 +219,32 @@ def _gains_text(spec: RowSpec, K_r: Sequence[float], runs: list[RunRecord]) -> s
         if not scales:
             return "matched: no run"
         return (
-            f"matched (auto): s K_r, s in [{min(scales):.3g}, {max(scales):.3g}], {n_ok}/{len(runs)} seeds within 2 %"
+            f"matched (auto): s K_r, s in [{min(scales):.3g}, {max(scales):.3g}], {n_ok}/{len(runs)} seeds "
+            f"within {100 * EFFORT_RTOL:g} %"
         )
     if spec.gains == "alpha":
         return "K_p = alpha^2, K_v = 2 alpha (true model)"
     return f"K_r = diag{{{K_r[0]:g}, {K_r[1]:g}}}"
+
+
+def _match_note(spec: RowSpec, runs: list[RunRecord]) -> str:
+    """The note of an effort-matched row: what the search found, from its runs (``spec.note``
+    and whether each seed's int_tau_minus_g2 came within the tolerance of the AFL row's, or
+    no scale of the bracket reached it)."""
+    n_ok = sum(1 for r in runs if r.match.startswith("matched"))
+    a, b = DEFAULT_BRACKET
+    tol, n = f"{100 * EFFORT_RTOL:g} %", len(runs)
+    if runs and n_ok == n:
+        return f"{spec.note}: within {tol} in {n_ok}/{n} seeds"
+    if n_ok == 0:
+        return (
+            f"{spec.note}: no s in [{a:g}, {b:g}] brings it within {tol} (0/{n} seeds; the closest s is shown, "
+            f"table 'Effort matching')"
+        )
+    return (
+        f"{spec.note}: within {tol} in {n_ok}/{n} seeds; in the other {n - n_ok} no s in [{a:g}, {b:g}] "
+        f"reaches it (the closest s is shown, table 'Effort matching')"
+    )
 
 
 def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = "ideal"):
@@ -222,7 +253,6 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
         apply_sim_to_real(sc)
     sc.controller = spec.controller
     sc.seed = int(seed)
-    sc.effort_beyond_gravity = True  # the int |tau - g(q)|^2 column and the figure the NN rows match
     if duration is not None:
         sc.duration_s = float(duration)
     if spec.gains == "K_a":
@@ -234,11 +264,30 @@ def _scenario_for(spec: RowSpec, seed: int, duration: float | None, mode: str = 
     return sc
 
 
-def _record(spec: RowSpec, seed: int, res, K_r, wall: float) -> RunRecord:
+def _metered(sc):
+    """``sc`` with the effort-beyond-gravity meter on (``effort_beyond_gravity: true``): the
+    run that gives a row's ``int_tau_minus_g2`` (module docstring); ``sc`` is not modified."""
+    return replace(sc, effort_beyond_gravity=True)
+
+
+def _effort_beyond_gravity(sc) -> float:
+    """``int |tau - g(q)|^2 dt`` [N^2 m^2 s] of ``sc``'s metered run (NaN if it stopped)."""
+    try:
+        value = simulate(_metered(sc)).int_tau_minus_g2
+    except SimulationDivergedError:
+        return math.nan
+    return math.nan if value is None else float(value)
+
+
+def _record(spec: RowSpec, seed: int, res, K_r, wall: float, effort: float | None = None) -> RunRecord:
     """The record of a finished run; its figures are those of :func:`compute_metrics` (the
-    same numbers ``safl simulate`` prints for the same run)."""
+    same numbers ``safl simulate`` prints for the same run). ``effort``: the row's
+    ``int_tau_minus_g2`` from its metered run (:func:`_effort_beyond_gravity`), put into the
+    record and its metrics."""
     m = compute_metrics(res)
     peak = m["max_e_norm_after_10s"]
+    if effort is not None:
+        m["int_tau_minus_g2"] = None if not math.isfinite(effort) else float(effort)
     effort = m["int_tau_minus_g2"]
     return RunRecord(
         row=spec.row,
@@ -293,7 +342,7 @@ def run_rows(
             res = None
             if spec.gains == "matched":
                 target_rec = by_key.get((AFL_ROW[spec.jacobian], seed))
-                metric = "int_tau_minus_g2" if sc.effort_beyond_gravity else "int_tau2"
+                metric = "int_tau_minus_g2"
                 target = None if target_rec is None else getattr(target_rec, metric)
                 if target is None or not math.isfinite(target):
                     rec = _failed(spec, seed, sc.gains.K_r, 0.0, RuntimeError("no AFL run to match"))
@@ -303,20 +352,25 @@ def run_rows(
                         val = "diverged" if ev.value is None else f"{metric} = {ev.value:.6g}"
                         log(f"{prefix}   effort search: K = {ev.scale:.4g} K_r -> {val}")
 
-                    m = match_effort(sc, target, progress=prog, metric=metric)
-                    wall = _time.perf_counter() - t0
+                    # the search runs metered; the row's own figures come from the plain run at the found K
+                    m = match_effort(_metered(sc), target, progress=prog, metric=metric)
                     if m.result is not None:
-                        res = m.result
-                        rec = _record(spec, seed, res, m.K_r, wall)
+                        sc.gains.K_r = [float(k) for k in m.K_r]
+                        try:
+                            res = simulate(sc)
+                            rec = _record(spec, seed, res, m.K_r, _time.perf_counter() - t0, effort=m.value)
+                        except SimulationDivergedError as err:
+                            rec = _failed(spec, seed, m.K_r, _time.perf_counter() - t0, err)
                     else:
-                        rec = _failed(spec, seed, m.K_r, wall, RuntimeError(m.message))
+                        rec = _failed(spec, seed, m.K_r, _time.perf_counter() - t0, RuntimeError(m.message))
                     rec.match = m.message
                     rec.match_scale = float(m.scale)
                     rec.match_range = tuple(float(v) for v in m.achieved_range)
             else:
                 try:
                     res = simulate(sc, keep_diagram=seed == seeds[0] and spec.row in REPLAY_ROWS.values())
-                    rec = _record(spec, seed, res, sc.gains.K_r, _time.perf_counter() - t0)
+                    effort = _effort_beyond_gravity(sc)
+                    rec = _record(spec, seed, res, sc.gains.K_r, _time.perf_counter() - t0, effort=effort)
                 except SimulationDivergedError as err:
                     rec = _failed(spec, seed, sc.gains.K_r, _time.perf_counter() - t0, err)
             records.append(rec)
@@ -365,7 +419,7 @@ def summarize(records: list[RunRecord], rows: Sequence[RowSpec] = ROWS) -> list[
                 "paper_int_tau2": spec.paper_int_tau2,
                 "n_seeds": len(runs),
                 "n_ok": n_ok,
-                "note": spec.note,
+                "note": _match_note(spec, runs) if spec.gains == "matched" else spec.note,
                 "max_e_after_10s": _mean_std([r.max_e_after_10s for r in runs])[0],
             }
         )
@@ -560,7 +614,8 @@ def table_markdown(
         "",
         "Gains: rows with `K_r` use the scenario's K_r = diag{50, 20}; rows 2 and 5 use the paper's "
         "K_a and K_b as given; rows 8 and 11 scale K_r by s found per seed by "
-        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket [0.25, 4], 2 %); "
+        "`safl.analysis.effort_matching.match_effort` on int_tau_minus_g2 (bracket "
+        f"[{DEFAULT_BRACKET[0]:g}, {DEFAULT_BRACKET[1]:g}], {100 * EFFORT_RTOL:g} %); "
         "row 13 uses its own "
         "task-space PD gains on the true model. The uncertain-Jacobian case has no separate "
         "computed-torque row: that controller uses the true kinematics, so its row would be identical.",
@@ -571,14 +626,8 @@ def table_markdown(
 
 def _fig6(res, title: str, path: Path) -> Path:
     """Fig. 6 of ``res`` with its caption (the measured excitation and outcome) under the axes."""
-    import textwrap
-
     fig = plots.link_lengths_figure(
-        res.t,
-        link_length_estimates(res),
-        true_link_lengths(res),
-        title,
-        caption="\n".join(textwrap.wrap(fig6_caption(res), 120)),
+        res.t, link_length_estimates(res), true_link_lengths(res), title, caption=fig6_caption(res)
     )
     return plots.save(fig, path)
 
@@ -760,7 +809,14 @@ def reproduce(
         f"mode {mode}; {len(records)} simulations, {_time.perf_counter() - t0:.0f} s wall. Scenarios "
         f"`known-jacobian` and `uncertain-jacobian` as committed (`safl show-config`)."
     )
-    paths["index"] = write_index(out, table_md, figs, header, paper_ordering_lines(records, rows), captions, replay_md)
+    orderings = paper_ordering_lines(records, rows)
+    paths["index"] = write_index(out, table_md, figs, header, orderings, captions, replay_md)
     return ReproduceResult(
-        rows=tuple(rows), runs=records, summary=summary, rankings=ranks, paths=paths, table_markdown=table_md
+        rows=tuple(rows),
+        runs=records,
+        summary=summary,
+        rankings=ranks,
+        paths=paths,
+        table_markdown=table_md,
+        orderings=orderings,
     )

@@ -20,9 +20,22 @@ import time
 import warnings
 from pathlib import Path
 
-from safl.jsonio import dumps
-from safl.models import validation
-from safl.models.scenario import available_scenarios, describe_scenario, dump_scenario, load_scenario, validate_scenario
+from safl import interrupts
+
+# Ctrl-C while the imports below load pydrake is latched, not raised inside an extension
+# module's initialization (an ImportError, or lost): main() honours it (safl.interrupts)
+interrupts.install(defer=True)
+from safl.jsonio import dumps  # noqa: E402
+from safl.models import validation  # noqa: E402
+from safl.models.scenario import (  # noqa: E402
+    available_scenarios,
+    describe_scenario,
+    dump_scenario,
+    load_scenario,
+    validate_scenario,
+)
+
+interrupts.arm(raise_pending=False)  # raising again (a latched one stays pending for main())
 
 #: exit codes: success, a run stopped by a guard or a failed check, bad input, Ctrl-C
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -164,6 +177,7 @@ def run_simulate(args) -> int:
             print(file=sys.stderr)
         raise _Stopped(EXIT_FAILED, f"safl: run stopped: {_guard_line(err)}; nothing written") from None
     except KeyboardInterrupt:  # outside the integration (building, writing): nothing to keep
+        interrupts.clear()
         raise _Stopped(EXIT_INTERRUPTED, "safl: interrupted; nothing written") from None
     if not args.json:
         print(file=sys.stderr)
@@ -201,8 +215,13 @@ def run_reproduce(args) -> int:
             f"{validation.MAX_DURATION_S:g} s; pass --force to run anyway"
         )
     result = reproduce(out, duration=args.duration, seeds=args.seeds, mode=args.mode)
-    print(result.table_markdown)
-    print(f"wrote {Path(out) / 'index.md'} (table2.csv, table2.md, runs.csv, Figs. 2-7)")
+    per_run = f"{args.duration if args.duration is not None else load_scenario('known-jacobian').duration_s:g} s"
+    print(f"Table II: {len(result.rows)} rows x {args.seeds} seed(s), {per_run} per run; the paper's orderings:")
+    print("\n".join(result.orderings))
+    print(
+        f"wrote {Path(out) / 'index.md'} (the table, these lines, Figs. 2-7 and the replays); "
+        f"table2.md, table2.csv, runs.csv in {Path(out)}"
+    )
     failed = [r for r in result.runs if r.status != "ok"]
     if failed:
         for r in failed:
@@ -567,12 +586,23 @@ def _warning_line(message, category, filename, lineno, line=None) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Runs ``safl ARGV``; returns the exit code (0 done, 1 stopped by a guard or failed,
     2 bad input, 130 interrupted). Every error is one line on stderr."""
+    # Ctrl-C from here to the start of the work (importing pydrake, numba) is latched and
+    # honoured by arm() in one line; from then on it raises at once, and one that a callback
+    # swallows (numba loading a kernel) stops a simulation after its next step (safl.interrupts)
+    interrupts.install(defer=True)
     try:
         parser = make_parser()
         args = parser.parse_args(argv)
+        from safl.analysis.simulation import SimulationDivergedError
+
+        interrupts.arm()
     except SystemExit as stop:  # --help, --version, or a usage error (already printed)
+        interrupts.arm(raise_pending=False)
         return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_BAD_INPUT
-    from safl.analysis.simulation import SimulationDivergedError
+    except KeyboardInterrupt:
+        interrupts.clear()
+        print("safl: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
     warnings.formatwarning = _warning_line
     try:
@@ -594,6 +624,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"safl: error: cannot write{name}: {err.strerror or _one_line(err)}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
+        interrupts.clear()
         print("safl: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 
