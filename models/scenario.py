@@ -86,7 +86,7 @@ def describe_scenario(name: str) -> str:
     summary = text[: min(ends)] if ends else text.rstrip(".")
     while len(summary) > SUMMARY_MAX_CHARS and ", " in summary:
         summary = summary.rsplit(", ", 1)[0]
-    law = _committed(name, scenario_path(name).stat().st_mtime_ns).law
+    law = _committed(name, scenario_path(name).stat().st_mtime_ns).law.name
     if law in _LAW_NAMES and law not in summary.lower():
         summary += f"; {_LAW_NAMES[law]}"
     return summary
