@@ -178,7 +178,8 @@ def mujoco_spec(plant: MultibodyPlant, arm, *, timestep: float = 1e-3, armature:
     for a in plant.GetJointActuatorIndices():
         jname = plant.get_joint_actuator(a).joint().name()
         act = spec.add_actuator(name=f"{jname}_motor", target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_motor()
+        if hasattr(act, "set_to_motor"):  # the spec's defaults are a motor already (older MuJoCo has no setter)
+            act.set_to_motor()
         act.gear = [1.0, 0, 0, 0, 0, 0]
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE

@@ -11,7 +11,8 @@ xArm7 and the Unitree Z1, loaded by :func:`safl.models.urdf_arm.load_arm` as shi
 - the gravity torques (``qfrc_bias`` at zero velocity; Drake's
   ``CalcGravityGeneralizedForces`` is the force *on* the system, ``-g``):
   ``|g_drake - g_mj| <= 1e-9 max(|g_drake|, 1 N m)``;
-- the task point (the ``task_point`` site against ``CalcPointsPositions``): ``|dx| <= 1e-9 m``.
+- the task point (the ``task_point`` site against ``CalcPointsPositions``): ``|dx| <= 1e-9 m``,
+  and the orientation of the end-effector frame: ``|R_WE,drake - R_WE,mj|_F <= 1e-9``.
 
 The joints are matched by name. The MuJoCo model is built from Drake's parsed plant, so this
 checks the translation (frames, axes, inertias, armature, gravity), not the URDF parser; as
@@ -61,7 +62,7 @@ def _drake_arm(name: str):
 
 
 def _compare(plant, arm, model, perm, rng, samples=SAMPLES):
-    """Worst ``(|dM|_F / |M|_F, |dg| / max(|g|, 1), |dx| [m])`` over ``samples`` configurations;
+    """Worst ``(|dM|_F / |M|_F, |dg| / max(|g|, 1), |dx| [m], |dR_WE|_F)`` over ``samples`` configurations;
     ``perm``: the Drake coordinate of each MuJoCo coordinate."""
     data = mujoco.MjData(model)
     site = model.site(TASK_SITE).id
@@ -74,13 +75,14 @@ def _compare(plant, arm, model, perm, rng, samples=SAMPLES):
     ctx = plant.CreateDefaultContext()
     E = arm.end_effector_frame
     p_EP = np.asarray(arm.p_EP, dtype=float).reshape(3, 1)
-    worst = np.zeros(3)
+    worst = np.zeros(4)
     for _ in range(samples):
         q = rng.uniform(lo, hi)
         plant.SetPositions(ctx, q)
         M = plant.CalcMassMatrix(ctx)[np.ix_(perm, perm)]
         g = -plant.CalcGravityGeneralizedForces(ctx)[perm]
         x = plant.CalcPointsPositions(ctx, E, p_EP, plant.world_frame())[:, 0]
+        R_WE = E.CalcRotationMatrixInWorld(ctx).matrix()
         data.qpos[:] = q[perm]
         data.qvel[:] = 0.0
         mujoco.mj_forward(model, data)
@@ -91,6 +93,7 @@ def _compare(plant, arm, model, perm, rng, samples=SAMPLES):
                 np.linalg.norm(M - Mmj) / np.linalg.norm(M),
                 np.linalg.norm(g - data.qfrc_bias) / max(np.linalg.norm(g), 1.0),
                 np.linalg.norm(x - data.site_xpos[site]),
+                np.linalg.norm(R_WE - data.site_xmat[site].reshape(3, 3)),
             ],
         )
     return worst
@@ -114,11 +117,15 @@ def test_mass_matrix_gravity_and_fk_agree_with_mujoco(name, rng):
     if name == "xarm7-geared":
         np.testing.assert_allclose(model.dof_armature, 1e-4 * 10.0**2, rtol=1e-15)
     np.testing.assert_array_equal(model.opt.gravity, plant.gravity_field().gravity_vector())
-    worst_M, worst_g, worst_x = _compare(plant, arm, model, perm, rng)
-    print(f"{name}: |dM|_F/|M|_F = {worst_M:.3g}, |dg|/max(|g|,1) = {worst_g:.3g}, |dx| = {worst_x:.3g} m")
+    worst_M, worst_g, worst_x, worst_R = _compare(plant, arm, model, perm, rng)
+    print(
+        f"{name}: |dM|_F/|M|_F = {worst_M:.3g}, |dg|/max(|g|,1) = {worst_g:.3g}, "
+        f"|dx| = {worst_x:.3g} m, |dR| = {worst_R:.3g}"
+    )
     assert worst_M <= RTOL, f"{name}: |dM|_F / |M|_F = {worst_M:.3g}"
     assert worst_g <= RTOL, f"{name}: |dg| / max(|g|, 1) = {worst_g:.3g}"
     assert worst_x <= FK_TOL, f"{name}: |dx| = {worst_x:.3g} m"
+    assert worst_R <= RTOL, f"{name}: |dR_WE|_F = {worst_R:.3g}"
 
 
 @pytest.mark.parametrize("name", ["2dof", "panda"])
@@ -126,7 +133,7 @@ def test_negative_controls_are_caught(name, rng):
     """Without the reflected rotor inertia, or with two joints swapped, the check fails."""
     plant, arm = _drake_arm(name)
     model, info = mujoco_model(plant, arm, armature=False)
-    worst_M, _, _ = _compare(plant, arm, model, info.drake_velocity_index, rng, samples=100)
+    worst_M, *_ = _compare(plant, arm, model, info.drake_velocity_index, rng, samples=100)
     print(f"{name} without armature: |dM|_F/|M|_F = {worst_M:.3g}")
     assert worst_M > 1e3 * RTOL
     model, info = mujoco_model(plant, arm)
@@ -163,7 +170,7 @@ def test_planar_arm_agrees_with_mujocos_own_urdf_importer(rng):
     assert names == ["joint1", "joint2", "joint3"]
     np.testing.assert_array_equal(model.dof_damping, [0.2, 0.2, 0.1])
     perm = np.array([plant.GetJointByName(n).velocity_start() for n in names])
-    worst_M, worst_g, worst_x = _compare(plant, arm, model, perm, rng, samples=SAMPLES)
+    worst_M, worst_g, worst_x, _ = _compare(plant, arm, model, perm, rng, samples=SAMPLES)
     print(f"3dof, MuJoCo's URDF importer: {worst_M:.3g} {worst_g:.3g} {worst_x:.3g}")
     assert worst_M <= RTOL and worst_g <= RTOL and worst_x <= FK_TOL, (worst_M, worst_g, worst_x)
 
