@@ -24,8 +24,6 @@ swapped, must violate the tolerance.
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
@@ -147,11 +145,11 @@ def test_negative_controls_are_caught(name, rng):
 def test_planar_arm_agrees_with_mujocos_own_urdf_importer(rng):
     """An independent path: MuJoCo parses the planar 3-DOF file itself (no Drake in between).
 
-    MuJoCo's importer ignores ``<transmission>`` (the armature is set here from the file's
-    ``rho G^2``) and the ``drake:`` elements, fuses static bodies unless told otherwise, and
-    reads the ``<dynamics damping=>``."""
+    MuJoCo's importer ignores ``<transmission>`` and its ``drake:`` elements (no actuators, no
+    armature: the armature is set here to the file's ``rho G^2``), fuses static bodies unless
+    told otherwise (``fusestatic="false"`` keeps the ``end_effector`` link for the site), and
+    reads ``<dynamics damping=>``."""
     text = model_path("3dof").read_text()
-    text = re.sub(r"<transmission.*?</transmission>", "", text, flags=re.S)
     text = text.replace(
         '<robot name="planar_3dof" xmlns:drake="http://drake.mit.edu">',
         '<robot name="planar_3dof" xmlns:drake="http://drake.mit.edu">'
