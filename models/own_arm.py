@@ -128,8 +128,11 @@ def resolve_robot(scenario) -> None:
         arm = load_arm(plant, r.urdf, r.end_effector_frame, p_EP=p_EP, task_axes=axes, variant=name)
         n = arm.num_joints
         rho = _inertia(r, n)
-        plant = MultibodyPlant(0.0)  # again, with the rotor inertia the run uses
-        arm = load_arm(plant, r.urdf, r.end_effector_frame, p_EP=p_EP, task_axes=axes, rotor_inertia=rho, variant=name)
+        for joint, value in zip(arm.joints, rho):  # the rotor inertia the run uses (gear ratio 1: reflected)
+            plant.GetJointActuatorByName(f"{joint.name()}_actuator", arm.model_instance).set_default_rotor_inertia(
+                float(value)
+            )
+        arm.rotor_inertia = rho
         plant.Finalize()
         if len(r.q0):
             if len(r.q0) != n:

@@ -59,12 +59,22 @@ def test_derived_fields_of_the_xarm7():
     assert s.gains.rules_per_input == [3, 3, 3] and s.gains.alpha == [8.0, 8.0, 8.0]
 
 
-def test_derived_K_r_against_pinocchio():
+@pytest.mark.parametrize("inertia", [None, 0.1])
+def test_derived_K_r_against_pinocchio(tmp_path, inertia):
     """K_r of the rule from M(q0) computed by Pinocchio on the same file (an independent
-    engine) and the file's damping: max(2, 20 M_ii / max M_jj), capped at
-    0.5 b coth(b T / 2 M_ii) with T = 1 ms."""
-    s = _scenario()
+    engine; its armature = the given reflected inertia) and the file's damping:
+    max(2, 20 M_ii / max M_jj), capped at 0.5 b coth(b T / 2 M_ii) with T = 1 ms."""
+    path = XARM7
+    if inertia is not None:
+        path = tmp_path / "inertia.yaml"
+        path.write_text(
+            XARM7.read_text().replace(
+                "  end_effector_frame: link7\n", f"  end_effector_frame: link7\n  reflected_inertia: [{inertia}]\n"
+            )
+        )
+    s = _scenario(path)
     model = pin.buildModelFromUrdf(str(resolve_urdf(s.robot.urdf)))
+    model.armature = np.full(7, inertia or 0.0)
     data = model.createData()
     M = pin.crba(model, data, np.asarray(s.robot.q0))
     Mii = np.diag(M)
@@ -72,7 +82,10 @@ def test_derived_K_r_against_pinocchio():
     K = np.maximum(2.0, 20.0 * Mii / Mii.max())
     cap = 0.5 * b / np.tanh(b * 1e-3 / (2 * Mii))
     np.testing.assert_allclose(s.gains.K_r, np.minimum(K, cap), rtol=1e-5)
-    assert s.gains.K_r[-1] < 2.0  # the light wrist is capped by the sampling bound, not floored
+    if inertia is None:
+        assert s.gains.K_r[-1] < 2.0  # the light wrist is capped by the sampling bound, not floored
+    else:
+        assert s.robot.reflected_inertia == [inertia] * 7 and s.gains.K_r[-1] > 2.0  # the inertia relaxes the cap
 
 
 def test_frozen_scenario_reloads_to_itself(tmp_path):
