@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput
+from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput, MatrixGain
 from safl.models.own_arm import resolve_robot
 from safl.models.robot import ArmModel, add_robot
 from safl.models.scenario import validate_scenario
@@ -31,11 +31,12 @@ from safl.systems.closed_loop import (
     make_sampled,
     with_measured_task_input,
 )
-from safl.systems.config import Scenario
+from safl.systems.config import Scenario, engine_step_s
 from safl.systems.controller import TaskSpaceController
 from safl.systems.effort import connect_effort_beyond_gravity
 from safl.systems.factory import ControllerOptions, make_task_space_controller
 from safl.systems.faults import PlantFaults, fault_structure
+from safl.systems.mujoco_plant import MujocoPlant
 from safl.systems.trajectories import make_trajectory
 
 from safl import interrupts
@@ -72,6 +73,10 @@ class ClosedLoop:
     #: the divergence guard inside the diagram (:class:`DivergenceGuard`), in a loop without
     #: continuous state (else ``None``: :func:`simulate` guards with the simulator's monitor)
     guard: "DivergenceGuard | None" = None
+    #: the :class:`~safl.systems.mujoco_plant.MujocoPlant` that moves the arm (``scenario.engine =
+    #: "mujoco"``; :attr:`plant` is then the controller's kinematic model only, not in the diagram),
+    #: else ``None`` (:attr:`plant` is simulated)
+    engine_plant: "MujocoPlant | None" = None
 
     def quadrature_values(self, root_context) -> tuple[float, float]:
         """``(int |e|^2 dt, int |tau|^2 dt)`` [m^2 s, N^2 m^2 s] up to the time of
@@ -119,7 +124,11 @@ def build_closed_loop(
     resolve_robot(scenario)  # a URDF robot (models/own_arm.py): its registry entry in this process
     validate_scenario(scenario)
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
+    mujoco = scenario.engine == "mujoco"
+    if mujoco:  # the controller's kinematic model and the source of the MuJoCo model, not simulated
+        plant, scene_graph = MultibodyPlant(engine_step_s(scenario)), None
+    else:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
     # a planar arm or a spatial arm (models/arms.py)
     arm = add_robot(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
@@ -148,13 +157,23 @@ def build_closed_loop(
         controller = with_measured_task_input(controller)
     # itself unless sim_to_real.period_s > 0; beside a discrete plant the sampled controller keeps the
     # running integrals (no continuous state left in the loop: the simulator steps event to event)
-    discrete_plant = scenario.robot.time_step > 0
+    discrete_plant = engine_step_s(scenario) > 0
     controller = make_sampled(controller, scenario.sim_to_real, quadrature=discrete_plant)
     own_quadrature = bool(getattr(controller, "has_quadrature", False))
     builder.AddSystem(controller)
     builder.AddNamedSystem("trajectory", trajectory)
     inserted = {}
-    if scenario.sim_to_real.any_sensor():
+    engine_plant = None
+    if mujoco:  # validate_scenario refused the sensors, the faults and the effort meter
+        engine_plant = builder.AddNamedSystem(
+            "mujoco_plant", MujocoPlant.from_plant(plant, arm, timestep=engine_step_s(scenario))
+        )
+        B = builder.AddNamedSystem("actuation_selector", MatrixGain(actuation_selector(plant, arm.joints)))
+        builder.Connect(engine_plant.get_output_port_state(), controller.get_input_port_estimated_state())
+        builder.Connect(trajectory.get_output_port_desired_trajectory(), controller.get_input_port_desired_trajectory())
+        builder.Connect(controller.get_output_port_actuation(), B.get_input_port())
+        builder.Connect(B.get_output_port(), engine_plant.get_input_port_actuation())
+    elif scenario.sim_to_real.any_sensor():
         inserted = connect_with_sensors(
             builder,
             plant,
@@ -184,7 +203,9 @@ def build_closed_loop(
         quad = builder.AddNamedSystem("quadrature", Integrator(2))  # [int |e|^2, int |tau|^2]
         builder.Connect(controller.get_output_port_squared_norms(), quad.get_input_port())
     loggers = {
-        "plant_state": log(plant.get_state_output_port()),
+        "plant_state": log(
+            plant.get_state_output_port() if engine_plant is None else engine_plant.get_output_port_state()
+        ),
         "tau": log(controller.get_output_port_actuation()),
         "e": log(controller.get_output_port_task_error()),
         "r": log(controller.get_output_port_r()),
@@ -213,7 +234,9 @@ def build_closed_loop(
         builder_hook(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return ClosedLoop(diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad, faults, guard)
+    return ClosedLoop(
+        diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad, faults, guard, engine_plant
+    )
 
 
 def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
@@ -530,11 +553,18 @@ def simulate(
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
-    pc = plant.GetMyMutableContextFromRoot(context)
     q0, v0 = initial_state(scenario, loop.arm)
+    if loop.engine_plant is None:
+        pc = plant.GetMyMutableContextFromRoot(context)
+    else:  # the Drake plant's own context orders the state; the MuJoCo system holds it
+        pc = plant.CreateDefaultContext()
     for k, j in enumerate(loop.arm.joints):
         j.set_angle(pc, q0[k])
         j.set_angular_rate(pc, v0[k])
+    if loop.engine_plant is not None:
+        loop.engine_plant.set_state(
+            loop.engine_plant.GetMyMutableContextFromRoot(context), plant.GetPositions(pc), plant.GetVelocities(pc)
+        )
     if reused and ctrl.num_estimates:
         ctrl.write_estimates(ctrl.GetMyMutableContextFromRoot(context), ctrl.estimates_for_seed(scenario.seed))
     if reused and loop.faults is not None:

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import yaml
 from safl.systems.config import (
+    ENGINES,
     LAW_CONFIGS,
     MAX_SEED,
     ConfigError,
@@ -46,6 +47,7 @@ from safl.systems.config import (
     check_int,
     check_real,
     check_vector,
+    engine_step_s,
     validate_afl_config,
     validate_faults,
     validate_sim_to_real,
@@ -518,6 +520,27 @@ def validate_scenario(s) -> None:
     validate_faults(s.faults, duration)
     law.validate(n, m, prefix="law.")  # the chosen law's own options
     _check_sizes(s, n, m)
+    _validate_engine(s)
+
+
+def _validate_engine(s) -> None:
+    """``engine``: one of :data:`~safl.systems.config.ENGINES`; ``"mujoco"`` needs the package
+    and refuses (for now) what its :class:`~safl.systems.mujoco_plant.MujocoPlant` does not
+    model: the faults, the sim-to-real sensors, the effort meter."""
+    check_choice("engine", s.engine, ENGINES)
+    if s.engine != "mujoco":
+        return
+    refused = "not supported with engine mujoco (yet); switch it off or use engine drake"
+    if s.faults.any():
+        _fail("faults", refused)
+    if s.sim_to_real.any_sensor() or s.sim_to_real.task_sensor:
+        _fail("sim_to_real", f"encoder, velocity_estimator, torque_saturation and task_sensor are {refused}")
+    if s.effort_beyond_gravity:
+        _fail("effort_beyond_gravity", refused)
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        _fail("engine", "mujoco needs the optional extra mujoco (pip install 'safl[mujoco]')")
 
 
 def _size(field: str, value, size: int, what: str, allow_empty: str = "") -> None:
@@ -601,8 +624,8 @@ def estimate_cost(s) -> dict:
     states = 2 * n + estimates + 2
     T = float(s.duration_s)
     steps = T / float(s.simulator.max_step_size)
-    if s.robot.time_step > 0:
-        steps = max(steps, T / s.robot.time_step)
+    if engine_step_s(s) > 0:
+        steps = max(steps, T / engine_step_s(s))
     if s.sim_to_real.period_s > 0:
         steps = max(steps, T / s.sim_to_real.period_s)
     if s.sim_to_real.task_sensor and not s.sim_to_real.task_sensor_continuous:

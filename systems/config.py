@@ -444,6 +444,21 @@ class Scenario:
     faults: FaultConfig = dc.field(default_factory=FaultConfig)  # plant-only mismatch
     effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)
     log_period_s: float = 0.0  # 0: log after every integrator step
+    engine: str = "drake"  # "drake" | "mujoco" (ENGINES)
+
+
+#: the physics engines of ``Scenario.engine``
+ENGINES = ("drake", "mujoco")
+#: MuJoCo's step [s] when ``robot.time_step`` is 0 (MuJoCo has no continuous mode)
+MUJOCO_DEFAULT_STEP_S = 1e-3
+
+
+def engine_step_s(s: Scenario) -> float:
+    """The plant's step [s]: ``robot.time_step``, except :data:`MUJOCO_DEFAULT_STEP_S` for
+    ``engine = "mujoco"`` with ``robot.time_step = 0`` (0 = a continuous Drake plant)."""
+    if s.engine == "mujoco" and s.robot.time_step == 0:
+        return MUJOCO_DEFAULT_STEP_S
+    return float(s.robot.time_step)
 
 
 # ---------------------------------------------------------------- validation (one definition per field)

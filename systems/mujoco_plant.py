@@ -1,0 +1,126 @@
+"""A Drake system that steps MuJoCo: the arm's dynamics from a second physics engine.
+
+:class:`MujocoPlant` is a discrete ``LeafSystem`` in the place of Drake's ``MultibodyPlant``
+in a closed loop (:func:`safl.analysis.simulation.build_closed_loop` with
+``scenario.engine = "mujoco"``): the controller, unchanged, keeps its kinematics from its own
+(finalized, not simulated) Drake plant, while the arm's motion comes from ``mujoco.mj_step``
+on the model :func:`safl.models.mujoco_model.mujoco_model` builds from that plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+
+class MujocoPlant(LeafSystem):
+    """The arm stepped by MuJoCo (integrator ``model.opt.integrator``, e.g. ``implicitfast``),
+    discrete at ``model.opt.timestep``.
+
+    Ports (the shapes of the Drake plant's ports it replaces):
+
+    - input ``actuation``: the joint torques [N m] (forces [N] on a slide) in Drake's actuator
+      order, shape ``(num_actuated_dofs,)`` (what the closed loop's actuation selector gives);
+    - output ``state``: ``[q; v]`` in Drake's coordinate order [rad, rad/s], shape
+      ``(num_multibody_states,)``.
+
+    The discrete state is ``[q; v]`` in Drake's order; every ``timestep`` a periodic discrete
+    update copies it into the ``MjData`` (``qpos``/``qvel`` in MuJoCo's joint order through
+    the :class:`~safl.models.mujoco_model.MujocoInfo` index maps), sets ``ctrl`` from the
+    input, calls ``mujoco.mj_step`` once and writes ``qpos``/``qvel`` back. The state output
+    is the state (no direct feedthrough), so the controller sees ``x[k]`` and its torque acts
+    over ``[t_k, t_k + h)``, as beside Drake's discrete plant.
+
+    Context caveat: the system owns one ``MjData``, but it is scratch only: everything that
+    persists is in the Drake context (``warmstart``/``qacc`` are not carried over; with no
+    contacts and no constraints ``mj_step`` does not need them), so copying in and out each
+    step makes every context (a cloned one, several simulators in turn) correct. Two threads
+    stepping the same system at once would share the scratch.
+
+    Args:
+        model: a ``mujoco.MjModel`` of the arm (from :func:`~safl.models.mujoco_model.mujoco_model`).
+        info: its :class:`~safl.models.mujoco_model.MujocoInfo`.
+        num_positions: the Drake plant's ``nq``; ``num_velocities``: its ``nv``
+            (``info``'s maps index into them).
+        num_actuated_dofs: size of the Drake plant's actuation input.
+        q0: the default positions in Drake's order [rad], shape ``(nq,)`` (default zeros);
+            the default velocities are zero.
+
+    Raises:
+        ValueError: sizes that do not match ``model`` (one line naming the argument).
+    """
+
+    def __init__(self, model, info, *, num_positions: int, num_velocities: int, num_actuated_dofs: int, q0=None):
+        import mujoco
+
+        LeafSystem.__init__(self)
+        self._mujoco = mujoco
+        self.model = model
+        self.info = info
+        self._data = mujoco.MjData(model)
+        self.nq, self.nv = int(num_positions), int(num_velocities)
+        if model.nq != len(info.drake_position_index) or model.nv != len(info.drake_velocity_index):
+            raise ValueError(f"info: maps {len(info.drake_position_index)} positions, the model has {model.nq}")
+        if model.nu != int(num_actuated_dofs):
+            raise ValueError(f"num_actuated_dofs: {num_actuated_dofs}, the model has {model.nu} actuators")
+        self._qi = np.asarray(info.drake_position_index, dtype=int)
+        self._vi = self.nq + np.asarray(info.drake_velocity_index, dtype=int)
+        self.timestep = float(model.opt.timestep)
+        x0 = np.zeros(self.nq + self.nv)
+        if q0 is not None:
+            q0 = np.asarray(q0, dtype=float)
+            if q0.shape != (self.nq,):
+                raise ValueError(f"q0: expected shape ({self.nq},), got {q0.shape}")
+            x0[: self.nq] = q0
+        self._x = self.DeclareDiscreteState(BasicVector(x0))
+        self._u = self.DeclareVectorInputPort("actuation", int(num_actuated_dofs))
+        self._y = self.DeclareStateOutputPort("state", self._x)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.timestep, 0.0, self._step)
+
+    @classmethod
+    def from_plant(cls, plant: MultibodyPlant, arm, *, timestep: float = 1e-3, q0=None) -> MujocoPlant:
+        """The MuJoCo system of the arm in the finalized Drake ``plant`` (``mujoco_model(plant,
+        arm, timestep=timestep)``); ``q0``: Drake-ordered default positions [rad] (default:
+        the plant's default positions)."""
+        from safl.models.mujoco_model import mujoco_model
+
+        model, info = mujoco_model(plant, arm, timestep=timestep)
+        if q0 is None:
+            q0 = plant.GetDefaultPositions()
+        return cls(
+            model,
+            info,
+            num_positions=plant.num_positions(),
+            num_velocities=plant.num_velocities(),
+            num_actuated_dofs=plant.num_actuated_dofs(),
+            q0=q0,
+        )
+
+    def get_input_port_actuation(self):
+        """Input: actuator efforts in Drake's actuator order [N m], ``(num_actuated_dofs,)``."""
+        return self._u
+
+    def get_output_port_state(self):
+        """Output: ``[q; v]`` in Drake's order [rad, rad/s], ``(nq + nv,)``."""
+        return self._y
+
+    def set_state(self, context, q, v) -> None:
+        """Writes Drake-ordered ``q`` [rad] ``(nq,)`` and ``v`` [rad/s] ``(nv,)`` into this system's ``context``."""
+        context.SetDiscreteState(np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
+
+    def _step(self, context, discrete_state):
+        x = context.get_discrete_state_vector().get_value()
+        d = self._data
+        d.qpos[:] = x[self._qi]
+        d.qvel[:] = x[self._vi]
+        d.ctrl[:] = self._u.Eval(context)
+        d.time = context.get_time()
+        self._mujoco.mj_step(self.model, d)
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise RuntimeError(f"MujocoPlant: non-finite state after the step at t = {context.get_time():.6g} s")
+        x_next = x.copy()
+        x_next[self._qi] = d.qpos
+        x_next[self._vi] = d.qvel
+        discrete_state.set_value(x_next)
+        return EventStatus.Succeeded()
