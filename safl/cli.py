@@ -34,6 +34,7 @@ from safl.models.scenario import (  # noqa: E402
     load_scenario,
     validate_scenario,
 )
+from safl.systems.config import ENGINES  # noqa: E402
 
 interrupts.arm(raise_pending=False)  # raising again (a latched one stays pending for main())
 
@@ -110,7 +111,13 @@ def _scenario_from_args(args):
         scenario.duration_s = args.duration
     if getattr(args, "seed", None) is not None:
         scenario.seed = args.seed
+    if getattr(args, "engine", None) is not None:
+        scenario.engine = args.engine
     validate_scenario(scenario)
+    if scenario.engine == "mujoco":  # the viewers draw the Drake plant's scene graph, absent then
+        for flag in ("meshcat", "html"):
+            if getattr(args, flag, None):
+                raise validation.ConfigError(f"--{flag}: not supported with engine mujoco (yet); use engine drake")
     validation.check_cost(scenario, force=getattr(args, "force", False))
     offset = validation.initial_offset(scenario)
     if offset > validation.START_OFFSET_WARN_M:
@@ -416,6 +423,13 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time [s], > 0")
     p.add_argument(
         "--seed", type=_integer("--seed", 0), metavar="N", help="seed of the random initial estimates (integer >= 0)"
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        metavar="NAME",
+        help=f"replace the scenario's physics engine: {', '.join(ENGINES)} (mujoco: mj_step, implicitfast, "
+        "at robot.time_step or 1 ms when that is 0)",
     )
     p.add_argument("--out", default="safl-out", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics (null = undefined)")
