@@ -38,6 +38,11 @@ class MujocoPlant(LeafSystem):
     step makes every context (a cloned one, several simulators in turn) correct. Two threads
     stepping the same system at once would share the scratch.
 
+    Failures: a non-finite actuation, or a step after which the state is not finite or
+    MuJoCo flagged a bad ``qpos``/``qvel``/``qacc`` (it would silently reset the data to
+    ``qpos0``), raise a one-line ``RuntimeError`` naming the time (in a closed loop,
+    :func:`~safl.analysis.simulation.simulate` reports it as a diverged run).
+
     Args:
         model: a ``mujoco.MjModel`` of the arm (from :func:`~safl.models.mujoco_model.mujoco_model`).
         info: its :class:`~safl.models.mujoco_model.MujocoInfo`.
@@ -59,6 +64,8 @@ class MujocoPlant(LeafSystem):
         self.model = model
         self.info = info
         self._data = mujoco.MjData(model)
+        W = mujoco.mjtWarning
+        self._bad = [int(W.mjWARN_BADQPOS), int(W.mjWARN_BADQVEL), int(W.mjWARN_BADQACC), int(W.mjWARN_BADCTRL)]
         self.nq, self.nv = int(num_positions), int(num_velocities)
         if model.nq != len(info.drake_position_index) or model.nv != len(info.drake_velocity_index):
             raise ValueError(f"info: maps {len(info.drake_position_index)} positions, the model has {model.nq}")
@@ -114,11 +121,18 @@ class MujocoPlant(LeafSystem):
         d = self._data
         d.qpos[:] = x[self._qi]
         d.qvel[:] = x[self._vi]
-        d.ctrl[:] = self._u.Eval(context)
-        d.time = context.get_time()
+        u = self._u.Eval(context)
+        t = context.get_time()
+        if not np.all(np.isfinite(u)):
+            raise RuntimeError(f"MujocoPlant: non-finite actuation at t = {t:.6g} s")
+        d.ctrl[:] = u
+        d.time = t
+        for w in self._bad:  # MuJoCo resets the data on a bad value (a warning, no error): count them
+            d.warning[w].number = 0
         self._mujoco.mj_step(self.model, d)
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise RuntimeError(f"MujocoPlant: non-finite state after the step at t = {context.get_time():.6g} s")
+        reset = any(d.warning[w].number for w in self._bad)
+        if reset or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise RuntimeError(f"MujocoPlant: non-finite state after the step at t = {t:.6g} s")
         x_next = x.copy()
         x_next[self._qi] = d.qpos
         x_next[self._vi] = d.qvel
