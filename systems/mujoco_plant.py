@@ -30,7 +30,11 @@ class MujocoPlant(LeafSystem):
     the :class:`~safl.models.mujoco_model.MujocoInfo` index maps), sets ``ctrl`` from the
     input, calls ``mujoco.mj_step`` once and writes ``qpos``/``qvel`` back. The state output
     is the state (no direct feedthrough), so the controller sees ``x[k]`` and its torque acts
-    over ``[t_k, t_k + h)``, as beside Drake's discrete plant.
+    over ``[t_k, t_k + h)``: the two discrete updates at ``t_k`` are simultaneous. (Drake's
+    discrete ``MultibodyPlant`` with its default ``use_sampled_output_ports`` instead applies
+    its step before the other systems' updates at ``t_k``, docs/drake-pitfalls.md; this system
+    does not reproduce that order, so a sampled controller, ``sim_to_real.period_s > 0``, is
+    refused with engine mujoco. Beside a continuous controller the two plants agree.)
 
     Context caveat: the system owns one ``MjData``, but it is scratch only: everything that
     persists is in the Drake context (``warmstart``/``qacc`` are not carried over; with no
@@ -51,12 +55,26 @@ class MujocoPlant(LeafSystem):
         num_actuated_dofs: size of the Drake plant's actuation input.
         q0: the default positions in Drake's order [rad], shape ``(nq,)`` (default zeros);
             the default velocities are zero.
+        effort_limits: per actuator (Drake's order) [N m], > 0, ``inf``: none (default: none);
+            the input is clipped to ``+-effort_limits`` before ``ctrl``, as Drake's discrete
+            plant clips its actuation (its continuous plant does not). :meth:`from_plant`
+            passes the actuators' ``effort_limit()``.
 
     Raises:
         ValueError: sizes that do not match ``model`` (one line naming the argument).
     """
 
-    def __init__(self, model, info, *, num_positions: int, num_velocities: int, num_actuated_dofs: int, q0=None):
+    def __init__(
+        self,
+        model,
+        info,
+        *,
+        num_positions: int,
+        num_velocities: int,
+        num_actuated_dofs: int,
+        q0=None,
+        effort_limits=None,
+    ):
         import mujoco
 
         LeafSystem.__init__(self)
@@ -71,6 +89,10 @@ class MujocoPlant(LeafSystem):
             raise ValueError(f"info: maps {len(info.drake_position_index)} positions, the model has {model.nq}")
         if model.nu != int(num_actuated_dofs):
             raise ValueError(f"num_actuated_dofs: {num_actuated_dofs}, the model has {model.nu} actuators")
+        lim = np.full(model.nu, np.inf) if effort_limits is None else np.asarray(effort_limits, dtype=float)
+        if lim.shape != (model.nu,) or not np.all(lim > 0):
+            raise ValueError(f"effort_limits: expected {model.nu} values > 0 (inf: none), got {lim}")
+        self._limit = lim
         self._qi = np.asarray(info.drake_position_index, dtype=int)
         self._vi = self.nq + np.asarray(info.drake_velocity_index, dtype=int)
         self.timestep = float(model.opt.timestep)
@@ -102,6 +124,7 @@ class MujocoPlant(LeafSystem):
             num_velocities=plant.num_velocities(),
             num_actuated_dofs=plant.num_actuated_dofs(),
             q0=q0,
+            effort_limits=[plant.get_joint_actuator(a).effort_limit() for a in plant.GetJointActuatorIndices()],
         )
 
     def get_input_port_actuation(self):
@@ -125,7 +148,7 @@ class MujocoPlant(LeafSystem):
         t = context.get_time()
         if not np.all(np.isfinite(u)):
             raise RuntimeError(f"MujocoPlant: non-finite actuation at t = {t:.6g} s")
-        d.ctrl[:] = u
+        d.ctrl[:] = np.clip(u, -self._limit, self._limit)
         d.time = t
         for w in self._bad:  # MuJoCo resets the data on a bad value (a warning, no error): count them
             d.warning[w].number = 0

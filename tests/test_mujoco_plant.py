@@ -21,7 +21,8 @@ arm and the UR5:
 is below 0.75 of PD-only's on MuJoCo (measured 1.50 mm vs 2.71 mm).
 
 (c) Bad input: an unknown engine is one line and exit 2 through the CLI; what the MuJoCo
-system does not model (faults, sensors, effort meter) is refused naming the field.
+system does not model (faults, sensors, effort meter, a sampled controller) is refused
+naming the field. The actuators' effort limits clip the input, as in Drake's discrete plant.
 """
 
 from __future__ import annotations
@@ -131,14 +132,38 @@ def test_ports_and_non_finite_state():
     sim = Simulator(b.Build())
     with pytest.raises(RuntimeError, match=r"non-finite actuation at t = 0 s"):
         sim.AdvanceTo(0.01)
-    # a finite torque whose acceleration overflows: MuJoCo flags it (and would reset the data)
+    # a finite torque whose acceleration overflows (no effort limits): MuJoCo flags it (and would reset the data)
+    model, info = mujoco_model(plant, arm)
     b = DiagramBuilder()
-    mp = b.AddSystem(MujocoPlant.from_plant(plant, arm))
+    mp = b.AddSystem(MujocoPlant(model, info, num_positions=2, num_velocities=2, num_actuated_dofs=2))
     src = b.AddSystem(ConstantVectorSource(np.full(plant.num_actuated_dofs(), 1e308)))
     b.Connect(src.get_output_port(), mp.get_input_port_actuation())
     sim = Simulator(b.Build())
     with pytest.raises(RuntimeError, match=r"non-finite state after the step at t = 0 s"):
         sim.AdvanceTo(0.01)
+
+
+def test_effort_limits_clip_the_actuation():
+    """As Drake's discrete plant does: 5 N m against a 1 N m limit moves the arm as 1 N m;
+    negative control: without the limit it moves differently."""
+    plant, arm = make_robot_plant("2dof")
+    model, info = mujoco_model(plant, arm)
+    sizes = dict(num_positions=2, num_velocities=2, num_actuated_dofs=2, q0=_q0(plant, arm))
+
+    def final(u, limits):
+        b = DiagramBuilder()
+        mp = b.AddSystem(MujocoPlant(model, info, effort_limits=limits, **sizes))
+        src = b.AddSystem(ConstantVectorSource(np.asarray(u, float)))
+        b.Connect(src.get_output_port(), mp.get_input_port_actuation())
+        sim = Simulator(b.Build())
+        sim.AdvanceTo(0.1)
+        return mp.get_output_port_state().Eval(mp.GetMyContextFromRoot(sim.get_context()))
+
+    clipped = final([5.0, -5.0], [1.0, 1.0])
+    assert np.abs(clipped - final([1.0, -1.0], None)).max() <= 1e-12
+    assert np.abs(clipped - final([5.0, -5.0], None)).max() > 1e-3
+    with pytest.raises(ValueError, match=r"^effort_limits: expected 2 values > 0"):
+        MujocoPlant(model, info, effort_limits=[1.0, 0.0], **sizes)
 
 
 def _rms_late(res, t0: float = 3.0) -> float:
@@ -178,6 +203,7 @@ def test_bad_engine_is_one_line_exit_2(tmp_path, capsys):
         ("faults", lambda s: setattr(s.faults, "payload_kg", 0.5)),
         ("sim_to_real", lambda s: setattr(s.sim_to_real, "encoder", True)),
         ("effort_beyond_gravity", lambda s: setattr(s, "effort_beyond_gravity", True)),
+        ("sim_to_real.period_s", lambda s: setattr(s.sim_to_real, "period_s", 0.001)),
     ],
 )
 def test_mujoco_refuses_what_it_does_not_model(field, change):
