@@ -112,6 +112,13 @@ def build_closed_loop(
     ``Build()`` (e.g. to add a Meshcat visualizer, :mod:`safl.analysis.visualize`).
     ``log_period_s``: the loggers record every integrator step (``None``, default) or
     every ``log_period_s`` seconds (see :func:`simulate`).
+
+    With ``scenario.engine = "mujoco"`` the arm is moved by a
+    :class:`~safl.systems.mujoco_plant.MujocoPlant` (``ClosedLoop.engine_plant``) at
+    :func:`~safl.systems.config.engine_step_s`: the Drake plant is still built and
+    finalized (the controller's kinematic model and the source of the MuJoCo model) but not
+    added to the diagram, so nothing integrates it; ``plant_state`` logs the MuJoCo state and
+    ``builder_hook`` receives ``scene_graph = None``.
     """
     if log_period_s is not None and not (math.isfinite(log_period_s) and log_period_s > 0):
         raise ValueError(f"log_period_s: must be a finite value > 0 s (or None: every step), got {log_period_s}")
