@@ -27,11 +27,10 @@ import scipy.linalg
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, PassThrough
-from safl.analysis.simulation import simulate
+from safl.analysis.simulation import scenario_controller, simulate
 from safl.models.robot import add_planar_arm
 from safl.systems.closed_loop import connect_task_space_controller
 from safl.systems.config import Scenario
-from safl.systems.factory import ControllerOptions, make_task_space_controller
 from safl.systems.trajectories import make_trajectory
 
 
@@ -65,21 +64,7 @@ def linearization_diagram(scenario: Scenario):
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     arm = add_planar_arm(plant, scenario.robot.variant)
     plant.Finalize()
-    options = ControllerOptions(reference_trajectory=make_trajectory(scenario.trajectory))  # law options: scenario.law
-    ctrl = builder.AddSystem(
-        make_task_space_controller(
-            plant,
-            arm.joints,
-            arm.end_effector_frame,
-            p_EP=arm.p_EP,
-            task_axes=arm.task_axes,
-            law=scenario.law,
-            controller=scenario.controller,
-            config=scenario.gains,
-            seed=scenario.seed,
-            options=options,
-        )
-    )
+    ctrl = builder.AddSystem(scenario_controller(plant, arm, scenario, make_trajectory(scenario.trajectory)))
     desired = builder.AddSystem(PassThrough(ctrl.get_input_port_desired_trajectory().size()))
     builder.ExportInput(desired.get_input_port(), "desired_trajectory")
     connect_task_space_controller(builder, plant, ctrl, desired.get_output_port(), arm.joints)

@@ -145,19 +145,7 @@ def build_closed_loop(
     q0, _ = initial_state(scenario, arm)
     trajectory = make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
     if controller_factory is None:
-        options = ControllerOptions(reference_trajectory=trajectory)  # the law's own options: scenario.law
-        controller = make_task_space_controller(
-            plant,
-            arm.joints,
-            arm.end_effector_frame,
-            p_EP=arm.p_EP,
-            task_axes=arm.task_axes,
-            law=scenario.law,
-            controller=scenario.controller,
-            config=scenario.gains,
-            seed=scenario.seed,
-            options=options,
-        )
+        controller = scenario_controller(plant, arm, scenario, trajectory)
     else:
         controller = controller_factory(plant, arm, scenario)
     if scenario.sim_to_real.task_sensor:  # x, xdot from the external sensor (declares the input port)
@@ -243,6 +231,24 @@ def build_closed_loop(
     diagram.set_name(scenario.name)
     return ClosedLoop(
         diagram, plant, arm, controller, trajectory, quad, loggers, inserted, effort_quad, faults, guard, engine_plant
+    )
+
+
+def scenario_controller(plant: MultibodyPlant, arm, scenario: Scenario, reference_trajectory=None):
+    """The controller ``scenario`` names for ``arm`` in ``plant`` (its law with the law's own
+    options, its compensator, gains and seed); ``reference_trajectory`` places the MFs of
+    ``afl-fixed-fair``."""
+    return make_task_space_controller(
+        plant,
+        arm.joints,
+        arm.end_effector_frame,
+        p_EP=arm.p_EP,
+        task_axes=arm.task_axes,
+        law=scenario.law,
+        controller=scenario.controller,
+        config=scenario.gains,
+        seed=scenario.seed,
+        options=ControllerOptions(reference_trajectory=reference_trajectory),
     )
 
 

@@ -104,20 +104,9 @@ def test_negative_control_flipped_sign_of_43(uncertain_run):
     """The controller integrates Phi_hat_dot = +Gamma_J W_J^T e; the analysis assumes (43)."""
 
     def flipped(plant, arm, scenario):
-        from safl.systems.factory import ControllerOptions, make_task_space_controller
+        from safl.analysis.simulation import scenario_controller
 
-        ctrl = make_task_space_controller(
-            plant,
-            arm.joints,
-            arm.end_effector_frame,
-            p_EP=arm.p_EP,
-            task_axes=arm.task_axes,
-            law=scenario.law,
-            controller=scenario.controller,
-            config=scenario.gains,
-            seed=scenario.seed,
-            options=ControllerOptions(),
-        )
+        ctrl = scenario_controller(plant, arm, scenario)
         raw = ctrl.law.raw_update  # the sign of (43) flipped (Gamma_J itself is a context parameter)
         ctrl.law.raw_update = lambda W_J, e, Gamma_J=None: -raw(W_J, e, Gamma_J)
         return ctrl

@@ -10,7 +10,7 @@ import dataclasses as dc
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from safl.analysis.simulation import build_closed_loop, initial_state
+from safl.analysis.simulation import build_closed_loop, initial_state, scenario_controller
 from safl.models.robot import make_planar_arm_plant, make_robot_plant
 from safl.models.scenario import load_scenario
 from safl.systems import factory, plans
@@ -332,18 +332,7 @@ def _loop(compiled: bool):
     sc = load_scenario("redundant")
 
     def make(plant, arm, s):
-        c = factory.make_task_space_controller(
-            plant,
-            arm.joints,
-            arm.end_effector_frame,
-            p_EP=arm.p_EP,
-            task_axes=arm.task_axes,
-            law=s.law,
-            controller=s.controller,
-            config=s.gains,
-            seed=s.seed,
-            options=factory.ControllerOptions(),
-        )
+        c = scenario_controller(plant, arm, s)
         return _twin(c, compiled=compiled, sensor=False)
 
     return sc, build_closed_loop(sc, controller_factory=make)
