@@ -535,12 +535,6 @@ def _validate_engine(s) -> None:
         _fail("faults", refused)
     if s.sim_to_real.any_sensor() or s.sim_to_real.task_sensor:
         _fail("sim_to_real", f"encoder, velocity_estimator, torque_saturation and task_sensor are {refused}")
-    if s.sim_to_real.period_s > 0:
-        _fail(
-            "sim_to_real.period_s",
-            "a sampled controller (> 0) is not supported with engine mujoco (yet): its event order beside "
-            "the plant's step differs from Drake's discrete plant; set it to 0 or use engine drake",
-        )
     if s.effort_beyond_gravity:
         _fail("effort_beyond_gravity", refused)
     try:

@@ -13,6 +13,11 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+#: ``MujocoPlant(step_event=...)``: the kind of the periodic event that steps MuJoCo
+STEP_EVENTS = ("unrestricted", "discrete")
+
+_SUCCEEDED = EventStatus.Succeeded()
+
 
 class MujocoPlant(LeafSystem):
     """The arm stepped by MuJoCo (integrator ``model.opt.integrator``, e.g. ``implicitfast``),
@@ -25,16 +30,23 @@ class MujocoPlant(LeafSystem):
     - output ``state``: ``[q; v]`` in Drake's coordinate order [rad, rad/s], shape
       ``(num_multibody_states,)``.
 
-    The discrete state is ``[q; v]`` in Drake's order; every ``timestep`` a periodic discrete
-    update copies it into the ``MjData`` (``qpos``/``qvel`` in MuJoCo's joint order through
-    the :class:`~safl.models.mujoco_model.MujocoInfo` index maps), sets ``ctrl`` from the
-    input, calls ``mujoco.mj_step`` once and writes ``qpos``/``qvel`` back. The state output
-    is the state (no direct feedthrough), so the controller sees ``x[k]`` and its torque acts
-    over ``[t_k, t_k + h)``: the two discrete updates at ``t_k`` are simultaneous. (Drake's
-    discrete ``MultibodyPlant`` with its default ``use_sampled_output_ports`` instead applies
-    its step before the other systems' updates at ``t_k``, docs/drake-pitfalls.md; this system
-    does not reproduce that order, so a sampled controller, ``sim_to_real.period_s > 0``, is
-    refused with engine mujoco. Beside a continuous controller the two plants agree.)
+    The discrete state is ``[q; v]`` in Drake's order; every ``timestep`` a periodic update
+    copies it into the ``MjData`` (``qpos``/``qvel`` in MuJoCo's joint order through the
+    :class:`~safl.models.mujoco_model.MujocoInfo` index maps), sets ``ctrl`` from the input,
+    calls ``mujoco.mj_step`` once and writes ``qpos``/``qvel`` back. The state output is the
+    state (no direct feedthrough).
+
+    Event order (``step_event``, docs/drake-pitfalls.md). Drake's discrete ``MultibodyPlant``
+    (default ``use_sampled_output_ports``) steps in a periodic *unrestricted* update, and the
+    simulator applies the unrestricted updates at ``t_k`` before the discrete updates at
+    ``t_k``: a sampled controller's update at ``t_k`` reads the state after the plant's step.
+    ``step_event = "unrestricted"`` (default) declares the step the same way, so the two
+    plants have the same event order beside a sampled controller
+    (``sim_to_real.period_s > 0``): its torque computed at ``t_k`` from ``x[k+1]`` is applied
+    by the step at ``t_{k+1}``. ``"discrete"`` declares a periodic discrete update instead,
+    simultaneous with the controller's: the controller then reads ``x[k]`` and its torque acts
+    one sample later (kept for the comparison, ``tests/test_mujoco_sampled.py``). Beside a
+    continuous controller the two are the same.
 
     Context caveat: the system owns one ``MjData``, but it is scratch only: everything that
     persists is in the Drake context (``warmstart``/``qacc`` are not carried over; with no
@@ -59,6 +71,8 @@ class MujocoPlant(LeafSystem):
             the input is clipped to ``+-effort_limits`` before ``ctrl``, as Drake's discrete
             plant clips its actuation (its continuous plant does not). :meth:`from_plant`
             passes the actuators' ``effort_limit()``.
+        step_event: ``"unrestricted"`` (default: Drake's discrete-plant order) or
+            ``"discrete"`` (simultaneous with the other discrete updates; see above).
 
     Raises:
         ValueError: sizes that do not match ``model`` (one line naming the argument).
@@ -74,6 +88,7 @@ class MujocoPlant(LeafSystem):
         num_actuated_dofs: int,
         q0=None,
         effort_limits=None,
+        step_event: str = "unrestricted",
     ):
         import mujoco
 
@@ -105,13 +120,21 @@ class MujocoPlant(LeafSystem):
         self._x = self.DeclareDiscreteState(BasicVector(x0))
         self._u = self.DeclareVectorInputPort("actuation", int(num_actuated_dofs))
         self._y = self.DeclareStateOutputPort("state", self._x)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.timestep, 0.0, self._step)
+        if step_event not in STEP_EVENTS:
+            raise ValueError(f"step_event: expected one of {list(STEP_EVENTS)}, got {step_event!r}")
+        self.step_event = step_event
+        if step_event == "unrestricted":  # before the other systems' discrete updates at t_k
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self.timestep, 0.0, self._unrestricted_step)
+        else:  # simultaneous with them
+            self.DeclarePeriodicDiscreteUpdateEvent(self.timestep, 0.0, self._discrete_step)
 
     @classmethod
-    def from_plant(cls, plant: MultibodyPlant, arm, *, timestep: float = 1e-3, q0=None) -> MujocoPlant:
+    def from_plant(
+        cls, plant: MultibodyPlant, arm, *, timestep: float = 1e-3, q0=None, step_event: str = "unrestricted"
+    ) -> MujocoPlant:
         """The MuJoCo system of the arm in the finalized Drake ``plant`` (``mujoco_model(plant,
         arm, timestep=timestep)``); ``q0``: Drake-ordered default positions [rad] (default:
-        the plant's default positions)."""
+        the plant's default positions); ``step_event``: as for the constructor."""
         from safl.models.mujoco_model import mujoco_model
 
         model, info = mujoco_model(plant, arm, timestep=timestep)
@@ -125,6 +148,7 @@ class MujocoPlant(LeafSystem):
             num_actuated_dofs=plant.num_actuated_dofs(),
             q0=q0,
             effort_limits=[plant.get_joint_actuator(a).effort_limit() for a in plant.GetJointActuatorIndices()],
+            step_event=step_event,
         )
 
     def get_input_port_actuation(self):
@@ -139,7 +163,16 @@ class MujocoPlant(LeafSystem):
         """Writes Drake-ordered ``q`` [rad] ``(nq,)`` and ``v`` [rad/s] ``(nv,)`` into this system's ``context``."""
         context.SetDiscreteState(np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
 
-    def _step(self, context, discrete_state):
+    def _unrestricted_step(self, context, state):
+        state.get_mutable_discrete_state().get_mutable_vector(0).set_value(self._next_state(context))
+        return _SUCCEEDED
+
+    def _discrete_step(self, context, discrete_state):
+        discrete_state.set_value(self._next_state(context))
+        return _SUCCEEDED
+
+    def _next_state(self, context) -> np.ndarray:
+        """``[q; v]`` after one ``mj_step`` from the context's state and input (Drake's order)."""
         x = context.get_discrete_state_vector().get_value()
         d = self._data
         d.qpos[:] = x[self._qi]
@@ -159,5 +192,4 @@ class MujocoPlant(LeafSystem):
         x_next = x.copy()
         x_next[self._qi] = d.qpos
         x_next[self._vi] = d.qvel
-        discrete_state.set_value(x_next)
-        return EventStatus.Succeeded()
+        return x_next

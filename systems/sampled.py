@@ -33,8 +33,9 @@ per-step evaluation of ``squared_norms``; benchmarks/README.md). Each update at 
 adds the sample ``[t_k, t_k + T]``: ``T |e_k|^2`` with the error ``e_k`` the update
 samples (the one its torque is computed from) and ``T |tau_applied|^2`` with the torque
 held over that sample (exact for the zero-order hold). Beside a discrete
-``MultibodyPlant`` (default ``use_sampled_output_ports``) the plant's step at ``t_k`` is
-applied before this update, so ``e_k = x_d(t_k) - x(q_{k+1})``: the state after the step,
+``MultibodyPlant`` (default ``use_sampled_output_ports``) or a
+:class:`~safl.systems.mujoco_plant.MujocoPlant` the plant's step at ``t_k`` (an unrestricted
+update) is applied before this update, so ``e_k = x_d(t_k) - x(q_{k+1})``: the state after the step,
 the desired point of ``t_k`` (docs/drake-pitfalls.md). Before the update at ``t_k`` the state holds the
 integrals over ``[0, t_k]``; the simulator leaves the update at the final time to the next
 ``AdvanceTo``, so at the end of a run they are the integrals over the whole run. They are

@@ -21,8 +21,9 @@ arm and the UR5:
 is below 0.75 of PD-only's on MuJoCo (measured 1.50 mm vs 2.71 mm).
 
 (c) Bad input: an unknown engine is one line and exit 2 through the CLI; what the MuJoCo
-system does not model (faults, sensors, effort meter, a sampled controller) is refused
-naming the field. The actuators' effort limits clip the input, as in Drake's discrete plant.
+system does not model (faults, sensors, effort meter) is refused naming the field (a
+sampled controller is accepted: tests/test_mujoco_sampled.py). The actuators' effort limits
+clip the input, as in Drake's discrete plant.
 """
 
 from __future__ import annotations
@@ -203,7 +204,6 @@ def test_bad_engine_is_one_line_exit_2(tmp_path, capsys):
         ("faults", lambda s: setattr(s.faults, "payload_kg", 0.5)),
         ("sim_to_real", lambda s: setattr(s.sim_to_real, "encoder", True)),
         ("effort_beyond_gravity", lambda s: setattr(s, "effort_beyond_gravity", True)),
-        ("sim_to_real.period_s", lambda s: setattr(s.sim_to_real, "period_s", 0.001)),
     ],
 )
 def test_mujoco_refuses_what_it_does_not_model(field, change):
