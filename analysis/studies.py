@@ -12,6 +12,8 @@ as they finish and as a table to ``DIR/table.md``.
   all together.
 - :func:`robustness`: plant faults (payload, link masses, Coulomb friction, friction step)
   for each controller, with the growth over the nominal run.
+- :func:`engine_comparison`: every spatial scenario and the own-arm examples on Drake and on
+  MuJoCo with the same sampled controller (and Drake's continuous loop for reference).
 """
 
 from __future__ import annotations
@@ -24,12 +26,13 @@ from pathlib import Path
 
 from safl.analysis.montecarlo import run_metrics
 from safl.models.scenario import load_scenario
+from safl.systems.config import use_sampled_loop
 
 from safl.jsonio import dumps
 from safl.versions import drake_version
 
 #: ``safl study NAME``: the studies by name.
-STUDIES = ("stability", "sim-to-real", "robustness")
+STUDIES = ("stability", "sim-to-real", "robustness", "engines")
 
 
 def _sampled_simulator(s):
@@ -169,6 +172,123 @@ def robustness(
     return rows
 
 
+#: the own-arm examples of the engines study (``examples/own_arm/NAME.yaml`` of a source checkout)
+OWN_ARM_EXAMPLES = ("xarm7", "z1")
+#: the scenarios of the engines study: the committed spatial ones, then the own-arm examples
+ENGINE_SCENARIOS = ("panda-redundant", "ur5-known-jacobian", "ur5-redundant", "ur5-uncertain-jacobian") + tuple(
+    f"own-arm:{name}" for name in OWN_ARM_EXAMPLES
+)
+#: the loops of a row of the engines study
+ENGINE_LOOPS = ("drake continuous", "drake discrete", "mujoco")
+#: the figures compared side by side (table and ratios)
+ENGINE_FIGURES = ("max_e_norm_after_10s", "int_e2", "int_tau2", "realtime_factor")
+
+
+def _example_path(name: str) -> Path:
+    path = Path(__file__).resolve().parents[1] / "examples" / "own_arm" / f"{name}.yaml"
+    if not path.is_file():
+        raise ValueError(f"scenarios: own-arm example {name!r} not found at {path} (a source checkout is needed)")
+    return path
+
+
+def _engine_scenario(name: str, controller: str, loop: str, duration: float | None, period_s: float):
+    """The run of one cell: scenario ``name`` (committed, or ``own-arm:NAME`` as ``safl simulate
+    --config examples/own_arm/NAME.yaml`` loads it) with ``controller`` on ``loop``."""
+    if name.startswith("own-arm:"):
+        s = load_scenario("known-jacobian", overrides=_example_path(name.split(":", 1)[1]))
+    else:
+        s = load_scenario(name)
+    s.controller = controller
+    if duration is not None:
+        s.duration_s = duration
+    if loop != "drake continuous":
+        use_sampled_loop(s, period_s)
+        s.engine = "mujoco" if loop == "mujoco" else "drake"
+    return s
+
+
+def _has_continuous_loop(name: str) -> bool:
+    """The own-arm examples are discrete as written (a 1 ms plant, 1 kHz controller); the
+    xArm7 without rotor inertia is stiff as a continuous loop (~0.13x real time,
+    docs/own-arm.md), so they have no continuous reference row."""
+    return not name.startswith("own-arm:")
+
+
+def engine_comparison(
+    scenarios=ENGINE_SCENARIOS,
+    controllers=("afl", "pd", "computed-torque"),
+    duration: float | None = None,
+    period_s: float = 1e-3,
+    continuous_reference: bool = True,
+    log=None,
+) -> list[dict]:
+    """Each scenario and controller on each loop of :data:`ENGINE_LOOPS`.
+
+    ``"drake discrete"`` and ``"mujoco"`` are the same discrete loop on the two engines
+    (:func:`~safl.systems.config.use_sampled_loop` with ``period_s``: the plant stepped and the
+    controller sampled every ``period_s``, ``safl simulate --sampled``), so they differ by the
+    engine only; ``"drake continuous"`` is the scenario as committed (continuous plant and
+    controller), for reference (``continuous_reference``; not for the own-arm examples,
+    :func:`_has_continuous_loop`). ``duration``: ``None`` = each scenario's own.
+
+    A MuJoCo row also holds ``*_ratio`` = its figure / the Drake discrete row's, for
+    :data:`ENGINE_FIGURES`.
+    """
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    rows = []
+    for name in scenarios:
+        for ctrl in controllers:
+            by_loop = {}
+            for loop in ENGINE_LOOPS:
+                if loop == "drake continuous" and not (continuous_reference and _has_continuous_loop(name)):
+                    continue
+                s = _engine_scenario(name, ctrl, loop, duration, period_s)
+                m = run_metrics(s)
+                row = {"scenario": name, "controller": ctrl, "loop": loop, "duration_s": s.duration_s}
+                row.update((k, v) for k, v in m.items() if k not in row)
+                ref = by_loop.get("drake discrete")
+                if loop == "mujoco" and ref and m["bounded"] and ref["bounded"]:
+                    for fig in ENGINE_FIGURES:
+                        if m.get(fig) is not None and ref.get(fig):
+                            row[f"{fig}_ratio"] = m[fig] / ref[fig]
+                by_loop[loop] = row
+                rows.append(row)
+                log(dumps(row))
+    return rows
+
+
+def engines_markdown(rows: list[dict]) -> str:
+    """The engines study side by side: one line per scenario and controller, for each loop
+    the peak error after 10 s [mm], ``int_e2`` [m^2 s], ``int_tau2`` [N^2 m^2 s] and the
+    real-time factor, then MuJoCo / Drake discrete of each."""
+
+    def cell(v, scale=1.0):
+        return "" if v is None else f"{v * scale:.4g}"
+
+    head = ["scenario", "controller"]
+    for loop in ENGINE_LOOPS:
+        head += [f"{loop}: max e>10s [mm]", "int_e2", "int_tau2", "RTF"]
+    head += ["MuJoCo/Drake discrete: max e>10s", "int_e2", "int_tau2", "RTF"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["controller"]), {})[r["loop"]] = r
+    for (name, ctrl), by_loop in groups.items():
+        cells = [name, ctrl]
+        for loop in ENGINE_LOOPS:
+            r = by_loop.get(loop)
+            if r is None:
+                cells += ["", "", "", ""]
+            elif not r["bounded"]:
+                cells += [f"diverged: {r.get('error', '')}", "", "", ""]
+            else:
+                cells += [cell(r.get("max_e_norm_after_10s"), 1e3)] + [cell(r.get(f)) for f in ENGINE_FIGURES[1:]]
+        mj = by_loop.get("mujoco", {})
+        cells += [cell(mj.get(f"{f}_ratio")) for f in ENGINE_FIGURES]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def rows_markdown(rows: list[dict], key: str) -> str:
     """The rows of a study as a markdown table, one row per simulation (``key``: the
     column that names the setting)."""
@@ -208,11 +328,23 @@ def _num_rows(study: str, kwargs: dict) -> int:
             + len(kwargs.get("periods", default(sampling_stability, "periods")))
             * len(kwargs.get("delays", default(sampling_stability, "delays")))
         )
+    if study == "engines":
+        names = kwargs.get("scenarios", ENGINE_SCENARIOS)
+        loops = [1 + (kwargs.get("continuous_reference", True) and _has_continuous_loop(n)) for n in names]
+        return len(kwargs.get("controllers", default(engine_comparison, "controllers"))) * (len(names) + sum(loops))
     if study == "sim-to-real":
         effects = kwargs.get("effects") or SIM_TO_REAL_EFFECTS
         return len(kwargs.get("controllers", default(sim_to_real_effects, "controllers"))) * len(effects)
     cases = kwargs.get("cases") or ROBUSTNESS_CASES
     return len(kwargs.get("controllers", default(robustness, "controllers"))) * len(cases)
+
+
+def _versions(study: str) -> str:
+    if study != "engines":
+        return f"drake {drake_version()}"
+    import mujoco
+
+    return f"drake {drake_version()}, mujoco {mujoco.__version__}"
 
 
 def run_named_study(study: str, out: str | Path, **kwargs) -> tuple[list[dict], Path]:
@@ -244,8 +376,11 @@ def run_named_study(study: str, out: str | Path, **kwargs) -> tuple[list[dict], 
             rows, key = sampling_stability(log=log, **kwargs), "sampling"
         elif study == "sim-to-real":
             rows, key = sim_to_real_effects(log=log, **kwargs), "effects"
+        elif study == "engines":
+            rows, key = engine_comparison(log=log, **kwargs), None
         else:
             rows, key = robustness(log=log, **kwargs), "case"
     table = out / "table.md"
-    table.write_text(f"drake {drake_version()}, {study}, {kwargs}\n\n" + rows_markdown(rows, key) + "\n")
+    body = engines_markdown(rows) if study == "engines" else rows_markdown(rows, key)
+    table.write_text(f"{_versions(study)}, {study}, {kwargs}\n\n" + body + "\n")
     return rows, table

@@ -34,7 +34,7 @@ from safl.models.scenario import (  # noqa: E402
     load_scenario,
     validate_scenario,
 )
-from safl.systems.config import ENGINES  # noqa: E402
+from safl.systems.config import ENGINES, use_sampled_loop  # noqa: E402
 
 interrupts.arm(raise_pending=False)  # raising again (a latched one stays pending for main())
 
@@ -113,6 +113,8 @@ def _scenario_from_args(args):
         scenario.seed = args.seed
     if getattr(args, "engine", None) is not None:
         scenario.engine = args.engine
+    if getattr(args, "sampled", None) is not None:
+        use_sampled_loop(scenario, args.sampled)
     validate_scenario(scenario)
     if scenario.engine == "mujoco":  # the viewers draw the Drake plant's scene graph, absent then
         for flag in ("meshcat", "html"):
@@ -240,6 +242,18 @@ def run_reproduce(args) -> int:
     return EXIT_OK
 
 
+def _engine_scenarios(text: str) -> tuple:
+    """``--scenarios`` of the engines study: committed scenario names or ``own-arm:NAME``."""
+    from safl.analysis.studies import OWN_ARM_EXAMPLES
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    valid = set(available_scenarios()) | {f"own-arm:{n}" for n in OWN_ARM_EXAMPLES}
+    bad = [n for n in names if n not in valid]
+    if bad or not names:
+        raise validation.ConfigError(f"--scenarios: unknown {bad}; expected names of {sorted(valid)}")
+    return names
+
+
 def run_study_command(args) -> int:
     """``safl study NAME``: one named study (:mod:`safl.analysis.studies`)."""
     from safl.analysis.studies import run_named_study
@@ -259,6 +273,10 @@ def run_study_command(args) -> int:
         if bad:
             raise validation.ConfigError(f"--controllers: unknown {bad}; expected names of {sorted(CONTROLLERS)}")
         kw["controllers"] = names
+    if args.scenarios:
+        if args.name != "engines":
+            raise validation.ConfigError(f"--scenarios: only for the 'engines' study, not {args.name!r}")
+        kw["scenarios"] = _engine_scenarios(args.scenarios)
     if args.name != "stability" and (args.periods or args.delays):
         raise validation.ConfigError(f"--periods / --delays: only for the 'stability' study, not {args.name!r}")
     try:
@@ -431,6 +449,14 @@ def make_parser() -> argparse.ArgumentParser:
         help=f"replace the scenario's physics engine: {', '.join(ENGINES)} (mujoco: mj_step, implicitfast, "
         "at robot.time_step or 1 ms when that is 0)",
     )
+    p.add_argument(
+        "--sampled",
+        type=_number("--sampled"),
+        metavar="PERIOD",
+        help="run the discrete loop of a real arm: the plant stepped and the controller sampled every PERIOD "
+        "seconds (sets robot.time_step and sim_to_real.period_s, e.g. 1e-3); the same sampled controller and "
+        "event order on either --engine",
+    )
     p.add_argument("--out", default="safl-out", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics (null = undefined)")
     p.add_argument(
@@ -543,20 +569,28 @@ def make_parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
         description="Run one named study (analysis/studies.py): 'stability' sweeps the sampled controller's "
         "period and delay; 'sim-to-real' switches each sim-to-real effect on alone, then all; "
-        "'robustness' adds plant faults (payload, link masses, friction). Rows go to DIR/rows.jsonl "
+        "'robustness' adds plant faults (payload, link masses, friction); 'engines' runs every spatial "
+        "scenario and the own-arm examples on Drake's and MuJoCo's 1 ms plant with the same sampled "
+        "controller (and Drake's continuous loop for reference). Rows go to DIR/rows.jsonl "
         "as they finish, the table to DIR/table.md.",
     )
     p.add_argument(
         "name",
-        choices=["stability", "sim-to-real", "robustness"],
+        choices=["stability", "sim-to-real", "robustness", "engines"],
         metavar="STUDY",
-        help="stability, sim-to-real or robustness",
+        help="stability, sim-to-real, robustness or engines",
     )
     p.add_argument("--out", default="safl-study", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
     p.add_argument("--controllers", metavar="A,B", help=f"comma-separated, of: {', '.join(controllers)}")
     p.add_argument("--periods", metavar="T1,T2", help="stability: sampling periods [s], e.g. 1e-3,2e-3")
     p.add_argument("--delays", metavar="D1,D2", help="stability: delays [samples], 0 and/or 1")
+    p.add_argument(
+        "--scenarios",
+        metavar="A,B",
+        help="engines: comma-separated scenarios (committed names, or own-arm:xarm7 / own-arm:z1 for "
+        "examples/own_arm; default: all spatial scenarios and both examples)",
+    )
     p.set_defaults(func=run_study_command)
 
     lyap = ["known-jacobian", "uncertain-jacobian", "redundant"]

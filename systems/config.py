@@ -461,6 +461,22 @@ def engine_step_s(s: Scenario) -> float:
     return float(s.robot.time_step)
 
 
+def use_sampled_loop(s: Scenario, period_s: float) -> Scenario:
+    """Makes ``s`` the discrete loop of a real arm's controller, on either engine: the plant
+    stepped every ``period_s`` (``robot.time_step``: Drake's discrete plant, or MuJoCo's step)
+    and the sampled controller at the same period (``sim_to_real.period_s``; its delay and
+    adaptation scheme unchanged). Beside a discrete plant the sampled controller keeps the
+    running integrals, so the loop has no continuous state and the integrator settings do
+    not matter. With the same ``period_s`` the two engines then run the same controller with
+    the same event order (systems/mujoco_plant.py). ``safl simulate --sampled PERIOD``.
+    Returns ``s`` (changed in place)."""
+    if not (math.isfinite(period_s) and period_s > 0):
+        raise ConfigError(f"sampled period: must be a finite value > 0 s, got {period_s}")
+    s.robot.time_step = float(period_s)
+    s.sim_to_real.period_s = float(period_s)
+    return s
+
+
 # ---------------------------------------------------------------- validation (one definition per field)
 #: largest accepted seed (numpy's and Drake's generators take 32-bit seeds)
 MAX_SEED = 2**32 - 1

@@ -9,6 +9,8 @@ on the model :func:`safl.models.mujoco_model.mujoco_model` builds from that plan
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
@@ -17,6 +19,9 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 STEP_EVENTS = ("unrestricted", "discrete")
 
 _SUCCEEDED = EventStatus.Succeeded()
+#: MuJoCo's bound on a valid qpos / qvel / qacc entry (``mjMAXVAL``)
+_MAX_VALUE = 1e10
+_MAX_SQUARED = _MAX_VALUE**2  # the check bounds the norm |qpos| (slightly stricter than MuJoCo's per entry)
 
 
 class MujocoPlant(LeafSystem):
@@ -54,10 +59,14 @@ class MujocoPlant(LeafSystem):
     step makes every context (a cloned one, several simulators in turn) correct. Two threads
     stepping the same system at once would share the scratch.
 
-    Failures: a non-finite actuation, or a step after which the state is not finite or
-    MuJoCo flagged a bad ``qpos``/``qvel``/``qacc`` (it would silently reset the data to
-    ``qpos0``), raise a one-line ``RuntimeError`` naming the time (in a closed loop,
-    :func:`~safl.analysis.simulation.simulate` reports it as a diverged run).
+    Failures: a non-finite actuation or one whose norm exceeds MuJoCo's bound on a valid
+    value (``mjMAXVAL`` = 1e10; MuJoCo would zero it), or a step after which the state is not finite or its
+    norm (``|q|`` or ``|v|``) exceeds that bound, raise a one-line
+    ``RuntimeError`` naming the time (in a closed loop,
+    :func:`~safl.analysis.simulation.simulate` reports it as a diverged run). MuJoCo itself
+    would silently reset the data to ``qpos0`` on such a value (a warning, no error): the
+    constructor switches that off in ``model`` (``mjDSBL_AUTORESET``), so the bad value
+    reaches the check instead.
 
     Args:
         model: a ``mujoco.MjModel`` of the arm (from :func:`~safl.models.mujoco_model.mujoco_model`).
@@ -97,8 +106,7 @@ class MujocoPlant(LeafSystem):
         self.model = model
         self.info = info
         self._data = mujoco.MjData(model)
-        W = mujoco.mjtWarning
-        self._bad = [int(W.mjWARN_BADQPOS), int(W.mjWARN_BADQVEL), int(W.mjWARN_BADQACC), int(W.mjWARN_BADCTRL)]
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # a bad value: raised, not reset
         self.nq, self.nv = int(num_positions), int(num_velocities)
         if model.nq != len(info.drake_position_index) or model.nv != len(info.drake_velocity_index):
             raise ValueError(f"info: maps {len(info.drake_position_index)} positions, the model has {model.nq}")
@@ -108,8 +116,11 @@ class MujocoPlant(LeafSystem):
         if lim.shape != (model.nu,) or not np.all(lim > 0):
             raise ValueError(f"effort_limits: expected {model.nu} values > 0 (inf: none), got {lim}")
         self._limit = lim
-        self._qi = np.asarray(info.drake_position_index, dtype=int)
-        self._vi = self.nq + np.asarray(info.drake_velocity_index, dtype=int)
+        self._clip = bool(np.any(np.isfinite(lim)))
+        self._lower = -lim
+        self._qpos, self._qvel, self._ctrl = self._data.qpos, self._data.qvel, self._data.ctrl  # views into the data
+        self._qi = _slice_if_identity(np.asarray(info.drake_position_index, dtype=int), 0)
+        self._vi = _slice_if_identity(self.nq + np.asarray(info.drake_velocity_index, dtype=int), self.nq)
         self.timestep = float(model.opt.timestep)
         x0 = np.zeros(self.nq + self.nv)
         if q0 is not None:
@@ -173,23 +184,36 @@ class MujocoPlant(LeafSystem):
 
     def _next_state(self, context) -> np.ndarray:
         """``[q; v]`` after one ``mj_step`` from the context's state and input (Drake's order)."""
+        # (called at every step: a few numpy calls around mj_step; finite sums mean all finite)
         x = context.get_discrete_state_vector().get_value()
         d = self._data
-        d.qpos[:] = x[self._qi]
-        d.qvel[:] = x[self._vi]
         u = self._u.Eval(context)
         t = context.get_time()
-        if not np.all(np.isfinite(u)):
+        if not math.isfinite(float(u.sum())) and not np.all(np.isfinite(u)):
             raise RuntimeError(f"MujocoPlant: non-finite actuation at t = {t:.6g} s")
-        d.ctrl[:] = np.clip(u, -self._limit, self._limit)
+        qpos, qvel = self._qpos, self._qvel
+        qpos[:] = x[self._qi]
+        qvel[:] = x[self._vi]
+        if self._clip:
+            np.minimum(np.maximum(u, self._lower, out=self._ctrl), self._limit, out=self._ctrl)
+        else:
+            self._ctrl[:] = u
+        if not float(self._ctrl @ self._ctrl) <= _MAX_SQUARED:  # MuJoCo would zero it (a warning, no error)
+            raise RuntimeError(f"MujocoPlant: actuation beyond MuJoCo's bound {_MAX_VALUE:g} at t = {t:.6g} s")
         d.time = t
-        for w in self._bad:  # MuJoCo resets the data on a bad value (a warning, no error): count them
-            d.warning[w].number = 0
         self._mujoco.mj_step(self.model, d)
-        reset = any(d.warning[w].number for w in self._bad)
-        if reset or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise RuntimeError(f"MujocoPlant: non-finite state after the step at t = {t:.6g} s")
-        x_next = x.copy()
-        x_next[self._qi] = d.qpos
-        x_next[self._vi] = d.qvel
+        if not (float(qpos @ qpos) <= _MAX_SQUARED and float(qvel @ qvel) <= _MAX_SQUARED):  # also NaN
+            raise RuntimeError(
+                f"MujocoPlant: non-finite state after the step at t = {t:.6g} s (or beyond MuJoCo's {_MAX_VALUE:g})"
+            )
+        x_next = np.empty_like(x)
+        x_next[self._qi] = qpos
+        x_next[self._vi] = qvel
         return x_next
+
+
+def _slice_if_identity(index: np.ndarray, start: int):
+    """``index`` as a slice when it is ``start, start + 1, ...`` (a cheaper copy), else itself."""
+    if np.array_equal(index, np.arange(start, start + len(index))):
+        return slice(start, start + len(index))
+    return index

@@ -133,15 +133,23 @@ def test_ports_and_non_finite_state():
     sim = Simulator(b.Build())
     with pytest.raises(RuntimeError, match=r"non-finite actuation at t = 0 s"):
         sim.AdvanceTo(0.01)
-    # a finite torque whose acceleration overflows (no effort limits): MuJoCo flags it (and would reset the data)
+    # a finite torque beyond MuJoCo's bound on a valid value (no effort limits): MuJoCo would zero it
     model, info = mujoco_model(plant, arm)
     b = DiagramBuilder()
     mp = b.AddSystem(MujocoPlant(model, info, num_positions=2, num_velocities=2, num_actuated_dofs=2))
     src = b.AddSystem(ConstantVectorSource(np.full(plant.num_actuated_dofs(), 1e308)))
     b.Connect(src.get_output_port(), mp.get_input_port_actuation())
     sim = Simulator(b.Build())
-    with pytest.raises(RuntimeError, match=r"non-finite state after the step at t = 0 s"):
+    with pytest.raises(RuntimeError, match=r"actuation beyond MuJoCo's bound 1e\+10 at t = 0 s"):
         sim.AdvanceTo(0.01)
+    # a finite torque whose acceleration overflows (1e9 N m on the light 2-DOF arm): the state check
+    b = DiagramBuilder()
+    mp = b.AddSystem(MujocoPlant(model, info, num_positions=2, num_velocities=2, num_actuated_dofs=2))
+    src = b.AddSystem(ConstantVectorSource(np.full(plant.num_actuated_dofs(), 1e9)))
+    b.Connect(src.get_output_port(), mp.get_input_port_actuation())
+    sim = Simulator(b.Build())
+    with pytest.raises(RuntimeError, match=r"non-finite state after the step at t = 0\.0\d+ s"):
+        sim.AdvanceTo(1.0)
 
 
 def test_effort_limits_clip_the_actuation():
