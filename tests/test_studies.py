@@ -30,7 +30,7 @@ def test_stability_study_rows_and_files(tmp_path, capsys):
 def test_unknown_study_and_bad_cli_arguments(tmp_path, capsys):
     with pytest.raises(ValueError, match="study: expected one of"):
         run_named_study("bogus", tmp_path)
-    assert set(STUDIES) == {"stability", "sim-to-real", "robustness"}
+    assert set(STUDIES) == {"stability", "sim-to-real", "robustness", "engines"}
     assert cli.main(["study", "robustness", "--periods", "1e-3", "--out", str(tmp_path / "x")]) == 2
     assert "--periods / --delays: only for the 'stability' study" in capsys.readouterr().err
     assert cli.main(["study", "stability", "--controllers", "afl,nope", "--out", str(tmp_path / "y")]) == 2

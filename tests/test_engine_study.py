@@ -1,0 +1,70 @@
+"""``safl study engines`` and ``safl simulate --sampled``: the same sampled controller on
+Drake's and MuJoCo's 1 ms plant through the user's routes.
+
+- ``--sampled 1e-3`` on both engines gives the same figures (the loops are equal to
+  round-off, tests/test_mujoco_sampled.py: ``rtol 1e-9``); negative control: MuJoCo without
+  ``--sampled`` runs the continuous controller beside its 1 ms plant, another loop
+  (``int_e2`` more than 1e-4 relative away);
+- the study's rows: one per loop, MuJoCo / Drake-discrete ratios computed from the rows, the
+  side-by-side table, the row count announced beforehand; the continuous reference row
+  differs from the discrete ones (the study does tell the loops apart).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from safl.analysis.studies import ENGINE_FIGURES, _num_rows, run_named_study
+from safl.models.scenario import load_scenario
+from safl.systems.config import ConfigError, use_sampled_loop
+
+from safl import cli
+
+pytest.importorskip("mujoco")
+
+DURATION = "0.3"
+
+
+def _simulate(tmp_path, capsys, *flags) -> dict:
+    args = ["simulate", "--scenario", "ur5-known-jacobian", "--duration", DURATION, "--json", "--no-plots"]
+    assert cli.main([*args, "--out", str(tmp_path / "o"), *flags]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_sampled_flag_runs_the_same_loop_on_both_engines(tmp_path, capsys):
+    drake = _simulate(tmp_path, capsys, "--engine", "drake", "--sampled", "1e-3")
+    mj = _simulate(tmp_path, capsys, "--engine", "mujoco", "--sampled", "1e-3")
+    for name in ("int_e2", "int_tau2", "max_tau_abs", "e_final_norm"):
+        assert mj[name] == pytest.approx(drake[name], rel=1e-9), name
+    continuous_controller = _simulate(tmp_path, capsys, "--engine", "mujoco")
+    assert abs(continuous_controller["int_e2"] / drake["int_e2"] - 1) > 1e-4
+
+
+def test_use_sampled_loop_sets_both_periods_and_refuses_zero(capsys):
+    s = use_sampled_loop(load_scenario("panda-redundant"), 2e-3)
+    assert (s.robot.time_step, s.sim_to_real.period_s) == (2e-3, 2e-3)
+    with pytest.raises(ConfigError, match=r"^sampled period: must be a finite value > 0 s, got 0"):
+        use_sampled_loop(s, 0.0)
+    assert cli.main(["simulate", "--sampled", "-1", "--duration", "1"]) == 2
+    assert "--sampled: expected a finite number > 0" in capsys.readouterr().err
+
+
+def test_engine_study_rows_ratios_and_table(tmp_path, capsys):
+    kw = {"scenarios": ("ur5-known-jacobian",), "controllers": ("pd",), "duration": float(DURATION)}
+    rows, table = run_named_study("engines", tmp_path, **kw)
+    assert _num_rows("engines", kw) == len(rows) == 3
+    assert [r["loop"] for r in rows] == ["drake continuous", "drake discrete", "mujoco"]
+    assert all(r["bounded"] and r["scenario"] == "ur5-known-jacobian" for r in rows)
+    cont, drake, mj = rows
+    for fig in ENGINE_FIGURES[1:3]:  # int_e2, int_tau2 (the peak after 10 s is undefined in 0.3 s)
+        assert mj[f"{fig}_ratio"] == pytest.approx(mj[fig] / drake[fig], rel=1e-12)
+        assert mj[f"{fig}_ratio"] == pytest.approx(1.0, rel=1e-9)
+    assert abs(cont["int_e2"] / drake["int_e2"] - 1) > 1e-4  # negative control: another loop
+    assert len((tmp_path / "rows.jsonl").read_text().splitlines()) == 3
+    text = table.read_text()
+    assert "mujoco" in text.splitlines()[0] and "| ur5-known-jacobian | pd |" in text
+    assert cli.main(["study", "robustness", "--scenarios", "panda-redundant", "--out", str(tmp_path / "x")]) == 2
+    assert "--scenarios: only for the 'engines' study" in capsys.readouterr().err
+    assert cli.main(["study", "engines", "--scenarios", "own-arm:nope", "--out", str(tmp_path / "y")]) == 2
+    assert "--scenarios: unknown ['own-arm:nope']" in capsys.readouterr().err
