@@ -402,6 +402,25 @@ def _add_scenario_args(p, names, with_overrides: bool = True):
         )
 
 
+def _add_engine_args(p) -> None:
+    """``--engine`` and ``--sampled`` (simulate, montecarlo)."""
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        metavar="NAME",
+        help=f"replace the scenario's physics engine: {', '.join(ENGINES)} (mujoco: mj_step, implicitfast, "
+        "at robot.time_step or 1 ms when that is 0)",
+    )
+    p.add_argument(
+        "--sampled",
+        type=_number("--sampled"),
+        metavar="PERIOD",
+        help="run the discrete loop of a real arm: the plant stepped and the controller sampled every PERIOD "
+        "seconds (sets robot.time_step and sim_to_real.period_s, e.g. 1e-3); the same sampled controller and "
+        "event order on either --engine",
+    )
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The ``safl`` argument parser (subcommands with user-facing help)."""
     import safl
@@ -442,21 +461,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=_integer("--seed", 0), metavar="N", help="seed of the random initial estimates (integer >= 0)"
     )
-    p.add_argument(
-        "--engine",
-        choices=ENGINES,
-        metavar="NAME",
-        help=f"replace the scenario's physics engine: {', '.join(ENGINES)} (mujoco: mj_step, implicitfast, "
-        "at robot.time_step or 1 ms when that is 0)",
-    )
-    p.add_argument(
-        "--sampled",
-        type=_number("--sampled"),
-        metavar="PERIOD",
-        help="run the discrete loop of a real arm: the plant stepped and the controller sampled every PERIOD "
-        "seconds (sets robot.time_step and sim_to_real.period_s, e.g. 1e-3); the same sampled controller and "
-        "event order on either --engine",
-    )
+    _add_engine_args(p)
     p.add_argument("--out", default="safl-out", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics (null = undefined)")
     p.add_argument(
@@ -523,6 +528,7 @@ def make_parser() -> argparse.ArgumentParser:
         epilog="scenarios:\n" + _scenario_list(),
     )
     _add_scenario_args(p, names)
+    _add_engine_args(p)
     p.add_argument(
         "--seeds",
         required=True,

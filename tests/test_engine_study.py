@@ -68,3 +68,19 @@ def test_engine_study_rows_ratios_and_table(tmp_path, capsys):
     assert "--scenarios: only for the 'engines' study" in capsys.readouterr().err
     assert cli.main(["study", "engines", "--scenarios", "own-arm:nope", "--out", str(tmp_path / "y")]) == 2
     assert "--scenarios: unknown ['own-arm:nope']" in capsys.readouterr().err
+
+
+def test_montecarlo_takes_engine_and_sampled(tmp_path, capsys):
+    """Two seeds on one reused loop per engine: the same figures on both engines per seed;
+    negative control: the two seeds differ."""
+    runs = {}
+    for engine in ("drake", "mujoco"):
+        out = tmp_path / engine
+        args = ["montecarlo", "--scenario", "ur5-known-jacobian", "--engine", engine, "--sampled", "1e-3"]
+        assert cli.main([*args, "--seeds", "2", "--duration", DURATION, "--out", str(out), "--no-progress"]) == 0
+        lines = (out / "runs.jsonl").read_text().splitlines()
+        runs[engine] = {r["seed"]: r for r in map(json.loads, lines)}
+    capsys.readouterr()
+    for seed in (0, 1):
+        assert runs["mujoco"][seed]["int_tau2"] == pytest.approx(runs["drake"][seed]["int_tau2"], rel=1e-9)
+    assert abs(runs["mujoco"][1]["int_tau2"] / runs["mujoco"][0]["int_tau2"] - 1) > 1e-4
