@@ -119,6 +119,7 @@ def test_open_loop_matches_drake_discrete_and_converges(variant):
     assert np.abs(wrong[:nq] - dk[:nq]).max() > 1e-2
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the 1e308 N m input, on purpose
 def test_ports_and_non_finite_state():
     plant, arm = make_robot_plant("2dof")
     mp = MujocoPlant.from_plant(plant, arm)
