@@ -10,7 +10,8 @@ Drake of the medians, and the load average before and after.
 
 Usage::
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engine_speed.py [--runs 3] [--duration 10]
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engine_speed.py [--runs 3] [--duration 10] \
+        [--scenarios panda-redundant,own-arm:z1] [--controllers afl,pd]
 """
 
 import os
@@ -41,11 +42,12 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--controllers", default="afl,pd,computed-torque")
+    ap.add_argument("--scenarios", default=",".join(ENGINE_SCENARIOS))
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()}")
     print("| scenario | controller | Drake discrete RTF (runs) | MuJoCo RTF (runs) | median ratio MuJoCo/Drake |")
     print("|---|---|---|---|---|")
-    for name in ENGINE_SCENARIOS:
+    for name in args.scenarios.split(","):
         for ctrl in args.controllers.split(","):
             f = realtime_factors(name, ctrl, args.runs, args.duration)
             d, m = (statistics.median(f[k]) for k in ("drake discrete", "mujoco"))
