@@ -59,14 +59,14 @@ class MujocoPlant(LeafSystem):
     step makes every context (a cloned one, several simulators in turn) correct. Two threads
     stepping the same system at once would share the scratch.
 
-    Failures: a non-finite actuation or one whose norm exceeds MuJoCo's bound on a valid
-    value (``mjMAXVAL`` = 1e10; MuJoCo would zero it), or a step after which the state is not finite or its
-    norm (``|q|`` or ``|v|``) exceeds that bound, raise a one-line
+    Failures: a non-finite actuation, or one whose norm (after the clipping) exceeds MuJoCo's
+    bound on a valid value (``mjMAXVAL`` = 1e10; MuJoCo would silently zero it), or a step
+    after which ``|q|`` or ``|v|`` is not finite or exceeds that bound, raise a one-line
     ``RuntimeError`` naming the time (in a closed loop,
     :func:`~safl.analysis.simulation.simulate` reports it as a diverged run). MuJoCo itself
-    would silently reset the data to ``qpos0`` on such a value (a warning, no error): the
-    constructor switches that off in ``model`` (``mjDSBL_AUTORESET``), so the bad value
-    reaches the check instead.
+    would silently reset the data to ``qpos0`` on a bad state (a warning, no error): the
+    constructor switches that off in ``model`` (``mjDSBL_AUTORESET``, a change to the model
+    passed in), so the bad value reaches the check instead.
 
     Args:
         model: a ``mujoco.MjModel`` of the arm (from :func:`~safl.models.mujoco_model.mujoco_model`).
