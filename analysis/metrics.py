@@ -34,6 +34,7 @@ from safl.analysis.excitation import excitation_metrics, link_length_estimates
 from safl.analysis.simulation import SimulationResult
 from safl.models.robot import make_robot_plant
 from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.pose import pose_error_parts
 from safl.systems.subtasks import make_objective
 
 from safl.jsonio import json_safe
@@ -67,9 +68,32 @@ def outer_set_violation(estimates: np.ndarray, lower: np.ndarray | None, upper: 
 def task_error_series(res: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
     """``(t, |e(t)|)``: on the reconstructed 10 ms grid when the run has one, else at the
     logged steps. Shapes ``(N,)``, ``(N,)`` [s], [m]."""
+    k = 3 if res.scenario.robot.task == "pose" else None  # a pose task: the position part
     if res.e_fine is not None:
-        return res.t_fine, np.linalg.norm(res.e_fine, axis=1)
-    return res.t, np.linalg.norm(res.e, axis=1)
+        return res.t_fine, np.linalg.norm(res.e_fine[:, :k], axis=1)
+    return res.t, np.linalg.norm(res.e[:, :k], axis=1)
+
+
+def _integral(t: np.ndarray, values: np.ndarray) -> float:
+    """Trapezoidal ``int values dt``."""
+    return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+
+
+def _pose_metrics(res: SimulationResult) -> dict:
+    """Position [m] and orientation [rad] errors of a pose task separately (on the 10 ms grid
+    when the run has one), and the peak joint speed."""
+    t, e = (res.t_fine, res.e_fine) if res.e_fine is not None else (res.t, res.e)
+    pos, ang = pose_error_parts(e, res.scenario.robot.characteristic_length_m)
+    return {
+        "max_position_error_after_10s_m": _peak_after(t, pos, TRANSIENT_S),
+        "max_orientation_error_after_10s_rad": _peak_after(t, ang, TRANSIENT_S),
+        "int_position_error2_m2s": _integral(t, pos**2),
+        "int_orientation_error2_rad2s": _integral(t, ang**2),
+        "position_error_final_m": float(pos[-1]),
+        "orientation_error_final_rad": float(ang[-1]),
+        "max_joint_speed_rad_s": float(np.abs(res.v).max()),
+        "characteristic_length_m": float(res.scenario.robot.characteristic_length_m),
+    }
 
 
 def _peak_after(t: np.ndarray, values: np.ndarray, t0: float) -> float | None:
@@ -191,6 +215,10 @@ def compute_metrics(res: SimulationResult) -> dict:
         "robot_variant": sc.robot.variant,
         "reflected_inertia_kg_m2": [float(v) for v in sc.robot.reflected_inertia] if sc.robot.urdf else None,
     }
+    if sc.robot.task == "pose":  # position and orientation separately (max_e_norm_* is the position part)
+        out.update(_pose_metrics(res))
+        out["e_final_norm"] = float(np.linalg.norm(res.e_final[:3]))
+        out["max_e_norm_after_10s_logged"] = _peak_after(res.t, np.linalg.norm(res.e[:, :3], axis=1), TRANSIENT_S)
     if sc.law.name == "redundant":  # Appendix A subtask signals, from the logged q
         out.update(_redundant_metrics(res))
     if sc.law.name == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)

@@ -37,6 +37,8 @@ from safl.systems.effort import connect_effort_beyond_gravity
 from safl.systems.factory import ControllerOptions, make_task_space_controller
 from safl.systems.faults import PlantFaults, fault_structure
 from safl.systems.mujoco_plant import MujocoPlant
+from safl.systems.pose import orientation_error
+from safl.systems.pose_trajectories import make_pose_trajectory
 from safl.systems.trajectories import make_trajectory
 
 from safl import interrupts
@@ -143,7 +145,7 @@ def build_closed_loop(
         faults.add_bodies(plant, arm)
     plant.Finalize()
     q0, _ = initial_state(scenario, arm)
-    trajectory = make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
+    trajectory = scenario_trajectory(plant, arm, scenario, q0)
     if controller_factory is None:
         controller = scenario_controller(plant, arm, scenario, trajectory)
     else:
@@ -249,7 +251,28 @@ def scenario_controller(plant: MultibodyPlant, arm, scenario: Scenario, referenc
         config=scenario.gains,
         seed=scenario.seed,
         options=ControllerOptions(reference_trajectory=reference_trajectory),
+        task=scenario.robot.task,
+        characteristic_length=scenario.robot.characteristic_length_m,
     )
+
+
+def scenario_trajectory(plant: MultibodyPlant, arm, scenario: Scenario, q0: np.ndarray):
+    """The desired-trajectory source of ``scenario`` from the arm at ``q0``: the position path
+    (smooth start from ``x(q0)``), or on a pose task (``robot.task: pose``) the
+    :class:`~safl.systems.pose_trajectories.PoseTrajectory` from the hand's pose at ``q0``."""
+    if scenario.robot.task != "pose":
+        return make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
+    p_start, R_start = initial_pose(plant, arm, q0)
+    return make_pose_trajectory(scenario.trajectory, p_start, R_start)
+
+
+def initial_pose(plant: MultibodyPlant, arm, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(p_WP (3,), R_WE (3, 3))`` of the task frame at the driven joints' ``q0``."""
+    ctx = plant.CreateDefaultContext()
+    for k, j in enumerate(arm.joints):
+        j.set_angle(ctx, q0[k])
+    X_WE = plant.CalcRelativeTransform(ctx, plant.world_frame(), arm.end_effector_frame)
+    return X_WE.multiply(np.asarray(arm.p_EP, float).reshape(3)), X_WE.rotation().matrix()
 
 
 def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
@@ -365,9 +388,18 @@ def true_task_error_on_grid(
     frame_E, world = loop.arm.end_effector_frame, plant.world_frame()
     p_EP = np.asarray(loop.arm.p_EP, float).reshape(3, 1)
     axes = list(loop.arm.task_axes)
-    e = np.empty((len(t_grid), len(axes)))
+    kin = getattr(loop.controller, "kinematics", None)
+    pose = getattr(kin, "task", "position") == "pose"
+    e = np.empty((len(t_grid), 6 if pose else len(axes)))
     for i, (ti, qi) in enumerate(zip(t_grid, Q)):
         plant.SetPositions(ctx, qi)
+        if pose:  # [p_d - p; L eps_e] (systems/pose.py)
+            X_WE = plant.CalcRelativeTransform(ctx, world, frame_E)
+            x_d = loop.trajectory.evaluate(ti)[0]
+            eps, _ = orientation_error(x_d[3:7], X_WE.rotation().ToQuaternion().wxyz())
+            e[i, :3] = x_d[:3] - X_WE.multiply(p_EP.reshape(3))
+            e[i, 3:] = kin.characteristic_length * eps
+            continue
         x = plant.CalcPointsPositions(ctx, frame_E, p_EP, world)[axes, 0]
         e[i] = loop.trajectory.evaluate(ti)[0] - x
     return (t_grid, e, Q) if return_positions else (t_grid, e)

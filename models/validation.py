@@ -420,6 +420,17 @@ def validate_scenario(s) -> None:
     r = s.robot
     variant = check_choice("robot.variant", r.variant, robot_names())
     n, m = robot_sizes(variant)
+    m_position = m  # the position path's coordinates
+    check_choice("robot.task", r.task, ["position", "pose"])
+    if r.task == "pose":  # position and orientation: 6 task coordinates (systems/pose.py)
+        if m != 3:
+            _fail("robot.task", f"'pose' needs a spatial arm (3-D position task), robot.variant {variant!r} has m = {m}")
+        check_real("robot.characteristic_length_m", r.characteristic_length_m, 0.0, 100.0, lo_open=True, unit="m")
+        m = 6
+        if law.name == "uncertain":
+            from safl.systems.uncertain import POSE_REFUSAL
+
+            _fail("law", POSE_REFUSAL.split(": ", 1)[1])
     if not law.fits(n, m):
         tag = f"!{type(law).__name__}"
         fit = [v for v in robot_names() if law.fits(*robot_sizes(v))]
@@ -471,7 +482,9 @@ def validate_scenario(s) -> None:
     tr = s.trajectory
     check_choice("trajectory.kind", tr.kind, list(TRAJECTORY_KINDS))
     check_vector("trajectory.x0", tr.x0, NUM_TASK, -10.0, 10.0, unit="m", note="task coordinates (x, z)")
-    check_vector("trajectory.center", tr.center, m, -10.0, 10.0, unit="m", note=f"task coordinates of {variant}")
+    check_vector(
+        "trajectory.center", tr.center, m_position, -10.0, 10.0, unit="m", note=f"task coordinates of {variant}"
+    )
     check_real("trajectory.radius", tr.radius, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.rate", tr.rate, -1e3, 1e3, unit="rad/s")
     check_real("trajectory.phase", tr.phase, -1e3, 1e3, unit="rad")
@@ -484,7 +497,7 @@ def validate_scenario(s) -> None:
         a = check_vector(
             f"trajectory.{name}",
             axis,
-            m,
+            m_position,
             -1.0,
             1.0,
             note=f"entries of a unit vector in the task coordinates of {variant} (or none)",
@@ -505,7 +518,7 @@ def validate_scenario(s) -> None:
         check_vector(
             f"trajectory.{name}",
             vec,
-            (m, 0),
+            (m_position, 0),
             lo,
             hi,
             unit=unit,
@@ -514,13 +527,34 @@ def validate_scenario(s) -> None:
     check_real("trajectory.half_width", tr.half_width, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.half_height", tr.half_height, 0.0, 10.0, lo_open=True, unit="m")
     check_real("trajectory.smooth_start_s", tr.smooth_start_s, 0.0, MAX_DURATION_S, unit="s", note="0 = off")
+    _validate_orientation(s)
     validate_afl_config(s.gains, n, m)
     _validate_simulator(s.simulator, duration)
     validate_sim_to_real(s.sim_to_real, duration, m)
     validate_faults(s.faults, duration)
     law.validate(n, m, prefix="law.")  # the chosen law's own options
-    _check_sizes(s, n, m)
+    _check_sizes(s, n, m_position)
     _validate_engine(s)
+
+
+def _validate_orientation(s) -> None:
+    """``trajectory.orientation`` against ``robot.task`` (the path's own checks:
+    :class:`~safl.systems.pose_trajectories.OrientationPath`, at the start orientation)."""
+    o = s.trajectory.orientation
+    from safl.systems.pose_trajectories import ORIENTATION_KINDS, OrientationPath
+
+    check_choice("trajectory.orientation.kind", o.kind, list(ORIENTATION_KINDS))
+    if s.robot.task != "pose":
+        if o.kind != "none":
+            _fail("trajectory.orientation.kind", f"{o.kind!r} needs robot.task: pose (the task is the position)")
+        return
+    if o.kind == "none":
+        _fail("trajectory.orientation.kind", "a pose task needs an orientation path: hold, target or tool_axis")
+    for name in ("start_s", "duration_s", "amplitude_rad", "rate", "phase"):
+        check_real(f"trajectory.orientation.{name}", getattr(o, name), -1e4, 1e4)
+    if s.sim_to_real.task_sensor:
+        _fail("sim_to_real.task_sensor", "not available on a pose task (the sensor measures the position); switch it off")
+    OrientationPath(o, [1.0, 0.0, 0.0, 0.0], s.trajectory.smooth_start_s)  # raises the field's one line
 
 
 def _validate_engine(s) -> None:
@@ -605,7 +639,8 @@ def _validate_simulator(c, duration: float) -> None:
 def estimate_cost(s) -> dict:
     """Work estimate of scenario ``s`` before building anything.
 
-    Returns a dict: ``rules`` (a = 5 prod(rules_per_input)), ``states`` (states of the
+    Returns a dict: ``rules`` (a = 5 prod(rules_per_input), or 5 times the sum of the input
+    groups' products), ``states`` (states of the
     plant, the controller's estimates -- continuous, or sampled with ``period_s > 0`` --
     and the quadrature; exact for ``afl`` and ``pd``, an upper bound for the compensators
     with fewer estimates), ``min_steps`` (integrator steps
@@ -617,9 +652,13 @@ def estimate_cost(s) -> dict:
     from safl.models.robot import robot_sizes
 
     n, m = robot_sizes(s.robot.variant)
-    prod = 1
-    for k in s.gains.rules_per_input:
-        prod *= int(k)
+    rules = [int(k) for k in s.gains.rules_per_input]
+    prod, lo = 0, 0  # rules per signal: one product grid per input group (13)
+    for size in [int(g) for g in s.gains.input_groups] or [len(rules)]:
+        grid = 1
+        for k in rules[lo : lo + size]:
+            grid *= k
+        prod, lo = prod + grid, lo + size
     a = NUM_SIGNALS * prod
     b = NUM_SIGNALS * sum(int(k) for k in s.gains.rules_per_input)
     estimates = a * n + 2 * b

@@ -297,7 +297,7 @@ def ComputedTorqueController_(T):
             self._world = plant.world_frame()
 
             self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
-            self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+            self._desired_port = self.DeclareVectorInputPort("desired_trajectory", kinematics.desired_size)
             self._cache = self.DeclareCacheEntry(
                 "control_solution",
                 ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc),
@@ -352,12 +352,14 @@ def ComputedTorqueController_(T):
             K_p, K_v, K_N = alpha * alpha, 2.0 * alpha, 2.0 * np.mean(alpha)
             kin, plant = self._kin, self.plant
             meas = kin.measure(plant_state)
+            # the laws' coordinates (a pose task: [p; orientation error], systems/pose.py)
+            m = self.num_task
+            meas, desired = kin.reduce(meas, np.concatenate([np.asarray(x_d), np.asarray(xdot_d), np.asarray(xddot_d)]))
+            x_d, xdot_d, xddot_d = desired[:m], desired[m : 2 * m], desired[2 * m :]
             ctx = kin.scratch_context()  # (after measure: both set the whole state first)
             s = check_singularity(meas.J, self.min_sigma, time, meas.q)
             plant.SetPositionsAndVelocities(ctx, plant_state)
-            Jdot_v = plant.CalcBiasTranslationalAcceleration(
-                ctx, JacobianWrtVariable.kV, kin.frame_E, kin.p_EP, self._world, self._world
-            )[kin.task_axes, 0]
+            Jdot_v = kin.task_bias_acceleration(ctx)
             e = np.asarray(x_d) - meas.x
             edot = np.asarray(xdot_d) - meas.xdot
             xdd_ref = np.asarray(xddot_d) + K_v * edot + K_p * e
@@ -381,12 +383,13 @@ def ComputedTorqueController_(T):
         def _calc(self, context, abstract_value):
             m = self.num_task
             desired = self._desired_port.Eval(context)
+            k = desired.shape[0] - 2 * m  # entries of x_d (7 on a pose task: p_d, Q_d)
             t = context.get_time()
             sol = self.torque(
                 self._state_port.Eval(context),
-                desired[:m],
-                desired[m : 2 * m],
-                desired[2 * m :],
+                desired[:k],
+                desired[k : k + m],
+                desired[k + m :],
                 t if T is float else scalar_value(t),
                 context.get_numeric_parameter(self.alpha_parameter_index).CopyToVector(),
             )

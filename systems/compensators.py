@@ -235,7 +235,7 @@ class SelfAdjustingFuzzy(CompensatorBase):
         backend: str = "auto",
     ):
         self.config = config
-        self.network = FuzzyNetwork(config.rules_per_input, config.input_scaling or None)
+        self.network = FuzzyNetwork(config.rules_per_input, config.input_scaling or None, config.input_groups or None)
         if self.network.m != num_task:
             raise ValueError(
                 f"rules_per_input: need {num_task} entries (one per task coordinate), got {config.rules_per_input}"
@@ -275,6 +275,7 @@ class SelfAdjustingFuzzy(CompensatorBase):
                 full.layer,
                 None if adapt_mfs else self.fixed_p,
                 None if adapt_mfs else self.fixed_delta,
+                self.network.group_sizes,
             )
 
     # -------------------------------------------------------------- state layout

@@ -78,6 +78,15 @@ class AflConfig:
     w0_zero: bool = False
     projection: ProjectionConfig = dc.field(default_factory=ProjectionConfig)
     min_sigma_J: float = 1e-2
+    #: sizes of the fuzzy network's input groups over the task coordinates, in order (each of the
+    #: five signals of chi gets one product grid per group); empty: one group of all m coordinates,
+    #: the paper's (13). E.g. [3, 3] on a pose task: a position and an orientation group.
+    input_groups: List[int] = dc.field(default_factory=list)
+    #: singularity-robust inverse (outside the proof, docs/pose.md): for sigma_min(J) < dls_epsilon the
+    #: laws use damped least squares with lambda^2 = dls_lambda_max^2 (1 - (sigma / dls_epsilon)^2) and the
+    #: guard min_sigma_J no longer stops the run; 0 = off (the guard stops it)
+    dls_epsilon: float = 0.0
+    dls_lambda_max: float = 0.0
 
 
 # ---------------------------------------------------------------- subtask (Appendix A)
@@ -342,6 +351,11 @@ class RobotScenario:
             joint); ``urdf`` only.
         task_axes: the world axes of the task coordinates (none: ``[0, 1, 2]``, the 3-D
             position); ``urdf`` only.
+        task: ``position`` (the task point's coordinates ``task_axes``) or ``pose`` (its position
+            and the orientation of the end-effector frame: 6 task coordinates,
+            ``safl.systems.pose``; the task point ``p_EP`` is the tool offset).
+        characteristic_length_m: ``L`` [m] > 0 of a pose task: the orientation coordinates are
+            ``L eps_e`` and the singularity measure is ``sigma_min(diag(I, L I) J)``.
     """
 
     variant: str = "2dof"
@@ -353,6 +367,33 @@ class RobotScenario:
     p_EP: List[float] = dc.field(default_factory=list)
     reflected_inertia: List[float] = dc.field(default_factory=list)
     task_axes: List[int] = dc.field(default_factory=list)
+    task: str = "position"
+    characteristic_length_m: float = 1.0
+
+
+@dc.dataclass
+class OrientationScenario:
+    """The orientation path of a pose task (``safl.systems.pose_trajectories``): the hand turns
+    from its measured start orientation about one axis.
+
+    Attributes:
+        kind: ``none`` (a position task), ``hold`` (the start orientation), ``target`` (slerp to
+            ``quaternion_wxyz`` from ``start_s`` over ``duration_s``, quintic in time) or
+            ``tool_axis`` (``A sin(rate t + phase)`` about ``axis_E``, an axis of the hand,
+            blended in over ``trajectory.smooth_start_s``).
+        quaternion_wxyz: the target orientation ``Q_WE`` (unit, ``[w, x, y, z]``).
+        start_s, duration_s: the slerp's start [s] (>= 0) and duration [s] (> 0).
+        axis_E: unit axis in the hand frame; amplitude_rad [rad]; rate [rad/s]; phase [rad].
+    """
+
+    kind: str = "none"
+    quaternion_wxyz: List[float] = dc.field(default_factory=list)
+    start_s: float = 0.0
+    duration_s: float = 0.0
+    axis_E: List[float] = dc.field(default_factory=list)
+    amplitude_rad: float = 0.0
+    rate: float = 0.0
+    phase: float = 0.0
 
 
 @dc.dataclass
@@ -375,6 +416,9 @@ class TrajectoryScenario:
     ``smooth_start_s``: 0 = off; ``> 0`` blends from the arm's actual ``x(q0)`` (at rest)
     into the trajectory over that many seconds (quintic, ``SmoothStart``), so a trajectory
     that does not begin at ``x(q0)`` does not make a torque spike.
+
+    ``orientation``: the orientation path of a pose task (``robot.task: pose``,
+    :class:`OrientationScenario`); the fields above then give the 3-D position path.
     """
 
     kind: str = "paper"
@@ -391,6 +435,7 @@ class TrajectoryScenario:
     half_width: float = 0.05
     half_height: float = 0.025
     smooth_start_s: float = 0.0
+    orientation: OrientationScenario = dc.field(default_factory=OrientationScenario)
 
 
 def default_simulator_config() -> SimulatorConfig:
@@ -625,6 +670,19 @@ def validate_afl_config(config: AflConfig, num_joints: int, num_task: int, prefi
     _interval(p + "p0_range", g.p0_range, -pc.p_max + pc.p_layer, pc.p_max - pc.p_layer)
     _interval(p + "delta0_range", g.delta0_range, pc.delta_min + pc.delta_layer, pc.delta_max - pc.delta_layer)
     _check_bool(p + "w0_zero", g.w0_zero)
+    groups = g.input_groups
+    if len(groups):
+        for i, k in enumerate(groups):
+            check_int(f"{p}input_groups[{i}]", k, 1, m, note="task coordinates in the group")
+        if sum(int(k) for k in groups) != m:
+            _fail(
+                p + "input_groups",
+                f"sizes must add up to the {m} task coordinates (or [] for one group, the paper's), got {_fmt(list(groups))}",
+            )
+    eps = check_real(p + "dls_epsilon", g.dls_epsilon, 0.0, 10.0, unit="", note="0 = off (the guard stops the run)")
+    lam = check_real(p + "dls_lambda_max", g.dls_lambda_max, 0.0, 10.0, unit="")
+    if eps > 0 and not lam > 0:
+        _fail(p + "dls_lambda_max", f"must be > 0 when dls_epsilon = {eps:g} > 0 (the damping), got {lam:g}")
 
 
 def validate_sim_to_real(c: SimToRealConfig, duration: float | None = None, num_task: int = 2) -> None:

@@ -32,7 +32,8 @@ Drake ``RandomGenerator`` (see :func:`safl.systems.ports.set_random_context`).
 Ports (all vector-valued; the interface of :mod:`safl.systems.ports`):
 
 - input ``estimated_state``: the plant's full state ``[q; v]`` (``num_multibody_states``).
-- input ``desired_trajectory``: ``[x_d; xdot_d; xddot_d]``, shape ``(3 m,)``.
+- input ``desired_trajectory``: ``[x_d; xdot_d; xddot_d]``, shape ``(3 m,)``; on a pose task
+  (:class:`~safl.systems.pose.PoseKinematics`) ``[p_d, Q_d; v_d, omega_d; a_d, alpha_d]`` (19).
 - optional input ``measured_task_state`` (declared only with ``measured_task_input=True``):
   ``[x; xdot]`` ``(2 m,)`` from an external sensor
   (:class:`~safl.systems.sensors.TaskSpaceSensor`); it replaces the ``x`` and ``xdot`` of
@@ -232,7 +233,7 @@ def TaskSpaceController_(T):
             self._layout = Layout(n, m, self.num_estimates)
 
             self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
-            self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+            self._desired_port = self.DeclareVectorInputPort("desired_trajectory", kinematics.desired_size)
             self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
             self._has_task_port = self._task_port is not None
             self._declare_gain_parameters(BasicVector_[T])
@@ -328,11 +329,12 @@ def TaskSpaceController_(T):
             """The numpy path (:func:`numpy_evaluation`): every scalar type; raises on a
             singular Jacobian or a non-finite result."""
             t = context.get_time() if self._is_float else scalar_value(context.get_time())
-            desired = self._desired_port.Eval(context)
             theta = context.get_continuous_state_vector().CopyToVector() if self.num_estimates else self._x0
             meas = self._meas_cache.Eval(context)
             if self._task_port is not None:  # x, xdot from the external sensor
                 meas = with_task_state(meas, self._task_port.Eval(context), self.num_task)
+            # the laws' coordinates (a pose task: orientation error coordinates, systems/pose.py)
+            meas, desired = self._kin.reduce(meas, self._desired_port.Eval(context))
             K_r, law_params, comp_params = self._gain_parameters(context)
             out = numpy_evaluation(
                 self.law, self.compensator, meas, desired, theta, t, K_r, law_params, comp_params, self._layout

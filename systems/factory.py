@@ -28,6 +28,7 @@ from safl.systems.config import (
 from safl.systems.controller import TaskSpaceController
 from safl.systems.kinematics import EndEffectorKinematics
 from safl.systems.laws import KnownJacobianLaw
+from safl.systems.pose import PoseKinematics
 from safl.systems.redundant import make_redundant_law
 from safl.systems.uncertain import make_uncertain_law
 
@@ -97,9 +98,14 @@ def make_task_space_controller(
     config: AflConfig | None = None,
     seed: int = 0,
     options: ControllerOptions | None = None,
+    task: str = "position",
+    characteristic_length: float = 1.0,
 ) -> TaskSpaceController:
     """A :class:`TaskSpaceController` for ``plant`` driving ``joints``, tracking point ``P``
-    (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes``; ``options`` carries
+    (``p_EP`` in ``frame_E``) in the world coordinates ``task_axes`` (``task="pose"``: the
+    position and orientation of the task frame at ``P`` with the axes of ``frame_E``, 6
+    coordinates, :mod:`safl.systems.pose`, with the characteristic length
+    ``characteristic_length`` [m]); ``options`` carries
     the settings of the redundant/uncertain laws and the comparison controllers. ``law`` is
     a name of :data:`LAWS` or a scenario's law configuration (``scenario.law``, e.g.
     :class:`~safl.systems.config.Redundant`), whose options then replace those of ``options``.
@@ -121,7 +127,12 @@ def make_task_space_controller(
         raise TypeError(f"config: expected AflConfig, got {type(config).__name__}")
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
-    kin = EndEffectorKinematics(plant, joints, frame_E, p_EP, task_axes)
+    if task == "position":
+        kin = EndEffectorKinematics(plant, joints, frame_E, p_EP, task_axes)
+    elif task == "pose":  # position and orientation of the task frame (systems/pose.py); task_axes unused
+        kin = PoseKinematics(plant, joints, frame_E, p_EP, characteristic_length)
+    else:
+        raise ValueError(f"task: expected 'position' or 'pose', got {task!r}")
     options = ControllerOptions() if options is None else options
     if not isinstance(options, ControllerOptions):
         raise TypeError(f"options: expected ControllerOptions, got {type(options).__name__}")

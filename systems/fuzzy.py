@@ -24,13 +24,26 @@ Each signal ``s`` has its own product-grid sub-network over its ``m`` inputs wit
 ``Lambda_i`` MFs on input ``i``. Hence ``a = S * prod(Lambda)`` rules and
 ``b = S * sum(Lambda)`` centres and widths, eq. (13).
 
+Input groups (beyond the paper)
+-------------------------------
+``groups`` (sizes ``g_1, ..., g_G`` with ``sum g_k = m``) splits the ``m`` task coordinates into
+consecutive groups; every signal then gets one product grid per group instead of one over all
+``m`` inputs: ``a = S * sum_k prod_{i in k} Lambda_i`` rules, ``b`` unchanged. For ``m = 6`` (a
+pose task) and ``Lambda = 3``: one group, 5 * 3^6 = 3 645 rules; ``[3, 3]`` (position,
+orientation), 270; ``[1] * 6`` (per axis), 90. It is still the grouped form (13) (a sum of
+sub-networks over subsets of the inputs, each rule a product of MFs of its inputs), so the
+update laws (16)-(18) and the proof apply unchanged; only the approximation property (13) is
+then claimed for functions that such sums represent to ``epsilon_N`` (docs/pose.md).
+
 Index layout
 ------------
 - ``p``, ``Delta`` (shape ``(b,)``): index ``s * sum(Lambda) + sum(Lambda[:i]) + j`` for
   signal ``s``, input ``i``, MF ``j`` (MF fastest, then input, then signal).
 - ``phi`` (shape ``(a,)``) and the rows of ``w`` (shape ``(a, n_out)``): index
   ``s * prod(Lambda) + ravel_multi_index((j_1, ..., j_m), Lambda)`` (C order: ``j_m``
-  fastest). Column ``k`` of ``w`` is output ``k`` (joint ``k``).
+  fastest). Column ``k`` of ``w`` is output ``k`` (joint ``k``). With groups: ``s * G +
+  (rules of the earlier groups) + ravel_multi_index`` over the group's inputs, ``G`` the
+  rules per signal (the compiled kernel uses the same order).
 """
 
 from __future__ import annotations
@@ -94,7 +107,12 @@ class FuzzyNetwork:
             MFs, ``chi_s <- scale_s * chi_s``; ``None`` (the paper's choice) is SI units.
     """
 
-    def __init__(self, rules_per_input: Sequence[int], input_scaling: Sequence[float] | None = None):
+    def __init__(
+        self,
+        rules_per_input: Sequence[int],
+        input_scaling: Sequence[float] | None = None,
+        groups: Sequence[int] | None = None,
+    ):
         rules = [int(k) for k in rules_per_input]
         if len(rules) < 1:
             raise ValueError("rules_per_input: need at least one task coordinate")
@@ -115,6 +133,15 @@ class FuzzyNetwork:
                 raise ValueError(f"input_scaling: need {NUM_SIGNALS} positive finite factors, got {input_scaling!r}")
         self.input_scaling = scale
         self._offsets = np.concatenate([[0], np.cumsum(rules)]).astype(int)
+        sizes = [self.m] if not groups else [int(g) for g in groups]
+        if any(g < 1 for g in sizes) or sum(sizes) != self.m or list(groups or [self.m]) != sizes:
+            raise ValueError(
+                f"input_groups: positive integers summing to the {self.m} task coordinates, got {list(groups)}"
+            )
+        self.group_sizes = tuple(sizes)
+        self._parts = None
+        if len(sizes) > 1:
+            self._set_up_groups(rules, scale, sizes)
         # einsum subscripts for the contraction over all inputs but one.
         letters = "abcdefghijklmnopqr"[: self.m]
         self._group_subscripts = "z" + letters
@@ -125,6 +152,32 @@ class FuzzyNetwork:
                 f"{self._group_subscripts}," + ",".join(others) + f"->z{letters[i]}"
                 if others
                 else f"{self._group_subscripts}->z{letters[i]}"
+            )
+
+    def _set_up_groups(self, rules, scale, sizes) -> None:
+        """Sub-networks of the groups and the index maps into the whole network's layout."""
+        m, L = self.m, self.params_per_group
+        parts, lo, row = [], 0, 0
+        G_tot = sum(int(np.prod(rules[lo_ : lo_ + g])) for lo_, g in zip(np.cumsum([0] + sizes[:-1]), sizes))
+        for g in sizes:
+            sub = FuzzyNetwork(rules[lo : lo + g], scale)
+            chi_idx = np.array([s * m + lo + i for s in range(NUM_SIGNALS) for i in range(g)])
+            p_idx = np.array(
+                [s * L + self._offsets[lo + i] + j for s in range(NUM_SIGNALS) for i in range(g) for j in range(rules[lo + i])]
+            )
+            r_idx = np.array([s * G_tot + row + k for s in range(NUM_SIGNALS) for k in range(sub.rules_per_group)])
+            parts.append((sub, chi_idx, p_idx, r_idx))
+            lo += g
+            row += sub.rules_per_group
+        self._parts = parts
+        self.rules_per_group = G_tot
+        self.a = NUM_SIGNALS * G_tot
+
+    def _grouped_only(self, what: str):
+        if self._parts is not None:
+            raise ValueError(
+                f"FuzzyNetwork.{what}: defined for one input group only (its rules all have m inputs); this "
+                f"network has the groups {list(self.group_sizes)}"
             )
 
     # ------------------------------------------------------------------ helpers
@@ -153,6 +206,13 @@ class FuzzyNetwork:
     # ------------------------------------------------------------------ public API
     def phi(self, p: np.ndarray, delta: np.ndarray, chi: np.ndarray) -> np.ndarray:
         """Membership value vector ``phi(p, Delta, chi)``, shape ``(a,)``, eqs. (69)-(70)."""
+        if self._parts is not None:
+            p, delta, chi = (_as_array(v) for v in (p, delta, chi))
+            parts = [(r, sub.phi(p[pi], delta[pi], chi[ci])) for sub, ci, pi, r in self._parts]
+            out = np.zeros(self.a, dtype=parts[0][1].dtype)
+            for r, val in parts:
+                out[r] = val
+            return out
         _, U = self._arguments(p, delta, chi)
         return self._outer([membership(u) for u in U]).reshape(self.a)
 
@@ -166,6 +226,13 @@ class FuzzyNetwork:
         Exact derivatives of the piecewise polynomial. Dense matrices are for analysis
         and tests; the controller uses :meth:`afl_terms`, which never forms them.
         """
+        if self._parts is not None:
+            p, delta, chi = (_as_array(v) for v in (p, delta, chi))
+            Dp, DD = np.zeros((self.a, self.b)), np.zeros((self.a, self.b))
+            for sub, ci, pi, r in self._parts:
+                dp, dd = sub.jacobians(p[pi], delta[pi], chi[ci])
+                Dp[np.ix_(r, pi)], DD[np.ix_(r, pi)] = dp, dd
+            return Dp, DD
         X, U = self._arguments(p, delta, chi)
         mu = [membership(u) for u in U]
         dmu = [membership_derivative(u) for u in U]
@@ -190,6 +257,16 @@ class FuzzyNetwork:
         (since ``d mu / dp = phi'(u)`` and ``d mu / dDelta = -chi phi'(u)``), and contracts
         ``v = w r`` against the products of the other inputs' MFs.
         """
+        if self._parts is not None:  # the groups' sub-networks, scattered into the whole layout
+            p, delta, chi = (_as_array(v) for v in (p, delta, chi))
+            w, r_vec = np.asarray(w), np.asarray(r)
+            terms = [(rows, pi, sub.afl_terms(w[rows], p[pi], delta[pi], chi[ci], r_vec)) for sub, ci, pi, rows in self._parts]
+            dtype = object if any(t.phi.dtype == object for _, _, t in terms) else float
+            phi, dth = np.zeros(self.a, dtype=dtype), np.zeros(self.a, dtype=dtype)
+            gd, gp = np.zeros(self.b, dtype=dtype), np.zeros(self.b, dtype=dtype)
+            for rows, pi, t in terms:
+                phi[rows], dth[rows], gd[pi], gp[pi] = t.phi, t.dphi_theta, t.dphi_delta_T_v, t.dphi_p_T_v
+            return AflTerms(phi=phi, dphi_theta=dth, dphi_delta_T_v=gd, dphi_p_T_v=gp)
         X, U = self._arguments(p, delta, chi)
         mu = [membership(u) for u in U]
         dmu = [membership_derivative(u) for u in U]
@@ -218,6 +295,7 @@ class FuzzyNetwork:
         shape ``(a, m)`` (rule ``i`` of signal group ``s`` is ``s * prod(Lambda) +
         ravel_multi_index((j_1, ..., j_m), Lambda)``; parameter ``s * sum(Lambda) +
         sum(Lambda[:l]) + j``)."""
+        self._grouped_only("rule_parameter_index")
         P, S = self.rules_per_group, self.params_per_group
         multi = np.array(np.unravel_index(np.arange(P), self.rules_per_input)).T  # (P, m), C order
         param = np.zeros((self.a, self.m), dtype=int)
@@ -227,6 +305,7 @@ class FuzzyNetwork:
 
     def parameter_input_index(self) -> np.ndarray:
         """``k[j]``: the entry of ``chi`` (``(5 m,)``) that feeds MF parameter ``j``, shape ``(b,)``."""
+        self._grouped_only("parameter_input_index")
         idx = np.empty(self.b, dtype=int)
         for s in range(NUM_SIGNALS):
             for l in range(self.m):
@@ -242,6 +321,7 @@ class FuzzyNetwork:
         ``dphi_i / dDelta_{param[i, l]}`` ``(N, a, m)`` (``param`` of
         :meth:`rule_parameter_index`). For fits over many samples; same values as
         :meth:`phi` and :meth:`jacobians` at each sample (tests/test_fuzzy.py)."""
+        self._grouped_only("evaluate_batch")
         param = self.rule_parameter_index()
         k = self.parameter_input_index()
         X = np.atleast_2d(np.asarray(chi, dtype=float))[:, k] * self.input_scaling[k // self.m]  # (N, b)

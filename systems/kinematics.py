@@ -96,6 +96,8 @@ class EndEffectorKinematics:
         self.v_index = np.array([j.velocity_start() for j in joints])
         self.num_joints = len(joints)
         self.num_task = len(axes)
+        #: size of the ``desired_trajectory`` input of a controller on this task: ``[x_d; xdot_d; xddot_d]``
+        self.desired_size = 3 * len(axes)
         self.num_plant_states = plant.num_multibody_states()
         self._scratch = threading.local()  # a plant context per thread (see scratch_context)
         self._world = plant.world_frame()
@@ -125,6 +127,22 @@ class EndEffectorKinematics:
                 plant_ad, joints, plant_ad.get_frame(self.frame_E.index()), self.p_EP.reshape(3), self.task_axes
             )
         return self._autodiff
+
+    #: the kind of task: ``"position"`` (rows ``task_axes`` of ``p_WP``); ``"pose"``: :class:`~safl.systems.pose.PoseKinematics`
+    task = "position"
+
+    def reduce(self, meas: TaskMeasurement, desired: np.ndarray) -> tuple[TaskMeasurement, np.ndarray]:
+        """``(meas, desired)`` in the coordinates the laws take: unchanged for a position task
+        (a pose task turns its orientation into 3 error coordinates,
+        :meth:`safl.systems.pose.PoseKinematics.reduce`)."""
+        return meas, desired
+
+    def task_bias_acceleration(self, context) -> np.ndarray:
+        """``Jdot qdot`` of the task coordinates (``(m,)``) at the state in ``context`` (a context of
+        :attr:`plant`), for computed torque."""
+        return self.plant.CalcBiasTranslationalAcceleration(
+            context, JacobianWrtVariable.kV, self.frame_E, self.p_EP, self._world, self._world
+        )[self.task_axes, 0]
 
     def chain_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The packed serial chain ``(ci, cf)`` of

@@ -219,6 +219,37 @@ def check_singularity(J: np.ndarray, threshold: float, time: float, q: np.ndarra
     return s
 
 
+def dls_damping(sigma: float, epsilon: float, lambda_max: float) -> float:
+    """``lambda^2`` of the singularity-robust inverse: ``lambda_max^2 (1 - (sigma / epsilon)^2)`` for
+    ``sigma < epsilon``, else 0 (continuous in ``sigma``; outside the proof, docs/pose.md)."""
+    if not sigma < epsilon:
+        return 0.0
+    return lambda_max * lambda_max * (1.0 - (sigma / epsilon) ** 2)
+
+
+def damped_right_inverse(J: np.ndarray, lam2: float) -> np.ndarray:
+    """``J^T (J J^T + lambda^2 I)^{-1}`` (``n x m``), any scalar type (``lam2`` a ``float``)."""
+    m = J.shape[0]
+    A = J @ J.T + lam2 * np.eye(m)
+    if _is_float_array(A):
+        return J.T @ np.linalg.inv(A)
+    return J.T @ np.column_stack([solve_small(A, np.eye(m)[:, k]) for k in range(m)])
+
+
+class SingularityDamping:
+    """The damped-least-squares option of a law (``AflConfig.dls_epsilon``, ``dls_lambda_max``):
+    ``on`` when ``dls_epsilon > 0``."""
+
+    def __init__(self, config: AflConfig):
+        self.epsilon = float(getattr(config, "dls_epsilon", 0.0))
+        self.lambda_max = float(getattr(config, "dls_lambda_max", 0.0))
+        self.on = self.epsilon > 0.0
+
+    def lam2(self, sigma: float) -> float:
+        """``lambda^2`` at ``sigma_min = sigma``."""
+        return dls_damping(sigma, self.epsilon, self.lambda_max)
+
+
 class KnownJacobianLaw(TaskLawBase):
     """Known-Jacobian law, eqs. (7)-(10): ``e = x_d - x``, ``r = J^{-1}(xdot_d + alpha e) - qdot``.
 
@@ -238,6 +269,7 @@ class KnownJacobianLaw(TaskLawBase):
             )
         self.alpha = np.asarray(config.alpha, dtype=float)
         self.min_sigma = float(config.min_sigma_J)
+        self.damping = SingularityDamping(config)
         self.parameter_names = tuple(f"alpha[{i}]" for i in range(num_task))
 
     def default_parameters(self) -> np.ndarray:
@@ -256,15 +288,24 @@ class KnownJacobianLaw(TaskLawBase):
         """(7), (9) in numpy, any scalar type (see :class:`TaskLaw`)."""
         alpha = self.alpha if params is None else params
         J = meas.J
-        s = check_singularity(J, self.min_sigma, time, meas.q)
+        if self.damping.on:  # singularity-robust inverse: no guard (outside the proof)
+            s = smallest_singular_value(J)
+            lam2 = self.damping.lam2(s)
+        else:
+            s, lam2 = check_singularity(J, self.min_sigma, time, meas.q), 0.0
         e = x_d - meas.x  # (7)
         rhs = xdot_d + alpha * e
-        r = solve_small(J, rhs) - meas.v  # (9); Cramer's rule for 2 x 2
+        if lam2 > 0.0:
+            r = damped_right_inverse(J, lam2) @ rhs - meas.v  # (9) with J^{-1} -> J^T (J J^T + lambda^2 I)^{-1}
+        else:
+            r = solve_small(J, rhs) - meas.v  # (9); Cramer's rule for 2 x 2
         return LawOutput(e=e, r=r, J_e=J, theta_dot=np.zeros(0), sigma_min=s)
 
     def compiled(self):
         """Kind ``"known"`` (the plan ``("known", "afl")``): constants ``(min_sigma_J,)``,
-        parameters ``alpha``."""
+        parameters ``alpha``; ``None`` with the damped inverse on (the numpy law runs)."""
+        if self.damping.on:
+            return None
         return CompiledSpec("known", (self.min_sigma,), float_copy)
 
 

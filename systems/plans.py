@@ -282,6 +282,7 @@ def numpy_law_afl(
     meas = kinematics.measure(plant_state)
     if task_state.shape[0]:
         meas = with_task_state(meas, task_state, m)
+    meas, desired = kinematics.reduce(meas, desired)  # (a pose task: systems/pose.py)
     res = law.evaluate(meas, desired[:m], desired[m : 2 * m], theta[nc:], t, law_params)
     law_out = np.concatenate([res.e, res.r, [res.sigma_min]])
     # the torque and the compensator's rates (the law has checked its singularity: no threshold)
@@ -328,7 +329,7 @@ def warm_up() -> float:
     from safl.systems.kernels.steps import euler_update
 
     t0 = time.perf_counter()
-    ip = np.array([2, 2, 1, 2, 2], dtype=np.int64)
+    ip = np.array([2, 2, 1, 2, 2, 1, 2], dtype=np.int64)
     fp = np.ones(NUM_FPARAMS)
     ns = 20 * 2 + 2 * 20
     bounds = np.vstack([-np.ones(ns) * 10, np.ones(ns) * 10, np.ones(ns) * 0.1])

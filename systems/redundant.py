@@ -29,7 +29,15 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from safl.systems.config import AflConfig, SubtaskConfig, validate_subtask_config
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
-from safl.systems.laws import LawOutput, TaskLawBase, float_copy, solve_small, values
+from safl.systems.laws import (
+    LawOutput,
+    SingularityDamping,
+    TaskLawBase,
+    damped_right_inverse,
+    float_copy,
+    solve_small,
+    values,
+)
 from safl.systems.plans import CompiledSpec
 from safl.systems.subtasks import JointLimitObjective, make_objective, subtask_function
 
@@ -116,6 +124,7 @@ class RedundantLaw(TaskLawBase):
             raise ValueError(f"alpha: expected {m} positive diagonal entries, got {list(np.atleast_1d(config.alpha))}")
         self.alpha = alpha
         self.min_sigma = float(config.min_sigma_J)
+        self.damping = SingularityDamping(config)
         self.k_s = float(subtask.k_s)
         self.c_s = float(subtask.c_s)
         self.subtask = subtask
@@ -134,7 +143,7 @@ class RedundantLaw(TaskLawBase):
         scale of the joint-limit objective), parameters ``[alpha, k_s]``; ``None`` with the
         subtask on and an objective other than ``joint_limits`` (no compiled gradient)."""
         on = self.k_s > 0.0
-        if on and not isinstance(self.objective, JointLimitObjective):
+        if (on and not isinstance(self.objective, JointLimitObjective)) or self.damping.on:
             return None
         limits = np.zeros((3, self.n))
         if isinstance(self.objective, JointLimitObjective):
@@ -189,7 +198,11 @@ class RedundantLaw(TaskLawBase):
         alpha, k_s = (self.alpha, self.k_s) if params is None else (params[: self.m], params[self.m])
         J = meas.J
         J_pinv, s = pseudoinverse(J)  # (54)
-        if not s >= self.min_sigma:
+        if self.damping.on:  # singularity-robust inverse: no guard (outside the proof)
+            lam2 = self.damping.lam2(s)
+            if lam2 > 0.0:
+                J_pinv = damped_right_inverse(J, lam2)
+        elif not s >= self.min_sigma:
             raise SingularConfigurationError(
                 f"sigma_min(J) = {s:.3g} fell below min_sigma_J = {self.min_sigma:g} at t = {time:.6g} s, "
                 f"q = {np.array2string(values(meas.q), precision=4)} rad (near a kinematic singularity)"

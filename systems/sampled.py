@@ -176,7 +176,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._tau_group = self.DeclareDiscreteState(BasicVector(np.zeros(n)))  # = tau_applied, for `actuation`
         self._i_xd, self._i_tau_group = int(self._xd), int(self._tau_group)
         self._state_port = self.DeclareVectorInputPort("estimated_state", kinematics.num_plant_states)
-        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", 3 * m)
+        self._desired_port = self.DeclareVectorInputPort("desired_trajectory", kinematics.desired_size)
         self._task_port = self.DeclareVectorInputPort("measured_task_state", 2 * m) if measured_task_input else None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period_s, 0.0, self._periodic_update)
         self._meas_cache = self.DeclareCacheEntry(
@@ -292,7 +292,8 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         meas = self.kinematics.measure(self._state_port.Eval(context))
         if self._task_port is not None:  # x, xdot from the external sensor
             meas = with_task_state(meas, self._task_port.Eval(context), self.num_task)
-        x_d = self._desired_port.Eval(context)[: self.num_task]
+        meas, desired = self.kinematics.reduce(meas, self._desired_port.Eval(context))
+        x_d = desired[: self.num_task]
         abstract_value.set_value(_Meas(e=x_d - meas.x, x=meas.x))  # (7)
 
     def _calc_norms(self, context, output):
@@ -331,6 +332,7 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         meas = self.kinematics.measure(plant_state)
         if task_state is not None:
             meas = with_task_state(meas, task_state, self.num_task)
+        meas, desired = self.kinematics.reduce(meas, desired)
         return numpy_evaluation(self.law, self.compensator, meas, desired, theta, t, *gains, self._layout)
 
     def step(

@@ -291,10 +291,20 @@ class UncertainJacobianLaw(TaskLawBase):
         return LawOutput(e=e, r=r, J_e=J_hat, theta_dot=phi_dot, sigma_min=s)  # J_e = J_hat: (42)
 
 
+#: why the uncertain-Jacobian law refuses a pose task (one line)
+POSE_REFUSAL = (
+    "law 'uncertain': not available on a pose task (robot.task: pose): its regressor (36) estimates the "
+    "position rows of J from link lengths, and the orientation rows (joint axes only) would need a law of their own "
+    "that the proof of Theorem 2 does not cover; use law 'known' or 'redundant' for the pose, or robot.task: position"
+)
+
+
 def make_uncertain_law(config: AflConfig, kin, options) -> UncertainJacobianLaw:
     """``LAWS["uncertain"]`` builder: the chain from the plant, the adaptation config
     ``options.kinematic_adaptation`` (:class:`~safl.systems.factory.ControllerOptions`;
     ``None``: the defaults, the paper's values)."""
+    if kin.task == "pose":
+        raise ValueError(POSE_REFUSAL)
     cfg = options.kinematic_adaptation
     if cfg is None:
         cfg = KinematicAdaptationConfig()

@@ -31,7 +31,9 @@ F_SCALE = 6  # 5 per-signal input scale factors follow
 #: length of fparams: 6 gains and 5 input scale factors
 NUM_FPARAMS = F_SCALE + 5
 
-# Layout of the packed integer parameters (iparams): [m, n, adapt_mfs, Lambda_1..Lambda_m].
+# Layout of the packed integer parameters (iparams): [m, n, adapt_mfs, Lambda_1..Lambda_m,
+# num_groups, end_1..end_G] (input group k covers the task coordinates [end_{k-1}, end_k), end_0 = 0;
+# one group of all m: the paper's (13)).
 #: indices in iparams: m, n, adapt_mfs, first Lambda_i
 I_M, I_N, I_ADAPT, I_RULES = 0, 1, 2, 3
 
@@ -41,7 +43,8 @@ class AflKernelParams:
     """The compensator's constants, packed for the kernels.
 
     Attributes:
-        iparams: int64 ``[m, n, adapt_mfs, Lambda_1, ..., Lambda_m]``.
+        iparams: int64 ``[m, n, adapt_mfs, Lambda_1, ..., Lambda_m, G, end_1, ..., end_G]``
+            (the input groups, :class:`~safl.systems.fuzzy.FuzzyNetwork`).
         fparams: float64 ``[Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p, scale_1..scale_5]``.
         bounds: float64 ``(3, num_states)``: rows lower, upper, layer of the projection for
             the whole compensator state ``[vec(w), p, Delta]`` (only ``vec(w)`` when the MFs
@@ -67,10 +70,16 @@ class AflKernelParams:
         layer,
         fixed_p=None,
         fixed_delta=None,
+        group_sizes=None,
     ) -> "AflKernelParams":
-        """Packs the constants; ``gains = (Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p)``."""
+        """Packs the constants; ``gains = (Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p)``;
+        ``group_sizes``: sizes of the input groups (``None``: one group of all inputs)."""
         rules = [int(k) for k in rules_per_input]
-        ip = np.array([len(rules), int(num_joints), 1 if adapt_mfs else 0] + rules, dtype=np.int64)
+        sizes = [len(rules)] if not group_sizes else [int(g) for g in group_sizes]
+        ends = list(np.cumsum(sizes).astype(int))
+        ip = np.array(
+            [len(rules), int(num_joints), 1 if adapt_mfs else 0] + rules + [len(sizes)] + ends, dtype=np.int64
+        )
         fp = np.empty(NUM_FPARAMS)
         fp[:6] = np.asarray(gains, dtype=float)
         fp[F_SCALE:] = np.asarray(input_scaling, dtype=float)
@@ -105,10 +114,18 @@ def _afl_core(theta, chi, r, iparams, fparams, bounds, fixed, u_out, theta_dot_o
     m = iparams[I_M]
     n = iparams[I_N]
     adapt = iparams[I_ADAPT] != 0
-    G = 1  # rules per signal group
-    L = 0  # MF parameters per signal group
+    ng = iparams[I_RULES + m]  # input groups
+    I_END = I_RULES + m + 1
+    G = 0  # rules per signal (all its groups)
+    L = 0  # MF parameters per signal
+    start = 0
+    for k in range(ng):
+        Gk = 1
+        for i in range(start, iparams[I_END + k]):
+            Gk *= iparams[I_RULES + i]
+        G += Gk
+        start = iparams[I_END + k]
     for i in range(m):
-        G *= iparams[I_RULES + i]
         L += iparams[I_RULES + i]
     a = 5 * G
     b = 5 * L
@@ -161,44 +178,52 @@ def _afl_core(theta, chi, r, iparams, fparams, bounds, fixed, u_out, theta_dot_o
                     mu[k] = 0.0
                     dmu[k] = 0.0
             o += iparams[I_RULES + i]
-        for i in range(m):
-            idx[i] = 0
-        for g in range(G):  # rules of group s, C order (last input fastest)
-            row = s * G + g
-            phi = 1.0
-            for i in range(m):
-                phi *= mu[off[i] + idx[i]]  # (69)
-            for i in range(m):
-                e_i = 1.0
-                for l in range(m):
-                    if l != i:
-                        e_i *= mu[off[l] + idx[l]]
-                ex[i] = e_i
-            v = 0.0
-            for c in range(n):
-                wk = theta[row * n + c]
-                v += wk * r[c]
-                u_out[c] += wk * phi  # (15), (70)
-            regress = phi
-            if adapt:
-                dth = 0.0
-                for i in range(m):
-                    k = off[i] + idx[i]
-                    dth += U[k] * dmu[k] * ex[i]
-                    gpv[k] += dmu[k] * ex[i] * v
-                regress = phi - dth
-            for c in range(n):
-                q = row * n + c
-                wd = gw * (regress * r[c] - kw_rn * theta[q])  # (16)
-                theta_dot_out[q] = project_scalar(theta[q], wd, bounds[0, q], bounds[1, q], bounds[2, q])
-            # odometer increment of the multi-index
-            i = m - 1
-            while i >= 0:
-                idx[i] += 1
-                if idx[i] < iparams[I_RULES + i]:
-                    break
+        row0 = s * G
+        i0 = 0
+        for grp in range(ng):  # each input group of signal s: its own product grid (13)
+            i1 = iparams[I_END + grp]
+            Gk = 1
+            for i in range(i0, i1):
                 idx[i] = 0
-                i -= 1
+                Gk *= iparams[I_RULES + i]
+            for g in range(Gk):  # rules of the group, C order (last input fastest)
+                row = row0 + g
+                phi = 1.0
+                for i in range(i0, i1):
+                    phi *= mu[off[i] + idx[i]]  # (69)
+                for i in range(i0, i1):
+                    e_i = 1.0
+                    for l in range(i0, i1):
+                        if l != i:
+                            e_i *= mu[off[l] + idx[l]]
+                    ex[i] = e_i
+                v = 0.0
+                for c in range(n):
+                    wk = theta[row * n + c]
+                    v += wk * r[c]
+                    u_out[c] += wk * phi  # (15), (70)
+                regress = phi
+                if adapt:
+                    dth = 0.0
+                    for i in range(i0, i1):
+                        k = off[i] + idx[i]
+                        dth += U[k] * dmu[k] * ex[i]
+                        gpv[k] += dmu[k] * ex[i] * v
+                    regress = phi - dth
+                for c in range(n):
+                    q = row * n + c
+                    wd = gw * (regress * r[c] - kw_rn * theta[q])  # (16)
+                    theta_dot_out[q] = project_scalar(theta[q], wd, bounds[0, q], bounds[1, q], bounds[2, q])
+                # odometer increment of the multi-index
+                i = i1 - 1
+                while i >= i0:
+                    idx[i] += 1
+                    if idx[i] < iparams[I_RULES + i]:
+                        break
+                    idx[i] = 0
+                    i -= 1
+            row0 += Gk
+            i0 = i1
 
     if adapt:
         for s in range(5):
