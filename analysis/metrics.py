@@ -195,6 +195,7 @@ def compute_metrics(res: SimulationResult) -> dict:
         "max_e_norm_after_transient": _peak_after(t_e, e_norm, transient),
         "rms_e_after_transient": _rms_after(t_e, e_norm, transient),
         "max_tau_abs": float(np.abs(res.tau).max()),  # applied (after any torque saturation)
+        "max_tau_abs_per_joint": [float(v) for v in np.abs(res.tau).max(axis=0)],
         "max_tau_commanded_abs": float(np.abs(res.tau if res.tau_commanded is None else res.tau_commanded).max()),
         "max_estimate_abs": float(np.abs(res.estimates).max()) if res.estimates.size else 0.0,
         "boundary_layer_time_s": boundary_layer_time(
