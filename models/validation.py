@@ -422,10 +422,12 @@ def validate_scenario(s) -> None:
     n, m = robot_sizes(variant)
     m_position = m  # the position path's coordinates
     check_choice("robot.task", r.task, ["position", "pose"])
+    check_real("robot.characteristic_length_m", r.characteristic_length_m, 0.0, 100.0, lo_open=True, unit="m")
     if r.task == "pose":  # position and orientation: 6 task coordinates (systems/pose.py)
         if m != 3:
-            _fail("robot.task", f"'pose' needs a spatial arm (3-D position task), robot.variant {variant!r} has m = {m}")
-        check_real("robot.characteristic_length_m", r.characteristic_length_m, 0.0, 100.0, lo_open=True, unit="m")
+            _fail(
+                "robot.task", f"'pose' needs a spatial arm (3-D position task), robot.variant {variant!r} has m = {m}"
+            )
         m = 6
         if law.name == "uncertain":
             from safl.systems.uncertain import POSE_REFUSAL
@@ -544,16 +546,26 @@ def _validate_orientation(s) -> None:
     from safl.systems.pose_trajectories import ORIENTATION_KINDS, OrientationPath
 
     check_choice("trajectory.orientation.kind", o.kind, list(ORIENTATION_KINDS))
+    for name, size in (("quaternion_wxyz", 4), ("axis_E", 3)):
+        vec = getattr(o, name)
+        if len(vec):  # a unit vector, or none
+            a = check_vector(f"trajectory.orientation.{name}", vec, size, -1.0, 1.0, note="a unit vector (or none)")
+            if abs(math.sqrt(sum(x * x for x in a)) - 1.0) > 1e-6:
+                _fail(f"trajectory.orientation.{name}", f"must have unit norm (within 1e-6), got {_fmt(list(vec))}")
+    check_real("trajectory.orientation.start_s", o.start_s, 0.0, MAX_DURATION_S, unit="s")
+    check_real("trajectory.orientation.duration_s", o.duration_s, 0.0, MAX_DURATION_S, unit="s", note="> 0 for target")
+    for name, unit in (("amplitude_rad", "rad"), ("rate", "rad/s"), ("phase", "rad")):
+        check_real(f"trajectory.orientation.{name}", getattr(o, name), -1e4, 1e4, unit=unit)
     if s.robot.task != "pose":
         if o.kind != "none":
             _fail("trajectory.orientation.kind", f"{o.kind!r} needs robot.task: pose (the task is the position)")
         return
     if o.kind == "none":
         _fail("trajectory.orientation.kind", "a pose task needs an orientation path: hold, target or tool_axis")
-    for name in ("start_s", "duration_s", "amplitude_rad", "rate", "phase"):
-        check_real(f"trajectory.orientation.{name}", getattr(o, name), -1e4, 1e4)
     if s.sim_to_real.task_sensor:
-        _fail("sim_to_real.task_sensor", "not available on a pose task (the sensor measures the position); switch it off")
+        _fail(
+            "sim_to_real.task_sensor", "not available on a pose task (the sensor measures the position); switch it off"
+        )
     OrientationPath(o, [1.0, 0.0, 0.0, 0.0], s.trajectory.smooth_start_s)  # raises the field's one line
 
 

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces_
+from pydrake.multibody.tree import MultibodyForces_
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 from safl.systems.compensators import CompensatorBase, SelfAdjustingFuzzy

@@ -163,7 +163,12 @@ class FuzzyNetwork:
             sub = FuzzyNetwork(rules[lo : lo + g], scale)
             chi_idx = np.array([s * m + lo + i for s in range(NUM_SIGNALS) for i in range(g)])
             p_idx = np.array(
-                [s * L + self._offsets[lo + i] + j for s in range(NUM_SIGNALS) for i in range(g) for j in range(rules[lo + i])]
+                [
+                    s * L + self._offsets[lo + i] + j
+                    for s in range(NUM_SIGNALS)
+                    for i in range(g)
+                    for j in range(rules[lo + i])
+                ]
             )
             r_idx = np.array([s * G_tot + row + k for s in range(NUM_SIGNALS) for k in range(sub.rules_per_group)])
             parts.append((sub, chi_idx, p_idx, r_idx))
@@ -260,7 +265,10 @@ class FuzzyNetwork:
         if self._parts is not None:  # the groups' sub-networks, scattered into the whole layout
             p, delta, chi = (_as_array(v) for v in (p, delta, chi))
             w, r_vec = np.asarray(w), np.asarray(r)
-            terms = [(rows, pi, sub.afl_terms(w[rows], p[pi], delta[pi], chi[ci], r_vec)) for sub, ci, pi, rows in self._parts]
+            terms = [
+                (rows, pi, sub.afl_terms(w[rows], p[pi], delta[pi], chi[ci], r_vec))
+                for sub, ci, pi, rows in self._parts
+            ]
             dtype = object if any(t.phi.dtype == object for _, _, t in terms) else float
             phi, dth = np.zeros(self.a, dtype=dtype), np.zeros(self.a, dtype=dtype)
             gd, gp = np.zeros(self.b, dtype=dtype), np.zeros(self.b, dtype=dtype)

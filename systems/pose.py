@@ -152,7 +152,11 @@ class PoseKinematics(EndEffectorKinematics):
             plant_ad = self.plant.ToAutoDiffXd()
             joints = [plant_ad.get_joint(j.index()) for j in self.joints]
             self._autodiff = PoseKinematics(
-                plant_ad, joints, plant_ad.get_frame(self.frame_E.index()), self.p_EP.reshape(3), self.characteristic_length
+                plant_ad,
+                joints,
+                plant_ad.get_frame(self.frame_E.index()),
+                self.p_EP.reshape(3),
+                self.characteristic_length,
             )
         return self._autodiff
 

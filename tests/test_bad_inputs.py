@@ -114,6 +114,18 @@ SPEC = {
     "law.kinematic_adaptation.l_max": "rrr",
     "law.kinematic_adaptation.layer": "rrr",
     "law.kinematic_adaptation.min_sigma_J_hat": "rrr",
+    # the pose task (systems/pose.py): checked on every scenario, used on robot.task: pose
+    "robot.characteristic_length_m": "rrr",
+    "trajectory.orientation.quaternion_wxyz": "rrr",
+    "trajectory.orientation.axis_E": "rrr",
+    "trajectory.orientation.start_s": "arr",
+    "trajectory.orientation.duration_s": "arr",
+    "trajectory.orientation.amplitude_rad": "aar",
+    "trajectory.orientation.rate": "aar",
+    "trajectory.orientation.phase": "aar",
+    "gains.input_groups": "rrr",
+    "gains.dls_epsilon": "arr",
+    "gains.dls_lambda_max": "arr",
 }
 #: scenario-specific verdicts (the sim-to-real scenario samples at 1 ms: a 1e12 Hz
 #: cut-off is beyond Nyquist; period 0 with the velocity estimator on is invalid)
@@ -127,8 +139,19 @@ SPEC_BY_SCENARIO = {
     # the spatial arms' v0 is empty (at rest): the generated 2-entry lists have the wrong length
     **{
         (name, "robot.v0"): "rrr"
-        for name in ("panda-redundant", "ur5-redundant", "ur5-known-jacobian", "ur5-uncertain-jacobian")
+        for name in (
+            "panda-redundant",
+            "ur5-redundant",
+            "ur5-known-jacobian",
+            "ur5-uncertain-jacobian",
+            "panda-pose",
+            "ur5-pose",
+            "ur5-pose-near-singular",
+        )
     },
+    # a target orientation needs a slerp that takes time; the damping needs its lambda
+    ("ur5-pose-near-singular", "trajectory.orientation.duration_s"): "rrr",
+    ("ur5-pose-near-singular", "gains.dls_lambda_max"): "rrr",
 }
 #: blocks mutated for each scenario (known-jacobian: all; the others: what they add)
 BLOCKS = {
