@@ -323,6 +323,14 @@ def run_check_lyapunov(args) -> int:
     if args.duration is not None:
         scenario.duration_s = args.duration
     validation.check_cost(scenario)
+    if scenario.robot.task == "pose":  # V_e = |e_p|^2/2 + 2 L^2 (1 - eta_e) (analysis/pose_lyapunov.py)
+        from safl.analysis.pose_lyapunov import check_pose_lyapunov, format_pose_report
+
+        report = check_pose_lyapunov(scenario, progress=None if args.json else _progress_line(scenario.duration_s))
+        if not args.json:
+            print(file=sys.stderr)
+        print(dumps(public_report(report)) if args.json else format_pose_report(report))
+        return EXIT_OK if report["passed"] else EXIT_FAILED
     report = check_lyapunov(
         scenario, duration_s=args.duration, progress=None if args.json else _progress_line(scenario.duration_s)
     )
@@ -559,7 +567,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--delays", metavar="D1,D2", help="stability: delays [samples], 0 and/or 1")
     p.set_defaults(func=run_study_command)
 
-    lyap = ["known-jacobian", "uncertain-jacobian", "redundant"]
+    lyap = ["known-jacobian", "uncertain-jacobian", "redundant", "panda-pose", "ur5-pose"]
     p = sub.add_parser(
         "check-lyapunov",
         help="Lyapunov/UUB analysis of a run: the proofs' bounds vs simulation",

@@ -677,7 +677,8 @@ def validate_afl_config(config: AflConfig, num_joints: int, num_task: int, prefi
         if sum(int(k) for k in groups) != m:
             _fail(
                 p + "input_groups",
-                f"sizes must add up to the {m} task coordinates (or [] for one group, the paper's), got {_fmt(list(groups))}",
+                f"sizes must add up to the {m} task coordinates (or []: one group, the paper's), got "
+                f"{_fmt(list(groups))}",
             )
     eps = check_real(p + "dls_epsilon", g.dls_epsilon, 0.0, 10.0, unit="", note="0 = off (the guard stops the run)")
     lam = check_real(p + "dls_lambda_max", g.dls_lambda_max, 0.0, 10.0, unit="")

@@ -128,7 +128,8 @@ class EndEffectorKinematics:
             )
         return self._autodiff
 
-    #: the kind of task: ``"position"`` (rows ``task_axes`` of ``p_WP``); ``"pose"``: :class:`~safl.systems.pose.PoseKinematics`
+    #: the kind of task: ``"position"`` (rows ``task_axes`` of ``p_WP``); ``"pose"``:
+    #: :class:`~safl.systems.pose.PoseKinematics`
     task = "position"
 
     def reduce(self, meas: TaskMeasurement, desired: np.ndarray) -> tuple[TaskMeasurement, np.ndarray]:

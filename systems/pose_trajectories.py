@@ -88,7 +88,8 @@ class OrientationPath:
         kind = config.kind
         if kind not in ORIENTATION_KINDS[1:]:
             raise ValueError(
-                f"trajectory.orientation.kind: expected one of {list(ORIENTATION_KINDS[1:])} on a pose task, got {kind!r}"
+                f"trajectory.orientation.kind: expected one of {list(ORIENTATION_KINDS[1:])} on a pose task, "
+                f"got {kind!r}"
             )
         self.kind = kind
         self.Q_start = _unit("Q_start", Q_start, 4)

@@ -310,3 +310,34 @@ def test_dls_damping_schedule_and_law():
     assert np.array_equal(
         plain.evaluate(far, x_d, xd_d, np.zeros(0), 0.0).r, damped.evaluate(far, x_d, xd_d, np.zeros(0), 0.0).r
     )
+
+
+# ------------------------------------------------------------------ Lyapunov rate along pose runs
+def test_pose_vdot_agrees_with_its_closed_form_and_a_flipped_sign_is_caught():
+    """V = |e_p|^2/2 + 2 L^2 (1 - eta_e) + r'Mr/2 + estimation errors: the chain rule through Drake's
+    derivatives (a) and the proof's closed form (b) agree to round-off along a 1.5 s run; assuming
+    the torque -J^T e in (b) (a negative control) disagrees by orders of magnitude more."""
+    from safl.analysis.pose_lyapunov import analyse_pose_run
+    from safl.analysis.simulation import simulate
+
+    sc = load_scenario("ur5-pose")  # (panda-pose: the CLI test below)
+    sc.duration_s = 1.5
+    res = simulate(sc, keep_diagram=True)
+    good = analyse_pose_run(res, samples=10)
+    bad = analyse_pose_run(res, samples=10, design_sign=-1.0)
+    assert good["num_samples"] >= 8
+    assert good["max_mismatch_over_term_scale"] < 1e-9
+    assert bad["max_mismatch_over_term_scale"] > 1e-3
+    assert np.all(np.isfinite(good["Vdot_a"]))
+
+
+def test_check_lyapunov_cli_on_panda_pose_reports_passed(capsys):
+    import json
+
+    from safl.cli import main
+
+    code = main(["check-lyapunov", "--scenario", "panda-pose", "--duration", "2", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["passed"] and out["vdot_comparison"]["passed"]
+    assert out["vdot_comparison"]["max_mismatch_over_term_scale"] < 1e-6
+    assert out["task"] == "pose"
