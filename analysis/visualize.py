@@ -123,12 +123,57 @@ def desired_path(result, dt: float = PATH_GRID_S) -> tuple[np.ndarray, np.ndarra
 
 def actual_path(result) -> tuple[np.ndarray, np.ndarray]:
     """``(t, x)``: the end-effector path, ``x_d - e`` on the fine grid when the run has
-    one (continuous plant), else the logged task position."""
+    one (continuous plant), else the logged task position (a pose task: the position part)."""
+    k = 3 if result.scenario.robot.task == "pose" else None
     if result.t_fine is not None:
         t = result.t_fine
         traj = result.closed_loop.trajectory
-        return t, np.array([traj.evaluate(ti)[0] for ti in t]) - result.e_fine
-    return result.t, result.x
+        return t, np.array([traj.evaluate(ti)[0][:k] for ti in t]) - result.e_fine[:, :k]
+    return result.t, result.x[:, :k]
+
+
+#: Meshcat paths of the desired and the actual task frames (pose tasks)
+DESIRED_FRAME, ACTUAL_FRAME = "/safl/desired_frame", "/safl/actual_frame"
+#: triad axis length and radius [m]
+TRIAD_LENGTH, TRIAD_RADIUS = 0.08, 0.004
+
+
+def _add_triad(meshcat: Meshcat, path: str, opacity: float) -> None:
+    """Three cylinders along the x (red), y (green), z (blue) axes of the frame at ``path``."""
+    from pydrake.geometry import Cylinder, Rgba
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    for name, rpy, offset, rgb in (
+        ("x", (0.0, np.pi / 2, 0.0), (1, 0, 0), (1.0, 0.1, 0.1)),
+        ("y", (-np.pi / 2, 0.0, 0.0), (0, 1, 0), (0.1, 0.8, 0.1)),
+        ("z", (0.0, 0.0, 0.0), (0, 0, 1), (0.1, 0.2, 1.0)),
+    ):
+        meshcat.SetObject(f"{path}/{name}", Cylinder(TRIAD_RADIUS, TRIAD_LENGTH), Rgba(*rgb, opacity))
+        meshcat.SetTransform(
+            f"{path}/{name}",
+            RigidTransform(RollPitchYaw(*rpy), 0.5 * TRIAD_LENGTH * np.asarray(offset, float)),
+        )
+
+
+def animate_pose_triads(meshcat: Meshcat, result, animation, plant, arm, plant_context, t_frames, Q) -> None:
+    """On a pose task: the desired (translucent) and the actual task frames as triads, moved in
+    ``animation`` (the replay's recording) at every frame ``t_frames`` with joint positions ``Q``."""
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    _add_triad(meshcat, DESIRED_FRAME, 0.45)
+    _add_triad(meshcat, ACTUAL_FRAME, 1.0)
+    traj = result.closed_loop.trajectory
+    p_EP = np.asarray(arm.p_EP, float)
+    for t, q in zip(t_frames, Q):
+        for k, joint in enumerate(arm.joints):
+            joint.set_angle(plant_context, float(q[k]))
+        X_WE = plant.CalcRelativeTransform(plant_context, plant.world_frame(), arm.end_effector_frame)
+        x_d = traj.evaluate(float(t))[0]
+        frame = animation.frame(float(t))
+        X_WD = RigidTransform(RotationMatrix(Quaternion(x_d[3:7] / np.linalg.norm(x_d[3:7]))), x_d[:3])
+        animation.SetTransform(frame, DESIRED_FRAME, X_WD)
+        animation.SetTransform(frame, ACTUAL_FRAME, RigidTransform(X_WE.rotation(), X_WE.multiply(p_EP)))
 
 
 def draw_paths(meshcat: Meshcat, result, line_width: float = 3.0) -> None:
@@ -182,6 +227,8 @@ def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatV
             joint.set_angle(pc, float(q[k]))
         visualizer.ForcedPublish(vc)
     visualizer.StopRecording()
+    if scenario.robot.task == "pose":  # the desired and the actual frames as triads
+        animate_pose_triads(meshcat, result, visualizer.get_mutable_recording(), plant, arm, pc, t_frames, Q)
     visualizer.PublishRecording()
     draw_paths(meshcat, result)
     position, target = camera_pose(_framed_points(result, plant, arm, pc, Q))

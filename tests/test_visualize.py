@@ -283,3 +283,30 @@ def test_fig6_caption_fits_the_figure():
     old = plots.link_lengths_figure(t, est, np.array([0.3, 0.25]), "Fig. 6", caption="x")
     old.texts[0].set_text("\n".join(textwrap.wrap(caption, 120)))
     assert caption_box(old)[0].x1 > old.bbox.x1
+
+
+def test_pose_replay_animates_the_desired_and_the_actual_frames(tmp_path, meshcat):
+    """A pose run's replay holds two triads whose animated positions at the last frame are the
+    desired position p_d(T) and the forward kinematics of the final q (the plant, independently)."""
+    from safl.analysis.visualize import ACTUAL_FRAME, DESIRED_FRAME
+    from safl.models.robot import make_robot_plant
+
+    s = load_scenario("ur5-pose")
+    s.duration_s = 1.0
+    res = simulate(s, keep_diagram=True)
+    html = write_html_replay(res, tmp_path / "pose.html", meshcat).read_text()
+    (anim,) = [c for c in meshcat_commands(html) if c.get("type") == "set_animation"]
+    tracks = {a["path"]: a["clip"] for a in anim["animations"]}
+    plant, arm = make_robot_plant("ur5")
+    ctx = plant.CreateDefaultContext()
+    for k, j in enumerate(arm.joints):
+        j.set_angle(ctx, res.q[-1][k])
+    X = plant.CalcRelativeTransform(ctx, plant.world_frame(), arm.end_effector_frame)
+    expected = {
+        DESIRED_FRAME: res.closed_loop.trajectory.evaluate(res.sim_time_s)[0][:3],
+        ACTUAL_FRAME: X.multiply(np.asarray(arm.p_EP, float)),
+    }
+    for path, p in expected.items():
+        (position,) = [t for t in tracks[path]["tracks"] if t["name"] == ".position"]
+        np.testing.assert_allclose(position["keys"][-1]["value"], p, atol=1e-6)
+    assert any(c.get("path") == f"{DESIRED_FRAME}/z" for c in meshcat_commands(html) if c.get("type") == "set_object")
