@@ -92,7 +92,8 @@ def controllers(duration) -> None:
             print(
                 f"| {name} | {c} | {1e3 * m['max_position_error_after_10s_m']:.4f} | "
                 f"{1e3 * m['max_orientation_error_after_10s_rad']:.4f} | {_fmt(m['min_sigma_J'], '.3g')} | "
-                f"{m['max_tau_abs']:.1f} | {_fmt(m['min_joint_limit_margin_rad'], '.3f')} | {m['realtime_factor']:.1f} |",
+                f"{m['max_tau_abs']:.1f} | {_fmt(m['min_joint_limit_margin_rad'], '.3f')} | "
+                f"{m['realtime_factor']:.1f} |",
                 flush=True,
             )
 

@@ -219,7 +219,7 @@ def check_singularity(J: np.ndarray, threshold: float, time: float, q: np.ndarra
     return s
 
 
-def dls_damping(sigma: float, epsilon: float, lambda_max: float) -> float:
+def dls_lambda2(sigma: float, epsilon: float, lambda_max: float) -> float:
     """``lambda^2`` of the singularity-robust inverse: ``lambda_max^2 (1 - (sigma / epsilon)^2)`` for
     ``sigma < epsilon``, else 0 (continuous in ``sigma``; outside the proof, docs/pose.md)."""
     if not sigma < epsilon:
@@ -236,7 +236,7 @@ def damped_right_inverse(J: np.ndarray, lam2: float) -> np.ndarray:
     return J.T @ np.column_stack([solve_small(A, np.eye(m)[:, k]) for k in range(m)])
 
 
-class SingularityDamping:
+class SingularityRobustInverse:
     """The damped-least-squares option of a law (``AflConfig.dls_epsilon``, ``dls_lambda_max``):
     ``on`` when ``dls_epsilon > 0``."""
 
@@ -247,7 +247,7 @@ class SingularityDamping:
 
     def lam2(self, sigma: float) -> float:
         """``lambda^2`` at ``sigma_min = sigma``."""
-        return dls_damping(sigma, self.epsilon, self.lambda_max)
+        return dls_lambda2(sigma, self.epsilon, self.lambda_max)
 
 
 class KnownJacobianLaw(TaskLawBase):
@@ -269,7 +269,7 @@ class KnownJacobianLaw(TaskLawBase):
             )
         self.alpha = np.asarray(config.alpha, dtype=float)
         self.min_sigma = float(config.min_sigma_J)
-        self.damping = SingularityDamping(config)
+        self.dls = SingularityRobustInverse(config)
         self.parameter_names = tuple(f"alpha[{i}]" for i in range(num_task))
 
     def default_parameters(self) -> np.ndarray:
@@ -288,9 +288,9 @@ class KnownJacobianLaw(TaskLawBase):
         """(7), (9) in numpy, any scalar type (see :class:`TaskLaw`)."""
         alpha = self.alpha if params is None else params
         J = meas.J
-        if self.damping.on:  # singularity-robust inverse: no guard (outside the proof)
+        if self.dls.on:  # singularity-robust inverse: no guard (outside the proof)
             s = smallest_singular_value(J)
-            lam2 = self.damping.lam2(s)
+            lam2 = self.dls.lam2(s)
         else:
             s, lam2 = check_singularity(J, self.min_sigma, time, meas.q), 0.0
         e = x_d - meas.x  # (7)
@@ -304,7 +304,7 @@ class KnownJacobianLaw(TaskLawBase):
     def compiled(self):
         """Kind ``"known"`` (the plan ``("known", "afl")``): constants ``(min_sigma_J,)``,
         parameters ``alpha``; ``None`` with the damped inverse on (the numpy law runs)."""
-        if self.damping.on:
+        if self.dls.on:
             return None
         return CompiledSpec("known", (self.min_sigma,), float_copy)
 

@@ -31,7 +31,7 @@ from safl.systems.config import AflConfig, SubtaskConfig, validate_subtask_confi
 from safl.systems.kinematics import SingularConfigurationError, TaskMeasurement
 from safl.systems.laws import (
     LawOutput,
-    SingularityDamping,
+    SingularityRobustInverse,
     TaskLawBase,
     damped_right_inverse,
     float_copy,
@@ -124,7 +124,7 @@ class RedundantLaw(TaskLawBase):
             raise ValueError(f"alpha: expected {m} positive diagonal entries, got {list(np.atleast_1d(config.alpha))}")
         self.alpha = alpha
         self.min_sigma = float(config.min_sigma_J)
-        self.damping = SingularityDamping(config)
+        self.dls = SingularityRobustInverse(config)
         self.k_s = float(subtask.k_s)
         self.c_s = float(subtask.c_s)
         self.subtask = subtask
@@ -143,7 +143,7 @@ class RedundantLaw(TaskLawBase):
         scale of the joint-limit objective), parameters ``[alpha, k_s]``; ``None`` with the
         subtask on and an objective other than ``joint_limits`` (no compiled gradient)."""
         on = self.k_s > 0.0
-        if (on and not isinstance(self.objective, JointLimitObjective)) or self.damping.on:
+        if (on and not isinstance(self.objective, JointLimitObjective)) or self.dls.on:
             return None
         limits = np.zeros((3, self.n))
         if isinstance(self.objective, JointLimitObjective):
@@ -198,8 +198,8 @@ class RedundantLaw(TaskLawBase):
         alpha, k_s = (self.alpha, self.k_s) if params is None else (params[: self.m], params[self.m])
         J = meas.J
         J_pinv, s = pseudoinverse(J)  # (54)
-        if self.damping.on:  # singularity-robust inverse: no guard (outside the proof)
-            lam2 = self.damping.lam2(s)
+        if self.dls.on:  # singularity-robust inverse: no guard (outside the proof)
+            lam2 = self.dls.lam2(s)
             if lam2 > 0.0:
                 J_pinv = damped_right_inverse(J, lam2)
         elif not s >= self.min_sigma:

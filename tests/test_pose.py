@@ -13,7 +13,7 @@ from safl.models.robot import make_robot_plant
 from safl.models.scenario import load_scenario
 from safl.systems.config import AflConfig, OrientationScenario
 from safl.systems.fuzzy import FuzzyNetwork
-from safl.systems.laws import KnownJacobianLaw, dls_damping
+from safl.systems.laws import KnownJacobianLaw, dls_lambda2
 from safl.systems.pose import (
     PoseKinematics,
     orientation_error,
@@ -288,10 +288,10 @@ def test_grouped_compensator_compiled_kernel_matches_numpy_and_one_group_is_the_
 
 
 # ------------------------------------------------------------------ damped least squares
-def test_dls_damping_schedule_and_law():
-    assert dls_damping(0.05, 0.04, 0.1) == 0.0
-    assert dls_damping(0.0, 0.04, 0.1) == pytest.approx(0.01)
-    assert dls_damping(0.02, 0.04, 0.1) == pytest.approx(0.01 * 0.75)
+def test_dls_lambda2_schedule_and_law():
+    assert dls_lambda2(0.05, 0.04, 0.1) == 0.0
+    assert dls_lambda2(0.0, 0.04, 0.1) == pytest.approx(0.01)
+    assert dls_lambda2(0.02, 0.04, 0.1) == pytest.approx(0.01 * 0.75)
     from safl.systems.kinematics import TaskMeasurement
 
     J = np.diag([1.0, 1.0, 0.01])

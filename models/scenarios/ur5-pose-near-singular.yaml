@@ -1,5 +1,5 @@
-# Universal Robots UR5, all 6 joints, full pose of the flange (as ur5-pose), on a path that
-# turns the tool axis (the flange's z) onto the axis of the shoulder and elbow joints (joints
+# Universal Robots UR5, full pose of the flange through its wrist singularity: all 6 joints,
+# as ur5-pose, on a path that turns the tool axis (the flange's z) onto the axis of the shoulder and elbow joints (joints
 # 2-4), where wrist 2 (q5) is 0 and the axes of wrists 1 and 3 align: the UR5's wrist
 # singularity; the hand holds that orientation while the flange circles, so the path passes
 # through it (sigma_min(J) down to about 1e-4, far below the guard min_sigma_J = 0.01). With the singularity-robust inverse (dls_epsilon > 0: damped least
