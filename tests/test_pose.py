@@ -341,3 +341,76 @@ def test_check_lyapunov_cli_on_panda_pose_reports_passed(capsys):
     assert code == 0 and out["passed"] and out["vdot_comparison"]["passed"]
     assert out["vdot_comparison"]["max_mismatch_over_term_scale"] < 1e-6
     assert out["task"] == "pose"
+
+
+# ------------------------------------------------------------------ compiled and numpy paths
+@pytest.mark.parametrize("name", ["panda-pose", "ur5-pose"])
+def test_pose_controller_compiled_and_numpy_paths_agree_continuous_and_sampled(name, rng):
+    """The pose controller's compiled route (numpy law + compiled grouped AFL) and the numpy path
+    give the same outputs and derivatives (continuous) and the same sample (sampled, Euler)."""
+    from safl.analysis.simulation import scenario_controller
+    from safl.systems.controller import TaskSpaceController
+    from safl.systems.sampled import SampledTaskSpaceController
+
+    sc = load_scenario(name)
+    plant, arm = make_robot_plant(sc.robot.variant)
+    c = scenario_controller(plant, arm, sc)
+    assert c.get_input_port_desired_trajectory().size() == 19
+    twin = TaskSpaceController(
+        c.kinematics, c.law, c.compensator, c.K_r, initial_estimates=c.initial_estimates(), compiled=False
+    )
+    assert c._plan is not None and twin._plan is None
+    n = len(arm.joints)
+    state = np.concatenate([np.asarray(arm.q0) + rng.normal(scale=0.05, size=n), rng.normal(scale=0.3, size=n)])
+    Q_d = rotation_to_quaternion(
+        quaternion_to_rotation(c.kinematics.measure(state).x[3:]) @ quaternion_to_rotation([1.0, 0.05, -0.03, 0.02])
+    )
+    desired = np.concatenate([c.kinematics.measure(state).x[:3] + 0.01, Q_d, rng.normal(scale=0.05, size=12)])
+    theta = c.initial_estimates() + rng.normal(scale=0.01, size=c.num_estimates)
+    outs = []
+    for ctrl in (c, twin):
+        ctx = ctrl.CreateDefaultContext()
+        ctrl.get_input_port_estimated_state().FixValue(ctx, state)
+        ctrl.get_input_port_desired_trajectory().FixValue(ctx, desired)
+        ctx.SetContinuousState(theta)
+        der = ctrl.AllocateTimeDerivatives()
+        ctrl.CalcTimeDerivatives(ctx, der)
+        outs.append([ctrl.get_output_port_actuation().Eval(ctx), ctrl.get_output_port_task_error().Eval(ctx),
+                     der.CopyToVector()])  # fmt: skip
+    for a, b in zip(*outs):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(b).max()))
+    steps = []
+    for ctrl in (c, twin):  # the sampled twin keeps the compiled/numpy choice
+        s = SampledTaskSpaceController.from_continuous(ctrl, period_s=1e-3)
+        ctx = s.CreateDefaultContext()
+        s.get_input_port_estimated_state().FixValue(ctx, state)
+        s.get_input_port_desired_trajectory().FixValue(ctx, desired)
+        s.write_estimates(ctx, theta)
+        values = s.AllocateDiscreteVariables()
+        s._periodic_update(ctx, values)
+        steps.append(values.get_vector(0).CopyToVector())
+    np.testing.assert_allclose(steps[0], steps[1], rtol=1e-12, atol=1e-12 * np.nanmax(np.abs(steps[1])))
+
+
+def test_near_singular_path_completes_with_dls_and_the_guard_stops_it_without(tmp_path, capsys):
+    """ur5-pose-near-singular (20 s): with the damped inverse the run completes through
+    sigma_min < min_sigma_J with torques inside the UR5's limits; with dls_epsilon = 0 the guard
+    stops it with one line and exit code 1."""
+    import json
+
+    from safl.cli import main
+
+    out = tmp_path / "a"
+    code = main(["simulate", "--scenario", "ur5-pose-near-singular", "--duration", "20", "--no-plots", "--json",
+                 "--out", str(out)])  # fmt: skip
+    m = json.loads(capsys.readouterr().out)
+    assert code == 0 and m["sim_time_s"] == 20.0
+    assert m["min_sigma_J"] < 0.01
+    assert np.all(np.array(m["max_tau_abs_per_joint"]) <= [150, 150, 150, 28, 28, 28])
+    assert m["max_joint_speed_rad_s"] > 0
+    off = tmp_path / "off.yaml"
+    off.write_text("gains:\n  dls_epsilon: 0.0\n")
+    code = main(["simulate", "--scenario", "ur5-pose-near-singular", "--config", str(off), "--duration", "20",
+                 "--no-plots", "--json", "--out", str(tmp_path / "b")])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "sigma_min(J)" in err[0] and "min_sigma_J = 0.01" in err[0]
