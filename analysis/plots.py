@@ -44,6 +44,19 @@ def task_error_figure(t: np.ndarray, e: np.ndarray, title: str) -> Figure:
     return fig
 
 
+def pose_error_figure(t: np.ndarray, position_error: np.ndarray, orientation_error: np.ndarray, title: str) -> Figure:
+    """A pose task's position error ``|e_p|`` [mm] and orientation error angle [mrad] against time [s]
+    (two y axes)."""
+    fig, ax = _axes(title=title, ylabel="position error $|e_p|$ [mm]")
+    ax.plot(t, 1e3 * np.asarray(position_error), color="tab:blue", label="position")
+    ax2 = ax.twinx()
+    ax2.plot(t, 1e3 * np.asarray(orientation_error), color="tab:red", label="orientation")
+    ax2.set_ylabel("orientation error [mrad]")
+    lines = ax.get_lines() + ax2.get_lines()
+    ax.legend(lines, [ln.get_label() for ln in lines])
+    return fig
+
+
 def torque_figure(t: np.ndarray, tau: np.ndarray, title: str) -> Figure:
     """Fig. 3 / Fig. 5: joint torques ``tau(t)`` [N m] against time [s]."""
     fig, ax = _axes(title=title, ylabel="control torque $\\tau(t)$ [N m]")

@@ -58,6 +58,13 @@ def write_run_outputs(
     paths["torque"] = plots.save(
         plots.torque_figure(res.t, res.tau, f"Control input torque, {tag}"), out_dir / f"{prefix}torque.png"
     )
+    if s.robot.task == "pose":  # position [mm] and orientation [mrad] errors (docs/pose.md)
+        from safl.systems.pose import pose_error_parts
+
+        t, e = (res.t_fine, res.e_fine) if res.e_fine is not None else (res.t, res.e)
+        pos, ang = pose_error_parts(e, s.robot.characteristic_length_m)
+        fig = plots.pose_error_figure(t, pos, ang, f"Pose tracking error, {tag}")
+        paths["pose_error"] = plots.save(fig, out_dir / f"{prefix}pose_error.png")
     paths["membership"] = plots.save(plots.membership_figure(), out_dir / f"{prefix}membership_function.png")
     if s.law.name == "redundant":  # y_s(t), psi(q(t)) of Appendix A
         y_s, psi = subtask_series(s, res.q)

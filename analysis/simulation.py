@@ -675,7 +675,7 @@ def simulate(
         e=log("e").data().T,
         r=log("r").data().T,
         x=log("x").data().T,
-        x_d=desired[:, :m],
+        x_d=desired[:, : desired.shape[1] - 2 * m],  # (a pose task: [p_d, Q_d], 7 entries)
         sigma_min=log("sigma_min").data().T[:, 0],
         estimates=log("estimates").data().T if "estimates" in loop.loggers else np.zeros((len(t), 0)),
         int_e2=float(quad[0]),

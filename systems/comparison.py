@@ -55,7 +55,14 @@ from safl.systems.config import AflConfig, validate_afl_config, validate_gains
 from safl.systems.controller import SCALAR_TYPES, refuse_symbolic
 from safl.systems.fuzzy import NUM_SIGNALS
 from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.laws import check_singularity, scalar_value, solve_small
+from safl.systems.laws import (
+    check_singularity,
+    damped_right_inverse,
+    dls_lambda2,
+    scalar_value,
+    smallest_singular_value,
+    solve_small,
+)
 from safl.systems.ports import GainParameters, TaskSpacePorts
 from safl.systems.projection import BoxBounds
 from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
@@ -267,7 +274,14 @@ def ComputedTorqueController_(T):
             min_sigma_J: singularity guard on ``sigma_min(J)`` (as the known-Jacobian law).
         """
 
-        def _construct(self, kinematics: EndEffectorKinematics, alpha, min_sigma_J: float = 1e-2, converter=None):
+        def _construct(
+            self,
+            kinematics: EndEffectorKinematics,
+            alpha,
+            min_sigma_J: float = 1e-2,
+            dls: tuple[float, float] = (0.0, 0.0),
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             plant = kinematics.plant
             n, m = kinematics.num_joints, kinematics.num_task
@@ -292,6 +306,7 @@ def ComputedTorqueController_(T):
             self.num_estimates = 0
             self.alpha = alpha
             self.min_sigma = float(min_sigma_J)
+            self.dls = (float(dls[0]), float(dls[1]))  # (dls_epsilon, dls_lambda_max): 0 = off
             self.alpha_parameter_index = self.DeclareNumericParameter(BasicVector_[T](alpha))
             self._forces = MultibodyForces_[T](plant)
             self._world = plant.world_frame()
@@ -324,7 +339,7 @@ def ComputedTorqueController_(T):
             )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, converter=converter)
+            Impl._construct(self, other.kinematics, other.alpha, other.min_sigma, other.dls, converter=converter)
 
         def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
             """Numeric parameter index -> names: ``alpha[i]`` (the gains ``K_p = alpha^2``,
@@ -357,7 +372,11 @@ def ComputedTorqueController_(T):
             meas, desired = kin.reduce(meas, np.concatenate([np.asarray(x_d), np.asarray(xdot_d), np.asarray(xddot_d)]))
             x_d, xdot_d, xddot_d = desired[:m], desired[m : 2 * m], desired[2 * m :]
             ctx = kin.scratch_context()  # (after measure: both set the whole state first)
-            s = check_singularity(meas.J, self.min_sigma, time, meas.q)
+            if self.dls[0] > 0:  # singularity-robust inverse (AflConfig.dls_epsilon): no guard
+                s = smallest_singular_value(meas.J)
+                lam2 = dls_lambda2(s, *self.dls)
+            else:
+                s, lam2 = check_singularity(meas.J, self.min_sigma, time, meas.q), 0.0
             plant.SetPositionsAndVelocities(ctx, plant_state)
             Jdot_v = kin.task_bias_acceleration(ctx)
             e = np.asarray(x_d) - meas.x
@@ -365,7 +384,14 @@ def ComputedTorqueController_(T):
             xdd_ref = np.asarray(xddot_d) + K_v * edot + K_p * e
             vdot = np.zeros(plant.num_velocities(), dtype=meas.J.dtype)
             J = meas.J
-            if self.num_joints == self.num_task:
+            if lam2 > 0.0:  # J^T (J J^T + lambda^2 I)^{-1} in place of J^{-1} / J^+
+                Jd = damped_right_inverse(J, lam2)
+                pinv = lambda b: Jd @ b  # noqa: E731
+                v = np.asarray(meas.v)
+                vdot[kin.v_index] = pinv(xdd_ref - Jdot_v) - (
+                    K_N * (v - pinv(J @ v)) if self.num_joints > self.num_task else 0.0
+                )
+            elif self.num_joints == self.num_task:
                 vdot[kin.v_index] = solve_small(J, xdd_ref - Jdot_v)
             else:  # redundant: pseudoinverse (54) and damped self-motion (class docstring)
                 JJt = J @ J.T
@@ -377,7 +403,8 @@ def ComputedTorqueController_(T):
             tau_all = plant.CalcInverseDynamics(ctx, vdot, self._forces)  # M qdd + C qd + G + F qd
             tau = tau_all[kin.v_index]
             xr = np.asarray(xdot_d) + alpha * e
-            r = (solve_small(J, xr) if self.num_joints == self.num_task else pinv(xr)) - meas.v  # (9)/(56), reported
+            square = self.num_joints == self.num_task and lam2 == 0.0
+            r = (solve_small(J, xr) if square else pinv(xr)) - meas.v  # (9)/(56), reported
             return _CtSolution(tau=tau, e=e, r=r, x=meas.x, sigma_min=s)
 
         def _calc(self, context, abstract_value):
@@ -436,4 +463,4 @@ def build_nn(config: AflConfig, kin, options):
 def build_computed_torque(config: AflConfig, kin, options) -> ComputedTorqueController:
     """``CONTROLLERS["computed-torque"]``: returns a whole controller system (not a compensator)."""
     validate_gains(config, kin.num_joints, kin.num_task)
-    return ComputedTorqueController(kin, config.alpha, config.min_sigma_J)
+    return ComputedTorqueController(kin, config.alpha, config.min_sigma_J, (config.dls_epsilon, config.dls_lambda_max))

@@ -5,7 +5,10 @@
 # through it (sigma_min(J) down to about 1e-4, far below the guard min_sigma_J = 0.01). With the singularity-robust inverse (dls_epsilon > 0: damped least
 # squares, lambda^2 = dls_lambda_max^2 (1 - (sigma / dls_epsilon)^2) below dls_epsilon; outside
 # the proof, docs/pose.md) the run completes; with dls_epsilon = 0 the guard stops it with one
-# line. Frozen before any comparison; later changes are logged in CHANGELOG.md.
+# line. The held orientation's configuration has wrist 1 (q4) beyond the URDF's -pi limit (the
+# UR5's own range is +-2 pi; the continuous plant does not stop at limits), so every controller
+# reports a negative min_joint_limit_margin_rad on this path. Frozen before any comparison; later
+# changes are logged in CHANGELOG.md.
 #
 # q(0), gains and network: those of ur5-pose (the same rule). Damping: dls_epsilon = 0.04 (the
 # sigma_min of wrist 2 at 0.12 rad from singular), dls_lambda_max = 0.04 (the largest damped
