@@ -10,6 +10,7 @@ path of ``safl simulate``, ``safl reproduce`` and ``safl montecarlo``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time as _time
 from dataclasses import dataclass, field, replace
@@ -139,7 +140,9 @@ def build_closed_loop(
     else:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.time_step)
     # a planar arm or a spatial arm (models/arms.py)
-    arm = add_robot(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
+    arm = with_tool_offset(
+        add_robot(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale), scenario
+    )
     faults = PlantFaults(scenario.faults) if scenario.faults.any() else None
     if faults is not None:
         faults.add_bodies(plant, arm)
@@ -254,6 +257,15 @@ def scenario_controller(plant: MultibodyPlant, arm, scenario: Scenario, referenc
         task=scenario.robot.task,
         characteristic_length=scenario.robot.characteristic_length_m,
     )
+
+
+def with_tool_offset(arm, scenario: Scenario):
+    """``arm`` with ``scenario.robot.tool_offset`` (in ``E`` [m]) added to its task point ``p_EP``
+    (unchanged when the offset is empty)."""
+    offset = scenario.robot.tool_offset
+    if not len(offset):
+        return arm
+    return dataclasses.replace(arm, p_EP=np.asarray(arm.p_EP, float) + np.asarray(offset, float))
 
 
 def scenario_trajectory(plant: MultibodyPlant, arm, scenario: Scenario, q0: np.ndarray):

@@ -202,6 +202,7 @@ def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatV
     """Replays ``result`` into ``meshcat``'s recording (frames every ``1 / fps`` s over
     ``[0, sim_time_s]``, the last frame at ``sim_time_s``), publishes the recording and
     draws both paths. Returns the visualizer (its ``get_recording()`` holds the frames)."""
+    from safl.analysis.simulation import with_tool_offset
     from safl.models.robot import add_robot  # planar or spatial arm (models/arms.py: visual meshes)
 
     _check_result(result)
@@ -210,7 +211,7 @@ def record_replay(result, meshcat: Meshcat, fps: float = REPLAY_FPS) -> MeshcatV
     scenario = result.scenario
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    arm = add_robot(plant, scenario.robot.variant)
+    arm = with_tool_offset(add_robot(plant, scenario.robot.variant), scenario)
     plant.Finalize()
     meshcat.Delete()
     visualizer = add_meshcat_visualizer(builder, scene_graph, meshcat, publish_period=1.0 / fps)

@@ -423,6 +423,7 @@ def validate_scenario(s) -> None:
     m_position = m  # the position path's coordinates
     check_choice("robot.task", r.task, ["position", "pose"])
     check_real("robot.characteristic_length_m", r.characteristic_length_m, 0.0, 100.0, lo_open=True, unit="m")
+    check_vector("robot.tool_offset", r.tool_offset, (3, 0), -2.0, 2.0, unit="m", note="the tool point in E (or none)")
     if r.task == "pose":  # position and orientation: 6 task coordinates (systems/pose.py)
         if m != 3:
             _fail(
@@ -842,6 +843,8 @@ def initial_offset(s) -> float:
     from safl.systems.trajectories import make_trajectory
 
     plant, arm = make_robot_plant(s.robot.variant)
+    if len(s.robot.tool_offset):
+        arm.p_EP = np.asarray(arm.p_EP, float) + np.asarray(s.robot.tool_offset, float)
     q0 = s.robot.q0 if len(s.robot.q0) else arm.q0  # empty: the arm's nominal configuration
     ctx = plant.CreateDefaultContext()
     for k, j in enumerate(arm.joints):

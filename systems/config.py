@@ -356,6 +356,8 @@ class RobotScenario:
             ``safl.systems.pose``; the task point ``p_EP`` is the tool offset).
         characteristic_length_m: ``L`` [m] > 0 of a pose task: the orientation coordinates are
             ``L eps_e`` and the singularity measure is ``sigma_min(diag(I, L I) J)``.
+        tool_offset: a tool's centre point in the end-effector frame ``E`` [m], added to the arm's
+            task point (3 entries, or none: the arm's own), on any robot and either task.
     """
 
     variant: str = "2dof"
@@ -369,6 +371,7 @@ class RobotScenario:
     task_axes: List[int] = dc.field(default_factory=list)
     task: str = "position"
     characteristic_length_m: float = 1.0
+    tool_offset: List[float] = dc.field(default_factory=list)
 
 
 @dc.dataclass

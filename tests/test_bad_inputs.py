@@ -116,6 +116,7 @@ SPEC = {
     "law.kinematic_adaptation.min_sigma_J_hat": "rrr",
     # the pose task (systems/pose.py): checked on every scenario, used on robot.task: pose
     "robot.characteristic_length_m": "rrr",
+    "robot.tool_offset": "rrr",  # (empty in every scenario: the generated 2-entry lists have the wrong length)
     "trajectory.orientation.quaternion_wxyz": "rrr",
     "trajectory.orientation.axis_E": "rrr",
     "trajectory.orientation.start_s": "arr",

@@ -414,3 +414,22 @@ def test_near_singular_path_completes_with_dls_and_the_guard_stops_it_without(tm
                  "--no-plots", "--json", "--out", str(tmp_path / "b")])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and "sigma_min(J)" in err[0] and "min_sigma_J = 0.01" in err[0]
+
+
+def test_tool_offset_moves_the_task_point_in_the_hand_frame():
+    """robot.tool_offset adds a point in E to the arm's task point: the controller's measured
+    position at q0 is X_WE(q0) * (p_EP + offset), from the plant independently."""
+    from safl.analysis.simulation import build_closed_loop
+
+    sc = load_scenario("panda-pose")
+    sc.robot.tool_offset = [0.01, -0.02, 0.1]
+    loop = build_closed_loop(sc)
+    plant, arm = make_robot_plant("panda")
+    ctx = plant.CreateDefaultContext()
+    for k, j in enumerate(arm.joints):
+        j.set_angle(ctx, arm.q0[k])
+    X = plant.CalcRelativeTransform(ctx, plant.world_frame(), arm.end_effector_frame)
+    state = np.concatenate([arm.q0, np.zeros(7)])
+    got = loop.controller.kinematics.measure(state).x[:3]
+    np.testing.assert_allclose(got, X.multiply(np.asarray(arm.p_EP, float) + [0.01, -0.02, 0.1]), atol=1e-12)
+    assert np.linalg.norm(got - X.multiply(np.asarray(arm.p_EP, float))) > 0.09
