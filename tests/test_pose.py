@@ -433,3 +433,17 @@ def test_tool_offset_moves_the_task_point_in_the_hand_frame():
     got = loop.controller.kinematics.measure(state).x[:3]
     np.testing.assert_allclose(got, X.multiply(np.asarray(arm.p_EP, float) + [0.01, -0.02, 0.1]), atol=1e-12)
     assert np.linalg.norm(got - X.multiply(np.asarray(arm.p_EP, float))) > 0.09
+
+
+def test_cost_guard_counts_the_rules_of_the_groups(tmp_path, capsys):
+    """The work estimate counts 5 * sum of the groups' grids: 270 rules for [3, 3] (accepted); the
+    paper's single group on six inputs, 5 * 3^6 = 3 645 rules, is refused without --force."""
+    from safl.cli import main
+
+    assert main(["simulate", "--scenario", "panda-pose", "--check"]) == 0
+    assert "270" in capsys.readouterr().out
+    cfg = tmp_path / "one.yaml"
+    cfg.write_text("gains:\n  input_groups: []\n")
+    assert main(["simulate", "--scenario", "panda-pose", "--config", str(cfg), "--check"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "3645 rules" in err[0] and "--force" in err[0]
