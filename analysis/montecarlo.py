@@ -67,6 +67,9 @@ SUMMARY_METRICS = {
     "boundary_layer_time_s": True,
     "outer_set_violation": True,
     "max_tau_abs": True,
+    # a pose task's position [m] and orientation [rad] errors (absent on position tasks: skipped)
+    "max_position_error_after_10s_m": True,
+    "max_orientation_error_after_10s_rad": True,
 }
 
 
