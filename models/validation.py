@@ -52,6 +52,7 @@ from safl.systems.config import (
     validate_faults,
     validate_sim_to_real,
 )
+from safl.systems.robot_interface_config import validate_robot_interface
 
 # ----------------------------------------------------------------------------- limits
 #: soft limits (refused unless ``force``): beyond them a run does not finish in useful time
@@ -518,6 +519,7 @@ def validate_scenario(s) -> None:
     _validate_simulator(s.simulator, duration)
     validate_sim_to_real(s.sim_to_real, duration, m)
     validate_faults(s.faults, duration)
+    validate_robot_interface(s.robot_interface)  # safl drive / station check the joint counts
     law.validate(n, m, prefix="law.")  # the chosen law's own options
     _check_sizes(s, n, m)
     _validate_engine(s)

@@ -20,6 +20,7 @@ from typing import List
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
+from safl.systems.robot_interface_config import RobotInterfaceConfig
 
 #: Table I: gear ratio of the paper's Maxon drives (also the model files' ``drake:gear_ratio``).
 GEAR_RATIO = 100.0
@@ -428,6 +429,8 @@ class Scenario:
             1 ms steps make per-step logging the main cost; the integrated figures do not
             depend on it, the peaks are taken over the logged samples (with a continuous
             plant, periodic logging also stops the integrator at the logging times).
+        robot_interface: ``safl drive`` / ``safl station`` only: the safety layer and the
+            simulated station (:mod:`safl.systems.robot_interface_config`); unused by ``simulate``.
     """
 
     name: str = "known-jacobian"
@@ -445,6 +448,7 @@ class Scenario:
     effort_beyond_gravity: bool = False  # int |tau - g(q)|^2 dt in the diagram (Table II column)
     log_period_s: float = 0.0  # 0: log after every integrator step
     engine: str = "drake"  # "drake" | "mujoco" (ENGINES)
+    robot_interface: RobotInterfaceConfig = dc.field(default_factory=RobotInterfaceConfig)  # safl drive / station
 
 
 #: the physics engines of ``Scenario.engine``
