@@ -589,6 +589,10 @@ def make_parser() -> argparse.ArgumentParser:
     )
     _add_scenario_args(p, names)
     p.set_defaults(func=run_show_config)
+
+    from safl.robot_cli import add_robot_commands  # safl drive, safl station (docs/robot.md)
+
+    add_robot_commands(sub, names)
     return parser
 
 

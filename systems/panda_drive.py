@@ -47,7 +47,7 @@ from safl.systems.panda_lcm import (
     make_command,
     parse_status,
 )
-from safl.systems.panda_station import PANDA_PERIOD_S
+from safl.systems.panda_station import PANDA_PERIOD_S, paused_gc
 from safl.systems.robot_interface_config import validate_robot_interface
 
 #: exit codes of a drive run (as the CLI's): done, stopped by a guard, bad input, Ctrl-C
@@ -389,6 +389,11 @@ def run_drive(drive: PandaDrive, *, report_timeout_s: float = 0.5) -> Stop:
     status at all for ``first_status_timeout_s``); a Ctrl-C starts a stop (cause
     ``interrupted``, exit 130). Then asks the station for its report (its counts; waits up
     to ``report_timeout_s``). Returns the stop."""
+    with paused_gc():
+        return _run_drive(drive, report_timeout_s)
+
+
+def _run_drive(drive: PandaDrive, report_timeout_s: float) -> Stop:
     tr, cfg = drive.transport, drive.cfg
     started = time.perf_counter()
     while not drive.done:

@@ -32,6 +32,8 @@ the scenario's faults: payload and joint friction, :mod:`safl.systems.faults`). 
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import math
 import sys
@@ -40,7 +42,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
@@ -100,9 +102,10 @@ class PandaStation:
         transport: where the status goes and the commands come from
             (:mod:`safl.systems.panda_lcm`).
         print_line: where the station's one-line notices go (default: stderr).
+        meshcat: a ``Meshcat`` to show the arm in (32 frames per second of robot time), or ``None``.
     """
 
-    def __init__(self, scenario: Scenario, transport: Transport, print_line=None):
+    def __init__(self, scenario: Scenario, transport: Transport, print_line=None, meshcat=None):
         from safl.analysis.simulation import initial_state
 
         self.scenario, self.transport = scenario, transport
@@ -110,7 +113,12 @@ class PandaStation:
         self.print_line = print_line or (lambda s: print(s, file=sys.stderr, flush=True))
         self.T = PANDA_PERIOD_S
         b = DiagramBuilder()
-        self.plant = plant = b.AddSystem(MultibodyPlant(self.T))
+        if meshcat is None:
+            self.plant = plant = b.AddSystem(MultibodyPlant(self.T))
+            scene_graph = None
+        else:
+            plant, scene_graph = AddMultibodyPlantSceneGraph(b, time_step=self.T)
+            self.plant = plant
         self.arm = arm = add_robot(plant, scenario.robot.variant, link_mass_scale=scenario.faults.link_mass_scale)
         names = tuple(j.name() for j in arm.joints)
         if names != PANDA_MESSAGE_JOINTS:
@@ -128,6 +136,10 @@ class PandaStation:
         b.ExportInput(B.get_input_port(), "joint_torque")
         if faults is not None:
             faults.connect(b, plant, arm)
+        if meshcat is not None:
+            from safl.analysis.visualize import add_meshcat_visualizer
+
+            add_meshcat_visualizer(b, scene_graph, meshcat, 1.0 / 32)
         self.diagram = b.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
@@ -168,6 +180,9 @@ class PandaStation:
             self.counters.bad_commands += 1
             self._warn_once("bad", f"safl station: command refused: {err}")
             return
+        if self._report_requested:  # a new drive's run: new counts
+            self._report_requested = False
+            self.counters = StationCounters()
         self._command = (int(c.utime), np.asarray(c.joint_torque, dtype=float))
         self._new_command = True
 
@@ -282,14 +297,59 @@ class PandaStation:
 
 
 def run_station(
-    station: PandaStation, duration_s: float | None = None, *, pace: bool = True, stop_after_report_s: float = 0.5
+    station: PandaStation,
+    duration_s: float | None = None,
+    *,
+    pace: bool = True,
+    once: bool = False,
+    stop_after_report_s: float = 0.5,
 ) -> dict:
     """Runs ``station`` cycle after cycle, each at its 1 ms slot of wall clock (``pace``),
     handling commands in between, until ``duration_s`` of robot time (``None``: until
-    Ctrl-C, or ``stop_after_report_s`` after a drive asked for the report). Returns the
-    report. A cycle that starts more than one period late counts in ``late_cycles`` (the
-    schedule is kept: the next cycles run at once until it is caught up)."""
+    Ctrl-C) or, with ``once``, ``stop_after_report_s`` after a drive asked for the report.
+    Returns the report. A cycle that starts more than one period late counts in
+    ``late_cycles`` (the schedule is kept: the next cycles run at once until it is caught up)."""
     T, tr = station.T, station.transport
+    with paused_gc():
+        return _run_station(station, duration_s, pace, once, stop_after_report_s, T, tr)
+
+
+#: the SCHED_FIFO priority of ``--realtime`` (low: above every normal process, below the kernel's threads)
+REALTIME_PRIORITY = 10
+
+
+def request_realtime(priority: int = REALTIME_PRIORITY) -> str:
+    """Puts this process under the ``SCHED_FIFO`` real-time scheduler at ``priority``
+    (``--realtime``: what libfranka's ``RealtimeConfig::kEnforce`` asks of the robot PC; the
+    loops block between cycles, so they take about a quarter of a core). Returns one line
+    saying what happened (not permitted: the normal scheduler stays)."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (AttributeError, PermissionError, OSError) as err:
+        return f"real-time scheduling not available ({getattr(err, 'strerror', None) or err}); normal scheduler"
+    return f"SCHED_FIFO priority {int(priority)}"
+
+
+@contextlib.contextmanager
+def paused_gc():
+    """Python's cyclic garbage collector off (the objects so far frozen) for a real-time loop:
+    a collection pass of the drive's or the station's heap took milliseconds (one late
+    cycle); the loops allocate no reference cycles, reference counting frees their arrays."""
+    was = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was:
+            gc.enable()
+
+
+def _run_station(station, duration_s, pace, once, stop_after_report_s, T, tr) -> dict:
     t0 = time.perf_counter()
     report_at = None
     while duration_s is None or station.k * T < duration_s:
@@ -301,7 +361,7 @@ def run_station(
                 station.counters.late_cycles += 1
         tr.handle(0.0)
         station.cycle()
-        if station._report_requested:
+        if once and station._report_requested:
             report_at = report_at or time.perf_counter()
             if time.perf_counter() - report_at > stop_after_report_s:
                 break

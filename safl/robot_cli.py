@@ -1,0 +1,199 @@
+"""``safl drive`` and ``safl station``: the controller behind Drake's LCM Panda interface, and a
+simulated Panda on the other side (docs/robot.md).
+
+:func:`add_robot_commands` adds both subcommands to the ``safl`` parser
+(:func:`safl.cli.make_parser`); :func:`run_drive_command` and :func:`run_station_command` are
+the reusable functions. Exit codes are the CLI's: 0 done, 1 a stop by a guard (watchdog, joint
+limit, workspace, refused status, task error), 2 bad input (one line; also a status with
+another joint count), 130 Ctrl-C (after the stop's damping).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+#: exit codes (as :mod:`safl.cli`)
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+#: the ``safl drive`` / ``safl station`` epilog: how the two meet
+TRANSPORT_HELP = """\
+transport (give the same to both sides):
+  --bridge 127.0.0.1:PORT   two processes on this machine: LCM packets over UDP on loopback
+                            (the station binds PORT, the drive an ephemeral port)
+  --lcm-url udpm://239.255.76.67:7667?ttl=0
+                            a robot network (drake-franka-driver's LCM); not for this machine's tests
+  (neither)                 memq://, which only reaches the same process
+
+example:
+  safl station --scenario panda-redundant --bridge 127.0.0.1:7667 &
+  safl drive --scenario panda-redundant --bridge 127.0.0.1:7667 --duration 20 --json"""
+
+
+def _scenario(args):
+    from safl.models.scenario import load_scenario, validate_scenario
+    from safl.systems.panda_drive import drive_scenario
+    from safl.systems.robot_interface_config import validate_robot_interface
+
+    scenario = load_scenario(args.scenario, overrides=args.config)
+    if getattr(args, "duration", None) is not None:
+        scenario.duration_s = args.duration
+    if args.no_gravity_compensation:
+        scenario.robot_interface.robot_gravity_compensation = False
+    validate_scenario(scenario)
+    drive_scenario(scenario)  # the one-line refusals (sensors, period, engine)
+    validate_robot_interface(scenario.robot_interface, 7)
+    return scenario
+
+
+def run_drive_command(args) -> int:
+    """``safl drive``: answer statuses until ``--duration`` of robot time; ``metrics.json`` in ``--out``."""
+    from safl.analysis.robot_run import drive_metrics
+    from safl.jsonio import dumps
+    from safl.models import validation
+    from safl.systems.panda_drive import PandaDrive, run_drive
+    from safl.systems.panda_lcm import make_transport
+
+    out = validation.check_output_dir(args.out)
+    scenario = _scenario(args)
+    transport = make_transport(args.lcm_url, args.bridge, "drive")
+    if args.realtime:
+        from safl.systems.panda_station import request_realtime
+
+        print(f"safl drive: {request_realtime()}", file=sys.stderr)
+    try:
+        drive = PandaDrive(scenario, transport, duration_s=scenario.duration_s)
+        t0 = time.perf_counter()
+        stop = run_drive(drive)
+        wall = time.perf_counter() - t0
+    finally:
+        transport.close()
+    if drive.log.n == 0:
+        return stop.code if stop is not None and stop.code else EXIT_FAILED
+    metrics = drive_metrics(drive, wall)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
+    import numpy as np
+
+    np.savez_compressed(out / "log.npz", **{k: drive.log.get(k) for k in drive.log.data})
+    if args.json:
+        print(dumps(metrics))
+    else:
+        for key in (
+            "max_e_norm_after_10s",
+            "rms_e_after_transient",
+            "int_e2",
+            "cycle_compute_us_p50",
+            "cycle_compute_us_p99",
+            "cycle_compute_us_max",
+            "latency_us_p99",
+            "stale_command_cycles",
+            "stale_command_fraction",
+            "stop_cause",
+        ):
+            print(f"{key:>28}: {metrics[key]}")
+        print(f"wrote {out / 'metrics.json'}, {out / 'log.npz'}")
+    return EXIT_OK if stop is None else stop.code
+
+
+def run_station_command(args) -> int:
+    """``safl station``: the simulated Panda, paced to real time, until Ctrl-C, ``--duration``
+    or (``--once``) the end of a drive's run; prints its report."""
+    from safl.jsonio import dumps
+    from safl.systems.panda_lcm import make_transport
+    from safl.systems.panda_station import PandaStation, run_station
+
+    scenario = _scenario(args)
+    transport = make_transport(args.lcm_url, args.bridge, "station")
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    station = PandaStation(scenario, transport, meshcat=meshcat)
+    if args.realtime:
+        from safl.systems.panda_station import request_realtime
+
+        print(f"safl station: {request_realtime()}", file=sys.stderr)
+    where = args.bridge or args.lcm_url or "memq://"
+    print(
+        f"safl station: simulated Panda on {where} ({scenario.robot_interface.status_channel} / "
+        f"{scenario.robot_interface.command_channel}), robot gravity compensation "
+        f"{'on' if scenario.robot_interface.robot_gravity_compensation else 'off'}",
+        file=sys.stderr,
+        flush=True,
+    )
+    code = EXIT_OK
+    try:
+        report = run_station(station, args.duration, once=args.once)
+    except KeyboardInterrupt:
+        report, code = station.report(), EXIT_INTERRUPTED
+    finally:
+        transport.close()
+    if args.json:
+        print(dumps(report))
+    else:
+        print(f"safl station: {dumps(report)}", file=sys.stderr)
+    return code
+
+
+def add_robot_commands(sub, names) -> None:
+    """Adds ``drive`` and ``station`` to the ``safl`` subparsers ``sub`` (``names``: the scenarios)."""
+    import argparse
+
+    from safl.cli import _number
+
+    fmt = argparse.RawDescriptionHelpFormatter
+    for name in ("drive", "station"):
+        if name == "drive":
+            p = sub.add_parser(
+                "drive",
+                help="the scenario's controller behind the LCM Panda interface (1 kHz, robot clock)",
+                formatter_class=fmt,
+                description="Run the scenario's sampled controller against a Panda (drake-franka-driver in "
+                "torque mode, or safl station): each lcmt_panda_status is answered by an lcmt_panda_command "
+                "with its utime. Safety layer: torque and torque-rate limits, watchdog, joint-limit and "
+                "workspace guards, a damping stop. Writes metrics.json (tracking and timing) and log.npz.",
+                epilog=TRANSPORT_HELP,
+            )
+        else:
+            p = sub.add_parser(
+                "station",
+                help="a simulated Panda behind the LCM Panda interface (1 ms, paced to real time)",
+                formatter_class=fmt,
+                description="Simulate the scenario's Panda (discrete MultibodyPlant at 1 ms with its faults) "
+                "behind lcmt_panda_status / lcmt_panda_command, applying commands as drake-franka-driver's "
+                "torque mode does (expiry, damping, low-pass, rate limit, robot-side gravity compensation).",
+                epilog=TRANSPORT_HELP,
+            )
+        p.add_argument("--scenario", default="panda-redundant", choices=names, metavar="NAME", help="scenario")
+        p.add_argument("--config", metavar="FILE.yaml", help="YAML file whose keys replace the scenario's")
+        p.add_argument("--lcm-url", metavar="URL", help="LCM URL: memq:// (one process) or udpm://... (robot network)")
+        p.add_argument("--bridge", metavar="HOST:PORT", help="UDP loopback bridge between two local processes")
+        p.add_argument(
+            "--no-gravity-compensation",
+            action="store_true",
+            help="the robot does not compensate gravity (drake-franka-driver --remove_gravity_compensation): "
+            "the controller's torque is the whole joint torque",
+        )
+        p.add_argument(
+            "--duration",
+            type=_number("--duration"),
+            metavar="SECONDS",
+            help="robot time [s]: the drive's run (default: the scenario's duration_s); the station's "
+            "(default: until Ctrl-C)",
+        )
+        p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+        p.add_argument(
+            "--realtime",
+            action="store_true",
+            help="run under the SCHED_FIFO real-time scheduler (priority 10) if permitted, as on a robot PC",
+        )
+        if name == "drive":
+            p.add_argument("--out", default="safl-drive", metavar="DIR", help="output folder (default: %(default)s)")
+            p.set_defaults(func=run_drive_command)
+        else:
+            p.add_argument("--meshcat", action="store_true", help="show the simulated arm in Meshcat (prints the URL)")
+            p.add_argument("--once", action="store_true", help="exit after one drive's run (it asked for the report)")
+            p.set_defaults(func=run_station_command)

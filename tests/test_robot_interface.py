@@ -1,0 +1,301 @@
+"""safl drive / safl station (issue 22): the controller behind Drake's LCM Panda interface.
+
+- In-process (``memq://``, lock step): station + drive reproduce ``safl simulate``'s 1 kHz
+  sampled run with ``delay_samples: 1`` (robot-side gravity compensation, filter and limits
+  off, so the physics are the same); the negative control is the run with ``delay_samples: 0``.
+- Two processes over the UDP loopback bridge: a station subprocess answered by a drive here;
+  the station killed mid-run -> the drive stops on its watchdog, one line.
+- Faults: non-finite status refused; a wrong joint count -> exit 2; stale commands -> the
+  station damps and holds; the messages decode with pydrake's own Panda systems.
+
+No wall-clock threshold is asserted except the issue's "stops within 100 ms" after the
+station dies, measured on the drive's own clock (from the arrival of the last status to its
+watchdog's decision; the watchdog fires at 50 ms, checked every 10 ms: 40 ms of margin).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from safl.analysis.robot_run import drive_metrics, drive_result, run_in_process
+from safl.analysis.simulation import simulate
+from safl.models.scenario import load_scenario
+from safl.systems.panda_drive import EXIT_BAD_INPUT, EXIT_STOPPED, PandaDrive, run_drive
+from safl.systems.panda_lcm import (
+    BridgeTransport,
+    LcmTransport,
+    decode_packet,
+    encode_packet,
+    make_command,
+    make_status,
+    parse_bridge,
+)
+from safl.systems.panda_station import PandaStation, limit_rate, lowpass
+
+DURATION_S = 2.0
+#: |e| of the drive within this of simulate's at every sample (the peak |e| is ~86 mm)
+E_ATOL_M = 2e-4
+#: int |e|^2 within this relative difference
+INT_E2_RTOL = 1e-3
+
+
+def _plain(scenario):
+    """No robot-side gravity compensation, no filter, no limits: the physics of ``safl simulate``."""
+    ri = scenario.robot_interface
+    ri.robot_gravity_compensation = False
+    ri.station_torque_cutoff_hz = 0.0
+    ri.station_torque_rate_limit = False
+    ri.torque_rate_limit_Nm_s = 1e6
+    ri.torque_limits_Nm = [1e4] * 7
+    return scenario
+
+
+@pytest.fixture(scope="module")
+def lockstep():
+    sc = _plain(load_scenario("panda-redundant"))
+    sc.duration_s = DURATION_S
+    drive, station = run_in_process(sc, DURATION_S)
+    return sc, drive, station
+
+
+def _reference(sc, delay):
+    ref = copy.deepcopy(sc)
+    ref.robot.time_step = 1e-3
+    ref.sim_to_real.period_s = 1e-3
+    ref.sim_to_real.delay_samples = delay
+    return simulate(ref)
+
+
+def _differences(drive, res):
+    r = drive_result(drive)
+    # simulate's log at t_k holds the plant after its step at t_k: the drive's status k + 1
+    n = min(len(r.t) - 1, len(res.t))
+    e_drive = np.linalg.norm(r.e[1 : n + 1], axis=1)
+    e_sim = np.linalg.norm(res.e[:n], axis=1)
+    return float(np.abs(e_drive - e_sim).max()), abs(r.int_e2 - res.int_e2) / res.int_e2
+
+
+def test_in_process_matches_simulate_with_one_sample_delay(lockstep):
+    sc, drive, station = lockstep
+    assert drive.stop.cause.startswith("duration reached")
+    assert drive.log.n == int(DURATION_S / 1e-3)
+    rep = station.report()
+    assert rep["stale_command_cycles"] == 0 and rep["command_cycles"] > drive.log.n  # lock step: every cycle fresh
+    de, dint = _differences(drive, _reference(sc, 1))
+    assert de <= E_ATOL_M and dint <= INT_E2_RTOL, (de, dint)
+    # negative control: a loop without the cycle of delay is told apart by the same check
+    de0, dint0 = _differences(drive, _reference(sc, 0))
+    assert de0 > E_ATOL_M and dint0 > INT_E2_RTOL, (de0, dint0)
+
+
+def test_metrics_have_the_timing_keys(lockstep):
+    _, drive, _ = lockstep
+    m = drive_metrics(drive)
+    for key in (
+        "cycle_compute_us_p50",
+        "cycle_compute_us_p99",
+        "cycle_compute_us_max",
+        "latency_us_p99",
+        "stale_command_cycles",
+        "stale_command_fraction",
+    ):
+        assert isinstance(m[key], (int, float)) and np.isfinite(m[key]), key
+    assert m["stale_command_source"] == "station_report" and m["stale_command_cycles"] == 0
+    assert m["cycle_compute_us_p50"] <= m["cycle_compute_us_p99"] <= m["cycle_compute_us_max"]
+    assert m["num_samples"] == drive.log.n
+
+
+def test_torque_filters_are_libfranka_formulas():
+    T, f = 1e-3, 100.0
+    a = T / (T + 1 / (2 * np.pi * f))
+    y, y0 = np.array([1.0, -2.0]), np.array([0.0, 0.0])
+    np.testing.assert_allclose(lowpass(T, y, y0, f), a * y, rtol=1e-12)
+    np.testing.assert_allclose(limit_rate(T, np.array([5.0, -0.5]), y0, 1000.0), [1.0, -0.5], rtol=1e-12)
+    assert not np.allclose(lowpass(T, y, y0, 30.0), a * y)  # negative control: another cut-off
+
+
+def test_bridge_packets_and_addresses():
+    channel, payload = decode_packet(encode_packet(7, "PANDA_STATUS", b"\x00\x01abc"))
+    assert (channel, payload) == ("PANDA_STATUS", b"\x00\x01abc")
+    assert decode_packet(b"XXXX" + bytes(10)) is None  # not an LCM packet
+    assert parse_bridge("127.0.0.1:7667") == ("127.0.0.1", 7667)
+    for bad in ("239.255.76.67:7667", "10.0.0.1:7667", "127.0.0.1:0", "localhost:7667", "127.0.0.1"):
+        with pytest.raises(ValueError, match="--bridge"):
+            parse_bridge(bad)
+    with pytest.raises(ValueError, match="unicast"):
+        LcmTransport("udp://127.0.0.1:7667")
+
+
+def test_messages_interoperate_with_pydrakes_panda_systems():
+    """The station's status as pydrake's PandaStatusReceiver reads it (C++ serializer), and a
+    command of pydrake's PandaCommandSender (torque mode) as the station reads it."""
+    from drake import lcmt_panda_command, lcmt_panda_status
+    from pydrake.lcm import DrakeLcm
+    from pydrake.manipulation import PandaCommandSender, PandaControlMode, PandaStatusReceiver
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+    from safl.systems.panda_lcm import parse_command
+
+    q, v, tau = np.linspace(-1, 1, 7), np.linspace(0.1, 0.7, 7), np.linspace(-3, 3, 7)
+    lcm = DrakeLcm("memq://")
+    b = DiagramBuilder()
+    sub = b.AddSystem(LcmSubscriberSystem.Make("PANDA_STATUS", lcmt_panda_status, lcm, use_cpp_serializer=True))
+    rx = b.AddSystem(PandaStatusReceiver(7))
+    b.Connect(sub.get_output_port(), rx.get_input_port())
+    tx = b.AddSystem(PandaCommandSender(7, PandaControlMode.kTorque))
+    pub = b.AddSystem(
+        LcmPublisherSystem.Make("PANDA_COMMAND", lcmt_panda_command, lcm, publish_period=1e-3, use_cpp_serializer=True)
+    )
+    b.Connect(tx.get_output_port(), pub.get_input_port())
+    diagram = b.Build()
+    got = []
+    lcm.Subscribe("PANDA_COMMAND", got.append)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    tx.get_torque_input_port().FixValue(tx.GetMyMutableContextFromRoot(ctx), tau)
+    lcm.Publish("PANDA_STATUS", make_status(5000, q, v, tau, tau, 1.0))
+    lcm.HandleSubscriptions(0)
+    sim.AdvanceTo(2e-3)
+    lcm.HandleSubscriptions(0)
+    rctx = rx.GetMyContextFromRoot(ctx)
+    np.testing.assert_array_equal(rx.get_position_measured_output_port().Eval(rctx), q)
+    np.testing.assert_array_equal(rx.get_velocity_measured_output_port().Eval(rctx), v)
+    assert got, "pydrake's command sender published nothing"
+    np.testing.assert_array_equal(parse_command(got[-1], 7).joint_torque, tau)
+    with pytest.raises(ValueError, match="6 torques"):  # negative control: another joint count
+        parse_command(make_command(0, tau[:6]), 7)
+
+
+@pytest.fixture(scope="module")
+def drive_parts():
+    """A scenario and a drive on memq:// with its command log (fresh per test: reset())."""
+    sc = load_scenario("panda-redundant")
+    return sc
+
+
+def _drive(sc):
+    tr = LcmTransport("memq://")
+    lines, commands = [], []
+    tr.subscribe(sc.robot_interface.command_channel, commands.append)
+    drive = PandaDrive(sc, tr, duration_s=1.0, print_line=lines.append)
+    return drive, tr, lines, commands
+
+
+def test_non_finite_status_is_refused_with_one_line(drive_parts):
+    drive, tr, lines, commands = _drive(drive_parts)
+    q0 = np.array(drive.arm.q0)
+    theta0 = drive._cc.get_discrete_state(0).get_value().copy()
+    v = np.zeros(7)
+    v[3] = np.nan
+    drive.on_status(make_status(0, q0, v, np.zeros(7), np.zeros(7), 1.0))
+    tr.handle(0.0)
+    assert commands == [] and len(lines) == 1 and "non-finite joint_velocity[3]" in lines[0], lines
+    assert drive.stop.code == EXIT_STOPPED and drive.log.n == 0
+    np.testing.assert_array_equal(drive._cc.get_discrete_state(0).get_value(), theta0)  # never integrated
+    # negative control: the same status, finite, is answered with a command carrying its utime
+    drive2, tr2, lines2, commands2 = _drive(drive_parts)
+    drive2.on_status(make_status(3000, q0, np.zeros(7), np.zeros(7), np.zeros(7), 1.0))
+    tr2.handle(0.0)
+    from drake import lcmt_panda_command
+
+    assert len(commands2) == 1 and lcmt_panda_command.decode(commands2[0]).utime == 3000 and lines2 == []
+
+
+def test_wrong_joint_count_is_bad_input(drive_parts):
+    drive, tr, lines, commands = _drive(drive_parts)
+    tr.publish(drive.cfg.status_channel, make_status(0, np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), 1.0))
+    stop = run_drive(drive, report_timeout_s=0.0)
+    assert stop.code == EXIT_BAD_INPUT and commands == []
+    assert len(lines) == 1 and "num_joints = 6" in lines[0], lines
+
+
+def _hold_run(expire_s):
+    """A station given one command (+2 N m on joint 1), then none, for 0.4 s."""
+    sc = load_scenario("panda-redundant")
+    sc.robot_interface.station_expire_s = expire_s
+    tr = LcmTransport("memq://")
+    lines = []
+    station = PandaStation(sc, tr, print_line=lines.append)
+    q0 = station.positions()
+    station.cycle()
+    tr.publish(sc.robot_interface.command_channel, make_command(station.utime(0), [2.0, 0, 0, 0, 0, 0, 0]))
+    tr.handle(0.0)
+    for _ in range(400):
+        station.cycle()
+    return station, q0, lines
+
+
+def test_stale_commands_the_station_damps_and_holds():
+    station, q0, lines = _hold_run(0.1)
+    rep = station.report()
+    assert rep["expired_episodes"] == 1 and len(lines) == 1 and "expired" in lines[0]
+    assert rep["damping_cycles"] >= 300
+    assert np.abs(station.velocities()).max() < 1e-3  # damped: at rest, gravity compensated by the robot
+    moved = np.abs(station.positions() - q0).max()
+    # negative control: the command held for the whole run (no expiry) keeps driving joint 1
+    held, q0h, _ = _hold_run(10.0)
+    assert held.report()["expired_episodes"] == 0
+    assert np.abs(held.velocities()).max() > 10 * max(np.abs(station.velocities()).max(), 1e-6)
+    assert np.abs(held.positions() - q0h).max() > 3 * moved
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
+    """A station subprocess; a drive here for 0.3 s (its report arrives), then a second drive
+    whose station is killed after 300 answered statuses: it stops on its watchdog."""
+    port = _free_port()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "safl.cli", "station", "--scenario", "panda-redundant", "--bridge", f"127.0.0.1:{port}"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    try:
+        sc = copy.deepcopy(drive_parts)
+        sc.robot_interface.first_status_timeout_s = 60.0
+        tr = BridgeTransport("127.0.0.1", port, "drive")
+        lines = []
+        drive = PandaDrive(sc, tr, duration_s=0.3, print_line=lines.append)
+        stop = run_drive(drive, report_timeout_s=2.0)
+        tr.close()
+        assert stop.cause.startswith("duration reached") and drive.log.n == 300, (stop, drive.log.n)
+        m = drive_metrics(drive)
+        assert m["stale_command_source"] == "station_report" and m["station"]["command_cycles"] >= 300
+        assert isinstance(m["stale_command_fraction"], float)
+        # the station killed mid-run
+        tr = BridgeTransport("127.0.0.1", port, "drive")
+        lines = []
+        drive = PandaDrive(sc, tr, duration_s=30.0, print_line=lines.append)
+
+        def kill_after_300():
+            while drive.log.n < 300 and proc.poll() is None and not drive.done:
+                time.sleep(0.005)
+            proc.kill()
+
+        killer = threading.Thread(target=kill_after_300, daemon=True)
+        killer.start()
+        stop = run_drive(drive, report_timeout_s=0.0)
+        killer.join()
+        tr.close()
+        assert drive.log.n >= 300
+        assert stop.code == EXIT_STOPPED and stop.cause.startswith("watchdog: no status"), stop
+        assert len(lines) == 1 and "watchdog" in lines[0], lines
+        assert stop.since_last_status_s <= 0.1, stop  # the issue's bound, on the drive's clock
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
