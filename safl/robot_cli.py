@@ -75,7 +75,9 @@ def run_drive_command(args) -> int:
     (out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
     import numpy as np
 
-    np.savez_compressed(out / "log.npz", **{k: drive.log.get(k) for k in drive.log.data})
+    series = {k: drive.log.get(k) for k in drive.log.data}
+    series.update(compute_us=drive.compute_us.get("us"), latency_us=drive.latency_us.get("us"))
+    np.savez_compressed(out / "log.npz", **series)
     if args.json:
         print(dumps(metrics))
     else:

@@ -179,11 +179,14 @@ class PandaDrive:
         self.not_accepting = False
         self.skipped = 0
         self.station_report = None
-        self.log = _Log({"t": 1, "q": n, "v": n, "tau": n, "tau_commanded": n, "x_d": 3 * self.m, "sigma": 1})
-        self.estimates = _Log({"estimates": ctrl.num_estimates})
-        self.compute_us = _Log({"us": 1})
-        self.latency_us = _Log({"us": 1})
-        self.success_rate = _Log({"r": 1})
+        rows = int(self.duration_s / PANDA_PERIOD_S) + 16  # preallocated: no copy while the robot runs
+        self.log = _Log(
+            {"t": 1, "q": n, "v": n, "tau": n, "tau_commanded": n, "x_d": 3 * self.m, "sigma": 1, "utime": 1}, rows
+        )
+        self.estimates = _Log({"estimates": ctrl.num_estimates}, rows)
+        self.compute_us = _Log({"us": 1}, rows)
+        self.latency_us = _Log({"us": 1}, rows)
+        self.success_rate = _Log({"r": 1}, rows)
         self.wall_start = None
         transport.subscribe(cfg.status_channel, self.on_status)
         transport.subscribe(REPORT_CHANNEL, self._on_report)
@@ -327,7 +330,9 @@ class PandaDrive:
         self.latency_us.append(us=(time.perf_counter() - arrival) * 1e6)
         self.compute_us.append(us=(c1 - c0) * 1e6)
         self.success_rate.append(r=s.control_command_success_rate)
-        self.log.append(t=t, q=q, v=v, tau=tau, tau_commanded=tau_c, x_d=desired, sigma=state[self._sigma])
+        self.log.append(
+            t=t, q=q, v=v, tau=tau, tau_commanded=tau_c, x_d=desired, sigma=state[self._sigma], utime=s.utime
+        )
         self.estimates.append(estimates=state[self._theta])
 
     def step_controller(self, t: float, x: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -89,7 +89,10 @@ class StationCounters:
     expired_episodes: int = 0
     damping_cycles: int = 0
     bad_commands: int = 0
+    #: cycles that started more than one period late (the schedule slips by the lateness)
     late_cycles: int = 0
+    #: the schedule's total slip [s]: how much robot time fell behind the wall clock
+    slip_s: float = 0.0
     step_us: list = field(default_factory=list)
 
 
@@ -288,6 +291,7 @@ class PandaStation:
             "damping_cycles": c.damping_cycles,
             "bad_commands": c.bad_commands,
             "late_cycles": c.late_cycles,
+            "schedule_slip_s": float(c.slip_s),
             "station_step_us_p50": float(np.percentile(steps, 50)),
             "station_step_us_p99": float(np.percentile(steps, 99)),
             "robot_gravity_compensation": bool(self.cfg.robot_gravity_compensation),
@@ -308,7 +312,10 @@ def run_station(
     handling commands in between, until ``duration_s`` of robot time (``None``: until
     Ctrl-C) or, with ``once``, ``stop_after_report_s`` after a drive asked for the report.
     Returns the report. A cycle that starts more than one period late counts in
-    ``late_cycles`` (the schedule is kept: the next cycles run at once until it is caught up)."""
+    ``late_cycles`` and slips the schedule by its lateness (``schedule_slip_s``): the
+    simulated robot waits for its own simulation instead of running the missed cycles back
+    to back, each of which would leave the drive no time to answer (a lateness of less
+    than a period is caught up by the next cycle)."""
     T, tr = station.T, station.transport
     with paused_gc():
         return _run_station(station, duration_s, pace, once, stop_after_report_s, T, tr)
@@ -357,8 +364,11 @@ def _run_station(station, duration_s, pace, once, stop_after_report_s, T, tr) ->
         if pace:
             while (remaining := deadline - time.perf_counter()) > 0:
                 tr.handle(remaining)
-            if time.perf_counter() - deadline > T:
+            late = time.perf_counter() - deadline
+            if late > T:  # the simulation itself fell behind: slip the schedule (robot time waits)
                 station.counters.late_cycles += 1
+                station.counters.slip_s += late
+                t0 += late
         tr.handle(0.0)
         station.cycle()
         if once and station._report_requested:
