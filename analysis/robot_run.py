@@ -29,7 +29,7 @@ import numpy as np
 from safl.analysis.metrics import compute_metrics
 from safl.analysis.simulation import SimulationResult, joint_limits
 from safl.systems.panda_drive import PandaDrive
-from safl.systems.panda_station import PANDA_PERIOD_S, PandaStation
+from safl.systems.panda_station import PANDA_PERIOD_S, PandaStation, paused_gc
 
 from safl.jsonio import json_safe
 
@@ -132,11 +132,12 @@ def run_in_process(scenario, duration_s: float, *, station_scenario=None, max_cy
     station = PandaStation(station_scenario or scenario, tr)
     drive = PandaDrive(scenario, tr, duration_s=duration_s)
     limit = max_cycles if max_cycles is not None else int(round(duration_s / PANDA_PERIOD_S)) + 2000
-    for _ in range(limit):
-        if drive.done:
-            break
-        station.cycle()
-        tr.handle(0.0)
+    with paused_gc():  # as the two processes run (the timing figures are comparable)
+        for _ in range(limit):
+            if drive.done:
+                break
+            station.cycle()
+            tr.handle(0.0)
     tr.publish(REPORT_REQUEST_CHANNEL, b"")
     tr.handle(0.0)
     return drive, station

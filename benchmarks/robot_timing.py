@@ -10,6 +10,7 @@ load"; they are stopped at the end). Also prints the reference ``safl simulate``
 
     .venv/bin/python benchmarks/robot_timing.py --duration 20
     .venv/bin/python benchmarks/robot_timing.py --duration 20 --load 2 --no-reference
+    .venv/bin/python benchmarks/robot_timing.py --duration 20 --lockstep
 """
 
 from __future__ import annotations
@@ -60,9 +61,10 @@ def pair(duration: float, extra: list[str], scenario: str, out: Path) -> dict:
         station.wait(timeout=30)
     finally:
         station.kill()
-    if drive.returncode != 0:
+    if drive.returncode not in (0, 1) or not drive.stdout.strip():  # 1: a guard stopped it (metrics written)
         raise RuntimeError(f"safl drive exited {drive.returncode}: {drive.stderr.strip()}")
     m = json.loads(drive.stdout)
+    m["exit_code"] = drive.returncode
     m["load_before"], m["load_after"] = load0, os.getloadavg()[0]
     return m
 
@@ -84,6 +86,31 @@ def reference(scenario: str, delay: int, duration: float) -> dict:
     return json.loads(r.stdout)
 
 
+def lockstep(scenario: str, duration: float) -> None:
+    """The in-process lock-step runs (``memq://``, no wall clock): the tracking with the
+    station's defaults, with robot-side gravity compensation off, and with the plain physics
+    of ``safl simulate`` (compensation, filter and limits off)."""
+    from safl.analysis.robot_run import drive_metrics, run_in_process
+    from safl.models.scenario import load_scenario
+
+    for name in ("defaults (gravity compensated)", "no gravity compensation", "plain (as safl simulate)"):
+        sc = load_scenario(scenario)
+        ri = sc.robot_interface
+        if name != "defaults (gravity compensated)":
+            ri.robot_gravity_compensation = False
+        if name.startswith("plain"):
+            ri.station_torque_cutoff_hz, ri.station_torque_rate_limit = 0.0, False
+            ri.torque_rate_limit_Nm_s, ri.torque_limits_Nm = 1e6, [1e4] * 7
+        drive, _ = run_in_process(sc, duration)
+        m = drive_metrics(drive)
+        print(
+            f"lock step, {name}: max_e_norm_after_10s = {m['max_e_norm_after_10s']:.6g} m, "
+            f"int_e2 = {m['int_e2']:.6g}, max_tau_abs = {m['max_tau_abs']:.4g} N m, "
+            f"cycle_compute_us p50 / p99 = {m['cycle_compute_us_p50']:.0f} / {m['cycle_compute_us_p99']:.0f}",
+            flush=True,
+        )
+
+
 def main() -> None:
     """Prints the table (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -91,8 +118,12 @@ def main() -> None:
     ap.add_argument("--scenario", default="panda-redundant")
     ap.add_argument("--load", type=int, default=0, help="yes > /dev/null processes during the runs")
     ap.add_argument("--no-reference", action="store_true")
+    ap.add_argument("--lockstep", action="store_true", help="only the in-process lock-step runs")
     args = ap.parse_args()
     os.chdir(ROOT)
+    if args.lockstep:
+        lockstep(args.scenario, args.duration)
+        return
     if not args.no_reference:
         for delay in (1, 0):
             m = reference(args.scenario, delay, args.duration)
@@ -102,9 +133,9 @@ def main() -> None:
     try:
         print(
             "| run | load (1 min) | max e after 10 s [mm] | compute p50 / p99 / max [us] | "
-            "latency p50 / p99 / max [us] | stale cycles (share) | station late cycles |"
+            "latency p50 / p99 / max [us] | stale cycles (share) | station late cycles | stop |"
         )
-        print("|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|")
         with tempfile.TemporaryDirectory() as tmp:
             for name, extra in CONFIGS.items():
                 m = pair(args.duration, extra, args.scenario, Path(tmp) / "drive")
@@ -117,7 +148,8 @@ def main() -> None:
                     f"{m['cycle_compute_us_max']:.0f} | "
                     f"{m['latency_us_p50']:.0f} / {m['latency_us_p99']:.0f} / {m['latency_us_max']:.0f} | "
                     f"{m['stale_command_cycles']} ({100 * m['stale_command_fraction']:.2f} %) | "
-                    f"{m['station']['late_cycles']} of {m['station']['station_cycles']} |",
+                    f"{m.get('station', {}).get('late_cycles')} of {m.get('station', {}).get('station_cycles')} | "
+                    f"{m['stop_cause']} (t = {m['stop_time_s']:.2f} s, exit {m['exit_code']}) |",
                     flush=True,
                 )
     finally:

@@ -94,6 +94,8 @@ class StationCounters:
     #: the schedule's total slip [s]: how much robot time fell behind the wall clock
     slip_s: float = 0.0
     step_us: list = field(default_factory=list)
+    #: how late each paced cycle started [us] (the wake-up jitter)
+    wake_late_us: list = field(default_factory=list)
 
 
 class PandaStation:
@@ -294,6 +296,8 @@ class PandaStation:
             "schedule_slip_s": float(c.slip_s),
             "station_step_us_p50": float(np.percentile(steps, 50)),
             "station_step_us_p99": float(np.percentile(steps, 99)),
+            "station_wake_late_us_p99": float(np.percentile(c.wake_late_us, 99)) if c.wake_late_us else None,
+            "station_wake_late_us_max": float(np.max(c.wake_late_us)) if c.wake_late_us else None,
             "robot_gravity_compensation": bool(self.cfg.robot_gravity_compensation),
             "torque_cutoff_hz": float(self.cfg.station_torque_cutoff_hz),
             "torque_rate_limit": bool(self.cfg.station_torque_rate_limit),
@@ -365,6 +369,7 @@ def _run_station(station, duration_s, pace, once, stop_after_report_s, T, tr) ->
             while (remaining := deadline - time.perf_counter()) > 0:
                 tr.handle(remaining)
             late = time.perf_counter() - deadline
+            station.counters.wake_late_us.append(late * 1e6)
             if late > T:  # the simulation itself fell behind: slip the schedule (robot time waits)
                 station.counters.late_cycles += 1
                 station.counters.slip_s += late

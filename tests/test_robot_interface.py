@@ -299,3 +299,19 @@ def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
     finally:
         proc.kill()
         proc.wait(timeout=10)
+
+
+def test_guards_and_limits_of_the_safety_layer(drive_parts):
+    drive, _, _, _ = _drive(drive_parts)
+    q0 = np.array(drive.arm.q0)
+    drive.x_start = drive.task_position(q0)
+    assert drive._guards(q0, drive.x_start, 0.0) is None  # negative control: the nominal pose passes
+    q = q0.copy()
+    q[3] = drive.q_upper[3] - 0.5 * drive.cfg.joint_limit_margin_rad
+    assert drive._guards(q, drive.task_position(q), 0.0).startswith("joint limit: panda_joint4")
+    far = drive.x_start + np.array([0.0, 0.0, 1.01 * drive.cfg.workspace_radius_m])
+    assert drive._guards(q0, far, 0.0).startswith("workspace:")
+    # torque limit (87 / 12 N m), then 1 N m per cycle from the last command (zero)
+    np.testing.assert_allclose(drive.limit(np.array([100.0, -0.5, 0, 0, -50.0, 0, 0])), [1.0, -0.5, 0, 0, -1.0, 0, 0])
+    drive.tau_last = np.array([86.5, 0, 0, 0, -11.8, 0, 0])
+    np.testing.assert_allclose(drive.limit(np.array([100.0, 0, 0, 0, -50.0, 0, 0])), [87.0, 0, 0, 0, -12.0, 0, 0])
