@@ -519,7 +519,7 @@ def validate_scenario(s) -> None:
     _validate_simulator(s.simulator, duration)
     validate_sim_to_real(s.sim_to_real, duration, m)
     validate_faults(s.faults, duration)
-    validate_robot_interface(s.robot_interface)  # safl drive / station check the joint counts
+    validate_robot_interface(s.robot_interface, n)  # (safl drive / station)
     law.validate(n, m, prefix="law.")  # the chosen law's own options
     _check_sizes(s, n, m)
     _validate_engine(s)

@@ -48,7 +48,7 @@ from safl.systems.panda_lcm import (
     parse_status,
 )
 from safl.systems.panda_station import PANDA_PERIOD_S, paused_gc
-from safl.systems.robot_interface_config import validate_robot_interface
+from safl.systems.robot_interface_config import damping_gains, torque_limits, validate_robot_interface
 
 #: exit codes of a drive run (as the CLI's): done, stopped by a guard, bad input, Ctrl-C
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -162,8 +162,8 @@ class PandaDrive:
         self._desired_in = ctrl.get_input_port_desired_trajectory()
         L = ctrl.state_layout
         self._theta, self._tau, self._sigma = L.theta, L.tau_applied, L.sigma
-        self.kd = np.asarray(cfg.damping_kd, dtype=float)
-        self.tau_max = np.asarray(cfg.torque_limits_Nm, dtype=float)
+        self.kd = damping_gains(cfg)
+        self.tau_max = torque_limits(cfg)
         self.m = ctrl.num_task
         self._warm_up(np.concatenate([q0, np.zeros(n)]), reference)
         # per run

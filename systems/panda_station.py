@@ -58,6 +58,7 @@ from safl.systems.panda_lcm import (
     make_status,
     parse_command,
 )
+from safl.systems.robot_interface_config import damping_gains
 
 #: the Panda's control period [s] (libfranka's 1 kHz)
 PANDA_PERIOD_S = 1e-3
@@ -163,7 +164,7 @@ class PandaStation:
         self._g_arm = add_robot(self._g_plant, scenario.robot.variant)
         self._g_plant.Finalize()
         self._g_context = self._g_plant.CreateDefaultContext()
-        self.kd = np.asarray(cfg.damping_kd, dtype=float)
+        self.kd = damping_gains(cfg)
         self.k = 0
         self.tau_J_d = np.zeros(n)  # the last applied torque without gravity (libfranka's tau_J_d)
         self.tau_applied = np.zeros(n)

@@ -21,7 +21,10 @@ NOTE: no ``from __future__ import annotations`` (``yaml_load_typed`` reads the f
 
 import dataclasses as dc
 import math
+import re
 from typing import List, Optional
+
+import numpy as np
 
 #: Franka Panda joint torque limits [N m] (FCI specifications)
 PANDA_TORQUE_LIMITS_NM = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
@@ -37,13 +40,16 @@ class RobotInterfaceConfig:
 
     Attributes:
         status_channel, command_channel: LCM channels of ``lcmt_panda_status`` and
-            ``lcmt_panda_command`` (drake-franka-driver's defaults).
+            ``lcmt_panda_command`` (drake-franka-driver's defaults): a letter, then letters,
+            digits or ``_``, at most 63 characters.
         torque_limits_Nm: per-joint torque limit of the drive's command [N m], one per
-            joint (the Panda's published values); the command is clipped to it.
+            joint; empty = the Panda's published values (:data:`PANDA_TORQUE_LIMITS_NM`); the
+            command is clipped to it.
         torque_rate_limit_Nm_s: largest change of a commanded torque per second [N m/s]
             (the Panda's 1000 N m/s); the drive limits its command to it.
         damping_kd: ``k_d`` of a stop's damping command ``-k_d qdot`` [N m s/rad] (and of
-            the station's expired-command damping), one per joint.
+            the station's expired-command damping), one per joint; empty = the driver's
+            (:data:`PANDA_DAMPING_KD`).
         stop_damping_s: how long a stop sends the damping command [s] (then silence:
             the robot's brakes and its own controller take over), in ``(0, 0.5]``.
         watchdog_utime_gap_s: a stop when two consecutive statuses are further apart on
@@ -71,9 +77,9 @@ class RobotInterfaceConfig:
 
     status_channel: str = "PANDA_STATUS"
     command_channel: str = "PANDA_COMMAND"
-    torque_limits_Nm: List[float] = dc.field(default_factory=lambda: list(PANDA_TORQUE_LIMITS_NM))
+    torque_limits_Nm: List[float] = dc.field(default_factory=list)
     torque_rate_limit_Nm_s: float = PANDA_TORQUE_RATE_LIMIT_NM_S
-    damping_kd: List[float] = dc.field(default_factory=lambda: list(PANDA_DAMPING_KD))
+    damping_kd: List[float] = dc.field(default_factory=list)
     stop_damping_s: float = 0.5
     watchdog_utime_gap_s: float = 0.02
     watchdog_timeout_s: float = 0.05
@@ -99,20 +105,34 @@ def _positive(field: str, value, hi: float = math.inf, unit: str = "", closed_hi
         _bad(field, f"must be a finite number in (0, {top} {unit}, got {value!r}".replace("  ", " "))
 
 
+def torque_limits(c: RobotInterfaceConfig) -> np.ndarray:
+    """``torque_limits_Nm`` as an array [N m] (empty: the Panda's)."""
+    return np.asarray(c.torque_limits_Nm if len(c.torque_limits_Nm) else PANDA_TORQUE_LIMITS_NM, dtype=float)
+
+
+def damping_gains(c: RobotInterfaceConfig) -> np.ndarray:
+    """``damping_kd`` as an array [N m s/rad] (empty: drake-franka-driver's)."""
+    return np.asarray(c.damping_kd if len(c.damping_kd) else PANDA_DAMPING_KD, dtype=float)
+
+
+_CHANNEL = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
+
+
 def validate_robot_interface(c: RobotInterfaceConfig, num_joints: Optional[int] = None) -> None:
-    """Checks every field of ``c`` (the per-joint lists against ``num_joints`` driven joints
-    when given: ``safl drive`` / ``safl station`` pass the robot's); raises ``ValueError``
-    with one line naming the field and its valid range."""
+    """Checks every field of ``c`` for a robot with ``num_joints`` driven joints (a per-joint
+    list has ``num_joints`` entries or none: the Panda's values; ``safl drive`` and ``safl
+    station`` run the Panda only); raises ``ValueError`` with one line naming the field and
+    its valid range."""
     for name in ("status_channel", "command_channel"):
         v = getattr(c, name)
-        if not isinstance(v, str) or not v or any(ch.isspace() for ch in v) or len(v) > 63:
-            _bad(name, f"expected a channel name (1-63 characters, no spaces), got {v!r}")
+        if not isinstance(v, str) or not _CHANNEL.fullmatch(v):
+            _bad(name, f"expected a channel name (a letter, then letters, digits or _; at most 63), got {v!r}")
     if c.status_channel == c.command_channel:
         _bad("command_channel", f"must differ from status_channel, both are {c.status_channel!r}")
     for name in ("torque_limits_Nm", "damping_kd"):
         v = getattr(c, name)
-        if not isinstance(v, (list, tuple)) or (num_joints is not None and len(v) != num_joints):
-            _bad(name, f"expected {num_joints} entries (one per driven joint), got {v!r}")
+        if not isinstance(v, (list, tuple)) or (num_joints is not None and len(v) not in (num_joints, 0)):
+            _bad(name, f"expected {num_joints} entries (one per driven joint) or [] (the Panda's), got {v!r}")
         for i, x in enumerate(v):
             _positive(f"{name}[{i}]", x, 1e4)
     _positive("torque_rate_limit_Nm_s", c.torque_rate_limit_Nm_s, 1e6, "N m/s")
@@ -124,7 +144,7 @@ def validate_robot_interface(c: RobotInterfaceConfig, num_joints: Optional[int] 
     _positive("workspace_radius_m", c.workspace_radius_m, 5.0, "m")
     _positive("station_expire_s", c.station_expire_s, 10.0, "s")
     f = c.station_torque_cutoff_hz
-    if not (isinstance(f, (int, float)) and math.isfinite(f) and 0 <= f < 500):
+    if isinstance(f, bool) or not (isinstance(f, (int, float)) and math.isfinite(f) and 0 <= f < 500):
         _bad("station_torque_cutoff_hz", f"must be a finite number in [0, 500) Hz (0 = off), got {f!r}")
     for name in ("robot_gravity_compensation", "station_torque_rate_limit"):
         if not isinstance(getattr(c, name), bool):

@@ -114,6 +114,18 @@ SPEC = {
     "law.kinematic_adaptation.l_max": "rrr",
     "law.kinematic_adaptation.layer": "rrr",
     "law.kinematic_adaptation.min_sigma_J_hat": "rrr",
+    # safl drive / station (docs/robot.md); empty lists = the Panda's values, zero = off for the cut-off
+    "robot_interface.torque_limits_Nm": "rrr",
+    "robot_interface.torque_rate_limit_Nm_s": "rrr",
+    "robot_interface.damping_kd": "rrr",
+    "robot_interface.stop_damping_s": "rrr",
+    "robot_interface.watchdog_utime_gap_s": "rrr",
+    "robot_interface.watchdog_timeout_s": "rrr",
+    "robot_interface.first_status_timeout_s": "rrr",
+    "robot_interface.joint_limit_margin_rad": "rrr",
+    "robot_interface.workspace_radius_m": "rrr",
+    "robot_interface.station_expire_s": "rrr",
+    "robot_interface.station_torque_cutoff_hz": "arr",
 }
 #: scenario-specific verdicts (the sim-to-real scenario samples at 1 ms: a 1e12 Hz
 #: cut-off is beyond Nyquist; period 0 with the velocity estimator on is invalid)
@@ -146,6 +158,7 @@ STRUCTS = (
     "law",
     "sim_to_real",
     "faults",
+    "robot_interface",
 )
 
 
