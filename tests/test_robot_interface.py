@@ -315,3 +315,18 @@ def test_guards_and_limits_of_the_safety_layer(drive_parts):
     np.testing.assert_allclose(drive.limit(np.array([100.0, -0.5, 0, 0, -50.0, 0, 0])), [1.0, -0.5, 0, 0, -1.0, 0, 0])
     drive.tau_last = np.array([86.5, 0, 0, 0, -11.8, 0, 0])
     np.testing.assert_allclose(drive.limit(np.array([100.0, 0, 0, 0, -50.0, 0, 0])), [87.0, 0, 0, 0, -12.0, 0, 0])
+
+
+def test_commands_only_while_the_robot_accepts_them(drive_parts):
+    from drake import lcmt_panda_status
+
+    drive, tr, lines, commands = _drive(drive_parts)
+    q0 = np.array(drive.arm.q0)
+    z = np.zeros(7)
+    drive.on_status(make_status(0, q0, z, z, z, 1.0, mode=lcmt_panda_status.kIdle))
+    drive.on_status(make_status(1000, q0, z, z, z, 1.0, mode=lcmt_panda_status.kReflex))
+    tr.handle(0.0)
+    assert commands == [] and len(lines) == 1 and "does not accept" in lines[0], lines
+    drive.on_status(make_status(2000, q0, z, z, z, 1.0))  # kMove: answered (negative control)
+    tr.handle(0.0)
+    assert len(commands) == 1 and drive.stop is None
