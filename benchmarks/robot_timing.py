@@ -3,7 +3,8 @@
 Runs ``safl station --once`` and ``safl drive --json`` as two processes on
 ``--bridge 127.0.0.1:PORT`` for each configuration and prints one markdown row per run:
 tracking (``max_e_norm_after_10s``), controller step and status-to-command latency
-percentiles, stale command cycles, the station's late cycles and the 1-minute load average
+percentiles (the drive's), the round trip status -> command (the station's clock), stale
+command cycles, the station's late cycles and the 1-minute load average
 before and after. ``--load N`` starts N ``yes > /dev/null`` processes for the runs ("under
 load"; they are stopped at the end). Also prints the reference ``safl simulate`` runs
 (1 kHz sampled controller beside a 1 ms discrete plant, ``delay_samples`` 1 and 0).
@@ -32,6 +33,11 @@ CONFIGS = {
     "gravity compensated, --realtime": ["--realtime"],
     "no gravity compensation, --realtime": ["--no-gravity-compensation", "--realtime"],
 }
+
+
+def _triple(d: dict, prefix: str) -> str:
+    v = [d.get(f"{prefix}_{k}") for k in ("p50", "p99", "max")]
+    return "n/a" if None in v else " / ".join(f"{x:.0f}" for x in v)
 
 
 def _port() -> int:
@@ -133,9 +139,10 @@ def main() -> None:
     try:
         print(
             "| run | load (1 min) | max e after 10 s [mm] | compute p50 / p99 / max [us] | "
-            "latency p50 / p99 / max [us] | stale cycles (share) | station late cycles | stop |"
+            "latency p50 / p99 / max [us] | round trip p50 / p99 / max [us] | stale cycles (share) | "
+            "station late cycles | stop |"
         )
-        print("|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|")
         with tempfile.TemporaryDirectory() as tmp:
             for name, extra in CONFIGS.items():
                 m = pair(args.duration, extra, args.scenario, Path(tmp) / "drive")
@@ -147,6 +154,7 @@ def main() -> None:
                     f"{m['cycle_compute_us_p50']:.0f} / {m['cycle_compute_us_p99']:.0f} / "
                     f"{m['cycle_compute_us_max']:.0f} | "
                     f"{m['latency_us_p50']:.0f} / {m['latency_us_p99']:.0f} / {m['latency_us_max']:.0f} | "
+                    f"{_triple(m.get('station', {}), 'round_trip_us')} | "
                     f"{m['stale_command_cycles']} ({100 * m['stale_command_fraction']:.2f} %) | "
                     f"{m.get('station', {}).get('late_cycles')} of {m.get('station', {}).get('station_cycles')} | "
                     f"{m['stop_cause']} (t = {m['stop_time_s']:.2f} s, exit {m['exit_code']}) |",

@@ -95,6 +95,8 @@ class StationCounters:
     #: the schedule's total slip [s]: how much robot time fell behind the wall clock
     slip_s: float = 0.0
     step_us: list = field(default_factory=list)
+    #: status published -> the command answering it received [us], per answered status
+    round_trip_us: list = field(default_factory=list)
     #: how late each paced cycle started [us] (the wake-up jitter)
     wake_late_us: list = field(default_factory=list)
 
@@ -175,6 +177,7 @@ class PandaStation:
         self.counters = StationCounters()
         self._report_requested = False
         self._warned = set()
+        self._sent: dict[int, float] = {}  # utime -> wall time of the status' publication (the last 100)
         transport.subscribe(cfg.command_channel, self._on_command)
         transport.subscribe(REPORT_REQUEST_CHANNEL, self._on_report_request)
 
@@ -191,6 +194,9 @@ class PandaStation:
             self.counters = StationCounters()
         self._command = (int(c.utime), np.asarray(c.joint_torque, dtype=float))
         self._new_command = True
+        sent = self._sent.get(int(c.utime))
+        if sent is not None:  # status published -> its command received, on this process' clock
+            self.counters.round_trip_us.append((time.perf_counter() - sent) * 1e6)
 
     def _on_report_request(self, payload: bytes) -> None:
         self._report_requested = True
@@ -263,6 +269,8 @@ class PandaStation:
         self.tau_J_d = tau
         self.tau_applied = tau + self.gravity_compensation(q)
         rate = sum(self._fresh_window) / len(self._fresh_window)
+        self._sent[self.utime()] = time.perf_counter()
+        self._sent.pop(self.utime(self.k - SUCCESS_WINDOW), None)
         self.transport.publish(
             cfg.status_channel, make_status(self.utime(), q, v, self.tau_J_d, self.tau_applied, rate)
         )
@@ -297,6 +305,9 @@ class PandaStation:
             "schedule_slip_s": float(c.slip_s),
             "station_step_us_p50": float(np.percentile(steps, 50)),
             "station_step_us_p99": float(np.percentile(steps, 99)),
+            "round_trip_us_p50": float(np.percentile(c.round_trip_us, 50)) if c.round_trip_us else None,
+            "round_trip_us_p99": float(np.percentile(c.round_trip_us, 99)) if c.round_trip_us else None,
+            "round_trip_us_max": float(np.max(c.round_trip_us)) if c.round_trip_us else None,
             "station_wake_late_us_p99": float(np.percentile(c.wake_late_us, 99)) if c.wake_late_us else None,
             "station_wake_late_us_max": float(np.max(c.wake_late_us)) if c.wake_late_us else None,
             "robot_gravity_compensation": bool(self.cfg.robot_gravity_compensation),
