@@ -93,26 +93,33 @@ def reference(scenario: str, delay: int, duration: float) -> dict:
 
 
 def lockstep(scenario: str, duration: float) -> None:
-    """The in-process lock-step runs (``memq://``, no wall clock): the tracking with the
-    station's defaults, with robot-side gravity compensation off, and with the plain physics
-    of ``safl simulate`` (compensation, filter and limits off)."""
+    """The in-process lock-step runs (``memq://``, no wall clock): the AFL and the PD baseline
+    with the station's defaults and with robot-side gravity compensation off, and the AFL
+    with the plain physics of ``safl simulate`` (compensation, filter and limits off)."""
     from safl.analysis.robot_run import drive_metrics, run_in_process
     from safl.models.scenario import load_scenario
 
-    for name in ("defaults (gravity compensated)", "no gravity compensation", "plain (as safl simulate)"):
+    runs = [
+        ("defaults (gravity compensated)", None, True, False),
+        ("no gravity compensation", None, False, False),
+        ("plain (as safl simulate)", None, False, True),
+        ("defaults (gravity compensated)", "pd", True, False),
+        ("no gravity compensation", "pd", False, False),
+    ]
+    for name, controller, gravity, plain in runs:
         sc = load_scenario(scenario)
+        sc.controller = controller or sc.controller
         ri = sc.robot_interface
-        if name != "defaults (gravity compensated)":
-            ri.robot_gravity_compensation = False
-        if name.startswith("plain"):
+        ri.robot_gravity_compensation = gravity
+        if plain:
             ri.station_torque_cutoff_hz, ri.station_torque_rate_limit = 0.0, False
             ri.torque_rate_limit_Nm_s, ri.torque_limits_Nm = 1e6, [1e4] * 7
         drive, _ = run_in_process(sc, duration)
         m = drive_metrics(drive)
+        e = m["max_e_norm_after_10s"]
         print(
-            f"lock step, {name}: max_e_norm_after_10s = {m['max_e_norm_after_10s']:.6g} m, "
-            f"int_e2 = {m['int_e2']:.6g}, max_tau_abs = {m['max_tau_abs']:.4g} N m, "
-            f"cycle_compute_us p50 / p99 = {m['cycle_compute_us_p50']:.0f} / {m['cycle_compute_us_p99']:.0f}",
+            f"lock step, {sc.controller}, {name}: max_e_norm_after_10s = {'n/a' if e is None else f'{e:.6g} m'}, "
+            f"int_e2 = {m['int_e2']:.6g}, max_tau_abs = {m['max_tau_abs']:.4g} N m, stop: {m['stop_cause']}",
             flush=True,
         )
 
