@@ -330,3 +330,51 @@ def test_commands_only_while_the_robot_accepts_them(drive_parts):
     drive.on_status(make_status(2000, q0, z, z, z, 1.0))  # kMove: answered (negative control)
     tr.handle(0.0)
     assert len(commands) == 1 and drive.stop is None
+
+
+class _SteppedBus(LcmTransport):
+    """memq:// whose every wait runs one station cycle first (lock step inside run_drive);
+    raises KeyboardInterrupt once at cycle ``interrupt_at`` (a Ctrl-C), if given."""
+
+    def __init__(self, sc, interrupt_at=None):
+        super().__init__("memq://")
+        self.station = PandaStation(sc, self, print_line=lambda s: None)
+        self.interrupt_at = interrupt_at
+        self.commands, self.statuses = [], []
+        self.subscribe(sc.robot_interface.command_channel, self.commands.append)
+        self.subscribe(sc.robot_interface.status_channel, self.statuses.append)
+
+    def handle(self, timeout_s):
+        if self.interrupt_at is not None and self.station.k == self.interrupt_at:
+            self.interrupt_at = None
+            raise KeyboardInterrupt
+        self.station.cycle()
+        return super().handle(0.0)
+
+
+def test_ctrl_c_stops_with_damping_then_silence(drive_parts):
+    from drake import lcmt_panda_command
+
+    sc = copy.deepcopy(drive_parts)
+    bus = _SteppedBus(sc, interrupt_at=400)
+    lines = []
+    drive = PandaDrive(sc, bus, duration_s=5.0, print_line=lines.append)
+    stop = run_drive(drive, report_timeout_s=0.0)
+    assert stop.code == 130 and len(lines) == 1 and "interrupted (Ctrl-C)" in lines[0], (stop, lines)
+    sent = [lcmt_panda_command.decode(c) for c in bus.commands]
+    stop_utime = int(round(stop.t * 1e6))
+    after = [c for c in sent if c.utime > stop_utime]
+    # damping for stop_damping_s of robot time (one command per status), then nothing
+    assert len(after) == int(round(sc.robot_interface.stop_damping_s / 1e-3)) - 1, len(after)
+    assert max(c.utime for c in sent) - stop_utime < sc.robot_interface.stop_damping_s * 1e6
+    from drake import lcmt_panda_status
+
+    kd = np.array([37.5, 50.0, 37.5, 25.0, 5.0, 3.75, 2.5])  # drake-franka-driver's k_d
+    v_of = {st.utime: np.array(st.joint_velocity) for st in map(lcmt_panda_status.decode, bus.statuses)}
+    for c in after:  # exactly -k_d qdot of the status each answers (the robot compensates gravity)
+        np.testing.assert_allclose(c.joint_torque, -kd * v_of[c.utime], rtol=1e-12, atol=1e-12)
+    assert np.abs(after[0].joint_torque).max() > 1e-3  # the arm was moving: not an all-zero command
+    # negative control: no interrupt -> the duration's end (exit 0), a different line
+    bus2 = _SteppedBus(sc)
+    drive2 = PandaDrive(sc, bus2, duration_s=0.3, print_line=(lines2 := []).append)
+    assert run_drive(drive2, report_timeout_s=0.0).code == 0 and "duration reached" in lines2[0]
