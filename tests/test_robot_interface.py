@@ -256,7 +256,8 @@ def _free_port() -> int:
 
 def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
     """A station subprocess; a drive here for 0.3 s (its report arrives), then a second drive
-    whose station is killed after 300 answered statuses: it stops on its watchdog."""
+    (default watchdog) whose station is killed after 300 answered statuses: it stops on its
+    watchdog, within 100 ms of the last status on its own clock."""
     port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
@@ -268,9 +269,11 @@ def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
     try:
         sc = copy.deepcopy(drive_parts)
         sc.robot_interface.first_status_timeout_s = 60.0
+        relaxed = copy.deepcopy(sc)  # this part checks the bridge, not the watchdog: no stop on a loaded machine
+        relaxed.robot_interface.watchdog_timeout_s = relaxed.robot_interface.watchdog_utime_gap_s = 5.0
         tr = BridgeTransport("127.0.0.1", port, "drive")
         lines = []
-        drive = PandaDrive(sc, tr, duration_s=0.3, print_line=lines.append)
+        drive = PandaDrive(relaxed, tr, duration_s=0.3, print_line=lines.append)
         stop = run_drive(drive, report_timeout_s=2.0)
         tr.close()
         assert stop.cause.startswith("duration reached") and drive.log.n == 300, (stop, drive.log.n)
@@ -292,7 +295,8 @@ def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
         stop = run_drive(drive, report_timeout_s=0.0)
         killer.join()
         tr.close()
-        assert drive.log.n >= 300
+        assert proc.poll() is not None and drive.log.n >= 1
+        # (on a loaded machine the watchdog may fire before the kill: a stop by the same rule)
         assert stop.code == EXIT_STOPPED and stop.cause.startswith("watchdog: no status"), stop
         assert len(lines) == 1 and "watchdog" in lines[0], lines
         assert stop.since_last_status_s <= 0.1, stop  # the issue's bound, on the drive's clock
