@@ -382,3 +382,21 @@ def test_ctrl_c_stops_with_damping_then_silence(drive_parts):
     bus2 = _SteppedBus(sc)
     drive2 = PandaDrive(sc, bus2, duration_s=0.3, print_line=(lines2 := []).append)
     assert run_drive(drive2, report_timeout_s=0.0).code == 0 and "duration reached" in lines2[0]
+
+
+def test_station_faults_are_unknown_to_the_robots_gravity_compensation():
+    """A 2 kg payload (scenario faults) sags the arm under the robot's gravity compensation
+    and damping (its model has no payload); without the payload the same station holds."""
+
+    def sag(payload_kg):
+        sc = load_scenario("panda-redundant")
+        sc.faults.payload_kg = payload_kg
+        station = PandaStation(sc, LcmTransport("memq://"), print_line=lambda s: None)
+        q0 = station.positions()
+        for _ in range(200):
+            station.cycle()
+        return np.abs(station.positions() - q0).max()
+
+    held, sagged = sag(0.0), sag(2.0)
+    assert held < 1e-6, held
+    assert sagged > 1e-2, sagged  # 2 kg at the flange against damping only
