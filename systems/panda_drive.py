@@ -28,6 +28,7 @@ Safety layer (``robot_interface`` fields of the scenario, :mod:`safl.systems.rob
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -164,6 +165,7 @@ class PandaDrive:
         self._theta, self._tau, self._sigma = L.theta, L.tau_applied, L.sigma
         self.kd = damping_gains(cfg)
         self.tau_max = torque_limits(cfg)
+        self._rate_step = PANDA_PERIOD_S * cfg.torque_rate_limit_Nm_s  # [N m] per cycle
         self.m = ctrl.num_task
         self._warm_up(np.concatenate([q0, np.zeros(n)]), reference)
         # per run
@@ -349,9 +351,9 @@ class PandaDrive:
 
     def limit(self, tau: np.ndarray) -> np.ndarray:
         """``tau`` clipped to ``torque_limits_Nm``, then rate limited against the last command."""
-        tau = np.clip(tau, -self.tau_max, self.tau_max)
-        step = PANDA_PERIOD_S * self.cfg.torque_rate_limit_Nm_s
-        return self.tau_last + np.clip(tau - self.tau_last, -step, step)
+        tau = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
+        step = self._rate_step
+        return self.tau_last + np.minimum(np.maximum(tau - self.tau_last, -step), step)
 
     def send(self, utime: int, tau: np.ndarray) -> None:
         """Publishes the command answering the status of ``utime`` (message joint order)."""
@@ -363,14 +365,15 @@ class PandaDrive:
     def _guards(self, q: np.ndarray, x: np.ndarray, t: float) -> str | None:
         cfg = self.cfg
         margin = np.minimum(q - self.q_lower, self.q_upper - q)
-        if np.any(margin < cfg.joint_limit_margin_rad):
-            i = int(np.argmin(margin))
+        i = int(margin.argmin())
+        if margin[i] < cfg.joint_limit_margin_rad:
             return (
                 f"joint limit: {self.arm.joints[i].name()} at {q[i]:.4f} rad is {margin[i]:.4f} rad from its limit "
                 f"[{self.q_lower[i]:.4f}, {self.q_upper[i]:.4f}] (< joint_limit_margin_rad = "
                 f"{cfg.joint_limit_margin_rad:g})"
             )
-        d = float(np.linalg.norm(x - self.x_start))
+        dx = x - self.x_start
+        d = math.sqrt(float(dx @ dx))
         if d > cfg.workspace_radius_m:
             return (
                 f"workspace: the task point is {d:.3f} m from the first measured one "

@@ -27,6 +27,7 @@ Transports (one interface: :meth:`Transport.publish`, :meth:`Transport.subscribe
 from __future__ import annotations
 
 import ipaddress
+import math
 import select
 import socket
 import struct
@@ -99,10 +100,10 @@ def parse_status(data: bytes, num_joints: int) -> lcmt_panda_status:
         values = getattr(s, name)
         if len(values) != num_joints:
             raise BadStatus(f"status {name} has {len(values)} entries, num_joints = {num_joints}")
-        a = np.asarray(values, dtype=float)
-        if not np.all(np.isfinite(a)):
-            i = int(np.flatnonzero(~np.isfinite(a))[0])
-            raise BadStatus(f"status at utime {s.utime} has non-finite {name}[{i}] = {a[i]}")
+        if not math.isfinite(sum(values)):  # a non-finite entry makes the sum non-finite (one call per cycle)
+            bad = [i for i, x in enumerate(values) if not math.isfinite(x)]
+            if bad:
+                raise BadStatus(f"status at utime {s.utime} has non-finite {name}[{bad[0]}] = {values[bad[0]]}")
     if s.utime < 0:
         raise BadStatus(f"status utime = {s.utime} < 0")
     return s
