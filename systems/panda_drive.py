@@ -103,6 +103,10 @@ def drive_scenario(scenario: Scenario) -> Scenario:
             f"sim_to_real.period_s: the Panda's status arrives every {PANDA_PERIOD_S:g} s; expected 0 or "
             f"{PANDA_PERIOD_S:g}, got {s.period_s:g}"
         )
+    if getattr(scenario.robot, "task", "position") != "position":
+        raise ValueError(
+            f"robot.task: safl drive runs the position task (the task point's path), got {scenario.robot.task!r}"
+        )
     if scenario.engine != "drake":
         raise ValueError(f"engine: safl drive / station use the Drake plant, got {scenario.engine!r}")
     return replace(scenario, sim_to_real=replace(s, period_s=PANDA_PERIOD_S, delay_samples=0))
