@@ -170,6 +170,7 @@ def main() -> None:
     finally:
         for h in hogs:
             h.kill()
+            h.wait()
 
 
 if __name__ == "__main__":
