@@ -34,7 +34,7 @@ from safl.models.scenario import (  # noqa: E402
     load_scenario,
     validate_scenario,
 )
-from safl.systems.config import ENGINES, use_sampled_loop  # noqa: E402
+from safl.systems.config import ENGINES, engine_step_s, use_sampled_loop  # noqa: E402
 
 interrupts.arm(raise_pending=False)  # raising again (a latched one stays pending for main())
 
@@ -115,6 +115,11 @@ def _scenario_from_args(args):
         scenario.engine = args.engine
     if getattr(args, "sampled", None) is not None:
         use_sampled_loop(scenario, args.sampled)
+    elif scenario.engine == "mujoco" and scenario.sim_to_real.period_s == 0:
+        # MuJoCo steps in discrete time: its loop samples the controller at the engine's step (zero-order
+        # hold), as a MuJoCo user's loop does and as Drake's 1 ms discrete plant does with --sampled
+        # (a continuous controller beside a 1 ms plant restarts the integrator at every step)
+        use_sampled_loop(scenario, engine_step_s(scenario))
     validate_scenario(scenario)
     if scenario.engine == "mujoco":  # the viewers draw the Drake plant's scene graph, absent then
         for flag in ("meshcat", "html"):
@@ -417,7 +422,8 @@ def _add_engine_args(p) -> None:
         choices=ENGINES,
         metavar="NAME",
         help=f"replace the scenario's physics engine: {', '.join(ENGINES)} (mujoco: mj_step, implicitfast, "
-        "at robot.time_step or 1 ms when that is 0)",
+        "at robot.time_step or 1 ms when that is 0; a continuous controller is then sampled at that step, "
+        "as --sampled does)",
     )
     p.add_argument(
         "--sampled",

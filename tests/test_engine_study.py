@@ -2,9 +2,10 @@
 Drake's and MuJoCo's 1 ms plant through the user's routes.
 
 - ``--sampled 1e-3`` on both engines gives the same figures (the loops are equal to
-  round-off, tests/test_mujoco_sampled.py: ``rtol 1e-9``); negative control: MuJoCo without
-  ``--sampled`` runs the continuous controller beside its 1 ms plant, another loop
-  (``int_e2`` more than 1e-4 relative away);
+  round-off, tests/test_mujoco_sampled.py: ``rtol 1e-9``), and so does ``--engine mujoco``
+  alone (the command line samples the controller at MuJoCo's step); negative control: the
+  continuous controller beside MuJoCo's 1 ms plant (Python API) is another loop (``int_e2``
+  more than 1e-4 relative away);
 - the study's rows: one per loop, MuJoCo / Drake-discrete ratios computed from the rows, the
   side-by-side table, the row count announced beforehand; the continuous reference row
   differs from the discrete ones (the study does tell the loops apart).
@@ -37,7 +38,17 @@ def test_sampled_flag_runs_the_same_loop_on_both_engines(tmp_path, capsys):
     mj = _simulate(tmp_path, capsys, "--engine", "mujoco", "--sampled", "1e-3")
     for name in ("int_e2", "int_tau2", "max_tau_abs", "e_final_norm"):
         assert mj[name] == pytest.approx(drake[name], rel=1e-9), name
-    continuous_controller = _simulate(tmp_path, capsys, "--engine", "mujoco")
+    # the command line samples the controller on MuJoCo by default (the loop of --sampled at 1 ms)
+    default = _simulate(tmp_path, capsys, "--engine", "mujoco")
+    for name in ("int_e2", "int_tau2", "max_tau_abs", "e_final_norm"):
+        assert default[name] == pytest.approx(drake[name], rel=1e-9), name
+    # negative control: the continuous controller beside MuJoCo's 1 ms plant (Python API) is another loop
+    from safl.analysis.metrics import compute_metrics
+    from safl.analysis.simulation import simulate
+
+    sc = load_scenario("ur5-known-jacobian")
+    sc.engine, sc.duration_s = "mujoco", float(DURATION)
+    continuous_controller = compute_metrics(simulate(sc))
     assert abs(continuous_controller["int_e2"] / drake["int_e2"] - 1) > 1e-4
 
 
