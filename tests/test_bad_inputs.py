@@ -19,6 +19,7 @@ bound and without ``--check`` (accepted values simulate 1 s).
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
@@ -237,6 +238,7 @@ def _misspelt(path: str) -> str:
     return ".".join(keys)
 
 
+@functools.lru_cache(maxsize=None)  # (called for every leaf: load and dump each scenario once)
 def _blocks(name: str):
     """The blocks mutated for ``name``: :data:`BLOCKS`, else the leaves in which the scenario
     differs from ``known-jacobian`` (what it adds)."""
