@@ -65,10 +65,16 @@ def outer_set_violation(estimates: np.ndarray, lower: np.ndarray | None, upper: 
     return float(max(0.0, np.max(lower - estimates), np.max(estimates - upper)))
 
 
+def _position_part(res: SimulationResult):
+    """The columns of ``e`` that the ``*_e_*`` metrics measure: all of them, or on a pose task
+    (``e = [e_p; L eps_e]``) the position part ``[:3]`` (a slice bound)."""
+    return 3 if res.scenario.robot.task == "pose" else None
+
+
 def task_error_series(res: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
     """``(t, |e(t)|)``: on the reconstructed 10 ms grid when the run has one, else at the
     logged steps. Shapes ``(N,)``, ``(N,)`` [s], [m]."""
-    k = 3 if res.scenario.robot.task == "pose" else None  # a pose task: the position part
+    k = _position_part(res)
     if res.e_fine is not None:
         return res.t_fine, np.linalg.norm(res.e_fine[:, :k], axis=1)
     return res.t, np.linalg.norm(res.e[:, :k], axis=1)
@@ -178,7 +184,8 @@ def compute_metrics(res: SimulationResult) -> dict:
     (floats, ints, strings, lists; ``None`` where undefined)."""
     sc = res.scenario
     t_e, e_norm = task_error_series(res)
-    e_norm_logged = np.linalg.norm(res.e, axis=1)
+    k = _position_part(res)
+    e_norm_logged = np.linalg.norm(res.e[:, :k], axis=1)
     transient = min(TRANSIENT_S, 0.5 * sc.duration_s)
     out = {
         "scenario": sc.name,
@@ -188,7 +195,7 @@ def compute_metrics(res: SimulationResult) -> dict:
         "int_e2": float(res.int_e2),
         "int_tau2": float(res.int_tau2),
         "int_tau_minus_g2": res.int_tau_minus_g2,
-        "e_final_norm": float(np.linalg.norm(res.e_final)),
+        "e_final_norm": float(np.linalg.norm(res.e_final[:k])),
         "max_e_norm_after_10s": _peak_after(t_e, e_norm, TRANSIENT_S),
         "max_e_norm_after_10s_logged": _peak_after(res.t, e_norm_logged, TRANSIENT_S),
         "transient_s": transient,
@@ -218,8 +225,6 @@ def compute_metrics(res: SimulationResult) -> dict:
     }
     if sc.robot.task == "pose":  # position and orientation separately (max_e_norm_* is the position part)
         out.update(_pose_metrics(res))
-        out["e_final_norm"] = float(np.linalg.norm(res.e_final[:3]))
-        out["max_e_norm_after_10s_logged"] = _peak_after(res.t, np.linalg.norm(res.e[:, :3], axis=1), TRANSIENT_S)
     if sc.law.name == "redundant":  # Appendix A subtask signals, from the logged q
         out.update(_redundant_metrics(res))
     if sc.law.name == "uncertain" and res.estimates.shape[1]:  # Section V (none: computed-torque)

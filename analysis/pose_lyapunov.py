@@ -50,15 +50,11 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
-from safl.analysis.lyapunov import VDOT_TOL, _DiagramProbe
+from safl.analysis.lyapunov import VDOT_TOL, _ad, _DiagramProbe
 from safl.analysis.simulation import simulate
 from safl.systems.compensators import afl_adaptation_rates
+from safl.systems.laws import solve_small
 from safl.systems.pose import quaternion_multiply
-
-
-def _ad(values, derivs) -> np.ndarray:
-    return np.array([AutoDiffXd(float(v), np.array([float(d)])) for v, d in zip(values, derivs)], dtype=object)
 
 
 def _val(a) -> np.ndarray:
@@ -98,7 +94,7 @@ class _PoseDesign:
         e = d[:6] - meas.x
         J = meas.J
         A = J @ J.T
-        inv = np.column_stack([_solve(A, np.eye(6)[:, k]) for k in range(6)])
+        inv = np.column_stack([solve_small(A, np.eye(6)[:, k]) for k in range(6)])
         J_pinv = J.T @ inv
         qr = J_pinv @ (d[6:12] + self.alpha * e)
         if self.law == "redundant" and self.k_s > 0:
@@ -112,13 +108,6 @@ class _PoseDesign:
         eta = np.sqrt(1.0 - eps @ eps)
         V_e = 0.5 * e[:3] @ e[:3] + 2.0 * self.L * self.L * (1.0 - eta)
         return e, qr - v, J, qr, V_e
-
-
-def _solve(A, b):
-    """Gaussian elimination with partial pivoting on object arrays."""
-    from safl.systems.laws import solve_small
-
-    return solve_small(A, b)
 
 
 def _desired_ad(desired: np.ndarray) -> np.ndarray:

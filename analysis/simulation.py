@@ -278,11 +278,17 @@ def scenario_trajectory(plant: MultibodyPlant, arm, scenario: Scenario, q0: np.n
     return make_pose_trajectory(scenario.trajectory, p_start, R_start)
 
 
-def initial_pose(plant: MultibodyPlant, arm, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(p_WP (3,), R_WE (3, 3))`` of the task frame at the driven joints' ``q0``."""
+def _context_at(plant: MultibodyPlant, arm, q0: np.ndarray):
+    """A default context of ``plant`` with the driven joints at ``q0`` [rad] (the others at their defaults)."""
     ctx = plant.CreateDefaultContext()
     for k, j in enumerate(arm.joints):
         j.set_angle(ctx, q0[k])
+    return ctx
+
+
+def initial_pose(plant: MultibodyPlant, arm, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(p_WP (3,), R_WE (3, 3))`` of the task frame at the driven joints' ``q0``."""
+    ctx = _context_at(plant, arm, q0)
     X_WE = plant.CalcRelativeTransform(ctx, plant.world_frame(), arm.end_effector_frame)
     return X_WE.multiply(np.asarray(arm.p_EP, float).reshape(3)), X_WE.rotation().matrix()
 
@@ -298,9 +304,7 @@ def initial_state(scenario: Scenario, arm) -> tuple[np.ndarray, np.ndarray]:
 def initial_task_position(plant: MultibodyPlant, arm, q0: np.ndarray) -> np.ndarray:
     """``x(q0)``: the task point in the task coordinates at the driven joints' ``q0`` (the
     other positions at their defaults) [m], shape ``(m,)``."""
-    ctx = plant.CreateDefaultContext()
-    for k, j in enumerate(arm.joints):
-        j.set_angle(ctx, q0[k])
+    ctx = _context_at(plant, arm, q0)
     p = plant.CalcPointsPositions(
         ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1), plant.world_frame()
     )

@@ -835,19 +835,14 @@ def initial_offset(s) -> float:
             guard would stop the run at t = 0).
     """
     import numpy as np
+    from safl.analysis.simulation import initial_task_position, with_tool_offset  # (imports this module)
     from safl.models.robot import make_robot_plant
     from safl.systems.trajectories import make_trajectory
 
     plant, arm = make_robot_plant(s.robot.variant)
-    if len(s.robot.tool_offset):
-        arm.p_EP = np.asarray(arm.p_EP, float) + np.asarray(s.robot.tool_offset, float)
-    q0 = s.robot.q0 if len(s.robot.q0) else arm.q0  # empty: the arm's nominal configuration
-    ctx = plant.CreateDefaultContext()
-    for k, j in enumerate(arm.joints):
-        j.set_angle(ctx, float(q0[k]))
-    p = plant.CalcPointsPositions(
-        ctx, arm.end_effector_frame, np.asarray(arm.p_EP, float).reshape(3, 1), plant.world_frame()
-    )[list(arm.task_axes), 0]
+    arm = with_tool_offset(arm, s)
+    q0 = np.asarray(s.robot.q0 if len(s.robot.q0) else arm.q0, float)  # empty: the arm's nominal configuration
+    p = initial_task_position(plant, arm, q0)
     tr = s.trajectory
     x_d0 = make_trajectory(tr, x_start=p).evaluate(0.0)[0]  # with a smooth start: x(q0) itself
     d = float(np.linalg.norm(x_d0 - p))

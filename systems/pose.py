@@ -194,8 +194,6 @@ class PoseKinematics(EndEffectorKinematics):
         L omega_d; a_d; L alpha_d]`` (18 entries)."""
         d = np.asarray(desired)
         L = self.characteristic_length
-        if d.dtype != object and np.asarray(meas.x).dtype != object:
-            return self._reduce_float(meas, d, L)
         eps, _ = orientation_error(d[3:7], meas.x[3:7])
         zeros = np.zeros(3, dtype=d.dtype)
         x = np.concatenate([meas.x[:3], -L * eps])
@@ -203,30 +201,6 @@ class PoseKinematics(EndEffectorKinematics):
         J = self._S[:, None] * meas.J
         reduced = np.concatenate([d[:3], zeros, d[7:10], L * d[10:13], d[13:16], L * d[16:19]])
         return TaskMeasurement(q=meas.q, v=meas.v, x=x, xdot=xdot, J=J), reduced
-
-    def _reduce_float(self, meas: TaskMeasurement, d: np.ndarray, L: float):
-        """:meth:`reduce` for ``float`` arrays: the same arithmetic in scalars (fewer temporaries)."""
-        w1, x1, y1, z1 = (float(v) for v in d[3:7])
-        n = (w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1) ** 0.5
-        w1, x1, y1, z1 = w1 / n, x1 / n, y1 / n, z1 / n
-        w2, x2, y2, z2 = (float(v) for v in meas.x[3:7])
-        x2, y2, z2 = -x2, -y2, -z2  # conj(Q)
-        eta = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2  # Q_d (x) conj(Q)
-        sign = -L if eta < 0.0 else L
-        x = np.empty(6)
-        x[:3] = meas.x[:3]
-        x[3] = -sign * (w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2)
-        x[4] = -sign * (w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2)
-        x[5] = -sign * (w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
-        xdot = meas.xdot * self._S
-        reduced = np.empty(18)
-        reduced[:3] = d[:3]
-        reduced[3:6] = 0.0
-        reduced[6:9] = d[7:10]
-        reduced[9:12] = L * d[10:13]
-        reduced[12:15] = d[13:16]
-        reduced[15:18] = L * d[16:19]
-        return TaskMeasurement(q=meas.q, v=meas.v, x=x, xdot=xdot, J=self._S[:, None] * meas.J), reduced
 
     def task_bias_acceleration(self, context) -> np.ndarray:
         """``S Jdot qdot`` (6): the spatial bias acceleration ``[a_bias; L alpha_bias]`` of the task

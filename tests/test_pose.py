@@ -447,18 +447,3 @@ def test_cost_guard_counts_the_rules_of_the_groups(tmp_path, capsys):
     assert main(["simulate", "--scenario", "panda-pose", "--config", str(cfg), "--check"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "3645 rules" in err[0] and "--force" in err[0]
-
-
-def test_float_reduction_equals_the_generic_one(panda_pose, rng):
-    """The scalar float path of reduce and the generic (object-array) path give the same numbers,
-    for both signs of the desired quaternion (and a non-normalized one)."""
-    plant, arm, kin = panda_pose
-    for _ in range(20):
-        m = kin.measure(np.concatenate([arm.q0 + rng.uniform(-1, 1, 7), rng.normal(size=7)]))
-        q = rng.normal(size=4)
-        d = np.concatenate([rng.normal(size=3), 1.3 * q / np.linalg.norm(q), rng.normal(size=12)])
-        a = kin.reduce(m, d)
-        obj = type(m)(q=m.q, v=m.v, x=m.x.astype(object), xdot=m.xdot.astype(object), J=m.J.astype(object))
-        b = kin.reduce(obj, d.astype(object))
-        for u, v in ((a[0].x, b[0].x), (a[0].xdot, b[0].xdot), (a[0].J, b[0].J), (a[1], b[1])):
-            np.testing.assert_allclose(u, v.astype(float), rtol=0, atol=1e-15)
