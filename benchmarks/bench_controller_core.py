@@ -35,12 +35,12 @@ import numpy as np  # noqa: E402
 from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
 from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
-from safl.systems.compensators import SelfAdjustingFuzzy  # noqa: E402
-from safl.systems.config import AflConfig  # noqa: E402
-from safl.systems.controller import TaskSpaceController  # noqa: E402
-from safl.systems.kinematics import EndEffectorKinematics  # noqa: E402
-from safl.systems.laws import KnownJacobianLaw  # noqa: E402
-from safl.systems.redundant import RedundantLaw  # noqa: E402
+from safl.systems.control.compensators import SelfAdjustingFuzzy  # noqa: E402
+from safl.systems.control.config import AflConfig  # noqa: E402
+from safl.systems.control.controller import TaskSpaceController  # noqa: E402
+from safl.systems.control.laws import KnownJacobianLaw  # noqa: E402
+from safl.systems.control.redundant import RedundantLaw  # noqa: E402
+from safl.systems.tasks.kinematics import EndEffectorKinematics  # noqa: E402
 
 AXES = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "1 0 0", "0 1 0"]
 SIZES = [(2, 2), (3, 2), (3, 3), (6, 3), (7, 3)]
@@ -114,7 +114,7 @@ def jacobian_costs(duration: float, reps: int = 3):
     N = number of continuous states) against one AutoDiffXd evaluation with N partials.
     Also the whole float run (Radau3 default settings) for its evaluation count. The
     measurement itself is ``bench_jacobian_scheme.jacobian_costs`` (CPU time)."""
-    from safl.models.scenario import load_scenario
+    from safl.models.scenarios.io import load_scenario
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_jacobian_scheme import jacobian_costs as _jacobian_costs  # the one FD-vs-AD measurement

@@ -23,8 +23,8 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from safl.analysis.simulation import simulate  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.analysis.runs.simulation import simulate  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_discrete_speed import drake_floor, load_average  # noqa: E402

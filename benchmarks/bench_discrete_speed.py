@@ -28,9 +28,9 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph  # noqa: E402
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
-from safl.analysis.simulation import simulate  # noqa: E402
-from safl.models.robot import add_planar_arm  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.analysis.runs.simulation import simulate  # noqa: E402
+from safl.models.robots.planar import add_planar_arm  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402

@@ -2,7 +2,7 @@
 MuJoCo's (``safl simulate --sampled 1e-3 --engine drake|mujoco``), repeated and alternated
 so that a slow phase of the shared machine shows up on both engines alike.
 
-For each scenario of ``safl study engines`` (``analysis/studies.py:ENGINE_SCENARIOS``) and
+For each scenario of ``safl study engines`` (``analysis/studies/named.py:ENGINE_SCENARIOS``) and
 each controller: ``--runs`` rounds of (Drake, MuJoCo), each run on a freshly built loop of
 ``--duration`` simulated seconds (the real-time factor is that of ``AdvanceTo``, as the CLI
 reports it; building is not timed). Prints each pair and the medians, the ratio MuJoCo /
@@ -21,8 +21,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import statistics  # noqa: E402
 
-from safl.analysis.montecarlo import run_metrics  # noqa: E402
-from safl.analysis.studies import ENGINE_SCENARIOS, _engine_scenario  # noqa: E402
+from safl.analysis.runs.montecarlo import run_metrics  # noqa: E402
+from safl.analysis.studies.named import ENGINE_SCENARIOS, _engine_scenario  # noqa: E402
 
 
 def realtime_factors(name: str, controller: str, runs: int, duration: float) -> dict:

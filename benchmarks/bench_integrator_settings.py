@@ -34,8 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
 from cpu_timing import install as _install_cpu_timing  # noqa: E402
-from safl.analysis.simulation import SimulationDivergedError, simulate  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.analysis.runs.simulation import SimulationDivergedError, simulate  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 MATCH_RTOL = 1e-3

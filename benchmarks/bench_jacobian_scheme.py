@@ -38,8 +38,9 @@ from pydrake.systems.analysis import (  # noqa: E402
     Simulator,
     SimulatorConfig,  # noqa: E402
 )
-from safl.analysis.simulation import build_closed_loop, initial_state  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.models.assembly.closed_loop import build_closed_loop  # noqa: E402
+from safl.models.assembly.controller_side import initial_state
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 
 RADAU3 = SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.5, use_error_control=True)
 

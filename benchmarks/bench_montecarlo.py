@@ -2,7 +2,7 @@
 
     /work/venv/bin/python benchmarks/bench_montecarlo.py [--seeds 8] [--duration 20] [--out DIR]
 
-Runs ``safl.analysis.montecarlo.run_study`` on the ``known-jacobian`` scenario twice into
+Runs ``safl.analysis.runs.montecarlo.run_study`` on the ``known-jacobian`` scenario twice into
 fresh folders (1 worker, then 2), checks that the per-seed records are identical apart
 from ``wall_time_s``, and prints the wall times and the speed-up. The machine's load
 average before and after is printed too: the speed-up is only meaningful on an otherwise
@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from safl.analysis import montecarlo as mc
-from safl.models.scenario import load_scenario
+from safl.analysis.runs import montecarlo as mc
+from safl.models.scenarios.io import load_scenario
 
 
 def main():

@@ -28,9 +28,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.scenarios.io import load_scenario
 
 
 def _per_call_us(fn, calls: int) -> float:

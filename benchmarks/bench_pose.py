@@ -1,7 +1,7 @@
 """The pose scenarios: network groupings and the controllers side by side.
 
-Prints two Markdown tables computed by the committed code (``safl.analysis.simulation.simulate``
-and ``safl.analysis.metrics.compute_metrics``, the path of ``safl simulate --json``):
+Prints two Markdown tables computed by the committed code (``safl.analysis.runs.simulation.simulate``
+and ``safl.analysis.runs.metrics.compute_metrics``, the path of ``safl simulate --json``):
 
 1. ``--groupings``: on ``panda-pose`` (and ``ur5-pose``), the fuzzy network's input groups and
    rules per input against states, rules, the position and orientation errors after 10 s and
@@ -23,9 +23,9 @@ import argparse
 import copy
 import os
 
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import simulate
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
 
 #: (label, input_groups, rules_per_input) of the grouping study
 GROUPINGS = [

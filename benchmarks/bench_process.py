@@ -33,16 +33,16 @@ T = [("start", time.perf_counter())]
 def mark(name): T.append((name, time.perf_counter()))
 import safl.cli
 mark("import safl.cli (scenario loader, pydrake yaml)")
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import simulate
-from safl.systems.factory import CONTROLLERS
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.simulation import simulate
+from safl.systems.control.factory import CONTROLLERS
 mark("import simulation + metrics (pydrake systems, multibody)")
-from safl.analysis.report import write_run_outputs
+from safl.analysis.runs.report import write_run_outputs
 mark("import report (matplotlib)")
-from safl.models.scenario import load_scenario
+from safl.models.scenarios.io import load_scenario
 sc = load_scenario("known-jacobian")
 mark("load scenario")
-import safl.systems.plans as k
+import safl.systems.control.plans as k
 k.warm_up()
 mark("numba kernels: import + load from the on-disk cache")
 res = simulate(sc, progress=lambda t: None)

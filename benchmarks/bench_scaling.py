@@ -37,11 +37,12 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-from safl.analysis.simulation import build_closed_loop, simulate  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
-from safl.systems.compensators import SelfAdjustingFuzzy  # noqa: E402
-from safl.systems.kernels.fuzzy import afl_evaluate  # noqa: E402
-from safl.systems.plans import warm_up  # noqa: E402
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
+from safl.systems.control.compensators import SelfAdjustingFuzzy  # noqa: E402
+from safl.systems.control.kernels.fuzzy import afl_evaluate  # noqa: E402
+from safl.systems.control.plans import warm_up  # noqa: E402
 
 LAMBDAS = (3, 5, 7, 9)
 

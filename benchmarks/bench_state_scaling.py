@@ -29,8 +29,9 @@ import copy  # noqa: E402
 import statistics  # noqa: E402
 
 import numpy as np  # noqa: E402
-from safl.analysis.simulation import build_closed_loop, simulate  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 
 
 def measure(scenario, repeats: int) -> dict:

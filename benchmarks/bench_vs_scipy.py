@@ -50,8 +50,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cpu_timing import ADVANCE_CPU as _ADVANCE_CPU  # noqa: E402
 from cpu_timing import install as _install_cpu_timing  # noqa: E402
-from safl.analysis.simulation import simulate  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.analysis.runs.simulation import simulate  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 from scipy_reference import ReferenceClosedLoop  # noqa: E402
 
 #: "equal accuracy": int_e2 and int_tau2 within this relative distance of the run's own 1e-6 run
@@ -89,10 +89,10 @@ def jit_times() -> dict:
 
 def safl_numpy_factory(plant, arm, scenario):
     """The scenario's controller on the plain numpy backend (the pre-kernel code path)."""
-    from safl.systems.compensators import SelfAdjustingFuzzy
-    from safl.systems.controller import TaskSpaceController
-    from safl.systems.kinematics import EndEffectorKinematics
-    from safl.systems.laws import KnownJacobianLaw
+    from safl.systems.control.compensators import SelfAdjustingFuzzy
+    from safl.systems.control.controller import TaskSpaceController
+    from safl.systems.control.laws import KnownJacobianLaw
+    from safl.systems.tasks.kinematics import EndEffectorKinematics
 
     g = scenario.gains
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)

@@ -21,8 +21,8 @@ import copy
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
-from safl.analysis.simulation import simulate
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
 
 
 def design(name: str, duration: float):

@@ -9,7 +9,7 @@ duration, one run of the frozen ``known-jacobian`` scenario (seed 0); printed pe
   row does), under the same error control as the closed loop (so its steps, and its int e2,
   differ slightly from a run without the meter);
 - ``(log)``: the same integral by the trapezoid rule over the logged integrator steps
-  (:func:`safl.systems.effort.effort_beyond_gravity_from_log`). It is *not* accurate enough:
+  (:func:`safl.systems.monitors.effort.effort_beyond_gravity_from_log`). It is *not* accurate enough:
   most of the effort beyond gravity is spent in the first second, where the steps are
   coarse against the transient, and the log-based value is off by 15-20 % at 10 s (enough
   to swap AFL and PD). Use the in-diagram quadrature;
@@ -34,10 +34,10 @@ K_A = (55.0, 22.0)  # the paper's NN gains, known Jacobian (Section VI)
 def run_one(controller: str, duration: float, seed: int = 0) -> dict:
     """One known-Jacobian run; returns the effort figures (see the module docstring)."""
     from pydrake.multibody.plant import MultibodyPlant
-    from safl.analysis.simulation import simulate
-    from safl.models.robot import add_planar_arm
-    from safl.models.scenario import load_scenario
-    from safl.systems.effort import effort_beyond_gravity_from_log
+    from safl.analysis.runs.simulation import simulate
+    from safl.models.robots.planar import add_planar_arm
+    from safl.models.scenarios.io import load_scenario
+    from safl.systems.monitors.effort import effort_beyond_gravity_from_log
 
     sc = load_scenario("known-jacobian")
     sc.effort_beyond_gravity = True

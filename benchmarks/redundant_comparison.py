@@ -6,7 +6,7 @@ Usage::
     /work/venv/bin/python benchmarks/redundant_comparison.py [--duration 60] [--json out.json]
 
 The a-priori constants of (65) use ``e_bar``/``r_bar`` measured on the ``k_s = 0`` run
-(a different run from the one bounded), see ``safl.analysis.subtask_bound``.
+(a different run from the one bounded), see ``safl.analysis.bounds.subtask_bound``.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ import dataclasses
 import json
 
 import numpy as np
-from safl.analysis.metrics import compute_metrics, scenario_kinematics
-from safl.analysis.model_facts import gravity_torque, self_motion_manifold
-from safl.analysis.simulation import simulate
-from safl.analysis.subtask_bound import a_priori_constants, evaluate_bound
-from safl.models.scenario import load_scenario
+from safl.analysis.bounds.model_facts import gravity_torque, self_motion_manifold
+from safl.analysis.bounds.subtask_bound import a_priori_constants, evaluate_bound
+from safl.analysis.runs.metrics import compute_metrics, scenario_kinematics
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
 
 ROWS = (
     "max_e_norm_after_10s",

@@ -96,8 +96,10 @@ def lockstep(scenario: str, duration: float) -> None:
     """The in-process lock-step runs (``memq://``, no wall clock): the AFL and the PD baseline
     with the station's defaults and with robot-side gravity compensation off, and the AFL
     with the plain physics of ``safl simulate`` (compensation, filter and limits off)."""
-    from safl.analysis.robot_run import drive_metrics, run_in_process
-    from safl.models.scenario import load_scenario
+    from safl.analysis.runs.robot_run import drive_metrics
+    from safl.models.scenarios.io import load_scenario
+
+    from safl.robot_runs import run_in_process
 
     runs = [
         ("defaults (gravity compensated)", None, True, False),

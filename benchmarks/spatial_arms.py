@@ -1,4 +1,4 @@
-"""Prototype: the task-space controllers on the spatial arms of ``safl.models.arms`` tracking a
+"""Prototype: the task-space controllers on the spatial arms of ``safl.models.robots.arms`` tracking a
 3-D circle entered through a smooth start; AFL against PD-only. Prints, per run, the largest
 task error after the transient, the smallest joint-limit margin and the real-time factor.
 
@@ -23,11 +23,11 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-from safl.models.robot import add_robot
+from safl.models.robots.registry import add_robot
 from safl.systems.closed_loop import connect_task_space_controller
-from safl.systems.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig
-from safl.systems.factory import ControllerOptions, make_task_space_controller
-from safl.systems.trajectories import PlaneCircleTrajectory, SmoothStart
+from safl.systems.control.config import AflConfig, KinematicAdaptationConfig, SubtaskConfig
+from safl.systems.control.factory import ControllerOptions, make_task_space_controller
+from safl.systems.tasks.trajectories import PlaneCircleTrajectory, SmoothStart
 
 RADIUS, RATE, T_BLEND, T_TRANSIENT = 0.05, 0.5, 1.0, 2.0
 ALPHA = 8.0  # [1/s], the paper's first-axis value, on all three task axes

@@ -23,8 +23,8 @@ import argparse  # noqa: E402
 import copy  # noqa: E402
 import statistics  # noqa: E402
 
-from safl.analysis.simulation import simulate  # noqa: E402
-from safl.models.scenario import load_scenario  # noqa: E402
+from safl.analysis.runs.simulation import simulate  # noqa: E402
+from safl.models.scenarios.io import load_scenario  # noqa: E402
 
 REFERENCE = ("runge_kutta5", 1e-7, 0.005, True)
 #: (label, integration_scheme, accuracy, max_step_size [s], use_error_control)

@@ -30,10 +30,10 @@ import json
 import sys
 
 import numpy as np
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import simulate
-from safl.models.robot import LINK_LENGTHS
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.simulation import simulate
+from safl.models.robots.planar import LINK_LENGTHS
+from safl.models.scenarios.io import load_scenario
 
 TRUE = np.array(LINK_LENGTHS[1:])  # the 2-DOF arm's links (analysis only)
 

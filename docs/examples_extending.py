@@ -19,19 +19,23 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import build_closed_loop, initial_task_position, simulate
-from safl.models.arms import GEAR_RATIO, ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST
-from safl.models.robot import RobotSpec, make_planar_arm_plant, make_robot_plant, register_robot, unregister_robot
-from safl.models.scenario import dump_scenario, load_scenario
-from safl.models.urdf_arm import load_arm
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.assembly.controller_side import initial_task_position
+from safl.models.robots.arms import GEAR_RATIO, ROTOR_INERTIA_LARGE, ROTOR_INERTIA_WRIST
+from safl.models.robots.model import RobotSpec
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.robots.registry import make_robot_plant, register_robot, unregister_robot
+from safl.models.robots.urdf import load_arm
+from safl.models.scenarios.io import dump_scenario, load_scenario
 from safl.systems.closed_loop import connect_task_space_controller
-from safl.systems.compensators import CompensatorBase
-from safl.systems.config import AflConfig
-from safl.systems.factory import CONTROLLERS, LAWS, make_task_space_controller
-from safl.systems.kinematics import TaskMeasurement
-from safl.systems.laws import LawOutput, TaskLawBase, check_singularity
-from safl.systems.trajectories import TRAJECTORY_KINDS, CircleTrajectory, SinusoidalTaskTrajectory
+from safl.systems.control.compensators import CompensatorBase
+from safl.systems.control.config import AflConfig
+from safl.systems.control.factory import CONTROLLERS, LAWS, make_task_space_controller
+from safl.systems.control.laws import LawOutput, TaskLawBase, check_singularity
+from safl.systems.tasks.kinematics import TaskMeasurement
+from safl.systems.tasks.trajectories import TRAJECTORY_KINDS, CircleTrajectory, SinusoidalTaskTrajectory
 
 
 @contextlib.contextmanager
@@ -248,7 +252,7 @@ def example_robot() -> str:
 XARM7_Q0 = (0.0, -0.3, 0.0, 1.0, 0.0, 1.3, 0.0)
 
 #: the registry entry of a user's arm: the UFactory xArm7 of example-robot-data, loaded by the
-#: loader models/arms.py adds the Panda and the UR5 with (edited URDF, one actuator per joint, the same
+#: loader models/robots/arms.py adds the Panda and the UR5 with (edited URDF, one actuator per joint, the same
 #: assumed drives: gear ratio 100, rotor inertias 1e-5 / 2.5e-6 kg m^2, viscous friction
 #: 1.0 / 0.5 N m s/rad on the large / wrist drives); task: the 3-D position of link7's origin
 XARM7 = RobotSpec(

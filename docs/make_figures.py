@@ -27,17 +27,17 @@ BOXES = {
         3.4,
         1.3,
         "load_scenario / validate_scenario",
-        "models/scenario.py, models/validation.py\ntyped Scenario (systems/config.py)",
+        "models/scenarios/io.py, models/scenarios/validation.py\ntyped Scenario (models/scenarios/schema.py)",
         "#e8eef7",
     ),
-    "build": (7.9, 8.2, 2.9, 1.3, "build_closed_loop", "analysis/simulation.py", "#eef7e8"),
+    "build": (7.9, 8.2, 2.9, 1.3, "build_closed_loop", "models/assembly/closed_loop.py", "#eef7e8"),
     "plant": (
         0.2,
         5.0,
         2.6,
         2.2,
         "MultibodyPlant",
-        "models/robot.py: add_robot\n(+ faults: PlantFaults)\nstate [q; v]",
+        "models/robots/registry.py: add_robot\n(+ faults: PlantFaults)\nstate [q; v]",
         "#fdf3e3",
     ),
     "traj": (
@@ -46,7 +46,7 @@ BOXES = {
         2.6,
         1.6,
         "trajectory source",
-        "systems/trajectories.py\nmake_trajectory:\n[x_d; xdot_d; xddot_d]",
+        "systems/tasks/trajectories.py\nmake_trajectory:\n[x_d; xdot_d; xddot_d]",
         "#fdf3e3",
     ),
     "ctrl": (
@@ -55,7 +55,7 @@ BOXES = {
         3.2,
         3.9,
         "TaskSpaceController",
-        "systems/controller.py\n\nlaw (LAWS):\ne, r, J_e, law state\n\ncompensator (CONTROLLERS):\n"
+        "systems/control/controller.py\n\nlaw (LAWS):\ne, r, J_e, law state\n\ncompensator (CONTROLLERS):\n"
         "u, compensator state\n\ntau = J_e^T e + K_r r + u  (15)\nstate [compensator; law]",
         "#eef7e8",
     ),
@@ -77,7 +77,7 @@ BOXES = {
         "t, q, v, tau, e, r, estimates\nint_e2, int_tau2\ne on a 10 ms grid",
         "#f3e8f7",
     ),
-    "metrics": (4.2, 0.3, 2.8, 1.5, "compute_metrics", "analysis/metrics.py\nthe one metrics path", "#f3e8f7"),
+    "metrics": (4.2, 0.3, 2.8, 1.5, "compute_metrics", "analysis/runs/metrics.py\nthe one metrics path", "#f3e8f7"),
     "out": (7.9, 0.3, 2.9, 1.5, "metrics.json, log.npz, figures", "safl simulate / reproduce /\nmontecarlo", "#f3e8f7"),
     "checks": (
         0.2,
@@ -85,7 +85,7 @@ BOXES = {
         3.2,
         1.5,
         "check-lyapunov",
-        "analysis/lyapunov.py, analysis/uub.py\n(from a kept diagram)",
+        "analysis/bounds/lyapunov.py, analysis/bounds/uub.py\n(from a kept diagram)",
         "#f3e8f7",
     ),
 }

@@ -18,11 +18,11 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-from safl.models.robot import add_planar_arm
+from safl.models.robots.planar import add_planar_arm
 from safl.systems.closed_loop import connect_task_space_controller
-from safl.systems.config import AflConfig
-from safl.systems.factory import make_task_space_controller
-from safl.systems.trajectories import PaperTrajectory
+from safl.systems.control.config import AflConfig
+from safl.systems.control.factory import make_task_space_controller
+from safl.systems.tasks.trajectories import PaperTrajectory
 
 
 def build_diagram(q0=(0.0, np.pi / 2)):

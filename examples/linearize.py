@@ -4,7 +4,7 @@ The plant + controller of the ``known-jacobian`` scenario (the desired trajector
 diagram's input) is converted with ``diagram.ToAutoDiffXd()``; Drake's
 ``FirstOrderTaylorApproximation`` at the state the closed loop reaches at time ``t`` gives
 ``A = df/dx``, checked against central finite differences of the ``float`` diagram
-(:func:`safl.analysis.linearization.linearize_closed_loop`). The eigenvalues are printed
+(:func:`safl.analysis.studies.linearization.linearize_closed_loop`). The eigenvalues are printed
 beside the gains that set them: the fast joint-space PD modes (``K_r`` and the inertia with
 the rotor), the task-space modes (``alpha``) and the slow adaptation modes (the leakages).
 
@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import argparse
 
-from safl.analysis.linearization import linearize_closed_loop, mode_table
-from safl.models.scenario import load_scenario
+from safl.analysis.studies.linearization import linearize_closed_loop, mode_table
+from safl.models.scenarios.io import load_scenario
 
 
 def linearize(t: float = 5.0) -> dict:

@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from safl.analysis.simulation import build_closed_loop
-from safl.models.scenario import load_scenario
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.scenarios.io import load_scenario
 
 
 def initial_estimates_for_seed(controller, seed: int) -> np.ndarray:

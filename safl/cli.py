@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import math
 import re
 import sys
 import time
@@ -21,33 +20,42 @@ import warnings
 from pathlib import Path
 
 from safl import interrupts
-
-# Ctrl-C while the imports below load pydrake is latched, not raised inside an extension
-# module's initialization (an ImportError, or lost): main() honours it (safl.interrupts)
-interrupts.install(defer=True)
-from safl.jsonio import dumps  # noqa: E402
-from safl.models import validation  # noqa: E402
-from safl.models.scenario import (  # noqa: E402
-    available_scenarios,
-    describe_scenario,
-    dump_scenario,
-    load_scenario,
-    validate_scenario,
-)
-from safl.systems.config import ENGINES, engine_step_s, use_sampled_loop  # noqa: E402
-
-interrupts.arm(raise_pending=False)  # raising again (a latched one stays pending for main())
-
-#: exit codes: success, a run stopped by a guard or a failed check, bad input, Ctrl-C
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from safl.args import Parser, add_controller_arg, add_scenario_args, integer, number, one_line
+from safl.exit_codes import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from safl.jsonio import dumps
+from safl.models.scenarios.catalog import available_scenarios, describe_scenario
+from safl.systems.control.names import CONTROLLER_NAMES
+from safl.systems.engines import ENGINES
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error (``safl simulate: error: ...; see safl simulate --help``)."""
+class _Lazy:
+    """A module imported on first use: ``safl --help`` and a bad argument answer before pydrake
+    is loaded (main() parses the arguments first)."""
 
-    def error(self, message):
-        message = " ".join(message.split())
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr: str):
+        import importlib
+
+        return getattr(importlib.import_module(self._name), attr)
+
+
+_validation = _Lazy("safl.models.scenarios.validation")
+_scenario_io = _Lazy("safl.models.scenarios.io")
+_schema = _Lazy("safl.models.scenarios.schema")
+
+#: optional packages -> the extra of safl that installs them (a missing one: one line, exit 2)
+EXTRAS = {
+    "mujoco": "mujoco",
+    "pinocchio": "oracle",
+    "example-robot-data": "robots",
+    "example_robot_data": "robots",
+    "trimesh": "robots",
+    "dask": "dask",
+    "distributed": "dask",
+    "ruckig": "peers",
+}
 
 
 class _Stopped(Exception):
@@ -58,42 +66,10 @@ class _Stopped(Exception):
         self.code = code
 
 
-def _number(field: str, lo: float = 0.0, lo_open: bool = True):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not (math.isfinite(v) and (v > lo if lo_open else v >= lo)):
-            raise argparse.ArgumentTypeError(
-                f"expected a finite number {'>' if lo_open else '>='} {lo:g}, got {text!r}"
-            )
-        return v
-
-    return parse
-
-
-def _integer(field: str, lo: int, hi: int = validation.MAX_SEED):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {text!r}") from None
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {text!r}")
-        return v
-
-    return parse
-
-
-def _one_line(err) -> str:
-    return " ".join(str(err).split())
-
-
 def _guard_line(err) -> str:
     """Drake's 'Simulator stopped at time ... because ... failed with message: "..."' -> the
     guard's own message (time, signal, threshold)."""
-    text = _one_line(err)
+    text = one_line(err)
     m = re.search(r'failed with message: "(.*)"', text)
     head = text.split(": Simulator stopped")[0] if "Simulator stopped" in text else ""
     if m:
@@ -104,7 +80,7 @@ def _guard_line(err) -> str:
 def _scenario_from_args(args):
     """The scenario named by ``--scenario`` with ``--config`` and the flags applied, fully
     validated (fields, cost, trajectory start) before any work."""
-    scenario = load_scenario(args.scenario, overrides=getattr(args, "config", None))
+    scenario = _scenario_io.load_scenario(args.scenario, overrides=getattr(args, "config", None), validate=False)
     if getattr(args, "controller", None):
         scenario.controller = args.controller
     if getattr(args, "duration", None) is not None:
@@ -114,20 +90,16 @@ def _scenario_from_args(args):
     if getattr(args, "engine", None) is not None:
         scenario.engine = args.engine
     if getattr(args, "sampled", None) is not None:
-        use_sampled_loop(scenario, args.sampled)
-    elif scenario.engine == "mujoco" and scenario.sim_to_real.period_s == 0:
-        # MuJoCo steps in discrete time: its loop samples the controller at the engine's step (zero-order
-        # hold), as a MuJoCo user's loop does and as Drake's 1 ms discrete plant does with --sampled
-        # (a continuous controller beside a 1 ms plant restarts the integrator at every step)
-        use_sampled_loop(scenario, engine_step_s(scenario))
-    validate_scenario(scenario)
+        _schema.use_sampled_loop(scenario, args.sampled)
+    scenario = _schema.engine_rule(scenario)  # the scenario package's rule: MuJoCo samples a continuous controller
+    _validation.validate_scenario(scenario)  # once per run (the builder's call finds it validated)
     if scenario.engine == "mujoco":  # the viewers draw the Drake plant's scene graph, absent then
         for flag in ("meshcat", "html"):
             if getattr(args, flag, None):
-                raise validation.ConfigError(f"--{flag}: not supported with engine mujoco (yet); use engine drake")
-    validation.check_cost(scenario, force=getattr(args, "force", False))
-    offset = validation.initial_offset(scenario)
-    if offset > validation.START_OFFSET_WARN_M:
+                raise _validation.ConfigError(f"--{flag}: not supported with engine mujoco (yet); use engine drake")
+    _validation.check_cost(scenario, force=getattr(args, "force", False))
+    offset = _validation.initial_offset(scenario)
+    if offset > _validation.START_OFFSET_WARN_M:
         print(
             f"safl: warning: the trajectory starts {offset * 1e3:.3g} mm from the arm's initial end effector "
             f"(robot.q0); the run begins with that error and a torque spike",
@@ -140,12 +112,18 @@ def _check_mode(args, scenario) -> bool:
     """``--check``: print the work estimate and stop (nothing is simulated or written)."""
     if not getattr(args, "check", False):
         return False
-    c = validation.estimate_cost(scenario)
-    print(
-        f"ok: scenario '{scenario.name}' ({scenario.controller}, {scenario.law.name}), {scenario.duration_s:g} s; "
-        f"{c['rules']} rules, {c['states']} continuous states, >= {c['min_steps']:.3g} integrator steps, "
-        f"~{c['expected_evaluations']:.3g} derivative evaluations"
-    )
+    c = _validation.estimate_cost(scenario)
+    head = f"ok: scenario '{scenario.name}' ({scenario.controller}, {scenario.law.name}), {scenario.duration_s:g} s; "
+    if c["discrete"]:
+        print(
+            f"{head}{c['rules']} rules, {c['states']} discrete states, the discrete loop: "
+            f"{c['discrete_updates']:.3g} updates (plant steps and controller samples), 0 derivative evaluations"
+        )
+    else:
+        print(
+            f"{head}{c['rules']} rules, {c['states']} continuous states, >= {c['min_steps']:.3g} integrator steps, "
+            f"~{c['expected_evaluations']:.3g} derivative evaluations"
+        )
     return True
 
 
@@ -168,12 +146,12 @@ def _progress_line(duration_s: float):
 
 def run_simulate(args) -> int:
     """``safl simulate``: one run -> log, figures and ``metrics.json`` in ``--out``."""
-    from safl.analysis.metrics import compute_metrics
-    from safl.analysis.report import write_run_outputs
-    from safl.analysis.simulation import SimulationDivergedError, simulate
+    from safl.analysis.runs.metrics import compute_metrics
+    from safl.analysis.runs.report import write_run_outputs
+    from safl.analysis.runs.simulation import SimulationDivergedError, simulate
 
-    out = validation.check_output_dir(args.out)
-    html = validation.check_output_file(args.html, "--html") if args.html else None
+    out = _validation.check_output_dir(args.out)
+    html = _validation.check_output_file(args.html, "--html") if args.html else None
     scenario = _scenario_from_args(args)
     if _check_mode(args, scenario):
         return EXIT_OK
@@ -181,7 +159,7 @@ def run_simulate(args) -> int:
 
     try:
         if args.meshcat:
-            from safl.analysis.visualize import simulate_live
+            from safl.analysis.views.visualize import simulate_live
 
             res, _ = simulate_live(scenario, print_url=lambda s: print(s, file=sys.stderr), progress=progress)
         else:
@@ -200,7 +178,7 @@ def run_simulate(args) -> int:
     paths = write_run_outputs(res, out, metrics=metrics, figures=not args.no_plots)
     (out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
     if html is not None:
-        from safl.analysis.visualize import write_html_replay
+        from safl.analysis.views.visualize import write_html_replay
 
         paths["replay"] = write_html_replay(res, html)
     if args.json:
@@ -219,17 +197,19 @@ def run_simulate(args) -> int:
 
 
 def run_reproduce(args) -> int:
-    """``safl reproduce``: Table II + Figs. 2-7 of Section VI (:mod:`safl.analysis.reproduce`)."""
-    from safl.analysis.reproduce import reproduce
+    """``safl reproduce``: Table II + Figs. 2-7 of Section VI (:mod:`safl.analysis.studies.reproduce`)."""
+    from safl.analysis.studies.reproduce import reproduce
 
-    out = validation.check_output_dir(args.out)
-    if args.duration is not None and args.duration > validation.MAX_DURATION_S and not args.force:
-        raise validation.ConfigError(
+    out = _validation.check_output_dir(args.out)
+    if args.duration is not None and args.duration > _validation.MAX_DURATION_S and not args.force:
+        raise _validation.ConfigError(
             f"--duration: {args.duration:g} s per run is beyond the supported "
-            f"{validation.MAX_DURATION_S:g} s; pass --force to run anyway"
+            f"{_validation.MAX_DURATION_S:g} s; pass --force to run anyway"
         )
     result = reproduce(out, duration=args.duration, seeds=args.seeds, mode=args.mode)
-    per_run = f"{args.duration if args.duration is not None else load_scenario('known-jacobian').duration_s:g} s"
+    per_run = (
+        f"{args.duration if args.duration is not None else _scenario_io.load_scenario('known-jacobian').duration_s:g} s"
+    )
     print(f"Table II: {len(result.rows)} rows x {args.seeds} seed(s), {per_run} per run; the paper's orderings:")
     print("\n".join(result.orderings))
     print(
@@ -249,54 +229,125 @@ def run_reproduce(args) -> int:
 
 def _engine_scenarios(text: str) -> tuple:
     """``--scenarios`` of the engines study: committed scenario names or ``own-arm:NAME``."""
-    from safl.analysis.studies import OWN_ARM_EXAMPLES
+    from safl.analysis.studies.named import OWN_ARM_EXAMPLES
 
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     valid = set(available_scenarios()) | {f"own-arm:{n}" for n in OWN_ARM_EXAMPLES}
     bad = [n for n in names if n not in valid]
     if bad or not names:
-        raise validation.ConfigError(f"--scenarios: unknown {bad}; expected names of {sorted(valid)}")
+        raise _validation.ConfigError(f"--scenarios: unknown {bad}; expected names of {sorted(valid)}")
     return names
 
 
-def run_study_command(args) -> int:
-    """``safl study NAME``: one named study (:mod:`safl.analysis.studies`)."""
-    from safl.analysis.studies import run_named_study
-    from safl.systems.factory import CONTROLLERS
+def run_peers_command(args) -> int:
+    """``safl study peers``: the AFL against the field's controllers under model error
+    (:mod:`safl.analysis.studies.peers`)."""
+    from safl.analysis.studies.peers import (
+        PEER_CONTROLLERS,
+        STUDY_DURATION_S,
+        STUDY_ONLY_CONTROLLERS,
+        markdown,
+        parse_conditions,
+        plot_error_by_condition,
+        run_peers_study,
+        wins_lines,
+    )
 
-    out = validation.check_output_dir(args.out)
+    for flag in ("scenarios", "periods", "delays"):
+        if getattr(args, flag):
+            raise _validation.ConfigError(f"--{flag}: not an option of the 'peers' study")
+    try:
+        conditions = parse_conditions(args.conditions or "exact")
+    except ValueError as err:
+        raise _validation.ConfigError(str(err)) from None
+    if not 1 <= args.seeds <= 1000:
+        raise _validation.ConfigError(f"--seeds: must be in [1, 1000], got {args.seeds}")
+    if not 1 <= args.workers <= 256:
+        raise _validation.ConfigError(f"--workers: must be in [1, 256], got {args.workers}")
+    duration = STUDY_DURATION_S if args.duration is None else args.duration
+    if not 10.0 < duration <= _validation.MAX_DURATION_S:
+        raise _validation.ConfigError(
+            f"--duration: must be in (10, {_validation.MAX_DURATION_S:g}] s (the figures are taken after 10 s), "
+            f"got {duration:g}"
+        )
+    controllers = PEER_CONTROLLERS
+    if args.controllers:
+        controllers = tuple(c.strip() for c in args.controllers.split(","))
+        valid = (*CONTROLLER_NAMES, *STUDY_ONLY_CONTROLLERS)
+        bad = [c for c in controllers if c not in valid]
+        if bad:
+            raise _validation.ConfigError(f"--controllers: unknown {bad}; expected names of {sorted(valid)}")
+    scenario = _scenario_io.load_scenario(args.scenario, overrides=args.config, validate=False)
+    scenario.duration_s = duration
+    _validation.validate_scenario(scenario)
+    out = _validation.check_output_dir(args.out)
+    log = None if args.json else (lambda line: print(line, file=sys.stderr, flush=True))
+    summary = run_peers_study(
+        scenario,
+        out,
+        conditions=conditions,
+        seeds=args.seeds,
+        controllers=controllers,
+        duration_s=duration,
+        workers=args.workers,
+        backend=args.backend,
+        log=log,
+    )
+    plot_error_by_condition(summary, out / "error_by_condition.png")
+    if args.json:
+        print(dumps(summary))
+    else:
+        print(markdown(summary))
+        print(
+            f"wrote {out / 'runs.jsonl'}, {out / 'table.md'}, {out / 'summary.json'}, {out / 'error_by_condition.png'}"
+        )
+    print("\n".join(["where each controller wins:", *wins_lines(summary)]), file=sys.stderr)
+    return EXIT_OK
+
+
+def run_study_command(args) -> int:
+    """``safl study NAME``: one named study (:mod:`safl.analysis.studies.named`)."""
+    if args.name == "peers":
+        return run_peers_command(args)
+    from safl.analysis.studies.named import run_named_study
+
+    for flag in ("conditions", "config"):
+        if getattr(args, flag):
+            raise _validation.ConfigError(f"--{flag}: only for the 'peers' study, not {args.name!r}")
+
+    out = _validation.check_output_dir(args.out)
     kw = {}
     if args.duration is not None:
-        if args.duration > validation.MAX_DURATION_S:
-            raise validation.ConfigError(
-                f"--duration: {args.duration:g} s per run is beyond the supported {validation.MAX_DURATION_S:g} s"
+        if args.duration > _validation.MAX_DURATION_S:
+            raise _validation.ConfigError(
+                f"--duration: {args.duration:g} s per run is beyond the supported {_validation.MAX_DURATION_S:g} s"
             )
         kw["duration"] = args.duration
     if args.controllers:
         names = tuple(c.strip() for c in args.controllers.split(","))
-        bad = [c for c in names if c not in CONTROLLERS]
+        bad = [c for c in names if c not in CONTROLLER_NAMES]
         if bad:
-            raise validation.ConfigError(f"--controllers: unknown {bad}; expected names of {sorted(CONTROLLERS)}")
+            raise _validation.ConfigError(f"--controllers: unknown {bad}; expected names of {sorted(CONTROLLER_NAMES)}")
         kw["controllers"] = names
     if args.scenarios:
         if args.name != "engines":
-            raise validation.ConfigError(f"--scenarios: only for the 'engines' study, not {args.name!r}")
+            raise _validation.ConfigError(f"--scenarios: only for the 'engines' study, not {args.name!r}")
         kw["scenarios"] = _engine_scenarios(args.scenarios)
     if args.name != "stability" and (args.periods or args.delays):
-        raise validation.ConfigError(f"--periods / --delays: only for the 'stability' study, not {args.name!r}")
+        raise _validation.ConfigError(f"--periods / --delays: only for the 'stability' study, not {args.name!r}")
     try:
         if args.periods:
             kw["periods"] = tuple(float(v) for v in args.periods.split(","))
         if args.delays:
             kw["delays"] = tuple(int(v) for v in args.delays.split(","))
     except ValueError:
-        raise validation.ConfigError(
+        raise _validation.ConfigError(
             "--periods / --delays: expected comma-separated numbers, e.g. 1e-3,2e-3 and 0,1"
         ) from None
     if any(not (0 < v <= 0.1) for v in kw.get("periods", ())):
-        raise validation.ConfigError(f"--periods: each period must be in (0, 0.1] s, got {kw['periods']}")
+        raise _validation.ConfigError(f"--periods: each period must be in (0, 0.1] s, got {kw['periods']}")
     if any(d not in (0, 1) for d in kw.get("delays", ())):
-        raise validation.ConfigError(f"--delays: each delay must be 0 or 1 samples, got {kw['delays']}")
+        raise _validation.ConfigError(f"--delays: each delay must be 0 or 1 samples, got {kw['delays']}")
     rows, table = run_named_study(args.name, out, **kw)
     print(table.read_text())
     print(f"wrote {out / 'rows.jsonl'}, {table}")
@@ -304,11 +355,11 @@ def run_study_command(args) -> int:
 
 
 def run_montecarlo(args) -> int:
-    """``safl montecarlo``: seeds in K worker processes, resumable (:mod:`safl.analysis.montecarlo`)."""
-    from safl.analysis.montecarlo import StudyInterrupted, format_summary, parse_vary, run_study
+    """``safl montecarlo``: seeds in K worker processes, resumable (:mod:`safl.analysis.runs.montecarlo`)."""
+    from safl.analysis.runs.montecarlo import StudyInterrupted, format_summary, parse_vary, run_study
 
-    seeds = validation.parse_seeds(args.seeds)
-    out = validation.check_output_dir(args.out)
+    seeds = _validation.parse_seeds(args.seeds)
+    out = _validation.check_output_dir(args.out)
     vary = parse_vary(args.vary)
     scenario = _scenario_from_args(args)
     if _check_mode(args, scenario):
@@ -340,14 +391,15 @@ def run_montecarlo(args) -> int:
 
 def run_check_lyapunov(args) -> int:
     """``safl check-lyapunov``: the Lyapunov/UUB analysis of one run."""
-    from safl.analysis.uub import check_lyapunov, format_report, public_report
+    from safl.analysis.bounds.uub import check_lyapunov, format_report, public_report
 
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario_io.load_scenario(args.scenario, overrides=args.config, validate=False)
     if args.duration is not None:
         scenario.duration_s = args.duration
-    validation.check_cost(scenario)
-    if scenario.robot.task == "pose":  # V_e = |e_p|^2/2 + 2 L^2 (1 - eta_e) (analysis/pose_lyapunov.py)
-        from safl.analysis.pose_lyapunov import check_pose_lyapunov, format_pose_report
+    _validation.validate_scenario(scenario)
+    _validation.check_cost(scenario)
+    if scenario.robot.task == "pose":  # V_e = |e_p|^2/2 + 2 L^2 (1 - eta_e) (analysis/bounds/pose_lyapunov.py)
+        from safl.analysis.bounds.pose_lyapunov import check_pose_lyapunov, format_pose_report
 
         report = check_pose_lyapunov(scenario, progress=None if args.json else _progress_line(scenario.duration_s))
         if not args.json:
@@ -363,9 +415,23 @@ def run_check_lyapunov(args) -> int:
     return EXIT_OK if report["passed"] else EXIT_FAILED
 
 
+def run_arm(args) -> int:
+    """``safl arm``: what safl derives for your arm and a short AFL and PD-only run
+    (:mod:`safl.analysis.studies.arm_check`); exit 0 when the AFL tracks, 1 when not."""
+    from safl.analysis.studies.arm_check import arm_report, format_arm_report
+
+    if args.duration is not None and not args.duration > 10.0:
+        raise ValueError(
+            f"--duration: expected more than 10 s (the error is measured after 10 s), got {args.duration:g}"
+        )
+    report = arm_report(args.urdf, args.frame, duration_s=args.duration or 12.0, run=not args.no_run)
+    print(dumps(report) if args.json else format_arm_report(report))
+    return EXIT_OK if args.no_run or report.get("verdict") == "tracks" else EXIT_FAILED
+
+
 def run_show_config(args) -> int:
     """``safl show-config``: the full scenario YAML (every field, defaults included)."""
-    print(dump_scenario(load_scenario(args.scenario, overrides=args.config)), end="")
+    print(_scenario_io.dump_scenario(_scenario_io.load_scenario(args.scenario, overrides=args.config)), end="")
     return EXIT_OK
 
 
@@ -398,23 +464,6 @@ exit codes: 0 done, 1 a run stopped by a guard (one line: time, signal, threshol
 130 interrupted (Ctrl-C)."""
 
 
-def _add_scenario_args(p, names, with_overrides: bool = True):
-    p.add_argument(
-        "--scenario",
-        default="known-jacobian",
-        choices=names,
-        metavar="NAME",
-        help=f"frozen scenario to run: {', '.join(names)} (default: %(default)s)",
-    )
-    if with_overrides:
-        p.add_argument(
-            "--config",
-            metavar="FILE.yaml",
-            help="YAML file whose keys replace the scenario's (e.g. 'duration_s: 5' or "
-            "'gains: {K_r: [40, 10]}'); unknown keys are an error",
-        )
-
-
 def _add_engine_args(p) -> None:
     """``--engine`` and ``--sampled`` (simulate, montecarlo)."""
     p.add_argument(
@@ -427,7 +476,7 @@ def _add_engine_args(p) -> None:
     )
     p.add_argument(
         "--sampled",
-        type=_number("--sampled"),
+        type=number("--sampled"),
         metavar="PERIOD",
         help="run the discrete loop of a real arm: the plant stepped and the controller sampled every PERIOD "
         "seconds (sets robot.time_step and sim_to_real.period_s, e.g. 1e-3); the same sampled controller and "
@@ -438,19 +487,18 @@ def _add_engine_args(p) -> None:
 def make_parser() -> argparse.ArgumentParser:
     """The ``safl`` argument parser (subcommands with user-facing help)."""
     import safl
-    from safl.systems.factory import CONTROLLERS
 
     names = available_scenarios()
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = _Parser(
+    parser = Parser(
         prog="safl",
         description=DESCRIPTION,
         formatter_class=fmt,
         epilog=EPILOG_TEMPLATE.format(scenarios=_scenario_list()),
     )
     parser.add_argument("--version", action="version", version=f"safl {safl.__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    controllers = sorted(CONTROLLERS)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
+    controllers = sorted(CONTROLLER_NAMES)
     force_help = (
         "run even when the work estimate is beyond the supported limits (e.g. > 2000 rules, "
         "> 1e4 s simulated, > 2e7 integrator steps, adaptation gains > 1e4)"
@@ -464,16 +512,11 @@ def make_parser() -> argparse.ArgumentParser:
         "to --out. Prints the metrics (or one JSON object with --json).",
         epilog="scenarios:\n" + _scenario_list(),
     )
-    _add_scenario_args(p, names)
+    add_scenario_args(p, names)
+    add_controller_arg(p, controllers)
+    p.add_argument("--duration", type=number("--duration"), metavar="SECONDS", help="simulated time [s], > 0")
     p.add_argument(
-        "--controller",
-        choices=controllers,
-        metavar="NAME",
-        help=f"replace the scenario's compensator: {', '.join(controllers)}",
-    )
-    p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time [s], > 0")
-    p.add_argument(
-        "--seed", type=_integer("--seed", 0), metavar="N", help="seed of the random initial estimates (integer >= 0)"
+        "--seed", type=integer("--seed", 0), metavar="N", help="seed of the random initial estimates (integer >= 0)"
     )
     _add_engine_args(p)
     p.add_argument("--out", default="safl-out", metavar="DIR", help="output folder (default: %(default)s)")
@@ -511,13 +554,13 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="safl-reproduce", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument(
         "--duration",
-        type=_number("--duration"),
+        type=number("--duration"),
         metavar="SECONDS",
         help="simulated time per run [s] (default: the scenarios' 60 s)",
     )
     p.add_argument(
         "--seeds",
-        type=_integer("--seeds", 1, 10**6),
+        type=integer("--seeds", 1, 10**6),
         default=1,
         metavar="N",
         help="number of initial-estimate seeds 0..N-1; the table shows mean and std (default: 1)",
@@ -541,7 +584,7 @@ def make_parser() -> argparse.ArgumentParser:
         "(mean, std, worst) goes to DIR/summary.json.",
         epilog="scenarios:\n" + _scenario_list(),
     )
-    _add_scenario_args(p, names)
+    add_scenario_args(p, names)
     _add_engine_args(p)
     p.add_argument(
         "--seeds",
@@ -550,7 +593,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="N (seeds 0..N-1), A:B (seeds A..B-1, e.g. 100:120) or a list a,b,c (e.g. 3,7,11)",
     )
     p.add_argument(
-        "--workers", type=_integer("--workers", 1, 1024), default=1, metavar="K", help="worker processes (default: 1)"
+        "--workers", type=integer("--workers", 1, 1024), default=1, metavar="K", help="worker processes (default: 1)"
     )
     p.add_argument(
         "--out",
@@ -558,13 +601,8 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="output folder; rerun the same command to resume (default: %(default)s)",
     )
-    p.add_argument(
-        "--controller",
-        choices=controllers,
-        metavar="NAME",
-        help=f"replace the scenario's compensator: {', '.join(controllers)}",
-    )
-    p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
+    add_controller_arg(p, controllers)
+    p.add_argument("--duration", type=number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
     p.add_argument(
         "--vary",
         action="append",
@@ -587,21 +625,42 @@ def make_parser() -> argparse.ArgumentParser:
         "study",
         help="named studies: sampling stability, sim-to-real effects, robustness to plant faults",
         formatter_class=fmt,
-        description="Run one named study (analysis/studies.py): 'stability' sweeps the sampled controller's "
+        description="Run one named study (analysis/studies/named.py): 'stability' sweeps the sampled controller's "
         "period and delay; 'sim-to-real' switches each sim-to-real effect on alone, then all; "
         "'robustness' adds plant faults (payload, link masses, friction); 'engines' runs every spatial "
         "scenario and the own-arm examples on Drake's and MuJoCo's 1 ms plant with the same sampled "
         "controller (and Drake's continuous loop for reference). Rows go to DIR/rows.jsonl "
-        "as they finish, the table to DIR/table.md.",
+        "as they finish, the table to DIR/table.md. 'peers' runs the AFL and the field's task-space "
+        "controllers (OSC, Cartesian impedance, Slotine-Li, computed torque on the nominal model) "
+        "in conditions of model error (analysis/studies/peers.py, docs/peers.md); resumable.",
     )
     p.add_argument(
         "name",
-        choices=["stability", "sim-to-real", "robustness", "engines"],
+        choices=["stability", "sim-to-real", "robustness", "engines", "peers"],
         metavar="STUDY",
-        help="stability, sim-to-real, robustness or engines",
+        help="stability, sim-to-real, robustness, engines or peers",
     )
+    add_scenario_args(p, names, default="panda-pose")  # peers: the scenario (and --config, e.g. own-arm:z1)
+    p.add_argument(
+        "--conditions",
+        metavar="A,B",
+        help="peers: exact, payload-0.5kg, payload-1kg, payload-2kg, payload-0.5kg-pickup, payload-1kg-pickup, "
+        "payload-2kg-pickup, mass-20pct, friction (default: exact)",
+    )
+    p.add_argument(
+        "--seeds", type=integer("--seeds", 1, 10**6), default=3, metavar="N", help="peers: seeds 0..N-1 (default: 3)"
+    )
+    p.add_argument(
+        "--workers",
+        type=integer("--workers", 1, 1024),
+        default=1,
+        metavar="K",
+        help="peers: worker processes (default: 1)",
+    )
+    p.add_argument("--backend", choices=["local", "dask"], default="local", help="peers: where the runs go")
+    p.add_argument("--json", action="store_true", help="peers: print one JSON object (the summary)")
     p.add_argument("--out", default="safl-study", metavar="DIR", help="output folder (default: %(default)s)")
-    p.add_argument("--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
+    p.add_argument("--duration", type=number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
     p.add_argument("--controllers", metavar="A,B", help=f"comma-separated, of: {', '.join(controllers)}")
     p.add_argument("--periods", metavar="T1,T2", help="stability: sampling periods [s], e.g. 1e-3,2e-3")
     p.add_argument("--delays", metavar="D1,D2", help="stability: delays [samples], 0 and/or 1")
@@ -620,15 +679,9 @@ def make_parser() -> argparse.ArgumentParser:
         description="Simulate a scenario and check the Lyapunov functions V1, V2, V_s and the "
         "ultimate bounds of the proofs against the run (exit code 1 if a check fails).",
     )
+    add_scenario_args(p, lyap)
     p.add_argument(
-        "--scenario",
-        default="known-jacobian",
-        choices=lyap,
-        metavar="NAME",
-        help=f"one of {', '.join(lyap)} (default: %(default)s)",
-    )
-    p.add_argument(
-        "--duration", type=_number("--duration"), metavar="SECONDS", help="simulated time [s] (default: the scenario's)"
+        "--duration", type=number("--duration"), metavar="SECONDS", help="simulated time [s] (default: the scenario's)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_check_lyapunov)
@@ -641,8 +694,24 @@ def make_parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
         epilog="scenarios:\n" + _scenario_list(),
     )
-    _add_scenario_args(p, names)
+    add_scenario_args(p, names)
     p.set_defaults(func=run_show_config)
+
+    p = sub.add_parser(
+        "arm",
+        help="check your arm: what safl derives from its URDF and a short AFL / PD-only run",
+        description="Load your arm from its URDF and the end-effector link alone and print what safl "
+        "derives (joints and limits, masses, reach, q0 and its sigma_min, the gains with their stability "
+        "margins, the predicted sag before learning), then run the AFL and PD only on the default circle "
+        "and print the verdict. Exit 0: the AFL tracks; 1: it does not; 2: the file cannot be used.",
+        formatter_class=fmt,
+    )
+    p.add_argument("--urdf", required=True, metavar="FILE", help="your arm's URDF (a path or a package:// URL)")
+    p.add_argument("--frame", required=True, metavar="LINK", help="the link that carries the task point")
+    p.add_argument("--duration", type=number("--duration"), metavar="SECONDS", help="simulated time (default 12 s)")
+    p.add_argument("--no-run", action="store_true", help="only the derived figures, no simulation")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_arm)
 
     from safl.robot_cli import add_robot_commands  # safl drive, safl station (docs/robot.md)
 
@@ -655,6 +724,15 @@ def _warning_line(message, category, filename, lineno, line=None) -> str:
     return f"safl: warning: {message}\n"
 
 
+def _missing_package_line(err: ModuleNotFoundError) -> str:
+    """One line for a missing optional package: which, and the extra of safl that installs it."""
+    name = (err.name or "").split(".")[0]
+    extra = EXTRAS.get(name) or next((x for key, x in EXTRAS.items() if key in str(err)), None)
+    if extra is None:
+        return f"a required package is missing: {name or one_line(err)} (reinstall safl: pip install safl)"
+    return f"this needs the optional package '{name}'; install it with pip install 'safl[{extra}]'"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Runs ``safl ARGV``; returns the exit code (0 done, 1 stopped by a guard or failed,
     2 bad input, 130 interrupted). Every error is one line on stderr."""
@@ -665,7 +743,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parser = make_parser()
         args = parser.parse_args(argv)
-        from safl.analysis.simulation import SimulationDivergedError
+        from safl.analysis.runs.simulation import SimulationDivergedError
 
         interrupts.arm()
     except SystemExit as stop:  # --help, --version, or a usage error (already printed)
@@ -685,15 +763,18 @@ def main(argv: list[str] | None = None) -> int:
     except SimulationDivergedError as err:
         print(f"safl: run stopped: {_guard_line(err)}", file=sys.stderr)
         return EXIT_FAILED
+    except ModuleNotFoundError as err:
+        print(f"safl: error: {_missing_package_line(err)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except (ValueError, TypeError) as err:
-        print(f"safl: error: {_one_line(err)}", file=sys.stderr)
+        print(f"safl: error: {one_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except RuntimeError as err:
         print(f"safl: run failed: {_guard_line(err)}", file=sys.stderr)
         return EXIT_FAILED
     except OSError as err:
         name = f" {err.filename!r}" if getattr(err, "filename", None) else ""
-        print(f"safl: error: cannot write{name}: {err.strerror or _one_line(err)}", file=sys.stderr)
+        print(f"safl: error: cannot write{name}: {err.strerror or one_line(err)}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         interrupts.clear()

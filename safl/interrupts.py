@@ -83,3 +83,17 @@ def clear() -> None:
     """Consumes a latched Ctrl-C (call where a ``KeyboardInterrupt`` has been handled)."""
     global _pending
     _pending = False
+
+
+def handle_stop_signals() -> bool:
+    """SIGINT and SIGTERM both raise (and latch) ``KeyboardInterrupt``, even when SIGINT was
+    ignored at start: a robot process (``safl drive``, ``safl station``) started as a ``&`` job of
+    a shell script inherits an ignored SIGINT, and a ``kill -INT`` would do nothing. Main thread
+    only (else returns False)."""
+    global _defer, _installed
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    signal.signal(signal.SIGINT, _handler)
+    signal.signal(signal.SIGTERM, _handler)
+    _installed, _defer = True, False
+    return True

@@ -13,8 +13,10 @@ from __future__ import annotations
 import sys
 import time
 
-#: exit codes (as :mod:`safl.cli`)
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from safl import interrupts
+from safl.args import add_controller_arg, add_scenario_args, number
+from safl.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from safl.systems.control.names import CONTROLLER_NAMES
 
 #: the ``safl drive`` / ``safl station`` epilog: how the two meet
 TRANSPORT_HELP = """\
@@ -31,38 +33,43 @@ example:
 
 
 def _scenario(args):
-    from safl.models.scenario import load_scenario, validate_scenario
-    from safl.systems.panda_drive import drive_scenario
-    from safl.systems.robot_interface_config import validate_robot_interface
+    from safl.models.scenarios.io import load_scenario, validate_scenario
+    from safl.robot_runs import drive_scenario
+    from safl.systems.robot_interface.config import validate_robot_interface
 
-    scenario = load_scenario(args.scenario, overrides=args.config)
+    scenario = load_scenario(args.scenario, overrides=args.config, validate=False)
+    if getattr(args, "controller", None):
+        scenario.controller = args.controller
     if getattr(args, "duration", None) is not None:
         scenario.duration_s = args.duration
     if args.no_gravity_compensation:
         scenario.robot_interface.robot_gravity_compensation = False
     validate_scenario(scenario)
     drive_scenario(scenario)  # the one-line refusals (sensors, period, engine)
-    validate_robot_interface(scenario.robot_interface, 7)
+    from safl.models.robots.registry import robot_sizes
+
+    validate_robot_interface(scenario.robot_interface, robot_sizes(scenario.robot.variant)[0])
     return scenario
 
 
 def run_drive_command(args) -> int:
     """``safl drive``: answer statuses until ``--duration`` of robot time; ``metrics.json`` in ``--out``."""
-    from safl.analysis.robot_run import drive_metrics
+    interrupts.handle_stop_signals()  # Ctrl-C and SIGTERM stop it (damping, then silence), also as a & job
+    from safl.analysis.runs.robot_run import drive_metrics
     from safl.jsonio import dumps
-    from safl.models import validation
-    from safl.systems.panda_drive import PandaDrive, run_drive
-    from safl.systems.panda_lcm import make_transport
+    from safl.models.scenarios import validation
+    from safl.robot_runs import make_drive, run_drive
+    from safl.systems.robot_interface.lcm import make_transport
 
     out = validation.check_output_dir(args.out)
     scenario = _scenario(args)
     transport = make_transport(args.lcm_url, args.bridge, "drive")
     if args.realtime:
-        from safl.systems.panda_station import request_realtime
+        from safl.systems.robot_interface.realtime import request_realtime
 
         print(f"safl drive: {request_realtime()}", file=sys.stderr)
     try:
-        drive = PandaDrive(scenario, transport, duration_s=scenario.duration_s)
+        drive = make_drive(scenario, transport)
         t0 = time.perf_counter()
         stop = run_drive(drive)
         wall = time.perf_counter() - t0
@@ -101,9 +108,10 @@ def run_drive_command(args) -> int:
 def run_station_command(args) -> int:
     """``safl station``: the simulated Panda, paced to real time, until Ctrl-C, ``--duration``
     or (``--once``) the end of a drive's run; prints its report."""
+    interrupts.handle_stop_signals()  # Ctrl-C and SIGTERM stop it with its report, also as a & job
     from safl.jsonio import dumps
-    from safl.systems.panda_lcm import make_transport
-    from safl.systems.panda_station import PandaStation, run_station
+    from safl.robot_runs import make_station, run_station
+    from safl.systems.robot_interface.lcm import make_transport
 
     scenario = _scenario(args)
     transport = make_transport(args.lcm_url, args.bridge, "station")
@@ -113,15 +121,15 @@ def run_station_command(args) -> int:
 
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
-    station = PandaStation(scenario, transport, meshcat=meshcat)
+    station = make_station(scenario, transport, meshcat=meshcat)
     if args.realtime:
-        from safl.systems.panda_station import request_realtime
+        from safl.systems.robot_interface.realtime import request_realtime
 
         print(f"safl station: {request_realtime()}", file=sys.stderr)
     where = args.bridge or args.lcm_url or "memq://"
     print(
-        f"safl station: simulated Panda on {where} ({scenario.robot_interface.status_channel} / "
-        f"{scenario.robot_interface.command_channel}), robot gravity compensation "
+        f"safl station: simulated {station.arm.variant} ({station.messages.name} messages) on {where} "
+        f"({station._status_channel} / {station._command_channel}), robot gravity compensation "
         f"{'on' if scenario.robot_interface.robot_gravity_compensation else 'off'}",
         file=sys.stderr,
         flush=True,
@@ -143,8 +151,6 @@ def run_station_command(args) -> int:
 def add_robot_commands(sub, names) -> None:
     """Adds ``drive`` and ``station`` to the ``safl`` subparsers ``sub`` (``names``: the scenarios)."""
     import argparse
-
-    from safl.cli import _number
 
     fmt = argparse.RawDescriptionHelpFormatter
     for name in ("drive", "station"):
@@ -169,8 +175,9 @@ def add_robot_commands(sub, names) -> None:
                 "torque mode does (expiry, damping, low-pass, rate limit, robot-side gravity compensation).",
                 epilog=TRANSPORT_HELP,
             )
-        p.add_argument("--scenario", default="panda-redundant", choices=names, metavar="NAME", help="scenario")
-        p.add_argument("--config", metavar="FILE.yaml", help="YAML file whose keys replace the scenario's")
+        add_scenario_args(p, names, default="panda-redundant")
+        if name == "drive":
+            add_controller_arg(p, sorted(CONTROLLER_NAMES))
         p.add_argument("--lcm-url", metavar="URL", help="LCM URL: memq:// (one process) or udpm://... (robot network)")
         p.add_argument("--bridge", metavar="HOST:PORT", help="UDP loopback bridge between two local processes")
         p.add_argument(
@@ -181,7 +188,7 @@ def add_robot_commands(sub, names) -> None:
         )
         p.add_argument(
             "--duration",
-            type=_number("--duration"),
+            type=number("--duration"),
             metavar="SECONDS",
             help="robot time [s]: the drive's run (default: the scenario's duration_s); the station's "
             "(default: until Ctrl-C)",

@@ -3,9 +3,9 @@
 :func:`connect_task_space_controller` wires any safl controller between a
 ``MultibodyPlant`` and a trajectory source in a user's ``DiagramBuilder``;
 :func:`connect_with_sensors` inserts the sim-to-real sensor and actuator models
-(:mod:`safl.systems.sensors`) on the way; :func:`make_sampled` and
+(:mod:`safl.systems.sim_to_real.sensors`) on the way; :func:`make_sampled` and
 :func:`with_measured_task_input` give the controller variants those wirings need. The
-whole closed loop of a scenario is built by :func:`safl.analysis.simulation.build_closed_loop`.
+whole closed loop of a scenario is built by :func:`safl.models.assembly.closed_loop.build_closed_loop`.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Joint
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
-from safl.systems.config import SimToRealConfig
-from safl.systems.controller import TaskSpaceController
-from safl.systems.sampled import SampledStatelessController, SampledTaskSpaceController
-from safl.systems.sensors import EncoderQuantizer, TaskSpaceSensor, TorqueSaturation, VelocityEstimator
+from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.sampled import SampledStatelessController, SampledTaskSpaceController
+from safl.systems.sim_to_real.config import SimToRealConfig
+from safl.systems.sim_to_real.sensors import EncoderQuantizer, TaskSpaceSensor, TorqueSaturation, VelocityEstimator
 
 
 def actuation_selector(plant: MultibodyPlant, joints: Sequence[Joint]) -> np.ndarray:
@@ -108,9 +108,9 @@ def connect_task_sensor(builder, plant, arm, controller, config: SimToRealConfig
 
 def make_sampled(controller, config: SimToRealConfig, *, quadrature: bool = False):
     """The controller to put in the diagram: ``controller`` itself when ``period_s == 0``,
-    else its :class:`~safl.systems.sampled.SampledTaskSpaceController` twin (or, for a
+    else its :class:`~safl.systems.control.sampled.SampledTaskSpaceController` twin (or, for a
     controller system without law/compensator such as ``computed-torque``, a
-    :class:`~safl.systems.sampled.SampledStatelessController`). ``quadrature``: the
+    :class:`~safl.systems.control.sampled.SampledStatelessController`). ``quadrature``: the
     sampled twin keeps the running integrals in its discrete state (its ``quadrature``
     output); ignored for the other two."""
     if config.period_s == 0:

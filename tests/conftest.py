@@ -2,7 +2,7 @@
 
 - ``rng``: the only source of randomness in the tests (seeded, one per test).
 - ``fuzzy_oracle``: a brute-force, loop-over-rules re-implementation of the grouped
-  fuzzy network, written from the index layout documented in ``systems/fuzzy.py`` (not
+  fuzzy network, written from the index layout documented in ``systems/control/fuzzy.py`` (not
   from its vectorized code). It is the independent oracle for ``phi``, the dense
   Jacobians and ``afl_terms``.
 - ``planar_arm``: analytic planar-arm formulas (forward kinematics, eq. (49) Jacobian,

@@ -16,7 +16,8 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.framework import DiagramBuilder
 
 pytest.importorskip("pydrake")
-arms = pytest.importorskip("safl.models.arms")
+arms = pytest.importorskip("safl.models.robots.arms")
+from safl.models.robots import registry, urdf  # noqa: E402
 
 FK_ATOL = 1e-6  # [m]
 
@@ -87,7 +88,7 @@ def position_in(plant, ctx, frame, p, base):
 
 @pytest.fixture(scope="module")
 def loaded():
-    return {v: arms.make_arm_plant(v) for v in ("panda", "ur5", "ur5-wrist-locked")}
+    return {v: registry.make_robot_plant(v) for v in ("panda", "ur5", "ur5-wrist-locked")}
 
 
 def test_panda_flange_matches_franka_modified_dh(loaded, rng):
@@ -147,7 +148,7 @@ def test_ur5_wrist_centre_matches_dh_frame_4(loaded, rng):
 def test_loads_with_scene_graph_actuators_limits_mass_matrix(variant, n, frame, rng):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    arm = arms.add_arm(plant, variant)
+    arm = registry.add_robot(plant, variant)
     plant.Finalize()
     assert scene_graph.model_inspector().num_geometries() > 0  # the visual meshes are kept
     assert plant.num_positions() == plant.num_velocities() == plant.num_actuators() == arm.num_joints == n
@@ -163,7 +164,7 @@ def test_loads_with_scene_graph_actuators_limits_mass_matrix(variant, n, frame, 
         lam.append(np.linalg.eigvalsh(plant.CalcMassMatrix(ctx))[0])
     assert min(lam) > 0
     # the reflected rotor inertia rho G^2 is on the diagonal of M: M(with) - M(without) = diag(rho G^2)
-    plant2, arm2 = arms.make_arm_plant(variant)
+    plant2, arm2 = registry.make_robot_plant(variant)
     c2 = plant2.CreateDefaultContext()
     for a in plant2.GetJointActuatorIndices():
         plant2.get_joint_actuator(a).SetRotorInertia(c2, 0.0)
@@ -201,9 +202,9 @@ def test_joint_damping_is_the_documented_friction(loaded):
 
 
 def test_welded_joints_and_edits():
-    from safl.models.urdf_arm import edited_text, load_arm
+    from safl.models.robots.urdf import edited_text, load_arm
 
-    path = arms.package_root() / "robots/panda_description/urdf/panda.urdf"
+    path = urdf.package_root() / "robots/panda_description/urdf/panda.urdf"
     text, _ = edited_text(path.read_text(), path.parent, ("panda_finger_joint1", "panda_finger_joint2"))
     assert "<collision" not in text and "<mimic" not in text and 'type="prismatic"' not in text
     from pydrake.multibody.plant import MultibodyPlant
@@ -214,12 +215,12 @@ def test_welded_joints_and_edits():
 
 def test_bad_variant_names_the_field():
     with pytest.raises(ValueError, match=r"robot\.variant.*panda"):
-        arms.make_arm_plant("kuka")
+        registry.make_robot_plant("kuka")
     from pydrake.multibody.plant import MultibodyPlant
 
     plant = MultibodyPlant(0.0)
     with pytest.raises(ValueError, match=r"robot\.variant"):
-        arms.add_arm(plant, "UR5")
+        registry.add_robot(plant, "UR5")
     plant.Finalize()
     with pytest.raises(ValueError, match="plant"):
-        arms.add_arm(plant, "ur5")
+        registry.add_robot(plant, "ur5")

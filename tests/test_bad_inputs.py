@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from safl.models.scenario import available_scenarios, dump_scenario, load_scenario
+from safl.models.scenarios.io import available_scenarios, dump_scenario, load_scenario
 
 from safl.cli import main
 
@@ -127,7 +127,12 @@ SPEC = {
     "robot_interface.workspace_radius_m": "rrr",
     "robot_interface.station_expire_s": "rrr",
     "robot_interface.station_torque_cutoff_hz": "arr",
-    # the pose task (systems/pose.py): checked on every scenario, used on robot.task: pose
+    # the premise monitor (systems/monitors/premises.py): zero = off
+    "robot_interface.certified_radius_m": "arr",
+    "robot_interface.certified_after_s": "arr",
+    "robot_interface.monitor_stop_after_s": "arr",
+    "robot_interface.joint_names": "rrr",  # names, not numbers
+    # the pose task (systems/tasks/pose.py): checked on every scenario, used on robot.task: pose
     "robot.characteristic_length_m": "rrr",
     "robot.tool_offset": "rrr",  # (empty in every scenario: the generated 2-entry lists have the wrong length)
     "trajectory.orientation.quaternion_wxyz": "rrr",

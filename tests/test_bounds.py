@@ -1,5 +1,5 @@
-"""The tightened a-priori bound (analysis/uub_tight.py) and the a-posteriori certificate
-(analysis/certificate.py), docs/bounds.md: every sampling check has 0 violations on >= 2e4
+"""The tightened a-priori bound (analysis/bounds/uub_tight.py) and the a-posteriori certificate
+(analysis/bounds/certificate.py), docs/bounds.md: every sampling check has 0 violations on >= 2e4
 states and its negative control is caught; the constants against independent oracles; the
 certificate on a short run, with a wrong assumed design (must fail) and with a payload step
 (must say why it does not hold)."""
@@ -8,14 +8,14 @@ import copy
 
 import numpy as np
 import pytest
-from safl.analysis import uub_tight
-from safl.analysis.certificate import IDENTITY_TOL, certificate, certify_run
-from safl.analysis.ideal_network import SampleSpec, ideal_parameters
-from safl.analysis.lyapunov import AssumedDesign, analyse_run
-from safl.analysis.model_facts import PlantModel
-from safl.analysis.simulation import simulate
-from safl.analysis.uub import cached_inertia_bounds
-from safl.models.scenario import load_scenario
+from safl.analysis.bounds import uub_tight
+from safl.analysis.bounds.certificate import IDENTITY_TOL, certificate, certify_run
+from safl.analysis.bounds.ideal_network import SampleSpec, ideal_parameters
+from safl.analysis.bounds.lyapunov import AssumedDesign, analyse_run
+from safl.analysis.bounds.model_facts import PlantModel
+from safl.analysis.bounds.uub import cached_inertia_bounds
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
 
 SMALL = SampleSpec(num_fit=150, num_validation=60, max_nfev=8)
 NUM = 20000
@@ -118,6 +118,36 @@ def test_certificate_short_run_and_wrong_design(short_run):
     assert not bad["certificate_holds"] and "identity fails" in bad["reason"]
 
 
+def test_the_certified_radius_is_its_formula_with_an_independent_lambda_1(short_run):
+    """``ultimate_bound_z = sqrt(2 V* / lambda_1)`` with ``lambda_1 = min(1, min_t eig M(q(t)))``
+    over the grid after T, M taken here from Drake's plant at the interpolated q (not from the
+    certificate's own case). Negative control: the radius without lambda_1 is far from it (an
+    injected bug that dropped lambda_1 made it 7.4x smaller and every other test passed)."""
+    from safl.analysis.runs.simulation import FINE_GRID_S, hermite_positions
+
+    res = short_run
+    sc = res.scenario
+    model = PlantModel(res.closed_loop.plant, res.closed_loop.arm)
+    fit, net, _ = ideal_parameters(sc, model, spec=SMALL)
+    cert = certificate(res, analyse_run(res, fit=fit, model=model), sc, model, net, T=1.0)
+    plant, arm = res.closed_loop.plant, res.closed_loop.arm
+    tg = np.append(np.arange(res.t[0], res.t[-1], FINE_GRID_S), res.t[-1])
+    Q = hermite_positions(res.t, res.q, res.v, tg)[tg >= cert["T_s"]]
+    ctx = plant.CreateDefaultContext()
+    cols = [j.velocity_start() for j in arm.joints]
+    eig_min = []
+    for q in Q:
+        for j, qj in zip(arm.joints, q):
+            j.set_angle(ctx, qj)
+        M = plant.CalcMassMatrix(ctx)[np.ix_(cols, cols)]
+        eig_min.append(np.linalg.eigvalsh(M)[0])
+    lam1 = min(1.0, min(eig_min))
+    assert cert["lambda1_run"] == pytest.approx(lam1, rel=1e-9)
+    assert cert["ultimate_bound_z"] == pytest.approx(np.sqrt(2.0 * cert["V_star"] / lam1), rel=1e-12)
+    assert lam1 < 0.5  # the check is informative: lambda_1 changes the radius by > sqrt(2)
+    assert abs(np.sqrt(2.0 * cert["V_star"]) / cert["ultimate_bound_z"] - 1) > 0.3  # negative control
+
+
 def test_certificate_with_a_payload_step_says_why_not():
     sc = load_scenario("known-jacobian")
     sc.duration_s = 3.0
@@ -131,7 +161,7 @@ def test_certificate_with_a_payload_step_says_why_not():
 
 def test_check_lyapunov_reports_the_bounds(short_run):
     """The report's keys (``safl check-lyapunov --json``), and the ratios from their parts."""
-    from safl.analysis.uub import check_lyapunov, public_report
+    from safl.analysis.bounds.uub import check_lyapunov, public_report
 
     rep = public_report(check_lyapunov(short_run.scenario, result=short_run, spec=SMALL, check_samples=NUM))
     b = rep["bounds"]

@@ -3,9 +3,10 @@ accuracy convergence of the figures of merit, and (slow) 600 s soaks."""
 
 import numpy as np
 import pytest
-from safl.analysis.metrics import boundary_layer_time, compute_metrics, outer_set_violation
-from safl.analysis.simulation import SimulationDivergedError, simulate
-from safl.models.scenario import load_scenario
+import safl.systems.monitors.guard as guard_module
+from safl.analysis.runs.metrics import boundary_layer_time, compute_metrics, outer_set_violation
+from safl.analysis.runs.simulation import SimulationDivergedError, simulate
+from safl.models.scenarios.io import load_scenario
 
 
 def run(controller="afl", duration=None, accuracy=None, scheme=None):
@@ -158,7 +159,7 @@ def test_benchmark_script_runs_and_reports_every_field():
 def test_fine_grid_error_reconstruction_matches_logged_error_at_the_steps(paper_runs):
     """Hermite interpolation is exact at the nodes: the true error rebuilt at the logged
     step times equals the controller's logged e (an independent path: plant FK + x_d)."""
-    from safl.analysis.simulation import hermite_positions
+    from safl.analysis.runs.simulation import hermite_positions
 
     ra, _ = paper_runs["afl"]
     q_nodes = hermite_positions(ra.t, ra.q, ra.v, ra.t[:-1])
@@ -193,7 +194,7 @@ def test_divergence_guard_on_a_discrete_plant_and_at_the_end(monkeypatch):
     discrete plant): a run whose error passes a 1 mm limit still stops mid-run with the
     one-line message; with checks disabled during the run (period 1e9 s), the check after
     the last step still reports it. Negative control: the scenario's own limit completes."""
-    import safl.analysis.simulation as sim
+    import safl.analysis.runs.simulation as sim
 
     sc = load_scenario("known-jacobian-discrete")
     sc.duration_s = 0.5
@@ -203,6 +204,7 @@ def test_divergence_guard_on_a_discrete_plant_and_at_the_end(monkeypatch):
     t_trip = float(str(info.value).split("at t = ")[-1].split(" s")[0])
     assert 0.0 < t_trip < 0.5 and "\n" not in str(info.value)
     monkeypatch.setattr(sim, "MONITOR_PERIOD_S", 1e9)
+    monkeypatch.setattr(guard_module, "MONITOR_PERIOD_S", 1e9)  # the discrete loop's guard
     with pytest.raises(SimulationDivergedError, match=r"at t = 0.5 s"):
         simulate(sc)
     sc.max_task_error_m = load_scenario("known-jacobian-discrete").max_task_error_m
@@ -235,7 +237,7 @@ def test_discrete_loop_carries_its_guard():
     diagram and run by a plain Simulator (no monitor, no runner code) it still stops with
     the guard's one-line message; the guard reports progress every 10 ms of simulated time
     (throttled by wall time); a continuous loop has no guard system (its monitor guards)."""
-    import safl.analysis.simulation as simulation
+    import safl.analysis.runs.simulation as simulation
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
 
@@ -255,12 +257,12 @@ def test_discrete_loop_carries_its_guard():
     assert sim.get_context().get_time() < 0.1  # stopped at the trip, not at the end
     seen = []
     period = simulation.PROGRESS_PERIOD_S
-    simulation.PROGRESS_PERIOD_S = 0.0
+    simulation.PROGRESS_PERIOD_S = guard_module.PROGRESS_PERIOD_S = 0.0
     try:
         sc.max_task_error_m = 0.5
         simulate(sc, progress=seen.append)
     finally:
-        simulation.PROGRESS_PERIOD_S = period
+        simulation.PROGRESS_PERIOD_S = guard_module.PROGRESS_PERIOD_S = period
     assert len(seen) >= 100 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
     np.testing.assert_allclose(np.diff(seen[:-1]), 0.01, atol=1e-9)
     assert simulation.build_closed_loop(load_scenario("known-jacobian")).guard is None
@@ -298,14 +300,14 @@ def test_ctrl_c_keeps_the_partial_run(name):
         if t >= 1.0:
             raise KeyboardInterrupt
 
-    import safl.analysis.simulation as simulation
+    import safl.analysis.runs.simulation as simulation
 
     period = simulation.PROGRESS_PERIOD_S
-    simulation.PROGRESS_PERIOD_S = 0.0  # report after every step
+    simulation.PROGRESS_PERIOD_S = guard_module.PROGRESS_PERIOD_S = 0.0  # report after every step
     try:
         res = simulate(sc, progress=progress)
     finally:
-        simulation.PROGRESS_PERIOD_S = period
+        simulation.PROGRESS_PERIOD_S = guard_module.PROGRESS_PERIOD_S = period
     # (the logs end at the last logged sample: with 10 ms logging, up to 10 ms before the interruption)
     assert res.interrupted and 1.0 - sc.log_period_s - 1e-9 <= res.sim_time_s < 5.0
     assert res.t[-1] == res.sim_time_s and len(res.t) == len(res.tau) == len(res.e) == len(res.estimates)
@@ -336,7 +338,7 @@ def test_a_ctrl_c_swallowed_by_a_callback_still_stops_the_run(name, monkeypatch)
     import signal
     import sys
 
-    import safl.analysis.simulation as simulation
+    import safl.analysis.runs.simulation as simulation
 
     from safl import interrupts
 
@@ -356,13 +358,13 @@ def test_a_ctrl_c_swallowed_by_a_callback_still_stops_the_run(name, monkeypatch)
 
         previous = signal.getsignal(signal.SIGINT)
         period = simulation.PROGRESS_PERIOD_S
-        simulation.PROGRESS_PERIOD_S = 0.0
+        simulation.PROGRESS_PERIOD_S = guard_module.PROGRESS_PERIOD_S = 0.0
         signal.signal(signal.SIGINT, handler)
         try:
             return simulate(sc, progress=progress), sent
         finally:
             signal.signal(signal.SIGINT, previous)
-            simulation.PROGRESS_PERIOD_S = period
+            simulation.PROGRESS_PERIOD_S = guard_module.PROGRESS_PERIOD_S = period
             interrupts.clear()
 
     res, sent = run(interrupts._handler)

@@ -1,4 +1,4 @@
-"""Comparison controllers of Section VI (systems/comparison.py) and effort matching.
+"""Comparison controllers of Section VI (systems/control/baselines.py) and effort matching.
 
 Oracles written here or in conftest: the brute-force fuzzy network (``fuzzy_oracle``), the
 analytic planar-arm formulas (``planar_arm``: FK, eq. (49), M, C q_dot, G), the reference
@@ -13,11 +13,18 @@ import types
 import numpy as np
 import pytest
 from pydrake.systems.framework import LeafSystem
-from safl.analysis.effort_matching import match_effort
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.models.robot import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA, VISCOUS_FRICTION, make_planar_arm_plant
-from safl.models.scenario import load_scenario
-from safl.systems.comparison import (
+from safl.analysis.runs.simulation import simulate
+from safl.analysis.studies.effort_matching import match_effort
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.robots.planar import (
+    LINK_LENGTHS,
+    LINK_MASSES,
+    REFLECTED_INERTIA,
+    VISCOUS_FRICTION,
+    make_planar_arm_plant,
+)
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.baselines import (
     GAMMA_NN,
     ComputedTorqueController,
     NeuralNetworkCompensator,
@@ -25,12 +32,12 @@ from safl.systems.comparison import (
     paper_fixed_mf,
     reference_chi_ranges,
 )
-from safl.systems.compensators import SelfAdjustingFuzzy
-from safl.systems.config import AflConfig
-from safl.systems.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
-from safl.systems.fuzzy import FuzzyNetwork
-from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.trajectories import PaperTrajectory, make_trajectory
+from safl.systems.control.compensators import SelfAdjustingFuzzy
+from safl.systems.control.config import AflConfig
+from safl.systems.control.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
+from safl.systems.control.fuzzy import FuzzyNetwork
+from safl.systems.tasks.kinematics import EndEffectorKinematics
+from safl.systems.tasks.trajectories import PaperTrajectory, make_trajectory
 
 from safl.cli import main as cli_main
 

@@ -16,14 +16,16 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-from safl.analysis.simulation import SimulationDivergedError, build_closed_loop, simulate
-from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.simulation import SimulationDivergedError, simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.scenarios.io import load_scenario
+from safl.models.scenarios.schema import default_simulator_config
 from safl.systems.closed_loop import connect_task_space_controller
-from safl.systems.config import AflConfig, ProjectionConfig, default_simulator_config
-from safl.systems.factory import make_task_space_controller
-from safl.systems.kinematics import SingularConfigurationError
-from safl.systems.trajectories import CircleTrajectory
+from safl.systems.control.config import AflConfig, ProjectionConfig
+from safl.systems.control.factory import make_task_space_controller
+from safl.systems.tasks.kinematics import SingularConfigurationError
+from safl.systems.tasks.trajectories import CircleTrajectory
 
 # ------------------------------------------------------------------ the second test plant
 L1, L2 = 0.40, 0.32  # link lengths [m]; the task point sits at L2 along link2's x axis
@@ -260,7 +262,8 @@ def test_controller_never_reads_dynamics():
     """The kinematics layer is the only plant access; it reads positions, Jacobians only."""
     import inspect
 
-    from safl.systems import compensators, controller, kinematics, laws
+    from safl.systems.control import compensators, controller, laws
+    from safl.systems.tasks import kinematics
 
     for mod in (controller, laws, compensators, kinematics):
         src = inspect.getsource(mod)

@@ -4,9 +4,9 @@ and the continuous plant's figures of merit."""
 
 import numpy as np
 import pytest
-from safl.analysis.simulation import simulate
-from safl.models.scenario import load_scenario
-from safl.systems.sampled import SampledTaskSpaceController
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.sampled import SampledTaskSpaceController
 
 DURATION = 2.0
 

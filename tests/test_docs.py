@@ -62,7 +62,7 @@ def test_api_reference_builds_without_warnings(tmp_path):
     # one page per module: the subpackages (outside safl/) are in the reference too
     expected = {m.__name__.replace(".", "/") + ".html" for m in all_modules()}
     assert expected <= pages, sorted(expected - pages)
-    law_page = (tmp_path / "api" / "safl" / "systems" / "laws.html").read_text(encoding="utf-8")
+    law_page = (tmp_path / "api" / "safl" / "systems" / "control" / "laws.html").read_text(encoding="utf-8")
     assert "TaskLaw" in law_page and "task_space_torque" in law_page
 
 
@@ -206,7 +206,7 @@ def test_docstring_references_resolve():
 def test_reference_check_finds_a_moved_name():
     mod = types.ModuleType(
         "planted_refs",
-        "See :func:`safl.systems.laws.task_space_torque` and :func:`~safl.systems.closed_loop.simulate`.",
+        "See :func:`safl.systems.control.laws.task_space_torque` and :func:`~safl.systems.closed_loop.simulate`.",
     )
     assert broken_docstring_references([mod]) == ["planted_refs: safl.systems.closed_loop.simulate"]
 
@@ -267,7 +267,7 @@ def _output_folders(root: Path) -> tuple[str, ...]:
 
 
 def broken_code_references(files, root: Path = ROOT) -> list[str]:
-    """Backticked file paths (``systems/laws.py``) that do not exist, and ``file.py:name``
+    """Backticked file paths (``systems/control/laws.py``) that do not exist, and ``file.py:name``
     / ``tests/test_x.py::test_name`` references whose object is not in that file. A bare
     file name (``log.npz``) and a path in an ignored output folder (``results/index.md``)
     name what a command writes, not a source, and are not checked."""
@@ -324,14 +324,14 @@ def test_link_and_reference_checks_find_planted_faults(tmp_path):
     """Negative controls: a missing file, a missing anchor target file, a function that is
     not in its file and a test that does not exist are each reported."""
     (tmp_path / "docs").mkdir()
-    (tmp_path / "systems").mkdir()
+    (tmp_path / "systems" / "control").mkdir(parents=True)
     (tmp_path / "tests").mkdir()
-    (tmp_path / "systems" / "laws.py").write_text("def real():\n    pass\n")
+    (tmp_path / "systems" / "control" / "laws.py").write_text("def real():\n    pass\n")
     (tmp_path / "tests" / "test_a.py").write_text("def test_one():\n    pass\n")
     (tmp_path / "README.md").write_text("[ok](docs/page.md) [web](https://example.org) [gone](docs/none.md#x)\n")
     (tmp_path / ".gitignore").write_text("results/\n*.pyc\n")
     (tmp_path / "docs" / "page.md").write_text(
-        "[up](../README.md) `systems/laws.py` `tests/test_a.py::test_one` `tests/test_a.py::test_two` "
+        "[up](../README.md) `systems/control/laws.py` `tests/test_a.py::test_one` `tests/test_a.py::test_two` "
         "`tests/missing.py` `log.npz` `results/index.md`\n"
     )
     files = markdown_files(tmp_path)
@@ -340,10 +340,14 @@ def test_link_and_reference_checks_find_planted_faults(tmp_path):
         "docs/page.md: `tests/test_a.py::test_two`",
         "docs/page.md: `tests/missing.py`",
     ]
-    # a package file is resolved by import: a name that is not in safl.systems.laws fails
-    (tmp_path / "docs" / "page.md").write_text("`systems/laws.py:task_space_torque` `systems/laws.py:nothing`\n")
-    (tmp_path / "systems" / "laws.py").write_text("")
-    assert broken_code_references(markdown_files(tmp_path), tmp_path) == ["docs/page.md: `systems/laws.py:nothing`"]
+    # a package file is resolved by import: a name that is not in safl.systems.control.laws fails
+    (tmp_path / "docs" / "page.md").write_text(
+        "`systems/control/laws.py:task_space_torque` `systems/control/laws.py:nothing`\n"
+    )
+    (tmp_path / "systems" / "control" / "laws.py").write_text("")
+    assert broken_code_references(markdown_files(tmp_path), tmp_path) == [
+        "docs/page.md: `systems/control/laws.py:nothing`"
+    ]
 
 
 # ====================================================================== (d) references outside

@@ -3,7 +3,7 @@ Pinocchio (PyPI ``pin``), which parses the same URDF files itself.
 
 For every shipped arm and for two users' arms that are not presets (the UFactory xArm7 and
 the Unitree Z1 of ``example-robot-data``, loaded as shipped by
-:func:`safl.models.urdf_arm.load_arm`), at 1 000 random configurations inside the joint
+:func:`safl.models.robots.urdf.load_arm`), at 1 000 random configurations inside the joint
 limits:
 
 - the mass matrix: ``|M_drake - M_pin|_F <= 1e-9 |M_drake|_F``;
@@ -12,7 +12,7 @@ limits:
 Pinocchio ignores ``<transmission>`` and Drake's rotor-inertia extension, so its
 ``model.armature`` is set to the reflected rotor inertia ``rho G^2`` that safl gives each
 driven joint (the planar files' ``drake:rotor_inertia`` x ``drake:gear_ratio``; the spatial
-arms' assumption of ``models/arms.py``). Joints that safl's loaders weld (the Panda's
+arms' assumption of ``models/robots/arms.py``). Joints that safl's loaders weld (the Panda's
 fingers, the UR5's wrist in the locked variant, the Z1's gripper) are locked at 0 in Pinocchio with
 ``buildReducedModel`` on the unedited package file, not by the loaders' text edits.
 Pinocchio's ``crba`` fills the upper triangle only; the lower is mirrored here. Drake's
@@ -31,9 +31,9 @@ import numpy as np
 import pinocchio as pin  # the test extra installs it (PyPI `pin`)
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
-from safl.models.arms import package_root
-from safl.models.robot import REFLECTED_INERTIA, make_robot_plant, model_path
-from safl.models.urdf_arm import load_arm, resolve_urdf
+from safl.models.robots.planar import REFLECTED_INERTIA, model_path
+from safl.models.robots.registry import make_robot_plant
+from safl.models.robots.urdf import load_arm, package_root, resolve_urdf
 
 SAMPLES = 1000
 RTOL = 1e-9

@@ -16,9 +16,10 @@ from __future__ import annotations
 import json
 
 import pytest
-from safl.analysis.studies import ENGINE_FIGURES, _num_rows, run_named_study
-from safl.models.scenario import load_scenario
-from safl.systems.config import ConfigError, use_sampled_loop
+from safl.analysis.studies.named import ENGINE_FIGURES, _num_rows, run_named_study
+from safl.models.scenarios.io import load_scenario
+from safl.models.scenarios.schema import use_sampled_loop
+from safl.systems.checks import ConfigError
 
 from safl import cli
 
@@ -42,14 +43,20 @@ def test_sampled_flag_runs_the_same_loop_on_both_engines(tmp_path, capsys):
     default = _simulate(tmp_path, capsys, "--engine", "mujoco")
     for name in ("int_e2", "int_tau2", "max_tau_abs", "e_final_norm"):
         assert default[name] == pytest.approx(drake[name], rel=1e-9), name
-    # negative control: the continuous controller beside MuJoCo's 1 ms plant (Python API) is another loop
-    from safl.analysis.metrics import compute_metrics
-    from safl.analysis.simulation import simulate
+    # the Python API applies the same engine rule (models/scenarios/schema.py:engine_rule): the same loop
+    from safl.analysis.runs.metrics import compute_metrics
+    from safl.analysis.runs.simulation import simulate
 
     sc = load_scenario("ur5-known-jacobian")
     sc.engine, sc.duration_s = "mujoco", float(DURATION)
-    continuous_controller = compute_metrics(simulate(sc))
-    assert abs(continuous_controller["int_e2"] / drake["int_e2"] - 1) > 1e-4
+    api = compute_metrics(simulate(sc))
+    for name in ("int_e2", "int_tau2", "max_tau_abs", "e_final_norm"):
+        assert api[name] == pytest.approx(default[name], rel=1e-12), name
+    # negative control: the continuous controller beside Drake's continuous plant is another loop
+    sc = load_scenario("ur5-known-jacobian")
+    sc.duration_s = float(DURATION)
+    continuous = compute_metrics(simulate(sc))
+    assert abs(continuous["int_e2"] / drake["int_e2"] - 1) > 1e-4
 
 
 def test_use_sampled_loop_sets_both_periods_and_refuses_zero(capsys):

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from safl.analysis.simulation import simulate
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

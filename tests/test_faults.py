@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.models.robot import REFLECTED_INERTIA
-from safl.models.scenario import load_scenario
-from safl.systems.config import FaultConfig, validate_faults
-from safl.systems.faults import PAYLOAD_RADIUS_M, JointFriction
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.robots.planar import REFLECTED_INERTIA
+from safl.models.scenarios.io import load_scenario
+from safl.systems.sim_to_real.config import FaultConfig, validate_faults
+from safl.systems.sim_to_real.faults import PAYLOAD_RADIUS_M, JointFriction
 
 Q = np.array([0.3, 1.1])
 L = (0.30, 0.25)

@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
-from safl.analysis.excitation import (
+from safl.analysis.runs.excitation import (
     desired_path_gramian,
     excitation_gramian,
     excitation_measure,
@@ -28,14 +28,14 @@ from safl.analysis.excitation import (
     predicted_convergence_exponent,
     regressor_series,
 )
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.simulation import simulate
-from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.simulation import simulate
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.scenarios.io import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 G0 = 9.81
-# the 2-DOF arm's moving links (models/planar_2dof_locked.urdf): masses [kg], lengths and COMs [m]
+# the 2-DOF arm's moving links (models/robots/planar_2dof_locked.urdf): masses [kg], lengths and COMs [m]
 M2, M3 = 0.8, 0.5
 L2, L3 = 0.30, 0.25
 C2, C3 = 0.15, 0.125
@@ -177,7 +177,7 @@ def test_fig6_is_drawn_with_a_caption_of_the_measured_numbers(pe_run, tmp_path):
 
 # ----------------------------------------------------------------------------- effort beyond gravity
 def test_effort_system_gravity_matches_hand_written_oracle(rng):
-    from safl.systems.effort import EffortBeyondGravity
+    from safl.systems.monitors.effort import EffortBeyondGravity
 
     plant, arm = make_planar_arm_plant("2dof")
     meter = EffortBeyondGravity(plant, arm.joints)
@@ -201,7 +201,7 @@ def test_effort_system_gravity_matches_hand_written_oracle(rng):
 
 def test_effort_system_rejects_bad_input():
     from pydrake.multibody.plant import MultibodyPlant
-    from safl.systems.effort import EffortBeyondGravity
+    from safl.systems.monitors.effort import EffortBeyondGravity
 
     plant, arm = make_planar_arm_plant("2dof")
     with pytest.raises(ValueError, match="joints: need at least one"):
@@ -217,8 +217,8 @@ def test_effort_quadrature_in_a_diagram_matches_dense_trapezoid():
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Integrator, LogVectorOutput
-    from safl.models.robot import add_planar_arm
-    from safl.systems.effort import connect_effort_beyond_gravity
+    from safl.models.robots.planar import add_planar_arm
+    from safl.systems.monitors.effort import connect_effort_beyond_gravity
 
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
@@ -250,7 +250,7 @@ def test_effort_quadrature_in_a_diagram_matches_dense_trapezoid():
 
 
 def test_effort_from_log_matches_hand_written_oracle(rng):
-    from safl.systems.effort import effort_beyond_gravity_from_log
+    from safl.systems.monitors.effort import effort_beyond_gravity_from_log
 
     plant, arm = make_planar_arm_plant("2dof")
     t = np.linspace(0, 2, 401)
@@ -273,7 +273,7 @@ def _rec(row, seed, e2, tau2, status="ok"):
 
 
 def test_paper_orderings_counts_seeds():
-    from safl.analysis.paper_orderings import paper_ordering_lines, paper_orderings
+    from safl.analysis.studies.paper_orderings import paper_ordering_lines, paper_orderings
 
     rows = [
         _spec(1, "known", "afl", 0.087, 5758.0),
@@ -310,6 +310,29 @@ def test_paper_orderings_counts_seeds():
         paper_orderings(recs, rows, metrics=("int_effort_beyond_gravity",))
 
 
+def test_a_strict_ordering_needs_a_difference_beyond_the_tolerance_and_the_seeds_spread():
+    """A new user saw "reproduced: yes" beside a ratio of 1.003 (294.398 vs 293.589): a strict
+    ordering now needs more than ORDER_RTOL (2 %), and over seeds a mean difference beyond the
+    seeds' spread. Negative controls: a clear ordering is "yes"; the same seeds with a small
+    spread are "yes" again."""
+    from safl.analysis.studies.paper_orderings import ORDER_RTOL, paper_ordering_lines, paper_orderings
+
+    rows = [_spec(1, "known", "afl", 0.087, 5758.0), _spec(3, "known", "afl-fixed", 0.58, 13990.0)]
+
+    def verdict(pairs):
+        recs = [r for s, (lo, hi) in enumerate(pairs) for r in (_rec(1, s, lo, 1.0), _rec(3, s, hi, 3.0))]
+        return {c["metric"]: c for c in paper_orderings(recs, rows)}["int_e2"]
+
+    assert ORDER_RTOL == 0.02
+    assert verdict([(293.589, 294.398)])["reproduced"] == "no"  # 0.3 %: no ordering
+    assert verdict([(200.0, 294.398)])["reproduced"] == "yes"  # negative control
+    wide = verdict([(100.0, 103.0), (10.0, 300.0), (100.0, 103.0)])  # every seed > 2 %, mean diff < spread
+    assert wide["reproduced"] == "partly" and wide["mean_difference"] < wide["seed_spread"]
+    assert verdict([(100.0, 150.0), (101.0, 152.0), (99.0, 149.0)])["reproduced"] == "yes"
+    recs = [_rec(1, 0, 293.589, 1.0), _rec(3, 0, 294.398, 3.0)]
+    assert "< (by more than 2 %)" in paper_ordering_lines(recs, rows)[0]
+
+
 # ----------------------------------------------------------------------------- scipy reference
 def _reference_module():
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -326,7 +349,7 @@ SAFL_IMPORT = re.compile(r"^\s*(from\s+safl[\s.]|import\s+safl\b)", re.M)
 def test_scipy_reference_does_not_import_safl():
     src = (ROOT / "benchmarks" / "scipy_reference.py").read_text()
     assert SAFL_IMPORT.search(src) is None
-    assert SAFL_IMPORT.search("import numpy\nfrom safl.systems.fuzzy import membership\n")  # negative control
+    assert SAFL_IMPORT.search("import numpy\nfrom safl.systems.control.fuzzy import membership\n")  # negative control
     code = (
         "import sys; sys.path.insert(0, %r); import scipy_reference; "
         "print(any(m == 'safl' or m.startswith('safl.') for m in sys.modules))" % str(ROOT / "benchmarks")
@@ -373,8 +396,8 @@ def _random_loop_state(ref_mod, loop, rng, near_bounds: bool):
 
 def test_scipy_reference_law_matches_safl(rng):
     from pydrake.multibody.tree import JacobianWrtVariable as JW
-    from safl.systems.compensators import SelfAdjustingFuzzy
-    from safl.systems.trajectories import PaperTrajectory
+    from safl.systems.control.compensators import SelfAdjustingFuzzy
+    from safl.systems.tasks.trajectories import PaperTrajectory
 
     ref = _reference_module()
     sc = load_scenario("known-jacobian")

@@ -7,7 +7,7 @@ layout, not from the vectorized code).
 
 import numpy as np
 import pytest
-from safl.systems.fuzzy import NUM_SIGNALS, FuzzyNetwork, membership, membership_derivative
+from safl.systems.control.fuzzy import NUM_SIGNALS, FuzzyNetwork, membership, membership_derivative
 
 # Central differences of a C^1 function whose derivative is Lipschitz with constant L
 # err <= L h / 2; L = 6 for the MF (|phi''| <= 6), times products of MFs (<= 1) and |chi|.

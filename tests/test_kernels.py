@@ -1,4 +1,4 @@
-"""The compiled kernels (systems/kernels/) against the plain numpy oracle.
+"""The compiled kernels (systems/control/kernels/) against the plain numpy oracle.
 
 The oracle is ``SelfAdjustingFuzzy.evaluate_numpy`` (FuzzyNetwork.afl_terms + (16)-(18) +
 projection.project, itself tested against the brute-force network of conftest in
@@ -16,16 +16,16 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
-from safl.models.robot import make_planar_arm_plant
-from safl.systems.compensators import SelfAdjustingFuzzy, resolve_backend
-from safl.systems.config import AflConfig
-from safl.systems.controller import TaskSpaceController
-from safl.systems.kernels import HAVE_NUMBA
-from safl.systems.kernels.fuzzy import F_GAMMA_DELTA, F_GAMMA_P, F_GAMMA_W, F_K_W, afl_evaluate, afl_torque_step
-from safl.systems.kernels.kinematics import chain_kinematics
-from safl.systems.kernels.laws import known_jacobian_law, redundant_law
-from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError
-from safl.systems.laws import KnownJacobianLaw, solve_2x2, task_space_torque
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.systems.control.compensators import SelfAdjustingFuzzy, resolve_backend
+from safl.systems.control.config import AflConfig
+from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.kernels import HAVE_NUMBA
+from safl.systems.control.kernels.fuzzy import F_GAMMA_DELTA, F_GAMMA_P, F_GAMMA_W, F_K_W, afl_evaluate, afl_torque_step
+from safl.systems.control.kernels.kinematics import chain_kinematics
+from safl.systems.control.kernels.laws import known_jacobian_law, redundant_law
+from safl.systems.control.laws import KnownJacobianLaw, solve_2x2, task_space_torque
+from safl.systems.tasks.kinematics import EndEffectorKinematics, SingularConfigurationError
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed: the compiled path is off")
 
@@ -452,8 +452,8 @@ def test_controller_fused_path_raises_the_singularity_error():
 def test_short_simulation_same_on_both_backends():
     """1 s of the paper scenario: the figures of merit agree between the fused kernel and
     numpy backends far inside the 1 % matched-accuracy band (round-off only)."""
-    from safl.analysis.simulation import simulate
-    from safl.models.scenario import load_scenario
+    from safl.analysis.runs.simulation import simulate
+    from safl.models.scenarios.io import load_scenario
 
     sc = load_scenario("known-jacobian")
     sc.duration_s = 1.0
@@ -472,9 +472,9 @@ def test_fixed_mf_controller_one_call_path_matches_numpy():
     """The fixed-MF comparison controller (only (16), p = Delta = 1) also runs the one-call
     path; 1 s of the paper scenario agrees with its numpy backend to round-off (negative
     control: doubling Gamma_w changes the run)."""
-    from safl.analysis.simulation import simulate
-    from safl.models.scenario import load_scenario
-    from safl.systems.comparison import paper_fixed_mf
+    from safl.analysis.runs.simulation import simulate
+    from safl.models.scenarios.io import load_scenario
+    from safl.systems.control.baselines import paper_fixed_mf
 
     sc = load_scenario("known-jacobian")
     sc.duration_s = 1.0

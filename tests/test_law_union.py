@@ -13,19 +13,19 @@ import numpy as np
 import pytest
 import yaml
 from pydrake.common.yaml import yaml_load_typed
-from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
-from safl.systems.config import (
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.scenarios.io import available_scenarios, dump_scenario, load_scenario, scenario_path
+from safl.models.scenarios.schema import Scenario
+from safl.systems.control.config import (
     LAW_CONFIGS,
     AflConfig,
     KinematicAdaptationConfig,
     Known,
     Redundant,
-    Scenario,
     SubtaskConfig,
     Uncertain,
 )
-from safl.systems.factory import LAWS, ControllerOptions, make_task_space_controller
+from safl.systems.control.factory import LAWS, ControllerOptions, make_task_space_controller
 
 from safl.cli import main
 
@@ -180,7 +180,7 @@ def test_a_full_file_needs_the_tag(tmp_path):
 
 
 def test_validate_scenario_checks_the_chosen_law_only():
-    from safl.models.scenario import validate_scenario
+    from safl.models.scenarios.io import validate_scenario
 
     s = load_scenario("known-jacobian")
     validate_scenario(s)

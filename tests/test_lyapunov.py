@@ -11,13 +11,13 @@ import copy
 
 import numpy as np
 import pytest
-from safl.analysis.error_dynamics import case_for_scenario
-from safl.analysis.ideal_network import SampleSpec, ideal_parameters
-from safl.analysis.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
-from safl.analysis.model_facts import PlantModel
-from safl.analysis.simulation import simulate
-from safl.analysis.uub import a_priori_constants, check_bounds, check_lyapunov, public_report, subtask_check
-from safl.models.scenario import load_scenario
+from safl.analysis.bounds.error_dynamics import case_for_scenario
+from safl.analysis.bounds.ideal_network import SampleSpec, ideal_parameters
+from safl.analysis.bounds.lyapunov import VDOT_TOL, AssumedDesign, _DiagramProbe, analyse_run
+from safl.analysis.bounds.model_facts import PlantModel
+from safl.analysis.bounds.uub import a_priori_constants, check_bounds, check_lyapunov, public_report, subtask_check
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
 
 SMALL = SampleSpec(num_fit=150, num_validation=60, max_nfev=8)
 DURATION = 3.0
@@ -104,7 +104,7 @@ def test_negative_control_flipped_sign_of_43(uncertain_run):
     """The controller integrates Phi_hat_dot = +Gamma_J W_J^T e; the analysis assumes (43)."""
 
     def flipped(plant, arm, scenario):
-        from safl.analysis.simulation import scenario_controller
+        from safl.models.assembly.controller_side import scenario_controller
 
         ctrl = scenario_controller(plant, arm, scenario)
         raw = ctrl.law.raw_update  # the sign of (43) flipped (Gamma_J itself is a context parameter)
@@ -191,7 +191,7 @@ def test_check_lyapunov_report_and_cli_exit_status(monkeypatch, known_run, capsy
     pub = public_report(rep)
     assert "_trace" not in pub and pub["bounds"]["samples_checked"] == len(known_run.t)
 
-    import safl.analysis.uub as uub
+    import safl.analysis.bounds.uub as uub
 
     from safl.cli import main
 

@@ -1,6 +1,6 @@
 """One metrics path: ``safl simulate``, ``safl reproduce`` and ``safl montecarlo`` report the
 same figures for the same run (scenario, seed, duration), because all three take them from
-:func:`safl.analysis.metrics.compute_metrics`."""
+:func:`safl.analysis.runs.metrics.compute_metrics`."""
 
 import dataclasses as dc
 import io
@@ -8,9 +8,10 @@ import json
 from contextlib import redirect_stdout
 
 import pytest
-from safl.analysis import montecarlo, reproduce
-from safl.analysis.metrics import TIMING_FIELDS
-from safl.models.scenario import dump_scenario, load_scenario
+from safl.analysis.runs import montecarlo
+from safl.analysis.runs.metrics import TIMING_FIELDS
+from safl.analysis.studies import reproduce
+from safl.models.scenarios.io import dump_scenario, load_scenario
 
 from safl import cli
 from safl.jsonio import dumps
@@ -101,8 +102,8 @@ def test_effort_beyond_gravity_is_integrated_in_the_diagram():
     of the plant at the logged q (Drake's convention: the force on the system is -G)."""
     import numpy as np
     from pydrake.multibody.plant import MultibodyPlant
-    from safl.analysis.simulation import simulate
-    from safl.models.robot import add_planar_arm
+    from safl.analysis.runs.simulation import simulate
+    from safl.models.robots.planar import add_planar_arm
 
     sc = load_scenario("known-jacobian")
     sc.effort_beyond_gravity = True

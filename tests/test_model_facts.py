@@ -3,11 +3,11 @@ plant, analytic planar-arm formulas and finite differences."""
 
 import numpy as np
 import pytest
-from safl.analysis.error_dynamics import estimated_jacobian_dot
-from safl.analysis.model_facts import PlantModel, check_property_2, christoffel_coriolis, inertia_bounds
-from safl.models.robot import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA
-from safl.systems.fuzzy import FuzzyNetwork, membership, membership_derivative
-from safl.systems.uncertain import planar_chain_from_plant
+from safl.analysis.bounds.error_dynamics import estimated_jacobian_dot
+from safl.analysis.bounds.model_facts import PlantModel, check_property_2, christoffel_coriolis, inertia_bounds
+from safl.models.robots.planar import LINK_LENGTHS, LINK_MASSES, REFLECTED_INERTIA
+from safl.systems.control.fuzzy import FuzzyNetwork, membership, membership_derivative
+from safl.systems.control.uncertain import planar_chain_from_plant
 
 ROUND_OFF = 1e-12
 
@@ -166,7 +166,7 @@ def test_mf_shape():
 
 def test_plant_model_rejects_unfinalized_plant():
     from pydrake.multibody.plant import MultibodyPlant
-    from safl.models.robot import add_planar_arm
+    from safl.models.robots.planar import add_planar_arm
 
     plant = MultibodyPlant(0.0)
     arm = add_planar_arm(plant, "2dof")

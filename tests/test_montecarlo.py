@@ -10,9 +10,9 @@ import time
 
 import numpy as np
 import pytest
-import safl.analysis.montecarlo as mc
-from safl.analysis.metrics import TIMING_FIELDS
-from safl.models.scenario import dump_scenario, load_scenario
+import safl.analysis.runs.montecarlo as mc
+from safl.analysis.runs.metrics import TIMING_FIELDS
+from safl.models.scenarios.io import dump_scenario, load_scenario
 
 DURATION = 0.4
 
@@ -160,7 +160,8 @@ def test_reused_closed_loop_gives_the_runs_of_fresh_builds(name):
     closed loop give, figure for figure, what closed loops built for each seed give (the
     sampled controller's estimates live in its discrete state, the continuous one's in its
     continuous state)."""
-    from safl.analysis.simulation import build_closed_loop, simulate
+    from safl.analysis.runs.simulation import simulate
+    from safl.models.assembly.closed_loop import build_closed_loop
 
     sc = load_scenario(name)
     sc.duration_s = 1.0

@@ -1,12 +1,12 @@
-"""The MuJoCo model of each arm (:func:`safl.models.mujoco_model.mujoco_model`) against the
+"""The MuJoCo model of each arm (:func:`safl.systems.engines.mujoco_model.mujoco_model`) against the
 Drake plant it is built from.
 
 For every shipped arm and the two users' arms of ``tests/test_dynamics_oracle.py`` (the
-xArm7 and the Unitree Z1, loaded by :func:`safl.models.urdf_arm.load_arm` as shipped), at
+xArm7 and the Unitree Z1, loaded by :func:`safl.models.robots.urdf.load_arm` as shipped), at
 1 000 random configurations inside the joint limits (clipped to ``+-pi``):
 
 - the mass matrix (``mj_fullM`` after ``mj_forward``, armature included, through
-  :func:`~safl.models.mujoco_model.mass_matrix`):
+  :func:`~safl.systems.engines.mujoco_model.mass_matrix`):
   ``|M_drake - M_mj|_F <= 1e-9 |M_drake|_F``;
 - the gravity torques (``qfrc_bias`` at zero velocity; Drake's
   ``CalcGravityGeneralizedForces`` is the force *on* the system, ``-g``):
@@ -27,11 +27,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
-from safl.models.robot import REFLECTED_INERTIA, make_robot_plant, model_path
-from safl.models.urdf_arm import load_arm
+from safl.models.robots.planar import REFLECTED_INERTIA, model_path
+from safl.models.robots.registry import make_robot_plant
+from safl.models.robots.urdf import load_arm
 
 mujoco = pytest.importorskip("mujoco")
-from safl.models.mujoco_model import TASK_SITE, mass_matrix, mujoco_model  # noqa: E402
+from safl.systems.engines.mujoco_model import TASK_SITE, mass_matrix, mujoco_model  # noqa: E402
 
 SAMPLES = 1000
 RTOL = 1e-9

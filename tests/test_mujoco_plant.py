@@ -1,4 +1,4 @@
-"""The arm on a second physics engine: :class:`safl.systems.mujoco_plant.MujocoPlant` (MuJoCo's
+"""The arm on a second physics engine: :class:`safl.systems.engines.mujoco_plant.MujocoPlant` (MuJoCo's
 ``mj_step``, ``implicitfast``) in place of Drake's ``MultibodyPlant``.
 
 (a) Open loop, from the arm's ``q0`` at rest under a constant torque for 0.5 s, on the 2-DOF
@@ -33,16 +33,16 @@ import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
-from safl.models.robot import make_robot_plant
-from safl.models.scenario import load_scenario, validate_scenario
-from safl.systems.config import ConfigError
+from safl.models.robots.registry import make_robot_plant
+from safl.models.scenarios.io import load_scenario, validate_scenario
+from safl.systems.checks import ConfigError
 
 from safl.cli import main
 
 mujoco = pytest.importorskip("mujoco")
-from safl.analysis.simulation import simulate  # noqa: E402
-from safl.models.mujoco_model import mujoco_model  # noqa: E402
-from safl.systems.mujoco_plant import MujocoPlant  # noqa: E402
+from safl.analysis.runs.simulation import simulate  # noqa: E402
+from safl.systems.engines.mujoco_model import mujoco_model  # noqa: E402
+from safl.systems.engines.mujoco_plant import MujocoPlant  # noqa: E402
 
 T_OPEN = 0.5  # s
 SAME_STEP_Q_TOL = 1e-9  # rad

@@ -3,7 +3,7 @@
 Drake's discrete ``MultibodyPlant`` steps in a periodic unrestricted update, which the
 simulator applies before the discrete updates at the same time, so the sampled controller's
 update at ``t_k`` reads the state after the plant's step (tests/test_discrete_scenario.py
-pins this on Drake). :class:`~safl.systems.mujoco_plant.MujocoPlant` declares its step the
+pins this on Drake). :class:`~safl.systems.engines.mujoco_plant.MujocoPlant` declares its step the
 same way (``step_event = "unrestricted"``, the default).
 
 (a) Event order: on MuJoCo the controller's update at ``t_k`` sees the state the log shows
@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from safl.models.scenario import load_scenario
-from safl.systems.sampled import SampledTaskSpaceController
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.sampled import SampledTaskSpaceController
 
 mujoco = pytest.importorskip("mujoco")
-from safl.analysis.simulation import simulate  # noqa: E402
-from safl.systems.mujoco_plant import MujocoPlant  # noqa: E402
+from safl.analysis.runs.simulation import simulate  # noqa: E402
+from safl.systems.engines.mujoco_plant import MujocoPlant  # noqa: E402
 
 STEP = 1e-3  # s: the plant's step and the controller's period
 SAME_Q_TOL = 1e-9  # rad

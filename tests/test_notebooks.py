@@ -95,7 +95,17 @@ def _check_report(rep: dict, text: str) -> None:
     assert f"samples analysed: {rep['num_samples']} over" in text
 
 
-@pytest.mark.parametrize("path", LYAPUNOV, ids=[p.stem for p in LYAPUNOV])
+#: the notebook run in the default suite; the others are opt-in (``-m slow``): the analysis each
+#: notebook calls (``check_lyapunov`` on its law) is checked by tests/test_lyapunov.py in the
+#: default suite, and every notebook's form by test_notebook_saved_without_outputs_and_thin
+DEFAULT_NOTEBOOK = "lyapunov_known_jacobian"
+
+
+@pytest.mark.parametrize(
+    "path",
+    [p if p.stem == DEFAULT_NOTEBOOK else pytest.param(p, marks=pytest.mark.slow) for p in LYAPUNOV],
+    ids=[p.stem for p in LYAPUNOV],
+)
 def test_notebook_runs(path, kernel_env, monkeypatch):
     monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
     # the inline backend (what Jupyter uses): figures come back as image/png outputs

@@ -1,4 +1,4 @@
-"""The plan registry (systems/plans.py): every combination the factory builds gives the same
+"""The plan registry (systems/control/plans.py): every combination the factory builds gives the same
 numbers on its compiled plan and on the numpy path; a law registered once (factory + plan
 registry) runs on both paths without edits to the controllers; gains are numeric
 parameters of every controller; two contexts of one diagram do not see each other."""
@@ -10,17 +10,21 @@ import dataclasses as dc
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from safl.analysis.simulation import build_closed_loop, initial_state, scenario_controller
-from safl.models.robot import make_planar_arm_plant, make_robot_plant
-from safl.models.scenario import load_scenario
-from safl.systems import factory, plans
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.assembly.controller_side import initial_state, scenario_controller
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.robots.registry import make_robot_plant
+from safl.models.scenarios.io import load_scenario
 from safl.systems.closed_loop import make_sampled
-from safl.systems.config import AflConfig, SimToRealConfig
-from safl.systems.controller import TaskSpaceController
-from safl.systems.kernels import HAVE_NUMBA
-from safl.systems.kernels.steps import known_afl_controller, known_afl_euler
-from safl.systems.laws import TaskLawBase, float_copy
-from safl.systems.sampled import SampledTaskSpaceController
+from safl.systems.control import factory, plans
+from safl.systems.control.config import AflConfig
+from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.kernels import HAVE_NUMBA
+from safl.systems.control.kernels.steps import known_afl_controller, known_afl_euler
+from safl.systems.control.laws import TaskLawBase, float_copy
+from safl.systems.control.names import PEER_CONTROLLER_NAMES
+from safl.systems.control.sampled import SampledTaskSpaceController
+from safl.systems.sim_to_real.config import SimToRealConfig
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed: no compiled plans")
 
@@ -35,7 +39,8 @@ ARMS = {
 }
 #: compensators with a compiled part (the others run the numpy path by construction)
 COMPILED = {"afl", "afl-fixed", "afl-fixed-fair"}
-ADAPTIVE = [name for name in factory.CONTROLLERS if name != "computed-torque"]
+#: the peers (float-only model-based systems, tests/test_peers.py) are not in the plans' registry
+ADAPTIVE = [name for name in factory.CONTROLLERS if name != "computed-torque" and name not in PEER_CONTROLLER_NAMES]
 
 
 def _build(arm_name, law, controller):
@@ -186,7 +191,7 @@ class ExplicitKnownLaw(TaskLawBase):
         return self.alpha.copy()
 
     def evaluate(self, meas, x_d, xdot_d, theta, time, params=None):
-        from safl.systems.laws import LawOutput
+        from safl.systems.control.laws import LawOutput
 
         alpha = self.alpha if params is None else params
         e = x_d - meas.x
@@ -257,7 +262,7 @@ def _changed_config(config: AflConfig, name: str) -> AflConfig:
     return dc.replace(config, alpha=[1.5 * config.alpha[0], *config.alpha[1:]])
 
 
-@pytest.mark.parametrize("controller", list(factory.CONTROLLERS))
+@pytest.mark.parametrize("controller", [c for c in factory.CONTROLLERS if c not in PEER_CONTROLLER_NAMES])
 def test_set_gain_on_every_controller_the_factory_returns(rng, controller):
     """``set_gain`` on the continuous controller and on its sampled twin (make_sampled)
     gives the torque of a controller built with that gain in its config (an independent
@@ -369,3 +374,32 @@ def test_two_contexts_of_one_diagram_advanced_alternately(compiled):
     for sim, want in zip(sims, alone):
         np.testing.assert_array_equal(sim.get_context().get_continuous_state_vector().CopyToVector(), want)
     assert not np.allclose(alone[0], alone[1])
+
+
+# --------------------------------------------------------------------- square spatial arms
+@pytest.mark.parametrize("scenario", ["ur5-known-jacobian"])
+def test_square_spatial_arms_on_the_compiled_known_plan(rng, scenario):
+    """m = n = 3 (the UR5 with its wrist locked, 3-D position): the known law's one-call
+    compiled plan ``known+afl`` against the numpy path at random points, continuous and
+    sampled (Euler), to 1e-12 (the planar 2dof arm is the only other square arm above)."""
+    sc = load_scenario(scenario)
+    plant, arm = make_robot_plant(sc.robot.variant)
+    c = scenario_controller(plant, arm, sc)
+    q0, v0 = initial_state(sc, arm)
+    x0 = np.concatenate([q0, v0])
+    fast, ref = _twin(c, compiled=True, sensor=False), _twin(c, compiled=False, sensor=False)
+    assert fast._plan is not None and fast._plan.name == "known+afl" and ref._plan is None
+    assert c.num_joints == c.num_task == 3
+    s_fast = SampledTaskSpaceController.from_continuous(fast, scheme="euler", quadrature=True)
+    s_ref = SampledTaskSpaceController.from_continuous(ref, scheme="euler", quadrature=True)
+    for _ in range(3):
+        point = _random_point(rng, c, x0)
+        _agree(_continuous_outputs(fast, *point), _continuous_outputs(ref, *point), "continuous")
+        a, b = _sampled_update(s_fast, *point), _sampled_update(s_ref, *point)
+        _agree({"update": a[0], "step": a[1]}, {"update": b[0], "step": b[1]}, "sampled euler")
+    # negative control: another alpha[0] in the compiled controller's context is seen
+    point = _random_point(rng, c, x0)
+    moved = _continuous_outputs(fast, *point, gains={"alpha[0]": 1.5 * float(sc.gains.alpha[0])})
+    base = _continuous_outputs(ref, *point)
+    with pytest.raises(AssertionError):
+        _agree({"actuation": moved["actuation"]}, {"actuation": base["actuation"]}, "alpha")

@@ -1,4 +1,4 @@
-"""The pose task (systems/pose.py, systems/pose_trajectories.py), the input groups of the fuzzy
+"""The pose task (systems/tasks/pose.py, systems/tasks/pose_trajectories.py), the input groups of the fuzzy
 network and the damped-least-squares option, against independent oracles: rotation matrices
 (axis-angle from the trace), finite differences of the plant's forward kinematics and of the
 trajectories in time, a brute-force loop over rules written from the documented layout."""
@@ -9,19 +9,20 @@ import sys
 
 import numpy as np
 import pytest
-from safl.models.robot import make_robot_plant
-from safl.models.scenario import load_scenario
-from safl.systems.config import AflConfig, OrientationScenario
-from safl.systems.fuzzy import FuzzyNetwork
-from safl.systems.laws import KnownJacobianLaw, dls_lambda2
-from safl.systems.pose import (
+from safl.models.robots.registry import make_robot_plant
+from safl.models.scenarios.io import load_scenario
+from safl.models.scenarios.schema import OrientationScenario
+from safl.systems.control.config import AflConfig
+from safl.systems.control.fuzzy import FuzzyNetwork
+from safl.systems.control.laws import KnownJacobianLaw, dls_lambda2
+from safl.systems.tasks.pose import (
     PoseKinematics,
     orientation_error,
     orientation_error_angle,
     quaternion_to_rotation,
     rotation_to_quaternion,
 )
-from safl.systems.pose_trajectories import OrientationPath
+from safl.systems.tasks.pose_trajectories import OrientationPath
 
 
 def _random_rotation(rng) -> np.ndarray:
@@ -208,8 +209,8 @@ def test_bad_pose_scenarios_fail_in_one_line_before_work(tmp_path, yaml, field):
 
 def test_uncertain_law_refuses_the_pose_task_in_one_line():
     sc = load_scenario("ur5-pose")
-    from safl.analysis.simulation import scenario_controller
-    from safl.systems.config import Uncertain
+    from safl.models.assembly.controller_side import scenario_controller
+    from safl.systems.control.config import Uncertain
 
     sc.law = Uncertain()
     plant, arm = make_robot_plant("ur5")
@@ -269,8 +270,8 @@ def test_grouped_network_against_a_loop_over_rules_and_finite_differences(groups
 
 
 def test_grouped_compensator_compiled_kernel_matches_numpy_and_one_group_is_the_paper(rng):
-    from safl.systems.compensators import SelfAdjustingFuzzy
-    from safl.systems.kernels.fuzzy import afl_evaluate
+    from safl.systems.control.compensators import SelfAdjustingFuzzy
+    from safl.systems.control.kernels.fuzzy import afl_evaluate
 
     chi, r = rng.uniform(-1, 1, 30), rng.normal(size=7)
     for groups in ([3, 3], [1] * 6, [6], []):
@@ -292,7 +293,7 @@ def test_dls_lambda2_schedule_and_law():
     assert dls_lambda2(0.05, 0.04, 0.1) == 0.0
     assert dls_lambda2(0.0, 0.04, 0.1) == pytest.approx(0.01)
     assert dls_lambda2(0.02, 0.04, 0.1) == pytest.approx(0.01 * 0.75)
-    from safl.systems.kinematics import TaskMeasurement
+    from safl.systems.tasks.kinematics import TaskMeasurement
 
     J = np.diag([1.0, 1.0, 0.01])
     meas = TaskMeasurement(q=np.zeros(3), v=np.zeros(3), x=np.zeros(3), xdot=np.zeros(3), J=J)
@@ -317,8 +318,8 @@ def test_pose_vdot_agrees_with_its_closed_form_and_a_flipped_sign_is_caught():
     """V = |e_p|^2/2 + 2 L^2 (1 - eta_e) + r'Mr/2 + estimation errors: the chain rule through Drake's
     derivatives (a) and the proof's closed form (b) agree to round-off along a 1.5 s run; assuming
     the torque -J^T e in (b) (a negative control) disagrees by orders of magnitude more."""
-    from safl.analysis.pose_lyapunov import analyse_pose_run
-    from safl.analysis.simulation import simulate
+    from safl.analysis.bounds.pose_lyapunov import analyse_pose_run
+    from safl.analysis.runs.simulation import simulate
 
     sc = load_scenario("ur5-pose")  # (panda-pose: the CLI test below)
     sc.duration_s = 1.5
@@ -348,9 +349,9 @@ def test_check_lyapunov_cli_on_panda_pose_reports_passed(capsys):
 def test_pose_controller_compiled_and_numpy_paths_agree_continuous_and_sampled(name, rng):
     """The pose controller's compiled route (numpy law + compiled grouped AFL) and the numpy path
     give the same outputs and derivatives (continuous) and the same sample (sampled, Euler)."""
-    from safl.analysis.simulation import scenario_controller
-    from safl.systems.controller import TaskSpaceController
-    from safl.systems.sampled import SampledTaskSpaceController
+    from safl.models.assembly.controller_side import scenario_controller
+    from safl.systems.control.controller import TaskSpaceController
+    from safl.systems.control.sampled import SampledTaskSpaceController
 
     sc = load_scenario(name)
     plant, arm = make_robot_plant(sc.robot.variant)
@@ -419,7 +420,7 @@ def test_near_singular_path_completes_with_dls_and_the_guard_stops_it_without(tm
 def test_tool_offset_moves_the_task_point_in_the_hand_frame():
     """robot.tool_offset adds a point in E to the arm's task point: the controller's measured
     position at q0 is X_WE(q0) * (p_EP + offset), from the plant independently."""
-    from safl.analysis.simulation import build_closed_loop
+    from safl.models.assembly.closed_loop import build_closed_loop
 
     sc = load_scenario("panda-pose")
     sc.robot.tool_offset = [0.01, -0.02, 0.1]

@@ -1,10 +1,10 @@
-"""Smooth box projection on the right-hand sides of (16)-(18) (systems/projection.py)."""
+"""Smooth box projection on the right-hand sides of (16)-(18) (systems/control/projection.py)."""
 
 import numpy as np
 import pytest
-from safl.systems.compensators import SelfAdjustingFuzzy
-from safl.systems.config import AflConfig
-from safl.systems.projection import BoxBounds, project
+from safl.systems.control.compensators import SelfAdjustingFuzzy
+from safl.systems.control.config import AflConfig
+from safl.systems.control.projection import BoxBounds, project
 
 LO, HI, EPS = -2.0, 3.0, 0.25
 

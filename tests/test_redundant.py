@@ -11,16 +11,16 @@ import dataclasses
 
 import numpy as np
 import pytest
-from safl.analysis.metrics import compute_metrics, scenario_kinematics, subtask_series
-from safl.analysis.simulation import simulate
-from safl.analysis.subtask_bound import a_priori_constants, bound_66, evaluate_bound
-from safl.models.robot import LINK_LENGTHS, make_planar_arm_plant
-from safl.models.scenario import load_scenario, validate_scenario
-from safl.systems.config import OBJECTIVES, AflConfig, SubtaskConfig, validate_subtask_config
-from safl.systems.factory import make_task_space_controller
-from safl.systems.kinematics import EndEffectorKinematics
-from safl.systems.redundant import RedundantLaw, pseudoinverse
-from safl.systems.subtasks import JointLimitObjective, make_objective, subtask_function
+from safl.analysis.bounds.subtask_bound import a_priori_constants, bound_66, evaluate_bound
+from safl.analysis.runs.metrics import compute_metrics, scenario_kinematics, subtask_series
+from safl.analysis.runs.simulation import simulate
+from safl.models.robots.planar import LINK_LENGTHS, make_planar_arm_plant
+from safl.models.scenarios.io import load_scenario, validate_scenario
+from safl.systems.control.config import OBJECTIVES, AflConfig, SubtaskConfig, validate_subtask_config
+from safl.systems.control.factory import make_task_space_controller
+from safl.systems.control.redundant import RedundantLaw, pseudoinverse
+from safl.systems.control.subtasks import JointLimitObjective, make_objective, subtask_function
+from safl.systems.tasks.kinematics import EndEffectorKinematics
 
 URDF_LOWER = np.array([-1.5708, -2.618, -2.618])  # planar_3dof.urdf <limit> entries [rad]
 URDF_UPPER = -URDF_LOWER

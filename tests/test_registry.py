@@ -1,4 +1,4 @@
-"""The robot registry (models/robot.py): one entry per robot, everything a scenario needs of it.
+"""The robot registry (models/robots/registry.py): one entry per robot, everything a scenario needs of it.
 
 Oracles: the sizes and nominal configurations written by hand below (the paper's arm, the
 vendors' joint counts), the built models' own joints, and a run of a registered copy of the
@@ -10,12 +10,10 @@ import functools
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
-from safl.analysis.simulation import simulate
-from safl.models.robot import (
-    ArmModel,
-    PlanarArmModel,
-    RobotSpec,
-    add_planar_arm,
+from safl.analysis.runs.simulation import simulate
+from safl.models.robots.model import ArmModel, PlanarArmModel, RobotSpec
+from safl.models.robots.planar import add_planar_arm
+from safl.models.robots.registry import (
     add_robot,
     get_robot,
     make_robot_plant,
@@ -24,9 +22,9 @@ from safl.models.robot import (
     robot_sizes,
     unregister_robot,
 )
-from safl.models.scenario import load_scenario, validate_scenario
+from safl.models.scenarios.io import load_scenario, validate_scenario
 
-#: name -> (n, m, q0) written from the model descriptions (models/robot.py, models/arms.py docstrings)
+#: name -> (n, m, q0) written from the model descriptions (models/robots/registry.py, models/robots/arms.py docstrings)
 EXPECTED = {
     "2dof": (2, 2, (0.0, np.pi / 2)),
     "3dof": (3, 2, (0.0, 0.0, np.pi / 2)),

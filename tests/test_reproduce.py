@@ -13,9 +13,9 @@ from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
-from safl.analysis.reproduce import ROWS, RunRecord, reproduce, summarize
-from safl.analysis.simulation import simulate
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.simulation import simulate
+from safl.analysis.studies.reproduce import ROWS, RunRecord, reproduce, summarize
+from safl.models.scenarios.io import load_scenario
 
 from safl.cli import main as cli_main
 

@@ -22,14 +22,14 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from safl.analysis.robot_run import drive_metrics, drive_result, run_in_process
-from safl.analysis.simulation import simulate
-from safl.models.scenario import load_scenario
-from safl.systems.panda_drive import EXIT_BAD_INPUT, EXIT_STOPPED, PandaDrive, run_drive
-from safl.systems.panda_lcm import (
+from safl.analysis.runs.robot_run import drive_metrics, drive_result
+from safl.analysis.runs.simulation import simulate
+from safl.models.scenarios.io import load_scenario
+from safl.systems.robot_interface.lcm import (
     BridgeTransport,
     LcmTransport,
     decode_packet,
@@ -38,7 +38,12 @@ from safl.systems.panda_lcm import (
     make_status,
     parse_bridge,
 )
-from safl.systems.panda_station import PandaStation, limit_rate, lowpass
+from safl.systems.robot_interface.realtime import limit_rate
+from safl.systems.robot_interface.station import lowpass
+
+from safl.exit_codes import EXIT_BAD_INPUT
+from safl.exit_codes import EXIT_FAILED as EXIT_STOPPED
+from safl.robot_runs import make_drive, make_station, run_drive, run_in_process
 
 DURATION_S = 2.0
 #: |e| of the drive within this of simulate's at every sample (the peak |e| is ~86 mm)
@@ -71,6 +76,7 @@ def _reference(sc, delay):
     ref.robot.time_step = 1e-3
     ref.sim_to_real.period_s = 1e-3
     ref.sim_to_real.delay_samples = delay
+    ref.log_period_s = 0.0  # every 1 ms step, as the drive logs every status
     return simulate(ref)
 
 
@@ -96,6 +102,90 @@ def test_in_process_matches_simulate_with_one_sample_delay(lockstep):
     assert de0 > E_ATOL_M and dint0 > INT_E2_RTOL, (de0, dint0)
 
 
+def test_the_pose_task_on_the_drive_matches_simulate_with_one_sample_delay():
+    """panda-pose (position and orientation, 2 070 estimates) through the station and the drive in
+    lock step: the same loop as safl simulate's 1 kHz sampled controller with one sample of delay
+    (position and orientation errors); negative control: the loop without the delay differs."""
+    from safl.systems.tasks.pose import pose_error_parts
+
+    sc = _plain(load_scenario("panda-pose"))
+    sc.duration_s = 1.0
+    drive, _ = run_in_process(sc, 1.0)
+    assert drive.stop.cause.startswith("duration reached") and drive.log.n == 1000
+    r = drive_result(drive)
+    assert r.e.shape == (1000, 6) and r.x_d.shape == (1000, 7)
+
+    def differences(res):
+        n = min(len(r.t) - 1, len(res.t))
+        pd, ad = pose_error_parts(r.e[1 : n + 1])
+        ps, as_ = pose_error_parts(res.e[:n])
+        return float(np.abs(pd - ps).max()), float(np.abs(ad - as_).max())
+
+    dp, da = differences(_reference(sc, 1))
+    assert dp <= E_ATOL_M and da <= 1e-3, (dp, da)
+    dp0, da0 = differences(_reference(sc, 0))
+    assert dp0 > E_ATOL_M and da0 > 1e-3, (dp0, da0)
+    m = drive_metrics(drive)  # the pose's figures, as safl simulate reports them
+    pos, ang = pose_error_parts(r.e)
+    assert m["orientation_error_final_rad"] == pytest.approx(ang[-1], rel=1e-12)
+    assert m["position_error_final_m"] == pytest.approx(pos[-1], rel=1e-12)
+
+
+def test_any_arm_over_drakes_iiwa_messages_matches_simulate_with_one_sample_delay():
+    """The xArm7 own-arm example (7 joints that are not the Panda's) through the station and the
+    drive on lcmt_iiwa_status / lcmt_iiwa_command (torque only, the scenario's joint order), in
+    lock step: the loop of safl simulate with one sample of delay; negative control: without it."""
+    from drake import lcmt_iiwa_command, lcmt_iiwa_status
+
+    sc = load_scenario("known-jacobian", overrides="own-arm:xarm7")
+    _plain(sc)
+    sc.duration_s = 1.0
+    tr = LcmTransport("memq://")
+    seen = {"IIWA_STATUS": 0, "IIWA_COMMAND": 0}
+    for channel in seen:
+        tr.subscribe(channel, lambda payload, c=channel: seen.__setitem__(c, seen[c] + 1))
+    station = make_station(sc, tr, print_line=lambda s: None)
+    drive = make_drive(sc, tr, duration_s=1.0, print_line=lambda s: None)
+    assert drive.messages.name == station.messages.name == "iiwa" and drive.messages.joints[0] == "joint1"
+    while not drive.done:
+        station.cycle()
+        tr.handle(0.0)
+    assert seen["IIWA_STATUS"] >= 1000 and seen["IIWA_COMMAND"] >= 1000  # Drake's generic messages
+    assert drive.stop.cause.startswith("duration reached") and drive.log.n == 1000
+    de, dint = _differences(drive, _reference(sc, 1))
+    assert de <= E_ATOL_M and dint <= INT_E2_RTOL, (de, dint)
+    de0, dint0 = _differences(drive, _reference(sc, 0))
+    assert de0 > E_ATOL_M or dint0 > INT_E2_RTOL, (de0, dint0)
+    status = lcmt_iiwa_status.decode(make_station_status(station))
+    assert status.num_joints == 7 and len(status.joint_position_measured) == 7
+    assert lcmt_iiwa_command.decode(drive.messages.make_command(0, np.zeros(7))).num_torques == 7
+
+
+def make_station_status(station) -> bytes:
+    q, v = station.positions(), station.velocities()
+    return station.messages.make_status(station.utime(), q, v, station.tau_J_d, station.tau_applied, 1.0)
+
+
+def test_the_torque_limits_of_an_arm_on_the_iiwa_messages_come_from_its_urdf():
+    """Without robot_interface.torque_limits_Nm, the xArm7's drive clips to its URDF's effort
+    limits (not the Panda's 87/12 N m); the stop's damping is the controller's K_r."""
+    import xml.etree.ElementTree as ET
+
+    sc = load_scenario("known-jacobian", overrides="own-arm:xarm7")
+    drive = make_drive(sc, LcmTransport("memq://"), duration_s=0.1, print_line=lambda s: None)
+    limits = drive.arm.effort_limits
+    np.testing.assert_array_equal(drive.tau_max, limits)
+    assert not np.array_equal(drive.tau_max, [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+    np.testing.assert_array_equal(drive.kd, sc.gains.K_r)
+    from safl.models.robots.urdf import resolve_urdf
+
+    root = ET.parse(resolve_urdf(sc.robot.urdf)).getroot()  # the file itself, read with ElementTree
+    by_name = {
+        j.get("name"): float(j.find("limit").get("effort")) for j in root.iter("joint") if j.find("limit") is not None
+    }
+    np.testing.assert_array_equal(limits, [by_name[j.name()] for j in drive.arm.joints])
+
+
 def test_metrics_have_the_timing_keys(lockstep):
     _, drive, _ = lockstep
     m = drive_metrics(drive)
@@ -111,6 +201,35 @@ def test_metrics_have_the_timing_keys(lockstep):
     assert m["stale_command_source"] == "station_report" and m["stale_command_cycles"] == 0
     assert m["cycle_compute_us_p50"] <= m["cycle_compute_us_p99"] <= m["cycle_compute_us_max"]
     assert m["num_samples"] == drive.log.n
+    from safl.analysis.runs.robot_run import TIMING_STATS
+
+    for stage in ("decode", "guards", "controller", "send"):
+        v = drive.stage_us.get(stage)[:, 0]
+        assert m[f"stage_{stage}_us_mean"] == pytest.approx(v.mean(), rel=1e-12)
+        assert m[f"stage_{stage}_us_p99.9"] == pytest.approx(np.percentile(v, 99.9), rel=1e-12)
+        assert all(m[f"stage_{stage}_us_{s}"] is not None for s in TIMING_STATS)
+    # the stages partition the cycle: their sum is the status-to-command latency of each status
+    total = sum(drive.stage_us.get(s)[:, 0] for s in ("decode", "guards", "controller", "send"))
+    np.testing.assert_allclose(total, drive.latency_us.get("us")[:, 0], rtol=1e-9)
+    np.testing.assert_array_equal(drive.stage_us.get("controller"), drive.compute_us.get("us"))
+    assert m["stale_command_longest_run"] == 0  # lock step: never stale
+
+
+def test_the_station_counts_the_longest_run_of_stale_cycles():
+    """Commands answer every status except 7 in a row: the longest stale run is 7 (libfranka's
+    rule stops the robot at 20); negative control: no gap, 0."""
+
+    def longest(gap):
+        station = make_station(load_scenario("panda-redundant"), LcmTransport("memq://"), print_line=lambda s: None)
+        for k in range(60):
+            if k > 0 and k not in gap:  # the command answering the status of cycle k - 1
+                station._on_command(make_command(station.utime(k - 1), np.zeros(7)))
+            station.cycle()
+        return station.report()
+
+    rep = longest(range(20, 27))
+    assert rep["stale_command_longest_run"] == 7 and rep["stale_command_cycles"] == 7
+    assert longest(())["stale_command_longest_run"] == 0
 
 
 def test_torque_filters_are_libfranka_formulas():
@@ -118,7 +237,7 @@ def test_torque_filters_are_libfranka_formulas():
     a = T / (T + 1 / (2 * np.pi * f))
     y, y0 = np.array([1.0, -2.0]), np.array([0.0, 0.0])
     np.testing.assert_allclose(lowpass(T, y, y0, f), a * y, rtol=1e-12)
-    np.testing.assert_allclose(limit_rate(T, np.array([5.0, -0.5]), y0, 1000.0), [1.0, -0.5], rtol=1e-12)
+    np.testing.assert_allclose(limit_rate(T * 1000.0, np.array([5.0, -0.5]), y0), [1.0, -0.5], rtol=1e-12)
     assert not np.allclose(lowpass(T, y, y0, 30.0), a * y)  # negative control: another cut-off
 
 
@@ -143,7 +262,7 @@ def test_messages_interoperate_with_pydrakes_panda_systems():
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
-    from safl.systems.panda_lcm import parse_command
+    from safl.systems.robot_interface.lcm import parse_command
 
     q, v, tau = np.linspace(-1, 1, 7), np.linspace(0.1, 0.7, 7), np.linspace(-3, 3, 7)
     lcm = DrakeLcm("memq://")
@@ -186,7 +305,7 @@ def _drive(sc):
     tr = LcmTransport("memq://")
     lines, commands = [], []
     tr.subscribe(sc.robot_interface.command_channel, commands.append)
-    drive = PandaDrive(sc, tr, duration_s=1.0, print_line=lines.append)
+    drive = make_drive(sc, tr, duration_s=1.0, print_line=lines.append)
     return drive, tr, lines, commands
 
 
@@ -224,7 +343,7 @@ def _hold_run(expire_s):
     sc.robot_interface.station_expire_s = expire_s
     tr = LcmTransport("memq://")
     lines = []
-    station = PandaStation(sc, tr, print_line=lines.append)
+    station = make_station(sc, tr, print_line=lines.append)
     q0 = station.positions()
     station.cycle()
     tr.publish(sc.robot_interface.command_channel, make_command(station.utime(0), [2.0, 0, 0, 0, 0, 0, 0]))
@@ -273,7 +392,7 @@ def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
         relaxed.robot_interface.watchdog_timeout_s = relaxed.robot_interface.watchdog_utime_gap_s = 5.0
         tr = BridgeTransport("127.0.0.1", port, "drive")
         lines = []
-        drive = PandaDrive(relaxed, tr, duration_s=0.3, print_line=lines.append)
+        drive = make_drive(relaxed, tr, duration_s=0.3, print_line=lines.append)
         stop = run_drive(drive, report_timeout_s=2.0)
         tr.close()
         assert stop.cause.startswith("duration reached") and drive.log.n == 300, (stop, drive.log.n)
@@ -283,7 +402,7 @@ def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
         # the station killed mid-run
         tr = BridgeTransport("127.0.0.1", port, "drive")
         lines = []
-        drive = PandaDrive(sc, tr, duration_s=30.0, print_line=lines.append)
+        drive = make_drive(sc, tr, duration_s=30.0, print_line=lines.append)
 
         def kill_after_300():
             while drive.log.n < 300 and proc.poll() is None and not drive.done:
@@ -342,7 +461,7 @@ class _SteppedBus(LcmTransport):
 
     def __init__(self, sc, interrupt_at=None):
         super().__init__("memq://")
-        self.station = PandaStation(sc, self, print_line=lambda s: None)
+        self.station = make_station(sc, self, print_line=lambda s: None)
         self.interrupt_at = interrupt_at
         self.commands, self.statuses = [], []
         self.subscribe(sc.robot_interface.command_channel, self.commands.append)
@@ -362,7 +481,7 @@ def test_ctrl_c_stops_with_damping_then_silence(drive_parts):
     sc = copy.deepcopy(drive_parts)
     bus = _SteppedBus(sc, interrupt_at=400)
     lines = []
-    drive = PandaDrive(sc, bus, duration_s=5.0, print_line=lines.append)
+    drive = make_drive(sc, bus, duration_s=5.0, print_line=lines.append)
     stop = run_drive(drive, report_timeout_s=0.0)
     assert stop.code == 130 and len(lines) == 1 and "interrupted (Ctrl-C)" in lines[0], (stop, lines)
     sent = [lcmt_panda_command.decode(c) for c in bus.commands]
@@ -380,7 +499,7 @@ def test_ctrl_c_stops_with_damping_then_silence(drive_parts):
     assert np.abs(after[0].joint_torque).max() > 1e-3  # the arm was moving: not an all-zero command
     # negative control: no interrupt -> the duration's end (exit 0), a different line
     bus2 = _SteppedBus(sc)
-    drive2 = PandaDrive(sc, bus2, duration_s=0.3, print_line=(lines2 := []).append)
+    drive2 = make_drive(sc, bus2, duration_s=0.3, print_line=(lines2 := []).append)
     assert run_drive(drive2, report_timeout_s=0.0).code == 0 and "duration reached" in lines2[0]
 
 
@@ -391,7 +510,7 @@ def test_station_faults_are_unknown_to_the_robots_gravity_compensation():
     def sag(payload_kg):
         sc = load_scenario("panda-redundant")
         sc.faults.payload_kg = payload_kg
-        station = PandaStation(sc, LcmTransport("memq://"), print_line=lambda s: None)
+        station = make_station(sc, LcmTransport("memq://"), print_line=lambda s: None)
         q0 = station.positions()
         for _ in range(200):
             station.cycle()
@@ -400,3 +519,26 @@ def test_station_faults_are_unknown_to_the_robots_gravity_compensation():
     held, sagged = sag(0.0), sag(2.0)
     assert held < 1e-6, held
     assert sagged > 1e-2, sagged  # 2 kg at the flange against damping only
+
+
+def test_the_lean_route_answers_every_status_as_the_controllers_event():
+    """The drive's compiled update on its own state (the lean route) and the controller's
+    periodic event on its context answer 300 recorded statuses with the same bytes; negative
+    control: the same statuses to a controller with other initial estimates (seed) differ."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        from drive_cycle import record, replay
+    finally:
+        sys.path.pop(0)
+    sc = load_scenario("panda-redundant")
+    statuses = record(copy.deepcopy(sc), 0.3)
+    lean, c_lean = replay(copy.deepcopy(sc), statuses, lean=True)
+    event, c_event = replay(copy.deepcopy(sc), statuses, lean=False)
+    assert lean._update is not None and event._update is None and len(c_lean) == len(statuses) >= 300
+    assert c_lean == c_event
+    other = copy.deepcopy(sc)
+    other.seed = 7
+    _, c_other = replay(other, statuses, lean=True)
+    assert c_other != c_lean

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from safl.models.robot import (
-    GEAR_RATIO,
+from safl.models.robots.planar import (
     GRAVITY,
     LINK_LENGTHS,
     LINK_MASSES,
@@ -21,7 +20,8 @@ from safl.models.robot import (
     make_planar_arm_plant,
     model_path,
 )
-from safl.systems.kinematics import EndEffectorKinematics
+from safl.systems.sim_to_real.config import GEAR_RATIO
+from safl.systems.tasks.kinematics import EndEffectorKinematics
 
 # reference parameters written out here (not imported) so a change in the model is caught
 L3 = (0.35, 0.30, 0.25)

@@ -3,15 +3,16 @@ delay, agreement with the continuous controller, and the other laws."""
 
 import numpy as np
 import pytest
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import load_scenario
-from safl.systems.compensators import SelfAdjustingFuzzy
-from safl.systems.config import AflConfig
-from safl.systems.controller import TaskSpaceController
-from safl.systems.factory import make_task_space_controller
-from safl.systems.laws import KnownJacobianLaw
-from safl.systems.sampled import SampledTaskSpaceController
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.compensators import SelfAdjustingFuzzy
+from safl.systems.control.config import AflConfig
+from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.factory import make_task_space_controller
+from safl.systems.control.laws import KnownJacobianLaw
+from safl.systems.control.sampled import SampledTaskSpaceController
 from scipy.integrate import solve_ivp
 
 L = (0.30, 0.25)
@@ -322,7 +323,7 @@ def test_stateless_controller_sampled():
 
 
 def test_apply_sim_to_real_keeps_the_rest():
-    from safl.models.scenario import apply_sim_to_real
+    from safl.models.scenarios.io import apply_sim_to_real
 
     s = load_scenario("uncertain-jacobian")
     before = (s.law, s.gains.K_r, s.seed, s.duration_s)

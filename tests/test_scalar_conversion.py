@@ -14,10 +14,11 @@ import pytest
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.primitives import FirstOrderTaylorApproximation
-from safl.analysis.simulation import build_closed_loop
-from safl.models.scenario import load_scenario
-from safl.systems.factory import CONTROLLERS, LAWS
-from safl.systems.ports import set_random_context
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.factory import CONTROLLERS, LAWS
+from safl.systems.control.names import PEER_CONTROLLER_NAMES
+from safl.systems.control.ports import set_random_context
 
 BASE = {"known": "known-jacobian", "redundant": "redundant", "uncertain": "uncertain-jacobian"}
 
@@ -34,8 +35,10 @@ def _set_q0(loop, sc, context):
 
 
 COMBOS = [
-    (law, c) for law, c in itertools.product(LAWS, CONTROLLERS) if not (law == "redundant" and c == "computed-torque")
-]  # n != m: rejected at build
+    (law, c)
+    for law, c in itertools.product(LAWS, CONTROLLERS)
+    if not (law == "redundant" and c == "computed-torque") and c not in PEER_CONTROLLER_NAMES
+]  # the peers are float-only (tests/test_peers.py)  # n != m: rejected at build
 
 
 @pytest.mark.parametrize("law,controller", COMBOS)

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
-from safl.models.scenario import available_scenarios, dump_scenario, load_scenario, scenario_path
-from safl.systems.config import AflConfig, Scenario
+from safl.models.scenarios.io import available_scenarios, dump_scenario, load_scenario, scenario_path
+from safl.models.scenarios.schema import Scenario
+from safl.systems.control.config import AflConfig
 
 from safl.cli import main
 
@@ -235,7 +236,7 @@ def test_help_summaries_are_whole_clauses(capsys):
     """Each scenario's summary in ``safl --help`` is one whole clause of its header (balanced
     parentheses, no dangling ':' or ',', at most SUMMARY_MAX_CHARS plus the law), the
     summaries tell the scenarios apart, and each is printed on its scenario's line."""
-    from safl.models.scenario import SUMMARY_MAX_CHARS, describe_scenario
+    from safl.models.scenarios.catalog import SUMMARY_MAX_CHARS, describe_scenario
 
     names = available_scenarios()
     summaries = {n: describe_scenario(n) for n in names}
@@ -273,8 +274,8 @@ def test_check_prints_the_work_estimate_and_writes_nothing(tmp_path, capsys):
 @pytest.mark.parametrize("controller", ["afl", "pd"])
 def test_state_estimate_matches_the_built_diagram(name, controller):
     """Oracle: Drake's own count of the diagram's continuous states."""
-    from safl.analysis.simulation import build_closed_loop
-    from safl.models.validation import estimate_cost
+    from safl.models.assembly.closed_loop import build_closed_loop
+    from safl.models.scenarios.validation import estimate_cost
 
     s = load_scenario(name)
     s.controller = controller
@@ -303,7 +304,7 @@ def test_cost_guard_refuses_absurd_work_unless_forced(tmp_path, capsys, text, fi
 
 
 def test_yaml_errors_name_field_and_position(tmp_path):
-    from safl.models.validation import ConfigError
+    from safl.models.scenarios.validation import ConfigError
 
     cases = [
         ("duration_s: 1\nduration_s: 2\n", "duration_s: duplicated key", "line 2"),
@@ -335,7 +336,7 @@ def test_trajectory_far_from_the_arm_warns(tmp_path, capsys):
 
 
 def test_seed_specs():
-    from safl.models.validation import ConfigError, parse_seeds
+    from safl.models.scenarios.validation import ConfigError, parse_seeds
 
     assert parse_seeds("3") == [0, 1, 2]
     assert parse_seeds("100:103") == [100, 101, 102]
@@ -410,7 +411,7 @@ def test_sim_to_real_json_is_strict_and_torque_is_applied(tmp_path, capsys):
 
 
 def _mc_scenario_with_failing_seed(monkeypatch, failing_seed):
-    import safl.analysis.montecarlo as mc
+    import safl.analysis.runs.montecarlo as mc
 
     orig = mc.seeded_scenario
 
@@ -453,7 +454,7 @@ def test_montecarlo_records_a_failed_seed_and_finishes_the_others(tmp_path, caps
 
 
 def test_montecarlo_ctrl_c_keeps_the_partial_result(tmp_path, capsys, monkeypatch):
-    import safl.analysis.montecarlo as mc
+    import safl.analysis.runs.montecarlo as mc
 
     orig = mc.run_one
 
@@ -495,7 +496,7 @@ def test_montecarlo_ctrl_c_keeps_the_partial_result(tmp_path, capsys, monkeypatc
 def test_reproduce_guard_trip_exits_1_and_keeps_the_table(tmp_path, capsys, monkeypatch):
     import functools
 
-    import safl.analysis.reproduce as rp
+    import safl.analysis.studies.reproduce as rp
 
     orig_for = rp._scenario_for
 

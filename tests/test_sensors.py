@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from safl.analysis.simulation import build_closed_loop
-from safl.models.scenario import load_scenario
-from safl.systems.config import SimToRealConfig, validate_sim_to_real
-from safl.systems.sensors import EncoderQuantizer, TorqueSaturation, VelocityEstimator, quantize
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.scenarios.io import load_scenario
+from safl.systems.sim_to_real.config import SimToRealConfig, validate_sim_to_real
+from safl.systems.sim_to_real.sensors import EncoderQuantizer, TorqueSaturation, VelocityEstimator, quantize
 
 from safl.versions import drake_version
 

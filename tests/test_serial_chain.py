@@ -1,4 +1,4 @@
-"""General serial-chain regressor (systems/serial_chain.py) against Drake's MultibodyPlant:
+"""General serial-chain regressor (systems/tasks/serial_chain.py) against Drake's MultibodyPlant:
 finite differences of the plant's forward kinematics, ``CalcJacobianTranslationalVelocity``,
 and the planar regressor (51) as a special case."""
 
@@ -14,12 +14,13 @@ from pydrake.multibody.tree import (
     SpatialInertia,
     WeldJoint,
 )
-from safl.models.robot import make_planar_arm_plant
-from safl.systems.config import KinematicAdaptationConfig
-from safl.systems.serial_chain import serial_chain_from_plant, true_offset_parameters
-from safl.systems.uncertain import planar_chain_from_plant
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.systems.control.config import KinematicAdaptationConfig
+from safl.systems.control.uncertain import planar_chain_from_plant
+from safl.systems.tasks.serial_chain import serial_chain_from_plant, true_offset_parameters
 
-arms = pytest.importorskip("safl.models.arms")
+arms = pytest.importorskip("safl.models.robots.arms")
+from safl.models.robots import registry  # noqa: E402
 
 FD_H = 1e-6
 FD_ATOL = 1e-8  # [m/s] central differences of FK, O(h^2) truncation + round-off
@@ -29,7 +30,7 @@ VARIANTS = ("panda", "ur5", "ur5-wrist-locked")
 
 @pytest.fixture(scope="module")
 def loaded():
-    return {v: arms.make_arm_plant(v) for v in VARIANTS}
+    return {v: registry.make_robot_plant(v) for v in VARIANTS}
 
 
 def plant_position(plant, ctx, frame, p_EP, q, idx):
@@ -156,8 +157,8 @@ def test_planar_regressor_51_is_a_special_case(variant, rng):
 
 
 def test_uncertain_law_runs_on_ur5_wrist_locked(loaded):
-    from safl.systems.config import AflConfig
-    from safl.systems.factory import ControllerOptions, make_task_space_controller
+    from safl.systems.control.config import AflConfig
+    from safl.systems.control.factory import ControllerOptions, make_task_space_controller
 
     plant, arm = loaded["ur5-wrist-locked"]
     kin_cfg = KinematicAdaptationConfig(Gamma_J=[1.0] * 3, l_hat0=[0.2, 0.5, 0.5])

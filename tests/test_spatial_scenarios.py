@@ -5,12 +5,14 @@ error decreases (PD-only on the same run as the negative control)."""
 
 import numpy as np
 import pytest
-from safl.analysis.metrics import compute_metrics, joint_limit_margin
-from safl.analysis.simulation import build_closed_loop, initial_task_position, simulate
-from safl.models.robot import robot_sizes, robot_variants
-from safl.models.scenario import available_scenarios, load_scenario, validate_scenario
-from safl.systems.config import TrajectoryScenario
-from safl.systems.trajectories import SmoothStart, make_trajectory
+from safl.analysis.runs.metrics import compute_metrics, joint_limit_margin
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.assembly.controller_side import initial_task_position
+from safl.models.robots.registry import robot_sizes, robot_variants
+from safl.models.scenarios.io import available_scenarios, load_scenario, validate_scenario
+from safl.models.scenarios.schema import TrajectoryScenario
+from safl.systems.tasks.trajectories import SmoothStart, make_trajectory
 
 SPATIAL = {
     "panda-redundant": ("panda", "redundant", 7),
@@ -243,9 +245,9 @@ def test_redundant_computed_torque_against_the_plants_forward_dynamics(rng, pert
     ``N qddot = -K_N N qdot`` (``N = I - J^+ J``). Negative control: a torque 1 N m off on
     one joint breaks them."""
     from pydrake.multibody.tree import JacobianWrtVariable
-    from safl.models.robot import make_robot_plant
-    from safl.systems.comparison import ComputedTorqueController
-    from safl.systems.kinematics import EndEffectorKinematics
+    from safl.models.robots.registry import make_robot_plant
+    from safl.systems.control.baselines import ComputedTorqueController
+    from safl.systems.tasks.kinematics import EndEffectorKinematics
 
     plant, arm = make_robot_plant("panda")
     kin = EndEffectorKinematics(plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
@@ -293,7 +295,7 @@ def test_html_replay_shows_the_arms_meshes(tmp_path):
     """The UR5 replay carries one visual mesh per link (the package's .dae files); the planar
     arm's replay (negative control) has none of them."""
     from pydrake.geometry import StartMeshcat
-    from safl.analysis.visualize import write_html_replay
+    from safl.analysis.views.visualize import write_html_replay
 
     meshcat = StartMeshcat()
     s = load_scenario("ur5-known-jacobian")

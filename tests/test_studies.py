@@ -4,7 +4,7 @@ stability criterion able to say 'unstable'."""
 import json
 
 import pytest
-from safl.analysis.studies import STUDIES, run_named_study
+from safl.analysis.studies.named import STUDIES, run_named_study
 
 from safl import cli
 

@@ -10,20 +10,21 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from safl.analysis.simulation import build_closed_loop, simulate
-from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import load_scenario
-from safl.systems.config import (
+from safl.analysis.runs.simulation import simulate
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.factory import make_task_space_controller
+from safl.systems.control.sampled import SampledTaskSpaceController
+from safl.systems.sim_to_real.config import (
     TASK_SENSOR_NOISE_X_M,
     TASK_SENSOR_NOISE_XDOT_MPS,
     TASK_SENSOR_RATE_HZ,
     SimToRealConfig,
     validate_sim_to_real,
 )
-from safl.systems.controller import TaskSpaceController
-from safl.systems.factory import make_task_space_controller
-from safl.systems.sampled import SampledTaskSpaceController
-from safl.systems.sensors import TaskSpaceSensor
+from safl.systems.sim_to_real.sensors import TaskSpaceSensor
 
 IDEAL = dict(task_sensor=True, task_sensor_continuous=True, task_sensor_noise_x_m=0.0, task_sensor_noise_xdot_mps=0.0)
 

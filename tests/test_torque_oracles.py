@@ -9,7 +9,7 @@
 The fuzzy term is re-implemented here by a loop over the rules of (13)/(69)-(70); its MF
 (67)-(68) is the cubic whose coefficients are solved from the conditions the paper states
 (``L(-1) = 0, L(0) = 1, L'(-1) = L'(0) = 0`` and the mirror conditions on ``R``), not copied
-from ``safl.systems.fuzzy``. The parameter layout is the one documented in that module's
+from ``safl.systems.control.fuzzy``. The parameter layout is the one documented in that module's
 docstring: ``p, Delta`` indexed ``s * sum(Lambda) + sum(Lambda[:i]) + j`` and ``phi`` /
 rows of ``w`` indexed ``s * prod(Lambda) + ravel((j_1..j_m))`` (C order), ``w`` stored
 row-major, the state ``[vec(w_hat), p_hat, Delta_hat, (Phi_hat_J)]``.
@@ -25,8 +25,8 @@ import itertools
 
 import numpy as np
 import pytest
-from safl.analysis.simulation import build_closed_loop
-from safl.models.scenario import load_scenario
+from safl.models.assembly.closed_loop import build_closed_loop
+from safl.models.scenarios.io import load_scenario
 
 RTOL, ATOL = 1e-10, 1e-10  # round-off of a ~100 N m torque
 NUM_STATES = 4

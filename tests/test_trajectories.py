@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from safl.systems.trajectories import CircleTrajectory, PaperTrajectory
+from safl.systems.tasks.trajectories import CircleTrajectory, PaperTrajectory
 from scipy.integrate import quad
 
 

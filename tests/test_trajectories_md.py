@@ -3,7 +3,7 @@ Drake output port against ``evaluate``, and the smooth start's C2 joins."""
 
 import numpy as np
 import pytest
-from safl.systems.trajectories import (
+from safl.systems.tasks.trajectories import (
     CircleTrajectory,
     FigureEightTrajectory,
     LissajousTrajectory,
@@ -122,7 +122,7 @@ def test_smooth_start_is_c2_and_starts_at_rest(rng):
 
 def test_negative_control_cubic_blend_is_not_c2(monkeypatch, rng):
     """The same checks catch a cubic smoothstep (s'' != 0 at the ends): an acceleration jump."""
-    import safl.systems.trajectories as tr
+    import safl.systems.tasks.trajectories as tr
 
     monkeypatch.setattr(
         tr,

@@ -10,17 +10,17 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, RevoluteJoint, SpatialInertia
-from safl.analysis.metrics import compute_metrics
-from safl.analysis.report import write_run_outputs
-from safl.analysis.simulation import SimulationDivergedError, simulate
-from safl.models.robot import make_planar_arm_plant
-from safl.models.scenario import load_scenario
-from safl.systems.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
-from safl.systems.controller import TaskSpaceController
-from safl.systems.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
-from safl.systems.kinematics import EndEffectorKinematics, SingularConfigurationError, TaskMeasurement
-from safl.systems.projection import project
-from safl.systems.uncertain import UncertainJacobianLaw, planar_chain_from_plant, sigma_min_lower_bound
+from safl.analysis.runs.metrics import compute_metrics
+from safl.analysis.runs.report import write_run_outputs
+from safl.analysis.runs.simulation import SimulationDivergedError, simulate
+from safl.models.robots.planar import make_planar_arm_plant
+from safl.models.scenarios.io import load_scenario
+from safl.systems.control.config import AflConfig, KinematicAdaptationConfig, validate_kinematic_adaptation
+from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.factory import CONTROLLERS, ControllerOptions, make_task_space_controller
+from safl.systems.control.projection import project
+from safl.systems.control.uncertain import UncertainJacobianLaw, planar_chain_from_plant, sigma_min_lower_bound
+from safl.systems.tasks.kinematics import EndEffectorKinematics, SingularConfigurationError, TaskMeasurement
 
 TRUE_2DOF = np.array([0.30, 0.25])  # the model file's link lengths (independent of the law)
 RTOL, ATOL = 1e-12, 1e-13

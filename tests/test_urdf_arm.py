@@ -1,4 +1,4 @@
-"""A user's arm from its URDF (models/urdf_arm.py): what the loader derives, and one-line
+"""A user's arm from its URDF (models/robots/urdf.py): what the loader derives, and one-line
 errors for bad robot descriptions."""
 
 from __future__ import annotations
@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
-from safl.models.arms import package_root
-from safl.models.urdf_arm import RobotConfigError, choose_q0, load_arm, q0_candidates, resolve_urdf
+from safl.models.robots.urdf import RobotConfigError, choose_q0, load_arm, package_root, q0_candidates, resolve_urdf
 
 XARM7 = "package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf"
 UR10 = "package://example-robot-data/robots/ur_description/urdf/ur10_robot.urdf"
@@ -52,7 +51,7 @@ def _two_link(tmp_path: Path, joint_type: str = "revolute", *, base_joint: str =
 
 # ------------------------------------------------------------------ what is derived
 def test_xarm7_as_shipped_one_actuator_per_joint_friction_reported_once(caplog, capfd, monkeypatch):
-    import safl.models.urdf_arm as urdf_arm
+    import safl.models.robots.urdf as urdf_arm
 
     monkeypatch.setattr(urdf_arm, "_FRICTION_REPORTED", set())  # as in a fresh process
     with caplog.at_level(logging.WARNING, logger="safl"):
@@ -84,7 +83,8 @@ def test_file_without_transmissions_gets_actuators_and_rotor_inertia_lands_on_M(
 def test_off_chain_joints_are_welded_and_q0_from_the_srdf():
     plant, arm = _load(PANDA, "panda_link8")
     assert plant.num_positions() == 7  # both fingers (one a mimic) welded
-    q0, source = choose_q0(plant, arm, q0_candidates(PANDA, arm), 0.01)
+    c = choose_q0(plant, arm, q0_candidates(PANDA, arm), 0.01)
+    q0, source = c.q0, c.source
     assert source == "SRDF state 'default'"
     np.testing.assert_allclose(q0, [0, -0.785, 0, -2.356, 0, 1.571, 0.785], atol=1e-3)
 
@@ -96,10 +96,13 @@ def test_mid_limits_when_no_srdf_and_rejected_when_singular(tmp_path):
     assert [s for _, s in cands] == ["the middle of the joint limits"]
     # the middle of [-1, 1] is q = 0: stretched, sigma_min(J) = 0 -> one line asking for q0
     with pytest.raises(RobotConfigError, match=r"^robot\.q0: no initial configuration given .* give robot\.q0 \(2"):
-        choose_q0(plant, arm, cands, 0.01)
+        choose_q0(plant, arm, cands, 0.01, search=False)
     # negative control: a bent pose passes the same test
-    q0, _ = choose_q0(plant, arm, [(np.array([0.0, 0.8]), "given")], 0.01)
+    q0 = choose_q0(plant, arm, [(np.array([0.0, 0.8]), "given")], 0.01, search=False).q0
     np.testing.assert_allclose(q0, [0.0, 0.8])
+    # the search inside the limits finds a bent, well-conditioned pose where the middle is singular
+    c = choose_q0(plant, arm, cands, 0.01)
+    assert c.source == "the search inside the joint limits" and c.relative_sigma >= 0.1 and abs(c.q0[1]) > 0.3
 
 
 def test_relative_meshes_and_a_base_not_attached_to_world(tmp_path):

@@ -12,10 +12,10 @@ import subprocess
 import msgpack
 import numpy as np
 import pytest
-from safl.analysis.simulation import simulate
-from safl.analysis.visualize import ACTUAL_PATH, DESIRED_PATH, REPLAY_FPS, write_html_replay
-from safl.models.robot import LINK_LENGTHS
-from safl.models.scenario import load_scenario
+from safl.analysis.runs.simulation import simulate
+from safl.analysis.views.visualize import ACTUAL_PATH, DESIRED_PATH, REPLAY_FPS, write_html_replay
+from safl.models.robots.planar import LINK_LENGTHS
+from safl.models.scenarios.io import load_scenario
 
 DURATION = 2.0
 BASE = (LINK_LENGTHS[0], 0.0)  # the 2-DOF arm's first driven joint (link 1 locked along x)
@@ -242,7 +242,7 @@ def test_writing_html_without_a_server_logs_no_listening_line(caplog):
     import logging
 
     from pydrake.geometry import Meshcat
-    from safl.analysis.visualize import quiet_meshcat
+    from safl.analysis.views.visualize import quiet_meshcat
 
     caplog.set_level(logging.INFO, logger="drake")
     quiet_meshcat()
@@ -258,7 +258,7 @@ def test_fig6_caption_fits_the_figure():
     import textwrap
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from safl.analysis import plots
+    from safl.analysis.views import plots
 
     caption = (
         "Fig. 6 (uncertain-jacobian-pe, afl, seed 0): link-length estimates l_hat_k(t) (solid) against the "
@@ -288,8 +288,8 @@ def test_fig6_caption_fits_the_figure():
 def test_pose_replay_animates_the_desired_and_the_actual_frames(tmp_path, meshcat):
     """A pose run's replay holds two triads whose animated positions at the last frame are the
     desired position p_d(T) and the forward kinematics of the final q (the plant, independently)."""
-    from safl.analysis.visualize import ACTUAL_FRAME, DESIRED_FRAME
-    from safl.models.robot import make_robot_plant
+    from safl.analysis.views.visualize import ACTUAL_FRAME, DESIRED_FRAME
+    from safl.models.robots.registry import make_robot_plant
 
     s = load_scenario("ur5-pose")
     s.duration_s = 1.0

@@ -1,13 +1,13 @@
-# Franka Emika Panda (example-robot-data; models/arms.py: fingers welded, one actuator per
+# Franka Emika Panda (example-robot-data; models/robots/arms.py: fingers welded, one actuator per
 # joint, identified friction slopes, assumed rotor inertia), 7 joints, full pose of the flange
 # (panda_link8): position and orientation, m = 6 < n = 7 (a one-dimensional null space), the
-# redundant law (54)-(58) of Appendix A on the 6-D pose coordinates of systems/pose.py
+# redundant law (54)-(58) of Appendix A on the 6-D pose coordinates of systems/tasks/pose.py
 # (orientation error from unit quaternions, e = [p_d - p; L eps_e], L = 1 m) with the
 # joint-limit subtask (60)-(62) on the Panda's real limits. Frozen before any comparison; later
 # changes are logged in CHANGELOG.md with their reason.
 #
 # q(0) = the Panda's "ready" pose [0, -pi/4, 0, -3 pi/4, 0, pi/2, pi/4] (empty q0).
-# Gains (fixed before any comparison, the rule of every spatial scenario, models/gain_rules.py):
+# Gains (fixed before any comparison, the rule of every spatial scenario, models/robots/gain_rules.py):
 # alpha = 8 on all six coordinates; K_r,i = max(2, 20 M_ii(q0) / max_j M_jj(q0)) (the values of
 # panda-redundant); Lambda = 3 rules per input in two input groups per signal (position,
 # orientation: 5 (27 + 27) = 270 rules, docs/pose.md); the adaptation gains, leakages, initial

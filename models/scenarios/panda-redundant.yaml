@@ -1,4 +1,4 @@
-# Franka Emika Panda (example-robot-data; models/arms.py: fingers welded, one actuator per
+# Franka Emika Panda (example-robot-data; models/robots/arms.py: fingers welded, one actuator per
 # joint, identified friction slopes, assumed rotor inertia), 7 joints, 3-D position of the
 # flange: kinematically redundant (n = 7 > m = 3), law (54)-(58) of Appendix A with the
 # joint-limit subtask (60)-(62) on the Panda's real limits (from the URDF). Frozen before any

@@ -4,7 +4,7 @@
 # at the arm's initial tip position (0.65, 0.25) m. Along it the elbow stays in
 # q_2 in [1.41, 2.35] rad (sigma_min(J_hat) >= 0.052 over the whole box there, far from the
 # 0.01 guard) and lambda_min(int_0^60 W_J^T W_J dt) = 3.68 rad^2/s on the desired path
-# (safl.analysis.excitation.desired_path_gramian), against 0.052 on trajectory (50).
+# (safl.analysis.runs.excitation.desired_path_gramian), against 0.052 on trajectory (50).
 # Gamma_J = 10 I chosen from that number before any comparison: the quasi-static contraction
 # exponent min(Gamma_J) lambda_min / max(alpha) = 10 * 3.68 / 8 = 4.6 >= 4, i.e. a predicted
 # relative link-length error of about 0.67 * exp(-4.6) ~ 0.007, a margin of 7 under the 0.05

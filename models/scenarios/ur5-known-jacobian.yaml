@@ -1,4 +1,4 @@
-# Universal Robots UR5 with its three wrist joints welded at 0 rad (models/arms.py,
+# Universal Robots UR5 with its three wrist joints welded at 0 rad (models/robots/arms.py,
 # "ur5-wrist-locked"): 3 driven joints (pan, lift, elbow), task point = the wrist centre:
 # a square 3 x 3 position Jacobian, the spatial analogue of the paper's locked joint.
 # Frozen before any comparison; later changes are logged in CHANGELOG.md with their reason.

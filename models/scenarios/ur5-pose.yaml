@@ -1,11 +1,11 @@
-# Universal Robots UR5 (example-robot-data; models/arms.py), all 6 joints, full pose of the
+# Universal Robots UR5 (example-robot-data; models/robots/arms.py), all 6 joints, full pose of the
 # flange (tool0): position and orientation, m = n = 6, the known-Jacobian law (7)-(10) on the
-# 6-D pose coordinates of systems/pose.py (orientation error from unit quaternions,
+# 6-D pose coordinates of systems/tasks/pose.py (orientation error from unit quaternions,
 # e = [p_d - p; L eps_e], L = 1 m). Frozen before any comparison; later changes are logged in
 # CHANGELOG.md with their reason.
 #
 # q(0) = the arm's nominal configuration [0, -1.2, 1.6, -1.97, -pi/2, 0] (empty q0).
-# Gains (fixed before any comparison, the rule of every spatial scenario, models/gain_rules.py):
+# Gains (fixed before any comparison, the rule of every spatial scenario, models/robots/gain_rules.py):
 # alpha = 8 on all six coordinates (position [1/s] and orientation [1/s] alike);
 # K_r,i = max(2, 20 M_ii(q0) / max_j M_jj(q0)); Lambda = 3 rules per input in two input groups
 # per signal (position, orientation: 5 (27 + 27) = 270 rules, docs/pose.md); the adaptation

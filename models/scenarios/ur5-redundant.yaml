@@ -1,4 +1,4 @@
-# Universal Robots UR5 (example-robot-data, joint-limited URDF: limits +-pi; models/arms.py),
+# Universal Robots UR5 (example-robot-data, joint-limited URDF: limits +-pi; models/robots/arms.py),
 # 6 joints, 3-D position of tool0: kinematically redundant (n = 6 > m = 3), law (54)-(58)
 # of Appendix A with the joint-limit subtask (60)-(62). Frozen before any comparison; later
 # changes are logged in CHANGELOG.md with their reason.

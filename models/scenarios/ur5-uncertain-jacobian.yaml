@@ -1,11 +1,11 @@
-# Universal Robots UR5 with its three wrist joints welded at 0 rad (models/arms.py,
+# Universal Robots UR5 with its three wrist joints welded at 0 rad (models/robots/arms.py,
 # "ur5-wrist-locked"): 3 driven joints (pan, lift, elbow), task point = the wrist centre:
 # a square 3 x 3 position Jacobian, the spatial analogue of the paper's locked joint.
 # Frozen before any comparison; later changes are logged in CHANGELOG.md with their reason.
 #
 # q(0) = [0, -1.2, 1.6] (the arm's nominal q0; wrist centre at (0.5153, 0.1092, 0.3325) m).
 # Uncertain-Jacobian law (Section V, (37), (42), (43)) with the general serial-chain
-# regressor (systems/serial_chain.py, "lengths": Phi_J = the lengths of the three constant
+# regressor (systems/tasks/serial_chain.py, "lengths": Phi_J = the lengths of the three constant
 # link offsets, true 0.136, 0.442, 0.403 m; their directions are structure, read from the plant).
 # Gains (fixed before any comparison, the same rule on every arm): alpha = 8 I3 (the paper's
 # first-axis value on all three axes), Lambda = 3 rules per input (a = 3^3 = 27 rules),

@@ -1,0 +1,1 @@
+"""Views: every figure (matplotlib) and the Meshcat views (live and an HTML replay)."""

@@ -1,0 +1,464 @@
+"""The scenario's controller behind Drake's LCM Panda interface (``safl drive``), with its safety layer.
+
+The controller is the scenario's sampled controller (:class:`~safl.systems.control.sampled.SampledTaskSpaceController`
+at ``period_s = 1 ms``, what ``safl simulate`` runs with ``sim_to_real.period_s = 1e-3``),
+with ``delay_samples = 0``: the one-cycle delay is the robot's (the command answering
+status ``k`` is applied from ``t_{k+1}``; :mod:`safl.systems.robot_interface.station`). It is stepped
+by each arriving status, on the robot's clock: ``t = (utime - utime_0)`` of the first
+status; per status one periodic update of the controller's own context (the same event
+``safl simulate`` runs, the compiled Euler step of :mod:`safl.systems.control.plans` when the law
+has one), the inputs fixed to the status' ``[q; qdot]`` and the desired trajectory at ``t``.
+The trajectory starts from the first measured pose (its smooth start blends from there).
+Every command carries the ``utime`` of the status it answers.
+
+Safety layer (``robot_interface`` fields of the scenario, :mod:`safl.systems.robot_interface.config`):
+
+- nothing is commanded before a finite status arrived; a malformed or non-finite status is
+  refused (never integrated) and stops the run; a status with another joint count is bad
+  input (exit 2); commands only while ``robot_mode`` accepts them (``kMove``);
+- the command is clipped to ``torque_limits_Nm`` and rate limited to ``torque_rate_limit_Nm_s``;
+- stops: watchdog (a ``utime`` gap above ``watchdog_utime_gap_s``; no status for
+  ``watchdog_timeout_s`` of wall clock), joint limits (closer than
+  ``joint_limit_margin_rad``), workspace (the task point beyond ``workspace_radius_m`` of
+  the first measured one), task error beyond ``max_task_error_m``, Ctrl-C, the end of
+  ``duration_s``. A stop prints one line naming its cause, then answers statuses with the
+  damping command ``-k_d qdot`` (plus the model's gravity torque when the robot does not
+  compensate gravity) for ``stop_damping_s`` of robot time, then sends nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from safl.systems.control.plans import STATUS_OK
+from safl.systems.monitors.premises import PremiseMonitor
+from safl.systems.robot_interface.config import damping_gains, torque_limits, validate_robot_interface
+from safl.systems.robot_interface.lcm import (
+    PANDA_PERIOD_S,
+    REPORT_CHANNEL,
+    BadStatus,
+    Transport,
+    WrongJointCount,
+    channels,
+    message_set,
+)
+from safl.systems.robot_interface.realtime import limit_rate
+
+from safl.exit_codes import EXIT_BAD_INPUT, EXIT_OK
+from safl.exit_codes import EXIT_FAILED as EXIT_STOPPED
+
+#: the stages of one answered status, in order (``PandaDrive.stage_us``)
+STAGES = ("decode", "guards", "controller", "send")
+
+
+class _Log:
+    """Per-cycle arrays (the estimates as float32), doubled in size when full."""
+
+    def __init__(self, widths: dict[str, int], chunk: int = 4096):
+        self.widths, self.chunk, self.n = widths, chunk, 0
+        self.data = {
+            k: np.empty((chunk, w), dtype=np.float32 if k == "estimates" else float) for k, w in widths.items()
+        }
+
+    def append(self, **rows) -> None:
+        if self.n == len(next(iter(self.data.values()))):  # doubled: amortized O(1) per row
+            for k, a in self.data.items():
+                self.data[k] = np.concatenate([a, np.empty_like(a)])
+        for k, v in rows.items():
+            self.data[k][self.n] = v
+        self.n += 1
+
+    def get(self, name: str) -> np.ndarray:
+        return self.data[name][: self.n]
+
+
+@dataclass
+class Stop:
+    """Why and when a drive run stopped."""
+
+    cause: str
+    code: int
+    #: robot time of the stop [s] (``None``: before any status)
+    t: float | None
+    #: wall time from the last status' arrival to the stop decision [s] (watchdog stops)
+    since_last_status_s: float | None = None
+
+
+def interface_messages(cfg, names):
+    """The message set of ``robot_interface`` for an arm driving the joints ``names`` (in order),
+    with ``joint_names`` checked against them (one line naming the field)."""
+    if len(cfg.joint_names) and list(cfg.joint_names) != list(names):
+        raise ValueError(
+            f"robot_interface.joint_names: the message order must be the arm's driven joints, base to tip "
+            f"({', '.join(names)}), got {list(cfg.joint_names)}"
+        )
+    return message_set(cfg.messages, tuple(names))
+
+
+def urdf_effort_limits(arm, field: str) -> np.ndarray:
+    """The effort limits of ``arm``'s driven joints from its model file [N m]; one line naming
+    ``field`` when the file gives none (a positive finite limit per joint is needed)."""
+    limits = np.asarray(getattr(arm, "effort_limits", np.zeros(0)), dtype=float)
+    if limits.shape != (len(arm.joints),) or not np.all(np.isfinite(limits) & (limits > 0)):
+        raise ValueError(f"{field}: the arm's file gives no effort limit for every joint; give one per joint [N m]")
+    return limits
+
+
+class PandaDrive:
+    """The drive (module docstring): :meth:`on_status` answers one status; the blocking loop is
+    ``safl.robot_runs.run_drive``.
+
+    Args:
+        side: the built controller side (``safl.models.assembly.controller_side.ControllerSide``:
+            ``plant``, ``arm``, the sampled ``controller`` at the Panda's period with no delay,
+            the reference ``trajectory``, ``q0``, ``trajectory_at(q)``,
+            ``max_task_error_m``).
+        interface: the ``robot_interface`` config (:mod:`safl.systems.robot_interface.config`).
+        transport: the LCM transport (:mod:`safl.systems.robot_interface.lcm`).
+        duration_s: robot time to control [s] after the first status.
+        print_line: where the one-line stop causes go (default: stderr).
+    """
+
+    def __init__(self, side, interface, transport: Transport, duration_s: float, print_line=None):
+        self.side = side
+        self.scenario = getattr(side, "scenario", None)
+        self.cfg = cfg = interface
+        self.transport = transport
+        self.duration_s = float(duration_s)
+        self.print_line = print_line or (lambda s: print(s, file=sys.stderr, flush=True))
+        self.plant = plant = side.plant
+        self.arm = arm = side.arm
+        names = [j.name() for j in arm.joints]
+        self.n = n = len(names)
+        validate_robot_interface(cfg, n)
+        #: the message set (the Panda's, or Drake's iiwa messages for any arm)
+        self.messages = messages = interface_messages(cfg, names)
+        self._status_channel, self._command_channel = channels(cfg, messages)
+        #: message index of each controlled joint (joints mapped by name)
+        self.index = np.array([messages.joints.index(nm) for nm in names])
+        self.num_message_joints = len(messages.joints)
+        self._ctx = plant.CreateDefaultContext()
+        self._qi = np.array([j.position_start() for j in arm.joints])
+        self._vi = np.array([j.velocity_start() for j in arm.joints])
+        self._p_EP = np.asarray(arm.p_EP, float).reshape(3, 1)
+        self._axes = list(arm.task_axes)
+        self.q_lower = np.array([j.position_lower_limits()[0] for j in arm.joints])
+        self.q_upper = np.array([j.position_upper_limits()[0] for j in arm.joints])
+        self.controller = ctrl = side.controller
+        if not hasattr(ctrl, "state_layout"):
+            raise ValueError(f"controller: {ctrl.get_name()!r} has no adaptive law to run on the robot interface")
+        self._cc = ctrl.CreateDefaultContext()
+        #: the lean route: the compiled update on the drive's own state (None: the event only)
+        self._update = ctrl.compiled_update() if hasattr(ctrl, "compiled_update") else None
+        self._state = np.array(self._cc.get_discrete_state(0).get_value(), dtype=float)
+        self._next = np.empty_like(self._state)
+        self._state_in = ctrl.get_input_port_estimated_state()
+        self._desired_in = ctrl.get_input_port_desired_trajectory()
+        L = ctrl.state_layout
+        self._theta, self._tau, self._sigma, self._r = L.theta, L.tau_applied, L.sigma, L.r
+        if messages.name == "panda":
+            self.kd, self.tau_max = damping_gains(cfg), torque_limits(cfg)
+        else:  # any arm: its URDF's effort limits, the controller's own K_r as the stop's damping
+            self.kd = damping_gains(cfg, default=np.asarray(side.scenario.gains.K_r, float))
+            self.tau_max = torque_limits(cfg, default=urdf_effort_limits(arm, "robot_interface.torque_limits_Nm"))
+        bounds = ctrl.estimate_bounds()
+        #: the proof's premises, cycle by cycle (systems/monitors/premises.py)
+        self.monitor = PremiseMonitor(
+            self.tau_max,
+            None if bounds is None else bounds.lower,
+            None if bounds is None else bounds.upper,
+            side.min_sigma_J,
+            cfg.certified_radius_m,
+            cfg.certified_after_s,
+            cfg.monitor_stop_after_s,
+        )
+        self._rate_step = PANDA_PERIOD_S * cfg.torque_rate_limit_Nm_s  # [N m] per cycle
+        self.m = ctrl.num_task
+        self._kin = ctrl.kinematics  # the controller's own (e, and the pose's reduction)
+        self._pose = side.scenario.robot.task == "pose"
+        self.desired_size = ctrl.get_input_port_desired_trajectory().size()
+        self._warm_up(np.concatenate([side.q0, np.zeros(n)]), side.trajectory)
+        # per run
+        self.trajectory = None
+        self.utime0 = None
+        self.last_utime = None
+        self.last_status_wall = None
+        self.x_start = None
+        self.tau_last = np.zeros(n)
+        self.stop: Stop | None = None
+        self.stop_utime = None
+        self.done = False
+        self.not_accepting = False
+        self.skipped = 0
+        self.station_report = None
+        rows = int(self.duration_s / PANDA_PERIOD_S) + 16  # preallocated: no copy while the robot runs
+        self.log = _Log(
+            {
+                "t": 1,
+                "q": n,
+                "v": n,
+                "tau": n,
+                "tau_commanded": n,
+                "x_d": self.desired_size,
+                "sigma": 1,
+                "utime": 1,
+                "z": 1,  # |[e; r]| [m, rad/s]
+                "premises": 1,  # the monitor's mask of failed premises
+            },
+            rows,
+        )
+        self.estimates = _Log({"estimates": ctrl.num_estimates}, rows)
+        self.compute_us = _Log({"us": 1}, rows)
+        self.latency_us = _Log({"us": 1}, rows)
+        #: per answered status, the stages of the cycle [us]: decode (parse, checks, joint
+        #: mapping), guards (forward kinematics, limits, workspace), controller (desired
+        #: trajectory and the controller's update), send (limits, encode, publish)
+        self.stage_us = _Log({name: 1 for name in STAGES}, rows)
+        self.success_rate = _Log({"r": 1}, rows)
+        self.wall_start = None
+        transport.subscribe(self._status_channel, self.on_status)
+        transport.subscribe(REPORT_CHANNEL, self._on_report)
+
+    def _warm_up(self, x: np.ndarray, trajectory) -> None:
+        """One update on a scratch context (and of the lean route on scratch arrays): the
+        compiled kernels are loaded before the first status."""
+        ctx = self.controller.CreateDefaultContext()
+        desired = np.concatenate(trajectory.evaluate(0.0))
+        self._state_in.FixValue(ctx, x)
+        self._desired_in.FixValue(ctx, desired)
+        self.controller.EvalUniquePeriodicDiscreteUpdate(ctx)
+        if self._update is not None:
+            self._update(self._state.copy(), x, desired, np.empty_like(self._state))
+
+    def _on_report(self, payload: bytes) -> None:
+        import json
+
+        try:
+            self.station_report = json.loads(payload.decode())
+        except ValueError:
+            self.station_report = None
+
+    # ------------------------------------------------------------------ geometry
+    def task_position(self, q: np.ndarray) -> np.ndarray:
+        """``x(q)`` [m] of the task point (``q`` in controller joint order)."""
+        self.plant.SetPositions(self._ctx, self._positions(q))
+        p = self.plant.CalcPointsPositions(self._ctx, self.arm.end_effector_frame, self._p_EP, self.plant.world_frame())
+        return p[self._axes, 0]
+
+    def task_error(self, q: np.ndarray, v: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """``e`` of the controller's law at the measured ``q``, ``v`` and ``desired`` (the
+        controller's own kinematics: ``x_d - x``, or on a pose task ``[p_d - p; L eps_e]``), shape ``(m,)``."""
+        state = np.zeros(self.plant.num_multibody_states())
+        state[self._qi] = q
+        state[self.plant.num_positions() + self._vi] = v
+        meas, reduced = self._kin.reduce(self._kin.measure(state), desired)
+        return reduced[: self.m] - meas.x
+
+    def _positions(self, q: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.plant.num_positions())
+        out[self._qi] = q
+        return out
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """The model's gravity-holding torque ``g(q)`` [N m] (controller joint order)."""
+        self.plant.SetPositions(self._ctx, self._positions(q))
+        return -self.plant.CalcGravityGeneralizedForces(self._ctx)[self._qi]
+
+    # ------------------------------------------------------------------ stops
+    def request_stop(self, cause: str, code: int, since_last_status_s: float | None = None) -> None:
+        """Starts a stop (one line naming ``cause``); the first cause wins."""
+        if self.stop is not None:
+            return
+        t = None if self.last_utime is None else (self.last_utime - self.utime0) * 1e-6
+        self.stop = Stop(cause, code, t, since_last_status_s)
+        self.stop_utime = self.last_utime
+        where = "" if t is None else f" at t = {t:.3f} s"
+        tail = "" if code == EXIT_OK else "; damping -k_d qdot, then silence"
+        if code == EXIT_BAD_INPUT or self.last_utime is None:
+            tail = "; nothing commanded"
+        self.print_line(f"safl drive: stop{where}: {cause}{tail}")
+        if code == EXIT_BAD_INPUT or self.last_utime is None:
+            self.done = True
+
+    def check_watchdog(self) -> None:
+        """The wall-clock watchdog: a stop when no status arrived for ``watchdog_timeout_s``."""
+        if self.last_status_wall is None or self.done:
+            return
+        gap = time.perf_counter() - self.last_status_wall
+        if gap > self.cfg.watchdog_timeout_s:
+            if self.stop is None:
+                self.request_stop(
+                    f"watchdog: no status for {gap * 1e3:.0f} ms (> watchdog_timeout_s = "
+                    f"{self.cfg.watchdog_timeout_s * 1e3:g} ms)",
+                    EXIT_STOPPED,
+                    since_last_status_s=gap,
+                )
+            self.done = True  # nobody to answer: silence
+
+    # ------------------------------------------------------------------ one status
+    def on_status(self, payload: bytes) -> None:
+        """Answers one status (module docstring)."""
+        arrival = time.perf_counter()
+        if self.done:
+            return
+        try:
+            s = self.messages.parse_status(payload, self.num_message_joints)
+        except WrongJointCount as err:
+            self.request_stop(
+                f"{err}; the joints are mapped by name to {self.num_message_joints} joints", EXIT_BAD_INPUT
+            )
+            return
+        except BadStatus as err:
+            self.request_stop(f"status refused: {err}", EXIT_STOPPED)
+            return
+        if self.last_utime is not None and s.utime <= self.last_utime:
+            self.skipped += 1  # not newer (a duplicate or out of order): not integrated
+            return
+        cfg = self.cfg
+        if self.last_utime is not None and (s.utime - self.last_utime) * 1e-6 > cfg.watchdog_utime_gap_s:
+            gap = (s.utime - self.last_utime) * 1e-6
+            self.request_stop(
+                f"watchdog: status utime jumped {gap * 1e3:.1f} ms (> watchdog_utime_gap_s = "
+                f"{cfg.watchdog_utime_gap_s * 1e3:g} ms)",
+                EXIT_STOPPED,
+            )
+        if self.utime0 is None:
+            self.utime0 = s.utime
+            self.wall_start = arrival
+        self.last_utime, self.last_status_wall = s.utime, arrival
+        q = np.asarray(self.messages.positions(s), dtype=float)[self.index]
+        v = np.asarray(self.messages.velocities(s), dtype=float)[self.index]
+        mode = self.messages.mode(s)
+        if mode is not None:
+            if not self.not_accepting:
+                self.print_line(f"safl drive: robot_mode = {mode} does not accept commands; waiting")
+            self.not_accepting = True
+            return
+        self.not_accepting = False
+        if self.stop is not None:
+            self._answer_stopping(s.utime, q, v, arrival)
+            return
+        t = (s.utime - self.utime0) * 1e-6
+        if t >= self.duration_s:
+            self.request_stop(f"duration reached ({self.duration_s:g} s)", EXIT_OK)
+            self._answer_stopping(s.utime, q, v, arrival)
+            return
+        g0 = time.perf_counter()
+        x = self.task_position(q)
+        if self.trajectory is None:  # the path starts from the first measured pose
+            self.x_start = x
+            self.trajectory = self.side.trajectory_at(q)
+        cause = self._guards(q, x, t)
+        if cause is not None:
+            self.request_stop(cause, EXIT_STOPPED)
+            self._answer_stopping(s.utime, q, v, arrival)
+            return
+        c0 = time.perf_counter()
+        desired = np.concatenate(self.trajectory.evaluate(t))
+        tau_c, state = self.step_controller(t, np.concatenate([q, v]), desired)
+        c1 = time.perf_counter()
+        e = self.task_error(q, v, desired) if self._pose else desired[: self.m] - x
+        if not float(e @ e) <= self.side.max_task_error_m**2:  # the whole e, as safl simulate's guard
+            self.request_stop(
+                f"task error |e| = {np.sqrt(e @ e):.3g} m exceeded max_task_error_m = {self.side.max_task_error_m:g} m",
+                EXIT_STOPPED,
+            )
+            self._answer_stopping(s.utime, q, v, arrival)
+            return
+        premises = self.monitor.check(t, tau_c, state[self._theta], state[self._sigma], e, state[self._r])
+        cause = self.monitor.stop_cause(t, premises) if premises else None
+        if cause is not None:
+            self.request_stop(cause, EXIT_STOPPED)
+            self._answer_stopping(s.utime, q, v, arrival)
+            return
+        tau = self.limit(tau_c)
+        self.send(s.utime, tau)
+        done = time.perf_counter()
+        self.latency_us.append(us=(done - arrival) * 1e6)
+        self.compute_us.append(us=(c1 - c0) * 1e6)
+        self.stage_us.append(
+            decode=(g0 - arrival) * 1e6, guards=(c0 - g0) * 1e6, controller=(c1 - c0) * 1e6, send=(done - c1) * 1e6
+        )
+        self.success_rate.append(r=self.messages.success_rate(s))
+        self.log.append(
+            t=t,
+            q=q,
+            v=v,
+            tau=tau,
+            tau_commanded=tau_c,
+            x_d=desired,
+            sigma=state[self._sigma],
+            utime=s.utime,
+            z=self.monitor.last_z,
+            premises=premises,
+        )
+        self.estimates.append(estimates=state[self._theta])
+
+    def step_controller(self, t: float, x: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One periodic update of the sampled controller at robot time ``t``: returns the
+        torque to apply now (``delay_samples = 0``) and the controller's new discrete state.
+        The lean route calls the compiled update on the drive's own copy of the state (no
+        context, no ports); without one, or when it reports a problem, the controller's
+        periodic event runs on its context (the event ``safl simulate`` runs, which raises the
+        errors with their messages)."""
+        if self._update is not None:
+            status = self._update(self._state, x, desired, self._next)
+            if status == STATUS_OK:
+                self._state, self._next = self._next, self._state
+                return self._state[self._tau].copy(), self._state
+            self._cc.SetDiscreteState(0, self._state)  # the event continues from the same state
+        ctx = self._cc
+        ctx.SetTime(t)
+        self._state_in.FixValue(ctx, x)
+        self._desired_in.FixValue(ctx, desired)
+        ds = self.controller.EvalUniquePeriodicDiscreteUpdate(ctx)  # the periodic event simulate runs
+        ctx.SetDiscreteState(ds)
+        state = ctx.get_discrete_state(0).get_value()  # [theta; tau_applied; ...] (systems/control/sampled.py)
+        if self._update is not None:
+            self._state[:] = state
+        return np.array(state[self._tau]), state
+
+    def limit(self, tau: np.ndarray) -> np.ndarray:
+        """``tau`` clipped to ``torque_limits_Nm``, then rate limited against the last command."""
+        tau = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
+        return limit_rate(self._rate_step, tau, self.tau_last)
+
+    def send(self, utime: int, tau: np.ndarray) -> None:
+        """Publishes the command answering the status of ``utime`` (message joint order)."""
+        out = np.zeros(self.num_message_joints)
+        out[self.index] = tau
+        self.transport.publish(self._command_channel, self.messages.make_command(utime, out))
+        self.tau_last = tau
+
+    def _guards(self, q: np.ndarray, x: np.ndarray, t: float) -> str | None:
+        cfg = self.cfg
+        margin = np.minimum(q - self.q_lower, self.q_upper - q)
+        i = int(margin.argmin())
+        if margin[i] < cfg.joint_limit_margin_rad:
+            return (
+                f"joint limit: {self.arm.joints[i].name()} at {q[i]:.4f} rad is {margin[i]:.4f} rad from its limit "
+                f"[{self.q_lower[i]:.4f}, {self.q_upper[i]:.4f}] (< joint_limit_margin_rad = "
+                f"{cfg.joint_limit_margin_rad:g})"
+            )
+        dx = x - self.x_start
+        d = math.sqrt(float(dx @ dx))
+        if d > cfg.workspace_radius_m:
+            return (
+                f"workspace: the task point is {d:.3f} m from the first measured one "
+                f"(> workspace_radius_m = {cfg.workspace_radius_m:g} m)"
+            )
+        return None
+
+    def _answer_stopping(self, utime: int, q: np.ndarray, v: np.ndarray, arrival: float) -> None:
+        if (utime - self.stop_utime) * 1e-6 >= self.cfg.stop_damping_s:
+            self.done = True  # silence: the robot's brakes and its own controller take over
+            return
+        tau = -self.kd * v
+        if not self.cfg.robot_gravity_compensation:
+            tau = tau + self.gravity(q)
+        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        self.send(utime, tau)

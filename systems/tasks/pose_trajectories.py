@@ -1,0 +1,202 @@
+r"""Desired poses: a position path (any of :mod:`safl.systems.tasks.trajectories`) with an orientation path.
+
+Output port ``desired_trajectory`` (19 entries, world frame)::
+
+    [p_d (3), Q_d (4: w x y z); v_d (3), omega_d (3); a_d (3), alpha_d (3)]
+
+Every orientation path turns the hand from its measured start orientation ``R_s`` (the arm's
+``R_WE(q0)``, so the path begins at the hand, at rest) about one axis ``k`` fixed in the
+start frame:
+
+.. math::  R_d(t) = R_s\,\mathrm{Rot}(k, \phi(t)),\qquad
+           \omega_d = \dot\phi\, R_s k,\qquad \alpha_d = \ddot\phi\, R_s k,
+           \qquad Q_d = Q_s \otimes [\cos\tfrac\phi2,\ \sin\tfrac\phi2\, k]
+
+(the axis is constant in the world because ``R_s Rot(k, phi) k = R_s k``). Kinds
+(``trajectory.orientation.kind``):
+
+- ``hold``: ``phi = 0``, the start orientation held.
+- ``target``: slerp from ``R_s`` to the target ``Q_target`` from ``start_s`` over ``duration_s``:
+  ``(k, theta) = log(R_s^T R_target)`` (the short way, ``theta <= pi``), ``phi = theta s(tau)`` with the
+  quintic ``s`` of :func:`~safl.systems.tasks.trajectories.quintic_blend` (at rest at both ends).
+- ``tool_axis``: a rotation about an axis of the hand ``k = axis_E``: ``phi = b(t) A sin(w t +
+  phase)``, entered through the quintic ``b`` over ``trajectory.smooth_start_s`` (``b = 1`` after;
+  ``phi, phi', phi''`` vanish at ``t = 0`` when the blend is on).
+
+The position part is the scenario's position path with its smooth start (from ``p(q0)``).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from safl.systems.tasks.pose import (
+    POSE_DESIRED_SIZE,
+    quaternion_multiply,
+    quaternion_to_rotation,
+    rotation_to_quaternion,
+)
+from safl.systems.tasks.trajectories import quintic_blend
+
+#: ``trajectory.orientation.kind`` values (``none``: a position task)
+ORIENTATION_KINDS = ("none", "hold", "target", "tool_axis")
+#: tolerance on unit norms of quaternions and axes given in a scenario
+UNIT_TOL = 1e-6
+
+
+def _unit(name: str, value, size: int) -> np.ndarray:
+    v = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) <= 1 else np.full(0, np.nan)
+    if v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"trajectory.orientation.{name}: expected {size} finite entries, got {list(np.ravel(value))}")
+    norm = float(np.linalg.norm(v))
+    if abs(norm - 1.0) > UNIT_TOL:
+        raise ValueError(
+            f"trajectory.orientation.{name}: must have unit norm (within {UNIT_TOL:g}), got norm {norm:.6g}"
+        )
+    return v / norm
+
+
+def _finite(name: str, value, positive: bool = False, nonnegative: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"trajectory.orientation.{name}: expected a number, got {value!r}") from None
+    if not np.isfinite(v) or (positive and not v > 0) or (nonnegative and v < 0):
+        rng = " and > 0" if positive else (" and >= 0" if nonnegative else "")
+        raise ValueError(f"trajectory.orientation.{name}: must be finite{rng}, got {value}")
+    return v
+
+
+class OrientationPath:
+    """``phi(t)`` and its derivatives about the axis ``k`` (start frame) from ``Q_start``
+    (module docstring); :meth:`evaluate` gives ``(Q_d, omega_d, alpha_d)``.
+
+    Args:
+        config: the scenario's ``trajectory.orientation`` block
+            (:class:`~safl.models.scenarios.schema.OrientationScenario`).
+        Q_start: the measured start orientation ``Q_WE(q0)`` ``[w, x, y, z]``.
+        smooth_start_s: the position path's blend duration (the ``tool_axis`` blend) [s], >= 0.
+
+    Raises:
+        ValueError: an unknown kind, a non-unit quaternion or axis, a negative or zero duration
+            (one line naming the field).
+    """
+
+    def __init__(self, config, Q_start: Sequence[float], smooth_start_s: float = 0.0):
+        kind = config.kind
+        if kind not in ORIENTATION_KINDS[1:]:
+            raise ValueError(
+                f"trajectory.orientation.kind: expected one of {list(ORIENTATION_KINDS[1:])} on a pose task, "
+                f"got {kind!r}"
+            )
+        self.kind = kind
+        self.Q_start = _unit("Q_start", Q_start, 4)
+        R_s = quaternion_to_rotation(self.Q_start)
+        self._R_s = R_s
+        self.k = np.array([0.0, 0.0, 1.0])
+        self.theta = 0.0
+        self.amplitude = self.rate = self.phase = 0.0
+        self.start_s = self.duration_s = 0.0
+        self.blend_s = _finite("smooth_start_s", smooth_start_s, nonnegative=True)
+        if kind == "target":
+            Q_t = _unit("quaternion_wxyz", config.quaternion_wxyz, 4)
+            self.start_s = _finite("start_s", config.start_s, nonnegative=True)
+            self.duration_s = _finite("duration_s", config.duration_s, positive=True)
+            Q_rel = quaternion_multiply(np.array([self.Q_start[0], *(-self.Q_start[1:])]), Q_t)  # R_s^T R_t
+            if Q_rel[0] < 0:
+                Q_rel = -Q_rel  # the short way
+            s = float(np.linalg.norm(Q_rel[1:]))
+            self.theta = 2.0 * float(np.arctan2(s, Q_rel[0]))
+            if s > 1e-12:
+                self.k = Q_rel[1:] / s
+        elif kind == "tool_axis":
+            self.k = _unit("axis_E", config.axis_E, 3)
+            self.amplitude = _finite("amplitude_rad", config.amplitude_rad)
+            self.rate = _finite("rate", config.rate)
+            self.phase = _finite("phase", config.phase)
+        self.axis_W = R_s @ self.k
+
+    def angle(self, t: float) -> tuple[float, float, float]:
+        """``(phi, phi', phi'')`` at ``t`` [rad, rad/s, rad/s^2]."""
+        if self.kind == "hold":
+            return 0.0, 0.0, 0.0
+        if self.kind == "target":
+            s, ds, dds = quintic_blend((t - self.start_s) / self.duration_s)
+            T = self.duration_s
+            return self.theta * float(s), self.theta * float(ds) / T, self.theta * float(dds) / (T * T)
+        A, w, ph = self.amplitude, self.rate, self.phase
+        f, df, ddf = A * np.sin(w * t + ph), A * w * np.cos(w * t + ph), -A * w * w * np.sin(w * t + ph)
+        if self.blend_s > 0 and t < self.blend_s:
+            b, db, ddb = quintic_blend(t / self.blend_s)
+            T = self.blend_s
+            db, ddb = db / T, ddb / (T * T)
+            return float(b * f), float(db * f + b * df), float(ddb * f + 2 * db * df + b * ddf)
+        return float(f), float(df), float(ddf)
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Q_d (4,), omega_d (3,), alpha_d (3,))`` at ``t``."""
+        phi, dphi, ddphi = self.angle(t)
+        Q_rot = np.concatenate([[np.cos(0.5 * phi)], np.sin(0.5 * phi) * self.k])
+        Q = quaternion_multiply(self.Q_start, Q_rot)
+        return Q / np.linalg.norm(Q), dphi * self.axis_W, ddphi * self.axis_W
+
+
+class _PoseAssembler(LeafSystem):
+    """``[p_d; v_d; a_d]`` (9) in, the 19-entry pose desired vector out."""
+
+    def __init__(self, orientation: OrientationPath):
+        LeafSystem.__init__(self)
+        self._orientation = orientation
+        self._in = self.DeclareVectorInputPort("position_trajectory", 9)
+        self.DeclareVectorOutputPort("desired_trajectory", BasicVector(POSE_DESIRED_SIZE), self._calc)
+
+    def _calc(self, context, output):
+        y = self._in.Eval(context)
+        Q, w, a = self._orientation.evaluate(context.get_time())
+        output.SetFromVector(np.concatenate([y[:3], Q, y[3:6], w, y[6:9], a]))
+
+
+class PoseTrajectory(Diagram):
+    """A position path (a trajectory diagram of :mod:`safl.systems.tasks.trajectories` on 3
+    coordinates, with its smooth start) and an :class:`OrientationPath`; output
+    ``desired_trajectory`` (19 entries, module docstring)."""
+
+    def __init__(self, position, orientation: OrientationPath):
+        Diagram.__init__(self)
+        if int(getattr(position, "num_task", 0)) != 3:
+            raise ValueError(
+                "trajectory: a pose task needs a 3-D position path (center, axes with 3 entries), got "
+                f"{getattr(position, 'num_task', '?')} coordinates"
+            )
+        self.position = position
+        self.orientation = orientation
+        self.num_task = 6
+        builder = DiagramBuilder()
+        builder.AddNamedSystem("position", position)
+        asm = builder.AddNamedSystem("pose", _PoseAssembler(orientation))
+        builder.Connect(position.get_output_port_desired_trajectory(), asm.get_input_port())
+        self._port = builder.ExportOutput(asm.get_output_port(), "desired_trajectory")
+        builder.BuildInto(self)
+
+    def get_output_port_desired_trajectory(self):
+        """``[p_d, Q_d; v_d, omega_d; a_d, alpha_d]`` (19)."""
+        return self.get_output_port(self._port)
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``([p_d; Q_d] (7,), [v_d; omega_d] (6,), [a_d; alpha_d] (6,))`` at ``t`` [s]."""
+        p, v, a = self.position.evaluate(t)
+        Q, w, al = self.orientation.evaluate(t)
+        return np.concatenate([p, Q]), np.concatenate([v, w]), np.concatenate([a, al])
+
+
+def make_pose_trajectory(config, p_start: Sequence[float], R_start: np.ndarray) -> PoseTrajectory:
+    """The pose trajectory of a scenario's ``trajectory`` block (position part by
+    :func:`~safl.systems.tasks.trajectories.make_trajectory` from ``p_start``; orientation from
+    ``R_start``, the hand's ``R_WE(q0)``)."""
+    from safl.systems.tasks.trajectories import make_trajectory
+
+    position = make_trajectory(config, x_start=p_start)
+    orientation = OrientationPath(config.orientation, rotation_to_quaternion(R_start), config.smooth_start_s)
+    return PoseTrajectory(position, orientation)
