@@ -44,6 +44,10 @@ def _scenario(args):
         scenario.duration_s = args.duration
     if args.no_gravity_compensation:
         scenario.robot_interface.robot_gravity_compensation = False
+    if getattr(args, "targets", None):
+        scenario.robot_interface.target_channel = args.targets
+    if getattr(args, "targets_bridge", None) and not scenario.robot_interface.target_channel:
+        raise ValueError("--targets-bridge: give --targets CHANNEL (or robot_interface.target_channel) too")
     validate_scenario(scenario)
     drive_scenario(scenario)  # the one-line refusals (sensors, period, engine)
     from safl.models.robots.registry import robot_sizes
@@ -64,17 +68,28 @@ def run_drive_command(args) -> int:
     out = validation.check_output_dir(args.out)
     scenario = _scenario(args)
     transport = make_transport(args.lcm_url, args.bridge, "drive")
+    targets_transport = None
+    if args.targets_bridge:  # a loopback port of the drive's own for the targets (the station's serves one peer)
+        from safl.systems.robot_interface.lcm import BridgeTransport, parse_bridge
+
+        try:
+            targets_transport = BridgeTransport(*parse_bridge(args.targets_bridge), "station")
+        except ValueError as err:
+            transport.close()
+            raise ValueError(str(err).replace("--bridge", "--targets-bridge")) from None
     if args.realtime:
         from safl.systems.robot_interface.realtime import request_realtime
 
         print(f"safl drive: {request_realtime()}", file=sys.stderr)
     try:
-        drive = make_drive(scenario, transport)
+        drive = make_drive(scenario, transport, targets_transport=targets_transport)
         t0 = time.perf_counter()
-        stop = run_drive(drive)
+        stop = run_drive(drive, targets_transport=targets_transport)
         wall = time.perf_counter() - t0
     finally:
         transport.close()
+        if targets_transport is not None:
+            targets_transport.close()
     if drive.log.n == 0:
         return stop.code if stop is not None and stop.code else EXIT_FAILED
     metrics = drive_metrics(drive, wall)
@@ -200,6 +215,18 @@ def add_robot_commands(sub, names) -> None:
             help="run under the SCHED_FIFO real-time scheduler (priority 10) if permitted, as on a robot PC",
         )
         if name == "drive":
+            p.add_argument(
+                "--targets",
+                metavar="CHANNEL",
+                help="streamed targets on CHANNEL replace the scenario's trajectory (robot_interface.target_channel; "
+                "docs/robot.md, 'Streamed targets')",
+            )
+            p.add_argument(
+                "--targets-bridge",
+                metavar="HOST:PORT",
+                help="a loopback port the drive binds for the targets (senders: "
+                "safl.systems.robot_interface.target_client.TargetClient)",
+            )
             p.add_argument("--out", default="safl-drive", metavar="DIR", help="output folder (default: %(default)s)")
             p.set_defaults(func=run_drive_command)
         else:

@@ -33,6 +33,7 @@ from safl.systems.robot_interface.lcm import (
 )
 from safl.systems.robot_interface.realtime import paused_gc
 from safl.systems.robot_interface.station import PandaStation
+from safl.systems.robot_interface.targets import attach_targets
 
 
 def drive_scenario(scenario: Scenario) -> Scenario:
@@ -56,16 +57,27 @@ def drive_scenario(scenario: Scenario) -> Scenario:
 
 
 def make_drive(
-    scenario: Scenario, transport: Transport, duration_s: float | None = None, print_line=None
+    scenario: Scenario,
+    transport: Transport,
+    duration_s: float | None = None,
+    print_line=None,
+    *,
+    targets_transport: Transport | None = None,
+    target_clock=None,
 ) -> PandaDrive:
     """The drive of ``scenario`` (:func:`drive_scenario`) on ``transport``: the controller side of
     the one builder, the scenario's ``robot_interface``; ``duration_s`` of robot time (default:
-    the scenario's)."""
+    the scenario's). With ``robot_interface.target_channel`` set, streamed targets replace the
+    trajectory (:mod:`safl.systems.robot_interface.targets`), heard on ``targets_transport``
+    (default: ``transport``) with their expiry on ``target_clock`` [s] (default ``time.time``)."""
     sc = drive_scenario(scenario)
     side = build_controller_side(sc)
-    return PandaDrive(
+    drive = PandaDrive(
         side, sc.robot_interface, transport, sc.duration_s if duration_s is None else duration_s, print_line
     )
+    if sc.robot_interface.target_channel:
+        attach_targets(drive, targets_transport or transport, target_clock)
+    return drive
 
 
 def make_station(scenario: Scenario, transport: Transport, print_line=None, meshcat=None) -> PandaStation:
@@ -100,16 +112,17 @@ def make_station(scenario: Scenario, transport: Transport, print_line=None, mesh
     )
 
 
-def run_drive(drive: PandaDrive, *, report_timeout_s: float = 0.5) -> Stop:
+def run_drive(drive: PandaDrive, *, report_timeout_s: float = 0.5, targets_transport: Transport | None = None) -> Stop:
     """Blocks on the statuses until the drive is done (the end of its duration, a stop, no
     status at all for ``first_status_timeout_s``); a Ctrl-C starts a stop (cause
     ``interrupted``, exit 130). Then asks the station for its report (its counts; waits up
-    to ``report_timeout_s``). Returns the stop."""
+    to ``report_timeout_s``). Returns the stop. ``targets_transport``: a transport of its own
+    for streamed targets (polled after each wait on the statuses)."""
     with paused_gc():
-        return _run_drive(drive, report_timeout_s)
+        return _run_drive(drive, report_timeout_s, targets_transport)
 
 
-def _run_drive(drive: PandaDrive, report_timeout_s: float) -> Stop:
+def _run_drive(drive: PandaDrive, report_timeout_s: float, targets_transport=None) -> Stop:
     tr, cfg = drive.transport, drive.cfg
     started = time.perf_counter()
     while not drive.done:
@@ -117,6 +130,8 @@ def _run_drive(drive: PandaDrive, report_timeout_s: float) -> Stop:
             if isinstance(tr, BridgeTransport) and drive.last_utime is None:
                 tr.register()
             wait = cfg.watchdog_timeout_s if drive.last_status_wall is None else cfg.watchdog_timeout_s / 5
+            if targets_transport is not None:
+                targets_transport.handle(0.0)
             tr.handle(wait)
             drive.check_watchdog()
             if drive.last_utime is None and time.perf_counter() - started > cfg.first_status_timeout_s:
@@ -184,19 +199,37 @@ def _run_station(station, duration_s, pace, once, stop_after_report_s, T, tr) ->
     return station.report()
 
 
-def run_in_process(scenario, duration_s: float, *, station_scenario=None, max_cycles: int | None = None):
+def run_in_process(
+    scenario,
+    duration_s: float,
+    *,
+    station_scenario=None,
+    max_cycles: int | None = None,
+    before_cycle=None,
+    target_clock=None,
+    print_line=None,
+    on_drive=None,
+):
     """A station and a drive on one ``memq://`` bus in lock step: station cycle, the drive
     answers, the station takes the command next cycle, until the drive is done (its
     ``duration_s``, then its stop's damping). ``station_scenario``: the station's scenario
-    (default: ``scenario``; e.g. another ``robot_interface``). Returns ``(drive, station)``."""
+    (default: ``scenario``; e.g. another ``robot_interface``). ``before_cycle(station, transport)``:
+    called before each station cycle (e.g. a target sender on the same bus); ``target_clock``: the
+    streamed targets' clock (default: the station's robot time, deterministic); ``print_line``: the
+    drive's one-line notices; ``on_drive(drive)``: called once the drive is built. Returns ``(drive, station)``."""
     tr = LcmTransport("memq://")
     station = make_station(station_scenario or scenario, tr)
-    drive = make_drive(scenario, tr, duration_s=duration_s)
+    clock = target_clock or (lambda: station.k * station.T)
+    drive = make_drive(scenario, tr, duration_s=duration_s, print_line=print_line, target_clock=clock)
+    if on_drive is not None:
+        on_drive(drive)
     limit = max_cycles if max_cycles is not None else int(round(duration_s / PANDA_PERIOD_S)) + 2000
     with paused_gc():  # as the two processes run (the timing figures are comparable)
         for _ in range(limit):
             if drive.done:
                 break
+            if before_cycle is not None:
+                before_cycle(station, tr)
             station.cycle()
             tr.handle(0.0)
     tr.publish(REPORT_REQUEST_CHANNEL, b"")

@@ -132,6 +132,18 @@ SPEC = {
     "robot_interface.certified_after_s": "arr",
     "robot_interface.monitor_stop_after_s": "arr",
     "robot_interface.joint_names": "rrr",  # names, not numbers
+    # libfranka's stop after consecutive stale cycles (0 = off), streamed targets (systems/robot_interface/targets.py)
+    "robot_interface.station_max_stale_cycles": "arr",
+    "robot_interface.target_max_distance_m": "rrr",
+    "robot_interface.target_max_angle_rad": "rrr",
+    "robot_interface.target_max_speed_m_s": "rrr",
+    "robot_interface.target_max_acceleration_m_s2": "rrr",
+    "robot_interface.target_max_jerk_m_s3": "rrr",
+    "robot_interface.target_max_rate_rad_s": "rrr",
+    "robot_interface.target_max_angular_acceleration_rad_s2": "rrr",
+    "robot_interface.target_max_angular_jerk_rad_s3": "rrr",
+    "robot_interface.target_bandwidth_rad_s": "rrr",
+    "robot_interface.target_hold_s": "rrr",
     # the pose task (systems/tasks/pose.py): checked on every scenario, used on robot.task: pose
     "robot.characteristic_length_m": "rrr",
     "robot.tool_offset": "rrr",  # (empty in every scenario: the generated 2-entry lists have the wrong length)

@@ -133,4 +133,6 @@ def drive_metrics(drive: PandaDrive, wall_time_s: float = 0.0) -> dict:
     out["stop_cause"] = None if stop is None else stop.cause
     out["stop_time_s"] = None if stop is None else stop.t
     out["robot_gravity_compensation"] = bool(drive.cfg.robot_gravity_compensation)
+    if getattr(drive, "targets", None) is not None:  # streamed targets: their counts
+        out.update(drive.targets.report())
     return json_safe(out)

@@ -94,6 +94,23 @@ class RobotInterfaceConfig:
             limits, estimates in their set, ``sigma_min(J)`` above its guard, ``|z|`` within
             ``certified_radius_m``) has failed continuously for longer than this [s]; 0 = the
             monitor only reports.
+        station_max_stale_cycles: the station (the robot) stops, damped, after this many consecutive
+            cycles without a fresh command (libfranka's rule: 20; its ``communication_constraints_violation``
+            reflex); 0 = off.
+        target_channel: the channel of streamed targets (:mod:`safl.systems.robot_interface.target_client`);
+            given, they replace the scenario's trajectory as the controller's desired input
+            (``safl drive --targets CHANNEL``); empty = the scenario's trajectory.
+        target_max_distance_m: each target is clipped to this distance from the measured task point [m].
+        target_max_angle_rad: each pose target's orientation is clipped to this angle from the measured
+            hand orientation [rad].
+        target_max_speed_m_s, target_max_acceleration_m_s2, target_max_jerk_m_s3: bounds of the
+            interpolated position, per coordinate (Franka's Cartesian limits are 1.7 m/s, 13 m/s^2,
+            6500 m/s^3; the defaults stay well below).
+        target_max_rate_rad_s, target_max_angular_acceleration_rad_s2, target_max_angular_jerk_rad_s3:
+            the same for the orientation's rotation vector (Franka: 2.5 rad/s, 25 rad/s^2, 12500 rad/s^3).
+        target_bandwidth_rad_s: the interpolator's triple pole ``p`` [rad/s] (``3 p T <= 1``).
+        target_hold_s: after the current target expired with no newer one, the drive holds for this
+            long [s], then stops (damped, one line).
     """
 
     status_channel: str = "PANDA_STATUS"
@@ -116,6 +133,18 @@ class RobotInterfaceConfig:
     certified_radius_m: float = 0.0
     certified_after_s: float = 10.0
     monitor_stop_after_s: float = 0.0
+    station_max_stale_cycles: int = 20
+    target_channel: str = ""
+    target_max_distance_m: float = 0.05
+    target_max_angle_rad: float = 0.3
+    target_max_speed_m_s: float = 0.25
+    target_max_acceleration_m_s2: float = 2.5
+    target_max_jerk_m_s3: float = 100.0
+    target_max_rate_rad_s: float = 0.5
+    target_max_angular_acceleration_rad_s2: float = 5.0
+    target_max_angular_jerk_rad_s3: float = 200.0
+    target_bandwidth_rad_s: float = 20.0
+    target_hold_s: float = 0.5
 
 
 def _bad(field: str, message: str):
@@ -180,6 +209,26 @@ def validate_robot_interface(c: RobotInterfaceConfig, num_joints: Optional[int] 
         v = getattr(c, name)
         if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= hi):
             _bad(name, f"must be a finite number in [0, {hi:g}] (0 = off), got {v!r}")
+    n = c.station_max_stale_cycles
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 10000:
+        _bad("station_max_stale_cycles", f"must be an integer in [0, 10000] (0 = off), got {n!r}")
+    if not isinstance(c.target_channel, str) or (c.target_channel and not _CHANNEL.fullmatch(c.target_channel)):
+        _bad("target_channel", f"expected a channel name or '' (the scenario's trajectory), got {c.target_channel!r}")
+    if c.target_channel in (c.status_channel, c.command_channel):
+        _bad("target_channel", f"must differ from status_channel and command_channel, got {c.target_channel!r}")
+    for name, hi, unit in (
+        ("target_max_distance_m", 1.0, "m"),
+        ("target_max_angle_rad", math.pi, "rad"),
+        ("target_max_speed_m_s", 1.7, "m/s"),
+        ("target_max_acceleration_m_s2", 13.0, "m/s^2"),
+        ("target_max_jerk_m_s3", 6500.0, "m/s^3"),
+        ("target_max_rate_rad_s", 2.5, "rad/s"),
+        ("target_max_angular_acceleration_rad_s2", 25.0, "rad/s^2"),
+        ("target_max_angular_jerk_rad_s3", 12500.0, "rad/s^3"),
+        ("target_bandwidth_rad_s", 1.0 / (3.0 * 1e-3), "rad/s"),
+        ("target_hold_s", 10.0, "s"),
+    ):
+        _positive(name, getattr(c, name), hi, unit)
     for name in ("robot_gravity_compensation", "station_torque_rate_limit"):
         if not isinstance(getattr(c, name), bool):
             _bad(name, f"expected true or false, got {getattr(c, name)!r}")

@@ -182,6 +182,8 @@ class PandaDrive:
         self._pose = side.scenario.robot.task == "pose"
         self.desired_size = ctrl.get_input_port_desired_trajectory().size()
         self._warm_up(np.concatenate([side.q0, np.zeros(n)]), side.trajectory)
+        #: streamed targets (systems/robot_interface/targets.py:TargetSource) replacing the trajectory, or None
+        self.targets = None
         # per run
         self.trajectory = None
         self.utime0 = None
@@ -351,14 +353,21 @@ class PandaDrive:
         x = self.task_position(q)
         if self.trajectory is None:  # the path starts from the first measured pose
             self.x_start = x
-            self.trajectory = self.side.trajectory_at(q)
+            self.trajectory = self.side.trajectory_at(q) if self.targets is None else self.targets
         cause = self._guards(q, x, t)
         if cause is not None:
             self.request_stop(cause, EXIT_STOPPED)
             self._answer_stopping(s.utime, q, v, arrival)
             return
         c0 = time.perf_counter()
-        desired = np.concatenate(self.trajectory.evaluate(t))
+        if self.targets is None:
+            desired = np.concatenate(self.trajectory.evaluate(t))
+        else:  # streamed targets, interpolated; their expiry ends in the damped stop
+            desired = np.concatenate(self.targets.evaluate(t, q))
+            if self.targets.stop_cause is not None:
+                self.request_stop(self.targets.stop_cause, EXIT_STOPPED)
+                self._answer_stopping(s.utime, q, v, arrival)
+                return
         tau_c, state = self.step_controller(t, np.concatenate([q, v]), desired)
         c1 = time.perf_counter()
         e = self.task_error(q, v, desired) if self._pose else desired[: self.m] - x

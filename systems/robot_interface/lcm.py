@@ -30,12 +30,12 @@ import ipaddress
 import math
 import select
 import socket
-import struct
 import time
 from typing import Callable
 
 import numpy as np
 from drake import lcmt_iiwa_command, lcmt_iiwa_status, lcmt_panda_command, lcmt_panda_status
+from safl.systems.robot_interface.packets import LCM_MAGIC, decode_packet, encode_packet  # noqa: F401 (re-exported)
 
 #: the Panda's control period [s] (libfranka's 1 kHz)
 PANDA_PERIOD_S = 1e-3
@@ -47,8 +47,6 @@ HELLO_CHANNEL = "SAFL_BRIDGE_HELLO"
 HELLO_PERIOD_S = 0.1
 #: the station's end-of-run report (JSON) and the drive's request for it
 REPORT_CHANNEL, REPORT_REQUEST_CHANNEL = "SAFL_STATION_REPORT", "SAFL_STATION_REPORT_REQUEST"
-#: LCM's small-message packet magic ("LC02")
-LCM_MAGIC = 0x4C433032
 #: ``robot_mode`` values of ``lcmt_panda_status`` in which the robot accepts torque commands
 ACCEPTING_MODES = (lcmt_panda_status.kMove,)
 
@@ -399,21 +397,6 @@ def parse_bridge(text: str) -> tuple[str, int]:
     if not 1 <= p <= 65535:
         raise ValueError(f"--bridge: PORT must be in [1, 65535], got {text!r}")
     return host, p
-
-
-def encode_packet(seq: int, channel: str, payload: bytes) -> bytes:
-    """One LCM small-message packet: magic, sequence number, channel + NUL, payload."""
-    return struct.pack(">II", LCM_MAGIC, seq & 0xFFFFFFFF) + channel.encode() + b"\0" + payload
-
-
-def decode_packet(data: bytes) -> tuple[str, bytes] | None:
-    """``(channel, payload)`` of a packet, or ``None`` when it is not one."""
-    if len(data) < 9 or struct.unpack(">I", data[:4])[0] != LCM_MAGIC:
-        return None
-    end = data.find(b"\0", 8)
-    if end < 0:
-        return None
-    return data[8:end].decode(errors="replace"), data[end + 1 :]
 
 
 class BridgeTransport(Transport):
