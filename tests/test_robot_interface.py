@@ -338,9 +338,11 @@ def test_wrong_joint_count_is_bad_input(drive_parts):
 
 
 def _hold_run(expire_s):
-    """A station given one command (+2 N m on joint 1), then none, for 0.4 s."""
+    """A station given one command (+2 N m on joint 1), then none, for 0.4 s: drake-franka-driver's
+    hold and expiry (libfranka's 20-cycle rule off: the driver answers libfranka every cycle)."""
     sc = load_scenario("panda-redundant")
     sc.robot_interface.station_expire_s = expire_s
+    sc.robot_interface.station_max_stale_cycles = 0
     tr = LcmTransport("memq://")
     lines = []
     station = make_station(sc, tr, print_line=lines.append)
@@ -373,14 +375,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
+def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts, tmp_path):
     """A station subprocess; a drive here for 0.3 s (its report arrives), then a second drive
     (default watchdog) whose station is killed after 300 answered statuses: it stops on its
     watchdog, within 100 ms of the last status on its own clock."""
     port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cfg = tmp_path / "station.yaml"  # this checks the bridge: a loaded machine's stall must not stop the robot
+    cfg.write_text("robot_interface: {station_max_stale_cycles: 0}\n")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "safl.cli", "station", "--scenario", "panda-redundant", "--bridge", f"127.0.0.1:{port}"],
+        [sys.executable, "-m", "safl.cli", "station", "--scenario", "panda-redundant", "--config", str(cfg)]
+        + ["--bridge", f"127.0.0.1:{port}"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         env=env,

@@ -330,14 +330,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_targets_streamed_from_a_second_process_over_the_bridge():
+def test_targets_streamed_from_a_second_process_over_the_bridge(tmp_path):
     """A station subprocess, the drive here, the example script streaming the circle at 20 Hz for
     1.5 s from a third process: the drive tracks the streamed x_d, then (the stream stopped) holds and
     stops damped with one line naming the targets."""
     port, tport = _free_port(), _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1", OPENBLAS_NUM_THREADS="1")
+    cfg = tmp_path / "station.yaml"  # a loaded machine's stall of the drive must not stop the robot here
+    cfg.write_text("robot_interface: {station_max_stale_cycles: 0}\n")
     station = subprocess.Popen(
-        [sys.executable, "-m", "safl.cli", "station", "--scenario", "panda-redundant", "--bridge", f"127.0.0.1:{port}"],
+        [sys.executable, "-m", "safl.cli", "station", "--scenario", "panda-redundant", "--config", str(cfg)]
+        + ["--bridge", f"127.0.0.1:{port}"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env=env,

@@ -34,6 +34,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from drake import lcmt_panda_status
 from safl.systems.control.plans import STATUS_OK
 from safl.systems.monitors.premises import PremiseMonitor
 from safl.systems.robot_interface.config import damping_gains, torque_limits, validate_robot_interface
@@ -51,6 +52,8 @@ from safl.systems.robot_interface.realtime import limit_rate
 from safl.exit_codes import EXIT_BAD_INPUT, EXIT_OK
 from safl.exit_codes import EXIT_FAILED as EXIT_STOPPED
 
+#: the names of ``lcmt_panda_status.robot_mode`` values
+MODE_NAMES = {getattr(lcmt_panda_status, k): k for k in dir(lcmt_panda_status) if k.startswith("k")}
 #: the stages of one answered status, in order (``PandaDrive.stage_us``)
 STAGES = ("decode", "guards", "controller", "send")
 
@@ -286,6 +289,19 @@ class PandaDrive:
         if code == EXIT_BAD_INPUT or self.last_utime is None:
             self.done = True
 
+    def _robot_stopped(self, mode: int) -> None:
+        """The status left ``kMove`` after commands went out (libfranka's reflex, e.g. after
+        20 consecutive stale cycles: the station's ``station_max_stale_cycles``): the robot
+        accepts no command and damps itself; one line (none during a stop of the drive's own), then silence."""
+        self.done = True
+        if self.stop is not None:
+            return
+        t = (self.last_utime - self.utime0) * 1e-6
+        cause = f"the robot stopped: robot_mode = {mode} ({MODE_NAMES.get(mode, '?')}) does not accept commands"
+        self.stop = Stop(cause, EXIT_STOPPED, t)
+        self.stop_utime = self.last_utime
+        self.print_line(f"safl drive: stop at t = {t:.3f} s: {cause}; the robot damps, silence")
+
     def check_watchdog(self) -> None:
         """The wall-clock watchdog: a stop when no status arrived for ``watchdog_timeout_s``."""
         if self.last_status_wall is None or self.done:
@@ -336,6 +352,9 @@ class PandaDrive:
         v = np.asarray(self.messages.velocities(s), dtype=float)[self.index]
         mode = self.messages.mode(s)
         if mode is not None:
+            if self.log.n:  # the robot stopped under the running controller (a reflex)
+                self._robot_stopped(mode)
+                return
             if not self.not_accepting:
                 self.print_line(f"safl drive: robot_mode = {mode} does not accept commands; waiting")
             self.not_accepting = True

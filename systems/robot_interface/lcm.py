@@ -159,10 +159,12 @@ IIWA_STATUS_CHANNEL, IIWA_COMMAND_CHANNEL = "IIWA_STATUS", "IIWA_COMMAND"
 PANDA_STATUS_CHANNEL, PANDA_COMMAND_CHANNEL = "PANDA_STATUS", "PANDA_COMMAND"
 
 
-def make_iiwa_status(utime: int, q, v, tau_desired, tau_measured, success_rate: float = 1.0) -> bytes:
+def make_iiwa_status(
+    utime: int, q, v, tau_desired, tau_measured, success_rate: float = 1.0, mode: int | None = None
+) -> bytes:
     """An encoded ``lcmt_iiwa_status`` (``q`` [rad], ``v`` [rad/s], ``tau_desired`` the applied
     command as ``joint_torque_commanded``, ``tau_measured`` [N m]); the message has no success rate
-    and no mode (``success_rate`` is ignored)."""
+    and no mode (``success_rate`` and ``mode`` are ignored)."""
     s = lcmt_iiwa_status()
     n = len(q)
     s.utime = int(utime)

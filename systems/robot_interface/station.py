@@ -21,6 +21,10 @@ the scenario's faults: payload and joint friction, :mod:`safl.systems.sim_to_rea
    with it off the command is the whole joint torque (drake-franka-driver's
    ``--remove_gravity_compensation``), except while damping (the driver then still lets
    the robot compensate gravity);
+   libfranka's rule (``station_max_stale_cycles``, default 20): that many consecutive stale
+   cycles stop the robot, as its ``communication_constraints_violation`` reflex does: one line,
+   damping ``-k_d qdot`` from then on, commands ignored until the next drive's run (its report
+   request), the Panda status' ``robot_mode`` ``kReflex`` (the drive stops when it sees it);
 4. the status of ``t_k`` is published (``q``, ``qdot``, ``tau_J_d``, the success rate of the
    last 100 cycles, ``robot_mode = kMove``), then the plant steps to ``t_{k+1}`` with the
    torque of 1-3. The command answering status ``k`` is therefore applied over
@@ -40,6 +44,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from drake import lcmt_panda_status
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import MatrixGain
 from safl.systems.closed_loop import actuation_selector
@@ -55,6 +60,8 @@ from safl.systems.robot_interface.lcm import (
 )
 from safl.systems.robot_interface.realtime import limit_rate
 
+#: the Panda status' mode after a stop (libfranka's reflex); the iiwa messages have none
+REFLEX = {"mode": lcmt_panda_status.kReflex}
 #: window of ``control_command_success_rate`` [cycles] (libfranka: the last 100 commands)
 SUCCESS_WINDOW = 100
 
@@ -83,6 +90,8 @@ class StationCounters:
     bad_commands: int = 0
     #: cycles that started more than one period late (the schedule slips by the lateness)
     late_cycles: int = 0
+    #: stops after ``station_max_stale_cycles`` consecutive stale cycles (libfranka's rule)
+    stale_stops: int = 0
     #: the schedule's total slip [s]: how much robot time fell behind the wall clock
     slip_s: float = 0.0
     step_us: list = field(default_factory=list)
@@ -184,6 +193,8 @@ class PandaStation:
         self._new_command = False
         self._fresh_window = deque(maxlen=SUCCESS_WINDOW)
         self._expired = False
+        #: libfranka's stop after station_max_stale_cycles consecutive stale cycles: (utime, run) or None
+        self.stale_stop = None
         self.counters = StationCounters()
         self._report_requested = False
         self._warned = set()
@@ -199,9 +210,10 @@ class PandaStation:
             self.counters.bad_commands += 1
             self._warn_once("bad", f"safl station: command refused: {err}")
             return
-        if self._report_requested:  # a new drive's run: new counts
+        if self._report_requested:  # a new drive's run: new counts (and the robot recovered from a stop)
             self._report_requested = False
             self.counters = StationCounters()
+            self.stale_stop = None
         self._command = (int(c.utime), np.asarray(c.joint_torque, dtype=float))
         self._new_command = True
         sent = self._sent.get(int(c.utime))
@@ -241,6 +253,10 @@ class PandaStation:
         cfg, c = self.cfg, self.counters
         now = self.utime()
         fresh = False
+        if self.stale_stop is not None:  # stopped (libfranka's reflex): damping, commands ignored
+            self._new_command = False
+            c.damping_cycles += 1
+            return -self.kd * v, False, True
         if self._command is not None and abs(now - self._command[0]) > cfg.station_expire_s * 1e6:
             self._command = None
             if not self._expired:
@@ -271,9 +287,14 @@ class PandaStation:
         if fresh and not self._report_requested:
             c.fresh += 1
             c.last_command_cycle = self.k
-        if c.first_command_cycle is not None and not self._report_requested and self.k > c.first_command_cycle:
+        counting = self.stale_stop is None and not self._report_requested
+        if c.first_command_cycle is not None and counting and self.k > c.first_command_cycle:
             c.stale_run = 0 if fresh else c.stale_run + 1
             c.longest_stale_run = max(c.longest_stale_run, c.stale_run)
+            limit = cfg.station_max_stale_cycles
+            if limit and c.stale_run >= limit and self.stale_stop is None:
+                self._stop_stale(limit)
+                tau = -self.kd * v
         self._fresh_window.append(fresh)
         if cfg.station_torque_cutoff_hz > 0:
             tau = lowpass(T, tau, self.tau_J_d, cfg.station_torque_cutoff_hz)
@@ -284,9 +305,11 @@ class PandaStation:
         rate = sum(self._fresh_window) / len(self._fresh_window)
         self._sent[self.utime()] = time.perf_counter()
         self._sent.pop(self.utime(self.k - SUCCESS_WINDOW), None)
-        self.transport.publish(
-            self._status_channel, self.messages.make_status(self.utime(), q, v, self.tau_J_d, self.tau_applied, rate)
-        )
+        if self.stale_stop is None:
+            status = self.messages.make_status(self.utime(), q, v, self.tau_J_d, self.tau_applied, rate)
+        else:  # the Panda's status says the robot stopped (the iiwa messages have no mode)
+            status = self.messages.make_status(self.utime(), q, v, self.tau_J_d, self.tau_applied, rate, **REFLEX)
+        self.transport.publish(self._status_channel, status)
         if self._pickup is not None and self.k * T >= self._pickup[2]:
             body, mass, t_pick = self._pickup
             body.SetMass(self.plant_context, mass)
@@ -300,6 +323,18 @@ class PandaStation:
         c.cycles += 1
         if not (np.all(np.isfinite(self.positions())) and np.all(np.isfinite(self.velocities()))):
             raise RuntimeError(f"safl station: the simulated arm's state became non-finite at t = {self.k * T:.3f} s")
+
+    def _stop_stale(self, limit: int) -> None:
+        """libfranka's rule: ``limit`` consecutive cycles without a fresh command stop the robot
+        (its ``communication_constraints_violation`` reflex): damping from now on, commands
+        ignored until the next drive's run, the Panda status in ``kReflex``; one line."""
+        self.stale_stop = (self.utime(), limit)
+        self.counters.stale_stops += 1
+        self.print_line(
+            f"safl station: stop at t = {self.k * self.T:.3f} s: {limit} consecutive cycles without a fresh command "
+            f"(station_max_stale_cycles = {limit}, libfranka's communication_constraints_violation); "
+            f"damping -k_d qdot, robot_mode kReflex"
+        )
 
     def report(self) -> dict:
         """The station's counts: ``stale_command_cycles`` (cycles without a fresh command
@@ -317,6 +352,8 @@ class PandaStation:
             "stale_command_cycles": int(stale),
             "stale_command_fraction": float(stale / window) if window else None,
             "stale_command_longest_run": int(c.longest_stale_run),
+            "stale_stops": int(c.stale_stops),
+            "max_stale_cycles": int(self.cfg.station_max_stale_cycles),
             "expired_episodes": c.expired_episodes,
             "damping_cycles": c.damping_cycles,
             "bad_commands": c.bad_commands,
