@@ -38,6 +38,8 @@ def _scenario(args):
     from safl.systems.robot_interface.config import validate_robot_interface
 
     scenario = load_scenario(args.scenario, overrides=args.config, validate=False)
+    if getattr(args, "engine", None):
+        scenario.engine = args.engine
     if getattr(args, "controller", None):
         scenario.controller = args.controller
     if getattr(args, "duration", None) is not None:
@@ -131,6 +133,8 @@ def run_station_command(args) -> int:
     scenario = _scenario(args)
     transport = make_transport(args.lcm_url, args.bridge, "station")
     meshcat = None
+    if args.meshcat and scenario.engine == "mujoco":
+        raise ValueError("--meshcat: the viewer draws Drake's scene graph, absent with --engine mujoco (use drake)")
     if args.meshcat:
         from pydrake.geometry import StartMeshcat
 
@@ -143,7 +147,8 @@ def run_station_command(args) -> int:
         print(f"safl station: {request_realtime()}", file=sys.stderr)
     where = args.bridge or args.lcm_url or "memq://"
     print(
-        f"safl station: simulated {station.arm.variant} ({station.messages.name} messages) on {where} "
+        f"safl station: simulated {station.arm.variant} on {scenario.engine} ({station.messages.name} messages) "
+        f"on {where} "
         f"({station._status_channel} / {station._command_channel}), robot gravity compensation "
         f"{'on' if scenario.robot_interface.robot_gravity_compensation else 'off'}",
         file=sys.stderr,
@@ -230,6 +235,12 @@ def add_robot_commands(sub, names) -> None:
             p.add_argument("--out", default="safl-drive", metavar="DIR", help="output folder (default: %(default)s)")
             p.set_defaults(func=run_drive_command)
         else:
+            p.add_argument(
+                "--engine",
+                choices=("drake", "mujoco"),
+                help="the physics of the simulated arm (default: the scenario's engine): Drake's discrete "
+                "MultibodyPlant or MuJoCo's mj_step, both at 1 ms",
+            )
             p.add_argument("--meshcat", action="store_true", help="show the simulated arm in Meshcat (prints the URL)")
             p.add_argument("--once", action="store_true", help="exit after one drive's run (it asked for the report)")
             p.set_defaults(func=run_station_command)

@@ -51,8 +51,7 @@ def drive_scenario(scenario: Scenario) -> Scenario:
             f"sim_to_real.period_s: the Panda's status arrives every {PANDA_PERIOD_S:g} s; expected 0 or "
             f"{PANDA_PERIOD_S:g}, got {s.period_s:g}"
         )
-    if scenario.engine != "drake":
-        raise ValueError(f"engine: safl drive / station use the Drake plant, got {scenario.engine!r}")
+    # (the engine is the station's: with engine mujoco it simulates the arm on MuJoCo; the drive has no plant)
     return replace(scenario, sim_to_real=replace(s, period_s=PANDA_PERIOD_S, delay_samples=0))
 
 

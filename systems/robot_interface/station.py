@@ -1,7 +1,10 @@
 """A simulated Franka Panda behind Drake's LCM Panda interface (``safl station``).
 
 The arm is a discrete ``MultibodyPlant`` at 1 ms (the Panda of :mod:`safl.models.robots.arms`, with
-the scenario's faults: payload and joint friction, :mod:`safl.systems.sim_to_real.faults`). Every cycle
+the scenario's faults: payload and joint friction, :mod:`safl.systems.sim_to_real.faults`), or with
+``engine: mujoco`` (``safl station --engine mujoco``) MuJoCo's ``mj_step`` at 1 ms on the model built
+from the same plant (:class:`~safl.systems.engines.mujoco_plant.MujocoPlant`, with Drake's
+discrete-plant event order; no faults). Every cycle
 ``k`` (``t_k = k`` ms, the status' ``utime``):
 
 1. the last command received is taken the way drake-franka-driver's torque mode takes it:
@@ -161,8 +164,17 @@ class PandaStation:
             )
         self._status_channel, self._command_channel = channels(cfg, messages)
         self.n = n = len(arm.joints)
+        self._qi = np.array([j.position_start() for j in arm.joints])
+        self._vi = np.array([j.velocity_start() for j in arm.joints])
+        #: the arm on MuJoCo (``engine: mujoco``; systems/engines/mujoco_plant.py), else None: Drake's plant
+        self.engine_plant = world.add_engine(b) if getattr(world, "engine", "drake") == "mujoco" else None
+        if self.engine_plant is not None and pickup is not None:
+            raise ValueError("faults.payload_time_s: a payload pick-up is not supported with engine mujoco (yet)")
         B = b.AddSystem(MatrixGain(actuation_selector(plant, arm.joints)))
-        b.Connect(B.get_output_port(), plant.get_actuation_input_port())
+        if self.engine_plant is None:
+            b.Connect(B.get_output_port(), plant.get_actuation_input_port())
+        else:
+            b.Connect(B.get_output_port(), self.engine_plant.get_input_port_actuation())
         b.ExportInput(B.get_input_port(), "joint_torque")
         world.connect_faults(b)
         if builder_hook is not None:
@@ -170,18 +182,23 @@ class PandaStation:
         self.diagram = b.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
-        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
         self._u = self.diagram.get_input_port(0)
-        for k, j in enumerate(arm.joints):
-            j.set_angle(self.plant_context, q0[k])
-            j.set_angular_rate(self.plant_context, v0[k])
+        if self.engine_plant is None:
+            self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+            for k, j in enumerate(arm.joints):
+                j.set_angle(self.plant_context, q0[k])
+                j.set_angular_rate(self.plant_context, v0[k])
+        else:  # the state is the MuJoCo system's [q; v] (Drake's order)
+            self._engine_context = self.engine_plant.GetMyMutableContextFromRoot(self.context)
+            q, v = plant.GetDefaultPositions(), np.zeros(plant.num_velocities())
+            q[self._qi], v[self._vi] = q0, v0
+            self.engine_plant.set_state(self._engine_context, q, v)
+            self._nq = plant.num_positions()
         self._u.FixValue(self.context, np.zeros(n))
         self._pickup = pickup
         if pickup is not None:
             pickup[0].SetMass(self.plant_context, 0.0)  # not yet picked up
         self.simulator.Initialize()
-        self._qi = np.array([j.position_start() for j in arm.joints])
-        self._vi = np.array([j.velocity_start() for j in arm.joints])
         # the robot's own (nominal) model for its gravity compensation: no payload, nominal masses
         self._g_plant, self._g_arm = gravity_model
         self._g_context = self._g_plant.CreateDefaultContext()
@@ -236,10 +253,14 @@ class PandaStation:
 
     def positions(self) -> np.ndarray:
         """The joint positions now [rad], message order."""
+        if self.engine_plant is not None:
+            return self._engine_context.get_discrete_state_vector().get_value()[self._qi]
         return self.plant.GetPositions(self.plant_context)[self._qi]
 
     def velocities(self) -> np.ndarray:
         """The joint velocities now [rad/s], message order."""
+        if self.engine_plant is not None:
+            return self._engine_context.get_discrete_state_vector().get_value()[self._nq + self._vi]
         return self.plant.GetVelocities(self.plant_context)[self._vi]
 
     def gravity_compensation(self, q: np.ndarray) -> np.ndarray:
@@ -366,6 +387,7 @@ class PandaStation:
             "round_trip_us_max": float(np.max(c.round_trip_us)) if c.round_trip_us else None,
             "station_wake_late_us_p99": float(np.percentile(c.wake_late_us, 99)) if c.wake_late_us else None,
             "station_wake_late_us_max": float(np.max(c.wake_late_us)) if c.wake_late_us else None,
+            "engine": "drake" if self.engine_plant is None else "mujoco",
             "robot_gravity_compensation": bool(self.cfg.robot_gravity_compensation),
             "torque_cutoff_hz": float(self.cfg.station_torque_cutoff_hz),
             "torque_rate_limit": bool(self.cfg.station_torque_rate_limit),
