@@ -229,7 +229,7 @@ def _streamed(sc, duration_s, hz=20.0, interpolate=True):
     class _Step:  # negative control: the staircase of samples as x_d, with zero derivatives
         n = 3
 
-        def step(self, x, v, a, goal):
+        def step(self, x, v, a, goal, goal_v=None):
             return goal.copy(), 0 * v, 0 * a
 
     def no_interpolation(drive):
@@ -393,3 +393,27 @@ def test_targets_streamed_from_a_second_process_over_the_bridge(tmp_path):
             if p is not None:
                 p.kill()
                 p.wait(timeout=10)
+
+
+@pytest.mark.slow
+def test_ruckig_backend_keeps_the_bounds_of_the_same_config(rng):
+    """Opt-in (the extra safl[ruckig]): ruckig's online generator behind the same interface keeps
+    |v| <= V, |a| <= A, |j| <= J on the jittery stream of the follower's test (it is time-optimal:
+    bang-bang jerk, so its (v_{k+1} - v_k) / T differs from (a_k + a_{k+1}) / 2 by up to J T / 4,
+    where the jerk-limited follower's is exact; benchmarks/bench_targets.py has the figures)."""
+    pytest.importorskip("ruckig")
+    from safl.systems.robot_interface.targets import RuckigFollower
+
+    V, A, J = np.array([0.25, 0.5, 0.1]), np.array([2.5, 1.0, 5.0]), np.array([100.0, 30.0, 500.0])
+    f = RuckigFollower(V, A, J, 20.0, T, 3)
+    goals, g = [], np.zeros(3)
+    for k in range(6000):
+        if k % 50 == 0:
+            g = rng.uniform(-0.1, 0.1, 3) if (k // 1000) % 2 == 0 else g + rng.normal(0.0, 0.003, 3)
+        goals.append(g.copy())
+    X, Vs, As = _follow(f, goals)
+    jerk = np.diff(As, axis=0) / T
+    assert np.all(np.abs(Vs) <= V * (1 + 1e-9)) and np.all(np.abs(As) <= A * (1 + 1e-9))
+    assert np.all(np.abs(jerk) <= J * (1 + 1e-6))
+    fd = np.abs(np.diff(Vs, axis=0) / T - 0.5 * (As[1:] + As[:-1]))
+    assert np.all(fd <= J * T / 4 * (1 + 1e-6)) and fd.max() > 0.1 * J.min() * T  # not exact: the control

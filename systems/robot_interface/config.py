@@ -108,7 +108,9 @@ class RobotInterfaceConfig:
             6500 m/s^3; the defaults stay well below).
         target_max_rate_rad_s, target_max_angular_acceleration_rad_s2, target_max_angular_jerk_rad_s3:
             the same for the orientation's rotation vector (Franka: 2.5 rad/s, 25 rad/s^2, 12500 rad/s^3).
-        target_bandwidth_rad_s: the interpolator's triple pole ``p`` [rad/s] (``3 p T <= 1``).
+        target_interpolator: ``jerk-limited`` (this package's follower, numpy) or ``ruckig`` (ruckig's
+            time-optimal online generator, the optional extra ``safl[ruckig]``).
+        target_bandwidth_rad_s: the jerk-limited follower's triple pole ``p`` [rad/s] (``3 p T <= 1``).
         target_hold_s: after the current target expired with no newer one, the drive holds for this
             long [s], then stops (damped, one line).
     """
@@ -143,6 +145,7 @@ class RobotInterfaceConfig:
     target_max_rate_rad_s: float = 0.5
     target_max_angular_acceleration_rad_s2: float = 5.0
     target_max_angular_jerk_rad_s3: float = 200.0
+    target_interpolator: str = "jerk-limited"
     target_bandwidth_rad_s: float = 20.0
     target_hold_s: float = 0.5
 
@@ -216,6 +219,13 @@ def validate_robot_interface(c: RobotInterfaceConfig, num_joints: Optional[int] 
         _bad("target_channel", f"expected a channel name or '' (the scenario's trajectory), got {c.target_channel!r}")
     if c.target_channel in (c.status_channel, c.command_channel):
         _bad("target_channel", f"must differ from status_channel and command_channel, got {c.target_channel!r}")
+    if c.target_interpolator not in ("jerk-limited", "ruckig"):
+        _bad("target_interpolator", f"expected jerk-limited or ruckig, got {c.target_interpolator!r}")
+    if c.target_interpolator == "ruckig" and c.target_channel:
+        import importlib.util
+
+        if importlib.util.find_spec("ruckig") is None:
+            _bad("target_interpolator", "ruckig needs the optional extra (pip install 'safl[ruckig]')")
     for name, hi, unit in (
         ("target_max_distance_m", 1.0, "m"),
         ("target_max_angle_rad", math.pi, "rad"),

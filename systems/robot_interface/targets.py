@@ -119,34 +119,92 @@ class JerkLimitedFollower:
             raise ValueError(f"bandwidth: need 0 < 3 p T <= 1, got p = {bandwidth}, T = {period_s}")
         self.p, self.T, self.n = float(bandwidth), float(period_s), n
 
-    def _upper(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """The largest next acceleration ``a1`` with ``v1 + a1 |a1| / (2 J) <= V`` (braking ``a1``
-        to zero at ``J`` keeps ``v <= V``); closed form of the quadratic in ``a1``."""
-        T, J = self.T, self.J
-        c = self.V - v - 0.5 * a * T
-        return np.sign(c) * J * (-0.5 * T + np.sqrt(0.25 * T * T + 2.0 * np.abs(c) / J))
-
     def jerk(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """The jerk of the next period (constant over it) [unit/s^3]."""
-        p, T, V, A, J = self.p, self.T, self.V, self.A, self.J
-        e = goal - x
-        v_ref = np.sign(e) * np.minimum.reduce([np.abs(e) * (p / 3.0), V, np.sqrt(A * np.abs(e))])
-        a_ref = np.clip(p * (v_ref - v), -A, A)
-        a_des = a + T * np.clip(3.0 * p * (a_ref - a), -J, J)
-        c = (2.0 / T) * (V - v - 0.5 * T * a)  # v1 = v + T (a + a1) / 2 within [-V, V] ...
-        d = (2.0 / T) * (-V - v - 0.5 * T * a)
-        hi = np.minimum.reduce([self._upper(v, a), c, A, a + J * T])  # ... and after braking a1 to zero
-        lo = np.maximum.reduce([-self._upper(-v, -a), d, -A, a - J * T])
-        a1 = np.where(lo <= hi, np.clip(a_des, lo, hi), np.clip(a_des, a - J * T, a + J * T))
-        return (a1 - a) / T
+        """The jerk of the next period (constant over it) [unit/s^3], per coordinate:
 
-    def step(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, goal: np.ndarray):
-        """``(x, v, a)`` one period later (the jerk integrated exactly)."""
+        - ``v_ref = sign(e) min(p |e| / 3, V, sqrt(A |e|))``, ``a_ref = clip(p (v_ref - v), +-A)``,
+          the wanted ``a1 = a + T clip(3 p (a_ref - a), +-J)`` (the triple pole in nested saturations);
+        - ``a1`` clamped to ``[lo, hi]``: ``|a1| <= A``, ``|a1 - a| <= J T``, the next velocity
+          ``v1 = v + T (a + a1) / 2`` within ``+-V``, and ``v1 + a1 |a1| / (2 J)`` (the velocity once
+          ``a1`` is braked to zero at ``J``) within ``+-V``: the largest such ``a1`` solves
+          ``a1 T / 2 + a1 |a1| / (2 J) = c``, ``c = V - v - a T / 2``, in closed form
+          ``sign(c) J (sqrt(T^2 / 4 + 2 |c| / J) - T / 2)``. Braking at ``J`` always keeps these
+          (the set is invariant), so ``lo <= hi`` from any state the follower itself reached.
+
+        Plain floats per coordinate (a few microseconds for 3; numpy's per-call overhead is larger)."""
+        p, T = self.p, self.T
+        out = np.empty(self.n)
+        for i in range(self.n):
+            V, A, J = self.V[i], self.A[i], self.J[i]
+            xi, vi, ai = float(x[i]), float(v[i]), float(a[i])
+            e = float(goal[i]) - xi
+            m = min(abs(e) * (p / 3.0), V, math.sqrt(A * abs(e)))
+            v_ref = m if e > 0 else -m
+            a_ref = min(max(p * (v_ref - vi), -A), A)
+            a_des = ai + T * min(max(3.0 * p * (a_ref - ai), -J), J)
+            c = V - vi - 0.5 * T * ai
+            d = V + vi + 0.5 * T * ai
+            q = 0.25 * T * T
+            up = math.copysign(J * (math.sqrt(q + 2.0 * abs(c) / J) - 0.5 * T), c)
+            dn = math.copysign(J * (math.sqrt(q + 2.0 * abs(d) / J) - 0.5 * T), d)
+            hi = min(up, (2.0 / T) * c, A, ai + J * T)
+            lo = max(-dn, -(2.0 / T) * d, -A, ai - J * T)
+            if lo <= hi:
+                a1 = min(max(a_des, lo), hi)
+            else:  # (not reached from the follower's own states: kept bounded by the jerk)
+                a1 = min(max(a_des, ai - J * T), ai + J * T)
+            out[i] = (a1 - ai) / T
+        return out
+
+    def step(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, goal: np.ndarray, goal_v=None):
+        """``(x, v, a)`` one period later (the jerk integrated exactly); ``goal_v`` is unused (the
+        follower's lag is its triple pole's, ``3 / p`` of the goal's speed)."""
         T = self.T
         j = self.jerk(x, v, a, goal)
         x1 = x + T * v + (0.5 * T * T) * a + (T**3 / 6.0) * j
         v1 = v + T * a + (0.5 * T * T) * j
         return x1, v1, a + T * j
+
+
+class RuckigFollower:
+    """The same interface as :class:`JerkLimitedFollower` on ruckig's online generator
+    (``pip install 'safl[ruckig]'``): every period a time-optimal jerk-limited trajectory from
+    ``(x, v, a)`` to the goal moving at its velocity (the DOFs time-synchronized), sampled one period on.
+    ``bandwidth`` is unused (ruckig is time-optimal within the bounds)."""
+
+    def __init__(self, V, A, J, bandwidth: float, period_s: float, n: int):
+        try:
+            import ruckig
+        except ImportError:
+            raise ValueError(
+                "robot_interface.target_interpolator: ruckig needs the optional extra (pip install 'safl[ruckig]')"
+            ) from None
+        self._ruckig = ruckig
+        self.n, self.T = n, float(period_s)
+        self.otg = ruckig.Ruckig(n, self.T)
+        self.inp, self.out = ruckig.InputParameter(n), ruckig.OutputParameter(n)
+        for name, b in (("max_velocity", V), ("max_acceleration", A), ("max_jerk", J)):
+            setattr(self.inp, name, [float(x) for x in np.broadcast_to(np.asarray(b, float), (n,))])
+        self.inp.target_velocity = [0.0] * n
+        self.inp.target_acceleration = [0.0] * n
+
+    def step(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, goal: np.ndarray, goal_v=None):
+        """``(x, v, a)`` one period later on ruckig's trajectory to ``goal`` with the goal's velocity
+        ``goal_v`` (clipped to the bounds; default: at rest)."""
+        inp, out = self.inp, self.out
+        inp.current_position, inp.current_velocity, inp.current_acceleration = list(x), list(v), list(a)
+        inp.target_position = list(goal)
+        if goal_v is not None:
+            vmax = inp.max_velocity
+            inp.target_velocity = [min(max(float(g), -m), m) for g, m in zip(goal_v, vmax)]
+        result = self.otg.update(inp, out)
+        if result not in (self._ruckig.Result.Working, self._ruckig.Result.Finished):
+            raise RuntimeError(f"ruckig: {result} from x = {list(x)}, v = {list(v)}, a = {list(a)}")
+        return np.array(out.new_position), np.array(out.new_velocity), np.array(out.new_acceleration)
+
+
+#: ``robot_interface.target_interpolator`` values
+INTERPOLATORS = {"jerk-limited": JerkLimitedFollower, "ruckig": RuckigFollower}
 
 
 # ------------------------------------------------------------------ the drive's source of desired
@@ -176,10 +234,11 @@ class TargetSource:
         self.print_line = print_line or (lambda s: None)
         m = 3 if self.pose else len(self.axes)
         p = cfg.target_bandwidth_rad_s
-        self.follower = JerkLimitedFollower(
+        follower = INTERPOLATORS[getattr(cfg, "target_interpolator", "jerk-limited")]
+        self.follower = follower(
             cfg.target_max_speed_m_s, cfg.target_max_acceleration_m_s2, cfg.target_max_jerk_m_s3, p, self.T, m
         )
-        self.rotation_follower = JerkLimitedFollower(
+        self.rotation_follower = follower(
             cfg.target_max_rate_rad_s,
             cfg.target_max_angular_acceleration_rad_s2,
             cfg.target_max_angular_jerk_rad_s3,
@@ -264,6 +323,12 @@ class TargetSource:
     def _goal(self, t: float) -> np.ndarray:
         return self.goal0 + self._s(t) * (self.goal1 - self.goal0)
 
+    def _goal_velocity(self, t: float) -> np.ndarray:
+        """The first-order hold's rate (zero once it reached the target)."""
+        if self.interval <= 0 or t - self.t_goal >= self.interval:
+            return np.zeros_like(self.goal1)
+        return (self.goal1 - self.goal0) / self.interval
+
     def _goal_Q(self, t: float) -> np.ndarray:
         return q_mul(q_exp(self._s(t) * q_log(q_mul(self.Qg1, q_conj(self.Qg0)))), self.Qg0)
 
@@ -294,7 +359,7 @@ class TargetSource:
             now = self.clock()
             if now * 1e6 >= self.target.expiry_utime:
                 self._hold(t, now)
-        self.x, self.v, self.a = self.follower.step(self.x, self.v, self.a, self._goal(t))
+        self.x, self.v, self.a = self.follower.step(self.x, self.v, self.a, self._goal(t), self._goal_velocity(t))
         if not self.pose:
             return self.x.copy(), self.v.copy(), self.a.copy()
         phi_goal = q_log(q_mul(self._goal_Q(t), q_conj(self.Q)))
