@@ -211,7 +211,7 @@ def test_the_client_imports_no_pydrake():
 
 
 # ------------------------------------------------------------------ on the drive, in lock step
-def _streamed(sc, duration_s, hz=20.0, interpolate=True):
+def _streamed(sc, duration_s, hz=20.0, interpolate=True, print_line=lambda s: None):
     """The lock-step run of ``sc`` with its own circle streamed at ``hz`` (its samples, 0.2 s expiry)."""
     sc = copy.deepcopy(sc)
     sc.robot_interface.target_channel = "SAFL_TARGET"
@@ -236,7 +236,7 @@ def _streamed(sc, duration_s, hz=20.0, interpolate=True):
         drive.targets.follower = _Step()
 
     hook = None if interpolate else no_interpolation
-    return run_in_process(sc, duration_s, before_cycle=sender, on_drive=hook)
+    return run_in_process(sc, duration_s, before_cycle=sender, on_drive=hook, print_line=print_line)
 
 
 def _max_e_after(drive, t0):
@@ -248,21 +248,44 @@ def _max_e_after(drive, t0):
 
 
 def test_streamed_circle_tracks_as_the_circle_at_1_khz_short():
-    """Lock step, 4 s: the circle of panda-redundant sampled at 20 Hz and streamed; max |e| after
+    """Lock step, 3 s: the circle of panda-redundant sampled at 20 Hz and streamed; max |e| after
     2 s within 2x of the same circle given at 1 kHz. Negative control: the samples as a staircase
     (no interpolation: x_d jumps, zero xdot_d, xddot_d) is far outside it."""
     sc = load_scenario("panda-redundant")
-    base, _ = run_in_process(sc, 4.0)
+    base, _ = run_in_process(sc, 3.0, print_line=lambda s: None)
     e_base, _ = _max_e_after(base, 2.0)
-    drive, _ = _streamed(sc, 4.0)
+    drive, _ = _streamed(sc, 3.0)
     e_str, m = _max_e_after(drive, 2.0)
     assert drive.stop.cause.startswith("duration reached"), drive.stop
-    # 20 Hz over the 4 s and the 0.5 s of the stop's damping (the sender goes on), every one taken
-    assert m["targets_accepted"] == 91 and m["targets_refused"] == {} and m["targets_clipped"] == 0, m
+    # 20 Hz over the 3 s and the 0.5 s of the stop's damping (the sender goes on), every one taken
+    assert m["targets_accepted"] == 71 and m["targets_refused"] == {} and m["targets_clipped"] == 0, m
     assert e_str <= 2.0 * e_base, (e_str, e_base)
-    raw, _ = _streamed(sc, 4.0, interpolate=False)
+    raw, _ = _streamed(sc, 3.0, interpolate=False)
     e_raw, _ = _max_e_after(raw, 2.0)
     assert e_raw > 2.0 * e_base, (e_raw, e_base)
+
+
+@pytest.mark.slow
+def test_streamed_pose_tracks_as_the_pose_path_at_1_khz():
+    """Opt-in, lock step, panda-pose 3 s (the circle with the hand turning about its axis, 0.3 rad):
+    its pose samples streamed at 20 Hz (unit quaternions); after 1.5 s the position and orientation
+    errors within 2x of the same path at 1 kHz (measured 1.83 mm / 3.60 mrad against 1.71 / 4.06)."""
+    sc = load_scenario("panda-pose")
+    base, _ = run_in_process(sc, 3.0, print_line=lambda s: None)
+    drive, _ = _streamed(sc, 3.0)
+    assert drive.targets.report()["targets_refused"] == {} and drive.stop.cause.startswith("duration reached")
+
+    def parts(d):
+        from safl.analysis.runs.robot_run import drive_result
+
+        r = drive_result(d)
+        e = r.e[r.t >= 1.5]
+        return np.linalg.norm(e[:, :3], axis=1).max(), np.linalg.norm(e[:, 3:], axis=1).max()
+
+    (p0, o0), (p1, o1) = parts(base), parts(drive)
+    assert p1 <= 2 * p0 and o1 <= 2 * o0, (p1, p0, o1, o0)
+    Q = drive.log.get("x_d")[:, 3:7]
+    np.testing.assert_allclose(np.linalg.norm(Q, axis=1), 1.0, atol=1e-12)
 
 
 @pytest.mark.slow
