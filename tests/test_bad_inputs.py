@@ -429,6 +429,19 @@ def cli_cases() -> list[Case]:
         Case("unknown-command", ["frobnicate"], "frobnicate"),
         Case("no-command", [], "COMMAND"),
         Case("unknown-option", ["simulate", "--bogus"], "--bogus"),
+        # streamed targets and the station's engine (docs/robot.md): refused before the drive listens
+        Case("drive-targets-channel", ["drive", "--out", "{out}", "--targets", "bad name"], "target_channel"),
+        Case(
+            "drive-targets-bridge-alone",
+            ["drive", "--out", "{out}", "--targets-bridge", "127.0.0.1:47000"],
+            "--targets",
+        ),
+        Case(
+            "drive-targets-bridge-remote",
+            ["drive", "--out", "{out}", "--targets", "SAFL_TARGET", "--targets-bridge", "10.0.0.1:5"],
+            "--targets-bridge",
+        ),
+        Case("station-engine-unknown", ["station", "--engine", "bullet"], "--engine"),
     ]
     return c
 
