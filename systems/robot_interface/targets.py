@@ -264,7 +264,8 @@ class TargetSource:
             target = decode_target(payload, int(self.clock() * 1e6))
             if (target.kind == KIND_POSE) != self.pose:
                 want = "pose" if self.pose else "position"
-                raise TargetRefused("kind", f"target seq {target.seq} is a {target.kind} target, the task needs {want}")
+                got = "pose" if target.kind == KIND_POSE else "position"
+                raise TargetRefused("kind", f"target seq {target.seq} is a {got} target, the task needs {want}")
             if self._last_utime is not None and target.utime <= self._last_utime:
                 raise TargetRefused("order", f"target seq {target.seq}: utime {target.utime} is not newer")
         except TargetRefused as err:
