@@ -132,6 +132,18 @@ SPEC = {
     "robot_interface.certified_after_s": "arr",
     "robot_interface.monitor_stop_after_s": "arr",
     "robot_interface.joint_names": "rrr",  # names, not numbers
+    # libfranka's stop after consecutive stale cycles (0 = off), streamed targets (systems/robot_interface/targets.py)
+    "robot_interface.station_max_stale_cycles": "arr",
+    "robot_interface.target_max_distance_m": "rrr",
+    "robot_interface.target_max_angle_rad": "rrr",
+    "robot_interface.target_max_speed_m_s": "rrr",
+    "robot_interface.target_max_acceleration_m_s2": "rrr",
+    "robot_interface.target_max_jerk_m_s3": "rrr",
+    "robot_interface.target_max_rate_rad_s": "rrr",
+    "robot_interface.target_max_angular_acceleration_rad_s2": "rrr",
+    "robot_interface.target_max_angular_jerk_rad_s3": "rrr",
+    "robot_interface.target_bandwidth_rad_s": "rrr",
+    "robot_interface.target_hold_s": "rrr",
     # the pose task (systems/tasks/pose.py): checked on every scenario, used on robot.task: pose
     "robot.characteristic_length_m": "rrr",
     "robot.tool_offset": "rrr",  # (empty in every scenario: the generated 2-entry lists have the wrong length)
@@ -417,6 +429,19 @@ def cli_cases() -> list[Case]:
         Case("unknown-command", ["frobnicate"], "frobnicate"),
         Case("no-command", [], "COMMAND"),
         Case("unknown-option", ["simulate", "--bogus"], "--bogus"),
+        # streamed targets and the station's engine (docs/robot.md): refused before the drive listens
+        Case("drive-targets-channel", ["drive", "--out", "{out}", "--targets", "bad name"], "target_channel"),
+        Case(
+            "drive-targets-bridge-alone",
+            ["drive", "--out", "{out}", "--targets-bridge", "127.0.0.1:47000"],
+            "--targets",
+        ),
+        Case(
+            "drive-targets-bridge-remote",
+            ["drive", "--out", "{out}", "--targets", "SAFL_TARGET", "--targets-bridge", "10.0.0.1:5"],
+            "--targets-bridge",
+        ),
+        Case("station-engine-unknown", ["station", "--engine", "bullet"], "--engine"),
     ]
     return c
 
