@@ -190,3 +190,15 @@ def planar_arm():
         coriolis_2link=arm_coriolis_2link,
         gravity=arm_gravity,
     )
+
+
+@pytest.fixture(autouse=True)
+def _registry_as_found():
+    """Every test leaves the robot registry as it found it: a test that loads an own arm
+    registers it, and a later test in the same worker expects the built-in list only."""
+    from safl.models.robots.registry import robot_names, unregister_robot
+
+    before = set(robot_names())
+    yield
+    for name in set(robot_names()) - before:
+        unregister_robot(name)

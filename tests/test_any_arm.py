@@ -37,16 +37,6 @@ XARM7 = P + "xarm_description/urdf/xarm7.urdf"
 KINOVA = P + "kinova_description/robots/kinova.urdf"
 
 
-@pytest.fixture(autouse=True)
-def _registry_as_found():
-    from safl.models.robots.registry import robot_names, unregister_robot
-
-    before = set(robot_names())
-    yield
-    for name in set(robot_names()) - before:
-        unregister_robot(name)
-
-
 def _cli(argv) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
