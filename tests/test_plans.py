@@ -84,10 +84,11 @@ def _random_point(rng, c, x0_state):
     nq = len(x0_state) // 2
     state = x0_state + np.concatenate([rng.normal(scale=0.05, size=nq), rng.normal(scale=0.3, size=nq)])
     meas = c.kinematics.measure(state)
+    # (a pose: x = [p; Q] (7), desired [p_d, Q_d; v_d, omega_d; a_d, alpha_d] (19))
     desired = np.concatenate(
-        [meas.x + rng.normal(scale=0.01, size=c.num_task), rng.normal(scale=0.05, size=2 * c.num_task)]
+        [meas.x + rng.normal(scale=0.01, size=meas.x.size), rng.normal(scale=0.05, size=2 * c.num_task)]
     )
-    task = np.concatenate([meas.x + rng.normal(scale=1e-3, size=c.num_task), meas.xdot])
+    task = np.concatenate([meas.x[: c.num_task] + rng.normal(scale=1e-3, size=c.num_task), meas.xdot])
     theta = c.initial_estimates() + rng.normal(scale=0.01, size=c.num_estimates)
     assert n == len(c.K_r)
     return state, desired, task, theta
@@ -377,21 +378,31 @@ def test_two_contexts_of_one_diagram_advanced_alternately(compiled):
 
 
 # --------------------------------------------------------------------- square spatial arms
-@pytest.mark.parametrize("scenario", ["ur5-known-jacobian"])
-def test_square_spatial_arms_on_the_compiled_known_plan(rng, scenario):
-    """m = n = 3 (the UR5 with its wrist locked, 3-D position): the known law's one-call
-    compiled plan ``known+afl`` against the numpy path at random points, continuous and
-    sampled (Euler), to 1e-12 (the planar 2dof arm is the only other square arm above)."""
+@pytest.mark.parametrize(
+    "scenario,plan_name,m,n",
+    [
+        ("ur5-known-jacobian", "known+afl", 3, 3),
+        ("ur5-pose", "known+afl (pose)", 6, 6),
+        ("panda-pose", "redundant+afl (pose)", 6, 7),
+    ],
+)
+def test_square_spatial_arms_on_the_compiled_known_plan(rng, scenario, plan_name, m, n):
+    """m = n = 3 (the UR5 with its wrist locked, 3-D position) and m = n = 6 (the UR5's full
+    pose: the pose kinematics and the reduction to [p_d - p; L eps_e] compiled too): the known
+    law's one-call compiled plan against the numpy path at random points, continuous and
+    sampled (Euler), to 1e-12 (the planar 2dof arm is the only other square arm above); the
+    Panda's pose (m = 6 < n = 7) on the redundant plan likewise."""
     sc = load_scenario(scenario)
     plant, arm = make_robot_plant(sc.robot.variant)
     c = scenario_controller(plant, arm, sc)
     q0, v0 = initial_state(sc, arm)
     x0 = np.concatenate([q0, v0])
     fast, ref = _twin(c, compiled=True, sensor=False), _twin(c, compiled=False, sensor=False)
-    assert fast._plan is not None and fast._plan.name == "known+afl" and ref._plan is None
-    assert c.num_joints == c.num_task == 3
+    assert fast._plan is not None and fast._plan.name == plan_name and ref._plan is None
+    assert (c.num_task, c.num_joints) == (m, n)
     s_fast = SampledTaskSpaceController.from_continuous(fast, scheme="euler", quadrature=True)
     s_ref = SampledTaskSpaceController.from_continuous(ref, scheme="euler", quadrature=True)
+    assert s_fast._euler is not None and s_fast._chain is not None and s_ref._chain is None
     for _ in range(3):
         point = _random_point(rng, c, x0)
         _agree(_continuous_outputs(fast, *point), _continuous_outputs(ref, *point), "continuous")

@@ -19,6 +19,12 @@ either place matches every law / compensator, with a compiled part or not):
 - ``("redundant", "afl")``: :func:`~safl.systems.control.kernels.steps.redundant_afl_controller`
   ((54), (56), (58), (60)-(62) with the joint-limit objective); sampled Euler:
   :func:`~safl.systems.control.kernels.steps.redundant_afl_euler`.
+- On a pose task (``kinematics.task == "pose"``) the two plans above run their pose twins
+  (:func:`~safl.systems.control.kernels.steps.known_pose_afl_controller`,
+  :func:`~safl.systems.control.kernels.steps.redundant_pose_afl_controller` and their Euler
+  samples) on the packed pose chain: the pose measurement and the reduction to 6-D
+  coordinates of :mod:`safl.systems.control.kernels.pose` compiled too. This is the one place
+  the pose's kernels are chosen (:func:`chain_plan`, :func:`task_error_chain`).
 - ``(None, "afl")``: any law in numpy (its :meth:`evaluate`, the kinematics from the
   plant), the AFL term and torque (15)-(18) compiled
   (:func:`~safl.systems.control.kernels.steps.afl_after_law`); sampled Euler through
@@ -38,14 +44,20 @@ from typing import Callable
 import numpy as np
 from safl.systems.control.kernels import HAVE_NUMBA
 from safl.systems.control.kernels.fuzzy import afl_torque_step
+from safl.systems.control.kernels.kinematics import chain_squared_norms, chain_task_error
+from safl.systems.control.kernels.pose import pose_squared_norms, pose_task_error
 from safl.systems.control.kernels.steps import (
     STATUS_NONFINITE,
     STATUS_OK,
     afl_after_law,
     known_afl_controller,
     known_afl_euler,
+    known_pose_afl_controller,
+    known_pose_afl_euler,
     redundant_afl_controller,
     redundant_afl_euler,
+    redundant_pose_afl_controller,
+    redundant_pose_afl_euler,
 )
 
 #: the empty ``task_state`` argument of the kernels (no external task sensor)
@@ -219,35 +231,66 @@ def plan_for(law, compensator, kinematics, *, compiled: bool = True) -> Plan | N
     return None
 
 
-def task_error_chain(kinematics, *, compiled: bool = True, task_sensor: bool = False):
-    """The packed chain ``(ci, cf)`` with which the sampled controller evaluates its
-    continuous ``task_error`` / ``squared_norms`` outputs by
-    :func:`~safl.systems.control.kernels.kinematics.chain_task_error`, or ``None`` (the plant's
-    kinematics in numpy): ``compiled=False``, numba missing, an external task sensor, or
-    no packed chain."""
-    if not compiled or not HAVE_NUMBA or task_sensor:
-        return None
+def is_pose(kinematics) -> bool:
+    """Whether ``kinematics`` is a pose task (its compiled routes run the pose kernels)."""
+    return getattr(kinematics, "task", "position") == "pose"
+
+
+def _chain_of(kinematics):
+    """The packed chain of the kinematics' task (the pose chain for a pose), or ``None``."""
+    if is_pose(kinematics):
+        return kinematics.pose_chain_arrays()
     return kinematics.chain_arrays()
 
 
+def task_error_chain(kinematics, *, compiled: bool = True, task_sensor: bool = False):
+    """``(task_error, squared_norms, ci, cf)``: the compiled kernels with which the sampled
+    controller evaluates its continuous ``task_error`` / ``squared_norms`` outputs
+    (:func:`~safl.systems.control.kernels.kinematics.chain_task_error` and
+    :func:`~safl.systems.control.kernels.kinematics.chain_squared_norms`, or their pose twins
+    :func:`~safl.systems.control.kernels.pose.pose_task_error` and
+    :func:`~safl.systems.control.kernels.pose.pose_squared_norms`) on the packed chain, or
+    ``None`` (the plant's kinematics in numpy): ``compiled=False``, numba missing, an external
+    task sensor, or no packed chain."""
+    if not compiled or not HAVE_NUMBA or task_sensor:
+        return None
+    chain = _chain_of(kinematics)
+    if chain is None:
+        return None
+    if is_pose(kinematics):
+        return (pose_task_error, pose_squared_norms, *chain)
+    return (chain_task_error, chain_squared_norms, *chain)
+
+
 # ------------------------------------------------------------------ the shipped plans
-def chain_plan(name: str, kernel: Callable, euler: Callable | None) -> Callable:
+def chain_plan(
+    name: str,
+    kernel: Callable,
+    euler: Callable | None,
+    pose_kernel: Callable | None = None,
+    pose_euler: Callable | None = None,
+) -> Callable:
     """A plan builder for :func:`register_plan`: ``kernel`` (and ``euler``) on the packed
     serial chain of the kinematics (none when it has no chain), with the constants
-    ``(ci, cf, *compensator constants, *law constants)`` and the specs' parameter packing."""
+    ``(ci, cf, *compensator constants, *law constants)`` and the specs' parameter packing; on
+    a pose task ``pose_kernel`` (and ``pose_euler``) on the packed pose chain (no plan without
+    a ``pose_kernel``)."""
 
     def build(law, compensator, kinematics, law_spec, comp_spec, layout):
-        chain = kinematics.chain_arrays()
+        pose = is_pose(kinematics)
+        if pose and pose_kernel is None:
+            return None
+        chain = _chain_of(kinematics)
         if chain is None:  # not a serial chain the compiled kinematics models
             return None
         return Plan(
-            name=name,
-            kernel=kernel,
+            name=f"{name} (pose)" if pose else name,
+            kernel=pose_kernel if pose else kernel,
             constants=(*chain, *comp_spec.constants, *law_spec.constants),
             layout=layout,
             pack_law=law_spec.pack_params,
             pack_compensator=comp_spec.pack_params,
-            euler=euler,
+            euler=pose_euler if pose else euler,
         )
 
     return build
@@ -305,8 +348,22 @@ def _numpy_law_plan(law, compensator, kinematics, law_spec, comp_spec, layout):
     )
 
 
-register_plan("known", "afl", chain_plan("known+afl", known_afl_controller, known_afl_euler))
-register_plan("redundant", "afl", chain_plan("redundant+afl", redundant_afl_controller, redundant_afl_euler))
+register_plan(
+    "known",
+    "afl",
+    chain_plan("known+afl", known_afl_controller, known_afl_euler, known_pose_afl_controller, known_pose_afl_euler),
+)
+register_plan(
+    "redundant",
+    "afl",
+    chain_plan(
+        "redundant+afl",
+        redundant_afl_controller,
+        redundant_afl_euler,
+        redundant_pose_afl_controller,
+        redundant_pose_afl_euler,
+    ),
+)
 register_plan(None, "afl", _numpy_law_plan)
 
 

@@ -62,7 +62,6 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem, ValueProducer
 from safl.systems.control.compensators import Compensator
 from safl.systems.control.controller import numpy_evaluation
-from safl.systems.control.kernels.kinematics import chain_squared_norms, chain_task_error
 from safl.systems.control.kernels.steps import euler_update
 from safl.systems.control.laws import TaskLaw
 from safl.systems.control.plans import NO_TASK_STATE, STATUS_OK, Layout, SampledLayout, plan_for, task_error_chain
@@ -284,12 +283,11 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         return context.get_discrete_state(self._xd).get_value()
 
     def _calc_meas(self, context, abstract_value):
-        if self._chain is not None:  # compiled kinematics (no external sensor)
+        if self._chain is not None:  # compiled kinematics (no external sensor; plans.task_error_chain)
             m = self.num_task
             out = np.empty(2 * m)
-            chain_task_error(
-                self._state_port.Eval(context), self._desired_port.Eval(context), self._chain[0], self._chain[1], out
-            )
+            task_error, _, ci, cf = self._chain
+            task_error(self._state_port.Eval(context), self._desired_port.Eval(context), ci, cf, out)
             abstract_value.set_value(_Meas(e=out[:m], x=out[m:]))
             return
         meas = self.kinematics.measure(self._state_port.Eval(context))
@@ -301,13 +299,14 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     def _calc_norms(self, context, output):
         if self._chain is not None:  # one compiled call, written into the output (no measurement cache entry)
-            chain_squared_norms(
+            _, squared_norms, ci, cf = self._chain
+            squared_norms(
                 self._state_port.Eval(context),
                 self._desired_port.Eval(context),
                 self._held(context),
                 self.state_layout.tau_applied.start,
-                self._chain[0],
-                self._chain[1],
+                ci,
+                cf,
                 output.get_mutable_value(),
             )
             return

@@ -45,7 +45,7 @@ from typing import Sequence
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from safl.systems.tasks.kinematics import EndEffectorKinematics, TaskMeasurement
+from safl.systems.tasks.kinematics import EndEffectorKinematics, TaskMeasurement, _pack_chain
 
 #: size of a pose task (position and orientation coordinates of the laws)
 POSE_TASK_SIZE = 6
@@ -143,6 +143,7 @@ class PoseKinematics(EndEffectorKinematics):
         self.num_task = POSE_TASK_SIZE
         self.desired_size = POSE_DESIRED_SIZE
         self._S = np.concatenate([np.ones(3), np.full(3, L)])
+        self._pose_chain: tuple | None = None
 
     def to_autodiff(self) -> "PoseKinematics":
         """The same pose kinematics on ``plant.ToAutoDiffXd()`` (made once and kept)."""
@@ -161,9 +162,31 @@ class PoseKinematics(EndEffectorKinematics):
         return self._autodiff
 
     def chain_arrays(self):
-        """``None``: the compiled serial-chain kinematics computes positions only (the pose runs
-        the laws in numpy, the fuzzy term compiled)."""
+        """``None``: the position chain's kernels do not apply to the pose (its compiled route
+        packs :meth:`pose_chain_arrays`)."""
         return None
+
+    def pose_chain_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The packed pose chain ``(ci, cf)`` of :mod:`safl.systems.control.kernels.pose` (the
+        compiled twin of :meth:`measure` and :meth:`reduce`): the position chain of
+        :meth:`~safl.systems.tasks.kinematics.EndEffectorKinematics.chain_arrays` with ``m = 6``,
+        ``cf`` extended by ``R_{M_n E}`` (row-major) and ``L``; ``None`` where the position
+        chain does not apply. Read once from the plant, then kept."""
+        if self._pose_chain is None:
+            self._pose_chain = (self._pack_pose_chain(),)
+        return self._pose_chain[0]
+
+    def _pack_pose_chain(self):
+        chain = _pack_chain(self)
+        if chain is None:
+            return None
+        ci, cf = chain
+        ci = ci.copy()
+        ci[1] = POSE_TASK_SIZE
+        n = int(ci[0])
+        last = next(j for j in self.joints if j.position_start() == ci[3 + n - 1])  # the chain's tip joint
+        R_ME = self.frame_E.CalcPose(self.plant.CreateDefaultContext(), last.frame_on_child()).rotation().matrix()
+        return ci, np.ascontiguousarray(np.concatenate([cf, R_ME.reshape(-1), [self.characteristic_length]]))
 
     def measure(self, plant_state: np.ndarray) -> TaskMeasurement:
         """``x = [p (3); Q (4)]``, ``xdot = [v; omega]``, ``J = [J_v; J_omega]`` at ``[q; v]``."""

@@ -28,6 +28,7 @@ The position part is the scenario's position path with its smooth start (from ``
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -117,30 +118,54 @@ class OrientationPath:
             self.rate = _finite("rate", config.rate)
             self.phase = _finite("phase", config.phase)
         self.axis_W = R_s @ self.k
+        # Python floats for the per-sample scalar math of evaluate_into
+        self._Q_start = tuple(float(v) for v in self.Q_start)
+        self._k = tuple(float(v) for v in self.k)
+        self._axis_W = tuple(float(v) for v in self.axis_W)
 
     def angle(self, t: float) -> tuple[float, float, float]:
-        """``(phi, phi', phi'')`` at ``t`` [rad, rad/s, rad/s^2]."""
+        """``(phi, phi', phi'')`` at ``t`` [rad, rad/s, rad/s^2] (scalar math: it runs at every
+        sample of a 1 kHz loop)."""
         if self.kind == "hold":
             return 0.0, 0.0, 0.0
         if self.kind == "target":
-            s, ds, dds = quintic_blend((t - self.start_s) / self.duration_s)
+            s, ds, dds = quintic_blend(float((t - self.start_s) / self.duration_s))
             T = self.duration_s
-            return self.theta * float(s), self.theta * float(ds) / T, self.theta * float(dds) / (T * T)
+            return self.theta * s, self.theta * ds / T, self.theta * dds / (T * T)
         A, w, ph = self.amplitude, self.rate, self.phase
-        f, df, ddf = A * np.sin(w * t + ph), A * w * np.cos(w * t + ph), -A * w * w * np.sin(w * t + ph)
+        sn, cs = math.sin(w * t + ph), math.cos(w * t + ph)
+        f, df, ddf = A * sn, A * w * cs, -A * w * w * sn
         if self.blend_s > 0 and t < self.blend_s:
-            b, db, ddb = quintic_blend(t / self.blend_s)
+            b, db, ddb = quintic_blend(float(t / self.blend_s))
             T = self.blend_s
             db, ddb = db / T, ddb / (T * T)
-            return float(b * f), float(db * f + b * df), float(ddb * f + 2 * db * df + b * ddf)
-        return float(f), float(df), float(ddf)
+            return b * f, db * f + b * df, ddb * f + 2 * db * df + b * ddf
+        return f, df, ddf
+
+    def evaluate_into(self, t: float, out: np.ndarray) -> None:
+        """Writes ``[Q_d (4); omega_d (3); alpha_d (3)]`` at ``t`` into ``out`` (10,): ``Q_d = Q_s
+        (x) [cos(phi/2), sin(phi/2) k]`` normalized, ``omega_d = phi' R_s k``, ``alpha_d = phi'' R_s
+        k`` (module docstring; the one implementation, :meth:`evaluate` reads it)."""
+        phi, dphi, ddphi = self.angle(t)
+        c, s = math.cos(0.5 * phi), math.sin(0.5 * phi)
+        aw, ax, ay, az = self._Q_start
+        k0, k1, k2 = self._k
+        bx, by, bz = s * k0, s * k1, s * k2
+        qw = aw * c - ax * bx - ay * by - az * bz  # Hamilton product Q_s (x) Q_rot
+        qx = aw * bx + ax * c + ay * bz - az * by
+        qy = aw * by - ax * bz + ay * c + az * bx
+        qz = aw * bz + ax * by - ay * bx + az * c
+        inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        out[0], out[1], out[2], out[3] = qw * inv, qx * inv, qy * inv, qz * inv
+        a0, a1, a2 = self._axis_W
+        out[4], out[5], out[6] = dphi * a0, dphi * a1, dphi * a2
+        out[7], out[8], out[9] = ddphi * a0, ddphi * a1, ddphi * a2
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(Q_d (4,), omega_d (3,), alpha_d (3,))`` at ``t``."""
-        phi, dphi, ddphi = self.angle(t)
-        Q_rot = np.concatenate([[np.cos(0.5 * phi)], np.sin(0.5 * phi) * self.k])
-        Q = quaternion_multiply(self.Q_start, Q_rot)
-        return Q / np.linalg.norm(Q), dphi * self.axis_W, ddphi * self.axis_W
+        """``(Q_d (4,), omega_d (3,), alpha_d (3,))`` at ``t`` (:meth:`evaluate_into`)."""
+        out = np.empty(10)
+        self.evaluate_into(t, out)
+        return out[:4], out[4:7], out[7:]
 
 
 class _PoseAssembler(LeafSystem):
@@ -151,11 +176,19 @@ class _PoseAssembler(LeafSystem):
         self._orientation = orientation
         self._in = self.DeclareVectorInputPort("position_trajectory", 9)
         self.DeclareVectorOutputPort("desired_trajectory", BasicVector(POSE_DESIRED_SIZE), self._calc)
+        self._qwa = np.empty(10)  # [Q_d; omega_d; alpha_d] of the sample being assembled
 
     def _calc(self, context, output):
         y = self._in.Eval(context)
-        Q, w, a = self._orientation.evaluate(context.get_time())
-        output.SetFromVector(np.concatenate([y[:3], Q, y[3:6], w, y[6:9], a]))
+        qwa = self._qwa
+        self._orientation.evaluate_into(context.get_time(), qwa)
+        out = output.get_mutable_value()
+        out[0:3] = y[0:3]
+        out[3:7] = qwa[0:4]
+        out[7:10] = y[3:6]
+        out[10:13] = qwa[4:7]
+        out[13:16] = y[6:9]
+        out[16:19] = qwa[7:10]
 
 
 class PoseTrajectory(Diagram):

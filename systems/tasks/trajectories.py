@@ -274,8 +274,9 @@ class FigureEightTrajectory(HarmonicTaskTrajectory):
 
 
 def quintic_blend(tau):
-    """``(s, s', s'')`` of ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]`` (clamped outside)."""
-    tau = np.clip(tau, 0.0, 1.0)
+    """``(s, s', s'')`` of ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]`` (clamped outside;
+    a Python ``float`` stays one: the same arithmetic without numpy's scalar overhead)."""
+    tau = min(max(tau, 0.0), 1.0) if isinstance(tau, float) else np.clip(tau, 0.0, 1.0)
     t2 = tau * tau
     return (
         t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2),

@@ -19,41 +19,21 @@ C_N, C_M, C_NQ, C_Q = 0, 1, 2, 3
 
 
 @jit
-def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
-    """Task position, velocity and Jacobian of a serial chain of revolute / prismatic
-    joints, the compiled ``float`` twin of the plant's ``CalcPointsPositions`` and
-    ``CalcJacobianTranslationalVelocity`` (rows ``task_axes``, driven columns).
-
-    Joint ``k`` (base to tip) rotates its frame ``M_k`` about the unit axis ``a_k`` by
-    ``q_k`` relative to ``F_k`` (revolute, Rodrigues' formula) or translates it by
-    ``q_k a_k`` (prismatic); the constant pose from ``M_k`` to ``F_{k+1}`` is
-    ``(R_c[k], p_k)``, and ``p_n`` runs from ``M_n`` to the task point ``P``:
-
-    .. math::  p_{WF_{k+1}} = p_{WM_k} + R_{WM_k} p_k,\\quad R_{WF_{k+1}} = R_{WM_k} R^c_k,
-
-    Jacobian column ``k``: ``(R_{WF_k} a_k) x (p_WP - p_{WF_k})`` (revolute) or ``R_{WF_k} a_k``
-    (prismatic); ``xdot = J v``.
-
-    Args:
-        plant_state: ``[q_all; v_all]`` of the plant.
-        ci, cf: the packed chain (layout in the comment above this function).
-        x, xdot: ``(m,)``; J: ``(m, n)``; q, v: ``(n,)``: filled with the measurement.
-    """
+def chain_frames(plant_state, ci, cf, R, p, a_W, o_W, q, v):
+    """The forward pass of :func:`chain_kinematics` (shared with the pose,
+    :func:`chain_pose_kinematics`): fills ``R = R_WM_n`` (3, 3), ``p = p_WP`` (3), the
+    world joint axes ``a_W`` (n, 3), the joint frame origins ``o_W = p_WF_k`` (n, 3) and the
+    driven ``q``, ``v`` (n,) at ``plant_state`` (the packed chain ``ci``, ``cf``)."""
     n = ci[C_N]
-    m = ci[C_M]
     nq = ci[C_NQ]
     oa = 12
     orc = oa + 3 * n
     oof = orc + 9 * (n - 1)
-    R = np.empty((3, 3))
     T = np.empty((3, 3))
-    p = np.empty(3)
     for i in range(3):
         p[i] = cf[9 + i]
         for j in range(3):
             R[i, j] = cf[3 * i + j]
-    a_W = np.empty((n, 3))
-    o_W = np.empty((n, 3))
     for k in range(n):
         if k > 0:  # R_WF_k = R_WM_{k-1} R_c[k-1]
             for i in range(3):
@@ -103,6 +83,36 @@ def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
         o2 = cf[oof + 3 * k + 2]
         for i in range(3):
             p[i] += R[i, 0] * o0 + R[i, 1] * o1 + R[i, 2] * o2
+
+
+@jit
+def chain_kinematics(plant_state, ci, cf, x, xdot, J, q, v):
+    """Task position, velocity and Jacobian of a serial chain of revolute / prismatic
+    joints, the compiled ``float`` twin of the plant's ``CalcPointsPositions`` and
+    ``CalcJacobianTranslationalVelocity`` (rows ``task_axes``, driven columns).
+
+    Joint ``k`` (base to tip) rotates its frame ``M_k`` about the unit axis ``a_k`` by
+    ``q_k`` relative to ``F_k`` (revolute, Rodrigues' formula) or translates it by
+    ``q_k a_k`` (prismatic); the constant pose from ``M_k`` to ``F_{k+1}`` is
+    ``(R_c[k], p_k)``, and ``p_n`` runs from ``M_n`` to the task point ``P``:
+
+    .. math::  p_{WF_{k+1}} = p_{WM_k} + R_{WM_k} p_k,\\quad R_{WF_{k+1}} = R_{WM_k} R^c_k,
+
+    Jacobian column ``k``: ``(R_{WF_k} a_k) x (p_WP - p_{WF_k})`` (revolute) or ``R_{WF_k} a_k``
+    (prismatic); ``xdot = J v``.
+
+    Args:
+        plant_state: ``[q_all; v_all]`` of the plant.
+        ci, cf: the packed chain (layout in the comment above this function).
+        x, xdot: ``(m,)``; J: ``(m, n)``; q, v: ``(n,)``: filled with the measurement.
+    """
+    n = ci[C_N]
+    m = ci[C_M]
+    R = np.empty((3, 3))
+    p = np.empty(3)
+    a_W = np.empty((n, 3))
+    o_W = np.empty((n, 3))
+    chain_frames(plant_state, ci, cf, R, p, a_W, o_W, q, v)
     rows0 = C_Q + 3 * n
     for r in range(m):
         x[r] = p[ci[rows0 + r]]

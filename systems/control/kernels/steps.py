@@ -5,6 +5,11 @@ Every evaluation kernel has the calling convention of :class:`safl.systems.contr
 
     kernel(t, plant_state, desired, task_state, theta, K_r, law_params, comp_params, *constants, out)
 
+The pose kernels (``*_pose_*``) take the 19-entry pose ``desired`` and the packed pose chain
+(:mod:`~safl.systems.control.kernels.pose`) and run the same law on the 6-D coordinates of
+:func:`~safl.systems.control.kernels.pose.pose_measurement`; they have no external task sensor
+(a non-empty ``task_state`` returns :data:`STATUS_NONFINITE` untouched otherwise, so the
+caller's numpy path runs).
 ``task_state`` is ``[x; xdot]`` ``(2 m,)`` from an external sensor, or empty (then ``x``,
 ``xdot`` come from the chain kinematics); ``t`` is unused by the compiled kernels (it is
 there for the plans whose law runs in numpy). ``out`` has the layout of
@@ -21,6 +26,7 @@ from safl.systems.control.kernels import jit
 from safl.systems.control.kernels.fuzzy import afl_torque_step
 from safl.systems.control.kernels.kinematics import C_M, C_N, chain_measurement
 from safl.systems.control.kernels.laws import known_jacobian_law, redundant_law
+from safl.systems.control.kernels.pose import POSE_M, pose_measurement
 
 #: status codes of the evaluation kernels (the ``status`` slot of the layout)
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR = 1.0, 0.0, -1.0
@@ -262,4 +268,146 @@ def redundant_afl_euler(
     status = buf[2 * (n + m) + 3]
     if status == STATUS_OK:
         euler_update(state, buf, n, m, period, delay, quadrature, out_state)
+    return status
+
+
+@jit
+def known_pose_afl_controller(
+    t,
+    plant_state,
+    desired,
+    task_state,
+    theta,
+    K_r,
+    alpha,
+    gains,
+    ci,
+    cf,
+    iparams,
+    fparams,
+    bounds,
+    fixed,
+    min_sigma,
+    out,
+):
+    """The known-Jacobian AFL controller on the pose (m = n = 6): the pose measurement and
+    reduction (:func:`~safl.systems.control.kernels.pose.pose_measurement`), the law (7), (9),
+    then :func:`afl_after_law`; arguments as :func:`known_afl_controller` (``desired``: 19
+    entries; ``ci``, ``cf``: the packed pose chain)."""
+    if task_state.shape[0] > 0:
+        out[2 * (K_r.shape[0] + POSE_M) + 3] = STATUS_NONFINITE
+        return
+    x, xdot, J, q, v, d = pose_measurement(plant_state, desired, ci, cf)
+    law = np.empty(2 * POSE_M + 1)
+    known_jacobian_law(x, J, v, d, alpha, law)
+    afl_after_law(theta, x, xdot, d, law, J, K_r, gains, iparams, fparams, bounds, fixed, min_sigma, out)
+
+
+@jit
+def redundant_pose_afl_controller(
+    t,
+    plant_state,
+    desired,
+    task_state,
+    theta,
+    K_r,
+    law_params,
+    gains,
+    ci,
+    cf,
+    iparams,
+    fparams,
+    bounds,
+    fixed,
+    min_sigma,
+    subtask_on,
+    c_s,
+    limits,
+    out,
+):
+    """The redundant AFL controller on the pose (m = 6 < n): the pose measurement and
+    reduction, the law (54), (56), (60)-(62), then :func:`afl_after_law` (the torque (58));
+    arguments as :func:`redundant_afl_controller` (``desired``: 19 entries; the pose chain)."""
+    n = K_r.shape[0]
+    if task_state.shape[0] > 0:
+        out[2 * (n + POSE_M) + 3] = STATUS_NONFINITE
+        return
+    x, xdot, J, q, v, d = pose_measurement(plant_state, desired, ci, cf)
+    law = np.empty(POSE_M + n + 1)
+    redundant_law(x, J, q, v, d, law_params, subtask_on, c_s, limits, law)
+    afl_after_law(theta, x, xdot, d, law, J, K_r, gains, iparams, fparams, bounds, fixed, min_sigma, out)
+
+
+@jit
+def known_pose_afl_euler(
+    state,
+    plant_state,
+    desired,
+    task_state,
+    K_r,
+    alpha,
+    gains,
+    ci,
+    cf,
+    iparams,
+    fparams,
+    bounds,
+    fixed,
+    min_sigma,
+    period,
+    delay,
+    quadrature,
+    out_state,
+):
+    """One sample of the sampled known-Jacobian AFL controller on the pose:
+    :func:`known_pose_afl_controller`, then :func:`euler_update`. Returns the status."""
+    n = ci[C_N]
+    ne = state.shape[0] - 3 * n - 1 - 2 * quadrature
+    buf = np.empty(2 * (n + POSE_M) + 4 + ne)
+    known_pose_afl_controller(
+        0.0, plant_state, desired, task_state, state[:ne], K_r, alpha, gains, ci, cf, iparams, fparams, bounds,
+        fixed, min_sigma, buf,
+    )  # fmt: skip
+    status = buf[2 * (n + POSE_M) + 3]
+    if status == STATUS_OK:
+        euler_update(state, buf, n, POSE_M, period, delay, quadrature, out_state)
+    return status
+
+
+@jit
+def redundant_pose_afl_euler(
+    state,
+    plant_state,
+    desired,
+    task_state,
+    K_r,
+    law_params,
+    gains,
+    ci,
+    cf,
+    iparams,
+    fparams,
+    bounds,
+    fixed,
+    min_sigma,
+    subtask_on,
+    c_s,
+    limits,
+    period,
+    delay,
+    quadrature,
+    out_state,
+):
+    """One sample of the sampled redundant AFL controller on the pose:
+    :func:`redundant_pose_afl_controller`, then :func:`euler_update`. Returns the status."""
+    n = ci[C_N]
+    ne = state.shape[0] - 3 * n - 1 - 2 * quadrature
+    buf = np.empty(2 * (n + POSE_M) + 4 + ne)
+    redundant_pose_afl_controller(
+        0.0, plant_state, desired, task_state, state[:ne], K_r, law_params, gains, ci, cf, iparams, fparams, bounds,
+        fixed, min_sigma, subtask_on, c_s, limits, buf,
+    )  # fmt: skip
+    status = buf[2 * (n + POSE_M) + 3]
+    if status == STATUS_OK:
+        euler_update(state, buf, n, POSE_M, period, delay, quadrature, out_state)
     return status
