@@ -1,11 +1,14 @@
 """The drive's cycle, replayed in process: statuses recorded from a lock-step run of the station,
 fed to a fresh drive one by one (no transport, no scheduling: what is left is the drive's own
-work per status), once with the lean route (the compiled update on the drive's own state) and
-once with the controller's periodic event on its context (the route before), in the same run.
+work per status), once with the lean cycle (decode from the bytes, compiled forward kinematics
+for the guards, the compiled update on the drive's own state, a preformatted command, rows into
+preallocated arrays; ``PandaDrive(lean=True)``) and once with the cycle before it (lcm message
+objects, Drake's kinematics, the controller's periodic event on its context; ``lean=False``),
+interleaved in the same run (``--rounds`` alternations, so both see the same machine).
 
 Prints per stage (decode, guards, controller, send) and for the whole cycle the mean, std,
-min, p50, p99, p99.9 and max [us] of both routes, and checks that both answer every status
-with the same torque.
+min, max, p50, p99 and p99.9 [us] of both cycles, the load average before and after, and checks
+that both answer every status with the same bytes.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/drive_cycle.py [--scenario panda-redundant] [--seconds 5]
 """
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import copy
 
+import numpy as np
 from safl.analysis.runs.robot_run import TIMING_STATS, timing_stats
 from safl.models.scenarios.io import load_scenario
 from safl.systems.robot_interface.drive import STAGES
@@ -68,37 +72,48 @@ def record(scenario, seconds: float) -> list[bytes]:
 
 
 def replay(scenario, statuses: list[bytes], lean: bool):
+    """A fresh drive (``lean`` or the cycle before) answering ``statuses`` one by one."""
     sink = _Sink()
-    drive = make_drive(scenario, sink, duration_s=len(statuses) * 1e-3 + 1.0, print_line=lambda s: None)
-    if not lean:
-        drive._update = None  # the controller's periodic event on its context (the route before)
+    drive = make_drive(scenario, sink, duration_s=len(statuses) * 1e-3 + 1.0, print_line=lambda s: None, lean=lean)
     for payload in statuses:
         drive.on_status(payload)
     return drive, sink.commands
+
+
+def _load() -> str:
+    with open("/proc/loadavg") as f:
+        return " ".join(f.read().split()[:3])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="panda-redundant")
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--rounds", type=int, default=2, help="alternations of the two cycles (each replays all)")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     statuses = record(copy.deepcopy(sc), args.seconds)
-    runs = {}
-    for name, lean in (("event (before)", False), ("lean", True)):
-        runs[name] = replay(copy.deepcopy(sc), statuses, lean)
-    (d0, c0), (d1, c1) = runs.values()
-    assert c0 == c1, "the two routes answered differently"
+    load_before = _load()
+    values = {name: {stage: [] for stage in (*STAGES, "cycle")} for name in ("before", "lean")}
+    commands = {}
+    for _ in range(args.rounds):
+        for name, lean in (("before", False), ("lean", True)):
+            drive, commands[name] = replay(copy.deepcopy(sc), statuses, lean)
+            for stage in STAGES:
+                values[name][stage].append(drive.stage_us.get(stage)[100:])  # (the first 100: caches warming)
+            values[name]["cycle"].append(drive.latency_us.get("us")[100:])
+    same = commands["before"] == commands["lean"]
+    assert same, "the two cycles answered differently"
     print(
-        f"{args.scenario}: {len(statuses)} statuses replayed, {d1.controller.num_estimates} estimates; "
-        f"identical commands: {c0 == c1}"
+        f"{args.scenario}: {len(statuses)} statuses replayed x {args.rounds} rounds per cycle, "
+        f"{drive.controller.num_estimates} estimates; identical commands: {same}; "
+        f"load average before {load_before}, after {_load()}"
     )
-    print("| stage | route | " + " | ".join(TIMING_STATS) + " |")
+    print("| stage | cycle | " + " | ".join(TIMING_STATS) + " |")
     print("|---|---|" + "---|" * len(TIMING_STATS))
     for stage in (*STAGES, "cycle"):
-        for name, (drive, _) in runs.items():
-            values = drive.latency_us.get("us") if stage == "cycle" else drive.stage_us.get(stage)
-            st = timing_stats("x", values[100:])  # (the first 100: caches warming)
+        for name in ("before", "lean"):
+            st = timing_stats("x", np.concatenate(values[name][stage]))
             print(f"| {stage} | {name} | " + " | ".join(f"{st['x_' + s]:.1f}" for s in TIMING_STATS) + " |")
 
 

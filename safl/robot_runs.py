@@ -56,15 +56,16 @@ def drive_scenario(scenario: Scenario) -> Scenario:
 
 
 def make_drive(
-    scenario: Scenario, transport: Transport, duration_s: float | None = None, print_line=None
+    scenario: Scenario, transport: Transport, duration_s: float | None = None, print_line=None, lean: bool = True
 ) -> PandaDrive:
     """The drive of ``scenario`` (:func:`drive_scenario`) on ``transport``: the controller side of
     the one builder, the scenario's ``robot_interface``; ``duration_s`` of robot time (default:
-    the scenario's)."""
+    the scenario's); ``lean=False``: the cycle before the lean one (the reference of the tests
+    and benchmarks)."""
     sc = drive_scenario(scenario)
     side = build_controller_side(sc)
     return PandaDrive(
-        side, sc.robot_interface, transport, sc.duration_s if duration_s is None else duration_s, print_line
+        side, sc.robot_interface, transport, sc.duration_s if duration_s is None else duration_s, print_line, lean
     )
 
 

@@ -395,7 +395,9 @@ def test_two_processes_over_the_bridge_and_the_station_killed(drive_parts):
         drive = make_drive(relaxed, tr, duration_s=0.3, print_line=lines.append)
         stop = run_drive(drive, report_timeout_s=2.0)
         tr.close()
-        assert stop.cause.startswith("duration reached") and drive.log.n == 300, (stop, drive.log.n)
+        # each status of the 0.3 s answered, or skipped for a newer one of its batch (the drive answers the newest)
+        answered, skipped = drive.log.n, drive.skipped_statuses
+        assert stop.cause.startswith("duration reached") and answered <= 300 <= answered + skipped, (stop, answered)
         m = drive_metrics(drive)
         assert m["stale_command_source"] == "station_report" and m["station"]["command_cycles"] >= 300
         assert isinstance(m["stale_command_fraction"], float)

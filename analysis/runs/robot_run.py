@@ -120,7 +120,10 @@ def timing_metrics(drive: PandaDrive) -> dict:
         out["stale_command_source"] = "control_command_success_rate"
     out.update(drive.monitor.report())
     out["answered_statuses"] = int(drive.log.n)
-    out["skipped_statuses"] = int(drive.skipped)
+    # not answered: older statuses of a batch (the newest answered) and those not newer than the last
+    out["skipped_statuses"] = int(drive.skipped_statuses)
+    out["skipped_queued_statuses"] = int(drive.skipped_queued)
+    out["skipped_stale_statuses"] = int(drive.skipped)
     return out
 
 

@@ -74,6 +74,14 @@ SCHEMES = ("euler", "rk4")
 _SUCCEEDED = EventStatus.Succeeded()  # returned by every periodic update (one object, not one per sample)
 
 
+def _checked_period(period: float) -> float:
+    """``period`` as a ``float`` after the check of a sampling step [s] (finite, > 0)."""
+    T = float(period)
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(f"period: must be a finite step > 0 s, got {period}")
+    return T
+
+
 def _check_sampling(period_s: float, delay_samples: int) -> None:
     if not (np.isfinite(period_s) and period_s > 0):
         raise ValueError(f"period_s: must be a finite value > 0 s, got {period_s}")
@@ -345,23 +353,29 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         t: float,
         measured_task_state: np.ndarray | None = None,
         gains: tuple | None = None,
+        period: float | None = None,
     ) -> np.ndarray:
         """One sample: the discrete state after the update at ``t`` (pure function; used by
         the periodic event and by tests). ``measured_task_state`` (``[x; xdot]``), if given,
         replaces the kinematics' ``x`` and ``xdot``; ``gains = (K_r, law parameters,
         compensator parameters)`` (``None``: :meth:`default_gains`). The plan's kernel runs
         when there is one (the same numbers to round-off; the numpy path raises the
-        errors)."""
+        errors). ``period``: the step ``T`` [s] the adaptation (and the quadrature) advances
+        by (``None``: ``period_s``; a loop that skipped samples passes the elapsed time since
+        the sample before, e.g. ``safl drive`` answering the newest of several statuses)."""
         gains = self.default_gains() if gains is None else gains
         packed = None if self._plan is None else self._plan.pack(*gains)
-        L, lay, T = self.state_layout, self._layout, self.period_s
+        L, lay = self.state_layout, self._layout
+        T = self.period_s if period is None else _checked_period(period)
         state = np.asarray(state, dtype=float)
         theta = np.ascontiguousarray(state[L.theta])
         y = measured_task_state
         buf = self._evaluate(theta, plant_state, desired, t, y, gains, packed)
         new = np.empty_like(state)
         if buf[lay.status] == STATUS_OK and (self.scheme == "euler" or self.num_estimates == 0):
-            euler_update(state, buf, self.num_joints, self.num_task, *self._euler_tail, new)
+            euler_update(
+                state, buf, self.num_joints, self.num_task, T, self.delay_samples, int(self.has_quadrature), new
+            )
             return new
         if buf[lay.status] == STATUS_OK:  # rk4
             theta_next = rk4_step(
@@ -393,17 +407,21 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
 
     def compiled_update(self):
         """The whole periodic update as one compiled call, for a loop that holds the discrete
-        state itself (``safl drive``): ``update(state, plant_state, desired, new) -> status``
-        writes into ``new`` the state after the sample, as the periodic event does with the
-        default gains (``STATUS_OK``; anything else: use the event, which raises the errors).
-        ``None`` when the controller has no compiled Euler route or reads a task sensor."""
+        state itself (``safl drive``): ``update(state, plant_state, desired, new, period) ->
+        status`` writes into ``new`` the state after the sample, as the periodic event does
+        with the default gains (``STATUS_OK``; anything else: use the event, which raises the
+        errors), the adaptation advanced by ``period`` [s] (the event's ``period_s``, or the
+        time elapsed since the last update when samples were skipped: the explicit Euler step
+        over that interval, as :meth:`step` with ``period``). ``None`` when the controller
+        has no compiled Euler route or reads a task sensor."""
         if self._euler is None or self._task_port is not None:
             return None
         packed = self._plan.pack(*self.default_gains())
-        euler, constants = self._euler, self._euler_constants
+        euler, head = self._euler, (*packed, *self._plan.constants)
+        delay, quadrature = self.delay_samples, int(self.has_quadrature)
 
-        def update(state, plant_state, desired, new) -> int:
-            return euler(state, plant_state, desired, NO_TASK_STATE, *packed, *constants, new)
+        def update(state, plant_state, desired, new, period) -> int:
+            return euler(state, plant_state, desired, NO_TASK_STATE, *head, period, delay, quadrature, new)
 
         return update
 

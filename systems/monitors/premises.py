@@ -22,9 +22,35 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from safl.systems.control.kernels import jit
 
 #: the premises, in the order of their bits in :meth:`PremiseMonitor.check`'s mask
 PREMISES = ("saturation", "projection", "sigma", "radius")
+
+
+@jit
+def premise_arrays(tau_c, tau_max, theta, lower, upper, e, r):
+    """``(mask, |z|)`` of the array premises of :meth:`PremiseMonitor.check` in one compiled pass
+    (``float``): bit 0 when some ``|tau_c| > tau_max``, bit 1 when some estimate is outside
+    ``[lower, upper]`` (empty ``lower``: none bounded), and ``|z| = sqrt(|e|^2 + |r|^2)``. A NaN
+    entry fails no comparison (as numpy's)."""
+    mask = 0
+    for i in range(tau_c.shape[0]):
+        if abs(tau_c[i]) > tau_max[i]:
+            mask |= 1
+            break
+    if lower.shape[0] > 0:
+        for k in range(theta.shape[0]):
+            if theta[k] < lower[k] or theta[k] > upper[k]:
+                mask |= 2
+                break
+    ee = 0.0
+    for i in range(e.shape[0]):
+        ee += e[i] * e[i]
+    rr = 0.0
+    for i in range(r.shape[0]):
+        rr += r[i] * r[i]
+    return mask, math.sqrt(ee + rr)
 
 
 class PremiseMonitor:
@@ -52,6 +78,8 @@ class PremiseMonitor:
         self.tau_max = np.asarray(tau_max, dtype=float)
         self.lower = None if lower is None else np.asarray(lower, dtype=float)
         self.upper = None if upper is None else np.asarray(upper, dtype=float)
+        self._lower = np.zeros(0) if lower is None else self.lower  # (the kernel's: empty = no bounds)
+        self._upper = np.zeros(0) if upper is None else self.upper
         self.min_sigma = float(min_sigma)
         self.radius_m = float(radius_m)
         self.radius_after_s = float(radius_after_s)
@@ -69,15 +97,12 @@ class PremiseMonitor:
         """One cycle at robot time ``t`` [s]: the commanded torque ``tau_c`` (before the limits),
         the estimates ``theta``, ``sigma_min(J)``, the task error ``e`` and ``r``. Returns the
         mask of the failed premises (bit ``k``: ``PREMISES[k]``)."""
-        mask = 0
-        if np.any(np.abs(tau_c) > self.tau_max):
-            mask |= 1
-        if self.lower is not None and (np.any(theta < self.lower) or np.any(theta > self.upper)):
-            mask |= 2
+        mask, z = premise_arrays(tau_c, self.tau_max, theta, self._lower, self._upper, e, r)
         if not sigma >= self.min_sigma:
             mask |= 4
-        z = self.last_z = math.sqrt(float(e @ e) + float(r @ r))
-        self.max_z = max(self.max_z, z)
+        self.last_z = z
+        if z > self.max_z:
+            self.max_z = z
         if self.radius_m > 0 and t >= self.radius_after_s and not z <= self.radius_m:
             mask |= 8
         self.cycles += 1

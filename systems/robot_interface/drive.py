@@ -11,6 +11,22 @@ has one), the inputs fixed to the status' ``[q; qdot]`` and the desired trajecto
 The trajectory starts from the first measured pose (its smooth start blends from there).
 Every command carries the ``utime`` of the status it answers.
 
+The newest status: the transport hands the drive every status it received (:meth:`PandaDrive.receive`);
+after each batch (a drain hook of the transport) the drive answers only the newest and counts
+the older ones it skipped (``skipped_statuses`` in the metrics, with those refused for not being
+newer). The controller then advances by the robot time elapsed since the status it answered
+before, ``(utime - utime_last) * 1e-6`` s (one period when none was skipped; the first status:
+one period): the explicit Euler step of the adaptation over that interval
+(:meth:`~safl.systems.control.sampled.SampledTaskSpaceController.compiled_update`).
+
+The lean cycle (default; ``lean=False`` runs the cycle before it, the reference of the tests and
+of ``benchmarks/drive_cycle.py``): per status, decode from the bytes
+(:mod:`safl.systems.robot_interface.wire`), the guards on the compiled forward kinematics of the
+controller's chain (:mod:`safl.systems.control.kernels.kinematics` / ``pose``), the compiled
+controller update on the drive's own state, the pose's task error compiled, the command encoded
+into a preformatted buffer, the log rows written into preallocated arrays. Both cycles answer
+every status with the same bytes (tests/test_robot_lean.py).
+
 Safety layer (``robot_interface`` fields of the scenario, :mod:`safl.systems.robot_interface.config`):
 
 - nothing is commanded before a finite status arrived; a malformed or non-finite status is
@@ -34,6 +50,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from safl.systems.control.kernels.kinematics import chain_kinematics
+from safl.systems.control.kernels.pose import chain_pose_kinematics, pose_task_error
 from safl.systems.control.plans import STATUS_OK
 from safl.systems.monitors.premises import PremiseMonitor
 from safl.systems.robot_interface.config import damping_gains, torque_limits, validate_robot_interface
@@ -47,6 +65,7 @@ from safl.systems.robot_interface.lcm import (
     message_set,
 )
 from safl.systems.robot_interface.realtime import limit_rate
+from safl.systems.robot_interface.wire import lean_codec
 
 from safl.exit_codes import EXIT_BAD_INPUT, EXIT_OK
 from safl.exit_codes import EXIT_FAILED as EXIT_STOPPED
@@ -74,6 +93,15 @@ class _Log:
 
     def get(self, name: str) -> np.ndarray:
         return self.data[name][: self.n]
+
+    def row(self) -> int:
+        """The index of a new row (the arrays doubled when full); the caller writes
+        ``data[name][row]`` itself (no keyword dictionary per cycle)."""
+        if self.n == len(next(iter(self.data.values()))):
+            self.append()
+            self.n -= 1
+        self.n += 1
+        return self.n - 1
 
 
 @dataclass
@@ -121,9 +149,11 @@ class PandaDrive:
         transport: the LCM transport (:mod:`safl.systems.robot_interface.lcm`).
         duration_s: robot time to control [s] after the first status.
         print_line: where the one-line stop causes go (default: stderr).
+        lean: the lean cycle (module docstring); ``False``: the cycle before it (lcm message
+            objects, Drake's kinematics for the guards, the controller's periodic event).
     """
 
-    def __init__(self, side, interface, transport: Transport, duration_s: float, print_line=None):
+    def __init__(self, side, interface, transport: Transport, duration_s: float, print_line=None, lean: bool = True):
         self.side = side
         self.scenario = getattr(side, "scenario", None)
         self.cfg = cfg = interface
@@ -153,7 +183,8 @@ class PandaDrive:
             raise ValueError(f"controller: {ctrl.get_name()!r} has no adaptive law to run on the robot interface")
         self._cc = ctrl.CreateDefaultContext()
         #: the lean route: the compiled update on the drive's own state (None: the event only)
-        self._update = ctrl.compiled_update() if hasattr(ctrl, "compiled_update") else None
+        self._update = ctrl.compiled_update() if lean and hasattr(ctrl, "compiled_update") else None
+        self.lean = bool(lean)
         self._state = np.array(self._cc.get_discrete_state(0).get_value(), dtype=float)
         self._next = np.empty_like(self._state)
         self._state_in = ctrl.get_input_port_estimated_state()
@@ -181,6 +212,7 @@ class PandaDrive:
         self._kin = ctrl.kinematics  # the controller's own (e, and the pose's reduction)
         self._pose = side.scenario.robot.task == "pose"
         self.desired_size = ctrl.get_input_port_desired_trajectory().size()
+        self._set_up_lean(lean)
         self._warm_up(np.concatenate([side.q0, np.zeros(n)]), side.trajectory)
         # per run
         self.trajectory = None
@@ -191,9 +223,14 @@ class PandaDrive:
         self.tau_last = np.zeros(n)
         self.stop: Stop | None = None
         self.stop_utime = None
+        self._step_utime = None  # utime of the status the controller last stepped on
         self.done = False
         self.not_accepting = False
+        #: statuses not answered: not newer than the last answered one (duplicates, out of order)
         self.skipped = 0
+        #: statuses not answered: an older one of a batch the transport delivered (the newest answered)
+        self.skipped_queued = 0
+        self._pending: bytes | None = None
         self.station_report = None
         rows = int(self.duration_s / PANDA_PERIOD_S) + 16  # preallocated: no copy while the robot runs
         self.log = _Log(
@@ -220,8 +257,48 @@ class PandaDrive:
         self.stage_us = _Log({name: 1 for name in STAGES}, rows)
         self.success_rate = _Log({"r": 1}, rows)
         self.wall_start = None
-        transport.subscribe(self._status_channel, self.on_status)
+        if hasattr(transport, "add_drain_hook"):  # the newest of each batch (module docstring)
+            transport.subscribe(self._status_channel, self.receive)
+            transport.add_drain_hook(self.answer_newest)
+        else:  # a transport without batches: each status in order
+            transport.subscribe(self._status_channel, self.on_status)
         transport.subscribe(REPORT_CHANNEL, self._on_report)
+
+    def _set_up_lean(self, lean: bool) -> None:
+        """The lean cycle's codec, packed chain and buffers (``lean=False``: none)."""
+        self._decoder = self._encoder = self._chain = None
+        if not lean:
+            return
+        self._decoder, self._encoder = lean_codec(self.messages, self.index)
+        kin = self._kin
+        n = self.n
+        self._chain = kin.pose_chain_arrays() if self._pose else kin.chain_arrays()
+        if self._chain is not None and self.plant.num_positions() != n:
+            self._chain = None  # the controller's state is [q; v] of the driven joints only
+        self._fk = (np.empty(3), np.empty(4), np.empty(6), np.empty((6, n)), np.empty(n), np.empty(n))
+        if not self._pose and self._chain is not None:
+            m = int(self._chain[0][1])
+            self._fk = (np.empty(m), np.empty(m), np.empty((m, n)), np.empty(n), np.empty(n))
+        self._e_buf = np.empty(12)
+        self._command_buf = np.zeros(self.num_message_joints)
+
+    def receive(self, payload: bytes) -> None:
+        """A status from the transport: kept as the newest of the batch (the one it replaces
+        counts in :attr:`skipped_queued`); :meth:`answer_newest` answers it."""
+        if self._pending is not None:
+            self.skipped_queued += 1
+        self._pending = payload
+
+    def answer_newest(self) -> None:
+        """Answers the newest status received since the last call (the transport's drain hook)."""
+        payload, self._pending = self._pending, None
+        if payload is not None:
+            self.on_status(payload)
+
+    @property
+    def skipped_statuses(self) -> int:
+        """Statuses not answered: older ones of a batch and those not newer than the last answered."""
+        return self.skipped + self.skipped_queued
 
     def _warm_up(self, x: np.ndarray, trajectory) -> None:
         """One update on a scratch context (and of the lean route on scratch arrays): the
@@ -232,7 +309,11 @@ class PandaDrive:
         self._desired_in.FixValue(ctx, desired)
         self.controller.EvalUniquePeriodicDiscreteUpdate(ctx)
         if self._update is not None:
-            self._update(self._state.copy(), x, desired, np.empty_like(self._state))
+            self._update(self._state.copy(), x, desired, np.empty_like(self._state), self.controller.period_s)
+        if self._chain is not None:
+            self._forward_kinematics(x)
+            if self._pose:
+                pose_task_error(x, desired, *self._chain, self._e_buf)
 
     def _on_report(self, payload: bytes) -> None:
         import json
@@ -248,6 +329,16 @@ class PandaDrive:
         self.plant.SetPositions(self._ctx, self._positions(q))
         p = self.plant.CalcPointsPositions(self._ctx, self.arm.end_effector_frame, self._p_EP, self.plant.world_frame())
         return p[self._axes, 0]
+
+    def _forward_kinematics(self, x: np.ndarray) -> np.ndarray:
+        """``x(q)`` [m] of the task point by the compiled kinematics of the controller's chain at
+        the plant state ``x = [q; v]`` (the lean cycle's :meth:`task_position`)."""
+        ci, cf = self._chain
+        if self._pose:
+            chain_pose_kinematics(x, ci, cf, *self._fk)
+            return self._fk[0][self._axes]
+        chain_kinematics(x, ci, cf, *self._fk)
+        return self._fk[0].copy()
 
     def task_error(self, q: np.ndarray, v: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """``e`` of the controller's law at the measured ``q``, ``v`` and ``desired`` (the
@@ -306,7 +397,12 @@ class PandaDrive:
         if self.done:
             return
         try:
-            s = self.messages.parse_status(payload, self.num_message_joints)
+            if self._decoder is not None:  # the lean cycle: from the bytes
+                utime, xs, mode, rate = self._decoder.decode(payload)
+                if xs is None:  # not a plain status: the full parser's (checked) message object
+                    utime, xs, mode, rate = self._fields(utime)
+            else:
+                utime, xs, mode, rate = self._fields(self.messages.parse_status(payload, self.num_message_joints))
         except WrongJointCount as err:
             self.request_stop(
                 f"{err}; the joints are mapped by name to {self.num_message_joints} joints", EXIT_BAD_INPUT
@@ -315,24 +411,24 @@ class PandaDrive:
         except BadStatus as err:
             self.request_stop(f"status refused: {err}", EXIT_STOPPED)
             return
-        if self.last_utime is not None and s.utime <= self.last_utime:
+        previous = self.last_utime
+        if previous is not None and utime <= previous:
             self.skipped += 1  # not newer (a duplicate or out of order): not integrated
             return
         cfg = self.cfg
-        if self.last_utime is not None and (s.utime - self.last_utime) * 1e-6 > cfg.watchdog_utime_gap_s:
-            gap = (s.utime - self.last_utime) * 1e-6
+        if previous is not None and (utime - previous) * 1e-6 > cfg.watchdog_utime_gap_s:
+            gap = (utime - previous) * 1e-6
             self.request_stop(
                 f"watchdog: status utime jumped {gap * 1e3:.1f} ms (> watchdog_utime_gap_s = "
                 f"{cfg.watchdog_utime_gap_s * 1e3:g} ms)",
                 EXIT_STOPPED,
             )
         if self.utime0 is None:
-            self.utime0 = s.utime
+            self.utime0 = utime
             self.wall_start = arrival
-        self.last_utime, self.last_status_wall = s.utime, arrival
-        q = np.asarray(self.messages.positions(s), dtype=float)[self.index]
-        v = np.asarray(self.messages.velocities(s), dtype=float)[self.index]
-        mode = self.messages.mode(s)
+        self.last_utime, self.last_status_wall = utime, arrival
+        n = self.n
+        q, v = xs[:n], xs[n:]
         if mode is not None:
             if not self.not_accepting:
                 self.print_line(f"safl drive: robot_mode = {mode} does not accept commands; waiting")
@@ -340,50 +436,86 @@ class PandaDrive:
             return
         self.not_accepting = False
         if self.stop is not None:
-            self._answer_stopping(s.utime, q, v, arrival)
+            self._answer_stopping(utime, q, v, arrival)
             return
-        t = (s.utime - self.utime0) * 1e-6
+        t = (utime - self.utime0) * 1e-6
         if t >= self.duration_s:
             self.request_stop(f"duration reached ({self.duration_s:g} s)", EXIT_OK)
-            self._answer_stopping(s.utime, q, v, arrival)
+            self._answer_stopping(utime, q, v, arrival)
             return
+        # the controller's step: the robot time since the status it answered before (module docstring)
+        dt = self.controller.period_s
+        if previous is not None and previous == self._step_utime:
+            dt = (utime - previous) * 1e-6
         g0 = time.perf_counter()
-        x = self.task_position(q)
+        x = self._forward_kinematics(xs) if self._chain is not None else self.task_position(q)
         if self.trajectory is None:  # the path starts from the first measured pose
             self.x_start = x
             self.trajectory = self.side.trajectory_at(q)
         cause = self._guards(q, x, t)
         if cause is not None:
             self.request_stop(cause, EXIT_STOPPED)
-            self._answer_stopping(s.utime, q, v, arrival)
+            self._answer_stopping(utime, q, v, arrival)
             return
         c0 = time.perf_counter()
         desired = np.concatenate(self.trajectory.evaluate(t))
-        tau_c, state = self.step_controller(t, np.concatenate([q, v]), desired)
+        tau_c, state = self.step_controller(t, xs, desired, dt)
+        self._step_utime = utime
         c1 = time.perf_counter()
-        e = self.task_error(q, v, desired) if self._pose else desired[: self.m] - x
+        if self._pose:
+            if self._chain is not None:
+                pose_task_error(xs, desired, *self._chain, self._e_buf)
+                e = self._e_buf[:6]
+            else:
+                e = self.task_error(q, v, desired)
+        else:
+            e = desired[: self.m] - x
         if not float(e @ e) <= self.side.max_task_error_m**2:  # the whole e, as safl simulate's guard
             self.request_stop(
                 f"task error |e| = {np.sqrt(e @ e):.3g} m exceeded max_task_error_m = {self.side.max_task_error_m:g} m",
                 EXIT_STOPPED,
             )
-            self._answer_stopping(s.utime, q, v, arrival)
+            self._answer_stopping(utime, q, v, arrival)
             return
         premises = self.monitor.check(t, tau_c, state[self._theta], state[self._sigma], e, state[self._r])
         cause = self.monitor.stop_cause(t, premises) if premises else None
         if cause is not None:
             self.request_stop(cause, EXIT_STOPPED)
-            self._answer_stopping(s.utime, q, v, arrival)
+            self._answer_stopping(utime, q, v, arrival)
             return
         tau = self.limit(tau_c)
-        self.send(s.utime, tau)
+        self.send(utime, tau)
         done = time.perf_counter()
+        if self.lean:  # the rows written into the preallocated arrays
+            k = self.stage_us.row()
+            st = self.stage_us.data
+            st["decode"][k] = (g0 - arrival) * 1e6
+            st["guards"][k] = (c0 - g0) * 1e6
+            st["controller"][k] = (c1 - c0) * 1e6
+            st["send"][k] = (done - c1) * 1e6
+            self.latency_us.data["us"][self.latency_us.row()] = (done - arrival) * 1e6
+            self.compute_us.data["us"][self.compute_us.row()] = (c1 - c0) * 1e6
+            self.success_rate.data["r"][self.success_rate.row()] = rate
+            k = self.log.row()
+            lg = self.log.data
+            lg["t"][k] = t
+            lg["q"][k] = q
+            lg["v"][k] = v
+            lg["tau"][k] = tau
+            lg["tau_commanded"][k] = tau_c
+            lg["x_d"][k] = desired
+            lg["sigma"][k] = state[self._sigma]
+            lg["utime"][k] = utime
+            lg["z"][k] = self.monitor.last_z
+            lg["premises"][k] = premises
+            self.estimates.data["estimates"][self.estimates.row()] = state[self._theta]
+            return
         self.latency_us.append(us=(done - arrival) * 1e6)
         self.compute_us.append(us=(c1 - c0) * 1e6)
         self.stage_us.append(
             decode=(g0 - arrival) * 1e6, guards=(c0 - g0) * 1e6, controller=(c1 - c0) * 1e6, send=(done - c1) * 1e6
         )
-        self.success_rate.append(r=self.messages.success_rate(s))
+        self.success_rate.append(r=rate)
         self.log.append(
             t=t,
             q=q,
@@ -392,31 +524,47 @@ class PandaDrive:
             tau_commanded=tau_c,
             x_d=desired,
             sigma=state[self._sigma],
-            utime=s.utime,
+            utime=utime,
             z=self.monitor.last_z,
             premises=premises,
         )
         self.estimates.append(estimates=state[self._theta])
 
-    def step_controller(self, t: float, x: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One periodic update of the sampled controller at robot time ``t``: returns the
+    def _fields(self, s) -> tuple:
+        """``(utime, [q; v] in controller joint order, mode, success rate)`` of a parsed status."""
+        m = self.messages
+        q = np.asarray(m.positions(s), dtype=float)[self.index]
+        v = np.asarray(m.velocities(s), dtype=float)[self.index]
+        return s.utime, np.concatenate([q, v]), m.mode(s), m.success_rate(s)
+
+    def step_controller(
+        self, t: float, x: np.ndarray, desired: np.ndarray, period: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One update of the sampled controller at robot time ``t``, the adaptation advanced by
+        ``period`` [s] (``None``: the controller's ``period_s``; module docstring): returns the
         torque to apply now (``delay_samples = 0``) and the controller's new discrete state.
         The lean route calls the compiled update on the drive's own copy of the state (no
         context, no ports); without one, or when it reports a problem, the controller's
         periodic event runs on its context (the event ``safl simulate`` runs, which raises the
-        errors with their messages)."""
+        errors with their messages), or, for a step other than ``period_s``, the controller's
+        :meth:`~safl.systems.control.sampled.SampledTaskSpaceController.step` with that period."""
+        T = self.controller.period_s if period is None else period
         if self._update is not None:
-            status = self._update(self._state, x, desired, self._next)
+            status = self._update(self._state, x, desired, self._next, T)
             if status == STATUS_OK:
                 self._state, self._next = self._next, self._state
                 return self._state[self._tau].copy(), self._state
             self._cc.SetDiscreteState(0, self._state)  # the event continues from the same state
         ctx = self._cc
         ctx.SetTime(t)
-        self._state_in.FixValue(ctx, x)
-        self._desired_in.FixValue(ctx, desired)
-        ds = self.controller.EvalUniquePeriodicDiscreteUpdate(ctx)  # the periodic event simulate runs
-        ctx.SetDiscreteState(ds)
+        if T != self.controller.period_s:  # skipped statuses: the pure step over the elapsed time
+            state = self.controller.step(ctx.get_discrete_state(0).get_value(), x, desired, t, period=T)
+            ctx.SetDiscreteState(0, state)
+        else:
+            self._state_in.FixValue(ctx, x)
+            self._desired_in.FixValue(ctx, desired)
+            ds = self.controller.EvalUniquePeriodicDiscreteUpdate(ctx)  # the periodic event simulate runs
+            ctx.SetDiscreteState(ds)
         state = ctx.get_discrete_state(0).get_value()  # [theta; tau_applied; ...] (systems/control/sampled.py)
         if self._update is not None:
             self._state[:] = state
@@ -428,10 +576,17 @@ class PandaDrive:
         return limit_rate(self._rate_step, tau, self.tau_last)
 
     def send(self, utime: int, tau: np.ndarray) -> None:
-        """Publishes the command answering the status of ``utime`` (message joint order)."""
-        out = np.zeros(self.num_message_joints)
-        out[self.index] = tau
-        self.transport.publish(self._command_channel, self.messages.make_command(utime, out))
+        """Publishes the command answering the status of ``utime`` (message joint order; the
+        lean cycle encodes into its preformatted buffer, the same bytes)."""
+        if self._encoder is not None:
+            out = self._command_buf
+            out[self.index] = tau
+            payload = self._encoder.encode(utime, out)
+        else:
+            out = np.zeros(self.num_message_joints)
+            out[self.index] = tau
+            payload = self.messages.make_command(utime, out)
+        self.transport.publish(self._command_channel, payload)
         self.tau_last = tau
 
     def _guards(self, q: np.ndarray, x: np.ndarray, t: float) -> str | None:

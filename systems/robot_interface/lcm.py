@@ -327,8 +327,18 @@ class Transport:
 
     def handle(self, timeout_s: float) -> int:
         """Dispatches the waiting messages, waiting up to ``timeout_s`` [s] for the first;
-        returns how many were dispatched."""
+        returns how many were dispatched. After each batch of dispatched messages the drain
+        hooks run (:meth:`add_drain_hook`)."""
         raise NotImplementedError
+
+    def add_drain_hook(self, hook: Callable[[], None]) -> None:
+        """Calls ``hook()`` after each batch :meth:`handle` dispatched (the drive answers the
+        newest status of the batch there)."""
+        self.__dict__.setdefault("_drain_hooks", []).append(hook)
+
+    def _drained(self) -> None:
+        for hook in self.__dict__.get("_drain_hooks", ()):
+            hook()
 
     def close(self) -> None:
         """Releases the transport's resources."""
@@ -377,9 +387,12 @@ class LcmTransport(Transport):
         """``DrakeLcm.HandleSubscriptions`` (the timeout in whole milliseconds); with
         ``memq://`` repeated until nothing is left (a handler may publish)."""
         total = self.lcm.HandleSubscriptions(max(0, int(round(timeout_s * 1e3))))
+        if total:
+            self._drained()
         if self.url.startswith("memq") and total:
             while (k := self.lcm.HandleSubscriptions(0)) > 0:
                 total += k
+                self._drained()
         return total
 
 
@@ -476,6 +489,8 @@ class BridgeTransport(Transport):
             try:
                 data, addr = self.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
+                if count:
+                    self._drained()
                 return count
             except OSError:  # e.g. ICMP port unreachable reported on the next receive
                 continue
