@@ -196,6 +196,7 @@ class PandaDrive:
         else:  # any arm: its URDF's effort limits, the controller's own K_r as the stop's damping
             self.kd = damping_gains(cfg, default=np.asarray(side.scenario.gains.K_r, float))
             self.tau_max = torque_limits(cfg, default=urdf_effort_limits(arm, "robot_interface.torque_limits_Nm"))
+        self._neg_tau_max = -self.tau_max
         bounds = ctrl.estimate_bounds()
         #: the proof's premises, cycle by cycle (systems/monitors/premises.py)
         self.monitor = PremiseMonitor(
@@ -572,7 +573,7 @@ class PandaDrive:
 
     def limit(self, tau: np.ndarray) -> np.ndarray:
         """``tau`` clipped to ``torque_limits_Nm``, then rate limited against the last command."""
-        tau = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
+        tau = np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
         return limit_rate(self._rate_step, tau, self.tau_last)
 
     def send(self, utime: int, tau: np.ndarray) -> None:

@@ -106,6 +106,7 @@ class HarmonicTaskTrajectory(Diagram):
                 f"{[a.shape[0] for a in arrays.values()]}"
             )
         self._A, self._w, self._phi = arrays["amplitude"], arrays["frequency"], arrays["phase"]
+        self._Aw, self._Aw2 = self._A * self._w, self._A * self._w**2  # (evaluate's products)
         self.num_task = m
         builder = DiagramBuilder()
         offset_source = builder.AddNamedSystem("offset", ConstantVectorSource(self._offset))
@@ -131,8 +132,8 @@ class HarmonicTaskTrajectory(Diagram):
         s, c = np.sin(a), np.cos(a)
         return (
             self._offset + (self._A * s).sum(axis=0),
-            (self._A * self._w * c).sum(axis=0),
-            -(self._A * self._w**2 * s).sum(axis=0),
+            (self._Aw * c).sum(axis=0),  # (A w) c, A w^2: the products kept from the constructor
+            -(self._Aw2 * s).sum(axis=0),
         )
 
 
