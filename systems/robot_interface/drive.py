@@ -15,8 +15,9 @@ The newest status: the transport hands the drive every status it received (:meth
 after each batch (a drain hook of the transport) the drive answers only the newest and counts
 the older ones it skipped (``skipped_statuses`` in the metrics, with those refused for not being
 newer). The controller then advances by the robot time elapsed since the status it answered
-before, ``(utime - utime_last) * 1e-6`` s (one period when none was skipped; the first status:
-one period): the explicit Euler step of the adaptation over that interval
+before, ``(utime - utime_last) * 1e-6`` s (one period when none was skipped; one period also
+for the first status and after a status it did not step on, e.g. a robot mode that accepts no
+commands): the explicit Euler step of the adaptation over that interval
 (:meth:`~safl.systems.control.sampled.SampledTaskSpaceController.compiled_update`).
 
 The lean cycle (default; ``lean=False`` runs the cycle before it, the reference of the tests and

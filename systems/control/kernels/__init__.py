@@ -13,7 +13,10 @@ numpy implementation and at most one compiled one here (docs/paper-to-code.md).
 ``numba`` is optional at import time: :data:`HAVE_NUMBA` tells whether the compiled path
 is available; without it the same Python source runs uncompiled (correct, but slow) and
 :mod:`safl.systems.control.plans` offers no plan. Compiled code is cached on disk
-(``cache=True``).
+(``cache=True``). numba keys a kernel's cache on its own source file only: a kernel of
+``steps.py`` keeps the compiled callees of ``laws.py`` / ``pose.py`` it was compiled with, so
+after editing a callee (e.g. to try an injected bug) empty ``__pycache__`` here or point
+``NUMBA_CACHE_DIR`` at a fresh folder before trusting a test run.
 """
 
 from __future__ import annotations
