@@ -179,3 +179,28 @@ def test_newest_status_of_a_batch_and_the_elapsed_step():
         tr2.handle(0.0)
     assert ref.skipped_queued == 2 and len(commands2) == 3
     np.testing.assert_allclose(ref._cc.get_discrete_state(0).get_value(), want, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("guard", ["joint limit", "workspace"])
+def test_lean_guards_stop_with_the_words_of_the_cycle_before(guard):
+    """A status near a joint limit (or a task point beyond the workspace radius) stops the lean
+    drive with the same one line as the cycle before (the compiled check hands over to the
+    worded guard); negative control: the status before it is answered by both."""
+    sc = load_scenario("panda-redundant")
+    causes = []
+    for lean in (True, False):
+        sink = _Sink()
+        drive = make_drive(copy.deepcopy(sc), sink, duration_s=1.0, print_line=lambda s: None, lean=lean)
+        q0, z = np.asarray(drive.side.q0, float), np.zeros(7)
+        q = q0.copy()
+        if guard == "joint limit":
+            q[3] = drive.q_upper[3] - 0.5 * drive.cfg.joint_limit_margin_rad
+        else:
+            drive.cfg.workspace_radius_m = 1e-3
+            q[0] += 0.05  # about 1.5 cm at the hand
+        drive.on_status(make_status(0, q0, z, z, z, 1.0))
+        assert drive.stop is None and len(sink.commands) == 1  # negative control: answered
+        drive.on_status(make_status(1000, q, z, z, z, 1.0))
+        assert drive.stop is not None
+        causes.append(drive.stop.cause)
+    assert causes[0] == causes[1] and causes[0].startswith(f"{guard}:"), causes

@@ -51,6 +51,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from safl.systems.control.kernels import jit
 from safl.systems.control.kernels.kinematics import chain_kinematics
 from safl.systems.control.kernels.pose import chain_pose_kinematics, pose_task_error
 from safl.systems.control.plans import STATUS_OK
@@ -103,6 +104,21 @@ class _Log:
             self.n -= 1
         self.n += 1
         return self.n - 1
+
+
+@jit
+def guards_clear(q, lower, upper, margin, x, x_start, radius):
+    """``True`` when no guard of :meth:`PandaDrive._guards` can fire: every joint more than
+    ``margin`` (+ 1e-12 rad) inside its limits and ``x`` closer to ``x_start`` than ``radius``
+    (- a relative 1e-9): the lean cycle's check; otherwise ``_guards`` decides and words the stop."""
+    for i in range(q.shape[0]):
+        if q[i] - lower[i] < margin + 1e-12 or upper[i] - q[i] < margin + 1e-12:
+            return False
+    d2 = 0.0
+    for i in range(x.shape[0]):
+        d = x[i] - x_start[i]
+        d2 += d * d
+    return d2 < radius * radius * (1.0 - 1e-9)
 
 
 @dataclass
@@ -312,6 +328,8 @@ class PandaDrive:
         self.controller.EvalUniquePeriodicDiscreteUpdate(ctx)
         if self._update is not None:
             self._update(self._state.copy(), x, desired, np.empty_like(self._state), self.controller.period_s)
+        if self.lean:
+            guards_clear(x[: self.n], self.q_lower, self.q_upper, 0.0, self.q_lower, self.q_lower, 1.0)
         if self._chain is not None:
             self._forward_kinematics(x)
             if self._pose:
@@ -454,7 +472,11 @@ class PandaDrive:
         if self.trajectory is None:  # the path starts from the first measured pose
             self.x_start = x
             self.trajectory = self.side.trajectory_at(q)
-        cause = self._guards(q, x, t)
+        cfg_margin, cfg_radius = cfg.joint_limit_margin_rad, cfg.workspace_radius_m
+        if self.lean and guards_clear(q, self.q_lower, self.q_upper, cfg_margin, x, self.x_start, cfg_radius):
+            cause = None  # (the compiled check: no guard is near)
+        else:
+            cause = self._guards(q, x, t)
         if cause is not None:
             self.request_stop(cause, EXIT_STOPPED)
             self._answer_stopping(utime, q, v, arrival)
