@@ -61,18 +61,20 @@ def make_drive(
     duration_s: float | None = None,
     print_line=None,
     *,
+    lean: bool = True,
     targets_transport: Transport | None = None,
     target_clock=None,
 ) -> PandaDrive:
     """The drive of ``scenario`` (:func:`drive_scenario`) on ``transport``: the controller side of
     the one builder, the scenario's ``robot_interface``; ``duration_s`` of robot time (default:
-    the scenario's). With ``robot_interface.target_channel`` set, streamed targets replace the
+    the scenario's); ``lean=False``: the cycle before the lean one (the reference of the tests
+    and benchmarks). With ``robot_interface.target_channel`` set, streamed targets replace the
     trajectory (:mod:`safl.systems.robot_interface.targets`), heard on ``targets_transport``
     (default: ``transport``) with their expiry on ``target_clock`` [s] (default ``time.time``)."""
     sc = drive_scenario(scenario)
     side = build_controller_side(sc)
     drive = PandaDrive(
-        side, sc.robot_interface, transport, sc.duration_s if duration_s is None else duration_s, print_line
+        side, sc.robot_interface, transport, sc.duration_s if duration_s is None else duration_s, print_line, lean
     )
     if sc.robot_interface.target_channel:
         attach_targets(drive, targets_transport or transport, target_clock)

@@ -106,6 +106,7 @@ class HarmonicTaskTrajectory(Diagram):
                 f"{[a.shape[0] for a in arrays.values()]}"
             )
         self._A, self._w, self._phi = arrays["amplitude"], arrays["frequency"], arrays["phase"]
+        self._Aw, self._Aw2 = self._A * self._w, self._A * self._w**2  # (evaluate's products)
         self.num_task = m
         builder = DiagramBuilder()
         offset_source = builder.AddNamedSystem("offset", ConstantVectorSource(self._offset))
@@ -131,8 +132,8 @@ class HarmonicTaskTrajectory(Diagram):
         s, c = np.sin(a), np.cos(a)
         return (
             self._offset + (self._A * s).sum(axis=0),
-            (self._A * self._w * c).sum(axis=0),
-            -(self._A * self._w**2 * s).sum(axis=0),
+            (self._Aw * c).sum(axis=0),  # (A w) c, A w^2: the products kept from the constructor
+            -(self._Aw2 * s).sum(axis=0),
         )
 
 
@@ -274,8 +275,9 @@ class FigureEightTrajectory(HarmonicTaskTrajectory):
 
 
 def quintic_blend(tau):
-    """``(s, s', s'')`` of ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]`` (clamped outside)."""
-    tau = np.clip(tau, 0.0, 1.0)
+    """``(s, s', s'')`` of ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]`` (clamped outside;
+    a Python ``float`` stays one: the same arithmetic without numpy's scalar overhead)."""
+    tau = min(max(tau, 0.0), 1.0) if isinstance(tau, float) else np.clip(tau, 0.0, 1.0)
     t2 = tau * tau
     return (
         t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2),
