@@ -46,10 +46,12 @@ def test_the_station_stops_after_20_consecutive_stale_cycles():
         assert st.report()["stale_stops"] == 0 and ln == [] and {s.robot_mode for s in ss} == {lcmt_panda_status.kMove}
 
 
-def _stalled_run(stall_cycles, at=300):
+def _stalled_run(stall_cycles, at=300, watchdog_utime_gap_s=0.05):
     """Lock step; the drive hears nothing for ``stall_cycles`` cycles from cycle ``at`` (a stalled
-    process), then the queued statuses all at once (answered in order: stale)."""
+    process), then the queued statuses all at once (the drive answers the newest). The drive's own
+    utime-gap watchdog is widened past the stall (default 50 ms) so that the robot's rule acts."""
     sc = load_scenario("panda-redundant")
+    sc.robot_interface.watchdog_utime_gap_s = watchdog_utime_gap_s
     tr = LcmTransport("memq://")
     lines, station_lines = [], []
     station = make_station(sc, tr, print_line=station_lines.append)
@@ -67,10 +69,16 @@ def test_a_stalled_drive_is_stopped_by_the_robot_and_says_so():
     drive, station, lines, station_lines = _stalled_run(25)
     assert station.report()["stale_stops"] == 1 and len(station_lines) == 1, station_lines
     assert drive.stop.code == EXIT_STOPPED and drive.stop.cause.startswith("the robot stopped: robot_mode"), drive.stop
-    assert "kReflex" in drive.stop.cause and abs(drive.stop.t - 0.320) < 0.003, drive.stop
+    # the robot stops at its 20th stale cycle (0.320 s); the drive, answering the newest status,
+    # learns it when it hears again, at the end of its stall (0.325 s)
+    assert "kReflex" in drive.stop.cause and abs(drive.stop.t - 0.325) < 0.0015, drive.stop
     assert len(lines) == 1, lines
     # negative control: a stall of 15 cycles is survived (stale, counted, no stop)
     drive2, station2, lines2, sl2 = _stalled_run(15)
     rep = station2.report()
     assert rep["stale_stops"] == 0 and sl2 == [] and rep["stale_command_longest_run"] >= 15, rep
+    # with the drive's default utime-gap watchdog (20 ms), the drive stops itself first on the batch
+    drive3, station3, lines3, _ = _stalled_run(25, watchdog_utime_gap_s=0.02)
+    assert drive3.stop.cause.startswith("watchdog: status utime jumped"), drive3.stop
+    assert len(lines3) == 1, lines3
     assert drive2.stop.cause.startswith("duration reached"), drive2.stop
