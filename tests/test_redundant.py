@@ -24,6 +24,7 @@ from safl.systems.tasks.kinematics import EndEffectorKinematics
 
 URDF_LOWER = np.array([-1.5708, -2.618, -2.618])  # planar_3dof.urdf <limit> entries [rad]
 URDF_UPPER = -URDF_LOWER
+POSTURE = (0.3, -0.5, 0.8)  # q_p of the posture objective [rad]
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +114,7 @@ def test_objective_values_against_oracles(kin3, rng, planar_arm):
 
 @pytest.mark.parametrize("name", OBJECTIVES)
 def test_objective_gradient_vs_finite_differences(kin3, rng, name):
-    obj = make_objective(name, kin3)
+    obj = make_objective(name, kin3, POSTURE)
     for q in random_configurations(rng, 10):
         psi, grad = obj.value_and_gradient(q, measure(kin3, q).J)
         assert psi == pytest.approx(obj.value(q), rel=1e-12)
@@ -127,7 +128,7 @@ def test_objective_gradient_vs_finite_differences(kin3, rng, name):
 @pytest.mark.parametrize("name", OBJECTIVES)
 def test_J_s_vs_finite_differences(kin3, rng, name):
     c_s = 1.7
-    obj = make_objective(name, kin3)
+    obj = make_objective(name, kin3, POSTURE)
 
     def y_s(q):
         return np.exp(-c_s * obj.value(q))  # (61), written independently

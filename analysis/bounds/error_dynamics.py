@@ -232,7 +232,7 @@ def subtask_function(subtask, model: PlantModel) -> Callable:
     and ``k_s``."""
     arm = model.arm
     kin = EndEffectorKinematics(model.plant, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes)
-    objective = make_objective(subtask.objective, kin)
+    objective = make_objective(subtask.objective, kin, subtask.posture)
     k_s, c_s = float(subtask.k_s), float(subtask.c_s)
 
     def pieces(q):

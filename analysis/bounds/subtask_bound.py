@@ -130,7 +130,7 @@ def a_priori_constants(
     k_s = float(sub.k_s if k_s is None else k_s)
     c_s = float(sub.c_s)
     kin = scenario_kinematics(scenario)
-    objective = make_objective(sub.objective, kin)
+    objective = make_objective(sub.objective, kin, sub.posture)
     lo = np.array([j.position_lower_limits()[0] for j in kin.joints])
     hi = np.array([j.position_upper_limits()[0] for j in kin.joints])
     rng = np.random.default_rng(seed)
@@ -204,7 +204,7 @@ def run_signals(res) -> dict:
     """Along a logged run: ``y_s``, ``|J_s N|^2`` and the forcing ``|J_s J^+ v - J_s r|`` of (63)."""
     s = res.scenario
     kin = scenario_kinematics(s)
-    objective = make_objective(s.law.subtask.objective, kin)
+    objective = make_objective(s.law.subtask.objective, kin, s.law.subtask.posture)
     traj = make_trajectory(s.trajectory)
     alpha = np.asarray(s.gains.alpha, float)
     y, b2, forcing = [], [], []

@@ -135,7 +135,7 @@ def subtask_series(scenario, q: np.ndarray, kin: EndEffectorKinematics | None = 
     """``(y_s (N,), psi (N,))`` of the redundant law's subtask along logged joint positions
     ``q (N, n)`` [rad], with the controller's objective and ``c_s`` (61)."""
     kin = scenario_kinematics(scenario) if kin is None else kin
-    objective = make_objective(scenario.law.subtask.objective, kin)
+    objective = make_objective(scenario.law.subtask.objective, kin, scenario.law.subtask.posture)
     psi = np.array([objective.value(qk) for qk in np.asarray(q, float)])
     y_s = np.exp(-float(scenario.law.subtask.c_s) * psi)  # (61)
     return y_s, psi

@@ -48,7 +48,14 @@ through ``M r' = ... - u``: its frequency is ``sqrt(Gamma_w |phi|^2 / M)``. The 
 ``Gamma_w = 1`` belongs to its arm (the r-loop gain ``K_ref = 20`` N m s/rad on its second
 joint); the rule keeps that ratio, ``Gamma_w = Gamma_ref max_i K_r,i / K_ref``, so a 5 kg
 arm does not learn a hundred times faster than its inertia allows (and oscillate) and a
-heavy one not a hundred times slower. The outer set of the weights grows with the gravity
+heavy one not a hundred times slower (``max_i K_r,i`` over the revolute joints only: a
+prismatic joint's gain, in N s/m, is not comparable with the paper's ``K_ref``; TIAGo's torso
+lift, 340 N s/m, gave ``Gamma_w = 17`` for wrist joints of ``K_r`` 0.4-11 and the run
+diverged). The centres' and widths' rates (17)-(18), ``p' = Gamma_p (d phi/d p)^T w_hat r``,
+scale with ``w_hat`` (a torque): for the same motion of the membership functions on an arm
+``s`` times the paper's torque scale, ``Gamma_p`` and ``Gamma_Delta`` scale as ``1/s``;
+:func:`membership_rates` takes ``min(1, K_ref / max_i K_r,i)`` of the paper's 0.07 and 0.02
+(never faster than the paper's). The outer set of the weights grows with the gravity
 torque the network must represent: ``w_max = max(100, 4 max_i |g_i(q0)|)`` N m,
 ``w_layer = w_max / 20``; the network starts from ``w_hat(0) = 0`` (the hold above is the
 state before learning). The fuzzy network's input scaling stays 1.
@@ -186,9 +193,31 @@ def derive_K_r(
     return np.minimum(K, cap), limit
 
 
-def adaptation_gain(K_r, rule: GainRule = GainRule()) -> float:
-    """``Gamma_w = Gamma_ref max_i K_r,i / K_ref`` (module docstring), rounded to 1e-6."""
-    return float(round(rule.Gamma_ref * float(np.max(K_r)) / rule.K_ref, 6))
+def _reference_gain(K_r, revolute=None) -> float:
+    """``max_i K_r,i`` over the revolute joints (``revolute``: a mask; ``None`` or none
+    revolute: over every joint): ``K_ref`` is a revolute joint's gain [N m s/rad], a
+    prismatic joint's [N s/m] is not comparable with it."""
+    K = np.asarray(K_r, dtype=float)
+    mask = np.ones(K.shape, bool) if revolute is None else np.asarray(revolute, dtype=bool)
+    return float(np.max(K[mask])) if mask.any() else float(np.max(K))
+
+
+def adaptation_gain(K_r, rule: GainRule = GainRule(), revolute=None) -> float:
+    """``Gamma_w = Gamma_ref max_i K_r,i / K_ref`` over the revolute joints (module docstring;
+    ``revolute``: the joints' mask, ``None``: all), rounded to 1e-6."""
+    return float(round(rule.Gamma_ref * _reference_gain(K_r, revolute) / rule.K_ref, 6))
+
+
+#: the paper's rates of the membership functions' centres and widths, (17)-(18)
+PAPER_GAMMA_P = 0.07
+PAPER_GAMMA_DELTA = 0.02
+
+
+def membership_rates(K_r, rule: GainRule = GainRule(), revolute=None) -> tuple[float, float]:
+    """``(Gamma_p, Gamma_Delta)``: the paper's 0.07 and 0.02 times ``min(1, K_ref / max_i K_r,i)``
+    (revolute joints; module docstring), rounded to 1e-6."""
+    f = min(1.0, rule.K_ref / _reference_gain(K_r, revolute))
+    return float(round(PAPER_GAMMA_P * f, 6)), float(round(PAPER_GAMMA_DELTA * f, 6))
 
 
 def coupled_gain_margin(
@@ -248,6 +277,13 @@ def predicted_sag(J: np.ndarray, K_r: np.ndarray, g: np.ndarray, alpha: float) -
     return dq, float(np.linalg.norm(J @ dq))
 
 
+def revolute_mask(arm) -> np.ndarray:
+    """``(n,)`` bool: which driven joints of ``arm`` are revolute (the others prismatic)."""
+    from pydrake.multibody.tree import PrismaticJoint
+
+    return np.array([not isinstance(j, PrismaticJoint) for j in arm.joints])
+
+
 def derive_gains(plant, arm, q0: np.ndarray, period_s: float = 0.0, rule: GainRule = GainRule()) -> dict:
     """The gains of the rule for ``arm`` in the finalized ``plant`` at ``q0``.
 
@@ -287,7 +323,7 @@ def derive_gains(plant, arm, q0: np.ndarray, period_s: float = 0.0, rule: GainRu
     return {
         "K_r": [float(k) for k in K_r],
         "alpha": [float(rule.alpha)] * len(arm.task_axes),
-        "Gamma_w": adaptation_gain(K_r, rule),
+        "Gamma_w": adaptation_gain(K_r, rule, revolute_mask(arm)),
         "w_max": float(round(max(100.0, 4.0 * np.abs(g).max()), 3)),
         "M_diag_q0": [float(v) for v in M_diag],
         "g_q0": [float(v) for v in g],

@@ -15,7 +15,10 @@ says every number it used:
   frame's origin unless given;
 - ``gains.K_r``, ``gains.alpha``: the rule of :mod:`safl.models.robots.gain_rules` (``M(q0)``
   of the loaded plant, its joint damping, the controller's period);
-  ``gains.rules_per_input``: 3 per task coordinate;
+  ``gains.rules_per_input``: 3 per task coordinate; ``gains.Gamma_w``, ``Gamma_p``,
+  ``Gamma_delta``: the rule's adaptation rates (the paper's scaled with the arm's gains);
+- ``law``: ``known`` for ``n = m``, ``redundant`` for ``n > m`` with the posture subtask about
+  ``q0`` (``subtask.posture``: ``q0``; ``subtask.k_s``: the null-space stiffness ``alpha``);
 - ``trajectory.center``: the hand's position at ``q0`` (rounded to 1 um).
 
 Which of these the scenario "left out" is decided by the YAML file that names the URDF
@@ -49,8 +52,10 @@ DEFAULT_CIRCLE = {
     "rate": 0.5,
     "smooth_start_s": 1.0,
 }
-#: the redundant law's subtask of a URDF arm with n > m whose file names no law
-DEFAULT_SUBTASK = {"k_s": 10.0, "c_s": 1.0, "objective": "joint_limits"}
+#: the redundant law's subtask of a URDF arm with n > m whose file names no law: the posture
+#: objective about q0 (``posture`` empty: q0; ``k_s`` DERIVED: :func:`posture_stiffness` of
+#: alpha, docs/own-arm.md)
+DEFAULT_SUBTASK = {"k_s": DERIVED, "c_s": 0.05, "objective": "posture"}
 
 
 def circle_radius(reach: float) -> float:
@@ -90,6 +95,8 @@ def prepare_raw_robot_block(data: dict, label: str) -> dict:
     for key in ("K_r", "alpha", "rules_per_input"):
         gains.setdefault(key, [])
     gains.setdefault("Gamma_w", DERIVED)
+    gains.setdefault("Gamma_p", DERIVED)
+    gains.setdefault("Gamma_delta", DERIVED)
     gains.setdefault("w0_zero", True)  # the network starts unlearned: the hold of the gain rule
     if "projection" not in gains:
         gains["projection"] = {"w_max": DERIVED, "w_layer": DERIVED}
@@ -147,6 +154,28 @@ def _inertia(r, n: int) -> np.ndarray:
     return values
 
 
+def posture_stiffness(alpha) -> float:
+    """The posture subtask's null-space stiffness ``kappa`` [1/s]: the task's ``alpha``
+    (their mean): the self-motion gets the position gain the task has, so the hold before
+    learning (:mod:`safl.models.robots.gain_rules`) bounds the null-space sag as it bounds the
+    task's (docs/own-arm.md)."""
+    return float(np.mean(np.asarray(alpha, dtype=float)))
+
+
+def _resolve_subtask(scenario, q0, n: int) -> None:
+    """A redundant law's ``posture`` subtask: ``posture`` empty -> ``q0``; ``k_s`` DERIVED ->
+    :func:`~safl.systems.control.subtasks.posture_gain` of :func:`posture_stiffness`."""
+    sub = getattr(scenario.law, "subtask", None)
+    if sub is None:
+        return
+    if sub.objective == "posture" and not len(sub.posture):
+        sub.posture = [float(v) for v in q0]
+    if sub.k_s == DERIVED:
+        from safl.systems.control.subtasks import posture_gain
+
+        sub.k_s = float(round(posture_gain(posture_stiffness(scenario.gains.alpha), n, sub.c_s), 6))
+
+
 def resolve_robot(scenario) -> None:
     """Registers the scenario's URDF robot and fills in its derived fields, in place (module
     docstring). A scenario without ``robot.urdf`` is left as it is; resolving twice gives the
@@ -160,7 +189,7 @@ def resolve_robot(scenario) -> None:
     if not r.urdf:
         return
     from pydrake.multibody.plant import MultibodyPlant
-    from safl.models.robots.gain_rules import adaptation_gain, derive_gains
+    from safl.models.robots.gain_rules import adaptation_gain, derive_gains, membership_rates, revolute_mask
     from safl.models.robots.model import RobotSpec
     from safl.models.robots.registry import register_robot
     from safl.models.robots.urdf import arm_reach, check_given_q0, choose_q0, load_arm, q0_candidates, resolve_urdf
@@ -223,8 +252,14 @@ def resolve_robot(scenario) -> None:
         derived = derive_gains(plant, arm, q0, period_s=scenario.sim_to_real.period_s)
         g.K_r = list(g.K_r) if len(g.K_r) else derived["K_r"]
         g.alpha = list(g.alpha) if len(g.alpha) else derived["alpha"]
+    revolute = revolute_mask(arm)
     if g.Gamma_w == DERIVED:
-        g.Gamma_w = adaptation_gain(g.K_r)
+        g.Gamma_w = adaptation_gain(g.K_r, revolute=revolute)
+    if g.Gamma_p == DERIVED or g.Gamma_delta == DERIVED:
+        rate_p, rate_delta = membership_rates(g.K_r, revolute=revolute)
+        g.Gamma_p = rate_p if g.Gamma_p == DERIVED else g.Gamma_p
+        g.Gamma_delta = rate_delta if g.Gamma_delta == DERIVED else g.Gamma_delta
+    _resolve_subtask(scenario, q0, n)
     if g.projection.w_max == DERIVED:
         derived = derive_gains(plant, arm, q0, period_s=scenario.sim_to_real.period_s)
         if g.projection.w_max == DERIVED:

@@ -13,6 +13,7 @@ types of these dataclasses at run time.
 """
 
 import dataclasses as dc
+import math
 import typing
 from typing import List
 
@@ -94,7 +95,7 @@ class AflConfig:
 
 # ---------------------------------------------------------------- subtask (Appendix A)
 #: names of the subtask objectives psi(q) of (61) (systems/control/subtasks.py)
-OBJECTIVES = ("joint_limits", "manipulability")
+OBJECTIVES = ("joint_limits", "manipulability", "posture")
 
 
 @dc.dataclass
@@ -105,11 +106,14 @@ class SubtaskConfig:
         k_s: gain of (60), ``>= 0``; ``0`` switches the subtask off (``g = 0``).
         c_s: constant of (61), ``> 0`` (the ``c`` of ``y_s = exp(-c psi)``).
         objective: name of ``psi``: one of :data:`OBJECTIVES`.
+        posture: the ``posture`` objective's joint positions ``q_p`` [rad] (one per driven
+            joint; a URDF arm's scenario leaves it empty: its ``q0``); unused by the others.
     """
 
     k_s: float = 0.0
     c_s: float = 1.0
     objective: str = "joint_limits"
+    posture: List[float] = dc.field(default_factory=list)
 
 
 # ---------------------------------------------------------------- kinematic adaptation (Section V)
@@ -303,6 +307,8 @@ def validate_subtask_config(c: SubtaskConfig, prefix: str = "subtask.") -> None:
     check_real(prefix + "k_s", c.k_s, 0.0, None, note="0 switches the subtask off")
     check_real(prefix + "c_s", c.c_s, 0.0, None, lo_open=True, note="y_s = exp(-c_s psi)")
     check_choice(prefix + "objective", c.objective, OBJECTIVES)
+    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in c.posture):
+        _fail(prefix + "posture", f"expected finite joint positions [rad], got {list(c.posture)}")
 
 
 def validate_kinematic_adaptation(

@@ -16,7 +16,7 @@ The torque is (58), ``tau = J^T e + K_r r + w_hat^T phi_hat``: the law returns
 ``J_e = J``; the compensator (``SelfAdjustingFuzzy`` with ``n`` outputs and the 5 m
 task-space inputs of ``chi``) is the core's, unchanged.
 
-The compiled ``float`` twin of :meth:`RedundantLaw.evaluate` (joint-limit objective, or the
+The compiled ``float`` twin of :meth:`RedundantLaw.evaluate` (joint-limit or posture objective, or the
 subtask off) is :func:`safl.systems.control.kernels.laws.redundant_law`, run by the plan
 ``("redundant", "afl")`` of :mod:`safl.systems.control.plans` (:meth:`RedundantLaw.compiled`).
 """
@@ -98,7 +98,8 @@ class RedundantLaw(TaskLawBase):
         subtask: ``k_s``, ``c_s`` and the objective name.
 
     Parameters (context): ``alpha`` (``m`` entries) and ``k_s``. Any scalar type with the
-    ``joint_limits`` objective (its gradient is written here generically); the
+    ``joint_limits`` and ``posture`` objectives (one quadratic, its gradient written here
+    generically); the
     ``manipulability`` objective is ``float`` only (its gradient needs second derivatives
     of the kinematics).
 
@@ -128,7 +129,7 @@ class RedundantLaw(TaskLawBase):
         self.k_s = float(subtask.k_s)
         self.c_s = float(subtask.c_s)
         self.subtask = subtask
-        self.objective = make_objective(subtask.objective, kinematics)
+        self.objective = make_objective(subtask.objective, kinematics, subtask.posture)
         self.n, self.m = n, m
         self._I = np.eye(n)
         self.parameter_names = tuple(f"alpha[{i}]" for i in range(m)) + ("k_s",)
@@ -164,8 +165,7 @@ class RedundantLaw(TaskLawBase):
                 f"(its gradient needs second derivatives of the kinematics); use 'joint_limits' or "
                 f"k_s = 0 for AutoDiffXd"
             )
-        lo, hi = self.objective.lower, self.objective.upper
-        scale = 4.0 / ((hi - lo) ** 2 * lo.size)
+        lo, hi, scale = self.objective.lower, self.objective.upper, self.objective._scale
         psi = np.sum(scale * (q - lo) * (hi - q))
         grad = scale * (hi + lo - 2.0 * q)
         y_s = np.exp(-self.c_s * psi)  # (61)

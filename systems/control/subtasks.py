@@ -15,6 +15,13 @@ Objectives shipped (each with an exact gradient, checked against finite differen
 - ``joint_limits``: ``psi = (1/n) sum_i 4 (q_i - lo_i)(hi_i - q_i) / (hi_i - lo_i)^2``,
   1 at the centre of every joint range, 0 on a limit, negative outside (the nominal limits
   of the model file; a continuous plant does not enforce them). Gradient in closed form.
+- ``posture``: ``psi = (1/n) sum_i (1 - ((q_i - q_p,i) / h)^2)``, ``h`` = :data:`POSTURE_HALF_WIDTH_RAD`:
+  1 at the posture ``q_p`` (a URDF arm's ``q0``), 0 at an RMS distance ``h`` from it. It is the
+  joint-limit objective of the range ``[q_p - h, q_p + h]`` (the same quadratic, the same code,
+  the same compiled twin), so ``g`` of (60) is the null-space spring
+  ``g = -k_s c_s y_s^2 (2 / (n h^2)) N (q - q_p)``; with a small ``c_s`` (``y_s^2`` within a few
+  per cent of ``exp(-2 c_s)`` near ``q_p``) its stiffness is ``kappa = 2 k_s c_s e^{-2 c_s} / (n h^2)``
+  [1/s] (:func:`posture_gain` gives the ``k_s`` of a chosen ``kappa``). docs/own-arm.md says why.
 - ``manipulability``: ``psi = sqrt(det(J J^T))`` (Yoshikawa's measure, 0 at a kinematic
   singularity), ``J`` the ``m x n`` task Jacobian from the plant. Its gradient needs
   ``dJ/dq``, taken exactly with Drake's autodiff of the plant (``ToAutoDiffXd``):
@@ -75,6 +82,38 @@ class JointLimitObjective:
         psi = float(np.sum(self._scale * (q - self.lower) * (self.upper - q)))
         grad = self._scale * (self.upper + self.lower - 2.0 * q)
         return psi, grad
+
+
+#: the posture objective's half-width ``h`` [rad] (``psi = 0`` at this RMS distance from ``q_p``)
+POSTURE_HALF_WIDTH_RAD = 1.0
+
+
+class PostureObjective(JointLimitObjective):
+    """Posture ``psi(q) = (1/n) sum_i (1 - ((q_i - q_p,i) / h)^2)`` (module docstring): the
+    joint-limit objective of the virtual range ``[q_p - h, q_p + h]``.
+
+    Args:
+        posture: ``q_p``, shape ``(n,)`` [rad], finite.
+        half_width: ``h`` [rad], > 0.
+    """
+
+    name = "posture"
+
+    def __init__(self, posture, half_width: float = POSTURE_HALF_WIDTH_RAD):
+        q_p = np.asarray(posture, dtype=float).reshape(-1)
+        if q_p.size == 0 or not np.all(np.isfinite(q_p)):
+            raise ValueError(f"subtask.posture: expected finite joint positions [rad], got {list(q_p)}")
+        if not half_width > 0:
+            raise ValueError(f"posture half-width: expected > 0 rad, got {half_width}")
+        super().__init__(q_p - half_width, q_p + half_width)
+        self.posture = q_p
+        self.half_width = float(half_width)
+
+
+def posture_gain(kappa: float, n: int, c_s: float, half_width: float = POSTURE_HALF_WIDTH_RAD) -> float:
+    """The ``k_s`` of (60) that gives the posture objective the null-space stiffness ``kappa``
+    [1/s] at ``q_p``: ``k_s = kappa n h^2 e^{2 c_s} / (2 c_s)`` (module docstring)."""
+    return float(kappa * n * half_width**2 * np.exp(2.0 * c_s) / (2.0 * c_s))
 
 
 class ManipulabilityObjective:
@@ -155,10 +194,18 @@ class ManipulabilityObjective:
         return psi, grad
 
 
-def make_objective(name: str, kin):
-    """The objective ``name`` (one of :data:`OBJECTIVES`) for the kinematics ``kin``."""
+def make_objective(name: str, kin, posture=()):
+    """The objective ``name`` (one of :data:`OBJECTIVES`) for the kinematics ``kin``
+    (``posture``: ``q_p`` of the ``posture`` objective, one entry per driven joint)."""
     if name == "joint_limits":
         return JointLimitObjective.from_kinematics(kin)
+    if name == "posture":
+        if len(posture) != kin.num_joints:
+            raise ValueError(
+                f"subtask.posture: the posture objective needs {kin.num_joints} joint positions [rad] "
+                f"(one per driven joint), got {list(posture)}"
+            )
+        return PostureObjective(posture)
     if name == "manipulability":
         return ManipulabilityObjective(kin)
     raise ValueError(f"subtask.objective: expected one of {list(OBJECTIVES)}, got {name!r}")
