@@ -195,6 +195,75 @@ def test_generated_arms_are_not_refused(tmp_path, index):
     assert c.source == "the search inside the joint limits" and c.relative_sigma >= Q0_RELATIVE_SIGMA
 
 
+def _generated_scenario(tmp_path, index: int, duration_s: float, extra: str = ""):
+    gen = ab.generated_arm(index)
+    urdf = tmp_path / f"{gen.name}.urdf"
+    urdf.write_text(gen.urdf)
+    path = tmp_path / f"{gen.name}.yaml"
+    path.write_text(ab.minimal_block(str(urdf), gen.frame, duration_s) + extra)
+    return load_scenario("known-jacobian", overrides=path)
+
+
+#: the old default subtask of a redundant URDF arm (the negative control below)
+#: the self-motion test's run [s] and bounds [rad], [m] (calibrated: see its docstring)
+SELF_MOTION_S = 6.0
+SELF_MOTION_RAD = 0.4
+SELF_MOTION_E_M = 0.065
+OLD_SUBTASK = "law: !Redundant\n  subtask: {k_s: 10.0, c_s: 1.0, objective: joint_limits}\n"
+
+
+def test_a_redundant_generated_arm_holds_its_self_motion(tmp_path):
+    """gen09 (7 joints, 3.8 kg, n - m = 4), AFL on the battery's circle for SELF_MOTION_S:
+    with the default posture subtask about q0 (null-space stiffness alpha) the joints stay
+    within SELF_MOTION_RAD of q0 (0.272 rad measured; the task error within SELF_MOTION_E_M,
+    59 mm, the transient before learning). Negative control: the old default, the joint-limit
+    subtask (k_s 10, c_s 1: ~0.04 1/s about the middle of the limits), lets the self-motion
+    drift: 0.522 rad at 6 s, 1.05 rad and 220 mm at 10 s (the battery's gen09: 251 mm)."""
+    from safl.analysis.runs.simulation import simulate
+
+    s = _generated_scenario(tmp_path, 9, SELF_MOTION_S)
+    sub = s.law.subtask
+    assert s.law.name == "redundant" and sub.objective == "posture" and sub.posture == s.robot.q0
+    from safl.systems.control.subtasks import posture_gain
+
+    assert sub.k_s == pytest.approx(posture_gain(32.0, 7, sub.c_s), rel=1e-6)
+    res = simulate(s, log_period_s=0.01)
+    drift = float(np.abs(res.q - np.asarray(s.robot.q0)).max())
+    err = float(np.linalg.norm(res.e, axis=1).max())
+    assert drift < SELF_MOTION_RAD and err < SELF_MOTION_E_M
+    old = _generated_scenario(tmp_path, 9, SELF_MOTION_S, OLD_SUBTASK)
+    assert old.law.subtask.objective == "joint_limits"
+    res = simulate(old, log_period_s=0.01)
+    assert float(np.abs(res.q - np.asarray(old.robot.q0)).max()) > SELF_MOTION_RAD
+
+
+def test_rates_scale_with_the_arm_and_ignore_a_prismatic_joint(tmp_path):
+    """A heavy arm (gen03, 36 kg, max K_r 56 N m s/rad) gets the membership rates (17)-(18) of the
+    paper times 20 / max K_r (it drifted to 219 mm with the paper's 0.07 / 0.02); a light one keeps
+    the paper's (never faster). TIAGo Pro's left arm: Gamma_w from the revolute joints (the torso
+    lift's 340 N s/m gave 17 and the run was stopped at 1.26 s). Negative controls: the mask off
+    gives the lift's Gamma_w; a file that gives Gamma_p keeps it."""
+    from safl.models.robots.gain_rules import adaptation_gain, derive_gains, membership_rates, revolute_mask
+
+    s = _generated_scenario(tmp_path, 3, 1.0)
+    f = 20.0 / max(s.gains.K_r)
+    assert 0.2 < f < 0.5
+    assert s.gains.Gamma_p == pytest.approx(0.07 * f, abs=1e-6) and s.gains.Gamma_delta == pytest.approx(
+        0.02 * f, abs=1e-6
+    )
+    kept = _generated_scenario(tmp_path, 3, 1.0, "gains: {Gamma_p: 0.07}\n")
+    assert kept.gains.Gamma_p == 0.07 and kept.gains.Gamma_delta == pytest.approx(0.02 * f, abs=1e-6)
+    assert membership_rates([0.4, 0.1]) == (0.07, 0.02)
+    tiago = P + "tiago_pro_description/robots/tiago_pro.urdf"
+    plant, arm = _loaded(tiago, "arm_left_7_link")
+    mask = revolute_mask(arm)
+    assert mask.tolist() == [False] + [True] * 7
+    gains = derive_gains(plant, arm, choose_q0(plant, arm, q0_candidates(tiago, arm), 0.01).q0, 1e-3)
+    K = np.asarray(gains["K_r"])
+    assert K[0] > 100 and gains["Gamma_w"] == pytest.approx(K[1:].max() / 20.0, abs=1e-6) and gains["Gamma_w"] < 1.0
+    assert adaptation_gain(K) == pytest.approx(K[0] / 20.0, abs=1e-6) and adaptation_gain(K) > 10.0
+
+
 def test_safl_arm_report_and_a_file_without_movable_joints(tmp_path):
     """`safl arm --no-run` on the xArm7: the derived figures, exit 0 (--json: one object); a
     file with no movable joint: one line, exit 2."""

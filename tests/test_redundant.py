@@ -16,6 +16,7 @@ from safl.analysis.runs.metrics import compute_metrics, scenario_kinematics, sub
 from safl.analysis.runs.simulation import simulate
 from safl.models.robots.planar import LINK_LENGTHS, make_planar_arm_plant
 from safl.models.scenarios.io import load_scenario, validate_scenario
+from safl.systems.checks import ConfigError
 from safl.systems.control.config import OBJECTIVES, AflConfig, SubtaskConfig, validate_subtask_config
 from safl.systems.control.factory import make_task_space_controller
 from safl.systems.control.redundant import RedundantLaw, pseudoinverse
@@ -168,6 +169,37 @@ def test_law_r_matches_formula_and_keeps_task_velocity(kin3, rng):
         # the subtask acts in the null space: J (r_on - r_off) = 0, and it is not zero
         np.testing.assert_allclose(meas.J @ (out_on.r - out_off.r), 0.0, atol=1e-12)
         assert np.linalg.norm(out_on.r - out_off.r) > 1e-6
+
+
+def test_posture_subtask_is_a_null_space_spring_about_q_p(kin3, rng):
+    """The posture objective (psi = (1/n) sum (1 - ((q - q_p)/h)^2), written here independently):
+    its g of (60) is -k_s c_s y_s^2 (2 / (n h^2)) N (q - q_p), and with posture_gain's k_s the
+    stiffness at q_p is kappa to within the y_s^2 factor (c_s = 0.05: within 12 % at 0.5 rad).
+    Negative controls: the joint-limit objective's g at the same point is not that spring, and a
+    posture without its positions is refused naming the field."""
+    from safl.systems.control.subtasks import POSTURE_HALF_WIDTH_RAD, PostureObjective, posture_gain
+
+    h, c_s, kappa = POSTURE_HALF_WIDTH_RAD, 0.05, 32.0
+    q_p = np.array(POSTURE)
+    k_s = posture_gain(kappa, 3, c_s)
+    law = RedundantLaw(AflConfig(K_r=[50.0, 50.0, 20.0]), kin3, SubtaskConfig(k_s, c_s, "posture", list(POSTURE)))
+    assert isinstance(law.objective, PostureObjective) and law.compiled() is not None  # the joint-limit kernel
+    for _ in range(5):
+        q = q_p + rng.uniform(-0.5, 0.5, size=3)
+        meas = measure(kin3, q)
+        psi = np.mean(1.0 - ((q - q_p) / h) ** 2)
+        assert law.objective.value(q) == pytest.approx(psi, rel=1e-12)
+        N = np.eye(3) - np.linalg.pinv(meas.J) @ meas.J
+        y2 = np.exp(-2.0 * c_s * psi)
+        spring = -k_s * c_s * y2 * (2.0 / (3 * h**2)) * N @ (q - q_p)
+        t = law.terms(q, meas.J)
+        np.testing.assert_allclose(t.g, spring, rtol=1e-9, atol=1e-12)
+        stiffness = k_s * c_s * y2 * 2.0 / (3 * h**2)
+        assert kappa <= stiffness <= 1.12 * kappa
+    jl = RedundantLaw(AflConfig(K_r=[50.0, 50.0, 20.0]), kin3, SubtaskConfig(k_s, c_s, "joint_limits"))
+    assert not np.allclose(jl.terms(q, meas.J).g, spring, rtol=1e-3)
+    with pytest.raises(ConfigError, match="subtask.posture"):
+        validate_subtask_config(SubtaskConfig(k_s, c_s, "posture"))
 
 
 def test_identity_63(kin3, rng):

@@ -309,6 +309,12 @@ def validate_subtask_config(c: SubtaskConfig, prefix: str = "subtask.") -> None:
     check_choice(prefix + "objective", c.objective, OBJECTIVES)
     if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in c.posture):
         _fail(prefix + "posture", f"expected finite joint positions [rad], got {list(c.posture)}")
+    if c.objective == "posture" and not len(c.posture):
+        _fail(
+            prefix + "posture",
+            "the posture objective needs its joint positions q_p [rad], one per driven joint "
+            "(a URDF arm's scenario leaves it empty: its q0)",
+        )
 
 
 def validate_kinematic_adaptation(
