@@ -90,6 +90,7 @@ SPEC = {
     "simulator.target_realtime_rate": "arr",
     "law.subtask.k_s": "arf",
     "law.subtask.c_s": "rra",
+    "law.subtask.posture": "rrr",  # empty on every committed scenario (objective joint_limits): any entry is refused
     "sim_to_real.period_s": "arr",
     "sim_to_real.delay_samples": "arr",
     "sim_to_real.encoder_bits": "rrr",

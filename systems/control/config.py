@@ -309,6 +309,11 @@ def validate_subtask_config(c: SubtaskConfig, prefix: str = "subtask.") -> None:
     check_choice(prefix + "objective", c.objective, OBJECTIVES)
     if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in c.posture):
         _fail(prefix + "posture", f"expected finite joint positions [rad], got {list(c.posture)}")
+    if c.objective != "posture" and len(c.posture):
+        _fail(
+            prefix + "posture",
+            f"used only by the posture objective (objective is {c.objective!r}): leave it empty, got {list(c.posture)}",
+        )
     if c.objective == "posture" and not len(c.posture):
         _fail(
             prefix + "posture",
