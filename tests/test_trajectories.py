@@ -63,3 +63,60 @@ def test_bad_inputs():
         CircleTrajectory([0, 0], -1.0, 1.0)
     with pytest.raises(ValueError, match="rate"):
         CircleTrajectory([0, 0], 1.0, np.nan)
+
+
+def _harmonic(rng, m=3, K=3):
+    from safl.systems.tasks.trajectories import HarmonicTaskTrajectory
+
+    return HarmonicTaskTrajectory(
+        rng.uniform(-0.5, 0.5, m),
+        rng.uniform(-0.1, 0.1, (K, m)),
+        rng.uniform(0.1, 3.0, (K, m)),
+        rng.uniform(-3, 3, (K, m)),
+    )
+
+
+TIMES = [0.0, 1e-3, 0.2371, 0.5, 0.999, 1.0, 1.7, 12.345]
+
+
+def test_evaluate_into_equals_the_numpy_evaluate(rng):
+    """The drive's float path (``evaluate_into``) against the numpy oracle ``evaluate``, for
+    harmonics (K = 3), the smooth start (inside and after the blend) and the pose path (both
+    orientation kinds that move); negative control: a start 1e-12 m off is caught."""
+    from safl.models.scenarios.schema import OrientationScenario
+    from safl.systems.tasks.pose_trajectories import OrientationPath, PoseTrajectory
+    from safl.systems.tasks.trajectories import SmoothStart
+
+    harmonic = _harmonic(rng)
+    x_s = rng.uniform(-0.5, 0.5, 3)
+    seed = int(rng.integers(2**31))
+    smooth = SmoothStart(_harmonic(np.random.default_rng(seed)), x_s, 1.0)
+    Q_s = rng.normal(size=4)
+    Q_s /= np.linalg.norm(Q_s)
+    poses = [
+        PoseTrajectory(
+            SmoothStart(_harmonic(rng, K=1), x_s, 1.0),
+            OrientationPath(
+                OrientationScenario(kind="tool_axis", axis_E=[0.0, 0.6, 0.8], amplitude_rad=0.4, rate=0.7, phase=0.3),
+                Q_s,
+                smooth_start_s=1.0,
+            ),
+        ),
+        PoseTrajectory(
+            _harmonic(rng, K=2),
+            OrientationPath(
+                OrientationScenario(kind="target", quaternion_wxyz=[0.5, 0.5, -0.5, 0.5], start_s=0.5, duration_s=2.0),
+                Q_s,
+            ),
+        ),
+    ]
+    for traj in (harmonic, smooth, *poses):
+        out = np.full(sum(a.size for a in traj.evaluate(0.0)), np.nan)
+        for t in TIMES:
+            traj.evaluate_into(t, out)
+            np.testing.assert_allclose(out, np.concatenate(traj.evaluate(t)), rtol=1e-15, atol=1e-16)
+    shifted = SmoothStart(_harmonic(np.random.default_rng(seed)), x_s + 1e-12, 1.0)  # the negative control
+    out = np.empty(9)
+    shifted.evaluate_into(0.5, out)
+    with pytest.raises(AssertionError):
+        np.testing.assert_allclose(out, np.concatenate(smooth.evaluate(0.5)), rtol=1e-15, atol=1e-16)

@@ -303,6 +303,7 @@ class PandaDrive:
             m = int(self._chain[0][1])
             self._fk = (np.empty(m), np.empty(m), np.empty((m, n)), np.empty(n), np.empty(n))
         self._e_buf = np.empty(12)
+        self._desired_buf = np.empty(self._desired_in.size())
         self._command_buf = np.zeros(self.num_message_joints)
 
     def receive(self, payload: bytes) -> None:
@@ -503,7 +504,10 @@ class PandaDrive:
             self._answer_stopping(utime, q, v, arrival)
             return
         c0 = time.perf_counter()
-        if self.targets is None:
+        if self.targets is None and self.lean:  # in floats into the drive's buffer (the same values)
+            desired = self._desired_buf
+            self.trajectory.evaluate_into(t, desired)
+        elif self.targets is None:
             desired = np.concatenate(self.trajectory.evaluate(t))
         else:  # streamed targets, interpolated; their expiry ends in the damped stop
             desired = np.concatenate(self.targets.evaluate(t, q))

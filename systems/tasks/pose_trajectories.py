@@ -206,6 +206,7 @@ class PoseTrajectory(Diagram):
         self.position = position
         self.orientation = orientation
         self.num_task = 6
+        self._y, self._qwa = np.empty(9), np.empty(10)  # (evaluate_into's scratch)
         builder = DiagramBuilder()
         builder.AddNamedSystem("position", position)
         asm = builder.AddNamedSystem("pose", _PoseAssembler(orientation))
@@ -222,6 +223,20 @@ class PoseTrajectory(Diagram):
         p, v, a = self.position.evaluate(t)
         Q, w, al = self.orientation.evaluate(t)
         return np.concatenate([p, Q]), np.concatenate([v, w]), np.concatenate([a, al])
+
+    def evaluate_into(self, t: float, out: np.ndarray) -> None:
+        """Writes the 19-entry desired vector ``[p_d, Q_d, v_d, omega_d, a_d, alpha_d]`` at ``t``
+        [s] into ``out`` (the flat :meth:`evaluate`; the position path's and the orientation's
+        own ``evaluate_into``, no numpy temporaries: the drive's 1 kHz cycle)."""
+        y, qwa = self._y, self._qwa
+        self.position.evaluate_into(t, y)
+        self.orientation.evaluate_into(t, qwa)
+        out[0:3] = y[0:3]
+        out[3:7] = qwa[0:4]
+        out[7:10] = y[3:6]
+        out[10:13] = qwa[4:7]
+        out[13:16] = y[6:9]
+        out[16:19] = qwa[7:10]
 
 
 def make_pose_trajectory(config, p_start: Sequence[float], R_start: np.ndarray) -> PoseTrajectory:

@@ -40,6 +40,7 @@ evaluation) fed by the wrapped C++ diagram.
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -108,6 +109,23 @@ class HarmonicTaskTrajectory(Diagram):
         self._A, self._w, self._phi = arrays["amplitude"], arrays["frequency"], arrays["phase"]
         self._Aw, self._Aw2 = self._A * self._w, self._A * self._w**2  # (evaluate's products)
         self.num_task = m
+        # per coordinate, Python floats for evaluate_into: (offset, ((A, A w, A w^2, w, phi) per harmonic))
+        self._terms = tuple(
+            (
+                float(self._offset[i]),
+                tuple(
+                    (
+                        float(self._A[k, i]),
+                        float(self._Aw[k, i]),
+                        float(self._Aw2[k, i]),
+                        float(self._w[k, i]),
+                        float(self._phi[k, i]),
+                    )
+                    for k in range(K)
+                ),
+            )
+            for i in range(m)
+        )
         builder = DiagramBuilder()
         offset_source = builder.AddNamedSystem("offset", ConstantVectorSource(self._offset))
         mux = builder.AddNamedSystem("stack", Multiplexer([m, m, m]))
@@ -135,6 +153,24 @@ class HarmonicTaskTrajectory(Diagram):
             (self._Aw * c).sum(axis=0),  # (A w) c, A w^2: the products kept from the constructor
             -(self._Aw2 * s).sum(axis=0),
         )
+
+    def evaluate_into(self, t: float, out: np.ndarray) -> None:
+        """Writes ``[x_d; xdot_d; xddot_d]`` at ``t`` [s] into ``out`` (shape ``(3 m,)``) in
+        Python floats: the arithmetic of :meth:`evaluate` term by term in the same order (the
+        harmonics summed first to last, then the offset added), without numpy's per-call
+        overhead (the drive's 1 kHz cycle; tests/test_trajectories.py holds it to :meth:`evaluate`)."""
+        m = self.num_task
+        t = float(t)
+        for i, (offset, terms) in enumerate(self._terms):
+            (A, Aw, Aw2, w, ph), rest = terms[0], terms[1:]
+            a = w * t + ph
+            s, c = math.sin(a), math.cos(a)
+            x, v, acc = A * s, Aw * c, Aw2 * s
+            for A, Aw, Aw2, w, ph in rest:
+                a = w * t + ph
+                s, c = math.sin(a), math.cos(a)
+                x, v, acc = x + A * s, v + Aw * c, acc + Aw2 * s
+            out[i], out[m + i], out[2 * m + i] = offset + x, v, -acc
 
 
 class SinusoidalTaskTrajectory(HarmonicTaskTrajectory):
@@ -342,6 +378,7 @@ class SmoothStart(Diagram):
         self.T_blend = _scalar("T_blend", T_blend, positive=True)
         self.reference = trajectory
         self.num_task = m
+        self._x_s = tuple(float(v) for v in self.x_start)  # (evaluate_into's floats)
         builder = DiagramBuilder()
         builder.AddNamedSystem("reference", trajectory)
         blend = builder.AddNamedSystem("smooth_start", _BlendSystem(self.x_start.copy(), self.T_blend))
@@ -359,6 +396,22 @@ class SmoothStart(Diagram):
         if t >= self.T_blend:
             return xr, vr, ar
         return _blend(t, self.T_blend, self.x_start, xr, vr, ar)
+
+    def evaluate_into(self, t: float, out: np.ndarray) -> None:
+        """Writes ``[x_d; xdot_d; xddot_d]`` at ``t`` [s] into ``out`` (shape ``(3 m,)``): the
+        wrapped trajectory's :meth:`evaluate_into`, then the blend of :func:`_blend` element by
+        element in Python floats (the same arithmetic in the same order)."""
+        self.reference.evaluate_into(t, out)
+        T = self.T_blend
+        if t >= T:
+            return
+        s, ds, dds = quintic_blend(float(t / T))
+        ds, dds = ds / T, dds / (T * T)
+        m = self.num_task
+        for i, x_s in enumerate(self._x_s):
+            xr, vr, ar = float(out[i]), float(out[m + i]), float(out[2 * m + i])
+            d = xr - x_s
+            out[i], out[m + i], out[2 * m + i] = x_s + s * d, ds * d + s * vr, dds * d + 2.0 * ds * vr + s * ar
 
 
 #: ``trajectory.kind`` of a scenario -> the builder of its source system.
