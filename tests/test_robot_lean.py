@@ -204,3 +204,29 @@ def test_lean_guards_stop_with_the_words_of_the_cycle_before(guard):
         assert drive.stop is not None
         causes.append(drive.stop.cause)
     assert causes[0] == causes[1] and causes[0].startswith(f"{guard}:"), causes
+
+
+def test_the_compiled_limit_equals_the_numpy_clip_and_rate_limit(rng):
+    """``clip_and_limit_rate`` against ``np.minimum(np.maximum(...))`` + ``limit_rate`` bit for
+    bit: random torques beyond the limits and the rate step, equal operands, signed zeros and
+    NaN; negative control: without the rate limit the result differs."""
+    from safl.systems.robot_interface.drive import clip_and_limit_rate
+    from safl.systems.robot_interface.realtime import limit_rate
+
+    tau_max = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+    step = 1e-3 * 1000.0
+    for k in range(200):
+        tau = rng.normal(0.0, 60.0, 7)
+        last = rng.normal(0.0, 5.0, 7)
+        if k % 4 == 1:
+            tau[:3] = tau_max[:3]  # at the limit
+            last[3:5] = [-0.0, 0.0]
+            tau[3:5] = [0.0, -0.0]  # signed zeros
+        if k % 4 == 2:
+            tau[rng.integers(7)] = np.nan
+        want = limit_rate(step, np.minimum(np.maximum(tau, -tau_max), tau_max), last)
+        got = clip_and_limit_rate(tau, -tau_max, tau_max, step, last, np.empty(7))
+        assert got.tobytes() == want.tobytes(), (tau, last, got, want)
+    tau, last = np.full(7, 10.0), np.zeros(7)
+    loose = clip_and_limit_rate(tau, -tau_max, tau_max, 1e9, last, np.empty(7))  # the negative control
+    assert loose.tobytes() != limit_rate(step, np.minimum(np.maximum(tau, -tau_max), tau_max), last).tobytes()

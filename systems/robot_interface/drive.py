@@ -124,6 +124,27 @@ def guards_clear(q, lower, upper, margin, x, x_start, radius):
     return d2 < radius * radius * (1.0 - 1e-9)
 
 
+@jit
+def clip_and_limit_rate(tau, lower, upper, step, tau_last, out):
+    """The lean cycle's :meth:`PandaDrive.limit` in one pass: ``tau`` clipped to ``[lower,
+    upper]`` [N m], then moved at most ``step`` [N m] from ``tau_last`` (libfranka's ``limitRate``,
+    :func:`~safl.systems.robot_interface.realtime.limit_rate`), into ``out``. The comparisons are
+    numpy's ``maximum``/``minimum`` (the first operand kept when equal or NaN, the second when it
+    is NaN): the same floats as the numpy route (tests/test_robot_lean.py)."""
+    neg = -step
+    for i in range(tau.shape[0]):
+        a, b = tau[i], lower[i]
+        a = a if (a >= b or a != a) else b  # np.maximum(tau, -tau_max)
+        b = upper[i]
+        a = a if (a <= b or a != a) else b  # np.minimum(., tau_max)
+        last = tau_last[i]
+        d = a - last
+        d = d if (d >= neg or d != d) else neg  # np.maximum(y - y_last, -step)
+        d = d if (d <= step or d != d) else step  # np.minimum(., step)
+        out[i] = last + d
+    return out
+
+
 @dataclass
 class Stop:
     """Why and when a drive run stopped."""
@@ -336,6 +357,8 @@ class PandaDrive:
             self._update(self._state.copy(), x, desired, np.empty_like(self._state), self.controller.period_s)
         if self.lean:
             guards_clear(x[: self.n], self.q_lower, self.q_upper, 0.0, self.q_lower, self.q_lower, 1.0)
+            z = np.zeros(self.n)
+            clip_and_limit_rate(z, self._neg_tau_max, self.tau_max, self._rate_step, z, np.empty(self.n))
         if self._chain is not None:
             self._forward_kinematics(x)
             if self._pose:
@@ -628,6 +651,10 @@ class PandaDrive:
 
     def limit(self, tau: np.ndarray) -> np.ndarray:
         """``tau`` clipped to ``torque_limits_Nm``, then rate limited against the last command."""
+        if self.lean:  # (the compiled twin of the two lines below)
+            return clip_and_limit_rate(
+                tau, self._neg_tau_max, self.tau_max, self._rate_step, self.tau_last, np.empty(self.n)
+            )
         tau = np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
         return limit_rate(self._rate_step, tau, self.tau_last)
 
