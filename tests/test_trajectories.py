@@ -120,3 +120,29 @@ def test_evaluate_into_equals_the_numpy_evaluate(rng):
     shifted.evaluate_into(0.5, out)
     with pytest.raises(AssertionError):
         np.testing.assert_allclose(out, np.concatenate(smooth.evaluate(0.5)), rtol=1e-15, atol=1e-16)
+
+
+def test_the_pose_source_in_floats_equals_the_diagram_of_cxx_sines(rng):
+    """``PoseTrajectory(in_floats=True)`` (one Python system, the sampled loops') against the
+    diagram of C++ ``Sine`` blocks, blend and assembler (``in_floats=False``) and the numpy
+    ``evaluate``, during and after the smooth start (round-off: the two ``sin``); negative
+    control: the float source read 1 ms late is caught."""
+    from safl.models.scenarios.schema import OrientationScenario
+    from safl.systems.tasks.pose_trajectories import OrientationPath, PoseTrajectory
+    from safl.systems.tasks.trajectories import SmoothStart
+
+    seed, x_s = int(rng.integers(2**31)), rng.uniform(-0.5, 0.5, 3)
+    cfg = OrientationScenario(kind="tool_axis", axis_E=[0.0, 0.6, 0.8], amplitude_rad=0.4, rate=0.7, phase=0.3)
+
+    def pose(in_floats):
+        position = SmoothStart(_harmonic(np.random.default_rng(seed), K=2), x_s, 1.0)
+        return PoseTrajectory(position, OrientationPath(cfg, [1.0, 0.0, 0.0, 0.0], 1.0), in_floats=in_floats)
+
+    fast, cxx = pose(True), pose(False)
+    assert len(fast.GetSystems()) == 1 and len(cxx.GetSystems()) == 2
+    for t in TIMES:
+        y_fast, y_cxx = output(fast, t), output(cxx, t)
+        np.testing.assert_allclose(y_fast, y_cxx, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(y_fast, np.concatenate(fast.evaluate(t)), rtol=1e-15, atol=1e-16)
+    with pytest.raises(AssertionError):
+        np.testing.assert_allclose(output(fast, 0.501), output(cxx, 0.5), rtol=1e-14, atol=1e-15)

@@ -83,11 +83,12 @@ def joint_limits(arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
 def scenario_trajectory(plant: MultibodyPlant, arm: ArmModel, scenario: Scenario, q0: np.ndarray):
     """The desired-trajectory source of ``scenario`` from the arm at ``q0``: the position path
     (smooth start from ``x(q0)``), or on a pose task (``robot.task: pose``) the
-    :class:`~safl.systems.tasks.pose_trajectories.PoseTrajectory` from the hand's pose at ``q0``."""
+    :class:`~safl.systems.tasks.pose_trajectories.PoseTrajectory` from the hand's pose at ``q0``
+    (in floats, one Python call per sample, beside a sampled controller: ``sim_to_real.period_s > 0``)."""
     if scenario.robot.task != "pose":
         return make_trajectory(scenario.trajectory, x_start=initial_task_position(plant, arm, q0))
     p_start, R_start = initial_pose(plant, arm, q0)
-    return make_pose_trajectory(scenario.trajectory, p_start, R_start)
+    return make_pose_trajectory(scenario.trajectory, p_start, R_start, in_floats=scenario.sim_to_real.period_s > 0)
 
 
 def scenario_controller(

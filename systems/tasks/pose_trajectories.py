@@ -191,12 +191,36 @@ class _PoseAssembler(LeafSystem):
         out[16:19] = qwa[7:10]
 
 
+class _PoseSource(LeafSystem):
+    """The 19-entry pose desired vector at the context's time, written by
+    :meth:`PoseTrajectory.evaluate_into` (one Python call per sample; depends on time only)."""
+
+    def __init__(self, pose: "PoseTrajectory"):
+        LeafSystem.__init__(self)
+        self._evaluate_into = pose.evaluate_into
+        self.DeclareVectorOutputPort(
+            "desired_trajectory", BasicVector(POSE_DESIRED_SIZE), self._calc, {self.time_ticket()}
+        )
+
+    def _calc(self, context, output):
+        self._evaluate_into(context.get_time(), output.get_mutable_value())
+
+
 class PoseTrajectory(Diagram):
     """A position path (a trajectory diagram of :mod:`safl.systems.tasks.trajectories` on 3
     coordinates, with its smooth start) and an :class:`OrientationPath`; output
-    ``desired_trajectory`` (19 entries, module docstring)."""
+    ``desired_trajectory`` (19 entries, module docstring).
 
-    def __init__(self, position, orientation: OrientationPath):
+    ``in_floats=False``: the position diagram (C++ ``Sine`` blocks, the smooth start's Python
+    blend) inside this diagram, its output and the orientation assembled by a Python system.
+    ``in_floats=True`` (the sampled loops, :func:`~safl.models.assembly.controller_side.scenario_trajectory`):
+    one Python system writing :meth:`evaluate_into` (both paths in floats), one call per 1 kHz
+    sample instead of three; the position diagram stays outside, as :attr:`position`. The two
+    agree to round-off (the C++ ``Sine``'s ``sin`` is not libm's: 1e-13 relative on the sampled
+    pose metrics); the continuous loops keep the first, whose adaptive steps would carry that
+    round-off into their committed figures (1e-7 relative on ``orientation_error_final_rad``)."""
+
+    def __init__(self, position, orientation: OrientationPath, *, in_floats: bool = False):
         Diagram.__init__(self)
         if int(getattr(position, "num_task", 0)) != 3:
             raise ValueError(
@@ -207,11 +231,15 @@ class PoseTrajectory(Diagram):
         self.orientation = orientation
         self.num_task = 6
         self._y, self._qwa = np.empty(9), np.empty(10)  # (evaluate_into's scratch)
+        self.in_floats = bool(in_floats)
         builder = DiagramBuilder()
-        builder.AddNamedSystem("position", position)
-        asm = builder.AddNamedSystem("pose", _PoseAssembler(orientation))
-        builder.Connect(position.get_output_port_desired_trajectory(), asm.get_input_port())
-        self._port = builder.ExportOutput(asm.get_output_port(), "desired_trajectory")
+        if self.in_floats:
+            source = builder.AddNamedSystem("pose", _PoseSource(self))
+        else:
+            builder.AddNamedSystem("position", position)
+            source = builder.AddNamedSystem("pose", _PoseAssembler(orientation))
+            builder.Connect(position.get_output_port_desired_trajectory(), source.get_input_port())
+        self._port = builder.ExportOutput(source.get_output_port(), "desired_trajectory")
         builder.BuildInto(self)
 
     def get_output_port_desired_trajectory(self):
@@ -239,12 +267,14 @@ class PoseTrajectory(Diagram):
         out[16:19] = qwa[7:10]
 
 
-def make_pose_trajectory(config, p_start: Sequence[float], R_start: np.ndarray) -> PoseTrajectory:
+def make_pose_trajectory(
+    config, p_start: Sequence[float], R_start: np.ndarray, *, in_floats: bool = False
+) -> PoseTrajectory:
     """The pose trajectory of a scenario's ``trajectory`` block (position part by
     :func:`~safl.systems.tasks.trajectories.make_trajectory` from ``p_start``; orientation from
-    ``R_start``, the hand's ``R_WE(q0)``)."""
+    ``R_start``, the hand's ``R_WE(q0)``; ``in_floats``: :class:`PoseTrajectory`'s)."""
     from safl.systems.tasks.trajectories import make_trajectory
 
     position = make_trajectory(config, x_start=p_start)
     orientation = OrientationPath(config.orientation, rotation_to_quaternion(R_start), config.smooth_start_s)
-    return PoseTrajectory(position, orientation)
+    return PoseTrajectory(position, orientation, in_floats=in_floats)
