@@ -248,20 +248,21 @@ def _max_e_after(drive, t0):
 
 
 def test_streamed_circle_tracks_as_the_circle_at_1_khz_short():
-    """Lock step, 3 s: the circle of panda-redundant sampled at 20 Hz and streamed; max |e| after
-    2 s within 2x of the same circle given at 1 kHz. Negative control: the samples as a staircase
-    (no interpolation: x_d jumps, zero xdot_d, xddot_d) is far outside it."""
+    """Lock step, 2 s: the circle of panda-redundant sampled at 20 Hz and streamed; max |e| after
+    1.5 s within 2x of the same circle given at 1 kHz (measured 1.33x; 1.26x for 3 s / after 2 s,
+    the test's first form, 8 s of the suite instead of 5.5). Negative control: the samples as a
+    staircase (no interpolation: x_d jumps, zero xdot_d, xddot_d) is far outside it (3.1x)."""
     sc = load_scenario("panda-redundant")
-    base, _ = run_in_process(sc, 3.0, print_line=lambda s: None)
-    e_base, _ = _max_e_after(base, 2.0)
-    drive, _ = _streamed(sc, 3.0)
-    e_str, m = _max_e_after(drive, 2.0)
+    base, _ = run_in_process(sc, 2.0, print_line=lambda s: None)
+    e_base, _ = _max_e_after(base, 1.5)
+    drive, _ = _streamed(sc, 2.0)
+    e_str, m = _max_e_after(drive, 1.5)
     assert drive.stop.cause.startswith("duration reached"), drive.stop
-    # 20 Hz over the 3 s and the 0.5 s of the stop's damping (the sender goes on), every one taken
-    assert m["targets_accepted"] == 71 and m["targets_refused"] == {} and m["targets_clipped"] == 0, m
+    # 20 Hz over the 2 s and the 0.5 s of the stop's damping (the sender goes on), every one taken
+    assert m["targets_accepted"] == 51 and m["targets_refused"] == {} and m["targets_clipped"] == 0, m
     assert e_str <= 2.0 * e_base, (e_str, e_base)
-    raw, _ = _streamed(sc, 3.0, interpolate=False)
-    e_raw, _ = _max_e_after(raw, 2.0)
+    raw, _ = _streamed(sc, 2.0, interpolate=False)
+    e_raw, _ = _max_e_after(raw, 1.5)
     assert e_raw > 2.0 * e_base, (e_raw, e_base)
 
 
