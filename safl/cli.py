@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import re
 import sys
 import time
@@ -244,11 +245,16 @@ def run_peers_command(args) -> int:
     (:mod:`safl.analysis.studies.peers`)."""
     from safl.analysis.studies.peers import (
         PEER_CONTROLLERS,
+        RUNS_FILE,
         STUDY_DURATION_S,
         STUDY_ONLY_CONTROLLERS,
+        headline,
+        headline_markdown,
         markdown,
         parse_conditions,
         plot_error_by_condition,
+        plot_pickup,
+        read_runs,
         run_peers_study,
         wins_lines,
     )
@@ -256,6 +262,22 @@ def run_peers_command(args) -> int:
     for flag in ("scenarios", "periods", "delays"):
         if getattr(args, flag):
             raise _validation.ConfigError(f"--{flag}: not an option of the 'peers' study")
+    if args.headline:  # the headline of finished studies: no runs
+        summaries = []
+        for folder in (f.strip() for f in args.headline.split(",") if f.strip()):
+            path = Path(folder) / "summary.json"
+            try:
+                summaries.append(json.loads(path.read_text()))
+            except (OSError, ValueError) as err:
+                raise _validation.ConfigError(
+                    f"--headline: {path}: not a readable summary.json of safl study peers ({type(err).__name__})"
+                ) from None
+        try:
+            table = headline(summaries)
+        except (ValueError, KeyError, TypeError) as err:
+            raise _validation.ConfigError(f"--headline: {err}") from None
+        print(dumps(table) if args.json else headline_markdown(table))
+        return 0
     try:
         conditions = parse_conditions(args.conditions or "exact")
     except ValueError as err:
@@ -294,6 +316,7 @@ def run_peers_command(args) -> int:
         log=log,
     )
     plot_error_by_condition(summary, out / "error_by_condition.png")
+    plot_pickup(read_runs(out / RUNS_FILE), out / "payload_pickup.png", summary["scenario"])
     if args.json:
         print(dumps(summary))
     else:
@@ -645,7 +668,7 @@ def make_parser() -> argparse.ArgumentParser:
         "--conditions",
         metavar="A,B",
         help="peers: exact, payload-0.5kg, payload-1kg, payload-2kg, payload-0.5kg-pickup, payload-1kg-pickup, "
-        "payload-2kg-pickup, mass-20pct, friction (default: exact)",
+        "payload-2kg-pickup, mass-20pct, friction, mass-20pct-per-link, rotor-inertia, sensor-chain (default: exact)",
     )
     p.add_argument(
         "--seeds", type=integer("--seeds", 1, 10**6), default=3, metavar="N", help="peers: seeds 0..N-1 (default: 3)"
@@ -659,6 +682,12 @@ def make_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--backend", choices=["local", "dask"], default="local", help="peers: where the runs go")
     p.add_argument("--json", action="store_true", help="peers: print one JSON object (the summary)")
+    p.add_argument(
+        "--headline",
+        metavar="DIR1,DIR2",
+        help="peers: print the headline (per condition the best controller and the AFL's ratio to it) of "
+        "finished studies' folders (their summary.json); runs nothing",
+    )
     p.add_argument("--out", default="safl-study", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--duration", type=number("--duration"), metavar="SECONDS", help="simulated time per run [s]")
     p.add_argument("--controllers", metavar="A,B", help=f"comma-separated, of: {', '.join(controllers)}")

@@ -475,3 +475,133 @@ def test_damped_least_squares_where_each_uses_it(case, monkeypatch):
     assert check() < 1e-9
     monkeypatch.setattr(importlib.import_module(module_name), "damped_right_inverse", _buggy_damped)
     assert check() > 1e-4
+
+
+def test_osc_damped_task_inertia_against_the_eigen_form(rng):
+    """OSC's damped ``Λ = (J M⁻¹ Jᵀ + λ² I)⁻¹`` (its own damping, not ``damped_right_inverse``)
+    equals ``V diag(1 / (w + λ²)) Vᵀ`` of the eigen-decomposition of ``J M⁻¹ Jᵀ``, with ``M⁻¹``
+    from Drake's forward dynamics (columns of the response to unit torques); with ``λ² → λ`` (the
+    injected bug, negative control) the two differ."""
+    cs = side("panda-pose", "osc")
+    ctrl, plant = cs.controller, cs.plant
+    q, v = random_state(plant, rng, 0.1)
+    state = np.concatenate([q, v])
+    meas, *_ = ctrl.measure(state, desired_near(ctrl, state, rng))
+    J = np.asarray(meas.J)
+    M, _, _ = ctrl.dynamics(state)
+    n = plant.num_velocities()
+    a0 = forward_acceleration(plant, q, np.zeros(n), np.zeros(n))
+    Minv = np.column_stack([forward_acceleration(plant, q, np.zeros(n), np.eye(n)[k]) - a0 for k in range(n)])
+    w, V = np.linalg.eigh(J @ Minv @ J.T)
+    lam2 = 0.04
+    expected = V @ np.diag(1.0 / (w + lam2)) @ V.T
+    Lam = ctrl.task_inertia(M, J, lam2)
+    np.testing.assert_allclose(Lam, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
+    bug = V @ np.diag(1.0 / (w + np.sqrt(lam2))) @ V.T
+    assert np.max(np.abs(bug - Lam)) > 1e-2 * np.abs(Lam).max()
+
+
+def test_per_link_mass_and_rotor_inertia_faults_reach_the_plant_only():
+    """``faults.link_mass_spread`` / ``link_mass_seed`` and ``rotor_inertia_added_kgm2`` on an arm
+    loaded as shipped: after the write the simulated plant's link masses are the defaults times
+    factors in ``1 ± spread``, not all equal, and its mass matrix with those masses restored is
+    the nominal one plus ``0.1 I`` (the added reflected inertia, against the controller's plant,
+    which keeps the nominal values); before the write (negative control) both are nominal."""
+    from safl.models.assembly.closed_loop import build_closed_loop
+    from safl.systems.sim_to_real.faults import link_mass_factors
+
+    s = dc.replace(load_scenario("ur5-known-jacobian"), controller="osc")
+    s.faults = dc.replace(s.faults, link_mass_spread=0.2, link_mass_seed=7, rotor_inertia_added_kgm2=0.1)
+    loop = build_closed_loop(s)
+    assert loop.faults.needs_write
+    ctx = loop.diagram.CreateDefaultContext()
+    plant, nominal = loop.plant, loop.controller_plant
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    bodies = [plant.get_body(b) for b in plant.GetBodyIndices(loop.arm.model_instance)]
+    q = plant.GetPositions(pc) + 0.2
+    nc = nominal.CreateDefaultContext()
+    nominal.SetPositions(nc, q)
+    M_nominal = nominal.CalcMassMatrix(nc)
+    plant.SetPositions(pc, q)
+    np.testing.assert_allclose(plant.CalcMassMatrix(pc), M_nominal, rtol=1e-12)  # negative control: not written
+    loop.faults.write(ctx, plant, s.faults)
+    ratio = np.array([b.get_mass(pc) / b.default_mass() for b in bodies if b.default_mass() > 0])
+    assert np.all(np.abs(ratio - 1) <= 0.2 + 1e-12) and np.ptp(ratio) > 0.05
+    np.testing.assert_allclose(ratio, link_mass_factors(s.faults, len(bodies))[[b.default_mass() > 0 for b in bodies]])
+    assert not np.allclose(plant.CalcMassMatrix(pc), M_nominal + 0.1 * np.eye(len(q)))  # the masses differ too
+    for b in bodies:
+        b.SetMass(pc, b.default_mass())
+    np.testing.assert_allclose(plant.CalcMassMatrix(pc), M_nominal + 0.1 * np.eye(len(q)), rtol=1e-10, atol=1e-12)
+
+
+def test_headline_from_the_summaries_and_its_command(tmp_path, capsys):
+    """The headline per condition and scenario from the rows (not the stored ``wins``): the best
+    controller by mean error among fully bounded rows, the AFL's ratio; a stored ``wins`` that lies
+    (negative control) does not change it; ``safl study peers --headline`` prints it (JSON) and a
+    missing folder exits 2 with one line."""
+    import json
+
+    from safl.analysis.studies import peers as study
+
+    from safl.cli import main
+
+    def row(c, cond, err, runs=3, bounded=3, orient=None):
+        r = {"controller": c, "condition": cond, "runs": runs, "bounded": bounded}
+        r["max_e_norm_after_10s"] = {"mean": err, "std": 0.0, "worst": err}
+        r["max_orientation_error_after_10s_rad"] = None if orient is None else {"mean": orient, "std": 0, "worst": 0}
+        return r
+
+    a = {
+        "scenario": "arm-a",
+        "rows": [row("afl", "exact", 2e-3), row("osc", "exact", 1e-3), row("slotine-li", "exact", 1e-5, bounded=2)],
+        "wins": {"exact": {"best": "slotine-li", "best_error_m": 1e-5, "afl_ratio": 200.0}},  # a lie
+    }
+    b = {
+        "scenario": "arm-b",
+        "rows": [row("afl", "friction", 1e-3, orient=2e-3), row("osc", "friction", 3e-3, orient=1e-3)],
+    }
+    h = study.headline([a, b])
+    assert h["scenarios"] == ["arm-a", "arm-b"] and h["conditions"] == ["exact", "friction"]
+    assert h["cells"]["exact"]["arm-a"]["best"] == "osc"  # slotine-li lost a run: not a candidate
+    np.testing.assert_allclose(h["cells"]["exact"]["arm-a"]["afl_ratio"], 2.0)
+    w = h["cells"]["friction"]["arm-b"]
+    assert w["best"] == "afl" and w["best_orientation"] == "osc"
+    np.testing.assert_allclose([w["afl_ratio"], w["afl_orientation_ratio"]], [1.0, 2.0])
+    assert "arm-b" not in h["cells"]["exact"]
+    text = study.headline_markdown(h)
+    assert "| exact | osc 1 mm; AFL ×2 |  |  |" in text and "**afl** 1 mm" in text
+    with pytest.raises(ValueError, match="headline"):
+        study.headline([])
+    for name, s in (("a", a), ("b", b)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+    folders = f"{tmp_path / 'a'},{tmp_path / 'b'}"
+    assert main(["study", "peers", "--headline", folders, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(h))
+    assert main(["study", "peers", "--headline", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--headline" in err[0]
+
+
+def test_new_conditions_draws_and_sensor_chain():
+    """``mass-20pct-per-link`` draws its seed from ``(seed, condition)`` (the same for every
+    controller, another per seed); ``sensor-chain`` sets the sampled sensor chain and no fault;
+    the committed conditions are unchanged (the first tables' values)."""
+    from safl.analysis.studies import peers as study
+    from safl.models.scenarios.io import load_scenario as load
+
+    f1 = study.condition_faults("mass-20pct-per-link", 1)
+    assert f1 == study.condition_faults("mass-20pct-per-link", 1)
+    assert f1["link_mass_seed"] != study.condition_faults("mass-20pct-per-link", 2)["link_mass_seed"]
+    assert f1["link_mass_spread"] == 0.2 and isinstance(f1["link_mass_seed"], int)
+    s = study.run_scenario(load("ur5-known-jacobian"), "osc", "sensor-chain", 0, 20.0)
+    assert s.sim_to_real.period_s == 1e-3 and s.sim_to_real.delay_samples == 1 and s.sim_to_real.encoder
+    assert not s.faults.any()
+    s = study.run_scenario(load("ur5-known-jacobian"), "osc", "rotor-inertia", 0, 20.0)
+    assert s.faults.rotor_inertia_added_kgm2 == 0.1 and s.sim_to_real.period_s == 0.0
+    assert study.CONDITIONS["mass-20pct"] == ({}, {"link_mass_scale": (0.8, 1.2)})
+    assert study.CONDITIONS["friction"][0] == {
+        "coulomb_Nm": 1.0,
+        "friction_step_time_s": 1e-3,
+        "friction_step_viscous": 0.5,
+    }

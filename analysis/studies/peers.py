@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from safl.analysis.runs.metrics import compute_metrics
-from safl.analysis.runs.montecarlo import run_metrics
 from safl.analysis.runs.simulation import SimulationDivergedError, simulate
 from safl.models.assembly.controller_side import scenario_controller
 from safl.models.scenarios.io import dump_scenario, validate_scenario
@@ -56,6 +55,8 @@ PEER_CONTROLLERS = (
     "slotine-li",
     "diffik-idc",
 )
+#: table order of the controllers (plots)
+PEER_ORDER = {c: k for k, c in enumerate(PEER_CONTROLLERS)}
 #: the study's controllers that are not in the factory's registry
 STUDY_ONLY_CONTROLLERS = ("afl-frozen",)
 #: controllers whose run depends on the seed (random initial estimates)
@@ -64,7 +65,11 @@ SEEDED_CONTROLLERS = ("afl", "afl-frozen", "pd", "afl-fixed", "afl-fixed-fair", 
 STUDY_DURATION_S = 20.0
 #: when a payload is picked up [s]
 PICKUP_TIME_S = 10.0
+#: sampling of the pick-up trace of a run [s] (:func:`pickup_trace`)
+TRACE_PERIOD_S = 0.02
 
+#: a drawn value that is an integer seed (``faults.link_mass_seed``), not a uniform draw
+SEED_DRAW = "seed"
 #: condition -> (fixed fault values, drawn fault values {field: (low, high)}); frozen before any run
 CONDITIONS: dict[str, tuple[dict, dict]] = {
     "exact": ({}, {}),
@@ -82,6 +87,27 @@ CONDITIONS: dict[str, tuple[dict, dict]] = {
         {"coulomb_Nm": 1.0, "friction_step_time_s": 1e-3, "friction_step_viscous": 0.5},
         {},
     ),
+    # added after the first tables (the entries above are unchanged):
+    # every link's mass and rotational inertia by its own factor drawn uniformly in +-20 %
+    # (faults.link_mass_spread; the per-link factors drawn from link_mass_seed, which the seed draws)
+    "mass-20pct-per-link": ({"link_mass_spread": 0.2}, {"link_mass_seed": SEED_DRAW}),
+    # unmodelled rotor inertia: 0.1 kg m^2 of reflected inertia added to every driven joint (the
+    # size of the model's own large drives, 1e-5 kg m^2 at ratio 100: docs/peers.md)
+    "rotor-inertia": ({"rotor_inertia_added_kgm2": 0.1}, {}),
+    # the paper's sensor chain (Section VI): controller sampled at 1 kHz with one sample of
+    # delay, 12-bit encoders, the filtered-difference velocity estimator (SENSOR_CHAIN)
+    "sensor-chain": ({}, {}),
+}
+#: condition -> the ``sim_to_real`` values it sets (the same for every controller)
+SIM_TO_REAL_CONDITIONS: dict[str, dict] = {
+    "sensor-chain": {
+        "period_s": 1e-3,
+        "delay_samples": 1,
+        "encoder": True,
+        "encoder_bits": 12,
+        "velocity_estimator": True,
+        "velocity_cutoff_hz": 50.0,
+    },
 }
 
 #: the figures of a row, and whether larger is worse
@@ -113,9 +139,9 @@ def condition_faults(condition: str, seed: int) -> dict:
     same for every controller)."""
     fixed, drawn = CONDITIONS[condition]
     values = dict(fixed)
-    for name, (lo, hi) in sorted(drawn.items()):
+    for name, spec in sorted(drawn.items()):
         g = np.random.default_rng([int(seed), zlib.crc32(f"{condition}/{name}".encode())])
-        values[name] = float(g.uniform(lo, hi))
+        values[name] = int(g.integers(0, 2**31)) if spec == SEED_DRAW else float(g.uniform(*spec))
     return values
 
 
@@ -124,6 +150,8 @@ def run_scenario(base: Scenario, controller: str, condition: str, seed: int, dur
     condition's faults (validated)."""
     s = dc.replace(base, controller=controller, seed=int(seed), duration_s=float(duration_s))
     s.faults = dc.replace(base.faults, **condition_faults(condition, seed))
+    if condition in SIM_TO_REAL_CONDITIONS:
+        s.sim_to_real = dc.replace(base.sim_to_real, **SIM_TO_REAL_CONDITIONS[condition])
     validate_scenario(s)
     return s
 
@@ -159,7 +187,29 @@ def frozen_metrics(base: Scenario, condition: str, seed: int, duration_s: float)
         res = simulate(s, controller_factory=factory)
     except SimulationDivergedError as err:
         return {"bounded": False, "error": " ".join(str(err).split())[:300]}
-    return {"bounded": True, **compute_metrics(res)}
+    return {"bounded": True, **compute_metrics(res), **pickup_trace(res, condition)}
+
+
+def pickup_trace(res, condition: str) -> dict:
+    """``{"trace": {"t": [s], "e_mm": [mm]}}``: the position error norm every
+    :data:`TRACE_PERIOD_S` of a run in a pick-up condition (``payload_time_s > 0``), for
+    :func:`plot_pickup`; ``{}`` in any other condition."""
+    if not CONDITIONS[condition][0].get("payload_time_s", 0.0) > 0:
+        return {}
+    t = np.asarray(res.t, float)
+    e = np.asarray(res.e, float)
+    e_pos = np.linalg.norm(e[:, : min(3, e.shape[1])], axis=1)
+    grid = np.arange(0.0, t[-1] + 1e-12, TRACE_PERIOD_S)
+    return {"trace": {"t": [round(x, 6) for x in grid], "e_mm": list(np.interp(grid, t, e_pos) * 1e3)}}
+
+
+def _run_metrics(scenario: Scenario, condition: str) -> dict:
+    """:func:`~safl.analysis.runs.montecarlo.run_metrics` on a new loop, with the pick-up trace."""
+    try:
+        res = simulate(scenario)
+    except SimulationDivergedError as err:
+        return {"bounded": False, "error": " ".join(str(err).split())[:300]}
+    return {"bounded": True, **compute_metrics(res), **pickup_trace(res, condition)}
 
 
 def run_one(scenario_yaml: str, controller: str, condition: str, seed: int, duration_s: float) -> dict:
@@ -172,7 +222,7 @@ def run_one(scenario_yaml: str, controller: str, condition: str, seed: int, dura
         if controller == "afl-frozen":
             m = frozen_metrics(base, condition, seed, duration_s)
         else:
-            m = run_metrics(run_scenario(base, controller, condition, seed, duration_s), reuse=False)
+            m = _run_metrics(run_scenario(base, controller, condition, seed, duration_s), condition)
     except Exception as err:  # noqa: BLE001 -- recorded, so the other runs finish
         rec.update(status="error", reason=f"{type(err).__name__}: {' '.join(str(err).split())[:300]}")
         return rec
@@ -180,6 +230,8 @@ def run_one(scenario_yaml: str, controller: str, condition: str, seed: int, dura
     if not m.get("bounded"):
         rec["reason"] = m.get("error")
     rec.update({k: m.get(k) for k in FIGURES})
+    if "trace" in m:
+        rec["trace"] = m["trace"]
     return rec
 
 
@@ -316,8 +368,15 @@ def summarize(runs: dict, scenario: str, controllers, conditions, seeds: int, du
             if failed:
                 row["failures"] = failed[:3]
             rows.append(row)
+    return {"scenario": scenario, "duration_s": duration_s, "seeds": seeds, "rows": rows, "wins": wins_of(rows)}
+
+
+def wins_of(rows: list[dict]) -> dict:
+    """Per condition of ``rows`` (the rows of a summary): the controller of smallest mean position
+    error after 10 s among those whose every run stayed bounded, its error, and the AFL's ratio
+    to it (``None`` when the AFL has no such row); a pose task: the same for the orientation."""
     wins = {}
-    for cond in conditions:
+    for cond in dict.fromkeys(r["condition"] for r in rows):
         cand = [
             r
             for r in rows
@@ -345,7 +404,65 @@ def summarize(runs: dict, scenario: str, controllers, conditions, seeds: int, du
                 if afl is None or not afl[key]
                 else afl[key]["mean"] / max(best_o[key]["mean"], 1e-300),
             )
-    return {"scenario": scenario, "duration_s": duration_s, "seeds": seeds, "rows": rows, "wins": wins}
+    return wins
+
+
+def headline(summaries: list[dict]) -> dict:
+    """The note's headline from study summaries (``summary.json`` of each table): for each
+    condition (in order of first appearance) and each summary's scenario, the best controller by
+    the mean position error after 10 s and the AFL's ratio to it (:func:`wins_of`, recomputed from
+    the rows, not read from the stored ``wins``).
+
+    Returns:
+        ``{"scenarios": [names], "conditions": [names], "cells": {condition: {scenario: win}}}``
+        with ``win`` as :func:`wins_of` gives it (a condition a table does not hold: no cell).
+    """
+    if not summaries:
+        raise ValueError("headline: needs at least one summary")
+    scenarios, conditions, cells = [], [], {}
+    for s in summaries:
+        if "rows" not in s or "scenario" not in s:
+            raise ValueError("headline: a summary needs 'scenario' and 'rows' (a summary.json of safl study peers)")
+        scenarios.append(s["scenario"])
+        for cond, w in wins_of(s["rows"]).items():
+            if cond not in cells:
+                conditions.append(cond)
+                cells[cond] = {}
+            cells[cond][s["scenario"]] = w
+    return {"scenarios": scenarios, "conditions": conditions, "cells": cells}
+
+
+def _headline_cell(w: dict | None, orientation: bool = False) -> str:
+    if w is None or (orientation and "best_orientation" not in w):
+        return ""
+    best, err, ratio, unit, scale = (
+        (w["best_orientation"], w["best_orientation_error_rad"], w["afl_orientation_ratio"], "mrad", 1e3)
+        if orientation
+        else (w["best"], w["best_error_m"], w["afl_ratio"], "mm", 1e3)
+    )
+    if best == "afl":
+        return f"**afl** {err * scale:.3g} {unit}"
+    return (
+        f"{best} {err * scale:.3g} {unit}; AFL ×{ratio:.3g}"
+        if ratio is not None
+        else f"{best} {err * scale:.3g} {unit}"
+    )
+
+
+def headline_markdown(table: dict) -> str:
+    """:func:`headline` as a markdown table: a row per condition, a column per scenario (and one
+    for the orientation of each pose scenario): ``best error; AFL ×ratio``."""
+    cols = []
+    for sc in table["scenarios"]:
+        cols.append((sc, False))
+        if any("best_orientation" in table["cells"][c].get(sc, {}) for c in table["conditions"]):
+            cols.append((sc, True))
+    head = " | ".join(f"{sc} (orientation)" if o else f"{sc} (position)" for sc, o in cols)
+    lines = [f"| condition | {head} |", "|---|" + "---|" * len(cols)]
+    for cond in table["conditions"]:
+        cells = " | ".join(_headline_cell(table["cells"][cond].get(sc), o) for sc, o in cols)
+        lines.append(f"| {cond} | {cells} |")
+    return "\n".join(lines)
 
 
 def _cell(stat: dict | None, scale: float = 1.0, fmt: str = "{:.3g}") -> str:
@@ -415,6 +532,38 @@ def plot_error_by_condition(summary: dict, path: Path) -> Path:
     ax.set_title(summary["scenario"])
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.autofmt_xdate()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_pickup(runs: dict, path: Path, scenario: str = "") -> Path | None:
+    """The time plot of the payload pick-up: the position error norm against time, one line per
+    controller (seed 0 of each pick-up condition of ``runs`` that recorded a trace; log scale);
+    ``None`` (no figure) when no run has a trace."""
+    traced = [r for r in runs.values() if r.get("trace") and r.get("seed") == 0]
+    if not traced:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conds = list(dict.fromkeys(r["condition"] for r in traced))
+    fig, axes = plt.subplots(len(conds), 1, figsize=(8, 3.2 * len(conds)), squeeze=False)
+    for ax, cond in zip(axes[:, 0], conds):
+        for r in sorted(
+            (r for r in traced if r["condition"] == cond), key=lambda r: PEER_ORDER.get(r["controller"], 99)
+        ):
+            ax.plot(r["trace"]["t"], np.maximum(r["trace"]["e_mm"], 1e-6), label=r["controller"], lw=1)
+        t_pick = CONDITIONS[cond][0]["payload_time_s"]
+        ax.axvline(t_pick, color="k", ls=":", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("position error [mm]")
+        ax.set_title(f"{scenario}: {cond} (picked up at {t_pick:g} s)")
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

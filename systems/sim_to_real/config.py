@@ -108,6 +108,12 @@ class FaultConfig:
         friction_step_time_s: time of the friction step [s]; 0 = no step.
         friction_step_coulomb_Nm: Coulomb torque added at the step [N m], >= 0.
         friction_step_viscous: viscous coefficient added at the step [N m s/rad], >= 0.
+        link_mass_spread: per-link mass draws: body ``k`` of the arm gets a further factor
+            ``1 + link_mass_spread * u_k`` on its mass and rotational inertia, ``u_k`` uniform in
+            ``[-1, 1]`` drawn from ``link_mass_seed``; 0 = off, in ``[0, 0.9]``.
+        link_mass_seed: seed of the per-link draws, >= 0.
+        rotor_inertia_added_kgm2: reflected rotor inertia added to every driven joint of the
+            simulated arm (unmodelled by the controller's model) [kg m^2], >= 0.
     """
 
     payload_kg: float = 0.0
@@ -118,10 +124,19 @@ class FaultConfig:
     friction_step_time_s: float = 0.0
     friction_step_coulomb_Nm: float = 0.0
     friction_step_viscous: float = 0.0
+    link_mass_spread: float = 0.0
+    link_mass_seed: int = 0
+    rotor_inertia_added_kgm2: float = 0.0
 
     def any(self) -> bool:
         """Whether any fault is switched on."""
-        return self.payload_kg > 0 or self.link_mass_scale != 1.0 or self.has_friction()
+        return (
+            self.payload_kg > 0
+            or self.link_mass_scale != 1.0
+            or self.has_friction()
+            or self.link_mass_spread > 0
+            or self.rotor_inertia_added_kgm2 > 0
+        )
 
     def has_friction(self) -> bool:
         """Whether Coulomb friction or a friction step is switched on."""
@@ -184,6 +199,9 @@ def validate_faults(f: FaultConfig, duration: float | None = None) -> None:
         check_real(p + name, getattr(f, name), 0.0, 1000.0, unit="N m")
     check_real(p + "friction_step_viscous", f.friction_step_viscous, 0.0, 1000.0, unit="N m s/rad")
     check_real(p + "coulomb_smoothing_rad_s", f.coulomb_smoothing_rad_s, 0.0, 100.0, lo_open=True, unit="rad/s")
+    check_real(p + "link_mass_spread", f.link_mass_spread, 0.0, 0.9, note="0 = off")
+    check_int(p + "link_mass_seed", f.link_mass_seed, 0, MAX_SEED)
+    check_real(p + "rotor_inertia_added_kgm2", f.rotor_inertia_added_kgm2, 0.0, 100.0, unit="kg m^2", note="0 = off")
     for name in ("payload_time_s", "friction_step_time_s"):
         if duration is None:
             check_real(p + name, getattr(f, name), 0.0, None, unit="s", note="0 = from the start")

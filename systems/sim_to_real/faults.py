@@ -15,6 +15,12 @@
   masses are the plant's *default* parameters; an arm loaded from its file as shipped (the
   spatial arms, own arms) keeps its default masses and gets the scaled ones in the context
   (:meth:`PlantFaults.write`, which ``simulate`` calls on such a loop: ``needs_write``);
+- **per-link mass draws**: on top of ``link_mass_scale``, body ``k`` of the arm gets the
+  factor ``1 + link_mass_spread * u_k`` (``u_k`` uniform in ``[-1, 1]``, drawn from
+  ``link_mass_seed``: :func:`link_mass_factors`), in the context;
+- **unmodelled rotor inertia**: ``rotor_inertia_added_kgm2`` of reflected inertia added to
+  every driven joint (the actuator's rotor inertia ``I_r`` becomes
+  ``I_r + rotor_inertia_added_kgm2 / ρ²``, ``ρ`` its gear ratio), in the context;
 - **smoothed Coulomb friction** on every driven joint, applied through the plant's
   generalized-force input: ``tau_f = -F_c tanh(v / v_s)`` with ``F_c = coulomb_Nm`` and
   ``v_s = coulomb_smoothing_rad_s``;
@@ -76,6 +82,9 @@ CONTEXT_FIELDS = (
     "coulomb_smoothing_rad_s",
     "friction_step_coulomb_Nm",
     "friction_step_viscous",
+    "link_mass_spread",
+    "link_mass_seed",
+    "rotor_inertia_added_kgm2",
 )
 
 #: order of JointFriction's numeric parameter
@@ -95,7 +104,19 @@ def fault_structure(config: FaultConfig) -> FaultConfig:
         coulomb_smoothing_rad_s=0.01,
         friction_step_coulomb_Nm=1.0 if config.friction_step_coulomb_Nm > 0 else 0.0,
         friction_step_viscous=1.0 if config.friction_step_viscous > 0 else 0.0,
+        link_mass_spread=0.1 if config.link_mass_spread > 0 else 0.0,
+        link_mass_seed=0,
+        rotor_inertia_added_kgm2=1.0 if config.rotor_inertia_added_kgm2 > 0 else 0.0,
     )
+
+
+def link_mass_factors(config: FaultConfig, num_bodies: int) -> np.ndarray:
+    """The per-link factors ``1 + link_mass_spread * u_k``, ``u_k ~ U[-1, 1]`` seeded by
+    ``link_mass_seed`` (``num_bodies``,); all ones when the spread is 0."""
+    if config.link_mass_spread == 0.0:
+        return np.ones(num_bodies)
+    u = np.random.default_rng([int(config.link_mass_seed), 0x11AA]).uniform(-1.0, 1.0, num_bodies)
+    return 1.0 + float(config.link_mass_spread) * u
 
 
 #: radius of the payload sphere [m] (its inertia; the mass is payload_kg)
@@ -323,11 +344,13 @@ class PlantFaults:
         self.friction = None
         self.pickup = None
         self._links = []  # the arm's bodies (their default masses are at the built link_mass_scale)
+        self._instance = None  # the arm's model instance (its joint actuators: rotor inertia)
 
     def add_bodies(self, plant, arm) -> None:
         """Adds the payload body to the un-finalized ``plant`` (call before ``Finalize``)."""
         c = self.config
         self._links = [plant.get_body(b) for b in plant.GetBodyIndices(arm.model_instance)]
+        self._instance = arm.model_instance  # its actuators (rotor inertia) are read by write()
         if c.payload_kg > 0:
             M = SpatialInertia(c.payload_kg, np.zeros(3), UnitInertia.SolidSphere(PAYLOAD_RADIUS_M))
             self.payload = plant.AddRigidBody("payload", arm.model_instance, M)
@@ -374,7 +397,10 @@ class PlantFaults:
     def needs_write(self) -> bool:
         """Whether the plant's defaults miss a fault value (a spatial arm's scaled link masses, set
         in the context): the run must call :meth:`write` on every new context."""
-        return self.built_link_mass_scale != self.config.link_mass_scale
+        c = self.config
+        return (
+            self.built_link_mass_scale != c.link_mass_scale or c.link_mass_spread > 0 or c.rotor_inertia_added_kgm2 > 0
+        )
 
     def write(self, root_context, plant, config: FaultConfig) -> None:
         """Sets the context values of ``config`` (:data:`CONTEXT_FIELDS`) in ``root_context``
@@ -399,8 +425,17 @@ class PlantFaults:
             )
         pc = plant.GetMyMutableContextFromRoot(root_context)
         factor = config.link_mass_scale / self.built_link_mass_scale
-        for body in self._links:  # every arm link: a denser link of the same shape
-            body.SetMass(pc, body.default_mass() * factor)
+        per_link = link_mass_factors(config, len(self._links))
+        for body, f_k in zip(self._links, per_link):  # every arm link: a denser link of the same shape
+            body.SetMass(pc, body.default_mass() * factor * f_k)
+        indices = [] if self._instance is None else plant.GetJointActuatorIndices(self._instance)
+        actuators = [plant.get_joint_actuator(a) for a in indices]
+        if config.rotor_inertia_added_kgm2 > 0 and any(a.default_gear_ratio() == 0 for a in actuators):
+            raise ValueError("faults.rotor_inertia_added_kgm2: needs a non-zero gear ratio on every actuator")
+        for a in actuators:  # I_r + added / rho^2: the reflected inertia rho^2 I_r grows by the added value
+            a.SetRotorInertia(
+                pc, a.default_rotor_inertia() + config.rotor_inertia_added_kgm2 / a.default_gear_ratio() ** 2
+            )
         if self.payload is not None:
             self.payload.SetMass(pc, config.payload_kg)
         if self.friction is not None:
