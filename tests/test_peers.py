@@ -605,3 +605,37 @@ def test_new_conditions_draws_and_sensor_chain():
         "friction_step_time_s": 1e-3,
         "friction_step_viscous": 0.5,
     }
+
+
+@pytest.mark.slow
+def test_osc_against_robosuite_opspace_matrices(rng):
+    """Opt-in (``pip install 'safl[peers]'``; skipped without robosuite): at a random Panda state
+    our OSC's ``Λ``, null-space projector ``N`` and null-space torque ``Nᵀ M (k_n (q₀ − q) −
+    2√k_n q̇)`` equal robosuite's ``opspace_matrices`` and ``nullspace_torques`` on the same
+    ``M`` and ``J``; a flipped null-space damping sign (negative control) does not."""
+    control_utils = pytest.importorskip("robosuite.utils.control_utils")
+    cs = side("panda-pose", "osc")
+    ctrl = cs.controller
+    q, v = random_state(cs.plant, rng, 0.3)
+    state = np.concatenate([q, v])
+    desired = desired_near(ctrl, state, rng)
+    meas, *_ = ctrl.measure(state, desired)
+    J = np.ascontiguousarray(meas.J, dtype=float)
+    M, _, _ = ctrl.dynamics(state)
+    lam_full, _, _, N_rs = control_utils.opspace_matrices(M, J, J[:3].copy(), J[3:].copy())
+    Lam = ctrl.task_inertia(M, J)
+    np.testing.assert_allclose(Lam, lam_full, rtol=1e-6, atol=1e-9 * np.abs(Lam).max())
+    Jbar = np.linalg.solve(M, J.T) @ Lam
+    np.testing.assert_allclose(np.eye(len(q)) - Jbar @ J, N_rs, atol=1e-8)
+    kp_null = ctrl.kp_null
+    try:
+        tau_on = ctrl.torque(state, desired).tau
+        ctrl.kp_null = 0.0
+        tau_off = ctrl.torque(state, desired).tau
+    finally:
+        ctrl.kp_null = kp_null
+    ours = tau_on - tau_off
+    theirs = control_utils.nullspace_torques(M, N_rs, ctrl.posture, q, v, kp_null)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-9 * np.abs(theirs).max())
+    flipped = N_rs.T @ M @ (kp_null * (ctrl.posture - q) + 2.0 * np.sqrt(kp_null) * v)
+    assert np.max(np.abs(ours - flipped)) > 1e-3 * np.abs(theirs).max()
