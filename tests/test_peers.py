@@ -639,3 +639,26 @@ def test_osc_against_robosuite_opspace_matrices(rng):
     np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-9 * np.abs(theirs).max())
     flipped = N_rs.T @ M @ (kp_null * (ctrl.posture - q) + 2.0 * np.sqrt(kp_null) * v)
     assert np.max(np.abs(ours - flipped)) > 1e-3 * np.abs(theirs).max()
+
+
+@pytest.mark.slow
+def test_peers_study_dask_backend_matches_local(tmp_path):
+    """Opt-in: ``--backend dask`` (a 1-worker LocalCluster) runs the same runs as the local
+    backend: the AFL on the planar ``known-jacobian`` for 10.5 s, seeds 0 and 1, every figure but
+    the real-time factor equal; the two seeds differ (negative control: the comparison can fail)."""
+    pytest.importorskip("dask.distributed")
+    from safl.analysis.studies import peers as study
+
+    base = load_scenario("known-jacobian")
+    kw = dict(conditions=("exact",), seeds=2, controllers=("afl",), duration_s=10.5, workers=1)
+    local = study.run_peers_study(base, tmp_path / "local", **kw)
+    remote = study.run_peers_study(base, tmp_path / "dask", backend="dask", **kw)
+    a = study.read_runs(tmp_path / "local" / study.RUNS_FILE)
+    b = study.read_runs(tmp_path / "dask" / study.RUNS_FILE)
+    assert sorted(a) == sorted(b) == ["afl|exact|0", "afl|exact|1"]
+    figures = [f for f in study.FIGURES if f != "realtime_factor" and a["afl|exact|0"][f] is not None]
+    for key in a:
+        assert a[key]["status"] == b[key]["status"] == "ok"
+        np.testing.assert_allclose([b[key][f] for f in figures], [a[key][f] for f in figures], rtol=1e-12)
+    assert a["afl|exact|0"]["max_e_norm_after_10s"] != a["afl|exact|1"]["max_e_norm_after_10s"]
+    assert local["rows"][0]["bounded"] == remote["rows"][0]["bounded"] == 2
