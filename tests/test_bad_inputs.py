@@ -112,6 +112,7 @@ SPEC = {
     "faults.link_mass_spread": "arr",
     "faults.link_mass_seed": "arr",
     "faults.rotor_inertia_added_kgm2": "arr",
+    "faults.link_length_scale": "rrr",
     "law.kinematic_adaptation.Gamma_J": "arf",
     "law.kinematic_adaptation.l_hat0": "rrr",
     "law.kinematic_adaptation.l_min": "rrr",

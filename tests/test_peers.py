@@ -662,3 +662,40 @@ def test_peers_study_dask_backend_matches_local(tmp_path):
         np.testing.assert_allclose([b[key][f] for f in figures], [a[key][f] for f in figures], rtol=1e-12)
     assert a["afl|exact|0"]["max_e_norm_after_10s"] != a["afl|exact|1"]["max_e_norm_after_10s"]
     assert local["rows"][0]["bounded"] == remote["rows"][0]["bounded"] == 2
+
+
+def test_link_length_fault_moves_the_true_hand_only():
+    """``faults.link_length_scale = 1.03``: after the write the simulated arm's hand, seen from
+    its base, is 1.03 times as far as the nominal (controller's) plant's at the same ``q``
+    (rotations unchanged); before the write (negative control) the two agree; the true-error
+    grid of a run reads the written geometry."""
+    from safl.analysis.runs.simulation import true_task_error_on_grid
+    from safl.models.assembly.closed_loop import build_closed_loop
+
+    s = dc.replace(load_scenario("ur5-known-jacobian"), controller="osc")
+    s.faults = dc.replace(s.faults, link_length_scale=1.03)
+    loop = build_closed_loop(s)
+    assert loop.faults.needs_write
+    plant, nominal = loop.plant, loop.controller_plant
+    root = loop.diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(root)
+    q = plant.GetPositions(pc) + 0.3
+    base = plant.GetBodyByName("base_link")
+    nc = nominal.CreateDefaultContext()
+    nominal.SetPositions(nc, q)
+    p_nom = nominal.CalcRelativeTransform(
+        nc, nominal.GetBodyByName("base_link").body_frame(), nominal.GetFrameByName(loop.arm.end_effector_frame.name())
+    ).translation()
+
+    def hand(ctx):
+        plant.SetPositions(ctx, q)
+        return plant.CalcRelativeTransform(ctx, base.body_frame(), loop.arm.end_effector_frame).translation()
+
+    np.testing.assert_allclose(hand(pc), p_nom, atol=1e-12)  # negative control: not written
+    loop.faults.write(root, plant, s.faults)
+    np.testing.assert_allclose(hand(pc), 1.03 * p_nom, rtol=1e-12, atol=1e-12)
+    X = np.tile(np.concatenate([q, np.zeros(plant.num_velocities())]), (2, 1))
+    t = np.array([0.0, 0.01])
+    _, e_true = true_task_error_on_grid(loop, t, X, faults=s.faults)
+    _, e_nom = true_task_error_on_grid(loop, t, X)
+    assert np.linalg.norm(e_true[0] - e_nom[0]) > 0.01  # the 3 % of ~0.6 m moves the true hand

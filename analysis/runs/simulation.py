@@ -94,7 +94,12 @@ def hermite_positions(t: np.ndarray, q: np.ndarray, v: np.ndarray, t_query: np.n
 
 
 def true_task_error_on_grid(
-    loop: ClosedLoop, t: np.ndarray, X: np.ndarray, dt: float = FINE_GRID_S, return_positions: bool = False
+    loop: ClosedLoop,
+    t: np.ndarray,
+    X: np.ndarray,
+    dt: float = FINE_GRID_S,
+    return_positions: bool = False,
+    faults=None,
 ):
     """The true task error ``x_d(t) - x(q(t))`` on a uniform grid of step ``dt``.
 
@@ -106,6 +111,8 @@ def true_task_error_on_grid(
     Returns ``(t_grid, e_grid)`` or ``(None, None)`` when the plant's state is not
     continuous or its positions are not integrals of its velocities; with
     ``return_positions``, ``(t_grid, e_grid, Q_grid)`` (all plant positions on the grid).
+    ``faults``: the run's fault values, written into the plant's context first when the loop
+    keeps them there (``needs_write``: e.g. ``link_length_scale`` changes ``x(q)``).
     """
     plant = loop.plant
     nq, nv = plant.num_positions(), plant.num_velocities()
@@ -115,6 +122,10 @@ def true_task_error_on_grid(
     t_grid = np.append(t_grid, t[-1])
     Q = hermite_positions(t, X[:, :nq], X[:, nq:], t_grid)
     ctx = plant.CreateDefaultContext()
+    if faults is not None and loop.faults is not None and loop.faults.needs_write:
+        root = loop.diagram.CreateDefaultContext()
+        loop.faults.write(root, plant, faults)
+        ctx = plant.GetMyMutableContextFromRoot(root)
     frame_E, world = loop.arm.end_effector_frame, plant.world_frame()
     p_EP = np.asarray(loop.arm.p_EP, float).reshape(3, 1)
     axes = list(loop.arm.task_axes)
@@ -339,7 +350,7 @@ def simulate(
     m = ctrl.num_task
     desired = log("desired").data().T
     bounds = ctrl.estimate_bounds()
-    t_fine, e_fine, Q_fine = true_task_error_on_grid(loop, t, X, return_positions=True)
+    t_fine, e_fine, Q_fine = true_task_error_on_grid(loop, t, X, return_positions=True, faults=scenario.faults)
     q_lower, q_upper = joint_limits(loop.arm)
     return SimulationResult(
         scenario=scenario,

@@ -97,6 +97,9 @@ CONDITIONS: dict[str, tuple[dict, dict]] = {
     # the paper's sensor chain (Section VI): controller sampled at 1 kHz with one sample of
     # delay, 12-bit encoders, the filtered-difference velocity estimator (SENSOR_CHAIN)
     "sensor-chain": ({}, {}),
+    # link lengths off: every joint offset of the simulated arm 3 % longer (faults.link_length_scale,
+    # a kinematic error: every controller here computes x from the nominal kinematics)
+    "link-lengths-3pct": ({"link_length_scale": 1.03}, {}),
 }
 #: condition -> the ``sim_to_real`` values it sets (the same for every controller)
 SIM_TO_REAL_CONDITIONS: dict[str, dict] = {

@@ -114,6 +114,9 @@ class FaultConfig:
         link_mass_seed: seed of the per-link draws, >= 0.
         rotor_inertia_added_kgm2: reflected rotor inertia added to every driven joint of the
             simulated arm (unmodelled by the controller's model) [kg m^2], >= 0.
+        link_length_scale: factor on the translation of every joint's parent-side frame of the
+            simulated arm (its base placement excepted): every link that much longer, a
+            kinematic error the controller's model does not hold; 1 = nominal, in [0.5, 2].
     """
 
     payload_kg: float = 0.0
@@ -127,6 +130,7 @@ class FaultConfig:
     link_mass_spread: float = 0.0
     link_mass_seed: int = 0
     rotor_inertia_added_kgm2: float = 0.0
+    link_length_scale: float = 1.0
 
     def any(self) -> bool:
         """Whether any fault is switched on."""
@@ -136,6 +140,7 @@ class FaultConfig:
             or self.has_friction()
             or self.link_mass_spread > 0
             or self.rotor_inertia_added_kgm2 > 0
+            or self.link_length_scale != 1.0
         )
 
     def has_friction(self) -> bool:
@@ -201,6 +206,7 @@ def validate_faults(f: FaultConfig, duration: float | None = None) -> None:
     check_real(p + "coulomb_smoothing_rad_s", f.coulomb_smoothing_rad_s, 0.0, 100.0, lo_open=True, unit="rad/s")
     check_real(p + "link_mass_spread", f.link_mass_spread, 0.0, 0.9, note="0 = off")
     check_int(p + "link_mass_seed", f.link_mass_seed, 0, MAX_SEED)
+    check_real(p + "link_length_scale", f.link_length_scale, 0.5, 2.0, note="1 = nominal")
     check_real(p + "rotor_inertia_added_kgm2", f.rotor_inertia_added_kgm2, 0.0, 100.0, unit="kg m^2", note="0 = off")
     for name in ("payload_time_s", "friction_step_time_s"):
         if duration is None:

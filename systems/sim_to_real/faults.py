@@ -18,6 +18,9 @@
 - **per-link mass draws**: on top of ``link_mass_scale``, body ``k`` of the arm gets the
   factor ``1 + link_mass_spread * u_k`` (``u_k`` uniform in ``[-1, 1]``, drawn from
   ``link_mass_seed``: :func:`link_mass_factors`), in the context;
+- **link lengths off**: the translation of every joint's parent-side frame of the arm (its
+  placement on the world excepted) scaled by ``link_length_scale``, in the context (a
+  kinematic error: the controller's forward kinematics, and hence its ``x``, stay nominal);
 - **unmodelled rotor inertia**: ``rotor_inertia_added_kgm2`` of reflected inertia added to
   every driven joint (the actuator's rotor inertia ``I_r`` becomes
   ``I_r + rotor_inertia_added_kgm2 / ρ²``, ``ρ`` its gear ratio), in the context;
@@ -68,7 +71,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import MultibodyForces, SpatialInertia, UnitInertia
+from pydrake.multibody.tree import FixedOffsetFrame, MultibodyForces, SpatialInertia, UnitInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Adder
 from safl.systems.sim_to_real.config import FaultConfig, validate_faults
@@ -85,6 +88,7 @@ CONTEXT_FIELDS = (
     "link_mass_spread",
     "link_mass_seed",
     "rotor_inertia_added_kgm2",
+    "link_length_scale",
 )
 
 #: order of JointFriction's numeric parameter
@@ -107,6 +111,7 @@ def fault_structure(config: FaultConfig) -> FaultConfig:
         link_mass_spread=0.1 if config.link_mass_spread > 0 else 0.0,
         link_mass_seed=0,
         rotor_inertia_added_kgm2=1.0 if config.rotor_inertia_added_kgm2 > 0 else 0.0,
+        link_length_scale=1.0 if config.link_length_scale == 1.0 else 2.0,
     )
 
 
@@ -399,7 +404,10 @@ class PlantFaults:
         in the context): the run must call :meth:`write` on every new context."""
         c = self.config
         return (
-            self.built_link_mass_scale != c.link_mass_scale or c.link_mass_spread > 0 or c.rotor_inertia_added_kgm2 > 0
+            self.built_link_mass_scale != c.link_mass_scale
+            or c.link_mass_spread > 0
+            or c.rotor_inertia_added_kgm2 > 0
+            or c.link_length_scale != 1.0
         )
 
     def write(self, root_context, plant, config: FaultConfig) -> None:
@@ -432,6 +440,8 @@ class PlantFaults:
         actuators = [plant.get_joint_actuator(a) for a in indices]
         if config.rotor_inertia_added_kgm2 > 0 and any(a.default_gear_ratio() == 0 for a in actuators):
             raise ValueError("faults.rotor_inertia_added_kgm2: needs a non-zero gear ratio on every actuator")
+        if config.link_length_scale != 1.0 or self.config.link_length_scale != 1.0:
+            self._scale_link_lengths(plant, pc, config.link_length_scale)
         for a in actuators:  # I_r + added / rho^2: the reflected inertia rho^2 I_r grows by the added value
             a.SetRotorInertia(
                 pc, a.default_rotor_inertia() + config.rotor_inertia_added_kgm2 / a.default_gear_ratio() ** 2
@@ -442,3 +452,16 @@ class PlantFaults:
             self.friction.set_values(self.friction.GetMyMutableContextFromRoot(root_context), config)
         if self.pickup is not None:
             self.pickup.set_mass(self.pickup.GetMyMutableContextFromRoot(root_context), config.payload_kg)
+
+    def _scale_link_lengths(self, plant, plant_context, scale: float) -> None:
+        """Sets ``X_PF`` of every joint's parent-side :class:`FixedOffsetFrame` in the arm (the
+        one on the world excepted) to its default rotation and ``scale`` times its default
+        translation, in ``plant_context``."""
+        default = plant.CreateDefaultContext()
+        world = plant.world_body().index()
+        for index in plant.GetJointIndices(self._instance):
+            frame = plant.get_joint(index).frame_on_parent()
+            if frame.body().index() == world or not isinstance(frame, FixedOffsetFrame):
+                continue
+            X = frame.GetPoseInParentFrame(default)
+            frame.SetPoseInParentFrame(plant_context, RigidTransform(X.rotation(), scale * X.translation()))
