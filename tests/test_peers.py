@@ -699,3 +699,18 @@ def test_link_length_fault_moves_the_true_hand_only():
     _, e_true = true_task_error_on_grid(loop, t, X, faults=s.faults)
     _, e_nom = true_task_error_on_grid(loop, t, X)
     assert np.linalg.norm(e_true[0] - e_nom[0]) > 0.01  # the 3 % of ~0.6 m moves the true hand
+
+
+def test_a_study_folder_resumes_across_a_new_schema_field():
+    """A ``study.json`` written before the schema gained a field (at its default) is the same
+    study; another scenario name or duration (negative controls) is not."""
+    from safl.analysis.studies.peers import same_study
+    from safl.models.scenarios.io import dump_scenario
+
+    text = dump_scenario(load_scenario("ur5-known-jacobian"))
+    old = text.replace("  link_length_scale: 1.0\n", "")
+    assert old != text
+    study = {"scenario": text, "duration_s": 20.0}
+    assert same_study({"scenario": old, "duration_s": 20.0}, study)
+    assert not same_study({"scenario": old.replace("ur5-known", "ur5-x"), "duration_s": 20.0}, study)
+    assert not same_study({"scenario": old, "duration_s": 21.0}, study)

@@ -265,6 +265,19 @@ def read_runs(path: Path) -> dict:
     return runs
 
 
+def same_study(stored: dict, study: dict) -> bool:
+    """Whether a folder's ``study.json`` (``stored``) is the study ``study``: the same duration and
+    the same scenario once the stored text is loaded and dumped again by this code (a field the
+    schema gained since, at its default, is the same scenario)."""
+    if stored.get("duration_s") != study["duration_s"]:
+        return False
+    try:
+        again = dump_scenario(yaml_load_typed(schema=Scenario, data=stored["scenario"]))
+    except Exception:  # noqa: BLE001 -- an unreadable or foreign study.json is another study
+        return False
+    return again == study["scenario"]
+
+
 def run_peers_study(
     scenario: Scenario,
     out: str | Path,
@@ -293,7 +306,7 @@ def run_peers_study(
     text = dump_scenario(scenario)
     study = {"scenario": text, "duration_s": float(duration_s)}
     study_path = out / STUDY_FILE
-    if study_path.exists() and json.loads(study_path.read_text()) != study:
+    if study_path.exists() and not same_study(json.loads(study_path.read_text()), study):
         raise ValueError(f"--out: {out} holds a study of another scenario or duration; use a new folder")
     study_path.write_text(json.dumps(study))
     runs_path = out / RUNS_FILE
