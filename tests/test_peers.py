@@ -714,3 +714,23 @@ def test_a_study_folder_resumes_across_a_new_schema_field():
     assert same_study({"scenario": old, "duration_s": 20.0}, study)
     assert not same_study({"scenario": old.replace("ur5-known", "ur5-x"), "duration_s": 20.0}, study)
     assert not same_study({"scenario": old, "duration_s": 21.0}, study)
+
+
+def test_pickup_trace_and_its_plot(tmp_path):
+    """A pick-up run's trace is ``|e[:3]|`` on a 20 ms grid (linear interpolation of the log, in
+    mm); any other condition records none; the plot is written from traced seed-0 runs and not
+    without one (negative control)."""
+    from types import SimpleNamespace
+
+    from safl.analysis.studies import peers as study
+
+    res = SimpleNamespace(t=np.array([0.0, 0.05]), e=np.array([[0.0, 0.0, 0.0, 9.0], [3e-3, 4e-3, 0.0, 9.0]]))
+    tr = study.pickup_trace(res, "payload-1kg-pickup")["trace"]
+    np.testing.assert_allclose(tr["t"], [0.0, 0.02, 0.04])
+    np.testing.assert_allclose(tr["e_mm"], [0.0, 2.0, 4.0])  # |(3, 4, 0)| mm = 5 mm at 0.05 s
+    assert study.pickup_trace(res, "exact") == {}
+    runs = {"a": {"controller": "afl", "condition": "payload-1kg-pickup", "seed": 0, "trace": tr}}
+    assert study.plot_pickup(runs, tmp_path / "p.png", "x") == tmp_path / "p.png"
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    runs["a"]["seed"] = 1
+    assert study.plot_pickup(runs, tmp_path / "q.png") is None and not (tmp_path / "q.png").exists()
