@@ -362,7 +362,9 @@ def test_peers_study_draws_summary_and_bad_input():
     np.testing.assert_allclose(summary["wins"]["exact"]["afl_ratio"], 4.0)
     row = summary["rows"][0]
     np.testing.assert_allclose([row["max_e_norm_after_10s"][k] for k in ("mean", "worst")], [4e-3, 6e-3])
-    assert "best osc" in study.markdown(summary)
+    assert "best osc" in study.markdown(summary) and " of 3" not in study.markdown(summary)
+    partial = {k: v for k, v in runs.items() if k != study._key("afl", "exact", 2)}  # a seed not run yet
+    assert "| afl | exact | 2/2 of 3 |" in study.markdown(study.summarize(partial, "x", ("afl",), ("exact",), 3, 20.0))
     with pytest.raises(ValueError, match="--conditions"):
         study.parse_conditions("exact,bogus")
     p = subprocess.run(

@@ -518,8 +518,9 @@ def markdown(summary: dict) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in summary["rows"]:
+        missing = "" if r["runs"] >= summary["seeds"] else f" of {summary['seeds']}"  # seeds not run (yet)
         lines.append(
-            f"| {r['controller']} | {r['condition']} | {r['bounded']}/{r['runs']} "
+            f"| {r['controller']} | {r['condition']} | {r['bounded']}/{r['runs']}{missing} "
             f"| {_cell(r['max_e_norm_after_10s'], 1e3)} | {_cell(r['max_orientation_error_after_10s_rad'], 1e3)} "
             f"| {_cell(r['rms_e_after_transient'], 1e3)} | {_cell(r['int_tau2'], 1, '{:.4g}')} "
             f"| {_cell(r['max_tau_abs'])} | {_cell(r['min_joint_limit_margin_rad'])} | {_cell(r['realtime_factor'])} |"
