@@ -23,3 +23,5 @@ simulator:
   max_step_size: 0.5
   use_error_control: true
 log_period_s: 0.01
+sim_to_real:
+  period_s: 0.0  # the continuous controller (an own arm's default is the 1 kHz sampled one)
