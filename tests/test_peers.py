@@ -362,7 +362,9 @@ def test_peers_study_draws_summary_and_bad_input():
     np.testing.assert_allclose(summary["wins"]["exact"]["afl_ratio"], 4.0)
     row = summary["rows"][0]
     np.testing.assert_allclose([row["max_e_norm_after_10s"][k] for k in ("mean", "worst")], [4e-3, 6e-3])
-    assert "best osc" in study.markdown(summary)
+    assert "best osc" in study.markdown(summary) and " of 3" not in study.markdown(summary)
+    partial = {k: v for k, v in runs.items() if k != study._key("afl", "exact", 2)}  # a seed not run yet
+    assert "| afl | exact | 2/2 of 3 |" in study.markdown(study.summarize(partial, "x", ("afl",), ("exact",), 3, 20.0))
     with pytest.raises(ValueError, match="--conditions"):
         study.parse_conditions("exact,bogus")
     p = subprocess.run(
@@ -475,3 +477,262 @@ def test_damped_least_squares_where_each_uses_it(case, monkeypatch):
     assert check() < 1e-9
     monkeypatch.setattr(importlib.import_module(module_name), "damped_right_inverse", _buggy_damped)
     assert check() > 1e-4
+
+
+def test_osc_damped_task_inertia_against_the_eigen_form(rng):
+    """OSC's damped ``Λ = (J M⁻¹ Jᵀ + λ² I)⁻¹`` (its own damping, not ``damped_right_inverse``)
+    equals ``V diag(1 / (w + λ²)) Vᵀ`` of the eigen-decomposition of ``J M⁻¹ Jᵀ``, with ``M⁻¹``
+    from Drake's forward dynamics (columns of the response to unit torques); with ``λ² → λ`` (the
+    injected bug, negative control) the two differ."""
+    cs = side("panda-pose", "osc")
+    ctrl, plant = cs.controller, cs.plant
+    q, v = random_state(plant, rng, 0.1)
+    state = np.concatenate([q, v])
+    meas, *_ = ctrl.measure(state, desired_near(ctrl, state, rng))
+    J = np.asarray(meas.J)
+    M, _, _ = ctrl.dynamics(state)
+    n = plant.num_velocities()
+    a0 = forward_acceleration(plant, q, np.zeros(n), np.zeros(n))
+    Minv = np.column_stack([forward_acceleration(plant, q, np.zeros(n), np.eye(n)[k]) - a0 for k in range(n)])
+    w, V = np.linalg.eigh(J @ Minv @ J.T)
+    lam2 = 0.04
+    expected = V @ np.diag(1.0 / (w + lam2)) @ V.T
+    Lam = ctrl.task_inertia(M, J, lam2)
+    np.testing.assert_allclose(Lam, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
+    bug = V @ np.diag(1.0 / (w + np.sqrt(lam2))) @ V.T
+    assert np.max(np.abs(bug - Lam)) > 1e-2 * np.abs(Lam).max()
+
+
+def test_per_link_mass_and_rotor_inertia_faults_reach_the_plant_only():
+    """``faults.link_mass_spread`` / ``link_mass_seed`` and ``rotor_inertia_added_kgm2`` on an arm
+    loaded as shipped: after the write the simulated plant's link masses are the defaults times
+    factors in ``1 ± spread``, not all equal, and its mass matrix with those masses restored is
+    the nominal one plus ``0.1 I`` (the added reflected inertia, against the controller's plant,
+    which keeps the nominal values); before the write (negative control) both are nominal."""
+    from safl.models.assembly.closed_loop import build_closed_loop
+    from safl.systems.sim_to_real.faults import link_mass_factors
+
+    s = dc.replace(load_scenario("ur5-known-jacobian"), controller="osc")
+    s.faults = dc.replace(s.faults, link_mass_spread=0.2, link_mass_seed=7, rotor_inertia_added_kgm2=0.1)
+    loop = build_closed_loop(s)
+    assert loop.faults.needs_write
+    ctx = loop.diagram.CreateDefaultContext()
+    plant, nominal = loop.plant, loop.controller_plant
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    bodies = [plant.get_body(b) for b in plant.GetBodyIndices(loop.arm.model_instance)]
+    q = plant.GetPositions(pc) + 0.2
+    nc = nominal.CreateDefaultContext()
+    nominal.SetPositions(nc, q)
+    M_nominal = nominal.CalcMassMatrix(nc)
+    plant.SetPositions(pc, q)
+    np.testing.assert_allclose(plant.CalcMassMatrix(pc), M_nominal, rtol=1e-12)  # negative control: not written
+    loop.faults.write(ctx, plant, s.faults)
+    ratio = np.array([b.get_mass(pc) / b.default_mass() for b in bodies if b.default_mass() > 0])
+    assert np.all(np.abs(ratio - 1) <= 0.2 + 1e-12) and np.ptp(ratio) > 0.05
+    np.testing.assert_allclose(ratio, link_mass_factors(s.faults, len(bodies))[[b.default_mass() > 0 for b in bodies]])
+    assert not np.allclose(plant.CalcMassMatrix(pc), M_nominal + 0.1 * np.eye(len(q)))  # the masses differ too
+    for b in bodies:
+        b.SetMass(pc, b.default_mass())
+    np.testing.assert_allclose(plant.CalcMassMatrix(pc), M_nominal + 0.1 * np.eye(len(q)), rtol=1e-10, atol=1e-12)
+
+
+def test_headline_from_the_summaries_and_its_command(tmp_path, capsys):
+    """The headline per condition and scenario from the rows (not the stored ``wins``): the best
+    controller by mean error among fully bounded rows, the AFL's ratio; a stored ``wins`` that lies
+    (negative control) does not change it; ``safl study peers --headline`` prints it (JSON) and a
+    missing folder exits 2 with one line."""
+    import json
+
+    from safl.analysis.studies import peers as study
+
+    from safl.cli import main
+
+    def row(c, cond, err, runs=3, bounded=3, orient=None):
+        r = {"controller": c, "condition": cond, "runs": runs, "bounded": bounded}
+        r["max_e_norm_after_10s"] = {"mean": err, "std": 0.0, "worst": err}
+        r["max_orientation_error_after_10s_rad"] = None if orient is None else {"mean": orient, "std": 0, "worst": 0}
+        return r
+
+    a = {
+        "scenario": "arm-a",
+        "rows": [row("afl", "exact", 2e-3), row("osc", "exact", 1e-3), row("slotine-li", "exact", 1e-5, bounded=2)],
+        "wins": {"exact": {"best": "slotine-li", "best_error_m": 1e-5, "afl_ratio": 200.0}},  # a lie
+    }
+    b = {
+        "scenario": "arm-b",
+        "rows": [row("afl", "friction", 1e-3, orient=2e-3), row("osc", "friction", 3e-3, orient=1e-3)],
+    }
+    h = study.headline([a, b])
+    assert h["scenarios"] == ["arm-a", "arm-b"] and h["conditions"] == ["exact", "friction"]
+    assert h["cells"]["exact"]["arm-a"]["best"] == "osc"  # slotine-li lost a run: not a candidate
+    np.testing.assert_allclose(h["cells"]["exact"]["arm-a"]["afl_ratio"], 2.0)
+    w = h["cells"]["friction"]["arm-b"]
+    assert w["best"] == "afl" and w["best_orientation"] == "osc"
+    np.testing.assert_allclose([w["afl_ratio"], w["afl_orientation_ratio"]], [1.0, 2.0])
+    assert "arm-b" not in h["cells"]["exact"]
+    text = study.headline_markdown(h)
+    assert "| exact | osc 1 mm; AFL ×2 |  |  |" in text and "**afl** 1 mm" in text
+    with pytest.raises(ValueError, match="headline"):
+        study.headline([])
+    for name, s in (("a", a), ("b", b)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+    folders = f"{tmp_path / 'a'},{tmp_path / 'b'}"
+    assert main(["study", "peers", "--headline", folders, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(h))
+    assert main(["study", "peers", "--headline", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--headline" in err[0]
+
+
+def test_new_conditions_draws_and_sensor_chain():
+    """``mass-20pct-per-link`` draws its seed from ``(seed, condition)`` (the same for every
+    controller, another per seed); ``sensor-chain`` sets the sampled sensor chain and no fault;
+    the committed conditions are unchanged (the first tables' values)."""
+    from safl.analysis.studies import peers as study
+    from safl.models.scenarios.io import load_scenario as load
+
+    f1 = study.condition_faults("mass-20pct-per-link", 1)
+    assert f1 == study.condition_faults("mass-20pct-per-link", 1)
+    assert f1["link_mass_seed"] != study.condition_faults("mass-20pct-per-link", 2)["link_mass_seed"]
+    assert f1["link_mass_spread"] == 0.2 and isinstance(f1["link_mass_seed"], int)
+    s = study.run_scenario(load("ur5-known-jacobian"), "osc", "sensor-chain", 0, 20.0)
+    assert s.sim_to_real.period_s == 1e-3 and s.sim_to_real.delay_samples == 1 and s.sim_to_real.encoder
+    assert not s.faults.any()
+    s = study.run_scenario(load("ur5-known-jacobian"), "osc", "rotor-inertia", 0, 20.0)
+    assert s.faults.rotor_inertia_added_kgm2 == 0.1 and s.sim_to_real.period_s == 0.0
+    assert study.CONDITIONS["mass-20pct"] == ({}, {"link_mass_scale": (0.8, 1.2)})
+    assert study.CONDITIONS["friction"][0] == {
+        "coulomb_Nm": 1.0,
+        "friction_step_time_s": 1e-3,
+        "friction_step_viscous": 0.5,
+    }
+
+
+@pytest.mark.slow
+def test_osc_against_robosuite_opspace_matrices(rng):
+    """Opt-in (``pip install 'safl[peers]'``; skipped without robosuite): at a random Panda state
+    our OSC's ``Λ``, null-space projector ``N`` and null-space torque ``Nᵀ M (k_n (q₀ − q) −
+    2√k_n q̇)`` equal robosuite's ``opspace_matrices`` and ``nullspace_torques`` on the same
+    ``M`` and ``J``; a flipped null-space damping sign (negative control) does not."""
+    control_utils = pytest.importorskip("robosuite.utils.control_utils")
+    cs = side("panda-pose", "osc")
+    ctrl = cs.controller
+    q, v = random_state(cs.plant, rng, 0.3)
+    state = np.concatenate([q, v])
+    desired = desired_near(ctrl, state, rng)
+    meas, *_ = ctrl.measure(state, desired)
+    J = np.ascontiguousarray(meas.J, dtype=float)
+    M, _, _ = ctrl.dynamics(state)
+    lam_full, _, _, N_rs = control_utils.opspace_matrices(M, J, J[:3].copy(), J[3:].copy())
+    Lam = ctrl.task_inertia(M, J)
+    np.testing.assert_allclose(Lam, lam_full, rtol=1e-6, atol=1e-9 * np.abs(Lam).max())
+    Jbar = np.linalg.solve(M, J.T) @ Lam
+    np.testing.assert_allclose(np.eye(len(q)) - Jbar @ J, N_rs, atol=1e-8)
+    kp_null = ctrl.kp_null
+    try:
+        tau_on = ctrl.torque(state, desired).tau
+        ctrl.kp_null = 0.0
+        tau_off = ctrl.torque(state, desired).tau
+    finally:
+        ctrl.kp_null = kp_null
+    ours = tau_on - tau_off
+    theirs = control_utils.nullspace_torques(M, N_rs, ctrl.posture, q, v, kp_null)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-9 * np.abs(theirs).max())
+    flipped = N_rs.T @ M @ (kp_null * (ctrl.posture - q) + 2.0 * np.sqrt(kp_null) * v)
+    assert np.max(np.abs(ours - flipped)) > 1e-3 * np.abs(theirs).max()
+
+
+@pytest.mark.slow
+def test_peers_study_dask_backend_matches_local(tmp_path):
+    """Opt-in: ``--backend dask`` (a 1-worker LocalCluster) runs the same runs as the local
+    backend: the AFL on the planar ``known-jacobian`` for 10.5 s, seeds 0 and 1, every figure but
+    the real-time factor equal; the two seeds differ (negative control: the comparison can fail)."""
+    pytest.importorskip("dask.distributed")
+    from safl.analysis.studies import peers as study
+
+    base = load_scenario("known-jacobian")
+    kw = dict(conditions=("exact",), seeds=2, controllers=("afl",), duration_s=10.5, workers=1)
+    local = study.run_peers_study(base, tmp_path / "local", **kw)
+    remote = study.run_peers_study(base, tmp_path / "dask", backend="dask", **kw)
+    a = study.read_runs(tmp_path / "local" / study.RUNS_FILE)
+    b = study.read_runs(tmp_path / "dask" / study.RUNS_FILE)
+    assert sorted(a) == sorted(b) == ["afl|exact|0", "afl|exact|1"]
+    figures = [f for f in study.FIGURES if f != "realtime_factor" and a["afl|exact|0"][f] is not None]
+    for key in a:
+        assert a[key]["status"] == b[key]["status"] == "ok"
+        np.testing.assert_allclose([b[key][f] for f in figures], [a[key][f] for f in figures], rtol=1e-12)
+    assert a["afl|exact|0"]["max_e_norm_after_10s"] != a["afl|exact|1"]["max_e_norm_after_10s"]
+    assert local["rows"][0]["bounded"] == remote["rows"][0]["bounded"] == 2
+
+
+def test_link_length_fault_moves_the_true_hand_only():
+    """``faults.link_length_scale = 1.03``: after the write the simulated arm's hand, seen from
+    its base, is 1.03 times as far as the nominal (controller's) plant's at the same ``q``
+    (rotations unchanged); before the write (negative control) the two agree; the true-error
+    grid of a run reads the written geometry."""
+    from safl.analysis.runs.simulation import true_task_error_on_grid
+    from safl.models.assembly.closed_loop import build_closed_loop
+
+    s = dc.replace(load_scenario("ur5-known-jacobian"), controller="osc")
+    s.faults = dc.replace(s.faults, link_length_scale=1.03)
+    loop = build_closed_loop(s)
+    assert loop.faults.needs_write
+    plant, nominal = loop.plant, loop.controller_plant
+    root = loop.diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(root)
+    q = plant.GetPositions(pc) + 0.3
+    base = plant.GetBodyByName("base_link")
+    nc = nominal.CreateDefaultContext()
+    nominal.SetPositions(nc, q)
+    p_nom = nominal.CalcRelativeTransform(
+        nc, nominal.GetBodyByName("base_link").body_frame(), nominal.GetFrameByName(loop.arm.end_effector_frame.name())
+    ).translation()
+
+    def hand(ctx):
+        plant.SetPositions(ctx, q)
+        return plant.CalcRelativeTransform(ctx, base.body_frame(), loop.arm.end_effector_frame).translation()
+
+    np.testing.assert_allclose(hand(pc), p_nom, atol=1e-12)  # negative control: not written
+    loop.faults.write(root, plant, s.faults)
+    np.testing.assert_allclose(hand(pc), 1.03 * p_nom, rtol=1e-12, atol=1e-12)
+    X = np.tile(np.concatenate([q, np.zeros(plant.num_velocities())]), (2, 1))
+    t = np.array([0.0, 0.01])
+    _, e_true = true_task_error_on_grid(loop, t, X, faults=s.faults)
+    _, e_nom = true_task_error_on_grid(loop, t, X)
+    assert np.linalg.norm(e_true[0] - e_nom[0]) > 0.01  # the 3 % of ~0.6 m moves the true hand
+
+
+def test_a_study_folder_resumes_across_a_new_schema_field():
+    """A ``study.json`` written before the schema gained a field (at its default) is the same
+    study; another scenario name or duration (negative controls) is not."""
+    from safl.analysis.studies.peers import same_study
+    from safl.models.scenarios.io import dump_scenario
+
+    text = dump_scenario(load_scenario("ur5-known-jacobian"))
+    old = text.replace("  link_length_scale: 1.0\n", "")
+    assert old != text
+    study = {"scenario": text, "duration_s": 20.0}
+    assert same_study({"scenario": old, "duration_s": 20.0}, study)
+    assert not same_study({"scenario": old.replace("ur5-known", "ur5-x"), "duration_s": 20.0}, study)
+    assert not same_study({"scenario": old, "duration_s": 21.0}, study)
+
+
+def test_pickup_trace_and_its_plot(tmp_path):
+    """A pick-up run's trace is ``|e[:3]|`` on a 20 ms grid (linear interpolation of the log, in
+    mm); any other condition records none; the plot is written from traced seed-0 runs and not
+    without one (negative control)."""
+    from types import SimpleNamespace
+
+    from safl.analysis.studies import peers as study
+
+    res = SimpleNamespace(t=np.array([0.0, 0.05]), e=np.array([[0.0, 0.0, 0.0, 9.0], [3e-3, 4e-3, 0.0, 9.0]]))
+    tr = study.pickup_trace(res, "payload-1kg-pickup")["trace"]
+    np.testing.assert_allclose(tr["t"], [0.0, 0.02, 0.04])
+    np.testing.assert_allclose(tr["e_mm"], [0.0, 2.0, 4.0])  # |(3, 4, 0)| mm = 5 mm at 0.05 s
+    assert study.pickup_trace(res, "exact") == {}
+    runs = {"a": {"controller": "afl", "condition": "payload-1kg-pickup", "seed": 0, "trace": tr}}
+    assert study.plot_pickup(runs, tmp_path / "p.png", "x") == tmp_path / "p.png"
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    runs["a"]["seed"] = 1
+    assert study.plot_pickup(runs, tmp_path / "q.png") is None and not (tmp_path / "q.png").exists()
