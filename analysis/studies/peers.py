@@ -40,21 +40,12 @@ from safl.models.scenarios.io import dump_scenario, validate_scenario
 from safl.models.scenarios.own_arm import resolve_robot
 from safl.models.scenarios.schema import Scenario
 from safl.systems.control.controller import TaskSpaceController
+from safl.systems.control.names import PEER_CONTROLLER_NAMES
 
 from safl.jsonio import dumps
 
 #: the controllers compared (the factory's names), in table order
-PEER_CONTROLLERS = (
-    "afl",
-    "afl-frozen",
-    "computed-torque",
-    "osc",
-    "osc-matched",
-    "impedance",
-    "impedance-matched",
-    "slotine-li",
-    "diffik-idc",
-)
+PEER_CONTROLLERS = ("afl", "afl-frozen", "computed-torque", *PEER_CONTROLLER_NAMES)
 #: table order of the controllers (plots)
 PEER_ORDER = {c: k for k, c in enumerate(PEER_CONTROLLERS)}
 #: the study's controllers that are not in the factory's registry
