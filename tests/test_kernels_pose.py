@@ -97,7 +97,9 @@ def test_rotation_quaternion_every_branch(rng):
     assert not np.allclose(Q_T if Q_T[0] >= 0 else -Q_T, want, rtol=0, atol=1e-3)
 
 
-@pytest.mark.parametrize("scenario", ["ur5-pose", "panda-pose"])
+# panda-pose opt-in (slow): its compiled pose plan is checked against numpy in the default suite by
+# tests/test_plans.py (m = 6 < n = 7); the whole-run comparison of ur5-pose stays default
+@pytest.mark.parametrize("scenario", ["ur5-pose", pytest.param("panda-pose", marks=pytest.mark.slow)])
 def test_sampled_pose_run_compiled_equals_numpy(monkeypatch, scenario):
     """A 0.3 s run of the 1 kHz sampled pose loop (the `--sampled 1e-3` of `safl simulate`) on
     the compiled plan and on the numpy route (plans without numba): every metric equal to
