@@ -574,6 +574,13 @@ def test_headline_from_the_summaries_and_its_command(tmp_path, capsys):
     assert "| exact | osc 1 mm; AFL ×2 |  |  |" in text and "**afl** 1 mm" in text
     with pytest.raises(ValueError, match="headline"):
         study.headline([])
+    # a study of arm-a run in two parts: one column; the same condition twice is refused
+    a2 = {"scenario": "arm-a", "rows": [row("afl", "friction", 4e-3), row("osc", "friction", 1e-3)]}
+    h2 = study.headline([a, b, a2])
+    assert h2["scenarios"] == ["arm-a", "arm-b"] and h2["cells"]["friction"]["arm-a"]["best"] == "osc"
+    assert study.headline_markdown(h2).splitlines()[0].count("arm-a") == 1
+    with pytest.raises(ValueError, match="'exact' of 'arm-a' is in two"):
+        study.headline([a, a])
     for name, s in (("a", a), ("b", b)):
         (tmp_path / name).mkdir()
         (tmp_path / name / "summary.json").write_text(json.dumps(s))

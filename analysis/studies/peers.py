@@ -423,6 +423,8 @@ def headline(summaries: list[dict]) -> dict:
     Returns:
         ``{"scenarios": [names], "conditions": [names], "cells": {condition: {scenario: win}}}``
         with ``win`` as :func:`wins_of` gives it (a condition a table does not hold: no cell).
+        Summaries of one scenario (a study run in parts, e.g. one condition added later) fill one
+        column; a condition of one scenario in two summaries raises ``ValueError``.
     """
     if not summaries:
         raise ValueError("headline: needs at least one summary")
@@ -430,11 +432,14 @@ def headline(summaries: list[dict]) -> dict:
     for s in summaries:
         if "rows" not in s or "scenario" not in s:
             raise ValueError("headline: a summary needs 'scenario' and 'rows' (a summary.json of safl study peers)")
-        scenarios.append(s["scenario"])
+        if s["scenario"] not in scenarios:  # folders of one scenario fill one column
+            scenarios.append(s["scenario"])
         for cond, w in wins_of(s["rows"]).items():
             if cond not in cells:
                 conditions.append(cond)
                 cells[cond] = {}
+            if s["scenario"] in cells[cond]:
+                raise ValueError(f"headline: condition {cond!r} of {s['scenario']!r} is in two of the summaries")
             cells[cond][s["scenario"]] = w
     return {"scenarios": scenarios, "conditions": conditions, "cells": cells}
 
