@@ -161,6 +161,28 @@ def test_a_file_that_defines_a_material_twice_loads():
     assert arm.num_joints == 6
 
 
+def test_a_humanoid_arm_whose_middle_of_the_limits_is_singular_gets_a_q0():
+    """The issue's humanoid arm (TALOS's left arm as example-robot-data serves it, joints 2-7 to
+    ``arm_left_7_link``, from the URDF and the end-effector link alone): the middle of its joint
+    limits is singular for the task (the old loader refused it); the search finds a q0 inside the
+    limits with sigma_min(J)/reach >= the stated constant. Negative control: the middle of the
+    limits itself is below that constant."""
+    from safl.models.robots.urdf import _sigma_min
+
+    urdf = P + "talos_data/robots/talos_left_arm.urdf"
+    plant, arm = _loaded(urdf, "arm_left_7_link")
+    ctx = plant.CreateDefaultContext()
+    reach = arm_reach(plant, arm, ctx)
+    lower = np.array([j.position_lower_limits()[0] for j in arm.joints])
+    upper = np.array([j.position_upper_limits()[0] for j in arm.joints])
+    middle = _sigma_min(plant, ctx, arm.joints, arm.end_effector_frame, arm.p_EP, arm.task_axes, (lower + upper) / 2)
+    assert middle / reach < Q0_RELATIVE_SIGMA  # negative control: why the old loader refused it
+    c = choose_q0(plant, arm, q0_candidates(urdf, arm), 0.01, radius=circle_radius(reach))
+    assert c.relative_sigma >= Q0_RELATIVE_SIGMA
+    q0 = np.asarray(c.q0)
+    assert np.all(q0 > lower) and np.all(q0 < upper)
+
+
 @pytest.mark.parametrize("index", [0, 2, 4])
 def test_generated_arms_are_not_refused(tmp_path, index):
     """Generated arms, straight at q = 0 (the middle of their limits: sigma_min(J) = 0, the old
