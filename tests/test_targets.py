@@ -25,15 +25,8 @@ from safl.systems.robot_interface.target_client import (
     decode_target,
     encode_target,
 )
-from safl.systems.robot_interface.targets import (
-    JerkLimitedFollower,
-    TargetSource,
-    q_conj,
-    q_exp,
-    q_log,
-    q_mul,
-    rotation_to_quaternion,
-)
+from safl.systems.robot_interface.targets import JerkLimitedFollower, TargetSource, q_exp, q_log
+from safl.systems.tasks.pose import quaternion_conjugate, quaternion_multiply, rotation_to_quaternion
 
 from safl.exit_codes import EXIT_FAILED as EXIT_STOPPED
 from safl.robot_runs import make_drive, run_drive, run_in_process
@@ -142,11 +135,12 @@ def test_pose_targets_orientation_is_consistent_and_clipped():
         W.append(v[3:])
         AL.append(a[3:])
     Qs, W, AL = np.array(Qs), np.array(W), np.array(AL)
-    fd = np.array([q_log(q_mul(Qs[k + 1], q_conj(Qs[k]))) / T for k in range(len(Qs) - 1)])
+    fd = np.array([q_log(quaternion_multiply(Qs[k + 1], quaternion_conjugate(Qs[k]))) / T for k in range(len(Qs) - 1)])
     jerk = np.diff(AL, axis=0) / T  # the chart's step is phi_k = T (w_k + w_{k+1}) / 2 - j_k T^3 / 12
     np.testing.assert_allclose(fd, 0.5 * (W[1:] + W[:-1]) - jerk * T * T / 12, rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.diff(W, axis=0) / T, 0.5 * (AL[1:] + AL[:-1]), atol=1e-9)
-    assert np.abs(W).max() <= 0.5 + 1e-12 and np.abs(q_log(q_mul(Qs[-1], q_conj(Qt)))).max() < 1e-5
+    assert np.abs(W).max() <= 0.5 + 1e-12
+    assert np.abs(q_log(quaternion_multiply(Qs[-1], quaternion_conjugate(Qt)))).max() < 1e-5
     assert src.clipped == 0
     # clipped: 1 rad asked, 0.3 rad from the measured orientation taken
     src2, clock2, _ = _source(True, [0.3, 0.0, 0.5], Q0)

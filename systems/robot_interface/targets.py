@@ -39,28 +39,10 @@ import time
 import numpy as np
 from safl.systems.robot_interface.lcm import PANDA_PERIOD_S
 from safl.systems.robot_interface.target_client import KIND_POSE, TargetRefused, decode_target
+from safl.systems.tasks.pose import quaternion_conjugate, quaternion_multiply, rotation_to_quaternion
 
 
 # ------------------------------------------------------------------ quaternions (numpy, [w, x, y, z])
-def q_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a (x) b``."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
-def q_conj(q: np.ndarray) -> np.ndarray:
-    """``[w, -x, -y, -z]``."""
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
 def q_log(q: np.ndarray) -> np.ndarray:
     """The rotation vector ``phi`` [rad] (3,) of the unit quaternion ``q``, the short way
     (``|phi| <= pi``: ``q`` and ``-q`` give the same vector)."""
@@ -78,26 +60,6 @@ def q_exp(phi: np.ndarray) -> np.ndarray:
         q = np.concatenate([[1.0], 0.5 * phi])
         return q / np.linalg.norm(q)
     return np.concatenate([[math.cos(0.5 * a)], (math.sin(0.5 * a) / a) * phi])
-
-
-def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """The unit quaternion ``[w, x, y, z]`` (``w >= 0``) of a rotation matrix (Shepperd's method)."""
-    t = float(np.trace(R))
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 0.0))
-        q = [0.0] * 4
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
 
 
 # ------------------------------------------------------------------ the jerk-limited follower
@@ -306,10 +268,10 @@ class TargetSource:
         self.goal0, self.goal1 = self._goal(t), g
         if self.pose:
             Qt = np.asarray(target.Q_W, float)
-            phi = q_log(q_mul(Qt, q_conj(Q_m)))  # R_target R_measured^T, the short way
+            phi = q_log(quaternion_multiply(Qt, quaternion_conjugate(Q_m)))  # R_target R_measured^T, the short way
             angle = math.sqrt(float(phi @ phi))
             if angle > self.cfg.target_max_angle_rad:
-                Qt = q_mul(q_exp(phi * (self.cfg.target_max_angle_rad / angle)), Q_m)
+                Qt = quaternion_multiply(q_exp(phi * (self.cfg.target_max_angle_rad / angle)), Q_m)
                 clipped = True
             self.Qg0, self.Qg1 = self._goal_Q(t), Qt
         self.clipped += int(clipped)
@@ -331,7 +293,8 @@ class TargetSource:
         return (self.goal1 - self.goal0) / self.interval
 
     def _goal_Q(self, t: float) -> np.ndarray:
-        return q_mul(q_exp(self._s(t) * q_log(q_mul(self.Qg1, q_conj(self.Qg0)))), self.Qg0)
+        turn = q_log(quaternion_multiply(self.Qg1, quaternion_conjugate(self.Qg0)))  # Qg0 -> Qg1
+        return quaternion_multiply(q_exp(self._s(t) * turn), self.Qg0)
 
     def _hold(self, t: float, now: float) -> None:
         """The target is void: the goal stays where the interpolation is; a stop cause after ``target_hold_s``."""
@@ -363,9 +326,9 @@ class TargetSource:
         self.x, self.v, self.a = self.follower.step(self.x, self.v, self.a, self._goal(t), self._goal_velocity(t))
         if not self.pose:
             return self.x.copy(), self.v.copy(), self.a.copy()
-        phi_goal = q_log(q_mul(self._goal_Q(t), q_conj(self.Q)))
+        phi_goal = q_log(quaternion_multiply(self._goal_Q(t), quaternion_conjugate(self.Q)))
         phi, self.w, self.al = self.rotation_follower.step(np.zeros(3), self.w, self.al, phi_goal)
-        Q = q_mul(q_exp(phi), self.Q)
+        Q = quaternion_multiply(q_exp(phi), self.Q)
         self.Q = Q / np.linalg.norm(Q)
         return np.concatenate([self.x, self.Q]), np.concatenate([self.v, self.w]), np.concatenate([self.a, self.al])
 
