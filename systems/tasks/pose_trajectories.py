@@ -70,6 +70,18 @@ def _finite(name: str, value, positive: bool = False, nonnegative: bool = False)
     return v
 
 
+def interleave_pose(y: np.ndarray, qwa: np.ndarray, out: np.ndarray) -> None:
+    """Writes the 19-entry desired pose ``[p_d, Q_d, v_d, omega_d, a_d, alpha_d]`` into ``out``
+    from the position path's ``y = [p, v, a]`` (9) and the orientation's ``qwa = [Q, omega,
+    alpha]`` (10)."""
+    out[0:3] = y[0:3]
+    out[3:7] = qwa[0:4]
+    out[7:10] = y[3:6]
+    out[10:13] = qwa[4:7]
+    out[13:16] = y[6:9]
+    out[16:19] = qwa[7:10]
+
+
 class OrientationPath:
     """``phi(t)`` and its derivatives about the axis ``k`` (start frame) from ``Q_start``
     (module docstring); :meth:`evaluate` gives ``(Q_d, omega_d, alpha_d)``.
@@ -182,13 +194,7 @@ class _PoseAssembler(LeafSystem):
         y = self._in.Eval(context)
         qwa = self._qwa
         self._orientation.evaluate_into(context.get_time(), qwa)
-        out = output.get_mutable_value()
-        out[0:3] = y[0:3]
-        out[3:7] = qwa[0:4]
-        out[7:10] = y[3:6]
-        out[10:13] = qwa[4:7]
-        out[13:16] = y[6:9]
-        out[16:19] = qwa[7:10]
+        interleave_pose(y, qwa, output.get_mutable_value())
 
 
 class _PoseSource(LeafSystem):
@@ -259,12 +265,7 @@ class PoseTrajectory(Diagram):
         y, qwa = self._y, self._qwa
         self.position.evaluate_into(t, y)
         self.orientation.evaluate_into(t, qwa)
-        out[0:3] = y[0:3]
-        out[3:7] = qwa[0:4]
-        out[7:10] = y[3:6]
-        out[10:13] = qwa[4:7]
-        out[13:16] = y[6:9]
-        out[16:19] = qwa[7:10]
+        interleave_pose(y, qwa, out)
 
 
 def make_pose_trajectory(

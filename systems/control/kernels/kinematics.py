@@ -172,10 +172,16 @@ def chain_task_error(plant_state, desired, ci, cf, out):
 def chain_squared_norms(plant_state, desired, held, tau_start, ci, cf, out):
     """``out = [|e|^2, |tau|^2]`` with ``e`` of :func:`chain_task_error` and ``tau =
     held[tau_start:tau_start + n]`` (the sampled controller's held torque)."""
-    n = ci[C_N]
     m = ci[C_M]
     e = np.empty(2 * m)
     chain_task_error(plant_state, desired, ci, cf, e)
+    squared_norms(e, m, held, tau_start, ci[C_N], out)
+
+
+@jit
+def squared_norms(e, m, held, tau_start, n, out):
+    """``out = [|e[:m]|^2, |held[tau_start:tau_start + n]|^2]`` (the running integrals'
+    integrands of :func:`chain_squared_norms` and the pose twin)."""
     ee = 0.0
     for i in range(m):
         ee += e[i] * e[i]

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 from safl.systems.control.kernels import jit
-from safl.systems.control.kernels.kinematics import C_N, C_Q, chain_frames
+from safl.systems.control.kernels.kinematics import C_N, C_Q, chain_frames, squared_norms
 
 #: the pose task's coordinates and its desired vector's size (as systems/tasks/pose.py)
 POSE_M, POSE_DESIRED = 6, 19
@@ -182,14 +182,6 @@ def pose_task_error(plant_state, desired, ci, cf, out):
 def pose_squared_norms(plant_state, desired, held, tau_start, ci, cf, out):
     """``out = [|e|^2, |tau|^2]`` with ``e`` of :func:`pose_task_error` and ``tau =
     held[tau_start:tau_start + n]``."""
-    n = ci[C_N]
     e = np.empty(12)
     pose_task_error(plant_state, desired, ci, cf, e)
-    ee = 0.0
-    for i in range(6):
-        ee += e[i] * e[i]
-    tt = 0.0
-    for c in range(n):
-        tt += held[tau_start + c] * held[tau_start + c]
-    out[0] = ee
-    out[1] = tt
+    squared_norms(e, 6, held, tau_start, ci[C_N], out)
