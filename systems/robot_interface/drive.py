@@ -25,8 +25,9 @@ of ``benchmarks/drive_cycle.py``): per status, decode from the bytes
 (:mod:`safl.systems.robot_interface.wire`), the guards on the compiled forward kinematics of the
 controller's chain (:mod:`safl.systems.control.kernels.kinematics` / ``pose``), the compiled
 controller update on the drive's own state, the pose's task error compiled, the command encoded
-into a preformatted buffer, the log rows written into preallocated arrays. Both cycles answer
-every status with the same bytes (tests/test_robot_lean.py).
+into a preformatted buffer. Both cycles answer every status with the same bytes
+(tests/test_robot_lean.py) and write their log rows into the same preallocated arrays, after the
+command (outside the timed cycle).
 
 Safety layer (``robot_interface`` fields of the scenario, :mod:`safl.systems.robot_interface.config`):
 
@@ -88,23 +89,15 @@ class _Log:
             k: np.empty((chunk, w), dtype=np.float32 if k == "estimates" else float) for k, w in widths.items()
         }
 
-    def append(self, **rows) -> None:
-        if self.n == len(next(iter(self.data.values()))):  # doubled: amortized O(1) per row
-            for k, a in self.data.items():
-                self.data[k] = np.concatenate([a, np.empty_like(a)])
-        for k, v in rows.items():
-            self.data[k][self.n] = v
-        self.n += 1
-
     def get(self, name: str) -> np.ndarray:
         return self.data[name][: self.n]
 
     def row(self) -> int:
-        """The index of a new row (the arrays doubled when full); the caller writes
-        ``data[name][row]`` itself (no keyword dictionary per cycle)."""
+        """The index of a new row (the arrays doubled when full: amortized O(1) per row); the
+        caller writes ``data[name][row]`` itself (no keyword dictionary per cycle)."""
         if self.n == len(next(iter(self.data.values()))):
-            self.append()
-            self.n -= 1
+            for k, a in self.data.items():
+                self.data[k] = np.concatenate([a, np.empty_like(a)])
         self.n += 1
         return self.n - 1
 
@@ -565,49 +558,29 @@ class PandaDrive:
         tau = self.limit(tau_c)
         self.send(utime, tau)
         done = time.perf_counter()
-        if self.lean:  # the rows written into the preallocated arrays
-            k = self.stage_us.row()
-            st = self.stage_us.data
-            st["decode"][k] = (g0 - arrival) * 1e6
-            st["guards"][k] = (c0 - g0) * 1e6
-            st["controller"][k] = (c1 - c0) * 1e6
-            st["send"][k] = (done - c1) * 1e6
-            self.latency_us.data["us"][self.latency_us.row()] = (done - arrival) * 1e6
-            self.compute_us.data["us"][self.compute_us.row()] = (c1 - c0) * 1e6
-            self.success_rate.data["r"][self.success_rate.row()] = rate
-            k = self.log.row()
-            lg = self.log.data
-            lg["t"][k] = t
-            lg["q"][k] = q
-            lg["v"][k] = v
-            lg["tau"][k] = tau
-            lg["tau_commanded"][k] = tau_c
-            lg["x_d"][k] = desired
-            lg["sigma"][k] = state[self._sigma]
-            lg["utime"][k] = utime
-            lg["z"][k] = self.monitor.last_z
-            lg["premises"][k] = premises
-            self.estimates.data["estimates"][self.estimates.row()] = state[self._theta]
-            return
-        self.latency_us.append(us=(done - arrival) * 1e6)
-        self.compute_us.append(us=(c1 - c0) * 1e6)
-        self.stage_us.append(
-            decode=(g0 - arrival) * 1e6, guards=(c0 - g0) * 1e6, controller=(c1 - c0) * 1e6, send=(done - c1) * 1e6
-        )
-        self.success_rate.append(r=rate)
-        self.log.append(
-            t=t,
-            q=q,
-            v=v,
-            tau=tau,
-            tau_commanded=tau_c,
-            x_d=desired,
-            sigma=state[self._sigma],
-            utime=utime,
-            z=self.monitor.last_z,
-            premises=premises,
-        )
-        self.estimates.append(estimates=state[self._theta])
+        # the rows written into the preallocated arrays (after the command: outside the timed cycle)
+        k = self.stage_us.row()
+        st = self.stage_us.data
+        st["decode"][k] = (g0 - arrival) * 1e6
+        st["guards"][k] = (c0 - g0) * 1e6
+        st["controller"][k] = (c1 - c0) * 1e6
+        st["send"][k] = (done - c1) * 1e6
+        self.latency_us.data["us"][self.latency_us.row()] = (done - arrival) * 1e6
+        self.compute_us.data["us"][self.compute_us.row()] = (c1 - c0) * 1e6
+        self.success_rate.data["r"][self.success_rate.row()] = rate
+        k = self.log.row()
+        lg = self.log.data
+        lg["t"][k] = t
+        lg["q"][k] = q
+        lg["v"][k] = v
+        lg["tau"][k] = tau
+        lg["tau_commanded"][k] = tau_c
+        lg["x_d"][k] = desired
+        lg["sigma"][k] = state[self._sigma]
+        lg["utime"][k] = utime
+        lg["z"][k] = self.monitor.last_z
+        lg["premises"][k] = premises
+        self.estimates.data["estimates"][self.estimates.row()] = state[self._theta]
 
     def _fields(self, s) -> tuple:
         """``(utime, [q; v] in controller joint order, mode, success rate)`` of a parsed status."""
