@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from safl.models.scenarios.io import load_scenario
 from safl.systems.control.sampled import SampledTaskSpaceController
+from safl.systems.robot_interface.drive import finish_cycle
 from safl.systems.robot_interface.lcm import (
     BadStatus,
     IiwaMessages,
@@ -20,6 +21,7 @@ from safl.systems.robot_interface.lcm import (
     make_iiwa_status,
     make_status,
 )
+from safl.systems.robot_interface.realtime import limit_rate
 from safl.systems.robot_interface.wire import lean_codec
 
 from safl.robot_runs import make_drive, make_station
@@ -230,3 +232,37 @@ def test_the_compiled_limit_equals_the_numpy_clip_and_rate_limit(rng):
     tau, last = np.full(7, 10.0), np.zeros(7)
     loose = clip_and_limit_rate(tau, -tau_max, tau_max, 1e9, last, np.empty(7))  # the negative control
     assert loose.tobytes() != limit_rate(step, np.minimum(np.maximum(tau, -tau_max), tau_max), last).tobytes()
+
+
+@pytest.mark.parametrize("failing", [(), ("saturation",), ("projection",), ("saturation", "projection")])
+def test_finish_cycle_is_the_premises_and_the_limits(rng, failing):
+    """The lean cycle's compiled pass after the update (finish_cycle) against its parts done
+    independently in numpy, on a state of the sampled controller's layout [theta; tau_applied;
+    tau_pending; r; sigma]: the command clipped to the limits then rate limited
+    (realtime.limit_rate), |e|^2, |z| = sqrt(|e|^2 + |r|^2), and the mask of a torque beyond its
+    limit (bit 0) and an estimate outside its box (bit 1). Negative control: the premise that
+    is made to fail is seen, and the mask of the state without it differs."""
+    n, ne, m = 7, 40, 3
+    theta = rng.uniform(-1.0, 1.0, ne)
+    lower, upper = np.full(ne, -2.0), np.full(ne, 2.0)
+    tau_max = rng.uniform(20.0, 80.0, n)
+    tau_c = rng.uniform(-0.5, 0.5, n) * tau_max
+    if "saturation" in failing:
+        tau_c[2] = 1.5 * tau_max[2]
+    if "projection" in failing:
+        theta[17] = upper[17] + 0.1
+    r, e = rng.normal(size=n), rng.normal(scale=1e-3, size=m)
+    state = np.concatenate([theta, tau_c, rng.normal(size=n), r, [0.3]])
+    tau_last, step = rng.uniform(-0.5, 0.5, n) * tau_max, 1.0
+    out = np.empty(n + 2)
+    mask = finish_cycle(state, ne, ne, ne + 2 * n, n, e, tau_max, -tau_max, lower, upper, step, tau_last, out)
+    want_tau = limit_rate(step, np.minimum(np.maximum(tau_c, -tau_max), tau_max), tau_last)
+    np.testing.assert_array_equal(out[:n], want_tau)
+    np.testing.assert_allclose(out[n], float(np.sum(e**2)), rtol=1e-15)
+    np.testing.assert_allclose(out[n + 1], float(np.sqrt(np.sum(e**2) + np.sum(r**2))), rtol=1e-15)
+    want_mask = int(np.any(np.abs(tau_c) > tau_max)) | 2 * int(np.any((theta < lower) | (theta > upper)))
+    assert mask == want_mask == ("saturation" in failing) | 2 * ("projection" in failing)
+    # no bounded estimates (an empty box): bit 1 never set
+    assert finish_cycle(
+        state, ne, ne, ne + 2 * n, n, e, tau_max, -tau_max, np.zeros(0), np.zeros(0), step, tau_last, out
+    ) == int("saturation" in failing)

@@ -98,6 +98,12 @@ class PremiseMonitor:
         the estimates ``theta``, ``sigma_min(J)``, the task error ``e`` and ``r``. Returns the
         mask of the failed premises (bit ``k``: ``PREMISES[k]``)."""
         mask, z = premise_arrays(tau_c, self.tau_max, theta, self._lower, self._upper, e, r)
+        return self.account(t, mask, sigma, z)
+
+    def account(self, t: float, mask: int, sigma: float, z: float) -> int:
+        """The rest of :meth:`check` after :func:`premise_arrays` (its ``mask`` and ``z``, e.g.
+        from the drive's compiled pass): the ``sigma`` and ``radius`` premises, the counts.
+        Returns the mask of the failed premises."""
         if not sigma >= self.min_sigma:
             mask |= 4
         self.last_z = z

@@ -22,12 +22,15 @@ commands): the explicit Euler step of the adaptation over that interval
 
 The lean cycle (default; ``lean=False`` runs the cycle before it, the reference of the tests and
 of ``benchmarks/drive_cycle.py``): per status, decode from the bytes
-(:mod:`safl.systems.robot_interface.wire`), the guards on the compiled forward kinematics of the
-controller's chain (:mod:`safl.systems.control.kernels.kinematics` / ``pose``), the compiled
-controller update on the drive's own state, the pose's task error compiled, the command encoded
-into a preformatted buffer. Both cycles answer every status with the same bytes
-(tests/test_robot_lean.py) and write their log rows into the same preallocated arrays, after the
-command (outside the timed cycle).
+(:mod:`safl.systems.robot_interface.wire`, compiled), the guards on the compiled forward
+kinematics of the controller's chain (:mod:`safl.systems.control.kernels.kinematics` / ``pose``),
+the compiled controller update on the drive's own state, the pose's task error compiled, the
+premises' array checks, ``|e|^2`` and the torque limits in one compiled pass
+(:func:`finish_cycle`), the command encoded into a preformatted buffer. The desired sample of
+the next status (``utime`` one period on) is computed after the command is sent (outside the
+timed cycle, while the robot moves); a status at another ``utime`` computes its own. Both
+cycles answer every status with the same bytes (tests/test_robot_lean.py) and write their log
+rows into the same preallocated arrays, after the command (outside the timed cycle).
 
 Safety layer (``robot_interface`` fields of the scenario, :mod:`safl.systems.robot_interface.config`):
 
@@ -57,7 +60,7 @@ from safl.systems.control.kernels import jit
 from safl.systems.control.kernels.kinematics import chain_kinematics
 from safl.systems.control.kernels.pose import chain_pose_kinematics, pose_task_error
 from safl.systems.control.plans import STATUS_OK
-from safl.systems.monitors.premises import PremiseMonitor
+from safl.systems.monitors.premises import PremiseMonitor, premise_arrays
 from safl.systems.robot_interface.config import damping_gains, torque_limits, validate_robot_interface
 from safl.systems.robot_interface.lcm import (
     PANDA_PERIOD_S,
@@ -136,6 +139,25 @@ def clip_and_limit_rate(tau, lower, upper, step, tau_last, out):
         d = d if (d <= step or d != d) else step  # np.minimum(., step)
         out[i] = last + d
     return out
+
+
+@jit
+def finish_cycle(state, theta_end, tau_start, r_start, n, e, tau_max, neg_tau_max, lower, upper, step, tau_last, out):
+    """The lean cycle after the controller's update in one compiled pass, on its new state
+    (the layout of :class:`~safl.systems.control.plans.SampledLayout`: the estimates
+    ``state[:theta_end]``, the command ``tau_c = state[tau_start:tau_start + n]``, ``r`` at
+    ``r_start``): writes ``out = [tau (n); |e|^2; |z|]``, ``tau`` the command after
+    :func:`clip_and_limit_rate`, ``|z|`` of :func:`~safl.systems.monitors.premises.premise_arrays`;
+    returns that function's mask (saturation, projection)."""
+    tau_c = state[tau_start : tau_start + n]
+    mask, z = premise_arrays(tau_c, tau_max, state[:theta_end], lower, upper, e, state[r_start : r_start + n])
+    clip_and_limit_rate(tau_c, neg_tau_max, tau_max, step, tau_last, out)
+    ee = 0.0
+    for i in range(e.shape[0]):
+        ee += e[i] * e[i]
+    out[n] = ee
+    out[n + 1] = z
+    return mask
 
 
 @dataclass
@@ -289,8 +311,9 @@ class PandaDrive:
         self.compute_us = _Log({"us": 1}, rows)
         self.latency_us = _Log({"us": 1}, rows)
         #: per answered status, the stages of the cycle [us]: decode (parse, checks, joint
-        #: mapping), guards (forward kinematics, limits, workspace), controller (desired
-        #: trajectory and the controller's update), send (limits, encode, publish)
+        #: mapping), guards (forward kinematics, limits, workspace), controller (the desired
+        #: sample, prefetched or computed, and the controller's update), send (task error,
+        #: premises, limits, encode, publish)
         self.stage_us = _Log({name: 1 for name in STAGES}, rows)
         self.success_rate = _Log({"r": 1}, rows)
         self.wall_start = None
@@ -303,7 +326,10 @@ class PandaDrive:
 
     def _set_up_lean(self, lean: bool) -> None:
         """The lean cycle's codec, packed chain and buffers (``lean=False``: none)."""
-        self._decoder = self._encoder = self._chain = None
+        self._decoder = self._encoder = self._chain = self._finish = None
+        #: the utime whose desired sample :attr:`_desired_next` holds (the lean cycle's prefetch)
+        self._prefetched_utime = None
+        self._period_us = round(self.controller.period_s * 1e6)
         if not lean:
             return
         self._decoder, self._encoder = lean_codec(self.messages, self.index)
@@ -317,7 +343,11 @@ class PandaDrive:
             m = int(self._chain[0][1])
             self._fk = (np.empty(m), np.empty(m), np.empty((m, n)), np.empty(n), np.empty(n))
         self._e_buf = np.empty(12)
+        L, mon = self.controller.state_layout, self.monitor
+        # (finish_cycle's layout and bounds; the torque command is the state's own tau_applied)
+        self._finish = (L.theta.stop, L.tau_applied.start, L.r.start, mon._lower, mon._upper)
         self._desired_buf = np.empty(self._desired_in.size())
+        self._desired_next = np.empty(self._desired_in.size())
         self._command_buf = np.zeros(self.num_message_joints)
 
     def receive(self, payload: bytes) -> None:
@@ -352,6 +382,10 @@ class PandaDrive:
             guards_clear(x[: self.n], self.q_lower, self.q_upper, 0.0, self.q_lower, self.q_lower, 1.0)
             z = np.zeros(self.n)
             clip_and_limit_rate(z, self._neg_tau_max, self.tau_max, self._rate_step, z, np.empty(self.n))
+            finish_cycle(
+                self._state, *self._finish[:3], self.n, np.zeros(self.m), self.tau_max, self._neg_tau_max,
+                *self._finish[3:], self._rate_step, z, np.empty(self.n + 2),
+            )  # fmt: skip
         if self._chain is not None:
             self._forward_kinematics(x)
             if self._pose:
@@ -521,8 +555,12 @@ class PandaDrive:
             return
         c0 = time.perf_counter()
         if self.targets is None and self.lean:  # in floats into the drive's buffer (the same values)
-            desired = self._desired_buf
-            self.trajectory.evaluate_into(t, desired)
+            if utime == self._prefetched_utime:  # sampled after the last command, for this utime
+                desired, self._desired_next = self._desired_next, self._desired_buf
+                self._desired_buf = desired
+            else:
+                desired = self._desired_buf
+                self.trajectory.evaluate_into(t, desired)
         elif self.targets is None:
             desired = np.concatenate(self.trajectory.evaluate(t))
         else:  # streamed targets, interpolated; their expiry ends in the damped stop
@@ -542,20 +580,34 @@ class PandaDrive:
                 e = self.task_error(q, v, desired)
         else:
             e = desired[: self.m] - x
-        if not float(e @ e) <= self.side.max_task_error_m**2:  # the whole e, as safl simulate's guard
+        if self._finish is not None:  # the premises' arrays, |e|^2 and the limits in one compiled pass
+            theta_end, tau_start, r_start, lower, upper = self._finish
+            post = np.empty(n + 2)
+            mask = finish_cycle(
+                state, theta_end, tau_start, r_start, n, e, self.tau_max, self._neg_tau_max, lower, upper,
+                self._rate_step, self.tau_last, post,
+            )  # fmt: skip
+            ee, tau = post[n], post[:n]
+        else:
+            ee = float(e @ e)
+        if not ee <= self.side.max_task_error_m**2:  # the whole e, as safl simulate's guard
             self.request_stop(
-                f"task error |e| = {np.sqrt(e @ e):.3g} m exceeded max_task_error_m = {self.side.max_task_error_m:g} m",
+                f"task error |e| = {math.sqrt(ee):.3g} m exceeded max_task_error_m = {self.side.max_task_error_m:g} m",
                 EXIT_STOPPED,
             )
             self._answer_stopping(utime, q, v, arrival)
             return
-        premises = self.monitor.check(t, tau_c, state[self._theta], state[self._sigma], e, state[self._r])
+        if self._finish is not None:
+            premises = self.monitor.account(t, mask, state[self._sigma], post[n + 1])
+        else:
+            premises = self.monitor.check(t, tau_c, state[self._theta], state[self._sigma], e, state[self._r])
         cause = self.monitor.stop_cause(t, premises) if premises else None
         if cause is not None:
             self.request_stop(cause, EXIT_STOPPED)
             self._answer_stopping(utime, q, v, arrival)
             return
-        tau = self.limit(tau_c)
+        if self._finish is None:
+            tau = self.limit(tau_c)
         self.send(utime, tau)
         done = time.perf_counter()
         # the rows written into the preallocated arrays (after the command: outside the timed cycle)
@@ -581,6 +633,9 @@ class PandaDrive:
         lg["z"][k] = self.monitor.last_z
         lg["premises"][k] = premises
         self.estimates.data["estimates"][self.estimates.row()] = state[self._theta]
+        if self.targets is None and self.lean:  # the next status' desired sample, while the robot moves
+            self._prefetched_utime = nxt = utime + self._period_us
+            self.trajectory.evaluate_into((nxt - self.utime0) * 1e-6, self._desired_next)
 
     def _fields(self, s) -> tuple:
         """``(utime, [q; v] in controller joint order, mode, success rate)`` of a parsed status."""

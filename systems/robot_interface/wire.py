@@ -7,7 +7,7 @@ computed once from the generated classes' own field lists (``__slots__``, ``__ty
 ``__dimensions__``), so the codec follows the message definitions rather than copying them.
 
 :class:`StatusDecoder` reads ``utime``, ``q``, ``v``, the mode and the success rate of a
-status of the expected length and fingerprint with a few ``numpy.frombuffer`` views (no
+status of the expected length and fingerprint in one compiled pass over the bytes (no
 message object); anything else (another size, another fingerprint or joint count, a
 non-finite ``q`` or ``v``, a negative ``utime``) goes to the message set's full
 ``parse_status``, which raises the one-line error (:mod:`safl.systems.robot_interface.lcm`). The
@@ -21,6 +21,7 @@ import math
 import struct
 
 import numpy as np
+from safl.systems.control.kernels import jit
 
 #: LCM primitive sizes [bytes]
 _SIZES = {"int8_t": 1, "int16_t": 2, "int32_t": 4, "int64_t": 8, "float": 4, "double": 8, "boolean": 1, "byte": 1}
@@ -42,6 +43,37 @@ def field_offsets(message_type, counts: dict[str, int]) -> tuple[dict[str, int],
             (dim,) = dims
             at += size * (counts[dim] if isinstance(dim, str) else int(dim))
     return offsets, at
+
+
+@jit
+def _big_endian_uint64(data, at):
+    u = np.uint64(0)
+    for b in range(8):
+        u = (u << np.uint64(8)) | np.uint64(data[at + b])
+    return u
+
+
+@jit
+def decode_status_fields(data, utime_at, q_at, take, rate_at, out):
+    """The numeric fields of a status from its bytes, compiled: ``out[:len(take)]`` = the
+    big-endian doubles at ``q_at + 8 take[k]`` (``[q; v]`` in controller order), ``out[-1]`` =
+    the double at ``rate_at`` (NaN when ``rate_at < 0``). Returns the big-endian ``int64`` at
+    ``utime_at``, or -1 when an entry of ``[q; v]`` is not finite (the full parser then words
+    the error)."""
+    bits = np.empty(1, dtype=np.uint64)
+    value = bits.view(np.float64)
+    finite = True
+    for k in range(take.shape[0]):
+        bits[0] = _big_endian_uint64(data, q_at + 8 * take[k])
+        out[k] = value[0]
+        if not math.isfinite(value[0]):
+            finite = False
+    out[take.shape[0]] = math.nan
+    if rate_at >= 0:
+        bits[0] = _big_endian_uint64(data, rate_at)
+        out[take.shape[0]] = value[0]
+    utime = np.int64(_big_endian_uint64(data, utime_at))  # two's complement, as the int64 field
+    return utime if finite else -1
 
 
 class StatusDecoder:
@@ -73,12 +105,11 @@ class StatusDecoder:
         index = np.asarray(index, dtype=np.intp)
         self.index = index
         self._count_bytes = struct.pack(">i", n)
-        # q and v: one big-endian view from q to the end of v, the controlled joints picked by one take
+        # q and v: the doubles at q + 8 k (k: the controlled joints of q, then of v)
         gap = (self._v - self._q) // 8
-        self._span = gap + n
-        self._take = np.concatenate([index, gap + index])
-        self._rate_struct = struct.Struct(">d")
-        self._be = np.dtype(">f8")
+        self._take = np.concatenate([index, gap + index]).astype(np.int64)
+        self._rate_at = -1 if self._rate is None else int(self._rate)
+        decode_status_fields(bytes(self.size), self._utime, self._q, self._take, self._rate_at, np.empty(2 * n + 1))
 
     def decode(self, data: bytes):
         """``(utime, x, mode, success_rate)`` of a status: ``x = [q; v]`` [rad, rad/s] in
@@ -93,17 +124,16 @@ class StatusDecoder:
             or data[self._count : self._count + 4] != self._count_bytes
         ):
             return self.messages.parse_status(data, self.num_joints), None, None, None
-        x = np.frombuffer(data, self._be, self._span, self._q)[self._take].astype(float)
-        utime = int.from_bytes(data[self._utime : self._utime + 8], "big", signed=True)
-        if utime < 0 or not math.isfinite(x.sum()):  # (one of the full parser's errors)
+        fields = np.empty(self._take.shape[0] + 1)
+        utime = decode_status_fields(data, self._utime, self._q, self._take, self._rate_at, fields)
+        if utime < 0:  # a negative utime or a non-finite q, v: (one of the full parser's errors)
             return self.messages.parse_status(data, self.num_joints), None, None, None
         mode = None
         if self._mode is not None:
             m = data[self._mode]
             m = m - 256 if m > 127 else m  # int8_t
             mode = None if m in self._accepting else m
-        rate = self._rate_struct.unpack_from(data, self._rate)[0] if self._rate is not None else math.nan
-        return utime, x, mode, rate
+        return int(utime), fields[:-1], mode, float(fields[-1])
 
 
 class CommandEncoder:

@@ -95,11 +95,17 @@ class AflKernelParams:
 
 @jit
 def project_scalar(theta, theta_dot, lo, hi, eps):
-    """Scalar form of :func:`safl.systems.control.projection.project`."""
+    """Scalar form of :func:`safl.systems.control.projection.project`. Where the estimate is
+    at least ``eps`` inside its bound the factor ``s`` clips to 1 and the rate passes
+    unchanged (the same value, without the division: ``d >= eps > 0`` gives ``d / eps >= 1``
+    in floating point too)."""
     if theta_dot > 0.0:
-        s = (hi - theta) / eps
+        d = hi - theta
     else:
-        s = (theta - lo) / eps
+        d = theta - lo
+    if eps > 0.0 and d >= eps:
+        return theta_dot
+    s = d / eps
     if s < -1.0:
         s = -1.0
     elif s > 1.0:
