@@ -286,6 +286,38 @@ def test_decimated_logging_keeps_the_figures_of_merit_of_a_discrete_plant():
             simulate(sc, log_period_s=bad)
 
 
+@pytest.mark.parametrize("name", ["known-jacobian-discrete", "panda-pose"])
+def test_sampled_loop_logs_five_series_from_two_loggers(monkeypatch, name):
+    """The sampled controller's loop logs e, x from its [e; x] port and r, sigma_min and the
+    estimates as rows of its state port (two loggers in place of five Python-evaluated ones,
+    models/assembly/closed_loop.py): the series are bit for bit those of Drake's loggers on the
+    five ports themselves (the loop built without the two ports). Negative control: rows off
+    by one (an injected slicing bug) are caught."""
+    from safl.models.assembly.closed_loop import LogSlice
+    from safl.systems.control.sampled import SampledTaskSpaceController
+
+    sc = load_scenario(name)
+    sc.duration_s, sc.log_period_s = 0.2, 0.0
+    sc.sim_to_real.period_s = sc.sim_to_real.period_s or 1e-3
+    sliced = simulate(sc, keep_diagram=True)
+    assert isinstance(sliced.closed_loop.loggers["r"], LogSlice)
+    with monkeypatch.context() as mp:
+        mp.delattr(SampledTaskSpaceController, "get_output_port_controller_state")
+        ported = simulate(sc, keep_diagram=True)
+    assert not isinstance(ported.closed_loop.loggers["r"], LogSlice)
+    for field in ("t", "e", "x", "r", "sigma_min", "estimates"):
+        np.testing.assert_array_equal(getattr(sliced, field), getattr(ported, field), err_msg=field)
+    original = LogSlice.__init__
+
+    def off_by_one(self, sink, rows):  # (the slices that start at row 0 kept)
+        original(self, sink, slice(max(rows.start - 1, 0), rows.stop - 1) if rows.start else rows)
+
+    with monkeypatch.context() as mp:
+        mp.setattr(LogSlice, "__init__", off_by_one)
+        shifted = simulate(sc)
+    assert not np.array_equal(shifted.r, ported.r) and not np.array_equal(shifted.x, ported.x)
+
+
 @pytest.mark.parametrize("name", ["known-jacobian", "known-jacobian-discrete"])
 def test_ctrl_c_keeps_the_partial_run(name):
     """A KeyboardInterrupt during the integration (here raised from the progress callback at

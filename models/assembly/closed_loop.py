@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Gain, Integrator, LogVectorOutput, MatrixGain
@@ -80,6 +81,32 @@ class ClosedLoop:
 #: scaled by 100 it is within 0.4 % (AFL) / 0.9 % (PD) at +6 % / +17 % derivative
 #: evaluations (scaled by 1e4: 0.006 % at 2.4x the evaluations).
 EFFORT_METER_SCALE = 100.0
+
+
+class LogSlice:
+    """Some rows of a ``VectorLogSink``'s log, with the accessors of one: ``FindLog(context)``
+    gives an object with ``num_samples()``, ``sample_times()`` and ``data()`` (shape ``(rows,
+    num_samples)``) of the rows ``rows`` (a slice) of ``sink``'s log in ``context``."""
+
+    def __init__(self, sink, rows: slice):
+        self.sink, self.rows = sink, rows
+
+    def FindLog(self, context) -> "_RowsOfLog":  # noqa: N802 (Drake's name)
+        return _RowsOfLog(self.sink.FindLog(context), self.rows)
+
+
+class _RowsOfLog:
+    def __init__(self, log, rows: slice):
+        self._log, self._rows = log, rows
+
+    def num_samples(self) -> int:
+        return self._log.num_samples()
+
+    def sample_times(self) -> np.ndarray:
+        return self._log.sample_times()
+
+    def data(self) -> np.ndarray:
+        return self._log.data()[self._rows]
 
 
 def build_closed_loop(
@@ -175,17 +202,36 @@ def build_closed_loop(
     loggers = {
         "plant_state": log(world.state_output_port()),
         "tau": log(controller.get_output_port_actuation()),
-        "e": log(controller.get_output_port_task_error()),
-        "r": log(controller.get_output_port_r()),
-        "x": log(controller.get_output_port_task_position()),
         "desired": log(trajectory.get_output_port_desired_trajectory()),
-        "sigma_min": log(controller.get_output_port_sigma_min()),
     }
+    if hasattr(controller, "get_output_port_controller_state"):
+        # the sampled controller: two loggers for the five series below (each logged port costs
+        # a publish per step, and a Python callback unless it is a state port: benchmarks/README.md)
+        m, L = controller.num_task, controller.state_layout
+        pair, state = (
+            log(controller.get_output_port_task_error_and_position()),
+            log(controller.get_output_port_controller_state()),
+        )
+        loggers.update(
+            e=LogSlice(pair, slice(0, m)),
+            r=LogSlice(state, L.r),
+            x=LogSlice(pair, slice(m, 2 * m)),
+            sigma_min=LogSlice(state, slice(L.sigma, L.sigma + 1)),
+        )
+        if controller.num_estimates:
+            loggers["estimates"] = LogSlice(state, L.theta)
+    else:
+        loggers.update(
+            e=log(controller.get_output_port_task_error()),
+            r=log(controller.get_output_port_r()),
+            x=log(controller.get_output_port_task_position()),
+            sigma_min=log(controller.get_output_port_sigma_min()),
+        )
+        if controller.num_estimates:
+            loggers["estimates"] = log(controller.get_output_port_estimates())
     if "torque_saturation" in inserted:  # log the torque applied after the limit; commanded under its own name
         loggers["tau_commanded"] = loggers["tau"]
         loggers["tau"] = log(inserted["torque_saturation"].get_output_port_applied_torque())
-    if controller.num_estimates:
-        loggers["estimates"] = log(controller.get_output_port_estimates())
     effort_quad = None
     if scenario.effort_beyond_gravity:  # applied torque: after the saturation when there is one
         applied = (

@@ -214,6 +214,12 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         self._sigma_port = self.DeclareVectorOutputPort(
             "sigma_min", 1, lambda c, o: o.SetAtIndex(0, self._held(c)[L.sigma]), held
         )
+        # for loggers: the whole discrete state (evaluated by Drake, no Python callback) and
+        # [e; x] in one evaluation of the measurement cache (benchmarks/README.md, simulate's speed)
+        self._controller_state_port = self.DeclareStateOutputPort("controller_state", self._xd)
+        self._task_pair_port = self.DeclareVectorOutputPort(
+            "task_error_and_position", 2 * m, self._calc_task_pair, {self.all_input_ports_ticket()}
+        )
         self._quadrature_port = None
         if quadrature:
             self._quadrature_port = self.DeclareVectorOutputPort(
@@ -258,6 +264,18 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         )
         s.set_name(f"sampled_{controller.get_name()}")
         return s
+
+    def get_output_port_controller_state(self):
+        """Output ``controller_state``: the discrete state (layout :attr:`state_layout`: ``[theta;
+        tau_applied; tau_pending; r; sigma]`` and, with ``quadrature``, the running integrals),
+        a state output port (evaluated without a Python callback: the closed loop logs ``r``,
+        ``sigma_min`` and ``estimates`` from it)."""
+        return self._controller_state_port
+
+    def get_output_port_task_error_and_position(self):
+        """Output ``task_error_and_position``: ``[e; x]``, shape ``(2 m,)`` [m] (the outputs
+        ``task_error`` and ``task_position`` from one evaluation)."""
+        return self._task_pair_port
 
     def get_output_port_quadrature(self):
         """Output ``quadrature``: ``[int |e|^2 dt, int |tau|^2 dt]`` over ``[0, t_k]``
@@ -304,6 +322,18 @@ class SampledTaskSpaceController(LawCompensatorPorts, LeafSystem):
         meas, desired = self.kinematics.reduce(meas, self._desired_port.Eval(context))
         x_d = desired[: self.num_task]
         abstract_value.set_value(_Meas(e=x_d - meas.x, x=meas.x))  # (7)
+
+    def _calc_task_pair(self, context, output):
+        if self._chain is not None:  # the compiled kernel writes [e; x] straight into the output
+            task_error, _, ci, cf = self._chain
+            task_error(
+                self._state_port.Eval(context), self._desired_port.Eval(context), ci, cf, output.get_mutable_value()
+            )
+            return
+        meas = self._meas_cache.Eval(context)
+        out, m = output.get_mutable_value(), self.num_task
+        out[:m] = meas.e
+        out[m:] = meas.x
 
     def _calc_norms(self, context, output):
         if self._chain is not None:  # one compiled call, written into the output (no measurement cache entry)

@@ -39,7 +39,8 @@ from safl.systems.tasks.pose import (
     quaternion_to_rotation,
     rotation_to_quaternion,
 )
-from safl.systems.tasks.trajectories import quintic_blend
+from safl.systems.tasks.trajectories import SmoothStart, quintic_blend
+from safl.systems.tasks.trajectory_kernels import ORIENTATION_CODES, orientation_into, pose_into
 
 #: ``trajectory.orientation.kind`` values (``none``: a position task)
 ORIENTATION_KINDS = ("none", "hold", "target", "tool_axis")
@@ -130,10 +131,13 @@ class OrientationPath:
             self.rate = _finite("rate", config.rate)
             self.phase = _finite("phase", config.phase)
         self.axis_W = R_s @ self.k
-        # Python floats for the per-sample scalar math of evaluate_into
-        self._Q_start = tuple(float(v) for v in self.Q_start)
-        self._k = tuple(float(v) for v in self.k)
-        self._axis_W = tuple(float(v) for v in self.axis_W)
+        #: the compiled float path's parameters (systems/tasks/trajectory_kernels.py: orientation_into)
+        self.kernel_code = ORIENTATION_CODES[kind]
+        self.kernel_floats = np.array(
+            [*self.Q_start, *self.k, *self.axis_W, self.theta, self.start_s, self.duration_s]
+            + [self.amplitude, self.rate, self.phase, self.blend_s],
+            dtype=float,
+        )
 
     def angle(self, t: float) -> tuple[float, float, float]:
         """``(phi, phi', phi'')`` at ``t`` [rad, rad/s, rad/s^2] (scalar math: it runs at every
@@ -157,21 +161,10 @@ class OrientationPath:
     def evaluate_into(self, t: float, out: np.ndarray) -> None:
         """Writes ``[Q_d (4); omega_d (3); alpha_d (3)]`` at ``t`` into ``out`` (10,): ``Q_d = Q_s
         (x) [cos(phi/2), sin(phi/2) k]`` normalized, ``omega_d = phi' R_s k``, ``alpha_d = phi'' R_s
-        k`` (module docstring; the one implementation, :meth:`evaluate` reads it)."""
-        phi, dphi, ddphi = self.angle(t)
-        c, s = math.cos(0.5 * phi), math.sin(0.5 * phi)
-        aw, ax, ay, az = self._Q_start
-        k0, k1, k2 = self._k
-        bx, by, bz = s * k0, s * k1, s * k2
-        qw = aw * c - ax * bx - ay * by - az * bz  # Hamilton product Q_s (x) Q_rot
-        qx = aw * bx + ax * c + ay * bz - az * by
-        qy = aw * by - ax * bz + ay * c + az * bx
-        qz = aw * bz + ax * by - ay * bx + az * c
-        inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        out[0], out[1], out[2], out[3] = qw * inv, qx * inv, qy * inv, qz * inv
-        a0, a1, a2 = self._axis_W
-        out[4], out[5], out[6] = dphi * a0, dphi * a1, dphi * a2
-        out[7], out[8], out[9] = ddphi * a0, ddphi * a1, ddphi * a2
+        k`` (module docstring; the one implementation, :meth:`evaluate` reads it), in one compiled
+        call (:func:`~safl.systems.tasks.trajectory_kernels.orientation_into`, the arithmetic of
+        :meth:`angle` and of the product above)."""
+        orientation_into(float(t), self.kernel_code, self.kernel_floats, out, 0, 4, 7)
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(Q_d (4,), omega_d (3,), alpha_d (3,))`` at ``t`` (:meth:`evaluate_into`)."""
@@ -237,6 +230,12 @@ class PoseTrajectory(Diagram):
         self.orientation = orientation
         self.num_task = 6
         self._y, self._qwa = np.empty(9), np.empty(10)  # (evaluate_into's scratch)
+        # evaluate_into's compiled route: (harmonic arrays, T_blend, x_s) of a harmonic position path
+        self._kernel_position = None
+        if getattr(position, "kernel_arrays", None) is not None:
+            self._kernel_position = (position.kernel_arrays, 0.0, position.kernel_arrays[0])
+        elif isinstance(position, SmoothStart) and getattr(position.reference, "kernel_arrays", None) is not None:
+            self._kernel_position = (position.reference.kernel_arrays, position.T_blend, position._x_s)
         self.in_floats = bool(in_floats)
         builder = DiagramBuilder()
         if self.in_floats:
@@ -262,6 +261,11 @@ class PoseTrajectory(Diagram):
         """Writes the 19-entry desired vector ``[p_d, Q_d, v_d, omega_d, a_d, alpha_d]`` at ``t``
         [s] into ``out`` (the flat :meth:`evaluate`; the position path's and the orientation's
         own ``evaluate_into``, no numpy temporaries: the drive's 1 kHz cycle)."""
+        if self._kernel_position is not None:  # a harmonic path (with its smooth start): one compiled call
+            arrays, T_blend, x_s = self._kernel_position
+            o = self.orientation
+            pose_into(float(t), *arrays, T_blend, x_s, o.kernel_code, o.kernel_floats, out)
+            return
         y, qwa = self._y, self._qwa
         self.position.evaluate_into(t, y)
         self.orientation.evaluate_into(t, qwa)

@@ -40,12 +40,12 @@ evaluation) fed by the wrapped C++ diagram.
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Multiplexer, Sine
+from safl.systems.tasks.trajectory_kernels import position_into
 
 
 def _vector(name: str, value, size: int | None = None, min_size: int = 1) -> np.ndarray:
@@ -109,22 +109,10 @@ class HarmonicTaskTrajectory(Diagram):
         self._A, self._w, self._phi = arrays["amplitude"], arrays["frequency"], arrays["phase"]
         self._Aw, self._Aw2 = self._A * self._w, self._A * self._w**2  # (evaluate's products)
         self.num_task = m
-        # per coordinate, Python floats for evaluate_into: (offset, ((A, A w, A w^2, w, phi) per harmonic))
-        self._terms = tuple(
-            (
-                float(self._offset[i]),
-                tuple(
-                    (
-                        float(self._A[k, i]),
-                        float(self._Aw[k, i]),
-                        float(self._Aw2[k, i]),
-                        float(self._w[k, i]),
-                        float(self._phi[k, i]),
-                    )
-                    for k in range(K)
-                ),
-            )
-            for i in range(m)
+        #: the compiled float path's arrays (systems/tasks/trajectory_kernels.py: position_into)
+        self.kernel_arrays = tuple(
+            np.ascontiguousarray(a, dtype=float)
+            for a in (self._offset, self._A, self._Aw, self._Aw2, self._w, self._phi)
         )
         builder = DiagramBuilder()
         offset_source = builder.AddNamedSystem("offset", ConstantVectorSource(self._offset))
@@ -155,22 +143,13 @@ class HarmonicTaskTrajectory(Diagram):
         )
 
     def evaluate_into(self, t: float, out: np.ndarray) -> None:
-        """Writes ``[x_d; xdot_d; xddot_d]`` at ``t`` [s] into ``out`` (shape ``(3 m,)``) in
-        Python floats: the arithmetic of :meth:`evaluate` term by term in the same order (the
-        harmonics summed first to last, then the offset added), without numpy's per-call
-        overhead (the drive's 1 kHz cycle; tests/test_trajectories.py holds it to :meth:`evaluate`)."""
+        """Writes ``[x_d; xdot_d; xddot_d]`` at ``t`` [s] into ``out`` (shape ``(3 m,)``): the
+        arithmetic of :meth:`evaluate` term by term in the same order (the harmonics summed
+        first to last, then the offset added) in one compiled call
+        (:func:`~safl.systems.tasks.trajectory_kernels.position_into`; the drive's 1 kHz cycle;
+        tests/test_trajectories.py holds it to :meth:`evaluate`)."""
         m = self.num_task
-        t = float(t)
-        for i, (offset, terms) in enumerate(self._terms):
-            (A, Aw, Aw2, w, ph), rest = terms[0], terms[1:]
-            a = w * t + ph
-            s, c = math.sin(a), math.cos(a)
-            x, v, acc = A * s, Aw * c, Aw2 * s
-            for A, Aw, Aw2, w, ph in rest:
-                a = w * t + ph
-                s, c = math.sin(a), math.cos(a)
-                x, v, acc = x + A * s, v + Aw * c, acc + Aw2 * s
-            out[i], out[m + i], out[2 * m + i] = offset + x, v, -acc
+        position_into(float(t), *self.kernel_arrays, 0.0, self._offset, out, 0, m, 2 * m)
 
 
 class SinusoidalTaskTrajectory(HarmonicTaskTrajectory):
@@ -378,7 +357,7 @@ class SmoothStart(Diagram):
         self.T_blend = _scalar("T_blend", T_blend, positive=True)
         self.reference = trajectory
         self.num_task = m
-        self._x_s = tuple(float(v) for v in self.x_start)  # (evaluate_into's floats)
+        self._x_s = np.ascontiguousarray(self.x_start, dtype=float)  # (evaluate_into's)
         builder = DiagramBuilder()
         builder.AddNamedSystem("reference", trajectory)
         blend = builder.AddNamedSystem("smooth_start", _BlendSystem(self.x_start.copy(), self.T_blend))
@@ -400,15 +379,21 @@ class SmoothStart(Diagram):
     def evaluate_into(self, t: float, out: np.ndarray) -> None:
         """Writes ``[x_d; xdot_d; xddot_d]`` at ``t`` [s] into ``out`` (shape ``(3 m,)``): the
         wrapped trajectory's :meth:`evaluate_into`, then the blend of :func:`_blend` element by
-        element in Python floats (the same arithmetic in the same order)."""
+        element (the same arithmetic in the same order); one compiled call
+        (:func:`~safl.systems.tasks.trajectory_kernels.position_into`) when the wrapped trajectory
+        is a harmonic one."""
+        m = self.num_task
+        arrays = getattr(self.reference, "kernel_arrays", None)
+        if arrays is not None:
+            position_into(float(t), *arrays, self.T_blend, self._x_s, out, 0, m, 2 * m)
+            return
         self.reference.evaluate_into(t, out)
         T = self.T_blend
         if t >= T:
             return
         s, ds, dds = quintic_blend(float(t / T))
         ds, dds = ds / T, dds / (T * T)
-        m = self.num_task
-        for i, x_s in enumerate(self._x_s):
+        for i, x_s in enumerate(self._x_s.tolist()):
             xr, vr, ar = float(out[i]), float(out[m + i]), float(out[2 * m + i])
             d = xr - x_s
             out[i], out[m + i], out[2 * m + i] = x_s + s * d, ds * d + s * vr, dds * d + 2.0 * ds * vr + s * ar
