@@ -136,9 +136,10 @@ def test_lean_cycle_answers_as_the_cycle_before(scenario):
 
 def test_newest_status_of_a_batch_and_the_elapsed_step():
     """Statuses 2 and 3 queued with 4 on the transport: the drive answers only 4 (two counted in
-    skipped_queued, one command), and the controller advances by the elapsed 3 ms: the numpy path
-    of the sampled controller (compiled=False) stepped with period = 3 T from the state after
-    status 1 gives the drive's state to 1e-12. Negative control: one period is not it."""
+    skipped_queued, one command; unanswered_longest_run 2), and the controller advances by the
+    elapsed 3 ms: the numpy path of the sampled controller (compiled=False) stepped with period
+    = 3 T from the state after status 1 gives the drive's state to 1e-12. Negative control: one
+    period is not it."""
     sc = load_scenario("panda-redundant")
     tr = LcmTransport("memq://")
     commands = []
@@ -152,11 +153,18 @@ def test_newest_status_of_a_batch_and_the_elapsed_step():
         tr.publish(drive._status_channel, payloads[k])
         tr.handle(0.0)
     assert len(commands) == 2 and drive.skipped_queued == 0
+    from safl.analysis.runs.robot_run import unanswered_longest_run
+
+    assert unanswered_longest_run(drive) == 0  # negative control: every status answered
     state1 = drive._state.copy()
     for payload in payloads[2:]:
         tr.publish(drive._status_channel, payload)
     tr.handle(0.0)
     assert len(commands) == 3 and drive.skipped_queued == 2 and drive.skipped_statuses == 2 and drive.log.n == 3
+    # the two unanswered statuses are the drive's longest run without a command (0 before them)
+    from safl.analysis.runs.robot_run import unanswered_longest_run
+
+    assert unanswered_longest_run(drive) == 2
     assert drive.log.get("utime")[-1, 0] == 4000
     s4 = PandaMessages.parse_status(payloads[4], 7)
     x4 = np.concatenate([s4.joint_position, s4.joint_velocity])

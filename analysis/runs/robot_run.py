@@ -94,10 +94,24 @@ def drive_result(drive: PandaDrive, wall_time_s: float = 0.0) -> SimulationResul
     )
 
 
+def unanswered_longest_run(drive: PandaDrive) -> int:
+    """The longest run of robot cycles (statuses one ``period_s`` apart) between two answered
+    statuses that the drive gave no command, from the answered statuses' ``utime``: what the
+    drive itself can see of a stale run (libfranka stops at 20 in a row). A lower bound of the
+    robot's own count (a command that leaves in time but arrives late is not seen here); 0
+    when every status was answered."""
+    utime = drive.log.get("utime")[:, 0]
+    if utime.size < 2:
+        return 0
+    period_us = drive.controller.period_s * 1e6
+    return int(max(0, round(float(np.max(np.diff(utime))) / period_us) - 1))
+
+
 def timing_metrics(drive: PandaDrive) -> dict:
     """``cycle_compute_us_*``, ``latency_us_*``, ``stage_<decode|guards|controller|send>_us_*`` (each
     with :data:`TIMING_STATS`), ``stale_command_cycles``, ``stale_command_fraction``,
-    ``stale_command_longest_run`` (module docstring)."""
+    ``stale_command_longest_run`` (module docstring), ``unanswered_longest_run``
+    (:func:`unanswered_longest_run`)."""
     out = {
         **timing_stats("cycle_compute_us", drive.compute_us.get("us")),
         **timing_stats("latency_us", drive.latency_us.get("us")),
@@ -120,6 +134,7 @@ def timing_metrics(drive: PandaDrive) -> dict:
         out["stale_command_source"] = "control_command_success_rate"
     out.update(drive.monitor.report())
     out["answered_statuses"] = int(drive.log.n)
+    out["unanswered_longest_run"] = unanswered_longest_run(drive)
     # not answered: older statuses of a batch (the newest answered) and those not newer than the last
     out["skipped_statuses"] = int(drive.skipped_statuses)
     out["skipped_queued_statuses"] = int(drive.skipped_queued)
