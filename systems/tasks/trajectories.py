@@ -378,25 +378,16 @@ class SmoothStart(Diagram):
 
     def evaluate_into(self, t: float, out: np.ndarray) -> None:
         """Writes ``[x_d; xdot_d; xddot_d]`` at ``t`` [s] into ``out`` (shape ``(3 m,)``): the
-        wrapped trajectory's :meth:`evaluate_into`, then the blend of :func:`_blend` element by
-        element (the same arithmetic in the same order); one compiled call
-        (:func:`~safl.systems.tasks.trajectory_kernels.position_into`) when the wrapped trajectory
-        is a harmonic one."""
+        wrapped harmonic path and the blend of :func:`_blend`, element by element with the same
+        arithmetic in the same order, in one compiled call
+        (:func:`~safl.systems.tasks.trajectory_kernels.position_into`); a wrapped trajectory
+        without that path (none of the shipped kinds) falls back to :meth:`evaluate`."""
         m = self.num_task
         arrays = getattr(self.reference, "kernel_arrays", None)
-        if arrays is not None:
-            position_into(float(t), *arrays, self.T_blend, self._x_s, out, 0, m, 2 * m)
+        if arrays is None:  # a reference without the compiled path: the numpy oracle
+            out[:] = np.concatenate(self.evaluate(t))
             return
-        self.reference.evaluate_into(t, out)
-        T = self.T_blend
-        if t >= T:
-            return
-        s, ds, dds = quintic_blend(float(t / T))
-        ds, dds = ds / T, dds / (T * T)
-        for i, x_s in enumerate(self._x_s.tolist()):
-            xr, vr, ar = float(out[i]), float(out[m + i]), float(out[2 * m + i])
-            d = xr - x_s
-            out[i], out[m + i], out[2 * m + i] = x_s + s * d, ds * d + s * vr, dds * d + 2.0 * ds * vr + s * ar
+        position_into(float(t), *arrays, self.T_blend, self._x_s, out, 0, m, 2 * m)
 
 
 #: ``trajectory.kind`` of a scenario -> the builder of its source system.
