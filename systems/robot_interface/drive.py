@@ -22,13 +22,15 @@ commands): the explicit Euler step of the adaptation over that interval
 
 The lean cycle (default; ``lean=False`` runs the cycle before it, the reference of the tests and
 of ``benchmarks/drive_cycle.py``): per status, decode from the bytes
-(:mod:`safl.systems.robot_interface.wire`, compiled), the guards on the compiled forward
-kinematics of the controller's chain (:mod:`safl.systems.control.kernels.kinematics` / ``pose``),
-the compiled controller update on the drive's own state, the pose's task error compiled, the
-premises' array checks, ``|e|^2`` and the torque limits in one compiled pass
-(:func:`finish_cycle`), the command encoded into a preformatted buffer. The desired sample of
-the next status (``utime`` one period on) is computed after the command is sent (outside the
-timed cycle, while the robot moves); a status at another ``utime`` computes its own. Both
+(:mod:`safl.systems.robot_interface.wire`, compiled), the desired sample, one compiled task error
+of the controller's chain (:mod:`safl.systems.control.kernels.kinematics` / ``pose``) that gives
+the task point for the guards and ``e`` for after the update, the guards' check compiled, the
+compiled controller update on the drive's own state, the premises' array checks, ``|e|^2`` and
+the torque limits in one compiled pass (:func:`finish_cycle`), the command encoded into a
+preformatted buffer. The desired sample of the next status (``utime`` one period on) is
+computed after the command is sent (outside the timed cycle, while the robot moves); a status
+at another ``utime`` computes its own. (The first status, and streamed targets, take the task
+point from the compiled forward kinematics before the desired sample.) Both
 cycles answer every status with the same bytes (tests/test_robot_lean.py) and write their log
 rows into the same preallocated arrays, after the command (outside the timed cycle).
 
@@ -57,7 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 from drake import lcmt_panda_status
 from safl.systems.control.kernels import jit
-from safl.systems.control.kernels.kinematics import chain_kinematics
+from safl.systems.control.kernels.kinematics import chain_kinematics, chain_task_error
 from safl.systems.control.kernels.pose import chain_pose_kinematics, pose_task_error
 from safl.systems.control.plans import STATUS_OK
 from safl.systems.monitors.premises import PremiseMonitor, premise_arrays
@@ -311,9 +313,10 @@ class PandaDrive:
         self.compute_us = _Log({"us": 1}, rows)
         self.latency_us = _Log({"us": 1}, rows)
         #: per answered status, the stages of the cycle [us]: decode (parse, checks, joint
-        #: mapping), guards (forward kinematics, limits, workspace), controller (the desired
-        #: sample, prefetched or computed, and the controller's update), send (task error,
-        #: premises, limits, encode, publish)
+        #: mapping), guards (the lean cycle: the desired sample, prefetched or computed, and the
+        #: task error, which gives the task point; else the forward kinematics; then limits and
+        #: workspace), controller (the controller's update; the desired sample when not sampled
+        #: above), send (task error, premises, limits, encode, publish)
         self.stage_us = _Log({name: 1 for name in STAGES}, rows)
         self.success_rate = _Log({"r": 1}, rows)
         self.wall_start = None
@@ -379,6 +382,8 @@ class PandaDrive:
         if self._update is not None:
             self._update(self._state.copy(), x, desired, np.empty_like(self._state), self.controller.period_s)
         if self.lean:
+            if hasattr(trajectory, "evaluate_into"):  # (the compiled float path of the desired sample)
+                trajectory.evaluate_into(0.0, np.empty(desired.size))
             guards_clear(x[: self.n], self.q_lower, self.q_upper, 0.0, self.q_lower, self.q_lower, 1.0)
             z = np.zeros(self.n)
             clip_and_limit_rate(z, self._neg_tau_max, self.tau_max, self._rate_step, z, np.empty(self.n))
@@ -388,8 +393,7 @@ class PandaDrive:
             )  # fmt: skip
         if self._chain is not None:
             self._forward_kinematics(x)
-            if self._pose:
-                pose_task_error(x, desired, *self._chain, self._e_buf)
+            (pose_task_error if self._pose else chain_task_error)(x, desired, *self._chain, self._e_buf)
 
     def _on_report(self, payload: bytes) -> None:
         import json
@@ -540,7 +544,16 @@ class PandaDrive:
         if previous is not None and previous == self._step_utime:
             dt = (utime - previous) * 1e-6
         g0 = time.perf_counter()
-        x = self._forward_kinematics(xs) if self._chain is not None else self.task_position(q)
+        # the lean cycle on its own path: the desired sample first, then one compiled task error
+        # gives e (after the update) and the task point x (for the guards): no forward kinematics
+        front = self.lean and self._chain is not None and self.targets is None and self.trajectory is not None
+        if front:
+            desired = self._desired_sample(utime, t)
+            (pose_task_error if self._pose else chain_task_error)(xs, desired, *self._chain, self._e_buf)
+            m = 6 if self._pose else self.m
+            e, x = self._e_buf[:m], self._e_buf[m : m + 3][self._axes] if self._pose else self._e_buf[m : 2 * m]
+        else:
+            x = self._forward_kinematics(xs) if self._chain is not None else self.task_position(q)
         if self.trajectory is None:  # the path starts from the first measured pose
             self.x_start = x
             self.trajectory = self.side.trajectory_at(q) if self.targets is None else self.targets
@@ -554,13 +567,10 @@ class PandaDrive:
             self._answer_stopping(utime, q, v, arrival)
             return
         c0 = time.perf_counter()
-        if self.targets is None and self.lean:  # in floats into the drive's buffer (the same values)
-            if utime == self._prefetched_utime:  # sampled after the last command, for this utime
-                desired, self._desired_next = self._desired_next, self._desired_buf
-                self._desired_buf = desired
-            else:
-                desired = self._desired_buf
-                self.trajectory.evaluate_into(t, desired)
+        if front:
+            pass  # (sampled above)
+        elif self.targets is None and self.lean:  # in floats into the drive's buffer (the same values)
+            desired = self._desired_sample(utime, t)
         elif self.targets is None:
             desired = np.concatenate(self.trajectory.evaluate(t))
         else:  # streamed targets, interpolated; their expiry ends in the damped stop
@@ -572,7 +582,9 @@ class PandaDrive:
         tau_c, state = self.step_controller(t, xs, desired, dt)
         self._step_utime = utime
         c1 = time.perf_counter()
-        if self._pose:
+        if front:
+            pass  # (e from the task error above)
+        elif self._pose:
             if self._chain is not None:
                 pose_task_error(xs, desired, *self._chain, self._e_buf)
                 e = self._e_buf[:6]
@@ -636,6 +648,17 @@ class PandaDrive:
         if self.targets is None and self.lean:  # the next status' desired sample, while the robot moves
             self._prefetched_utime = nxt = utime + self._period_us
             self.trajectory.evaluate_into((nxt - self.utime0) * 1e-6, self._desired_next)
+
+    def _desired_sample(self, utime: int, t: float) -> np.ndarray:
+        """The desired sample at robot time ``t`` of the status ``utime`` in the drive's buffer:
+        the one computed after the previous command when it was for this ``utime``, else
+        computed now (the trajectory's float path, the values of its ``evaluate``)."""
+        if utime == self._prefetched_utime:
+            desired, self._desired_next = self._desired_next, self._desired_buf
+            self._desired_buf = desired
+            return desired
+        self.trajectory.evaluate_into(t, self._desired_buf)
+        return self._desired_buf
 
     def _fields(self, s) -> tuple:
         """``(utime, [q; v] in controller joint order, mode, success rate)`` of a parsed status."""
