@@ -1,6 +1,6 @@
 """Speed and accuracy of a user's arm as shipped (no rotor inertia): the options measured.
 
-The arm is ``models/scenarios/own_arm/xarm7.yaml`` (or ``--config``): the xArm7 of
+The arm is ``models/scenarios/own-arm/xarm7.yaml`` (or ``--config``): the xArm7 of
 example-robot-data, whose wrist (joint damping 2 N m s/rad over ``M_77 ~ 1.4e-4`` kg m^2:
 a time constant near 70 us) makes a continuous plant stiff. Each option is the example
 file plus a few overrides, run as ``safl simulate --config FILE --json`` in a fresh

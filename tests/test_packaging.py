@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: folder of the checkout -> its path inside the wheel
 FOLDERS = {"systems": "safl/systems", "models": "safl/models", "analysis": "safl/analysis", "safl": "safl"}
 #: data files a command reads beside the code (glob patterns under the folders)
-DATA = ("models/scenarios/*.yaml", "models/scenarios/own_arm/*.yaml", "models/robots/*.urdf")
+DATA = ("models/scenarios/*.yaml", "models/scenarios/own-arm/*.yaml", "models/robots/*.urdf")
 
 
 def expected_files(root: Path = ROOT) -> set[str]:

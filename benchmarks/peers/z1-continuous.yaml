@@ -1,4 +1,4 @@
-# The own-arm example models/scenarios/own_arm/z1.yaml (Unitree Z1 from its URDF, 6 joints, the
+# The own-arm example models/scenarios/own-arm/z1.yaml (Unitree Z1 from its URDF, 6 joints, the
 # redundant law on the 3-D position) on the continuous plant with the continuous controller, as
 # the peers study needs (the payload pick-up is exact on a continuous plant only):
 #   safl study peers --scenario known-jacobian --config benchmarks/peers/z1-continuous.yaml ...

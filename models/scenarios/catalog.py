@@ -42,8 +42,8 @@ def scenario_path(name: str) -> Path:
 
 
 def own_arm_examples() -> list[str]:
-    """Names of the packaged own-arm example files (``models/scenarios/own_arm/*.yaml``), sorted."""
-    return sorted(p.stem for p in (_folder() / "own_arm").glob("*.yaml"))
+    """Names of the packaged own-arm example files (``models/scenarios/own-arm/*.yaml``), sorted."""
+    return sorted(p.stem for p in (_folder() / "own-arm").glob("*.yaml"))
 
 
 def own_arm_example_path(name: str) -> Path:
@@ -53,7 +53,7 @@ def own_arm_example_path(name: str) -> Path:
     Raises:
         ValueError: an unknown name (the message lists the examples).
     """
-    path = _folder() / "own_arm" / f"{name}.yaml"
+    path = _folder() / "own-arm" / f"{name}.yaml"
     if not isinstance(name, str) or "/" in name or not path.is_file():
         raise ValueError(f"own-arm example: unknown name {name!r}; available: {', '.join(own_arm_examples())}")
     return path

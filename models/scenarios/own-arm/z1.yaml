@@ -3,7 +3,7 @@
 # states are folded, near-singular poses, so the middle of the joint limits), the gains
 # (models/robots/gain_rules.py), the rules and the circle's centre (the hand at q0) are derived
 # from the loaded plant and written into the run's frozen scenario.
-#   safl simulate --config models/scenarios/own_arm/z1.yaml --duration 20 --json
+#   safl simulate --config models/scenarios/own-arm/z1.yaml --duration 20 --json
 name: z1-circle
 law: !Redundant  # n = 6 > m = 3
   subtask: {k_s: 10.0, c_s: 1.0, objective: joint_limits}

@@ -2,7 +2,7 @@
 # inertia, light wrist). Only the file and the end-effector link are given; q0 (the SRDF's
 # "home" state), the gains (models/robots/gain_rules.py), the rules and the circle's centre (the
 # hand at q0) are derived from the loaded plant and written into the run's frozen scenario.
-#   safl simulate --config models/scenarios/own_arm/xarm7.yaml --duration 20 --json
+#   safl simulate --config models/scenarios/own-arm/xarm7.yaml --duration 20 --json
 name: xarm7-circle
 law: !Redundant
   subtask: {k_s: 10.0, c_s: 1.0, objective: joint_limits}
