@@ -46,6 +46,7 @@ def all_modules() -> list[types.ModuleType]:
 
 
 # ====================================================================== (a) pdoc
+@pytest.mark.slow  # 11 s (pdoc over every module); the docstring and reference checks below run by default
 def test_api_reference_builds_without_warnings(tmp_path):
     """Built in a fresh interpreter, as a user (and CI) builds it: in a process that has
     already imported the subpackages, pdoc would find them twice (through ``safl`` and as

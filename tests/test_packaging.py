@@ -7,6 +7,7 @@ wheel itself (no build isolation: the test extra brings setuptools) and reads it
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -39,11 +40,24 @@ def missing_from(wheel_names: set[str], root: Path = ROOT) -> list[str]:
     return sorted(expected_files(root) - wheel_names)
 
 
+#: what a build reads from the checkout
+BUILD_INPUTS = ("pyproject.toml", "setup.py", "README.md", *FOLDERS)
+
+
 @pytest.fixture(scope="module")
 def wheel_names(tmp_path_factory) -> set[str]:
+    """The wheel's file names, built from a copy of the checkout's build inputs: built in place,
+    setuptools walks the source folders while the other test worker's numba writes (and renames)
+    its cache files there, and writes build/ and the egg-info into the checkout."""
     out = tmp_path_factory.mktemp("wheel")
+    src = tmp_path_factory.mktemp("src")
+    for name in BUILD_INPUTS:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copy2(ROOT / name, src / name)
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "--no-build-isolation", "-q", "-w", str(out)],
+        [sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "--no-build-isolation", "-q", "-w", str(out)],
         capture_output=True,
         text=True,
         timeout=300,

@@ -19,6 +19,10 @@ from safl.models.scenarios.io import load_scenario
 
 from safl.cli import main as cli_main
 
+#: one worker runs this module: its module fixture (a short `safl reproduce`, 11 s) once, not in
+#: each worker (`--dist loadgroup` in pyproject.toml)
+pytestmark = pytest.mark.xdist_group("reproduce")
+
 PAPER = {
     1: (0.0870, 5.758e3),
     2: (0.3315, 5.811e3),

@@ -246,6 +246,7 @@ def test_ideal_read_out_reproduces_the_sampled_run():
     assert abs(noisy.int_tau2 - ref.int_tau2) > 1e-6 * ref.int_tau2
 
 
+@pytest.mark.slow  # 7 s; the sensor's statistics, rate, ideal read-out and bias are checked by default
 def test_uncertain_run_with_noisy_sensor_is_bounded_and_tracks():
     dur = 3.0  # every 100 Hz sample restarts the integrator: the noisy run is the expensive one
     ref = simulate(_scenario(duration=dur))
