@@ -95,10 +95,11 @@ def _check_report(rep: dict, text: str) -> None:
     assert f"samples analysed: {rep['num_samples']} over" in text
 
 
-#: the notebook run in the default suite; the others are opt-in (``-m slow``): the analysis each
-#: notebook calls (``check_lyapunov`` on its law) is checked by tests/test_lyapunov.py in the
-#: default suite, and every notebook's form by test_notebook_saved_without_outputs_and_thin
-DEFAULT_NOTEBOOK = "lyapunov_known_jacobian"
+#: the Lyapunov notebooks are opt-in (``-m slow``; 7-10 s each): the analysis each calls
+#: (``check_lyapunov`` on its law) is checked by tests/test_lyapunov.py in the default suite,
+#: every notebook's form by test_notebook_saved_without_outputs_and_thin, and a notebook's run
+#: through Jupyter's kernel by test_linearization_notebook_runs (default)
+DEFAULT_NOTEBOOK = None
 
 
 @pytest.mark.parametrize(
