@@ -39,7 +39,7 @@ from safl.systems.tasks.pose import (
     quaternion_to_rotation,
     rotation_to_quaternion,
 )
-from safl.systems.tasks.trajectories import SmoothStart, quintic_blend
+from safl.systems.tasks.trajectories import quintic_blend
 from safl.systems.tasks.trajectory_kernels import ORIENTATION_CODES, orientation_into, pose_into
 
 #: ``trajectory.orientation.kind`` values (``none``: a position task)
@@ -230,12 +230,8 @@ class PoseTrajectory(Diagram):
         self.orientation = orientation
         self.num_task = 6
         self._y, self._qwa = np.empty(9), np.empty(10)  # (evaluate_into's scratch)
-        # evaluate_into's compiled route: (harmonic arrays, T_blend, x_s) of a harmonic position path
-        self._kernel_position = None
-        if getattr(position, "kernel_arrays", None) is not None:
-            self._kernel_position = (position.kernel_arrays, 0.0, position.kernel_arrays[0])
-        elif isinstance(position, SmoothStart) and getattr(position.reference, "kernel_arrays", None) is not None:
-            self._kernel_position = (position.reference.kernel_arrays, position.T_blend, position._x_s)
+        # evaluate_into's compiled route: the position path's own (a harmonic path, with its smooth start)
+        self._kernel_position = getattr(position, "kernel_path", None)
         self.in_floats = bool(in_floats)
         builder = DiagramBuilder()
         if self.in_floats:
@@ -262,9 +258,8 @@ class PoseTrajectory(Diagram):
         [s] into ``out`` (the flat :meth:`evaluate`; the position path's and the orientation's
         own ``evaluate_into``, no numpy temporaries: the drive's 1 kHz cycle)."""
         if self._kernel_position is not None:  # a harmonic path (with its smooth start): one compiled call
-            arrays, T_blend, x_s = self._kernel_position
             o = self.orientation
-            pose_into(float(t), *arrays, T_blend, x_s, o.kernel_code, o.kernel_floats, out)
+            pose_into(float(t), *self._kernel_position, o.kernel_code, o.kernel_floats, out)
             return
         y, qwa = self._y, self._qwa
         self.position.evaluate_into(t, y)

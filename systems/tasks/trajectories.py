@@ -149,7 +149,14 @@ class HarmonicTaskTrajectory(Diagram):
         (:func:`~safl.systems.tasks.trajectory_kernels.position_into`; the drive's 1 kHz cycle;
         tests/test_trajectories.py holds it to :meth:`evaluate`)."""
         m = self.num_task
-        position_into(float(t), *self.kernel_arrays, 0.0, self._offset, out, 0, m, 2 * m)
+        position_into(float(t), *self.kernel_path, out, 0, m, 2 * m)
+
+    @property
+    def kernel_path(self) -> tuple:
+        """``(kernel_arrays, T_blend, x_s)``: the arguments of
+        :func:`~safl.systems.tasks.trajectory_kernels.position_into` before ``out`` (no smooth start:
+        ``T_blend = 0``, ``x_s`` unused)."""
+        return (*self.kernel_arrays, 0.0, self.kernel_arrays[0])
 
 
 class SinusoidalTaskTrajectory(HarmonicTaskTrajectory):
@@ -383,11 +390,19 @@ class SmoothStart(Diagram):
         (:func:`~safl.systems.tasks.trajectory_kernels.position_into`); a wrapped trajectory
         without that path (none of the shipped kinds) falls back to :meth:`evaluate`."""
         m = self.num_task
-        arrays = getattr(self.reference, "kernel_arrays", None)
-        if arrays is None:  # a reference without the compiled path: the numpy oracle
+        path = self.kernel_path
+        if path is None:  # a reference without the compiled path: the numpy oracle
             out[:] = np.concatenate(self.evaluate(t))
             return
-        position_into(float(t), *arrays, self.T_blend, self._x_s, out, 0, m, 2 * m)
+        position_into(float(t), *path, out, 0, m, 2 * m)
+
+    @property
+    def kernel_path(self) -> tuple | None:
+        """``(kernel_arrays, T_blend, x_s)`` of :func:`~safl.systems.tasks.trajectory_kernels.position_into`
+        (the wrapped harmonic path blended from ``x_start``), or ``None`` when the wrapped
+        trajectory has no compiled path."""
+        arrays = getattr(self.reference, "kernel_arrays", None)
+        return None if arrays is None else (*arrays, self.T_blend, self._x_s)
 
 
 #: ``trajectory.kind`` of a scenario -> the builder of its source system.
