@@ -146,3 +146,43 @@ def test_the_pose_source_in_floats_equals_the_diagram_of_cxx_sines(rng):
         np.testing.assert_allclose(y_fast, np.concatenate(fast.evaluate(t)), rtol=1e-15, atol=1e-16)
     with pytest.raises(AssertionError):
         np.testing.assert_allclose(output(fast, 0.501), output(cxx, 0.5), rtol=1e-14, atol=1e-15)
+
+
+def test_the_compiled_orientation_path_is_its_scalar_formula(rng):
+    """``OrientationPath.evaluate`` (the compiled ``orientation_into``) against its formula from
+    ``OrientationPath.angle`` (Python scalars): ``Q_d = Q_s (x) [cos(phi/2), sin(phi/2) k]``
+    normalized, ``omega_d = phi' axis_W``, ``alpha_d = phi'' axis_W``, for the three kinds, inside
+    and after their blends; negative control: the angle read 1 ms late is caught."""
+    from safl.models.scenarios.schema import OrientationScenario
+    from safl.systems.tasks.pose_trajectories import OrientationPath
+
+    Q_s = rng.normal(size=4)
+    Q_s /= np.linalg.norm(Q_s)
+    paths = [
+        OrientationPath(OrientationScenario(kind="hold"), Q_s),
+        OrientationPath(
+            OrientationScenario(kind="target", quaternion_wxyz=[0.5, 0.5, -0.5, 0.5], start_s=0.5, duration_s=2.0), Q_s
+        ),
+        OrientationPath(
+            OrientationScenario(kind="tool_axis", axis_E=[0.0, 0.6, 0.8], amplitude_rad=0.4, rate=0.7, phase=0.3),
+            Q_s,
+            smooth_start_s=1.0,
+        ),
+    ]
+
+    def hamilton(a, b):  # [w, x, y, z] product, written here (not the package's)
+        return np.concatenate([[a[0] * b[0] - a[1:] @ b[1:]], a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])])
+
+    def formula(path, t):
+        phi, dphi, ddphi = path.angle(t)
+        Q = hamilton(path.Q_start, np.concatenate([[np.cos(phi / 2)], np.sin(phi / 2) * path.k]))
+        return Q / np.linalg.norm(Q), dphi * path.axis_W, ddphi * path.axis_W
+
+    for path in paths:
+        for t in (0.0, 0.3, 0.75, 1.4, 2.9, 4.0):
+            for got, want in zip(path.evaluate(t), formula(path, t)):
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    late = formula(paths[2], 0.301)  # the negative control
+    with pytest.raises(AssertionError):
+        for got, want in zip(paths[2].evaluate(0.3), late):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
