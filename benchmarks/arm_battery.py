@@ -5,6 +5,10 @@ and the end-effector frame, AFL and PD-only on the default circle for 20 s. Prin
 factor.
 
     .venv/bin/python benchmarks/arm_battery.py [--real-only | --generated-only] [--only NAME ...]
+        [--seed N]
+
+``--seed`` other than the family's (29) builds a held-out family: arms the rule's constants
+were not chosen on (docs/own-arm.md).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ def main() -> None:
     p.add_argument("--generated-only", action="store_true")
     p.add_argument("--only", nargs="*", default=None)
     p.add_argument("--duration", type=float, default=20.0)
+    p.add_argument("--seed", type=int, default=ab.GENERATED_SEED, help="the generated family's seed")
     p.add_argument("--jsonl", default=None, help="append each row as JSON to this file")
     a = p.parse_args()
     logging.getLogger("safl").setLevel(logging.ERROR)
@@ -33,7 +38,7 @@ def main() -> None:
     folder = Path(tempfile.mkdtemp(prefix="arm-battery-"))
     arms = [] if a.generated_only else [(lbl, u, f) for lbl, u, f in ab.REAL_ARMS]
     if not a.real_only:
-        arms += [(lbl, u, f) for lbl, u, f, _ in ab.write_generated(folder / "urdf")]
+        arms += [(lbl, u, f) for lbl, u, f, _ in ab.write_generated(folder / "urdf", seed=a.seed)]
     if a.only:
         arms = [x for x in arms if x[0] in a.only]
     rows = []

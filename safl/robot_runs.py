@@ -13,7 +13,6 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -22,6 +21,7 @@ from safl.exit_codes import EXIT_INTERRUPTED
 from safl.models.assembly.controller_side import build_controller_side, initial_state, scenario_arm
 from safl.models.assembly.plant_side import build_plant_side
 from safl.models.scenarios.schema import Scenario
+from safl.systems.control.feedback_gain import gain_diagonal
 from safl.systems.robot_interface.drive import PandaDrive, Stop
 from safl.systems.robot_interface.lcm import (
     PANDA_PERIOD_S,
@@ -107,7 +107,7 @@ def make_station(scenario: Scenario, transport: Transport, print_line=None, mesh
     names = tuple(j.name() for j in world.arm.joints)
     damping = None  # the Panda's driver's k_d
     if message_set(cfg.messages, names).name != "panda" and not len(cfg.damping_kd):
-        damping = np.asarray(scenario.gains.K_r, dtype=float)  # any arm: the controller's own K_r (as the drive)
+        damping = gain_diagonal(scenario.gains.K_r, len(names))  # any arm: the controller's K_r,ii (as the drive)
     return PandaStation(
         builder, world, (nominal, nominal_arm), cfg, q0, v0, transport, print_line, hook, damping=damping, pickup=pickup
     )

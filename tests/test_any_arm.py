@@ -284,8 +284,17 @@ def test_safl_arm_report_and_a_file_without_movable_joints(tmp_path):
     r = json.loads(out)
     assert len(r["joints"]) == 7 and r["q0_source"] == "SRDF state 'home'" and r["law"] == "redundant"
     assert min(r["stability_margin"]) >= 2.0 - 1e-9 and r["sag_m"] > 0
+    assert r["K_r_form"] == "diagonal" and len(r["K_r"]) == 7
     code, out, _ = _cli(["arm", "--urdf", XARM7, "--frame", "link7", "--no-run"])
-    assert code == 0 and "sigma_min(J)" in out and "K_r" in out and len(out.splitlines()) < 25
+    assert code == 0 and "sigma_min(J)" in out and "K_r: diagonal" in out and len(out.splitlines()) < 25
+    gen = ab.generated_arm(18)  # the full matrix: its 36 entries in the JSON, its reason on the screen
+    path = tmp_path / "gen18.urdf"
+    path.write_text(gen.urdf)
+    code, out, err = _cli(["arm", "--urdf", str(path), "--frame", gen.frame, "--no-run", "--json"])
+    r = json.loads(out)
+    assert code == 0 and r["K_r_form"] == "matrix" and len(r["K_r"]) == 36 and r["coupled_margin"] > 3.9, err
+    code, out, _ = _cli(["arm", "--urdf", str(path), "--frame", gen.frame, "--no-run"])
+    assert code == 0 and "K_r: the full matrix" in out and "damping ratio 0.062" in out
     fixed = tmp_path / "fixed.urdf"
     fixed.write_text(
         '<robot name="f"><link name="a"/><link name="b"/><joint name="j" type="fixed"><parent link="a"/>'
@@ -328,3 +337,39 @@ def test_battery(tmp_path, label, urdf, frame):
     row = ab.run_arm(label, urdf, frame, tmp_path)
     assert row["sigma_per_reach"] >= Q0_RELATIVE_SIGMA, row
     assert row["pass"], row
+
+
+#: the coupled-joints test's run [s] and bound on PD only's task error after 1 s [m]
+COUPLED_S = 2.0
+COUPLED_E_M = 0.005
+
+
+def test_a_light_arm_with_coupled_joints_gets_the_full_matrix_and_is_held(tmp_path):
+    """gen18 (6 joints, 6.9 kg; its joints 4 and 5 move against each other with 1e-4 kg m^2
+    against M_ii = 0.021): the rule's diagonal gains leave a PD mode at damping ratio 0.06
+    (< 0.2), so it takes ``K_r = omega M(q0)`` (36 entries, every mode at ratio >= 0.2). PD
+    only on the battery's circle stays within COUPLED_E_M after 1 s. Negative control: the
+    diagonal gains of the same rule (the switch off, written into ``gains.K_r``): the guard
+    stops PD only (the common mode of joints 4 and 5 drifts, docs/own-arm.md)."""
+    from safl.analysis.runs.montecarlo import run_metrics
+    from safl.analysis.runs.simulation import simulate
+    from safl.models.robots.gain_rules import GainRule, derive_gains
+    from safl.systems.control.feedback_gain import is_matrix
+
+    s = _generated_scenario(tmp_path, 18, COUPLED_S)
+    s.controller = "pd"
+    n = len(s.robot.q0)
+    assert n == 6 and is_matrix(s.gains.K_r, n)
+    plant, arm = _loaded(str(tmp_path / "gen18.urdf"), ab.generated_arm(18).frame)
+    rule = derive_gains(plant, arm, np.asarray(s.robot.q0))
+    assert rule["K_r_form"] == "matrix" and rule["damping_ratio_diagonal"] < 0.2 <= rule["damping_ratio"]
+    res = simulate(s, log_period_s=0.01)
+    err = np.linalg.norm(res.e, axis=1)[np.asarray(res.t) >= 1.0]
+    assert err.max() < COUPLED_E_M
+    diagonal = derive_gains(plant, arm, np.asarray(s.robot.q0), rule=GainRule(min_damping_ratio=0.0, sag_excess=np.inf))
+    assert diagonal["K_r_form"] == "diagonal" and len(diagonal["K_r"]) == n
+    old = _generated_scenario(tmp_path, 18, COUPLED_S, f"gains: {{K_r: {diagonal['K_r']}}}\n")
+    old.controller = "pd"
+    assert list(old.gains.K_r) == diagonal["K_r"]
+    rec = run_metrics(old, reuse=False)
+    assert not rec["bounded"], rec

@@ -221,3 +221,78 @@ def test_bad_inputs_name_the_argument():
         derive_K_r(np.array([1.0, 0.0]), np.zeros(2))
     with pytest.raises(ValueError, match="^damping: expected"):
         derive_K_r(np.array([1.0, 1.0]), np.zeros(3))
+
+
+def test_pd_damping_ratio_of_one_joint_is_the_quadratic_formula():
+    """One joint, ``M s^2 + (K + b) s + alpha K``: ``zeta = (K + b) / (2 sqrt(alpha K M))``
+    (written here); a real pair gives 1. Negative control: without the damping ``b`` another
+    ratio."""
+    from safl.models.robots.gain_rules import pd_damping_ratio
+
+    M, K, b, a = 0.3, 2.0, 0.1, 32.0
+    oracle = (K + b) / (2 * np.sqrt(a * K * M))
+    assert pd_damping_ratio(np.array([[M]]), [K], [b], a) == pytest.approx(oracle, rel=1e-12)
+    assert pd_damping_ratio(np.array([[M]]), [K], [0.0], a) != pytest.approx(oracle, rel=1e-3)
+    assert pd_damping_ratio(np.array([[0.001]]), [K], [b], a) == pytest.approx(1.0)
+
+
+def _coupled_growth_matrix(M, K, T, steps=300, sub=40):
+    """As :func:`_coupled_growth` with a full ``K`` (``u = -K v_{k-1}``, the product by hand)
+    and no damping."""
+    Minv = np.linalg.inv(M)
+    n = len(M)
+    v = np.ones(n)
+    prev = v.copy()
+    h = T / sub
+    for _ in range(steps):
+        u = -np.array([sum(K[i][j] * prev[j] for j in range(n)) for i in range(n)])
+        prev = v.copy()
+        for _ in range(sub):
+            v = v + h * (Minv @ u)  # u is held and there is no damping: v' is constant over the sample
+        if np.linalg.norm(v) > 1e12:
+            return np.inf
+    return np.linalg.norm(v) ** (1.0 / steps)
+
+
+def test_the_full_matrix_puts_every_mode_at_one_rate_inside_the_delayed_limit():
+    """``K_r = omega M`` with ``omega T = 0.25``: the coupled delayed loop of two joints that
+    move against each other with a light inertia (M_eff 50x below M_ii) is stable with a gain
+    margin of 4 (``coupled_gain_margin`` 4.0, and an independent time stepping: stable at
+    0.95 x 4, unstable at 1.05 x 4). Negative control: a diagonal with the same ``K_ii`` is
+    unstable (the light mode's limit is far below ``K_ii``)."""
+    from safl.models.robots.gain_rules import coupled_gain_margin, matrix_gain
+
+    M = np.array([[0.021, 0.0208], [0.0208, 0.021]])
+    T = 1e-3
+    K = matrix_gain(M, T)
+    np.testing.assert_allclose(K, (0.25 / T) * M.reshape(-1), rtol=1e-4)
+    c = coupled_gain_margin(M, np.zeros(2), K, T, delay_samples=1)
+    assert c == pytest.approx(4.0, rel=2e-3)
+    Kmat = K.reshape(2, 2)
+    assert _coupled_growth_matrix(M, 0.95 * c * Kmat, T) < 1.0 < _coupled_growth_matrix(M, 1.05 * c * Kmat, T)
+    assert _coupled_growth_matrix(M, np.diag(np.diag(Kmat)), T) > 1.0
+
+
+def test_the_rule_takes_the_matrix_only_where_the_diagonal_misses_its_damping(tmp_path):
+    """Of the battery's family, gen18 (diagonal PD damping ratio 0.06) gets the full matrix and
+    the UR10 (0.37) keeps its diagonal, unchanged by the switch (negative control: with the
+    switch off gen18 keeps the diagonal)."""
+    from safl.analysis.studies.arm_battery import generated_arm
+
+    gen = generated_arm(18)
+    path = tmp_path / "gen18.urdf"
+    path.write_text(gen.urdf)
+    plant = MultibodyPlant(0.0)
+    arm = load_arm(plant, str(path), gen.frame)
+    plant.Finalize()
+    q0 = np.array(gen.good_q)
+    g = derive_gains(plant, arm, q0)
+    off = derive_gains(plant, arm, q0, rule=GainRule(min_damping_ratio=0.0, sag_excess=np.inf))
+    assert g["K_r_form"] == "matrix" and len(g["K_r"]) == 36 and g["damping_ratio"] > 0.2
+    assert off["K_r_form"] == "diagonal" and off["damping_ratio"] < 0.2
+    plant = MultibodyPlant(0.0)
+    arm = load_arm(plant, UR10, "ee_link")
+    plant.Finalize()
+    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+    g, off = derive_gains(plant, arm, q0), derive_gains(plant, arm, q0, rule=GainRule(min_damping_ratio=0.0))
+    assert g["K_r_form"] == "diagonal" and g["K_r"] == off["K_r"]

@@ -133,20 +133,33 @@ def redundant_oracle(sc, q, v, desired, theta, broken=None):
     u, _ = fuzzy_term(theta, np.concatenate([x, J @ v, x_d, xdot_d, xddot_d]), g.rules_per_input, 3, g.input_scaling)
     if broken == "no fuzzy term":
         u = 0 * u
-    return J.T @ e + np.asarray(g.K_r) * r + u  # (58)
+    K = np.asarray(g.K_r, dtype=float)
+    if K.size == 9:  # a full K_r, row by row: the product written out
+        K_r_r = np.array([sum(K[3 * i + j] * r[j] for j in range(3)) for i in range(3)])
+        if broken == "diagonal of K_r only":
+            K_r_r = np.array([K[4 * i] * r[i] for i in range(3)])
+    else:
+        K_r_r = K * r
+    return J.T @ e + K_r_r + u  # (58)
 
 
 CASES = {
     "uncertain-jacobian": (uncertain_oracle, ["true J for J_hat", "no fuzzy term", "x_d for x in chi"]),
     "redundant": (redundant_oracle, ["J^T for J^+", "no subtask", "subtask sign flipped", "no fuzzy term"]),
+    # K_r a full symmetric positive definite matrix (systems/control/feedback_gain.py), row by row
+    "redundant full K_r": (redundant_oracle, ["diagonal of K_r only", "no fuzzy term"]),
 }
+#: the full K_r of the "full K_r" case [N m s/rad]: symmetric, eigenvalues 1.56-11.9, strong coupling
+FULL_K_R = [9.0, 4.0, -2.0, 4.0, 6.0, 1.5, -2.0, 1.5, 5.0]
 
 
 @functools.lru_cache(maxsize=None)
 def _evaluated(name):
     """(scenario, [(q, v, desired, theta, tau)]) at NUM_STATES seeded states near x_d(0), ``tau``
     read from the controller's ``actuation`` port."""
-    sc = load_scenario(name)
+    sc = load_scenario(name.removesuffix(" full K_r"))
+    if name.endswith(" full K_r"):
+        sc.gains.K_r = list(FULL_K_R)
     ctrl = build_closed_loop(sc).controller
     rng = np.random.default_rng(20261213)
     n = len(sc.robot.q0)

@@ -25,6 +25,7 @@ from safl.analysis.bounds.error_dynamics import case_for_scenario, chi_vector
 from safl.analysis.bounds.uub_tight import last_step
 from safl.analysis.runs.metrics import TRANSIENT_S
 from safl.analysis.runs.simulation import FINE_GRID_S, hermite_positions
+from safl.systems.control.feedback_gain import lambda_min
 from safl.systems.control.fuzzy import FuzzyNetwork
 
 #: the derivative identity must hold to this (relative to the summed term magnitudes)
@@ -116,7 +117,7 @@ def certificate(result, trace, scenario, model, net: FuzzyNetwork, gains=None, T
     obs = observed(grid, T)
     t = grid["t"]
     after = t >= T
-    a_e, k = float(np.min(g.alpha)), float(np.min(g.K_r))
+    a_e, k = float(np.min(g.alpha)), lambda_min(g.K_r, model.n)
     g_T = float(grid["d"][after].max())
     h_T = float(grid["h"][after].max())
     lam1 = min(1.0, float(grid["lam_min"][after].min()))

@@ -53,6 +53,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from safl.analysis.bounds.error_dynamics import Case, case_for_scenario, chi_vector, subtask_pieces
 from safl.analysis.bounds.ideal_network import IdealParameters, ideal_parameters
 from safl.analysis.bounds.model_facts import PlantModel
+from safl.systems.control.feedback_gain import apply_gain
 from safl.systems.control.fuzzy import FuzzyNetwork
 from safl.systems.control.projection import BoxBounds, project
 
@@ -340,7 +341,7 @@ def analyse_run(
         A = st.A
         T = {
             "-e'alpha e": -e @ (alpha * e),
-            "-r'K_r r": -r @ (K_r * r),
+            "-r'K_r r": -r @ apply_gain(K_r, r),
             "e'(edot coupling) - r'A'e": design.e_dot_sign * (e @ (A @ r)) - r @ (A.T @ e),
             "r'(Mdot/2 - C)r": r @ ((0.5 * st.Mdot - st.C) @ r),
             "r'eps": r @ eps,

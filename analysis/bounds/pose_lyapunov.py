@@ -53,6 +53,7 @@ import numpy as np
 from safl.analysis.bounds.lyapunov import VDOT_TOL, _ad, _DiagramProbe
 from safl.analysis.runs.simulation import simulate
 from safl.systems.control.compensators import afl_adaptation_rates
+from safl.systems.control.feedback_gain import apply_gain
 from safl.systems.control.laws import solve_small
 from safl.systems.tasks.pose import quaternion_multiply
 
@@ -177,7 +178,7 @@ def analyse_pose_run(result, *, samples: int = 40, design_sign: float = 1.0, t_m
         u, thd_b = afl_adaptation_rates(comp.network, w, p, d, chi, r_v, gains, comp.bounds(), comp.adapt_mfs)
         terms = {
             "-e'alpha e": -e_v @ (design.alpha * e_v),
-            "-r'K_r r": -r_v @ (design.K_r * r_v),
+            "-r'K_r r": -r_v @ apply_gain(design.K_r, r_v),
             "r'(ID(qr'') - u)": r_v @ (ID - u),
             "r'Mdot r/2": 0.5 * r_v @ (Mdot @ r_v),
             "e'J r - r'J'e": e_v @ (J_v @ r_v) - design_sign * r_v @ (J_v.T @ e_v),

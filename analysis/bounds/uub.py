@@ -49,6 +49,7 @@ from safl.analysis.bounds.subtask_bound import a_priori_constants as subtask_con
 from safl.analysis.bounds.subtask_bound import bound_66
 from safl.analysis.runs.metrics import TRANSIENT_S
 from safl.analysis.runs.simulation import simulate
+from safl.systems.control.feedback_gain import lambda_min
 from safl.systems.control.fuzzy import FuzzyNetwork
 
 
@@ -156,7 +157,7 @@ def a_priori_constants(
         + (a1 + g.k_delta * DN) ** 2 / (4 * g.k_delta)
         + (a2 + g.k_p * pN) ** 2 / (4 * g.k_p)
     )
-    amin, kmin = float(np.min(g.alpha)), float(np.min(g.K_r))
+    amin, kmin = float(np.min(g.alpha)), lambda_min(g.K_r, n)
     delta = kmin - amin if kmin - amin > 0 else 0.5 * kmin
     beta = min(amin, kmin - delta)  # (35)
     mu = float(np.sqrt(gamma**2 / (4 * delta * beta)))

@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from safl.analysis.bounds.ideal_network import IdealParameters
+from safl.systems.control.feedback_gain import lambda_min
 from safl.systems.control.fuzzy import NUM_SIGNALS, FuzzyNetwork, membership
 
 #: samples per sampling check (uniform + adversarial + near the maximiser)
@@ -276,7 +277,7 @@ def tight_constants(scenario, fit: IdealParameters, net: FuzzyNetwork, inertia, 
     U = w_max * net.a  # (T2)
     net_part = float(np.linalg.norm(sup.B + U))  # (T1)+(T2), per output then l2
     gamma = fit.eps_bar + net_part
-    a_e, k = float(np.min(g.alpha)), float(np.min(g.K_r))
+    a_e, k = float(np.min(g.alpha)), lambda_min(g.K_r, n)
     m1, m2 = float(inertia.m1), float(inertia.m2)
     lam1, lam2 = min(1.0, m1), max(1.0, m2)
     valid, reason = True, ""

@@ -30,6 +30,7 @@ def arm_report(urdf: str, frame: str, duration_s: float = 12.0, run: bool = True
     from safl.models.robots.registry import robot_names, unregister_robot
     from safl.models.robots.urdf import arm_reach, check_given_q0, load_arm, q0_candidates
     from safl.models.scenarios.io import load_scenario
+    from safl.systems.control.feedback_gain import gain_diagonal, is_matrix
 
     before = set(robot_names())
     folder = Path(tempfile.mkdtemp(prefix="safl-arm-"))
@@ -73,6 +74,13 @@ def arm_report(urdf: str, frame: str, duration_s: float = 12.0, run: bool = True
             "time_step_s": s.robot.time_step,
             "period_s": s.sim_to_real.period_s,
             "K_r": list(s.gains.K_r),
+            "K_r_diagonal": [float(v) for v in gain_diagonal(s.gains.K_r, arm.num_joints)],
+            "K_r_form": "matrix" if is_matrix(s.gains.K_r, arm.num_joints) else "diagonal",
+            "damping_ratio": gains["damping_ratio"],
+            "damping_ratio_diagonal": gains["damping_ratio_diagonal"],
+            "sag_rad_diagonal": gains["sag_rad_diagonal"],
+            "coupled_margin": gains["coupled_margin"],
+            "effort_velocity": gains["effort_velocity"],
             "alpha": list(s.gains.alpha),
             "Gamma_w": s.gains.Gamma_w,
             "stability_margin": gains["stability_margin"],
@@ -119,11 +127,13 @@ def format_arm_report(r: dict) -> str:
         f"arm: {r['urdf']} -> {r['frame']}: {len(r['joints'])} driven joints, {r['links']} links, "
         f"{r['mass_kg']:.3g} kg, reach {r['reach_m']:.3g} m, law {r['law']}"
     ]
-    lines.append("  joint                type       lower    upper   effort  vel  damping   K_r    margin  sag[rad]")
-    for j, k, mg, sag in zip(r["joints"], r["K_r"], r["stability_margin"], r["sag_rad"]):
+    lines.append("  joint                type       lower    upper   effort  vel  damping  K_r,ii  margin  sag[rad]")
+    full = r["K_r_form"] == "matrix"  # the one-joint margin does not apply: the coupled margin below does
+    for j, k, mg, sag in zip(r["joints"], r["K_r_diagonal"], r["stability_margin"], r["sag_rad"]):
+        margin = f"{'-':>7}" if full else f"{mg:>7.3g}"
         lines.append(
             f"  {j['name'][:20]:<20} {j['type'][:9]:<9} {deg(j['lower']):>7} {deg(j['upper']):>8} "
-            f"{deg(j['effort']):>7} {deg(j['velocity']):>5} {j['damping']:>7.3g} {k:>8.4g} {mg:>7.3g} {sag:>8.3g}"
+            f"{deg(j['effort']):>7} {deg(j['velocity']):>5} {j['damping']:>7.3g} {k:>8.4g} {margin} {sag:>8.3g}"
         )
     lines.append(
         f"q0 ({r['q0_source']}): [{', '.join(f'{v:.3f}' for v in r['q0'])}] rad; "
@@ -131,7 +141,18 @@ def format_arm_report(r: dict) -> str:
     )
     lines.append(
         f"gains: alpha = {r['alpha'][0]:g} 1/s, Gamma_w = {r['Gamma_w']:.4g}; margin = the delayed sampled-stability "
-        f"limit over K_r; predicted sag before learning: {1e3 * r['sag_m']:.3g} mm"
+        f"limit of one joint over K_r,ii; predicted sag before learning: {1e3 * r['sag_m']:.3g} mm"
+    )
+    form = (
+        f"the full matrix omega M(q0) ({len(r['K_r'])} entries in --json; margin: the coupled one): the "
+        f"diagonal's PD damping ratio {r['damping_ratio_diagonal']:.2g} (the rule's minimum 0.2) or its largest "
+        f"joint sag {r['sag_rad_diagonal']:.2g} rad (maximum 0.2) missed the rule"
+        if r["K_r_form"] == "matrix"
+        else "diagonal"
+    )
+    lines.append(
+        f"K_r: {form}; PD damping ratio {r['damping_ratio']:.2g}, coupled gain margin {r['coupled_margin']:.3g}, "
+        f"feedback at an effort limit from |r_j| = {deg(r['effort_velocity'])} rad/s"
     )
     lines.append(
         f"path: {r['trajectory']['kind']} of radius {1e3 * r['trajectory']['radius_m']:.3g} mm about the hand at q0; "

@@ -32,6 +32,7 @@ from safl.models.assembly.controller_side import scenario_controller
 from safl.models.robots.planar import add_planar_arm
 from safl.models.scenarios.schema import Scenario
 from safl.systems.closed_loop import connect_task_space_controller
+from safl.systems.control.feedback_gain import gain_matrix
 from safl.systems.tasks.trajectories import make_trajectory
 
 
@@ -96,7 +97,7 @@ def predicted_modes(scenario: Scenario, plant, joints, context, r: np.ndarray) -
     g = scenario.gains
     vi = [j.velocity_start() for j in joints]
     M = plant.CalcMassMatrix(plant.GetMyContextFromRoot(context))[np.ix_(vi, vi)]
-    pd = np.sort(scipy.linalg.eigvals(np.diag(g.K_r), M).real)[::-1]
+    pd = np.sort(scipy.linalg.eigvals(gain_matrix(g.K_r, len(vi)), M).real)[::-1]
     rn = float(np.linalg.norm(r))
     out = [
         {"mode": f"joint-space PD {k + 1}", "predicted": -float(v), "set_by": "K_r, M(q) (rotor inertia)"}

@@ -40,6 +40,22 @@ it does not (a strongly coupled shoulder and elbow, where ``M_ii`` overstates th
 mode feels) every ``K_r,i`` is scaled by one factor into it. Where a cap binds below ``K_hold`` the
 sag bound is not met on that joint; :func:`derive_gains` reports the predicted sag. ``T``
 is the controller's period when it is sampled, else 1 ms (the robot interface's rate).
+
+**Where no diagonal holds the arm: the full matrix.** Joints about parallel or coaxial axes
+can move against each other with a light inertia (``1 / (M^-1)_ii`` 30-200x below ``M_ii``);
+the delayed limit caps every joint of that mode, and the heavy common mode of the same joints
+is left nearly undamped. The rule checks its own result with the linear PD loop about ``q0``
+(:func:`pd_damping_ratio`: ``M q'' + (K_r + B) q' + alpha K_r q = 0``): where a mode's damping
+ratio is below ``min_damping_ratio`` (0.2; the bandwidth term alone designs
+``1/2 sqrt(omega_b / alpha) = 0.48`` per joint) or a joint's predicted sag exceeds
+``sag_excess`` (2) times ``theta_s``, it takes ``K_r = omega M(q0)`` with
+``omega T = matrix_bandwidth_T`` (0.25), a symmetric positive definite matrix
+(:func:`matrix_gain`): every mode of ``M^-1 K_r`` then has the rate ``omega`` and the delayed
+limit ``omega T < 1`` holds for all of them with a gain margin of 4. The paper's proof needs
+only ``r^T K_r r >= lambda_min(K_r) |r|^2`` ((26), (35)), which any such matrix keeps. The
+two thresholds were chosen on the battery's family (seed 29) and checked on a family the rule
+had not seen (seed 30; docs/own-arm.md gives both tables).
+
 ``alpha = 32`` 1/s on every task axis (``alpha T = 0.032`` at 1 kHz): the tracking error the
 unlearned remainder leaves scales as ``1 / (alpha K_r)``.
 
@@ -70,6 +86,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from safl.systems.control.feedback_gain import gain_diagonal, gain_matrix
 
 #: the robot interface's period, used for the sampling bound of a continuous controller [s]
 ROBOT_PERIOD_S = 1e-3
@@ -90,6 +107,11 @@ class GainRule:
         Gamma_ref, K_ref: ``Gamma_w = Gamma_ref max K_r / K_ref`` [-], [N m s/rad].
         legacy_K_max: not 0: the old rule, ``max(2, K_max M_ii / max M_jj)`` (for the committed
             scenarios and as a negative control), with no hold term and no effort cap.
+        min_damping_ratio, sag_excess: when the diagonal gains leave a mode of the PD loop
+            with a damping ratio below ``min_damping_ratio``, or a joint's predicted sag above
+            ``sag_excess * sag_rad``, the rule takes the full matrix ``K_r = omega M(q0)``
+            (:func:`matrix_gain`; ``min_damping_ratio = 0`` and ``sag_excess = inf``: never).
+        matrix_bandwidth_T: ``omega T`` of that matrix (0.25: a gain margin of 4 with the delay).
     """
 
     bandwidth: float = 30.0
@@ -102,6 +124,9 @@ class GainRule:
     legacy_K_max: float = 0.0
     Gamma_ref: float = 1.0
     K_ref: float = 20.0
+    min_damping_ratio: float = 0.2
+    sag_excess: float = 2.0
+    matrix_bandwidth_T: float = 0.25
 
 
 #: the rule the committed spatial scenarios were designed with (K_max = 20, no delay)
@@ -194,10 +219,12 @@ def derive_K_r(
 
 
 def _reference_gain(K_r, revolute=None) -> float:
-    """``max_i K_r,i`` over the revolute joints (``revolute``: a mask; ``None`` or none
-    revolute: over every joint): ``K_ref`` is a revolute joint's gain [N m s/rad], a
-    prismatic joint's [N s/m] is not comparable with it."""
-    K = np.asarray(K_r, dtype=float)
+    """``max_i K_r,ii`` over the revolute joints (``revolute``: a mask, which also gives ``n``
+    for a full matrix ``K_r``; ``None`` or none revolute: over every joint): ``K_ref`` is a
+    revolute joint's gain [N m s/rad], a prismatic joint's [N s/m] is not comparable with it."""
+    K = np.asarray(K_r, dtype=float).reshape(-1)
+    if revolute is not None:
+        K = gain_diagonal(K, len(revolute))
     mask = np.ones(K.shape, bool) if revolute is None else np.asarray(revolute, dtype=bool)
     return float(np.max(K[mask])) if mask.any() else float(np.max(K))
 
@@ -239,7 +266,7 @@ def coupled_gain_margin(
     A[:n, n:] = Minv
     E = expm(A * period_s)
     Phi, Gam = E[:n, :n], E[:n, n:]
-    K = np.diag(np.asarray(K_r, dtype=float))
+    K = gain_matrix(np.asarray(K_r, dtype=float), n)
 
     def radius(c: float) -> float:
         if not delay_samples:
@@ -258,6 +285,48 @@ def coupled_gain_margin(
     return lo
 
 
+def pd_damping_ratio(M: np.ndarray, K_r, damping, alpha: float) -> float:
+    """The smallest damping ratio of the PD loop before learning about a configuration:
+    ``M q'' + (K_r + B) q' + alpha K_r q = 0`` (``r = q' + alpha dq`` in joint coordinates; the
+    ``J^T e`` term, which only stiffens, left out), over the ``2 n`` eigenvalues ``s``
+    (``-Re s / |s|``; 1 for a real one).
+
+    Args:
+        M: ``M(q0)``, ``(n, n)`` [kg m^2]; K_r: the diagonal or the flat full matrix
+            [N m s/rad]; damping: ``b_i``, ``(n,)`` [N m s/rad]; alpha: [1/s].
+    """
+    M = np.asarray(M, dtype=float)
+    n = M.shape[0]
+    K = gain_matrix(np.asarray(K_r, dtype=float), n)
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-alpha * Minv @ K, -Minv @ (K + np.diag(damping))]])
+    s = np.linalg.eigvals(A)
+    return float(np.min(-s.real / np.maximum(np.abs(s), 1e-300)))
+
+
+def matrix_gain(M: np.ndarray, period_s: float, rule: GainRule = GainRule()) -> np.ndarray:
+    """The full ``K_r = omega M(q0)`` with ``omega T = matrix_bandwidth_T`` (docs/own-arm.md):
+    every mode of ``M^-1 K_r`` gets the rate ``omega``, so the delayed limit ``K < M/T`` of one
+    mode becomes ``omega T < 1`` for all at once. Flat (row by row), symmetric, rounded to 1e-6.
+    It is not capped by ``tau_max / v_max`` as the diagonal is (on the arms that need it that
+    cap takes ``omega`` back to where the diagonal failed; docs/own-arm.md): the actuators'
+    effort limits clip the torque (Drake's discrete plant, the drive's clip on a robot), and
+    :func:`effort_velocity` reports the velocity error at which they start to."""
+    M = np.asarray(M, dtype=float)
+    T = period_s if period_s > 0 else ROBOT_PERIOD_S
+    return np.round((rule.matrix_bandwidth_T / T) * 0.5 * (M + M.T), 6).reshape(-1)
+
+
+def effort_velocity(K_r, effort, n: int) -> float:
+    """The largest ``v`` [rad/s] such that ``|K_r r|`` stays within every finite effort limit
+    for all ``|r_j| <= v``: ``min_i tau_max,i / sum_j |K_ij|`` (inf: no finite limit)."""
+    K = np.abs(gain_matrix(np.asarray(K_r, dtype=float), n))
+    effort = np.asarray(effort, dtype=float)
+    ok = np.isfinite(effort) & (effort > 0)
+    rows = K.sum(axis=1)
+    return float(np.min(effort[ok] / rows[ok])) if ok.any() else float("inf")
+
+
 def _context_at(plant, arm, q0):
     ctx = plant.CreateDefaultContext()
     q = plant.GetPositions(ctx)
@@ -269,10 +338,11 @@ def _context_at(plant, arm, q0):
 
 def predicted_sag(J: np.ndarray, K_r: np.ndarray, g: np.ndarray, alpha: float) -> tuple[np.ndarray, float]:
     """``(dq, |J dq|)``: the static sag before learning, ``(J^T J + alpha K_r P) dq = -g``
+    (``K_r``: the diagonal or the flat full matrix)
     with ``P = J^+ J`` (``= I`` for ``n = m``), least squares (the null-space part is the
     subtask's) [rad], [m]."""
     P = np.linalg.pinv(J) @ J
-    A = J.T @ J + alpha * np.diag(K_r) @ P
+    A = J.T @ J + alpha * gain_matrix(np.asarray(K_r, dtype=float), J.shape[1]) @ P
     dq = np.linalg.lstsq(A, -np.asarray(g, dtype=float), rcond=None)[0]
     return dq, float(np.linalg.norm(J @ dq))
 
@@ -288,10 +358,14 @@ def derive_gains(plant, arm, q0: np.ndarray, period_s: float = 0.0, rule: GainRu
     """The gains of the rule for ``arm`` in the finalized ``plant`` at ``q0``.
 
     Returns:
-        ``{"K_r": (n,), "alpha": (m,), "Gamma_w", "w_max", "M_diag_q0": (n,), "M_eff_q0": (n,),
-        "coupled_margin" (:func:`coupled_gain_margin` of the result), "g_q0": (n,), "sampling_limit":
-        (n,) (the stability cap), "stability_margin": (n,) (limit without the margin over
-        ``K_r``), "effort_cap": (n,) (inf: none), "sag_rad": (n,) (predicted), "sag_m",
+        ``{"K_r": (n,) or (n * n,) (flat, :mod:`~safl.systems.control.feedback_gain`), "K_r_form"
+        ("diagonal" or "matrix"), "damping_ratio", "damping_ratio_diagonal"
+        (:func:`pd_damping_ratio` of the result and of the diagonal rule), "sag_rad_diagonal" (the
+        diagonal's largest predicted joint sag), "alpha": (m,), "Gamma_w",
+        "w_max", "M_diag_q0": (n,), "M_eff_q0": (n,), "coupled_margin" (:func:`coupled_gain_margin`
+        of the result), "g_q0": (n,), "sampling_limit": (n,) (the stability cap), "stability_margin":
+        (n,) (limit without the margin over ``K_r,ii``), "effort_cap": (n,) (inf: none),
+        "effort_velocity" (:func:`effort_velocity`), "sag_rad": (n,) (predicted), "sag_m",
         "period_s"}`` (lists of floats, ready for the frozen YAML and the JSON).
     """
     from pydrake.multibody.tree import JacobianWrtVariable
@@ -312,26 +386,44 @@ def derive_gains(plant, arm, q0: np.ndarray, period_s: float = 0.0, rule: GainRu
     if not rule.legacy_K_max and c * rule.stability_margin < 1.0:  # the coupled joints: scale into the margin
         K_r = K_r * c * rule.stability_margin
     K_r = np.round(K_r, 6)
-    c = coupled_gain_margin(M_nn, damping, K_r, T_, rule.delay_samples)
     Jv = plant.CalcJacobianTranslationalVelocity(
         ctx, JacobianWrtVariable.kV, arm.end_effector_frame, arm.p_EP, plant.world_frame(), plant.world_frame()
     )[list(arm.task_axes)][:, cols]
     dq, sag_m = predicted_sag(Jv, K_r, g, rule.alpha)
+    zeta_diag = pd_damping_ratio(M_nn, K_r, damping, rule.alpha)
+    sag_diag = float(np.max(np.abs(dq)))
+    form = "diagonal"
+    if not rule.legacy_K_max and (
+        zeta_diag < rule.min_damping_ratio or sag_diag > rule.sag_excess * rule.sag_rad
+    ):  # the diagonal gains miss the rule's damping or hold: the full matrix (docs/own-arm.md)
+        form = "matrix"
+        K_r = matrix_gain(M_nn, period_s, rule)
+        c = coupled_gain_margin(M_nn, damping, K_r, T_, rule.delay_samples)
+        if c * rule.stability_margin < 1.0:
+            K_r = np.round(K_r * c * rule.stability_margin, 6)
+        dq, sag_m = predicted_sag(Jv, K_r, g, rule.alpha)
+    c = coupled_gain_margin(M_nn, damping, K_r, T_, rule.delay_samples)
+    K_diag = gain_diagonal(K_r, len(cols))
     with np.errstate(divide="ignore", invalid="ignore"):
         cap = np.where(np.isfinite(effort) & (effort > 0) & (velocity > 0), effort / velocity, np.inf)
     T = period_s if period_s > 0 else ROBOT_PERIOD_S
     return {
         "K_r": [float(k) for k in K_r],
+        "K_r_form": form,
+        "damping_ratio": pd_damping_ratio(M_nn, K_r, damping, rule.alpha),
+        "damping_ratio_diagonal": zeta_diag,
+        "sag_rad_diagonal": sag_diag,
         "alpha": [float(rule.alpha)] * len(arm.task_axes),
         "Gamma_w": adaptation_gain(K_r, rule, revolute_mask(arm)),
         "w_max": float(round(max(100.0, 4.0 * np.abs(g).max()), 3)),
         "M_diag_q0": [float(v) for v in M_diag],
         "g_q0": [float(v) for v in g],
         "sampling_limit": [float(v) for v in limit],
-        "stability_margin": [float(v) for v in limit / rule.stability_margin / K_r],
+        "stability_margin": [float(v) for v in limit / rule.stability_margin / K_diag],
         "M_eff_q0": [float(v) for v in M_eff],
         "coupled_margin": c,
         "effort_cap": [float(v) for v in cap],
+        "effort_velocity": effort_velocity(K_r, effort, len(cols)),
         "sag_rad": [float(v) for v in dq],
         "sag_m": sag_m,
         "period_s": float(T),

@@ -27,6 +27,7 @@ from safl.systems.checks import (
     check_real,
     check_vector,
 )
+from safl.systems.control.feedback_gain import gain_problem
 
 
 @dc.dataclass
@@ -55,7 +56,9 @@ class AflConfig:
     """Gains of the task-space controllers, eqs. (9), (15)-(18); paper Section VI defaults.
 
     Diagonal gain matrices are given by their diagonals (``K_r``: one entry per driven
-    joint, ``alpha``: one per task coordinate); adaptation gains are scalars times the
+    joint, ``alpha``: one per task coordinate); ``K_r`` may instead hold a full symmetric
+    positive definite matrix, ``n * n`` entries row by row
+    (:mod:`safl.systems.control.feedback_gain`); adaptation gains are scalars times the
     identity, as in the paper (``Gamma_w = I_a``, ``Gamma_Delta = 0.02 I_b``,
     ``Gamma_p = 0.07 I_b``). An adaptation gain or leakage of 0 switches that term off
     (used as a negative control); negative values are rejected.
@@ -234,7 +237,17 @@ def validate_gains(config: AflConfig, num_joints: int, num_task: int, prefix: st
     ``num_joints`` driven joints and ``num_task`` task coordinates; raises :class:`ConfigError`
     naming the field (``prefix`` + name) and its valid range."""
     g, n, m, p = config, num_joints, num_task, prefix
-    check_vector(p + "K_r", g.K_r, n, 0.0, None, lo_open=True, note="diagonal entries, one per driven joint")
+    if isinstance(g.K_r, (list, tuple)) and n > 1 and len(g.K_r) == n * n:  # a full symmetric matrix, row by row
+        check_vector(p + "K_r", g.K_r, n * n, note="entries of a symmetric matrix, row by row")
+        problem = gain_problem(g.K_r, n)
+        if problem:
+            _fail(p + "K_r", f"{problem} (a {n}x{n} symmetric positive definite matrix, row by row)")
+    else:
+        check_vector(
+            p + "K_r", g.K_r, (n, n * n) if n > 1 else n, 0.0, None, lo_open=True,
+            note=f"entries (the diagonal, one per driven joint, > 0; or {n * n}: a symmetric matrix, row by row)"
+            if n > 1 else "diagonal entries, one per driven joint",
+        )  # fmt: skip
     check_vector(p + "alpha", g.alpha, m, 0.0, None, lo_open=True, note="diagonal entries, one per task coordinate")
     check_real(
         p + "min_sigma_J", g.min_sigma_J, 0.0, 1.0, lo_open=True, unit="m/rad", note="singularity guard on sigma_min(J)"

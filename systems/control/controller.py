@@ -182,7 +182,9 @@ def TaskSpaceController_(T):
                 :meth:`~EndEffectorKinematics.to_autodiff`).
             law: the task-space law (e.g. :class:`~safl.systems.control.laws.KnownJacobianLaw`).
             compensator: the adaptive term (e.g. :class:`~safl.systems.control.compensators.SelfAdjustingFuzzy`).
-            K_r: diagonal of ``K_r``, shape ``(n,)`` [N m s / rad] (the parameter's default).
+            K_r: the diagonal of ``K_r``, shape ``(n,)``, or a symmetric positive definite
+                matrix, ``(n, n)`` or flat ``(n * n,)`` [N m s / rad] (the parameter's default,
+                stored flat: :mod:`~safl.systems.control.feedback_gain`).
             seed: seed of the initial estimates drawn by the compensator (default state).
             initial_estimates: ``theta_0`` (``(num_estimates,)``); if given, ``seed`` is not used.
             measured_task_input: declare the input port ``measured_task_state`` (module

@@ -31,6 +31,7 @@ from typing import Protocol
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from safl.systems.control.config import AflConfig
+from safl.systems.control.feedback_gain import apply_gain
 from safl.systems.control.kernels.laws import python_form, sigma_min_2x2, solve_in_place
 from safl.systems.control.plans import CompiledSpec
 from safl.systems.control.projection import BoxBounds
@@ -143,14 +144,15 @@ def task_space_torque(J_e: np.ndarray, e: np.ndarray, K_r: np.ndarray, r: np.nda
     .. math::  \\tau = J_e^T e + K_r r + u
 
     Args:
-        J_e: ``(m, n)``; e: ``(m,)``; K_r: diagonal of ``K_r``, ``(n,)``; r: ``(n,)``;
-        u: the compensator's term, ``(n,)``.
+        J_e: ``(m, n)``; e: ``(m,)``; K_r: flat ``K_r``, its diagonal ``(n,)`` or the full
+            symmetric matrix row by row ``(n * n,)`` (:mod:`safl.systems.control.feedback_gain`);
+        r: ``(n,)``; u: the compensator's term, ``(n,)``.
 
     Returns:
         ``tau``, shape ``(n,)`` [N m]. Its compiled twin (with the AFL term) is
         :func:`safl.systems.control.kernels.fuzzy.afl_torque_step`.
     """
-    return J_e.T @ e + K_r * r + u  # (15), (42), (58)
+    return J_e.T @ e + apply_gain(K_r, r) + u  # (15), (42), (58)
 
 
 def _is_float_array(a: np.ndarray) -> bool:

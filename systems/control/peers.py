@@ -57,6 +57,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import BasicVector, Diagram, LeafSystem, ValueProducer
+from safl.systems.control.feedback_gain import apply_gain, gain_problem, is_matrix
 from safl.systems.control.laws import (
     check_singularity,
     damped_right_inverse,
@@ -362,7 +363,8 @@ class SlotineLiController(PeerController):
 
     Args:
         kinematics, alpha, posture, min_sigma_J, dls: as :class:`PeerController`.
-        K_D: ``K_D`` (n,) [N m s/rad] (the AFL's ``K_r``); gamma: ``Γ = γ I``;
+        K_D: ``K_D`` (n,) [N m s/rad], or a full symmetric positive definite ``(n * n,)``
+            (the AFL's ``K_r``, :mod:`~safl.systems.control.feedback_gain`); gamma: ``Γ = γ I``;
         posture_gain: ``k_0`` [1/s] of the null-space reference velocity.
     """
 
@@ -370,7 +372,14 @@ class SlotineLiController(PeerController):
         regressor = ArmRegressor(kinematics.plant)
         super().__init__(kinematics, alpha, initial_estimates=regressor.nominal_parameters(), **kw)
         self.regressor = regressor
-        self.K_D = _gain_vector(K_D, self.num_joints, "K_D")
+        n = self.num_joints
+        if is_matrix(K_D, n):
+            problem = gain_problem(K_D, n)
+            if problem:
+                raise ValueError(f"K_D: {problem}")
+            self.K_D = np.asarray(K_D, dtype=float).reshape(-1).copy()
+        else:
+            self.K_D = _gain_vector(K_D, n, "K_D")
         self.gamma = float(gamma)
         if not (np.isfinite(self.gamma) and self.gamma >= 0):
             raise ValueError(f"gamma: must be finite and >= 0, got {gamma}")
@@ -419,7 +428,7 @@ class SlotineLiController(PeerController):
         qddot_r = (shifted(1.0) - shifted(-1.0)) / (2.0 * h)  # q̈_r = d q̇_r / dt (central difference)
         s = v_all - qr  # s = q̇ − q̇_r
         Y = self.regressor.slotine_li(q_all, v_all, qr, qddot_r)
-        tau = Y @ theta - self.K_D * s  # τ = Y θ̂ − K_D s
+        tau = Y @ theta - apply_gain(self.K_D, s)  # τ = Y θ̂ − K_D s
         theta_dot = -self.gamma * (Y.T @ s)  # θ̂̇ = −Γ Yᵀ s
         return tau, theta_dot
 

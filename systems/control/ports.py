@@ -33,6 +33,7 @@ controllers' random draw is this explicit step.)
 from __future__ import annotations
 
 import numpy as np
+from safl.systems.control.feedback_gain import gain_problem, is_matrix
 from safl.systems.control.projection import BoxBounds
 
 #: (attribute, port name, is input) of the shared interface.
@@ -144,16 +145,19 @@ class LawCompensatorPorts(GainParameters, TaskSpacePorts):
     ``measured_task_state`` input and the estimate vector ``[compensator; law]``."""
 
     def _set_up_parts(self, kinematics, law, compensator, K_r, seed: int, initial_estimates: np.ndarray | None) -> None:
-        """Stores the parts, checks ``K_r`` (shape ``(n,)``, positive) and sets the default
+        """Stores the parts, checks ``K_r`` (the diagonal ``(n,)``, positive; or a symmetric
+        positive definite matrix, ``(n, n)`` or flat ``(n * n,)``:
+        :mod:`~safl.systems.control.feedback_gain`; stored flat) and sets the default
         estimates ``_x0``: ``initial_estimates`` if given, else drawn from ``seed``."""
         self.kinematics = kinematics
         self.law = law
         self.compensator = compensator
         n = kinematics.num_joints
         K_r = np.asarray(K_r, dtype=float)
-        if K_r.shape != (n,) or np.any(K_r <= 0):
-            raise ValueError(f"K_r: need {n} positive entries, got {K_r}")
-        self.K_r = K_r
+        problem = gain_problem(K_r, n) if K_r.ndim == 1 or K_r.shape == (n, n) else f"got shape {K_r.shape}"
+        if problem:
+            raise ValueError(f"K_r: {problem}")
+        self.K_r = K_r.reshape(-1).copy()
         self.num_joints = n
         self.num_task = kinematics.num_task
         self._nc = compensator.num_states
@@ -235,9 +239,15 @@ class LawCompensatorPorts(GainParameters, TaskSpacePorts):
         return self._packed_cache.Eval(context)
 
     def get_parameter_names(self) -> dict[int, tuple[str, ...]]:
-        """Numeric parameter index -> names of its entries (``K_r[i]``, the law's, the
+        """Numeric parameter index -> names of its entries (``K_r[i]``, or ``K_r[i,j]`` for a
+        full matrix; the law's, the
         compensator's)."""
-        names = {self.K_r_parameter_index: tuple(f"K_r[{i}]" for i in range(self.num_joints))}
+        n = self.num_joints
+        names = {
+            self.K_r_parameter_index: tuple(f"K_r[{i},{j}]" for i in range(n) for j in range(n))
+            if is_matrix(self.K_r, n)
+            else tuple(f"K_r[{i}]" for i in range(n))
+        }
         if self.law_parameter_index is not None:
             names[self.law_parameter_index] = self._law_param_names
         if self.compensator_parameter_index is not None:

@@ -58,6 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from drake import lcmt_panda_status
+from safl.systems.control.feedback_gain import gain_diagonal
 from safl.systems.control.kernels import jit
 from safl.systems.control.kernels.kinematics import chain_kinematics, chain_task_error
 from safl.systems.control.kernels.pose import chain_pose_kinematics, pose_task_error
@@ -252,7 +253,7 @@ class PandaDrive:
         if messages.name == "panda":
             self.kd, self.tau_max = damping_gains(cfg), torque_limits(cfg)
         else:  # any arm: its URDF's effort limits, the controller's own K_r as the stop's damping
-            self.kd = damping_gains(cfg, default=np.asarray(side.scenario.gains.K_r, float))
+            self.kd = damping_gains(cfg, default=gain_diagonal(side.scenario.gains.K_r, arm.num_joints))
             self.tau_max = torque_limits(cfg, default=urdf_effort_limits(arm, "robot_interface.torque_limits_Nm"))
         self._neg_tau_max = -self.tau_max
         bounds = ctrl.estimate_bounds()

@@ -281,7 +281,8 @@ def afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, iparams, fpa
         x, xdot: measured task position and velocity, ``(m,)``;
         desired: ``[x_d, xdot_d, xddot_d]``, ``(3 m,)`` (with ``x``, ``xdot``: ``chi``).
         e: ``(m,)``, r: ``(n,)``, J_e: ``(m, n)``: the law's output.
-        K_r: diagonal of ``K_r``, ``(n,)``.
+        K_r: flat ``K_r``: its diagonal ``(n,)`` or the full matrix row by row ``(n * n,)``
+            (:mod:`safl.systems.control.feedback_gain`).
         gains: ``[Gamma_w, Gamma_Delta, Gamma_p, k_w, k_Delta, k_p]`` (the context's values).
         iparams, fparams, bounds, fixed: the packed :class:`AflKernelParams` (``fparams``'
             gain slots are ignored: ``gains`` replaces them).
@@ -305,11 +306,17 @@ def afl_torque_step(theta, x, xdot, desired, e, r, J_e, K_r, gains, iparams, fpa
     for i in range(m):
         ee += e[i] * e[i]
     tt = 0.0
+    full = n > 1 and K_r.shape[0] == n * n
     for c in range(n):
         acc = 0.0
         for i in range(m):
             acc += J_e[i, c] * e[i]
-        t = acc + K_r[c] * r[c] + u[c]  # (15), (42), (58)
+        if full:
+            for j in range(n):
+                acc += K_r[c * n + j] * r[j]
+        else:
+            acc += K_r[c] * r[c]
+        t = acc + u[c]  # (15), (42), (58)
         out[c] = t
         tt += t * t
     out[n] = ee

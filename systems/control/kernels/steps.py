@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 from safl.systems.control.kernels import jit
-from safl.systems.control.kernels.fuzzy import afl_torque_step
+from safl.systems.control.kernels.fuzzy import I_N, afl_torque_step
 from safl.systems.control.kernels.kinematics import C_M, C_N, chain_measurement
 from safl.systems.control.kernels.laws import known_jacobian_law, redundant_law
 from safl.systems.control.kernels.pose import POSE_M, pose_measurement
@@ -39,7 +39,7 @@ def afl_after_law(theta, x, xdot, desired, law, J, K_r, gains, iparams, fparams,
     (status :data:`STATUS_SINGULAR`, nothing more written), the torque (15) / (58) with the
     AFL term and the projected (16)-(18) of
     :func:`~safl.systems.control.kernels.fuzzy.afl_torque_step`."""
-    n = K_r.shape[0]
+    n = J.shape[1]
     m = x.shape[0]
     o = 2 * n + 2 * m
     out[o + 2] = law[m + n]
@@ -295,7 +295,7 @@ def known_pose_afl_controller(
     then :func:`afl_after_law`; arguments as :func:`known_afl_controller` (``desired``: 19
     entries; ``ci``, ``cf``: the packed pose chain)."""
     if task_state.shape[0] > 0:
-        out[2 * (K_r.shape[0] + POSE_M) + 3] = STATUS_NONFINITE
+        out[2 * (iparams[I_N] + POSE_M) + 3] = STATUS_NONFINITE
         return
     x, xdot, J, q, v, d = pose_measurement(plant_state, desired, ci, cf)
     law = np.empty(2 * POSE_M + 1)
@@ -328,7 +328,7 @@ def redundant_pose_afl_controller(
     """The redundant AFL controller on the pose (m = 6 < n): the pose measurement and
     reduction, the law (54), (56), (60)-(62), then :func:`afl_after_law` (the torque (58));
     arguments as :func:`redundant_afl_controller` (``desired``: 19 entries; the pose chain)."""
-    n = K_r.shape[0]
+    n = iparams[I_N]
     if task_state.shape[0] > 0:
         out[2 * (n + POSE_M) + 3] = STATUS_NONFINITE
         return
