@@ -143,6 +143,7 @@ def test_resume_after_kill(tmp_path, monkeypatch):
     assert json.loads((out / mc.SUMMARY_FILE).read_text())["count_bounded"] == n
 
 
+@pytest.mark.slow  # the optional backend's local cluster starts in 5 s; test_results_independent_of_workers stays
 def test_dask_local_cluster_same_results(tmp_path):
     pytest.importorskip("dask.distributed")
     mc.run_study(_scenario(), 3, workers=1, out=tmp_path / "local", progress=False)
@@ -150,6 +151,9 @@ def test_dask_local_cluster_same_results(tmp_path):
     r1 = {r["seed"]: _strip(r) for r in mc.read_runs(tmp_path / "local" / mc.RUNS_FILE)}
     r2 = {r["seed"]: _strip(r) for r in mc.read_runs(tmp_path / "dask" / mc.RUNS_FILE)}
     assert r1 == r2 and sorted(r2) == [0, 1, 2]
+
+
+def test_an_unknown_backend_is_refused(tmp_path):
     with pytest.raises(ValueError, match="backend"):
         mc.run_study(_scenario(), 1, out=tmp_path / "x", progress=False, backend="ray")
 

@@ -568,31 +568,28 @@ class PandaDrive:
             self._answer_stopping(utime, q, v, arrival)
             return
         c0 = time.perf_counter()
-        if front:
-            pass  # (sampled above)
-        elif self.targets is None and self.lean:  # in floats into the drive's buffer (the same values)
-            desired = self._desired_sample(utime, t)
-        elif self.targets is None:
-            desired = np.concatenate(self.trajectory.evaluate(t))
-        else:  # streamed targets, interpolated; their expiry ends in the damped stop
-            desired = np.concatenate(self.targets.evaluate(t, q))
-            if self.targets.stop_cause is not None:
-                self.request_stop(self.targets.stop_cause, EXIT_STOPPED)
-                self._answer_stopping(utime, q, v, arrival)
-                return
+        if not front:  # (the front path sampled it above)
+            if self.targets is None and self.lean:  # in floats into the drive's buffer (the same values)
+                desired = self._desired_sample(utime, t)
+            elif self.targets is None:
+                desired = np.concatenate(self.trajectory.evaluate(t))
+            else:  # streamed targets, interpolated; their expiry ends in the damped stop
+                desired = np.concatenate(self.targets.evaluate(t, q))
+                if self.targets.stop_cause is not None:
+                    self.request_stop(self.targets.stop_cause, EXIT_STOPPED)
+                    self._answer_stopping(utime, q, v, arrival)
+                    return
         tau_c, state = self.step_controller(t, xs, desired, dt)
         self._step_utime = utime
         c1 = time.perf_counter()
-        if front:
-            pass  # (e from the task error above)
-        elif self._pose:
-            if self._chain is not None:
+        if not front:  # (the front path has e from its task error above)
+            if self._pose and self._chain is not None:
                 pose_task_error(xs, desired, *self._chain, self._e_buf)
                 e = self._e_buf[:6]
-            else:
+            elif self._pose:
                 e = self.task_error(q, v, desired)
-        else:
-            e = desired[: self.m] - x
+            else:
+                e = desired[: self.m] - x
         if self._finish is not None:  # the premises' arrays, |e|^2 and the limits in one compiled pass
             theta_end, tau_start, r_start, lower, upper = self._finish
             post = np.empty(n + 2)
