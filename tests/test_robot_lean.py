@@ -100,13 +100,24 @@ class _Sink:
         self.commands.append(payload)
 
 
-@pytest.mark.parametrize("scenario", ["panda-redundant", "panda-pose"])
+def _with_full_K_r(sc):
+    """``sc`` with ``K_r = diag(K_r) + c 1 1^T`` (``c`` a fifth of its smallest entry): a full
+    symmetric positive definite matrix, row by row (systems/control/feedback_gain.py)."""
+    K = np.asarray(sc.gains.K_r, dtype=float)
+    sc.gains.K_r = [float(v) for v in (np.diag(K) + 0.2 * K.min() * np.ones((K.size, K.size))).reshape(-1)]
+    return sc
+
+
+@pytest.mark.parametrize("scenario", ["panda-redundant", "panda-pose", "panda-redundant, full K_r"])
 def test_lean_cycle_answers_as_the_cycle_before(scenario):
     """0.3 s of recorded statuses replayed through a lean drive and a drive on the cycle before:
     the same command bytes for every status, the same logs (t, q, v, tau, x_d, |z|, premises;
     |z| to round-off: the compiled pose error against Drake's). Negative control: one status
-    moved by 1 mrad changes the answers."""
-    sc = load_scenario(scenario)
+    moved by 1 mrad changes the answers. With a full ``K_r`` the same, and the commands differ
+    from those of its diagonal alone."""
+    sc = load_scenario(scenario.split(",")[0])
+    if scenario.endswith("full K_r"):
+        sc = _with_full_K_r(sc)
     statuses = _recorded(copy.deepcopy(sc), 0.3)
     runs = {}
     for lean in (True, False):
@@ -132,6 +143,13 @@ def test_lean_cycle_answers_as_the_cycle_before(scenario):
     for payload in statuses[:10] + [moved]:
         other.on_status(payload)
     assert sink.commands[:10] == c_lean[:10] and sink.commands[10] != c_lean[10]
+    if scenario.endswith("full K_r"):  # the coupling is in the commands
+        diag = load_scenario(scenario.split(",")[0])
+        sink = _Sink()
+        other = make_drive(diag, sink, duration_s=0.3, print_line=lambda s: None)
+        for payload in statuses[:10]:
+            other.on_status(payload)
+        assert sink.commands[:10] != c_lean[:10]
 
 
 def test_newest_status_of_a_batch_and_the_elapsed_step():
