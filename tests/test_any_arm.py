@@ -341,16 +341,16 @@ def test_battery(tmp_path, label, urdf, frame):
 
 #: the coupled-joints test's run [s] and bound on PD only's task error after 1 s [m]
 COUPLED_S = 2.0
-COUPLED_E_M = 0.005
+COUPLED_E_M = 0.003
 
 
 def test_a_light_arm_with_coupled_joints_gets_the_full_matrix_and_is_held(tmp_path):
     """gen18 (6 joints, 6.9 kg; its joints 4 and 5 move against each other with 1e-4 kg m^2
     against M_ii = 0.021): the rule's diagonal gains leave a PD mode at damping ratio 0.06
     (< 0.2), so it takes ``K_r = omega M(q0)`` (36 entries, every mode at ratio >= 0.2). PD
-    only on the battery's circle stays within COUPLED_E_M after 1 s. Negative control: the
-    diagonal gains of the same rule (the switch off, written into ``gains.K_r``): the guard
-    stops PD only (the common mode of joints 4 and 5 drifts, docs/own-arm.md)."""
+    only on the battery's circle stays within COUPLED_E_M after 1 s (1.77 mm measured). Negative
+    control: the diagonal gains of the same rule (the switch off, written into ``gains.K_r``): the
+    guard stops PD only (at 1.47 s: the common mode of joints 4 and 5 drifts, docs/own-arm.md)."""
     from safl.analysis.runs.montecarlo import run_metrics
     from safl.analysis.runs.simulation import simulate
     from safl.models.robots.gain_rules import GainRule, derive_gains
