@@ -338,9 +338,8 @@ def _context_at(plant, arm, q0):
 
 def predicted_sag(J: np.ndarray, K_r: np.ndarray, g: np.ndarray, alpha: float) -> tuple[np.ndarray, float]:
     """``(dq, |J dq|)``: the static sag before learning, ``(J^T J + alpha K_r P) dq = -g``
-    (``K_r``: the diagonal or the flat full matrix)
     with ``P = J^+ J`` (``= I`` for ``n = m``), least squares (the null-space part is the
-    subtask's) [rad], [m]."""
+    subtask's) [rad], [m]; ``K_r`` the diagonal or the flat full matrix."""
     P = np.linalg.pinv(J) @ J
     A = J.T @ J + alpha * gain_matrix(np.asarray(K_r, dtype=float), J.shape[1]) @ P
     dq = np.linalg.lstsq(A, -np.asarray(g, dtype=float), rcond=None)[0]
