@@ -119,6 +119,9 @@ def arm_report(urdf: str, frame: str, duration_s: float = 12.0, run: bool = True
 
 def format_arm_report(r: dict) -> str:
     """The report on one screen."""
+    from safl.models.robots.gain_rules import GainRule
+
+    rule = GainRule()
 
     def deg(v):
         return "inf" if not np.isfinite(v) else f"{v:.3g}"
@@ -145,8 +148,9 @@ def format_arm_report(r: dict) -> str:
     )
     form = (
         f"the full matrix omega M(q0) ({len(r['K_r'])} entries in --json; margin: the coupled one): the "
-        f"diagonal's PD damping ratio {r['damping_ratio_diagonal']:.2g} (the rule's minimum 0.2) or its largest "
-        f"joint sag {r['sag_rad_diagonal']:.2g} rad (maximum 0.2) missed the rule"
+        f"diagonal's PD damping ratio {r['damping_ratio_diagonal']:.2g} (the rule's minimum "
+        f"{rule.min_damping_ratio:g}) or its largest joint sag {r['sag_rad_diagonal']:.2g} rad (maximum "
+        f"{rule.sag_excess * rule.sag_rad:g}) missed the rule"
         if r["K_r_form"] == "matrix"
         else "diagonal"
     )

@@ -46,15 +46,16 @@ can move against each other with a light inertia (``1 / (M^-1)_ii`` 30-200x belo
 the delayed limit caps every joint of that mode, and the heavy common mode of the same joints
 is left nearly undamped. The rule checks its own result with the linear PD loop about ``q0``
 (:func:`pd_damping_ratio`: ``M q'' + (K_r + B) q' + alpha K_r q = 0``): where a mode's damping
-ratio is below ``min_damping_ratio`` (0.2; the bandwidth term alone designs
-``1/2 sqrt(omega_b / alpha) = 0.48`` per joint) or a joint's predicted sag exceeds
+ratio is below ``min_damping_ratio`` (0.25, about half the ``1/2 sqrt(omega_b / alpha) = 0.48``
+the bandwidth term alone designs per joint) or a joint's predicted sag exceeds
 ``sag_excess`` (2) times ``theta_s``, it takes ``K_r = omega M(q0)`` with
 ``omega T = matrix_bandwidth_T`` (0.25), a symmetric positive definite matrix
 (:func:`matrix_gain`): every mode of ``M^-1 K_r`` then has the rate ``omega`` and the delayed
 limit ``omega T < 1`` holds for all of them with a gain margin of 4. The paper's proof needs
 only ``r^T K_r r >= lambda_min(K_r) |r|^2`` ((26), (35)), which any such matrix keeps. The
-two thresholds were chosen on the battery's family (seed 29) and checked on a family the rule
-had not seen (seed 30; docs/own-arm.md gives both tables).
+thresholds were chosen on two generated families (seeds 29 and 30, the first 0.2, then 0.25
+from both) and checked on a third the rule had not seen (seed 31; benchmarks/README.md gives the
+tables, docs/own-arm.md the reasons).
 
 ``alpha = 32`` 1/s on every task axis (``alpha T = 0.032`` at 1 kHz): the tracking error the
 unlearned remainder leaves scales as ``1 / (alpha K_r)``.
@@ -124,7 +125,7 @@ class GainRule:
     legacy_K_max: float = 0.0
     Gamma_ref: float = 1.0
     K_ref: float = 20.0
-    min_damping_ratio: float = 0.2
+    min_damping_ratio: float = 0.25
     sag_excess: float = 2.0
     matrix_bandwidth_T: float = 0.25
 
