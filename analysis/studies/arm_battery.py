@@ -180,12 +180,14 @@ def minimal_block(urdf: str, frame: str, duration_s: float = 20.0) -> str:
 
 def run_arm(label: str, urdf: str, frame: str, folder: Path, duration_s: float = 20.0) -> dict:
     """The battery's row of one arm: mass [kg], reach [m], q0 source, ``sigma_min/reach`` at
-    q0, AFL's and PD-only's ``max_e_norm_after_10s`` [m] (``None``: stopped by the guard,
-    with the reason), AFL's real-time factor and the verdict."""
+    q0, the form of ``K_r`` the gain rule chose (``diagonal`` or ``matrix``), AFL's and PD-only's
+    ``max_e_norm_after_10s`` [m] (``None``: stopped by the guard, with the reason), AFL's
+    real-time factor and the verdict."""
     from pydrake.multibody.plant import MultibodyPlant
     from safl.analysis.runs.montecarlo import run_metrics
     from safl.models.robots.urdf import arm_reach, choose_q0, load_arm, q0_candidates
     from safl.models.scenarios.io import load_scenario
+    from safl.systems.control.feedback_gain import is_matrix
 
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{label}.yaml"
@@ -206,6 +208,7 @@ def run_arm(label: str, urdf: str, frame: str, folder: Path, duration_s: float =
         "q0_source": choice.source,
         "sigma_per_reach": choice.relative_sigma,
         "radius_m": s.trajectory.radius,
+        "K_r_form": "matrix" if is_matrix(s.gains.K_r, arm.num_joints) else "diagonal",
         "load_s": time.perf_counter() - t0,
     }
     for ctrl in ("afl", "pd"):
@@ -228,14 +231,15 @@ def format_table(rows: list[dict]) -> str:
         return "stopped" if v is None else f"{1e3 * v:.3g}"
 
     lines = [
-        "| arm | n | mass [kg] | reach [m] | q0 source | σ_min/reach | AFL [mm] | PD-only [mm] | bound [mm] "
-        "| RTF | pass |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| arm | n | mass [kg] | reach [m] | q0 source | σ_min/reach | K_r | AFL [mm] | PD-only [mm] "
+        "| bound [mm] | RTF | pass |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['arm']} | {r['joints']} | {r['mass_kg']:.3g} | {r['reach_m']:.3g} | {r['q0_source']} | "
-            f"{r['sigma_per_reach']:.3g} | {mm(r['afl_error_m'])} | {mm(r['pd_error_m'])} | {1e3 * r['bound_m']:.3g} | "
+            f"{r['sigma_per_reach']:.3g} | {r.get('K_r_form', '')} | {mm(r['afl_error_m'])} | {mm(r['pd_error_m'])} | "
+            f"{1e3 * r['bound_m']:.3g} | "
             f"{r['afl_rtf'] or 0:.2f} | {'yes' if r['pass'] else 'NO'} |"
         )
     return "\n".join(lines)
