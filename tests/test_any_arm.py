@@ -347,7 +347,7 @@ COUPLED_E_M = 0.003
 def test_a_light_arm_with_coupled_joints_gets_the_full_matrix_and_is_held(tmp_path):
     """gen18 (6 joints, 6.9 kg; its joints 4 and 5 move against each other with 1e-4 kg m^2
     against M_ii = 0.021): the rule's diagonal gains leave a PD mode at damping ratio 0.06
-    (< 0.2), so it takes ``K_r = omega M(q0)`` (36 entries, every mode at ratio >= 0.2). PD
+    (below the rule's 0.25), so it takes ``K_r = omega M(q0)`` (36 entries, every mode at ratio 1). PD
     only on the battery's circle stays within COUPLED_E_M after 1 s (1.77 mm measured). Negative
     control: the diagonal gains of the same rule (the switch off, written into ``gains.K_r``): the
     guard stops PD only (at 1.47 s: the common mode of joints 4 and 5 drifts, docs/own-arm.md)."""
@@ -362,7 +362,8 @@ def test_a_light_arm_with_coupled_joints_gets_the_full_matrix_and_is_held(tmp_pa
     assert n == 6 and is_matrix(s.gains.K_r, n)
     plant, arm = _loaded(str(tmp_path / "gen18.urdf"), ab.generated_arm(18).frame)
     rule = derive_gains(plant, arm, np.asarray(s.robot.q0))
-    assert rule["K_r_form"] == "matrix" and rule["damping_ratio_diagonal"] < 0.2 <= rule["damping_ratio"]
+    threshold = GainRule().min_damping_ratio
+    assert rule["K_r_form"] == "matrix" and rule["damping_ratio_diagonal"] < threshold <= rule["damping_ratio"]
     res = simulate(s, log_period_s=0.01)
     err = np.linalg.norm(res.e, axis=1)[np.asarray(res.t) >= 1.0]
     assert err.max() < COUPLED_E_M

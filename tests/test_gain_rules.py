@@ -288,8 +288,9 @@ def test_the_rule_takes_the_matrix_only_where_the_diagonal_misses_its_damping(tm
     q0 = np.array(gen.good_q)
     g = derive_gains(plant, arm, q0)
     off = derive_gains(plant, arm, q0, rule=GainRule(min_damping_ratio=0.0, sag_excess=np.inf))
-    assert g["K_r_form"] == "matrix" and len(g["K_r"]) == 36 and g["damping_ratio"] > 0.2
-    assert off["K_r_form"] == "diagonal" and off["damping_ratio"] < 0.2
+    threshold = GainRule().min_damping_ratio
+    assert g["K_r_form"] == "matrix" and len(g["K_r"]) == 36 and g["damping_ratio"] > threshold
+    assert off["K_r_form"] == "diagonal" and off["damping_ratio"] < threshold
     plant = MultibodyPlant(0.0)
     arm = load_arm(plant, UR10, "ee_link")
     plant.Finalize()
