@@ -250,20 +250,23 @@ def test_a_redundant_generated_arm_holds_its_self_motion(tmp_path):
 
 
 def test_rates_scale_with_the_arm_and_ignore_a_prismatic_joint(tmp_path):
-    """A heavy arm (gen03, 36 kg, max K_r 56 N m s/rad) gets the membership rates (17)-(18) of the
-    paper times 20 / max K_r (it drifted to 219 mm with the paper's 0.07 / 0.02); a light one keeps
-    the paper's (never faster). TIAGo Pro's left arm: Gamma_w from the revolute joints (the torso
-    lift's 340 N s/m gave 17 and the run was stopped at 1.26 s). Negative controls: the mask off
-    gives the lift's Gamma_w; a file that gives Gamma_p keeps it."""
+    """A heavy arm with a diagonal K_r (gen15, 31 kg, max K_r 49.6 N m s/rad) gets the membership
+    rates (17)-(18) of the paper times 20 / max K_r (gen03, 36 kg, drifted to 219 mm with the
+    paper's 0.07 / 0.02; it now has a full K_r); a light one keeps the paper's (never faster).
+    TIAGo Pro's left arm: Gamma_w from the revolute joints' K_r,ii (the torso lift's 340 N s/m
+    gave 17 and the run was stopped at 1.26 s; TIAGo now has a full K_r, whose diagonal counts).
+    Negative controls: the mask off gives the lift's Gamma_w; a file that gives Gamma_p keeps it."""
     from safl.models.robots.gain_rules import adaptation_gain, derive_gains, membership_rates, revolute_mask
+    from safl.systems.control.feedback_gain import gain_diagonal, is_matrix
 
-    s = _generated_scenario(tmp_path, 3, 1.0)
+    s = _generated_scenario(tmp_path, 15, 1.0)
+    assert not is_matrix(s.gains.K_r, len(s.robot.q0))
     f = 20.0 / max(s.gains.K_r)
     assert 0.2 < f < 0.5
     assert s.gains.Gamma_p == pytest.approx(0.07 * f, abs=1e-6) and s.gains.Gamma_delta == pytest.approx(
         0.02 * f, abs=1e-6
     )
-    kept = _generated_scenario(tmp_path, 3, 1.0, "gains: {Gamma_p: 0.07}\n")
+    kept = _generated_scenario(tmp_path, 15, 1.0, "gains: {Gamma_p: 0.07}\n")
     assert kept.gains.Gamma_p == 0.07 and kept.gains.Gamma_delta == pytest.approx(0.02 * f, abs=1e-6)
     assert membership_rates([0.4, 0.1]) == (0.07, 0.02)
     tiago = P + "tiago_pro_description/robots/tiago_pro.urdf"
@@ -271,9 +274,9 @@ def test_rates_scale_with_the_arm_and_ignore_a_prismatic_joint(tmp_path):
     mask = revolute_mask(arm)
     assert mask.tolist() == [False] + [True] * 7
     gains = derive_gains(plant, arm, choose_q0(plant, arm, q0_candidates(tiago, arm), 0.01).q0, 1e-3)
-    K = np.asarray(gains["K_r"])
-    assert K[0] > 100 and gains["Gamma_w"] == pytest.approx(K[1:].max() / 20.0, abs=1e-6) and gains["Gamma_w"] < 1.0
-    assert adaptation_gain(K) == pytest.approx(K[0] / 20.0, abs=1e-6) and adaptation_gain(K) > 10.0
+    K = gain_diagonal(gains["K_r"], 8)
+    assert K[0] > 10 * K[1:].max() and gains["Gamma_w"] == pytest.approx(K[1:].max() / 20.0, abs=1e-6)
+    assert adaptation_gain(K) == pytest.approx(K[0] / 20.0, abs=1e-6) and adaptation_gain(K) > 10 * gains["Gamma_w"]
 
 
 def test_safl_arm_report_and_a_file_without_movable_joints(tmp_path):
