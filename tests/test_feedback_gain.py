@@ -92,3 +92,24 @@ def test_compiled_and_autodiff_torques_agree_with_a_full_K_r(rng):
     np.testing.assert_allclose(f, a, rtol=1e-11, atol=1e-11)
     f_diag, _ = torques(gain_diagonal(FULL_3, 3))
     assert np.max(np.abs(f - f_diag)) > 1e-2
+
+
+def test_a_full_K_r_is_a_parameter_of_n_squared_named_entries_and_stays_symmetric():
+    """The numeric parameter holds the rows (``K_r[i,j]``); ``set_gain`` on an off-diagonal
+    entry sets its mirror, and the torque follows the context's matrix (negative control: the
+    default context's torque differs)."""
+    sc = load_scenario("redundant")
+    sc.gains.K_r = list(FULL_3)
+    ctrl = build_closed_loop(sc).controller
+    names = ctrl.get_parameter_names()[ctrl.K_r_parameter_index]
+    assert names == tuple(f"K_r[{i},{j}]" for i in range(3) for j in range(3))
+    ctx = ctrl.CreateDefaultContext()
+    q = np.asarray(sc.robot.q0) + 0.1
+    ctrl.get_input_port_estimated_state().FixValue(ctx, np.concatenate([q, [0.3, -0.2, 0.1]]))
+    ctrl.get_input_port_desired_trajectory().FixValue(ctx, np.array([0.66, 0.26, 0.05, -0.02, 0.0, 0.0]))
+    before = np.array(ctrl.get_output_port_actuation().Eval(ctx))
+    ctrl.set_gain(ctx, "K_r[0,2]", -1.0)
+    K = ctx.get_numeric_parameter(ctrl.K_r_parameter_index).CopyToVector()
+    assert K[2] == K[6] == -1.0 and gain_problem(K, 3) is None
+    after = np.array(ctrl.get_output_port_actuation().Eval(ctx))
+    assert np.max(np.abs(after - before)) > 1e-3

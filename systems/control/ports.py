@@ -130,10 +130,15 @@ class GainParameters:
 
     def set_gain(self, context, name: str, value: float) -> None:
         """Sets the parameter entry ``name`` (one of :meth:`get_parameter_names`) in
-        ``context`` (the system's own context)."""
+        ``context`` (the system's own context). An off-diagonal entry ``K_r[i,j]`` of a full
+        ``K_r`` sets ``K_r[j,i]`` too: the matrix stays symmetric."""
         for index, names in self.get_parameter_names().items():
             if name in names:
-                context.get_mutable_numeric_parameter(index).SetAtIndex(names.index(name), value)
+                vector = context.get_mutable_numeric_parameter(index)
+                vector.SetAtIndex(names.index(name), value)
+                if name.startswith("K_r[") and "," in name:
+                    i, j = name[4:-1].split(",")
+                    vector.SetAtIndex(names.index(f"K_r[{j},{i}]"), value)
                 return
         valid = [n for names in self.get_parameter_names().values() for n in names]
         raise ValueError(f"name: expected one of {valid}, got {name!r}")
