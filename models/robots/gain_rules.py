@@ -410,7 +410,7 @@ def derive_gains(plant, arm, q0: np.ndarray, period_s: float = 0.0, rule: GainRu
     return {
         "K_r": [float(k) for k in K_r],
         "K_r_form": form,
-        "damping_ratio": pd_damping_ratio(M_nn, K_r, damping, rule.alpha),
+        "damping_ratio": zeta_diag if form == "diagonal" else pd_damping_ratio(M_nn, K_r, damping, rule.alpha),
         "damping_ratio_diagonal": zeta_diag,
         "sag_rad_diagonal": sag_diag,
         "alpha": [float(rule.alpha)] * len(arm.task_axes),

@@ -248,6 +248,7 @@ def resolve_robot(scenario) -> None:
     r.reflected_inertia = [float(v) for v in rho]
     r.p_EP = [float(v) for v in p_EP]
     g = scenario.gains
+    derived = None  # the rule's gains, derived once when a field asks for them
     if not len(g.K_r) or not len(g.alpha):
         derived = derive_gains(plant, arm, q0, period_s=scenario.sim_to_real.period_s)
         g.K_r = list(g.K_r) if len(g.K_r) else derived["K_r"]
@@ -261,10 +262,10 @@ def resolve_robot(scenario) -> None:
         g.Gamma_delta = rate_delta if g.Gamma_delta == DERIVED else g.Gamma_delta
     _resolve_subtask(scenario, q0, n)
     if g.projection.w_max == DERIVED:
-        derived = derive_gains(plant, arm, q0, period_s=scenario.sim_to_real.period_s)
-        if g.projection.w_max == DERIVED:
-            g.projection.w_max = derived["w_max"]
-            g.projection.w_layer = float(round(derived["w_max"] / 20.0, 6))
+        if derived is None:
+            derived = derive_gains(plant, arm, q0, period_s=scenario.sim_to_real.period_s)
+        g.projection.w_max = derived["w_max"]
+        g.projection.w_layer = float(round(derived["w_max"] / 20.0, 6))
     if not len(g.rules_per_input):
         g.rules_per_input = [DEFAULT_RULES] * len(arm.task_axes)
     if not len(tr.center):  # the path about the hand's position at q0
